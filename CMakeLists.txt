@@ -1,0 +1,40 @@
+cmake_minimum_required(VERSION 3.25)
+project(attractor VERSION 0.1.0 LANGUAGES C CXX
+        DESCRIPTION "Stable motion policies (PC-GMM + LPV-DS) learned from demonstrations")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(ATTRACTOR_WERROR "Treat warnings in Attractor's own code as errors" ON)
+option(ATTRACTOR_BUILD_TESTS "Build the tests" ON)
+option(ATTRACTOR_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+
+# Warnings apply to our targets only, never to generated or third-party code.
+function(attractor_set_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow
+                         $<$<BOOL:${ATTRACTOR_WERROR}>:-Werror>)
+endfunction()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+find_package(Protobuf REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(nanoflann REQUIRED)
+find_package(Threads REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(client)
+
+if(ATTRACTOR_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,154 @@
+#pragma once
+/// @file clustering.hpp
+/// Gaussian mixtures fitted to trajectory data: the PC-GMM of the paper (collapsed Gibbs
+/// sampling of the xi-similarity dependent CRP, section 2 and appendix D) and two baselines,
+/// EM with BIC model selection and a CRP-GMM (Dirichlet-process mixture). All three take a
+/// PointSet and an options struct and return a ClusterResult.
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "attractor/core/demonstrations.hpp"
+#include "attractor/core/mixture.hpp"
+#include "attractor/core/similarity.hpp"
+
+namespace attractor::core {
+
+enum class ClusterMethod { kPcgmm, kEm, kCrp };
+/// "pcgmm", "em", "crp".
+std::string_view ToString(ClusterMethod method);
+/// @throws InvalidArgument for anything but "pcgmm", "em", "crp".
+ClusterMethod ParseClusterMethod(std::string_view text);
+
+/// How the final Gaussians are computed from the points of each cluster.
+enum class CovarianceEstimate {
+  kEmpirical,      ///< sample mean and covariance of the cluster's points
+  kPosteriorMean,  ///< NIW posterior mean of mu and Sigma (deterministic)
+};
+
+/// Turning a partition into a mixture (shared by the samplers).
+struct FinalizeOptions {
+  CovarianceEstimate covariance = CovarianceEstimate::kEmpirical;
+  /// Clusters with fewer points are dropped and their points reassigned to the most probable
+  /// remaining component. >= 1.
+  int min_cluster_size = 3;
+  /// Eigenvalue floor of each covariance: smallest/largest >= min_eigen_ratio. In [0, 1].
+  double min_eigen_ratio = 0.0;
+  /// Absolute eigenvalue floor as a fraction of the data's mean variance. >= 0.
+  double min_eigen_relative = 1e-6;
+  void Validate() const;
+};
+
+struct PcgmmOptions {
+  /// Concentration: prior weight of a self-link (paper eq. 5). > 0.
+  double alpha = 2.0;
+  /// NIW prior: mu0 = data mean, Lambda0 = diag(cov(X)) * lambda0_scale. > 0.
+  double kappa0 = 1.0;
+  /// NIW degrees of freedom; 0 means M (the reference default). Else > M - 1.
+  double nu0 = 0.0;
+  double lambda0_scale = 1.0;
+  /// Gibbs sweeps over all points. >= 1.
+  int sweeps = 50;
+  /// Initial links.
+  enum class Init {
+    kSelf,       ///< every point alone (N tables; the reference)
+    kSuccessor,  ///< each point linked to its successor in its trajectory
+    kNearest,    ///< each point linked to its most similar neighbour
+  };
+  Init init = Init::kSuccessor;
+  /// Dense N x N similarity (the exact reference) or the sparse neighbour list.
+  bool sparse = true;
+  SimilarityOptions similarity;
+  FinalizeOptions finalize;
+  std::uint64_t seed = 1;
+  void Validate() const;
+};
+
+struct EmOptions {
+  /// Model selection over K = k_min..k_max by BIC. 1 <= k_min <= k_max.
+  int k_min = 1;
+  int k_max = 15;
+  /// Restarts per K (k-means++ initialisation each); the best log-likelihood is kept. >= 1.
+  int restarts = 3;
+  int max_iterations = 300;  ///< >= 1
+  double tolerance = 1e-6;   ///< relative log-likelihood change for convergence, > 0
+  /// Added to every covariance's diagonal, relative to the data's mean variance. >= 0.
+  double regularization = 1e-6;
+  std::uint64_t seed = 1;
+  void Validate() const;
+};
+
+struct CrpOptions {
+  double alpha = 1.0;  ///< CRP concentration, > 0
+  double kappa0 = 1.0;
+  double nu0 = 0.0;  ///< 0 means M
+  double lambda0_scale = 1.0;
+  int sweeps = 50;  ///< >= 1
+  FinalizeOptions finalize;
+  std::uint64_t seed = 1;
+  void Validate() const;
+};
+
+enum class ClusterTermination {
+  kCompleted,  ///< ran the requested sweeps / EM converged
+  kMaxIterations,  ///< EM stopped at max_iterations without converging
+  kFailed,     ///< no usable mixture (see message)
+};
+
+struct ClusterSummary {
+  ClusterTermination termination = ClusterTermination::kFailed;
+  std::string message;
+  ClusterMethod method = ClusterMethod::kPcgmm;
+  int K = 0;
+  int n_points = 0;
+  int dim = 0;
+  /// Sweeps run (samplers) or EM iterations of the selected model.
+  int iterations = 0;
+  /// Index of the MAP sweep (samplers), -1 otherwise.
+  int map_iteration = -1;
+  /// Log posterior after each sweep (samplers) / log-likelihood per iteration (EM).
+  std::vector<double> log_posterior;
+  /// Log posterior of the returned partition (samplers) / log-likelihood (EM).
+  double log_posterior_map = 0.0;
+  /// EM: BIC for each K tried (index 0 is k_min).
+  std::vector<double> bic;
+  /// PC-GMM: the length scale l used and the mean number of neighbours per point.
+  double length_scale = 0.0;
+  double mean_neighbors = 0.0;
+  /// Clusters dropped as smaller than min_cluster_size.
+  int dropped_clusters = 0;
+  double seconds_similarity = 0.0;  ///< length scale + similarity (PC-GMM)
+  double seconds_sampler = 0.0;     ///< Gibbs sweeps (samplers) / EM iterations
+  double seconds_finalize = 0.0;    ///< partition -> mixture
+  double seconds_total = 0.0;
+};
+
+struct ClusterResult {
+  Mixture mixture;
+  /// N: component index of each point in `mixture` (after dropping small clusters).
+  std::vector<int> labels;
+  ClusterSummary summary;
+};
+
+/// PC-GMM. @throws InvalidArgument for invalid options or points (N < 2, non-finite).
+ClusterResult FitPcgmm(const PointSet& points, const PcgmmOptions& options = {});
+/// EM-GMM with BIC. @throws InvalidArgument likewise.
+ClusterResult FitEmGmm(const PointSet& points, const EmOptions& options = {});
+/// CRP-GMM (collapsed Gibbs on table labels, NIW). @throws InvalidArgument likewise.
+ClusterResult FitCrpGmm(const PointSet& points, const CrpOptions& options = {});
+
+/// Builds the mixture for a partition: labels[n] in [0, #clusters) or any non-negative ids.
+/// Priors are counts / N (the points actually clustered). Drops small clusters and reassigns
+/// their points (FinalizeOptions). The returned labels index the returned mixture.
+/// `niw` may be null unless options.covariance is kPosteriorMean.
+struct NiwPrior;
+ClusterResult MixtureFromLabels(const PointSet& points, const std::vector<int>& labels,
+                                const FinalizeOptions& options, const NiwPrior* niw = nullptr);
+
+/// Checks that a point set is usable for clustering (N >= 2, sizes agree, finite).
+/// @throws InvalidArgument naming the field.
+void ValidatePoints(const PointSet& points);
+
+}  // namespace attractor::core

@@ -1,0 +1,117 @@
+#pragma once
+/// @file demonstrations.hpp
+/// Demonstrated trajectories: the input of every learner.
+///
+/// Layout: a trajectory of T samples in an M-dimensional state space stores positions and
+/// velocities as M x T matrices (one column per sample, Eigen's column-major storage, so one
+/// sample is contiguous) and time stamps as a T vector in seconds. Units are the data's own
+/// (LASA: tablet millimetres and seconds).
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <iosfwd>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace attractor::core {
+
+/// One demonstration. Invariants (checked by Demonstrations): T >= 2, M >= 1, all values finite,
+/// time strictly increasing, position and velocity both M x T.
+struct Trajectory {
+  int id = 0;                ///< Demonstration index as in the source (CSV column `demo`).
+  Eigen::VectorXd time;      ///< T time stamps [s], strictly increasing.
+  Eigen::MatrixXd position;  ///< M x T positions.
+  Eigen::MatrixXd velocity;  ///< M x T velocities [position units / s].
+
+  int dim() const { return static_cast<int>(position.rows()); }
+  int size() const { return static_cast<int>(position.cols()); }
+};
+
+/// A set of demonstrations of one skill, all of the same dimension M. Immutable once built.
+class Demonstrations {
+ public:
+  Demonstrations() = default;
+  /// Validates every trajectory (see Trajectory) and that all share M and have distinct ids.
+  /// @throws InvalidArgument naming the trajectory, the field, the value and the rule.
+  explicit Demonstrations(std::vector<Trajectory> trajectories);
+
+  int dim() const { return dim_; }
+  int size() const { return static_cast<int>(trajectories_.size()); }
+  bool empty() const { return trajectories_.empty(); }
+  /// Total number of samples over all trajectories.
+  int total_samples() const;
+  const Trajectory& operator[](int i) const { return trajectories_.at(static_cast<size_t>(i)); }
+  const std::vector<Trajectory>& trajectories() const { return trajectories_; }
+  /// Ids of the trajectories, in order.
+  std::vector<int> ids() const;
+
+  /// The trajectories whose ids are listed, in the order listed.
+  /// @throws InvalidArgument for an unknown or repeated id, or an empty list.
+  Demonstrations Select(std::span<const int> ids) const;
+
+  /// Keeps samples 0, step, 2 step, ... of every trajectory, plus its final sample, so that the
+  /// end point (the attractor) survives. step = 1 returns a copy.
+  /// @throws InvalidArgument unless step >= 1.
+  Demonstrations Subsample(int step) const;
+
+  /// The mean of the trajectories' final positions (ALGORITHM.md section 1).
+  /// @throws InvalidArgument when empty.
+  Eigen::VectorXd EstimateAttractor() const;
+
+  /// Translates every trajectory so that its final position is exactly `attractor`.
+  /// @throws InvalidArgument when attractor's size is not dim() or it is not finite.
+  Demonstrations AlignEndpoints(const Eigen::VectorXd& attractor) const;
+
+ private:
+  std::vector<Trajectory> trajectories_;
+  int dim_ = 0;
+};
+
+/// All samples of a set of demonstrations as one point set, the input of the clustering and
+/// optimization code. Columns are in trajectory order, then time order.
+struct PointSet {
+  Eigen::MatrixXd position;  ///< M x N.
+  Eigen::MatrixXd velocity;  ///< M x N.
+  std::vector<int> demo;     ///< N: trajectory id of each point.
+  std::vector<int> sample;   ///< N: sample index of each point within its trajectory.
+
+  int dim() const { return static_cast<int>(position.rows()); }
+  int size() const { return static_cast<int>(position.cols()); }
+};
+
+/// Concatenates the trajectories' samples into a PointSet.
+PointSet Flatten(const Demonstrations& demos);
+
+/// How the CSV reader interprets a file.
+struct CsvOptions {
+  /// Largest accepted file size in bytes (a guard against reading a huge file by mistake).
+  std::int64_t max_bytes = std::int64_t{1} << 30;
+};
+
+/// Reads demonstrations from CSV with one header line.
+///
+/// Format: `demo,t,<p_1>..<p_M>,v<p_1>..v<p_M>` (the ../shared/datasets layout, e.g.
+/// `demo,t,x,y,vx,vy`). M is inferred from the header: the columns after `demo,t` are positions;
+/// if the last M of 2M of them are named `v` + the name of the matching position column, they are
+/// the velocities. Otherwise all columns after `t` are positions and velocities are derived by
+/// finite differences (central inside, one-sided at the ends). Rows must be grouped by demo and
+/// sorted by time within a demo; `demo` is a non-negative integer.
+/// @throws DataError with file, line and column for a missing file, malformed or ragged rows,
+/// non-numeric or non-finite values, demos with a single sample, non-increasing time, a demo id
+/// that reappears after another demo, and files over CsvOptions::max_bytes.
+Demonstrations LoadCsv(const std::string& path, const CsvOptions& options = {});
+
+/// As LoadCsv, from a stream; `source_name` is used in error messages.
+Demonstrations ParseCsv(std::istream& in, const std::string& source_name,
+                        const CsvOptions& options = {});
+
+/// Derives velocities from positions and time stamps: central differences inside, one-sided at
+/// the ends. position is M x T, time has T >= 2 strictly increasing entries.
+Eigen::MatrixXd DeriveVelocities(const Eigen::MatrixXd& position, const Eigen::VectorXd& time);
+
+/// Parses a demo list as given on a command line: "0,1,2" or ranges "0-3,5".
+/// @throws InvalidArgument naming the token that is not a non-negative integer or range.
+std::vector<int> ParseIndexList(const std::string& text);
+
+}  // namespace attractor::core

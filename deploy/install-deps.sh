@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package Attractor needs to build, test and run.
+# Idempotent; run as root (or through sudo). Retries while another dpkg holds the lock.
+set -euo pipefail
+
+PACKAGES=(
+  build-essential cmake ninja-build pkg-config git ca-certificates
+  cyclonedds-dev cyclonedds-tools
+  libeigen3-dev
+  coinor-libipopt-dev
+  libprotobuf-dev protobuf-compiler
+  libspdlog-dev libfmt-dev
+  libcli11-dev
+  libsqlite3-dev sqlite3
+  libyaml-cpp-dev
+  libnanoflann-dev
+  libcairo2-dev
+  nlohmann-json3-dev
+  libgtest-dev libgmock-dev googletest
+  libbenchmark-dev
+  librapidcheck-dev
+  docker-compose
+)
+
+if [ "$(id -u)" -ne 0 ]; then
+  if command -v sudo >/dev/null 2>&1; then exec sudo -E "$0" "$@"; fi
+  echo "install-deps.sh: must run as root (apt-get)" >&2
+  exit 1
+fi
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps.sh: all ${#PACKAGES[@]} packages already installed"
+  exit 0
+fi
+echo "install-deps.sh: installing ${missing[*]}"
+
+export DEBIAN_FRONTEND=noninteractive
+retry() {
+  local n=0
+  until "$@"; do
+    n=$((n + 1))
+    if [ $n -ge 30 ]; then echo "install-deps.sh: giving up after $n tries: $*" >&2; return 1; fi
+    echo "install-deps.sh: '$*' failed (dpkg lock or network); retry $n in 10 s" >&2
+    sleep 10
+  done
+}
+retry apt-get -o DPkg::Lock::Timeout=300 update
+retry apt-get -o DPkg::Lock::Timeout=300 install -y --no-install-recommends "${missing[@]}"

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Builds Attractor in Release with warnings as errors and runs every test with ctest.
+# Installs the Debian dependencies first when any is missing. Exits non-zero on any failure.
+#   BUILD_DIR   build folder (default: build/release)
+#   JOBS        parallel build jobs (default: nproc)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${BUILD_DIR:-$root/build/release}"
+jobs="${JOBS:-$(nproc)}"
+
+"$root/deploy/install-deps.sh"
+
+if [ -z "${ATTRACTOR_DATASETS:-}" ] && [ -d "$root/../shared/datasets" ]; then
+  export ATTRACTOR_DATASETS="$(cd "$root/../shared/datasets" && pwd)"
+fi
+echo "test.sh: datasets: ${ATTRACTOR_DATASETS:-<none: dataset tests will be skipped>}"
+
+cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DATTRACTOR_WERROR=ON
+cmake --build "$build" -j "$jobs"
+cd "$build"
+ctest --output-on-failure -j "$jobs" --timeout 1200

@@ -1,0 +1,27 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Datasets: tests that need ../shared/datasets read it from ATTRACTOR_DATASETS at run time and skip
+# with a visible message when it is absent.
+get_filename_component(ATTRACTOR_DEFAULT_DATASETS "${PROJECT_SOURCE_DIR}/../shared/datasets" ABSOLUTE)
+
+# One helper for every test executable: our warnings, gtest_main, discovery with a per-test timeout.
+function(attractor_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE attractor::core GTest::gtest GTest::gtest_main ${ARG_LIBS})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support
+                             ${PROJECT_SOURCE_DIR}/core/src)
+  target_compile_definitions(${name} PRIVATE
+    ATTRACTOR_DEFAULT_DATASETS="${ATTRACTOR_DEFAULT_DATASETS}"
+    ATTRACTOR_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  attractor_set_warnings(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+# Every tests/unit/<name>_test.cpp is one test executable.
+file(GLOB ATTRACTOR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cpp)
+foreach(src ${ATTRACTOR_UNIT_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  attractor_add_test(${name} SOURCES ${src} LIBS rapidcheck nlohmann_json::nlohmann_json)
+endforeach()
