@@ -117,6 +117,8 @@ struct ClusterSummary {
   /// PC-GMM: the length scale l used and the mean number of neighbours per point.
   double length_scale = 0.0;
   double mean_neighbors = 0.0;
+  /// PC-GMM: mean number of points visited by the split search per point move.
+  double split_visits_per_point = 0.0;
   /// Clusters dropped as smaller than min_cluster_size.
   int dropped_clusters = 0;
   double seconds_similarity = 0.0;  ///< length scale + similarity (PC-GMM)
