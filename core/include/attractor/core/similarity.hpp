@@ -37,8 +37,9 @@ struct SimilarityOptions {
   /// Sparse form: pairs with Delta < cutoff are dropped (Delta is in [0, 2]). 0 keeps every
   /// pair with nonzero weight. In [0, 2).
   double cutoff = 1e-6;
-  /// Sparse form: if > 0, keep at most this many most-similar neighbours per point.
-  int max_neighbors = 0;
+  /// Sparse form: if > 0, keep at most this many most-similar neighbours per point (0: all
+  /// within the cutoff). The default keeps memory and sweep cost linear in N.
+  int max_neighbors = 30;
   /// Throws InvalidArgument naming the field and rule.
   void Validate() const;
 };
