@@ -11,6 +11,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   int exit_code = attractor::ctl::kExitOk;
   attractor::ctl::RegisterCluster(app, &exit_code);
+  attractor::ctl::RegisterModelCommands(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,300 @@
+// attractorctl fit / eval / show / convert: offline learning, evaluation and model files.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "attractor/core/error.hpp"
+#include "attractor/core/metrics.hpp"
+#include "attractor/core/model_io.hpp"
+#include "attractor/core/pipeline.hpp"
+#include "commands.hpp"
+#include "common.hpp"
+
+namespace attractor::ctl {
+namespace {
+
+nlohmann::json MetricsJson(const core::Metrics& m) {
+  return {{"rmse", m.rmse},
+          {"edot", m.e_dot},
+          {"dtwd", m.dtwd},
+          {"converged_fraction", m.converged_fraction},
+          {"max_final_distance", m.max_final_distance},
+          {"n_points", m.n_points},
+          {"n_trajectories", m.n_trajectories}};
+}
+
+void PrintMetrics(const char* label, const core::Metrics& m) {
+  std::printf("%s: RMSE %.4g, e_dot %.4g, DTWD %.6g, converged %.0f%% (%d of %d), max final "
+              "distance %.4g, %d points\n",
+              label, m.rmse, m.e_dot, m.dtwd, 100.0 * m.converged_fraction,
+              static_cast<int>(std::lround(m.converged_fraction * m.n_trajectories)),
+              m.n_trajectories, m.max_final_distance, m.n_points);
+}
+
+std::int64_t NowUnixMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// ---- fit ----
+struct FitArgs {
+  DataArgs data;
+  std::string method = "pcgmm";
+  std::string variant = "o3";
+  double eps = 1e-3;
+  std::uint64_t seed = 1;
+  std::string out;
+  std::string skill;
+  bool json = false;
+};
+
+int RunFit(const FitArgs& a) {
+  // Train metrics use the selected demos at full resolution; the fit uses every S-th sample.
+  DataArgs full = a.data;
+  full.subsample = 1;
+  const core::Demonstrations demos = LoadDemos(full);
+  core::FitOptions o;
+  o.method = core::ParseClusterMethod(a.method);
+  o.optimize.variant = core::ParseStabilityVariant(a.variant);
+  o.optimize.stability_margin = a.eps;
+  o.seed = a.seed;
+  o.subsample = a.data.subsample;
+  const core::FitResult r = core::FitModel(demos, o);
+  const core::FitSummary& s = r.summary;
+  if (s.termination == core::FitTermination::kFailed) {
+    std::fprintf(stderr, "attractorctl: fit failed: %s\n", s.message.c_str());
+    return kExitFailed;
+  }
+  const bool stable = s.termination == core::FitTermination::kStable;
+  if (stable) {
+    core::ModelFile file;
+    file.params = r.parameters;
+    file.metadata.skill = a.skill;
+    file.metadata.created_at_unix_ms = NowUnixMs();
+    file.metadata.method = o.method;
+    file.metadata.variant = s.optimize.variant_used;
+    file.metadata.seed = a.seed;
+    file.metadata.n_points = static_cast<std::uint64_t>(s.n_points);
+    file.metadata.metrics.fit_time_s = s.seconds_cluster + s.seconds_optimize;
+    if (s.train) {
+      file.metadata.metrics.rmse = s.train->rmse;
+      file.metadata.metrics.e_dot = s.train->e_dot;
+      file.metadata.metrics.dtwd = s.train->dtwd;
+      file.metadata.metrics.converged_fraction = s.train->converged_fraction;
+      file.metadata.metrics.max_final_distance = s.train->max_final_distance;
+    }
+    file.metadata.notes = "attractorctl fit --data " + a.data.path +
+                          (a.data.demos.empty() ? "" : " --demos " + a.data.demos) +
+                          " --subsample " + std::to_string(a.data.subsample);
+    core::SaveModel(file, a.out);
+  }
+  if (a.json) {
+    nlohmann::json j{{"K", r.parameters.size()},
+                     {"M", r.parameters.dim()},
+                     {"method", a.method},
+                     {"variant", std::string(core::ToString(s.optimize.variant_used))},
+                     {"variant_requested", a.variant},
+                     {"stable", stable},
+                     {"stability_margin", r.parameters.stability_margin},
+                     {"worst_eigenvalue", s.stability.worst},
+                     {"attractor", ToJson(r.parameters.attractor)},
+                     {"n_points", s.n_points},
+                     {"n_demos", s.n_demos},
+                     {"seed", a.seed},
+                     {"seconds_cluster", s.seconds_cluster},
+                     {"seconds_optimize", s.seconds_optimize},
+                     {"seconds_metrics", s.seconds_metrics},
+                     {"seconds_total", s.seconds_total},
+                     {"solver_status", s.optimize.solver_status},
+                     {"message", s.message},
+                     {"out", stable ? nlohmann::json(a.out) : nlohmann::json(nullptr)}};
+    if (s.train) j["train"] = MetricsJson(*s.train);
+    std::cout << j.dump() << "\n";
+  } else {
+    std::printf("%s\n", s.message.c_str());
+    std::printf("clustering (%s): K = %d from %d points of %d demos in %.3f s\n", a.method.c_str(),
+                s.cluster.K, s.n_points, s.n_demos, s.seconds_cluster);
+    std::printf("optimization (%s): %s, %d iterations, %.3f s; worst eigenvalue %.4g (margin %.3g)\n",
+                std::string(core::ToString(s.optimize.variant_used)).c_str(),
+                s.optimize.solver_status.c_str(), s.optimize.iterations, s.seconds_optimize,
+                s.stability.worst, r.parameters.stability_margin);
+    if (s.train) PrintMetrics("train", *s.train);
+    if (stable) {
+      std::printf("model written to %s\n", a.out.c_str());
+    }
+  }
+  if (!stable) {
+    std::fprintf(stderr, "attractorctl: model not written: %s\n", s.message.c_str());
+    return kExitFailed;
+  }
+  return kExitOk;
+}
+
+// ---- eval ----
+struct EvalArgs {
+  std::string model;
+  DataArgs data;
+  bool json = false;
+};
+
+int RunEval(const EvalArgs& a) {
+  const core::ModelFile file = core::LoadModel(a.model);
+  const core::LpvDs model(file.params);
+  // DTW compares with the demonstrations at the resolution given (--subsample applies).
+  core::Demonstrations demos = LoadDemos(a.data);
+  ATTRACTOR_THROW_UNLESS(demos.dim() == model.dim(),
+                         "--data has dimension " + std::to_string(demos.dim()) +
+                             ", the model has " + std::to_string(model.dim()));
+  demos = demos.AlignEndpoints(file.params.attractor);
+  core::MetricsOptions mo;
+  mo.keep_reproductions = false;
+  const core::Metrics m = core::ComputeMetrics(model, demos, mo);
+  if (a.json) {
+    nlohmann::json j = MetricsJson(m);
+    j["model"] = a.model;
+    j["K"] = model.size();
+    j["dtw_per_demo"] = m.dtw;
+    std::cout << j.dump() << "\n";
+  } else {
+    PrintMetrics("eval", m);
+  }
+  return kExitOk;
+}
+
+// ---- show ----
+struct ShowArgs {
+  std::string model;
+  bool json = false;
+};
+
+nlohmann::json ModelJson(const core::ModelFile& f) {
+  const core::LpvDsParameters& p = f.params;
+  nlohmann::json j = MixtureJson(p.mixture);
+  nlohmann::json a = nlohmann::json::array();
+  nlohmann::json b = nlohmann::json::array();
+  for (int k = 0; k < p.size(); ++k) {
+    a.push_back(ToJson(p.a[static_cast<size_t>(k)]));
+    b.push_back(ToJson(p.b[static_cast<size_t>(k)]));
+  }
+  const core::StabilityReport st = core::CheckStability(p);
+  j["K"] = p.size();
+  j["M"] = p.dim();
+  j["attractor"] = ToJson(p.attractor);
+  j["A"] = a;
+  j["b"] = b;
+  j["lyapunov"] = std::string(core::ToString(p.lyapunov));
+  j["P"] = ToJson(p.p);
+  j["stability_margin"] = p.stability_margin;
+  j["stable"] = st.stable;
+  j["max_eigenvalue"] = st.max_eigenvalue;
+  j["skill"] = f.metadata.skill;
+  j["version"] = f.metadata.version;
+  j["parent_version"] = f.metadata.parent_version;
+  j["created_at"] = f.metadata.created_at_unix_ms;
+  if (f.metadata.method) j["method"] = std::string(core::ToString(*f.metadata.method));
+  if (f.metadata.variant) j["variant"] = std::string(core::ToString(*f.metadata.variant));
+  j["seed"] = f.metadata.seed;
+  j["n_points"] = f.metadata.n_points;
+  const core::TrainingMetrics& tm = f.metadata.metrics;
+  nlohmann::json train = nlohmann::json::object();
+  if (tm.rmse) train["rmse"] = *tm.rmse;
+  if (tm.e_dot) train["edot"] = *tm.e_dot;
+  if (tm.dtwd) train["dtwd"] = *tm.dtwd;
+  if (tm.converged_fraction) train["converged_fraction"] = *tm.converged_fraction;
+  if (tm.max_final_distance) train["max_final_distance"] = *tm.max_final_distance;
+  if (tm.fit_time_s) train["fit_time_s"] = *tm.fit_time_s;
+  j["train"] = train;
+  j["notes"] = f.metadata.notes;
+  return j;
+}
+
+int RunShow(const ShowArgs& a) {
+  core::LoadOptions lo;
+  lo.require_stable = false;  // show what is there, and say whether it is stable
+  const core::ModelFile f = core::LoadModel(a.model, lo);
+  const nlohmann::json j = ModelJson(f);
+  if (a.json) {
+    std::cout << j.dump() << "\n";
+    return kExitOk;
+  }
+  const core::LpvDsParameters& p = f.params;
+  std::printf("model %s: M = %d, K = %d, %s, margin %.3g, %s\n", a.model.c_str(), p.dim(),
+              p.size(), std::string(core::ToString(p.lyapunov)).c_str(), p.stability_margin,
+              j["stable"].get<bool>() ? "stable" : "NOT STABLE");
+  if (!f.metadata.skill.empty()) {
+    std::printf("skill %s, version %llu (parent %llu)\n", f.metadata.skill.c_str(),
+                static_cast<unsigned long long>(f.metadata.version),
+                static_cast<unsigned long long>(f.metadata.parent_version));
+  }
+  std::printf("attractor %s\n", j["attractor"].dump().c_str());
+  for (int k = 0; k < p.size(); ++k) {
+    std::printf("  component %2d: prior %.4f mean %s max eig %.4g\n", k, p.mixture.priors(k),
+                j["means"][static_cast<size_t>(k)].dump().c_str(),
+                j["max_eigenvalue"][static_cast<size_t>(k)].get<double>());
+  }
+  if (!j["train"].empty()) std::printf("train metrics %s\n", j["train"].dump().c_str());
+  if (!f.metadata.notes.empty()) std::printf("notes: %s\n", f.metadata.notes.c_str());
+  return kExitOk;
+}
+
+// ---- convert ----
+struct ConvertArgs {
+  std::string in;
+  std::string out;
+};
+
+int RunConvert(const ConvertArgs& a) {
+  core::LoadOptions lo;
+  lo.require_stable = false;  // converting does not change what the model is
+  core::SaveModel(core::LoadModel(a.in, lo), a.out);
+  std::printf("%s -> %s\n", a.in.c_str(), a.out.c_str());
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterModelCommands(CLI::App& app, int* exit_code) {
+  {
+    auto args = std::make_shared<FitArgs>();
+    CLI::App* cmd = app.add_subcommand("fit", "Learn a stable LPV-DS from demonstrations");
+    AddDataOptions(cmd, &args->data);
+    cmd->add_option("--method", args->method, "Clustering: pcgmm (default), em or crp")
+        ->check(CLI::IsMember({"pcgmm", "em", "crp"}));
+    cmd->add_option("--variant", args->variant, "o1 (QLF), o3 (P-QLF, default) or o2")
+        ->check(CLI::IsMember({"o1", "o2", "o3"}));
+    cmd->add_option("--eps", args->eps, "Stability margin eps > 0 [1/s]")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--seed", args->seed, "Random seed of the clustering");
+    cmd->add_option("--skill", args->skill, "Skill name stored in the model");
+    cmd->add_option("--out", args->out, "Model file: .pb (binary) or .json")->required();
+    cmd->add_flag("--json", args->json, "Print one JSON object");
+    cmd->callback([args, exit_code] { *exit_code = RunFit(*args); });
+  }
+  {
+    auto args = std::make_shared<EvalArgs>();
+    CLI::App* cmd = app.add_subcommand("eval", "Metrics of a model on demonstrations");
+    cmd->add_option("--model", args->model, "Model file (.pb or .json)")->required();
+    AddDataOptions(cmd, &args->data);
+    cmd->add_flag("--json", args->json, "Print one JSON object");
+    cmd->callback([args, exit_code] { *exit_code = RunEval(*args); });
+  }
+  {
+    auto args = std::make_shared<ShowArgs>();
+    CLI::App* cmd = app.add_subcommand("show", "Print a model file");
+    cmd->add_option("--model", args->model, "Model file (.pb or .json)")->required();
+    cmd->add_flag("--json", args->json, "Print one JSON object");
+    cmd->callback([args, exit_code] { *exit_code = RunShow(*args); });
+  }
+  {
+    auto args = std::make_shared<ConvertArgs>();
+    CLI::App* cmd = app.add_subcommand("convert", "Convert a model between .pb and .json");
+    cmd->add_option("--in", args->in, "Input model file")->required();
+    cmd->add_option("--out", args->out, "Output model file")->required();
+    cmd->callback([args, exit_code] { *exit_code = RunConvert(*args); });
+  }
+}
+
+}  // namespace attractor::ctl

@@ -1,0 +1,128 @@
+#include "attractor/core/pipeline.hpp"
+
+#include <chrono>
+#include <cmath>
+
+#include "attractor/core/error.hpp"
+
+namespace attractor::core {
+
+namespace {
+double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+}  // namespace
+
+std::string_view ToString(FitTermination termination) {
+  switch (termination) {
+    case FitTermination::kStable:
+      return "stable";
+    case FitTermination::kUnstable:
+      return "unstable";
+    case FitTermination::kFailed:
+      return "failed";
+  }
+  return "unknown";
+}
+
+void FitOptions::Validate() const {
+  ATTRACTOR_THROW_UNLESS(subsample >= 1, "FitOptions.subsample = " + std::to_string(subsample) +
+                                             ": must be >= 1");
+  if (attractor) {
+    ATTRACTOR_THROW_UNLESS(attractor->size() >= 1 && attractor->allFinite(),
+                           "FitOptions.attractor: must be a finite vector of size M");
+  }
+  switch (method) {
+    case ClusterMethod::kPcgmm:
+      pcgmm.Validate();
+      break;
+    case ClusterMethod::kEm:
+      em.Validate();
+      break;
+    case ClusterMethod::kCrp:
+      crp.Validate();
+      break;
+  }
+  optimize.Validate();
+  metrics.Validate();
+}
+
+ClusterResult ClusterPoints(const PointSet& points, const FitOptions& options) {
+  switch (options.method) {
+    case ClusterMethod::kPcgmm: {
+      PcgmmOptions o = options.pcgmm;
+      o.seed = options.seed;
+      return FitPcgmm(points, o);
+    }
+    case ClusterMethod::kEm: {
+      EmOptions o = options.em;
+      o.seed = options.seed;
+      return FitEmGmm(points, o);
+    }
+    case ClusterMethod::kCrp: {
+      CrpOptions o = options.crp;
+      o.seed = options.seed;
+      return FitCrpGmm(points, o);
+    }
+  }
+  throw InvalidArgument("FitOptions.method: unknown clustering method");
+}
+
+FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  options.Validate();
+  ATTRACTOR_THROW_UNLESS(!demos.empty(), "FitModel: no demonstrations");
+  const int m = demos.dim();
+  Eigen::VectorXd attractor = options.attractor ? *options.attractor : demos.EstimateAttractor();
+  ATTRACTOR_THROW_UNLESS(attractor.size() == m,
+                         "FitOptions.attractor has size " + std::to_string(attractor.size()) +
+                             ", expected M = " + std::to_string(m));
+  FitResult result;
+  result.aligned = options.align_endpoints ? demos.AlignEndpoints(attractor) : demos;
+  FitSummary& s = result.summary;
+  s.n_demos = demos.size();
+  const PointSet points = Flatten(result.aligned.Subsample(options.subsample));
+  s.n_points = points.size();
+
+  const ClusterResult clusters = ClusterPoints(points, options);
+  const auto t1 = std::chrono::steady_clock::now();
+  s.cluster = clusters.summary;
+  s.seconds_cluster = Seconds(t0, t1);
+  if (clusters.summary.termination == ClusterTermination::kFailed || clusters.mixture.size() == 0) {
+    s.termination = FitTermination::kFailed;
+    s.message = "clustering failed: " + clusters.summary.message;
+    s.seconds_total = Seconds(t0, t1);
+    return result;
+  }
+
+  OptimizeResult opt = OptimizeLpvDs(clusters.mixture, points, attractor, options.optimize);
+  const auto t2 = std::chrono::steady_clock::now();
+  s.optimize = opt.summary;
+  s.seconds_optimize = Seconds(t1, t2);
+  result.parameters = std::move(opt.parameters);
+  s.stability = CheckStability(result.parameters);
+  if (opt.summary.termination == OptimizeTermination::kFailed) {
+    s.termination = FitTermination::kFailed;
+    s.message = "optimization failed: " + opt.summary.message;
+  } else if (!s.stability.stable) {
+    s.termination = FitTermination::kUnstable;
+    s.message = "stability check failed: " + s.stability.message;
+  } else {
+    s.termination = FitTermination::kStable;
+    s.message = "stable model: K = " + std::to_string(result.parameters.size()) + ", " +
+                std::string(ToString(result.parameters.lyapunov)) + ", margin " +
+                std::to_string(result.parameters.stability_margin);
+  }
+  if (options.compute_train_metrics && s.termination != FitTermination::kFailed) {
+    const LpvDs model(result.parameters);
+    MetricsOptions mo = options.metrics;
+    mo.keep_reproductions = false;
+    s.train = ComputeMetrics(model, result.aligned, mo);
+  }
+  const auto t3 = std::chrono::steady_clock::now();
+  s.seconds_metrics = Seconds(t2, t3);
+  s.seconds_total = Seconds(t0, t3);
+  return result;
+}
+
+}  // namespace attractor::core
