@@ -1,0 +1,130 @@
+// LASA evaluation (the protocol of the README): for every motion in $ATTRACTOR_DATASETS/lasa,
+// train on demos 0-3 sub-sampled by 2, test on demos 4-6, for PC-GMM+O1, PC-GMM+O3, EM+O1 and
+// EM+O3. Prints a Markdown table per configuration and the means; exits non-zero if any learned
+// model is unstable or any reproduction fails to converge.
+//   build/release/core/lasa_eval [--motions Angle,CShape] [--configs pcgmm-o1,em-o3] [--json FILE]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "attractor/core/metrics.hpp"
+#include "attractor/core/pipeline.hpp"
+
+namespace {
+
+using namespace attractor::core;
+
+std::vector<std::string> Split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+struct Row {
+  std::string motion;
+  int k = 0;
+  bool stable = false;
+  Metrics train, test;
+  double seconds_cluster = 0, seconds_optimize = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const char* env = std::getenv("ATTRACTOR_DATASETS");
+  const std::string dir = std::string(env != nullptr && *env ? env : ATTRACTOR_DEFAULT_DATASETS) + "/lasa";
+  std::vector<std::string> motions, configs{"pcgmm-o1", "pcgmm-o3", "em-o1", "em-o3"};
+  std::string json_path;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string flag = argv[i];
+    if (flag == "--motions") motions = Split(argv[i + 1]);
+    else if (flag == "--configs") configs = Split(argv[i + 1]);
+    else if (flag == "--json") json_path = argv[i + 1];
+    else { std::fprintf(stderr, "unknown flag %s\n", flag.c_str()); return 2; }
+  }
+  if (!std::filesystem::exists(dir)) {
+    std::fprintf(stderr, "lasa_eval: %s not found (set ATTRACTOR_DATASETS)\n", dir.c_str());
+    return 2;
+  }
+  if (motions.empty()) {
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() == ".csv") motions.push_back(e.path().stem().string());
+    }
+    std::sort(motions.begin(), motions.end());
+  }
+  const std::vector<int> train_ids{0, 1, 2, 3}, test_ids{4, 5, 6};
+  bool all_good = true;
+  nlohmann::json out = nlohmann::json::object();
+  for (const std::string& config : configs) {
+    FitOptions o;
+    const auto dash = config.find('-');
+    o.method = ParseClusterMethod(config.substr(0, dash));
+    o.optimize.variant = ParseStabilityVariant(config.substr(dash + 1));
+    o.subsample = 2;
+    o.seed = 1;
+    std::printf("\n### %s (train demos 0-3 sub-sampled by 2, test demos 4-6)\n\n", config.c_str());
+    std::printf("| motion | K | stable | RMSE train | e_dot train | DTWD train | RMSE test | e_dot test | DTWD test | converged | t cluster [s] | t optimize [s] |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    std::vector<Row> rows;
+    for (const std::string& motion : motions) {
+      const Demonstrations all = LoadCsv(dir + "/" + motion + ".csv");
+      const FitResult r = FitModel(all.Select(train_ids), o);
+      Row row;
+      row.motion = motion;
+      row.k = r.parameters.size();
+      row.stable = r.summary.termination == FitTermination::kStable;
+      row.seconds_cluster = r.summary.seconds_cluster;
+      row.seconds_optimize = r.summary.seconds_optimize;
+      if (r.summary.termination != FitTermination::kFailed) {
+        const LpvDs model(r.parameters);
+        MetricsOptions mo;
+        mo.keep_reproductions = false;
+        row.train = *r.summary.train;
+        row.test = ComputeMetrics(model, all.Select(test_ids).AlignEndpoints(r.parameters.attractor), mo);
+      }
+      const int converged = static_cast<int>(std::lround(row.train.converged_fraction * row.train.n_trajectories +
+                                                         row.test.converged_fraction * row.test.n_trajectories));
+      const int total = row.train.n_trajectories + row.test.n_trajectories;
+      all_good = all_good && row.stable && converged == total;
+      std::printf("| %s | %d | %s | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %d/%d | %.2f | %.3f |\n",
+                  motion.c_str(), row.k, row.stable ? "yes" : "NO", row.train.rmse, row.train.e_dot,
+                  row.train.dtwd, row.test.rmse, row.test.e_dot, row.test.dtwd, converged, total,
+                  row.seconds_cluster, row.seconds_optimize);
+      std::fflush(stdout);
+      out[config][motion] = {{"K", row.k}, {"stable", row.stable},
+                             {"train", {{"rmse", row.train.rmse}, {"edot", row.train.e_dot}, {"dtwd", row.train.dtwd}}},
+                             {"test", {{"rmse", row.test.rmse}, {"edot", row.test.e_dot}, {"dtwd", row.test.dtwd}}},
+                             {"converged", converged}, {"trajectories", total},
+                             {"seconds_cluster", row.seconds_cluster}, {"seconds_optimize", row.seconds_optimize}};
+      rows.push_back(row);
+    }
+    Row mean;
+    for (const Row& r : rows) {
+      mean.k += r.k;
+      mean.train.rmse += r.train.rmse; mean.train.e_dot += r.train.e_dot; mean.train.dtwd += r.train.dtwd;
+      mean.test.rmse += r.test.rmse; mean.test.e_dot += r.test.e_dot; mean.test.dtwd += r.test.dtwd;
+      mean.seconds_cluster += r.seconds_cluster; mean.seconds_optimize += r.seconds_optimize;
+    }
+    const double n = static_cast<double>(rows.size());
+    std::printf("| **mean** | %.1f | | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | | %.2f | %.3f |\n",
+                mean.k / n, mean.train.rmse / n, mean.train.e_dot / n, mean.train.dtwd / n,
+                mean.test.rmse / n, mean.test.e_dot / n, mean.test.dtwd / n,
+                mean.seconds_cluster / n, mean.seconds_optimize / n);
+  }
+  if (!json_path.empty()) std::ofstream(json_path) << out.dump(1) << "\n";
+  std::printf("\n%s\n", all_good ? "all models stable, all reproductions converged"
+                                 : "SOME MODEL IS UNSTABLE OR SOME REPRODUCTION DID NOT CONVERGE");
+  return all_good ? 0 : 1;
+}
