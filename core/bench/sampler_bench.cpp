@@ -1,0 +1,98 @@
+// PC-GMM sampler benchmark on LASA motions: N = 1,000 / 4,000 / 7,000 / 16,000 points.
+//   $ATTRACTOR_DATASETS/lasa (default ../shared/datasets/lasa); the points are the samples of
+//   Angle demo 0 (1,000), Angle demos 0-3 (4,000), all of Angle (7,000), and Angle + BendedLine
+//   + CShape demos 0-1 (16,000), not sub-sampled.
+// Reports per run: seconds per sweep, sampler and total seconds, K, neighbours per point, the
+// similarity structure's bytes (linear in N on the sparse path) and the process's peak RSS.
+//   build/release/core/sampler_bench --benchmark_counters_tabular=true
+#include <benchmark/benchmark.h>
+#include <sys/resource.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include "attractor/core/clustering.hpp"
+#include "attractor/core/demonstrations.hpp"
+
+namespace {
+
+using attractor::core::Demonstrations;
+using attractor::core::PointSet;
+
+std::string LasaDir() {
+  const char* env = std::getenv("ATTRACTOR_DATASETS");
+  return std::string(env != nullptr && *env != '\0' ? env : ATTRACTOR_DEFAULT_DATASETS) + "/lasa";
+}
+
+PointSet Append(PointSet a, const PointSet& b) {
+  const int n = a.size();
+  a.position.conservativeResize(b.dim(), n + b.size());
+  a.velocity.conservativeResize(b.dim(), n + b.size());
+  a.position.rightCols(b.size()) = b.position;
+  a.velocity.rightCols(b.size()) = b.velocity;
+  for (int i = 0; i < b.size(); ++i) {
+    a.demo.push_back(b.demo[i] + 1000 * (n > 0 ? a.demo.back() / 1000 + 1 : 0));
+    a.sample.push_back(b.sample[i]);
+  }
+  return a;
+}
+
+PointSet Points(int n) {
+  const std::string dir = LasaDir();
+  const Demonstrations angle = attractor::core::LoadCsv(dir + "/Angle.csv");
+  const std::vector<int> d0{0}, d03{0, 1, 2, 3}, d01{0, 1};
+  if (n == 1000) return Flatten(angle.Select(d0));
+  if (n == 4000) return Flatten(angle.Select(d03));
+  if (n == 7000) return Flatten(angle);
+  PointSet p = Flatten(angle);
+  p = Append(p, Flatten(attractor::core::LoadCsv(dir + "/BendedLine.csv")));
+  return Append(p, Flatten(attractor::core::LoadCsv(dir + "/CShape.csv").Select(d01)));
+}
+
+double PeakRssMb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;
+}
+
+void BM_Pcgmm(benchmark::State& state) {
+  if (!std::filesystem::exists(LasaDir() + "/Angle.csv")) {
+    state.SkipWithError(("LASA data not found in " + LasaDir() + " (set ATTRACTOR_DATASETS)").c_str());
+    return;
+  }
+  const int n = static_cast<int>(state.range(0));
+  const PointSet points = Points(n);
+  attractor::core::PcgmmOptions options;
+  options.sweeps = 50;
+  options.sparse = state.range(1) != 0;
+  if (!options.sparse) options.similarity.max_neighbors = 0;
+  attractor::core::ClusterResult r;
+  for (auto _ : state) {
+    r = attractor::core::FitPcgmm(points, options);
+    benchmark::DoNotOptimize(r.labels.data());
+  }
+  const auto& s = r.summary;
+  state.counters["N"] = points.size();
+  state.counters["K"] = s.K;
+  state.counters["s_per_sweep"] = s.seconds_sampler / options.sweeps;
+  state.counters["s_sampler"] = s.seconds_sampler;
+  state.counters["s_similarity"] = s.seconds_similarity;
+  state.counters["s_total"] = s.seconds_total;
+  state.counters["neighbors"] = s.mean_neighbors;
+  state.counters["split_visits"] = s.split_visits_per_point;
+  state.counters["sim_MB"] = s.mean_neighbors * points.size() * 12.0 / 1e6;
+  state.counters["peak_RSS_MB"] = PeakRssMb();
+}
+
+}  // namespace
+
+// Sparse path (the default: 30 most similar neighbours per point).
+BENCHMARK(BM_Pcgmm)->ArgsProduct({{1000, 4000, 7000, 16000}, {1}})->Unit(benchmark::kMillisecond)
+    ->Iterations(3)->ArgNames({"N", "sparse"});
+// Dense reference path, exact (O(N^2) memory and time per sweep).
+BENCHMARK(BM_Pcgmm)->ArgsProduct({{1000, 4000}, {0}})->Unit(benchmark::kMillisecond)
+    ->Iterations(1)->ArgNames({"N", "sparse"});
+
+BENCHMARK_MAIN();
