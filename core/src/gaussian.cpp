@@ -40,9 +40,9 @@ void CheckVector(const Eigen::VectorXd& v, int expected, const std::string& what
 /// Checks shape, finiteness, symmetry and positive definiteness; returns the Cholesky factor.
 Eigen::LLT<Eigen::MatrixXd> CheckedCholesky(const Eigen::MatrixXd& c, int dim,
                                             const std::string& what) {
-  ATTRACTOR_THROW_UNLESS(c.rows() == dim && c.cols() == dim,
-                         what + " is " + Shape(c) + ", expected " + std::to_string(dim) + "x" +
-                             std::to_string(dim));
+  ATTRACTOR_THROW_UNLESS(
+      c.rows() == dim && c.cols() == dim,
+      what + " is " + Shape(c) + ", expected " + std::to_string(dim) + "x" + std::to_string(dim));
   ATTRACTOR_THROW_UNLESS(c.allFinite(), what + " has a non-finite entry");
   const double scale = dim > 0 ? c.cwiseAbs().maxCoeff() : 0.0;
   const double asym = dim > 0 ? (c - c.transpose()).cwiseAbs().maxCoeff() : 0.0;
@@ -57,20 +57,31 @@ double LogDetFromCholesky(const Eigen::MatrixXd& l) {
   return 2.0 * l.diagonal().array().log().sum();
 }
 
-/// || L^-1 (x - mean) ||, the square root of the Mahalanobis distance, without heap allocation
-/// for dim <= kStackDim. Kept unsquared so that far-field comparisons survive overflow of the
-/// square.
-double WhitenedNorm(const Eigen::MatrixXd& l, const Eigen::VectorXd& mean,
-                    const Eigen::Ref<const Eigen::VectorXd>& x) {
-  const auto lower = l.triangularView<Eigen::Lower>();
+/// Squared whitened distance ||L^-1 (x - mean)||^2 (the squared Mahalanobis distance) and, only
+/// when that square overflows, the unsquared norm computed without overflow, so that far-field
+/// comparisons still order the components. No heap allocation for dim <= kStackDim.
+struct Whitened {
+  double squared = 0.0;
+  double norm = 0.0;  ///< set only when `squared` is +inf
+};
+
+template <typename Vector>
+Whitened WhitenInto(Vector& z, const Eigen::MatrixXd& l) {
+  l.triangularView<Eigen::Lower>().solveInPlace(z);
+  Whitened w;
+  w.squared = z.squaredNorm();
+  if (std::isinf(w.squared)) w.norm = z.stableNorm();
+  return w;
+}
+
+Whitened Whiten(const Eigen::MatrixXd& l, const Eigen::VectorXd& mean,
+                const Eigen::Ref<const Eigen::VectorXd>& x) {
   if (mean.size() <= kStackDim) {
     StackVector z = x - mean;
-    lower.solveInPlace(z);
-    return z.norm();
+    return WhitenInto(z, l);
   }
   Eigen::VectorXd z = x - mean;
-  lower.solveInPlace(z);
-  return z.norm();
+  return WhitenInto(z, l);
 }
 
 }  // namespace
@@ -80,7 +91,9 @@ double LogSumExp(const Eigen::Ref<const Eigen::VectorXd>& v) {
   if (v.hasNaN()) return std::numeric_limits<double>::quiet_NaN();
   const double max = v.maxCoeff();
   if (std::isinf(max)) return max;  // all -inf, or some +inf
-  return max + std::log((v.array() - max).exp().sum());
+  double sum = 0.0;
+  for (Eigen::Index i = 0; i < v.size(); ++i) sum += std::exp(v(i) - max);
+  return max + std::log(sum);
 }
 
 GaussianDensity::GaussianDensity(const Eigen::VectorXd& mean, const Eigen::MatrixXd& covariance)
@@ -94,11 +107,10 @@ GaussianDensity::GaussianDensity(const Eigen::VectorXd& mean, const Eigen::Matri
 }
 
 double GaussianDensity::Mahalanobis2(const Eigen::Ref<const Eigen::VectorXd>& x) const {
-  ATTRACTOR_THROW_UNLESS(x.size() == mean_.size(),
-                         "GaussianDensity: x has size " + std::to_string(x.size()) +
-                             ", expected " + std::to_string(mean_.size()));
-  const double r = WhitenedNorm(l_, mean_, x);
-  return r * r;
+  ATTRACTOR_THROW_UNLESS(x.size() == mean_.size(), "GaussianDensity: x has size " +
+                                                       std::to_string(x.size()) + ", expected " +
+                                                       std::to_string(mean_.size()));
+  return Whiten(l_, mean_, x).squared;
 }
 
 double GaussianDensity::LogDensity(const Eigen::Ref<const Eigen::VectorXd>& x) const {
@@ -123,29 +135,36 @@ Eigen::MatrixXd Responsibilities(const Mixture& mixture, const Eigen::MatrixXd& 
                           0.5 * (static_cast<double>(m) * kLogTwoPi + densities[j].log_det());
   }
 
+  // log w_k = c_k - q_k / 2 with q_k the squared Mahalanobis distance. Far from the data the q_k
+  // are huge and would absorb the constants c_k (log prior, log-determinant), so the smallest
+  // q is subtracted before the constants are added: log w_k - const = c_k - (q_k - q_min) / 2.
   Eigen::MatrixXd out(k, x.cols());
   Eigen::VectorXd log_w(k);
-  Eigen::VectorXd norms(k);
+  std::vector<Whitened> whitened(k);
   for (Eigen::Index n = 0; n < x.cols(); ++n) {
+    double q_min = kInf;
     for (int j = 0; j < k; ++j) {
-      norms(j) = WhitenedNorm(densities[j].cholesky_l(), densities[j].mean(), x.col(n));
-      log_w(j) = log_weight_const(j) - 0.5 * norms(j) * norms(j);
+      whitened[j] = Whiten(densities[j].cholesky_l(), densities[j].mean(), x.col(n));
+      q_min = std::min(q_min, whitened[j].squared);
     }
-    const double lse = LogSumExp(log_w);
-    if (std::isfinite(lse)) {
-      out.col(n) = (log_w.array() - lse).exp().matrix();
-      out.col(n) /= out.col(n).sum();  // exact normalization against rounding
-      continue;
-    }
-    // Every squared Mahalanobis distance overflowed: the smallest whitened distance dominates
-    // (priors and log-determinants are negligible at that range). Ties share the weight.
-    const double nearest = norms.minCoeff();
-    if (std::isfinite(nearest)) {
-      out.col(n) = (norms.array() == nearest).cast<double>().matrix();
+    if (std::isfinite(q_min)) {
+      for (int j = 0; j < k; ++j) {
+        log_w(j) = log_weight_const(j) - 0.5 * (whitened[j].squared - q_min);
+      }
+      const double lse = LogSumExp(log_w);
+      for (int j = 0; j < k; ++j) out(j, n) = std::exp(log_w(j) - lse);
     } else {
-      out.col(n) = mixture.priors;  // even the whitened distances overflowed: fall back to priors
+      // Every squared distance overflowed: the smallest whitened distance dominates (priors and
+      // log-determinants are negligible at that range); ties share the weight. Should even the
+      // unsquared distances overflow, fall back to the priors.
+      double r_min = kInf;
+      for (int j = 0; j < k; ++j) r_min = std::min(r_min, whitened[j].norm);
+      for (int j = 0; j < k; ++j) {
+        out(j, n) =
+            std::isfinite(r_min) ? (whitened[j].norm == r_min ? 1.0 : 0.0) : mixture.priors(j);
+      }
     }
-    out.col(n) /= out.col(n).sum();
+    out.col(n) /= out.col(n).sum();  // exact normalization against rounding
   }
   return out;
 }
@@ -241,8 +260,8 @@ void SufficientStats::Add(const Eigen::Ref<const Eigen::VectorXd>& x) {
 }
 
 void SufficientStats::Remove(const Eigen::Ref<const Eigen::VectorXd>& x) {
-  ATTRACTOR_THROW_UNLESS(n >= 1.0, "SufficientStats::Remove: n = " + Num(n) +
-                                       ": must be >= 1 to remove a point");
+  ATTRACTOR_THROW_UNLESS(
+      n >= 1.0, "SufficientStats::Remove: n = " + Num(n) + ": must be >= 1 to remove a point");
   ATTRACTOR_THROW_UNLESS(x.size() == dim(), "SufficientStats::Remove: x has size " +
                                                 std::to_string(x.size()) + ", expected " +
                                                 std::to_string(dim()));
@@ -305,21 +324,21 @@ void NiwPrior::Validate() const {
   ATTRACTOR_THROW_UNLESS(mu0.allFinite(), "NiwPrior.mu0 has a non-finite entry");
   ATTRACTOR_THROW_UNLESS(std::isfinite(kappa0) && kappa0 > 0.0,
                          "NiwPrior.kappa0 = " + Num(kappa0) + ": must be > 0");
-  ATTRACTOR_THROW_UNLESS(std::isfinite(nu0) && nu0 > static_cast<double>(m - 1),
-                         "NiwPrior.nu0 = " + Num(nu0) + ": must be > M - 1 = " +
-                             std::to_string(m - 1));
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(nu0) && nu0 > static_cast<double>(m - 1),
+      "NiwPrior.nu0 = " + Num(nu0) + ": must be > M - 1 = " + std::to_string(m - 1));
   CheckedCholesky(lambda0, m, "NiwPrior.lambda0");
 }
 
 Eigen::MatrixXd NiwPosterior::MeanCovariance() const {
-  const double m = static_cast<double>(mu_n.size());
+  const auto m = static_cast<double>(mu_n.size());
   ATTRACTOR_THROW_UNLESS(nu_n > m + 1.0, "NiwPosterior::MeanCovariance: nu_n = " + Num(nu_n) +
                                              ": must be > M + 1 = " + Num(m + 1.0));
   return lambda_n / (nu_n - m - 1.0);
 }
 
 Eigen::MatrixXd NiwPosterior::ModeCovariance() const {
-  const double m = static_cast<double>(mu_n.size());
+  const auto m = static_cast<double>(mu_n.size());
   return lambda_n / (nu_n + m + 1.0);
 }
 
@@ -347,10 +366,11 @@ NiwPosterior Posterior(const NiwPrior& prior, const SufficientStats& stats) {
 }
 
 double LogMultiGamma(int dim, double a) {
-  ATTRACTOR_THROW_UNLESS(dim >= 1, "LogMultiGamma: dim = " + std::to_string(dim) + ": must be >= 1");
-  ATTRACTOR_THROW_UNLESS(std::isfinite(a) && a > 0.5 * (dim - 1),
-                         "LogMultiGamma: a = " + Num(a) + ": must be > (dim - 1) / 2 = " +
-                             Num(0.5 * (dim - 1)));
+  ATTRACTOR_THROW_UNLESS(dim >= 1,
+                         "LogMultiGamma: dim = " + std::to_string(dim) + ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(a) && a > 0.5 * (dim - 1),
+      "LogMultiGamma: a = " + Num(a) + ": must be > (dim - 1) / 2 = " + Num(0.5 * (dim - 1)));
   double out = 0.25 * dim * (dim - 1) * kLogPi;
   for (int j = 0; j < dim; ++j) out += std::lgamma(a - 0.5 * j);
   return out;
@@ -378,11 +398,10 @@ double NiwLogMarginal(const NiwPrior& prior, const SufficientStats& stats) {
                          "NiwLogMarginal: posterior lambda_n is not positive definite");
   const double log_det0 = LogDetFromCholesky(llt0.matrixLLT());
   const double log_detn = LogDetFromCholesky(lltn.matrixLLT());
-  const double md = static_cast<double>(m);
+  const auto md = static_cast<double>(m);
   return LogMultiGamma(m, 0.5 * post.nu_n) - LogMultiGamma(m, 0.5 * prior.nu0) +
          0.5 * prior.nu0 * log_det0 - 0.5 * post.nu_n * log_detn +
-         0.5 * md * (std::log(prior.kappa0) - std::log(post.kappa_n)) -
-         0.5 * stats.n * md * kLogPi;
+         0.5 * md * (std::log(prior.kappa0) - std::log(post.kappa_n)) - 0.5 * stats.n * md * kLogPi;
 }
 
 }  // namespace attractor::core

@@ -57,8 +57,7 @@ void Mixture::Validate() const {
     ATTRACTOR_THROW_UNLESS(means[i].size() == m, "Mixture.means" + idx + " has size " +
                                                      std::to_string(means[i].size()) +
                                                      ", expected " + std::to_string(m));
-    ATTRACTOR_THROW_UNLESS(means[i].allFinite(),
-                           "Mixture.means" + idx + " has a non-finite entry");
+    ATTRACTOR_THROW_UNLESS(means[i].allFinite(), "Mixture.means" + idx + " has a non-finite entry");
 
     const Eigen::MatrixXd& c = covariances[i];
     ATTRACTOR_THROW_UNLESS(c.rows() == m && c.cols() == m,
@@ -67,9 +66,9 @@ void Mixture::Validate() const {
     ATTRACTOR_THROW_UNLESS(c.allFinite(), "Mixture.covariances" + idx + " has a non-finite entry");
     const double scale = c.cwiseAbs().maxCoeff();
     const double asym = (c - c.transpose()).cwiseAbs().maxCoeff();
-    ATTRACTOR_THROW_UNLESS(asym <= kSymmetryTolerance * scale,
-                           "Mixture.covariances" + idx + " is not symmetric (max |C - C^T| = " +
-                               Num(asym) + ")");
+    ATTRACTOR_THROW_UNLESS(
+        asym <= kSymmetryTolerance * scale,
+        "Mixture.covariances" + idx + " is not symmetric (max |C - C^T| = " + Num(asym) + ")");
     const Eigen::LLT<Eigen::MatrixXd> llt(c);
     ATTRACTOR_THROW_UNLESS(llt.info() == Eigen::Success,
                            "Mixture.covariances" + idx + " is not positive definite");
@@ -86,12 +85,11 @@ Eigen::MatrixXd FloorEigenvalues(const Eigen::MatrixXd& covariance, double min_r
   ATTRACTOR_THROW_UNLESS(covariance.allFinite(),
                          "FloorEigenvalues: covariance has a non-finite entry");
   ATTRACTOR_THROW_UNLESS(std::isfinite(min_ratio) && min_ratio >= 0.0 && min_ratio <= 1.0,
-                         "FloorEigenvalues: min_ratio = " + Num(min_ratio) +
-                             ": must be in [0, 1]");
+                         "FloorEigenvalues: min_ratio = " + Num(min_ratio) + ": must be in [0, 1]");
   ATTRACTOR_THROW_UNLESS(std::isfinite(abs_floor) && abs_floor >= 0.0,
                          "FloorEigenvalues: abs_floor = " + Num(abs_floor) + ": must be >= 0");
 
-  const Eigen::MatrixXd sym = 0.5 * (covariance + covariance.transpose());
+  Eigen::MatrixXd sym = 0.5 * (covariance + covariance.transpose());
   const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(sym);
   ATTRACTOR_DEMAND(eig.info() == Eigen::Success);
   Eigen::VectorXd values = eig.eigenvalues();
