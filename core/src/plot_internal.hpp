@@ -1,0 +1,72 @@
+#pragma once
+// Private pieces of plot.cpp, exposed for the unit tests: the figure layout (where each panel and
+// its data box land on the canvas), the evenly spaced streamline tracer and a PNG reader.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "attractor/core/demonstrations.hpp"
+#include "attractor/core/lpvds.hpp"
+#include "attractor/core/plot.hpp"
+
+namespace attractor::core::internal {
+
+// One panel: the state dimensions on its axes, the square plot area on the canvas (device units,
+// y down) and the square data box it shows (equal aspect ratio).
+struct PlotPanel {
+  int dim_x = 0;
+  int dim_y = 1;
+  double left = 0.0;  // plot area, device units
+  double top = 0.0;
+  double side = 0.0;
+  Eigen::Vector2d lo = Eigen::Vector2d::Zero();  // data box: [lo, lo + span]^2
+  double span = 1.0;
+
+  Eigen::Vector2d ToDevice(const Eigen::Vector2d& p) const {
+    return {left + (p.x() - lo.x()) / span * side, top + (lo.y() + span - p.y()) / span * side};
+  }
+};
+
+struct PlotLayout {
+  int width = 0;  // canvas, device units
+  int height = 0;
+  std::vector<PlotPanel> panels;
+  double title_height = 0.0;
+  double legend_top = 0.0;     // top of the legend band
+  double colorbar_left = 0.0;  // left of the colour bar band (== width when there is none)
+};
+
+// Canvas size and panels for a model of dimension 2 or 3 (the caller checks it).
+PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
+                             const PlotOptions& options);
+
+using PlaneField = std::function<Eigen::Vector2d(const Eigen::Vector2d&)>;
+
+// Evenly spaced streamlines of a planar field over the square box [lo, lo + span]^2, in data
+// units, each ordered along the field. Seeds are the cells of a (30 density)^2 grid, visited from
+// the border inwards; a line stops at the box's border, near `attractor` (or where the field
+// vanishes) and where it enters a cell another line (or itself) has crossed; lines shorter than
+// a tenth of the box are dropped.
+std::vector<std::vector<Eigen::Vector2d>> ComputeStreamlines(const PlaneField& field,
+                                                             const Eigen::Vector2d& lo, double span,
+                                                             const Eigen::Vector2d& attractor,
+                                                             double density);
+
+// A PNG read back: pixels row by row, 0xAARRGGBB.
+struct PngImage {
+  int width = 0;
+  int height = 0;
+  std::vector<std::uint32_t> argb;
+
+  std::uint32_t At(int x, int y) const {
+    return argb[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)];
+  }
+};
+
+// @throws Error when the file is missing or not a PNG.
+PngImage ReadPng(const std::string& path);
+
+}  // namespace attractor::core::internal
