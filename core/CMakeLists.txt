@@ -15,12 +15,16 @@ attractor_set_warnings(attractor_core)
 
 if(ATTRACTOR_CORE_PROTOS)
   # Generated Protobuf code lives in its own library so our warning flags do not apply to it.
+  # APPEND_PATH makes core/proto the import root: attractor.proto generates attractor.pb.h
+  # (include "attractor.pb.h"), and other .proto files import it as "attractor.proto".
+  # Other targets (the daemon's store) may link attractor_core_proto to use the messages.
   add_library(attractor_core_proto STATIC ${ATTRACTOR_CORE_PROTOS})
   set_target_properties(attractor_core_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
   protobuf_generate(TARGET attractor_core_proto
-                    IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/proto
+                    APPEND_PATH
                     PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR}/proto)
-  target_include_directories(attractor_core_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto)
+  # SYSTEM: warnings in generated headers must not fail our -Werror builds.
+  target_include_directories(attractor_core_proto SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto)
   target_link_libraries(attractor_core_proto PUBLIC protobuf::libprotobuf)
   target_link_libraries(attractor_core PRIVATE attractor_core_proto)
 endif()
