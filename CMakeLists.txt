@@ -31,6 +31,8 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(nanoflann REQUIRED)
 find_package(Threads REQUIRED)
 
+add_subdirectory(idl)
+add_subdirectory(server/dds)
 add_subdirectory(core)
 add_subdirectory(client)
 

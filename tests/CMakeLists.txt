@@ -25,3 +25,10 @@ foreach(src ${ATTRACTOR_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
   attractor_add_test(${name} SOURCES ${src} LIBS rapidcheck nlohmann_json::nlohmann_json)
 endforeach()
+
+# dds_test also needs the DDS layer and the loopback Cyclone configuration.
+if(TARGET dds_test)
+  target_link_libraries(dds_test PRIVATE attractor::dds)
+  target_compile_definitions(dds_test PRIVATE
+    ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+endif()

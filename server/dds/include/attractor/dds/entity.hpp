@@ -1,0 +1,176 @@
+#pragma once
+/// @file entity.hpp
+/// RAII over Cyclone DDS entities: Participant, Topic<T>, Writer<T>, Reader<T>.
+///
+/// Every wrapper owns one entity handle and deletes it (dds_delete) when destroyed; they are
+/// move-only. Deleting a participant deletes its children in Cyclone, so a Writer that outlives
+/// its Participant holds a dead handle: its destructor is then a no-op and its calls throw
+/// DdsError (bad parameter / already deleted). Keep the participant alive longest.
+///
+/// T is an idlc-generated C struct with a TopicTraits<T> specialisation (qos.hpp).
+/// Thread safety: Cyclone's C API is thread safe; the wrappers add no state of their own beyond
+/// the handle, so distinct threads may use one Writer/Reader concurrently.
+/// Errors: every failing Cyclone call throws DdsError (error.hpp) naming the call.
+
+#include <dds/dds.h>
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "attractor/dds/error.hpp"
+#include "attractor/dds/qos.hpp"
+
+namespace attractor::dds {
+
+/// Owns one DDS entity handle (> 0); 0 after a move.
+class Entity {
+ public:
+  Entity(const Entity&) = delete;
+  Entity& operator=(const Entity&) = delete;
+  Entity(Entity&& other) noexcept : handle_(std::exchange(other.handle_, 0)) {}
+  Entity& operator=(Entity&& other) noexcept;
+  ~Entity();
+
+  dds_entity_t handle() const { return handle_; }
+
+ protected:
+  /// Takes ownership of `handle`; throws DdsError naming `call` when it is negative.
+  Entity(dds_entity_t handle, std::string_view call);
+
+ private:
+  dds_entity_t handle_;
+};
+
+/// A domain participant. The domain's configuration comes from the CYCLONEDDS_URI environment
+/// variable (a file URI or inline XML), read by Cyclone when the first participant of a domain
+/// is created in the process; see deploy/cyclonedds-loopback.xml.
+class Participant : public Entity {
+ public:
+  /// `domain` in [0, 232] or DDS_DOMAIN_DEFAULT (the configuration's default, normally 0).
+  explicit Participant(dds_domainid_t domain = DDS_DOMAIN_DEFAULT);
+  dds_domainid_t domain_id() const;
+};
+
+/// A topic of type T. Defaults: TopicTraits<T>::kName and TopicTraits<T>::MakeQos().
+template <typename T>
+class Topic : public Entity {
+ public:
+  explicit Topic(const Participant& participant,
+                 std::string_view name = TopicTraits<T>::kName,
+                 const Qos& qos = TopicTraits<T>::MakeQos())
+      : Entity(dds_create_topic(participant.handle(), TopicTraits<T>::Descriptor(),
+                                std::string(name).c_str(), qos.get(), nullptr),
+               "dds_create_topic(" + std::string(name) + ")"),
+        name_(name) {}
+
+  const std::string& name() const { return name_; }
+
+ private:
+  std::string name_;
+};
+
+namespace internal {
+/// Writer/reader plumbing shared by all T (entity.cpp).
+dds_entity_t CreateWriter(dds_entity_t participant, dds_entity_t topic, const Qos& qos);
+dds_entity_t CreateReader(dds_entity_t participant, dds_entity_t topic, const Qos& qos);
+/// current_count of the publication / subscription matched status.
+std::uint32_t MatchedReaders(dds_entity_t writer);
+std::uint32_t MatchedWriters(dds_entity_t reader);
+/// Takes up to `max` samples into freshly allocated memory; the caller owns each returned
+/// pointer (free with dds_sample_free(ptr, desc, DDS_FREE_ALL)).
+std::vector<std::pair<void*, dds_sample_info_t>> Take(dds_entity_t reader_or_condition,
+                                                     const dds_topic_descriptor_t* desc,
+                                                     std::size_t max, std::string_view topic);
+}  // namespace internal
+
+/// Publishes samples of T. The sample passed to Write() is only read: its strings and
+/// sequences may point into caller-owned memory (see sequence.hpp).
+template <typename T>
+class Writer : public Entity {
+ public:
+  /// QoS: TopicTraits<T>::MakeQos() unless given.
+  Writer(const Participant& participant, const Topic<T>& topic)
+      : Writer(participant, topic, TopicTraits<T>::MakeQos()) {}
+  Writer(const Participant& participant, const Topic<T>& topic, const Qos& qos)
+      : Entity(internal::CreateWriter(participant.handle(), topic.handle(), qos),
+               "dds_create_writer(" + topic.name() + ")"),
+        topic_name_(topic.name()) {}
+
+  /// Blocks at most kMaxBlockingTime (reliable, history full); throws DdsError on failure.
+  void Write(const T& sample) const { Check(dds_write(handle(), &sample), Call("dds_write")); }
+  /// Marks the instance with the key of `sample` as disposed (readers see NOT_ALIVE_DISPOSED).
+  void Dispose(const T& sample) const {
+    Check(dds_dispose(handle(), &sample), Call("dds_dispose"));
+  }
+  /// Stops writing the instance with the key of `sample`; its latched sample is dropped.
+  void Unregister(const T& sample) const {
+    Check(dds_unregister_instance(handle(), &sample), Call("dds_unregister_instance"));
+  }
+  /// Readers currently matched (publication-matched current_count).
+  std::uint32_t MatchedReaders() const { return internal::MatchedReaders(handle()); }
+
+ private:
+  std::string Call(std::string_view what) const {
+    return std::string(what) + "(" + topic_name_ + ")";
+  }
+  std::string topic_name_;
+};
+
+/// A received sample: owns a deep copy of the data (strings and sequences included) and its
+/// sample info. For info().valid_data == false (dispose / unregister notices) only the key
+/// fields of data() are meaningful.
+template <typename T>
+class Sample {
+ public:
+  Sample(T* data, const dds_sample_info_t& info) : data_(data), info_(info) {}
+
+  const T& data() const { return *data_; }
+  T& data() { return *data_; }
+  const dds_sample_info_t& info() const { return info_; }
+  bool valid_data() const { return info_.valid_data; }
+
+ private:
+  struct Free {
+    void operator()(T* p) const {
+      dds_sample_free(p, TopicTraits<T>::Descriptor(), DDS_FREE_ALL);
+    }
+  };
+  std::unique_ptr<T, Free> data_;
+  dds_sample_info_t info_;
+};
+
+/// Receives samples of T.
+template <typename T>
+class Reader : public Entity {
+ public:
+  /// QoS: TopicTraits<T>::MakeQos() unless given.
+  Reader(const Participant& participant, const Topic<T>& topic)
+      : Reader(participant, topic, TopicTraits<T>::MakeQos()) {}
+  Reader(const Participant& participant, const Topic<T>& topic, const Qos& qos)
+      : Entity(internal::CreateReader(participant.handle(), topic.handle(), qos),
+               "dds_create_reader(" + topic.name() + ")"),
+        topic_name_(topic.name()) {}
+
+  /// Removes up to `max` (>= 1) samples from the reader's cache and returns them, oldest
+  /// first per instance; empty when there are none. Never blocks (wait with waitset.hpp).
+  std::vector<Sample<T>> Take(std::size_t max = 32) const {
+    auto taken = internal::Take(handle(), TopicTraits<T>::Descriptor(), max, topic_name_);
+    std::vector<Sample<T>> out;
+    out.reserve(taken.size());
+    for (auto& [ptr, info] : taken) out.emplace_back(static_cast<T*>(ptr), info);
+    return out;
+  }
+  /// Writers currently matched (subscription-matched current_count).
+  std::uint32_t MatchedWriters() const { return internal::MatchedWriters(handle()); }
+
+  const std::string& topic_name() const { return topic_name_; }
+
+ private:
+  std::string topic_name_;
+};
+
+}  // namespace attractor::dds

@@ -1,0 +1,44 @@
+#pragma once
+/// @file sequence.hpp
+/// Views between idlc's C sequences / strings and C++ containers, without copies.
+///
+/// For WRITING: BorrowSequence / BorrowString make message fields that point into caller-owned
+/// memory (_release = false), valid while that memory lives and unchanged; dds_write only reads
+/// them. Never pass such a message to dds_sample_free.
+/// For READING: AsSpan views a received sample's sequence (owned by its Sample<T>).
+
+#include <span>
+#include <string>
+#include <string_view>
+#include <type_traits>
+
+namespace attractor::dds {
+
+/// Element type of an idlc sequence struct (dds_sequence_double -> double).
+template <typename Seq>
+using SequenceElement = std::remove_pointer_t<decltype(Seq::_buffer)>;
+
+/// A sequence of Seq's type over `values` (not copied, not owned).
+template <typename Seq>
+Seq BorrowSequence(std::span<const SequenceElement<Seq>> values) {
+  Seq seq{};
+  seq._maximum = static_cast<decltype(seq._maximum)>(values.size());
+  seq._length = seq._maximum;
+  seq._buffer = const_cast<SequenceElement<Seq>*>(values.data());
+  seq._release = false;
+  return seq;
+}
+
+/// A read-only view of a sequence's elements.
+template <typename Seq>
+std::span<const SequenceElement<Seq>> AsSpan(const Seq& seq) {
+  return {seq._buffer, seq._length};
+}
+
+/// A char* field value over `s` (not copied, not owned). dds_write only reads it.
+inline char* BorrowString(const std::string& s) { return const_cast<char*>(s.c_str()); }
+
+/// A received string field as a view; "" for a null pointer.
+inline std::string_view AsStringView(const char* s) { return s == nullptr ? std::string_view() : s; }
+
+}  // namespace attractor::dds

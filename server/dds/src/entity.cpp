@@ -1,0 +1,89 @@
+#include "attractor/dds/entity.hpp"
+
+#include <string>
+
+namespace attractor::dds {
+
+Entity::Entity(dds_entity_t handle, std::string_view call)
+    : handle_(static_cast<dds_entity_t>(Check(handle, call))) {}
+
+Entity& Entity::operator=(Entity&& other) noexcept {
+  if (this != &other) {
+    if (handle_ > 0) dds_delete(handle_);
+    handle_ = std::exchange(other.handle_, 0);
+  }
+  return *this;
+}
+
+Entity::~Entity() {
+  // Already deleted (e.g. with its participant): dds_delete reports it and nothing happens.
+  if (handle_ > 0) dds_delete(handle_);
+}
+
+Participant::Participant(dds_domainid_t domain)
+    : Entity(dds_create_participant(domain, nullptr, nullptr),
+             "dds_create_participant(domain " +
+                 (domain == DDS_DOMAIN_DEFAULT ? std::string("default")
+                                               : std::to_string(domain)) +
+                 ")") {}
+
+dds_domainid_t Participant::domain_id() const {
+  dds_domainid_t id = 0;
+  Check(dds_get_domainid(handle(), &id), "dds_get_domainid");
+  return id;
+}
+
+namespace internal {
+
+dds_entity_t CreateWriter(dds_entity_t participant, dds_entity_t topic, const Qos& qos) {
+  return dds_create_writer(participant, topic, qos.get(), nullptr);
+}
+
+dds_entity_t CreateReader(dds_entity_t participant, dds_entity_t topic, const Qos& qos) {
+  return dds_create_reader(participant, topic, qos.get(), nullptr);
+}
+
+std::uint32_t MatchedReaders(dds_entity_t writer) {
+  dds_publication_matched_status_t status{};
+  Check(dds_get_publication_matched_status(writer, &status),
+        "dds_get_publication_matched_status");
+  return status.current_count;
+}
+
+std::uint32_t MatchedWriters(dds_entity_t reader) {
+  dds_subscription_matched_status_t status{};
+  Check(dds_get_subscription_matched_status(reader, &status),
+        "dds_get_subscription_matched_status");
+  return status.current_count;
+}
+
+std::vector<std::pair<void*, dds_sample_info_t>> Take(dds_entity_t reader_or_condition,
+                                                     const dds_topic_descriptor_t* desc,
+                                                     std::size_t max, std::string_view topic) {
+  if (max == 0) max = 1;
+  // Non-null buffers: Cyclone deserialises into them (allocating strings and sequences), so
+  // every sample is owned by the caller, not loaned.
+  std::vector<void*> buffers(max);
+  for (auto& b : buffers) b = dds_alloc(desc->m_size);  // zero-filled
+  std::vector<dds_sample_info_t> infos(max);
+  const dds_return_t n = dds_take(reader_or_condition, buffers.data(), infos.data(), max,
+                                  static_cast<std::uint32_t>(max));
+  const std::size_t taken = n > 0 ? static_cast<std::size_t>(n) : 0;
+  std::vector<std::pair<void*, dds_sample_info_t>> out;
+  out.reserve(taken);
+  for (std::size_t i = 0; i < buffers.size(); ++i) {
+    if (i < taken) {
+      out.emplace_back(buffers[i], infos[i]);
+    } else {
+      dds_sample_free(buffers[i], desc, DDS_FREE_ALL);
+    }
+  }
+  if (n < 0) {
+    for (auto& [ptr, info] : out) dds_sample_free(ptr, desc, DDS_FREE_ALL);
+    Check(n, "dds_take(" + std::string(topic) + ")");
+  }
+  return out;
+}
+
+}  // namespace internal
+}  // namespace attractor::dds

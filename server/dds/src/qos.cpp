@@ -1,0 +1,83 @@
+#include "attractor/dds/qos.hpp"
+
+#include <new>
+#include <utility>
+
+namespace attractor::dds {
+namespace {
+
+dds_duration_t ToDuration(std::chrono::nanoseconds d) { return static_cast<dds_duration_t>(d.count()); }
+
+Qos Reliable() {
+  Qos qos;
+  dds_qset_reliability(qos.get(), DDS_RELIABILITY_RELIABLE, ToDuration(kMaxBlockingTime));
+  return qos;
+}
+
+Qos ReliableVolatileKeepAll() {
+  Qos qos = Reliable();
+  dds_qset_durability(qos.get(), DDS_DURABILITY_VOLATILE);
+  dds_qset_history(qos.get(), DDS_HISTORY_KEEP_ALL, DDS_LENGTH_UNLIMITED);
+  return qos;
+}
+
+// Latched: the newest sample per instance is kept and given to late joiners. Cyclone sizes the
+// history it replays to late joiners by the durability service history (not by the writer's
+// history), so both are KEEP_LAST 1; dds_test proves a late reader sees only the newest.
+Qos ReliableLatched() {
+  Qos qos = Reliable();
+  dds_qset_durability(qos.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qset_history(qos.get(), DDS_HISTORY_KEEP_LAST, 1);
+  dds_qset_durability_service(qos.get(), 0, DDS_HISTORY_KEEP_LAST, 1, DDS_LENGTH_UNLIMITED,
+                              DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+  return qos;
+}
+
+}  // namespace
+
+Qos::Qos() : qos_(dds_create_qos()) {
+  if (qos_ == nullptr) throw std::bad_alloc();
+}
+
+Qos::~Qos() {
+  if (qos_ != nullptr) dds_delete_qos(qos_);
+}
+
+Qos::Qos(Qos&& other) noexcept : qos_(std::exchange(other.qos_, nullptr)) {}
+
+Qos& Qos::operator=(Qos&& other) noexcept {
+  if (this != &other) {
+    if (qos_ != nullptr) dds_delete_qos(qos_);
+    qos_ = std::exchange(other.qos_, nullptr);
+  }
+  return *this;
+}
+
+Qos::Qos(const Qos& other) : Qos() { dds_copy_qos(qos_, other.qos_); }
+
+Qos& Qos::operator=(const Qos& other) {
+  if (this != &other) {
+    if (qos_ == nullptr) qos_ = dds_create_qos();
+    if (qos_ == nullptr) throw std::bad_alloc();
+    dds_copy_qos(qos_, other.qos_);
+  }
+  return *this;
+}
+
+Qos BatchQos() { return ReliableVolatileKeepAll(); }
+
+Qos BatchAckQos() { return ReliableVolatileKeepAll(); }
+
+Qos ModelQos() {
+  Qos qos = ReliableLatched();
+  dds_qset_writer_data_lifecycle(qos.get(), false);
+  return qos;
+}
+
+Qos AdminRequestQos() { return ReliableVolatileKeepAll(); }
+
+Qos AdminReplyQos() { return ReliableVolatileKeepAll(); }
+
+Qos StatusQos() { return ReliableLatched(); }
+
+}  // namespace attractor::dds
