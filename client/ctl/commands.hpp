@@ -17,5 +17,6 @@ void AddDataOptions(CLI::App* cmd, DataArgs* data);
 void RegisterCluster(CLI::App& app, int* exit_code);
 /// fit, eval, show, convert.
 void RegisterModelCommands(CLI::App& app, int* exit_code);
+void RegisterPlot(CLI::App& app, int* exit_code);
 
 }  // namespace attractor::ctl

@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   int exit_code = attractor::ctl::kExitOk;
   attractor::ctl::RegisterCluster(app, &exit_code);
   attractor::ctl::RegisterModelCommands(app, &exit_code);
+  attractor::ctl::RegisterPlot(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

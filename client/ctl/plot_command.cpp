@@ -1,0 +1,58 @@
+// attractorctl plot: a figure of a model (streamlines, ellipses, demos, reproductions).
+#include <cstdio>
+#include <memory>
+#include <optional>
+
+#include "attractor/core/model_io.hpp"
+#include "attractor/core/plot.hpp"
+#include "commands.hpp"
+#include "common.hpp"
+
+namespace attractor::ctl {
+namespace {
+
+struct PlotArgs {
+  std::string model;
+  DataArgs data;
+  std::string out;
+  std::string title;
+  double sigma = 2.0;
+  int size = 720;
+};
+
+int RunPlot(const PlotArgs& a) {
+  core::LoadOptions lo;
+  lo.require_stable = false;  // an unstable model can be looked at; the title says what it is
+  const core::ModelFile file = core::LoadModel(a.model, lo);
+  const core::LpvDs model(file.params);
+  std::optional<core::Demonstrations> demos;
+  if (!a.data.path.empty()) demos = LoadDemos(a.data).AlignEndpoints(file.params.attractor);
+  core::PlotOptions o;
+  o.title = !a.title.empty() ? a.title : !file.metadata.skill.empty() ? file.metadata.skill : a.model;
+  if (file.metadata.variant) o.title += ", " + std::string(core::ToString(*file.metadata.variant));
+  if (!core::CheckStability(file.params).stable) o.subtitle = "NOT STABLE";
+  o.sigma = a.sigma;
+  o.panel_size = a.size;
+  core::PlotModel(model, demos ? &*demos : nullptr, o, a.out);
+  std::printf("plot written to %s\n", a.out.c_str());
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterPlot(CLI::App& app, int* exit_code) {
+  auto args = std::make_shared<PlotArgs>();
+  CLI::App* cmd = app.add_subcommand("plot", "Draw a 2-D or 3-D model to PNG or SVG");
+  cmd->add_option("--model", args->model, "Model file (.pb or .json)")->required();
+  cmd->add_option("--data", args->data.path, "Demonstrations CSV to draw with their reproductions");
+  cmd->add_option("--demos", args->data.demos, "Demos to draw (default: all)");
+  cmd->add_option("--subsample", args->data.subsample, "Keep every S-th sample")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--out", args->out, "Figure: .png or .svg")->required();
+  cmd->add_option("--title", args->title, "Title (default: skill or file name, and variant)");
+  cmd->add_option("--sigma", args->sigma, "Ellipse radius in standard deviations");
+  cmd->add_option("--size", args->size, "Panel size in pixels");
+  cmd->callback([args, exit_code] { *exit_code = RunPlot(*args); });
+}
+
+}  // namespace attractor::ctl
