@@ -34,6 +34,7 @@ find_package(Threads REQUIRED)
 add_subdirectory(idl)
 add_subdirectory(server/dds)
 add_subdirectory(core)
+add_subdirectory(server)
 add_subdirectory(client)
 
 if(ATTRACTOR_BUILD_TESTS)

@@ -26,6 +26,13 @@ foreach(src ${ATTRACTOR_UNIT_TESTS})
   attractor_add_test(${name} SOURCES ${src} LIBS rapidcheck nlohmann_json::nlohmann_json)
 endforeach()
 
+# Tests of the daemon library link it as well.
+foreach(name store_test)
+  if(TARGET ${name})
+    target_link_libraries(${name} PRIVATE attractor::server)
+  endif()
+endforeach()
+
 # dds_test also needs the DDS layer and the loopback Cyclone configuration.
 if(TARGET dds_test)
   target_link_libraries(dds_test PRIVATE attractor::dds)

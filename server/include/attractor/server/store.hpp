@@ -1,0 +1,311 @@
+#pragma once
+/// @file store.hpp
+/// The daemon's embedded transactional store: every accepted batch, every model version (ok or
+/// failed), the learner state behind each version and the per-skill "active" alias, in one SQLite
+/// file (WAL mode). Payloads are opaque bytes: the caller encodes them (Protobuf) and the store
+/// never looks inside.
+///
+/// Durability: a mutating call returns only after its transaction has committed with
+/// synchronous=FULL, so whatever a call reported as stored survives a crash of the process
+/// (kill -9) and of the machine (power loss): the daemon may acknowledge a batch, or publish a
+/// version, as soon as the call returns.
+///
+/// Thread safety: a Store owns one SQLite connection guarded by a mutex inside the Store, so all
+/// member functions may be called from any number of threads at once; calls are serialised.
+/// Several Stores (in one process or in several) may open the same file: SQLite's locking
+/// serialises their writes and a busy timeout (StoreOptions::busy_timeout_ms) makes a writer wait
+/// for another instead of failing at once.
+///
+/// Errors: storage failures (I/O, a file that is not a store, a corrupt file, a schema newer than
+/// this build, a lock held past the busy timeout) throw StoreError; requests that break a rule
+/// (unknown skill, pin to a failed or missing version, malformed arguments) throw
+/// core::InvalidArgument. Both derive from core::Error. Expected outcomes (a duplicate batch, a
+/// skill that was already gone) are enum values.
+///
+/// Times are Unix time in milliseconds (system clock) assigned by the store.
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "attractor/core/error.hpp"
+
+namespace attractor::server {
+
+/// Opaque bytes (the Protobuf wire format written by the caller). Any content, including empty.
+using Bytes = std::string;
+
+/// A storage failure: the message names the store file, the operation and SQLite's reason.
+class StoreError : public core::Error {
+ public:
+  using core::Error::Error;
+};
+
+/// Where a batch is in the learning pipeline.
+enum class BatchStatus {
+  kQueued,   ///< Persisted, not learned yet.
+  kLearned,  ///< Learned into a model version (BatchRecord::model_version).
+  kFailed,   ///< Learning failed (BatchRecord::error says why).
+};
+
+/// Whether a model version passed the pre-publication check.
+enum class VersionStatus {
+  kOk,      ///< Passed; may become active.
+  kFailed,  ///< Stored for inspection, never active (ModelVersionInfo::failure_reason).
+};
+
+/// Result of InsertBatch.
+enum class InsertOutcome {
+  kInserted,   ///< New batch, committed.
+  kDuplicate,  ///< (skill, robot, epoch, sequence) was already stored; nothing changed.
+};
+
+/// Result of DeleteSkill.
+enum class DeleteOutcome {
+  kDeleted,   ///< The skill and everything under it are gone.
+  kNotFound,  ///< There was no such skill.
+};
+
+/// What AddModelVersion did with the active alias.
+enum class Activation {
+  kActivated,  ///< The new version is now the skill's active version.
+  kPinned,     ///< The skill is pinned; its active version did not move.
+  kNotOk,      ///< The new version failed; failed versions never become active.
+};
+
+std::string_view ToString(BatchStatus status);
+std::string_view ToString(VersionStatus status);
+std::string_view ToString(InsertOutcome outcome);
+std::string_view ToString(Activation activation);
+
+/// The producer-chosen identity of a batch within a skill; re-sending the same key is idempotent.
+struct BatchKey {
+  std::string robot;          ///< Producer id; must not be empty.
+  std::int64_t epoch = 0;     ///< Producer epoch (e.g. its start count or start time).
+  std::int64_t sequence = 0;  ///< Sequence number within the epoch.
+};
+
+/// A stored batch.
+struct BatchRecord {
+  std::int64_t id = 0;  ///< Store-assigned, strictly increasing in arrival order, never reused.
+  std::string skill;
+  BatchKey key;
+  std::int64_t received_at_ms = 0;  ///< When it was first stored.
+  Bytes payload;
+  BatchStatus status = BatchStatus::kQueued;
+  std::string error;                         ///< Empty unless kFailed.
+  std::optional<std::int64_t> model_version;  ///< The version that learned (or failed on) it.
+};
+
+/// Result of InsertBatch. For a duplicate, status and model_version are those of the batch
+/// already stored, so that the re-sent batch can be acknowledged as the first one was.
+struct InsertBatchResult {
+  InsertOutcome outcome = InsertOutcome::kInserted;
+  std::int64_t batch_id = 0;  ///< BatchRecord::id of the stored batch.
+  BatchStatus status = BatchStatus::kQueued;
+  std::optional<std::int64_t> model_version;
+};
+
+/// A model version to add; the store assigns the version number.
+struct NewModelVersion {
+  /// The version this one was derived from (an existing version of the same skill, ok or
+  /// failed), or none for a model learned from scratch. Must be >= 1 when set.
+  std::optional<std::int64_t> parent_version;
+  VersionStatus status = VersionStatus::kOk;
+  /// Why the version failed: required (non-empty) when status is kFailed, empty when kOk.
+  std::string failure_reason;
+  int k = 0;            ///< Number of mixture components; must be >= 0.
+  bool stable = false;  ///< Whether the stability condition held with its margin.
+  Bytes payload;        ///< The encoded model.
+  /// The learner's state after this version (stored in the same transaction), if any.
+  std::optional<Bytes> learner_state;
+  /// Queued batches of the same skill that this version consumed. In the same transaction they
+  /// become kLearned (kOk) or kFailed with failure_reason as error (kFailed), with model_version
+  /// set to the new version, so that a crash can never leave a version without its batches
+  /// marked (or the reverse). Must be distinct.
+  std::vector<std::int64_t> learned_batches;
+
+  /// @throws core::InvalidArgument naming the field, its value and the rule broken.
+  void Validate() const;
+};
+
+/// A stored model version without its payload.
+struct ModelVersionInfo {
+  std::string skill;
+  std::int64_t version = 0;  ///< 1, 2, 3, ... per skill, in creation order.
+  std::optional<std::int64_t> parent_version;
+  std::int64_t created_at_ms = 0;
+  VersionStatus status = VersionStatus::kOk;
+  std::string failure_reason;  ///< Empty unless kFailed.
+  int k = 0;
+  bool stable = false;
+};
+
+/// A stored model version with its payload.
+struct ModelVersion {
+  ModelVersionInfo info;
+  Bytes payload;
+};
+
+/// Result of AddModelVersion.
+struct AddVersionResult {
+  ModelVersionInfo info;
+  Activation activation = Activation::kActivated;
+};
+
+/// A skill and its active alias.
+struct SkillInfo {
+  std::string name;
+  std::int64_t created_at_ms = 0;
+  std::optional<std::int64_t> active_version;  ///< None until a first ok version exists.
+  /// When pinned (SetActive, Rollback), new ok versions do not move the active alias; Unpin
+  /// resumes following the latest ok version.
+  bool pinned = false;
+  std::optional<std::int64_t> latest_version;  ///< Highest version, ok or failed.
+};
+
+/// Row counts, for status reports.
+struct StoreCounts {
+  std::int64_t skills = 0;
+  std::int64_t batches_queued = 0;
+  std::int64_t batches_learned = 0;
+  std::int64_t batches_failed = 0;
+  std::int64_t versions_ok = 0;
+  std::int64_t versions_failed = 0;
+};
+
+struct StoreOptions {
+  /// How long a write waits for a lock held by another connection before StoreError [ms].
+  /// Must be >= 0.
+  int busy_timeout_ms = 5000;
+  /// Run SQLite's quick_check when opening an existing store, so that a damaged file is rejected
+  /// at start-up rather than at the first read of a damaged page. Costs a full read of the file.
+  bool check_integrity = true;
+
+  /// @throws core::InvalidArgument naming the field, its value and the rule broken.
+  void Validate() const;
+};
+
+/// The store. Movable, not copyable; see the file comment for durability and thread safety.
+class Store {
+ public:
+  /// The schema version this build writes (SQLite's PRAGMA user_version). Older stores are
+  /// migrated on Open, newer ones are rejected.
+  static constexpr int kSchemaVersion = 1;
+
+  /// Opens the store at `path`, creating the file and its parent folders when absent, and
+  /// migrating the schema to kSchemaVersion.
+  /// @throws core::InvalidArgument when options are invalid.
+  /// @throws StoreError when the folder or file cannot be created or opened, the file is not an
+  ///         Attractor store (garbage, or another application's SQLite database), fails the
+  ///         integrity check, or has a schema newer than kSchemaVersion.
+  static Store Open(const std::filesystem::path& path, const StoreOptions& options = {});
+
+  Store(Store&&) noexcept;
+  Store& operator=(Store&&) noexcept;
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+  ~Store();
+
+  const std::filesystem::path& path() const;
+
+  // ---- Batches ---------------------------------------------------------------------------
+
+  /// Stores a batch (creating the skill on its first batch) in one transaction and returns after
+  /// the commit, or reports kDuplicate, leaving the stored batch (payload included) untouched.
+  /// @throws core::InvalidArgument for an empty skill or robot.
+  InsertBatchResult InsertBatch(std::string_view skill, const BatchKey& key, const Bytes& payload);
+
+  /// The batch with this key, if stored.
+  std::optional<BatchRecord> FindBatch(std::string_view skill, const BatchKey& key) const;
+
+  /// The skill's queued batches, in arrival order.
+  /// @throws core::InvalidArgument for an unknown skill.
+  std::vector<BatchRecord> PendingBatches(std::string_view skill) const;
+
+  /// All of the skill's batches (any status), in arrival order; the input of a full refit.
+  /// @throws core::InvalidArgument for an unknown skill.
+  std::vector<BatchRecord> ListBatches(std::string_view skill) const;
+
+  /// Marks a queued batch learned by `model_version` (a version of the batch's skill).
+  /// @throws core::InvalidArgument for an unknown batch, a batch that is not queued, or a
+  ///         version the batch's skill does not have.
+  void MarkBatchLearned(std::int64_t batch_id, std::int64_t model_version);
+
+  /// Marks a queued batch failed with a non-empty reason.
+  /// @throws core::InvalidArgument for an unknown batch, a batch that is not queued, or an
+  ///         empty reason.
+  void MarkBatchFailed(std::int64_t batch_id, std::string_view error);
+
+  // ---- Versions --------------------------------------------------------------------------
+
+  /// Adds the next version of `skill` (creating the skill if needed) in one transaction: the
+  /// version number (previous maximum + 1), the optional learner state, the marking of
+  /// learned_batches and the move of the active alias (an ok version of an unpinned skill
+  /// becomes active). Returns after the commit.
+  /// @throws core::InvalidArgument when `version` is invalid (NewModelVersion::Validate), its
+  ///         parent does not exist, or a learned batch is unknown, of another skill or not queued.
+  AddVersionResult AddModelVersion(std::string_view skill, const NewModelVersion& version);
+
+  /// The version with its payload, if stored.
+  std::optional<ModelVersion> GetVersion(std::string_view skill, std::int64_t version) const;
+
+  /// The learner state stored with the version, if any.
+  std::optional<Bytes> GetLearnerState(std::string_view skill, std::int64_t version) const;
+
+  /// All versions of the skill, ok and failed, by increasing version.
+  /// @throws core::InvalidArgument for an unknown skill.
+  std::vector<ModelVersionInfo> ListVersions(std::string_view skill) const;
+
+  // ---- Skills and the active alias -------------------------------------------------------
+
+  /// All skills, by name.
+  std::vector<SkillInfo> ListSkills() const;
+
+  /// The skill, if it exists.
+  std::optional<SkillInfo> GetSkill(std::string_view skill) const;
+
+  /// The skill's active version (none before its first ok version).
+  /// @throws core::InvalidArgument for an unknown skill.
+  std::optional<std::int64_t> ActiveVersion(std::string_view skill) const;
+
+  /// Pins the skill's active alias to `version`, which must exist and be ok.
+  /// @throws core::InvalidArgument for an unknown skill, a missing version or a failed one.
+  void SetActive(std::string_view skill, std::int64_t version);
+
+  /// Moves the active alias to the highest ok version below the current active one and pins it;
+  /// returns that version.
+  /// @throws core::InvalidArgument for an unknown skill, a skill without an active version, or
+  ///         when no ok version precedes the active one.
+  std::int64_t Rollback(std::string_view skill);
+
+  /// Unpins the skill and moves the active alias to its latest ok version (returned; none if the
+  /// skill has no ok version).
+  /// @throws core::InvalidArgument for an unknown skill.
+  std::optional<std::int64_t> Unpin(std::string_view skill);
+
+  /// Deletes the skill with all its batches, versions and learner states, in one transaction.
+  DeleteOutcome DeleteSkill(std::string_view skill);
+
+  // ---- Status ----------------------------------------------------------------------------
+
+  /// Counts over the whole store.
+  StoreCounts Counts() const;
+
+  /// Counts for one skill (StoreCounts::skills is 1).
+  /// @throws core::InvalidArgument for an unknown skill.
+  StoreCounts Counts(std::string_view skill) const;
+
+ private:
+  struct Impl;
+  explicit Store(std::unique_ptr<Impl> impl);
+  Impl& impl() const;
+
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace attractor::server

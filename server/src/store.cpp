@@ -1,0 +1,801 @@
+#include "attractor/server/store.hpp"
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include "attractor/core/error.hpp"
+#include "sqlite_internal.hpp"
+
+namespace attractor::server {
+namespace {
+
+using internal::Database;
+using internal::Statement;
+using internal::StepResult;
+using internal::Transaction;
+
+// PRAGMA application_id of an Attractor store: "ATTR" in ASCII. Tells our files apart from any
+// other application's SQLite database.
+constexpr std::int64_t kApplicationId = 0x41545452;
+
+// Migration i takes the schema from version i to version i + 1; kMigrations.size() must equal
+// Store::kSchemaVersion. Each runs in one transaction together with the user_version update.
+//
+// Foreign keys between versions, batches and the active alias are DEFERRABLE INITIALLY DEFERRED:
+// they are checked at COMMIT, so that a cascading delete of a whole skill may remove rows in any
+// order.
+constexpr const char* kMigrations[] = {
+    // 0 -> 1: the initial schema.
+    R"sql(
+CREATE TABLE skills (
+  name TEXT PRIMARY KEY NOT NULL CHECK (length(name) > 0),
+  created_at INTEGER NOT NULL,
+  active_version INTEGER,
+  pinned INTEGER NOT NULL DEFAULT 0 CHECK (pinned IN (0, 1)),
+  FOREIGN KEY (name, active_version) REFERENCES model_versions (skill, version)
+    DEFERRABLE INITIALLY DEFERRED
+) STRICT;
+
+CREATE TABLE model_versions (
+  skill TEXT NOT NULL REFERENCES skills (name) ON DELETE CASCADE,
+  version INTEGER NOT NULL CHECK (version >= 1),
+  parent_version INTEGER CHECK (parent_version IS NULL OR parent_version < version),
+  created_at INTEGER NOT NULL,
+  status TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
+  failure_reason TEXT,
+  k INTEGER NOT NULL CHECK (k >= 0),
+  stable INTEGER NOT NULL CHECK (stable IN (0, 1)),
+  payload BLOB NOT NULL,
+  PRIMARY KEY (skill, version),
+  FOREIGN KEY (skill, parent_version) REFERENCES model_versions (skill, version)
+    DEFERRABLE INITIALLY DEFERRED,
+  CHECK ((status = 'failed') = (failure_reason IS NOT NULL))
+) STRICT;
+
+CREATE TABLE batches (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  skill TEXT NOT NULL REFERENCES skills (name) ON DELETE CASCADE,
+  robot TEXT NOT NULL CHECK (length(robot) > 0),
+  epoch INTEGER NOT NULL,
+  sequence INTEGER NOT NULL,
+  received_at INTEGER NOT NULL,
+  payload BLOB NOT NULL,
+  status TEXT NOT NULL CHECK (status IN ('queued', 'learned', 'failed')),
+  error TEXT,
+  model_version INTEGER,
+  UNIQUE (skill, robot, epoch, sequence),
+  FOREIGN KEY (skill, model_version) REFERENCES model_versions (skill, version)
+    DEFERRABLE INITIALLY DEFERRED,
+  CHECK ((status = 'failed') = (error IS NOT NULL)),
+  CHECK (status <> 'learned' OR model_version IS NOT NULL),
+  CHECK (status <> 'queued' OR model_version IS NULL)
+) STRICT;
+CREATE INDEX batches_by_status ON batches (skill, status, id);
+CREATE INDEX batches_by_version ON batches (skill, model_version);
+
+CREATE TABLE learner_states (
+  skill TEXT NOT NULL,
+  version INTEGER NOT NULL,
+  payload BLOB NOT NULL,
+  PRIMARY KEY (skill, version),
+  FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
+) STRICT;
+)sql",
+};
+static_assert(std::size(kMigrations) == Store::kSchemaVersion,
+              "one migration per schema version");
+
+constexpr const char* kBatchColumns =
+    "id, skill, robot, epoch, sequence, received_at, payload, status, error, model_version";
+constexpr const char* kVersionColumns =
+    "skill, version, parent_version, created_at, status, failure_reason, k, stable";
+
+std::int64_t NowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+std::string Quote(std::string_view s) { return "'" + std::string(s) + "'"; }
+
+std::string_view StatusText(BatchStatus status) { return ToString(status); }
+
+BatchStatus ParseBatchStatus(const Database& db, const std::string& text) {
+  if (text == "queued") return BatchStatus::kQueued;
+  if (text == "learned") return BatchStatus::kLearned;
+  if (text == "failed") return BatchStatus::kFailed;
+  throw StoreError("store '" + db.label() + "': unknown batch status " + Quote(text));
+}
+
+VersionStatus ParseVersionStatus(const Database& db, const std::string& text) {
+  if (text == "ok") return VersionStatus::kOk;
+  if (text == "failed") return VersionStatus::kFailed;
+  throw StoreError("store '" + db.label() + "': unknown version status " + Quote(text));
+}
+
+// Reads a row selected with kBatchColumns.
+BatchRecord ReadBatch(const Database& db, const Statement& s) {
+  BatchRecord b;
+  b.id = s.ColumnInt64(0);
+  b.skill = s.ColumnText(1);
+  b.key.robot = s.ColumnText(2);
+  b.key.epoch = s.ColumnInt64(3);
+  b.key.sequence = s.ColumnInt64(4);
+  b.received_at_ms = s.ColumnInt64(5);
+  b.payload = s.ColumnBlob(6);
+  b.status = ParseBatchStatus(db, s.ColumnText(7));
+  b.error = s.ColumnText(8);
+  b.model_version = s.ColumnOptionalInt64(9);
+  return b;
+}
+
+// Reads a row selected with kVersionColumns.
+ModelVersionInfo ReadVersionInfo(const Database& db, const Statement& s) {
+  ModelVersionInfo v;
+  v.skill = s.ColumnText(0);
+  v.version = s.ColumnInt64(1);
+  v.parent_version = s.ColumnOptionalInt64(2);
+  v.created_at_ms = s.ColumnInt64(3);
+  v.status = ParseVersionStatus(db, s.ColumnText(4));
+  v.failure_reason = s.ColumnText(5);
+  v.k = static_cast<int>(s.ColumnInt64(6));
+  v.stable = s.ColumnInt64(7) != 0;
+  return v;
+}
+
+std::int64_t PragmaInt(const Database& db, const char* pragma) {
+  Statement s(db, std::string("PRAGMA ") + pragma);
+  if (s.Step() != StepResult::kRow) {
+    throw StoreError("store '" + db.label() + "': PRAGMA " + pragma + " returned no value");
+  }
+  return s.ColumnInt64(0);
+}
+
+void RequireSkillName(std::string_view skill, std::string_view function) {
+  ATTRACTOR_THROW_UNLESS(!skill.empty(),
+                         std::string(function) + " skill = '': must not be empty");
+}
+
+std::optional<SkillInfo> LoadSkill(const Database& db, std::string_view skill) {
+  Statement s(db,
+              "SELECT name, created_at, active_version, pinned,"
+              " (SELECT MAX(version) FROM model_versions WHERE skill = skills.name)"
+              " FROM skills WHERE name = ?1");
+  s.BindText(1, skill);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  SkillInfo info;
+  info.name = s.ColumnText(0);
+  info.created_at_ms = s.ColumnInt64(1);
+  info.active_version = s.ColumnOptionalInt64(2);
+  info.pinned = s.ColumnInt64(3) != 0;
+  info.latest_version = s.ColumnOptionalInt64(4);
+  return info;
+}
+
+SkillInfo RequireSkill(const Database& db, std::string_view skill) {
+  std::optional<SkillInfo> info = LoadSkill(db, skill);
+  ATTRACTOR_THROW_UNLESS(info.has_value(), "unknown skill " + Quote(skill));
+  return *info;
+}
+
+void EnsureSkill(const Database& db, std::string_view skill) {
+  Statement s(db,
+              "INSERT INTO skills (name, created_at) VALUES (?1, ?2)"
+              " ON CONFLICT (name) DO NOTHING");
+  s.BindText(1, skill).BindInt64(2, NowMs()).Run();
+}
+
+std::optional<ModelVersionInfo> LoadVersionInfo(const Database& db, std::string_view skill,
+                                                std::int64_t version) {
+  Statement s(db, std::string("SELECT ") + kVersionColumns +
+                      " FROM model_versions WHERE skill = ?1 AND version = ?2");
+  s.BindText(1, skill).BindInt64(2, version);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  return ReadVersionInfo(db, s);
+}
+
+std::optional<BatchRecord> LoadBatch(const Database& db, std::int64_t batch_id) {
+  Statement s(db, std::string("SELECT ") + kBatchColumns + " FROM batches WHERE id = ?1");
+  s.BindInt64(1, batch_id);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  return ReadBatch(db, s);
+}
+
+// The queued batch `batch_id`, or InvalidArgument.
+BatchRecord RequireQueuedBatch(const Database& db, std::int64_t batch_id) {
+  std::optional<BatchRecord> batch = LoadBatch(db, batch_id);
+  ATTRACTOR_THROW_UNLESS(batch.has_value(), "unknown batch " + std::to_string(batch_id));
+  ATTRACTOR_THROW_UNLESS(batch->status == BatchStatus::kQueued,
+                         "batch " + std::to_string(batch_id) + " of skill " +
+                             Quote(batch->skill) + " is " +
+                             std::string(StatusText(batch->status)) + ", not queued");
+  return *batch;
+}
+
+void SetBatchOutcome(const Database& db, std::int64_t batch_id, BatchStatus status,
+                     std::optional<std::int64_t> model_version, std::string_view error) {
+  Statement s(db, "UPDATE batches SET status = ?1, model_version = ?2, error = ?3 WHERE id = ?4");
+  s.BindText(1, ToString(status)).BindOptionalInt64(2, model_version);
+  if (status == BatchStatus::kFailed) {
+    s.BindText(3, error);
+  } else {
+    s.BindNull(3);
+  }
+  s.BindInt64(4, batch_id).Run();
+}
+
+std::optional<std::int64_t> LatestOkVersion(const Database& db, std::string_view skill) {
+  Statement s(db, "SELECT MAX(version) FROM model_versions WHERE skill = ?1 AND status = 'ok'");
+  s.BindText(1, skill);
+  s.Step();
+  return s.ColumnOptionalInt64(0);
+}
+
+void SetAlias(const Database& db, std::string_view skill, std::optional<std::int64_t> active,
+              bool pinned) {
+  Statement s(db, "UPDATE skills SET active_version = ?1, pinned = ?2 WHERE name = ?3");
+  s.BindOptionalInt64(1, active).BindInt64(2, pinned ? 1 : 0).BindText(3, skill).Run();
+}
+
+std::vector<BatchRecord> LoadBatches(const Database& db, std::string_view skill,
+                                     bool queued_only) {
+  Statement s(db, std::string("SELECT ") + kBatchColumns + " FROM batches WHERE skill = ?1" +
+                      (queued_only ? " AND status = 'queued'" : "") + " ORDER BY id");
+  s.BindText(1, skill);
+  std::vector<BatchRecord> batches;
+  while (s.Step() == StepResult::kRow) batches.push_back(ReadBatch(db, s));
+  return batches;
+}
+
+// Counts, over all skills when `skill` is null.
+StoreCounts LoadCounts(const Database& db, const std::string_view* skill) {
+  const std::string where = skill != nullptr ? " WHERE skill = ?1" : "";
+  StoreCounts counts;
+  {
+    Statement s(db, "SELECT status, COUNT(*) FROM batches" + where + " GROUP BY status");
+    if (skill != nullptr) s.BindText(1, *skill);
+    while (s.Step() == StepResult::kRow) {
+      const std::int64_t n = s.ColumnInt64(1);
+      switch (ParseBatchStatus(db, s.ColumnText(0))) {
+        case BatchStatus::kQueued: counts.batches_queued = n; break;
+        case BatchStatus::kLearned: counts.batches_learned = n; break;
+        case BatchStatus::kFailed: counts.batches_failed = n; break;
+      }
+    }
+  }
+  {
+    Statement s(db, "SELECT status, COUNT(*) FROM model_versions" + where + " GROUP BY status");
+    if (skill != nullptr) s.BindText(1, *skill);
+    while (s.Step() == StepResult::kRow) {
+      const std::int64_t n = s.ColumnInt64(1);
+      switch (ParseVersionStatus(db, s.ColumnText(0))) {
+        case VersionStatus::kOk: counts.versions_ok = n; break;
+        case VersionStatus::kFailed: counts.versions_failed = n; break;
+      }
+    }
+  }
+  if (skill != nullptr) {
+    counts.skills = 1;
+  } else {
+    Statement s(db, "SELECT COUNT(*) FROM skills");
+    s.Step();
+    counts.skills = s.ColumnInt64(0);
+  }
+  return counts;
+}
+
+// Checks that the file is empty or an Attractor store, runs the migrations and sets the
+// connection's pragmas.
+void Prepare(const Database& db, const StoreOptions& options) {
+  std::int64_t application_id = 0;
+  try {
+    // The first read of the file: garbage fails here with "file is not a database".
+    application_id = PragmaInt(db, "application_id");
+  } catch (const StoreError&) {
+    // SQLite keeps the connection's last message ("file is not a database").
+    throw StoreError("store '" + db.label() +
+                     "' is not an Attractor store (not an SQLite database, or damaged): " +
+                     sqlite3_errmsg(db.get()));
+  }
+  std::int64_t user_version = PragmaInt(db, "user_version");
+  if (application_id != kApplicationId) {
+    Statement s(db, "SELECT COUNT(*) FROM sqlite_schema");
+    s.Step();
+    const std::int64_t objects = s.ColumnInt64(0);
+    if (application_id != 0 || user_version != 0 || objects != 0) {
+      throw StoreError("store '" + db.label() +
+                       "' is not an Attractor store: it is an SQLite database with "
+                       "application_id " +
+                       std::to_string(application_id) + " (expected " +
+                       std::to_string(kApplicationId) + "), user_version " +
+                       std::to_string(user_version) + " and " + std::to_string(objects) +
+                       " schema objects");
+    }
+  }
+  if (user_version > Store::kSchemaVersion) {
+    throw StoreError("store '" + db.label() + "' has schema version " +
+                     std::to_string(user_version) + ", newer than this build supports (" +
+                     std::to_string(Store::kSchemaVersion) + "): use a newer attractord");
+  }
+  if (options.check_integrity && user_version > 0) {
+    Statement s(db, "PRAGMA quick_check(5)");
+    std::string problems;
+    while (s.Step() == StepResult::kRow) {
+      const std::string line = s.ColumnText(0);
+      if (line == "ok") continue;
+      // A row may hold several lines, headed by "*** in database main ***".
+      std::istringstream lines(line);
+      for (std::string part; std::getline(lines, part);) {
+        if (part.empty() || part.starts_with("*** in database")) continue;
+        problems += (problems.empty() ? "" : "; ") + part;
+      }
+    }
+    if (!problems.empty()) {
+      throw StoreError("store '" + db.label() + "' failed its integrity check: " + problems);
+    }
+  }
+
+  // WAL: readers do not block the writer, and a commit appends to the log instead of rewriting
+  // pages in place.
+  {
+    Statement s(db, "PRAGMA journal_mode = WAL");
+    s.Step();
+    if (s.ColumnText(0) != "wal") {
+      throw StoreError("store '" + db.label() + "': cannot switch to WAL mode (journal_mode is " +
+                       Quote(s.ColumnText(0)) + ")");
+    }
+  }
+  // FULL, not NORMAL: in WAL mode NORMAL survives a process crash but may lose the last commits
+  // on power loss or an OS crash, because the log is synced only at checkpoints. A batch is
+  // acknowledged, and a version published, as soon as its commit returns, so every commit is
+  // synced to disk before it returns.
+  db.Exec("PRAGMA synchronous = FULL", "set synchronous = FULL");
+  db.Exec("PRAGMA foreign_keys = ON", "enable foreign keys");
+  if (PragmaInt(db, "foreign_keys") != 1) {
+    throw StoreError("store '" + db.label() + "': this SQLite does not enforce foreign keys");
+  }
+
+  while (user_version < Store::kSchemaVersion) {
+    Transaction txn(db);
+    // Another process may have migrated the file since we read its version.
+    user_version = PragmaInt(db, "user_version");
+    if (user_version >= Store::kSchemaVersion) break;
+    db.Exec(kMigrations[user_version],
+            "migrate schema to version " + std::to_string(user_version + 1));
+    // PRAGMAs take no bound parameters; both values are compile-time constants.
+    db.Exec("PRAGMA application_id = " + std::to_string(kApplicationId) +
+                "; PRAGMA user_version = " + std::to_string(user_version + 1),
+            "set schema version");
+    txn.Commit();
+    ++user_version;
+  }
+}
+
+}  // namespace
+
+std::string_view ToString(BatchStatus status) {
+  switch (status) {
+    case BatchStatus::kQueued: return "queued";
+    case BatchStatus::kLearned: return "learned";
+    case BatchStatus::kFailed: return "failed";
+  }
+  return "unknown";
+}
+
+std::string_view ToString(VersionStatus status) {
+  switch (status) {
+    case VersionStatus::kOk: return "ok";
+    case VersionStatus::kFailed: return "failed";
+  }
+  return "unknown";
+}
+
+std::string_view ToString(InsertOutcome outcome) {
+  switch (outcome) {
+    case InsertOutcome::kInserted: return "inserted";
+    case InsertOutcome::kDuplicate: return "duplicate";
+  }
+  return "unknown";
+}
+
+std::string_view ToString(Activation activation) {
+  switch (activation) {
+    case Activation::kActivated: return "activated";
+    case Activation::kPinned: return "pinned";
+    case Activation::kNotOk: return "not ok";
+  }
+  return "unknown";
+}
+
+void NewModelVersion::Validate() const {
+  if (parent_version.has_value()) {
+    ATTRACTOR_THROW_UNLESS(*parent_version >= 1, "NewModelVersion.parent_version = " +
+                                                     std::to_string(*parent_version) +
+                                                     ": must be >= 1");
+  }
+  ATTRACTOR_THROW_UNLESS(k >= 0, "NewModelVersion.k = " + std::to_string(k) + ": must be >= 0");
+  if (status == VersionStatus::kFailed) {
+    ATTRACTOR_THROW_UNLESS(!failure_reason.empty(),
+                           "NewModelVersion.failure_reason = '': must not be empty when status "
+                           "is failed");
+  } else {
+    ATTRACTOR_THROW_UNLESS(failure_reason.empty(), "NewModelVersion.failure_reason = " +
+                                                       Quote(failure_reason) +
+                                                       ": must be empty when status is ok");
+  }
+  std::set<std::int64_t> seen;
+  for (const std::int64_t id : learned_batches) {
+    ATTRACTOR_THROW_UNLESS(seen.insert(id).second, "NewModelVersion.learned_batches: batch " +
+                                                       std::to_string(id) +
+                                                       " is listed twice: must be distinct");
+  }
+}
+
+void StoreOptions::Validate() const {
+  ATTRACTOR_THROW_UNLESS(busy_timeout_ms >= 0, "StoreOptions.busy_timeout_ms = " +
+                                                   std::to_string(busy_timeout_ms) +
+                                                   ": must be >= 0");
+}
+
+struct Store::Impl {
+  Impl(std::filesystem::path p, Database d) : path(std::move(p)), db(std::move(d)) {}
+
+  std::filesystem::path path;
+  Database db;
+  // Guards db: one SQLite connection is used by one thread at a time.
+  std::mutex mutex;
+};
+
+Store::Store(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Store::Store(Store&&) noexcept = default;
+Store& Store::operator=(Store&&) noexcept = default;
+Store::~Store() = default;
+
+Store::Impl& Store::impl() const {
+  ATTRACTOR_DEMAND(impl_ != nullptr);  // use after move
+  return *impl_;
+}
+
+Store Store::Open(const std::filesystem::path& path, const StoreOptions& options) {
+  options.Validate();
+  ATTRACTOR_THROW_UNLESS(!path.empty(), "Store::Open path = '': must not be empty");
+  const std::string label = path.string();
+  if (path.has_parent_path()) {
+    std::error_code ec;
+    std::filesystem::create_directories(path.parent_path(), ec);
+    if (ec) {
+      throw StoreError("store '" + label + "': cannot create folder '" +
+                       path.parent_path().string() + "': " + ec.message());
+    }
+  }
+  Database db(label, label);
+  sqlite3_extended_result_codes(db.get(), 1);
+  sqlite3_busy_timeout(db.get(), options.busy_timeout_ms);
+  Prepare(db, options);
+  return Store(std::make_unique<Impl>(path, std::move(db)));
+}
+
+const std::filesystem::path& Store::path() const { return impl().path; }
+
+InsertBatchResult Store::InsertBatch(std::string_view skill, const BatchKey& key,
+                                     const Bytes& payload) {
+  RequireSkillName(skill, "InsertBatch");
+  ATTRACTOR_THROW_UNLESS(!key.robot.empty(), "BatchKey.robot = '': must not be empty");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  EnsureSkill(d.db, skill);
+  InsertBatchResult result;
+  {
+    Statement s(d.db,
+                "INSERT INTO batches (skill, robot, epoch, sequence, received_at, payload, status)"
+                " VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'queued')"
+                " ON CONFLICT (skill, robot, epoch, sequence) DO NOTHING");
+    s.BindText(1, skill)
+        .BindText(2, key.robot)
+        .BindInt64(3, key.epoch)
+        .BindInt64(4, key.sequence)
+        .BindInt64(5, NowMs())
+        .BindBlob(6, payload)
+        .Run();
+  }
+  if (d.db.Changes() == 1) {
+    result.outcome = InsertOutcome::kInserted;
+    result.batch_id = d.db.LastInsertRowId();
+    result.status = BatchStatus::kQueued;
+  } else {
+    Statement s(d.db,
+                "SELECT id, status, model_version FROM batches"
+                " WHERE skill = ?1 AND robot = ?2 AND epoch = ?3 AND sequence = ?4");
+    s.BindText(1, skill).BindText(2, key.robot).BindInt64(3, key.epoch).BindInt64(4, key.sequence);
+    if (s.Step() != StepResult::kRow) {
+      throw StoreError("store '" + d.db.label() + "': batch insert neither inserted nor found");
+    }
+    result.outcome = InsertOutcome::kDuplicate;
+    result.batch_id = s.ColumnInt64(0);
+    result.status = ParseBatchStatus(d.db, s.ColumnText(1));
+    result.model_version = s.ColumnOptionalInt64(2);
+  }
+  txn.Commit();
+  return result;
+}
+
+std::optional<BatchRecord> Store::FindBatch(std::string_view skill, const BatchKey& key) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Statement s(d.db, std::string("SELECT ") + kBatchColumns +
+                        " FROM batches WHERE skill = ?1 AND robot = ?2 AND epoch = ?3"
+                        " AND sequence = ?4");
+  s.BindText(1, skill).BindText(2, key.robot).BindInt64(3, key.epoch).BindInt64(4, key.sequence);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  return ReadBatch(d.db, s);
+}
+
+std::vector<BatchRecord> Store::PendingBatches(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(d.db, skill);
+  return LoadBatches(d.db, skill, /*queued_only=*/true);
+}
+
+std::vector<BatchRecord> Store::ListBatches(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(d.db, skill);
+  return LoadBatches(d.db, skill, /*queued_only=*/false);
+}
+
+void Store::MarkBatchLearned(std::int64_t batch_id, std::int64_t model_version) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  const BatchRecord batch = RequireQueuedBatch(d.db, batch_id);
+  ATTRACTOR_THROW_UNLESS(LoadVersionInfo(d.db, batch.skill, model_version).has_value(),
+                         "MarkBatchLearned model_version = " + std::to_string(model_version) +
+                             ": skill " + Quote(batch.skill) + " has no such version");
+  SetBatchOutcome(d.db, batch_id, BatchStatus::kLearned, model_version, "");
+  txn.Commit();
+}
+
+void Store::MarkBatchFailed(std::int64_t batch_id, std::string_view error) {
+  ATTRACTOR_THROW_UNLESS(!error.empty(), "MarkBatchFailed error = '': must not be empty");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  RequireQueuedBatch(d.db, batch_id);
+  SetBatchOutcome(d.db, batch_id, BatchStatus::kFailed, std::nullopt, error);
+  txn.Commit();
+}
+
+AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVersion& version) {
+  RequireSkillName(skill, "AddModelVersion");
+  version.Validate();
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  EnsureSkill(d.db, skill);
+  if (version.parent_version.has_value()) {
+    ATTRACTOR_THROW_UNLESS(LoadVersionInfo(d.db, skill, *version.parent_version).has_value(),
+                           "NewModelVersion.parent_version = " +
+                               std::to_string(*version.parent_version) + ": skill " +
+                               Quote(skill) + " has no such version");
+  }
+  std::int64_t number = 1;
+  {
+    Statement s(d.db, "SELECT COALESCE(MAX(version), 0) + 1 FROM model_versions WHERE skill = ?1");
+    s.BindText(1, skill);
+    s.Step();
+    number = s.ColumnInt64(0);
+  }
+  const bool ok = version.status == VersionStatus::kOk;
+  AddVersionResult result;
+  result.info.skill = std::string(skill);
+  result.info.version = number;
+  result.info.parent_version = version.parent_version;
+  result.info.created_at_ms = NowMs();
+  result.info.status = version.status;
+  result.info.failure_reason = version.failure_reason;
+  result.info.k = version.k;
+  result.info.stable = version.stable;
+  {
+    Statement s(d.db,
+                "INSERT INTO model_versions (skill, version, parent_version, created_at, status,"
+                " failure_reason, k, stable, payload) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)");
+    s.BindText(1, skill)
+        .BindInt64(2, number)
+        .BindOptionalInt64(3, version.parent_version)
+        .BindInt64(4, result.info.created_at_ms)
+        .BindText(5, ToString(version.status));
+    if (ok) {
+      s.BindNull(6);
+    } else {
+      s.BindText(6, version.failure_reason);
+    }
+    s.BindInt64(7, version.k).BindInt64(8, version.stable ? 1 : 0).BindBlob(9, version.payload);
+    s.Run();
+  }
+  if (version.learner_state.has_value()) {
+    Statement s(d.db, "INSERT INTO learner_states (skill, version, payload) VALUES (?1, ?2, ?3)");
+    s.BindText(1, skill).BindInt64(2, number).BindBlob(3, *version.learner_state).Run();
+  }
+  for (const std::int64_t batch_id : version.learned_batches) {
+    const BatchRecord batch = RequireQueuedBatch(d.db, batch_id);
+    ATTRACTOR_THROW_UNLESS(batch.skill == skill,
+                           "NewModelVersion.learned_batches: batch " + std::to_string(batch_id) +
+                               " belongs to skill " + Quote(batch.skill) + ", not " +
+                               Quote(skill));
+    SetBatchOutcome(d.db, batch_id, ok ? BatchStatus::kLearned : BatchStatus::kFailed, number,
+                    version.failure_reason);
+  }
+  const SkillInfo info = RequireSkill(d.db, skill);
+  if (!ok) {
+    result.activation = Activation::kNotOk;
+  } else if (info.pinned) {
+    result.activation = Activation::kPinned;
+  } else {
+    SetAlias(d.db, skill, number, /*pinned=*/false);
+    result.activation = Activation::kActivated;
+  }
+  txn.Commit();
+  return result;
+}
+
+std::optional<ModelVersion> Store::GetVersion(std::string_view skill,
+                                              std::int64_t version) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Statement s(d.db, std::string("SELECT ") + kVersionColumns +
+                        ", payload FROM model_versions WHERE skill = ?1 AND version = ?2");
+  s.BindText(1, skill).BindInt64(2, version);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  ModelVersion v;
+  v.info = ReadVersionInfo(d.db, s);
+  v.payload = s.ColumnBlob(8);
+  return v;
+}
+
+std::optional<Bytes> Store::GetLearnerState(std::string_view skill, std::int64_t version) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Statement s(d.db, "SELECT payload FROM learner_states WHERE skill = ?1 AND version = ?2");
+  s.BindText(1, skill).BindInt64(2, version);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  return s.ColumnBlob(0);
+}
+
+std::vector<ModelVersionInfo> Store::ListVersions(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(d.db, skill);
+  Statement s(d.db, std::string("SELECT ") + kVersionColumns +
+                        " FROM model_versions WHERE skill = ?1 ORDER BY version");
+  s.BindText(1, skill);
+  std::vector<ModelVersionInfo> versions;
+  while (s.Step() == StepResult::kRow) versions.push_back(ReadVersionInfo(d.db, s));
+  return versions;
+}
+
+std::vector<SkillInfo> Store::ListSkills() const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Statement s(d.db,
+              "SELECT name, created_at, active_version, pinned,"
+              " (SELECT MAX(version) FROM model_versions WHERE skill = skills.name)"
+              " FROM skills ORDER BY name");
+  std::vector<SkillInfo> skills;
+  while (s.Step() == StepResult::kRow) {
+    SkillInfo info;
+    info.name = s.ColumnText(0);
+    info.created_at_ms = s.ColumnInt64(1);
+    info.active_version = s.ColumnOptionalInt64(2);
+    info.pinned = s.ColumnInt64(3) != 0;
+    info.latest_version = s.ColumnOptionalInt64(4);
+    skills.push_back(std::move(info));
+  }
+  return skills;
+}
+
+std::optional<SkillInfo> Store::GetSkill(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  return LoadSkill(d.db, skill);
+}
+
+std::optional<std::int64_t> Store::ActiveVersion(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  return RequireSkill(d.db, skill).active_version;
+}
+
+void Store::SetActive(std::string_view skill, std::int64_t version) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  RequireSkill(d.db, skill);
+  const std::optional<ModelVersionInfo> info = LoadVersionInfo(d.db, skill, version);
+  ATTRACTOR_THROW_UNLESS(info.has_value(), "SetActive version = " + std::to_string(version) +
+                                               ": skill " + Quote(skill) +
+                                               " has no such version");
+  ATTRACTOR_THROW_UNLESS(info->status == VersionStatus::kOk,
+                         "SetActive version = " + std::to_string(version) + ": version " +
+                             std::to_string(version) + " of skill " + Quote(skill) +
+                             " failed (" + info->failure_reason +
+                             "): only ok versions can be active");
+  SetAlias(d.db, skill, version, /*pinned=*/true);
+  txn.Commit();
+}
+
+std::int64_t Store::Rollback(std::string_view skill) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  const SkillInfo info = RequireSkill(d.db, skill);
+  ATTRACTOR_THROW_UNLESS(info.active_version.has_value(),
+                         "Rollback: skill " + Quote(skill) + " has no active version");
+  std::optional<std::int64_t> previous;
+  {
+    Statement s(d.db,
+                "SELECT MAX(version) FROM model_versions"
+                " WHERE skill = ?1 AND status = 'ok' AND version < ?2");
+    s.BindText(1, skill).BindInt64(2, *info.active_version);
+    s.Step();
+    previous = s.ColumnOptionalInt64(0);
+  }
+  ATTRACTOR_THROW_UNLESS(previous.has_value(),
+                         "Rollback: skill " + Quote(skill) + " has no ok version before its " +
+                             "active version " + std::to_string(*info.active_version));
+  SetAlias(d.db, skill, previous, /*pinned=*/true);
+  txn.Commit();
+  return *previous;
+}
+
+std::optional<std::int64_t> Store::Unpin(std::string_view skill) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  RequireSkill(d.db, skill);
+  const std::optional<std::int64_t> latest = LatestOkVersion(d.db, skill);
+  SetAlias(d.db, skill, latest, /*pinned=*/false);
+  txn.Commit();
+  return latest;
+}
+
+DeleteOutcome Store::DeleteSkill(std::string_view skill) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  {
+    Statement s(d.db, "DELETE FROM skills WHERE name = ?1");
+    s.BindText(1, skill).Run();
+  }
+  const DeleteOutcome outcome = d.db.Changes() == 1 ? DeleteOutcome::kDeleted
+                                                    : DeleteOutcome::kNotFound;
+  txn.Commit();
+  return outcome;
+}
+
+StoreCounts Store::Counts() const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  return LoadCounts(d.db, nullptr);
+}
+
+StoreCounts Store::Counts(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(d.db, skill);
+  return LoadCounts(d.db, &skill);
+}
+
+}  // namespace attractor::server

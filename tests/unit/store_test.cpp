@@ -1,0 +1,572 @@
+// The daemon's embedded store: idempotent batches, versions and the active alias, durability
+// across reopen and kill -9, cascading delete, concurrency, and rejection of foreign files.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "attractor/core/error.hpp"
+#include "attractor/server/store.hpp"
+
+namespace attractor::server {
+namespace {
+
+using ::testing::HasSubstr;
+namespace fs = std::filesystem;
+
+// The message of the exception of type E that `f` throws; fails the test if it throws nothing.
+template <typename E>
+std::string ThrownMessage(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const E& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "expected an exception";
+  return "";
+}
+
+NewModelVersion OkVersion(std::optional<std::int64_t> parent, const std::string& payload) {
+  NewModelVersion v;
+  v.parent_version = parent;
+  v.k = 3;
+  v.stable = true;
+  v.payload = payload;
+  return v;
+}
+
+NewModelVersion FailedVersion(std::optional<std::int64_t> parent, const std::string& reason) {
+  NewModelVersion v;
+  v.parent_version = parent;
+  v.status = VersionStatus::kFailed;
+  v.failure_reason = reason;
+  v.k = 2;
+  v.payload = "bad model";
+  return v;
+}
+
+// Overwrites `size` bytes at `offset` of a file.
+void Patch(const fs::path& file, std::streamoff offset, const std::string& bytes) {
+  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+  ASSERT_TRUE(f.is_open()) << file;
+  f.seekp(offset);
+  f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  ASSERT_TRUE(f.good());
+}
+
+std::string BigEndian32(std::uint32_t v) {
+  return {static_cast<char>(v >> 24), static_cast<char>(v >> 16), static_cast<char>(v >> 8),
+          static_cast<char>(v)};
+}
+
+class StoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = fs::temp_directory_path() / ("attractor_store_test_" + std::to_string(::getpid()) +
+                                        "_" + info->name());
+    fs::remove_all(dir_);
+    path_ = dir_ / "nested" / "folder" / "store.db";
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  fs::path dir_;
+  fs::path path_;
+};
+
+TEST_F(StoreTest, OpenCreatesFileAndFolders) {
+  ASSERT_FALSE(fs::exists(path_.parent_path()));
+  Store store = Store::Open(path_);
+  EXPECT_TRUE(fs::exists(path_));
+  EXPECT_EQ(store.path(), path_);
+  const StoreCounts counts = store.Counts();
+  EXPECT_EQ(counts.skills, 0);
+  EXPECT_EQ(counts.batches_queued, 0);
+  EXPECT_TRUE(store.ListSkills().empty());
+}
+
+TEST_F(StoreTest, InvalidOptionsAndArgumentsAreRejected) {
+  StoreOptions options;
+  options.busy_timeout_ms = -1;
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { Store::Open(path_, options); }),
+              HasSubstr("StoreOptions.busy_timeout_ms = -1: must be >= 0"));
+  Store store = Store::Open(path_);
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.InsertBatch("", {"r", 0, 0}, ""); }),
+              HasSubstr("skill = '': must not be empty"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.InsertBatch("s", {"", 0, 0}, ""); }),
+              HasSubstr("BatchKey.robot = '': must not be empty"));
+  NewModelVersion v = OkVersion(std::nullopt, "m");
+  v.k = -1;
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", v); }),
+              HasSubstr("NewModelVersion.k = -1: must be >= 0"));
+  v = FailedVersion(std::nullopt, "");
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", v); }),
+              HasSubstr("NewModelVersion.failure_reason = '': must not be empty"));
+  v = OkVersion(std::nullopt, "m");
+  v.failure_reason = "why";
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", v); }),
+              HasSubstr("must be empty when status is ok"));
+  v = OkVersion(0, "m");
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", v); }),
+              HasSubstr("NewModelVersion.parent_version = 0: must be >= 1"));
+  v = OkVersion(std::nullopt, "m");
+  v.learned_batches = {4, 4};
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", v); }),
+              HasSubstr("batch 4 is listed twice"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.PendingBatches("nope"); }),
+              HasSubstr("unknown skill 'nope'"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.ActiveVersion("nope"); }),
+              HasSubstr("unknown skill 'nope'"));
+  // Nothing was stored by the rejected calls.
+  EXPECT_EQ(store.Counts().skills, 0);
+}
+
+TEST_F(StoreTest, DuplicateBatchIsDetectedAndNotOverwritten) {
+  Store store = Store::Open(path_);
+  const BatchKey key{"robot-1", 7, 42};
+  const InsertBatchResult first = store.InsertBatch("reach", key, std::string("first\0x", 7));
+  EXPECT_EQ(first.outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(first.status, BatchStatus::kQueued);
+  const InsertBatchResult again = store.InsertBatch("reach", key, "second payload");
+  EXPECT_EQ(again.outcome, InsertOutcome::kDuplicate);
+  EXPECT_EQ(again.batch_id, first.batch_id);
+
+  const std::optional<BatchRecord> stored = store.FindBatch("reach", key);
+  ASSERT_TRUE(stored.has_value());
+  EXPECT_EQ(stored->payload, std::string("first\0x", 7));  // binary-safe, not overwritten
+  EXPECT_EQ(stored->key.robot, "robot-1");
+  EXPECT_EQ(stored->key.epoch, 7);
+  EXPECT_EQ(stored->key.sequence, 42);
+  EXPECT_EQ(store.Counts().batches_queued, 1);
+
+  // Any field of the key, or the skill, makes a different batch.
+  EXPECT_EQ(store.InsertBatch("reach", {"robot-1", 7, 43}, "").outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(store.InsertBatch("reach", {"robot-1", 8, 42}, "").outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(store.InsertBatch("reach", {"robot-2", 7, 42}, "").outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(store.InsertBatch("grasp", key, "").outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(store.Counts().batches_queued, 5);
+  // An empty payload is stored as an empty value.
+  EXPECT_EQ(store.FindBatch("grasp", key)->payload, "");
+
+  // A duplicate of a learned batch reports what the first one became.
+  const AddVersionResult v = store.AddModelVersion("reach", [&] {
+    NewModelVersion n = OkVersion(std::nullopt, "m1");
+    n.learned_batches = {first.batch_id};
+    return n;
+  }());
+  const InsertBatchResult late = store.InsertBatch("reach", key, "third");
+  EXPECT_EQ(late.outcome, InsertOutcome::kDuplicate);
+  EXPECT_EQ(late.status, BatchStatus::kLearned);
+  EXPECT_EQ(late.model_version, v.info.version);
+}
+
+TEST_F(StoreTest, PendingBatchesInArrivalOrderAndMarking) {
+  Store store = Store::Open(path_);
+  // Keys deliberately out of order: arrival order is what counts.
+  const std::int64_t a = store.InsertBatch("s", {"r", 0, 9}, "a").batch_id;
+  const std::int64_t b = store.InsertBatch("s", {"r", 0, 1}, "b").batch_id;
+  const std::int64_t c = store.InsertBatch("s", {"q", 0, 5}, "c").batch_id;
+  store.InsertBatch("other", {"r", 0, 0}, "x");
+  std::vector<BatchRecord> pending = store.PendingBatches("s");
+  ASSERT_EQ(pending.size(), 3u);
+  EXPECT_EQ(pending[0].payload, "a");
+  EXPECT_EQ(pending[1].payload, "b");
+  EXPECT_EQ(pending[2].payload, "c");
+  EXPECT_LT(pending[0].id, pending[1].id);
+  EXPECT_LT(pending[1].id, pending[2].id);
+
+  const std::int64_t v1 = store.AddModelVersion("s", OkVersion(std::nullopt, "m")).info.version;
+  store.MarkBatchLearned(b, v1);
+  store.MarkBatchFailed(a, "decode error: truncated");
+  pending = store.PendingBatches("s");
+  ASSERT_EQ(pending.size(), 1u);
+  EXPECT_EQ(pending[0].id, c);
+
+  const std::vector<BatchRecord> all = store.ListBatches("s");
+  ASSERT_EQ(all.size(), 3u);
+  EXPECT_EQ(all[0].status, BatchStatus::kFailed);
+  EXPECT_EQ(all[0].error, "decode error: truncated");
+  EXPECT_FALSE(all[0].model_version.has_value());
+  EXPECT_EQ(all[1].status, BatchStatus::kLearned);
+  EXPECT_EQ(all[1].model_version, v1);
+  EXPECT_EQ(all[1].error, "");
+
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.MarkBatchLearned(b, v1); }),
+              HasSubstr("is learned, not queued"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.MarkBatchFailed(a, "again"); }),
+              HasSubstr("is failed, not queued"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.MarkBatchLearned(999, v1); }),
+              HasSubstr("unknown batch 999"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.MarkBatchLearned(c, 5); }),
+              HasSubstr("model_version = 5: skill 's' has no such version"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.MarkBatchFailed(c, ""); }),
+              HasSubstr("error = '': must not be empty"));
+  const StoreCounts counts = store.Counts("s");
+  EXPECT_EQ(counts.batches_queued, 1);
+  EXPECT_EQ(counts.batches_learned, 1);
+  EXPECT_EQ(counts.batches_failed, 1);
+  EXPECT_EQ(counts.versions_ok, 1);
+  EXPECT_EQ(store.Counts().batches_queued, 2);  // includes "other"
+}
+
+TEST_F(StoreTest, VersionsIncreaseWithParentsAndLearnerState) {
+  Store store = Store::Open(path_);
+  const std::int64_t b1 = store.InsertBatch("s", {"r", 0, 1}, "b1").batch_id;
+  const std::int64_t b2 = store.InsertBatch("s", {"r", 0, 2}, "b2").batch_id;
+
+  NewModelVersion first = OkVersion(std::nullopt, "model-1");
+  first.learner_state = "state-1";
+  first.learned_batches = {b1};
+  const AddVersionResult r1 = store.AddModelVersion("s", first);
+  NewModelVersion second = OkVersion(1, "model-2");
+  second.learner_state = "state-2";
+  second.learned_batches = {b2};
+  const AddVersionResult r2 = store.AddModelVersion("s", second);
+  const AddVersionResult r3 = store.AddModelVersion("s", OkVersion(2, "model-3"));
+  // Numbering is per skill.
+  const AddVersionResult other = store.AddModelVersion("t", OkVersion(std::nullopt, "t1"));
+
+  EXPECT_EQ(r1.info.version, 1);
+  EXPECT_EQ(r2.info.version, 2);
+  EXPECT_EQ(r3.info.version, 3);
+  EXPECT_EQ(other.info.version, 1);
+  EXPECT_EQ(r1.activation, Activation::kActivated);
+  EXPECT_EQ(r3.activation, Activation::kActivated);
+  EXPECT_EQ(store.ActiveVersion("s"), 3);
+
+  const std::vector<ModelVersionInfo> versions = store.ListVersions("s");
+  ASSERT_EQ(versions.size(), 3u);
+  EXPECT_FALSE(versions[0].parent_version.has_value());
+  EXPECT_EQ(versions[1].parent_version, 1);
+  EXPECT_EQ(versions[2].parent_version, 2);
+  EXPECT_EQ(versions[2].k, 3);
+  EXPECT_TRUE(versions[2].stable);
+  EXPECT_EQ(versions[2].status, VersionStatus::kOk);
+
+  const std::optional<ModelVersion> v2 = store.GetVersion("s", 2);
+  ASSERT_TRUE(v2.has_value());
+  EXPECT_EQ(v2->payload, "model-2");
+  EXPECT_EQ(v2->info.created_at_ms, r2.info.created_at_ms);
+  EXPECT_FALSE(store.GetVersion("s", 4).has_value());
+  EXPECT_EQ(store.GetLearnerState("s", 1), "state-1");
+  EXPECT_EQ(store.GetLearnerState("s", 2), "state-2");
+  EXPECT_FALSE(store.GetLearnerState("s", 3).has_value());
+
+  // The batches named in the version were marked in the same transaction.
+  EXPECT_EQ(store.FindBatch("s", {"r", 0, 1})->model_version, 1);
+  EXPECT_EQ(store.FindBatch("s", {"r", 0, 2})->status, BatchStatus::kLearned);
+  EXPECT_TRUE(store.PendingBatches("s").empty());
+
+  // A missing parent, a learned batch of another skill or one already learned: rejected, and
+  // the version number is not consumed.
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>(
+                  [&] { store.AddModelVersion("s", OkVersion(9, "x")); }),
+              HasSubstr("parent_version = 9: skill 's' has no such version"));
+  const std::int64_t tb = store.InsertBatch("t", {"r", 0, 1}, "t").batch_id;
+  NewModelVersion wrong = OkVersion(3, "x");
+  wrong.learned_batches = {tb};
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", wrong); }),
+              HasSubstr("belongs to skill 't', not 's'"));
+  wrong.learned_batches = {b1};
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", wrong); }),
+              HasSubstr("is learned, not queued"));
+  EXPECT_EQ(store.ListVersions("s").size(), 3u);
+  EXPECT_EQ(store.AddModelVersion("s", OkVersion(3, "model-4")).info.version, 4);
+  EXPECT_EQ(store.FindBatch("t", {"r", 0, 1})->status, BatchStatus::kQueued);
+}
+
+TEST_F(StoreTest, FailedVersionsAreStoredButNeverActive) {
+  Store store = Store::Open(path_);
+  const std::int64_t b = store.InsertBatch("s", {"r", 0, 1}, "b").batch_id;
+  NewModelVersion failed = FailedVersion(std::nullopt, "covariance 2 not positive definite");
+  failed.learned_batches = {b};
+  const AddVersionResult r1 = store.AddModelVersion("s", failed);
+  EXPECT_EQ(r1.info.version, 1);
+  EXPECT_EQ(r1.activation, Activation::kNotOk);
+  EXPECT_FALSE(store.ActiveVersion("s").has_value());
+  const std::optional<ModelVersion> stored = store.GetVersion("s", 1);
+  ASSERT_TRUE(stored.has_value());
+  EXPECT_EQ(stored->info.status, VersionStatus::kFailed);
+  EXPECT_EQ(stored->info.failure_reason, "covariance 2 not positive definite");
+  EXPECT_EQ(stored->payload, "bad model");
+  const BatchRecord batch = *store.FindBatch("s", {"r", 0, 1});
+  EXPECT_EQ(batch.status, BatchStatus::kFailed);
+  EXPECT_EQ(batch.error, "covariance 2 not positive definite");
+  EXPECT_EQ(batch.model_version, 1);
+
+  EXPECT_EQ(store.AddModelVersion("s", OkVersion(std::nullopt, "good")).activation,
+            Activation::kActivated);
+  EXPECT_EQ(store.AddModelVersion("s", FailedVersion(2, "unstable")).activation,
+            Activation::kNotOk);
+  EXPECT_EQ(store.ActiveVersion("s"), 2);  // the failed version 3 did not move it
+  EXPECT_EQ(store.Unpin("s"), 2);          // latest ok, not latest
+  const StoreCounts counts = store.Counts("s");
+  EXPECT_EQ(counts.versions_ok, 1);
+  EXPECT_EQ(counts.versions_failed, 2);
+  EXPECT_EQ(store.GetSkill("s")->latest_version, 3);
+}
+
+TEST_F(StoreTest, PinToFailedOrMissingVersionIsRejected) {
+  Store store = Store::Open(path_);
+  store.AddModelVersion("s", OkVersion(std::nullopt, "1"));
+  store.AddModelVersion("s", FailedVersion(1, "priors do not sum to 1"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.SetActive("s", 2); }),
+              HasSubstr("version 2 of skill 's' failed (priors do not sum to 1): only ok "
+                        "versions can be active"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.SetActive("s", 7); }),
+              HasSubstr("SetActive version = 7: skill 's' has no such version"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.SetActive("nope", 1); }),
+              HasSubstr("unknown skill 'nope'"));
+  EXPECT_EQ(store.ActiveVersion("s"), 1);
+  EXPECT_FALSE(store.GetSkill("s")->pinned);
+}
+
+TEST_F(StoreTest, PinRollbackAndUnpin) {
+  Store store = Store::Open(path_);
+  store.AddModelVersion("s", OkVersion(std::nullopt, "1"));  // 1 ok
+  store.AddModelVersion("s", OkVersion(1, "2"));             // 2 ok
+  store.AddModelVersion("s", FailedVersion(2, "unstable"));  // 3 failed
+  store.AddModelVersion("s", OkVersion(2, "4"));             // 4 ok
+  EXPECT_EQ(store.ActiveVersion("s"), 4);
+
+  // Rollback skips the failed version 3 and pins.
+  EXPECT_EQ(store.Rollback("s"), 2);
+  EXPECT_EQ(store.ActiveVersion("s"), 2);
+  EXPECT_TRUE(store.GetSkill("s")->pinned);
+  // While pinned, a new ok version is stored but does not move the alias.
+  const AddVersionResult r5 = store.AddModelVersion("s", OkVersion(2, "5"));
+  EXPECT_EQ(r5.info.version, 5);
+  EXPECT_EQ(r5.activation, Activation::kPinned);
+  EXPECT_EQ(store.ActiveVersion("s"), 2);
+  // Rollback is relative to the active version, not the latest.
+  EXPECT_EQ(store.Rollback("s"), 1);
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.Rollback("s"); }),
+              HasSubstr("skill 's' has no ok version before its active version 1"));
+  EXPECT_EQ(store.ActiveVersion("s"), 1);
+  // Pinning forward to a later version.
+  store.SetActive("s", 4);
+  EXPECT_EQ(store.ActiveVersion("s"), 4);
+  // Unpin follows the latest ok version again, and so do new versions.
+  EXPECT_EQ(store.Unpin("s"), 5);
+  EXPECT_FALSE(store.GetSkill("s")->pinned);
+  EXPECT_EQ(store.AddModelVersion("s", OkVersion(5, "6")).activation, Activation::kActivated);
+  EXPECT_EQ(store.ActiveVersion("s"), 6);
+
+  // A skill with batches only has nothing to roll back from.
+  store.InsertBatch("fresh", {"r", 0, 0}, "");
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.Rollback("fresh"); }),
+              HasSubstr("skill 'fresh' has no active version"));
+}
+
+TEST_F(StoreTest, ReopenSeesEverything) {
+  {
+    Store store = Store::Open(path_);
+    store.InsertBatch("s", {"r", 1, 1}, "b1");
+    const std::int64_t b2 = store.InsertBatch("s", {"r", 1, 2}, "b2").batch_id;
+    NewModelVersion v = OkVersion(std::nullopt, "model");
+    v.learner_state = "state";
+    v.learned_batches = {b2};
+    store.AddModelVersion("s", v);
+    store.AddModelVersion("s", OkVersion(1, "model-2"));
+    store.SetActive("s", 1);
+    store.InsertBatch("t", {"r", 1, 1}, "t1");
+  }
+  Store store = Store::Open(path_);
+  const std::vector<SkillInfo> skills = store.ListSkills();
+  ASSERT_EQ(skills.size(), 2u);
+  EXPECT_EQ(skills[0].name, "s");
+  EXPECT_EQ(skills[0].active_version, 1);
+  EXPECT_TRUE(skills[0].pinned);
+  EXPECT_EQ(skills[0].latest_version, 2);
+  EXPECT_EQ(skills[1].name, "t");
+  EXPECT_FALSE(skills[1].active_version.has_value());
+  ASSERT_EQ(store.PendingBatches("s").size(), 1u);
+  EXPECT_EQ(store.PendingBatches("s")[0].payload, "b1");
+  EXPECT_EQ(store.GetVersion("s", 2)->payload, "model-2");
+  EXPECT_EQ(store.GetLearnerState("s", 1), "state");
+  EXPECT_EQ(store.InsertBatch("s", {"r", 1, 2}, "again").outcome, InsertOutcome::kDuplicate);
+  // Numbering continues where it stopped.
+  EXPECT_EQ(store.AddModelVersion("s", OkVersion(2, "model-3")).info.version, 3);
+}
+
+// A child process inserts batches one after another and writes a byte to a pipe after each
+// InsertBatch returns; the parent reads some bytes, SIGKILLs the child mid-stream and reopens
+// the store: every acknowledged batch is there, intact, and the store is consistent.
+TEST_F(StoreTest, AcknowledgedBatchesSurviveKill9) {
+  { Store create = Store::Open(path_); }  // the file exists before the child starts
+  int pipe_fds[2];
+  ASSERT_EQ(::pipe(pipe_fds), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    ::close(pipe_fds[0]);
+    try {
+      Store store = Store::Open(path_);
+      for (int i = 0; i < 1000000; ++i) {
+        store.InsertBatch("s", {"robot", 1, i}, "payload-" + std::to_string(i));
+        const char ack = 'A';
+        if (::write(pipe_fds[1], &ack, 1) != 1) ::_exit(2);
+      }
+    } catch (...) {
+      const char error = 'E';
+      (void)!::write(pipe_fds[1], &error, 1);
+    }
+    ::_exit(1);
+  }
+  ::close(pipe_fds[1]);
+  constexpr int kAcknowledged = 25;
+  for (int i = 0; i < kAcknowledged; ++i) {
+    char byte = 0;
+    ASSERT_EQ(::read(pipe_fds[0], &byte, 1), 1) << "child died early";
+    ASSERT_EQ(byte, 'A') << "child failed to insert batch " << i;
+  }
+  ASSERT_EQ(::kill(child, SIGKILL), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ::close(pipe_fds[0]);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  EXPECT_EQ(WTERMSIG(status), SIGKILL);
+
+  Store store = Store::Open(path_);  // integrity check included
+  const std::vector<BatchRecord> batches = store.PendingBatches("s");
+  ASSERT_GE(batches.size(), static_cast<std::size_t>(kAcknowledged));
+  // Committed batches form a prefix of the sequence: nothing torn, nothing skipped.
+  for (std::size_t i = 0; i < batches.size(); ++i) {
+    EXPECT_EQ(batches[i].key.sequence, static_cast<std::int64_t>(i));
+    EXPECT_EQ(batches[i].payload, "payload-" + std::to_string(i));
+  }
+  EXPECT_EQ(store.InsertBatch("s", {"robot", 1, 0}, "x").outcome, InsertOutcome::kDuplicate);
+}
+
+TEST_F(StoreTest, DeleteSkillCascades) {
+  Store store = Store::Open(path_);
+  const std::int64_t b = store.InsertBatch("s", {"r", 0, 1}, "b").batch_id;
+  store.InsertBatch("s", {"r", 0, 2}, "queued");
+  NewModelVersion v = OkVersion(std::nullopt, "m");
+  v.learner_state = "state";
+  v.learned_batches = {b};
+  store.AddModelVersion("s", v);
+  store.AddModelVersion("s", FailedVersion(1, "unstable"));
+  store.AddModelVersion("s", OkVersion(1, "m3"));
+  store.Rollback("s");
+  store.InsertBatch("keep", {"r", 0, 1}, "k");
+  store.AddModelVersion("keep", OkVersion(std::nullopt, "k1"));
+
+  EXPECT_EQ(store.DeleteSkill("s"), DeleteOutcome::kDeleted);
+  EXPECT_EQ(store.DeleteSkill("s"), DeleteOutcome::kNotFound);
+  EXPECT_FALSE(store.GetSkill("s").has_value());
+  EXPECT_FALSE(store.FindBatch("s", {"r", 0, 1}).has_value());
+  EXPECT_FALSE(store.GetVersion("s", 1).has_value());
+  EXPECT_FALSE(store.GetLearnerState("s", 1).has_value());
+  const StoreCounts counts = store.Counts();
+  EXPECT_EQ(counts.skills, 1);
+  EXPECT_EQ(counts.batches_queued + counts.batches_learned + counts.batches_failed, 1);
+  EXPECT_EQ(counts.versions_ok + counts.versions_failed, 1);
+  EXPECT_EQ(store.ActiveVersion("keep"), 1);
+
+  // A skill of the same name starts afresh, and batch ids are never reused.
+  const InsertBatchResult again = store.InsertBatch("s", {"r", 0, 1}, "new");
+  EXPECT_EQ(again.outcome, InsertOutcome::kInserted);
+  EXPECT_GT(again.batch_id, b);
+  EXPECT_EQ(store.AddModelVersion("s", OkVersion(std::nullopt, "n")).info.version, 1);
+}
+
+TEST_F(StoreTest, ConcurrentInsertsAreAllStored) {
+  constexpr int kPerThread = 150;
+  Store shared = Store::Open(path_);
+  Store second = Store::Open(path_);  // another connection to the same file
+  auto insert = [](Store& store, const std::string& robot) {
+    for (int i = 0; i < kPerThread; ++i) {
+      store.InsertBatch("s", {robot, 0, i}, robot + std::to_string(i));
+    }
+  };
+  std::thread t1(insert, std::ref(shared), "a");
+  std::thread t2(insert, std::ref(shared), "b");
+  std::thread t3(insert, std::ref(second), "c");
+  t1.join();
+  t2.join();
+  t3.join();
+  const std::vector<BatchRecord> batches = shared.PendingBatches("s");
+  ASSERT_EQ(batches.size(), static_cast<std::size_t>(3 * kPerThread));
+  std::vector<int> next(3, 0);  // per robot, sequences arrive in order
+  for (const BatchRecord& b : batches) {
+    const int r = b.key.robot[0] - 'a';
+    ASSERT_GE(r, 0);
+    ASSERT_LT(r, 3);
+    EXPECT_EQ(b.key.sequence, next[static_cast<std::size_t>(r)]++);
+    EXPECT_EQ(b.payload, b.key.robot + std::to_string(b.key.sequence));
+  }
+  EXPECT_EQ(second.Counts().batches_queued, 3 * kPerThread);
+}
+
+TEST_F(StoreTest, GarbageFileIsRejected) {
+  fs::create_directories(path_.parent_path());
+  {
+    std::ofstream f(path_, std::ios::binary);
+    for (int i = 0; i < 1000; ++i) f << "this is not a database, it is a text file\n";
+  }
+  const std::string message = ThrownMessage<StoreError>([&] { Store::Open(path_); });
+  EXPECT_THAT(message, HasSubstr("is not an Attractor store"));
+  EXPECT_THAT(message, HasSubstr("file is not a database"));
+  EXPECT_THAT(message, HasSubstr(path_.string()));
+}
+
+TEST_F(StoreTest, DamagedPageIsRejected) {
+  {
+    Store store = Store::Open(path_);
+    for (int i = 0; i < 50; ++i) store.InsertBatch("s", {"r", 0, i}, std::string(300, 'x'));
+  }  // the last connection checkpoints the WAL into the file
+  ASSERT_GT(fs::file_size(path_), 3u * 4096u);
+  Patch(path_, 2 * 4096, std::string(4096, '\xAB'));  // page 3: a b-tree page
+  const std::string message = ThrownMessage<StoreError>([&] { Store::Open(path_); });
+  EXPECT_THAT(message, HasSubstr(path_.string()));
+  EXPECT_THAT(message, testing::AnyOf(HasSubstr("integrity check"), HasSubstr("malformed")));
+}
+
+TEST_F(StoreTest, ForeignDatabaseAndNewerSchemaAreRejected) {
+  { Store store = Store::Open(path_); }
+  // The SQLite header stores user_version at byte 60 and application_id at byte 68.
+  Patch(path_, 60, BigEndian32(Store::kSchemaVersion + 1));
+  EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
+              HasSubstr("has schema version 2, newer than this build supports (1)"));
+  Patch(path_, 60, BigEndian32(Store::kSchemaVersion));
+  Patch(path_, 68, BigEndian32(0x12345678));
+  EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
+              HasSubstr("is not an Attractor store: it is an SQLite database with "
+                        "application_id 305419896"));
+  Patch(path_, 68, BigEndian32(0x41545452));
+  EXPECT_NO_THROW(Store::Open(path_));
+}
+
+TEST_F(StoreTest, DirectoryAsPathIsRejected) {
+  fs::create_directories(path_);
+  EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
+              HasSubstr("store '" + path_.string() + "'"));
+}
+
+TEST_F(StoreTest, MovedStoreKeepsWorking) {
+  Store a = Store::Open(path_);
+  a.InsertBatch("s", {"r", 0, 0}, "x");
+  Store b = std::move(a);
+  EXPECT_EQ(b.Counts().batches_queued, 1);
+  EXPECT_EQ(ToString(InsertOutcome::kDuplicate), "duplicate");
+  EXPECT_EQ(ToString(BatchStatus::kLearned), "learned");
+  EXPECT_EQ(ToString(VersionStatus::kFailed), "failed");
+  EXPECT_EQ(ToString(Activation::kPinned), "pinned");
+}
+
+}  // namespace
+}  // namespace attractor::server
