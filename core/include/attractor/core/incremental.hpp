@@ -1,0 +1,272 @@
+#pragma once
+/// @file incremental.hpp
+/// Incremental learning of an LPV-DS from batches of demonstrations (paper section 5 and
+/// appendix F, ALGORITHM.md section 7). A LearnerState holds a model and, per component, the
+/// sufficient statistics of the points behind it and where it came from. Update learns from one
+/// new batch only, so its cost does not depend on how many batches came before:
+///
+///  1. the batch is checked (dimension, attractor within tolerance) and aligned to x*;
+///  2. a PC-GMM is fitted to the batch alone;
+///  3. each batch component is compared with each existing one by KL divergence in both
+///     directions; a pair is the same component when min(KL(old || new), KL(new || old)) < tau.
+///     Pairs are matched one-to-one, greedily from the smallest divergence up (MatchComponents);
+///  4. matched pairs are merged by moment matching with the counts as weights (their sufficient
+///     statistics are combined exactly); unmatched batch components are appended; priors are
+///     counts / total count;
+///  5. the A_k of the appended components come from O1 on the batch data, with gamma from the
+///     merged mixture and the existing components' A_k held fixed. A P-QLF model (O2/O3) keeps
+///     its P and the new A_k are constrained by A_k^T P + P A_k <= -eps I with that same P (O3
+///     with a known P), so the whole model keeps one Lyapunov function. Merged components keep
+///     their A_k unless UpdateOptions::reestimate_merged;
+///  6. the result is checked (CheckStability); only a stable model is returned as an update.
+///
+/// Every A_k satisfies the same condition with the same x* and the gammas are convex weights,
+/// so the updated DS is globally asymptotically stable (paper theorem 1); step 6 verifies it.
+///
+/// Thread safety: all functions are reentrant; LearnerState is plain data.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "attractor/core/clustering.hpp"
+#include "attractor/core/demonstrations.hpp"
+#include "attractor/core/lpvds.hpp"
+#include "attractor/core/model_io.hpp"
+#include "attractor/core/optimize.hpp"
+#include "attractor/core/pipeline.hpp"
+
+namespace attractor::core {
+
+/// Sufficient statistics and provenance of one component of a learner's mixture.
+struct ComponentRecord {
+  /// Points behind the component, > 0. Not necessarily an integer: a state rebuilt from a model
+  /// file takes n_k = prior_k * n_points.
+  double n = 0.0;
+  /// Mean of those points, size M [position units].
+  Eigen::VectorXd mean;
+  /// Scatter sum (x - mean)(x - mean)^T of those points, M x M, symmetric positive semidefinite.
+  Eigen::MatrixXd scatter;
+  /// The batch that created the component: 0 is the initial fit, b the b-th update.
+  std::int64_t created_batch = 0;
+  /// The last batch merged into the component, -1 when none was.
+  std::int64_t last_merged_batch = -1;
+
+  bool operator==(const ComponentRecord&) const = default;
+};
+
+/// Everything Update needs to learn from the next batch: the model and one record per component.
+/// Invariants (Validate): model valid and stable; components.size() == K; priors = n_k / sum n
+/// (relative error <= 1e-9); batches are numbered 0 .. batches_seen - 1.
+struct LearnerState {
+  ModelFile model;
+  /// One record per component of model.params, in the same order.
+  std::vector<ComponentRecord> components;
+  /// Batches learned from so far, the initial fit included (>= 1). The next batch is number
+  /// batches_seen.
+  std::int64_t batches_seen = 1;
+
+  int size() const { return model.params.size(); }
+  int dim() const { return model.params.dim(); }
+  /// sum_k n_k.
+  double total_points() const;
+
+  /// @throws InvalidArgument naming the field, the value and the rule (the model's own checks
+  /// are ValidateModel's, reported with the source "LearnerState.model").
+  void Validate() const;
+};
+
+/// The learner state of a model learned offline (batch 0). Component k gets n_k = prior_k *
+/// n_points, mean mu_k and scatter max(n_k - 1, 0) Sigma_k: exactly the statistics of the points
+/// behind a component whose covariance is the empirical one (FinalizeOptions' kEmpirical, the
+/// default), up to the covariance floors. n_points is the number of points the fit clustered
+/// (FitSummary::n_points, ModelMetadata::n_points).
+/// @throws InvalidArgument for an invalid or unstable model or n_points < K (fewer than one
+/// point per component).
+LearnerState StartLearner(const ModelFile& model, double n_points);
+
+/// The learner state of FitModel's result (its parameters and n_points; metadata: method PC-GMM
+/// or as given, variant used, point count). @throws InvalidArgument unless fit is stable.
+LearnerState StartLearner(const FitResult& fit, const FitOptions& options);
+
+/// One matched pair of MatchComponents.
+struct ComponentMatch {
+  int existing = 0;          ///< Index in the existing mixture.
+  int batch = 0;             ///< Index in the batch mixture.
+  double kl_forward = 0.0;   ///< KL(existing || batch) [nats].
+  double kl_backward = 0.0;  ///< KL(batch || existing) [nats].
+  double score() const { return kl_forward < kl_backward ? kl_forward : kl_backward; }
+};
+
+/// The one-to-one matching of a batch mixture against the existing one.
+struct ComponentMatching {
+  /// KL(existing_i || batch_j) and KL(batch_j || existing_i), K_existing x K_batch.
+  Eigen::MatrixXd kl_forward;
+  Eigen::MatrixXd kl_backward;
+  /// Accepted pairs in the order they were accepted (increasing score). Each existing and each
+  /// batch index appears at most once; every score is < tau.
+  std::vector<ComponentMatch> pairs;
+  /// Per batch component: the index of the existing component it merges with, or -1.
+  std::vector<int> batch_to_existing;
+  /// Per existing component: the batch component merged into it, or -1.
+  std::vector<int> existing_to_batch;
+};
+
+/// Matches components one-to-one: every pair (i, j) with min(KL(existing_i || batch_j),
+/// KL(batch_j || existing_i)) < tau is a candidate; candidates are taken in increasing order of
+/// that score (ties by existing index, then batch index) and accepted when neither side is taken.
+/// Greedy rather than an assignment that minimizes the total divergence (Hungarian): a pair below
+/// tau is the same component by the paper's criterion, and the closest such pairs are the most
+/// certain; an optimal assignment may give up the closest pair to fit in a second, weaker one.
+/// @throws InvalidArgument for tau <= 0 or not finite, or mixtures of different dimensions.
+ComponentMatching MatchComponents(const Mixture& existing, const Mixture& batch, double tau);
+
+struct UpdateOptions {
+  /// KL threshold [nats]: a batch component and an existing one are the same component when
+  /// either divergence is below tau (the paper's default is 1). > 0.
+  double tau = 1.0;
+  /// Re-estimate the A_k of merged components too (O1/O3 on the batch data, every other
+  /// component fixed). Off keeps them, as the paper's reference does.
+  bool reestimate_merged = false;
+  /// Clustering of the batch (PC-GMM), its seed included.
+  PcgmmOptions pcgmm;
+  /// Learn from every subsample-th sample (and the last) of each demonstration. >= 1.
+  int subsample = 1;
+  /// Largest accepted distance between the batch's attractor (the mean of its final points) and
+  /// the model's x*, as a fraction of the diagonal of the batch's bounding box. In (0, 1].
+  double attractor_tolerance = 0.02;
+  /// Translate each demonstration of the batch so that it ends exactly at the model's x*.
+  bool align_endpoints = true;
+  /// Solver settings of the A_k problem (solver, ridge, repair tolerance). The variant and the
+  /// margin are the model's: O1 for a QLF model, O3 with the model's P for a P-QLF model, and
+  /// the model's stability_margin; the fields variant and stability_margin here are ignored.
+  OptimizeOptions optimize;
+  /// @throws InvalidArgument naming the field, the value and the rule.
+  void Validate() const;
+};
+
+enum class UpdateTermination {
+  kUpdated,   ///< A new, verified stable state (it may differ from the old only in statistics).
+  kUnstable,  ///< The updated model failed the stability check; the old state is returned.
+  kFailed,    ///< Clustering or the A_k solve failed; the old state is returned.
+};
+/// "updated", "unstable", "failed".
+std::string_view ToString(UpdateTermination termination);
+
+/// A batch component merged into an existing one.
+struct MergedComponent {
+  int model_index = 0;       ///< Index in the old and in the new model (merging keeps the index).
+  int batch_index = 0;       ///< Index in the batch's PC-GMM.
+  double kl_forward = 0.0;   ///< KL(old || batch) [nats].
+  double kl_backward = 0.0;  ///< KL(batch || old) [nats].
+  double n_before = 0.0;     ///< Points behind the old component.
+  double n_batch = 0.0;      ///< Points behind the batch component.
+  bool a_reestimated = false;
+};
+
+/// A batch component appended to the model.
+struct AddedComponent {
+  int model_index = 0;  ///< Index in the new model (>= K_before).
+  int batch_index = 0;  ///< Index in the batch's PC-GMM.
+  double n = 0.0;       ///< Points behind it.
+  /// The existing component with the smallest min(KL) and that divergence (-1 and +inf for an
+  /// empty model).
+  int nearest_existing = -1;
+  double nearest_kl = 0.0;
+  std::string reason;  ///< E.g. "no existing component within tau = 1 (nearest 3: KL 4.2)".
+};
+
+/// An existing component that no batch component merged into.
+struct KeptComponent {
+  int model_index = 0;
+  /// The batch component with the smallest min(KL) and that divergence.
+  int nearest_batch = -1;
+  double nearest_kl = 0.0;
+  std::string reason;
+};
+
+struct UpdateSummary {
+  UpdateTermination termination = UpdateTermination::kFailed;
+  std::string message;
+  /// The number of this batch (the old state's batches_seen).
+  std::int64_t batch = 0;
+  int k_before = 0;  ///< Components of the old model.
+  int k_batch = 0;   ///< Components of the batch's PC-GMM.
+  int k_after = 0;   ///< Components of the new model (k_before when not kUpdated).
+  std::vector<MergedComponent> merged;
+  std::vector<AddedComponent> added;
+  std::vector<KeptComponent> kept;
+  /// The full divergence matrices (K_before x K_batch) behind the decisions.
+  ComponentMatching matching;
+  int n_demos = 0;
+  int n_points = 0;  ///< Batch points clustered and fitted (after sub-sampling).
+  /// ||batch attractor - x*|| and the largest accepted value [position units].
+  double attractor_offset = 0.0;
+  double attractor_limit = 0.0;
+  /// Whether an A_k solve ran (false when every batch component merged and nothing is
+  /// re-estimated: the A_k are unchanged).
+  bool optimized = false;
+  /// The stability check of the new model (when clustering and the solve succeeded).
+  bool stable = false;
+  StabilityReport stability;
+  ClusterSummary cluster;
+  OptimizeSummary optimize;
+  double seconds_cluster = 0.0;   ///< PC-GMM on the batch.
+  double seconds_match = 0.0;     ///< KL matrices, matching, merging.
+  double seconds_optimize = 0.0;  ///< The A_k solve.
+  double seconds_total = 0.0;
+};
+
+struct UpdateResult {
+  /// The new state when summary.termination == kUpdated, else the old state unchanged.
+  LearnerState state;
+  UpdateSummary summary;
+};
+
+/// Learns from one new batch (file comment). Only the batch's points are touched: the old data
+/// is represented by the state's statistics alone. New model: old components first (merged ones
+/// moved by moment matching, the others exactly unchanged), then the added ones; metadata as the
+/// old model's except n_points (the total count) and metrics (cleared: they described the old
+/// model). Deterministic given options.pcgmm.seed.
+/// @throws InvalidArgument for invalid options or state, an empty batch, a batch of another
+/// dimension, a batch whose attractor is farther than the tolerance from x*, or batch data the
+/// solver cannot use (all velocities zero). Expected outcomes (no stable model, a failed solve)
+/// are in the summary.
+UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
+                    const UpdateOptions& options = {});
+
+// ---- Storage (Protobuf message attractor.v1.LearnerState, core/proto/attractor.proto) ----
+
+/// The LearnerState.format_version this code writes and the newest it reads.
+inline constexpr std::uint32_t kLearnerStateFormatVersion = 1;
+
+/// Binary Protobuf encoding. @throws InvalidArgument when the state breaks a rule
+/// (LearnerState::Validate).
+std::string SerializeLearnerState(const LearnerState& state);
+/// Reads a binary state and validates it (LearnerState::Validate; the model must be stable, so
+/// options.require_stable does not apply, only options.max_bytes).
+/// @throws DataError(source, 0, 0, what) naming the field, the value and the rule.
+LearnerState ParseLearnerState(std::string_view bytes, const LoadOptions& options = {},
+                               const std::string& source = "<binary learner state>");
+/// Protobuf JSON encoding (indented, .proto field names). @throws InvalidArgument likewise.
+std::string LearnerStateToJson(const LearnerState& state);
+/// Reads a JSON state; unknown fields are errors. @throws DataError.
+LearnerState LearnerStateFromJson(std::string_view json, const LoadOptions& options = {},
+                                  const std::string& source = "<json learner state>");
+/// Files: binary for .pb/.bin, JSON for .json, written via a temporary file renamed into place.
+/// @throws InvalidArgument for another extension or an invalid state; Error when writing fails.
+void SaveLearnerState(const LearnerState& state, const std::string& path);
+/// @throws InvalidArgument for an unknown extension; DataError(path, 0, 0, ...) otherwise.
+LearnerState LoadLearnerState(const std::string& path, const LoadOptions& options = {});
+
+/// Reads either a learner state file or a model file (LoadModel), telling them apart by content;
+/// a model becomes StartLearner(model, metadata.n_points). This is what `attractorctl update`
+/// reads, so that a model from `attractorctl fit` can be updated directly (its statistics are
+/// then rebuilt from the priors, as StartLearner documents).
+/// @throws InvalidArgument for an unknown extension; DataError(path, 0, 0, ...) for an invalid
+/// file of either kind, or a model without n_points.
+LearnerState LoadLearner(const std::string& path, const LoadOptions& options = {});
+
+}  // namespace attractor::core

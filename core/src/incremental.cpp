@@ -1,0 +1,512 @@
+#include "attractor/core/incremental.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <tuple>
+#include <utility>
+
+#include "attractor/core/error.hpp"
+#include "attractor/core/gaussian.hpp"
+
+namespace attractor::core {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+// Relative tolerance of priors = n_k / sum n (division and file round trips are far below it).
+constexpr double kPriorTolerance = 1e-9;
+// Relative asymmetry and negative-eigenvalue tolerance of a scatter matrix.
+constexpr double kScatterTolerance = 1e-9;
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+std::string Num(double value) {
+  std::ostringstream out;
+  out.precision(6);
+  out << value;
+  return out.str();
+}
+
+std::string Vec(const Eigen::VectorXd& v) {
+  std::ostringstream out;
+  out.precision(6);
+  out << "(";
+  for (Eigen::Index i = 0; i < v.size(); ++i) out << (i > 0 ? ", " : "") << v(i);
+  out << ")";
+  return out.str();
+}
+
+std::string Field(int k, const char* name) {
+  return "LearnerState.components[" + std::to_string(k) + "]." + name;
+}
+
+// Exact combination of two sets' (n, mean, scatter).
+ComponentRecord Combine(const ComponentRecord& a, double n_b, const Eigen::VectorXd& mean_b,
+                        const Eigen::MatrixXd& scatter_b) {
+  ComponentRecord out = a;
+  const double n = a.n + n_b;
+  const Eigen::VectorXd d = mean_b - a.mean;
+  out.n = n;
+  out.mean = a.mean + (n_b / n) * d;
+  out.scatter = a.scatter + scatter_b + (a.n * n_b / n) * d * d.transpose();
+  out.scatter = 0.5 * (out.scatter + out.scatter.transpose());
+  return out;
+}
+
+// Priors = counts / total.
+Eigen::VectorXd PriorsFromCounts(const std::vector<ComponentRecord>& records) {
+  Eigen::VectorXd priors(static_cast<Eigen::Index>(records.size()));
+  double total = 0.0;
+  for (const ComponentRecord& r : records) total += r.n;
+  for (size_t k = 0; k < records.size(); ++k) {
+    priors(static_cast<Eigen::Index>(k)) = records[k].n / total;
+  }
+  return priors;
+}
+
+// Statistics per label of the batch's clustering (labels index the batch mixture).
+std::vector<ComponentRecord> BatchRecords(const PointSet& points, const std::vector<int>& labels,
+                                          int k_batch, std::int64_t batch) {
+  const int m = points.dim();
+  std::vector<ComponentRecord> out(static_cast<size_t>(k_batch));
+  std::vector<Eigen::VectorXd> sum(static_cast<size_t>(k_batch), Eigen::VectorXd::Zero(m));
+  for (int i = 0; i < points.size(); ++i) {
+    const auto k = static_cast<size_t>(labels[static_cast<size_t>(i)]);
+    out[k].n += 1.0;
+    sum[k] += points.position.col(i);
+  }
+  for (size_t k = 0; k < out.size(); ++k) {
+    ATTRACTOR_DEMAND(out[k].n > 0.0);
+    out[k].mean = sum[k] / out[k].n;
+    out[k].scatter = Eigen::MatrixXd::Zero(m, m);
+    out[k].created_batch = batch;
+    out[k].last_merged_batch = -1;
+  }
+  for (int i = 0; i < points.size(); ++i) {
+    const auto k = static_cast<size_t>(labels[static_cast<size_t>(i)]);
+    const Eigen::VectorXd d = points.position.col(i) - out[k].mean;
+    out[k].scatter.noalias() += d * d.transpose();
+  }
+  return out;
+}
+
+UpdateResult Unchanged(const LearnerState& state, UpdateSummary summary, Clock::time_point t0) {
+  summary.k_after = summary.k_before;
+  summary.seconds_total = Seconds(t0, Clock::now());
+  return UpdateResult{state, std::move(summary)};
+}
+
+}  // namespace
+
+double LearnerState::total_points() const {
+  double total = 0.0;
+  for (const ComponentRecord& r : components) total += r.n;
+  return total;
+}
+
+void LearnerState::Validate() const {
+  try {
+    ValidateModel(model, LoadOptions{}, "LearnerState.model");
+  } catch (const DataError& e) {
+    throw InvalidArgument(e.what());
+  }
+  ATTRACTOR_THROW_UNLESS(batches_seen >= 1, "LearnerState.batches_seen = " +
+                                                std::to_string(batches_seen) + ": must be >= 1");
+  const int k = size();
+  const int m = dim();
+  ATTRACTOR_THROW_UNLESS(static_cast<int>(components.size()) == k,
+                         "LearnerState.components has " + std::to_string(components.size()) +
+                             " records, expected K = " + std::to_string(k) +
+                             " (one per component of the model)");
+  for (int c = 0; c < k; ++c) {
+    const ComponentRecord& r = components[static_cast<size_t>(c)];
+    ATTRACTOR_THROW_UNLESS(std::isfinite(r.n) && r.n > 0.0,
+                           Field(c, "n") + " = " + Num(r.n) + ": must be finite and > 0");
+    ATTRACTOR_THROW_UNLESS(r.mean.size() == m, Field(c, "mean") + " has size " +
+                                                   std::to_string(r.mean.size()) +
+                                                   ", expected M = " + std::to_string(m));
+    ATTRACTOR_THROW_UNLESS(r.mean.allFinite(), Field(c, "mean") + " has a non-finite entry");
+    ATTRACTOR_THROW_UNLESS(r.scatter.rows() == m && r.scatter.cols() == m,
+                           Field(c, "scatter") + " is " + std::to_string(r.scatter.rows()) + "x" +
+                               std::to_string(r.scatter.cols()) + ", expected " +
+                               std::to_string(m) + "x" + std::to_string(m));
+    ATTRACTOR_THROW_UNLESS(r.scatter.allFinite(), Field(c, "scatter") + " has a non-finite entry");
+    const double scale = r.scatter.cwiseAbs().maxCoeff();
+    const double asym = (r.scatter - r.scatter.transpose()).cwiseAbs().maxCoeff();
+    ATTRACTOR_THROW_UNLESS(
+        asym <= kScatterTolerance * scale,
+        Field(c, "scatter") + " is not symmetric (max |S - S^T| = " + Num(asym) + ")");
+    if (scale > 0.0) {
+      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(r.scatter, Eigen::EigenvaluesOnly);
+      ATTRACTOR_THROW_UNLESS(eig.eigenvalues().minCoeff() >= -kScatterTolerance * scale,
+                             Field(c, "scatter") + " has the negative eigenvalue " +
+                                 Num(eig.eigenvalues().minCoeff()) +
+                                 ": must be positive semidefinite");
+    }
+    ATTRACTOR_THROW_UNLESS(r.created_batch >= 0 && r.created_batch < batches_seen,
+                           Field(c, "created_batch") + " = " + std::to_string(r.created_batch) +
+                               ": must be in [0, batches_seen = " + std::to_string(batches_seen) +
+                               ")");
+    ATTRACTOR_THROW_UNLESS(
+        r.last_merged_batch == -1 ||
+            (r.last_merged_batch > r.created_batch && r.last_merged_batch < batches_seen),
+        Field(c, "last_merged_batch") + " = " + std::to_string(r.last_merged_batch) +
+            ": must be -1 (never merged) or in (created_batch = " +
+            std::to_string(r.created_batch) + ", batches_seen = " + std::to_string(batches_seen) +
+            ")");
+  }
+  const double total = total_points();
+  for (int c = 0; c < k; ++c) {
+    const double expected = components[static_cast<size_t>(c)].n / total;
+    const double prior = model.params.mixture.priors(c);
+    ATTRACTOR_THROW_UNLESS(std::abs(prior - expected) <= kPriorTolerance * expected,
+                           "LearnerState.model.mixture.priors[" + std::to_string(c) +
+                               "] = " + Num(prior) + ", expected n_k / sum n = " + Num(expected) +
+                               ": priors must be the counts over their total");
+  }
+}
+
+LearnerState StartLearner(const ModelFile& model, double n_points) {
+  try {
+    ValidateModel(model, LoadOptions{}, "StartLearner: model");
+  } catch (const DataError& e) {
+    throw InvalidArgument(e.what());
+  }
+  const int k = model.params.size();
+  ATTRACTOR_THROW_UNLESS(std::isfinite(n_points) && n_points >= k,
+                         "StartLearner: n_points = " + Num(n_points) + ": must be >= K = " +
+                             std::to_string(k) + " (at least one point per component)");
+  LearnerState state;
+  state.model = model;
+  state.batches_seen = 1;
+  state.components.resize(static_cast<size_t>(k));
+  const Mixture& mix = model.params.mixture;
+  for (int c = 0; c < k; ++c) {
+    ComponentRecord& r = state.components[static_cast<size_t>(c)];
+    r.n = mix.priors(c) * n_points;
+    r.mean = mix.means[static_cast<size_t>(c)];
+    r.scatter = std::max(r.n - 1.0, 0.0) * mix.covariances[static_cast<size_t>(c)];
+    r.created_batch = 0;
+    r.last_merged_batch = -1;
+  }
+  state.model.params.mixture.priors = PriorsFromCounts(state.components);
+  return state;
+}
+
+LearnerState StartLearner(const FitResult& fit, const FitOptions& options) {
+  ATTRACTOR_THROW_UNLESS(fit.summary.termination == FitTermination::kStable,
+                         "StartLearner: the fit is " +
+                             std::string(ToString(fit.summary.termination)) +
+                             ", expected a stable model (" + fit.summary.message + ")");
+  ModelFile model;
+  model.params = fit.parameters;
+  model.metadata.method = options.method;
+  model.metadata.variant = fit.summary.optimize.variant_used;
+  model.metadata.seed = options.seed;
+  model.metadata.n_points = static_cast<std::uint64_t>(fit.summary.n_points);
+  model.metadata.metrics.fit_time_s = fit.summary.seconds_cluster + fit.summary.seconds_optimize;
+  if (fit.summary.train) {
+    model.metadata.metrics.rmse = fit.summary.train->rmse;
+    model.metadata.metrics.e_dot = fit.summary.train->e_dot;
+    model.metadata.metrics.dtwd = fit.summary.train->dtwd;
+    model.metadata.metrics.converged_fraction = fit.summary.train->converged_fraction;
+    model.metadata.metrics.max_final_distance = fit.summary.train->max_final_distance;
+  }
+  return StartLearner(model, static_cast<double>(fit.summary.n_points));
+}
+
+ComponentMatching MatchComponents(const Mixture& existing, const Mixture& batch, double tau) {
+  ATTRACTOR_THROW_UNLESS(std::isfinite(tau) && tau > 0.0,
+                         "MatchComponents: tau = " + Num(tau) + ": must be finite and > 0");
+  ATTRACTOR_THROW_UNLESS(existing.size() == 0 || batch.size() == 0 || existing.dim() == batch.dim(),
+                         "MatchComponents: the existing mixture has dimension " +
+                             std::to_string(existing.dim()) + ", the batch mixture " +
+                             std::to_string(batch.dim()));
+  const int ke = existing.size();
+  const int kb = batch.size();
+  ComponentMatching out;
+  out.kl_forward.resize(ke, kb);
+  out.kl_backward.resize(ke, kb);
+  out.batch_to_existing.assign(static_cast<size_t>(kb), -1);
+  out.existing_to_batch.assign(static_cast<size_t>(ke), -1);
+  std::vector<ComponentMatch> candidates;
+  for (int i = 0; i < ke; ++i) {
+    const auto si = static_cast<size_t>(i);
+    for (int j = 0; j < kb; ++j) {
+      const auto sj = static_cast<size_t>(j);
+      ComponentMatch c;
+      c.existing = i;
+      c.batch = j;
+      c.kl_forward = KlDivergence(existing.means[si], existing.covariances[si], batch.means[sj],
+                                  batch.covariances[sj]);
+      c.kl_backward = KlDivergence(batch.means[sj], batch.covariances[sj], existing.means[si],
+                                   existing.covariances[si]);
+      out.kl_forward(i, j) = c.kl_forward;
+      out.kl_backward(i, j) = c.kl_backward;
+      if (c.score() < tau) candidates.push_back(c);
+    }
+  }
+  std::sort(candidates.begin(), candidates.end(),
+            [](const ComponentMatch& a, const ComponentMatch& b) {
+              return std::make_tuple(a.score(), a.existing, a.batch) <
+                     std::make_tuple(b.score(), b.existing, b.batch);
+            });
+  for (const ComponentMatch& c : candidates) {
+    if (out.existing_to_batch[static_cast<size_t>(c.existing)] != -1 ||
+        out.batch_to_existing[static_cast<size_t>(c.batch)] != -1) {
+      continue;
+    }
+    out.existing_to_batch[static_cast<size_t>(c.existing)] = c.batch;
+    out.batch_to_existing[static_cast<size_t>(c.batch)] = c.existing;
+    out.pairs.push_back(c);
+  }
+  return out;
+}
+
+void UpdateOptions::Validate() const {
+  ATTRACTOR_THROW_UNLESS(std::isfinite(tau) && tau > 0.0,
+                         "UpdateOptions.tau = " + Num(tau) + ": must be finite and > 0");
+  ATTRACTOR_THROW_UNLESS(
+      subsample >= 1, "UpdateOptions.subsample = " + std::to_string(subsample) + ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(attractor_tolerance) && attractor_tolerance > 0.0 && attractor_tolerance <= 1.0,
+      "UpdateOptions.attractor_tolerance = " + Num(attractor_tolerance) + ": must be in (0, 1]");
+  pcgmm.Validate();
+  // The variant and margin are the model's; check the rest with values that are always valid.
+  OptimizeOptions o = optimize;
+  o.variant = StabilityVariant::kO1;
+  o.stability_margin = 1.0;
+  o.Validate();
+}
+
+std::string_view ToString(UpdateTermination termination) {
+  switch (termination) {
+    case UpdateTermination::kUpdated:
+      return "updated";
+    case UpdateTermination::kUnstable:
+      return "unstable";
+    case UpdateTermination::kFailed:
+      return "failed";
+  }
+  return "unknown";
+}
+
+UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
+                    const UpdateOptions& options) {
+  const auto t0 = Clock::now();
+  options.Validate();
+  state.Validate();
+  ATTRACTOR_THROW_UNLESS(!batch.empty(), "Update: the batch has no demonstration");
+  const LpvDsParameters& old = state.model.params;
+  const int m = old.dim();
+  ATTRACTOR_THROW_UNLESS(batch.dim() == m, "Update: the batch has dimension " +
+                                               std::to_string(batch.dim()) + ", the model has " +
+                                               std::to_string(m) +
+                                               ": a batch must have the model's dimension");
+
+  UpdateSummary summary;
+  summary.batch = state.batches_seen;
+  summary.k_before = old.size();
+  summary.n_demos = batch.size();
+
+  // The attractor: the batch must lead to the model's x* (within a tolerance of the data scale).
+  Eigen::VectorXd lo = Eigen::VectorXd::Constant(m, kInf);
+  Eigen::VectorXd hi = Eigen::VectorXd::Constant(m, -kInf);
+  for (const Trajectory& t : batch.trajectories()) {
+    lo = lo.cwiseMin(t.position.rowwise().minCoeff());
+    hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
+  }
+  const double diagonal = (hi - lo).norm();
+  const Eigen::VectorXd batch_attractor = batch.EstimateAttractor();
+  summary.attractor_offset = (batch_attractor - old.attractor).norm();
+  summary.attractor_limit = options.attractor_tolerance * diagonal;
+  ATTRACTOR_THROW_UNLESS(
+      summary.attractor_offset <= summary.attractor_limit,
+      "Update: the batch's attractor " + Vec(batch_attractor) + " is " +
+          Num(summary.attractor_offset) + " from the model's " + Vec(old.attractor) +
+          ", more than UpdateOptions.attractor_tolerance = " + Num(options.attractor_tolerance) +
+          " x the batch's bounding-box diagonal " + Num(diagonal) + " = " +
+          Num(summary.attractor_limit) +
+          ": the batch does not lead to this model's target (another skill?)");
+
+  const Demonstrations aligned =
+      options.align_endpoints ? batch.AlignEndpoints(old.attractor) : batch;
+  const PointSet points = Flatten(aligned.Subsample(options.subsample));
+  summary.n_points = points.size();
+
+  // 1. PC-GMM on the batch alone.
+  const ClusterResult cluster = FitPcgmm(points, options.pcgmm);
+  const auto t1 = Clock::now();
+  summary.cluster = cluster.summary;
+  summary.seconds_cluster = Seconds(t0, t1);
+  if (cluster.summary.termination == ClusterTermination::kFailed || cluster.mixture.size() == 0) {
+    summary.termination = UpdateTermination::kFailed;
+    summary.message = "batch " + std::to_string(summary.batch) +
+                      ": clustering failed: " + cluster.summary.message;
+    return Unchanged(state, std::move(summary), t0);
+  }
+  const Mixture& new_mix = cluster.mixture;
+  const int kb = new_mix.size();
+  summary.k_batch = kb;
+  const std::vector<ComponentRecord> batch_records =
+      BatchRecords(points, cluster.labels, kb, summary.batch);
+
+  // 2. One-to-one matching by bidirectional KL.
+  summary.matching = MatchComponents(old.mixture, new_mix, options.tau);
+  const ComponentMatching& match = summary.matching;
+  const auto score = [&match](int i, int j) {
+    return std::min(match.kl_forward(i, j), match.kl_backward(i, j));
+  };
+
+  // 3. Merge matched pairs (moment matching with the counts), append the rest.
+  LearnerState next = state;
+  Mixture& mix = next.model.params.mixture;
+  std::vector<ComponentRecord>& records = next.components;
+  const int k0 = old.size();
+  for (const ComponentMatch& p : match.pairs) {
+    const auto i = static_cast<size_t>(p.existing);
+    const auto j = static_cast<size_t>(p.batch);
+    const ComponentRecord& a = state.components[i];
+    const ComponentRecord& b = batch_records[j];
+    auto [mean, cov] = MomentMatch(a.n, old.mixture.means[i], old.mixture.covariances[i], b.n,
+                                   new_mix.means[j], new_mix.covariances[j]);
+    mix.means[i] = std::move(mean);
+    mix.covariances[i] = 0.5 * (cov + cov.transpose());
+    records[i] = Combine(a, b.n, b.mean, b.scatter);
+    records[i].last_merged_batch = summary.batch;
+    MergedComponent mc;
+    mc.model_index = p.existing;
+    mc.batch_index = p.batch;
+    mc.kl_forward = p.kl_forward;
+    mc.kl_backward = p.kl_backward;
+    mc.n_before = a.n;
+    mc.n_batch = b.n;
+    mc.a_reestimated = options.reestimate_merged;
+    summary.merged.push_back(mc);
+  }
+  for (int j = 0; j < kb; ++j) {
+    if (match.batch_to_existing[static_cast<size_t>(j)] != -1) continue;
+    AddedComponent ac;
+    ac.model_index = static_cast<int>(records.size());
+    ac.batch_index = j;
+    ac.n = batch_records[static_cast<size_t>(j)].n;
+    ac.nearest_kl = kInf;
+    for (int i = 0; i < k0; ++i) {
+      if (score(i, j) < ac.nearest_kl) {
+        ac.nearest_kl = score(i, j);
+        ac.nearest_existing = i;
+      }
+    }
+    if (ac.nearest_existing < 0) {
+      ac.reason = "the model has no component to merge with";
+    } else if (ac.nearest_kl >= options.tau) {
+      ac.reason = "no existing component within tau = " + Num(options.tau) + " (nearest " +
+                  std::to_string(ac.nearest_existing) + ": KL " + Num(ac.nearest_kl) + ")";
+    } else {
+      ac.reason = "every existing component within tau = " + Num(options.tau) +
+                  " was matched to a closer batch component (nearest " +
+                  std::to_string(ac.nearest_existing) + ": KL " + Num(ac.nearest_kl) + ")";
+    }
+    mix.means.push_back(new_mix.means[static_cast<size_t>(j)]);
+    mix.covariances.push_back(new_mix.covariances[static_cast<size_t>(j)]);
+    records.push_back(batch_records[static_cast<size_t>(j)]);
+    summary.added.push_back(ac);
+  }
+  for (int i = 0; i < k0; ++i) {
+    if (match.existing_to_batch[static_cast<size_t>(i)] != -1) continue;
+    KeptComponent kc;
+    kc.model_index = i;
+    kc.nearest_kl = kInf;
+    for (int j = 0; j < kb; ++j) {
+      if (score(i, j) < kc.nearest_kl) {
+        kc.nearest_kl = score(i, j);
+        kc.nearest_batch = j;
+      }
+    }
+    kc.reason = kc.nearest_kl >= options.tau
+                    ? "no batch component within tau = " + Num(options.tau) + " (nearest " +
+                          std::to_string(kc.nearest_batch) + ": KL " + Num(kc.nearest_kl) + ")"
+                    : "every batch component within tau = " + Num(options.tau) +
+                          " was matched to a closer existing component (nearest " +
+                          std::to_string(kc.nearest_batch) + ": KL " + Num(kc.nearest_kl) + ")";
+    summary.kept.push_back(kc);
+  }
+  mix.priors = PriorsFromCounts(records);
+  const int k1 = static_cast<int>(records.size());
+  const auto t2 = Clock::now();
+  summary.seconds_match = Seconds(t1, t2);
+
+  // 4. A_k of the added (and, as an option, the merged) components: O1, or O3 with the model's
+  //    P, on the batch data with every other component held fixed.
+  LpvDsParameters& params = next.model.params;
+  std::vector<bool> free(static_cast<size_t>(k1), false);
+  for (int k = k0; k < k1; ++k) free[static_cast<size_t>(k)] = true;
+  if (options.reestimate_merged) {
+    for (const ComponentMatch& p : match.pairs) free[static_cast<size_t>(p.existing)] = true;
+  }
+  const bool any_free = std::find(free.begin(), free.end(), true) != free.end();
+  if (any_free) {
+    OptimizeOptions o = options.optimize;
+    o.variant = old.lyapunov == LyapunovType::kQlf ? StabilityVariant::kO1 : StabilityVariant::kO3;
+    o.stability_margin = old.stability_margin;
+    KnownParameters known;
+    for (int k = 0; k < k0; ++k) {
+      if (free[static_cast<size_t>(k)]) continue;
+      known.fixed.push_back(k);
+      known.fixed_a.push_back(old.a[static_cast<size_t>(k)]);
+    }
+    if (o.variant == StabilityVariant::kO3) known.p = old.p;
+    OptimizeResult opt = OptimizeLpvDs(mix, points, old.attractor, o, known);
+    summary.optimize = opt.summary;
+    summary.optimized = true;
+    summary.seconds_optimize = Seconds(t2, Clock::now());
+    if (opt.summary.termination == OptimizeTermination::kFailed) {
+      summary.termination = UpdateTermination::kFailed;
+      summary.message = "batch " + std::to_string(summary.batch) +
+                        ": the A_k solve failed: " + opt.summary.message;
+      return Unchanged(state, std::move(summary), t0);
+    }
+    params.a.resize(static_cast<size_t>(k1));
+    params.b.resize(static_cast<size_t>(k1));
+    for (int k = 0; k < k1; ++k) {
+      const auto sk = static_cast<size_t>(k);
+      if (!free[sk]) continue;  // fixed: exactly the old A_k and b_k
+      params.a[sk] = opt.parameters.a[sk];
+      params.b[sk] = -(params.a[sk] * old.attractor);
+    }
+  }
+
+  // 5. Verify: never return an unstable model as an update.
+  summary.stability = CheckStability(params);
+  summary.stable = summary.stability.stable;
+  if (!summary.stable) {
+    summary.termination = UpdateTermination::kUnstable;
+    summary.message =
+        "batch " + std::to_string(summary.batch) +
+        ": the updated model failed the stability check: " + summary.stability.message;
+    return Unchanged(state, std::move(summary), t0);
+  }
+  next.batches_seen = state.batches_seen + 1;
+  next.model.metadata.n_points = static_cast<std::uint64_t>(std::llround(next.total_points()));
+  next.model.metadata.metrics = TrainingMetrics{};
+
+  summary.termination = UpdateTermination::kUpdated;
+  summary.k_after = k1;
+  summary.seconds_total = Seconds(t0, Clock::now());
+  summary.message = "batch " + std::to_string(summary.batch) + ": K " + std::to_string(k0) +
+                    " -> " + std::to_string(k1) + " (batch K " + std::to_string(kb) + ": " +
+                    std::to_string(summary.merged.size()) + " merged, " +
+                    std::to_string(summary.added.size()) + " added; " +
+                    std::to_string(summary.kept.size()) + " kept), stable, worst eigenvalue " +
+                    Num(summary.stability.worst) + " (margin " + Num(old.stability_margin) + ")";
+  return UpdateResult{std::move(next), std::move(summary)};
+}
+
+}  // namespace attractor::core

@@ -1,0 +1,729 @@
+// Tests of incremental learning (incremental.hpp): stability after every update, disjoint batches
+// add components and leave the old ones untouched, repeated batches merge, one-to-one matching,
+// rejections (attractor, dimension, options, states), the learner state's storage.
+
+#include "attractor/core/incremental.hpp"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "attractor/core/demonstrations.hpp"
+#include "attractor/core/error.hpp"
+#include "attractor/core/gaussian.hpp"
+#include "attractor/core/lpvds.hpp"
+#include "attractor/core/metrics.hpp"
+#include "attractor/core/model_io.hpp"
+#include "attractor/core/pipeline.hpp"
+#include "datasets.hpp"
+
+namespace attractor::core {
+namespace {
+
+using ::testing::HasSubstr;
+
+// A demonstration along the polyline `waypoints` (the last one is where it ends) at constant
+// speed, `samples` samples; velocities by finite differences.
+Trajectory Polyline(int id, const std::vector<Eigen::Vector2d>& waypoints, int samples,
+                    double speed = 20.0) {
+  std::vector<double> cum{0.0};
+  for (size_t i = 1; i < waypoints.size(); ++i) {
+    cum.push_back(cum.back() + (waypoints[i] - waypoints[i - 1]).norm());
+  }
+  const double length = cum.back();
+  Trajectory t;
+  t.id = id;
+  t.time.resize(samples);
+  t.position.resize(2, samples);
+  size_t seg = 1;
+  for (int s = 0; s < samples; ++s) {
+    const double d = length * s / (samples - 1);
+    while (seg + 1 < waypoints.size() && d > cum[seg]) ++seg;
+    const double u = (d - cum[seg - 1]) / (cum[seg] - cum[seg - 1]);
+    t.position.col(s) = waypoints[seg - 1] + u * (waypoints[seg] - waypoints[seg - 1]);
+    t.time(s) = d / speed;
+  }
+  t.position.col(samples - 1) = waypoints.back();
+  t.velocity = DeriveVelocities(t.position, t.time);
+  return t;
+}
+
+// Demonstrations in the left half of the workspace (x < 0), ending at the origin from the left.
+Demonstrations LeftDemos(int first_id, int count, double offset = 0.0) {
+  std::vector<Trajectory> out;
+  for (int d = 0; d < count; ++d) {
+    const double dy = 3.0 * d + offset;
+    out.push_back(Polyline(
+        first_id + d, {{-45.0, 25.0 + dy}, {-30.0, 32.0 + dy}, {-15.0, 0.0}, {0.0, 0.0}}, 200));
+  }
+  return Demonstrations(std::move(out));
+}
+
+// The mirror image: the right half (x > 0), ending at the origin from the right.
+Demonstrations RightDemos(int first_id, int count) {
+  std::vector<Trajectory> out;
+  for (int d = 0; d < count; ++d) {
+    const double dy = 3.0 * d;
+    out.push_back(Polyline(first_id + d,
+                           {{45.0, -25.0 - dy}, {30.0, -32.0 - dy}, {15.0, 0.0}, {0.0, 0.0}}, 200));
+  }
+  return Demonstrations(std::move(out));
+}
+
+FitOptions InitialFitOptions(StabilityVariant variant = StabilityVariant::kO1) {
+  FitOptions o;
+  o.optimize.variant = variant;
+  o.subsample = 2;
+  o.seed = 1;
+  o.compute_train_metrics = false;
+  return o;
+}
+
+UpdateOptions BatchOptions(std::uint64_t seed = 1) {
+  UpdateOptions o;
+  o.subsample = 2;
+  o.pcgmm.seed = seed;
+  return o;
+}
+
+LearnerState InitialState(const Demonstrations& demos,
+                          StabilityVariant variant = StabilityVariant::kO1) {
+  const FitOptions o = InitialFitOptions(variant);
+  const FitResult fit = FitModel(demos, o);
+  EXPECT_EQ(fit.summary.termination, FitTermination::kStable) << fit.summary.message;
+  return StartLearner(fit, o);
+}
+
+// GAS evidence: the stability check, V_dot < 0 at seeded random points, and reproductions from
+// seeded random starts that converge with V decreasing along the path.
+void ExpectGloballyStable(const LearnerState& state, std::uint64_t seed) {
+  const StabilityReport report = CheckStability(state.model.params);
+  ASSERT_TRUE(report.stable) << report.message;
+  const LpvDs model(state.model.params);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uni(-80.0, 80.0);
+  const Eigen::VectorXd& xs = state.model.params.attractor;
+  for (int i = 0; i < 500; ++i) {
+    const Eigen::VectorXd x = xs + Eigen::Vector2d(uni(rng), uni(rng));
+    EXPECT_LT(model.LyapunovDerivative(x), 0.0) << "at " << x.transpose();
+  }
+  SimulationOptions so;
+  so.tolerance = 0.5;
+  for (int i = 0; i < 6; ++i) {
+    const Eigen::VectorXd x0 = xs + Eigen::Vector2d(uni(rng), uni(rng));
+    const Reproduction r = Simulate(model, x0, so);
+    EXPECT_TRUE(r.converged) << "from " << x0.transpose() << ": final distance "
+                             << r.final_distance;
+    double v_prev = model.Lyapunov(r.path.col(0));
+    for (Eigen::Index c = 10; c < r.path.cols(); c += 10) {
+      const double v = model.Lyapunov(r.path.col(c));
+      EXPECT_LE(v, v_prev * (1.0 + 1e-9))
+          << "V increased at step " << c << " from " << x0.transpose();
+      v_prev = v;
+    }
+  }
+}
+
+void ExpectSameComponent(const LpvDsParameters& a, int ka, const LpvDsParameters& b, int kb) {
+  const auto sa = static_cast<size_t>(ka);
+  const auto sb = static_cast<size_t>(kb);
+  EXPECT_EQ(a.mixture.means[sa], b.mixture.means[sb]) << "component " << ka;
+  EXPECT_EQ(a.mixture.covariances[sa], b.mixture.covariances[sb]) << "component " << ka;
+  EXPECT_EQ(a.a[sa], b.a[sb]) << "component " << ka;
+  EXPECT_EQ(a.b[sa], b.b[sb]) << "component " << ka;
+}
+
+Mixture OneGaussian(const std::vector<Eigen::Vector2d>& means, double var) {
+  Mixture m;
+  m.priors = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(means.size()),
+                                       1.0 / static_cast<double>(means.size()));
+  for (const Eigen::Vector2d& mu : means) {
+    m.means.emplace_back(mu);
+    m.covariances.emplace_back(var * Eigen::Matrix2d::Identity());
+  }
+  return m;
+}
+
+template <typename Fn>
+std::string MessageOf(Fn&& fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "(no exception)";
+}
+
+// ---- Stability ----
+
+TEST(IncrementalUpdate, EveryUpdateIsGloballyStable) {
+  LearnerState state = InitialState(LeftDemos(0, 2));
+  ExpectGloballyStable(state, 100);
+  const std::vector<Demonstrations> batches{RightDemos(10, 2), LeftDemos(20, 2, 1.5),
+                                            RightDemos(30, 1)};
+  for (size_t b = 0; b < batches.size(); ++b) {
+    const UpdateResult r = Update(state, batches[b], BatchOptions(b + 2));
+    ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+    EXPECT_TRUE(r.summary.stable);
+    EXPECT_EQ(r.summary.batch, static_cast<std::int64_t>(b + 1));
+    EXPECT_EQ(r.state.batches_seen, static_cast<std::int64_t>(b + 2));
+    EXPECT_EQ(r.summary.k_after, r.state.size());
+    EXPECT_EQ(r.summary.k_after, r.summary.k_before + static_cast<int>(r.summary.added.size()));
+    EXPECT_EQ(r.summary.k_batch,
+              static_cast<int>(r.summary.added.size() + r.summary.merged.size()));
+    EXPECT_NO_THROW(r.state.Validate());
+    state = r.state;
+    ExpectGloballyStable(state, 200 + b);
+  }
+}
+
+TEST(IncrementalUpdate, PqlfModelKeepsItsPAndStaysStable) {
+  const LearnerState state = InitialState(LeftDemos(0, 2), StabilityVariant::kO3);
+  ASSERT_EQ(state.model.params.lyapunov, LyapunovType::kPqlf);
+  const UpdateResult r = Update(state, RightDemos(10, 2), BatchOptions(2));
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  ASSERT_FALSE(r.summary.added.empty());
+  EXPECT_EQ(r.state.model.params.lyapunov, LyapunovType::kPqlf);
+  EXPECT_EQ(r.state.model.params.p, state.model.params.p);
+  EXPECT_EQ(r.summary.optimize.variant_used, StabilityVariant::kO3);
+  // Every component, old and new, is certified by the same P.
+  const Eigen::MatrixXd& p = r.state.model.params.p;
+  for (const Eigen::MatrixXd& a : r.state.model.params.a) {
+    const Eigen::MatrixXd s = a.transpose() * p + p * a;
+    EXPECT_LE(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(s).eigenvalues().maxCoeff(),
+              -r.state.model.params.stability_margin);
+  }
+  ExpectGloballyStable(r.state, 7);
+}
+
+// ---- Disjoint and repeated batches ----
+
+TEST(IncrementalUpdate, DisjointBatchAddsComponentsAndKeepsOldOnesUnchanged) {
+  const LearnerState state = InitialState(LeftDemos(0, 3));
+  const int k0 = state.size();
+  const UpdateResult r = Update(state, RightDemos(10, 3), BatchOptions(2));
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  const UpdateSummary& s = r.summary;
+  EXPECT_TRUE(s.merged.empty());
+  EXPECT_EQ(static_cast<int>(s.added.size()), s.k_batch);
+  EXPECT_EQ(s.k_after, k0 + s.k_batch);
+  ASSERT_EQ(static_cast<int>(s.kept.size()), k0);
+  for (const AddedComponent& a : s.added) {
+    EXPECT_GE(a.nearest_kl, 1.0);
+    EXPECT_THAT(a.reason, HasSubstr("no existing component within tau"));
+  }
+  for (const KeptComponent& k : s.kept) EXPECT_THAT(k.reason, HasSubstr("no batch component"));
+  // The old components' Gaussians and DS parameters are bit-for-bit the old ones; only their
+  // priors change (counts over the larger total).
+  const LpvDsParameters& before = state.model.params;
+  const LpvDsParameters& after = r.state.model.params;
+  const double total = r.state.total_points();
+  for (int k = 0; k < k0; ++k) {
+    ExpectSameComponent(after, k, before, k);
+    EXPECT_EQ(r.state.components[static_cast<size_t>(k)], state.components[static_cast<size_t>(k)]);
+    EXPECT_NEAR(after.mixture.priors(k), state.components[static_cast<size_t>(k)].n / total, 1e-15);
+  }
+  for (int k = k0; k < s.k_after; ++k) {
+    EXPECT_EQ(r.state.components[static_cast<size_t>(k)].created_batch, 1);
+    EXPECT_EQ(r.state.components[static_cast<size_t>(k)].last_merged_batch, -1);
+  }
+  EXPECT_NEAR(after.mixture.priors.sum(), 1.0, 1e-12);
+  EXPECT_TRUE(s.optimized);
+  EXPECT_EQ(s.optimize.fixed_components, k0);
+  // The model now covers the right half too: reproductions from the new demos' starts converge.
+  const LpvDs model(after);
+  const Demonstrations right = RightDemos(10, 3);
+  for (const Trajectory& t : right.trajectories()) {
+    EXPECT_TRUE(Simulate(model, t.position.col(0)).converged);
+  }
+}
+
+TEST(IncrementalUpdate, RepeatedBatchMergesInsteadOfAdding) {
+  const Demonstrations demos = LeftDemos(0, 3);
+  const LearnerState state = InitialState(demos);
+  const int k0 = state.size();
+  // The same demonstrations, clustered with the same seed: every batch component is an
+  // existing one.
+  const UpdateResult r = Update(state, demos, BatchOptions(1));
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  const UpdateSummary& s = r.summary;
+  EXPECT_EQ(s.k_after, k0);
+  EXPECT_EQ(s.k_batch, k0);
+  EXPECT_TRUE(s.added.empty());
+  EXPECT_TRUE(s.kept.empty());
+  ASSERT_EQ(static_cast<int>(s.merged.size()), k0);
+  EXPECT_FALSE(s.optimized);  // nothing new: the A_k stay, no solve
+  for (const MergedComponent& mc : s.merged) {
+    EXPECT_LT(std::min(mc.kl_forward, mc.kl_backward), 1e-9);
+    EXPECT_EQ(mc.model_index, mc.batch_index);
+    const ComponentRecord& rec = r.state.components[static_cast<size_t>(mc.model_index)];
+    EXPECT_NEAR(rec.n, mc.n_before + mc.n_batch, 1e-9);
+    EXPECT_EQ(rec.created_batch, 0);
+    EXPECT_EQ(rec.last_merged_batch, 1);
+  }
+  for (int k = 0; k < k0; ++k) {
+    EXPECT_EQ(r.state.model.params.a[static_cast<size_t>(k)],
+              state.model.params.a[static_cast<size_t>(k)]);
+    // Merging a Gaussian with itself leaves it (up to rounding).
+    EXPECT_TRUE(r.state.model.params.mixture.means[static_cast<size_t>(k)].isApprox(
+        state.model.params.mixture.means[static_cast<size_t>(k)], 1e-12));
+    EXPECT_TRUE(r.state.model.params.mixture.covariances[static_cast<size_t>(k)].isApprox(
+        state.model.params.mixture.covariances[static_cast<size_t>(k)], 1e-9));
+  }
+  EXPECT_NO_THROW(r.state.Validate());
+  ExpectGloballyStable(r.state, 11);
+}
+
+TEST(IncrementalUpdate, RepeatedDemonstrationsClusteredAgainMergeAlmostEverything) {
+  // The same demonstrations clustered with other seeds: the sampler may cut a segment elsewhere,
+  // and such a component (KL just above tau) is added, but nearly everything merges, whereas a
+  // disjoint batch adds all its components (previous tests).
+  const Demonstrations demos = LeftDemos(0, 3);
+  const LearnerState state = InitialState(demos);
+  int merged = 0, added = 0;
+  for (std::uint64_t seed = 2; seed <= 7; ++seed) {
+    const UpdateResult r = Update(state, demos, BatchOptions(seed));
+    ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+    EXPECT_LE(r.summary.k_after, state.size() + 1) << "seed " << seed << ": " << r.summary.message;
+    EXPECT_GE(static_cast<int>(r.summary.merged.size()), r.summary.k_batch - 1)
+        << "seed " << seed << ": " << r.summary.message;
+    EXPECT_NEAR(r.state.total_points(), state.total_points() + r.summary.n_points, 1e-6);
+    merged += static_cast<int>(r.summary.merged.size());
+    added += static_cast<int>(r.summary.added.size());
+  }
+  EXPECT_GE(merged, 6 * added);
+}
+
+TEST(IncrementalUpdate, MergedComponentsCombineTheirStatisticsExactly) {
+  // The merged record must be the statistics of the union of the old points and the batch
+  // component's points, computed here independently with raw moments (SufficientStats).
+  const Demonstrations demos = LeftDemos(0, 3);
+  const LearnerState state = InitialState(demos);
+  const Demonstrations batch = LeftDemos(0, 3, 0.5);
+  const UpdateOptions o = BatchOptions(4);
+  const UpdateResult r = Update(state, batch, o);
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  ASSERT_FALSE(r.summary.merged.empty());
+  const PointSet points = Flatten(batch.AlignEndpoints(Eigen::Vector2d::Zero()).Subsample(2));
+  const ClusterResult cluster = FitPcgmm(points, o.pcgmm);
+  ASSERT_EQ(cluster.mixture.size(), r.summary.k_batch);
+  for (const MergedComponent& mc : r.summary.merged) {
+    const ComponentRecord& before = state.components[static_cast<size_t>(mc.model_index)];
+    SufficientStats u(2);
+    u.n = before.n;
+    u.sum = before.n * before.mean;
+    u.outer = before.scatter + before.n * before.mean * before.mean.transpose();
+    for (int i = 0; i < points.size(); ++i) {
+      if (cluster.labels[static_cast<size_t>(i)] == mc.batch_index) u.Add(points.position.col(i));
+    }
+    const ComponentRecord& after = r.state.components[static_cast<size_t>(mc.model_index)];
+    EXPECT_NEAR(after.n, u.n, 1e-9);
+    EXPECT_NEAR(mc.n_batch, u.n - before.n, 1e-9);
+    EXPECT_TRUE(after.mean.isApprox(u.Mean(), 1e-10)) << after.mean << " vs " << u.Mean();
+    EXPECT_TRUE(after.scatter.isApprox(u.Scatter(), 1e-8)) << after.scatter << "\nvs\n"
+                                                           << u.Scatter();
+    // The mixture's Gaussian is the count-weighted moment match of the two.
+    const auto [mu, cov] =
+        MomentMatch(before.n, state.model.params.mixture.means[static_cast<size_t>(mc.model_index)],
+                    state.model.params.mixture.covariances[static_cast<size_t>(mc.model_index)],
+                    mc.n_batch, cluster.mixture.means[static_cast<size_t>(mc.batch_index)],
+                    cluster.mixture.covariances[static_cast<size_t>(mc.batch_index)]);
+    EXPECT_TRUE(r.state.model.params.mixture.means[static_cast<size_t>(mc.model_index)].isApprox(
+        mu, 1e-12));
+    EXPECT_TRUE(
+        r.state.model.params.mixture.covariances[static_cast<size_t>(mc.model_index)].isApprox(
+            cov, 1e-12));
+  }
+}
+
+TEST(IncrementalUpdate, ReestimatingMergedComponentsIsAnOption) {
+  const Demonstrations demos = LeftDemos(0, 3);
+  const LearnerState state = InitialState(demos);
+  UpdateOptions o = BatchOptions(1);
+  o.reestimate_merged = true;
+  const UpdateResult r = Update(state, LeftDemos(0, 3, 0.5), o);
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  ASSERT_FALSE(r.summary.merged.empty());
+  EXPECT_TRUE(r.summary.optimized);
+  int fixed = 0;
+  for (const KeptComponent& k : r.summary.kept) {
+    ExpectSameComponent(r.state.model.params, k.model_index, state.model.params, k.model_index);
+    ++fixed;
+  }
+  EXPECT_EQ(r.summary.optimize.fixed_components, fixed);
+  for (const MergedComponent& mc : r.summary.merged) EXPECT_TRUE(mc.a_reestimated);
+  ExpectGloballyStable(r.state, 13);
+}
+
+TEST(IncrementalUpdate, UsesOnlyTheNewBatch) {
+  LearnerState state = InitialState(LeftDemos(0, 3));
+  const Demonstrations batch = RightDemos(10, 1);
+  const UpdateResult r = Update(state, batch, BatchOptions(2));
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  const int expected_points = Flatten(batch.Subsample(2)).size();
+  EXPECT_EQ(r.summary.n_points, expected_points);
+  EXPECT_EQ(r.summary.cluster.n_points, expected_points);
+  EXPECT_EQ(r.summary.optimize.points, expected_points);
+}
+
+TEST(IncrementalUpdate, IsDeterministic) {
+  const LearnerState state = InitialState(LeftDemos(0, 2));
+  const UpdateResult a = Update(state, RightDemos(10, 2), BatchOptions(3));
+  const UpdateResult b = Update(state, RightDemos(10, 2), BatchOptions(3));
+  ASSERT_EQ(a.summary.termination, UpdateTermination::kUpdated);
+  EXPECT_EQ(a.state.components, b.state.components);
+  EXPECT_EQ(a.state.model.params.a, b.state.model.params.a);
+  EXPECT_EQ(a.state.model.params.mixture.priors, b.state.model.params.mixture.priors);
+}
+
+// ---- Matching ----
+
+TEST(MatchComponents, IsOneToOneWhenTwoBatchComponentsFitOneExisting) {
+  const Mixture existing = OneGaussian({{0.0, 0.0}, {50.0, 0.0}}, 4.0);
+  // Batch components 0 and 1 are both within tau of existing 0; 1 is closer.
+  const Mixture batch = OneGaussian({{0.6, 0.0}, {0.2, 0.0}, {100.0, 0.0}}, 4.0);
+  const ComponentMatching m = MatchComponents(existing, batch, 1.0);
+  EXPECT_LT(m.kl_forward(0, 0), 1.0);
+  EXPECT_LT(m.kl_forward(0, 1), 1.0);
+  ASSERT_EQ(m.pairs.size(), 1u);
+  EXPECT_EQ(m.pairs[0].existing, 0);
+  EXPECT_EQ(m.pairs[0].batch, 1);
+  EXPECT_EQ(m.batch_to_existing, (std::vector<int>{-1, 0, -1}));
+  EXPECT_EQ(m.existing_to_batch, (std::vector<int>{1, -1}));
+}
+
+TEST(MatchComponents, IsOneToOneWhenOneBatchComponentFitsTwoExisting) {
+  const Mixture existing = OneGaussian({{0.0, 0.0}, {0.5, 0.0}}, 4.0);
+  const Mixture batch = OneGaussian({{0.4, 0.0}}, 4.0);
+  const ComponentMatching m = MatchComponents(existing, batch, 1.0);
+  ASSERT_EQ(m.pairs.size(), 1u);
+  EXPECT_EQ(m.pairs[0].existing, 1);  // the closer one
+  EXPECT_EQ(m.existing_to_batch, (std::vector<int>{-1, 0}));
+}
+
+TEST(MatchComponents, EitherDirectionBelowTauMatches) {
+  // A wide and a narrow Gaussian with the same mean: KL(narrow || wide) is small, the reverse
+  // large; the pair matches because one direction is below tau.
+  Mixture existing = OneGaussian({{0.0, 0.0}}, 1.0);
+  Mixture batch = OneGaussian({{0.0, 0.0}}, 2.5);
+  const ComponentMatching m = MatchComponents(existing, batch, 1.0);
+  ASSERT_EQ(m.pairs.size(), 1u);
+  EXPECT_LT(m.pairs[0].kl_forward, 1.0);
+  EXPECT_GT(m.pairs[0].kl_backward, m.pairs[0].kl_forward);
+  // KL(N(0, I) || N(0, 2.5 I)) in 2-D = log 2.5 + 1/2.5 - 1.
+  EXPECT_NEAR(m.pairs[0].kl_forward, std::log(2.5) + 1.0 / 2.5 - 1.0, 1e-12);
+  EXPECT_TRUE(MatchComponents(existing, batch, 0.25).pairs.empty());
+}
+
+TEST(MatchComponents, RejectsBadTauAndMismatchedDimensions) {
+  const Mixture a = OneGaussian({{0.0, 0.0}}, 1.0);
+  EXPECT_THAT(MessageOf([&] { MatchComponents(a, a, 0.0); }),
+              HasSubstr("tau = 0: must be finite and > 0"));
+  Mixture b;
+  b.priors = Eigen::VectorXd::Ones(1);
+  b.means.emplace_back(Eigen::Vector3d::Zero());
+  b.covariances.emplace_back(Eigen::Matrix3d::Identity());
+  EXPECT_THAT(MessageOf([&] { MatchComponents(a, b, 1.0); }),
+              HasSubstr("the existing mixture has dimension 2, the batch mixture 3"));
+}
+
+// ---- Rejections ----
+
+TEST(IncrementalUpdate, RejectsBatchWithAnotherAttractor) {
+  const LearnerState state = InitialState(LeftDemos(0, 2));
+  // The same shapes moved by (5, 5): their attractor is 7.1 from the origin, the tolerance 2%
+  // of a ~60-unit diagonal.
+  const Demonstrations right = RightDemos(10, 2);
+  std::vector<Trajectory> moved;
+  for (Trajectory t : right.trajectories()) {
+    t.position.colwise() += Eigen::Vector2d(5.0, 5.0);
+    moved.push_back(t);
+  }
+  const std::string msg = MessageOf([&] { Update(state, Demonstrations(moved), BatchOptions()); });
+  EXPECT_THAT(msg, HasSubstr("the batch's attractor (5, 5) is 7.07107 from the model's (0, 0)"));
+  EXPECT_THAT(msg, HasSubstr("UpdateOptions.attractor_tolerance = 0.02"));
+  // A shift inside the tolerance is accepted (and aligned away).
+  std::vector<Trajectory> nudged;
+  for (Trajectory t : right.trajectories()) {
+    t.position.colwise() += Eigen::Vector2d(0.3, 0.0);
+    nudged.push_back(t);
+  }
+  const UpdateResult r = Update(state, Demonstrations(nudged), BatchOptions());
+  EXPECT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  EXPECT_NEAR(r.summary.attractor_offset, 0.3, 1e-12);
+}
+
+TEST(IncrementalUpdate, RejectsBatchOfAnotherDimension) {
+  const LearnerState state = InitialState(LeftDemos(0, 2));
+  Trajectory t;
+  t.id = 0;
+  t.time = Eigen::VectorXd::LinSpaced(10, 0.0, 1.0);
+  t.position = Eigen::MatrixXd::Random(3, 10);
+  t.velocity = Eigen::MatrixXd::Random(3, 10);
+  const std::string msg = MessageOf([&] { Update(state, Demonstrations({t}), BatchOptions()); });
+  EXPECT_THAT(msg, HasSubstr("the batch has dimension 3, the model has 2"));
+  EXPECT_THAT(MessageOf([&] { Update(state, Demonstrations(), BatchOptions()); }),
+              HasSubstr("the batch has no demonstration"));
+}
+
+TEST(IncrementalUpdate, RejectsInvalidOptions) {
+  const LearnerState state = InitialState(LeftDemos(0, 2));
+  const Demonstrations batch = RightDemos(10, 1);
+  UpdateOptions o;
+  o.tau = -1.0;
+  EXPECT_THAT(MessageOf([&] { Update(state, batch, o); }),
+              HasSubstr("UpdateOptions.tau = -1: must be finite and > 0"));
+  o = UpdateOptions{};
+  o.subsample = 0;
+  EXPECT_THAT(MessageOf([&] { Update(state, batch, o); }),
+              HasSubstr("UpdateOptions.subsample = 0: must be >= 1"));
+  o = UpdateOptions{};
+  o.attractor_tolerance = 0.0;
+  EXPECT_THAT(MessageOf([&] { Update(state, batch, o); }),
+              HasSubstr("UpdateOptions.attractor_tolerance = 0: must be in (0, 1]"));
+  o = UpdateOptions{};
+  o.pcgmm.alpha = -1.0;
+  EXPECT_THAT(MessageOf([&] { Update(state, batch, o); }), HasSubstr("alpha"));
+  o = UpdateOptions{};
+  o.optimize.ridge = -1.0;
+  EXPECT_THAT(MessageOf([&] { Update(state, batch, o); }), HasSubstr("ridge"));
+}
+
+TEST(LearnerState, ValidateNamesTheBrokenRule) {
+  const LearnerState good = InitialState(LeftDemos(0, 2));
+  EXPECT_NO_THROW(good.Validate());
+  LearnerState s = good;
+  s.components.pop_back();
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }),
+              HasSubstr("LearnerState.components has " + std::to_string(good.size() - 1) +
+                        " records, expected K = " + std::to_string(good.size())));
+  s = good;
+  s.components[0].n *= 2.0;
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }), HasSubstr("priors must be the counts"));
+  s = good;
+  s.components[0].n = -1.0;
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }),
+              HasSubstr("LearnerState.components[0].n = -1: must be finite and > 0"));
+  s = good;
+  s.components[0].scatter(0, 1) += 1.0;
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }),
+              HasSubstr("LearnerState.components[0].scatter is not symmetric"));
+  s = good;
+  s.components[0].scatter = -s.components[0].scatter;
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }), HasSubstr("must be positive semidefinite"));
+  s = good;
+  s.components[0].mean = Eigen::VectorXd::Zero(3);
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }),
+              HasSubstr("LearnerState.components[0].mean has size 3, expected M = 2"));
+  s = good;
+  s.components[0].created_batch = 1;
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }),
+              HasSubstr("created_batch = 1: must be in [0, batches_seen = 1)"));
+  s = good;
+  s.components[0].last_merged_batch = 0;
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }), HasSubstr("last_merged_batch = 0"));
+  s = good;
+  s.batches_seen = 0;
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }),
+              HasSubstr("LearnerState.batches_seen = 0: must be >= 1"));
+  s = good;
+  s.model.params.a[0] = Eigen::Matrix2d::Identity();  // unstable
+  EXPECT_THAT(MessageOf([&] { s.Validate(); }), HasSubstr("LearnerState.model"));
+}
+
+TEST(StartLearner, RebuildsStatisticsFromTheModel) {
+  const FitOptions o = InitialFitOptions();
+  const Demonstrations demos = LeftDemos(0, 2);
+  const FitResult fit = FitModel(demos, o);
+  ASSERT_EQ(fit.summary.termination, FitTermination::kStable);
+  const LearnerState s = StartLearner(fit, o);
+  ASSERT_EQ(s.size(), fit.parameters.size());
+  EXPECT_NEAR(s.total_points(), fit.summary.n_points, 1e-9);
+  for (int k = 0; k < s.size(); ++k) {
+    const ComponentRecord& r = s.components[static_cast<size_t>(k)];
+    EXPECT_NEAR(r.n, fit.parameters.mixture.priors(k) * fit.summary.n_points, 1e-9);
+    // PC-GMM priors are counts / N: the counts are integers.
+    EXPECT_NEAR(r.n, std::round(r.n), 1e-9);
+    EXPECT_EQ(r.mean, fit.parameters.mixture.means[static_cast<size_t>(k)]);
+    EXPECT_TRUE(r.scatter.isApprox(
+        (r.n - 1.0) * fit.parameters.mixture.covariances[static_cast<size_t>(k)], 1e-12));
+    EXPECT_EQ(r.created_batch, 0);
+    EXPECT_EQ(r.last_merged_batch, -1);
+  }
+  EXPECT_EQ(s.batches_seen, 1);
+  EXPECT_EQ(s.model.metadata.n_points, static_cast<std::uint64_t>(fit.summary.n_points));
+  EXPECT_THAT(MessageOf([&] { StartLearner(s.model, 0.5); }),
+              HasSubstr("StartLearner: n_points = 0.5: must be >= K"));
+  FitResult failed = fit;
+  failed.summary.termination = FitTermination::kUnstable;
+  EXPECT_THAT(MessageOf([&] { StartLearner(failed, o); }),
+              HasSubstr("the fit is unstable, expected a stable model"));
+}
+
+// ---- Storage ----
+
+// A state with every kind of provenance: initial, merged and added components.
+LearnerState UpdatedState() {
+  const LearnerState s0 = InitialState(LeftDemos(0, 3));
+  UpdateResult r = Update(s0, LeftDemos(0, 3, 0.5), BatchOptions(4));
+  EXPECT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  r = Update(r.state, RightDemos(10, 2), BatchOptions(5));
+  EXPECT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  EXPECT_FALSE(r.summary.added.empty());
+  r.state.model.metadata.skill = "reach";
+  r.state.model.metadata.version = 3;
+  r.state.model.metadata.created_at_unix_ms = 1700000000123;
+  return r.state;
+}
+
+void ExpectSameState(const LearnerState& a, const LearnerState& b) {
+  EXPECT_EQ(a.components, b.components);
+  EXPECT_EQ(a.batches_seen, b.batches_seen);
+  EXPECT_EQ(a.model.metadata, b.model.metadata);
+  const LpvDsParameters& p = a.model.params;
+  const LpvDsParameters& q = b.model.params;
+  EXPECT_EQ(p.mixture.priors, q.mixture.priors);
+  EXPECT_EQ(p.mixture.means, q.mixture.means);
+  EXPECT_EQ(p.mixture.covariances, q.mixture.covariances);
+  EXPECT_EQ(p.a, q.a);
+  EXPECT_EQ(p.b, q.b);
+  EXPECT_EQ(p.attractor, q.attractor);
+  EXPECT_EQ(p.lyapunov, q.lyapunov);
+  EXPECT_EQ(p.p, q.p);
+  EXPECT_EQ(p.stability_margin, q.stability_margin);
+}
+
+std::string TempPath(const std::string& name) {
+  return (std::filesystem::path(::testing::TempDir()) / ("incremental_test_" + name)).string();
+}
+
+TEST(LearnerStateStorage, RoundTripsBitForBitInBothEncodings) {
+  const LearnerState state = UpdatedState();
+  bool merged = false, added = false;
+  for (const ComponentRecord& r : state.components) {
+    merged = merged || r.last_merged_batch == 1;
+    added = added || r.created_batch == 2;
+  }
+  EXPECT_TRUE(merged);
+  EXPECT_TRUE(added);
+  ExpectSameState(ParseLearnerState(SerializeLearnerState(state)), state);
+  ExpectSameState(LearnerStateFromJson(LearnerStateToJson(state)), state);
+  for (const char* ext : {".pb", ".json"}) {
+    const std::string path = TempPath(std::string("roundtrip") + ext);
+    SaveLearnerState(state, path);
+    ExpectSameState(LoadLearnerState(path), state);
+    ExpectSameState(LoadLearner(path), state);
+    std::filesystem::remove(path);
+  }
+  const nlohmann::json j = nlohmann::json::parse(LearnerStateToJson(state));
+  EXPECT_EQ(j["format_version"], 1);
+  EXPECT_EQ(j["batches_seen"], "3");  // int64 is a string in Protobuf's JSON mapping
+  EXPECT_EQ(j["components"].size(), state.components.size());
+  EXPECT_TRUE(j["components"][0].contains("scatter"));
+}
+
+TEST(LearnerStateStorage, LoadLearnerAlsoReadsAModelFile) {
+  const FitOptions o = InitialFitOptions();
+  const FitResult fit = FitModel(LeftDemos(0, 2), o);
+  ASSERT_EQ(fit.summary.termination, FitTermination::kStable);
+  const LearnerState expected = StartLearner(fit, o);
+  for (const char* ext : {".pb", ".json"}) {
+    const std::string path = TempPath(std::string("model") + ext);
+    SaveModel(expected.model, path);
+    const LearnerState s = LoadLearner(path);
+    EXPECT_EQ(s.components, expected.components);
+    EXPECT_EQ(s.model.params.mixture.priors, expected.model.params.mixture.priors);
+    // A model file is not a learner state, and says so.
+    EXPECT_THAT(MessageOf([&] { LoadLearnerState(path); }), HasSubstr(path + ": "));
+    ModelFile no_count = expected.model;
+    no_count.metadata.n_points = 0;
+    SaveModel(no_count, path);
+    EXPECT_THAT(MessageOf([&] { LoadLearner(path); }), HasSubstr("the model has no n_points"));
+    std::filesystem::remove(path);
+  }
+  EXPECT_THAT(MessageOf([&] { ParseLearnerState(SerializeModel(expected.model)); }),
+              HasSubstr("format_version is missing"));
+  EXPECT_THAT(MessageOf([&] { LoadLearner(TempPath("missing.pb")); }),
+              HasSubstr("missing.pb: cannot open file"));
+  EXPECT_THAT(MessageOf([&] { LoadLearner(TempPath("model.txt")); }), HasSubstr("use .pb or .bin"));
+}
+
+TEST(LearnerStateStorage, RejectsTruncatedCorruptAndInvalidStates) {
+  const LearnerState state = UpdatedState();
+  const std::string bytes = SerializeLearnerState(state);
+  // Cut anywhere: a parse error, a missing format version, or a broken invariant.
+  for (size_t cut = 0; cut < bytes.size(); cut += std::max<size_t>(1, bytes.size() / 97)) {
+    EXPECT_THROW(ParseLearnerState(std::string_view(bytes).substr(0, cut)), DataError)
+        << "cut at " << cut;
+  }
+  EXPECT_THAT(MessageOf([&] { ParseLearnerState("\xff\xff\xff", {}, "buf"); }),
+              HasSubstr("buf: not a binary Protobuf attractor.v1.LearnerState"));
+  nlohmann::json j = nlohmann::json::parse(LearnerStateToJson(state));
+  j["components"][0]["n"] = -1.0;
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump(), {}, "s.json"); }),
+              HasSubstr("s.json: LearnerState.components[0].n = -1: must be finite and > 0"));
+  j = nlohmann::json::parse(LearnerStateToJson(state));
+  j["components"][1]["scatter"]["rows"] = 3;
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump(), {}, "s.json"); }),
+              HasSubstr("components[1].scatter is 3x2 with 4 values, expected 2x2 with 4"));
+  j = nlohmann::json::parse(LearnerStateToJson(state));
+  j["components"].erase(0);
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }),
+              HasSubstr("records, expected K = "));
+  j = nlohmann::json::parse(LearnerStateToJson(state));
+  j["format_version"] = 2;
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }),
+              HasSubstr("format_version 2 is newer than supported 1"));
+  j = nlohmann::json::parse(LearnerStateToJson(state));
+  j["surprise"] = 1;
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }),
+              HasSubstr("not a Protobuf JSON attractor.v1.LearnerState"));
+  j = nlohmann::json::parse(LearnerStateToJson(state));
+  j["model"]["a"][0]["data"] = {1.0, 0.0, 0.0, 1.0};  // A_0 = I: unstable
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump(), {}, "s.json"); }),
+              HasSubstr("s.json: model: "));
+  LearnerState bad = state;
+  bad.batches_seen = 0;
+  EXPECT_THAT(MessageOf([&] { SerializeLearnerState(bad); }),
+              HasSubstr("LearnerState.batches_seen = 0: must be >= 1"));
+}
+
+// ---- LASA ----
+
+TEST(IncrementalUpdate, LasaTwoBatchesAreStableAndReproduceTheTestDemos) {
+  ATTRACTOR_REQUIRE_DATASET(path, "lasa/Angle.csv");
+  const Demonstrations all = LoadCsv(path);
+  FitOptions fo;
+  fo.optimize.variant = StabilityVariant::kO1;
+  fo.subsample = 2;
+  fo.compute_train_metrics = false;
+  const std::vector<int> first{0, 1}, second{2, 3}, test{4, 5, 6};
+  const FitResult fit = FitModel(all.Select(first), fo);
+  ASSERT_EQ(fit.summary.termination, FitTermination::kStable) << fit.summary.message;
+  const LearnerState s0 = StartLearner(fit, fo);
+  UpdateOptions uo;
+  uo.subsample = 2;
+  const UpdateResult r = Update(s0, all.Select(second), uo);
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  EXPECT_LE(r.summary.k_after, s0.size() + r.summary.k_batch);
+  const LpvDs model(r.state.model.params);
+  MetricsOptions mo;
+  mo.keep_reproductions = false;
+  const Metrics m =
+      ComputeMetrics(model, all.Select(test).AlignEndpoints(model.parameters().attractor), mo);
+  EXPECT_EQ(m.converged_fraction, 1.0);
+  EXPECT_LT(m.e_dot, 0.3);  // a refit on all four demos scores about 0.1
+  std::printf("Angle, 2 batches: K %d -> %d (batch %d), test e_dot %.4f, DTWD %.0f\n", s0.size(),
+              r.summary.k_after, r.summary.k_batch, m.e_dot, m.dtwd);
+}
+
+}  // namespace
+}  // namespace attractor::core
