@@ -18,5 +18,7 @@ void RegisterCluster(CLI::App& app, int* exit_code);
 /// fit, eval, show, convert.
 void RegisterModelCommands(CLI::App& app, int* exit_code);
 void RegisterPlot(CLI::App& app, int* exit_code);
+/// update: incremental learning from a new batch.
+void RegisterUpdate(CLI::App& app, int* exit_code);
 
 }  // namespace attractor::ctl

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   attractor::ctl::RegisterCluster(app, &exit_code);
   attractor::ctl::RegisterModelCommands(app, &exit_code);
   attractor::ctl::RegisterPlot(app, &exit_code);
+  attractor::ctl::RegisterUpdate(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

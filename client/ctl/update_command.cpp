@@ -1,0 +1,197 @@
+// attractorctl update: incremental learning from one new batch of demonstrations (paper
+// section 5). Reads a model file (from `fit` or `update`) or a learner state, writes the updated
+// model (and, with --state-out, the learner state with exact statistics and provenance).
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <limits>
+#include <memory>
+
+#include "attractor/core/error.hpp"
+#include "attractor/core/incremental.hpp"
+#include "attractor/core/model_io.hpp"
+#include "commands.hpp"
+#include "common.hpp"
+
+namespace attractor::ctl {
+namespace {
+
+struct UpdateArgs {
+  std::string model;
+  DataArgs data;
+  double tau = 1.0;
+  std::uint64_t seed = 1;
+  bool reestimate_merged = false;
+  std::string out;
+  std::string state_out;
+  bool json = false;
+};
+
+std::int64_t NowUnixMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// JSON has no infinity: an absent nearest component is null.
+nlohmann::json Finite(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+
+nlohmann::json SummaryJson(const core::UpdateSummary& s) {
+  nlohmann::json merged = nlohmann::json::array();
+  for (const core::MergedComponent& m : s.merged) {
+    merged.push_back({{"model_index", m.model_index},
+                      {"batch_index", m.batch_index},
+                      {"kl_forward", m.kl_forward},
+                      {"kl_backward", m.kl_backward},
+                      {"n_before", m.n_before},
+                      {"n_batch", m.n_batch},
+                      {"a_reestimated", m.a_reestimated}});
+  }
+  nlohmann::json added = nlohmann::json::array();
+  for (const core::AddedComponent& a : s.added) {
+    added.push_back({{"model_index", a.model_index},
+                     {"batch_index", a.batch_index},
+                     {"n", a.n},
+                     {"nearest_existing", a.nearest_existing},
+                     {"nearest_kl", Finite(a.nearest_kl)},
+                     {"reason", a.reason}});
+  }
+  nlohmann::json kept = nlohmann::json::array();
+  for (const core::KeptComponent& k : s.kept) {
+    kept.push_back({{"model_index", k.model_index},
+                    {"nearest_batch", k.nearest_batch},
+                    {"nearest_kl", Finite(k.nearest_kl)},
+                    {"reason", k.reason}});
+  }
+  return {{"termination", std::string(core::ToString(s.termination))},
+          {"message", s.message},
+          {"batch", s.batch},
+          {"K_before", s.k_before},
+          {"K_batch", s.k_batch},
+          {"K_after", s.k_after},
+          {"merged", merged},
+          {"added", added},
+          {"kept", kept},
+          {"stable", s.stable},
+          {"worst_eigenvalue", Finite(s.stability.worst)},
+          {"optimized", s.optimized},
+          {"solver_status", s.optimize.solver_status},
+          {"n_points", s.n_points},
+          {"n_demos", s.n_demos},
+          {"attractor_offset", s.attractor_offset},
+          {"attractor_limit", s.attractor_limit},
+          {"seconds_cluster", s.seconds_cluster},
+          {"seconds_match", s.seconds_match},
+          {"seconds_optimize", s.seconds_optimize},
+          {"seconds_total", s.seconds_total}};
+}
+
+void PrintSummary(const core::UpdateSummary& s) {
+  std::printf("%s\n", s.message.c_str());
+  std::printf(
+      "batch: %d points of %d demos, PC-GMM K = %d in %.3f s; attractor offset %.4g "
+      "(limit %.4g)\n",
+      s.n_points, s.n_demos, s.k_batch, s.seconds_cluster, s.attractor_offset, s.attractor_limit);
+  for (const core::MergedComponent& m : s.merged) {
+    std::printf(
+        "  merged: batch %d into component %d (KL old||new %.4g, new||old %.4g; n %.0f + "
+        "%.0f)%s\n",
+        m.batch_index, m.model_index, m.kl_forward, m.kl_backward, m.n_before, m.n_batch,
+        m.a_reestimated ? ", A re-estimated" : "");
+  }
+  for (const core::AddedComponent& a : s.added) {
+    std::printf("  added:  batch %d as component %d (n %.0f): %s\n", a.batch_index, a.model_index,
+                a.n, a.reason.c_str());
+  }
+  for (const core::KeptComponent& k : s.kept) {
+    std::printf("  kept:   component %d: %s\n", k.model_index, k.reason.c_str());
+  }
+  if (s.optimized) {
+    std::printf("A_k of the new components (%s): %s, %d iterations, %.3f s\n",
+                std::string(core::ToString(s.optimize.variant_used)).c_str(),
+                s.optimize.solver_status.c_str(), s.optimize.iterations, s.seconds_optimize);
+  } else {
+    std::printf("no new component: every A_k unchanged, no solve\n");
+  }
+  std::printf("total %.3f s\n", s.seconds_total);
+}
+
+int RunUpdate(const UpdateArgs& a) {
+  const core::LearnerState state = core::LoadLearner(a.model);
+  // Learn at every S-th sample (Update sub-samples after aligning the end points).
+  DataArgs full = a.data;
+  full.subsample = 1;
+  const core::Demonstrations demos = LoadDemos(full);
+  core::UpdateOptions o;
+  o.tau = a.tau;
+  o.subsample = a.data.subsample;
+  o.pcgmm.seed = a.seed;
+  o.reestimate_merged = a.reestimate_merged;
+  const core::UpdateResult r = core::Update(state, demos, o);
+  const core::UpdateSummary& s = r.summary;
+  const bool updated = s.termination == core::UpdateTermination::kUpdated;
+  if (updated) {
+    core::ModelFile file = r.state.model;
+    file.metadata.created_at_unix_ms = NowUnixMs();
+    file.metadata.seed = a.seed;
+    file.metadata.metrics.fit_time_s = s.seconds_total;
+    file.metadata.notes = "attractorctl update --model " + a.model + " --data " + a.data.path +
+                          (a.data.demos.empty() ? "" : " --demos " + a.data.demos) +
+                          " --subsample " + std::to_string(a.data.subsample) + " (batch " +
+                          std::to_string(s.batch) + ")";
+    core::SaveModel(file, a.out);
+    if (!a.state_out.empty()) {
+      core::LearnerState next = r.state;
+      next.model = file;
+      core::SaveLearnerState(next, a.state_out);
+    }
+  }
+  if (a.json) {
+    nlohmann::json j = SummaryJson(s);
+    j["seed"] = a.seed;
+    j["tau"] = a.tau;
+    j["out"] = updated ? nlohmann::json(a.out) : nlohmann::json(nullptr);
+    j["state_out"] =
+        updated && !a.state_out.empty() ? nlohmann::json(a.state_out) : nlohmann::json(nullptr);
+    std::cout << j.dump() << "\n";
+  } else {
+    PrintSummary(s);
+    if (updated) {
+      std::printf("model written to %s\n", a.out.c_str());
+      if (!a.state_out.empty()) std::printf("learner state written to %s\n", a.state_out.c_str());
+    }
+  }
+  if (!updated) {
+    std::fprintf(stderr, "attractorctl: model not written: %s\n", s.message.c_str());
+    return kExitFailed;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterUpdate(CLI::App& app, int* exit_code) {
+  auto args = std::make_shared<UpdateArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "update", "Update a model from a new batch of demonstrations (incremental learning)");
+  cmd->add_option("--model", args->model,
+                  "Model file (.pb or .json, from fit or update) or learner state (--state-out)")
+      ->required();
+  AddDataOptions(cmd, &args->data);
+  cmd->add_option("--tau", args->tau,
+                  "KL threshold: a new component merges with an existing one when either KL "
+                  "divergence is below it (default 1)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--seed", args->seed, "Random seed of the batch's PC-GMM");
+  cmd->add_flag("--reestimate-merged", args->reestimate_merged,
+                "Also re-estimate the A_k of merged components on the batch");
+  cmd->add_option("--out", args->out, "Updated model file: .pb (binary) or .json")->required();
+  cmd->add_option("--state-out", args->state_out,
+                  "Also write the learner state (exact statistics and provenance; pass it as "
+                  "--model next time)");
+  cmd->add_flag("--json", args->json, "Print one JSON object");
+  cmd->callback([args, exit_code] { *exit_code = RunUpdate(*args); });
+}
+
+}  // namespace attractor::ctl
