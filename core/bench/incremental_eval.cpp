@@ -1,0 +1,299 @@
+// Incremental learning on the LASA motions (paper section 5): the 4 training demos arrive as
+// 2 batches (demos 0-1, then 2-3) or as 4 batches of one demo; each incremental model is compared
+// with a full refit on all 4 demos (test e_dot and DTWD on demos 4-6, the README's protocol).
+// Then the demos 0..6 arrive one per batch, and the time of each update is compared with the time
+// of a refit on all the demos seen so far, as the history grows to 7 batches.
+// Sub-sampling 2, PC-GMM, seed 1. Prints Markdown tables; exits non-zero if an update does not
+// return a stable model or a reproduction of a test demo fails to converge.
+//   build/release/core/incremental_eval [--motions Angle,CShape] [--variant o1|o3] [--tau 1]
+//                                       [--repeats 3] [--json FILE]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "attractor/core/incremental.hpp"
+#include "attractor/core/metrics.hpp"
+#include "attractor/core/pipeline.hpp"
+
+namespace {
+
+using namespace attractor::core;
+using Clock = std::chrono::steady_clock;
+
+constexpr int kMaxBatches = 7;
+
+double Since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+std::vector<std::string> Split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+struct Scored {
+  int k = 0;
+  bool ok = false;  // stable model (every update kUpdated)
+  double e_dot = 0.0, dtwd = 0.0, converged = 0.0;
+  double seconds = 0.0;  // total learning time (all batches)
+};
+
+struct Config {
+  FitOptions fit;
+  UpdateOptions update;
+};
+
+Metrics Test(const LpvDsParameters& params, const Demonstrations& test) {
+  const LpvDs model(params);
+  MetricsOptions mo;
+  mo.keep_reproductions = false;
+  return ComputeMetrics(model, test.AlignEndpoints(params.attractor), mo);
+}
+
+// First batch by FitModel, the others by Update. Returns the final state; `ok` false on any
+// failure. Per-batch seconds and K go to the optional vectors.
+LearnerState LearnInBatches(const Demonstrations& all, const std::vector<std::vector<int>>& batches,
+                            const Config& c, bool* ok, std::vector<double>* seconds,
+                            std::vector<int>* k) {
+  *ok = true;
+  auto t0 = Clock::now();
+  const FitResult fit = FitModel(all.Select(batches[0]), c.fit);
+  const double s0 = Since(t0);
+  if (fit.summary.termination != FitTermination::kStable) {
+    std::fprintf(stderr, "initial fit: %s\n", fit.summary.message.c_str());
+    *ok = false;
+    return {};
+  }
+  LearnerState state = StartLearner(fit, c.fit);
+  if (seconds != nullptr) seconds->push_back(s0);
+  if (k != nullptr) k->push_back(state.size());
+  for (size_t b = 1; b < batches.size(); ++b) {
+    t0 = Clock::now();
+    const UpdateResult r = Update(state, all.Select(batches[b]), c.update);
+    const double sb = Since(t0);
+    if (r.summary.termination != UpdateTermination::kUpdated) {
+      std::fprintf(stderr, "batch %zu: %s\n", b, r.summary.message.c_str());
+      *ok = false;
+      return state;
+    }
+    state = r.state;
+    if (seconds != nullptr) seconds->push_back(sb);
+    if (k != nullptr) k->push_back(state.size());
+  }
+  return state;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const char* env = std::getenv("ATTRACTOR_DATASETS");
+  const std::string dir =
+      std::string(env != nullptr && *env ? env : ATTRACTOR_DEFAULT_DATASETS) + "/lasa";
+  std::vector<std::string> motions;
+  std::string json_path, variant = "o1";
+  double tau = 1.0;
+  int repeats = 3;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string flag = argv[i];
+    if (flag == "--motions") {
+      motions = Split(argv[i + 1]);
+    } else if (flag == "--variant") {
+      variant = argv[i + 1];
+    } else if (flag == "--tau") {
+      tau = std::atof(argv[i + 1]);
+    } else if (flag == "--repeats") {
+      repeats = std::max(1, std::atoi(argv[i + 1]));
+    } else if (flag == "--json") {
+      json_path = argv[i + 1];
+    } else {
+      std::fprintf(stderr, "unknown flag %s\n", flag.c_str());
+      return 2;
+    }
+  }
+  if (!std::filesystem::exists(dir)) {
+    std::fprintf(stderr, "incremental_eval: %s not found (set ATTRACTOR_DATASETS)\n", dir.c_str());
+    return 2;
+  }
+  if (motions.empty()) {
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() == ".csv") motions.push_back(e.path().stem().string());
+    }
+    std::sort(motions.begin(), motions.end());
+  }
+
+  Config c;
+  c.fit.method = ClusterMethod::kPcgmm;
+  c.fit.optimize.variant = ParseStabilityVariant(variant);
+  c.fit.subsample = 2;
+  c.fit.seed = 1;
+  c.fit.compute_train_metrics = false;
+  c.update.subsample = 2;
+  c.update.tau = tau;
+  c.update.pcgmm.seed = 1;
+
+  const std::vector<int> test_ids{4, 5, 6};
+  const std::vector<std::vector<int>> two{{0, 1}, {2, 3}}, four{{0}, {1}, {2}, {3}};
+  std::vector<std::vector<int>> seven;
+  for (int d = 0; d < kMaxBatches; ++d) seven.push_back({d});
+
+  bool all_good = true;
+  nlohmann::json out = nlohmann::json::object();
+  std::printf(
+      "\n### Incremental vs full refit (PC-GMM + %s, tau %g; train demos 0-3 sub-sampled "
+      "by 2, test demos 4-6)\n\n",
+      variant.c_str(), tau);
+  std::printf(
+      "| motion | K refit | e_dot refit | DTWD refit | K 2 batches | e_dot 2b | DTWD 2b | "
+      "K 4 batches | e_dot 4b | DTWD 4b | converged |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::vector<Scored> mean(3);
+  // Per batch count b (1..7): update time of the b-th batch and refit time on demos 0..b-1.
+  std::vector<double> t_update(kMaxBatches, 0.0), t_refit(kMaxBatches, 0.0);
+  std::vector<double> k_inc(kMaxBatches, 0.0), k_refit(kMaxBatches, 0.0);
+  for (const std::string& motion : motions) {
+    const Demonstrations all = LoadCsv(dir + "/" + motion + ".csv");
+    const Demonstrations test = all.Select(test_ids);
+    std::vector<Scored> row(3);
+    // Full refit on the 4 demos.
+    {
+      const std::vector<int> ids{0, 1, 2, 3};
+      const auto t0 = Clock::now();
+      const FitResult fit = FitModel(all.Select(ids), c.fit);
+      row[0].seconds = Since(t0);
+      row[0].ok = fit.summary.termination == FitTermination::kStable;
+      row[0].k = fit.parameters.size();
+      if (row[0].ok) {
+        const Metrics m = Test(fit.parameters, test);
+        row[0].e_dot = m.e_dot;
+        row[0].dtwd = m.dtwd;
+        row[0].converged = m.converged_fraction;
+      }
+    }
+    // 2 and 4 batches.
+    const std::vector<std::vector<int>>* schedules[2] = {&two, &four};
+    for (int s = 0; s < 2; ++s) {
+      std::vector<double> secs;
+      const LearnerState st = LearnInBatches(all, *schedules[s], c, &row[s + 1].ok, &secs, nullptr);
+      for (double v : secs) row[s + 1].seconds += v;
+      if (row[s + 1].ok) {
+        row[s + 1].k = st.size();
+        const Metrics m = Test(st.model.params, test);
+        row[s + 1].e_dot = m.e_dot;
+        row[s + 1].dtwd = m.dtwd;
+        row[s + 1].converged = m.converged_fraction;
+      }
+    }
+    int converged = 0, total = 0;
+    for (const Scored& r : row) {
+      all_good = all_good && r.ok && r.converged == 1.0;
+      converged += static_cast<int>(std::lround(3.0 * r.converged));
+      total += 3;
+    }
+    std::printf("| %s | %d | %.4f | %.0f | %d | %.4f | %.0f | %d | %.4f | %.0f | %d/%d |\n",
+                motion.c_str(), row[0].k, row[0].e_dot, row[0].dtwd, row[1].k, row[1].e_dot,
+                row[1].dtwd, row[2].k, row[2].e_dot, row[2].dtwd, converged, total);
+    std::fflush(stdout);
+    const char* names[3] = {"refit", "batches2", "batches4"};
+    for (int s = 0; s < 3; ++s) {
+      out[motion][names[s]] = {{"K", row[s].k},
+                               {"ok", row[s].ok},
+                               {"edot", row[s].e_dot},
+                               {"dtwd", row[s].dtwd},
+                               {"converged", row[s].converged},
+                               {"seconds", row[s].seconds}};
+      mean[s].k += row[s].k;
+      mean[s].e_dot += row[s].e_dot;
+      mean[s].dtwd += row[s].dtwd;
+      mean[s].seconds += row[s].seconds;
+    }
+
+    // History growing to 7 batches of one demo: update time vs refit time.
+    // Times are the minimum over `repeats` runs (the machine is shared); results are identical.
+    bool ok = true;
+    std::vector<double> secs;
+    std::vector<int> ks;
+    for (int rep = 0; rep < repeats; ++rep) {
+      bool ok_rep = false;
+      std::vector<double> secs_rep;
+      std::vector<int> ks_rep;
+      LearnInBatches(all, seven, c, &ok_rep, &secs_rep, &ks_rep);
+      ok = ok && ok_rep;
+      if (rep == 0) {
+        secs = secs_rep;
+        ks = ks_rep;
+      }
+      for (size_t b = 0; b < secs.size() && b < secs_rep.size(); ++b) {
+        secs[b] = std::min(secs[b], secs_rep[b]);
+      }
+    }
+    all_good = all_good && ok;
+    nlohmann::json hist = nlohmann::json::array();
+    for (int b = 0; b < static_cast<int>(secs.size()); ++b) {
+      std::vector<int> ids;
+      for (int d = 0; d <= b; ++d) ids.push_back(d);
+      FitResult fit;
+      double refit = 1e300;
+      for (int rep = 0; rep < repeats; ++rep) {
+        const auto t0 = Clock::now();
+        fit = FitModel(all.Select(ids), c.fit);
+        refit = std::min(refit, Since(t0));
+      }
+      t_update[static_cast<size_t>(b)] += secs[static_cast<size_t>(b)];
+      t_refit[static_cast<size_t>(b)] += refit;
+      k_inc[static_cast<size_t>(b)] += ks[static_cast<size_t>(b)];
+      k_refit[static_cast<size_t>(b)] += fit.parameters.size();
+      hist.push_back({{"batches", b + 1},
+                      {"K_incremental", ks[static_cast<size_t>(b)]},
+                      {"K_refit", fit.parameters.size()},
+                      {"seconds_update", secs[static_cast<size_t>(b)]},
+                      {"seconds_refit", refit}});
+    }
+    out[motion]["history"] = hist;
+  }
+  const double n = static_cast<double>(motions.size());
+  std::printf("| **mean** | %.1f | %.4f | %.0f | %.1f | %.4f | %.0f | %.1f | %.4f | %.0f | |\n",
+              mean[0].k / n, mean[0].e_dot / n, mean[0].dtwd / n, mean[1].k / n, mean[1].e_dot / n,
+              mean[1].dtwd / n, mean[2].k / n, mean[2].e_dot / n, mean[2].dtwd / n);
+  std::printf(
+      "\nMean learning time per motion: refit on 4 demos %.3f s; 2 batches %.3f s in "
+      "all; 4 batches %.3f s in all.\n",
+      mean[0].seconds / n, mean[1].seconds / n, mean[2].seconds / n);
+
+  std::printf(
+      "\n### Update time vs refit time as the history grows (one demo per batch, mean "
+      "over %zu motions)\n\n",
+      motions.size());
+  std::printf(
+      "| batches seen | K incremental | K refit | update of the last batch [s] | refit "
+      "on all demos seen [s] | refit / update |\n");
+  std::printf("|---|---|---|---|---|---|\n");
+  nlohmann::json history = nlohmann::json::array();
+  for (int b = 0; b < kMaxBatches; ++b) {
+    const auto sb = static_cast<size_t>(b);
+    std::printf("| %d%s | %.1f | %.1f | %.3f | %.3f | %.1f |\n", b + 1,
+                b == 0 ? " (initial fit)" : "", k_inc[sb] / n, k_refit[sb] / n, t_update[sb] / n,
+                t_refit[sb] / n, t_refit[sb] / std::max(t_update[sb], 1e-12));
+    history.push_back({{"batches", b + 1},
+                       {"K_incremental", k_inc[sb] / n},
+                       {"K_refit", k_refit[sb] / n},
+                       {"seconds_update", t_update[sb] / n},
+                       {"seconds_refit", t_refit[sb] / n}});
+  }
+  out["mean_history"] = history;
+  if (!json_path.empty()) std::ofstream(json_path) << out.dump(1) << "\n";
+  std::printf("\n%s\n", all_good ? "every update stable, all test reproductions converged"
+                                 : "SOME UPDATE FAILED OR SOME REPRODUCTION DID NOT CONVERGE");
+  return all_good ? 0 : 1;
+}
