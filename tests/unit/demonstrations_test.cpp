@@ -606,7 +606,8 @@ TEST(CsvErrorTest, CannotOpen) {
     ADD_FAILURE() << "no DataError";
   } catch (const DataError& e) {
     EXPECT_EQ(e.file(), missing);
-    EXPECT_THAT(e.what(), HasSubstr(missing + ":0:0: cannot open file"));
+    EXPECT_THAT(e.what(), HasSubstr(missing + ": cannot open file"));  // file-level: no line:column
+    EXPECT_EQ(e.line(), 0);
   }
   try {
     LoadCsv(::testing::TempDir());
