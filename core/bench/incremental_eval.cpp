@@ -4,10 +4,13 @@
 // Then the demos 0..6 arrive one per batch, and the time of each update is compared with the time
 // of a refit on all the demos seen so far, as the history grows to 7 batches.
 // Sub-sampling 2, PC-GMM, seed 1. Prints Markdown tables; exits non-zero if an update does not
-// return a stable model or a reproduction of a test demo fails to converge.
+// return a stable model or a reproduction of a test demo fails to converge within the protocol's
+// 20,000 steps (100 s). A stable model can take longer: with O3, P is estimated from the first
+// batch and kept, and a P fitted to one demo can leave slow regions for the later components.
 //   build/release/core/incremental_eval [--motions Angle,CShape] [--variant o1|o3] [--tau 1]
 //                                       [--repeats 3] [--json FILE]
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -146,6 +149,7 @@ int main(int argc, char** argv) {
   const std::vector<int> test_ids{4, 5, 6};
   const std::vector<std::vector<int>> two{{0, 1}, {2, 3}}, four{{0}, {1}, {2}, {3}};
   std::vector<std::vector<int>> seven;
+  seven.reserve(kMaxBatches);
   for (int d = 0; d < kMaxBatches; ++d) seven.push_back({d});
 
   bool all_good = true;
@@ -156,7 +160,7 @@ int main(int argc, char** argv) {
       variant.c_str(), tau);
   std::printf(
       "| motion | K refit | e_dot refit | DTWD refit | K 2 batches | e_dot 2b | DTWD 2b | "
-      "K 4 batches | e_dot 4b | DTWD 4b | converged |\n");
+      "K 4 batches | e_dot 4b | DTWD 4b | converged refit/2b/4b |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
   std::vector<Scored> mean(3);
   // Per batch count b (1..7): update time of the b-th batch and refit time on demos 0..b-1.
@@ -182,10 +186,11 @@ int main(int argc, char** argv) {
       }
     }
     // 2 and 4 batches.
-    const std::vector<std::vector<int>>* schedules[2] = {&two, &four};
+    const std::array<const std::vector<std::vector<int>>*, 2> schedules{&two, &four};
     for (int s = 0; s < 2; ++s) {
       std::vector<double> secs;
-      const LearnerState st = LearnInBatches(all, *schedules[s], c, &row[s + 1].ok, &secs, nullptr);
+      const LearnerState st = LearnInBatches(all, *schedules[static_cast<size_t>(s)], c,
+                                             &row[s + 1].ok, &secs, nullptr);
       for (double v : secs) row[s + 1].seconds += v;
       if (row[s + 1].ok) {
         row[s + 1].k = st.size();
@@ -195,24 +200,24 @@ int main(int argc, char** argv) {
         row[s + 1].converged = m.converged_fraction;
       }
     }
-    int converged = 0, total = 0;
-    for (const Scored& r : row) {
-      all_good = all_good && r.ok && r.converged == 1.0;
-      converged += static_cast<int>(std::lround(3.0 * r.converged));
-      total += 3;
+    std::array<int, 3> converged{};
+    for (size_t s = 0; s < row.size(); ++s) {
+      all_good = all_good && row[s].ok && row[s].converged == 1.0;
+      converged[s] = static_cast<int>(std::lround(3.0 * row[s].converged));
     }
-    std::printf("| %s | %d | %.4f | %.0f | %d | %.4f | %.0f | %d | %.4f | %.0f | %d/%d |\n",
+    std::printf("| %s | %d | %.4f | %.0f | %d | %.4f | %.0f | %d | %.4f | %.0f | %d/%d/%d |\n",
                 motion.c_str(), row[0].k, row[0].e_dot, row[0].dtwd, row[1].k, row[1].e_dot,
-                row[1].dtwd, row[2].k, row[2].e_dot, row[2].dtwd, converged, total);
+                row[1].dtwd, row[2].k, row[2].e_dot, row[2].dtwd, converged[0], converged[1],
+                converged[2]);
     std::fflush(stdout);
-    const char* names[3] = {"refit", "batches2", "batches4"};
+    const std::array<const char*, 3> names{"refit", "batches2", "batches4"};
     for (int s = 0; s < 3; ++s) {
-      out[motion][names[s]] = {{"K", row[s].k},
-                               {"ok", row[s].ok},
-                               {"edot", row[s].e_dot},
-                               {"dtwd", row[s].dtwd},
-                               {"converged", row[s].converged},
-                               {"seconds", row[s].seconds}};
+      out[motion][names[static_cast<size_t>(s)]] = {{"K", row[s].k},
+                                                    {"ok", row[s].ok},
+                                                    {"edot", row[s].e_dot},
+                                                    {"dtwd", row[s].dtwd},
+                                                    {"converged", row[s].converged},
+                                                    {"seconds", row[s].seconds}};
       mean[s].k += row[s].k;
       mean[s].e_dot += row[s].e_dot;
       mean[s].dtwd += row[s].dtwd;
@@ -273,8 +278,8 @@ int main(int argc, char** argv) {
 
   std::printf(
       "\n### Update time vs refit time as the history grows (one demo per batch, mean "
-      "over %zu motions)\n\n",
-      motions.size());
+      "over %zu motions, each time the minimum of %d runs)\n\n",
+      motions.size(), repeats);
   std::printf(
       "| batches seen | K incremental | K refit | update of the last batch [s] | refit "
       "on all demos seen [s] | refit / update |\n");
