@@ -4,7 +4,8 @@
 #   2. clusters the training demos with the PC-GMM and prints the mixture;
 #   3. learns a stable LPV-DS (PC-GMM + O3 through Ipopt), writes the model file;
 #   4. evaluates it on held-out demos (RMSE, e_dot, DTWD, convergence);
-#   5. plots it (streamlines, ellipses, demos, reproductions) to a PNG.
+#   5. updates it incrementally from a new batch (KL merge + O1/O3 with old components fixed);
+#   6. plots it (streamlines, ellipses, demos, reproductions) to a PNG.
 # The daemon (attractord), the simulated robot and the controller over DDS do not exist yet;
 # when they do, this script will start them on loopback instead.
 #   MOTION      LASA motion name (default: Angle)
@@ -37,10 +38,16 @@ echo "== 2. LPV-DS (PC-GMM + O3) -> $out/$motion.pb"
 
 echo
 echo "== 3. Evaluation on the held-out demos 4-6"
-"$ctl" eval --model "$out/$motion.pb" --data "$csv" --demos 4-6 --subsample 2
+"$ctl" eval --model "$out/$motion.pb" --data "$csv" --demos 4-6
 
 echo
-echo "== 4. Plot -> $out/$motion.png"
+echo "== 4. Incremental update with demos 4-5 (the new batch alone), then evaluation on demo 6"
+"$ctl" update --model "$out/$motion.pb" --data "$csv" --demos 4,5 --subsample 2 --seed 1 \
+  --out "$out/$motion-v2.pb"
+"$ctl" eval --model "$out/$motion-v2.pb" --data "$csv" --demos 6
+
+echo
+echo "== 5. Plot -> $out/$motion.png"
 "$ctl" plot --model "$out/$motion.pb" --data "$csv" --out "$out/$motion.png"
 "$ctl" convert --in "$out/$motion.pb" --out "$out/$motion.json"
 
