@@ -15,6 +15,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/core/incremental.hpp"
 #include "attractor/core/model_io.hpp"
+#include "file_io_internal.hpp"
 
 namespace attractor::core {
 namespace {
@@ -144,51 +145,10 @@ std::string SerializeBinary(const pb::LearnerState& message) {
   return out;
 }
 
-std::string ReadFile(const std::string& path, const LoadOptions& options) {
-  options.Validate();
-  std::error_code ec;
-  const auto status = std::filesystem::status(path, ec);
-  if (ec || !std::filesystem::exists(status)) {
-    Fail(path, "cannot open file: " + (ec ? ec.message() : std::string("no such file")));
-  }
-  if (!std::filesystem::is_regular_file(status)) Fail(path, "cannot open file: not a regular file");
-  const std::uintmax_t size = std::filesystem::file_size(path, ec);
-  if (ec) Fail(path, "cannot read file size: " + ec.message());
-  if (size > static_cast<std::uintmax_t>(options.max_bytes)) {
-    Fail(path, "size " + std::to_string(size) +
-                   " bytes exceeds LoadOptions.max_bytes = " + std::to_string(options.max_bytes));
-  }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) Fail(path, "cannot open file for reading");
-  std::string content(static_cast<size_t>(size), '\0');
-  in.read(content.data(), static_cast<std::streamsize>(size));
-  if (in.gcount() != static_cast<std::streamsize>(size)) Fail(path, "read error");
-  return content;
-}
-
-void WriteFileAtomic(const std::string& path, const std::string& content) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error("cannot write '" + path + "': cannot create '" + tmp + "'");
-    out.write(content.data(), static_cast<std::streamsize>(content.size()));
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      std::filesystem::remove(tmp, ignored);
-      throw Error("cannot write '" + path + "': write to '" + tmp + "' failed");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::error_code ignored;
-    std::filesystem::remove(tmp, ignored);
-    throw Error("cannot write '" + path + "': rename from '" + tmp + "' failed: " + ec.message());
-  }
-}
-
 }  // namespace
+
+using internal::ReadFile;
+using internal::WriteFileAtomic;
 
 std::string SerializeLearnerState(const LearnerState& state) {
   return SerializeBinary(ToProto(state));

@@ -1,5 +1,7 @@
 #include "attractor/core/model_io.hpp"
 
+#include "file_io_internal.hpp"
+
 #include <google/protobuf/stubs/logging.h>
 #include <google/protobuf/util/json_util.h>
 
@@ -616,6 +618,10 @@ Result Convert(const std::string& source, Fn&& convert) {
   }
 }
 
+}  // namespace
+
+namespace internal {
+
 std::string ReadFile(const std::string& path, const LoadOptions& options) {
   options.Validate();
   std::error_code ec;
@@ -660,7 +666,10 @@ void WriteFileAtomic(const std::string& path, const std::string& content) {
   }
 }
 
-}  // namespace
+}  // namespace internal
+
+using internal::ReadFile;
+using internal::WriteFileAtomic;
 
 void LoadOptions::Validate() const {
   ATTRACTOR_THROW_UNLESS(max_bytes > 0 && max_bytes <= INT_MAX,
