@@ -1,6 +1,28 @@
-# attractorctl: the command-line tool (offline learning now; the admin CLI of the daemon later).
+# The client side: attractor_client (robot-side library: model subscriber and evaluator, batch
+# publisher with its outbox, admin client), the examples (a simulated robot and a controller)
+# and attractorctl, the operator's command line.
+file(GLOB ATTRACTOR_CLIENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(attractor_client ${ATTRACTOR_CLIENT_SOURCES})
+add_library(attractor::client ALIAS attractor_client)
+target_include_directories(attractor_client
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(attractor_client PUBLIC attractor::core attractor::dds
+                      PRIVATE spdlog::spdlog Threads::Threads)
+attractor_set_warnings(attractor_client)
+
 file(GLOB ATTRACTORCTL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ctl/*.cpp)
 add_executable(attractorctl ${ATTRACTORCTL_SOURCES})
-target_link_libraries(attractorctl PRIVATE attractor::core CLI11::CLI11 nlohmann_json::nlohmann_json
-                      spdlog::spdlog)
+target_link_libraries(attractorctl PRIVATE attractor::core attractor::client CLI11::CLI11
+                      nlohmann_json::nlohmann_json spdlog::spdlog)
 attractor_set_warnings(attractorctl)
+
+# Examples: every client/examples/<name>.cpp is the program attractor_<name>.
+file(GLOB ATTRACTOR_EXAMPLES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/examples/*.cpp)
+foreach(source ${ATTRACTOR_EXAMPLES})
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(attractor_${name} ${source})
+  target_link_libraries(attractor_${name} PRIVATE attractor::client CLI11::CLI11
+                        nlohmann_json::nlohmann_json spdlog::spdlog)
+  attractor_set_warnings(attractor_${name})
+endforeach()

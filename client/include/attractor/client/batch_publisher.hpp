@@ -1,0 +1,87 @@
+#pragma once
+/// @file batch_publisher.hpp
+/// Robot side: publish batches of demonstrations and wait for the daemon's acknowledgements,
+/// through an outbox that re-sends every batch until it is acknowledged.
+///
+/// DDS reliability covers a lost packet, not a restart of either side, and a reader that a writer
+/// has not discovered yet misses what the writer sends. So the publisher re-sends a batch (same
+/// producer id: robot, epoch, sequence) every resend_interval until an acknowledgement for that
+/// id arrives; the daemon stores a batch once and answers repeats with DUPLICATE. An ack with
+/// DUPLICATE for a batch this publisher has sent more than once means "accepted earlier": it is
+/// reported as kAccepted with `resent` set. With an outbox folder, unacknowledged batches are
+/// also kept on disk (one Protobuf file per batch, written atomically) and re-sent after the
+/// robot restarts (ResendOutbox).
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "attractor/core/model_io.hpp"
+#include "attractor/dds/entity.hpp"
+
+namespace attractor::client {
+
+enum class AckStatus {
+  kAccepted,   ///< Validated and persisted by the daemon.
+  kDuplicate,  ///< The daemon already had this batch id (sent before by someone).
+  kRejected,   ///< Invalid: reason says why (field, value, rule).
+  kTimeout,    ///< No acknowledgement within the timeout.
+};
+std::string_view ToString(AckStatus status);  ///< "accepted", "duplicate", "rejected", "timeout"
+
+struct AckResult {
+  AckStatus status = AckStatus::kTimeout;
+  std::string reason;              ///< The daemon's reason ("" when accepted).
+  std::uint64_t model_version = 0;  ///< As in BatchAck (0 = not yet known).
+  int sends = 0;                   ///< How many times the batch was written.
+  bool resent = false;             ///< sends > 1.
+  core::BatchId id;
+};
+
+struct BatchPublisherOptions {
+  std::string robot;  ///< Producer id, required (dds::ValidateId).
+  /// Producer epoch; unset = the current Unix time in nanoseconds at construction.
+  std::optional<std::uint64_t> epoch;
+  /// First sequence number used by Submit when the batch's own id is not set.
+  std::uint64_t first_sequence = 1;
+  std::chrono::milliseconds resend_interval{1000};  ///< > 0.
+  /// Keep unacknowledged batches here (created if missing); empty = in memory only.
+  std::filesystem::path outbox_dir;
+  std::string frame_id;  ///< header.frame_id of the batches.
+  /// Send velocities (true) or let the daemon derive them (false).
+  bool send_velocities = true;
+  void Validate() const;  ///< @throws core::InvalidArgument naming the field.
+};
+
+class BatchPublisher {
+ public:
+  /// Creates the batch writer and the ack reader. `participant` must outlive this object.
+  BatchPublisher(const dds::Participant& participant, BatchPublisherOptions options);
+  ~BatchPublisher();
+  BatchPublisher(const BatchPublisher&) = delete;
+  BatchPublisher& operator=(const BatchPublisher&) = delete;
+
+  /// Publishes `demos` as one batch of `skill` with the next sequence number of this publisher
+  /// (or the explicit `id` when given: robot must equal options.robot), and blocks until it is
+  /// acknowledged or `timeout` passes (re-sending meanwhile). Waits without sleeping (waitset on
+  /// the ack reader). @throws core::InvalidArgument for an invalid skill or an empty batch.
+  AckResult Submit(const std::string& skill, const core::Demonstrations& demos,
+                   std::chrono::nanoseconds timeout, std::optional<core::BatchId> id = {});
+
+  /// Re-sends every batch left in the outbox folder (from an earlier run) until acknowledged or
+  /// timeout; returns one result per batch, oldest first.
+  std::vector<AckResult> ResendOutbox(std::chrono::nanoseconds timeout);
+
+  const BatchPublisherOptions& options() const;
+  std::uint64_t epoch() const;
+  std::uint64_t next_sequence() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace attractor::client
