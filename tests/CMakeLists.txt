@@ -26,16 +26,29 @@ foreach(src ${ATTRACTOR_UNIT_TESTS})
   attractor_add_test(${name} SOURCES ${src} LIBS rapidcheck nlohmann_json::nlohmann_json)
 endforeach()
 
-# Tests of the daemon library link it as well.
-foreach(name store_test)
-  if(TARGET ${name})
-    target_link_libraries(${name} PRIVATE attractor::server)
-  endif()
+# Every unit test may use the daemon library, the DDS layer and the client library, and the
+# loopback Cyclone configuration (tests/support/dds_env.hpp).
+foreach(src ${ATTRACTOR_UNIT_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  target_link_libraries(${name} PRIVATE attractor::server attractor::dds attractor::client)
+  target_compile_definitions(${name} PRIVATE
+    ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
 endforeach()
 
-# dds_test also needs the DDS layer and the loopback Cyclone configuration.
-if(TARGET dds_test)
-  target_link_libraries(dds_test PRIVATE attractor::dds)
-  target_compile_definitions(dds_test PRIVATE
-    ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
-endif()
+# Integration tests: every tests/integration/<name>_test.cpp runs real processes (attractord,
+# attractorctl, the examples) over loopback DDS; it finds them through these definitions.
+file(GLOB ATTRACTOR_INTEGRATION_TESTS CONFIGURE_DEPENDS
+     ${CMAKE_CURRENT_SOURCE_DIR}/integration/*_test.cpp)
+foreach(src ${ATTRACTOR_INTEGRATION_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  attractor_add_test(${name} SOURCES ${src}
+                     LIBS attractor::server attractor::dds attractor::client
+                          nlohmann_json::nlohmann_json)
+  target_compile_definitions(${name} PRIVATE
+    ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml"
+    ATTRACTORD_PATH="$<TARGET_FILE:attractord>"
+    ATTRACTORCTL_PATH="$<TARGET_FILE:attractorctl>"
+    ATTRACTOR_ROBOT_PATH="$<TARGET_FILE:attractor_robot>"
+    ATTRACTOR_CONTROLLER_PATH="$<TARGET_FILE:attractor_controller>")
+  add_dependencies(${name} attractord attractorctl attractor_robot attractor_controller)
+endforeach()
