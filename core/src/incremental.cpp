@@ -491,7 +491,9 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
     summary.message =
         "batch " + std::to_string(summary.batch) +
         ": the updated model failed the stability check: " + summary.stability.message;
-    return Unchanged(state, std::move(summary), t0);
+    UpdateResult result = Unchanged(state, std::move(summary), t0);
+    result.rejected = std::move(params);
+    return result;
   }
   next.batches_seen = state.batches_seen + 1;
   next.model.metadata.n_points = static_cast<std::uint64_t>(std::llround(next.total_points()));

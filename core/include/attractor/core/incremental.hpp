@@ -27,6 +27,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -223,6 +224,9 @@ struct UpdateResult {
   /// The new state when summary.termination == kUpdated, else the old state unchanged.
   LearnerState state;
   UpdateSummary summary;
+  /// kUnstable only: the updated parameters that failed the stability check, for inspection
+  /// (the daemon stores them as a failed version). Never publish them.
+  std::optional<LpvDsParameters> rejected;
 };
 
 /// Learns from one new batch (file comment). Only the batch's points are touched: the old data
