@@ -100,7 +100,7 @@ std::vector<ComponentRecord> BatchRecords(const PointSet& points, const std::vec
 UpdateResult Unchanged(const LearnerState& state, UpdateSummary summary, Clock::time_point t0) {
   summary.k_after = summary.k_before;
   summary.seconds_total = Seconds(t0, Clock::now());
-  return UpdateResult{state, std::move(summary)};
+  return UpdateResult{state, std::move(summary), std::nullopt};
 }
 
 }  // namespace
@@ -508,7 +508,7 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
                     std::to_string(summary.added.size()) + " added; " +
                     std::to_string(summary.kept.size()) + " kept), stable, worst eigenvalue " +
                     Num(summary.stability.worst) + " (margin " + Num(old.stability_margin) + ")";
-  return UpdateResult{std::move(next), std::move(summary)};
+  return UpdateResult{std::move(next), std::move(summary), std::nullopt};
 }
 
 }  // namespace attractor::core
