@@ -1,6 +1,8 @@
-# attractor_server: the daemon's library (the embedded store now; the daemon itself later).
-# SQLite stays behind .cpp files: the public headers include only the STL and attractor::core.
+# attractor_server: the daemon's library (config, store, ingest, learning, publishing, admin,
+# status) and attractord, its thin main. SQLite and yaml-cpp stay behind .cpp files: the public
+# headers include only the STL, attractor::core and attractor::dds.
 find_package(SQLite3 REQUIRED)
+find_package(yaml-cpp REQUIRED)
 
 file(GLOB ATTRACTOR_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 
@@ -10,6 +12,11 @@ target_include_directories(attractor_server
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(attractor_server
-  PUBLIC attractor::core
-  PRIVATE SQLite::SQLite3 Threads::Threads)
+  PUBLIC attractor::core attractor::dds
+  PRIVATE SQLite::SQLite3 yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
 attractor_set_warnings(attractor_server)
+
+add_executable(attractord app/attractord.cpp)
+target_link_libraries(attractord PRIVATE attractor::server CLI11::CLI11 spdlog::spdlog
+                      Threads::Threads)
+attractor_set_warnings(attractord)

@@ -1,0 +1,86 @@
+// attractord: the learning daemon. Configuration: defaults < --config FILE (YAML) < flags.
+// Runs until SIGINT or SIGTERM, then finishes the learning job in progress and exits 0.
+// Exit codes: 0 clean shutdown, 2 invalid configuration or flags, 1 failure to start or run.
+#include <signal.h>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+#include <exception>
+#include <optional>
+#include <string>
+
+#include "attractor/core/error.hpp"
+#include "attractor/server/config.hpp"
+#include "attractor/server/daemon.hpp"
+
+int main(int argc, char** argv) {
+  using attractor::server::DaemonConfig;
+  CLI::App app{
+      "attractord: learns stable motion policies (PC-GMM + LPV-DS) from demonstration batches "
+      "received over DDS, stores every version and publishes the active model of every skill"};
+  std::string config_file;
+  std::optional<std::string> data_dir;
+  std::optional<int> domain;
+  std::optional<std::string> log_level;
+  std::optional<std::string> daemon_id;
+  std::optional<std::string> variant;
+  std::optional<int> workers;
+  bool print_config = false;
+  app.add_option("--config", config_file, "YAML configuration file (see deploy/attractord.yaml)");
+  app.add_option("--data-dir", data_dir, "Folder of the store (created if missing)");
+  app.add_option("--domain", domain, "DDS domain id, 0..232 (CYCLONEDDS_URI configures DDS)");
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off");
+  app.add_option("--daemon-id", daemon_id, "Id on the status topic (default attractord-<host>-<pid>)");
+  app.add_option("--variant", variant, "Stability variant of first fits and refits: o1 or o3");
+  app.add_option("--workers", workers, "Learning threads");
+  app.add_flag("--print-config", print_config,
+               "Print the effective configuration (YAML) and exit without starting");
+  CLI11_PARSE(app, argc, argv);
+
+  DaemonConfig config;
+  try {
+    if (!config_file.empty()) attractor::server::LoadConfigFile(config_file, config);
+    if (data_dir) config.data_dir = *data_dir;
+    if (domain) config.domain = *domain;
+    if (log_level) config.log_level = *log_level;
+    if (daemon_id) config.daemon_id = *daemon_id;
+    if (variant) config.learning.variant = attractor::core::ParseStabilityVariant(*variant);
+    if (workers) config.learning.workers = *workers;
+    config.Resolve();
+    config.Validate();
+  } catch (const attractor::core::Error& e) {
+    std::fprintf(stderr, "attractord: configuration error: %s\n", e.what());
+    return 2;
+  }
+  if (print_config) {
+    std::printf("%s\n", config.ToYaml().c_str());
+    return 0;
+  }
+  spdlog::set_level(spdlog::level::from_str(config.log_level));
+  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ attractord: %v");
+  spdlog::info("effective configuration:\n{}", config.ToYaml());
+
+  // Signals are received by sigwait below, never by a handler: every thread the daemon starts
+  // inherits this mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  try {
+    attractor::server::Daemon daemon(config);
+    daemon.Start();
+    int signal_number = 0;
+    sigwait(&signals, &signal_number);
+    spdlog::info("received {}, shutting down", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
+    daemon.Stop();
+    daemon.Wait();
+  } catch (const std::exception& e) {
+    spdlog::critical("{}", e.what());
+    return 1;
+  }
+  return 0;
+}

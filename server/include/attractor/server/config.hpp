@@ -1,0 +1,84 @@
+#pragma once
+/// @file config.hpp
+/// attractord's configuration: defaults that run out of the box, a YAML file that overrides
+/// them, and command-line flags that override the file. Validate() names the field (as spelled
+/// in the YAML file), the value and the rule; unknown keys in a file are errors, so that a typo
+/// never silently leaves a default in place.
+///
+/// YAML layout (every key optional; see deploy/attractord.yaml for the annotated defaults):
+///   data_dir: ./attractor-data       # the store lives here
+///   store_file: attractor.db         # relative to data_dir unless absolute
+///   domain: 0                        # DDS domain id, 0..232
+///   daemon_id: ""                    # "" = attractord-<host>-<pid>
+///   log_level: info                  # trace, debug, info, warn, error, critical, off
+///   status_period_s: 1.0             # status topic refresh
+///   admin_reply_cache: 256           # replies kept to answer re-sent admin requests
+///   limits: {max_dim, max_trajectories, max_samples_per_trajectory, max_total_samples,
+///            min_samples}
+///   learning: {variant: o1|o3, seed, subsample, tau, stability_margin (absent = the core
+///              default), attractor_tolerance, workers}
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "attractor/core/incremental.hpp"
+#include "attractor/core/optimize.hpp"
+#include "attractor/core/pipeline.hpp"
+#include "attractor/dds/convert.hpp"
+
+namespace attractor::server {
+
+struct LearningConfig {
+  /// First fits and refits: O1 (QLF) or O3 (P-QLF); O2 is not offered to the daemon.
+  core::StabilityVariant variant = core::StabilityVariant::kO1;
+  /// Seed of the PC-GMM sampler, for first fits and for every batch update.
+  std::uint64_t seed = 1;
+  /// Learn from every subsample-th sample (and the last) of each demonstration. >= 1.
+  int subsample = 1;
+  /// KL threshold of the incremental merge [nats]. > 0.
+  double tau = 1.0;
+  /// Absolute stability margin eps [1/s]; unset = the core default (FitOptions).
+  std::optional<double> stability_margin;
+  /// Largest distance of a batch's attractor from the skill's x*, as a fraction of the
+  /// diagonal of the batch's bounding box. In (0, 1].
+  double attractor_tolerance = 0.02;
+  /// Learning threads (skills are learned in parallel, each skill in batch order). >= 1.
+  int workers = 1;
+};
+
+struct DaemonConfig {
+  std::filesystem::path data_dir = "attractor-data";
+  std::filesystem::path store_file = "attractor.db";
+  int domain = 0;
+  std::string daemon_id;  ///< "" = attractord-<host>-<pid> (resolved by Resolve()).
+  std::string log_level = "info";
+  double status_period_s = 1.0;
+  int admin_reply_cache = 256;
+  dds::BatchLimits limits;
+  LearningConfig learning;
+
+  /// data_dir / store_file (store_file when absolute).
+  std::filesystem::path store_path() const;
+  /// Fills defaults that depend on the machine (daemon_id).
+  void Resolve();
+  /// @throws core::InvalidArgument "<field> = <value>: <rule>" with the YAML field name.
+  void Validate() const;
+  /// The effective configuration as YAML (logged at start).
+  std::string ToYaml() const;
+
+  /// The options of a first fit / refit and of an update, from `learning`. The offline
+  /// `attractorctl fit` / `update` with the same seed, subsample and variant build the same.
+  core::FitOptions MakeFitOptions(std::optional<core::StabilityVariant> variant = {}) const;
+  core::UpdateOptions MakeUpdateOptions() const;
+};
+
+/// Overrides `config` with the keys present in the YAML file at `path`.
+/// @throws core::DataError(path, line, column, what) for unreadable files, YAML syntax errors,
+/// unknown keys and values of the wrong type (line/column 1-based from yaml-cpp).
+void LoadConfigFile(const std::filesystem::path& path, DaemonConfig& config);
+/// As LoadConfigFile, from text; `source` names it in messages.
+void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfig& config);
+
+}  // namespace attractor::server

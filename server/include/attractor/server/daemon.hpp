@@ -1,0 +1,91 @@
+#pragma once
+/// @file daemon.hpp
+/// attractord as a library: ingest of demonstration batches over DDS, learning per skill,
+/// storage of every version, publishing of the active model, admin requests and the status
+/// topic. `attractord` (server/app/attractord.cpp) is a thin main around it; tests and the
+/// latency benchmark run it in-process the same way.
+///
+/// Threads (docs: README "The daemon"):
+///  - ingest: waits on the batch reader; validates (dds::FromWire with the configured limits,
+///    then dimension and attractor against the skill), persists (Store::InsertBatch, committed),
+///    acknowledges (accepted / duplicate / rejected with the reason) and wakes the skill's
+///    learning. It never learns.
+///  - admin: waits on the admin request reader and answers every request with exactly one reply
+///    (re-sent unchanged when a request is repeated). Verbs that create or remove versions
+///    (REFIT, IMPORT, DELETE) are queued to the skill's learning and answered when done.
+///  - learning workers (LearningConfig::workers): each takes one skill at a time and processes
+///    its queued batches in arrival order, one version per batch: the first batch of a skill is
+///    fitted (PC-GMM + O1/O3), later ones update the newest learned version incrementally. A
+///    version is stored (with its learner state, and its batch marked learned, in one
+///    transaction) before it is published; a version that fails its check is stored as failed
+///    and never published.
+///  - status: writes DaemonStatus every status_period_s and soon after every change.
+///
+/// Publishing: the model topic carries, per skill, the store's ACTIVE version; pin, unpin and
+/// rollback move the alias and republish. On start the active version of every skill is
+/// republished and queued batches are learned: nothing acknowledged is lost or learned twice.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "attractor/server/config.hpp"
+
+namespace attractor::server {
+
+/// Where the time went for one learned batch [s].
+struct VersionTiming {
+  std::string skill;
+  std::int64_t version = 0;  ///< 0 when no version was stored (the batch failed).
+  std::string batch;         ///< dds::BatchLabel of the batch.
+  double validate_s = 0.0;   ///< Ingest: FromWire + skill checks.
+  double persist_s = 0.0;    ///< Ingest: the InsertBatch transaction.
+  double queued_s = 0.0;     ///< From the ack to the start of learning.
+  double learn_s = 0.0;      ///< Fit or update (clustering, optimization, checks).
+  double store_s = 0.0;      ///< The AddModelVersion transaction.
+  double publish_s = 0.0;    ///< ToWire + write.
+};
+
+struct DaemonCounters {
+  std::uint64_t batches_accepted = 0;
+  std::uint64_t batches_duplicate = 0;
+  std::uint64_t batches_rejected = 0;
+  std::uint64_t models_published = 0;
+  std::uint64_t models_failed = 0;
+  std::uint64_t admin_requests = 0;
+};
+
+class Daemon {
+ public:
+  /// Validates the configuration, opens (or creates) the store and creates the DDS entities on
+  /// config.domain (Cyclone reads CYCLONEDDS_URI). Nothing runs before Start().
+  /// @throws core::InvalidArgument for an invalid configuration; StoreError when the store
+  /// cannot be opened; dds::DdsError when DDS cannot start.
+  explicit Daemon(DaemonConfig config);
+  /// Stops and joins every thread.
+  ~Daemon();
+  Daemon(const Daemon&) = delete;
+  Daemon& operator=(const Daemon&) = delete;
+
+  /// Republishes the active models, schedules queued batches and starts the threads.
+  void Start();
+  /// Asks every thread to finish (a learning job in progress completes first). Idempotent and
+  /// thread safe; not async-signal-safe (attractord calls it from a signal-waiting thread).
+  void Stop();
+  /// Blocks until Stop() was called and every thread has finished.
+  void Wait();
+
+  const DaemonConfig& config() const;
+  DaemonCounters counters() const;
+  /// Accepted batches waiting to be learned, over all skills.
+  std::size_t queue_depth() const;
+  /// Timings of the most recent learned batches (at most 1000, oldest first).
+  std::vector<VersionTiming> timings() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace attractor::server

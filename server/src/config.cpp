@@ -1,0 +1,273 @@
+#include "attractor/server/config.hpp"
+
+#include <unistd.h>
+#include <yaml-cpp/yaml.h>
+
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "attractor/core/error.hpp"
+
+namespace attractor::server {
+namespace {
+
+using core::DataError;
+
+std::string Num(double value) {
+  std::ostringstream out;
+  out.precision(12);
+  out << value;
+  return out.str();
+}
+
+constexpr std::array<std::string_view, 7> kLogLevels = {"trace", "debug", "info",    "warn",
+                                                        "error", "critical", "off"};
+
+class Reader {
+ public:
+  explicit Reader(std::string source) : source_(std::move(source)) {}
+
+  [[noreturn]] void Fail(const YAML::Node& node, const std::string& what) const {
+    const YAML::Mark mark = node.Mark();
+    throw DataError(source_, mark.line >= 0 ? mark.line + 1 : 0,
+                    mark.column >= 0 ? mark.column + 1 : 0, what);
+  }
+
+  void CheckKeys(const YAML::Node& map, const std::string& where,
+                 const std::set<std::string>& known) const {
+    if (!map.IsMap()) Fail(map, where + ": must be a mapping of keys to values");
+    for (const auto& entry : map) {
+      const std::string key = entry.first.as<std::string>();
+      if (known.count(key) == 0) {
+        std::string list;
+        for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
+        Fail(entry.first, "unknown key \"" + (where.empty() ? "" : where + ".") + key +
+                              "\" (known: " + list + ")");
+      }
+    }
+  }
+
+  template <typename T>
+  void Get(const YAML::Node& map, const std::string& key, const std::string& field, T& out) const {
+    const YAML::Node node = map[key];
+    if (!node) return;
+    if (!node.IsScalar()) Fail(node, field + ": must be a single value");
+    try {
+      out = node.as<T>();
+    } catch (const YAML::Exception&) {
+      Fail(node, field + " = \"" + node.Scalar() + "\": must be " + TypeName<T>());
+    }
+  }
+
+ private:
+  template <typename T>
+  static std::string TypeName() {
+    if constexpr (std::is_same_v<T, bool>) return "true or false";
+    if constexpr (std::is_integral_v<T>) return "an integer";
+    if constexpr (std::is_floating_point_v<T>) return "a number";
+    return "a string";
+  }
+
+  std::string source_;
+};
+
+}  // namespace
+
+std::filesystem::path DaemonConfig::store_path() const {
+  return store_file.is_absolute() ? store_file : data_dir / store_file;
+}
+
+void DaemonConfig::Resolve() {
+  if (daemon_id.empty()) {
+    std::array<char, 256> host{};
+    if (gethostname(host.data(), host.size() - 1) != 0) host = {};
+    std::string h(host.data());
+    if (h.empty()) h = "localhost";
+    daemon_id = "attractord-" + h + "-" + std::to_string(getpid());
+  }
+}
+
+void DaemonConfig::Validate() const {
+  ATTRACTOR_THROW_UNLESS(!data_dir.empty(), "data_dir = \"\": must name a folder");
+  ATTRACTOR_THROW_UNLESS(!store_file.empty(), "store_file = \"\": must name a file");
+  ATTRACTOR_THROW_UNLESS(domain >= 0 && domain <= 232,
+                         "domain = " + std::to_string(domain) + ": must be in [0, 232]");
+  if (!daemon_id.empty()) dds::ValidateId(daemon_id, "daemon_id");
+  bool level_ok = false;
+  for (const auto l : kLogLevels) level_ok = level_ok || l == log_level;
+  ATTRACTOR_THROW_UNLESS(level_ok, "log_level = \"" + log_level +
+                                       "\": must be one of trace, debug, info, warn, error, "
+                                       "critical, off");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(status_period_s) && status_period_s >= 0.01 &&
+                             status_period_s <= 3600,
+                         "status_period_s = " + Num(status_period_s) +
+                             ": must be in [0.01, 3600] seconds");
+  ATTRACTOR_THROW_UNLESS(admin_reply_cache >= 1 && admin_reply_cache <= 100000,
+                         "admin_reply_cache = " + std::to_string(admin_reply_cache) +
+                             ": must be in [1, 100000]");
+  try {
+    limits.Validate();
+  } catch (const core::InvalidArgument& e) {
+    std::string what = e.what();
+    const std::string prefix = "BatchLimits.";
+    if (what.rfind(prefix, 0) == 0) what = "limits." + what.substr(prefix.size());
+    throw core::InvalidArgument(what);
+  }
+  const LearningConfig& l = learning;
+  ATTRACTOR_THROW_UNLESS(
+      l.variant == core::StabilityVariant::kO1 || l.variant == core::StabilityVariant::kO3,
+      "learning.variant = " + std::string(core::ToString(l.variant)) + ": must be o1 or o3");
+  ATTRACTOR_THROW_UNLESS(l.subsample >= 1, "learning.subsample = " + std::to_string(l.subsample) +
+                                               ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(l.tau) && l.tau > 0,
+                         "learning.tau = " + Num(l.tau) + ": must be > 0");
+  if (l.stability_margin) {
+    ATTRACTOR_THROW_UNLESS(std::isfinite(*l.stability_margin) && *l.stability_margin > 0,
+                           "learning.stability_margin = " + Num(*l.stability_margin) +
+                               ": must be > 0 (or absent for the default)");
+  }
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(l.attractor_tolerance) && l.attractor_tolerance > 0 &&
+          l.attractor_tolerance <= 1,
+      "learning.attractor_tolerance = " + Num(l.attractor_tolerance) + ": must be in (0, 1]");
+  ATTRACTOR_THROW_UNLESS(l.workers >= 1 && l.workers <= 64,
+                         "learning.workers = " + std::to_string(l.workers) +
+                             ": must be in [1, 64]");
+}
+
+std::string DaemonConfig::ToYaml() const {
+  YAML::Emitter out;
+  out << YAML::BeginMap;
+  out << YAML::Key << "data_dir" << YAML::Value << data_dir.string();
+  out << YAML::Key << "store_file" << YAML::Value << store_file.string();
+  out << YAML::Key << "store_path" << YAML::Value << store_path().string();
+  out << YAML::Key << "domain" << YAML::Value << domain;
+  out << YAML::Key << "daemon_id" << YAML::Value << daemon_id;
+  out << YAML::Key << "log_level" << YAML::Value << log_level;
+  out << YAML::Key << "status_period_s" << YAML::Value << status_period_s;
+  out << YAML::Key << "admin_reply_cache" << YAML::Value << admin_reply_cache;
+  out << YAML::Key << "limits" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "max_dim" << YAML::Value << limits.max_dim;
+  out << YAML::Key << "max_trajectories" << YAML::Value << limits.max_trajectories;
+  out << YAML::Key << "max_samples_per_trajectory" << YAML::Value
+      << limits.max_samples_per_trajectory;
+  out << YAML::Key << "max_total_samples" << YAML::Value << limits.max_total_samples;
+  out << YAML::Key << "min_samples" << YAML::Value << limits.min_samples;
+  out << YAML::EndMap;
+  out << YAML::Key << "learning" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "variant" << YAML::Value << std::string(core::ToString(learning.variant));
+  out << YAML::Key << "seed" << YAML::Value << learning.seed;
+  out << YAML::Key << "subsample" << YAML::Value << learning.subsample;
+  out << YAML::Key << "tau" << YAML::Value << learning.tau;
+  if (learning.stability_margin) {
+    out << YAML::Key << "stability_margin" << YAML::Value << *learning.stability_margin;
+  } else {
+    out << YAML::Key << "stability_margin" << YAML::Value << YAML::Null;
+  }
+  out << YAML::Key << "attractor_tolerance" << YAML::Value << learning.attractor_tolerance;
+  out << YAML::Key << "workers" << YAML::Value << learning.workers;
+  out << YAML::EndMap;
+  out << YAML::EndMap;
+  return out.c_str();
+}
+
+core::FitOptions DaemonConfig::MakeFitOptions(std::optional<core::StabilityVariant> variant) const {
+  core::FitOptions o;
+  o.method = core::ClusterMethod::kPcgmm;
+  o.optimize.variant = variant.value_or(learning.variant);
+  if (learning.stability_margin) o.optimize.stability_margin = *learning.stability_margin;
+  o.seed = learning.seed;
+  o.subsample = learning.subsample;
+  return o;
+}
+
+core::UpdateOptions DaemonConfig::MakeUpdateOptions() const {
+  core::UpdateOptions o;
+  o.tau = learning.tau;
+  o.pcgmm.seed = learning.seed;
+  o.subsample = learning.subsample;
+  o.attractor_tolerance = learning.attractor_tolerance;
+  return o;
+}
+
+void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfig& config) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml);
+  } catch (const YAML::ParserException& e) {
+    throw DataError(source, e.mark.line + 1, e.mark.column + 1, e.msg);
+  }
+  if (!root || root.IsNull()) return;  // an empty file: all defaults
+  const Reader r(source);
+  r.CheckKeys(root, "",
+              {"data_dir", "store_file", "domain", "daemon_id", "log_level", "status_period_s",
+               "admin_reply_cache", "limits", "learning"});
+  std::string text;
+  if (root["data_dir"]) {
+    r.Get(root, "data_dir", "data_dir", text);
+    config.data_dir = text;
+  }
+  if (root["store_file"]) {
+    r.Get(root, "store_file", "store_file", text);
+    config.store_file = text;
+  }
+  r.Get(root, "domain", "domain", config.domain);
+  r.Get(root, "daemon_id", "daemon_id", config.daemon_id);
+  r.Get(root, "log_level", "log_level", config.log_level);
+  r.Get(root, "status_period_s", "status_period_s", config.status_period_s);
+  r.Get(root, "admin_reply_cache", "admin_reply_cache", config.admin_reply_cache);
+  if (const YAML::Node limits = root["limits"]) {
+    r.CheckKeys(limits, "limits",
+                {"max_dim", "max_trajectories", "max_samples_per_trajectory",
+                 "max_total_samples", "min_samples"});
+    dds::BatchLimits& l = config.limits;
+    r.Get(limits, "max_dim", "limits.max_dim", l.max_dim);
+    r.Get(limits, "max_trajectories", "limits.max_trajectories", l.max_trajectories);
+    r.Get(limits, "max_samples_per_trajectory", "limits.max_samples_per_trajectory",
+          l.max_samples_per_trajectory);
+    r.Get(limits, "max_total_samples", "limits.max_total_samples", l.max_total_samples);
+    r.Get(limits, "min_samples", "limits.min_samples", l.min_samples);
+  }
+  if (const YAML::Node learning = root["learning"]) {
+    r.CheckKeys(learning, "learning",
+                {"variant", "seed", "subsample", "tau", "stability_margin",
+                 "attractor_tolerance", "workers"});
+    LearningConfig& l = config.learning;
+    if (learning["variant"]) {
+      r.Get(learning, "variant", "learning.variant", text);
+      try {
+        l.variant = core::ParseStabilityVariant(text);
+      } catch (const core::InvalidArgument&) {
+        r.Fail(learning["variant"], "learning.variant = \"" + text + "\": must be o1 or o3");
+      }
+    }
+    r.Get(learning, "seed", "learning.seed", l.seed);
+    r.Get(learning, "subsample", "learning.subsample", l.subsample);
+    r.Get(learning, "tau", "learning.tau", l.tau);
+    if (const YAML::Node eps = learning["stability_margin"]) {
+      if (eps.IsNull()) {
+        l.stability_margin.reset();
+      } else {
+        double value = 0;
+        r.Get(learning, "stability_margin", "learning.stability_margin", value);
+        l.stability_margin = value;
+      }
+    }
+    r.Get(learning, "attractor_tolerance", "learning.attractor_tolerance",
+          l.attractor_tolerance);
+    r.Get(learning, "workers", "learning.workers", l.workers);
+  }
+}
+
+void LoadConfigFile(const std::filesystem::path& path, DaemonConfig& config) {
+  std::ifstream in(path);
+  if (!in) throw DataError(path.string(), 0, 0, "cannot open the configuration file");
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  ParseConfig(buffer.str(), path.string(), config);
+}
+
+}  // namespace attractor::server
