@@ -47,8 +47,14 @@ foreach(src ${ATTRACTOR_INTEGRATION_TESTS})
   target_compile_definitions(${name} PRIVATE
     ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml"
     ATTRACTORD_PATH="$<TARGET_FILE:attractord>"
-    ATTRACTORCTL_PATH="$<TARGET_FILE:attractorctl>"
-    ATTRACTOR_ROBOT_PATH="$<TARGET_FILE:attractor_robot>"
-    ATTRACTOR_CONTROLLER_PATH="$<TARGET_FILE:attractor_controller>")
-  add_dependencies(${name} attractord attractorctl attractor_robot attractor_controller)
+    ATTRACTORCTL_PATH="$<TARGET_FILE:attractorctl>")
+  add_dependencies(${name} attractord attractorctl)
+  foreach(example robot controller)
+    if(TARGET attractor_${example})
+      string(TOUPPER ${example} upper)
+      target_compile_definitions(${name} PRIVATE
+        ATTRACTOR_${upper}_PATH="$<TARGET_FILE:attractor_${example}>")
+      add_dependencies(${name} attractor_${example})
+    endif()
+  endforeach()
 endforeach()

@@ -1,0 +1,433 @@
+// attractord end to end: a real daemon process, this test process as robot, controller and
+// operator, over loopback DDS on a domain of its own (tests/support/dds_env.hpp).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "attractor/core/incremental.hpp"
+#include "attractor/core/pipeline.hpp"
+#include "attractor/server/config.hpp"
+#include "daemon_peer.hpp"
+
+namespace attractor::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+class DaemonTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    UseLoopbackConfig();
+    domain_ = UniqueTestDomain();
+    dir_ = MakeTempDir("daemon");
+    peer_ = std::make_unique<Peer>(domain_);
+  }
+  void TearDown() override {
+    if (daemon_) {
+      if (HasFailure()) std::fprintf(stderr, "---- attractord log ----\n%s\n", daemon_->Log().c_str());
+      daemon_->Terminate();
+    }
+    std::filesystem::remove_all(dir_);
+  }
+  void StartDaemon(std::vector<std::string> extra = {}) {
+    daemon_ = std::make_unique<DaemonProcess>(dir_, domain_, "d" + std::to_string(getpid()),
+                                              std::move(extra));
+    daemon_->Start();
+    ASSERT_TRUE(peer_->WaitForDaemon(daemon_->current_id())) << daemon_->Log();
+  }
+  void Restart() {
+    daemon_->Start();
+    ASSERT_TRUE(peer_->WaitForDaemon(daemon_->current_id())) << daemon_->Log();
+  }
+  AckInfo SubmitOk(const std::string& skill, const core::Demonstrations& demos,
+                   std::uint64_t seq) {
+    auto msg = WireBatch(skill, demos, seq);
+    const auto ack = peer_->Submit(msg.get());
+    EXPECT_TRUE(ack.has_value()) << "no ack for batch " << seq;
+    if (!ack) return {};
+    EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_ACCEPTED) << ack->reason;
+    return *ack;
+  }
+  ReplyInfo AdminOk(attractor_msg_AdminVerb verb, const std::string& skill = "",
+                    std::uint64_t version = 0, const std::string& variant = "") {
+    const auto reply = peer_->Admin(verb, skill, version, variant);
+    EXPECT_TRUE(reply.has_value()) << "no admin reply";
+    if (!reply) return {};
+    EXPECT_EQ(reply->status, attractor_msg_ADMIN_STATUS_OK) << reply->message;
+    return *reply;
+  }
+
+  dds_domainid_t domain_ = 0;
+  std::string dir_;
+  std::unique_ptr<Peer> peer_;
+  std::unique_ptr<DaemonProcess> daemon_;
+};
+
+TEST_F(DaemonTest, BatchesYieldAcksThenVersionsWithParents) {
+  StartDaemon();
+  auto models = peer_->NewModelReader();
+  SubmitOk("reach", MakeMotion(3, 1), 1);
+  const auto v1 = WaitForModel(peer_->participant(), *models, "reach", 1);
+  ASSERT_TRUE(v1.has_value()) << daemon_->Log();
+  EXPECT_EQ(v1->metadata.parent_version, 0u);
+  EXPECT_EQ(v1->metadata.skill, "reach");
+  EXPECT_TRUE(core::CheckStability(v1->params).stable);
+
+  SubmitOk("reach", MakeMotion(2, 2, 10), 2);
+  const auto v2 = WaitForModel(peer_->participant(), *models, "reach", 2);
+  ASSERT_TRUE(v2.has_value()) << daemon_->Log();
+  EXPECT_EQ(v2->metadata.parent_version, 1u);
+  EXPECT_GE(v2->params.size(), v1->params.size());
+
+  // A late subscriber gets the current version at once.
+  auto late = peer_->NewModelReader();
+  const auto current = WaitForModel(peer_->participant(), *late, "reach", 2, 30s);
+  ASSERT_TRUE(current.has_value());
+
+  const ReplyInfo versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  ASSERT_EQ(versions.payload["versions"].size(), 2u);
+  EXPECT_EQ(versions.payload["versions"][1]["parent_version"], 1);
+  EXPECT_EQ(versions.payload["versions"][1]["active"], true);
+  EXPECT_EQ(versions.payload["versions"][0]["K"], v1->params.size());
+}
+
+TEST_F(DaemonTest, DuplicateBatchIsAcknowledgedAsDuplicateAndNotLearnedTwice) {
+  StartDaemon();
+  auto models = peer_->NewModelReader();
+  auto batch = WireBatch("reach", MakeMotion(3, 1), 1);
+  const auto first = peer_->Submit(batch.get());
+  ASSERT_TRUE(first.has_value());
+  EXPECT_EQ(first->status, attractor_msg_BATCH_STATUS_ACCEPTED);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 1).has_value());
+
+  const auto again = peer_->Submit(batch.get());
+  ASSERT_TRUE(again.has_value());
+  EXPECT_EQ(again->status, attractor_msg_BATCH_STATUS_DUPLICATE);
+  EXPECT_EQ(again->model_version, 1u) << again->reason;
+
+  // A later batch becomes version 2: the duplicate made no version.
+  SubmitOk("reach", MakeMotion(2, 5, 20), 2);
+  std::vector<std::uint64_t> seen;
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2, 90s, &seen).has_value());
+  const ReplyInfo versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  EXPECT_EQ(versions.payload["versions"].size(), 2u);
+  const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["batches_accepted"], 2);
+  EXPECT_EQ(status.payload["batches_duplicate"], 1);
+}
+
+// Every malformed batch is rejected with a reason naming the field; the daemon keeps serving.
+TEST_F(DaemonTest, MalformedBatchesAreRejectedWithTheirReason) {
+  const std::string config = dir_ + "/limits.yaml";
+  {
+    std::ofstream out(config);
+    out << "limits:\n  max_trajectories: 4\n  max_samples_per_trajectory: 400\n  max_dim: 8\n";
+  }
+  StartDaemon({"--config", config});
+  auto models = peer_->NewModelReader();
+  SubmitOk("reach", MakeMotion(3, 1), 1);  // the skill now has M = 2 and x* = 0
+  std::uint64_t seq = 100;
+
+  struct Case {
+    std::string name;
+    std::function<void(attractor_msg_DemonstrationBatch&)> mutate;
+    std::string reason;
+  };
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::vector<Case> cases = {
+      {"nan position", [&](auto& b) { b.trajectories._buffer[1].positions._buffer[7] = nan; },
+       "trajectories[1].positions[7] = nan: must be finite"},
+      {"nan velocity", [&](auto& b) { b.trajectories._buffer[0].velocities._buffer[3] = nan; },
+       "trajectories[0].velocities[3]"},
+      {"inf time", [&](auto& b) { b.trajectories._buffer[0].time._buffer[2] = INFINITY; },
+       "trajectories[0].time[2] = inf: must be finite"},
+      {"time not increasing",
+       [&](auto& b) {
+         b.trajectories._buffer[0].time._buffer[5] = b.trajectories._buffer[0].time._buffer[4];
+       },
+       "trajectories[0].time[5]"},
+      {"dim zero", [&](auto& b) { b.dim = 0; }, "dim = 0: must be in [1, 8]"},
+      {"huge dim", [&](auto& b) { b.dim = 1000000; }, "dim = 1000000"},
+      {"positions length", [&](auto& b) { b.trajectories._buffer[0].positions._length -= 1; },
+       "trajectories[0].positions has 299 values, expected 300"},
+      {"velocities length", [&](auto& b) { b.trajectories._buffer[2].velocities._length = 5; },
+       "trajectories[2].velocities has 5 values"},
+      {"one sample",
+       [&](auto& b) {
+         auto& t = b.trajectories._buffer[0];
+         t.time._length = 1;
+         t.positions._length = 2;
+         t.velocities._length = 2;
+       },
+       "trajectories[0].time has 1 samples: must have >= 2"},
+      {"no trajectories", [&](auto& b) { b.trajectories._length = 0; }, "trajectories"},
+      {"repeated id", [&](auto& b) { b.trajectories._buffer[1].id = b.trajectories._buffer[0].id; },
+       "trajectories[1].id = 0: must be distinct"},
+      {"bad skill name",
+       [&](auto& b) {
+         dds_free(b.skill);
+         b.skill = dds::DupString("no spaces allowed");
+       },
+       "skill = \"no spaces allowed\""},
+      {"empty robot",
+       [&](auto& b) {
+         dds_free(b.robot);
+         b.robot = dds::DupString("");
+       },
+       "robot = \"\""},
+  };
+  for (Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    auto msg = WireBatch("reach", MakeMotion(3, 3), ++seq);
+    c.mutate(msg.get());
+    const auto ack = peer_->Submit(msg.get());
+    ASSERT_TRUE(ack.has_value());
+    EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_REJECTED);
+    EXPECT_THAT(ack->reason, HasSubstr(c.reason));
+  }
+  // Dimension of the skill, attractor of the skill, size limits.
+  {
+    std::vector<core::Trajectory> three;
+    const core::Demonstrations two = MakeMotion(2, 4);
+    for (const core::Trajectory& t : two.trajectories()) {
+      core::Trajectory u = t;
+      u.position.conservativeResize(3, Eigen::NoChange);
+      u.position.row(2).setConstant(1.0);
+      u.velocity.conservativeResize(3, Eigen::NoChange);
+      u.velocity.row(2).setZero();
+      three.push_back(u);
+    }
+    auto msg = WireBatch("reach", core::Demonstrations(three), ++seq);
+    const auto ack = peer_->Submit(msg.get());
+    ASSERT_TRUE(ack.has_value());
+    EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_REJECTED);
+    EXPECT_THAT(ack->reason, HasSubstr("dim = 3: skill \"reach\" has dimension 2"));
+  }
+  {
+    auto msg = WireBatch("reach", MakeMotion(2, 4, 0, 150, Eigen::Vector2d(30, 30)), ++seq);
+    const auto ack = peer_->Submit(msg.get());
+    ASSERT_TRUE(ack.has_value());
+    EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_REJECTED);
+    EXPECT_THAT(ack->reason, HasSubstr("attractor: the trajectories end at (30, 30)"));
+    EXPECT_THAT(ack->reason, HasSubstr("learning.attractor_tolerance"));
+  }
+  {
+    auto msg = WireBatch("reach", MakeMotion(5, 4), ++seq);
+    const auto ack = peer_->Submit(msg.get());
+    ASSERT_TRUE(ack.has_value());
+    EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_REJECTED);
+    EXPECT_THAT(ack->reason, HasSubstr("trajectories has 5 entries: must be <= 4"));
+  }
+  {
+    auto msg = WireBatch("reach", MakeMotion(2, 4, 0, 401), ++seq);
+    const auto ack = peer_->Submit(msg.get());
+    ASSERT_TRUE(ack.has_value());
+    EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_REJECTED);
+    EXPECT_THAT(ack->reason, HasSubstr("trajectories[0].time has 401 samples: must have <= 400"));
+  }
+  // Still serving: a valid batch is accepted and learned; nothing rejected became a version.
+  SubmitOk("reach", MakeMotion(2, 6, 30), ++seq);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2).has_value()) << daemon_->Log();
+  const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["batches_rejected"], cases.size() + 4);
+  EXPECT_EQ(status.payload["batches_accepted"], 2);
+  EXPECT_EQ(AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach").payload["versions"].size(), 2u);
+}
+
+// kill -9 right after the acknowledgement: the batch is in the store, and on restart it is
+// learned and published as version 1; a second kill -9 and restart republishes the same version
+// without learning anything again.
+TEST_F(DaemonTest, KillNineAfterAckThenRestartLosesNothing) {
+  StartDaemon();
+  auto msg = WireBatch("reach", MakeMotion(3, 1), 1);
+  const auto ack = peer_->Submit(msg.get());
+  ASSERT_TRUE(ack.has_value());
+  ASSERT_EQ(ack->status, attractor_msg_BATCH_STATUS_ACCEPTED);
+  daemon_->Kill9();
+
+  Restart();
+  auto models = peer_->NewModelReader();
+  const auto v1 = WaitForModel(peer_->participant(), *models, "reach", 1);
+  ASSERT_TRUE(v1.has_value()) << daemon_->Log();
+  const ReplyInfo versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  ASSERT_EQ(versions.payload["versions"].size(), 1u);
+  const auto created = versions.payload["versions"][0]["created_at"];
+
+  daemon_->Kill9();
+  Restart();
+  auto again = peer_->NewModelReader();
+  const auto republished = WaitForModel(peer_->participant(), *again, "reach", 1);
+  ASSERT_TRUE(republished.has_value()) << daemon_->Log();
+  EXPECT_EQ(republished->metadata.created_at_unix_ms, v1->metadata.created_at_unix_ms);
+  const ReplyInfo after = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  ASSERT_EQ(after.payload["versions"].size(), 1u);
+  EXPECT_EQ(after.payload["versions"][0]["created_at"], created);
+  // The re-sent batch is a duplicate of the stored one.
+  const auto dup = peer_->Submit(msg.get());
+  ASSERT_TRUE(dup.has_value());
+  EXPECT_EQ(dup->status, attractor_msg_BATCH_STATUS_DUPLICATE);
+}
+
+TEST_F(DaemonTest, RollbackAndPinChangeWhatIsPublished) {
+  StartDaemon();
+  auto models = peer_->NewModelReader();
+  SubmitOk("reach", MakeMotion(3, 1), 1);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 1).has_value());
+  SubmitOk("reach", MakeMotion(2, 2, 10), 2);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2).has_value());
+
+  const ReplyInfo rolled = AdminOk(attractor_msg_ADMIN_VERB_ROLLBACK, "reach");
+  EXPECT_EQ(rolled.payload["active_version"], 1);
+  EXPECT_EQ(rolled.payload["pinned"], true);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 1, 30s).has_value());
+  auto late = peer_->NewModelReader();
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *late, "reach", 1, 30s).has_value());
+
+  const ReplyInfo pinned = AdminOk(attractor_msg_ADMIN_VERB_PIN, "reach", 2);
+  EXPECT_EQ(pinned.payload["active_version"], 2);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2, 30s).has_value());
+
+  // Errors: unknown skill, missing version, nothing before v1.
+  auto r = peer_->Admin(attractor_msg_ADMIN_VERB_PIN, "reach", 9);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->status, attractor_msg_ADMIN_STATUS_NOT_FOUND);
+  EXPECT_THAT(r->message, HasSubstr("version = 9"));
+  r = peer_->Admin(attractor_msg_ADMIN_VERB_ROLLBACK, "nope");
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->status, attractor_msg_ADMIN_STATUS_NOT_FOUND);
+  EXPECT_THAT(r->message, HasSubstr("skill = \"nope\": no such skill"));
+  AdminOk(attractor_msg_ADMIN_VERB_PIN, "reach", 1);
+  r = peer_->Admin(attractor_msg_ADMIN_VERB_ROLLBACK, "reach");
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->status, attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION);
+}
+
+TEST_F(DaemonTest, RefitExportImportAndDelete) {
+  StartDaemon();
+  auto models = peer_->NewModelReader();
+  SubmitOk("reach", MakeMotion(3, 1), 1);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 1).has_value());
+  SubmitOk("reach", MakeMotion(2, 2, 10), 2);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2).has_value());
+
+  const ReplyInfo refit = AdminOk(attractor_msg_ADMIN_VERB_REFIT, "reach", 0, "O3");
+  EXPECT_EQ(refit.payload["version"], 3);
+  EXPECT_EQ(refit.payload["parent_version"], 2);
+  const auto v3 = WaitForModel(peer_->participant(), *models, "reach", 3);
+  ASSERT_TRUE(v3.has_value());
+  EXPECT_EQ(v3->params.lyapunov, core::LyapunovType::kPqlf);
+
+  const ReplyInfo exported = AdminOk(attractor_msg_ADMIN_VERB_EXPORT, "reach", 1);
+  const core::ModelFile v1 = core::ParseModel(exported.bytes);
+  EXPECT_EQ(v1.metadata.version, 1u);
+  const auto imported = peer_->Admin(attractor_msg_ADMIN_VERB_IMPORT, "copy", 0, "binary", exported.bytes);
+  ASSERT_TRUE(imported.has_value());
+  ASSERT_EQ(imported->status, attractor_msg_ADMIN_STATUS_OK) << imported->message;
+  const auto copy = WaitForModel(peer_->participant(), *models, "copy", 1);
+  ASSERT_TRUE(copy.has_value());
+  EXPECT_EQ(copy->params.a[0], v1.params.a[0]);
+
+  auto bad = peer_->Admin(attractor_msg_ADMIN_VERB_IMPORT, "copy", 0, "binary", "not a model");
+  ASSERT_TRUE(bad.has_value());
+  EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT);
+  bad = peer_->Admin(attractor_msg_ADMIN_VERB_REFIT, "reach", 0, "O7");
+  ASSERT_TRUE(bad.has_value());
+  EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT);
+  EXPECT_THAT(bad->message, HasSubstr("variant = \"O7\""));
+
+  AdminOk(attractor_msg_ADMIN_VERB_DELETE, "copy");
+  const ReplyInfo skills = AdminOk(attractor_msg_ADMIN_VERB_LIST_SKILLS);
+  ASSERT_EQ(skills.payload["skills"].size(), 1u);
+  EXPECT_EQ(skills.payload["skills"][0]["skill"], "reach");
+}
+
+// The daemon learns the same model as the offline pipeline from the same batches and seed:
+// FitModel for the first batch, Update for the second (what `attractorctl fit` / `update` run).
+TEST_F(DaemonTest, DaemonLearnsWhatTheOfflinePipelineLearns) {
+  StartDaemon();
+  auto models = peer_->NewModelReader();
+  const core::Demonstrations first = MakeMotion(3, 11);
+  const core::Demonstrations second = MakeMotion(2, 12, 10);
+  SubmitOk("reach", first, 1);
+  const auto v1 = WaitForModel(peer_->participant(), *models, "reach", 1);
+  ASSERT_TRUE(v1.has_value());
+  SubmitOk("reach", second, 2);
+  const auto v2 = WaitForModel(peer_->participant(), *models, "reach", 2);
+  ASSERT_TRUE(v2.has_value());
+
+  // attractorctl fit / update on the same data as CSV files (full-precision text).
+  WriteCsv(first, dir_ + "/first.csv");
+  WriteCsv(second, dir_ + "/second.csv");
+  auto [fit_rc, fit_out] = RunProgram(ATTRACTORCTL_PATH,
+                               {"fit", "--data", dir_ + "/first.csv", "--seed", "1", "--out",
+                                dir_ + "/offline1.pb"},
+                               dir_ + "/fit.log");
+  ASSERT_EQ(fit_rc, 0) << fit_out;
+  auto [up_rc, up_out] = RunProgram(ATTRACTORCTL_PATH,
+                             {"update", "--model", dir_ + "/offline1.pb", "--data",
+                              dir_ + "/second.csv", "--seed", "1", "--out", dir_ + "/offline2.pb"},
+                             dir_ + "/update.log");
+  ASSERT_EQ(up_rc, 0) << up_out;
+  const core::ModelFile offline1 = core::LoadModel(dir_ + "/offline1.pb");
+  const core::ModelFile offline2 = core::LoadModel(dir_ + "/offline2.pb");
+
+  auto expect_same = [](const core::LpvDsParameters& a, const core::LpvDsParameters& b) {
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_LE((a.attractor - b.attractor).norm(), 1e-9);
+    EXPECT_LE((a.mixture.priors - b.mixture.priors).norm(), 1e-9);
+    for (int k = 0; k < a.size(); ++k) {
+      const auto sk = static_cast<std::size_t>(k);
+      EXPECT_LE((a.mixture.means[sk] - b.mixture.means[sk]).norm(), 1e-9 * (1 + a.mixture.means[sk].norm()));
+      EXPECT_LE((a.mixture.covariances[sk] - b.mixture.covariances[sk]).norm(),
+                1e-9 * (1 + a.mixture.covariances[sk].norm()));
+      EXPECT_LE((a.a[sk] - b.a[sk]).norm(), 1e-6 * (1 + a.a[sk].norm()));
+    }
+    EXPECT_DOUBLE_EQ(a.stability_margin, b.stability_margin);
+  };
+  {
+    SCOPED_TRACE("version 1 vs attractorctl fit");
+    expect_same(v1->params, offline1.params);
+  }
+  {
+    SCOPED_TRACE("version 2 vs attractorctl update");
+    expect_same(v2->params, offline2.params);
+  }
+}
+
+TEST_F(DaemonTest, ConfigurationErrorsNameTheField) {
+  const std::string config = dir_ + "/bad.yaml";
+  {
+    std::ofstream out(config);
+    out << "learning:\n  variant: o3\n  workerz: 2\n";
+  }
+  auto [rc, out] = RunProgram(ATTRACTORD_PATH, {"--config", config, "--data-dir", dir_}, dir_ + "/bad.log");
+  EXPECT_EQ(rc, 2);
+  EXPECT_THAT(out, HasSubstr("bad.yaml:3:3: unknown key \"learning.workerz\""));
+  auto [rc2, out2] = RunProgram(ATTRACTORD_PATH, {"--data-dir", dir_, "--domain", "400"}, dir_ + "/bad2.log");
+  EXPECT_EQ(rc2, 2);
+  EXPECT_THAT(out2, HasSubstr("domain = 400: must be in [0, 232]"));
+  {
+    std::ofstream o(config);
+    o << "limits:\n  min_samples: 1\n";
+  }
+  auto [rc3, out3] = RunProgram(ATTRACTORD_PATH, {"--config", config, "--data-dir", dir_}, dir_ + "/bad3.log");
+  EXPECT_EQ(rc3, 2);
+  EXPECT_THAT(out3, HasSubstr("limits.min_samples = 1: must be >= 2"));
+  auto [rc4, out4] = RunProgram(ATTRACTORD_PATH, {"--data-dir", dir_, "--print-config", "--variant", "o3"},
+                         dir_ + "/ok.log");
+  EXPECT_EQ(rc4, 0);
+  EXPECT_THAT(out4, HasSubstr("variant: o3"));
+}
+
+TEST_F(DaemonTest, SigtermShutsDownCleanly) {
+  StartDaemon();
+  EXPECT_EQ(daemon_->Terminate(), 0);
+  EXPECT_THAT(daemon_->Log(), HasSubstr("received SIGTERM, shutting down"));
+  daemon_.reset();
+}
+
+}  // namespace
+}  // namespace attractor::testing

@@ -1,0 +1,290 @@
+#pragma once
+// Integration-test side of the wire: an attractord process and a DDS peer that plays robot,
+// controller and operator at once, with explicit timeouts and no sleeping (waitsets).
+#include <gtest/gtest.h>
+#include <stdlib.h>
+
+#include <Eigen/Core>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "attractor/core/demonstrations.hpp"
+#include "attractor/core/model_io.hpp"
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/entity.hpp"
+#include "attractor/dds/waitset.hpp"
+#include "dds_env.hpp"
+#include "process.hpp"
+
+namespace attractor::testing {
+
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+
+/// A 2-D reaching motion to the origin: n demos from starts spread around (-100, 40), each
+/// bulging sideways (a motion a QLF cannot follow exactly), T samples over 3 s. Seeded.
+inline core::Demonstrations MakeMotion(int n, std::uint32_t seed, int first_id = 0, int samples = 150,
+                                       Eigen::Vector2d target = Eigen::Vector2d::Zero()) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> jitter(0.0, 4.0);
+  std::vector<core::Trajectory> out;
+  for (int d = 0; d < n; ++d) {
+    const Eigen::Vector2d start(-100.0 + jitter(rng), 40.0 + jitter(rng));
+    const double bulge = 25.0 + jitter(rng);
+    core::Trajectory t;
+    t.id = first_id + d;
+    t.time = Eigen::VectorXd::LinSpaced(samples, 0.0, 3.0);
+    t.position.resize(2, samples);
+    for (int i = 0; i < samples; ++i) {
+      const double s = 1.0 - std::pow(1.0 - static_cast<double>(i) / (samples - 1), 2.0);
+      const Eigen::Vector2d straight = (1.0 - s) * start + s * target;
+      t.position.col(i) = straight + Eigen::Vector2d(0.0, -bulge * std::sin(M_PI * s));
+    }
+    t.velocity = core::DeriveVelocities(t.position, t.time);
+    out.push_back(std::move(t));
+  }
+  return core::Demonstrations(std::move(out));
+}
+
+/// Writes demos as a CSV in the datasets' layout (demo,t,x,y,vx,vy), full precision.
+inline void WriteCsv(const core::Demonstrations& demos, const std::string& path) {
+  std::ofstream out(path);
+  out.precision(17);
+  out << "demo,t,x,y,vx,vy\n";
+  for (const core::Trajectory& t : demos.trajectories()) {
+    for (int i = 0; i < t.size(); ++i) {
+      out << t.id << "," << t.time(i) << "," << t.position(0, i) << "," << t.position(1, i) << ","
+          << t.velocity(0, i) << "," << t.velocity(1, i) << "\n";
+    }
+  }
+}
+
+inline std::string MakeTempDir(const std::string& tag) {
+  std::string pattern = (std::filesystem::temp_directory_path() / ("attractor-" + tag + "-XXXXXX")).string();
+  if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+  return pattern;
+}
+
+/// An attractord process on the test's domain.
+class DaemonProcess {
+ public:
+  DaemonProcess(std::string data_dir, dds_domainid_t domain, std::string id,
+                std::vector<std::string> extra = {})
+      : data_dir_(std::move(data_dir)), domain_(domain), id_(std::move(id)), extra_(std::move(extra)) {}
+
+  void Start() {
+    std::vector<std::string> args = {"--data-dir", data_dir_, "--domain", std::to_string(domain_),
+                                     "--daemon-id", id_ + "-" + std::to_string(starts_), "--log-level", "debug"};
+    args.insert(args.end(), extra_.begin(), extra_.end());
+    process_ = std::make_unique<Process>(ATTRACTORD_PATH, args, data_dir_ + "/attractord.log");
+    ++starts_;
+  }
+  /// The daemon id of the current run.
+  std::string current_id() const { return id_ + "-" + std::to_string(starts_ - 1); }
+  Process& process() { return *process_; }
+  void Kill9() {
+    process_->Signal(SIGKILL);
+    process_->Wait(30s);
+  }
+  /// SIGTERM and the exit code.
+  std::optional<int> Terminate() {
+    process_->Signal(SIGTERM);
+    return process_->WaitExitCode(60s);
+  }
+  std::string Log() const { return process_ ? process_->Log() : ""; }
+  const std::string& data_dir() const { return data_dir_; }
+
+ private:
+  std::string data_dir_;
+  dds_domainid_t domain_;
+  std::string id_;
+  std::vector<std::string> extra_;
+  int starts_ = 0;
+  std::unique_ptr<Process> process_;
+};
+
+struct AckInfo {
+  attractor_msg_BatchStatus status = attractor_msg_BATCH_STATUS_REJECTED;
+  std::string reason;
+  std::uint64_t model_version = 0;
+};
+
+struct ReplyInfo {
+  attractor_msg_AdminStatus status = attractor_msg_ADMIN_STATUS_INTERNAL;
+  std::string message;
+  nlohmann::json payload;
+  std::string bytes;
+};
+
+/// The test's DDS participant with one reader/writer per topic.
+class Peer {
+ public:
+  explicit Peer(dds_domainid_t domain)
+      : participant_(domain),
+        batch_topic_(participant_),
+        ack_topic_(participant_),
+        model_topic_(participant_),
+        request_topic_(participant_),
+        reply_topic_(participant_),
+        status_topic_(participant_),
+        batch_writer_(participant_, batch_topic_),
+        ack_reader_(participant_, ack_topic_),
+        request_writer_(participant_, request_topic_),
+        reply_reader_(participant_, reply_topic_),
+        status_reader_(participant_, status_topic_) {}
+
+  const dds::Participant& participant() const { return participant_; }
+
+  /// Waits until a status sample of daemon `id` arrives (the daemon is serving).
+  bool WaitForDaemon(const std::string& id, std::chrono::milliseconds timeout = 60s) {
+    const auto deadline = Clock::now() + timeout;
+    while (Clock::now() < deadline) {
+      if (dds::WaitForData(participant_, status_reader_, deadline - Clock::now()) ==
+          dds::WaitOutcome::kTimeout)
+        return false;
+      for (const auto& s : status_reader_.Take(64)) {
+        if (s.valid_data() && dds::View(s.data().daemon_id) == id) {
+          // Also wait for the request/batch paths to be matched.
+          return dds::WaitForReaders(batch_writer_, 1, deadline - Clock::now()) ==
+                     dds::WaitOutcome::kTriggered &&
+                 dds::WaitForReaders(request_writer_, 1, deadline - Clock::now()) ==
+                     dds::WaitOutcome::kTriggered &&
+                 dds::WaitForWriters(ack_reader_, 1, deadline - Clock::now()) ==
+                     dds::WaitOutcome::kTriggered &&
+                 dds::WaitForWriters(reply_reader_, 1, deadline - Clock::now()) ==
+                     dds::WaitOutcome::kTriggered;
+        }
+      }
+    }
+    return false;
+  }
+
+  /// Writes the batch and waits for its ack, re-sending every second meanwhile (an outbox).
+  std::optional<AckInfo> Submit(const attractor_msg_DemonstrationBatch& batch,
+                                std::chrono::milliseconds timeout = 60s) {
+    const auto deadline = Clock::now() + timeout;
+    while (Clock::now() < deadline) {
+      batch_writer_.Write(batch);
+      const auto resend = std::min(Clock::now() + 1s, deadline);
+      while (Clock::now() < resend) {
+        dds::WaitForData(participant_, ack_reader_, resend - Clock::now());
+        for (const auto& s : ack_reader_.Take(64)) {
+          const auto& a = s.data();
+          if (!s.valid_data() || dds::View(a.skill) != dds::View(batch.skill) ||
+              dds::View(a.robot) != dds::View(batch.robot) || a.epoch != batch.epoch ||
+              a.sequence_number != batch.sequence_number)
+            continue;
+          return AckInfo{a.status, std::string(dds::View(a.reason)), a.model_version};
+        }
+      }
+    }
+    return std::nullopt;
+  }
+
+  /// One admin request with re-sends until its reply.
+  std::optional<ReplyInfo> Admin(attractor_msg_AdminVerb verb, const std::string& skill = "",
+                                 std::uint64_t version = 0, const std::string& variant = "",
+                                 const std::string& payload = "",
+                                 std::chrono::milliseconds timeout = 60s) {
+    const std::uint64_t id = ++request_id_;
+    dds::Message<attractor_msg_AdminRequest> req;
+    req->header.stamp = dds::WireNow();
+    req->header.frame_id = dds::DupString("");
+    req->requester = dds::DupString(requester_);
+    req->request_id = id;
+    req->verb = verb;
+    req->skill = dds::DupString(skill);
+    req->version = version;
+    req->variant = dds::DupString(variant);
+    if (!payload.empty()) {
+      req->payload._buffer = static_cast<std::uint8_t*>(dds_alloc(payload.size()));
+      std::copy(payload.begin(), payload.end(), req->payload._buffer);
+      req->payload._length = req->payload._maximum = static_cast<std::uint32_t>(payload.size());
+      req->payload._release = true;
+    }
+    const auto deadline = Clock::now() + timeout;
+    while (Clock::now() < deadline) {
+      request_writer_.Write(req.get());
+      const auto resend = std::min(Clock::now() + 1s, deadline);
+      while (Clock::now() < resend) {
+        dds::WaitForData(participant_, reply_reader_, resend - Clock::now());
+        for (const auto& s : reply_reader_.Take(64)) {
+          const auto& r = s.data();
+          if (!s.valid_data() || dds::View(r.requester) != requester_ || r.request_id != id) continue;
+          ReplyInfo info;
+          info.status = r.status;
+          info.message = dds::View(r.message);
+          const std::string_view pj = dds::View(r.payload_json);
+          info.payload = pj.empty() ? nlohmann::json() : nlohmann::json::parse(pj);
+          info.bytes.assign(reinterpret_cast<const char*>(r.payload._buffer), r.payload._length);
+          return info;
+        }
+      }
+    }
+    return std::nullopt;
+  }
+
+ private:
+  dds::Participant participant_;
+  dds::Topic<attractor_msg_DemonstrationBatch> batch_topic_;
+  dds::Topic<attractor_msg_BatchAck> ack_topic_;
+  dds::Topic<attractor_msg_Model> model_topic_;
+  dds::Topic<attractor_msg_AdminRequest> request_topic_;
+  dds::Topic<attractor_msg_AdminReply> reply_topic_;
+  dds::Topic<attractor_msg_DaemonStatus> status_topic_;
+  dds::Writer<attractor_msg_DemonstrationBatch> batch_writer_;
+  dds::Reader<attractor_msg_BatchAck> ack_reader_;
+  dds::Writer<attractor_msg_AdminRequest> request_writer_;
+  dds::Reader<attractor_msg_AdminReply> reply_reader_;
+  dds::Reader<attractor_msg_DaemonStatus> status_reader_;
+  std::string requester_ = "test-" + std::to_string(getpid());
+  std::uint64_t request_id_ = 0;
+
+ public:
+  /// A new model subscriber (a controller), with the model QoS (TRANSIENT_LOCAL).
+  std::unique_ptr<dds::Reader<attractor_msg_Model>> NewModelReader() {
+    return std::make_unique<dds::Reader<attractor_msg_Model>>(participant_, model_topic_);
+  }
+};
+
+/// Takes model samples from `reader` until one of `skill` with version `version` arrives.
+inline std::optional<core::ModelFile> WaitForModel(const dds::Participant& participant,
+                                                   const dds::Reader<attractor_msg_Model>& reader,
+                                                   const std::string& skill,
+                                                   std::uint64_t version,
+                                                   std::chrono::milliseconds timeout = 90s,
+                                                   std::vector<std::uint64_t>* seen = nullptr) {
+  const auto deadline = Clock::now() + timeout;
+  while (Clock::now() < deadline) {
+    dds::WaitForData(participant, reader, deadline - Clock::now());
+    for (const auto& s : reader.Take(64)) {
+      if (!s.valid_data() || dds::View(s.data().skill) != skill) continue;
+      if (seen) seen->push_back(s.data().version);
+      if (s.data().version == version) return dds::FromWire(s.data());
+    }
+  }
+  return std::nullopt;
+}
+
+inline dds::Message<attractor_msg_DemonstrationBatch> WireBatch(const std::string& skill,
+                                                                const core::Demonstrations& demos,
+                                                                std::uint64_t sequence,
+                                                                const std::string& robot = "robot-1",
+                                                                std::uint64_t epoch = 7) {
+  core::DemonstrationBatch b;
+  b.skill = skill;
+  b.id = core::BatchId{robot, epoch, sequence};
+  b.demonstrations = demos;
+  return dds::ToWire(b);
+}
+
+}  // namespace attractor::testing
