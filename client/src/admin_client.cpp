@@ -1,5 +1,18 @@
 #include "attractor/client/admin_client.hpp"
 
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdint>
+#include <mutex>
+#include <span>
+#include <string>
+
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/sequence.hpp"
+#include "attractor/dds/waitset.hpp"
+
 namespace attractor::client {
 
 std::string_view ToString(attractor_msg_AdminStatus status) {
@@ -18,6 +31,157 @@ std::string_view ToString(attractor_msg_AdminStatus status) {
       return "internal";
   }
   return "unknown";
+}
+
+namespace {
+
+// Waitset tokens.
+constexpr dds_attach_t kReplyToken = 1;
+constexpr dds_attach_t kWriterMatchedToken = 2;
+constexpr dds_attach_t kReaderMatchedToken = 3;
+
+std::string DefaultRequester() {
+  std::array<char, 256> host{};
+  std::string h;
+  if (gethostname(host.data(), host.size() - 1) == 0) h = host.data();
+  // Keep the id printable and free of spaces (dds::ValidateId) whatever the host name holds.
+  std::replace_if(h.begin(), h.end(), [](char c) { return c <= ' ' || c > '~'; }, '_');
+  if (h.empty()) h = "unknown";
+  if (h.size() > 64) h.resize(64);  // host names are at most 64 characters; ids at most 128
+  return "attractorctl-" + h + "-" + std::to_string(getpid());
+}
+
+// The first request id of a process: the Unix time in nanoseconds. A requester id can repeat
+// across runs (pid reuse; pid 1 in every container), and the daemon keeps recent replies by
+// (requester, request_id): starting from the clock keeps a new run from being answered with
+// an old run's reply.
+std::uint64_t FirstRequestId() {
+  const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                      std::chrono::system_clock::now().time_since_epoch())
+                      .count();
+  return ns > 0 ? static_cast<std::uint64_t>(ns) : 1;
+}
+
+std::string Validated(std::string requester) {
+  dds::ValidateId(requester, "requester");
+  return requester;
+}
+
+}  // namespace
+
+// Members are destroyed in reverse order: the waitset goes before the entities attached to it.
+struct AdminClient::Impl {
+  Impl(const dds::Participant& p, std::string r)
+      : participant(p),
+        requester(Validated(r.empty() ? DefaultRequester() : std::move(r))),
+        request_topic(participant),
+        reply_topic(participant),
+        writer(participant, request_topic, dds::AdminRequestQos()),
+        reader(participant, reply_topic, dds::AdminReplyQos()),
+        reply_condition(reader),
+        waitset(participant),
+        next_id(FirstRequestId()) {
+    // A newly matched peer on either topic is a reason to re-send at once: the request may
+    // have been written before the daemon's reader was known, or the reply before ours was.
+    dds::Check(dds_set_status_mask(writer.handle(), DDS_PUBLICATION_MATCHED_STATUS),
+               "dds_set_status_mask(attractor_admin_requests)");
+    dds::Check(dds_set_status_mask(reader.handle(), DDS_SUBSCRIPTION_MATCHED_STATUS),
+               "dds_set_status_mask(attractor_admin_replies)");
+    waitset.Attach(reply_condition, kReplyToken);
+    waitset.Attach(writer, kWriterMatchedToken);
+    waitset.Attach(reader, kReaderMatchedToken);
+  }
+
+  // Reads (and so clears) both matched statuses; true when a new peer matched since last time.
+  bool NewMatches() const {
+    dds_publication_matched_status_t pub{};
+    dds::Check(dds_get_publication_matched_status(writer.handle(), &pub),
+               "dds_get_publication_matched_status(attractor_admin_requests)");
+    dds_subscription_matched_status_t sub{};
+    dds::Check(dds_get_subscription_matched_status(reader.handle(), &sub),
+               "dds_get_subscription_matched_status(attractor_admin_replies)");
+    return pub.current_count_change > 0 || sub.current_count_change > 0;
+  }
+
+  const dds::Participant& participant;
+  const std::string requester;
+  dds::Topic<attractor_msg_AdminRequest> request_topic;
+  dds::Topic<attractor_msg_AdminReply> reply_topic;
+  dds::Writer<attractor_msg_AdminRequest> writer;
+  dds::Reader<attractor_msg_AdminReply> reader;
+  dds::ReadCondition reply_condition;
+  dds::WaitSet waitset;
+  std::mutex mutex;
+  std::uint64_t next_id;
+};
+
+AdminClient::AdminClient(const dds::Participant& participant, std::string requester)
+    : impl_(std::make_unique<Impl>(participant, std::move(requester))) {}
+
+AdminClient::~AdminClient() = default;
+
+const std::string& AdminClient::requester() const { return impl_->requester; }
+
+AdminResult AdminClient::Call(const AdminCall& call, std::chrono::nanoseconds timeout,
+                              std::chrono::milliseconds resend_interval) {
+  using Clock = std::chrono::steady_clock;
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  Impl& im = *impl_;
+  const std::uint64_t id = im.next_id++;
+  const auto deadline = Clock::now() + timeout;
+  const std::chrono::nanoseconds interval =
+      std::max<std::chrono::nanoseconds>(resend_interval, std::chrono::milliseconds(1));
+
+  // The request borrows these strings and bytes (sequence.hpp); they outlive every write.
+  const std::string frame_id;
+  attractor_msg_AdminRequest request{};
+  request.header.frame_id = dds::BorrowString(frame_id);
+  request.requester = dds::BorrowString(im.requester);
+  request.request_id = id;
+  request.verb = call.verb;
+  request.skill = dds::BorrowString(call.skill);
+  request.version = call.version;
+  request.variant = dds::BorrowString(call.variant);
+  request.payload = dds::BorrowSequence<dds_sequence_octet>(std::span<const std::uint8_t>(
+      reinterpret_cast<const std::uint8_t*>(call.payload.data()), call.payload.size()));
+  const auto send = [&] {
+    request.header.stamp = dds::WireNow();
+    im.writer.Write(request);
+  };
+
+  // Replies left from earlier calls (answers to their re-sends) are dropped unseen.
+  while (!im.reader.Take().empty()) {
+  }
+  im.NewMatches();
+  send();
+  auto next_send = Clock::now() + interval;
+
+  AdminResult result;
+  while (true) {
+    for (auto& sample : im.reader.Take()) {
+      if (!sample.valid_data()) continue;
+      const attractor_msg_AdminReply& reply = sample.data();
+      if (dds::AsStringView(reply.requester) != im.requester || reply.request_id != id) continue;
+      result.replied = true;
+      result.status = reply.status;
+      result.message = std::string(dds::AsStringView(reply.message));
+      result.payload_json = std::string(dds::AsStringView(reply.payload_json));
+      const auto bytes = dds::AsSpan(reply.payload);
+      result.payload.assign(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+      return result;
+    }
+    const auto now = Clock::now();
+    if (now >= deadline) return result;
+    if (now >= next_send) {
+      send();
+      next_send = now + interval;
+    }
+    im.waitset.Wait(std::min(deadline, next_send) - now);
+    if (im.NewMatches()) {
+      send();
+      next_send = Clock::now() + interval;
+    }
+  }
 }
 
 }  // namespace attractor::client
