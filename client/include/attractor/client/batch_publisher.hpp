@@ -72,7 +72,9 @@ class BatchPublisher {
                    std::chrono::nanoseconds timeout, std::optional<core::BatchId> id = {});
 
   /// Re-sends every batch left in the outbox folder (from an earlier run) until acknowledged or
-  /// timeout; returns one result per batch, oldest first.
+  /// timeout (for the whole call); returns one result per batch, oldest first (by epoch, then
+  /// sequence). `sends` counts the earlier run's send as one, so a DUPLICATE answer is reported
+  /// as kAccepted with `resent` set. Unreadable files are logged and left in place.
   std::vector<AckResult> ResendOutbox(std::chrono::nanoseconds timeout);
 
   const BatchPublisherOptions& options() const;

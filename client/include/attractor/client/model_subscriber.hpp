@@ -7,6 +7,13 @@
 /// thread. Every sample of its skill is validated (dds::FromWire, stability required); a model
 /// that fails is dropped with an error log and counted, never swapped in. Valid models become
 /// current through an atomic pointer swap; an optional version pin keeps one version only.
+/// Any valid version other than the current one is swapped in, older ones included: the daemon
+/// republishes an older version on rollback. A repeat of the current version (a restarted
+/// daemon republishing it) is not swapped again: versions are immutable.
+///
+/// When the skill's model instance is disposed (the operator deleted the skill) or its writers
+/// are gone (the daemon stopped), the subscriber logs it and KEEPS the current model: a robot in
+/// the middle of a motion goes on with the last valid policy; a new version replaces it as usual.
 ///
 /// Control threads do not touch the subscriber's pointer on every cycle: each creates a
 /// ModelEvaluator, whose Evaluate() is noexcept, allocation-free and lock-free on the hot path
@@ -43,6 +50,10 @@ struct ModelSubscriberOptions {
   std::function<void(const std::shared_ptr<const LoadedModel>&)> on_model;
   /// Called on the receive thread for every rejected sample, with the reason.
   std::function<void(const std::string&)> on_rejected;
+  /// Called on the receive thread for every sample of this skill that leaves the current model
+  /// as it is without being a rejection, with the reason: a valid version other than the pin,
+  /// the current version again, or a dispose / no-writers notice.
+  std::function<void(const std::string&)> on_ignored;
   /// @throws core::InvalidArgument naming the field.
   void Validate() const;
 };

@@ -1,0 +1,344 @@
+#include "attractor/client/batch_publisher.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <mutex>
+#include <system_error>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+#include "attractor/core/error.hpp"
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/qos.hpp"
+#include "attractor/dds/waitset.hpp"
+#include "wait_internal.hpp"
+
+namespace attractor::client {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+constexpr std::size_t kTakeBatch = 64;
+constexpr std::string_view kOutboxPrefix = "batch-";
+constexpr std::string_view kOutboxExtension = ".pb";
+
+// FNV-1a, 64 bits: a short, stable file-name tag for a robot id of any characters.
+std::uint64_t Fnv1a(std::string_view s) {
+  std::uint64_t h = 0xcbf29ce484222325ULL;
+  for (const char ch : s) {
+    h ^= static_cast<unsigned char>(ch);
+    h *= 0x100000001b3ULL;
+  }
+  return h;
+}
+
+// batch-<epoch>-<sequence>-<robot hash>-<skill>.pb: zero-padded numbers so that names sort by
+// id; the skill is file-name safe by ValidateSkillName; the robot id (any printable ASCII) is
+// hashed. The file itself holds the full id.
+std::string OutboxFileName(const std::string& skill, const core::BatchId& id) {
+  char buffer[80];
+  std::snprintf(buffer, sizeof(buffer), "%020llu-%020llu-%016llx-",
+                static_cast<unsigned long long>(id.epoch),
+                static_cast<unsigned long long>(id.sequence),
+                static_cast<unsigned long long>(Fnv1a(id.robot)));
+  return std::string(kOutboxPrefix) + buffer + skill + std::string(kOutboxExtension);
+}
+
+bool IsOutboxFile(const fs::directory_entry& entry) {
+  const std::string name = entry.path().filename().string();
+  return entry.is_regular_file() && name.starts_with(kOutboxPrefix) &&
+         name.ends_with(kOutboxExtension);
+}
+
+std::uint64_t UnixNanosNow() {
+  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        std::chrono::system_clock::now().time_since_epoch())
+                                        .count());
+}
+
+std::string Label(const std::string& skill, const core::BatchId& id) {
+  return dds::BatchLabel(skill, id.robot, id.epoch, id.sequence);
+}
+
+}  // namespace
+
+std::string_view ToString(AckStatus status) {
+  switch (status) {
+    case AckStatus::kAccepted:
+      return "accepted";
+    case AckStatus::kDuplicate:
+      return "duplicate";
+    case AckStatus::kRejected:
+      return "rejected";
+    case AckStatus::kTimeout:
+      return "timeout";
+  }
+  return "unknown";
+}
+
+void BatchPublisherOptions::Validate() const {
+  dds::ValidateId(robot, "BatchPublisherOptions.robot");
+  ATTRACTOR_THROW_UNLESS(resend_interval.count() > 0,
+                         "BatchPublisherOptions.resend_interval = " +
+                             std::to_string(resend_interval.count()) + " ms: must be > 0");
+}
+
+struct BatchPublisher::Impl {
+  // One batch on its way: sent until acknowledged or the deadline passes.
+  struct Pending {
+    core::DemonstrationBatch batch;
+    dds::Message<attractor_msg_DemonstrationBatch> message;
+    fs::path file;  // outbox copy; empty = none
+    AckResult result;
+    bool done = false;
+  };
+
+  Impl(const dds::Participant& p, BatchPublisherOptions o)
+      : options((o.Validate(), std::move(o))),
+        epoch(options.epoch.value_or(UnixNanosNow())),
+        next_sequence(options.first_sequence),
+        batch_topic(p),
+        writer(p, batch_topic, dds::BatchQos()),
+        ack_topic(p),
+        ack_reader(p, ack_topic, dds::BatchAckQos()),
+        acks(ack_reader),
+        waitset(p) {
+    waitset.Attach(acks, 1);
+    if (!options.outbox_dir.empty()) {
+      std::error_code ec;
+      fs::create_directories(options.outbox_dir, ec);
+      ATTRACTOR_THROW_UNLESS(!ec && fs::is_directory(options.outbox_dir),
+                             "BatchPublisherOptions.outbox_dir = \"" +
+                                 options.outbox_dir.string() + "\": cannot create the folder" +
+                                 (ec ? ": " + ec.message() : ""));
+    }
+  }
+
+  void Send(Pending& p);
+  void Complete(Pending& p, const attractor_msg_BatchAck& ack);
+  void DrainAcks(std::vector<Pending>& pending);
+  void Exchange(std::vector<Pending>& pending, Clock::time_point deadline);
+
+  const BatchPublisherOptions options;
+  const std::uint64_t epoch;
+  std::atomic<std::uint64_t> next_sequence;
+  dds::Topic<attractor_msg_DemonstrationBatch> batch_topic;
+  dds::Writer<attractor_msg_DemonstrationBatch> writer;
+  dds::Topic<attractor_msg_BatchAck> ack_topic;
+  dds::Reader<attractor_msg_BatchAck> ack_reader;
+  dds::ReadCondition acks;
+  dds::WaitSet waitset;
+  std::mutex mutex;  // serialises Submit / ResendOutbox (they share the ack reader)
+};
+
+void BatchPublisher::Impl::Send(Pending& p) {
+  try {
+    writer.Write(p.message.get());
+    ++p.result.sends;
+    spdlog::debug("BatchPublisher: sent {} (copy {})", Label(p.batch.skill, p.batch.id),
+                  p.result.sends);
+  } catch (const dds::DdsError& e) {
+    if (e.code() != DDS_RETCODE_TIMEOUT) throw;
+    // The readers are full (a busy daemon): not written this time; tried again at the next
+    // re-send.
+    spdlog::warn("BatchPublisher: {} not sent: {}", Label(p.batch.skill, p.batch.id), e.what());
+  }
+}
+
+void BatchPublisher::Impl::Complete(Pending& p, const attractor_msg_BatchAck& ack) {
+  AckResult& r = p.result;
+  r.reason = std::string(dds::View(ack.reason));
+  r.model_version = ack.model_version;
+  r.resent = r.sends > 1;
+  switch (ack.status) {
+    case attractor_msg_BATCH_STATUS_ACCEPTED:
+      r.status = AckStatus::kAccepted;
+      break;
+    case attractor_msg_BATCH_STATUS_DUPLICATE:
+      // Sent more than once: the daemon stored an earlier copy of ours.
+      r.status = r.resent ? AckStatus::kAccepted : AckStatus::kDuplicate;
+      break;
+    case attractor_msg_BATCH_STATUS_REJECTED:
+    default:
+      r.status = AckStatus::kRejected;
+      if (ack.status != attractor_msg_BATCH_STATUS_REJECTED && r.reason.empty()) {
+        r.reason = "unknown BatchStatus " + std::to_string(ack.status) + " in the ack";
+      }
+      break;
+  }
+  p.done = true;
+  if (!p.file.empty()) {
+    std::error_code ec;
+    fs::remove(p.file, ec);
+    if (ec) spdlog::warn("BatchPublisher: cannot remove {}: {}", p.file.string(), ec.message());
+  }
+  const std::string label = Label(p.batch.skill, p.batch.id);
+  if (r.status == AckStatus::kRejected) {
+    spdlog::error("BatchPublisher: {} rejected: {}", label, r.reason);
+  } else {
+    spdlog::info("BatchPublisher: {} {} after {} send(s), model version {}", label,
+                 ToString(r.status), r.sends, r.model_version);
+  }
+}
+
+void BatchPublisher::Impl::DrainAcks(std::vector<Pending>& pending) {
+  for (;;) {
+    auto samples = ack_reader.Take(kTakeBatch);
+    if (samples.empty()) return;
+    for (const auto& sample : samples) {
+      if (!sample.valid_data()) continue;
+      const attractor_msg_BatchAck& ack = sample.data();
+      const std::string_view skill = dds::View(ack.skill);
+      const std::string_view robot = dds::View(ack.robot);
+      auto it = std::find_if(pending.begin(), pending.end(), [&](const Pending& p) {
+        return p.batch.skill == skill && p.batch.id.robot == robot &&
+               p.batch.id.epoch == ack.epoch && p.batch.id.sequence == ack.sequence_number;
+      });
+      if (it != pending.end()) {
+        if (!it->done) Complete(*it, ack);
+        continue;
+      }
+      // A late ack of an earlier batch (one that timed out): it no longer needs re-sending.
+      if (robot != options.robot || options.outbox_dir.empty()) continue;
+      core::BatchId id{std::string(robot), ack.epoch, ack.sequence_number};
+      const fs::path file = options.outbox_dir / OutboxFileName(std::string(skill), id);
+      std::error_code ec;
+      if (fs::remove(file, ec)) {
+        spdlog::info("BatchPublisher: late ack for {}: removed it from the outbox",
+                     dds::BatchLabel(skill, robot, ack.epoch, ack.sequence_number));
+      }
+    }
+  }
+}
+
+void BatchPublisher::Impl::Exchange(std::vector<Pending>& pending, Clock::time_point deadline) {
+  const auto interval = std::chrono::duration_cast<std::chrono::nanoseconds>(
+      options.resend_interval);
+  // A write before the daemon's reader is matched goes nowhere: give discovery up to one
+  // interval first (a re-send would cover it too, one interval later).
+  if (writer.MatchedReaders() == 0) {
+    dds::WaitForReaders(writer, 1, std::min(interval, internal::Remaining(deadline)));
+  }
+  const auto send_all = [&] {
+    for (Pending& p : pending) {
+      if (!p.done) Send(p);
+    }
+    return Clock::now() + interval;
+  };
+  Clock::time_point next_send = send_all();
+  for (;;) {
+    DrainAcks(pending);
+    if (std::all_of(pending.begin(), pending.end(), [](const Pending& p) { return p.done; })) {
+      return;
+    }
+    const Clock::time_point now = Clock::now();
+    if (now >= deadline) break;
+    if (now >= next_send) {
+      next_send = send_all();
+      continue;
+    }
+    waitset.Wait(internal::Remaining(std::min(deadline, next_send)));
+  }
+  for (Pending& p : pending) {
+    if (p.done) continue;
+    p.result.status = AckStatus::kTimeout;
+    p.result.resent = p.result.sends > 1;
+    p.result.reason = "no acknowledgement within the timeout (" + std::to_string(p.result.sends) +
+                      " send(s))" + (p.file.empty() ? "" : "; kept in the outbox");
+    spdlog::warn("BatchPublisher: {}: {}", Label(p.batch.skill, p.batch.id), p.result.reason);
+  }
+}
+
+BatchPublisher::BatchPublisher(const dds::Participant& participant, BatchPublisherOptions options)
+    : impl_(std::make_unique<Impl>(participant, std::move(options))) {}
+
+BatchPublisher::~BatchPublisher() = default;
+
+AckResult BatchPublisher::Submit(const std::string& skill, const core::Demonstrations& demos,
+                                 std::chrono::nanoseconds timeout,
+                                 std::optional<core::BatchId> id) {
+  const Clock::time_point deadline = internal::DeadlineAfter(timeout);
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  const BatchPublisherOptions& options = impl_->options;
+  dds::ValidateSkillName(skill);
+  ATTRACTOR_THROW_UNLESS(!demos.empty(), "Submit: the batch of skill " + skill +
+                                             " has no demonstrations: must have >= 1");
+  if (id) {
+    ATTRACTOR_THROW_UNLESS(id->robot == options.robot,
+                           "Submit: id.robot = \"" + id->robot +
+                               "\": must equal BatchPublisherOptions.robot = \"" +
+                               options.robot + "\"");
+  }
+  std::vector<Impl::Pending> pending(1);
+  Impl::Pending& p = pending.front();
+  p.batch.skill = skill;
+  p.batch.id = id.value_or(core::BatchId{options.robot, impl_->epoch, impl_->next_sequence});
+  p.batch.demonstrations = demos;
+  p.message = dds::ToWire(p.batch, options.send_velocities, options.frame_id);
+  p.result.id = p.batch.id;
+  if (p.batch.id.epoch == impl_->epoch && p.batch.id.sequence >= impl_->next_sequence) {
+    impl_->next_sequence = p.batch.id.sequence + 1;
+  }
+  if (!options.outbox_dir.empty()) {
+    p.file = options.outbox_dir / OutboxFileName(skill, p.batch.id);
+    core::SaveDemonstrations(p.batch, p.file.string());
+  }
+  impl_->Exchange(pending, deadline);
+  return std::move(p.result);
+}
+
+std::vector<AckResult> BatchPublisher::ResendOutbox(std::chrono::nanoseconds timeout) {
+  const Clock::time_point deadline = internal::DeadlineAfter(timeout);
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  const BatchPublisherOptions& options = impl_->options;
+  if (options.outbox_dir.empty()) return {};
+
+  std::vector<Impl::Pending> pending;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(options.outbox_dir, ec)) {
+    if (!IsOutboxFile(entry)) continue;
+    Impl::Pending p;
+    try {
+      p.batch = core::LoadDemonstrations(entry.path().string());
+      p.message = dds::ToWire(p.batch, options.send_velocities, options.frame_id);
+    } catch (const core::Error& e) {
+      spdlog::error("BatchPublisher: outbox file {} cannot be re-sent (left in place): {}",
+                    entry.path().string(), e.what());
+      continue;
+    }
+    p.file = entry.path();
+    p.result.id = p.batch.id;
+    p.result.sends = 1;  // the earlier run's send
+    pending.push_back(std::move(p));
+  }
+  if (ec) {
+    spdlog::error("BatchPublisher: cannot list the outbox {}: {}", options.outbox_dir.string(),
+                  ec.message());
+  }
+  std::sort(pending.begin(), pending.end(), [](const Impl::Pending& a, const Impl::Pending& b) {
+    return std::tie(a.batch.id.epoch, a.batch.id.sequence, a.batch.skill, a.batch.id.robot) <
+           std::tie(b.batch.id.epoch, b.batch.id.sequence, b.batch.skill, b.batch.id.robot);
+  });
+  if (!pending.empty()) {
+    spdlog::info("BatchPublisher: re-sending {} batch(es) from the outbox {}", pending.size(),
+                 options.outbox_dir.string());
+    impl_->Exchange(pending, deadline);
+  }
+  std::vector<AckResult> results;
+  results.reserve(pending.size());
+  for (Impl::Pending& p : pending) results.push_back(std::move(p.result));
+  return results;
+}
+
+const BatchPublisherOptions& BatchPublisher::options() const { return impl_->options; }
+
+std::uint64_t BatchPublisher::epoch() const { return impl_->epoch; }
+
+std::uint64_t BatchPublisher::next_sequence() const { return impl_->next_sequence.load(); }
+
+}  // namespace attractor::client
