@@ -106,7 +106,18 @@ json Daemon::Impl::StatusJson() {
     }
     skills_json.push_back(std::move(k));
   }
+  json recent = json::array();
+  const std::size_t first = timings.size() > 20 ? timings.size() - 20 : 0;
+  for (std::size_t i = first; i < timings.size(); ++i) {
+    const VersionTiming& t = timings[i];
+    recent.push_back(json{{"skill", t.skill},       {"version", t.version},
+                          {"batch", t.batch},       {"validate_s", t.validate_s},
+                          {"persist_s", t.persist_s}, {"queued_s", t.queued_s},
+                          {"learn_s", t.learn_s},   {"store_s", t.store_s},
+                          {"publish_s", t.publish_s}});
+  }
   return json{{"daemon_id", config.daemon_id},
+              {"recent", std::move(recent)},
               {"started_at", FormatTime(started_at_ms)},
               {"uptime_s", SecondsSince(started_steady)},
               {"queue_depth", depth},

@@ -1,10 +1,10 @@
 #pragma once
 // Integration-test side of the wire: an attractord process and a DDS peer that plays robot,
 // controller and operator at once, with explicit timeouts and no sleeping (waitsets).
-#include <gtest/gtest.h>
 #include <stdlib.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -83,7 +83,10 @@ class DaemonProcess {
 
   void Start() {
     std::vector<std::string> args = {"--data-dir", data_dir_, "--domain", std::to_string(domain_),
-                                     "--daemon-id", id_ + "-" + std::to_string(starts_), "--log-level", "debug"};
+                                     "--daemon-id", id_ + "-" + std::to_string(starts_)};
+    if (std::find(extra_.begin(), extra_.end(), "--log-level") == extra_.end()) {
+      args.insert(args.end(), {"--log-level", "debug"});
+    }
     args.insert(args.end(), extra_.begin(), extra_.end());
     process_ = std::make_unique<Process>(ATTRACTORD_PATH, args, data_dir_ + "/attractord.log");
     ++starts_;
@@ -188,6 +191,22 @@ class Peer {
       }
     }
     return std::nullopt;
+  }
+
+  /// Writes a batch once (no waiting for its ack).
+  void Write(const attractor_msg_DemonstrationBatch& batch) { batch_writer_.Write(batch); }
+
+  /// Waits up to `timeout` for acks and returns the sequence numbers and statuses received.
+  std::vector<std::pair<std::uint64_t, AckInfo>> TakeAcks(std::chrono::nanoseconds timeout) {
+    std::vector<std::pair<std::uint64_t, AckInfo>> out;
+    if (dds::WaitForData(participant_, ack_reader_, timeout) == dds::WaitOutcome::kTimeout) return out;
+    for (const auto& s : ack_reader_.Take(256)) {
+      if (!s.valid_data()) continue;
+      out.emplace_back(s.data().sequence_number,
+                       AckInfo{s.data().status, std::string(dds::View(s.data().reason)),
+                               s.data().model_version});
+    }
+    return out;
   }
 
   /// One admin request with re-sends until its reply.

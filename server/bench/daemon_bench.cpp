@@ -1,0 +1,182 @@
+// daemon_bench: end-to-end latency and ingest throughput of attractord over loopback DDS.
+//
+// Starts attractord as a separate process (its own store in a temporary folder) and plays robot
+// and controller from this process:
+//  - latency: per round a new skill; a first batch (PC-GMM + O1 fit) and then a second batch
+//    (incremental update). For each: publication -> acknowledgement, publication -> model at a
+//    subscriber, and the daemon's own split (validate, persist, queued, learn, store, publish)
+//    from its STATUS reply.
+//  - throughput: N small batches written back to back to one skill; batches acknowledged per
+//    second (learning of them runs afterwards on the worker and is not timed here).
+// Data: a LASA motion from ATTRACTOR_DATASETS (default ../shared/datasets) or --data.
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <numeric>
+
+#include <nlohmann/json.hpp>
+
+#include "daemon_peer.hpp"
+
+namespace {
+
+using namespace attractor;
+using namespace attractor::testing;
+using json = nlohmann::json;
+
+double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(d).count(); }
+
+struct Stats {
+  std::vector<double> values;
+  double Median() const {
+    if (values.empty()) return 0;
+    std::vector<double> v = values;
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  }
+  double Min() const { return values.empty() ? 0 : *std::min_element(values.begin(), values.end()); }
+  double Max() const { return values.empty() ? 0 : *std::max_element(values.begin(), values.end()); }
+};
+
+std::string DefaultData() {
+  const char* env = std::getenv("ATTRACTOR_DATASETS");
+  const std::string root = env != nullptr && *env != '\0' ? env : ATTRACTOR_DEFAULT_DATASETS;
+  return root + "/lasa/Angle.csv";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"daemon_bench: attractord latency (batch -> ack -> model) and ingest throughput"};
+  std::string data = DefaultData();
+  int rounds = 5;
+  int throughput_batches = 200;
+  int domain = 0;
+  bool as_json = false;
+  app.add_option("--data", data, "CSV of demonstrations (LASA layout)");
+  app.add_option("--rounds", rounds, "Latency rounds (one new skill each)")->check(CLI::Range(1, 100));
+  app.add_option("--throughput-batches", throughput_batches, "Small batches for the throughput run")
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--domain", domain, "DDS domain id (default: a free one)");
+  app.add_flag("--json", as_json, "Print one JSON object");
+  CLI11_PARSE(app, argc, argv);
+
+  if (!std::filesystem::exists(data)) {
+    std::fprintf(stderr, "daemon_bench: SKIPPED: dataset %s not found (set ATTRACTOR_DATASETS)\n",
+                 data.c_str());
+    return 0;
+  }
+  if (std::getenv("CYCLONEDDS_URI") == nullptr) UseLoopbackConfig();
+  const dds_domainid_t dom = domain > 0 ? domain : UniqueTestDomain();
+  const core::Demonstrations demos = core::LoadCsv(data);
+  if (demos.size() < 2) {
+    std::fprintf(stderr, "daemon_bench: %s needs >= 2 demonstrations\n", data.c_str());
+    return 2;
+  }
+  const std::string dir = MakeTempDir("bench");
+  DaemonProcess daemon(dir, dom, "bench", {"--log-level", "warn"});
+  daemon.Start();
+  Peer peer(dom);
+  if (!peer.WaitForDaemon(daemon.current_id())) {
+    std::fprintf(stderr, "daemon_bench: attractord did not come up:\n%s\n", daemon.Log().c_str());
+    return 1;
+  }
+  auto models = peer.NewModelReader();
+
+  // ---- Latency ----
+  std::map<std::string, Stats> fit, update;
+  const int d0 = demos.ids()[0];
+  const int d1 = demos.ids()[1];
+  for (int r = 0; r < rounds; ++r) {
+    const std::string skill = "bench-" + std::to_string(r);
+    for (int step = 0; step < 2; ++step) {
+      const std::vector<int> pick = {step == 0 ? d0 : d1};
+      auto msg = WireBatch(skill, demos.Select(pick), static_cast<std::uint64_t>(step + 1));
+      const auto t0 = Clock::now();
+      const auto ack = peer.Submit(msg.get(), std::chrono::seconds(60));
+      const auto t_ack = Clock::now();
+      if (!ack || ack->status != attractor_msg_BATCH_STATUS_ACCEPTED) {
+        std::fprintf(stderr, "daemon_bench: batch not accepted: %s\n", ack ? ack->reason.c_str() : "timeout");
+        return 1;
+      }
+      const auto model = WaitForModel(peer.participant(), *models, skill, static_cast<std::uint64_t>(step + 1),
+                                      std::chrono::seconds(120));
+      const auto t_model = Clock::now();
+      if (!model) {
+        std::fprintf(stderr, "daemon_bench: no model v%d for %s:\n%s\n", step + 1, skill.c_str(),
+                     daemon.Log().c_str());
+        return 1;
+      }
+      auto& s = step == 0 ? fit : update;
+      s["ack_ms"].values.push_back(Ms(t_ack - t0));
+      s["model_ms"].values.push_back(Ms(t_model - t0));
+      s["K"].values.push_back(model->params.size());
+    }
+  }
+  const auto status = peer.Admin(attractor_msg_ADMIN_VERB_STATUS);
+  if (!status) {
+    std::fprintf(stderr, "daemon_bench: no STATUS reply\n");
+    return 1;
+  }
+  for (const auto& t : status->payload["recent"]) {
+    auto& s = t["version"] == 1 ? fit : update;
+    for (const char* key : {"validate_s", "persist_s", "queued_s", "learn_s", "store_s", "publish_s"}) {
+      s[std::string(key).substr(0, std::string(key).size() - 2) + "_ms"].values.push_back(
+          t[key].get<double>() * 1e3);
+    }
+  }
+
+  // ---- Throughput ----
+  std::vector<dds::Message<attractor_msg_DemonstrationBatch>> small;
+  const core::Demonstrations tiny = demos.Select(std::vector<int>{d0}).Subsample(33);
+  for (int i = 0; i < throughput_batches; ++i) {
+    small.push_back(WireBatch("bench-throughput", tiny, static_cast<std::uint64_t>(i + 1), "robot-tput"));
+  }
+  const auto t0 = Clock::now();
+  for (const auto& m : small) peer.Write(m.get());
+  int acked = 0;
+  int accepted = 0;
+  const auto deadline = Clock::now() + std::chrono::seconds(300);
+  while (acked < throughput_batches && Clock::now() < deadline) {
+    for (const auto& [seq, a] : peer.TakeAcks(deadline - Clock::now())) {
+      ++acked;
+      accepted += a.status == attractor_msg_BATCH_STATUS_ACCEPTED;
+    }
+  }
+  const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  daemon.Terminate();
+  std::filesystem::remove_all(dir);
+
+  const double rate = acked / seconds;
+  if (as_json) {
+    json j;
+    for (auto* which : {&fit, &update}) {
+      json part;
+      for (const auto& [key, s] : *which) part[key] = {{"median", s.Median()}, {"min", s.Min()}, {"max", s.Max()}};
+      j[which == &fit ? "first_fit" : "update"] = part;
+    }
+    j["throughput"] = {{"batches", throughput_batches}, {"acked", acked}, {"accepted", accepted},
+                       {"samples_per_batch", tiny.total_samples()}, {"seconds", seconds},
+                       {"batches_per_s", rate}};
+    j["data"] = data;
+    j["rounds"] = rounds;
+    std::printf("%s\n", j.dump(2).c_str());
+  } else {
+    std::printf("daemon_bench: %s, %d rounds (median [min, max], ms)\n", data.c_str(), rounds);
+    for (auto* which : {&fit, &update}) {
+      std::printf("  %s\n", which == &fit ? "first batch (fit)" : "second batch (update)");
+      for (const char* key : {"ack_ms", "model_ms", "validate_ms", "persist_ms", "queued_ms", "learn_ms",
+                              "store_ms", "publish_ms", "K"}) {
+        const Stats& s = (*which)[key];
+        std::printf("    %-12s %10.3f [%.3f, %.3f]\n", key, s.Median(), s.Min(), s.Max());
+      }
+    }
+    std::printf("  throughput: %d/%d batches acknowledged (%d accepted) of %d samples in %.3f s: "
+                "%.0f batches/s\n",
+                acked, throughput_batches, accepted, tiny.total_samples(), seconds, rate);
+  }
+  return acked == throughput_batches && accepted == throughput_batches ? 0 : 1;
+}
