@@ -1,0 +1,127 @@
+// deploy/docker-compose.yml is valid for Debian's docker-compose 1.29 (`config -q`, offline: no
+// Docker daemon needed) and has the services, network mode, DDS configuration and mounts the
+// deployment relies on. Skips with a message when docker-compose is not installed
+// (deploy/install-deps.sh installs it).
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+// deploy/ of the source tree, from the loopback configuration's path that CMake passes in.
+std::string DeployDir() {
+  return std::filesystem::path(ATTRACTOR_DDS_LOOPBACK_CONFIG).parent_path().string();
+}
+std::string ComposeFile() { return DeployDir() + "/docker-compose.yml"; }
+
+struct ShellResult {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr
+};
+
+// Runs a shell command; an absent binary is exit code 127.
+ShellResult Shell(const std::string& command) {
+  ShellResult r;
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n = 0;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(pipe);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+// The environment variables of the compose file, unset so that the defaults apply.
+const char* const kUnsetSettings =
+    "env -u ATTRACTOR_IMAGE -u ATTRACTOR_DOMAIN -u ATTRACTOR_DATASETS -u ATTRACTOR_CSV "
+    "-u ATTRACTOR_SKILL -u ATTRACTOR_BATCHES ";
+
+class ComposeTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (Shell("command -v docker-compose").exit_code != 0) {
+      GTEST_SKIP() << "docker-compose is not installed (deploy/install-deps.sh installs it): "
+                      "deploy/docker-compose.yml not validated";
+    }
+  }
+};
+
+TEST_F(ComposeTest, ComposeFileValidates) {
+  const ShellResult r = Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() +
+                      " config -q");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output, "") << "config -q prints nothing for a valid file";
+}
+
+TEST_F(ComposeTest, ValidatorRejectsKeysNewerThanCompose129) {
+  // The check above can fail: docker-compose 1.29 refuses e.g. a top-level `name:`.
+  const std::string path = ::testing::TempDir() + "compose_test_" +
+                           std::to_string(getpid()) + ".yml";
+  std::ofstream(path) << "name: attractor\nservices:\n  a:\n    image: debian:12\n";
+  const ShellResult r = Shell("docker-compose -f " + path + " config -q");
+  std::filesystem::remove(path);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.output, HasSubstr("'name' does not match"));
+}
+
+TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
+  const ShellResult services = Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() +
+                             " config --services");
+  ASSERT_EQ(services.exit_code, 0) << services.output;
+  EXPECT_EQ(services.output, "attractord\nrobot\ncontroller\nctl\n");
+
+  const ShellResult r = Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() +
+                      " config");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string& c = r.output;
+  // Every service on the host's network with the shipped loopback configuration mounted in.
+  std::size_t host = 0;
+  for (std::size_t at = c.find("network_mode: host"); at != std::string::npos;
+       at = c.find("network_mode: host", at + 1)) {
+    ++host;
+  }
+  EXPECT_EQ(host, 4u) << c;
+  EXPECT_THAT(c, HasSubstr("CYCLONEDDS_URI: file:///etc/attractor/cyclonedds.xml"));
+  EXPECT_THAT(c, HasSubstr(DeployDir() + "/cyclonedds-loopback.xml:/etc/attractor/"
+                                         "cyclonedds.xml:ro"));
+  // The daemon keeps its store on a volume.
+  EXPECT_THAT(c, HasSubstr("- attractord\n    - --data-dir\n    - /data\n"));
+  EXPECT_THAT(c, HasSubstr("attractor-data:/data:rw"));
+  // The robot streams a LASA CSV from the shared datasets, mounted read-only.
+  EXPECT_THAT(c, HasSubstr("- attractor_robot\n"));
+  EXPECT_THAT(c, HasSubstr("- /datasets/lasa/Angle.csv\n"));
+  const std::string datasets =
+      std::filesystem::weakly_canonical(std::filesystem::path(DeployDir()) / "../../shared/datasets")
+          .string();
+  EXPECT_THAT(c, HasSubstr(datasets + ":/datasets:ro"));
+  EXPECT_THAT(c, HasSubstr("- attractor_controller\n"));
+  // The CLI is a profile, not started by `up`.
+  EXPECT_THAT(c, HasSubstr("entrypoint:\n    - attractorctl\n"));
+  EXPECT_THAT(c, HasSubstr("profiles:\n    - ctl\n"));
+}
+
+TEST_F(ComposeTest, DatasetsFolderAndDomainAreSettings) {
+  const ShellResult r = Shell(std::string(kUnsetSettings) +
+                      "ATTRACTOR_DATASETS=/srv/lasa-data ATTRACTOR_DOMAIN=42 "
+                      "ATTRACTOR_CSV=lasa/Sine.csv docker-compose -f " +
+                      ComposeFile() + " config");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("/srv/lasa-data:/datasets:ro"));
+  EXPECT_THAT(r.output, HasSubstr("- /datasets/lasa/Sine.csv\n"));
+  EXPECT_THAT(r.output, HasSubstr("- --domain\n    - '42'\n"));
+  EXPECT_THAT(r.output, Not(HasSubstr("shared/datasets:/datasets")));
+}
+
+}  // namespace
