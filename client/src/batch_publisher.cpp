@@ -281,6 +281,7 @@ AckResult BatchPublisher::Submit(const std::string& skill, const core::Demonstra
   p.batch.demonstrations = demos;
   p.message = dds::ToWire(p.batch, options.send_velocities, options.frame_id);
   p.result.id = p.batch.id;
+  p.result.skill = skill;
   if (p.batch.id.epoch == impl_->epoch && p.batch.id.sequence >= impl_->next_sequence) {
     impl_->next_sequence = p.batch.id.sequence + 1;
   }
@@ -313,6 +314,7 @@ std::vector<AckResult> BatchPublisher::ResendOutbox(std::chrono::nanoseconds tim
     }
     p.file = entry.path();
     p.result.id = p.batch.id;
+    p.result.skill = p.batch.skill;
     p.result.sends = 1;  // the earlier run's send
     pending.push_back(std::move(p));
   }

@@ -824,6 +824,7 @@ TEST_F(ClientTest, SubmitIsAcceptedWithIncreasingSequenceNumbers) {
   EXPECT_EQ(first.sends, 1);
   EXPECT_FALSE(first.resent);
   EXPECT_EQ(first.id, (core::BatchId{"robot-1", 77, 10}));
+  EXPECT_EQ(first.skill, "reach");
 
   const AckResult second = publisher.Submit("reach", SmallDemos(2), kTimeout);
   EXPECT_EQ(second.status, AckStatus::kAccepted);
@@ -973,7 +974,9 @@ TEST_F(ClientTest, OutboxKeepsUnacknowledgedBatchesAndResendsThemAfterARestart) 
   ASSERT_EQ(results.size(), 2u);
   EXPECT_EQ(results[0].id, id1);  // oldest first
   EXPECT_EQ(results[0].status, AckStatus::kAccepted);
+  EXPECT_EQ(results[0].skill, "reach");
   EXPECT_EQ(results[1].id, id2);
+  EXPECT_EQ(results[1].skill, "pour");
   EXPECT_EQ(results[1].status, AckStatus::kAccepted);  // DUPLICATE of an earlier run's send
   EXPECT_TRUE(results[1].resent);
   EXPECT_EQ(results[1].sends, 2);  // the earlier run's send and this one

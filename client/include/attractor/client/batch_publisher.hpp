@@ -39,6 +39,7 @@ struct AckResult {
   int sends = 0;                   ///< How many times the batch was written.
   bool resent = false;             ///< sends > 1.
   core::BatchId id;
+  std::string skill;               ///< The batch's skill.
 };
 
 struct BatchPublisherOptions {

@@ -1,0 +1,195 @@
+// attractor_robot: a simulated robot that publishes demonstrations of a skill from a CSV file to
+// the daemon, one batch per group of demo ids, and waits for each acknowledgement.
+//
+//   attractor_robot --skill S --data FILE.csv [--batches "0,1;2;3"] [--robot R] [--domain ID]
+//                   [--timeout S] [--outbox DIR] [--json]
+//
+// Prints one line per batch (with --json one JSON object per line:
+// {"skill","robot","epoch","sequence","status","reason","sends","model_version"}).
+// With --outbox, batches left unacknowledged by an earlier run are re-sent first.
+// Exit codes: 0 all accepted or duplicate, 3 some batch rejected, 4 no acknowledgement within
+// --timeout (later batches are then not sent), 2 bad input, 1 a DDS failure.
+// Honours CYCLONEDDS_URI; logs go to stderr.
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "attractor/client/batch_publisher.hpp"
+#include "attractor/core/demonstrations.hpp"
+#include "attractor/core/error.hpp"
+#include "attractor/dds/convert.hpp"
+
+namespace {
+
+using attractor::client::AckResult;
+using attractor::client::AckStatus;
+
+constexpr int kExitOk = 0;
+constexpr int kExitError = 1;
+constexpr int kExitBadInput = 2;
+constexpr int kExitRejected = 3;
+constexpr int kExitTimeout = 4;
+
+std::string DefaultRobot() {
+  char host[256] = {};
+  if (gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') return "attractor_robot";
+  std::string id = std::string("sim-") + host;
+  for (char& ch : id) {
+    if (ch <= ' ' || ch >= 127) ch = '_';
+  }
+  return id.substr(0, 128);
+}
+
+// "0,1;2;3" -> {{0, 1}, {2}, {3}}; empty -> one group with every demo.
+std::vector<std::vector<int>> ParseGroups(const std::string& text,
+                                          const attractor::core::Demonstrations& demos) {
+  if (text.empty()) return {demos.ids()};
+  std::vector<std::vector<int>> groups;
+  std::size_t start = 0;
+  for (;;) {
+    const std::size_t end = text.find(';', start);
+    const std::string group = text.substr(start, end == std::string::npos ? end : end - start);
+    ATTRACTOR_THROW_UNLESS(group.find_first_not_of(" \t") != std::string::npos,
+                           "--batches = \"" + text + "\": group " +
+                               std::to_string(groups.size()) + " is empty");
+    groups.push_back(attractor::core::ParseIndexList(group));
+    if (end == std::string::npos) break;
+    start = end + 1;
+  }
+  return groups;
+}
+
+void Print(const AckResult& r, bool json) {
+  if (json) {
+    const nlohmann::json line = {{"skill", r.skill},
+                                 {"robot", r.id.robot},
+                                 {"epoch", r.id.epoch},
+                                 {"sequence", r.id.sequence},
+                                 {"status", std::string(ToString(r.status))},
+                                 {"reason", r.reason},
+                                 {"sends", r.sends},
+                                 {"model_version", r.model_version}};
+    std::printf("%s\n", line.dump().c_str());
+  } else {
+    std::printf("%s %s (%d send%s)%s%s\n",
+                attractor::dds::BatchLabel(r.skill, r.id.robot, r.id.epoch, r.id.sequence).c_str(),
+                std::string(ToString(r.status)).c_str(), r.sends, r.sends == 1 ? "" : "s",
+                r.reason.empty() ? "" : ": ", r.reason.c_str());
+  }
+  std::fflush(stdout);
+}
+
+// The exit code so far after one more result.
+int Worse(int code, AckStatus status) {
+  if (status == AckStatus::kTimeout) return kExitTimeout;
+  if (status == AckStatus::kRejected && code == kExitOk) return kExitRejected;
+  return code;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"attractor_robot: a simulated robot publishing demonstrations from a CSV file"};
+  std::string skill, data, batches, outbox, log_level = "warn";
+  std::string robot = DefaultRobot();
+  int domain = -1;
+  double timeout_s = 30.0, resend_s = 1.0;
+  bool json = false;
+  app.add_option("--skill", skill, "Skill name ([A-Za-z0-9_.-], 1..64 characters)")->required();
+  app.add_option("--data", data, "CSV file: demo,t,x1..xM[,vx1..vxM]")->required();
+  app.add_option("--batches", batches,
+                 "Demo ids per batch, batches separated by ';', e.g. \"0,1;2;3-5\" (default: one "
+                 "batch with every demo)");
+  app.add_option("--robot", robot, "Producer id (part of every batch id)")->capture_default_str();
+  app.add_option("--domain", domain, "DDS domain id, 0..232 (default: the configuration's)")
+      ->check(CLI::Range(0, 232));
+  app.add_option("--timeout", timeout_s, "Seconds to wait for each acknowledgement")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--resend-interval", resend_s, "Seconds between re-sends of an unacked batch")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--outbox", outbox,
+                 "Keep unacknowledged batches in this folder and re-send those of earlier runs");
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error or off")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
+      ->capture_default_str();
+  app.add_flag("--json", json, "One JSON object per batch");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? kExitOk : kExitBadInput;
+  }
+  spdlog::set_default_logger(spdlog::stderr_color_mt("attractor_robot"));
+  spdlog::set_level(spdlog::level::from_str(log_level));
+
+  attractor::client::BatchPublisherOptions options;
+  std::vector<attractor::core::Demonstrations> selections;
+  try {
+    attractor::dds::ValidateSkillName(skill, "--skill");
+    const attractor::core::Demonstrations demos = attractor::core::LoadCsv(data);
+    for (const std::vector<int>& ids : ParseGroups(batches, demos)) {
+      selections.push_back(demos.Select(ids));
+    }
+    options.robot = robot;
+    options.outbox_dir = outbox;
+    options.resend_interval = std::chrono::milliseconds(static_cast<long>(resend_s * 1000.0 + 0.5));
+    if (options.resend_interval.count() == 0) options.resend_interval = std::chrono::milliseconds(1);
+    options.Validate();
+  } catch (const attractor::core::Error& e) {
+    std::fprintf(stderr, "attractor_robot: error: %s\n", e.what());
+    return kExitBadInput;
+  }
+
+  const auto timeout = std::chrono::duration_cast<std::chrono::nanoseconds>(
+      std::chrono::duration<double>(timeout_s));
+  int code = kExitOk;
+  try {
+    attractor::dds::Participant participant(domain >= 0 ? static_cast<dds_domainid_t>(domain)
+                                                        : DDS_DOMAIN_DEFAULT);
+    attractor::client::BatchPublisher publisher(participant, options);
+    if (!outbox.empty()) {
+      for (const AckResult& r : publisher.ResendOutbox(timeout)) {
+        Print(r, json);
+        code = Worse(code, r.status);
+      }
+      if (code == kExitTimeout) {
+        std::fprintf(stderr,
+                     "attractor_robot: no acknowledgement for the outbox within %g s: is the "
+                     "daemon running on the same domain and CYCLONEDDS_URI?\n",
+                     timeout_s);
+        return code;
+      }
+    }
+    for (std::size_t i = 0; i < selections.size(); ++i) {
+      const AckResult r = publisher.Submit(skill, selections[i], timeout);
+      Print(r, json);
+      code = Worse(code, r.status);
+      if (r.status == AckStatus::kTimeout) {
+        const std::size_t unsent = selections.size() - i - 1;
+        std::fprintf(stderr,
+                     "attractor_robot: no acknowledgement within %g s: is the daemon running on "
+                     "the same domain and CYCLONEDDS_URI?%s\n",
+                     timeout_s,
+                     unsent == 0 ? ""
+                                 : (" " + std::to_string(unsent) + " later batch(es) not sent")
+                                       .c_str());
+        break;
+      }
+    }
+  } catch (const attractor::core::Error& e) {
+    std::fprintf(stderr, "attractor_robot: error: %s\n", e.what());
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "attractor_robot: error: %s\n", e.what());
+    return kExitError;
+  }
+  return code;
+}
