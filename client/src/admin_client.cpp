@@ -45,7 +45,8 @@ std::string DefaultRequester() {
   std::string h;
   if (gethostname(host.data(), host.size() - 1) == 0) h = host.data();
   // Keep the id printable and free of spaces (dds::ValidateId) whatever the host name holds.
-  std::replace_if(h.begin(), h.end(), [](char c) { return c <= ' ' || c > '~'; }, '_');
+  std::replace_if(
+      h.begin(), h.end(), [](char c) { return c <= ' ' || c > '~'; }, '_');
   if (h.empty()) h = "unknown";
   if (h.size() > 64) h.resize(64);  // host names are at most 64 characters; ids at most 128
   return "attractorctl-" + h + "-" + std::to_string(getpid());

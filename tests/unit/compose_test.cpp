@@ -59,16 +59,16 @@ class ComposeTest : public ::testing::Test {
 };
 
 TEST_F(ComposeTest, ComposeFileValidates) {
-  const ShellResult r = Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() +
-                      " config -q");
+  const ShellResult r =
+      Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() + " config -q");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(r.output, "") << "config -q prints nothing for a valid file";
 }
 
 TEST_F(ComposeTest, ValidatorRejectsKeysNewerThanCompose129) {
   // The check above can fail: docker-compose 1.29 refuses e.g. a top-level `name:`.
-  const std::string path = ::testing::TempDir() + "compose_test_" +
-                           std::to_string(getpid()) + ".yml";
+  const std::string path =
+      ::testing::TempDir() + "compose_test_" + std::to_string(getpid()) + ".yml";
   std::ofstream(path) << "name: attractor\nservices:\n  a:\n    image: debian:12\n";
   const ShellResult r = Shell("docker-compose -f " + path + " config -q");
   std::filesystem::remove(path);
@@ -77,13 +77,13 @@ TEST_F(ComposeTest, ValidatorRejectsKeysNewerThanCompose129) {
 }
 
 TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
-  const ShellResult services = Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() +
-                             " config --services");
+  const ShellResult services = Shell(std::string(kUnsetSettings) + "docker-compose -f " +
+                                     ComposeFile() + " config --services");
   ASSERT_EQ(services.exit_code, 0) << services.output;
   EXPECT_EQ(services.output, "attractord\nrobot\ncontroller\nctl\n");
 
-  const ShellResult r = Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() +
-                      " config");
+  const ShellResult r =
+      Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() + " config");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string& c = r.output;
   // Every service on the host's network with the shipped loopback configuration mounted in.
@@ -102,9 +102,9 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   // The robot streams a LASA CSV from the shared datasets, mounted read-only.
   EXPECT_THAT(c, HasSubstr("- attractor_robot\n"));
   EXPECT_THAT(c, HasSubstr("- /datasets/lasa/Angle.csv\n"));
-  const std::string datasets =
-      std::filesystem::weakly_canonical(std::filesystem::path(DeployDir()) / "../../shared/datasets")
-          .string();
+  const std::string datasets = std::filesystem::weakly_canonical(
+                                   std::filesystem::path(DeployDir()) / "../../shared/datasets")
+                                   .string();
   EXPECT_THAT(c, HasSubstr(datasets + ":/datasets:ro"));
   EXPECT_THAT(c, HasSubstr("- attractor_controller\n"));
   // The CLI is a profile, not started by `up`.
@@ -114,9 +114,9 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
 
 TEST_F(ComposeTest, DatasetsFolderAndDomainAreSettings) {
   const ShellResult r = Shell(std::string(kUnsetSettings) +
-                      "ATTRACTOR_DATASETS=/srv/lasa-data ATTRACTOR_DOMAIN=42 "
-                      "ATTRACTOR_CSV=lasa/Sine.csv docker-compose -f " +
-                      ComposeFile() + " config");
+                              "ATTRACTOR_DATASETS=/srv/lasa-data ATTRACTOR_DOMAIN=42 "
+                              "ATTRACTOR_CSV=lasa/Sine.csv docker-compose -f " +
+                              ComposeFile() + " config");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("/srv/lasa-data:/datasets:ro"));
   EXPECT_THAT(r.output, HasSubstr("- /datasets/lasa/Sine.csv\n"));
