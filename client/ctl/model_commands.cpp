@@ -165,8 +165,11 @@ int RunEval(const EvalArgs& a) {
 }
 
 // ---- show ----
+// Either a model file (--model FILE, offline) or a skill of the daemon (SKILL [--version V]).
 struct ShowArgs {
   std::string model;
+  std::string skill;
+  std::uint64_t version = 0;
   bool json = false;
 };
 
@@ -256,7 +259,7 @@ int RunConvert(const ConvertArgs& a) {
 
 }  // namespace
 
-void RegisterModelCommands(CLI::App& app, int* exit_code) {
+void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
   {
     auto args = std::make_shared<FitArgs>();
     CLI::App* cmd = app.add_subcommand("fit", "Learn a stable LPV-DS from demonstrations");
@@ -283,10 +286,29 @@ void RegisterModelCommands(CLI::App& app, int* exit_code) {
   }
   {
     auto args = std::make_shared<ShowArgs>();
-    CLI::App* cmd = app.add_subcommand("show", "Print a model file");
-    cmd->add_option("--model", args->model, "Model file (.pb or .json)")->required();
+    CLI::App* cmd = app.add_subcommand(
+        "show",
+        "Print a model: a file (--model FILE, offline) or a version of a skill of the daemon "
+        "(SKILL [--version V], default the active version)");
+    CLI::Option* model = cmd->add_option("--model", args->model, "Model file (.pb or .json)");
+    CLI::Option* skill = cmd->add_option("SKILL", args->skill, "Skill of the daemon to show");
+    CLI::Option* version =
+        cmd->add_option("--version", args->version, "Version of SKILL (default: the active one)")
+            ->check(CLI::PositiveNumber);
+    model->excludes(skill);
+    model->excludes(version);
+    version->needs(skill);
     cmd->add_flag("--json", args->json, "Print one JSON object");
-    cmd->callback([args, exit_code] { *exit_code = RunShow(*args); });
+    cmd->callback([args, exit_code, globals] {
+      if (!args->model.empty()) {
+        *exit_code = RunShow(*args);
+      } else if (!args->skill.empty()) {
+        *exit_code = RunDaemonShow(*globals, args->skill, args->version, args->json);
+      } else {
+        throw core::InvalidArgument("show: give --model FILE (a model file) or SKILL (ask the "
+                                    "daemon)");
+      }
+    });
   }
   {
     auto args = std::make_shared<ConvertArgs>();

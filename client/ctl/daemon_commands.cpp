@@ -1,0 +1,769 @@
+// attractorctl's daemon verbs: status, skills, versions, show SKILL, submit, watch, pin, unpin,
+// rollback, refit, delete, export, import. Each is one admin request/reply exchange
+// (client::AdminClient), except submit (client::BatchPublisher, waits for the batch's
+// acknowledgement) and watch (reads the model topic itself, so that every version is printed).
+//
+// Output: human-readable lines by default; with --json one JSON object per result line (the
+// daemon's payload_json documents, see idl/attractor.idl). Errors and notices go to stderr.
+#include <attractor.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "attractor/client/admin_client.hpp"
+#include "attractor/client/batch_publisher.hpp"
+#include "attractor/core/error.hpp"
+#include "attractor/core/lpvds.hpp"
+#include "attractor/core/model_io.hpp"
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/entity.hpp"
+#include "attractor/dds/waitset.hpp"
+#include "commands.hpp"
+#include "common.hpp"
+
+namespace attractor::ctl {
+
+using nlohmann::json;
+
+std::chrono::nanoseconds GlobalOptions::Timeout() const {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+      std::chrono::duration<double>(std::min(timeout_s.value_or(kDefaultTimeoutS), 1e9)));
+}
+
+void AddGlobalOptions(CLI::App& app, GlobalOptions* globals) {
+  app.add_option_function<std::uint32_t>(
+         "--domain", [globals](const std::uint32_t& d) { globals->domain = d; },
+         "DDS domain id of the daemon, 0..232 (default: the Cyclone configuration's default, "
+         "normally 0)")
+      ->check(CLI::Range(0, 232));
+  app.add_option_function<double>(
+         "--timeout", [globals](const double& s) { globals->timeout_s = s; },
+         "Seconds to wait for the daemon's reply or acknowledgement (default 10; watch: no "
+         "limit unless given)")
+      ->check(CLI::PositiveNumber);
+  CLI::Option* json_flag = app.add_flag("--json", globals->json, "One JSON object per result line");
+  // The offline verbs have a --json flag of their own; --json before the verb sets it too.
+  // The app's parse-complete callback runs before the subcommands' callbacks.
+  app.parse_complete_callback([&app, json_flag] {
+    if (json_flag->count() == 0) return;
+    for (CLI::App* sub : app.get_subcommands()) {
+      CLI::Option* own = sub->get_option_no_throw("--json");
+      if (own != nullptr && own->count() == 0) {
+        own->add_result("true");
+        own->run_callback();
+      }
+    }
+  });
+}
+
+namespace {
+
+// ---- output helpers --------------------------------------------------------------------------
+
+void PrintJson(const json& j) {
+  std::cout << j.dump(-1, ' ', false, json::error_handler_t::replace) << "\n" << std::flush;
+}
+
+// A field for human-readable output: strings as they are, numbers and the rest as JSON,
+// "-" when absent or null.
+std::string Field(const json& j, const char* key) {
+  const auto it = j.find(key);
+  if (it == j.end() || it->is_null()) return "-";
+  if (it->is_string()) return it->get<std::string>();
+  if (it->is_boolean()) return it->get<bool>() ? "yes" : "no";
+  return it->dump();
+}
+
+bool Flag(const json& j, const char* key) {
+  const auto it = j.find(key);
+  return it != j.end() && it->is_boolean() && it->get<bool>();
+}
+
+std::string DomainText(const GlobalOptions& g) {
+  return g.domain ? "DDS domain " + std::to_string(*g.domain)
+                  : std::string("the default DDS domain");
+}
+
+std::string SecondsText(double s) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), s < 100 ? "%.3g" : "%.0f", s);
+  return buf;
+}
+
+// RFC 3339 UTC with milliseconds, as the daemon writes times: "2026-12-14T23:10:00.123Z".
+std::string Rfc3339(const attractor_msg_Time& t) {
+  const time_t sec = static_cast<time_t>(t.sec);
+  struct tm tm {};
+  gmtime_r(&sec, &tm);
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%04d-%02d-%02dT%02d:%02d:%02d.%03uZ", tm.tm_year + 1900,
+                tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec,
+                static_cast<unsigned>(t.nanosec / 1'000'000));
+  return buf;
+}
+
+dds_domainid_t Domain(const GlobalOptions& g) {
+  return g.domain ? static_cast<dds_domainid_t>(*g.domain) : DDS_DOMAIN_DEFAULT;
+}
+
+// "reach v2 (parent 1): K 5, stable, ok, created 2026-..., active, pinned"
+std::string VersionLine(const json& v) {
+  std::string line = Field(v, "skill") + " v" + Field(v, "version") + " (parent " +
+                     Field(v, "parent_version") + "): K " + Field(v, "K") + ", " +
+                     (Flag(v, "stable") ? "stable" : "NOT STABLE") + ", " + Field(v, "status");
+  const std::string reason = Field(v, "failure_reason");
+  if (reason != "-" && !reason.empty()) line += " (" + reason + ")";
+  line += ", created " + Field(v, "created_at");
+  if (Flag(v, "active")) line += ", active";
+  if (Flag(v, "pinned")) line += ", pinned";
+  return line;
+}
+
+// ---- one admin exchange ----------------------------------------------------------------------
+
+struct Reply {
+  client::AdminResult result;
+  json payload;  ///< payload_json parsed; null when empty.
+};
+
+// Sends `call` and waits for the reply. Returns kExitOk with *out filled, or the exit code after
+// printing why: kExitTimeout without a reply, kExitFailed for an error status or a payload that
+// is not JSON.
+int Ask(const GlobalOptions& g, const client::AdminCall& call, std::string_view verb, Reply* out) {
+  dds::Participant participant(Domain(g));
+  client::AdminClient admin(participant);
+  out->result = admin.Call(call, g.Timeout());
+  const client::AdminResult& r = out->result;
+  if (!r.replied) {
+    std::fprintf(stderr,
+                 "attractorctl: %.*s: no reply from the daemon within %s s on %s (is attractord "
+                 "running with the same domain and CYCLONEDDS_URI? raise --timeout for slow "
+                 "verbs such as refit)\n",
+                 static_cast<int>(verb.size()), verb.data(),
+                 SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str(),
+                 DomainText(g).c_str());
+    return kExitTimeout;
+  }
+  if (r.status != attractor_msg_ADMIN_STATUS_OK) {
+    const std::string_view status = client::ToString(r.status);
+    std::fprintf(stderr, "attractorctl: %.*s: %.*s: %s\n", static_cast<int>(verb.size()),
+                 verb.data(), static_cast<int>(status.size()), status.data(), r.message.c_str());
+    return kExitFailed;
+  }
+  if (!r.payload_json.empty()) {
+    try {
+      out->payload = json::parse(r.payload_json);
+    } catch (const json::exception& e) {
+      std::fprintf(stderr, "attractorctl: %.*s: the daemon's payload_json is not JSON: %s\n",
+                   static_cast<int>(verb.size()), verb.data(), e.what());
+      return kExitFailed;
+    }
+  }
+  if (!out->payload.is_object()) {
+    std::fprintf(stderr, "attractorctl: %.*s: the daemon's reply has no JSON object (\"%s\")\n",
+                 static_cast<int>(verb.size()), verb.data(), r.payload_json.c_str());
+    return kExitFailed;
+  }
+  return kExitOk;
+}
+
+const json& Array(const json& j, const char* key) {
+  static const json kEmpty = json::array();
+  const auto it = j.find(key);
+  return it != j.end() && it->is_array() ? *it : kEmpty;
+}
+
+// ---- status ----------------------------------------------------------------------------------
+
+int RunStatus(const GlobalOptions& g) {
+  client::AdminCall call;
+  call.verb = attractor_msg_ADMIN_VERB_STATUS;
+  Reply reply;
+  if (const int rc = Ask(g, call, "status", &reply); rc != kExitOk) return rc;
+  const json& s = reply.payload;
+  if (g.json) {
+    PrintJson(s);
+    return kExitOk;
+  }
+  const auto uptime = s.find("uptime_s");
+  std::printf(
+      "daemon %s: up %s s (since %s), queue depth %s\n", Field(s, "daemon_id").c_str(),
+      uptime != s.end() && uptime->is_number() ? SecondsText(uptime->get<double>()).c_str() : "-",
+      Field(s, "started_at").c_str(), Field(s, "queue_depth").c_str());
+  std::printf(
+      "batches: %s accepted, %s duplicate, %s rejected; models: %s published, %s failed; "
+      "admin requests: %s\n",
+      Field(s, "batches_accepted").c_str(), Field(s, "batches_duplicate").c_str(),
+      Field(s, "batches_rejected").c_str(), Field(s, "models_published").c_str(),
+      Field(s, "models_failed").c_str(), Field(s, "admin_requests").c_str());
+  const std::string last_error = Field(s, "last_error");
+  std::printf("last error: %s\n",
+              last_error.empty() || last_error == "-" ? "none" : last_error.c_str());
+  const json& skills = Array(s, "skills");
+  if (skills.empty()) {
+    std::printf("no skills\n");
+    return kExitOk;
+  }
+  std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", "SKILL", "ACTIVE", "LATEST", "PINNED",
+              "QUEUE", "ACCEPTED", "DUPLICATE", "REJECTED", "FAILED");
+  for (const json& k : skills) {
+    std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", Field(k, "skill").c_str(),
+                Field(k, "active_version").c_str(), Field(k, "latest_version").c_str(),
+                Field(k, "pinned").c_str(), Field(k, "queue_depth").c_str(),
+                Field(k, "batches_accepted").c_str(), Field(k, "batches_duplicate").c_str(),
+                Field(k, "batches_rejected").c_str(), Field(k, "models_failed").c_str());
+  }
+  return kExitOk;
+}
+
+// ---- skills ----------------------------------------------------------------------------------
+
+int RunSkills(const GlobalOptions& g) {
+  client::AdminCall call;
+  call.verb = attractor_msg_ADMIN_VERB_LIST_SKILLS;
+  Reply reply;
+  if (const int rc = Ask(g, call, "skills", &reply); rc != kExitOk) return rc;
+  const json& skills = Array(reply.payload, "skills");
+  if (g.json) {
+    for (const json& k : skills) PrintJson(k);
+    return kExitOk;
+  }
+  if (skills.empty()) {
+    std::printf("no skills\n");
+    return kExitOk;
+  }
+  std::printf("%-24s %7s %7s %6s %8s %6s  %s\n", "SKILL", "ACTIVE", "LATEST", "PINNED", "BATCHES",
+              "QUEUE", "CREATED");
+  for (const json& k : skills) {
+    std::printf("%-24s %7s %7s %6s %8s %6s  %s\n", Field(k, "skill").c_str(),
+                Field(k, "active_version").c_str(), Field(k, "latest_version").c_str(),
+                Field(k, "pinned").c_str(), Field(k, "batches").c_str(),
+                Field(k, "queue_depth").c_str(), Field(k, "created_at").c_str());
+  }
+  return kExitOk;
+}
+
+// ---- versions --------------------------------------------------------------------------------
+
+int RunVersions(const GlobalOptions& g, const std::string& skill) {
+  dds::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = attractor_msg_ADMIN_VERB_LIST_VERSIONS;
+  call.skill = skill;
+  Reply reply;
+  if (const int rc = Ask(g, call, "versions", &reply); rc != kExitOk) return rc;
+  const json& versions = Array(reply.payload, "versions");
+  if (g.json) {
+    for (json v : versions) {
+      if (!v.contains("skill")) v["skill"] = skill;
+      PrintJson(v);
+    }
+    return kExitOk;
+  }
+  std::printf("skill %s: %zu version%s\n", skill.c_str(), versions.size(),
+              versions.size() == 1 ? "" : "s");
+  if (versions.empty()) return kExitOk;
+  std::printf("  %7s %7s %4s %7s %7s  %-26s %s\n", "VERSION", "PARENT", "K", "STABLE", "STATUS",
+              "CREATED", "NOTE");
+  for (const json& v : versions) {
+    std::string note;
+    if (Flag(v, "active")) note = "active";
+    const std::string reason = Field(v, "failure_reason");
+    if (reason != "-" && !reason.empty()) note += (note.empty() ? "" : "; ") + reason;
+    std::printf("%s %7s %7s %4s %7s %7s  %-26s %s\n", Flag(v, "active") ? "*" : " ",
+                Field(v, "version").c_str(), Field(v, "parent_version").c_str(),
+                Field(v, "K").c_str(), Field(v, "stable").c_str(), Field(v, "status").c_str(),
+                Field(v, "created_at").c_str(), note.c_str());
+  }
+  return kExitOk;
+}
+
+// ---- pin, unpin, rollback, delete ------------------------------------------------------------
+
+int RunAlias(const GlobalOptions& g, attractor_msg_AdminVerb verb, std::string_view name,
+             const std::string& skill, std::uint64_t version) {
+  dds::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = verb;
+  call.skill = skill;
+  call.version = version;
+  Reply reply;
+  if (const int rc = Ask(g, call, name, &reply); rc != kExitOk) return rc;
+  const json& a = reply.payload;
+  if (g.json) {
+    PrintJson(a);
+    return kExitOk;
+  }
+  if (verb == attractor_msg_ADMIN_VERB_DELETE) {
+    std::printf("deleted skill %s\n", skill.c_str());
+  } else {
+    std::printf("%s: active version %s%s\n", Field(a, "skill").c_str(),
+                Field(a, "active_version").c_str(), Flag(a, "pinned") ? " (pinned)" : "");
+  }
+  return kExitOk;
+}
+
+// ---- refit, import ---------------------------------------------------------------------------
+
+// A new version object: printed; a version that failed its checks is exit code kExitFailed.
+int ReportNewVersion(const GlobalOptions& g, std::string_view verb, const Reply& reply) {
+  const json& v = reply.payload;
+  if (g.json) {
+    PrintJson(v);
+  } else {
+    std::printf("%s\n", VersionLine(v).c_str());
+    if (!reply.result.message.empty()) std::printf("%s\n", reply.result.message.c_str());
+  }
+  if (Field(v, "status") == "failed") {
+    std::fprintf(stderr, "attractorctl: %.*s: version %s failed its checks: %s\n",
+                 static_cast<int>(verb.size()), verb.data(), Field(v, "version").c_str(),
+                 Field(v, "failure_reason").c_str());
+    return kExitFailed;
+  }
+  return kExitOk;
+}
+
+int RunRefit(const GlobalOptions& g, const std::string& skill, const std::string& variant) {
+  dds::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = attractor_msg_ADMIN_VERB_REFIT;
+  call.skill = skill;
+  call.variant = variant == "o1" ? "O1" : variant == "o3" ? "O3" : "";
+  Reply reply;
+  if (const int rc = Ask(g, call, "refit", &reply); rc != kExitOk) return rc;
+  return ReportNewVersion(g, "refit", reply);
+}
+
+int RunImport(const GlobalOptions& g, const std::string& skill, const std::string& path) {
+  dds::ValidateSkillName(skill, "SKILL");
+  core::LoadOptions lo;
+  lo.require_stable = false;  // the daemon checks it and says why it refuses it
+  core::ModelFile model = core::LoadModel(path, lo);
+  model.metadata.skill = skill;  // imported as SKILL, whatever the file was fitted as
+  client::AdminCall call;
+  call.verb = attractor_msg_ADMIN_VERB_IMPORT;
+  call.skill = skill;
+  call.variant = "binary";
+  call.payload = core::SerializeModel(model);
+  Reply reply;
+  if (const int rc = Ask(g, call, "import", &reply); rc != kExitOk) return rc;
+  return ReportNewVersion(g, "import", reply);
+}
+
+// ---- export ----------------------------------------------------------------------------------
+
+int RunExport(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+              const std::string& out) {
+  dds::ValidateSkillName(skill, "SKILL");
+  const core::FileEncoding encoding = core::EncodingForPath(out);  // bad extension: bad input
+  client::AdminCall call;
+  call.verb = attractor_msg_ADMIN_VERB_EXPORT;
+  call.skill = skill;
+  call.version = version;
+  call.variant = encoding == core::FileEncoding::kJson ? "json" : "binary";
+  Reply reply;
+  if (const int rc = Ask(g, call, "export", &reply); rc != kExitOk) return rc;
+  core::LoadOptions lo;
+  lo.require_stable = false;  // a failed version can be exported for inspection
+  core::ModelFile model;
+  try {
+    model = encoding == core::FileEncoding::kJson
+                ? core::ModelFromJson(reply.result.payload, lo, "the daemon's export")
+                : core::ParseModel(reply.result.payload, lo, "the daemon's export");
+  } catch (const core::Error& e) {
+    std::fprintf(stderr, "attractorctl: export: %s\n", e.what());
+    return kExitFailed;
+  }
+  core::SaveModel(model, out);
+  json v = reply.payload;
+  if (g.json) {
+    v["out"] = out;
+    v["bytes"] = reply.result.payload.size();
+    PrintJson(v);
+  } else {
+    std::printf("%s\nwritten to %s\n", VersionLine(v).c_str(), out.c_str());
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+// ---- show SKILL ------------------------------------------------------------------------------
+
+int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+                  bool json_output) {
+  dds::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = attractor_msg_ADMIN_VERB_SHOW;
+  call.skill = skill;
+  call.version = version;
+  Reply reply;
+  if (const int rc = Ask(g, call, "show", &reply); rc != kExitOk) return rc;
+  const json& v = reply.payload;
+  if (json_output || g.json) {
+    PrintJson(v);
+    return kExitOk;
+  }
+  std::printf("%s\n", VersionLine(v).c_str());
+  std::printf("M %s, attractor %s\n", Field(v, "dim").c_str(), Field(v, "attractor").c_str());
+  std::printf("variant %s, clustering %s, seed %s, lyapunov %s, stability margin %s\n",
+              Field(v, "variant").c_str(), Field(v, "clustering").c_str(), Field(v, "seed").c_str(),
+              Field(v, "lyapunov").c_str(), Field(v, "stability_margin").c_str());
+  std::printf("max eigenvalue per component %s\n", Field(v, "max_eigenvalue").c_str());
+  std::printf("%s points; metrics %s\n", Field(v, "n_points").c_str(), Field(v, "metrics").c_str());
+  std::printf("learned batches %s\n", Field(v, "learned_batches").c_str());
+  return kExitOk;
+}
+
+namespace {
+
+// ---- submit ----------------------------------------------------------------------------------
+
+std::string HostName() {
+  char host[256] = {};
+  if (gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') return "unknown";
+  std::string h(host);
+  std::replace_if(
+      h.begin(), h.end(), [](char c) { return c <= ' ' || c > '~'; }, '_');
+  return h.substr(0, 64);
+}
+
+std::uint64_t ParseUnsigned(const std::string& text, const std::string& what) {
+  ATTRACTOR_THROW_UNLESS(
+      !text.empty() && text.size() <= 20 &&
+          std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; }),
+      what + ": must be an unsigned integer");
+  try {
+    return std::stoull(text);
+  } catch (const std::exception&) {
+    throw core::InvalidArgument(what + ": must be an unsigned integer below 2^64");
+  }
+}
+
+struct SubmitArgs {
+  std::string skill;
+  std::string file;
+  std::string demos;
+  std::string robot;
+  std::string batch_id;
+};
+
+// --batch-id: "SEQUENCE" or "ROBOT/EPOCH/SEQUENCE" (the robot may itself contain '/').
+core::BatchId MakeBatchId(const SubmitArgs& a) {
+  const auto now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
+  core::BatchId id{a.robot.empty() ? "attractorctl-" + HostName() : a.robot,
+                   static_cast<std::uint64_t>(now_ns), 1};
+  if (a.batch_id.empty()) return id;
+  const std::string shown = "--batch-id = \"" + a.batch_id + "\"";
+  const std::size_t last = a.batch_id.rfind('/');
+  if (last == std::string::npos) {
+    id.sequence = ParseUnsigned(a.batch_id, shown + " (a sequence number)");
+    return id;
+  }
+  const std::size_t middle = last == 0 ? std::string::npos : a.batch_id.rfind('/', last - 1);
+  ATTRACTOR_THROW_UNLESS(middle != std::string::npos && middle > 0,
+                         shown + ": must be SEQUENCE or ROBOT/EPOCH/SEQUENCE");
+  const std::string robot = a.batch_id.substr(0, middle);
+  ATTRACTOR_THROW_UNLESS(
+      a.robot.empty() || a.robot == robot,
+      shown + ": its robot \"" + robot + "\" differs from --robot \"" + a.robot + "\"");
+  id.robot = robot;
+  id.epoch =
+      ParseUnsigned(a.batch_id.substr(middle + 1, last - middle - 1), shown + " (the epoch)");
+  id.sequence = ParseUnsigned(a.batch_id.substr(last + 1), shown + " (the sequence number)");
+  return id;
+}
+
+int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
+  dds::ValidateSkillName(a.skill, "SKILL");
+  const core::BatchId id = MakeBatchId(a);
+  dds::ValidateId(id.robot, "--robot");
+  DataArgs data;
+  data.path = a.file;
+  data.demos = a.demos;
+  const core::Demonstrations demos = LoadDemos(data);
+  ATTRACTOR_THROW_UNLESS(!demos.empty(), a.file + ": no demonstrations selected");
+  const int samples = demos.total_samples();
+
+  dds::Participant participant(Domain(g));
+  client::BatchPublisherOptions options;
+  options.robot = id.robot;
+  options.epoch = id.epoch;
+  options.first_sequence = id.sequence;
+  client::BatchPublisher publisher(participant, options);
+  const client::AckResult r = publisher.Submit(a.skill, demos, g.Timeout(), id);
+  const std::string label = dds::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
+  if (g.json) {
+    PrintJson({{"skill", a.skill},
+               {"robot", id.robot},
+               {"epoch", id.epoch},
+               {"sequence", id.sequence},
+               {"status", std::string(client::ToString(r.status))},
+               {"reason", r.reason},
+               {"model_version", r.model_version},
+               {"sends", r.sends},
+               {"demos", demos.size()},
+               {"samples", samples}});
+  }
+  switch (r.status) {
+    case client::AckStatus::kAccepted:
+      if (!g.json) {
+        std::printf(
+            "accepted: batch %s (%d demos, %d samples)%s\n", label.c_str(), demos.size(), samples,
+            r.model_version > 0 ? (", model version " + std::to_string(r.model_version)).c_str()
+                                : "");
+      }
+      return kExitOk;
+    case client::AckStatus::kDuplicate:
+      if (!g.json) {
+        std::printf("duplicate: batch %s was accepted before; nothing changed%s%s\n", label.c_str(),
+                    r.reason.empty() ? "" : ": ", r.reason.c_str());
+      }
+      return kExitOk;
+    case client::AckStatus::kRejected:
+      std::fprintf(stderr, "attractorctl: submit: batch %s rejected: %s\n", label.c_str(),
+                   r.reason.c_str());
+      return kExitFailed;
+    case client::AckStatus::kTimeout:
+      break;
+  }
+  std::fprintf(stderr,
+               "attractorctl: submit: no acknowledgement of batch %s within %s s on %s (%d "
+               "send(s); is attractord running with the same domain and CYCLONEDDS_URI?)\n",
+               label.c_str(), SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str(),
+               DomainText(g).c_str(), r.sends);
+  return kExitTimeout;
+}
+
+// ---- watch -----------------------------------------------------------------------------------
+
+json WatchJson(const attractor_msg_Model& msg, const core::ModelFile& model) {
+  const core::StabilityReport st = core::CheckStability(model.params);
+  return {{"skill", model.metadata.skill},
+          {"version", model.metadata.version},
+          {"parent_version", model.metadata.parent_version},
+          {"K", model.params.size()},
+          {"stable", st.stable},
+          {"status", "ok"},
+          {"created_at", Rfc3339(msg.created_at)},
+          {"active", true},
+          {"dim", model.params.dim()},
+          // Spelled as the daemon's SHOW spells them (core's names).
+          {"variant", model.metadata.variant
+                          ? json(std::string(core::ToString(*model.metadata.variant)))
+                          : json(nullptr)},
+          {"clustering", model.metadata.method
+                             ? json(std::string(core::ToString(*model.metadata.method)))
+                             : json(nullptr)},
+          {"seed", model.metadata.seed},
+          {"stability_margin", model.params.stability_margin},
+          {"lyapunov", std::string(core::ToString(model.params.lyapunov))}};
+}
+
+int RunWatch(const GlobalOptions& g, const std::string& skill, int count) {
+  dds::ValidateSkillName(skill, "SKILL");
+  using Clock = std::chrono::steady_clock;
+  const bool limited = g.timeout_s.has_value();
+  const Clock::time_point deadline =
+      limited ? Clock::now() + g.Timeout() : Clock::time_point::max();
+
+  dds::Participant participant(Domain(g));
+  dds::Topic<attractor_msg_Model> topic(participant);
+  // The model profile (TRANSIENT_LOCAL: the current version arrives at once), but a KEEP_ALL
+  // reader history so that versions published in quick succession are all printed.
+  dds::Qos qos = dds::ModelQos();
+  dds_qset_history(qos.get(), DDS_HISTORY_KEEP_ALL, 0);
+  dds::Reader<attractor_msg_Model> reader(participant, topic, qos);
+  dds::ReadCondition condition(reader);
+  dds::WaitSet waitset(participant);
+  waitset.Attach(condition, 1);
+
+  int printed = 0;
+  while (count == 0 || printed < count) {
+    const auto now = Clock::now();
+    if (limited && now >= deadline) break;
+    waitset.Wait(limited ? std::chrono::nanoseconds(deadline - now) : std::chrono::hours(24));
+    for (auto& sample : reader.Take()) {
+      if (dds::View(sample.data().skill) != skill) continue;
+      if (!sample.valid_data()) {
+        if (sample.info().instance_state == DDS_IST_NOT_ALIVE_DISPOSED) {
+          std::fprintf(stderr, "attractorctl: watch: skill %s was deleted (model disposed)\n",
+                       skill.c_str());
+        } else if (sample.info().instance_state == DDS_IST_NOT_ALIVE_NO_WRITERS) {
+          std::fprintf(stderr, "attractorctl: watch: no daemon publishes %s any more\n",
+                       skill.c_str());
+        }
+        continue;
+      }
+      if (count > 0 && printed >= count) break;
+      try {
+        const core::ModelFile model = dds::FromWire(sample.data(), /*require_stable=*/false);
+        const json v = WatchJson(sample.data(), model);
+        if (g.json) {
+          PrintJson(v);
+        } else {
+          std::printf("%s, M %d, %s\n", VersionLine(v).c_str(), model.params.dim(),
+                      Field(v, "variant").c_str());
+          std::fflush(stdout);
+        }
+        ++printed;
+      } catch (const core::Error& e) {
+        std::fprintf(stderr, "attractorctl: watch: invalid model sample of %s: %s\n", skill.c_str(),
+                     e.what());
+      }
+    }
+  }
+  if (count > 0 && printed < count) {
+    std::fprintf(stderr, "attractorctl: watch: %d of %d versions of %s within %s s\n", printed,
+                 count, skill.c_str(), SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str());
+    return kExitTimeout;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
+  app.add_subcommand("status", "The daemon's status: uptime, counts, per-skill versions, queue")
+      ->callback([exit_code, globals] { *exit_code = RunStatus(*globals); });
+  app.add_subcommand("skills", "List the daemon's skills with their active and latest versions")
+      ->callback([exit_code, globals] { *exit_code = RunSkills(*globals); });
+  {
+    auto skill = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "versions", "List every stored version of SKILL (--json: one version object per line)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->callback([exit_code, globals, skill] { *exit_code = RunVersions(*globals, *skill); });
+  }
+  {
+    auto args = std::make_shared<SubmitArgs>();
+    CLI::App* cmd = app.add_subcommand(
+        "submit",
+        "Publish demonstrations from a CSV file as one batch of SKILL and wait for the daemon's "
+        "acknowledgement (exit 0 accepted or duplicate, 3 rejected, 4 timeout)");
+    cmd->add_option("SKILL", args->skill, "Skill name")->required();
+    cmd->add_option("FILE", args->file, "Demonstrations CSV (demo,t,x,y[,z...][,vx,vy...])")
+        ->required();
+    cmd->add_option("--demos", args->demos, "Demos to send, e.g. 0,1 or 0-3 (default: all)");
+    cmd->add_option("--robot", args->robot, "Producer id (default: attractorctl-<host>)");
+    cmd->add_option("--batch-id", args->batch_id,
+                    "SEQUENCE, or ROBOT/EPOCH/SEQUENCE to re-send a batch idempotently "
+                    "(default: epoch = now in ns, sequence 1)");
+    cmd->callback([exit_code, globals, args] { *exit_code = RunSubmit(*globals, *args); });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto count = std::make_shared<int>(0);
+    CLI::App* cmd = app.add_subcommand(
+        "watch",
+        "Print every model version of SKILL as it is published, starting with the current one "
+        "(until --count versions, or --timeout S if given; exit 4 if --count was not reached)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("--count", *count, "Stop after N versions (default: never)")
+        ->check(CLI::PositiveNumber);
+    cmd->callback(
+        [exit_code, globals, skill, count] { *exit_code = RunWatch(*globals, *skill, *count); });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto version = std::make_shared<std::uint64_t>(0);
+    CLI::App* cmd = app.add_subcommand(
+        "pin", "Make version V of SKILL active and keep it active (until unpin)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("V", *version, "Version (>= 1)")->required()->check(CLI::PositiveNumber);
+    cmd->callback([exit_code, globals, skill, version] {
+      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_PIN, "pin", *skill, *version);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "unpin", "Release the pin of SKILL: the newest learned version becomes active again");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->callback([exit_code, globals, skill] {
+      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_UNPIN, "unpin", *skill, 0);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "rollback",
+        "Make the newest good version below the active one the active version of SKILL, and "
+        "pin it (unpin follows new versions again)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->callback([exit_code, globals, skill] {
+      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_ROLLBACK, "rollback", *skill, 0);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto variant = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "refit",
+        "Learn SKILL again from all its stored batches; replied when the new version is stored "
+        "(a long fit may need a larger --timeout)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("--variant", *variant, "o1 (QLF) or o3 (P-QLF); default: the daemon's")
+        ->check(CLI::IsMember({"o1", "o3"}));
+    cmd->callback([exit_code, globals, skill, variant] {
+      *exit_code = RunRefit(*globals, *skill, *variant);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto yes = std::make_shared<bool>(false);
+    CLI::App* cmd = app.add_subcommand(
+        "delete", "Delete SKILL with all its batches and versions (needs --yes)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_flag("--yes", *yes, "Confirm the deletion");
+    cmd->callback([exit_code, globals, skill, yes] {
+      if (!*yes) {
+        throw core::InvalidArgument("delete " + *skill +
+                                    ": deletes every batch and version of the skill; add --yes "
+                                    "to confirm");
+      }
+      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_DELETE, "delete", *skill, 0);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto version = std::make_shared<std::uint64_t>(0);
+    auto out = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "export", "Write a version of SKILL to a model file (.pb binary or .json)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("--version", *version, "Version (default: the active one)")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--out", *out, "Model file: .pb (binary) or .json")->required();
+    cmd->callback([exit_code, globals, skill, version, out] {
+      *exit_code = RunExport(*globals, *skill, *version, *out);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto file = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "import",
+        "Store a model file (.pb or .json) as a new version of SKILL (the daemon checks it)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("FILE", *file, "Model file (.pb or .json)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    cmd->callback(
+        [exit_code, globals, skill, file] { *exit_code = RunImport(*globals, *skill, *file); });
+  }
+}
+
+}  // namespace attractor::ctl
