@@ -1,22 +1,26 @@
 #!/usr/bin/env bash
-# The main job, as far as it exists today: the offline pipeline on one LASA motion.
+# The main job on one machine, over loopback DDS with an embedded store:
 #   1. installs the Debian dependencies (when missing) and builds Attractor in Release;
-#   2. clusters the training demos with the PC-GMM and prints the mixture;
-#   3. learns a stable LPV-DS (PC-GMM + O3 through Ipopt), writes the model file;
-#   4. evaluates it on held-out demos (RMSE, e_dot, DTWD, convergence);
-#   5. updates it incrementally from a new batch (KL merge + O1/O3 with old components fixed);
-#   6. plots it (streamlines, ellipses, demos, reproductions) to a PNG.
-# The daemon (attractord), the simulated robot and the controller over DDS do not exist yet;
-# when they do, this script will start them on loopback instead.
+#   2. starts attractord (store under $OUT/data, DDS domain $DOMAIN, deploy/cyclonedds-loopback.xml);
+#   3. a controller subscribes to the skill and waits for its first model;
+#   4. a simulated robot streams two batches of a LASA motion (demos 0-3, then 4-5) and waits for
+#      each acknowledgement; the daemon learns version 1 (PC-GMM + O1) and version 2 (incremental);
+#   5. the controller follows the model from the start of held-out demo 6 and reports convergence;
+#   6. attractorctl shows the skill's versions, exports the active model and plots it;
+#   7. attractord is stopped with SIGTERM.
 #   MOTION      LASA motion name (default: Angle)
 #   OUT         output folder (default: build/quickstart)
+#   DOMAIN      DDS domain id (default: 7)
+#   BUILD_DIR   build folder (default: build/release)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${BUILD_DIR:-$root/build/release}"
 out="${OUT:-$root/build/quickstart}"
 motion="${MOTION:-Angle}"
+domain="${DOMAIN:-7}"
 datasets="${ATTRACTOR_DATASETS:-$root/../shared/datasets}"
 csv="$datasets/lasa/$motion.csv"
+skill="$(echo "$motion" | tr '[:upper:]' '[:lower:]')"
 
 "$root/deploy/install-deps.sh"
 if [ ! -f "$csv" ]; then
@@ -24,33 +28,70 @@ if [ ! -f "$csv" ]; then
   exit 1
 fi
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "$build" -j "$(nproc)" --target attractorctl
+cmake --build "$build" -j "$(nproc)" --target attractord attractorctl attractor_robot \
+  attractor_controller
+daemon="$build/server/attractord"
 ctl="$build/client/attractorctl"
+robot="$build/client/attractor_robot"
+controller="$build/client/attractor_controller"
+
+export CYCLONEDDS_URI="file://$root/deploy/cyclonedds-loopback.xml"
+rm -rf "$out/data"
 mkdir -p "$out"
 
 echo
-echo "== 1. PC-GMM on $motion, demos 0-3, every 2nd sample"
-"$ctl" cluster --data "$csv" --demos 0-3 --subsample 2 --seed 1
+echo "== 1. attractord on DDS domain $domain, store $out/data (log: $out/attractord.log)"
+"$daemon" --data-dir "$out/data" --domain "$domain" >"$out/attractord.log" 2>&1 &
+daemon_pid=$!
+controller_pid=""
+cleanup() {
+  [ -n "$controller_pid" ] && kill "$controller_pid" 2>/dev/null || true
+  kill -TERM "$daemon_pid" 2>/dev/null || true
+  wait "$daemon_pid" 2>/dev/null || true
+}
+trap cleanup EXIT
+# `status` waits (up to --timeout) for the daemon's reply: no sleeping here.
+"$ctl" --domain "$domain" --timeout 60 status
 
 echo
-echo "== 2. LPV-DS (PC-GMM + O3) -> $out/$motion.pb"
-"$ctl" fit --data "$csv" --demos 0-3 --subsample 2 --variant o3 --seed 1 --out "$out/$motion.pb"
+echo "== 2. a controller waits for '$skill' version 2, then follows it from the start of demo 6"
+"$controller" --skill "$skill" --domain "$domain" --data "$csv" --demo 6 --min-version 2 \
+  --wait 300 --json >"$out/controller.json" 2>"$out/controller.log" &
+controller_pid=$!
 
 echo
-echo "== 3. Evaluation on the held-out demos 4-6"
-"$ctl" eval --model "$out/$motion.pb" --data "$csv" --demos 4-6
+echo "== 3. a simulated robot streams two batches of '$motion': demos 0-3, then 4-5"
+"$robot" --skill "$skill" --data "$csv" --batches "0,1,2,3;4,5" --domain "$domain" --timeout 120
 
 echo
-echo "== 4. Incremental update with demos 4-5 (the new batch alone), then evaluation on demo 6"
-"$ctl" update --model "$out/$motion.pb" --data "$csv" --demos 4,5 --subsample 2 --seed 1 \
-  --out "$out/$motion-v2.pb"
-"$ctl" eval --model "$out/$motion-v2.pb" --data "$csv" --demos 6
+echo "== 4. the controller's run (it waited for version 2)"
+set +e
+wait "$controller_pid"
+controller_rc=$?
+set -e
+controller_pid=""
+cat "$out/controller.json"
+echo
 
 echo
-echo "== 5. Plot -> $out/$motion.png"
-"$ctl" plot --model "$out/$motion.pb" --data "$csv" --out "$out/$motion.png"
-"$ctl" convert --in "$out/$motion.pb" --out "$out/$motion.json"
+echo "== 5. the current version (watch), and every version"
+"$ctl" --domain "$domain" --timeout 300 watch "$skill" --count 1
+"$ctl" --domain "$domain" versions "$skill"
 
 echo
-echo "quickstart.sh: done. Learned a stable model of '$motion' offline; files in $out."
-echo "Not there yet: the attractord daemon, DDS batches, the simulated robot and controller."
+echo "== 6. export the active model and plot it -> $out/$skill.png"
+"$ctl" --domain "$domain" show "$skill"
+"$ctl" --domain "$domain" export "$skill" --out "$out/$skill.pb"
+"$ctl" eval --model "$out/$skill.pb" --data "$csv" --demos 6
+"$ctl" plot --model "$out/$skill.pb" --data "$csv" --out "$out/$skill.png"
+
+echo
+echo "== 7. stop attractord (SIGTERM)"
+cleanup
+trap - EXIT
+if [ "$controller_rc" -ne 0 ]; then
+  echo "quickstart.sh: the controller did not converge (exit $controller_rc); see $out" >&2
+  exit 1
+fi
+echo "quickstart.sh: done. attractord learned '$skill' from the robot's batches, the controller"
+echo "followed it to the attractor; files in $out."

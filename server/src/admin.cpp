@@ -511,6 +511,7 @@ void Daemon::Impl::RunJob(const std::string& skill, SkillJob job) {
         nv.k = model.params.size();
         nv.stable = true;
         nv.payload = core::SerializeModel(model);
+        nv.created_at_ms = model.metadata.created_at_unix_ms;
         nv.learner_state = core::SerializeLearnerState(state);
         const AddVersionResult added = StoreVersion(skill, std::move(nv), nullptr);
         {
@@ -576,6 +577,7 @@ void Daemon::Impl::RunJob(const std::string& skill, SkillJob job) {
         if (m.parent_version != 0) nv.parent_version = static_cast<std::int64_t>(m.parent_version);
         nv.k = file.params.size();
         nv.payload = core::SerializeModel(file);
+        nv.created_at_ms = m.created_at_unix_ms;
         nv.learned_batches = pending;
         if (fit.summary.termination == core::FitTermination::kStable) {
           core::LearnerState state = core::StartLearner(fit, options);

@@ -647,6 +647,7 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
   }
   nv.k = file.params.size();
   nv.payload = core::SerializeModel(file);
+  nv.created_at_ms = file.metadata.created_at_unix_ms;
   const AddVersionResult added = StoreVersion(skill, std::move(nv), &timing);
   if (added.info.version != next) {
     NoteError(skill + ": version numbering: stored v" + std::to_string(added.info.version) +

@@ -603,7 +603,7 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   result.info.skill = std::string(skill);
   result.info.version = number;
   result.info.parent_version = version.parent_version;
-  result.info.created_at_ms = NowMs();
+  result.info.created_at_ms = version.created_at_ms.value_or(NowMs());
   result.info.status = version.status;
   result.info.failure_reason = version.failure_reason;
   result.info.k = version.k;

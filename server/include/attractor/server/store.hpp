@@ -128,6 +128,9 @@ struct NewModelVersion {
   /// set to the new version, so that a crash can never leave a version without its batches
   /// marked (or the reverse). Must be distinct.
   std::vector<std::int64_t> learned_batches;
+  /// Creation time [Unix ms] to record, e.g. the one inside the payload, so that a version has
+  /// one creation time everywhere; unset = the time of the insert.
+  std::optional<std::int64_t> created_at_ms;
 
   /// @throws core::InvalidArgument naming the field, its value and the rule broken.
   void Validate() const;
