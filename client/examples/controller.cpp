@@ -20,6 +20,7 @@
 
 #include <CLI/CLI.hpp>
 #include <Eigen/Core>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -138,14 +139,15 @@ int main(int argc, char** argv) {
     attractor::client::ModelSubscriberOptions options;
     options.skill = skill;
     attractor::client::ModelSubscriber subscriber(participant, options);
-    const auto wait = std::chrono::duration_cast<std::chrono::nanoseconds>(
-        std::chrono::duration<double>(wait_s));
+    const auto wait =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double>(wait_s));
     const auto model = subscriber.WaitForModel(wait, min_version);
     if (model == nullptr) {
-      char seconds[32];
-      std::snprintf(seconds, sizeof(seconds), "%g", wait_s);
-      const std::string why = "no model of skill " + skill + " with version >= " +
-                              std::to_string(min_version) + " within " + seconds +
+      std::array<char, 32> seconds{};
+      std::snprintf(seconds.data(), seconds.size(), "%g", wait_s);
+      const std::string why = "no model of skill " + skill +
+                              " with version >= " + std::to_string(min_version) + " within " +
+                              seconds.data() +
                               " s (is the daemon running on the same domain and "
                               "CYCLONEDDS_URI, and has it learned the skill?)";
       if (json) {
@@ -209,12 +211,14 @@ int main(int argc, char** argv) {
       std::printf("%s\n", result.dump().c_str());
     } else {
       std::string seen;
-      for (const std::uint64_t v : versions_seen) seen += (seen.empty() ? "" : ",") + std::to_string(v);
-      std::printf("%s version %llu: %s after %lld steps (%.3f s simulated at %g Hz), final "
-                  "distance %.6g (tolerance %g), versions seen %s\n",
-                  skill.c_str(), static_cast<unsigned long long>(evaluator.version()),
-                  converged ? "converged" : "NOT converged", steps, sim_time, rate, distance,
-                  tolerance, seen.c_str());
+      for (const std::uint64_t v : versions_seen)
+        seen += (seen.empty() ? "" : ",") + std::to_string(v);
+      std::printf(
+          "%s version %llu: %s after %lld steps (%.3f s simulated at %g Hz), final "
+          "distance %.6g (tolerance %g), versions seen %s\n",
+          skill.c_str(), static_cast<unsigned long long>(evaluator.version()),
+          converged ? "converged" : "NOT converged", steps, sim_time, rate, distance, tolerance,
+          seen.c_str());
     }
     return converged ? kExitConverged : kExitNotConverged;
   } catch (const std::exception& e) {

@@ -15,7 +15,9 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -38,9 +40,9 @@ constexpr int kExitRejected = 3;
 constexpr int kExitTimeout = 4;
 
 std::string DefaultRobot() {
-  char host[256] = {};
-  if (gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') return "attractor_robot";
-  std::string id = std::string("sim-") + host;
+  std::array<char, 256> host{};
+  if (gethostname(host.data(), host.size() - 1) != 0 || host[0] == '\0') return "attractor_robot";
+  std::string id = std::string("sim-") + host.data();
   for (char& ch : id) {
     if (ch <= ' ' || ch >= 127) ch = '_';
   }
@@ -56,9 +58,9 @@ std::vector<std::vector<int>> ParseGroups(const std::string& text,
   for (;;) {
     const std::size_t end = text.find(';', start);
     const std::string group = text.substr(start, end == std::string::npos ? end : end - start);
-    ATTRACTOR_THROW_UNLESS(group.find_first_not_of(" \t") != std::string::npos,
-                           "--batches = \"" + text + "\": group " +
-                               std::to_string(groups.size()) + " is empty");
+    ATTRACTOR_THROW_UNLESS(
+        group.find_first_not_of(" \t") != std::string::npos,
+        "--batches = \"" + text + "\": group " + std::to_string(groups.size()) + " is empty");
     groups.push_back(attractor::core::ParseIndexList(group));
     if (end == std::string::npos) break;
     start = end + 1;
@@ -140,8 +142,9 @@ int main(int argc, char** argv) {
     }
     options.robot = robot;
     options.outbox_dir = outbox;
-    options.resend_interval = std::chrono::milliseconds(static_cast<long>(resend_s * 1000.0 + 0.5));
-    if (options.resend_interval.count() == 0) options.resend_interval = std::chrono::milliseconds(1);
+    options.resend_interval = std::chrono::milliseconds(std::lround(resend_s * 1000.0));
+    if (options.resend_interval.count() == 0)
+      options.resend_interval = std::chrono::milliseconds(1);
     options.Validate();
   } catch (const attractor::core::Error& e) {
     std::fprintf(stderr, "attractor_robot: error: %s\n", e.what());
@@ -178,9 +181,9 @@ int main(int argc, char** argv) {
                      "attractor_robot: no acknowledgement within %g s: is the daemon running on "
                      "the same domain and CYCLONEDDS_URI?%s\n",
                      timeout_s,
-                     unsent == 0 ? ""
-                                 : (" " + std::to_string(unsent) + " later batch(es) not sent")
-                                       .c_str());
+                     unsent == 0
+                         ? ""
+                         : (" " + std::to_string(unsent) + " later batch(es) not sent").c_str());
         break;
       }
     }

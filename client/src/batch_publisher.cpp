@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cstdio>
 #include <mutex>
@@ -41,12 +42,12 @@ std::uint64_t Fnv1a(std::string_view s) {
 // id; the skill is file-name safe by ValidateSkillName; the robot id (any printable ASCII) is
 // hashed. The file itself holds the full id.
 std::string OutboxFileName(const std::string& skill, const core::BatchId& id) {
-  char buffer[80];
-  std::snprintf(buffer, sizeof(buffer), "%020llu-%020llu-%016llx-",
+  std::array<char, 80> buffer{};
+  std::snprintf(buffer.data(), buffer.size(), "%020llu-%020llu-%016llx-",
                 static_cast<unsigned long long>(id.epoch),
                 static_cast<unsigned long long>(id.sequence),
                 static_cast<unsigned long long>(Fnv1a(id.robot)));
-  return std::string(kOutboxPrefix) + buffer + skill + std::string(kOutboxExtension);
+  return std::string(kOutboxPrefix) + buffer.data() + skill + std::string(kOutboxExtension);
 }
 
 bool IsOutboxFile(const fs::directory_entry& entry) {
@@ -83,9 +84,9 @@ std::string_view ToString(AckStatus status) {
 
 void BatchPublisherOptions::Validate() const {
   dds::ValidateId(robot, "BatchPublisherOptions.robot");
-  ATTRACTOR_THROW_UNLESS(resend_interval.count() > 0,
-                         "BatchPublisherOptions.resend_interval = " +
-                             std::to_string(resend_interval.count()) + " ms: must be > 0");
+  ATTRACTOR_THROW_UNLESS(resend_interval.count() > 0, "BatchPublisherOptions.resend_interval = " +
+                                                          std::to_string(resend_interval.count()) +
+                                                          " ms: must be > 0");
 }
 
 struct BatchPublisher::Impl {
@@ -113,9 +114,8 @@ struct BatchPublisher::Impl {
       std::error_code ec;
       fs::create_directories(options.outbox_dir, ec);
       ATTRACTOR_THROW_UNLESS(!ec && fs::is_directory(options.outbox_dir),
-                             "BatchPublisherOptions.outbox_dir = \"" +
-                                 options.outbox_dir.string() + "\": cannot create the folder" +
-                                 (ec ? ": " + ec.message() : ""));
+                             "BatchPublisherOptions.outbox_dir = \"" + options.outbox_dir.string() +
+                                 "\": cannot create the folder" + (ec ? ": " + ec.message() : ""));
     }
   }
 
@@ -217,8 +217,8 @@ void BatchPublisher::Impl::DrainAcks(std::vector<Pending>& pending) {
 }
 
 void BatchPublisher::Impl::Exchange(std::vector<Pending>& pending, Clock::time_point deadline) {
-  const auto interval = std::chrono::duration_cast<std::chrono::nanoseconds>(
-      options.resend_interval);
+  const auto interval =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(options.resend_interval);
   // A write before the daemon's reader is matched goes nowhere: give discovery up to one
   // interval first (a re-send would cover it too, one interval later).
   if (writer.MatchedReaders() == 0) {
@@ -271,8 +271,8 @@ AckResult BatchPublisher::Submit(const std::string& skill, const core::Demonstra
   if (id) {
     ATTRACTOR_THROW_UNLESS(id->robot == options.robot,
                            "Submit: id.robot = \"" + id->robot +
-                               "\": must equal BatchPublisherOptions.robot = \"" +
-                               options.robot + "\"");
+                               "\": must equal BatchPublisherOptions.robot = \"" + options.robot +
+                               "\"");
   }
   std::vector<Impl::Pending> pending(1);
   Impl::Pending& p = pending.front();

@@ -39,10 +39,10 @@ void Notify(const F& callback, const Arg& arg, std::string_view which) {
 
 void ModelSubscriberOptions::Validate() const {
   dds::ValidateSkillName(skill, "ModelSubscriberOptions.skill");
-  ATTRACTOR_THROW_UNLESS(!pin_version || *pin_version >= 1,
-                         "ModelSubscriberOptions.pin_version = " +
-                             std::to_string(pin_version.value_or(0)) +
-                             ": must be >= 1 (versions start at 1)");
+  ATTRACTOR_THROW_UNLESS(
+      !pin_version || *pin_version >= 1,
+      "ModelSubscriberOptions.pin_version = " + std::to_string(pin_version.value_or(0)) +
+          ": must be >= 1 (versions start at 1)");
 }
 
 struct ModelSubscriber::Impl {
@@ -61,7 +61,7 @@ struct ModelSubscriber::Impl {
   void Handle(dds::Sample<attractor_msg_Model>& sample);
   void Reject(const std::string& reason);
   void Ignore(const std::string& reason);
-  void Publish(std::shared_ptr<const LoadedModel> model);
+  void Publish(const std::shared_ptr<const LoadedModel>& model);
 
   const ModelSubscriberOptions options;
   dds::Topic<attractor_msg_Model> topic;
@@ -134,7 +134,7 @@ void ModelSubscriber::Impl::Handle(dds::Sample<attractor_msg_Model>& sample) {
     ATTRACTOR_THROW_UNLESS(version >= 1, source + ": version = 0: must be >= 1");
     core::ModelFile file = dds::FromWire(msg, /*require_stable=*/true, source);
     core::LpvDs ds(file.params);
-    model = std::make_shared<const LoadedModel>(std::move(file), std::move(ds));
+    model = std::make_shared<const LoadedModel>(LoadedModel{std::move(file), std::move(ds)});
   } catch (const std::exception& e) {
     Reject(e.what());
     return;
@@ -151,10 +151,10 @@ void ModelSubscriber::Impl::Handle(dds::Sample<attractor_msg_Model>& sample) {
   }
   spdlog::info("ModelSubscriber({}): version {} (parent {}, K = {}) is current", options.skill,
                version, model->file.metadata.parent_version, model->ds.size());
-  Publish(std::move(model));
+  Publish(model);
 }
 
-void ModelSubscriber::Impl::Publish(std::shared_ptr<const LoadedModel> model) {
+void ModelSubscriber::Impl::Publish(const std::shared_ptr<const LoadedModel>& model) {
   {
     std::lock_guard<std::mutex> lock(mutex);
     current.store(model, std::memory_order_release);
@@ -213,8 +213,7 @@ ModelEvaluator::ModelEvaluator(const ModelSubscriber& subscriber) : subscriber_(
 bool ModelEvaluator::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x,
                               Eigen::Ref<Eigen::VectorXd> xdot) noexcept {
   // Hot path: one relaxed load. The shared_ptr load below synchronises with the swap itself.
-  const std::uint64_t generation =
-      subscriber_->impl_->generation.load(std::memory_order_relaxed);
+  const std::uint64_t generation = subscriber_->impl_->generation.load(std::memory_order_relaxed);
   if (generation != generation_) {
     std::shared_ptr<const LoadedModel> latest =
         subscriber_->impl_->current.load(std::memory_order_acquire);

@@ -577,7 +577,11 @@ TEST_F(ClientTest, EvaluatorMatchesLpvDsAndAllocatesNothingOnTheHotPath) {
   EXPECT_EQ(allocations, 0);
   EXPECT_TRUE(std::isfinite(sum));
   // The counter does see this thread's allocations (the check above can fail).
-  EXPECT_GT(CountAllocations([] { Eigen::VectorXd v(1000); v.setZero(); }), 0);
+  EXPECT_GT(CountAllocations([] {
+              Eigen::VectorXd v(1000);
+              v.setZero();
+            }),
+            0);
 
   // Wrong sizes: false and zeros, no crash.
   Eigen::VectorXd x3 = Eigen::Vector3d(1.0, 2.0, 3.0);
@@ -714,8 +718,8 @@ class Responder {
       for (auto& sample : batches_.Take()) {
         if (!sample.valid_data()) continue;
         const core::DemonstrationBatch batch = dds::FromWire(sample.data());
-        const std::string key = dds::BatchLabel(batch.skill, batch.id.robot, batch.id.epoch,
-                                                batch.id.sequence);
+        const std::string key =
+            dds::BatchLabel(batch.skill, batch.id.robot, batch.id.epoch, batch.id.sequence);
         const int copy = ++copies_[key];
         {
           std::lock_guard<std::mutex> lock(mutex_);
@@ -897,9 +901,8 @@ TEST_F(ClientTest, TimeoutWhenNobodyAnswersAfterResending) {
   EXPECT_LT(elapsed, kTimeout);
 
   // A responder that is there but silent: the same outcome.
-  Responder silent(domain_, [](const core::DemonstrationBatch&, int) {
-    return std::optional<Answer>();
-  });
+  Responder silent(domain_,
+                   [](const core::DemonstrationBatch&, int) { return std::optional<Answer>(); });
   const AckResult ignored = publisher.Submit("reach", SmallDemos(7), 200ms);
   EXPECT_EQ(ignored.status, AckStatus::kTimeout);
   EXPECT_GE(ignored.sends, 2);
@@ -922,7 +925,8 @@ TEST_F(ClientTest, LostBatchIsResentUntilAccepted) {
 TEST_F(ClientTest, LostAckThenDuplicateMeansAcceptedEarlier) {
   Responder daemon(domain_, [](const core::DemonstrationBatch&, int copy) {
     if (copy == 1) return std::optional<Answer>();  // stored, but the ack is lost
-    return std::optional<Answer>(Answer{attractor_msg_BATCH_STATUS_DUPLICATE, "already have it", 3});
+    return std::optional<Answer>(
+        Answer{attractor_msg_BATCH_STATUS_DUPLICATE, "already have it", 3});
   });
   BatchPublisher publisher(participant_, PublisherOptions());
   const AckResult result = publisher.Submit("reach", SmallDemos(9), kTimeout);

@@ -155,7 +155,9 @@ void ExpectBitEqual(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const st
   ASSERT_EQ(a.rows(), b.rows()) << what;
   ASSERT_EQ(a.cols(), b.cols()) << what;
   EXPECT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<size_t>(a.size())))
-      << what << "\n" << a << "\nvs\n" << b;
+      << what << "\n"
+      << a << "\nvs\n"
+      << b;
 }
 
 void ExpectBitEqual(const std::optional<double>& a, const std::optional<double>& b,
@@ -329,8 +331,7 @@ WireBatch SmallWireBatch() {
   trajectories[1].time = Eigen::Vector2d(0.0, 0.5);
   trajectories[1].position.resize(2, 2);
   trajectories[1].position << -1.5, 1e-300, 2.25, -7.0;
-  trajectories[1].velocity = core::DeriveVelocities(trajectories[1].position,
-                                                    trajectories[1].time);
+  trajectories[1].velocity = core::DeriveVelocities(trajectories[1].position, trajectories[1].time);
   core::DemonstrationBatch batch;
   batch.skill = "reach";
   batch.id = {"robot-7", 5, 1};
@@ -395,8 +396,8 @@ TEST(ConvertNameTest, BatchLabelNamesSkillAndId) {
 // Models: round trips and layout.
 
 TEST(ConvertModelTest, RoundTripIsBitExact) {
-  for (const auto& [m, k, seed] : {std::tuple{3, 4, 1u}, std::tuple{1, 1, 2u},
-                                   std::tuple{6, 9, 3u}}) {
+  for (const auto& [m, k, seed] :
+       {std::tuple{3, 4, 1u}, std::tuple{1, 1, 2u}, std::tuple{6, 9, 3u}}) {
     SCOPED_TRACE("M = " + std::to_string(m) + ", K = " + std::to_string(k));
     const core::ModelFile model = RandomPqlfModel(m, k, seed);
     const Message<attractor_msg_Model> wire = ToWire(model, "base_link");
@@ -454,8 +455,7 @@ TEST(ConvertModelTest, QlfModelWithoutPCarriesTheIdentity) {
 TEST(ConvertModelTest, UnstableModelGoesOutButIsRejectedUnlessStabilityIsWaived) {
   const core::ModelFile model = UnstableModel();
   const Message<attractor_msg_Model> wire = ToWire(model);  // stability is not ToWire's rule
-  const std::string message =
-      MessageOf<core::DataError>([&] { FromWire(wire.get()); });
+  const std::string message = MessageOf<core::DataError>([&] { FromWire(wire.get()); });
   EXPECT_THAT(message, StartsWith("attractor_models sample: model is not stable: component 1"));
   EXPECT_THAT(message, HasSubstr("lambda_max(A_k + A_k^T) <= -stability_margin"));
   const std::string custom =
@@ -481,7 +481,7 @@ TEST(ConvertModelTest, ToWireRejectsAnInvalidModel) {
 struct ModelCase {
   std::string name;
   std::function<void(WireModel&)> mutate;
-  std::string expected;  // a substring of the message
+  std::string expected;         // a substring of the message
   bool stability_rule = false;  // part of the stability check (waived by require_stable = false)
 };
 
@@ -493,8 +493,7 @@ TEST(ConvertModelTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
       {"null layout", [](WireModel& w) { w.null_layout = true; },
        "layout = \"\": must be \"row-major\""},
       {"dim 0", [](WireModel& w) { w.scalars.dim = 0; }, "dim = 0: must be in [1, 1024]"},
-      {"dim huge", [](WireModel& w) { w.scalars.dim = 1025; },
-       "dim = 1025: must be in [1, 1024]"},
+      {"dim huge", [](WireModel& w) { w.scalars.dim = 1025; }, "dim = 1025: must be in [1, 1024]"},
       {"dim inconsistent", [](WireModel& w) { w.scalars.dim = 3; },
        "attractor has 2 values, expected 3 (M = dim)"},
       {"K 0", [](WireModel& w) { w.scalars.num_components = 0; },
@@ -513,7 +512,8 @@ TEST(ConvertModelTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
        "A has 9 values, expected 8 (K stacked M x M)"},
       {"b length", [](WireModel& w) { w.b.pop_back(); }, "b has 3 values, expected 4 (K x M)"},
       {"P length", [](WireModel& w) { w.p.clear(); }, "P has 0 values, expected 4 (M x M)"},
-      {"lyapunov type", [](WireModel& w) { w.scalars.lyapunov_type = static_cast<attractor_msg_LyapunovType>(7); },
+      {"lyapunov type",
+       [](WireModel& w) { w.scalars.lyapunov_type = static_cast<attractor_msg_LyapunovType>(7); },
        "lyapunov_type = 7: must be LYAPUNOV_TYPE_QLF or LYAPUNOV_TYPE_PQLF"},
       {"margin negative", [](WireModel& w) { w.scalars.stability_margin = -1.0; },
        "stability_margin = -1: must be finite and >= 0"},
@@ -528,9 +528,15 @@ TEST(ConvertModelTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
       {"A NaN", [](WireModel& w) { w.a[2] = kNaN; }, "A[2] = nan: must be finite"},
       {"b NaN", [](WireModel& w) { w.b[0] = kNaN; }, "b[0] = nan: must be finite"},
       {"P NaN", [](WireModel& w) { w.p[3] = kNaN; }, "P[3] = nan: must be finite"},
-      {"priors sum", [](WireModel& w) { w.priors = {0.5, 0.6}; },
+      {"priors sum",
+       [](WireModel& w) {
+         w.priors = {0.5, 0.6};
+       },
        "Mixture.priors sum to 1.1: must sum to 1 within 1e-9"},
-      {"prior negative", [](WireModel& w) { w.priors = {1.25, -0.25}; },
+      {"prior negative",
+       [](WireModel& w) {
+         w.priors = {1.25, -0.25};
+       },
        "Mixture.priors[1] = -0.25: must be > 0"},
       {"covariance asymmetric", [](WireModel& w) { w.covariances[1] = 0.9; },
        "Mixture.covariances[0] is not symmetric"},
@@ -541,7 +547,10 @@ TEST(ConvertModelTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
          w.covariances[3] = 1.0;
        },
        "Mixture.covariances[0] is not positive definite"},
-      {"QLF with P not identity", [](WireModel& w) { w.p = {2.0, 0.0, 0.0, 2.0}; },
+      {"QLF with P not identity",
+       [](WireModel& w) {
+         w.p = {2.0, 0.0, 0.0, 2.0};
+       },
        "LpvDsParameters.p must be the identity (or empty) for lyapunov = qlf"},
       {"PQLF with P indefinite",
        [](WireModel& w) {
@@ -549,8 +558,8 @@ TEST(ConvertModelTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
          w.p = {1.0, 2.0, 2.0, 1.0};
        },
        "LpvDsParameters.p is not positive definite"},
-      {"off equilibrium", [](WireModel& w) { w.b[0] += 1.0; },
-       "do not have x* as equilibrium", true},
+      {"off equilibrium", [](WireModel& w) { w.b[0] += 1.0; }, "do not have x* as equilibrium",
+       true},
       {"unknown variant", [](WireModel& w) { w.variant = "O9"; }, "stability variant \"O9\""},
       {"unknown clustering", [](WireModel& w) { w.clustering = "kmeans"; },
        "clustering method 'kmeans'"},
@@ -568,8 +577,7 @@ TEST(ConvertModelTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
     if (c.stability_rule) {
       EXPECT_NO_THROW(FromWire(msg, false));
     } else {
-      EXPECT_THAT(MessageOf<core::DataError>([&] { FromWire(msg, false); }),
-                  HasSubstr(c.expected));
+      EXPECT_THAT(MessageOf<core::DataError>([&] { FromWire(msg, false); }), HasSubstr(c.expected));
     }
   }
   // The unmodified copy is valid: the rejections above come from the mutations alone.
@@ -670,8 +678,7 @@ TEST(ConvertBatchTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
        "robot = \"robot 7\": must use only printable ASCII characters without spaces"},
       {"dim 0", [](WireBatch& w, BatchLimits&) { w.scalars.dim = 0; },
        "dim = 0: must be in [1, 32] (limits.max_dim)"},
-      {"dim above limit",
-       [](WireBatch&, BatchLimits& l) { l.max_dim = 1; },
+      {"dim above limit", [](WireBatch&, BatchLimits& l) { l.max_dim = 1; },
        "dim = 2: must be in [1, 1] (limits.max_dim)"},
       {"no trajectories", [](WireBatch& w, BatchLimits&) { w.trajectories.clear(); },
        "trajectories: the batch has none, must have >= 1"},
@@ -689,7 +696,8 @@ TEST(ConvertBatchTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
        "trajectories[0].time has 3 samples: must have <= 2 (limits.max_samples_per_trajectory)"},
       {"too many in total", [](WireBatch&, BatchLimits& l) { l.max_total_samples = 4; },
        "trajectories: more than 4 samples in the batch (limits.max_total_samples)"},
-      {"positions length", [](WireBatch& w, BatchLimits&) { w.trajectories[0].positions.pop_back(); },
+      {"positions length",
+       [](WireBatch& w, BatchLimits&) { w.trajectories[0].positions.pop_back(); },
        "trajectories[0].positions has 5 values, expected 6 (T x M = 3 x 2, row-major)"},
       {"velocities length",
        [](WireBatch& w, BatchLimits&) { w.trajectories[0].velocities.resize(4); },
@@ -739,10 +747,10 @@ TEST(ConvertBatchTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
   EXPECT_EQ(batch.skill, "reach");
   EXPECT_EQ(batch.id, (core::BatchId{"robot-7", 5, 1}));
   ASSERT_EQ(batch.demonstrations.size(), 2);
-  ExpectBitEqual(batch.demonstrations[1].velocity,
-                 core::DeriveVelocities(batch.demonstrations[1].position,
-                                        batch.demonstrations[1].time),
-                 "derived");
+  ExpectBitEqual(
+      batch.demonstrations[1].velocity,
+      core::DeriveVelocities(batch.demonstrations[1].position, batch.demonstrations[1].time),
+      "derived");
   Eigen::MatrixXd expected(2, 3);
   expected << 1, 3, 5, 2, 4, 6;  // wire [1, 2, 3, 4, 5, 6] row-major T x M = 3 x 2
   EXPECT_EQ(wire.trajectories[0].positions, (std::vector<double>{1, 2, 3, 4, 5, 6}));
