@@ -137,7 +137,8 @@ std::string LyapunovName(StabilityVariant variant) {
                                           : "lambda_max(A_k^T P + P A_k)";
 }
 
-void CheckKnown(const KnownParameters& known, const OptimizeOptions& options, int k, int m) {
+void CheckKnown(const KnownParameters& known, const OptimizeOptions& options, double eps, int k,
+                int m) {
   const std::string variant(ToString(options.variant));
   ATTRACTOR_THROW_UNLESS(known.fixed_a.size() == known.fixed.size(),
                          "KnownParameters.fixed_a has " + std::to_string(known.fixed_a.size()) +
@@ -192,12 +193,11 @@ void CheckKnown(const KnownParameters& known, const OptimizeOptions& options, in
       known.p.size() != 0 ? known.p : Eigen::MatrixXd(Eigen::MatrixXd::Identity(m, m));
   for (size_t i = 0; i < known.fixed.size(); ++i) {
     const double lambda = LyapunovEigen(known.fixed_a[i], p).first;
-    ATTRACTOR_THROW_UNLESS(lambda <= -options.stability_margin,
-                           "KnownParameters.fixed_a[" + std::to_string(i) + "] (component " +
-                               std::to_string(known.fixed[i]) +
-                               "): " + LyapunovName(options.variant) + " = " + Num(lambda) +
-                               ", must be <= -" + Num(options.stability_margin) +
-                               " (the stability margin)");
+    ATTRACTOR_THROW_UNLESS(lambda <= -eps, "KnownParameters.fixed_a[" + std::to_string(i) +
+                                               "] (component " + std::to_string(known.fixed[i]) +
+                                               "): " + LyapunovName(options.variant) + " = " +
+                                               Num(lambda) + ", must be <= -" + Num(eps) +
+                                               " (the stability margin)");
   }
 }
 
@@ -215,7 +215,8 @@ struct SolveOutcome {
 
 SolveOutcome SolveAndVerify(const internal::LpvDsNlpSpec& spec,
                             const std::vector<Eigen::MatrixXd>& a_start_hat, double interior,
-                            const OptimizeOptions& options, const std::vector<bool>& free,
+                            const OptimizeOptions& options, double eps,
+                            const std::vector<bool>& free,
                             const std::vector<Eigen::MatrixXd>& a_fixed) {
   const auto start = std::chrono::steady_clock::now();
   const internal::LpvDsGram& gram = *spec.gram;
@@ -245,12 +246,33 @@ SolveOutcome SolveAndVerify(const internal::LpvDsNlpSpec& spec,
     // Fixed components are returned bit for bit as given (not through the normalization).
     out.a[k] = free[k] ? Eigen::MatrixXd(a_hat[k] * to_original) : a_fixed[k];
   }
-  out.verification =
-      VerifyAndRepair(&out.a, out.p, options.stability_margin, options.repair_tolerance, free);
+  out.verification = VerifyAndRepair(&out.a, out.p, eps, options.repair_tolerance, free);
   for (size_t k = 0; k < a_hat.size(); ++k) a_hat[k] = out.a[k] / to_original;
   out.objective = internal::DataTerm(gram, a_hat);
   out.seconds = Seconds(start);
   return out;
+}
+
+// The data's rate rms ||v|| / rms ||x~|| and the margin eps of `options` for it (optimize.hpp).
+struct Margin {
+  double rate = 0.0;
+  double eps = 0.0;
+};
+
+Margin ResolveMargin(const OptimizeOptions& options, const Eigen::MatrixXd& xt,
+                     const Eigen::MatrixXd& velocity, const std::string& who) {
+  ATTRACTOR_THROW_UNLESS(xt.squaredNorm() > 0.0,
+                         who + ": every point is at the attractor: A_k is undetermined");
+  ATTRACTOR_THROW_UNLESS(velocity.squaredNorm() > 0.0,
+                         who + ": every velocity is zero: A_k is undetermined");
+  Margin margin;
+  margin.rate = std::sqrt(velocity.squaredNorm() / xt.squaredNorm());
+  margin.eps = options.stability_margin ? *options.stability_margin
+                                        : options.relative_stability_margin * margin.rate;
+  ATTRACTOR_THROW_UNLESS(std::isfinite(margin.eps) && margin.eps > 0.0,
+                         who + ": the stability margin resolved to " + Num(margin.eps) +
+                             " (data rate " + Num(margin.rate) + "): must be finite and > 0");
+  return margin;
 }
 
 OptimizeTermination TerminationOf(const SolveOutcome& s) {
@@ -325,9 +347,15 @@ void OptimizeOptions::Validate() const {
                              variant == StabilityVariant::kO3,
                          "OptimizeOptions.variant = " + std::to_string(static_cast<int>(variant)) +
                              ": must be kO1, kO2 or kO3");
+  if (stability_margin) {
+    ATTRACTOR_THROW_UNLESS(
+        std::isfinite(*stability_margin) && *stability_margin > 0.0,
+        "OptimizeOptions.stability_margin = " + Num(*stability_margin) + ": must be > 0");
+  }
   ATTRACTOR_THROW_UNLESS(
-      std::isfinite(stability_margin) && stability_margin > 0.0,
-      "OptimizeOptions.stability_margin = " + Num(stability_margin) + ": must be > 0");
+      std::isfinite(relative_stability_margin) && relative_stability_margin > 0.0,
+      "OptimizeOptions.relative_stability_margin = " + Num(relative_stability_margin) +
+          ": must be > 0");
   ATTRACTOR_THROW_UNLESS(std::isfinite(ridge) && ridge >= 0.0,
                          "OptimizeOptions.ridge = " + Num(ridge) + ": must be >= 0");
   ATTRACTOR_THROW_UNLESS(
@@ -335,6 +363,14 @@ void OptimizeOptions::Validate() const {
       "OptimizeOptions.repair_tolerance = " + Num(repair_tolerance) + ": must be in [0, 1e-2]");
   lyapunov.Validate();
   solver.Validate();
+}
+
+double ResolveStabilityMargin(const OptimizeOptions& options, const PointSet& points,
+                              const Eigen::VectorXd& attractor) {
+  options.Validate();
+  internal::ValidatePointsAndAttractor(points, attractor, "ResolveStabilityMargin");
+  const Eigen::MatrixXd xt = points.position.colwise() - attractor;
+  return ResolveMargin(options, xt, points.velocity, "ResolveStabilityMargin").eps;
 }
 
 OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
@@ -352,18 +388,17 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
                                                  std::to_string(mixture.dim()) + ", expected " +
                                                  std::to_string(m) +
                                                  " (the dimension of the points)");
-  CheckKnown(known, options, k, m);
   const Eigen::MatrixXd xt = points.position.colwise() - attractor;
-  ATTRACTOR_THROW_UNLESS(xt.squaredNorm() > 0.0,
-                         "OptimizeLpvDs: every point is at the attractor: A_k is undetermined");
-  ATTRACTOR_THROW_UNLESS(points.velocity.squaredNorm() > 0.0,
-                         "OptimizeLpvDs: every velocity is zero: A_k is undetermined");
+  const Margin margin = ResolveMargin(options, xt, points.velocity, "OptimizeLpvDs");
+  const double eps = margin.eps;
+  CheckKnown(known, options, eps, k, m);
 
   OptimizeResult result;
   OptimizeSummary& summary = result.summary;
   summary.variant = options.variant;
   summary.variant_used = options.variant;
-  summary.stability_margin = options.stability_margin;
+  summary.stability_margin = eps;
+  summary.data_rate = margin.rate;
   summary.components = k;
   summary.fixed_components = static_cast<int>(known.fixed.size());
   summary.points = n;
@@ -414,10 +449,10 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
   spec.gram = &gram;
   spec.free = free_list;
   spec.a_fixed = a_fixed_hat;
-  spec.margin = options.stability_margin * (1.0 + kMarginGuard) * to_hat;
+  spec.margin = eps * (1.0 + kMarginGuard) * to_hat;
   spec.ridge = options.ridge;
   spec.p = p;
-  SolveOutcome first = SolveAndVerify(spec, a_ls, kWarmStartInterior, options, free, a_fixed);
+  SolveOutcome first = SolveAndVerify(spec, a_ls, kWarmStartInterior, options, eps, free, a_fixed);
   summary.iterations = first.nlp.iterations;
   summary.seconds_solve = first.seconds;
   summary.objective_initial = first.objective_initial;
@@ -447,7 +482,7 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
       spec2.p_min_eigenvalue = options.lyapunov.min_eigenvalue;
       std::vector<Eigen::MatrixXd> start_hat(first.a.size());
       for (size_t c = 0; c < first.a.size(); ++c) start_hat[c] = first.a[c] * to_hat;
-      second = SolveAndVerify(spec2, start_hat, kO2Interior, options, free, a_fixed);
+      second = SolveAndVerify(spec2, start_hat, kO2Interior, options, eps, free, a_fixed);
       summary.iterations += second.nlp.iterations;
       summary.iterations_o2 = second.nlp.iterations;
       summary.objective_o2 = second.objective;
@@ -505,7 +540,7 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
   params.p = summary.variant_used == StabilityVariant::kO1
                  ? Eigen::MatrixXd(Eigen::MatrixXd::Identity(m, m))
                  : Eigen::MatrixXd(0.5 * (chosen->p + chosen->p.transpose()));
-  params.stability_margin = options.stability_margin;
+  params.stability_margin = eps;
 
   // The project's single definition of the rule, as a last gate.
   if (summary.termination != OptimizeTermination::kFailed) {
@@ -521,7 +556,7 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
     tail << "; FAILED:" << verification.failure;
   } else {
     tail << "; all " << k << " components verified, worst " << LyapunovName(summary.variant_used)
-         << " = " << summary.worst_eigenvalue << " <= -" << options.stability_margin;
+         << " = " << summary.worst_eigenvalue << " <= -" << eps;
     if (verification.repaired > 0) {
       tail << " (" << verification.repaired << " repaired, largest violation "
            << verification.max_violation_repaired << ")";

@@ -17,9 +17,11 @@
 #include "attractor/core/error.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "attractor/core/lpvds.hpp"
+#include "attractor/core/pipeline.hpp"
 #include "datasets.hpp"
 #include "ipopt_lpvds_nlp.hpp"
 #include "ipopt_lyapunov_nlp.hpp"
+#include "optimize_internal.hpp"
 
 namespace attractor::core {
 namespace {
@@ -132,6 +134,15 @@ void ExpectMatrixNear(const Eigen::MatrixXd& actual, const Eigen::MatrixXd& expe
                                                                   << expected;
 }
 
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const InvalidArgument& e) {
+    return e.what();
+  }
+  return "<no exception>";
+}
+
 // Every component satisfies the model's Lyapunov condition with the margin.
 void ExpectStable(const LpvDsParameters& params) {
   const Eigen::MatrixXd p =
@@ -161,8 +172,10 @@ TEST(OptimizeLpvDs, RecoversLinearSystemWithOneComponent) {
   EXPECT_EQ(result.parameters.lyapunov, LyapunovType::kQlf);
   ExpectMatrixNear(result.parameters.p, Eigen::Matrix2d::Identity(), 0.0);
   EXPECT_LE(result.summary.objective, 1e-12);
-  EXPECT_EQ(result.summary.stability_margin, 1e-3);
-  EXPECT_EQ(result.parameters.stability_margin, 1e-3);
+  // The default margin is relative to the data's rate.
+  const double eps = ResolveStabilityMargin(options, points, attractor);
+  EXPECT_EQ(result.summary.stability_margin, eps);
+  EXPECT_EQ(result.parameters.stability_margin, eps);
   ExpectStable(result.parameters);
 }
 
@@ -258,6 +271,168 @@ TEST(OptimizeLpvDs, O1AndO3SatisfyTheirConstraintsOnCurvedData) {
       }
     }
   }
+}
+
+// The data's rate rms ||v|| / rms ||x - x*||, computed here independently of the library.
+double DataRate(const PointSet& points, const Eigen::VectorXd& attractor) {
+  double sv = 0.0;
+  double sx = 0.0;
+  for (int n = 0; n < points.size(); ++n) {
+    sv += points.velocity.col(n).squaredNorm();
+    sx += (points.position.col(n) - attractor).squaredNorm();
+  }
+  return std::sqrt(sv / sx);
+}
+
+TEST(ResolveStabilityMargin, DefaultIsRelativeToTheDataRate) {
+  const PointSet points = CurvedData(300, 6, 7);
+  const Eigen::VectorXd attractor = Eigen::Vector2d(1.0, -2.0);
+  const OptimizeOptions options;
+  EXPECT_FALSE(options.stability_margin.has_value());
+  EXPECT_EQ(options.relative_stability_margin, kDefaultRelativeStabilityMargin);
+  const double rate = DataRate(points, attractor);
+  const double eps = ResolveStabilityMargin(options, points, attractor);
+  EXPECT_NEAR(eps, kDefaultRelativeStabilityMargin * rate, 1e-14 * rate);
+
+  // Velocities x10 (the same paths, 10 times faster): eps x10.
+  PointSet fast = points;
+  fast.velocity *= 10.0;
+  EXPECT_NEAR(ResolveStabilityMargin(options, fast, attractor), 10.0 * eps, 1e-13 * eps);
+  // Positions and velocities x1000 (millimetres instead of metres): eps unchanged.
+  PointSet mm = points;
+  mm.position *= 1000.0;
+  mm.velocity *= 1000.0;
+  EXPECT_NEAR(ResolveStabilityMargin(options, mm, 1000.0 * attractor), eps, 1e-13 * eps);
+  // The relative factor scales it linearly.
+  OptimizeOptions tighter;
+  tighter.relative_stability_margin = 0.1;
+  EXPECT_NEAR(ResolveStabilityMargin(tighter, points, attractor), 0.1 * rate, 1e-14 * rate);
+}
+
+TEST(ResolveStabilityMargin, ExplicitMarginWins) {
+  const PointSet points = CurvedData(300, 6, 7);
+  const Eigen::VectorXd attractor = Eigen::Vector2d(1.0, -2.0);
+  OptimizeOptions options;
+  options.stability_margin = 0.05;
+  options.relative_stability_margin = 0.3;  // ignored
+  EXPECT_EQ(ResolveStabilityMargin(options, points, attractor), 0.05);
+  PointSet fast = points;
+  fast.velocity *= 10.0;
+  EXPECT_EQ(ResolveStabilityMargin(options, fast, attractor), 0.05);
+  options.variant = StabilityVariant::kO1;
+  const OptimizeResult result = OptimizeLpvDs(PhaseMixture(points, 4), fast, attractor, options);
+  ASSERT_NE(result.summary.termination, OptimizeTermination::kFailed) << result.summary.message;
+  EXPECT_EQ(result.summary.stability_margin, 0.05);
+  EXPECT_EQ(result.parameters.stability_margin, 0.05);
+  EXPECT_NEAR(result.summary.data_rate, DataRate(fast, attractor), 1e-12);
+  ExpectStable(result.parameters);
+}
+
+TEST(ResolveStabilityMargin, RejectsDataWithoutARate) {
+  const PointSet points = CurvedData(50, 2, 7);
+  const Eigen::VectorXd attractor = Eigen::Vector2d(1.0, -2.0);
+  PointSet still = points;
+  still.velocity.setZero();
+  EXPECT_THAT(ErrorOf([&] { ResolveStabilityMargin({}, still, attractor); }),
+              HasSubstr("ResolveStabilityMargin: every velocity is zero"));
+  PointSet at = points;
+  at.position.colwise() = attractor;
+  EXPECT_THAT(ErrorOf([&] { ResolveStabilityMargin({}, at, attractor); }),
+              HasSubstr("ResolveStabilityMargin: every point is at the attractor"));
+  EXPECT_THAT(ErrorOf([&] { ResolveStabilityMargin({}, points, Eigen::Vector3d::Zero()); }),
+              HasSubstr("ResolveStabilityMargin: attractor has size 3, expected 2"));
+  OptimizeOptions bad;
+  bad.relative_stability_margin = -1.0;
+  EXPECT_THAT(ErrorOf([&] { ResolveStabilityMargin(bad, points, attractor); }),
+              HasSubstr("OptimizeOptions.relative_stability_margin = -1: must be > 0"));
+}
+
+TEST(OptimizeLpvDs, RelativeMarginHoldsAndScalesWithTheData) {
+  // With the default (relative) margin, the constraints hold with the eps resolved for the data,
+  // and the learned system is equivariant under a change of time unit: velocities x10 give
+  // eps x10 and A_k x10, so f keeps its shape. (An absolute eps would not be.)
+  const PointSet points = CurvedData(300, 6, 7);
+  const Eigen::VectorXd attractor = Eigen::Vector2d(1.0, -2.0);
+  const Mixture mixture = PhaseMixture(points, 6);
+  PointSet fast = points;
+  fast.velocity *= 10.0;
+  for (const StabilityVariant variant :
+       {StabilityVariant::kO1, StabilityVariant::kO3, StabilityVariant::kO2}) {
+    SCOPED_TRACE(std::string(ToString(variant)));
+    OptimizeOptions options;
+    options.variant = variant;
+    const OptimizeResult slow_fit = OptimizeLpvDs(mixture, points, attractor, options);
+    const OptimizeResult fast_fit = OptimizeLpvDs(mixture, fast, attractor, options);
+    ASSERT_NE(slow_fit.summary.termination, OptimizeTermination::kFailed)
+        << slow_fit.summary.message;
+    ASSERT_NE(fast_fit.summary.termination, OptimizeTermination::kFailed)
+        << fast_fit.summary.message;
+    const double eps = kDefaultRelativeStabilityMargin * DataRate(points, attractor);
+    EXPECT_NEAR(slow_fit.parameters.stability_margin, eps, 1e-12 * eps);
+    EXPECT_NEAR(fast_fit.parameters.stability_margin, 10.0 * eps, 1e-11 * eps);
+    EXPECT_EQ(slow_fit.summary.stability_margin, slow_fit.parameters.stability_margin);
+    EXPECT_NEAR(slow_fit.summary.data_rate, DataRate(points, attractor), 1e-12);
+    for (const OptimizeResult* r : {&slow_fit, &fast_fit}) {
+      ExpectStable(r->parameters);
+      for (const double lambda : r->summary.max_eigenvalue) {
+        EXPECT_LE(lambda, -r->parameters.stability_margin);
+      }
+    }
+    ASSERT_EQ(slow_fit.parameters.a.size(), fast_fit.parameters.a.size());
+    for (size_t k = 0; k < slow_fit.parameters.a.size(); ++k) {
+      const Eigen::MatrixXd& a = slow_fit.parameters.a[k];
+      EXPECT_LE((fast_fit.parameters.a[k] - 10.0 * a).norm(), 1e-6 * 10.0 * a.norm())
+          << "component " << k;
+    }
+    EXPECT_NEAR(fast_fit.summary.objective, slow_fit.summary.objective, 1e-9);
+  }
+}
+
+// The points of CurvedData as demonstrations sampled every dt / speed seconds, with velocities
+// x speed: the same paths, `speed` times faster.
+Demonstrations CurvedDemos(double speed) {
+  const int per_demo = 300;
+  const PointSet points = CurvedData(per_demo, 4, 23);
+  std::vector<Trajectory> trajectories;
+  for (int d = 0; d < 4; ++d) {
+    Trajectory t;
+    t.id = d;
+    t.time = Eigen::VectorXd::LinSpaced(per_demo, 0.0, 0.01 * (per_demo - 1) / speed);
+    t.position = points.position.middleCols(d * per_demo, per_demo);
+    t.velocity = speed * points.velocity.middleCols(d * per_demo, per_demo);
+    trajectories.push_back(std::move(t));
+  }
+  return Demonstrations(std::move(trajectories));
+}
+
+TEST(FitModel, ResolvesTheMarginFromTheTrainingDataUnlessGiven) {
+  FitOptions options;
+  options.optimize.variant = StabilityVariant::kO1;
+  options.subsample = 2;
+  options.compute_train_metrics = false;
+  const Demonstrations slow = CurvedDemos(1.0);
+  const Demonstrations fast = CurvedDemos(10.0);
+  const FitResult slow_fit = FitModel(slow, options);
+  const FitResult fast_fit = FitModel(fast, options);
+  ASSERT_EQ(slow_fit.summary.termination, FitTermination::kStable) << slow_fit.summary.message;
+  ASSERT_EQ(fast_fit.summary.termination, FitTermination::kStable) << fast_fit.summary.message;
+  // The eps recorded in the model is the one resolved on the points FitModel trains on
+  // (aligned, sub-sampled).
+  const Eigen::VectorXd attractor = slow.EstimateAttractor();
+  const PointSet trained = Flatten(slow.AlignEndpoints(attractor).Subsample(2));
+  const double eps = kDefaultRelativeStabilityMargin * DataRate(trained, attractor);
+  EXPECT_NEAR(slow_fit.parameters.stability_margin, eps, 1e-12 * eps);
+  EXPECT_EQ(slow_fit.summary.optimize.stability_margin, slow_fit.parameters.stability_margin);
+  EXPECT_NEAR(fast_fit.parameters.stability_margin, 10.0 * eps, 1e-11 * eps);
+  EXPECT_TRUE(slow_fit.summary.stability.stable);
+  EXPECT_LE(slow_fit.summary.stability.worst, -eps);
+  EXPECT_LE(fast_fit.summary.stability.worst, -10.0 * eps);
+
+  options.optimize.stability_margin = 0.02;
+  const FitResult given = FitModel(fast, options);
+  ASSERT_EQ(given.summary.termination, FitTermination::kStable) << given.summary.message;
+  EXPECT_EQ(given.parameters.stability_margin, 0.02);
+  EXPECT_LE(given.summary.stability.worst, -0.02);
 }
 
 TEST(OptimizeLpvDs, O3FitsCurvedDataBetterThanO1) {
@@ -638,15 +813,6 @@ TEST(EstimateLyapunovP, TurnsUphillPointsDownhill) {
 
 // --- Rejections.
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InvalidArgument& e) {
-    return e.what();
-  }
-  return "<no exception>";
-}
-
 TEST(OptimizeOptions, InvalidOptionsAreRejectedWithMessages) {
   const auto check = [](const std::function<void(OptimizeOptions&)>& edit,
                         const std::string& expected) {
@@ -658,6 +824,21 @@ TEST(OptimizeOptions, InvalidOptionsAreRejectedWithMessages) {
         "OptimizeOptions.stability_margin = -1: must be > 0");
   check([](OptimizeOptions& o) { o.stability_margin = 0.0; },
         "OptimizeOptions.stability_margin = 0: must be > 0");
+  check([](OptimizeOptions& o) { o.stability_margin = std::nan(""); },
+        "OptimizeOptions.stability_margin = nan: must be > 0");
+  check([](OptimizeOptions& o) { o.relative_stability_margin = -1.0; },
+        "OptimizeOptions.relative_stability_margin = -1: must be > 0");
+  check([](OptimizeOptions& o) { o.relative_stability_margin = 0.0; },
+        "OptimizeOptions.relative_stability_margin = 0: must be > 0");
+  check([](OptimizeOptions& o) { o.relative_stability_margin = HUGE_VAL; },
+        "OptimizeOptions.relative_stability_margin = inf: must be > 0");
+  // An explicit margin does not excuse an invalid relative one.
+  check(
+      [](OptimizeOptions& o) {
+        o.stability_margin = 0.1;
+        o.relative_stability_margin = -2.0;
+      },
+      "OptimizeOptions.relative_stability_margin = -2: must be > 0");
   check([](OptimizeOptions& o) { o.ridge = -1.0; }, "OptimizeOptions.ridge = -1: must be >= 0");
   check([](OptimizeOptions& o) { o.repair_tolerance = 0.5; },
         "OptimizeOptions.repair_tolerance = 0.5: must be in [0, 1e-2]");
@@ -756,9 +937,20 @@ TEST(OptimizeLpvDs, InvalidInputsAreRejectedWithMessages) {
   Eigen::Matrix2d unstable;
   unstable << -1.0, 0.0, 0.0, 0.1;
   known.fixed_a = {unstable};
-  EXPECT_THAT(run(points, attractor, mixture, o1, known),
+  OptimizeOptions explicit_margin;
+  explicit_margin.variant = o1;
+  explicit_margin.stability_margin = 1e-3;
+  EXPECT_THAT(ErrorOf([&] { OptimizeLpvDs(mixture, points, attractor, explicit_margin, known); }),
               HasSubstr("KnownParameters.fixed_a[0] (component 1): lambda_max(A_k + A_k^T) = 0.2, "
                         "must be <= -0.001"));
+  // Fixed components are checked against the resolved (here relative) margin too.
+  Eigen::Matrix2d marginal;
+  marginal << -1e-6, 0.0, 0.0, -1e-6;
+  known.fixed_a = {marginal};
+  EXPECT_THAT(run(points, attractor, mixture, o1, known),
+              HasSubstr("KnownParameters.fixed_a[0] (component 1): lambda_max(A_k + A_k^T) = "
+                        "-2e-06, must be <= -" +
+                        internal::Num(ResolveStabilityMargin({}, points, attractor))));
   KnownParameters with_p;
   with_p.p = Eigen::Matrix2d::Identity();
   EXPECT_THAT(run(points, attractor, mixture, o1, with_p),

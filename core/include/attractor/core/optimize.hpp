@@ -8,7 +8,8 @@
 ///   (O3)  A_k^T P + P A_k <= -eps I, P estimated first  (P-QLF, EstimateLyapunovP)
 ///   (O2)  A_k^T P + P A_k <= -eps I, P optimized jointly (nonconvex; warm-started from O3)
 ///
-/// with x~ = x - x*. The margin eps is LpvDsParameters::stability_margin and CheckStability's
+/// with x~ = x - x*. The margin eps (by default relative to the data's rate, see
+/// OptimizeOptions::stability_margin) is LpvDsParameters::stability_margin and CheckStability's
 /// rule: the largest eigenvalue of A_k + A_k^T (O1), or of A_k^T P + P A_k (O2, O3), is <= -eps.
 ///
 /// How it is solved (details in core/src/ipopt_lpvds_nlp.hpp): gammas and the Gram data of the
@@ -33,6 +34,7 @@
 /// > 0, nowhere otherwise.
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -163,13 +165,24 @@ struct LyapunovPResult {
 LyapunovPResult EstimateLyapunovP(const PointSet& points, const Eigen::VectorXd& attractor,
                                   const LyapunovPOptions& options = {});
 
+/// The default OptimizeOptions::relative_stability_margin (chosen on the LASA and PC-GMM 2-D
+/// data; the README's LASA evaluation gives the measurements).
+inline constexpr double kDefaultRelativeStabilityMargin = 0.01;
+
 /// Settings of OptimizeLpvDs.
 struct OptimizeOptions {
   StabilityVariant variant = StabilityVariant::kO3;
-  /// The margin eps [1/time unit of the data]: lambda_max(A_k + A_k^T) or
-  /// lambda_max(A_k^T P + P A_k) <= -eps. The reference code's 1e-3 is the default (nearly
-  /// marginal for LASA data, whose rates are O(1) 1/s). > 0.
-  double stability_margin = 1e-3;
+  /// The absolute margin eps [1/time unit of the data]: lambda_max(A_k + A_k^T) or
+  /// lambda_max(A_k^T P + P A_k) <= -eps. When set it is used as is (> 0); when unset (the
+  /// default) eps is relative_stability_margin times the data's own rate (see
+  /// ResolveStabilityMargin). The reference code's fixed 1e-3 means nothing for data whose rates
+  /// differ from LASA's (O(1) 1/s), and is nearly marginal even there.
+  std::optional<double> stability_margin;
+  /// Used when stability_margin is unset: eps = relative_stability_margin * r with the data's
+  /// rate r = rms_n ||v_n|| / rms_n ||x_n - x*|| [1/time unit] over the points. It is the margin
+  /// in the solver's normalized units: a change of length unit leaves eps as it is, a change of
+  /// time unit rescales eps with the velocities, and the learned f rescales with them. > 0.
+  double relative_stability_margin = kDefaultRelativeStabilityMargin;
   /// Weight of sum_k ||A_k||_F^2 (A in normalized units, relative to the normalized data term
   /// which is 1 at A = 0). 0 fits the data exactly (a linear system is recovered to rounding);
   /// > 0 makes the A_k of components without data unique (they stay near their warm start
@@ -211,7 +224,7 @@ struct OptimizeSummary {
   StabilityVariant variant_used = StabilityVariant::kO3;
   /// Ipopt's return status of the last solve, e.g. "Solve_Succeeded" ("" if none ran).
   std::string solver_status;
-  double stability_margin = 0.0;  ///< eps used
+  double stability_margin = 0.0;  ///< eps used (resolved: ResolveStabilityMargin)
   int components = 0;             ///< K
   int fixed_components = 0;
   int points = 0;     ///< N
@@ -236,6 +249,10 @@ struct OptimizeSummary {
   /// Components whose rounding-level violation was repaired, and the largest violation repaired.
   int repaired_components = 0;
   double max_violation_repaired = 0.0;
+  /// The data's rate rms_n ||v_n|| / rms_n ||x_n - x*|| [1/time unit]; stability_margin /
+  /// data_rate is the margin relative to it (OptimizeOptions::relative_stability_margin when no
+  /// absolute margin was given).
+  double data_rate = 0.0;
   /// P estimation (O2, O3 when P was not given). When it did not run, it is default-constructed
   /// apart from a message starting with "not run".
   LyapunovPSummary lyapunov;
@@ -251,6 +268,14 @@ struct OptimizeResult {
   LpvDsParameters parameters;
   OptimizeSummary summary;
 };
+
+/// The margin eps [1/time unit] that OptimizeLpvDs uses for these points (positions and
+/// velocities M x N) and attractor x* (size M): options.stability_margin when set, otherwise
+/// options.relative_stability_margin * rms_n ||v_n|| / rms_n ||x_n - x*||.
+/// @throws InvalidArgument for invalid options, sizes that disagree, non-finite values, all-zero
+/// velocities or positions all at x*.
+double ResolveStabilityMargin(const OptimizeOptions& options, const PointSet& points,
+                              const Eigen::VectorXd& attractor);
 
 /// Learns A_k, b_k for `mixture` from the points (positions and velocities M x N) and the
 /// attractor x* (size M). Deterministic. Expected outcomes (no convergence, fallback) are in the

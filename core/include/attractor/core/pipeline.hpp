@@ -22,6 +22,8 @@ struct FitOptions {
   PcgmmOptions pcgmm;
   EmOptions em;
   CrpOptions crp;
+  /// The A_k solve. Unless optimize.stability_margin is set, its margin is resolved
+  /// (ResolveStabilityMargin) on the points fitted: the aligned, sub-sampled demonstrations.
   OptimizeOptions optimize;
   /// Seed of the clustering (overrides the per-method options' seeds).
   std::uint64_t seed = 1;
