@@ -204,6 +204,41 @@ TEST(IncrementalUpdate, PqlfModelKeepsItsPAndStaysStable) {
   ExpectGloballyStable(r.state, 7);
 }
 
+TEST(IncrementalUpdate, KeepsTheModelsOwnMarginWhateverTheBatchsRate) {
+  // The initial fit resolves its margin from its data (relative by default); an update must keep
+  // that eps, not resolve a new one from the batch (here 4 times faster, so a relative margin
+  // would be 4 times larger) nor take the options' relative factor.
+  for (const StabilityVariant variant : {StabilityVariant::kO1, StabilityVariant::kO3}) {
+    SCOPED_TRACE(std::string(ToString(variant)));
+    const Demonstrations initial = LeftDemos(0, 2);
+    const LearnerState state = InitialState(initial, variant);
+    const double eps = state.model.params.stability_margin;
+    const Eigen::VectorXd& xs = state.model.params.attractor;
+    OptimizeOptions defaults;
+    EXPECT_NEAR(
+        eps, ResolveStabilityMargin(defaults, Flatten(initial.AlignEndpoints(xs).Subsample(2)), xs),
+        1e-12 * eps);
+    std::vector<Trajectory> fast;
+    for (int d = 0; d < 2; ++d) {
+      const double dy = 3.0 * d;
+      fast.push_back(Polyline(
+          10 + d, {{45.0, -25.0 - dy}, {30.0, -32.0 - dy}, {15.0, 0.0}, {0.0, 0.0}}, 200, 80.0));
+    }
+    const Demonstrations batch(std::move(fast));
+    const double batch_eps = ResolveStabilityMargin(defaults, Flatten(batch.Subsample(2)), xs);
+    ASSERT_GT(batch_eps, 2.0 * eps);  // a margin resolved on the batch would differ
+    UpdateOptions o = BatchOptions(2);
+    o.optimize.relative_stability_margin = 0.3;  // ignored: the model's eps is kept
+    const UpdateResult r = Update(state, batch, o);
+    ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+    ASSERT_TRUE(r.summary.optimized);
+    EXPECT_EQ(r.state.model.params.stability_margin, eps);
+    EXPECT_EQ(r.summary.optimize.stability_margin, eps);
+    EXPECT_LE(r.summary.stability.worst, -eps);
+    ExpectGloballyStable(r.state, 11);
+  }
+}
+
 // ---- Disjoint and repeated batches ----
 
 TEST(IncrementalUpdate, DisjointBatchAddsComponentsAndKeepsOldOnesUnchanged) {
