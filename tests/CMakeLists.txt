@@ -32,7 +32,8 @@ foreach(src ${ATTRACTOR_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
   target_link_libraries(${name} PRIVATE attractor::server attractor::dds attractor::client)
   target_compile_definitions(${name} PRIVATE
-    ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+    ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml"
+    ATTRACTOR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()
 
 # Integration tests: every tests/integration/<name>_test.cpp runs real processes (attractord,

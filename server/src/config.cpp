@@ -129,6 +129,10 @@ void DaemonConfig::Validate() const {
                            "learning.stability_margin = " + Num(*l.stability_margin) +
                                ": must be > 0 (or absent for the default)");
   }
+  ATTRACTOR_THROW_UNLESS(std::isfinite(l.relative_stability_margin) &&
+                             l.relative_stability_margin > 0,
+                         "learning.relative_stability_margin = " +
+                             Num(l.relative_stability_margin) + ": must be > 0");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(l.attractor_tolerance) && l.attractor_tolerance > 0 &&
           l.attractor_tolerance <= 1,
@@ -167,6 +171,8 @@ std::string DaemonConfig::ToYaml() const {
   } else {
     out << YAML::Key << "stability_margin" << YAML::Value << YAML::Null;
   }
+  out << YAML::Key << "relative_stability_margin" << YAML::Value
+      << learning.relative_stability_margin;
   out << YAML::Key << "attractor_tolerance" << YAML::Value << learning.attractor_tolerance;
   out << YAML::Key << "workers" << YAML::Value << learning.workers;
   out << YAML::EndMap;
@@ -179,6 +185,7 @@ core::FitOptions DaemonConfig::MakeFitOptions(std::optional<core::StabilityVaria
   o.method = core::ClusterMethod::kPcgmm;
   o.optimize.variant = variant.value_or(learning.variant);
   if (learning.stability_margin) o.optimize.stability_margin = *learning.stability_margin;
+  o.optimize.relative_stability_margin = learning.relative_stability_margin;
   o.seed = learning.seed;
   o.subsample = learning.subsample;
   return o;
@@ -234,7 +241,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   if (const YAML::Node learning = root["learning"]) {
     r.CheckKeys(learning, "learning",
                 {"variant", "seed", "subsample", "tau", "stability_margin",
-                 "attractor_tolerance", "workers"});
+                 "relative_stability_margin", "attractor_tolerance", "workers"});
     LearningConfig& l = config.learning;
     if (learning["variant"]) {
       r.Get(learning, "variant", "learning.variant", text);
@@ -256,6 +263,8 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
         l.stability_margin = value;
       }
     }
+    r.Get(learning, "relative_stability_margin", "learning.relative_stability_margin",
+          l.relative_stability_margin);
     r.Get(learning, "attractor_tolerance", "learning.attractor_tolerance",
           l.attractor_tolerance);
     r.Get(learning, "workers", "learning.workers", l.workers);

@@ -422,6 +422,43 @@ TEST_F(DaemonTest, ConfigurationErrorsNameTheField) {
   EXPECT_THAT(out4, HasSubstr("variant: o3"));
 }
 
+// The status topic is latched: a reader that joins late gets the daemon's current status, with
+// per-skill versions and counts.
+TEST_F(DaemonTest, StatusIsLatchedWithPerSkillVersions) {
+  StartDaemon();
+  auto models = peer_->NewModelReader();
+  SubmitOk("reach", MakeMotion(3, 1), 1);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 1).has_value());
+  auto bad = WireBatch("reach", MakeMotion(3, 2), 2);
+  bad->dim = 0;
+  ASSERT_TRUE(peer_->Submit(bad.get()).has_value());
+  // The status after these events; the daemon rewrites it soon after every change.
+  auto status = peer_->NewStatusReader();
+  const auto deadline = Clock::now() + 60s;
+  bool seen = false;
+  while (!seen && Clock::now() < deadline) {
+    dds::WaitForData(peer_->participant(), *status, deadline - Clock::now());
+    for (const auto& sample : status->Take(16)) {
+      const attractor_msg_DaemonStatus& st = sample.data();
+      if (!sample.valid_data() || dds::View(st.daemon_id) != daemon_->current_id()) continue;
+      if (st.skills._length != 1 || st.batches_rejected != 1) continue;
+      const attractor_msg_SkillStatus& k = st.skills._buffer[0];
+      EXPECT_EQ(dds::View(k.skill), "reach");
+      EXPECT_EQ(k.active_version, 1u);
+      EXPECT_EQ(k.latest_version, 1u);
+      EXPECT_FALSE(k.pinned);
+      EXPECT_EQ(k.queue_depth, 0u);
+      EXPECT_EQ(k.batches_accepted, 1u);
+      EXPECT_EQ(k.batches_rejected, 1u);
+      EXPECT_EQ(st.batches_accepted, 1u);
+      EXPECT_GE(st.models_published, 1u);
+      EXPECT_GT(st.uptime_s, 0.0);
+      seen = true;
+    }
+  }
+  EXPECT_TRUE(seen) << "no status with the skill at v1 and one rejected batch";
+}
+
 TEST_F(DaemonTest, SigtermShutsDownCleanly) {
   StartDaemon();
   EXPECT_EQ(daemon_->Terminate(), 0);

@@ -269,6 +269,10 @@ class Peer {
   std::uint64_t request_id_ = 0;
 
  public:
+  /// A new reader of the (latched) status topic.
+  std::unique_ptr<dds::Reader<attractor_msg_DaemonStatus>> NewStatusReader() {
+    return std::make_unique<dds::Reader<attractor_msg_DaemonStatus>>(participant_, status_topic_);
+  }
   /// A new model subscriber (a controller), with the model QoS (TRANSIENT_LOCAL).
   std::unique_ptr<dds::Reader<attractor_msg_Model>> NewModelReader() {
     return std::make_unique<dds::Reader<attractor_msg_Model>>(participant_, model_topic_);

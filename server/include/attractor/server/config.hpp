@@ -15,8 +15,8 @@
 ///   admin_reply_cache: 256           # replies kept to answer re-sent admin requests
 ///   limits: {max_dim, max_trajectories, max_samples_per_trajectory, max_total_samples,
 ///            min_samples}
-///   learning: {variant: o1|o3, seed, subsample, tau, stability_margin (absent = the core
-///              default), attractor_tolerance, workers}
+///   learning: {variant: o1|o3, seed, subsample, tau, stability_margin (absent = relative),
+///              relative_stability_margin, attractor_tolerance, workers}
 
 #include <cstdint>
 #include <filesystem>
@@ -39,8 +39,11 @@ struct LearningConfig {
   int subsample = 1;
   /// KL threshold of the incremental merge [nats]. > 0.
   double tau = 1.0;
-  /// Absolute stability margin eps [1/s]; unset = the core default (FitOptions).
+  /// Absolute stability margin eps [1/s]; unset = relative_stability_margin times the data's
+  /// rate (core::OptimizeOptions).
   std::optional<double> stability_margin;
+  /// eps relative to the data's rate rms ||v|| / rms ||x - x*|| when no absolute one is set. > 0.
+  double relative_stability_margin = core::kDefaultRelativeStabilityMargin;
   /// Largest distance of a batch's attractor from the skill's x*, as a fraction of the
   /// diagonal of the batch's bounding box. In (0, 1].
   double attractor_tolerance = 0.02;

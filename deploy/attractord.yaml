@@ -1,0 +1,28 @@
+# attractord configuration: every key is optional; the values below are the defaults.
+# Flags override the file: attractord --config deploy/attractord.yaml --data-dir DIR --domain ID
+# Unknown keys are errors (a typo never silently leaves a default in place).
+
+data_dir: attractor-data      # the store lives here (created if missing)
+store_file: attractor.db      # SQLite (WAL) file, relative to data_dir unless absolute
+domain: 0                     # DDS domain id, 0..232; DDS itself is configured by CYCLONEDDS_URI
+daemon_id: ""                 # id on the status topic; "" = attractord-<host>-<pid>
+log_level: info               # trace, debug, info, warn, error, critical, off
+status_period_s: 1.0          # the latched status is rewritten at least this often [s]
+admin_reply_cache: 256        # replies kept to answer re-sent admin requests
+
+limits:                       # ingest: larger batches are rejected before they are read
+  max_dim: 32                 # state dimension M
+  max_trajectories: 1000      # per batch
+  max_samples_per_trajectory: 1000000
+  max_total_samples: 5000000  # per batch
+  min_samples: 2              # per trajectory
+
+learning:
+  variant: o1                 # first fits and refits: o1 (QLF) or o3 (P-QLF, P from the data)
+  seed: 1                     # PC-GMM sampler seed (first fits and every update)
+  subsample: 1                # learn from every n-th sample of each demonstration
+  tau: 1.0                    # KL threshold of the incremental merge [nats]
+  stability_margin: ~         # absolute eps [1/s]; ~ (null) = relative to the data's rate:
+  relative_stability_margin: 0.02  # eps = this x rms|v| / rms|x - x*| of the training data
+  attractor_tolerance: 0.02   # a batch must end within this fraction of its extent of x*
+  workers: 1                  # learning threads (skills in parallel, each in batch order)

@@ -1,0 +1,96 @@
+// attractord's configuration: defaults, the shipped file, overrides, and every rejection.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "attractor/core/error.hpp"
+#include "attractor/server/config.hpp"
+
+namespace attractor::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::string ParseError(const std::string& yaml) {
+  DaemonConfig c;
+  try {
+    ParseConfig(yaml, "test.yaml", c);
+    c.Validate();
+  } catch (const core::Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(ConfigTest, ShippedFileEqualsTheDefaults) {
+  DaemonConfig file;
+  LoadConfigFile(ATTRACTOR_SOURCE_DIR "/deploy/attractord.yaml", file);
+  file.Resolve();
+  DaemonConfig defaults;
+  defaults.Resolve();
+  EXPECT_EQ(file.ToYaml(), defaults.ToYaml());
+  EXPECT_NO_THROW(file.Validate());
+}
+
+TEST(ConfigTest, FileOverridesDefaults) {
+  DaemonConfig c;
+  ParseConfig("domain: 42\nlearning:\n  variant: O3\n  seed: 9\n  stability_margin: 0.05\n"
+              "limits:\n  max_dim: 3\n",
+              "t.yaml", c);
+  EXPECT_EQ(c.domain, 42);
+  EXPECT_EQ(c.learning.variant, core::StabilityVariant::kO3);
+  EXPECT_EQ(c.learning.seed, 9u);
+  ASSERT_TRUE(c.learning.stability_margin.has_value());
+  EXPECT_DOUBLE_EQ(*c.learning.stability_margin, 0.05);
+  EXPECT_EQ(c.limits.max_dim, 3);
+  EXPECT_EQ(c.store_path(), std::filesystem::path("attractor-data/attractor.db"));
+  const core::FitOptions fit = c.MakeFitOptions();
+  EXPECT_EQ(fit.optimize.variant, core::StabilityVariant::kO3);
+  ASSERT_TRUE(fit.optimize.stability_margin.has_value());
+  EXPECT_DOUBLE_EQ(*fit.optimize.stability_margin, 0.05);
+  EXPECT_EQ(fit.seed, 9u);
+  EXPECT_EQ(c.MakeUpdateOptions().pcgmm.seed, 9u);
+  EXPECT_EQ(c.MakeFitOptions(core::StabilityVariant::kO1).optimize.variant,
+            core::StabilityVariant::kO1);
+}
+
+TEST(ConfigTest, EmptyFileKeepsDefaults) {
+  DaemonConfig c;
+  ParseConfig("", "empty.yaml", c);
+  EXPECT_EQ(c.domain, 0);
+  EXPECT_EQ(c.learning.workers, 1);
+}
+
+TEST(ConfigTest, RejectionsNameTheFieldValueAndRule) {
+  EXPECT_THAT(ParseError("domian: 3\n"), HasSubstr("test.yaml:1:1: unknown key \"domian\""));
+  EXPECT_THAT(ParseError("learning:\n  sed: 3\n"), HasSubstr("unknown key \"learning.sed\""));
+  EXPECT_THAT(ParseError("domain: x\n"), HasSubstr("domain = \"x\": must be an integer"));
+  EXPECT_THAT(ParseError("domain: 233\n"), HasSubstr("domain = 233: must be in [0, 232]"));
+  EXPECT_THAT(ParseError("log_level: loud\n"), HasSubstr("log_level = \"loud\": must be one of"));
+  EXPECT_THAT(ParseError("status_period_s: 0\n"), HasSubstr("status_period_s = 0: must be in"));
+  EXPECT_THAT(ParseError("admin_reply_cache: 0\n"), HasSubstr("admin_reply_cache = 0"));
+  EXPECT_THAT(ParseError("daemon_id: \"a b\"\n"), HasSubstr("daemon_id = \"a b\""));
+  EXPECT_THAT(ParseError("limits:\n  max_dim: 0\n"), HasSubstr("limits.max_dim = 0: must be >= 1"));
+  EXPECT_THAT(ParseError("limits:\n  min_samples: 1\n"), HasSubstr("limits.min_samples = 1"));
+  EXPECT_THAT(ParseError("limits:\n  max_trajectories: -1\n"),
+              HasSubstr("limits.max_trajectories = -1"));
+  EXPECT_THAT(ParseError("limits: 3\n"), HasSubstr("limits: must be a mapping"));
+  EXPECT_THAT(ParseError("learning:\n  variant: o2\n"),
+              HasSubstr("learning.variant = o2: must be o1 or o3"));
+  EXPECT_THAT(ParseError("learning:\n  variant: best\n"),
+              HasSubstr("learning.variant = \"best\": must be o1 or o3"));
+  EXPECT_THAT(ParseError("learning:\n  subsample: 0\n"), HasSubstr("learning.subsample = 0"));
+  EXPECT_THAT(ParseError("learning:\n  tau: -1\n"), HasSubstr("learning.tau = -1: must be > 0"));
+  EXPECT_THAT(ParseError("learning:\n  stability_margin: 0\n"),
+              HasSubstr("learning.stability_margin = 0: must be > 0"));
+  EXPECT_THAT(ParseError("learning:\n  attractor_tolerance: 2\n"),
+              HasSubstr("learning.attractor_tolerance = 2: must be in (0, 1]"));
+  EXPECT_THAT(ParseError("learning:\n  workers: 0\n"), HasSubstr("learning.workers = 0"));
+  EXPECT_THAT(ParseError("learning:\n  relative_stability_margin: -2\n"),
+              HasSubstr("learning.relative_stability_margin = -2: must be > 0"));
+  EXPECT_THAT(ParseError("learning: [1, 2\n"), HasSubstr("test.yaml:"));
+  DaemonConfig c;
+  EXPECT_THROW(LoadConfigFile("/nonexistent/attractord.yaml", c), core::DataError);
+}
+
+}  // namespace
+}  // namespace attractor::server
