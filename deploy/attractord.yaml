@@ -23,6 +23,6 @@ learning:
   subsample: 1                # learn from every n-th sample of each demonstration
   tau: 1.0                    # KL threshold of the incremental merge [nats]
   stability_margin: ~         # absolute eps [1/s]; ~ (null) = relative to the data's rate:
-  relative_stability_margin: 0.02  # eps = this x rms|v| / rms|x - x*| of the training data
+  relative_stability_margin: 0.01  # eps = this x rms|v| / rms|x - x*| of the training data
   attractor_tolerance: 0.02   # a batch must end within this fraction of its extent of x*
   workers: 1                  # learning threads (skills in parallel, each in batch order)
