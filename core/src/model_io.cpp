@@ -2,13 +2,18 @@
 
 #include "file_io_internal.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <google/protobuf/stubs/logging.h>
 #include <google/protobuf/util/json_util.h>
 
 #include <Eigen/Core>
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <climits>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -645,24 +650,39 @@ std::string ReadFile(const std::string& path, const LoadOptions& options) {
 }
 
 void WriteFileAtomic(const std::string& path, const std::string& content) {
+  // Write a temporary file, fsync it, rename it into place and fsync the folder: after a crash
+  // (or a power cut) the path holds either the old content or the whole new one.
   const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error("cannot write '" + path + "': cannot create '" + tmp + "'");
-    out.write(content.data(), static_cast<std::streamsize>(content.size()));
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      std::filesystem::remove(tmp, ignored);
-      throw Error("cannot write '" + path + "': write to '" + tmp + "' failed");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
+  auto fail = [&](const std::string& what) {
+    const std::string reason = std::strerror(errno);
     std::error_code ignored;
     std::filesystem::remove(tmp, ignored);
-    throw Error("cannot write '" + path + "': rename from '" + tmp + "' failed: " + ec.message());
+    throw Error("cannot write '" + path + "': " + what + ": " + reason);
+  };
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) fail("cannot create '" + tmp + "'");
+  std::size_t done = 0;
+  while (done < content.size()) {
+    const ssize_t n = ::write(fd, content.data() + done, content.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      ::close(fd);
+      fail("write to '" + tmp + "' failed");
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  if (::fsync(fd) != 0) {
+    ::close(fd);
+    fail("fsync of '" + tmp + "' failed");
+  }
+  if (::close(fd) != 0) fail("close of '" + tmp + "' failed");
+  if (::rename(tmp.c_str(), path.c_str()) != 0) fail("rename from '" + tmp + "' failed");
+  std::string folder = std::filesystem::path(path).parent_path().string();
+  if (folder.empty()) folder = ".";
+  const int dir = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);  // best effort: some file systems cannot fsync a folder
+    ::close(dir);
   }
 }
 
