@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <optional>
+#include <sstream>
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/metrics.hpp"
@@ -33,6 +35,12 @@ void PrintMetrics(const char* label, const core::Metrics& m) {
               m.n_trajectories, m.max_final_distance, m.n_points);
 }
 
+std::string ShortNumber(double value) {
+  std::ostringstream out;
+  out << value;
+  return out.str();
+}
+
 std::int64_t NowUnixMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
              std::chrono::system_clock::now().time_since_epoch())
@@ -44,7 +52,7 @@ struct FitArgs {
   DataArgs data;
   std::string method = "pcgmm";
   std::string variant = "o3";
-  double eps = 1e-3;
+  std::optional<double> eps;  // unset: relative to the data's rate (OptimizeOptions)
   std::uint64_t seed = 1;
   std::string out;
   std::string skill;
@@ -268,7 +276,10 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
         ->check(CLI::IsMember({"pcgmm", "em", "crp"}));
     cmd->add_option("--variant", args->variant, "o1 (QLF), o3 (P-QLF, default) or o2")
         ->check(CLI::IsMember({"o1", "o2", "o3"}));
-    cmd->add_option("--eps", args->eps, "Stability margin eps > 0 [1/s]")
+    cmd->add_option("--eps", args->eps,
+                    "Stability margin eps > 0 [1/s]; default: " +
+                        ShortNumber(core::kDefaultRelativeStabilityMargin) +
+                        " x the data's rate rms|v| / rms|x - x*|")
         ->check(CLI::PositiveNumber);
     cmd->add_option("--seed", args->seed, "Random seed of the clustering");
     cmd->add_option("--skill", args->skill, "Skill name stored in the model");
