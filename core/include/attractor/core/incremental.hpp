@@ -142,7 +142,8 @@ struct UpdateOptions {
   bool align_endpoints = true;
   /// Solver settings of the A_k problem (solver, ridge, repair tolerance). The variant and the
   /// margin are the model's: O1 for a QLF model, O3 with the model's P for a P-QLF model, and
-  /// the model's stability_margin; the fields variant and stability_margin here are ignored.
+  /// the model's stability_margin; the fields variant, stability_margin and
+  /// relative_stability_margin here are ignored.
   OptimizeOptions optimize;
   /// @throws InvalidArgument naming the field, the value and the rule.
   void Validate() const;
