@@ -369,6 +369,11 @@ void Daemon::Impl::IngestSample(const Batch& msg) {
   }
   const double validate_s = SecondsSince(t0);
 
+  // Recorded before the insert: a worker may pick the batch up as soon as it is committed.
+  {
+    std::lock_guard lock(mu);
+    skills[skill].ingest[label] = IngestTiming{validate_s, 0.0, SteadyClock::now()};
+  }
   const auto t1 = SteadyClock::now();
   BatchKey key{batch.id.robot, static_cast<std::int64_t>(batch.id.epoch),
                static_cast<std::int64_t>(batch.id.sequence)};
@@ -380,6 +385,7 @@ void Daemon::Impl::IngestSample(const Batch& msg) {
       std::lock_guard lock(mu);
       ++counters.batches_duplicate;
       ++skills[skill].duplicate;
+      skills[skill].ingest.erase(label);
       status_dirty = true;
     }
     status_cv.notify_all();
@@ -401,7 +407,10 @@ void Daemon::Impl::IngestSample(const Batch& msg) {
     ++rt.accepted;
     ++rt.queue_depth;
     ++counters.batches_accepted;
-    rt.ingest[result.batch_id] = IngestTiming{validate_s, persist_s, SteadyClock::now()};
+    if (auto it = rt.ingest.find(label); it != rt.ingest.end()) {
+      it->second.persist_s = persist_s;
+      it->second.acked_at = SteadyClock::now();
+    }
     status_dirty = true;
   }
   // Acknowledge only now: the batch is committed.
@@ -555,7 +564,7 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
   {
     std::lock_guard lock(mu);
     SkillRuntime& rt = skills[skill];
-    if (auto it = rt.ingest.find(record.id); it != rt.ingest.end()) {
+    if (auto it = rt.ingest.find(timing.batch); it != rt.ingest.end()) {
       timing.validate_s = it->second.validate_s;
       timing.persist_s = it->second.persist_s;
       timing.queued_s = SecondsSince(it->second.acked_at);

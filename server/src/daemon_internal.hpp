@@ -68,7 +68,7 @@ struct SkillRuntime {
   std::uint64_t duplicate = 0;
   std::uint64_t rejected = 0;
   std::uint64_t failed = 0;
-  std::map<std::int64_t, IngestTiming> ingest;  ///< By store batch id.
+  std::map<std::string, IngestTiming> ingest;  ///< By dds::BatchLabel.
 };
 
 /// A reply kept to answer a repeated request.
