@@ -1,0 +1,725 @@
+// The programs end to end: attractord, attractor_robot, attractorctl and attractor_controller,
+// each a process of its own, on a loopback DDS domain of this test's own
+// (tests/support/dds_env.hpp). The data is generated here (MakeMotion) and written as CSV files
+// into a temporary folder. Nothing sleeps: the test waits for processes to exit, each with a
+// timeout generous enough for a loaded 2-core machine; the test process itself never touches DDS.
+#include <fcntl.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <poll.h>
+#include <spawn.h>
+#include <sys/syscall.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "daemon_peer.hpp"
+
+namespace attractor::testing {
+namespace {
+
+using nlohmann::json;
+using ::testing::HasSubstr;
+
+/// Longest wait for one program run (its own --timeout / --wait options are shorter).
+constexpr std::chrono::seconds kRunTimeout(180);
+/// What the test gives the programs as their --timeout / --wait [s].
+constexpr const char* kDaemonTimeoutS = "90";
+/// Exit code of a run that did not end within kRunTimeout (it was killed).
+constexpr int kTimedOut = -1000;
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+/// What a finished run left: its exit code (-signal after a signal, kTimedOut), stdout, stderr.
+struct Outcome {
+  std::string command;
+  int code = kTimedOut;
+  std::string out;
+  std::string err;
+
+  /// stdout's non-empty lines as JSON objects; a line that is not JSON becomes
+  /// {"unparsed": line}, so that the assertions on its keys fail and show it.
+  std::vector<json> Lines() const {
+    std::vector<json> lines;
+    std::istringstream in(out);
+    for (std::string line; std::getline(in, line);) {
+      if (line.empty()) continue;
+      json j = json::parse(line, nullptr, /*allow_exceptions=*/false);
+      lines.push_back(j.is_discarded() ? json{{"unparsed", line}} : std::move(j));
+    }
+    return lines;
+  }
+  /// For failure messages.
+  std::string Describe() const {
+    return "\n$ " + command + "\nexit code " + std::to_string(code) + "\n--- stdout ---\n" + out +
+           "--- stderr ---\n" + err;
+  }
+};
+
+/// A child process with stdout and stderr in files of their own (attractorctl writes results to
+/// stdout, errors to stderr, and the tests check which is which).
+class Child {
+ public:
+  Child(const std::string& program, const std::vector<std::string>& args, std::string out_path,
+        std::string err_path)
+      : out_path_(std::move(out_path)), err_path_(std::move(err_path)) {
+    command_ = program;
+    std::vector<std::string> argv_s{program};
+    for (const std::string& a : args) {
+      argv_s.push_back(a);
+      command_ += " " + a;
+    }
+    std::vector<char*> argv;
+    argv.reserve(argv_s.size() + 1);
+    for (std::string& a : argv_s) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, out_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+                                     0644);
+    posix_spawn_file_actions_addopen(&actions, 2, err_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+                                     0644);
+    const int rc = posix_spawn(&pid_, program.c_str(), &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    if (rc != 0) throw std::runtime_error("posix_spawn " + program + ": " + std::to_string(rc));
+    pidfd_ = static_cast<int>(syscall(SYS_pidfd_open, pid_, 0));
+    if (pidfd_ < 0) throw std::runtime_error("pidfd_open failed");
+  }
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+  ~Child() {
+    if (!status_) {
+      kill(pid_, SIGKILL);
+      Wait(std::chrono::seconds(30));
+    }
+    close(pidfd_);
+  }
+
+  /// True while the process runs (it has not exited yet).
+  bool Running() { return !Wait(std::chrono::milliseconds(0)).has_value(); }
+
+  /// Waits for the exit (killed after `timeout`) and returns what the run left.
+  Outcome Finish(std::chrono::milliseconds timeout = kRunTimeout) {
+    Outcome o;
+    o.command = command_;
+    if (const auto status = Wait(timeout)) {
+      o.code = WIFEXITED(*status) ? WEXITSTATUS(*status) : -WTERMSIG(*status);
+    } else {
+      kill(pid_, SIGKILL);
+      Wait(std::chrono::seconds(30));
+      o.code = kTimedOut;
+    }
+    o.out = ReadAll(out_path_);
+    o.err = ReadAll(err_path_);
+    return o;
+  }
+
+ private:
+  std::optional<int> Wait(std::chrono::milliseconds timeout) {
+    if (status_) return status_;
+    pollfd fd{pidfd_, POLLIN, 0};
+    if (poll(&fd, 1, static_cast<int>(timeout.count())) <= 0) return std::nullopt;
+    int status = 0;
+    if (waitpid(pid_, &status, 0) == pid_) status_ = status;
+    return status_;
+  }
+
+  std::string command_;
+  std::string out_path_;
+  std::string err_path_;
+  pid_t pid_ = -1;
+  int pidfd_ = -1;
+  std::optional<int> status_;
+};
+
+bool Contains(const std::vector<std::string>& args, const std::string& flag) {
+  return std::find(args.begin(), args.end(), flag) != args.end();
+}
+
+/// Times as the daemon and attractorctl write them: RFC 3339 UTC with milliseconds.
+bool IsRfc3339(const json& value) {
+  static const std::regex kTime(R"(\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}\.\d{3}Z)");
+  return value.is_string() && std::regex_match(value.get<std::string>(), kTime);
+}
+
+/// No missing keys (what MissingKeys returns for a complete object).
+const std::vector<std::string> kNone;
+
+/// The names in `keys` that `object` lacks (empty: it has them all).
+std::vector<std::string> MissingKeys(const json& object, const std::vector<std::string>& keys) {
+  std::vector<std::string> missing;
+  for (const std::string& k : keys) {
+    if (!object.is_object() || !object.contains(k)) missing.push_back(k);
+  }
+  return missing;
+}
+
+/// The same demonstrations lifted to 3-D (z = 1, vz = 0), as a CSV demo,t,x,y,z,vx,vy,vz.
+void WriteCsv3(const core::Demonstrations& demos, const std::string& path) {
+  std::ofstream out(path);
+  out.precision(17);
+  out << "demo,t,x,y,z,vx,vy,vz\n";
+  for (const core::Trajectory& t : demos.trajectories()) {
+    for (int i = 0; i < t.size(); ++i) {
+      out << t.id << "," << t.time(i) << "," << t.position(0, i) << "," << t.position(1, i) << ",1,"
+          << t.velocity(0, i) << "," << t.velocity(1, i) << ",0\n";
+    }
+  }
+}
+
+// One daemon per test (started by the test: some start programs before it), CSV files of
+// generated motions, and helpers that run each program on the test's domain.
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    UseLoopbackConfig();  // inherited by every child process
+    domain_ = UniqueTestDomain();
+    dir_ = MakeTempDir("cli");
+    std::filesystem::create_directories(dir_ + "/data");
+    WriteCsv(MakeMotion(3, 1), Path("first.csv"));       // demos 0, 1, 2
+    WriteCsv(MakeMotion(2, 2, 10), Path("second.csv"));  // demos 10, 11
+    WriteCsv(MakeMotion(5, 3), Path("five.csv"));        // demos 0..4
+    WriteCsv3(MakeMotion(2, 4), Path("three_d.csv"));    // M = 3
+  }
+  void TearDown() override {
+    if (daemon_) {
+      if (HasFailure()) {
+        std::fprintf(stderr, "---- attractord log ----\n%s\n", daemon_->Log().c_str());
+      }
+      daemon_->Terminate();
+    }
+    std::filesystem::remove_all(dir_);
+  }
+
+  std::string Path(const std::string& name) const { return dir_ + "/" + name; }
+  std::string Domain() const { return std::to_string(domain_); }
+
+  /// Starts attractord on the test's domain and waits until it answers.
+  void StartDaemon() {
+    daemon_ =
+        std::make_unique<DaemonProcess>(dir_ + "/data", domain_, "cli" + std::to_string(getpid()));
+    daemon_->Start();
+    ASSERT_NO_FATAL_FAILURE(WaitUntilServing());
+  }
+  /// Starts attractord again on the same --data-dir (after Kill9).
+  void RestartDaemon() {
+    daemon_->Start();
+    ASSERT_NO_FATAL_FAILURE(WaitUntilServing());
+  }
+  /// `attractorctl status` until the reply comes from this run of the daemon.
+  void WaitUntilServing() {
+    const Outcome r = Ctl({"--json", "--timeout", kDaemonTimeoutS, "status"});
+    ASSERT_EQ(r.code, 0) << r.Describe() << daemon_->Log();
+    const std::vector<json> lines = r.Lines();
+    ASSERT_EQ(lines.size(), 1u) << r.Describe();
+    ASSERT_EQ(lines[0].value("daemon_id", ""), daemon_->current_id()) << r.Describe();
+  }
+
+  /// Starts `program` with `args` followed by --domain (every program takes it after the rest).
+  std::unique_ptr<Child> Spawn(const std::string& program, std::vector<std::string> args) {
+    const std::string tag =
+        std::filesystem::path(program).filename().string() + "-" + std::to_string(++runs_);
+    args.insert(args.end(), {"--domain", Domain()});
+    return std::make_unique<Child>(program, args, Path(tag + ".out"), Path(tag + ".err"));
+  }
+  /// attractorctl with --timeout (unless given) and --domain.
+  std::unique_ptr<Child> StartCtl(std::vector<std::string> args) {
+    if (!Contains(args, "--timeout")) args.insert(args.end(), {"--timeout", kDaemonTimeoutS});
+    return Spawn(ATTRACTORCTL_PATH, std::move(args));
+  }
+  Outcome Ctl(std::vector<std::string> args) { return StartCtl(std::move(args))->Finish(); }
+  Outcome Robot(std::vector<std::string> args) {
+    args.insert(args.end(), {"--json", "--timeout", kDaemonTimeoutS});
+    return Spawn(ATTRACTOR_ROBOT_PATH, std::move(args))->Finish();
+  }
+  /// attractor_controller from the first point of demo 0 of first.csv, JSON result.
+  std::unique_ptr<Child> StartController(const std::string& skill,
+                                         const std::string& min_version = "1") {
+    return Spawn(ATTRACTOR_CONTROLLER_PATH,
+                 {"--skill", skill, "--data", Path("first.csv"), "--min-version", min_version,
+                  "--wait", kDaemonTimeoutS, "--json"});
+  }
+  /// Runs a controller to its end: it must converge; returns the version it followed.
+  std::uint64_t ControllerConverges(const std::string& skill,
+                                    const std::string& min_version = "1") {
+    const Outcome r = StartController(skill, min_version)->Finish();
+    EXPECT_EQ(r.code, 0) << r.Describe();
+    const std::vector<json> lines = r.Lines();
+    EXPECT_EQ(lines.size(), 1u) << r.Describe();
+    if (lines.size() != 1) return 0;
+    const json& j = lines[0];
+    EXPECT_EQ(j.value("skill", ""), skill) << r.Describe();
+    EXPECT_EQ(j.value("converged", false), true) << r.Describe();
+    EXPECT_LT(j.value("final_distance", 1e9), 0.5) << r.Describe();
+    return j.value("version", std::uint64_t{0});
+  }
+  /// `attractorctl --json watch SKILL --count 1`: the version the model topic carries now.
+  json WatchOne(const std::string& skill) {
+    const Outcome r = Ctl({"--json", "watch", skill, "--count", "1"});
+    EXPECT_EQ(r.code, 0) << r.Describe();
+    const std::vector<json> lines = r.Lines();
+    EXPECT_EQ(lines.size(), 1u) << r.Describe();
+    return lines.empty() ? json::object() : lines[0];
+  }
+  /// `attractorctl --json versions SKILL`: one object per version.
+  std::vector<json> Versions(const std::string& skill) {
+    const Outcome r = Ctl({"--json", "versions", skill});
+    EXPECT_EQ(r.code, 0) << r.Describe();
+    return r.Lines();
+  }
+  /// `attractorctl submit SKILL FILE ARGS...` must be accepted.
+  void SubmitAccepted(const std::string& skill, const std::string& file,
+                      std::vector<std::string> args = {}) {
+    args.insert(args.begin(), {"submit", skill, Path(file)});
+    const Outcome r = Ctl(std::move(args));
+    ASSERT_EQ(r.code, 0) << r.Describe();
+    ASSERT_THAT(r.out, HasSubstr("accepted: batch")) << r.Describe();
+  }
+
+  dds_domainid_t domain_ = 0;
+  std::string dir_;
+  std::unique_ptr<DaemonProcess> daemon_;
+  int runs_ = 0;
+};
+
+// 1. A robot streams two batches; a watcher started before prints v1 then v2; versions lists them.
+TEST_F(CliTest, RobotBatchesBecomeVersionsThatWatchPrints) {
+  // The watcher runs before the daemon exists, so it is matched long before the first model.
+  auto watch = StartCtl({"--json", "--timeout", "150", "watch", "reach", "--count", "2"});
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+
+  const Outcome robot = Robot({"--skill", "reach", "--data", Path("five.csv"), "--batches",
+                               "0,1,2;3,4", "--robot", "arm-1"});
+  ASSERT_EQ(robot.code, 0) << robot.Describe();
+  const std::vector<json> acks = robot.Lines();
+  ASSERT_EQ(acks.size(), 2u) << robot.Describe();
+  for (std::size_t i = 0; i < acks.size(); ++i) {
+    SCOPED_TRACE("batch " + std::to_string(i));
+    EXPECT_EQ(acks[i].value("status", ""), "accepted") << robot.Describe();
+    EXPECT_EQ(acks[i].value("skill", ""), "reach");
+    EXPECT_EQ(acks[i].value("robot", ""), "arm-1");
+    EXPECT_EQ(acks[i].value("sequence", 0), static_cast<int>(i) + 1);
+    EXPECT_EQ(acks[i].value("reason", "?"), "");
+  }
+  EXPECT_EQ(acks[0]["epoch"], acks[1]["epoch"]);
+
+  const Outcome watched = watch->Finish();
+  ASSERT_EQ(watched.code, 0) << watched.Describe();
+  const std::vector<json> models = watched.Lines();
+  ASSERT_EQ(models.size(), 2u) << watched.Describe();
+  for (std::size_t i = 0; i < models.size(); ++i) {
+    SCOPED_TRACE("watched version " + std::to_string(i + 1));
+    const json& m = models[i];
+    EXPECT_EQ(MissingKeys(m, {"skill", "version", "parent_version", "K", "stable", "created_at"}),
+              kNone);
+    EXPECT_EQ(m.value("skill", ""), "reach");
+    EXPECT_EQ(m.value("version", 0), static_cast<int>(i) + 1);
+    EXPECT_EQ(m.value("parent_version", -1), static_cast<int>(i));
+    EXPECT_GE(m.value("K", 0), 1);
+    EXPECT_EQ(m.value("stable", false), true);
+    EXPECT_TRUE(IsRfc3339(m["created_at"])) << m.dump();
+  }
+  // The incremental update only adds components.
+  EXPECT_GE(models[1].value("K", 0), models[0].value("K", 0));
+
+  const std::vector<json> versions = Versions("reach");
+  ASSERT_EQ(versions.size(), 2u);
+  for (std::size_t i = 0; i < versions.size(); ++i) {
+    SCOPED_TRACE("listed version " + std::to_string(i + 1));
+    EXPECT_EQ(versions[i].value("skill", ""), "reach");
+    EXPECT_EQ(versions[i]["version"], models[i]["version"]);
+    EXPECT_EQ(versions[i]["parent_version"], models[i]["parent_version"]);
+    EXPECT_EQ(versions[i]["K"], models[i]["K"]);
+    EXPECT_EQ(versions[i]["created_at"], models[i]["created_at"]);  // one creation time
+    EXPECT_EQ(versions[i].value("status", ""), "ok");
+    EXPECT_EQ(versions[i].value("active", !(i == 1)), i == 1);
+  }
+}
+
+// 2. submit's exit codes and messages: accepted, duplicate, rejected, bad input, timeout.
+TEST_F(CliTest, SubmitExitCodesAndMessages) {
+  // No daemon on the domain yet: a short --timeout ends in exit code 4 and says why.
+  const auto started = Clock::now();
+  const Outcome timeout =
+      Ctl({"--json", "--timeout", "2", "submit", "ghost", Path("first.csv"), "--robot", "op-1"});
+  EXPECT_EQ(timeout.code, 4) << timeout.Describe();
+  EXPECT_LT(Clock::now() - started, std::chrono::seconds(60));
+  EXPECT_THAT(timeout.err, HasSubstr("no acknowledgement of batch")) << timeout.Describe();
+  EXPECT_THAT(timeout.err, HasSubstr("within 2 s on DDS domain " + Domain()));
+  ASSERT_EQ(timeout.Lines().size(), 1u) << timeout.Describe();
+  EXPECT_EQ(timeout.Lines()[0].value("status", ""), "timeout");
+  EXPECT_GE(timeout.Lines()[0].value("sends", 0), 1);
+
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  const Outcome accepted = Ctl({"submit", "reach", Path("first.csv"), "--batch-id", "op-1/5/1"});
+  EXPECT_EQ(accepted.code, 0) << accepted.Describe();
+  EXPECT_THAT(accepted.out, HasSubstr("accepted: batch")) << accepted.Describe();
+  EXPECT_THAT(accepted.out, HasSubstr("(3 demos, 450 samples)")) << accepted.Describe();
+
+  const Outcome duplicate = Ctl({"submit", "reach", Path("first.csv"), "--batch-id", "op-1/5/1"});
+  EXPECT_EQ(duplicate.code, 0) << duplicate.Describe();
+  EXPECT_THAT(duplicate.out, HasSubstr("duplicate: batch")) << duplicate.Describe();
+  EXPECT_THAT(duplicate.out, HasSubstr("was accepted before")) << duplicate.Describe();
+
+  // The same again with --json: the batch id parts and the status.
+  const Outcome dup_json =
+      Ctl({"--json", "submit", "reach", Path("first.csv"), "--batch-id", "op-1/5/1"});
+  EXPECT_EQ(dup_json.code, 0) << dup_json.Describe();
+  ASSERT_EQ(dup_json.Lines().size(), 1u) << dup_json.Describe();
+  const json d = dup_json.Lines()[0];
+  EXPECT_EQ(d.value("status", ""), "duplicate");
+  EXPECT_EQ(d.value("robot", ""), "op-1");
+  EXPECT_EQ(d.value("epoch", 0), 5);
+  EXPECT_EQ(d.value("sequence", 0), 1);
+  EXPECT_EQ(d.value("demos", 0), 3);
+
+  // A batch of another dimension than the skill's: rejected, exit code 3, the reason on stderr.
+  const Outcome rejected = Ctl({"submit", "reach", Path("three_d.csv"), "--robot", "op-1"});
+  EXPECT_EQ(rejected.code, 3) << rejected.Describe();
+  EXPECT_THAT(rejected.err, HasSubstr("rejected: dim = 3: skill \"reach\" has dimension 2"))
+      << rejected.Describe();
+  EXPECT_EQ(rejected.out, "");
+
+  // Bad input never reaches the daemon: exit code 2.
+  const Outcome missing = Ctl({"submit", "reach", Path("missing.csv")});
+  EXPECT_EQ(missing.code, 2) << missing.Describe();
+  EXPECT_THAT(missing.err, HasSubstr("missing.csv")) << missing.Describe();
+  const Outcome bad_id = Ctl({"submit", "reach", Path("first.csv"), "--batch-id", "op-1/x/1"});
+  EXPECT_EQ(bad_id.code, 2) << bad_id.Describe();
+  EXPECT_THAT(bad_id.err, HasSubstr("--batch-id = \"op-1/x/1\" (the epoch)")) << bad_id.Describe();
+
+  // One version from the accepted batch; the duplicates and the rejected batch made none, and
+  // the batch sent while no daemon ran left nothing behind.
+  EXPECT_EQ(WatchOne("reach").value("version", 0), 1);
+  const std::vector<json> versions = Versions("reach");
+  ASSERT_EQ(versions.size(), 1u);
+  EXPECT_EQ(versions[0].value("version", 0), 1);
+  const Outcome skills = Ctl({"--json", "skills"});
+  ASSERT_EQ(skills.code, 0) << skills.Describe();
+  ASSERT_EQ(skills.Lines().size(), 1u) << skills.Describe();
+  EXPECT_EQ(skills.Lines()[0].value("skill", ""), "reach");
+  const Outcome status = Ctl({"--json", "status"});
+  ASSERT_EQ(status.code, 0) << status.Describe();
+  ASSERT_EQ(status.Lines().size(), 1u) << status.Describe();
+  EXPECT_EQ(status.Lines()[0].value("batches_accepted", -1), 1);
+  EXPECT_EQ(status.Lines()[0].value("batches_duplicate", -1), 2);
+  EXPECT_EQ(status.Lines()[0].value("batches_rejected", -1), 1);
+}
+
+// 3. A controller started before the daemon waits for the model and converges; one started
+// after the model exists converges at once on the current version.
+TEST_F(CliTest, ControllersBeforeTheDaemonAndAfterTheModelConverge) {
+  auto early = StartController("reach");
+  ASSERT_TRUE(early->Running()) << early->Finish().Describe();
+
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  EXPECT_TRUE(early->Running()) << "the controller must wait for a model";
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv"));
+
+  const Outcome r = early->Finish();
+  ASSERT_EQ(r.code, 0) << r.Describe();
+  ASSERT_EQ(r.Lines().size(), 1u) << r.Describe();
+  const json e = r.Lines()[0];
+  EXPECT_EQ(e.value("converged", false), true);
+  EXPECT_EQ(e.value("version", 0), 1);
+  EXPECT_EQ(e["versions_seen"], json::array({1}));
+  EXPECT_LT(e.value("final_distance", 1e9), 0.5);
+  EXPECT_GT(e.value("steps", 0), 0);
+
+  // After the model exists (v1, and v2 once the second batch is learned).
+  EXPECT_EQ(ControllerConverges("reach"), 1u);
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "second.csv"));
+  EXPECT_EQ(ControllerConverges("reach", "2"), 2u);
+  EXPECT_EQ(ControllerConverges("reach"), 2u);  // the current version, at once
+
+  // A skill nobody taught: the controller gives up after --wait with exit code 4.
+  const Outcome none = Spawn(ATTRACTOR_CONTROLLER_PATH,
+                             {"--skill", "nothing", "--start", "1,2", "--wait", "1", "--json"})
+                           ->Finish();
+  EXPECT_EQ(none.code, 4) << none.Describe();
+  EXPECT_THAT(none.err, HasSubstr("no model of skill nothing with version >= 1 within 1 s"));
+}
+
+// 4. pin / rollback / unpin change what a new controller and a new watcher receive.
+TEST_F(CliTest, PinRollbackAndUnpinChangeWhatIsPublished) {
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv"));
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "second.csv"));
+  ASSERT_EQ(ControllerConverges("reach", "2"), 2u);  // waits for v2
+
+  const Outcome rolled = Ctl({"--json", "rollback", "reach"});
+  ASSERT_EQ(rolled.code, 0) << rolled.Describe();
+  ASSERT_EQ(rolled.Lines().size(), 1u) << rolled.Describe();
+  EXPECT_EQ(rolled.Lines()[0], (json{{"skill", "reach"}, {"active_version", 1}, {"pinned", true}}));
+  EXPECT_EQ(WatchOne("reach").value("version", 0), 1);
+  EXPECT_EQ(ControllerConverges("reach"), 1u);
+
+  const Outcome pinned = Ctl({"pin", "reach", "2"});
+  ASSERT_EQ(pinned.code, 0) << pinned.Describe();
+  EXPECT_THAT(pinned.out, HasSubstr("reach: active version 2 (pinned)"));
+  EXPECT_EQ(WatchOne("reach").value("version", 0), 2);
+  EXPECT_EQ(ControllerConverges("reach"), 2u);
+
+  ASSERT_EQ(Ctl({"pin", "reach", "1"}).code, 0);
+  EXPECT_EQ(WatchOne("reach").value("version", 0), 1);
+  const Outcome unpinned = Ctl({"--json", "unpin", "reach"});
+  ASSERT_EQ(unpinned.code, 0) << unpinned.Describe();
+  ASSERT_EQ(unpinned.Lines().size(), 1u) << unpinned.Describe();
+  EXPECT_EQ(unpinned.Lines()[0],
+            (json{{"skill", "reach"}, {"active_version", 2}, {"pinned", false}}));
+  EXPECT_EQ(WatchOne("reach").value("version", 0), 2);
+  EXPECT_EQ(ControllerConverges("reach"), 2u);
+  const std::vector<json> versions = Versions("reach");
+  ASSERT_EQ(versions.size(), 2u);
+  EXPECT_EQ(versions[0].value("active", true), false);
+  EXPECT_EQ(versions[1].value("active", false), true);
+
+  // Errors: exit code 3 with the daemon's message on stderr, nothing on stdout.
+  const Outcome missing = Ctl({"pin", "reach", "9"});
+  EXPECT_EQ(missing.code, 3) << missing.Describe();
+  EXPECT_THAT(missing.err,
+              HasSubstr("pin: not_found: version = 9: skill \"reach\" has no such version"))
+      << missing.Describe();
+  EXPECT_EQ(missing.out, "");
+  const Outcome unknown = Ctl({"rollback", "nope"});
+  EXPECT_EQ(unknown.code, 3) << unknown.Describe();
+  EXPECT_THAT(unknown.err, HasSubstr("rollback: not_found: skill = \"nope\": no such skill"))
+      << unknown.Describe();
+  ASSERT_EQ(Ctl({"pin", "reach", "1"}).code, 0);
+  const Outcome nothing_before = Ctl({"rollback", "reach"});
+  EXPECT_EQ(nothing_before.code, 3) << nothing_before.Describe();
+  EXPECT_THAT(nothing_before.err, HasSubstr("rollback: failed_precondition:"))
+      << nothing_before.Describe();
+  const Outcome zero = Ctl({"pin", "reach", "0"});  // refused before asking the daemon
+  EXPECT_EQ(zero.code, 2) << zero.Describe();
+  EXPECT_EQ(WatchOne("reach").value("version", 0), 1);  // the failed requests changed nothing
+}
+
+// 5. status and skills carry the documented keys (idl/attractor.idl, after AdminVerb).
+TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv", {"--batch-id", "op-1/5/1"}));
+  ASSERT_EQ(Ctl({"submit", "reach", Path("first.csv"), "--batch-id", "op-1/5/1"}).code, 0);
+  ASSERT_EQ(Ctl({"submit", "reach", Path("three_d.csv")}).code, 3);
+  ASSERT_EQ(WatchOne("reach").value("version", 0), 1);
+  // The daemon accounts a learned batch (queue depth, recent timings, models published) just
+  // after publishing its model, so a status asked for at once may predate it. A skill's worker
+  // runs admin jobs after its queued batches: the refit's reply (v2) means batch 1 is accounted.
+  const Outcome refit = Ctl({"--json", "refit", "reach", "--variant", "o1"});
+  ASSERT_EQ(refit.code, 0) << refit.Describe();
+  ASSERT_EQ(refit.Lines().size(), 1u) << refit.Describe();
+  ASSERT_EQ(refit.Lines()[0].value("version", 0), 2) << refit.Describe();
+
+  const Outcome status = Ctl({"--json", "status"});
+  ASSERT_EQ(status.code, 0) << status.Describe();
+  ASSERT_EQ(status.Lines().size(), 1u) << status.Describe();
+  const json s = status.Lines()[0];
+  EXPECT_EQ(
+      MissingKeys(s, {"daemon_id", "started_at", "uptime_s", "queue_depth", "batches_accepted",
+                      "batches_duplicate", "batches_rejected", "models_published", "models_failed",
+                      "admin_requests", "last_error", "skills", "recent"}),
+      kNone)
+      << s.dump();
+  EXPECT_EQ(s.value("daemon_id", ""), daemon_->current_id());
+  EXPECT_TRUE(IsRfc3339(s["started_at"])) << s.dump();
+  EXPECT_GT(s.value("uptime_s", 0.0), 0.0);
+  EXPECT_EQ(s.value("queue_depth", -1), 0);
+  EXPECT_EQ(s.value("batches_accepted", -1), 1);
+  EXPECT_EQ(s.value("batches_duplicate", -1), 1);
+  EXPECT_EQ(s.value("batches_rejected", -1), 1);
+  EXPECT_EQ(s.value("models_published", -1), 2);  // v1, then v2 (the refit)
+  EXPECT_EQ(s.value("models_failed", -1), 0);
+  EXPECT_GE(s.value("admin_requests", -1), 3);  // the first status, the refit, this one
+  EXPECT_TRUE(s["last_error"].is_string());
+  ASSERT_TRUE(s["skills"].is_array());
+  ASSERT_EQ(s["skills"].size(), 1u) << s.dump();
+  const json& k = s["skills"][0];
+  EXPECT_EQ(MissingKeys(
+                k, {"skill", "active_version", "latest_version", "pinned", "queue_depth",
+                    "batches_accepted", "batches_duplicate", "batches_rejected", "models_failed"}),
+            kNone)
+      << k.dump();
+  EXPECT_EQ(k, (json{{"skill", "reach"},
+                     {"active_version", 2},
+                     {"latest_version", 2},
+                     {"pinned", false},
+                     {"queue_depth", 0},
+                     {"batches_accepted", 1},
+                     {"batches_duplicate", 1},
+                     {"batches_rejected", 1},
+                     {"models_failed", 0}}));
+  ASSERT_TRUE(s["recent"].is_array());
+  ASSERT_EQ(s["recent"].size(), 1u) << s.dump();  // learned batches only, not the refit
+  const json& t = s["recent"][0];
+  EXPECT_EQ(MissingKeys(t, {"skill", "version", "batch", "validate_s", "persist_s", "queued_s",
+                            "learn_s", "store_s", "publish_s"}),
+            kNone)
+      << t.dump();
+  EXPECT_EQ(t.value("skill", ""), "reach");
+  EXPECT_EQ(t.value("version", 0), 1);
+  EXPECT_THAT(t.value("batch", ""), HasSubstr("op-1/5/1"));
+  EXPECT_GT(t.value("learn_s", 0.0), 0.0);
+
+  // The human-readable form says the same.
+  const Outcome text = Ctl({"status"});
+  ASSERT_EQ(text.code, 0) << text.Describe();
+  EXPECT_THAT(text.out, HasSubstr("daemon " + daemon_->current_id() + ": up "));
+  EXPECT_THAT(text.out, HasSubstr("batches: 1 accepted, 1 duplicate, 1 rejected"));
+  EXPECT_THAT(text.out, HasSubstr("reach"));
+
+  const Outcome skills = Ctl({"--json", "skills"});
+  ASSERT_EQ(skills.code, 0) << skills.Describe();
+  ASSERT_EQ(skills.Lines().size(), 1u) << skills.Describe();
+  const json sk = skills.Lines()[0];
+  EXPECT_EQ(MissingKeys(sk, {"skill", "active_version", "latest_version", "pinned", "created_at",
+                             "batches", "queue_depth"}),
+            kNone)
+      << sk.dump();
+  EXPECT_EQ(sk.value("skill", ""), "reach");
+  EXPECT_EQ(sk.value("active_version", 0), 2);
+  EXPECT_EQ(sk.value("latest_version", 0), 2);
+  EXPECT_EQ(sk.value("pinned", true), false);
+  EXPECT_EQ(sk.value("batches", 0), 1);  // the duplicate and the rejected batch are not stored
+  EXPECT_EQ(sk.value("queue_depth", -1), 0);
+  EXPECT_TRUE(IsRfc3339(sk["created_at"])) << sk.dump();
+}
+
+// 6. kill -9 right after submit returned 0; the restarted daemon has the batch and its model.
+TEST_F(CliTest, KillNineAfterSubmitThenRestartKeepsTheBatch) {
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv", {"--batch-id", "arm-1/3/1"}));
+  daemon_->Kill9();
+
+  ASSERT_NO_FATAL_FAILURE(RestartDaemon());
+  const json v = WatchOne("reach");
+  EXPECT_EQ(v.value("version", 0), 1);
+  EXPECT_EQ(v.value("parent_version", -1), 0);
+  std::vector<json> versions = Versions("reach");
+  ASSERT_EQ(versions.size(), 1u);
+  EXPECT_EQ(versions[0].value("version", 0), 1);
+  EXPECT_EQ(versions[0]["created_at"], v["created_at"]);
+
+  // The batch re-sent is a duplicate of the stored one and makes no version.
+  const Outcome again = Ctl({"submit", "reach", Path("first.csv"), "--batch-id", "arm-1/3/1"});
+  EXPECT_EQ(again.code, 0) << again.Describe();
+  EXPECT_THAT(again.out, HasSubstr("duplicate: batch")) << again.Describe();
+  versions = Versions("reach");
+  EXPECT_EQ(versions.size(), 1u);
+}
+
+// 7. export (.pb, .json) and show --model; import as a new skill; refit --variant o3.
+TEST_F(CliTest, ExportShowImportAndRefit) {
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv"));
+  const json v1 = WatchOne("reach");
+  ASSERT_EQ(v1.value("version", 0), 1);
+  EXPECT_EQ(v1.value("lyapunov", ""), "qlf");  // the daemon's default variant is O1
+
+  const Outcome pb = Ctl({"--json", "export", "reach", "--version", "1", "--out", Path("v1.pb")});
+  ASSERT_EQ(pb.code, 0) << pb.Describe();
+  ASSERT_EQ(pb.Lines().size(), 1u) << pb.Describe();
+  EXPECT_EQ(pb.Lines()[0].value("version", 0), 1);
+  EXPECT_EQ(pb.Lines()[0].value("out", ""), Path("v1.pb"));
+  EXPECT_EQ(pb.Lines()[0].value("bytes", std::uintmax_t{0}),
+            std::filesystem::file_size(Path("v1.pb")));
+  const Outcome js = Ctl({"export", "reach", "--out", Path("v1.json")});  // the active one
+  ASSERT_EQ(js.code, 0) << js.Describe();
+  EXPECT_THAT(js.out, HasSubstr("written to " + Path("v1.json")));
+  const Outcome bad_ext = Ctl({"export", "reach", "--out", Path("v1.txt")});
+  EXPECT_EQ(bad_ext.code, 2) << bad_ext.Describe();
+
+  // show --model reads both back (offline, no daemon involved); they hold the same model.
+  const Outcome show_pb = Ctl({"show", "--model", Path("v1.pb"), "--json"});
+  ASSERT_EQ(show_pb.code, 0) << show_pb.Describe();
+  ASSERT_EQ(show_pb.Lines().size(), 1u) << show_pb.Describe();
+  const json m = show_pb.Lines()[0];
+  EXPECT_EQ(m.value("skill", ""), "reach");
+  EXPECT_EQ(m.value("version", 0), 1);
+  EXPECT_EQ(m.value("parent_version", -1), 0);
+  EXPECT_EQ(m["K"], v1["K"]);
+  EXPECT_EQ(m.value("M", 0), 2);
+  EXPECT_EQ(m.value("lyapunov", ""), "qlf");
+  EXPECT_EQ(m.value("variant", ""), "o1");
+  EXPECT_EQ(m.value("stable", false), true);
+  const Outcome show_json = Ctl({"--json", "show", "--model", Path("v1.json")});
+  ASSERT_EQ(show_json.code, 0) << show_json.Describe();
+  ASSERT_EQ(show_json.Lines().size(), 1u) << show_json.Describe();
+  EXPECT_EQ(show_json.Lines()[0], m);  // the JSON file round-trips every value
+
+  // import into a new skill: version 1 of "copy", published, with the same parameters.
+  const Outcome imported = Ctl({"--json", "import", "copy", Path("v1.pb")});
+  ASSERT_EQ(imported.code, 0) << imported.Describe();
+  ASSERT_EQ(imported.Lines().size(), 1u) << imported.Describe();
+  const json c = imported.Lines()[0];
+  EXPECT_EQ(c.value("skill", ""), "copy");
+  EXPECT_EQ(c.value("version", 0), 1);
+  EXPECT_EQ(c.value("parent_version", -1), 0);
+  EXPECT_EQ(c.value("status", ""), "ok");
+  EXPECT_EQ(c["K"], v1["K"]);
+  const json watched_copy = WatchOne("copy");
+  EXPECT_EQ(watched_copy.value("version", 0), 1);
+  EXPECT_EQ(watched_copy["created_at"], c["created_at"]);  // one creation time per version
+  ASSERT_EQ(Ctl({"export", "copy", "--out", Path("copy.pb")}).code, 0);
+  const Outcome show_copy = Ctl({"show", "--model", Path("copy.pb"), "--json"});
+  ASSERT_EQ(show_copy.code, 0) << show_copy.Describe();
+  ASSERT_EQ(show_copy.Lines().size(), 1u) << show_copy.Describe();
+  EXPECT_EQ(show_copy.Lines()[0].value("skill", ""), "copy");
+  EXPECT_EQ(show_copy.Lines()[0]["A"], m["A"]);
+  EXPECT_EQ(show_copy.Lines()[0]["means"], m["means"]);
+  EXPECT_EQ(show_copy.Lines()[0]["attractor"], m["attractor"]);
+  EXPECT_EQ(ControllerConverges("copy"), 1u);
+  const Outcome skills = Ctl({"--json", "skills"});
+  ASSERT_EQ(skills.code, 0) << skills.Describe();
+  ASSERT_EQ(skills.Lines().size(), 2u) << skills.Describe();
+  EXPECT_EQ(skills.Lines()[0].value("skill", ""), "copy");
+  EXPECT_EQ(skills.Lines()[1].value("skill", ""), "reach");
+
+  // refit with O3: a new version with a P-QLF, active and published.
+  const Outcome refit = Ctl({"--json", "--timeout", "150", "refit", "reach", "--variant", "o3"});
+  ASSERT_EQ(refit.code, 0) << refit.Describe();
+  ASSERT_EQ(refit.Lines().size(), 1u) << refit.Describe();
+  EXPECT_EQ(refit.Lines()[0].value("version", 0), 2);
+  EXPECT_EQ(refit.Lines()[0].value("parent_version", -1), 1);
+  EXPECT_EQ(refit.Lines()[0].value("stable", false), true);
+  const Outcome shown = Ctl({"show", "reach", "--json"});
+  ASSERT_EQ(shown.code, 0) << shown.Describe();
+  ASSERT_EQ(shown.Lines().size(), 1u) << shown.Describe();
+  const json s2 = shown.Lines()[0];
+  EXPECT_EQ(s2.value("version", 0), 2);
+  EXPECT_EQ(s2.value("lyapunov", ""), "pqlf");
+  EXPECT_EQ(s2.value("variant", ""), "o3");
+  EXPECT_EQ(s2.value("active", false), true);
+  const Outcome shown1 = Ctl({"show", "reach", "--version", "1", "--json"});
+  ASSERT_EQ(shown1.code, 0) << shown1.Describe();
+  ASSERT_EQ(shown1.Lines().size(), 1u) << shown1.Describe();
+  EXPECT_EQ(shown1.Lines()[0].value("lyapunov", ""), "qlf");
+  EXPECT_EQ(shown1.Lines()[0].value("active", true), false);
+  const json w2 = WatchOne("reach");
+  EXPECT_EQ(w2.value("version", 0), 2);
+  EXPECT_EQ(w2.value("lyapunov", ""), "pqlf");
+  EXPECT_EQ(ControllerConverges("reach"), 2u);
+
+  const Outcome no_version = Ctl({"show", "reach", "--version", "7"});
+  EXPECT_EQ(no_version.code, 3) << no_version.Describe();
+  EXPECT_THAT(no_version.err, HasSubstr("version = 7: skill \"reach\" has no such version"));
+}
+
+}  // namespace
+}  // namespace attractor::testing
