@@ -81,8 +81,8 @@ json Daemon::Impl::VersionJson(const ModelVersionInfo& info) {
 }
 
 json Daemon::Impl::StatusJson() {
+  std::lock_guard lock(mu);  // one snapshot of the store's view and the counters
   const std::vector<SkillInfo> infos = store.ListSkills();
-  std::lock_guard lock(mu);
   json skills_json = json::array();
   std::uint32_t depth = 0;
   for (const SkillInfo& info : infos) {
@@ -590,12 +590,6 @@ void Daemon::Impl::RunJob(const std::string& skill, SkillJob job) {
         }
         const bool ok = nv.status == VersionStatus::kOk;
         const AddVersionResult added = StoreVersion(skill, std::move(nv), nullptr);
-        {
-          std::lock_guard lock(mu);
-          SkillRuntime& rt = skills[skill];
-          rt.queue_depth -= std::min<std::uint32_t>(rt.queue_depth,
-                                                    static_cast<std::uint32_t>(pending.size()));
-        }
         if (ok) {
           reply = Ok(skill + " v" + std::to_string(added.info.version) + " refitted from " +
                          std::to_string(batches.size()) + " batch(es) in " +

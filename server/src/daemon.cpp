@@ -537,6 +537,14 @@ AddVersionResult Daemon::Impl::StoreVersion(const std::string& skill, NewModelVe
   const std::string reason = version.failure_reason;
   AddVersionResult result = store.AddModelVersion(skill, version);
   if (timing) timing->store_s = SecondsSince(t0);
+  {
+    // The batches it consumed are no longer queued: count that before anyone sees the model.
+    std::lock_guard lock(mu);
+    SkillRuntime& rt = skills[skill];
+    rt.queue_depth -= std::min<std::uint32_t>(
+        rt.queue_depth, static_cast<std::uint32_t>(version.learned_batches.size()));
+    status_dirty = true;
+  }
   spdlog::info("{} v{} stored ({}, K = {}, {}){}", skill, result.info.version,
                ok ? "ok" : "FAILED", result.info.k, ToString(result.activation),
                ok ? "" : ": " + reason);
@@ -571,10 +579,11 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
       rt.ingest.erase(it);
     }
   }
-  auto finish = [&] {
+  // consumed: a stored version took the batch off the queue (StoreVersion counted it).
+  auto finish = [&](bool consumed) {
     std::lock_guard lock(mu);
     SkillRuntime& rt = skills[skill];
-    if (rt.queue_depth > 0) --rt.queue_depth;
+    if (!consumed && rt.queue_depth > 0) --rt.queue_depth;
     timings.push_back(timing);
     while (timings.size() > kMaxTimings) timings.pop_front();
     status_dirty = true;
@@ -599,7 +608,7 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
       const std::string reason = "fit failed: " + fit.summary.message;
       store.MarkBatchFailed(record.id, reason);
       NoteError("batch " + timing.batch + ": " + reason);
-      finish();
+      finish(false);
       return;
     }
     file = FitModelFile(fit, options);
@@ -624,7 +633,7 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
       const std::string reason = std::string("update rejected the batch: ") + e.what();
       store.MarkBatchFailed(record.id, reason);
       NoteError("batch " + timing.batch + ": " + reason);
-      finish();
+      finish(false);
       return;
     }
     timing.learn_s = SecondsSince(t0);
@@ -649,7 +658,7 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
         const std::string reason = "update failed: " + r.summary.message;
         store.MarkBatchFailed(record.id, reason);
         NoteError("batch " + timing.batch + ": " + reason);
-        finish();
+        finish(false);
         return;
       }
     }
@@ -667,7 +676,7 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
                "{:.1f} ms",
                skill, added.info.version, timing.batch, added.info.k, timing.learn_s,
                timing.store_s * 1e3, timing.publish_s * 1e3);
-  finish();
+  finish(true);
 }
 
 // ---- Publishing ------------------------------------------------------------------------------
@@ -697,13 +706,14 @@ void Daemon::Impl::PublishActive(const std::string& skill, bool force) {
   const core::ModelFile model = core::ParseModel(
       version->payload, {}, skill + " v" + std::to_string(*info->active_version));
   const dds::Message<attractor_msg_Model> msg = dds::ToWire(model);
-  model_writer.Write(msg.get());
-  published[skill] = *info->active_version;
   {
+    // Counted before the write, so that a status asked for after the model arrives includes it.
     std::lock_guard state_lock(mu);
     ++counters.models_published;
     status_dirty = true;
   }
+  model_writer.Write(msg.get());
+  published[skill] = *info->active_version;
   status_cv.notify_all();
   spdlog::info("{} v{} published (K = {})", skill, *info->active_version, model.params.size());
 }
@@ -735,6 +745,9 @@ void Daemon::Impl::StatusLoop() {
 }
 
 void Daemon::Impl::WriteStatus() {
+  // One snapshot: the store's view and the counters under the same lock (every path that
+  // changes both changes the store first, then the counters under this lock).
+  std::lock_guard lock(mu);
   const std::vector<SkillInfo> infos = store.ListSkills();
   dds::Message<attractor_msg_DaemonStatus> msg;
   attractor_msg_DaemonStatus& s = msg.get();
@@ -748,7 +761,6 @@ void Daemon::Impl::WriteStatus() {
   s.skills._maximum = static_cast<std::uint32_t>(infos.size());
   s.skills._length = 0;
   s.skills._release = true;
-  std::lock_guard lock(mu);
   std::uint32_t depth = 0;
   for (const SkillInfo& info : infos) {
     attractor_msg_SkillStatus& k = s.skills._buffer[s.skills._length++];

@@ -362,7 +362,8 @@ TEST_F(DaemonTest, DaemonLearnsWhatTheOfflinePipelineLearns) {
   WriteCsv(first, dir_ + "/first.csv");
   WriteCsv(second, dir_ + "/second.csv");
   auto [fit_rc, fit_out] = RunProgram(ATTRACTORCTL_PATH,
-                               {"fit", "--data", dir_ + "/first.csv", "--seed", "1", "--out",
+                               {"fit", "--data", dir_ + "/first.csv", "--variant", "o1",
+                                "--seed", "1", "--out",
                                 dir_ + "/offline1.pb"},
                                dir_ + "/fit.log");
   ASSERT_EQ(fit_rc, 0) << fit_out;
@@ -441,7 +442,10 @@ TEST_F(DaemonTest, StatusIsLatchedWithPerSkillVersions) {
     for (const auto& sample : status->Take(16)) {
       const attractor_msg_DaemonStatus& st = sample.data();
       if (!sample.valid_data() || dds::View(st.daemon_id) != daemon_->current_id()) continue;
-      if (st.skills._length != 1 || st.batches_rejected != 1) continue;
+      // The first status that shows both events (an earlier one may precede the second).
+      if (st.skills._length != 1 || st.batches_rejected != 1 ||
+          st.skills._buffer[0].active_version != 1)
+        continue;
       const attractor_msg_SkillStatus& k = st.skills._buffer[0];
       EXPECT_EQ(dds::View(k.skill), "reach");
       EXPECT_EQ(k.active_version, 1u);
