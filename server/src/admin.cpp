@@ -132,37 +132,8 @@ json Daemon::Impl::StatusJson() {
 }
 
 void Daemon::Impl::AdminLoop() {
-  dds::WaitSet waitset(participant);
-  dds::ReadCondition data(request_reader);
-  waitset.Attach(data, 1);
-  waitset.Attach(stop_guard, 2);
-  for (;;) {
-    {
-      std::lock_guard lock(mu);
-      if (stopping) break;
-    }
-    waitset.Wait(std::chrono::seconds(10));
-    for (;;) {
-      std::vector<dds::Sample<Request>> samples;
-      try {
-        samples = request_reader.Take(16);
-      } catch (const std::exception& e) {
-        NoteError(std::string("admin: ") + e.what());
-        break;
-      }
-      if (samples.empty()) break;
-      for (const auto& sample : samples) {
-        if (!sample.valid_data()) continue;
-        try {
-          HandleRequest(sample.data());
-        } catch (const std::exception& e) {
-          NoteError(std::string("admin: ") + e.what());
-        }
-      }
-    }
-  }
-  waitset.Detach(data);
-  waitset.Detach(stop_guard);
+  Serve(request_reader, "admin", [this](const Request& request) { HandleRequest(request); },
+        [this](const Request&, const char* error) { NoteError(std::string("admin: ") + error); });
 }
 
 void Daemon::Impl::Reply(const RequestKey& key, ReplyData data) {
@@ -553,26 +524,13 @@ void Daemon::Impl::RunJob(const std::string& skill, SkillJob job) {
         }
         const std::optional<SkillInfo> info = store.GetSkill(skill);
         const std::int64_t next = info && info->latest_version ? *info->latest_version + 1 : 1;
-        core::ModelFile file;
-        file.params = fit.parameters;
+        core::ModelFile file = FitModelFile(fit, options);
         core::ModelMetadata& m = file.metadata;
         m.skill = skill;
         m.version = static_cast<std::uint64_t>(next);
         m.parent_version = static_cast<std::uint64_t>(info && info->active_version ? *info->active_version : 0);
         m.created_at_unix_ms = dds::UnixMillisNow();
-        m.method = options.method;
-        m.variant = fit.summary.optimize.variant_used;
-        m.seed = options.seed;
-        m.n_points = static_cast<std::uint64_t>(fit.summary.n_points);
         m.notes = "refit from " + std::to_string(batches.size()) + " batch(es)";
-        m.metrics.fit_time_s = fit.summary.seconds_cluster + fit.summary.seconds_optimize;
-        if (fit.summary.train) {
-          m.metrics.rmse = fit.summary.train->rmse;
-          m.metrics.e_dot = fit.summary.train->e_dot;
-          m.metrics.dtwd = fit.summary.train->dtwd;
-          m.metrics.converged_fraction = fit.summary.train->converged_fraction;
-          m.metrics.max_final_distance = fit.summary.train->max_final_distance;
-        }
         NewModelVersion nv;
         if (m.parent_version != 0) nv.parent_version = static_cast<std::int64_t>(m.parent_version);
         nv.k = file.params.size();

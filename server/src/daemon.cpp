@@ -48,7 +48,17 @@ double Extent(const core::Demonstrations& demos) {
   return (hi - lo).norm();
 }
 
-/// The model file of a fit (metadata as the offline `attractorctl fit` writes it).
+
+void Stamp(core::ModelMetadata& m, const std::string& skill, std::int64_t version,
+           std::optional<std::int64_t> parent) {
+  m.skill = skill;
+  m.version = static_cast<std::uint64_t>(version);
+  m.parent_version = parent ? static_cast<std::uint64_t>(*parent) : 0;
+  m.created_at_unix_ms = dds::UnixMillisNow();
+}
+
+}  // namespace
+
 core::ModelFile FitModelFile(const core::FitResult& fit, const core::FitOptions& options) {
   core::ModelFile file;
   file.params = fit.parameters;
@@ -67,16 +77,6 @@ core::ModelFile FitModelFile(const core::FitResult& fit, const core::FitOptions&
   }
   return file;
 }
-
-void Stamp(core::ModelMetadata& m, const std::string& skill, std::int64_t version,
-           std::optional<std::int64_t> parent) {
-  m.skill = skill;
-  m.version = static_cast<std::uint64_t>(version);
-  m.parent_version = parent ? static_cast<std::uint64_t>(*parent) : 0;
-  m.created_at_unix_ms = dds::UnixMillisNow();
-}
-
-}  // namespace
 
 std::string FormatTime(std::int64_t unix_ms) {
   const std::time_t seconds = static_cast<std::time_t>(unix_ms >= 0 ? unix_ms / 1000
@@ -255,41 +255,14 @@ void Daemon::Impl::MarkStatusDirty() {
 // ---- Ingest ----------------------------------------------------------------------------------
 
 void Daemon::Impl::IngestLoop() {
-  dds::WaitSet waitset(participant);
-  dds::ReadCondition data(batch_reader);
-  waitset.Attach(data, 1);
-  waitset.Attach(stop_guard, 2);
-  for (;;) {
-    {
-      std::lock_guard lock(mu);
-      if (stopping) break;
-    }
-    waitset.Wait(std::chrono::seconds(10));
-    for (;;) {
-      std::vector<dds::Sample<Batch>> samples;
-      try {
-        samples = batch_reader.Take(16);
-      } catch (const std::exception& e) {
-        NoteError(std::string("ingest: ") + e.what());
-        break;
-      }
-      if (samples.empty()) break;
-      for (const auto& sample : samples) {
-        if (!sample.valid_data()) continue;
-        try {
-          IngestSample(sample.data());
-        } catch (const std::exception& e) {
+  Serve(batch_reader, "ingest", [this](const Batch& msg) { IngestSample(msg); },
+        [this](const Batch& msg, const char* error) {
           // A store failure: the batch is not acknowledged, so its producer re-sends it.
           NoteError("ingest of batch " +
-                    dds::BatchLabel(dds::View(sample.data().skill), dds::View(sample.data().robot),
-                                    sample.data().epoch, sample.data().sequence_number) +
-                    " failed, not acknowledged: " + e.what());
-        }
-      }
-    }
-  }
-  waitset.Detach(data);
-  waitset.Detach(stop_guard);
+                    dds::BatchLabel(dds::View(msg.skill), dds::View(msg.robot), msg.epoch,
+                                    msg.sequence_number) +
+                    " failed, not acknowledged: " + error);
+        });
 }
 
 void Daemon::Impl::SendAck(const Batch& msg, attractor_msg_BatchStatus status,

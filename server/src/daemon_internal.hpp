@@ -104,6 +104,44 @@ struct Daemon::Impl {
   void NoteError(const std::string& error);
   void MarkStatusDirty();
 
+  /// Serves `reader` until Stop(): waits on its data and the stop guard, takes samples in
+  /// groups of 16 and passes each valid one to `handle`; exceptions of `handle` go to
+  /// `on_error(sample, what)`, DDS failures to NoteError. The ingest and admin threads run it.
+  template <typename T, typename Handle, typename OnError>
+  void Serve(const dds::Reader<T>& reader, const char* what, Handle handle, OnError on_error) {
+    dds::WaitSet waitset(participant);
+    dds::ReadCondition data(reader);
+    waitset.Attach(data, 1);
+    waitset.Attach(stop_guard, 2);
+    for (;;) {
+      {
+        std::lock_guard lock(mu);
+        if (stopping) break;
+      }
+      waitset.Wait(std::chrono::seconds(10));
+      for (;;) {
+        std::vector<dds::Sample<T>> samples;
+        try {
+          samples = reader.Take(16);
+        } catch (const std::exception& e) {
+          NoteError(std::string(what) + ": " + e.what());
+          break;
+        }
+        if (samples.empty()) break;
+        for (const auto& sample : samples) {
+          if (!sample.valid_data()) continue;
+          try {
+            handle(sample.data());
+          } catch (const std::exception& e) {
+            on_error(sample.data(), e.what());
+          }
+        }
+      }
+    }
+    waitset.Detach(data);
+    waitset.Detach(stop_guard);
+  }
+
   // ---- admin.cpp ----
   void AdminLoop();
   void HandleRequest(const attractor_msg_AdminRequest& request);
@@ -159,6 +197,10 @@ struct Daemon::Impl {
 
   std::vector<std::thread> threads;
 };
+
+/// The model file of a fit: parameters and the metadata `attractorctl fit` writes (method,
+/// variant used, seed, point count, fit time, training metrics); skill and version unset.
+core::ModelFile FitModelFile(const core::FitResult& fit, const core::FitOptions& options);
 
 /// RFC 3339 UTC with milliseconds, e.g. "2026-12-14T23:10:00.123Z".
 std::string FormatTime(std::int64_t unix_ms);
