@@ -102,9 +102,9 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   // The robot streams a LASA CSV from the shared datasets, mounted read-only.
   EXPECT_THAT(c, HasSubstr("- attractor_robot\n"));
   EXPECT_THAT(c, HasSubstr("- /datasets/lasa/Angle.csv\n"));
-  const std::string datasets = std::filesystem::weakly_canonical(
-                                   std::filesystem::path(DeployDir()) / "../../shared/datasets")
-                                   .string();
+  // docker-compose resolves relative paths lexically (a symlinked ../shared stays as spelled).
+  const std::string datasets =
+      (std::filesystem::path(DeployDir()) / "../../shared/datasets").lexically_normal().string();
   EXPECT_THAT(c, HasSubstr(datasets + ":/datasets:ro"));
   EXPECT_THAT(c, HasSubstr("- attractor_controller\n"));
   // The CLI is a profile, not started by `up`.
