@@ -311,6 +311,17 @@ void Daemon::Impl::IngestSample(const Batch& msg) {
     return;
   }
 
+  // A batch that does not move has nothing to learn from (the solver needs velocities).
+  double speed = 0.0;
+  for (const core::Trajectory& t : batch.demonstrations.trajectories()) {
+    speed = std::max(speed, t.velocity.cwiseAbs().maxCoeff());
+  }
+  if (!(speed > 0.0)) {
+    reject("trajectories: every velocity is zero (given or derived from positions that never "
+           "change): a batch must move to be learned from");
+    return;
+  }
+
   // The skill's dimension and attractor.
   Eigen::VectorXd estimate = batch.demonstrations.EstimateAttractor();
   {

@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -172,6 +173,24 @@ TEST_F(DaemonTest, MalformedBatchesAreRejectedWithTheirReason) {
          b.skill = dds::DupString("no spaces allowed");
        },
        "skill = \"no spaces allowed\""},
+      {"stationary",
+       [&](auto& b) {
+         for (std::uint32_t i = 0; i < b.trajectories._length; ++i) {
+           auto& t = b.trajectories._buffer[i];
+           std::fill(t.positions._buffer, t.positions._buffer + t.positions._length, 0.0);
+           std::fill(t.velocities._buffer, t.velocities._buffer + t.velocities._length, 0.0);
+         }
+       },
+       "trajectories: every velocity is zero"},
+      {"stationary, velocities derived",
+       [&](auto& b) {
+         for (std::uint32_t i = 0; i < b.trajectories._length; ++i) {
+           auto& t = b.trajectories._buffer[i];
+           std::fill(t.positions._buffer, t.positions._buffer + t.positions._length, 0.0);
+           t.velocities._length = 0;
+         }
+       },
+       "trajectories: every velocity is zero"},
       {"empty robot",
        [&](auto& b) {
          dds_free(b.robot);
