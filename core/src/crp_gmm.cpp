@@ -24,6 +24,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "crp_gmm_internal.hpp"
+#include "text_internal.hpp"
 
 namespace attractor::core {
 
@@ -37,19 +38,11 @@ constexpr int kSplitMergeMoves = 3;
 
 constexpr double kLogPi = 1.1447298858494001741;
 
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-template <typename T>
-std::string Str(const T& value) {
-  std::ostringstream out;
-  out << value;
-  return out.str();
-}
+using internal::SecondsSince;
+using internal::Str;
 
 std::string Rule(const std::string& field, double value, const std::string& rule) {
-  return "CrpOptions." + field + " = " + Str(value) + ": " + rule;
+  return internal::OptionRule("CrpOptions", field, value, rule);
 }
 
 // Uniform in [0, 1) from the top 53 bits (portable, unlike std::uniform_real_distribution).

@@ -17,6 +17,7 @@
 #include "attractor/core/clustering.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/core/gaussian.hpp"
+#include "text_internal.hpp"
 
 namespace attractor::core {
 
@@ -24,19 +25,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-template <typename T>
-std::string Str(const T& value) {
-  std::ostringstream out;
-  out << value;
-  return out.str();
-}
+using internal::SecondsSince;
+using internal::Str;
 
 std::string Rule(const std::string& field, double value, const std::string& rule) {
-  return "EmOptions." + field + " = " + Str(value) + ": " + rule;
+  return internal::OptionRule("EmOptions", field, value, rule);
 }
 
 // SplitMix64 finaliser: decorrelates the per-(K, restart) seeds derived from options.seed.
