@@ -43,89 +43,7 @@
 #include "attractor/dds/waitset.hpp"
 #include "dds_env.hpp"
 
-// ---------------------------------------------------------------------------------------------
-// Allocation counting for the hot-path test, per thread: DDS's own threads allocate all the
-// time, so only allocations made by a thread that switched counting on are counted. Global
-// operator new/delete are replaced and malloc and friends interposed (forwarding to glibc's
-// __libc_* entry points), because Eigen allocates with std::malloc.
-namespace {
-thread_local bool t_counting = false;
-std::atomic<long> g_allocations{0};
-
-void CountAllocation() {
-  if (t_counting) g_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-}  // namespace
-
-extern "C" {
-void* __libc_malloc(size_t size);
-void* __libc_calloc(size_t count, size_t size);
-void* __libc_realloc(void* ptr, size_t size);
-void* __libc_memalign(size_t alignment, size_t size);
-void __libc_free(void* ptr);
-
-void* malloc(size_t size) noexcept {
-  CountAllocation();
-  return __libc_malloc(size);
-}
-void* calloc(size_t count, size_t size) noexcept {
-  CountAllocation();
-  return __libc_calloc(count, size);
-}
-void* realloc(void* ptr, size_t size) noexcept {
-  CountAllocation();
-  return __libc_realloc(ptr, size);
-}
-void* aligned_alloc(size_t alignment, size_t size) noexcept {
-  CountAllocation();
-  return __libc_memalign(alignment, size);
-}
-void* memalign(size_t alignment, size_t size) noexcept {
-  CountAllocation();
-  return __libc_memalign(alignment, size);
-}
-int posix_memalign(void** out, size_t alignment, size_t size) noexcept {
-  CountAllocation();
-  void* p = __libc_memalign(alignment, size);
-  if (p == nullptr) return ENOMEM;
-  *out = p;
-  return 0;
-}
-void free(void* ptr) noexcept { __libc_free(ptr); }
-}
-
-namespace {
-void* CountedNew(std::size_t size) {
-  void* p = std::malloc(size == 0 ? 1 : size);  // counted by malloc
-  if (p == nullptr) throw std::bad_alloc();
-  return p;
-}
-void* CountedAlignedNew(std::size_t size, std::align_val_t alignment) {
-  const auto al = static_cast<std::size_t>(alignment);
-  void* p = std::aligned_alloc(al, ((size == 0 ? 1 : size) + al - 1) / al * al);
-  if (p == nullptr) throw std::bad_alloc();
-  return p;
-}
-}  // namespace
-
-void* operator new(std::size_t size) { return CountedNew(size); }
-void* operator new[](std::size_t size) { return CountedNew(size); }
-void* operator new(std::size_t size, const std::nothrow_t&) noexcept {
-  return std::malloc(size == 0 ? 1 : size);
-}
-void* operator new[](std::size_t size, const std::nothrow_t&) noexcept {
-  return std::malloc(size == 0 ? 1 : size);
-}
-void* operator new(std::size_t size, std::align_val_t al) { return CountedAlignedNew(size, al); }
-void* operator new[](std::size_t size, std::align_val_t al) { return CountedAlignedNew(size, al); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+#include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 
 namespace attractor::client {
 namespace {
@@ -137,13 +55,10 @@ namespace fs = std::filesystem;
 
 constexpr auto kTimeout = 10s;  // for things that must happen; generous for a loaded machine
 
-// Runs body on this thread with counting on; returns the allocations it made.
+// Runs body on this thread with counting on; returns the allocations it made (operator new
+// goes through malloc, so the malloc count is the total).
 long CountAllocations(const std::function<void()>& body) {
-  g_allocations = 0;
-  t_counting = true;
-  body();
-  t_counting = false;
-  return g_allocations.load();
+  return testing::CountAllocations(body).mallocs;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -19,122 +19,15 @@
 
 #include "attractor/core/error.hpp"
 
-// ---------------------------------------------------------------------------------------------
-// Allocation counting for the zero-allocation test. Global operator new/delete are replaced by
-// counting versions; malloc and friends are interposed as well (forwarding to glibc's
-// __libc_* entry points) because Eigen allocates with std::malloc, not operator new.
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_new_calls{0};
-std::atomic<long> g_malloc_calls{0};
-
-void CountNew() {
-  if (g_counting.load(std::memory_order_relaxed)) g_new_calls.fetch_add(1);
-}
-void CountMalloc() {
-  if (g_counting.load(std::memory_order_relaxed)) g_malloc_calls.fetch_add(1);
-}
-}  // namespace
-
-extern "C" {
-void* __libc_malloc(size_t size);
-void* __libc_calloc(size_t count, size_t size);
-void* __libc_realloc(void* ptr, size_t size);
-void* __libc_memalign(size_t alignment, size_t size);
-void __libc_free(void* ptr);
-
-void* malloc(size_t size) noexcept {
-  CountMalloc();
-  return __libc_malloc(size);
-}
-void* calloc(size_t count, size_t size) noexcept {
-  CountMalloc();
-  return __libc_calloc(count, size);
-}
-void* realloc(void* ptr, size_t size) noexcept {
-  CountMalloc();
-  return __libc_realloc(ptr, size);
-}
-void* aligned_alloc(size_t alignment, size_t size) noexcept {
-  CountMalloc();
-  return __libc_memalign(alignment, size);
-}
-void* memalign(size_t alignment, size_t size) noexcept {
-  CountMalloc();
-  return __libc_memalign(alignment, size);
-}
-int posix_memalign(void** out, size_t alignment, size_t size) noexcept {
-  CountMalloc();
-  void* p = __libc_memalign(alignment, size);
-  if (p == nullptr) return ENOMEM;
-  *out = p;
-  return 0;
-}
-void free(void* ptr) noexcept { __libc_free(ptr); }
-}
-
-namespace {
-void* CountedNew(std::size_t size) {
-  CountNew();
-  void* p = std::malloc(size == 0 ? 1 : size);
-  if (p == nullptr) throw std::bad_alloc();
-  return p;
-}
-void* CountedAlignedNew(std::size_t size, std::align_val_t alignment) {
-  CountNew();
-  const auto al = static_cast<std::size_t>(alignment);
-  void* p = std::aligned_alloc(al, ((size == 0 ? 1 : size) + al - 1) / al * al);
-  if (p == nullptr) throw std::bad_alloc();
-  return p;
-}
-}  // namespace
-
-void* operator new(std::size_t size) { return CountedNew(size); }
-void* operator new[](std::size_t size) { return CountedNew(size); }
-void* operator new(std::size_t size, const std::nothrow_t&) noexcept {
-  try {
-    return CountedNew(size);
-  } catch (...) {
-    return nullptr;
-  }
-}
-void* operator new[](std::size_t size, const std::nothrow_t&) noexcept {
-  try {
-    return CountedNew(size);
-  } catch (...) {
-    return nullptr;
-  }
-}
-void* operator new(std::size_t size, std::align_val_t al) { return CountedAlignedNew(size, al); }
-void* operator new[](std::size_t size, std::align_val_t al) { return CountedAlignedNew(size, al); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+#include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 
 namespace attractor::core {
 namespace {
 
 using ::testing::HasSubstr;
 
-struct AllocationCounts {
-  long news = 0;
-  long mallocs = 0;
-};
-
-// Runs body with counting on and returns the allocations it made.
-AllocationCounts CountAllocations(const std::function<void()>& body) {
-  g_new_calls = 0;
-  g_malloc_calls = 0;
-  g_counting = true;
-  body();
-  g_counting = false;
-  return {g_new_calls.load(), g_malloc_calls.load()};
-}
+using testing::AllocationCounts;
+using testing::CountAllocations;
 
 // A random model: K components in M dimensions, A_k = S_k - (a_k I + L_k L_k^T) with S_k skew,
 // so A_k + A_k^T = -2 (a_k I + L_k L_k^T) <= -2 a_k I (QLF-stable), b_k = -A_k x*.
