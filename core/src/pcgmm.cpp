@@ -434,7 +434,7 @@ ClusterResult FitPcgmm(const PointSet& points, const PcgmmOptions& options) {
   // Similarity.
   const double l = EstimateLengthScale(points.position, options.similarity, options.seed);
   SparseSimilarity delta = options.sparse
-                               ? ComputeSparseSimilarity(points, l, options.similarity)
+                               ? ComputeSparseSimilarity(points, l, options.similarity, options.seed)
                                : DenseAsSparse(DenseSimilarity(points, l, options.similarity));
   const auto t1 = std::chrono::steady_clock::now();
 

@@ -32,11 +32,14 @@ void SimilarityOptions::Validate() const {
   ATTRACTOR_THROW_UNLESS(max_neighbors >= 0,
                          "SimilarityOptions.max_neighbors = " + std::to_string(max_neighbors) +
                              ": must be >= 0 (0 = no limit)");
+  ATTRACTOR_THROW_UNLESS(long_range_links >= 0, "SimilarityOptions.long_range_links = " +
+                                                    std::to_string(long_range_links) +
+                                                    ": must be >= 0 (0 = none)");
 }
 
 namespace {
 
-// The distance entering the locality kernel and D under each rule.
+// The distance entering the locality kernel under each rule: squared (eq. 4) or not.
 inline double RuleDistance(double squared, LengthScaleRule rule) {
   return rule == LengthScaleRule::kPaper ? squared : std::sqrt(squared);
 }
@@ -49,6 +52,54 @@ inline double Directionality(const Eigen::Ref<const Eigen::VectorXd>& v_i,
   if (norm_i <= min_speed || norm_j <= min_speed) return 1.0;
   const double c = v_i.dot(v_j) / (norm_i * norm_j);
   return 1.0 + std::clamp(c, -1.0, 1.0);
+}
+
+// Appends to row (i's kept neighbours) `draws` links drawn uniformly without replacement from
+// the points j != i outside the row, each weighted Delta_ij x population / draws; or, when the
+// population is no larger than the draws, every one of them with its own weight. mark is an
+// N-vector of -1 on entry and on exit.
+void AddLongRangeLinks(const PointSet& points, const Eigen::VectorXd& speed, int i,
+                       double length_scale, const SimilarityOptions& options, int draws,
+                       std::mt19937_64& rng, std::vector<int>& mark, std::vector<int>& population,
+                       std::vector<std::pair<int, double>>& row) {
+  const int n = points.size();
+  mark[static_cast<size_t>(i)] = i;
+  for (const auto& entry : row) mark[static_cast<size_t>(entry.first)] = i;
+  const int size = n - 1 - static_cast<int>(row.size());
+  auto weight = [&](int j) {
+    const double dir = Directionality(points.velocity.col(i), points.velocity.col(j), speed(i),
+                                      speed(j), options.min_speed);
+    const double d2 = (points.position.col(i) - points.position.col(j)).squaredNorm();
+    return dir * std::exp(-length_scale * RuleDistance(d2, options.rule));
+  };
+  if (size > 0 && size <= 2 * draws) {
+    population.clear();
+    for (int j = 0; j < n; ++j) {
+      if (mark[static_cast<size_t>(j)] != i) population.push_back(j);
+    }
+    const int take = std::min(size, draws);
+    for (int r = 0; r < take; ++r) {  // partial Fisher-Yates
+      const auto pick = static_cast<int>(r + rng() % static_cast<std::uint64_t>(size - r));
+      std::swap(population[static_cast<size_t>(r)], population[static_cast<size_t>(pick)]);
+    }
+    population.resize(static_cast<size_t>(take));
+  } else if (size > 0) {
+    population.clear();
+    while (static_cast<int>(population.size()) < draws) {  // rejection: the population is large
+      const auto j = static_cast<int>(rng() % static_cast<std::uint64_t>(n));
+      if (mark[static_cast<size_t>(j)] == i) continue;
+      mark[static_cast<size_t>(j)] = i;
+      population.push_back(j);
+    }
+  } else {
+    population.clear();
+  }
+  const double scale =
+      population.empty() ? 1.0 : static_cast<double>(size) / static_cast<double>(population.size());
+  for (int j : population) {
+    const double value = weight(j);
+    if (value > 0.0 && value >= options.cutoff) row.emplace_back(j, value * scale);
+  }
 }
 
 }  // namespace
@@ -76,7 +127,8 @@ double EstimateLengthScale(const Eigen::MatrixXd& x, const SimilarityOptions& op
   d.reserve(static_cast<size_t>(s) * static_cast<size_t>(s - 1) / 2);
   for (int a = 0; a < s; ++a) {
     for (int b = a + 1; b < s; ++b) {
-      d.push_back(RuleDistance((x.col(subset[a]) - x.col(subset[b])).squaredNorm(), options.rule));
+      // Both rules take the mode over the (unsquared) distances; see similarity.hpp.
+      d.push_back((x.col(subset[a]) - x.col(subset[b])).norm());
     }
   }
   const double count = static_cast<double>(d.size());
@@ -110,7 +162,9 @@ double EstimateLengthScale(const Eigen::MatrixXd& x, const SimilarityOptions& op
   ATTRACTOR_THROW_UNLESS(mode > 0.0,
                          "EstimateLengthScale: all points coincide; the length "
                          "scale is undefined (set SimilarityOptions.length_scale)");
-  return options.sensitivity / (2.0 * mode);
+  // kPaper: Mo(D) of the squared distances is the square of the modal distance.
+  const double mode_of_d = options.rule == LengthScaleRule::kPaper ? mode * mode : mode;
+  return options.sensitivity / (2.0 * mode_of_d);
 }
 
 double XiSimilarity(const Eigen::Ref<const Eigen::VectorXd>& x_i,
@@ -142,7 +196,7 @@ Eigen::MatrixXd DenseSimilarity(const PointSet& points, double length_scale,
 }
 
 SparseSimilarity ComputeSparseSimilarity(const PointSet& points, double length_scale,
-                                         const SimilarityOptions& options) {
+                                         const SimilarityOptions& options, std::uint64_t seed) {
   options.Validate();
   ATTRACTOR_THROW_UNLESS(std::isfinite(length_scale) && length_scale > 0.0,
                          "ComputeSparseSimilarity: length_scale = " + std::to_string(length_scale) +
@@ -173,6 +227,12 @@ SparseSimilarity ComputeSparseSimilarity(const PointSet& points, double length_s
   std::vector<Eigen::Index> knn_index(static_cast<size_t>(knn));
   std::vector<double> knn_dist(static_cast<size_t>(knn));
   std::vector<std::pair<int, double>> row;
+  // Long-range links (with a cap only): a seeded uniform draw without replacement from the
+  // points outside the kept neighbours.
+  const int draws = capped ? options.long_range_links : 0;
+  std::mt19937_64 rng(seed ^ 0x5f3759df9e3779b9ULL);
+  std::vector<int> mark(static_cast<size_t>(draws > 0 ? n : 0), -1);
+  std::vector<int> population;
   nanoflann::SearchParams params;
   params.sorted = false;
   for (int i = 0; i < n; ++i) {
@@ -206,6 +266,9 @@ SparseSimilarity ComputeSparseSimilarity(const PointSet& points, double length_s
                          return a.second != b.second ? a.second > b.second : a.first < b.first;
                        });
       row.resize(static_cast<size_t>(options.max_neighbors));
+    }
+    if (draws > 0) {
+      AddLongRangeLinks(points, speed, i, length_scale, options, draws, rng, mark, population, row);
     }
     std::sort(row.begin(), row.end());
     for (const auto& [j, value] : row) {

@@ -67,7 +67,7 @@ TEST(LinkSampler, TablesAndLogPosteriorMatchAnIndependentRecomputation) {
   const Eigen::MatrixXd dense = DenseSimilarity(p, l, so);
   so.cutoff = 0.0;
   so.max_neighbors = 0;
-  const SparseSimilarity delta = ComputeSparseSimilarity(p, l, so);
+  const SparseSimilarity delta = ComputeSparseSimilarity(p, l, so, 1);
   NiwPrior prior = NiwPrior::FromData(p.position);
   NiwPrior centered = prior;
   centered.mu0.setZero();
@@ -345,7 +345,7 @@ TEST(Similarity, SparseWithoutCutoffHoldsExactlyTheDenseEntries) {
     so.max_neighbors = 0;
     const double l = EstimateLengthScale(p.position, so, 1);
     const Eigen::MatrixXd dense = DenseSimilarity(p, l, so);
-    const SparseSimilarity sparse = ComputeSparseSimilarity(p, l, so);
+    const SparseSimilarity sparse = ComputeSparseSimilarity(p, l, so, 1);
     Eigen::MatrixXd rebuilt = Eigen::MatrixXd::Zero(p.size(), p.size());
     for (int i = 0; i < sparse.rows(); ++i) {
       for (int e = sparse.row_start[i]; e < sparse.row_start[i + 1]; ++e) {
@@ -355,7 +355,7 @@ TEST(Similarity, SparseWithoutCutoffHoldsExactlyTheDenseEntries) {
     EXPECT_LT((rebuilt - dense).cwiseAbs().maxCoeff(), 1e-15);
     // With a cutoff, the entries kept are the dense ones >= cutoff and nothing else.
     so.cutoff = 1e-3;
-    const SparseSimilarity cut = ComputeSparseSimilarity(p, l, so);
+    const SparseSimilarity cut = ComputeSparseSimilarity(p, l, so, 1);
     int expected = 0;
     for (int i = 0; i < p.size(); ++i)
       for (int j = 0; j < p.size(); ++j) expected += (i != j && dense(i, j) >= 1e-3);
