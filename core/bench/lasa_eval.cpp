@@ -36,12 +36,15 @@ std::vector<std::string> Split(const std::string& s) {
 
 constexpr const char* kUsage =
     "usage: lasa_eval [--motions A,B,...] [--configs pcgmm-o1,pcgmm-o3,em-o1,em-o3]\n"
-    "                 [--eps E | --relative-eps R] [--json FILE]\n"
+    "                 [--eps E | --relative-eps R] [--relative-spacing H] [--subsample S]\n"
+    "                 [--json FILE]\n"
     "  --motions       motions of $ATTRACTOR_DATASETS/lasa (default: all)\n"
     "  --configs       clustering-variant pairs (default: the four above)\n"
     "  --eps           absolute stability margin [1/s] for every motion\n"
     "  --relative-eps  margin relative to each motion's rate rms|v| / rms|x - x*|\n"
     "                  (default: OptimizeOptions' relative_stability_margin)\n"
+    "  --relative-spacing  data budget of the clustering (DataBudgetOptions; 0 = every point)\n"
+    "  --subsample     train on every S-th sample (default 2, the protocol's)\n"
     "  --json          also write every row to FILE\n";
 
 struct Row {
@@ -63,6 +66,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> motions, configs{"pcgmm-o1", "pcgmm-o3", "em-o1", "em-o3"};
   std::string json_path;
   OptimizeOptions margin;
+  DataBudgetOptions budget;
+  int subsample = 2;
   for (int i = 1; i < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--help" || flag == "-h") { std::printf("%s", kUsage); return 0; }
@@ -73,10 +78,14 @@ int main(int argc, char** argv) {
     else if (flag == "--json") json_path = value;
     else if (flag == "--eps") margin.stability_margin = std::strtod(value.c_str(), nullptr);
     else if (flag == "--relative-eps") margin.relative_stability_margin = std::strtod(value.c_str(), nullptr);
+    else if (flag == "--relative-spacing") budget.relative_spacing = std::strtod(value.c_str(), nullptr);
+    else if (flag == "--subsample") subsample = std::atoi(value.c_str());
     else { std::fprintf(stderr, "lasa_eval: unknown flag %s\n%s", flag.c_str(), kUsage); return 2; }
   }
   try {
     margin.Validate();
+    budget.Validate();
+    if (subsample < 1) throw std::invalid_argument("--subsample " + std::to_string(subsample) + ": must be >= 1");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "lasa_eval: %s\n", e.what());
     return 2;
@@ -104,15 +113,16 @@ int main(int argc, char** argv) {
   for (const std::string& config : configs) {
     FitOptions o;
     const auto dash = config.find('-');
-    o.method = ParseClusterMethod(config.substr(0, dash));
+    o.clustering.method = ParseClusterMethod(config.substr(0, dash));
     o.optimize.variant = ParseStabilityVariant(config.substr(dash + 1));
     o.optimize.stability_margin = margin.stability_margin;
     o.optimize.relative_stability_margin = margin.relative_stability_margin;
-    o.subsample = 2;
-    o.seed = 1;
+    o.subsample = subsample;
+    o.clustering.budget = budget;
+    o.clustering.seed = 1;
     o.compute_train_metrics = false;  // computed below, keeping the reproductions
-    std::printf("\n### %s (train demos 0-3 sub-sampled by 2, test demos 4-6, %s)\n\n", config.c_str(),
-                margin_text);
+    std::printf("\n### %s (train demos 0-3 sub-sampled by %d, test demos 4-6, %s, data budget %g)\n\n", config.c_str(), subsample,
+                margin_text, budget.relative_spacing);
     std::printf("| motion | K | stable | eps [1/s] | RMSE train | e_dot train | DTWD train | RMSE test | e_dot test | DTWD test | converged | slowest [s] | t cluster [s] | t optimize [s] |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     std::vector<Row> rows;

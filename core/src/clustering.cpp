@@ -3,9 +3,12 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <map>
+#include <numeric>
+#include <sstream>
 #include <string>
 
 #include "attractor/core/error.hpp"
@@ -202,6 +205,247 @@ ClusterResult MixtureFromLabels(const PointSet& points, const std::vector<int>& 
   result.summary.dim = m;
   result.summary.dropped_clusters = clusters - kept;
   return result;
+}
+
+}  // namespace attractor::core
+
+// ---- The data budget and Cluster() ----
+
+namespace attractor::core {
+
+namespace {
+
+std::string Number(double value) {
+  std::ostringstream out;
+  out.precision(12);
+  out << value;
+  return out.str();
+}
+
+// [begin, end) ranges of the trajectories of a point set: runs of one demo id with increasing
+// sample index; the whole set when it has no trajectory information.
+std::vector<std::pair<int, int>> Runs(const PointSet& points) {
+  const int n = points.size();
+  std::vector<std::pair<int, int>> runs;
+  if (points.demo.empty() || points.sample.empty()) {
+    runs.emplace_back(0, n);
+    return runs;
+  }
+  int begin = 0;
+  for (int i = 1; i <= n; ++i) {
+    if (i == n || points.demo[static_cast<size_t>(i)] != points.demo[static_cast<size_t>(i - 1)] ||
+        points.sample[static_cast<size_t>(i)] <= points.sample[static_cast<size_t>(i - 1)]) {
+      runs.emplace_back(begin, i);
+      begin = i;
+    }
+  }
+  return runs;
+}
+
+std::vector<int> Thin(const PointSet& points, const std::vector<std::pair<int, int>>& runs,
+                      double spacing) {
+  std::vector<int> kept;
+  const double h2 = spacing * spacing;
+  for (const auto& [begin, end] : runs) {
+    kept.push_back(begin);
+    int last = begin;
+    for (int i = begin + 1; i + 1 < end; ++i) {
+      if ((points.position.col(i) - points.position.col(last)).squaredNorm() >= h2) {
+        kept.push_back(i);
+        last = i;
+      }
+    }
+    if (end - 1 > begin) kept.push_back(end - 1);
+  }
+  return kept;
+}
+
+}  // namespace
+
+void DataBudgetOptions::Validate() const {
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(relative_spacing) && relative_spacing >= 0.0 && relative_spacing <= 0.5,
+      "DataBudgetOptions.relative_spacing = " + Number(relative_spacing) +
+          ": must be in [0, 0.5] (a fraction of the data's bounding-box "
+          "diagonal; 0 = keep every point)");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(spacing) && spacing >= 0.0,
+                         "DataBudgetOptions.spacing = " + Number(spacing) +
+                             ": must be finite and >= 0 (0 = relative_spacing decides)");
+  ATTRACTOR_THROW_UNLESS(max_points >= 2, "DataBudgetOptions.max_points = " +
+                                              std::to_string(max_points) + ": must be >= 2");
+}
+
+PointSet SelectPoints(const PointSet& points, const std::vector<int>& indices) {
+  PointSet out;
+  const int m = points.dim();
+  const auto k = static_cast<Eigen::Index>(indices.size());
+  out.position.resize(m, k);
+  out.velocity.resize(m, k);
+  const bool ids = !points.demo.empty() && !points.sample.empty();
+  if (ids) {
+    out.demo.reserve(indices.size());
+    out.sample.reserve(indices.size());
+  }
+  for (Eigen::Index c = 0; c < k; ++c) {
+    const int i = indices[static_cast<size_t>(c)];
+    ATTRACTOR_DEMAND(i >= 0 && i < points.size());
+    out.position.col(c) = points.position.col(i);
+    out.velocity.col(c) = points.velocity.col(i);
+    if (ids) {
+      out.demo.push_back(points.demo[static_cast<size_t>(i)]);
+      out.sample.push_back(points.sample[static_cast<size_t>(i)]);
+    }
+  }
+  return out;
+}
+
+BudgetedPoints ApplyDataBudget(const PointSet& points, const DataBudgetOptions& options) {
+  options.Validate();
+  ValidatePoints(points);
+  const int n = points.size();
+  BudgetedPoints out;
+  const double diagonal =
+      (points.position.rowwise().maxCoeff() - points.position.rowwise().minCoeff()).norm();
+  double h = options.spacing > 0.0 ? options.spacing : options.relative_spacing * diagonal;
+  const auto runs = Runs(points);
+  if (h > 0.0) {
+    out.kept = Thin(points, runs, h);
+  } else {
+    out.kept.resize(static_cast<size_t>(n));
+    std::iota(out.kept.begin(), out.kept.end(), 0);
+  }
+  if (static_cast<int>(out.kept.size()) > options.max_points) {
+    // Widen the spacing until the points fit (the count falls about as 1/h along a path).
+    out.capped = true;
+    if (h <= 0.0) h = std::max(diagonal, std::numeric_limits<double>::min()) * 1e-3;
+    for (int round = 0; round < 60 && static_cast<int>(out.kept.size()) > options.max_points;
+         ++round) {
+      const double ratio =
+          static_cast<double>(out.kept.size()) / static_cast<double>(options.max_points);
+      h *= std::max(1.05, ratio);
+      const std::vector<int> next = Thin(points, runs, h);
+      if (next.size() == out.kept.size()) break;  // only the trajectories' end points remain
+      out.kept = next;
+    }
+    if (static_cast<int>(out.kept.size()) > options.max_points) {
+      // More trajectories than the budget has room for end points: an even stride over them.
+      std::vector<int> strided;
+      const double step =
+          static_cast<double>(out.kept.size()) / static_cast<double>(options.max_points);
+      for (int r = 0; r < options.max_points; ++r) {
+        strided.push_back(out.kept[static_cast<size_t>(std::floor(r * step))]);
+      }
+      out.kept = std::move(strided);
+    }
+  }
+  out.spacing = h;
+  return out;
+}
+
+void ClusteringOptions::Validate() const {
+  budget.Validate();
+  switch (method) {
+    case ClusterMethod::kPcgmm:
+      pcgmm.Validate();
+      break;
+    case ClusterMethod::kEm:
+      em.Validate();
+      break;
+    case ClusterMethod::kCrp:
+      crp.Validate();
+      break;
+  }
+}
+
+ClusterResult Cluster(const PointSet& points, const ClusteringOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  options.Validate();
+  const BudgetedPoints budget = ApplyDataBudget(points, options.budget);
+  const PointSet kept = SelectPoints(points, budget.kept);
+  ClusterResult r;
+  switch (options.method) {
+    case ClusterMethod::kPcgmm: {
+      PcgmmOptions o = options.pcgmm;
+      o.seed = options.seed;
+      r = FitPcgmm(kept, o);
+      break;
+    }
+    case ClusterMethod::kEm: {
+      EmOptions o = options.em;
+      o.seed = options.seed;
+      r = FitEmGmm(kept, o);
+      break;
+    }
+    case ClusterMethod::kCrp: {
+      CrpOptions o = options.crp;
+      o.seed = options.seed;
+      r = FitCrpGmm(kept, o);
+      break;
+    }
+  }
+  r.summary.n_input_points = points.size();
+  r.summary.budget_spacing = budget.spacing;
+  r.summary.budget_capped = budget.capped;
+  // Labels of every input point: the kept points' own; the others take the label of the
+  // nearer kept sample of their trajectory (before or after), or the most probable component.
+  const int n = points.size();
+  std::vector<int> labels(static_cast<size_t>(n), -1);
+  std::vector<int> kept_at(static_cast<size_t>(n), -1);
+  for (size_t c = 0; c < budget.kept.size(); ++c) {
+    kept_at[static_cast<size_t>(budget.kept[c])] = static_cast<int>(c);
+    labels[static_cast<size_t>(budget.kept[c])] = r.labels[c];
+  }
+  if (budget.kept.size() < static_cast<size_t>(n) && r.mixture.size() > 0) {
+    std::vector<GaussianDensity> densities;
+    bool have_densities = false;
+    for (const auto& [begin, end] : Runs(points)) {
+      std::vector<int> next(static_cast<size_t>(end - begin), -1);
+      int after = -1;
+      for (int i = end - 1; i >= begin; --i) {
+        if (kept_at[static_cast<size_t>(i)] >= 0) after = i;
+        next[static_cast<size_t>(i - begin)] = after;
+      }
+      int before = -1;
+      for (int i = begin; i < end; ++i) {
+        if (kept_at[static_cast<size_t>(i)] >= 0) {
+          before = i;
+          continue;
+        }
+        const int a = next[static_cast<size_t>(i - begin)];
+        int source = before;
+        if (source < 0 ||
+            (a >= 0 && (points.position.col(a) - points.position.col(i)).squaredNorm() <
+                           (points.position.col(before) - points.position.col(i)).squaredNorm())) {
+          source = a;
+        }
+        if (source >= 0) {
+          labels[static_cast<size_t>(i)] = labels[static_cast<size_t>(source)];
+          continue;
+        }
+        if (!have_densities) {
+          for (int k = 0; k < r.mixture.size(); ++k) {
+            densities.emplace_back(r.mixture.means[static_cast<size_t>(k)],
+                                   r.mixture.covariances[static_cast<size_t>(k)]);
+          }
+          have_densities = true;
+        }
+        double best = -std::numeric_limits<double>::infinity();
+        for (int k = 0; k < r.mixture.size(); ++k) {
+          const double lp = std::log(r.mixture.priors(k)) +
+                            densities[static_cast<size_t>(k)].LogDensity(points.position.col(i));
+          if (lp > best) {
+            best = lp;
+            labels[static_cast<size_t>(i)] = k;
+          }
+        }
+      }
+    }
+  }
+  r.labels = std::move(labels);
+  r.clustered = budget.kept;
+  r.summary.seconds_total =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
 }
 
 }  // namespace attractor::core

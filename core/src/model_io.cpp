@@ -1,20 +1,17 @@
 #include "attractor/core/model_io.hpp"
 
-#include "file_io_internal.hpp"
-
 #include <fcntl.h>
-#include <unistd.h>
-
 #include <google/protobuf/stubs/logging.h>
 #include <google/protobuf/util/json_util.h>
+#include <unistd.h>
 
 #include <Eigen/Core>
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <climits>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -25,6 +22,7 @@
 
 #include "attractor.pb.h"
 #include "attractor/core/error.hpp"
+#include "file_io_internal.hpp"
 
 namespace attractor::core {
 namespace {
@@ -204,6 +202,11 @@ void CheckModel(const ModelFile& model, bool require_stable) {
   CheckOptionalFinite(md.metrics.fit_time_s, "metrics.fit_time_s");
   CheckOptionalFinite(md.metrics.converged_fraction, "metrics.converged_fraction");
   CheckOptionalFinite(md.metrics.max_final_distance, "metrics.max_final_distance");
+  if (md.clustering_spacing) {
+    ATTRACTOR_THROW_UNLESS(std::isfinite(*md.clustering_spacing) && *md.clustering_spacing > 0.0,
+                           "provenance.clustering_spacing = " + Num(*md.clustering_spacing) +
+                               ": must be finite and > 0 (or absent)");
+  }
 
   // Priors, symmetry and positive definiteness of covariances and P, P = I for a QLF:
   // LpvDs's constructor is the one definition of a valid model.
@@ -302,6 +305,7 @@ pb::LpvDsModel ToProto(const ModelFile& model, const char* what) {
   prov->set_seed(md.seed);
   prov->set_n_points(md.n_points);
   prov->set_notes(md.notes);
+  if (md.clustering_spacing) prov->set_clustering_spacing(*md.clustering_spacing);
 
   pb::TrainingMetrics* metrics = out.mutable_metrics();
   SetOptional(md.metrics.rmse, metrics, &pb::TrainingMetrics::set_rmse);
@@ -415,6 +419,7 @@ ModelFile FromProto(const pb::LpvDsModel& in) {
   md.seed = prov.seed();
   md.n_points = prov.n_points();
   md.notes = prov.notes();
+  md.clustering_spacing = ReadOptional(prov.has_clustering_spacing(), prov.clustering_spacing());
 
   const pb::TrainingMetrics& mt = in.metrics();
   md.metrics.rmse = ReadOptional(mt.has_rmse(), mt.rmse());

@@ -26,46 +26,37 @@ std::string_view ToString(FitTermination termination) {
 }
 
 void FitOptions::Validate() const {
-  ATTRACTOR_THROW_UNLESS(subsample >= 1, "FitOptions.subsample = " + std::to_string(subsample) +
-                                             ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(subsample >= 1,
+                         "FitOptions.subsample = " + std::to_string(subsample) + ": must be >= 1");
   if (attractor) {
     ATTRACTOR_THROW_UNLESS(attractor->size() >= 1 && attractor->allFinite(),
                            "FitOptions.attractor: must be a finite vector of size M");
   }
-  switch (method) {
-    case ClusterMethod::kPcgmm:
-      pcgmm.Validate();
-      break;
-    case ClusterMethod::kEm:
-      em.Validate();
-      break;
-    case ClusterMethod::kCrp:
-      crp.Validate();
-      break;
-  }
+  clustering.Validate();
   optimize.Validate();
   metrics.Validate();
 }
 
-ClusterResult ClusterPoints(const PointSet& points, const FitOptions& options) {
-  switch (options.method) {
-    case ClusterMethod::kPcgmm: {
-      PcgmmOptions o = options.pcgmm;
-      o.seed = options.seed;
-      return FitPcgmm(points, o);
-    }
-    case ClusterMethod::kEm: {
-      EmOptions o = options.em;
-      o.seed = options.seed;
-      return FitEmGmm(points, o);
-    }
-    case ClusterMethod::kCrp: {
-      CrpOptions o = options.crp;
-      o.seed = options.seed;
-      return FitCrpGmm(points, o);
-    }
+ModelFile ModelFileFromFit(const FitResult& fit, const FitOptions& options) {
+  ModelFile file;
+  file.params = fit.parameters;
+  ModelMetadata& m = file.metadata;
+  m.method = options.clustering.method;
+  m.variant = fit.summary.optimize.variant_used;
+  m.seed = options.clustering.seed;
+  m.n_points = static_cast<std::uint64_t>(fit.summary.n_points_clustered);
+  if (fit.summary.cluster.budget_spacing > 0.0) {
+    m.clustering_spacing = fit.summary.cluster.budget_spacing;
   }
-  throw InvalidArgument("FitOptions.method: unknown clustering method");
+  m.metrics.fit_time_s = fit.summary.seconds_cluster + fit.summary.seconds_optimize;
+  if (fit.summary.train) {
+    m.metrics.rmse = fit.summary.train->rmse;
+    m.metrics.e_dot = fit.summary.train->e_dot;
+    m.metrics.dtwd = fit.summary.train->dtwd;
+    m.metrics.converged_fraction = fit.summary.train->converged_fraction;
+    m.metrics.max_final_distance = fit.summary.train->max_final_distance;
+  }
+  return file;
 }
 
 FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
@@ -74,9 +65,9 @@ FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
   ATTRACTOR_THROW_UNLESS(!demos.empty(), "FitModel: no demonstrations");
   const int m = demos.dim();
   Eigen::VectorXd attractor = options.attractor ? *options.attractor : demos.EstimateAttractor();
-  ATTRACTOR_THROW_UNLESS(attractor.size() == m,
-                         "FitOptions.attractor has size " + std::to_string(attractor.size()) +
-                             ", expected M = " + std::to_string(m));
+  ATTRACTOR_THROW_UNLESS(attractor.size() == m, "FitOptions.attractor has size " +
+                                                    std::to_string(attractor.size()) +
+                                                    ", expected M = " + std::to_string(m));
   FitResult result;
   result.aligned = options.align_endpoints ? demos.AlignEndpoints(attractor) : demos;
   FitSummary& s = result.summary;
@@ -84,7 +75,11 @@ FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
   const PointSet points = Flatten(result.aligned.Subsample(options.subsample));
   s.n_points = points.size();
 
-  const ClusterResult clusters = ClusterPoints(points, options);
+  ClusterResult clusters = Cluster(points, options.clustering);
+  s.n_points_clustered = clusters.summary.n_points;
+  result.points = points;
+  result.labels = clusters.labels;
+  result.clustered = clusters.clustered;
   const auto t1 = std::chrono::steady_clock::now();
   s.cluster = clusters.summary;
   s.seconds_cluster = Seconds(t0, t1);

@@ -4,6 +4,11 @@
 /// sampling of the xi-similarity dependent CRP, section 2 and appendix D) and two baselines,
 /// EM with BIC model selection and a CRP-GMM (Dirichlet-process mixture). All three take a
 /// PointSet and an options struct and return a ClusterResult.
+///
+/// Cluster() is the entry point that every learner uses (attractorctl cluster / fit / update,
+/// the daemon): it applies the data budget (DataBudgetOptions), runs the chosen method on the
+/// points kept, and labels every input point. With the budget, K is a property of the motion,
+/// not of the sampling rate.
 
 #include <cstdint>
 #include <string>
@@ -91,10 +96,48 @@ struct CrpOptions {
   void Validate() const;
 };
 
+/// The data budget: which points the clustering sees. Bayesian non-parametric mixtures find
+/// more components the more points they are given (the same motion at 500 Hz would get five
+/// times the components of 100 Hz), so each demonstration is thinned to a spacing derived from
+/// the data before clustering: a sample is kept when it lies at least `spacing` from the last
+/// kept sample of its trajectory (the first and last samples are always kept). This is a
+/// distance, not an arc length, so sensor noise while standing still adds no points. The
+/// optimizer (O1/O3) still fits every point.
+struct DataBudgetOptions {
+  /// The spacing as a fraction of the diagonal of the points' bounding box (unit-free: the
+  /// same motion in mm or in m, at any rate, gets the same points). 0 keeps every point (no
+  /// budget). In [0, 0.5].
+  double relative_spacing = 0.015;
+  /// If > 0, the spacing in position units; it overrides relative_spacing. An incremental
+  /// update clusters at the spacing its model was fitted with (ModelMetadata). >= 0.
+  double spacing = 0.0;
+  /// At most this many points are clustered: when the spacing keeps more, it is widened until
+  /// they fit (reported in ClusterSummary::budget_capped). Bounds the sampler's time and memory
+  /// whatever the batch. >= 2.
+  int max_points = 4000;
+  /// @throws InvalidArgument naming the field, the value and the rule.
+  void Validate() const;
+};
+
+/// The points kept by the budget.
+struct BudgetedPoints {
+  std::vector<int> kept;  ///< Increasing indices into the input points.
+  double spacing = 0.0;   ///< The spacing used [position units]; 0 = every point kept.
+  bool capped = false;    ///< The spacing was widened to fit max_points.
+};
+
+/// Applies the data budget. Trajectories are the runs of consecutive points with the same
+/// `demo` and increasing `sample` (the whole set is one run when demo/sample are empty).
+/// @throws InvalidArgument for invalid options or points (ValidatePoints).
+BudgetedPoints ApplyDataBudget(const PointSet& points, const DataBudgetOptions& options);
+
+/// The columns `indices` of a point set (positions, velocities, demo and sample ids).
+PointSet SelectPoints(const PointSet& points, const std::vector<int>& indices);
+
 enum class ClusterTermination {
-  kCompleted,  ///< ran the requested sweeps / EM converged
+  kCompleted,      ///< ran the requested sweeps / EM converged
   kMaxIterations,  ///< EM stopped at max_iterations without converging
-  kFailed,     ///< no usable mixture (see message)
+  kFailed,         ///< no usable mixture (see message)
 };
 
 struct ClusterSummary {
@@ -121,6 +164,11 @@ struct ClusterSummary {
   double split_visits_per_point = 0.0;
   /// Clusters dropped as smaller than min_cluster_size.
   int dropped_clusters = 0;
+  /// Cluster(): the points given and the data budget's spacing [position units] (0 = none)
+  /// and whether max_points widened it; n_points counts the points clustered.
+  int n_input_points = 0;
+  double budget_spacing = 0.0;
+  bool budget_capped = false;
   double seconds_similarity = 0.0;  ///< length scale + similarity (PC-GMM)
   double seconds_sampler = 0.0;     ///< Gibbs sweeps (samplers) / EM iterations
   double seconds_finalize = 0.0;    ///< partition -> mixture
@@ -129,10 +177,34 @@ struct ClusterSummary {
 
 struct ClusterResult {
   Mixture mixture;
-  /// N: component index of each point in `mixture` (after dropping small clusters).
+  /// N: component index of each point in `mixture` (after dropping small clusters). From
+  /// Cluster(), N is the number of input points: a point the budget left out takes the label
+  /// of the nearer (in position) of the kept samples before and after it in its trajectory.
   std::vector<int> labels;
+  /// Cluster(): the indices of the points clustered (the budget's), increasing; the mixture's
+  /// priors, means and covariances are those points' own. Empty from the Fit* functions (all).
+  std::vector<int> clustered;
   ClusterSummary summary;
 };
+
+/// Every clustering option, as the command line (`cluster`, `fit`, `update`) and the daemon's
+/// `learning.clustering` take them.
+struct ClusteringOptions {
+  ClusterMethod method = ClusterMethod::kPcgmm;
+  DataBudgetOptions budget;
+  PcgmmOptions pcgmm;
+  EmOptions em;
+  CrpOptions crp;
+  /// Seed of the method (overrides the per-method options' seeds).
+  std::uint64_t seed = 1;
+  /// Validates the budget and the chosen method's options.
+  /// @throws InvalidArgument naming the field, the value and the rule.
+  void Validate() const;
+};
+
+/// Applies the data budget, then clusters the points kept with the chosen method and labels
+/// every input point (ClusterResult). @throws InvalidArgument for invalid options or points.
+ClusterResult Cluster(const PointSet& points, const ClusteringOptions& options);
 
 /// PC-GMM. @throws InvalidArgument for invalid options or points (N < 2, non-finite).
 ClusterResult FitPcgmm(const PointSet& points, const PcgmmOptions& options = {});

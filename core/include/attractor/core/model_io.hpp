@@ -63,7 +63,10 @@ struct ModelMetadata {
   std::optional<ClusterMethod> method;      ///< Unset when unknown.
   std::optional<StabilityVariant> variant;  ///< Unset when unknown.
   std::uint64_t seed = 0;
-  std::uint64_t n_points = 0;  ///< Points the fit used.
+  std::uint64_t n_points = 0;  ///< Points behind the mixture (the clustering's, after the budget).
+  /// The data budget's spacing of the clustering [position units], when one was used; an
+  /// incremental update clusters its batch at the same spacing. Unset for older files.
+  std::optional<double> clustering_spacing;
   TrainingMetrics metrics;
   std::string notes;  ///< Free text.
 

@@ -13,21 +13,20 @@
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/lpvds.hpp"
 #include "attractor/core/metrics.hpp"
+#include "attractor/core/model_io.hpp"
 #include "attractor/core/optimize.hpp"
 
 namespace attractor::core {
 
 struct FitOptions {
-  ClusterMethod method = ClusterMethod::kPcgmm;
-  PcgmmOptions pcgmm;
-  EmOptions em;
-  CrpOptions crp;
+  /// The mixture: method, data budget, the method's options and the seed (Cluster()). The
+  /// clustering sees the budget's points; the optimizer fits every point.
+  ClusteringOptions clustering;
   /// The A_k solve. Unless optimize.stability_margin is set, its margin is resolved
   /// (ResolveStabilityMargin) on the points fitted: the aligned, sub-sampled demonstrations.
   OptimizeOptions optimize;
-  /// Seed of the clustering (overrides the per-method options' seeds).
-  std::uint64_t seed = 1;
-  /// Train on every subsample-th sample (and the last) of each demonstration. >= 1.
+  /// Train on every subsample-th sample (and the last) of each demonstration. >= 1. The data
+  /// budget makes this unnecessary for the clustering; it still thins what the optimizer fits.
   int subsample = 1;
   /// The attractor x*; unset = the mean of the demonstrations' final points.
   std::optional<Eigen::VectorXd> attractor;
@@ -56,7 +55,8 @@ struct FitSummary {
   /// Present when FitOptions::compute_train_metrics.
   std::optional<Metrics> train;
   int n_demos = 0;
-  int n_points = 0;  ///< points clustered and fitted (after sub-sampling)
+  int n_points = 0;            ///< points fitted by the optimizer (after sub-sampling)
+  int n_points_clustered = 0;  ///< points the clustering saw (the data budget's)
   double seconds_cluster = 0.0;
   double seconds_optimize = 0.0;
   double seconds_metrics = 0.0;
@@ -65,16 +65,23 @@ struct FitSummary {
 
 struct FitResult {
   LpvDsParameters parameters;
+  /// The points fitted (aligned, sub-sampled, flattened) and, per point, its component; the
+  /// indices of those the clustering saw (the data budget's), increasing.
+  PointSet points;
+  std::vector<int> labels;
+  std::vector<int> clustered;
   /// The demonstrations as learned from: aligned to x* when align_endpoints, full resolution.
   Demonstrations aligned;
   FitSummary summary;
 };
 
+/// The model file of a fit: its parameters and the metadata FitModel knows (method, variant
+/// used, seed, the points behind the mixture, the data budget's spacing, training metrics and
+/// fit time). Skill, version and creation time are the caller's.
+ModelFile ModelFileFromFit(const FitResult& fit, const FitOptions& options);
+
 /// Learns a model from demonstrations. Expected failures (unstable, solver failure) are in the
 /// summary; bad input throws InvalidArgument.
 FitResult FitModel(const Demonstrations& demos, const FitOptions& options = {});
-
-/// Clusters a point set with the method and seed of `options`.
-ClusterResult ClusterPoints(const PointSet& points, const FitOptions& options);
 
 }  // namespace attractor::core
