@@ -137,14 +137,14 @@ int main(int argc, char** argv) {
   }
 
   Config c;
-  c.fit.method = ClusterMethod::kPcgmm;
+  c.fit.clustering.method = ClusterMethod::kPcgmm;
   c.fit.optimize.variant = ParseStabilityVariant(variant);
   c.fit.subsample = 2;
-  c.fit.seed = 1;
+  c.fit.clustering.seed = 1;
   c.fit.compute_train_metrics = false;
   c.update.subsample = 2;
   c.update.tau = tau;
-  c.update.pcgmm.seed = 1;
+  c.update.clustering.seed = 1;
 
   const std::vector<int> test_ids{4, 5, 6};
   const std::vector<std::vector<int>> two{{0, 1}, {2, 3}}, four{{0}, {1}, {2}, {3}};

@@ -1,5 +1,6 @@
 #include "attractor/core/incremental.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
@@ -11,11 +12,17 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/gaussian.hpp"
+#include "incremental_internal.hpp"
 
 namespace attractor::core {
 namespace {
 
+using internal::AddDirection;
+using internal::DirectionFromModel;
+
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// Consolidation candidates: mean directions of motion within acos(this) of each other.
+constexpr double kConsolidationMinCosine = 0.0;
 // Relative tolerance of priors = n_k / sum n (division and file round trips are far below it).
 constexpr double kPriorTolerance = 1e-9;
 // Relative asymmetry and negative-eigenvalue tolerance of a scatter matrix.
@@ -60,6 +67,12 @@ ComponentRecord Combine(const ComponentRecord& a, double n_b, const Eigen::Vecto
   return out;
 }
 
+ComponentRecord Combine(const ComponentRecord& a, const ComponentRecord& b) {
+  ComponentRecord out = Combine(a, b.n, b.mean, b.scatter);
+  out.direction = a.direction + b.direction;
+  return out;
+}
+
 // Priors = counts / total.
 Eigen::VectorXd PriorsFromCounts(const std::vector<ComponentRecord>& records) {
   Eigen::VectorXd priors(static_cast<Eigen::Index>(records.size()));
@@ -93,6 +106,8 @@ std::vector<ComponentRecord> BatchRecords(const PointSet& points, const std::vec
     const auto k = static_cast<size_t>(labels[static_cast<size_t>(i)]);
     const Eigen::VectorXd d = points.position.col(i) - out[k].mean;
     out[k].scatter.noalias() += d * d.transpose();
+    if (out[k].direction.size() == 0) out[k].direction = Eigen::VectorXd::Zero(m);
+    AddDirection(out[k].direction, points.velocity.col(i));
   }
   return out;
 }
@@ -101,6 +116,185 @@ UpdateResult Unchanged(const LearnerState& state, UpdateSummary summary, Clock::
   summary.k_after = summary.k_before;
   summary.seconds_total = Seconds(t0, Clock::now());
   return UpdateResult{state, std::move(summary), std::nullopt};
+}
+
+// O1 (QLF model) or O3 with the model's P for the components marked free, on the batch points,
+// every other component fixed at its current A_k; the margin is the model's.
+OptimizeResult SolveFree(const LpvDsParameters& params, const std::vector<bool>& free,
+                         const PointSet& points, const OptimizeOptions& solver,
+                         const LpvDsParameters& old) {
+  OptimizeOptions o = solver;
+  o.variant = old.lyapunov == LyapunovType::kQlf ? StabilityVariant::kO1 : StabilityVariant::kO3;
+  o.stability_margin = old.stability_margin;
+  KnownParameters known;
+  for (size_t k = 0; k < free.size(); ++k) {
+    if (free[k]) continue;
+    known.fixed.push_back(static_cast<int>(k));
+    known.fixed_a.push_back(params.a[k]);
+  }
+  if (o.variant == StabilityVariant::kO3) known.p = old.p;
+  return OptimizeLpvDs(params.mixture, points, old.attractor, o, known);
+}
+
+// Second moment about x* of a component's points: sum (x - x*)(x - x*)^T, exact from the record.
+Eigen::MatrixXd SecondMoment(const ComponentRecord& r, const Eigen::VectorXd& attractor) {
+  const Eigen::VectorXd d = r.mean - attractor;
+  return r.scatter + r.n * d * d.transpose();
+}
+
+// The A of one linear DS that best reproduces, in least squares over the points behind two
+// components, what each component's own A_k predicts there:
+//   min_A sum_{i in {a, b}} tr((A_i - A) S_i (A_i - A)^T),  S_i = SecondMoment(i),
+// subject to the model's stability condition (O1, or O3 with its P) and margin. The data term
+// is tr(A S A^T) - 2 tr(A R^T) + const with S = S_a + S_b, R = A_a S_a + A_b S_b; it is handed
+// to OptimizeLpvDs as M pseudo-points x* + L e_c with velocities R L^-T e_c (S = L L^T), which
+// reproduce S and R exactly. Returns nullopt when the solve fails.
+std::optional<Eigen::MatrixXd> MergedDynamics(const LpvDsParameters& params, int a, int b,
+                                              const std::vector<ComponentRecord>& records,
+                                              const OptimizeOptions& solver) {
+  const int m = params.dim();
+  const auto sa = static_cast<size_t>(a);
+  const auto sb = static_cast<size_t>(b);
+  const Eigen::MatrixXd s_a = SecondMoment(records[sa], params.attractor);
+  const Eigen::MatrixXd s_b = SecondMoment(records[sb], params.attractor);
+  Eigen::MatrixXd s = s_a + s_b;
+  const Eigen::MatrixXd r = params.a[sa] * s_a + params.a[sb] * s_b;
+  s += 1e-9 * s.trace() / m * Eigen::MatrixXd::Identity(m, m);
+  const Eigen::LLT<Eigen::MatrixXd> llt(s);
+  if (llt.info() != Eigen::Success) return std::nullopt;
+  const Eigen::MatrixXd l = llt.matrixL();
+  PointSet pseudo;
+  pseudo.position = l.colwise() + params.attractor;
+  // R L^-T: solve L X^T = R^T for X.
+  pseudo.velocity = l.triangularView<Eigen::Lower>().solve(r.transpose()).transpose();
+  Mixture one;
+  one.priors = Eigen::VectorXd::Ones(1);
+  one.means = {params.attractor + l.rowwise().mean()};
+  one.covariances = {s / std::max(records[sa].n + records[sb].n, 1.0)};
+  OptimizeOptions o = solver;
+  o.variant = params.lyapunov == LyapunovType::kQlf ? StabilityVariant::kO1 : StabilityVariant::kO3;
+  o.stability_margin = params.stability_margin;
+  KnownParameters known;
+  if (o.variant == StabilityVariant::kO3) known.p = params.p;
+  try {
+    const OptimizeResult res = OptimizeLpvDs(one, pseudo, params.attractor, o, known);
+    if (res.summary.termination == OptimizeTermination::kFailed) return std::nullopt;
+    return res.parameters.a[0];
+  } catch (const InvalidArgument&) {
+    return std::nullopt;  // e.g. degenerate pseudo data; the caller keeps a stable fallback
+  }
+}
+
+SufficientStats StatsOf(const ComponentRecord& r) {
+  SufficientStats st(static_cast<int>(r.mean.size()));
+  st.n = r.n;
+  st.sum = r.n * r.mean;
+  st.outer = r.scatter + r.n * r.mean * r.mean.transpose();
+  return st;
+}
+
+// Greedy agglomeration of the model's components (UpdateOptions::consolidate). The NIW prior
+// is the one a refit on all the data behind the state would use: mu0 = their mean, kappa0 = 1,
+// nu0 = M, Lambda0 = diag of their covariance (exact, from the records). Pairs are candidates
+// when the components' own velocities at their means, A_k (mu_k - x*), point within 90 degrees
+// of each other (the xi-similarity's directionality: opposing motions never merge); the
+// candidate with the largest log Bayes factor > 0 is merged (exact statistics, moment-matched
+// Gaussian, count-weighted mean of the two A_k: a convex combination, so the stability
+// condition with the same P and margin still holds), until no candidate is left.
+// holds_batch[k] (updated alongside) says whether component k holds points of this batch.
+std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
+                                               std::vector<ComponentRecord>& records,
+                                               std::vector<bool>& holds_batch, std::int64_t batch,
+                                               const OptimizeOptions& solver) {
+  std::vector<ConsolidatedComponent> out;
+  const int m = params.dim();
+  Mixture& mix = params.mixture;
+  ComponentRecord all = records[0];
+  for (size_t k = 1; k < records.size(); ++k) {
+    all = Combine(all, records[k].n, records[k].mean, records[k].scatter);
+  }
+  NiwPrior prior;
+  prior.mu0 = all.mean;
+  prior.kappa0 = 1.0;
+  prior.nu0 = m;
+  const double scale = std::max(all.n - 1.0, 1.0);
+  prior.lambda0 = Eigen::MatrixXd((all.scatter.diagonal() / scale).asDiagonal());
+  for (int d = 0; d < m; ++d) {
+    // A degenerate axis (all points in a plane) would make Lambda0 singular.
+    if (!(prior.lambda0(d, d) > 0.0)) prior.lambda0(d, d) = std::numeric_limits<double>::min();
+  }
+  std::vector<double> lml(records.size());
+  for (size_t k = 0; k < records.size(); ++k) lml[k] = NiwLogMarginal(prior, StatsOf(records[k]));
+  for (;;) {
+    const int kk = static_cast<int>(records.size());
+    double best = 0.0;
+    int bi = -1;
+    int bj = -1;
+    double best_cos = 0.0;
+    for (int i = 0; i < kk; ++i) {
+      const auto si = static_cast<size_t>(i);
+      const Eigen::VectorXd& vi = records[si].direction;
+      for (int j = i + 1; j < kk; ++j) {
+        const auto sj = static_cast<size_t>(j);
+        const Eigen::VectorXd& vj = records[sj].direction;
+        const double norms = vi.norm() * vj.norm();
+        const double cosine = norms > 0.0 ? vi.dot(vj) / norms : 0.0;
+        if (!(cosine > kConsolidationMinCosine)) continue;
+        const ComponentRecord u =
+            Combine(records[si], records[sj].n, records[sj].mean, records[sj].scatter);
+        const double bf = NiwLogMarginal(prior, StatsOf(u)) - lml[si] - lml[sj];
+        if (bf > best) {
+          best = bf;
+          bi = i;
+          bj = j;
+          best_cos = cosine;
+        }
+      }
+    }
+    if (bi < 0) break;
+    const auto si = static_cast<size_t>(bi);
+    const auto sj = static_cast<size_t>(bj);
+    ConsolidatedComponent c;
+    c.kept = bi;
+    c.removed = bj;
+    c.log_bayes_factor = best;
+    c.cosine = best_cos;
+    c.n_kept = records[si].n;
+    c.n_removed = records[sj].n;
+    const double wi = records[si].n;
+    const double wj = records[sj].n;
+    auto [mean, cov] =
+        MomentMatch(wi, mix.means[si], mix.covariances[si], wj, mix.means[sj], mix.covariances[sj]);
+    mix.means[si] = std::move(mean);
+    mix.covariances[si] = 0.5 * (cov + cov.transpose());
+    const std::optional<Eigen::MatrixXd> merged_a = MergedDynamics(params, bi, bj, records, solver);
+    c.a_fitted = merged_a.has_value();
+    params.a[si] =
+        merged_a ? *merged_a : Eigen::MatrixXd((wi * params.a[si] + wj * params.a[sj]) / (wi + wj));
+    params.b[si] = -(params.a[si] * params.attractor);
+    ComponentRecord u = Combine(records[si], records[sj]);
+    u.created_batch = std::min(records[si].created_batch, records[sj].created_batch);
+    u.last_merged_batch = u.created_batch < batch ? batch : -1;
+    records[si] = std::move(u);
+    lml[si] = NiwLogMarginal(prior, StatsOf(records[si]));
+    records.erase(records.begin() + bj);
+    holds_batch[si] = holds_batch[si] || holds_batch[sj];
+    holds_batch.erase(holds_batch.begin() + bj);
+    lml.erase(lml.begin() + bj);
+    mix.means.erase(mix.means.begin() + bj);
+    mix.covariances.erase(mix.covariances.begin() + bj);
+    params.a.erase(params.a.begin() + bj);
+    params.b.erase(params.b.begin() + bj);
+    for (ConsolidatedComponent& earlier : out) {
+      // Keep result_index pointing at the same component as indices shift.
+      if (earlier.result_index == bj) earlier.result_index = bi;
+      if (earlier.result_index > bj) --earlier.result_index;
+    }
+    c.result_index = bi;
+    out.push_back(c);
+  }
+  mix.priors = PriorsFromCounts(records);
+  return out;
 }
 
 }  // namespace
@@ -150,6 +344,13 @@ void LearnerState::Validate() const {
                                  Num(eig.eigenvalues().minCoeff()) +
                                  ": must be positive semidefinite");
     }
+    ATTRACTOR_THROW_UNLESS(r.direction.size() == m, Field(c, "direction") + " has size " +
+                                                        std::to_string(r.direction.size()) +
+                                                        ", expected M = " + std::to_string(m));
+    ATTRACTOR_THROW_UNLESS(r.direction.allFinite() && r.direction.norm() <= r.n * (1.0 + 1e-9),
+                           Field(c, "direction") + " has norm " + Num(r.direction.norm()) +
+                               ": must be finite and <= n = " + Num(r.n) +
+                               " (a sum of n unit vectors)");
     ATTRACTOR_THROW_UNLESS(r.created_batch >= 0 && r.created_batch < batches_seen,
                            Field(c, "created_batch") + " = " + std::to_string(r.created_batch) +
                                ": must be in [0, batches_seen = " + std::to_string(batches_seen) +
@@ -193,6 +394,7 @@ LearnerState StartLearner(const ModelFile& model, double n_points) {
     r.n = mix.priors(c) * n_points;
     r.mean = mix.means[static_cast<size_t>(c)];
     r.scatter = std::max(r.n - 1.0, 0.0) * mix.covariances[static_cast<size_t>(c)];
+    r.direction = DirectionFromModel(model.params, c, r.n);
     r.created_batch = 0;
     r.last_merged_batch = -1;
   }
@@ -205,21 +407,16 @@ LearnerState StartLearner(const FitResult& fit, const FitOptions& options) {
                          "StartLearner: the fit is " +
                              std::string(ToString(fit.summary.termination)) +
                              ", expected a stable model (" + fit.summary.message + ")");
-  ModelFile model;
-  model.params = fit.parameters;
-  model.metadata.method = options.method;
-  model.metadata.variant = fit.summary.optimize.variant_used;
-  model.metadata.seed = options.seed;
-  model.metadata.n_points = static_cast<std::uint64_t>(fit.summary.n_points);
-  model.metadata.metrics.fit_time_s = fit.summary.seconds_cluster + fit.summary.seconds_optimize;
-  if (fit.summary.train) {
-    model.metadata.metrics.rmse = fit.summary.train->rmse;
-    model.metadata.metrics.e_dot = fit.summary.train->e_dot;
-    model.metadata.metrics.dtwd = fit.summary.train->dtwd;
-    model.metadata.metrics.converged_fraction = fit.summary.train->converged_fraction;
-    model.metadata.metrics.max_final_distance = fit.summary.train->max_final_distance;
+  const ModelFile model = ModelFileFromFit(fit, options);
+  LearnerState state = StartLearner(model, static_cast<double>(fit.summary.n_points_clustered));
+  if (!fit.clustered.empty() && fit.labels.size() == static_cast<size_t>(fit.points.size())) {
+    for (ComponentRecord& r : state.components) r.direction.setZero();
+    for (int i : fit.clustered) {
+      const auto k = static_cast<size_t>(fit.labels[static_cast<size_t>(i)]);
+      AddDirection(state.components[k].direction, fit.points.velocity.col(i));
+    }
   }
-  return StartLearner(model, static_cast<double>(fit.summary.n_points));
+  return state;
 }
 
 ComponentMatching MatchComponents(const Mixture& existing, const Mixture& batch, double tau) {
@@ -278,7 +475,7 @@ void UpdateOptions::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(attractor_tolerance) && attractor_tolerance > 0.0 && attractor_tolerance <= 1.0,
       "UpdateOptions.attractor_tolerance = " + Num(attractor_tolerance) + ": must be in (0, 1]");
-  pcgmm.Validate();
+  clustering.Validate();
   // The variant and margin are the model's; check the rest with values that are always valid.
   OptimizeOptions o = optimize;
   o.variant = StabilityVariant::kO1;
@@ -341,8 +538,14 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   const PointSet points = Flatten(aligned.Subsample(options.subsample));
   summary.n_points = points.size();
 
-  // 1. PC-GMM on the batch alone.
-  const ClusterResult cluster = FitPcgmm(points, options.pcgmm);
+  // 1. PC-GMM on the batch alone, at the model's data-budget spacing when it has one (so that
+  //    every batch of a skill is clustered at the same resolution).
+  ClusteringOptions clustering = options.clustering;
+  if (clustering.budget.spacing <= 0.0 && state.model.metadata.clustering_spacing &&
+      *state.model.metadata.clustering_spacing > 0.0) {
+    clustering.budget.spacing = *state.model.metadata.clustering_spacing;
+  }
+  const ClusterResult cluster = Cluster(points, clustering);
   const auto t1 = Clock::now();
   summary.cluster = cluster.summary;
   summary.seconds_cluster = Seconds(t0, t1);
@@ -355,8 +558,13 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   const Mixture& new_mix = cluster.mixture;
   const int kb = new_mix.size();
   summary.k_batch = kb;
+  std::vector<int> clustered_labels;
+  clustered_labels.reserve(cluster.clustered.size());
+  for (int i : cluster.clustered)
+    clustered_labels.push_back(cluster.labels[static_cast<size_t>(i)]);
   const std::vector<ComponentRecord> batch_records =
-      BatchRecords(points, cluster.labels, kb, summary.batch);
+      BatchRecords(SelectPoints(points, cluster.clustered), clustered_labels, kb, summary.batch);
+  summary.n_points_clustered = static_cast<int>(cluster.clustered.size());
 
   // 2. One-to-one matching by bidirectional KL.
   summary.matching = MatchComponents(old.mixture, new_mix, options.tau);
@@ -379,7 +587,7 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
                                    new_mix.means[j], new_mix.covariances[j]);
     mix.means[i] = std::move(mean);
     mix.covariances[i] = 0.5 * (cov + cov.transpose());
-    records[i] = Combine(a, b.n, b.mean, b.scatter);
+    records[i] = Combine(a, b);
     records[i].last_merged_batch = summary.batch;
     MergedComponent mc;
     mc.model_index = p.existing;
@@ -439,7 +647,7 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
     summary.kept.push_back(kc);
   }
   mix.priors = PriorsFromCounts(records);
-  const int k1 = static_cast<int>(records.size());
+  int k1 = static_cast<int>(records.size());
   const auto t2 = Clock::now();
   summary.seconds_match = Seconds(t1, t2);
 
@@ -453,17 +661,9 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   }
   const bool any_free = std::find(free.begin(), free.end(), true) != free.end();
   if (any_free) {
-    OptimizeOptions o = options.optimize;
-    o.variant = old.lyapunov == LyapunovType::kQlf ? StabilityVariant::kO1 : StabilityVariant::kO3;
-    o.stability_margin = old.stability_margin;
-    KnownParameters known;
-    for (int k = 0; k < k0; ++k) {
-      if (free[static_cast<size_t>(k)]) continue;
-      known.fixed.push_back(k);
-      known.fixed_a.push_back(old.a[static_cast<size_t>(k)]);
-    }
-    if (o.variant == StabilityVariant::kO3) known.p = old.p;
-    OptimizeResult opt = OptimizeLpvDs(mix, points, old.attractor, o, known);
+    params.a.resize(static_cast<size_t>(k1), Eigen::MatrixXd::Zero(m, m));
+    params.b.resize(static_cast<size_t>(k1), Eigen::VectorXd::Zero(m));
+    const OptimizeResult opt = SolveFree(params, free, points, options.optimize, old);
     summary.optimize = opt.summary;
     summary.optimized = true;
     summary.seconds_optimize = Seconds(t2, Clock::now());
@@ -473,8 +673,6 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
                         ": the A_k solve failed: " + opt.summary.message;
       return Unchanged(state, std::move(summary), t0);
     }
-    params.a.resize(static_cast<size_t>(k1));
-    params.b.resize(static_cast<size_t>(k1));
     for (int k = 0; k < k1; ++k) {
       const auto sk = static_cast<size_t>(k);
       if (!free[sk]) continue;  // fixed: exactly the old A_k and b_k
@@ -483,7 +681,42 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
     }
   }
 
-  // 5. Verify: never return an unstable model as an update.
+  // 5. Consolidation: components of the updated model that one Gaussian explains better than
+  //    two (NIW Bayes factor > 1) and that move the same way are merged; those that hold batch
+  //    points get their A_k from the batch again, every other component fixed.
+  if (options.consolidate && k1 > 1) {
+    std::vector<bool> holds_batch(static_cast<size_t>(k1), false);
+    for (int k = 0; k < k1; ++k) {
+      const ComponentRecord& r = next.components[static_cast<size_t>(k)];
+      holds_batch[static_cast<size_t>(k)] =
+          r.created_batch == summary.batch || r.last_merged_batch == summary.batch;
+    }
+    summary.consolidated =
+        Consolidate(params, next.components, holds_batch, summary.batch, options.optimize);
+    k1 = static_cast<int>(next.components.size());
+    std::vector<bool> touched(static_cast<size_t>(k1), false);
+    bool any = false;
+    for (const ConsolidatedComponent& c : summary.consolidated) {
+      const auto k = static_cast<size_t>(c.result_index);
+      touched[k] = holds_batch[k];
+      any = any || touched[k];
+    }
+    if (any) {
+      const auto t3 = Clock::now();
+      const OptimizeResult opt = SolveFree(params, touched, points, options.optimize, old);
+      summary.seconds_optimize += Seconds(t3, Clock::now());
+      if (opt.summary.termination != OptimizeTermination::kFailed) {
+        for (int k = 0; k < k1; ++k) {
+          if (!touched[static_cast<size_t>(k)]) continue;
+          params.a[static_cast<size_t>(k)] = opt.parameters.a[static_cast<size_t>(k)];
+          params.b[static_cast<size_t>(k)] = -(params.a[static_cast<size_t>(k)] * old.attractor);
+        }
+        summary.reoptimized = true;
+      }
+    }
+  }
+
+  // 6. Verify: never return an unstable model as an update.
   summary.stability = CheckStability(params);
   summary.stable = summary.stability.stable;
   if (!summary.stable) {
@@ -502,12 +735,13 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   summary.termination = UpdateTermination::kUpdated;
   summary.k_after = k1;
   summary.seconds_total = Seconds(t0, Clock::now());
-  summary.message = "batch " + std::to_string(summary.batch) + ": K " + std::to_string(k0) +
-                    " -> " + std::to_string(k1) + " (batch K " + std::to_string(kb) + ": " +
-                    std::to_string(summary.merged.size()) + " merged, " +
-                    std::to_string(summary.added.size()) + " added; " +
-                    std::to_string(summary.kept.size()) + " kept), stable, worst eigenvalue " +
-                    Num(summary.stability.worst) + " (margin " + Num(old.stability_margin) + ")";
+  summary.message =
+      "batch " + std::to_string(summary.batch) + ": K " + std::to_string(k0) + " -> " +
+      std::to_string(k1) + " (batch K " + std::to_string(kb) + ": " +
+      std::to_string(summary.merged.size()) + " merged, " + std::to_string(summary.added.size()) +
+      " added; " + std::to_string(summary.kept.size()) + " kept; " +
+      std::to_string(summary.consolidated.size()) + " consolidated), stable, worst eigenvalue " +
+      Num(summary.stability.worst) + " (margin " + Num(old.stability_margin) + ")";
   return UpdateResult{std::move(next), std::move(summary), std::nullopt};
 }
 

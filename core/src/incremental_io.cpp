@@ -16,6 +16,7 @@
 #include "attractor/core/incremental.hpp"
 #include "attractor/core/model_io.hpp"
 #include "file_io_internal.hpp"
+#include "incremental_internal.hpp"
 
 namespace attractor::core {
 namespace {
@@ -44,6 +45,8 @@ pb::LearnerState ToProto(const LearnerState& state) {
     c->set_n(r.n);
     c->mutable_mean()->mutable_data()->Add(r.mean.data(), r.mean.data() + r.mean.size());
     WriteMatrix(r.scatter, c->mutable_scatter());
+    c->mutable_direction()->mutable_data()->Add(r.direction.data(),
+                                                r.direction.data() + r.direction.size());
     c->set_created_batch(r.created_batch);
     c->set_last_merged_batch(r.last_merged_batch);
   }
@@ -86,6 +89,15 @@ LearnerState FromProto(const pb::LearnerState& in, const LoadOptions& options,
                        " with " + std::to_string(m * m));
     }
     r.scatter = Eigen::Map<const RowMajorMatrix>(s.data().data(), m, m);
+    if (c.has_direction()) {
+      if (c.direction().data_size() != m) {
+        Fail(source, field + ".direction has " + std::to_string(c.direction().data_size()) +
+                         " values, expected M = " + std::to_string(m));
+      }
+      r.direction = Eigen::Map<const Eigen::VectorXd>(c.direction().data().data(), m);
+    } else if (k < out.model.params.size()) {
+      r.direction = internal::DirectionFromModel(out.model.params, k, r.n);
+    }
     r.created_batch = c.created_batch();
     r.last_merged_batch = c.last_merged_batch();
     out.components.push_back(std::move(r));

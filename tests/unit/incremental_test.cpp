@@ -82,7 +82,7 @@ FitOptions InitialFitOptions(StabilityVariant variant = StabilityVariant::kO1) {
   FitOptions o;
   o.optimize.variant = variant;
   o.subsample = 2;
-  o.seed = 1;
+  o.clustering.seed = 1;
   o.compute_train_metrics = false;
   return o;
 }
@@ -90,7 +90,7 @@ FitOptions InitialFitOptions(StabilityVariant variant = StabilityVariant::kO1) {
 UpdateOptions BatchOptions(std::uint64_t seed = 1) {
   UpdateOptions o;
   o.subsample = 2;
-  o.pcgmm.seed = seed;
+  o.clustering.seed = seed;
   return o;
 }
 
@@ -176,7 +176,8 @@ TEST(IncrementalUpdate, EveryUpdateIsGloballyStable) {
     EXPECT_EQ(r.summary.batch, static_cast<std::int64_t>(b + 1));
     EXPECT_EQ(r.state.batches_seen, static_cast<std::int64_t>(b + 2));
     EXPECT_EQ(r.summary.k_after, r.state.size());
-    EXPECT_EQ(r.summary.k_after, r.summary.k_before + static_cast<int>(r.summary.added.size()));
+    EXPECT_EQ(r.summary.k_after, r.summary.k_before + static_cast<int>(r.summary.added.size()) -
+                                     static_cast<int>(r.summary.consolidated.size()));
     EXPECT_EQ(r.summary.k_batch,
               static_cast<int>(r.summary.added.size() + r.summary.merged.size()));
     EXPECT_NO_THROW(r.state.Validate());
@@ -242,9 +243,13 @@ TEST(IncrementalUpdate, KeepsTheModelsOwnMarginWhateverTheBatchsRate) {
 // ---- Disjoint and repeated batches ----
 
 TEST(IncrementalUpdate, DisjointBatchAddsComponentsAndKeepsOldOnesUnchanged) {
+  // The KL merge alone: the consolidation may merge the appended components among themselves
+  // (its own tests below).
   const LearnerState state = InitialState(LeftDemos(0, 3));
   const int k0 = state.size();
-  const UpdateResult r = Update(state, RightDemos(10, 3), BatchOptions(2));
+  UpdateOptions o = BatchOptions(2);
+  o.consolidate = false;
+  const UpdateResult r = Update(state, RightDemos(10, 3), o);
   ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
   const UpdateSummary& s = r.summary;
   EXPECT_TRUE(s.merged.empty());
@@ -287,7 +292,9 @@ TEST(IncrementalUpdate, RepeatedBatchMergesInsteadOfAdding) {
   const int k0 = state.size();
   // The same demonstrations, clustered with the same seed: every batch component is an
   // existing one.
-  const UpdateResult r = Update(state, demos, BatchOptions(1));
+  UpdateOptions o = BatchOptions(1);
+  o.consolidate = false;
+  const UpdateResult r = Update(state, demos, o);
   ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
   const UpdateSummary& s = r.summary;
   EXPECT_EQ(s.k_after, k0);
@@ -325,12 +332,14 @@ TEST(IncrementalUpdate, RepeatedDemonstrationsClusteredAgainMergeAlmostEverythin
   const LearnerState state = InitialState(demos);
   int merged = 0, added = 0;
   for (std::uint64_t seed = 2; seed <= 7; ++seed) {
-    const UpdateResult r = Update(state, demos, BatchOptions(seed));
+    UpdateOptions o = BatchOptions(seed);
+    o.consolidate = false;  // the KL criterion alone
+    const UpdateResult r = Update(state, demos, o);
     ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
     EXPECT_LE(r.summary.k_after, state.size() + 1) << "seed " << seed << ": " << r.summary.message;
     EXPECT_GE(static_cast<int>(r.summary.merged.size()), r.summary.k_batch - 1)
         << "seed " << seed << ": " << r.summary.message;
-    EXPECT_NEAR(r.state.total_points(), state.total_points() + r.summary.n_points, 1e-6);
+    EXPECT_NEAR(r.state.total_points(), state.total_points() + r.summary.n_points_clustered, 1e-6);
     merged += static_cast<int>(r.summary.merged.size());
     added += static_cast<int>(r.summary.added.size());
   }
@@ -343,13 +352,21 @@ TEST(IncrementalUpdate, MergedComponentsCombineTheirStatisticsExactly) {
   const Demonstrations demos = LeftDemos(0, 3);
   const LearnerState state = InitialState(demos);
   const Demonstrations batch = LeftDemos(0, 3, 0.5);
-  const UpdateOptions o = BatchOptions(4);
+  UpdateOptions o = BatchOptions(4);
+  o.consolidate = false;  // the KL merge alone (consolidation has its own tests)
   const UpdateResult r = Update(state, batch, o);
   ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
   ASSERT_FALSE(r.summary.merged.empty());
-  const PointSet points = Flatten(batch.AlignEndpoints(Eigen::Vector2d::Zero()).Subsample(2));
-  const ClusterResult cluster = FitPcgmm(points, o.pcgmm);
+  // The batch is clustered at the model's data-budget spacing: the same points here.
+  const PointSet all_points = Flatten(batch.AlignEndpoints(Eigen::Vector2d::Zero()).Subsample(2));
+  ClusteringOptions co = o.clustering;
+  ASSERT_TRUE(state.model.metadata.clustering_spacing.has_value());
+  co.budget.spacing = *state.model.metadata.clustering_spacing;
+  const ClusterResult cluster = Cluster(all_points, co);
   ASSERT_EQ(cluster.mixture.size(), r.summary.k_batch);
+  const PointSet points = SelectPoints(all_points, cluster.clustered);
+  std::vector<int> labels;
+  for (int i : cluster.clustered) labels.push_back(cluster.labels[static_cast<size_t>(i)]);
   for (const MergedComponent& mc : r.summary.merged) {
     const ComponentRecord& before = state.components[static_cast<size_t>(mc.model_index)];
     SufficientStats u(2);
@@ -357,7 +374,7 @@ TEST(IncrementalUpdate, MergedComponentsCombineTheirStatisticsExactly) {
     u.sum = before.n * before.mean;
     u.outer = before.scatter + before.n * before.mean * before.mean.transpose();
     for (int i = 0; i < points.size(); ++i) {
-      if (cluster.labels[static_cast<size_t>(i)] == mc.batch_index) u.Add(points.position.col(i));
+      if (labels[static_cast<size_t>(i)] == mc.batch_index) u.Add(points.position.col(i));
     }
     const ComponentRecord& after = r.state.components[static_cast<size_t>(mc.model_index)];
     EXPECT_NEAR(after.n, u.n, 1e-9);
@@ -405,7 +422,10 @@ TEST(IncrementalUpdate, UsesOnlyTheNewBatch) {
   ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
   const int expected_points = Flatten(batch.Subsample(2)).size();
   EXPECT_EQ(r.summary.n_points, expected_points);
-  EXPECT_EQ(r.summary.cluster.n_points, expected_points);
+  // The clustering sees the data budget's points of the batch alone; the solve sees them all.
+  EXPECT_EQ(r.summary.cluster.n_input_points, expected_points);
+  EXPECT_EQ(r.summary.cluster.n_points, r.summary.n_points_clustered);
+  EXPECT_LT(r.summary.n_points_clustered, expected_points);
   EXPECT_EQ(r.summary.optimize.points, expected_points);
 }
 
@@ -525,7 +545,7 @@ TEST(IncrementalUpdate, RejectsInvalidOptions) {
   EXPECT_THAT(MessageOf([&] { Update(state, batch, o); }),
               HasSubstr("UpdateOptions.attractor_tolerance = 0: must be in (0, 1]"));
   o = UpdateOptions{};
-  o.pcgmm.alpha = -1.0;
+  o.clustering.pcgmm.alpha = -1.0;
   EXPECT_THAT(MessageOf([&] { Update(state, batch, o); }), HasSubstr("alpha"));
   o = UpdateOptions{};
   o.optimize.ridge = -1.0;
@@ -581,10 +601,12 @@ TEST(StartLearner, RebuildsStatisticsFromTheModel) {
   ASSERT_EQ(fit.summary.termination, FitTermination::kStable);
   const LearnerState s = StartLearner(fit, o);
   ASSERT_EQ(s.size(), fit.parameters.size());
-  EXPECT_NEAR(s.total_points(), fit.summary.n_points, 1e-9);
+  // The statistics are of the points clustered (the data budget's), not of all points fitted.
+  EXPECT_LT(fit.summary.n_points_clustered, fit.summary.n_points);
+  EXPECT_NEAR(s.total_points(), fit.summary.n_points_clustered, 1e-9);
   for (int k = 0; k < s.size(); ++k) {
     const ComponentRecord& r = s.components[static_cast<size_t>(k)];
-    EXPECT_NEAR(r.n, fit.parameters.mixture.priors(k) * fit.summary.n_points, 1e-9);
+    EXPECT_NEAR(r.n, fit.parameters.mixture.priors(k) * fit.summary.n_points_clustered, 1e-9);
     // PC-GMM priors are counts / N: the counts are integers.
     EXPECT_NEAR(r.n, std::round(r.n), 1e-9);
     EXPECT_EQ(r.mean, fit.parameters.mixture.means[static_cast<size_t>(k)]);
@@ -594,7 +616,22 @@ TEST(StartLearner, RebuildsStatisticsFromTheModel) {
     EXPECT_EQ(r.last_merged_batch, -1);
   }
   EXPECT_EQ(s.batches_seen, 1);
-  EXPECT_EQ(s.model.metadata.n_points, static_cast<std::uint64_t>(fit.summary.n_points));
+  EXPECT_EQ(s.model.metadata.n_points, static_cast<std::uint64_t>(fit.summary.n_points_clustered));
+  ASSERT_TRUE(s.model.metadata.clustering_spacing.has_value());
+  EXPECT_EQ(*s.model.metadata.clustering_spacing, fit.summary.cluster.budget_spacing);
+  // Directions: the exact sums of the unit velocities of each component's clustered points.
+  std::vector<Eigen::VectorXd> direction(static_cast<size_t>(s.size()), Eigen::VectorXd::Zero(2));
+  for (int i : fit.clustered) {
+    const Eigen::VectorXd v = fit.points.velocity.col(i);
+    if (v.norm() > 0.0)
+      direction[static_cast<size_t>(fit.labels[static_cast<size_t>(i)])] += v / v.norm();
+  }
+  for (int k = 0; k < s.size(); ++k) {
+    EXPECT_TRUE(s.components[static_cast<size_t>(k)].direction.isApprox(
+        direction[static_cast<size_t>(k)], 1e-12));
+    EXPECT_LE(direction[static_cast<size_t>(k)].norm(),
+              s.components[static_cast<size_t>(k)].n * (1.0 + 1e-12));
+  }
   EXPECT_THAT(MessageOf([&] { StartLearner(s.model, 0.5); }),
               HasSubstr("StartLearner: n_points = 0.5: must be >= K"));
   FitResult failed = fit;
@@ -674,7 +711,10 @@ TEST(LearnerStateStorage, LoadLearnerAlsoReadsAModelFile) {
     const std::string path = TempPath(std::string("model") + ext);
     SaveModel(expected.model, path);
     const LearnerState s = LoadLearner(path);
-    EXPECT_EQ(s.components, expected.components);
+    // A model file has no exact directions: they are rebuilt from the A_k, as StartLearner does.
+    const LearnerState from_model =
+        StartLearner(expected.model, static_cast<double>(expected.model.metadata.n_points));
+    EXPECT_EQ(s.components, from_model.components);
     EXPECT_EQ(s.model.params.mixture.priors, expected.model.params.mixture.priors);
     // A model file is not a learner state, and says so.
     EXPECT_THAT(MessageOf([&] { LoadLearnerState(path); }), HasSubstr(path + ": "));

@@ -50,6 +50,10 @@ struct ComponentRecord {
   Eigen::VectorXd mean;
   /// Scatter sum (x - mean)(x - mean)^T of those points, M x M, symmetric positive semidefinite.
   Eigen::MatrixXd scatter;
+  /// Sum of the unit velocities v/|v| of those points (directionless ones skipped), size M: the
+  /// component's mean direction of motion, which the consolidation compares. A state rebuilt
+  /// from a model file takes n_k times the unit vector of A_k (mu_k - x*).
+  Eigen::VectorXd direction;
   /// The batch that created the component: 0 is the initial fit, b the b-th update.
   std::int64_t created_batch = 0;
   /// The last batch merged into the component, -1 when none was.
@@ -88,8 +92,9 @@ struct LearnerState {
 /// point per component).
 LearnerState StartLearner(const ModelFile& model, double n_points);
 
-/// The learner state of FitModel's result (its parameters and n_points; metadata: method PC-GMM
-/// or as given, variant used, point count). @throws InvalidArgument unless fit is stable.
+/// The learner state of FitModel's result (ModelFileFromFit, and the statistics as
+/// StartLearner(model, n_points_clustered) rebuilds them, with each component's direction summed
+/// exactly over the points the fit clustered). @throws InvalidArgument unless fit is stable.
 LearnerState StartLearner(const FitResult& fit, const FitOptions& options);
 
 /// One matched pair of MatchComponents.
@@ -131,8 +136,20 @@ struct UpdateOptions {
   /// Re-estimate the A_k of merged components too (O1/O3 on the batch data, every other
   /// component fixed). Off keeps them, as the paper's reference does.
   bool reestimate_merged = false;
-  /// Clustering of the batch (PC-GMM), its seed included.
-  PcgmmOptions pcgmm;
+  /// Consolidation after the merge: the updated model's components are agglomerated while
+  /// some pair is better explained by one Gaussian than by two (NIW marginal likelihood of the
+  /// union over the product, computed exactly from the records, with the NIW prior a refit on
+  /// all the data would use) and the two move the same way (their velocities A_k (mu_k - x*)
+  /// within 90 degrees). The merged A_k is the count-weighted mean of the two (a convex
+  /// combination keeps the stability condition); a merged component that holds batch points
+  /// gets its A_k from the batch again, every other component fixed. Without it a one-demo
+  /// batch, cut into segments elsewhere than the model's, adds most of its components: K grew
+  /// 23.6 after 7 one-demo LASA batches against 6.8 for a refit; with it 7.3.
+  bool consolidate = true;
+  /// Clustering of the batch (method, data budget, seed). Unless clustering.budget.spacing is
+  /// set, the batch is clustered at the spacing recorded in the model
+  /// (ModelMetadata::clustering_spacing), so every batch of a skill gets the same resolution.
+  ClusteringOptions clustering;
   /// Learn from every subsample-th sample (and the last) of each demonstration. >= 1.
   int subsample = 1;
   /// Largest accepted distance between the batch's attractor (the mean of its final points) and
@@ -180,6 +197,23 @@ struct AddedComponent {
   std::string reason;  ///< E.g. "no existing component within tau = 1 (nearest 3: KL 4.2)".
 };
 
+/// Two components merged by the consolidation (UpdateOptions::consolidate), in the order done.
+struct ConsolidatedComponent {
+  int kept = 0;     ///< Index, in the model at that step, of the component that absorbed the other.
+  int removed = 0;  ///< Index of the absorbed one (> kept; later indices shift down by one).
+  /// Index of the merged component in the returned model.
+  int result_index = 0;
+  /// log p(union) - log p(kept) - log p(removed), NIW marginal likelihoods [nats], > 0.
+  double log_bayes_factor = 0.0;
+  /// Cosine of the angle between the two components' velocities at their means, > 0.
+  double cosine = 0.0;
+  double n_kept = 0.0;  ///< Points behind each before the merge.
+  double n_removed = 0.0;
+  /// The merged A_k was fitted to what the two A_k predict over their points (false: the solve
+  /// failed and it is their count-weighted mean, also stable).
+  bool a_fitted = false;
+};
+
 /// An existing component that no batch component merged into.
 struct KeptComponent {
   int model_index = 0;
@@ -203,13 +237,19 @@ struct UpdateSummary {
   /// The full divergence matrices (K_before x K_batch) behind the decisions.
   ComponentMatching matching;
   int n_demos = 0;
-  int n_points = 0;  ///< Batch points clustered and fitted (after sub-sampling).
+  int n_points = 0;            ///< Batch points fitted (after sub-sampling).
+  int n_points_clustered = 0;  ///< Batch points clustered (the data budget's).
   /// ||batch attractor - x*|| and the largest accepted value [position units].
   double attractor_offset = 0.0;
   double attractor_limit = 0.0;
   /// Whether an A_k solve ran (false when every batch component merged and nothing is
   /// re-estimated: the A_k are unchanged).
   bool optimized = false;
+  /// The consolidation's merges (indices of merged/added/kept above are those of the model
+  /// before it) and whether the A_k of consolidated components holding batch points were
+  /// solved again (a failed re-solve keeps their count-weighted means, which are stable).
+  std::vector<ConsolidatedComponent> consolidated;
+  bool reoptimized = false;
   /// The stability check of the new model (when clustering and the solve succeeded).
   bool stable = false;
   StabilityReport stability;
