@@ -5,6 +5,7 @@
 
 #include "attractor/core/clustering.hpp"
 #include "attractor/core/error.hpp"
+#include "clustering_file.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 
@@ -13,51 +14,18 @@ namespace {
 
 struct ClusterArgs {
   DataArgs data;
-  std::string method = "pcgmm";
-  std::uint64_t seed = 1;
-  int sweeps = 50;
-  double alpha = 2.0;
-  std::string rule = "paper";
-  int neighbors = 30;
+  ClusteringArgs clustering;
+  std::string out;
   bool json = false;
 };
 
 int RunCluster(const ClusterArgs& a) {
+  const core::ClusteringOptions options = MakeClusteringOptions(a.clustering);
   const core::Demonstrations demos = LoadDemos(a.data);
   const core::PointSet points = core::Flatten(demos);
-  const core::ClusterMethod method = core::ParseClusterMethod(a.method);
-  core::ClusterResult r;
-  switch (method) {
-    case core::ClusterMethod::kPcgmm: {
-      core::PcgmmOptions o;
-      o.seed = a.seed;
-      o.sweeps = a.sweeps;
-      o.alpha = a.alpha;
-      o.similarity.max_neighbors = a.neighbors;
-      if (a.rule == "paper") {
-        o.similarity.rule = core::LengthScaleRule::kPaper;
-      } else if (a.rule == "reference") {
-        o.similarity.rule = core::LengthScaleRule::kReference;
-      } else {
-        throw core::InvalidArgument("--rule '" + a.rule + "': expected paper or reference");
-      }
-      r = core::FitPcgmm(points, o);
-      break;
-    }
-    case core::ClusterMethod::kEm: {
-      core::EmOptions o;
-      o.seed = a.seed;
-      r = core::FitEmGmm(points, o);
-      break;
-    }
-    case core::ClusterMethod::kCrp: {
-      core::CrpOptions o;
-      o.seed = a.seed;
-      o.sweeps = a.sweeps;
-      r = core::FitCrpGmm(points, o);
-      break;
-    }
-  }
+  const core::ClusterMethod method = options.method;
+  const core::ClusterResult r = core::Cluster(points, options);
+  if (!a.out.empty()) WriteClusteringFile(a.out, ClusteringJson(points, r, options, a.data));
   const core::ClusterSummary& s = r.summary;
   if (a.json) {
     nlohmann::json j = MixtureJson(r.mixture);
@@ -66,7 +34,9 @@ int RunCluster(const ClusterArgs& a) {
     j["M"] = s.dim;
     j["n_points"] = s.n_points;
     j["n_demos"] = demos.size();
-    j["seed"] = a.seed;
+    j["seed"] = options.seed;
+    j["budget"] = BudgetJson(s);
+    j["out"] = a.out.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.out);
     j["iterations"] = s.iterations;
     j["map_iteration"] = s.map_iteration;
     j["log_posterior"] = s.log_posterior_map;
@@ -82,8 +52,11 @@ int RunCluster(const ClusterArgs& a) {
     return kExitOk;
   }
   std::printf("%s: %s\n", std::string(core::ToString(method)).c_str(), s.message.c_str());
-  std::printf("points %d (M = %d, %d demos), K = %d, log posterior %.6g\n", s.n_points, s.dim,
-              demos.size(), s.K, s.log_posterior_map);
+  std::printf(
+      "points %d of %d clustered (M = %d, %d demos; data budget spacing %.4g%s), K = %d, "
+      "log posterior %.6g\n",
+      s.n_points, s.n_input_points, s.dim, demos.size(), s.budget_spacing,
+      s.budget_capped ? ", widened to fit max_points" : "", s.K, s.log_posterior_map);
   std::printf("time: similarity %.3f s, %s %.3f s, finalize %.3f s, total %.3f s\n",
               s.seconds_similarity, method == core::ClusterMethod::kEm ? "EM" : "sampler",
               s.seconds_sampler, s.seconds_finalize, s.seconds_total);
@@ -100,6 +73,7 @@ int RunCluster(const ClusterArgs& a) {
     }
     std::printf("]\n");
   }
+  if (!a.out.empty()) std::printf("clustering written to %s\n", a.out.c_str());
   return kExitOk;
 }
 
@@ -117,13 +91,10 @@ void RegisterCluster(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<ClusterArgs>();
   CLI::App* cmd = app.add_subcommand("cluster", "Fit a Gaussian mixture to demonstrations");
   AddDataOptions(cmd, &args->data);
-  cmd->add_option("--method", args->method, "pcgmm (default), em or crp")
-      ->check(CLI::IsMember({"pcgmm", "em", "crp"}));
-  cmd->add_option("--seed", args->seed, "Random seed (same seed, same result)");
-  cmd->add_option("--sweeps", args->sweeps, "Gibbs sweeps (pcgmm, crp)")->check(CLI::PositiveNumber);
-  cmd->add_option("--alpha", args->alpha, "Concentration (pcgmm)");
-  cmd->add_option("--rule", args->rule, "Length-scale rule: paper or reference (pcgmm)");
-  cmd->add_option("--neighbors", args->neighbors, "Neighbour cap of the sparse similarity, 0 = none");
+  AddClusteringOptions(cmd, &args->clustering, "Random seed (same seed, same result)");
+  cmd->add_option("--out", args->out,
+                  "Write the clustering (every point's label and the mixture) as JSON; "
+                  "`attractorctl plot --clustering FILE` draws it");
   cmd->add_flag("--json", args->json, "Print one JSON object");
   cmd->callback([args, exit_code] { *exit_code = RunCluster(*args); });
 }

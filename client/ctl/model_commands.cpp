@@ -28,11 +28,12 @@ nlohmann::json MetricsJson(const core::Metrics& m) {
 }
 
 void PrintMetrics(const char* label, const core::Metrics& m) {
-  std::printf("%s: RMSE %.4g, e_dot %.4g, DTWD %.6g, converged %.0f%% (%d of %d), max final "
-              "distance %.4g, %d points\n",
-              label, m.rmse, m.e_dot, m.dtwd, 100.0 * m.converged_fraction,
-              static_cast<int>(std::lround(m.converged_fraction * m.n_trajectories)),
-              m.n_trajectories, m.max_final_distance, m.n_points);
+  std::printf(
+      "%s: RMSE %.4g, e_dot %.4g, DTWD %.6g, converged %.0f%% (%d of %d), max final "
+      "distance %.4g, %d points\n",
+      label, m.rmse, m.e_dot, m.dtwd, 100.0 * m.converged_fraction,
+      static_cast<int>(std::lround(m.converged_fraction * m.n_trajectories)), m.n_trajectories,
+      m.max_final_distance, m.n_points);
 }
 
 std::string ShortNumber(double value) {
@@ -50,10 +51,9 @@ std::int64_t NowUnixMs() {
 // ---- fit ----
 struct FitArgs {
   DataArgs data;
-  std::string method = "pcgmm";
+  ClusteringArgs clustering;
   std::string variant = "o3";
   std::optional<double> eps;  // unset: relative to the data's rate (OptimizeOptions)
-  std::uint64_t seed = 1;
   std::string out;
   std::string skill;
   bool json = false;
@@ -65,10 +65,9 @@ int RunFit(const FitArgs& a) {
   full.subsample = 1;
   const core::Demonstrations demos = LoadDemos(full);
   core::FitOptions o;
-  o.method = core::ParseClusterMethod(a.method);
+  o.clustering = MakeClusteringOptions(a.clustering);
   o.optimize.variant = core::ParseStabilityVariant(a.variant);
   o.optimize.stability_margin = a.eps;
-  o.seed = a.seed;
   o.subsample = a.data.subsample;
   const core::FitResult r = core::FitModel(demos, o);
   const core::FitSummary& s = r.summary;
@@ -77,23 +76,11 @@ int RunFit(const FitArgs& a) {
     return kExitFailed;
   }
   const bool stable = s.termination == core::FitTermination::kStable;
+  const std::string method(core::ToString(o.clustering.method));
   if (stable) {
-    core::ModelFile file;
-    file.params = r.parameters;
+    core::ModelFile file = core::ModelFileFromFit(r, o);
     file.metadata.skill = a.skill;
     file.metadata.created_at_unix_ms = NowUnixMs();
-    file.metadata.method = o.method;
-    file.metadata.variant = s.optimize.variant_used;
-    file.metadata.seed = a.seed;
-    file.metadata.n_points = static_cast<std::uint64_t>(s.n_points);
-    file.metadata.metrics.fit_time_s = s.seconds_cluster + s.seconds_optimize;
-    if (s.train) {
-      file.metadata.metrics.rmse = s.train->rmse;
-      file.metadata.metrics.e_dot = s.train->e_dot;
-      file.metadata.metrics.dtwd = s.train->dtwd;
-      file.metadata.metrics.converged_fraction = s.train->converged_fraction;
-      file.metadata.metrics.max_final_distance = s.train->max_final_distance;
-    }
     file.metadata.notes = "attractorctl fit --data " + a.data.path +
                           (a.data.demos.empty() ? "" : " --demos " + a.data.demos) +
                           " --subsample " + std::to_string(a.data.subsample);
@@ -102,7 +89,7 @@ int RunFit(const FitArgs& a) {
   if (a.json) {
     nlohmann::json j{{"K", r.parameters.size()},
                      {"M", r.parameters.dim()},
-                     {"method", a.method},
+                     {"method", method},
                      {"variant", std::string(core::ToString(s.optimize.variant_used))},
                      {"variant_requested", a.variant},
                      {"stable", stable},
@@ -111,7 +98,9 @@ int RunFit(const FitArgs& a) {
                      {"attractor", ToJson(r.parameters.attractor)},
                      {"n_points", s.n_points},
                      {"n_demos", s.n_demos},
-                     {"seed", a.seed},
+                     {"seed", o.clustering.seed},
+                     {"n_points_clustered", s.n_points_clustered},
+                     {"budget", BudgetJson(s.cluster)},
                      {"seconds_cluster", s.seconds_cluster},
                      {"seconds_optimize", s.seconds_optimize},
                      {"seconds_metrics", s.seconds_metrics},
@@ -123,12 +112,16 @@ int RunFit(const FitArgs& a) {
     std::cout << j.dump() << "\n";
   } else {
     std::printf("%s\n", s.message.c_str());
-    std::printf("clustering (%s): K = %d from %d points of %d demos in %.3f s\n", a.method.c_str(),
-                s.cluster.K, s.n_points, s.n_demos, s.seconds_cluster);
-    std::printf("optimization (%s): %s, %d iterations, %.3f s; worst eigenvalue %.4g (margin %.3g)\n",
-                std::string(core::ToString(s.optimize.variant_used)).c_str(),
-                s.optimize.solver_status.c_str(), s.optimize.iterations, s.seconds_optimize,
-                s.stability.worst, r.parameters.stability_margin);
+    std::printf(
+        "clustering (%s): K = %d from %d of %d points of %d demos (data budget spacing "
+        "%.4g) in %.3f s\n",
+        method.c_str(), s.cluster.K, s.n_points_clustered, s.n_points, s.n_demos,
+        s.cluster.budget_spacing, s.seconds_cluster);
+    std::printf(
+        "optimization (%s): %s, %d iterations, %.3f s; worst eigenvalue %.4g (margin %.3g)\n",
+        std::string(core::ToString(s.optimize.variant_used)).c_str(),
+        s.optimize.solver_status.c_str(), s.optimize.iterations, s.seconds_optimize,
+        s.stability.worst, r.parameters.stability_margin);
     if (s.train) PrintMetrics("train", *s.train);
     if (stable) {
       std::printf("model written to %s\n", a.out.c_str());
@@ -232,8 +225,8 @@ int RunShow(const ShowArgs& a) {
     return kExitOk;
   }
   const core::LpvDsParameters& p = f.params;
-  std::printf("model %s: M = %d, K = %d, %s, margin %.3g, %s\n", a.model.c_str(), p.dim(),
-              p.size(), std::string(core::ToString(p.lyapunov)).c_str(), p.stability_margin,
+  std::printf("model %s: M = %d, K = %d, %s, margin %.3g, %s\n", a.model.c_str(), p.dim(), p.size(),
+              std::string(core::ToString(p.lyapunov)).c_str(), p.stability_margin,
               j["stable"].get<bool>() ? "stable" : "NOT STABLE");
   if (!f.metadata.skill.empty()) {
     std::printf("skill %s, version %llu (parent %llu)\n", f.metadata.skill.c_str(),
@@ -272,8 +265,6 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
     auto args = std::make_shared<FitArgs>();
     CLI::App* cmd = app.add_subcommand("fit", "Learn a stable LPV-DS from demonstrations");
     AddDataOptions(cmd, &args->data);
-    cmd->add_option("--method", args->method, "Clustering: pcgmm (default), em or crp")
-        ->check(CLI::IsMember({"pcgmm", "em", "crp"}));
     cmd->add_option("--variant", args->variant, "o1 (QLF), o3 (P-QLF, default) or o2")
         ->check(CLI::IsMember({"o1", "o2", "o3"}));
     cmd->add_option("--eps", args->eps,
@@ -281,7 +272,7 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
                         ShortNumber(core::kDefaultRelativeStabilityMargin) +
                         " x the data's rate rms|v| / rms|x - x*|")
         ->check(CLI::PositiveNumber);
-    cmd->add_option("--seed", args->seed, "Random seed of the clustering");
+    AddClusteringOptions(cmd, &args->clustering, "Random seed of the clustering");
     cmd->add_option("--skill", args->skill, "Skill name stored in the model");
     cmd->add_option("--out", args->out, "Model file: .pb (binary) or .json")->required();
     cmd->add_flag("--json", args->json, "Print one JSON object");
@@ -316,8 +307,9 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
       } else if (!args->skill.empty()) {
         *exit_code = RunDaemonShow(*globals, args->skill, args->version, args->json);
       } else {
-        throw core::InvalidArgument("show: give --model FILE (a model file) or SKILL (ask the "
-                                    "daemon)");
+        throw core::InvalidArgument(
+            "show: give --model FILE (a model file) or SKILL (ask the "
+            "daemon)");
       }
     });
   }

@@ -28,7 +28,9 @@ int RunPlot(const PlotArgs& a) {
   std::optional<core::Demonstrations> demos;
   if (!a.data.path.empty()) demos = LoadDemos(a.data).AlignEndpoints(file.params.attractor);
   core::PlotOptions o;
-  o.title = !a.title.empty() ? a.title : !file.metadata.skill.empty() ? file.metadata.skill : a.model;
+  o.title = !a.title.empty()               ? a.title
+            : !file.metadata.skill.empty() ? file.metadata.skill
+                                           : a.model;
   if (file.metadata.variant) o.title += ", " + std::string(core::ToString(*file.metadata.variant));
   if (!core::CheckStability(file.params).stable) o.subtitle = "NOT STABLE";
   o.sigma = a.sigma;

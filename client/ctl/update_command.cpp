@@ -21,7 +21,7 @@ struct UpdateArgs {
   std::string model;
   DataArgs data;
   double tau = 1.0;
-  std::uint64_t seed = 1;
+  ClusteringArgs clustering;
   bool reestimate_merged = false;
   std::string out;
   std::string state_out;
@@ -78,6 +78,8 @@ nlohmann::json SummaryJson(const core::UpdateSummary& s) {
           {"optimized", s.optimized},
           {"solver_status", s.optimize.solver_status},
           {"n_points", s.n_points},
+          {"n_points_clustered", s.n_points_clustered},
+          {"budget", BudgetJson(s.cluster)},
           {"n_demos", s.n_demos},
           {"attractor_offset", s.attractor_offset},
           {"attractor_limit", s.attractor_limit},
@@ -90,9 +92,10 @@ nlohmann::json SummaryJson(const core::UpdateSummary& s) {
 void PrintSummary(const core::UpdateSummary& s) {
   std::printf("%s\n", s.message.c_str());
   std::printf(
-      "batch: %d points of %d demos, PC-GMM K = %d in %.3f s; attractor offset %.4g "
-      "(limit %.4g)\n",
-      s.n_points, s.n_demos, s.k_batch, s.seconds_cluster, s.attractor_offset, s.attractor_limit);
+      "batch: %d points of %d demos (%d clustered, data budget spacing %.4g), K = %d in %.3f s; "
+      "attractor offset %.4g (limit %.4g)\n",
+      s.n_points, s.n_demos, s.n_points_clustered, s.cluster.budget_spacing, s.k_batch,
+      s.seconds_cluster, s.attractor_offset, s.attractor_limit);
   for (const core::MergedComponent& m : s.merged) {
     std::printf(
         "  merged: batch %d into component %d (KL old||new %.4g, new||old %.4g; n %.0f + "
@@ -126,7 +129,7 @@ int RunUpdate(const UpdateArgs& a) {
   core::UpdateOptions o;
   o.tau = a.tau;
   o.subsample = a.data.subsample;
-  o.pcgmm.seed = a.seed;
+  o.clustering = MakeClusteringOptions(a.clustering);
   o.reestimate_merged = a.reestimate_merged;
   const core::UpdateResult r = core::Update(state, demos, o);
   const core::UpdateSummary& s = r.summary;
@@ -134,7 +137,7 @@ int RunUpdate(const UpdateArgs& a) {
   if (updated) {
     core::ModelFile file = r.state.model;
     file.metadata.created_at_unix_ms = NowUnixMs();
-    file.metadata.seed = a.seed;
+    file.metadata.seed = a.clustering.seed;
     file.metadata.metrics.fit_time_s = s.seconds_total;
     file.metadata.notes = "attractorctl update --model " + a.model + " --data " + a.data.path +
                           (a.data.demos.empty() ? "" : " --demos " + a.data.demos) +
@@ -149,7 +152,7 @@ int RunUpdate(const UpdateArgs& a) {
   }
   if (a.json) {
     nlohmann::json j = SummaryJson(s);
-    j["seed"] = a.seed;
+    j["seed"] = a.clustering.seed;
     j["tau"] = a.tau;
     j["out"] = updated ? nlohmann::json(a.out) : nlohmann::json(nullptr);
     j["state_out"] =
@@ -183,7 +186,7 @@ void RegisterUpdate(CLI::App& app, int* exit_code) {
                   "KL threshold: a new component merges with an existing one when either KL "
                   "divergence is below it (default 1)")
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--seed", args->seed, "Random seed of the batch's PC-GMM");
+  AddClusteringOptions(cmd, &args->clustering, "Random seed of the batch's clustering (default 1)");
   cmd->add_flag("--reestimate-merged", args->reestimate_merged,
                 "Also re-estimate the A_k of merged components on the batch");
   cmd->add_option("--out", args->out, "Updated model file: .pb (binary) or .json")->required();

@@ -110,10 +110,14 @@ json Daemon::Impl::StatusJson() {
   const std::size_t first = timings.size() > 20 ? timings.size() - 20 : 0;
   for (std::size_t i = first; i < timings.size(); ++i) {
     const VersionTiming& t = timings[i];
-    recent.push_back(json{{"skill", t.skill},       {"version", t.version},
-                          {"batch", t.batch},       {"validate_s", t.validate_s},
-                          {"persist_s", t.persist_s}, {"queued_s", t.queued_s},
-                          {"learn_s", t.learn_s},   {"store_s", t.store_s},
+    recent.push_back(json{{"skill", t.skill},
+                          {"version", t.version},
+                          {"batch", t.batch},
+                          {"validate_s", t.validate_s},
+                          {"persist_s", t.persist_s},
+                          {"queued_s", t.queued_s},
+                          {"learn_s", t.learn_s},
+                          {"store_s", t.store_s},
                           {"publish_s", t.publish_s}});
   }
   return json{{"daemon_id", config.daemon_id},
@@ -132,8 +136,9 @@ json Daemon::Impl::StatusJson() {
 }
 
 void Daemon::Impl::AdminLoop() {
-  Serve(request_reader, "admin", [this](const Request& request) { HandleRequest(request); },
-        [this](const Request&, const char* error) { NoteError(std::string("admin: ") + error); });
+  Serve(
+      request_reader, "admin", [this](const Request& request) { HandleRequest(request); },
+      [this](const Request&, const char* error) { NoteError(std::string("admin: ") + error); });
 }
 
 void Daemon::Impl::Reply(const RequestKey& key, ReplyData data) {
@@ -212,14 +217,16 @@ std::optional<ReplyData> Daemon::Impl::Dispatch(const Request& request, const Re
       return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what());
     }
     if (!store.GetSkill(skill)) {
-      return Error(attractor_msg_ADMIN_STATUS_NOT_FOUND, "skill = \"" + skill + "\": no such skill");
+      return Error(attractor_msg_ADMIN_STATUS_NOT_FOUND,
+                   "skill = \"" + skill + "\": no such skill");
     }
     return std::nullopt;
   };
   auto active_json = [&](const std::string& what) {
     const std::optional<SkillInfo> info = store.GetSkill(skill);
     const std::int64_t active = info && info->active_version ? *info->active_version : 0;
-    return Ok(what, json{{"skill", skill}, {"active_version", active},
+    return Ok(what, json{{"skill", skill},
+                         {"active_version", active},
                          {"pinned", info ? info->pinned : false}});
   };
   // The version a verb names: 0 = the active one.
@@ -255,7 +262,8 @@ std::optional<ReplyData> Daemon::Impl::Dispatch(const Request& request, const Re
     case attractor_msg_ADMIN_VERB_LIST_VERSIONS: {
       if (auto e = need_skill()) return e;
       json list = json::array();
-      for (const ModelVersionInfo& info : store.ListVersions(skill)) list.push_back(VersionJson(info));
+      for (const ModelVersionInfo& info : store.ListVersions(skill))
+        list.push_back(VersionJson(info));
       return Ok(std::to_string(list.size()) + " version(s)",
                 json{{"skill", skill}, {"versions", std::move(list)}});
     }
@@ -270,9 +278,9 @@ std::optional<ReplyData> Daemon::Impl::Dispatch(const Request& request, const Re
       }
       const std::optional<ModelVersion> stored = store.GetVersion(skill, *v);
       if (!stored) {
-        return Error(attractor_msg_ADMIN_STATUS_NOT_FOUND,
-                     "version = " + std::to_string(*v) + ": skill \"" + skill +
-                         "\" has no such version");
+        return Error(
+            attractor_msg_ADMIN_STATUS_NOT_FOUND,
+            "version = " + std::to_string(*v) + ": skill \"" + skill + "\" has no such version");
       }
       json doc = VersionJson(stored->info);
       core::LoadOptions lenient;
@@ -317,8 +325,10 @@ std::optional<ReplyData> Daemon::Impl::Dispatch(const Request& request, const Re
       json learned = json::array();
       for (const BatchRecord& b : store.ListBatches(skill)) {
         if (b.model_version && *b.model_version == *v) {
-          learned.push_back(json{{"robot", b.key.robot}, {"epoch", b.key.epoch},
-                                 {"sequence", b.key.sequence}, {"status", ToString(b.status)}});
+          learned.push_back(json{{"robot", b.key.robot},
+                                 {"epoch", b.key.epoch},
+                                 {"sequence", b.key.sequence},
+                                 {"status", ToString(b.status)}});
         }
       }
       doc["learned_batches"] = std::move(learned);
@@ -404,8 +414,8 @@ std::optional<ReplyData> Daemon::Impl::Dispatch(const Request& request, const Re
         }
         {
           std::lock_guard lock(mu);
-          if (auto it = skills.find(skill); it != skills.end() && it->second.dim &&
-                                            *it->second.dim != model.params.dim()) {
+          if (auto it = skills.find(skill);
+              it != skills.end() && it->second.dim && *it->second.dim != model.params.dim()) {
             return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
                          "payload: dim = " + std::to_string(model.params.dim()) + ": skill \"" +
                              skill + "\" has dimension " + std::to_string(*it->second.dim));
@@ -439,9 +449,9 @@ std::optional<ReplyData> Daemon::Impl::Dispatch(const Request& request, const Re
       return std::nullopt;
     }
   }
-  return Error(attractor_msg_ADMIN_STATUS_UNIMPLEMENTED,
-               "verb = " + std::to_string(static_cast<int>(request.verb)) +
-                   ": unknown to this daemon");
+  return Error(
+      attractor_msg_ADMIN_STATUS_UNIMPLEMENTED,
+      "verb = " + std::to_string(static_cast<int>(request.verb)) + ": unknown to this daemon");
 }
 
 // Runs on the skill's learning worker, so that it is ordered with the skill's batches.
@@ -524,11 +534,12 @@ void Daemon::Impl::RunJob(const std::string& skill, SkillJob job) {
         }
         const std::optional<SkillInfo> info = store.GetSkill(skill);
         const std::int64_t next = info && info->latest_version ? *info->latest_version + 1 : 1;
-        core::ModelFile file = FitModelFile(fit, options);
+        core::ModelFile file = core::ModelFileFromFit(fit, options);
         core::ModelMetadata& m = file.metadata;
         m.skill = skill;
         m.version = static_cast<std::uint64_t>(next);
-        m.parent_version = static_cast<std::uint64_t>(info && info->active_version ? *info->active_version : 0);
+        m.parent_version =
+            static_cast<std::uint64_t>(info && info->active_version ? *info->active_version : 0);
         m.created_at_unix_ms = dds::UnixMillisNow();
         m.notes = "refit from " + std::to_string(batches.size()) + " batch(es)";
         NewModelVersion nv;

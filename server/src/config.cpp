@@ -23,7 +23,7 @@ std::string Num(double value) {
   return out.str();
 }
 
-constexpr std::array<std::string_view, 7> kLogLevels = {"trace", "debug", "info",    "warn",
+constexpr std::array<std::string_view, 7> kLogLevels = {"trace", "debug",    "info", "warn",
                                                         "error", "critical", "off"};
 
 class Reader {
@@ -101,13 +101,12 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(level_ok, "log_level = \"" + log_level +
                                        "\": must be one of trace, debug, info, warn, error, "
                                        "critical, off");
-  ATTRACTOR_THROW_UNLESS(std::isfinite(status_period_s) && status_period_s >= 0.01 &&
-                             status_period_s <= 3600,
-                         "status_period_s = " + Num(status_period_s) +
-                             ": must be in [0.01, 3600] seconds");
-  ATTRACTOR_THROW_UNLESS(admin_reply_cache >= 1 && admin_reply_cache <= 100000,
-                         "admin_reply_cache = " + std::to_string(admin_reply_cache) +
-                             ": must be in [1, 100000]");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(status_period_s) && status_period_s >= 0.01 && status_period_s <= 3600,
+      "status_period_s = " + Num(status_period_s) + ": must be in [0.01, 3600] seconds");
+  ATTRACTOR_THROW_UNLESS(
+      admin_reply_cache >= 1 && admin_reply_cache <= 100000,
+      "admin_reply_cache = " + std::to_string(admin_reply_cache) + ": must be in [1, 100000]");
   try {
     limits.Validate();
   } catch (const core::InvalidArgument& e) {
@@ -120,8 +119,8 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       l.variant == core::StabilityVariant::kO1 || l.variant == core::StabilityVariant::kO3,
       "learning.variant = " + std::string(core::ToString(l.variant)) + ": must be o1 or o3");
-  ATTRACTOR_THROW_UNLESS(l.subsample >= 1, "learning.subsample = " + std::to_string(l.subsample) +
-                                               ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(l.subsample >= 1,
+                         "learning.subsample = " + std::to_string(l.subsample) + ": must be >= 1");
   ATTRACTOR_THROW_UNLESS(std::isfinite(l.tau) && l.tau > 0,
                          "learning.tau = " + Num(l.tau) + ": must be > 0");
   if (l.stability_margin) {
@@ -129,17 +128,22 @@ void DaemonConfig::Validate() const {
                            "learning.stability_margin = " + Num(*l.stability_margin) +
                                ": must be > 0 (or absent for the default)");
   }
-  ATTRACTOR_THROW_UNLESS(std::isfinite(l.relative_stability_margin) &&
-                             l.relative_stability_margin > 0,
-                         "learning.relative_stability_margin = " +
-                             Num(l.relative_stability_margin) + ": must be > 0");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(l.relative_stability_margin) && l.relative_stability_margin > 0,
+      "learning.relative_stability_margin = " + Num(l.relative_stability_margin) + ": must be > 0");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(l.attractor_tolerance) && l.attractor_tolerance > 0 &&
           l.attractor_tolerance <= 1,
       "learning.attractor_tolerance = " + Num(l.attractor_tolerance) + ": must be in (0, 1]");
-  ATTRACTOR_THROW_UNLESS(l.workers >= 1 && l.workers <= 64,
-                         "learning.workers = " + std::to_string(l.workers) +
-                             ": must be in [1, 64]");
+  ATTRACTOR_THROW_UNLESS(
+      l.workers >= 1 && l.workers <= 64,
+      "learning.workers = " + std::to_string(l.workers) + ": must be in [1, 64]");
+  ATTRACTOR_THROW_UNLESS(
+      l.clustering.method == core::ClusterMethod::kPcgmm,
+      "learning.clustering.method = " + std::string(core::ToString(l.clustering.method)) +
+          ": must be pcgmm (the daemon learns PC-GMM models)");
+  core::ValidateClusteringOptions(l.clustering,
+                                  core::OptionSpelling{"learning.clustering.", false});
 }
 
 std::string DaemonConfig::ToYaml() const {
@@ -175,6 +179,12 @@ std::string DaemonConfig::ToYaml() const {
       << learning.relative_stability_margin;
   out << YAML::Key << "attractor_tolerance" << YAML::Value << learning.attractor_tolerance;
   out << YAML::Key << "workers" << YAML::Value << learning.workers;
+  out << YAML::Key << "clustering" << YAML::Value << YAML::BeginMap;
+  for (const auto& option : core::ClusteringOptionTable()) {
+    out << YAML::Key << std::string(option.name) << YAML::Value
+        << core::GetClusteringOption(learning.clustering, option.name);
+  }
+  out << YAML::EndMap;
   out << YAML::EndMap;
   out << YAML::EndMap;
   return out.c_str();
@@ -182,11 +192,11 @@ std::string DaemonConfig::ToYaml() const {
 
 core::FitOptions DaemonConfig::MakeFitOptions(std::optional<core::StabilityVariant> variant) const {
   core::FitOptions o;
-  o.method = core::ClusterMethod::kPcgmm;
+  o.clustering = learning.clustering;
+  o.clustering.seed = learning.seed;
   o.optimize.variant = variant.value_or(learning.variant);
   if (learning.stability_margin) o.optimize.stability_margin = *learning.stability_margin;
   o.optimize.relative_stability_margin = learning.relative_stability_margin;
-  o.seed = learning.seed;
   o.subsample = learning.subsample;
   return o;
 }
@@ -194,7 +204,8 @@ core::FitOptions DaemonConfig::MakeFitOptions(std::optional<core::StabilityVaria
 core::UpdateOptions DaemonConfig::MakeUpdateOptions() const {
   core::UpdateOptions o;
   o.tau = learning.tau;
-  o.pcgmm.seed = learning.seed;
+  o.clustering = learning.clustering;
+  o.clustering.seed = learning.seed;
   o.subsample = learning.subsample;
   o.attractor_tolerance = learning.attractor_tolerance;
   return o;
@@ -228,8 +239,8 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   r.Get(root, "admin_reply_cache", "admin_reply_cache", config.admin_reply_cache);
   if (const YAML::Node limits = root["limits"]) {
     r.CheckKeys(limits, "limits",
-                {"max_dim", "max_trajectories", "max_samples_per_trajectory",
-                 "max_total_samples", "min_samples"});
+                {"max_dim", "max_trajectories", "max_samples_per_trajectory", "max_total_samples",
+                 "min_samples"});
     dds::BatchLimits& l = config.limits;
     r.Get(limits, "max_dim", "limits.max_dim", l.max_dim);
     r.Get(limits, "max_trajectories", "limits.max_trajectories", l.max_trajectories);
@@ -241,7 +252,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   if (const YAML::Node learning = root["learning"]) {
     r.CheckKeys(learning, "learning",
                 {"variant", "seed", "subsample", "tau", "stability_margin",
-                 "relative_stability_margin", "attractor_tolerance", "workers"});
+                 "relative_stability_margin", "attractor_tolerance", "workers", "clustering"});
     LearningConfig& l = config.learning;
     if (learning["variant"]) {
       r.Get(learning, "variant", "learning.variant", text);
@@ -265,9 +276,25 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
     }
     r.Get(learning, "relative_stability_margin", "learning.relative_stability_margin",
           l.relative_stability_margin);
-    r.Get(learning, "attractor_tolerance", "learning.attractor_tolerance",
-          l.attractor_tolerance);
+    r.Get(learning, "attractor_tolerance", "learning.attractor_tolerance", l.attractor_tolerance);
     r.Get(learning, "workers", "learning.workers", l.workers);
+    if (const YAML::Node clustering = learning["clustering"]) {
+      std::set<std::string> known;
+      for (const auto& option : core::ClusteringOptionTable()) known.emplace(option.name);
+      r.CheckKeys(clustering, "learning.clustering", known);
+      for (const auto& entry : clustering) {
+        const std::string key = entry.first.as<std::string>();
+        if (!entry.second.IsScalar()) {
+          r.Fail(entry.second, "learning.clustering." + key + ": must be a single value");
+        }
+        try {
+          core::SetClusteringOption(l.clustering, key, entry.second.Scalar(),
+                                    core::OptionSpelling{"learning.clustering.", false});
+        } catch (const core::InvalidArgument& e) {
+          r.Fail(entry.second, e.what());
+        }
+      }
+    }
   }
 }
 

@@ -19,7 +19,8 @@ namespace {
 using Batch = attractor_msg_DemonstrationBatch;
 
 constexpr std::size_t kMaxTimings = 1000;
-constexpr std::uint64_t kMaxKey = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+constexpr std::uint64_t kMaxKey =
+    static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
 
 std::string Vec(const Eigen::VectorXd& v) {
   std::ostringstream out;
@@ -39,7 +40,8 @@ std::string Num(double value) {
 
 /// Diagonal of the bounding box of every position of the demonstrations.
 double Extent(const core::Demonstrations& demos) {
-  Eigen::VectorXd lo = Eigen::VectorXd::Constant(demos.dim(), std::numeric_limits<double>::infinity());
+  Eigen::VectorXd lo =
+      Eigen::VectorXd::Constant(demos.dim(), std::numeric_limits<double>::infinity());
   Eigen::VectorXd hi = -lo;
   for (const core::Trajectory& t : demos.trajectories()) {
     lo = lo.cwiseMin(t.position.rowwise().minCoeff());
@@ -47,7 +49,6 @@ double Extent(const core::Demonstrations& demos) {
   }
   return (hi - lo).norm();
 }
-
 
 void Stamp(core::ModelMetadata& m, const std::string& skill, std::int64_t version,
            std::optional<std::int64_t> parent) {
@@ -59,28 +60,9 @@ void Stamp(core::ModelMetadata& m, const std::string& skill, std::int64_t versio
 
 }  // namespace
 
-core::ModelFile FitModelFile(const core::FitResult& fit, const core::FitOptions& options) {
-  core::ModelFile file;
-  file.params = fit.parameters;
-  core::ModelMetadata& m = file.metadata;
-  m.method = options.method;
-  m.variant = fit.summary.optimize.variant_used;
-  m.seed = options.seed;
-  m.n_points = static_cast<std::uint64_t>(fit.summary.n_points);
-  m.metrics.fit_time_s = fit.summary.seconds_cluster + fit.summary.seconds_optimize;
-  if (fit.summary.train) {
-    m.metrics.rmse = fit.summary.train->rmse;
-    m.metrics.e_dot = fit.summary.train->e_dot;
-    m.metrics.dtwd = fit.summary.train->dtwd;
-    m.metrics.converged_fraction = fit.summary.train->converged_fraction;
-    m.metrics.max_final_distance = fit.summary.train->max_final_distance;
-  }
-  return file;
-}
-
 std::string FormatTime(std::int64_t unix_ms) {
-  const std::time_t seconds = static_cast<std::time_t>(unix_ms >= 0 ? unix_ms / 1000
-                                                                    : (unix_ms - 999) / 1000);
+  const std::time_t seconds =
+      static_cast<std::time_t>(unix_ms >= 0 ? unix_ms / 1000 : (unix_ms - 999) / 1000);
   const int ms = static_cast<int>(unix_ms - static_cast<std::int64_t>(seconds) * 1000);
   std::tm tm{};
   gmtime_r(&seconds, &tm);
@@ -255,14 +237,15 @@ void Daemon::Impl::MarkStatusDirty() {
 // ---- Ingest ----------------------------------------------------------------------------------
 
 void Daemon::Impl::IngestLoop() {
-  Serve(batch_reader, "ingest", [this](const Batch& msg) { IngestSample(msg); },
-        [this](const Batch& msg, const char* error) {
-          // A store failure: the batch is not acknowledged, so its producer re-sends it.
-          NoteError("ingest of batch " +
-                    dds::BatchLabel(dds::View(msg.skill), dds::View(msg.robot), msg.epoch,
-                                    msg.sequence_number) +
-                    " failed, not acknowledged: " + error);
-        });
+  Serve(
+      batch_reader, "ingest", [this](const Batch& msg) { IngestSample(msg); },
+      [this](const Batch& msg, const char* error) {
+        // A store failure: the batch is not acknowledged, so its producer re-sends it.
+        NoteError("ingest of batch " +
+                  dds::BatchLabel(dds::View(msg.skill), dds::View(msg.robot), msg.epoch,
+                                  msg.sequence_number) +
+                  " failed, not acknowledged: " + error);
+      });
 }
 
 void Daemon::Impl::SendAck(const Batch& msg, attractor_msg_BatchStatus status,
@@ -317,8 +300,9 @@ void Daemon::Impl::IngestSample(const Batch& msg) {
     speed = std::max(speed, t.velocity.cwiseAbs().maxCoeff());
   }
   if (!(speed > 0.0)) {
-    reject("trajectories: every velocity is zero (given or derived from positions that never "
-           "change): a batch must move to be learned from");
+    reject(
+        "trajectories: every velocity is zero (given or derived from positions that never "
+        "change): a batch must move to be learned from");
     return;
   }
 
@@ -361,7 +345,8 @@ void Daemon::Impl::IngestSample(const Batch& msg) {
   const auto t1 = SteadyClock::now();
   BatchKey key{batch.id.robot, static_cast<std::int64_t>(batch.id.epoch),
                static_cast<std::int64_t>(batch.id.sequence)};
-  const InsertBatchResult result = store.InsertBatch(skill, key, core::SerializeDemonstrations(batch));
+  const InsertBatchResult result =
+      store.InsertBatch(skill, key, core::SerializeDemonstrations(batch));
   const double persist_s = SecondsSince(t1);
 
   if (result.outcome == InsertOutcome::kDuplicate) {
@@ -399,10 +384,11 @@ void Daemon::Impl::IngestSample(const Batch& msg) {
   }
   // Acknowledge only now: the batch is committed.
   SendAck(msg, attractor_msg_BATCH_STATUS_ACCEPTED, "", 0);
-  spdlog::info("batch {} accepted as stored batch {} ({} trajectories, {} samples; validate "
-               "{:.1f} ms, persist {:.1f} ms)",
-               label, result.batch_id, batch.demonstrations.size(),
-               batch.demonstrations.total_samples(), validate_s * 1e3, persist_s * 1e3);
+  spdlog::info(
+      "batch {} accepted as stored batch {} ({} trajectories, {} samples; validate "
+      "{:.1f} ms, persist {:.1f} ms)",
+      label, result.batch_id, batch.demonstrations.size(), batch.demonstrations.total_samples(),
+      validate_s * 1e3, persist_s * 1e3);
   {
     std::lock_guard lock(mu);
     SkillRuntime& rt = skills[skill];
@@ -501,8 +487,9 @@ std::optional<std::pair<std::int64_t, core::LearnerState>> Daemon::Impl::Head(
   for (auto it = versions.rbegin(); it != versions.rend(); ++it) {
     if (it->status != VersionStatus::kOk) continue;
     if (std::optional<Bytes> state = store.GetLearnerState(skill, it->version)) {
-      return std::make_pair(it->version, core::ParseLearnerState(*state, {}, skill + " v" +
-                                                                            std::to_string(it->version)));
+      return std::make_pair(
+          it->version,
+          core::ParseLearnerState(*state, {}, skill + " v" + std::to_string(it->version)));
     }
     // An ok version without a state (not written by this daemon): rebuild it from the model.
     const std::optional<ModelVersion> v = store.GetVersion(skill, it->version);
@@ -529,9 +516,8 @@ AddVersionResult Daemon::Impl::StoreVersion(const std::string& skill, NewModelVe
         rt.queue_depth, static_cast<std::uint32_t>(version.learned_batches.size()));
     status_dirty = true;
   }
-  spdlog::info("{} v{} stored ({}, K = {}, {}){}", skill, result.info.version,
-               ok ? "ok" : "FAILED", result.info.k, ToString(result.activation),
-               ok ? "" : ": " + reason);
+  spdlog::info("{} v{} stored ({}, K = {}, {}){}", skill, result.info.version, ok ? "ok" : "FAILED",
+               result.info.k, ToString(result.activation), ok ? "" : ": " + reason);
   if (!ok) {
     {
       std::lock_guard lock(mu);
@@ -551,8 +537,9 @@ AddVersionResult Daemon::Impl::StoreVersion(const std::string& skill, NewModelVe
 void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& record) {
   VersionTiming timing;
   timing.skill = skill;
-  timing.batch = dds::BatchLabel(skill, record.key.robot, static_cast<std::uint64_t>(record.key.epoch),
-                                 static_cast<std::uint64_t>(record.key.sequence));
+  timing.batch =
+      dds::BatchLabel(skill, record.key.robot, static_cast<std::uint64_t>(record.key.epoch),
+                      static_cast<std::uint64_t>(record.key.sequence));
   {
     std::lock_guard lock(mu);
     SkillRuntime& rt = skills[skill];
@@ -595,7 +582,7 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
       finish(false);
       return;
     }
-    file = FitModelFile(fit, options);
+    file = core::ModelFileFromFit(fit, options);
     Stamp(file.metadata, skill, next, std::nullopt);
     if (fit.summary.termination == core::FitTermination::kStable) {
       core::LearnerState state = core::StartLearner(fit, options);
@@ -656,10 +643,11 @@ void Daemon::Impl::LearnBatch(const std::string& skill, const BatchRecord& recor
               " but its payload says v" + std::to_string(next));
   }
   timing.version = added.info.version;
-  spdlog::info("{} v{} learned from batch {}: K = {}, learn {:.3f} s, store {:.1f} ms, publish "
-               "{:.1f} ms",
-               skill, added.info.version, timing.batch, added.info.k, timing.learn_s,
-               timing.store_s * 1e3, timing.publish_s * 1e3);
+  spdlog::info(
+      "{} v{} learned from batch {}: K = {}, learn {:.3f} s, store {:.1f} ms, publish "
+      "{:.1f} ms",
+      skill, added.info.version, timing.batch, added.info.k, timing.learn_s, timing.store_s * 1e3,
+      timing.publish_s * 1e3);
   finish(true);
 }
 
@@ -687,8 +675,8 @@ void Daemon::Impl::PublishActive(const std::string& skill, bool force) {
   const std::optional<ModelVersion> version = store.GetVersion(skill, *info->active_version);
   if (!version) throw core::Error(skill + ": active version missing from the store");
   // The stored payload is checked again, stability included: never publish an unstable model.
-  const core::ModelFile model = core::ParseModel(
-      version->payload, {}, skill + " v" + std::to_string(*info->active_version));
+  const core::ModelFile model =
+      core::ParseModel(version->payload, {}, skill + " v" + std::to_string(*info->active_version));
   const dds::Message<attractor_msg_Model> msg = dds::ToWire(model);
   {
     // Counted before the write, so that a status asked for after the model arrives includes it.

@@ -198,10 +198,6 @@ struct Daemon::Impl {
   std::vector<std::thread> threads;
 };
 
-/// The model file of a fit: parameters and the metadata `attractorctl fit` writes (method,
-/// variant used, seed, point count, fit time, training metrics); skill and version unset.
-core::ModelFile FitModelFile(const core::FitResult& fit, const core::FitOptions& options);
-
 /// RFC 3339 UTC with milliseconds, e.g. "2026-12-14T23:10:00.123Z".
 std::string FormatTime(std::int64_t unix_ms);
 double SecondsSince(SteadyClock::time_point t0);

@@ -1,9 +1,10 @@
 // attractord's configuration: defaults, the shipped file, overrides, and every rejection.
+#include "attractor/server/config.hpp"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "attractor/core/error.hpp"
-#include "attractor/server/config.hpp"
 
 namespace attractor::server {
 namespace {
@@ -33,9 +34,10 @@ TEST(ConfigTest, ShippedFileEqualsTheDefaults) {
 
 TEST(ConfigTest, FileOverridesDefaults) {
   DaemonConfig c;
-  ParseConfig("domain: 42\nlearning:\n  variant: O3\n  seed: 9\n  stability_margin: 0.05\n"
-              "limits:\n  max_dim: 3\n",
-              "t.yaml", c);
+  ParseConfig(
+      "domain: 42\nlearning:\n  variant: O3\n  seed: 9\n  stability_margin: 0.05\n"
+      "limits:\n  max_dim: 3\n",
+      "t.yaml", c);
   EXPECT_EQ(c.domain, 42);
   EXPECT_EQ(c.learning.variant, core::StabilityVariant::kO3);
   EXPECT_EQ(c.learning.seed, 9u);
@@ -47,8 +49,8 @@ TEST(ConfigTest, FileOverridesDefaults) {
   EXPECT_EQ(fit.optimize.variant, core::StabilityVariant::kO3);
   ASSERT_TRUE(fit.optimize.stability_margin.has_value());
   EXPECT_DOUBLE_EQ(*fit.optimize.stability_margin, 0.05);
-  EXPECT_EQ(fit.seed, 9u);
-  EXPECT_EQ(c.MakeUpdateOptions().pcgmm.seed, 9u);
+  EXPECT_EQ(fit.clustering.seed, 9u);
+  EXPECT_EQ(c.MakeUpdateOptions().clustering.seed, 9u);
   EXPECT_EQ(c.MakeFitOptions(core::StabilityVariant::kO1).optimize.variant,
             core::StabilityVariant::kO1);
 }

@@ -23,6 +23,7 @@
 #include <optional>
 #include <string>
 
+#include "attractor/core/clustering_options.hpp"
 #include "attractor/core/incremental.hpp"
 #include "attractor/core/optimize.hpp"
 #include "attractor/core/pipeline.hpp"
@@ -49,6 +50,9 @@ struct LearningConfig {
   double attractor_tolerance = 0.02;
   /// Learning threads (skills are learned in parallel, each skill in batch order). >= 1.
   int workers = 1;
+  /// The clustering of first fits, refits and batch updates: `learning.clustering`, with the
+  /// names of core/clustering_options.hpp (those of `attractorctl cluster`). Its seed is `seed`.
+  core::ClusteringOptions clustering;
 };
 
 struct DaemonConfig {
