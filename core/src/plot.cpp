@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <sstream>
@@ -70,6 +71,11 @@ Rgb ComponentColor(int k) {
   return kComponentColors[static_cast<size_t>(k) % kComponentColors.size()];
 }
 
+// The colour mixed with white: fraction 0 gives the colour, 1 white.
+Rgb Lighten(const Rgb& c, double fraction) {
+  return {c.r + fraction * (1.0 - c.r), c.g + fraction * (1.0 - c.g), c.b + fraction * (1.0 - c.b)};
+}
+
 // Pale sequential map for the speed background: white (slow) to light blue (fast), light enough
 // that grey streamlines and black dots stay readable on every shade.
 Rgb SpeedColor(double t) {
@@ -91,6 +97,20 @@ std::string Num(double value) {
   std::ostringstream out;
   out << value;
   return out.str();
+}
+
+// A count with thousands separators: 7000 -> "7,000".
+std::string Count(int n) {
+  const std::string digits = std::to_string(n);
+  std::string out;
+  for (size_t i = 0; i < digits.size(); ++i) {
+    if (i > 0 && std::isdigit(static_cast<unsigned char>(digits[i - 1])) &&
+        (digits.size() - i) % 3 == 0) {
+      out.push_back(',');
+    }
+    out.push_back(digits[i]);
+  }
+  return out;
 }
 
 std::string Lower(std::string s) {
@@ -400,6 +420,78 @@ std::vector<Eigen::Vector2d> PathToDevice(const internal::PlotPanel& p,
 }
 
 // ---------------------------------------------------------------------------------------------
+// Layout.
+
+// A row of n_panels square panels of `size` below the title band, then the legend band, plus
+// extra_width on the right (the colour bar); the panels' data boxes are left to FitDataBox.
+internal::PlotLayout LayoutFrame(int n_panels, double size, double extra_width) {
+  static constexpr std::array<std::array<int, 2>, 3> kPlanes = {{{0, 1}, {0, 2}, {1, 2}}};
+  internal::PlotLayout layout;
+  layout.title_height = kTitleHeight;
+  layout.colorbar_left = n_panels * size;
+  layout.width = static_cast<int>(n_panels * size + extra_width);
+  layout.legend_top = kTitleHeight + size;
+  layout.height = static_cast<int>(kTitleHeight + size + kLegendHeight);
+  for (int i = 0; i < n_panels; ++i) {
+    internal::PlotPanel p;
+    p.dim_x = kPlanes[static_cast<size_t>(i)][0];
+    p.dim_y = kPlanes[static_cast<size_t>(i)][1];
+    p.left = i * size + kPanelLeft;
+    p.top = kTitleHeight + kPanelTop;
+    p.side = size - kPanelLeft - kPanelRight;
+    layout.panels.push_back(p);
+  }
+  return layout;
+}
+
+// The bounding box of what a panel shows, in data units; empty until a finite point is added.
+struct Bounds {
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector2d hi = Eigen::Vector2d::Constant(-std::numeric_limits<double>::infinity());
+
+  void Grow(const Eigen::Vector2d& q) {
+    if (!q.allFinite()) return;
+    lo = lo.cwiseMin(q);
+    hi = hi.cwiseMax(q);
+  }
+};
+
+// Adds the components' means and, with `ellipses`, their ellipses' bounding boxes.
+void GrowByMixture(Bounds& b, const Mixture& mixture, const internal::PlotPanel& p, bool ellipses,
+                   double sigma) {
+  for (int k = 0; k < mixture.size(); ++k) {
+    const Eigen::Vector2d mu = Project(mixture.means[static_cast<size_t>(k)], p);
+    b.Grow(mu);
+    if (ellipses) {
+      // The ellipse's bounding box: mean +- sigma * standard deviation on each axis.
+      const Eigen::MatrixXd& cov = mixture.covariances[static_cast<size_t>(k)];
+      const Eigen::Vector2d half =
+          sigma * Eigen::Vector2d(cov(p.dim_x, p.dim_x), cov(p.dim_y, p.dim_y)).cwiseSqrt();
+      b.Grow(mu - half);
+      b.Grow(mu + half);
+    }
+  }
+}
+
+// Sets the panel's data box: the square around b, plus the margin (a fraction of its side).
+void FitDataBox(internal::PlotPanel& p, const Bounds& b, const Mixture& mixture, double margin) {
+  const bool empty = !(b.lo.x() <= b.hi.x());
+  double extent = empty ? 0.0 : (b.hi - b.lo).maxCoeff();
+  if (!(extent > 0.0)) {
+    // A single point: show a unit box, or the covariances' scale when there are any.
+    extent = 1.0;
+    for (const Eigen::MatrixXd& cov : mixture.covariances) {
+      extent =
+          std::max(extent, 4.0 * std::sqrt(std::max(cov(p.dim_x, p.dim_x), cov(p.dim_y, p.dim_y))));
+    }
+  }
+  const Eigen::Vector2d centre =
+      empty ? Eigen::Vector2d::Zero() : Eigen::Vector2d(0.5 * (b.lo + b.hi));
+  p.span = extent * (1.0 + 2.0 * margin);
+  p.lo = centre - Eigen::Vector2d::Constant(0.5 * p.span);
+}
+
+// ---------------------------------------------------------------------------------------------
 // Layers.
 
 struct SpeedMap {
@@ -530,8 +622,10 @@ void DrawEllipses(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel
   }
 }
 
+// Centre and index of each component. `over_points`: drawn on top of dots of the component's own
+// colour, so the centre gets a dark ring and the index dark text (both keep a white halo).
 void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel& p,
-                         double scale) {
+                         double scale, bool over_points = false) {
   const double font = (mixture.size() > 12 ? 11.0 : 13.0) * scale;  // many labels: smaller
   for (int k = 0; k < mixture.size(); ++k) {
     const Eigen::Vector2d c = p.ToDevice(Project(mixture.means[static_cast<size_t>(k)], p));
@@ -546,8 +640,15 @@ void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const internal::Pl
     SetColor(cr, kWhite);
     cairo_set_line_width(cr, 1.2 * scale);
     cairo_stroke(cr);
+    if (over_points) {
+      cairo_arc(cr, c.x(), c.y(), 4.8 * scale, 0.0, 2.0 * M_PI);
+      SetColor(cr, kText);
+      cairo_set_line_width(cr, 1.2 * scale);
+      cairo_stroke(cr);
+    }
     DrawText(cr, std::to_string(k), c.x() + 6.0 * scale, c.y() - 5.0 * scale,
-             TextStyle{font, true, color, 3.2 * scale}, HAlign::kLeft, VAlign::kBottom);
+             TextStyle{font, true, over_points ? kText : color, 3.2 * scale}, HAlign::kLeft,
+             VAlign::kBottom);
   }
 }
 
@@ -639,29 +740,41 @@ struct LegendFlags {
   bool not_converged = false;
 };
 
-void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFlags& flags,
-                double sigma) {
-  enum class Icon { kLine, kGaussian, kDots, kRedLine, kStar, kCross };
-  std::vector<std::pair<Icon, std::string>> items;
-  if (flags.streamlines) items.emplace_back(Icon::kLine, "streamlines of f");
-  if (flags.ellipses) items.emplace_back(Icon::kGaussian, "Gaussians (" + Num(sigma) + "σ)");
-  if (flags.demos) items.emplace_back(Icon::kDots, "demonstrations");
-  if (flags.reproductions) items.emplace_back(Icon::kRedLine, "reproductions");
-  if (flags.not_converged) items.emplace_back(Icon::kCross, "did not reach x*");
-  items.emplace_back(Icon::kStar, "attractor x*");
+enum class LegendIcon {
+  kLine,        // a streamline
+  kGaussian,    // an ellipse
+  kDots,        // demonstrations
+  kRedLine,     // a reproduction
+  kStar,        // the attractor
+  kCross,       // a reproduction that did not reach x*
+  kClustered,   // clustered points, one dot per colour
+  kLeftOut,     // points left out of the clustering
+  kTrajectory,  // the thin line through a demonstration's points
+};
 
-  const TextStyle style{12.5, false, kText, 0.0};
+// One row of items centred in the legend band; the text shrinks when the row would not fit.
+void DrawLegendItems(cairo_t* cr, const internal::PlotLayout& layout,
+                     const std::vector<std::pair<LegendIcon, std::string>>& items) {
+  TextStyle style{12.5, false, kText, 0.0};
   const double icon_w = 26.0;
   const double gap = 22.0;
-  double total = 0.0;
-  for (const auto& [icon, text] : items) total += icon_w + 6.0 + TextWidth(cr, text, style) + gap;
-  total -= gap;
+  auto text_width = [&] {
+    double w = 0.0;
+    for (const auto& item : items) w += TextWidth(cr, item.second, style);
+    return w;
+  };
+  const double fixed = static_cast<double>(items.size()) * (icon_w + 6.0 + gap) - gap;
+  const double available = layout.width - 16.0;
+  if (const double w = text_width(); w > 0.0 && fixed + w > available) {
+    style.size = std::max(8.0, style.size * std::max(0.0, available - fixed) / w);
+  }
+  const double total = fixed + text_width();
   double x = std::max(8.0, (layout.width - total) / 2.0);
   const double y = layout.legend_top + kLegendHeight / 2.0;
   for (const auto& [icon, text] : items) {
     const double cx = x + icon_w / 2.0;
     switch (icon) {
-      case Icon::kLine:
+      case LegendIcon::kLine:
         SetColor(cr, kStreamline);
         cairo_set_line_width(cr, 1.2);
         cairo_move_to(cr, x, y);
@@ -669,7 +782,7 @@ void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFla
         cairo_stroke(cr);
         DrawArrowhead(cr, {cx + 5.0, y}, {1.0, 0.0}, 8.0, 3.4);
         break;
-      case Icon::kGaussian:
+      case LegendIcon::kGaussian:
         cairo_new_path(cr);
         cairo_save(cr);
         cairo_translate(cr, cx, y);
@@ -682,7 +795,7 @@ void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFla
         cairo_set_line_width(cr, 2.0);
         cairo_stroke(cr);
         break;
-      case Icon::kDots:
+      case LegendIcon::kDots:
         SetColor(cr, kBlack, 0.85);
         for (int i = 0; i < 4; ++i) {
           cairo_new_sub_path(cr);
@@ -690,23 +803,59 @@ void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFla
         }
         cairo_fill(cr);
         break;
-      case Icon::kRedLine:
+      case LegendIcon::kRedLine:
         SetColor(cr, kReproduction);
         cairo_set_line_width(cr, 2.2);
         cairo_move_to(cr, x, y);
         cairo_line_to(cr, x + icon_w, y);
         cairo_stroke(cr);
         break;
-      case Icon::kStar:
+      case LegendIcon::kStar:
         DrawAttractor(cr, cx, y, 0.85);
         break;
-      case Icon::kCross:
+      case LegendIcon::kCross:
         DrawCross(cr, cx, y, 5.0, kReproduction);
+        break;
+      case LegendIcon::kClustered:
+      case LegendIcon::kLeftOut:
+        for (int i = 0; i < 3; ++i) {
+          const Rgb c = ComponentColor(i);
+          cairo_new_path(cr);
+          if (icon == LegendIcon::kClustered) {
+            cairo_arc(cr, x + 4.0 + i * 9.0, y, 2.8, 0.0, 2.0 * M_PI);
+            SetColor(cr, c);
+          } else {
+            cairo_arc(cr, x + 4.0 + i * 9.0, y, 1.8, 0.0, 2.0 * M_PI);
+            SetColor(cr, Lighten(c, 0.55));
+          }
+          cairo_fill(cr);
+        }
+        break;
+      case LegendIcon::kTrajectory:
+        SetColor(cr, kStreamline, 0.6);
+        cairo_set_line_width(cr, 1.0);
+        cairo_move_to(cr, x, y + 3.0);
+        cairo_line_to(cr, x + icon_w / 3.0, y - 3.0);
+        cairo_line_to(cr, x + 2.0 * icon_w / 3.0, y + 2.0);
+        cairo_line_to(cr, x + icon_w, y - 3.0);
+        cairo_stroke(cr);
         break;
     }
     DrawText(cr, text, x + icon_w + 6.0, y, style, HAlign::kLeft, VAlign::kMiddle);
     x += icon_w + 6.0 + TextWidth(cr, text, style) + gap;
   }
+}
+
+void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFlags& flags,
+                double sigma) {
+  std::vector<std::pair<LegendIcon, std::string>> items;
+  if (flags.streamlines) items.emplace_back(LegendIcon::kLine, "streamlines of f");
+  if (flags.ellipses) items.emplace_back(LegendIcon::kGaussian, "Gaussians (" + Num(sigma) + "σ)");
+  if (flags.demos) items.emplace_back(LegendIcon::kDots, "demonstrations");
+  if (flags.reproductions) items.emplace_back(LegendIcon::kRedLine, "reproductions");
+  if (flags.not_converged) items.emplace_back(LegendIcon::kCross, "did not reach x*");
+  items.emplace_back(LegendIcon::kStar, "attractor x*");
+  DrawLegendItems(cr, layout, items);
 }
 
 std::string ModelLine(const LpvDs& model, const Demonstrations* demos) {
@@ -794,6 +943,122 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
            VAlign::kBaseline);
 }
 
+// ---------------------------------------------------------------------------------------------
+// Clustering figure.
+
+// [begin, end) ranges of the demonstrations in a point set: runs of consecutive points with one
+// demo id and increasing sample index (as far as these are given).
+std::vector<std::pair<int, int>> TrajectoryRuns(const PointSet& points) {
+  const int n = points.size();
+  std::vector<std::pair<int, int>> runs;
+  int begin = 0;
+  for (int i = 1; i <= n; ++i) {
+    const auto u = static_cast<size_t>(i);
+    if (i == n || (!points.demo.empty() && points.demo[u] != points.demo[u - 1]) ||
+        (!points.sample.empty() && points.sample[u] <= points.sample[u - 1])) {
+      runs.emplace_back(begin, i);
+      begin = i;
+    }
+  }
+  return runs;
+}
+
+void DrawTrajectories(cairo_t* cr, const PointSet& points, const internal::PlotPanel& p,
+                      double scale) {
+  for (const auto& [begin, end] : TrajectoryRuns(points)) {
+    if (end - begin < 2) continue;
+    for (int n = begin; n < end; ++n) {
+      const Eigen::Vector2d q = Clamp(p.ToDevice(Project(points.position.col(n), p)));
+      if (n == begin) {
+        cairo_move_to(cr, q.x(), q.y());
+      } else {
+        cairo_line_to(cr, q.x(), q.y());
+      }
+    }
+  }
+  SetColor(cr, kStreamline, 0.6);
+  cairo_set_line_width(cr, 0.8 * scale);
+  cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
+  cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
+  cairo_stroke(cr);
+}
+
+// One filled path per component: the points with clustered[n] == `of_clustered`.
+void DrawClusterPoints(cairo_t* cr, const PointSet& points, const std::vector<int>& labels,
+                       const std::vector<bool>& clustered, int n_components,
+                       const internal::PlotPanel& p, bool of_clustered, double scale) {
+  const double radius = (of_clustered ? 2.6 : 1.6) * scale;
+  for (int k = 0; k < n_components; ++k) {
+    bool any = false;
+    for (int n = 0; n < points.size(); ++n) {
+      const auto u = static_cast<size_t>(n);
+      if (labels[u] != k) continue;
+      if ((clustered.empty() || clustered[u]) != of_clustered) continue;
+      const Eigen::Vector2d q = Clamp(p.ToDevice(Project(points.position.col(n), p)));
+      cairo_new_sub_path(cr);
+      cairo_arc(cr, q.x(), q.y(), radius, 0.0, 2.0 * M_PI);
+      any = true;
+    }
+    if (!any) continue;
+    const Rgb c = ComponentColor(k);
+    SetColor(cr, of_clustered ? c : Lighten(c, 0.55));
+    cairo_fill(cr);
+  }
+}
+
+void RenderClustering(cairo_t* cr, const PointSet& points, const std::vector<int>& labels,
+                      const std::vector<bool>& clustered, const Mixture& mixture,
+                      const ClusteringPlotOptions& options, const internal::PlotLayout& layout) {
+  const double scale = std::clamp(options.panel_size / 720.0, 0.75, 3.0);
+  const bool any_left_out = std::find(clustered.begin(), clustered.end(), false) != clustered.end();
+  const bool trajectories = options.show_trajectories && points.size() > 1;
+
+  SetColor(cr, kWhite);
+  cairo_paint(cr);
+
+  for (const internal::PlotPanel& p : layout.panels) {
+    cairo_save(cr);
+    cairo_rectangle(cr, p.left, p.top, p.side, p.side);
+    cairo_clip(cr);
+    if (options.show_ellipses) {
+      DrawEllipses(cr, mixture, p, options.sigma, 2.0 * scale, EllipsePart::kFill);
+    }
+    if (trajectories) DrawTrajectories(cr, points, p, scale);
+    // Left out first: the clustered points, which the mixture is made of, stay on top.
+    if (any_left_out) {
+      DrawClusterPoints(cr, points, labels, clustered, mixture.size(), p, false, scale);
+    }
+    DrawClusterPoints(cr, points, labels, clustered, mixture.size(), p, true, scale);
+    if (options.show_ellipses) {
+      DrawEllipses(cr, mixture, p, options.sigma, 2.0 * scale, EllipsePart::kOutline);
+      DrawComponentLabels(cr, mixture, p, scale, true);
+    }
+    cairo_restore(cr);
+    DrawAxes(cr, p);
+    if (layout.panels.size() > 1) {
+      DrawText(cr, AxisName(p.dim_x) + "–" + AxisName(p.dim_y) + " plane", p.left + p.side / 2.0,
+               p.top - 9.0, TextStyle{12.5, false, kText, 0.0}, HAlign::kCenter, VAlign::kBottom);
+    }
+  }
+
+  std::vector<std::pair<LegendIcon, std::string>> items;
+  items.emplace_back(LegendIcon::kClustered, "clustered points");
+  if (any_left_out) items.emplace_back(LegendIcon::kLeftOut, "left out by the data budget");
+  if (options.show_ellipses) {
+    items.emplace_back(LegendIcon::kGaussian, "Gaussians (" + Num(options.sigma) + "σ)");
+  }
+  if (trajectories) items.emplace_back(LegendIcon::kTrajectory, "demonstrations");
+  DrawLegendItems(cr, layout, items);
+
+  const double left = layout.panels.front().left;
+  DrawText(cr, options.title.empty() ? "Clustering" : options.title, left, 30.0,
+           TextStyle{19.0, true, kText, 0.0}, HAlign::kLeft, VAlign::kBaseline);
+  std::string second = internal::ClusteringLine(points, clustered, mixture);
+  if (!options.subtitle.empty()) second += "  ·  " + options.subtitle;
+  DrawText(cr, second, left, 53.0, TextStyle{13.0, false, kSubtleText, 0.0}, HAlign::kLeft,
+           VAlign::kBaseline);
+}
+
 void CheckCairo(cairo_status_t status, const std::string& path) {
   if (status != CAIRO_STATUS_SUCCESS) {
     throw Error("plot: cannot write '" + path + "': " + cairo_status_to_string(status));
@@ -808,6 +1073,33 @@ void Commit(const std::string& tmp, const std::string& path) {
     std::filesystem::remove(tmp, ec);
     throw Error("plot: cannot write '" + path + "': rename failed");
   }
+}
+
+// Renders a figure of the layout's size into `path` (via path.tmp).
+void WriteFigure(const std::string& path, ImageFormat format, const internal::PlotLayout& layout,
+                 const std::function<void(cairo_t*)>& render) {
+  const std::string tmp = path + ".tmp";
+  if (format == ImageFormat::kPng) {
+    SurfacePtr surface(cairo_image_surface_create(CAIRO_FORMAT_RGB24, layout.width, layout.height));
+    CheckCairo(cairo_surface_status(surface.get()), path);
+    {
+      ContextPtr cr(cairo_create(surface.get()));
+      render(cr.get());
+      CheckCairo(cairo_status(cr.get()), path);
+    }
+    CheckCairo(cairo_surface_write_to_png(surface.get(), tmp.c_str()), path);
+  } else {
+    SurfacePtr surface(cairo_svg_surface_create(tmp.c_str(), layout.width, layout.height));
+    CheckCairo(cairo_surface_status(surface.get()), path);
+    {
+      ContextPtr cr(cairo_create(surface.get()));
+      render(cr.get());
+      CheckCairo(cairo_status(cr.get()), path);
+    }
+    cairo_surface_finish(surface.get());
+    CheckCairo(cairo_surface_status(surface.get()), path);
+  }
+  Commit(tmp, path);
 }
 
 }  // namespace
@@ -847,93 +1139,140 @@ void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOption
   options.Validate();
 
   const internal::PlotLayout layout = internal::ComputePlotLayout(model, demos, options);
-  const std::string tmp = path + ".tmp";
-  if (format == ImageFormat::kPng) {
-    SurfacePtr surface(cairo_image_surface_create(CAIRO_FORMAT_RGB24, layout.width, layout.height));
-    CheckCairo(cairo_surface_status(surface.get()), path);
-    {
-      ContextPtr cr(cairo_create(surface.get()));
-      Render(cr.get(), model, demos, options, layout);
-      CheckCairo(cairo_status(cr.get()), path);
+  WriteFigure(path, format, layout,
+              [&](cairo_t* cr) { Render(cr, model, demos, options, layout); });
+}
+
+void ClusteringPlotOptions::Validate() const {
+  ATTRACTOR_THROW_UNLESS(panel_size >= kMinPanelSize && panel_size <= kMaxPanelSize,
+                         "ClusteringPlotOptions.panel_size = " + std::to_string(panel_size) +
+                             ": must be in [" + std::to_string(kMinPanelSize) + ", " +
+                             std::to_string(kMaxPanelSize) + "]");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(sigma) && sigma > 0.0 && sigma <= 10.0,
+                         "ClusteringPlotOptions.sigma = " + Num(sigma) + ": must be in (0, 10]");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(margin) && margin >= 0.0 && margin <= 1.0,
+                         "ClusteringPlotOptions.margin = " + Num(margin) + ": must be in [0, 1]");
+}
+
+void PlotClustering(const PointSet& points, const std::vector<int>& labels,
+                    const std::vector<bool>& clustered, const Mixture& mixture,
+                    const ClusteringPlotOptions& options, const std::string& path) {
+  const ImageFormat format = FormatForPath(path);
+  const int n = points.size();
+  const int m = points.dim();
+  ATTRACTOR_THROW_UNLESS(n > 0, "plot: points is empty (N = 0, points.position is " +
+                                    std::to_string(m) + " x 0): need at least one point");
+  ATTRACTOR_THROW_UNLESS(m == 2 || m == 3, "plot: points dimension M = " + std::to_string(m) +
+                                               ": only 2-D and 3-D points can be plotted");
+  ATTRACTOR_THROW_UNLESS(points.demo.empty() || static_cast<int>(points.demo.size()) == n,
+                         "plot: points.demo has " + std::to_string(points.demo.size()) +
+                             " entries for N = " + std::to_string(n) + " points: must be 0 or N");
+  ATTRACTOR_THROW_UNLESS(points.sample.empty() || static_cast<int>(points.sample.size()) == n,
+                         "plot: points.sample has " + std::to_string(points.sample.size()) +
+                             " entries for N = " + std::to_string(n) + " points: must be 0 or N");
+  for (int i = 0; i < n; ++i) {
+    for (int d = 0; d < m; ++d) {
+      ATTRACTOR_THROW_UNLESS(std::isfinite(points.position(d, i)),
+                             "plot: points.position(" + std::to_string(d) + ", " +
+                                 std::to_string(i) + ") = " + Num(points.position(d, i)) +
+                                 ": must be finite");
     }
-    CheckCairo(cairo_surface_write_to_png(surface.get(), tmp.c_str()), path);
-  } else {
-    SurfacePtr surface(cairo_svg_surface_create(tmp.c_str(), layout.width, layout.height));
-    CheckCairo(cairo_surface_status(surface.get()), path);
-    {
-      ContextPtr cr(cairo_create(surface.get()));
-      Render(cr.get(), model, demos, options, layout);
-      CheckCairo(cairo_status(cr.get()), path);
-    }
-    cairo_surface_finish(surface.get());
-    CheckCairo(cairo_surface_status(surface.get()), path);
   }
-  Commit(tmp, path);
+  try {
+    mixture.Validate();
+  } catch (const InvalidArgument& e) {
+    throw InvalidArgument(std::string("plot: mixture: ") + e.what());
+  }
+  const int k = mixture.size();
+  ATTRACTOR_THROW_UNLESS(mixture.dim() == m,
+                         "plot: mixture dimension " + std::to_string(mixture.dim()) +
+                             ", points M = " + std::to_string(m) + ": they must be equal");
+  ATTRACTOR_THROW_UNLESS(static_cast<int>(labels.size()) == n,
+                         "plot: labels has " + std::to_string(labels.size()) + " entries for N = " +
+                             std::to_string(n) + " points: must be N (one per point)");
+  for (int i = 0; i < n; ++i) {
+    const int label = labels[static_cast<size_t>(i)];
+    ATTRACTOR_THROW_UNLESS(label >= 0 && label < k,
+                           "plot: labels[" + std::to_string(i) + "] = " + std::to_string(label) +
+                               ": must be in [0, K) with K = " + std::to_string(k) +
+                               " (the mixture's components)");
+  }
+  ATTRACTOR_THROW_UNLESS(clustered.empty() || static_cast<int>(clustered.size()) == n,
+                         "plot: clustered has " + std::to_string(clustered.size()) +
+                             " entries for N = " + std::to_string(n) +
+                             " points: must be 0 (all clustered) or N");
+  options.Validate();
+
+  const internal::PlotLayout layout = internal::ComputeClusteringLayout(points, mixture, options);
+  WriteFigure(path, format, layout, [&](cairo_t* cr) {
+    RenderClustering(cr, points, labels, clustered, mixture, options, layout);
+  });
 }
 
 namespace internal {
 
 PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
                              const PlotOptions& options) {
-  static constexpr std::array<std::array<int, 2>, 3> kPlanes = {{{0, 1}, {0, 2}, {1, 2}}};
-  const int n_panels = model.dim() == 3 ? 3 : 1;
-  const double size = options.panel_size;
-  PlotLayout layout;
-  layout.title_height = kTitleHeight;
-  layout.colorbar_left = n_panels * size;
-  layout.width = static_cast<int>(n_panels * size + (options.show_speed ? kColorbarWidth : 0.0));
-  layout.legend_top = kTitleHeight + size;
-  layout.height = static_cast<int>(kTitleHeight + size + kLegendHeight);
-
+  PlotLayout layout = LayoutFrame(model.dim() == 3 ? 3 : 1, options.panel_size,
+                                  options.show_speed ? kColorbarWidth : 0.0);
   const LpvDsParameters& params = model.parameters();
-  for (int i = 0; i < n_panels; ++i) {
-    PlotPanel p;
-    p.dim_x = kPlanes[static_cast<size_t>(i)][0];
-    p.dim_y = kPlanes[static_cast<size_t>(i)][1];
-    p.left = i * size + kPanelLeft;
-    p.top = kTitleHeight + kPanelTop;
-    p.side = size - kPanelLeft - kPanelRight;
+  for (PlotPanel& p : layout.panels) {
     // The data box: demonstrations, components (their ellipses when drawn) and the attractor.
-    Eigen::Vector2d lo = Project(params.attractor, p);
-    Eigen::Vector2d hi = lo;
-    auto grow = [&](const Eigen::Vector2d& q) {
-      if (!q.allFinite()) return;
-      lo = lo.cwiseMin(q);
-      hi = hi.cwiseMax(q);
-    };
-    for (int k = 0; k < params.mixture.size(); ++k) {
-      const Eigen::Vector2d mu = Project(params.mixture.means[static_cast<size_t>(k)], p);
-      grow(mu);
-      if (options.show_ellipses) {
-        // The ellipse's bounding box: mean +- sigma * standard deviation on each axis.
-        const Eigen::MatrixXd& cov = params.mixture.covariances[static_cast<size_t>(k)];
-        const Eigen::Vector2d half =
-            options.sigma *
-            Eigen::Vector2d(cov(p.dim_x, p.dim_x), cov(p.dim_y, p.dim_y)).cwiseSqrt();
-        grow(mu - half);
-        grow(mu + half);
-      }
-    }
+    Bounds b;
+    b.Grow(Project(params.attractor, p));
+    GrowByMixture(b, params.mixture, p, options.show_ellipses, options.sigma);
     if (demos != nullptr && !demos->empty()) {
       for (const Trajectory& t : demos->trajectories()) {
-        for (Eigen::Index c = 0; c < t.position.cols(); ++c) grow(Project(t.position.col(c), p));
+        for (Eigen::Index c = 0; c < t.position.cols(); ++c) b.Grow(Project(t.position.col(c), p));
       }
     }
-    double extent = (hi - lo).maxCoeff();
-    if (!(extent > 0.0)) {
-      // A single point: show a unit box, or the covariances' scale when there are any.
-      extent = 1.0;
-      for (const Eigen::MatrixXd& cov : params.mixture.covariances) {
-        extent = std::max(extent,
-                          4.0 * std::sqrt(std::max(cov(p.dim_x, p.dim_x), cov(p.dim_y, p.dim_y))));
-      }
-    }
-    const Eigen::Vector2d centre = 0.5 * (lo + hi);
-    p.span = extent * (1.0 + 2.0 * options.margin);
-    p.lo = centre - Eigen::Vector2d::Constant(0.5 * p.span);
-    layout.panels.push_back(p);
+    FitDataBox(p, b, params.mixture, options.margin);
   }
   return layout;
+}
+
+PlotLayout ComputeClusteringLayout(const PointSet& points, const Mixture& mixture,
+                                   const ClusteringPlotOptions& options) {
+  PlotLayout layout = LayoutFrame(points.dim() == 3 ? 3 : 1, options.panel_size, 0.0);
+  for (PlotPanel& p : layout.panels) {
+    // The data box: every point, clustered or not, and the components (their ellipses when
+    // drawn).
+    Bounds b;
+    for (Eigen::Index n = 0; n < points.position.cols(); ++n) {
+      b.Grow(Project(points.position.col(n), p));
+    }
+    GrowByMixture(b, mixture, p, options.show_ellipses, options.sigma);
+    FitDataBox(p, b, mixture, options.margin);
+  }
+  return layout;
+}
+
+std::string ClusteringLine(const PointSet& points, const std::vector<bool>& clustered,
+                           const Mixture& mixture) {
+  const int n = points.size();
+  std::string line =
+      "K = " + std::to_string(mixture.size()) + ", M = " + std::to_string(points.dim());
+  if (!points.demo.empty()) {
+    std::vector<int> ids = points.demo;
+    std::sort(ids.begin(), ids.end());
+    const auto n_demos = std::unique(ids.begin(), ids.end()) - ids.begin();
+    line += ", " + std::to_string(n_demos) + (n_demos == 1 ? " demo" : " demos");
+  }
+  const int n_clustered =
+      clustered.empty() ? n
+                        : static_cast<int>(std::count(clustered.begin(), clustered.end(), true));
+  if (n_clustered == n) {
+    line += n == 1 ? ", 1 point clustered" : ", all " + Count(n) + " points clustered";
+  } else {
+    line += ", " + Count(n_clustered) + " of " + Count(n) + " points clustered";
+  }
+  return line;
+}
+
+std::uint32_t ComponentColorArgb(int k) {
+  const Rgb c = ComponentColor(k);
+  auto channel = [](double v) { return static_cast<std::uint32_t>(std::lround(255.0 * v)); };
+  return 0xff000000u | (channel(c.r) << 16) | (channel(c.g) << 8) | channel(c.b);
 }
 
 std::vector<std::vector<Eigen::Vector2d>> ComputeStreamlines(const PlaneField& field,

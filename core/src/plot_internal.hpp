@@ -1,6 +1,7 @@
 #pragma once
-// Private pieces of plot.cpp, exposed for the unit tests: the figure layout (where each panel and
-// its data box land on the canvas), the evenly spaced streamline tracer and a PNG reader.
+// Private pieces of plot.cpp, exposed for the unit tests: the figure layouts (where each panel and
+// its data box land on the canvas), the component colours, the evenly spaced streamline tracer and
+// a PNG reader.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -10,6 +11,7 @@
 
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/lpvds.hpp"
+#include "attractor/core/mixture.hpp"
 #include "attractor/core/plot.hpp"
 
 namespace attractor::core::internal {
@@ -42,6 +44,18 @@ struct PlotLayout {
 // Canvas size and panels for a model of dimension 2 or 3 (the caller checks it).
 PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
                              const PlotOptions& options);
+
+// Canvas size and panels of PlotClustering for valid inputs (the caller checks them).
+PlotLayout ComputeClusteringLayout(const PointSet& points, const Mixture& mixture,
+                                   const ClusteringPlotOptions& options);
+
+// The generated second title line of PlotClustering ("K = 5, M = 2, 7 demos, 717 of 7,000 points
+// clustered").
+std::string ClusteringLine(const PointSet& points, const std::vector<bool>& clustered,
+                           const Mixture& mixture);
+
+// The colour of component k (the palette, cycled), 0xffRRGGBB with 8-bit channels.
+std::uint32_t ComponentColorArgb(int k);
 
 using PlaneField = std::function<Eigen::Vector2d(const Eigen::Vector2d&)>;
 

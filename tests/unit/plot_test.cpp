@@ -4,12 +4,15 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iterator>
+#include <limits>
+#include <regex>
 #include <string>
 #include <vector>
 
@@ -425,6 +428,441 @@ TEST(PlotTest, ReadPngRejectsNonPng) {
     FAIL() << "no exception";
   } catch (const Error& e) {
     EXPECT_THAT(std::string(e.what()), HasSubstr("cannot read PNG"));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// PlotClustering.
+
+// n points evenly spread over the disc of radius r around (cx, cy) (a golden-angle spiral: no
+// randomness), as the first two rows; for dim 3 the third row spreads over cz +- r.
+Eigen::MatrixXd Blob(const Eigen::VectorXd& centre, double r, int n) {
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  Eigen::MatrixXd x(centre.size(), n);
+  for (int i = 0; i < n; ++i) {
+    const double rho = r * std::sqrt((i + 0.5) / n);
+    x(0, i) = centre(0) + rho * std::cos(i * golden);
+    x(1, i) = centre(1) + rho * std::sin(i * golden);
+    if (centre.size() == 3)
+      x(2, i) = centre(2) + r * (2.0 * std::fmod(i * 0.6180339887, 1.0) - 1.0);
+  }
+  return x;
+}
+
+struct ClusteringCase {
+  PointSet points;
+  std::vector<int> labels;
+  Mixture mixture;
+};
+
+constexpr double kBlobRadius = 1.5;
+constexpr int kBlobPoints = 600;
+constexpr int kDemosPerBlob = 3;
+
+// One blob per centre, labelled with its index; each blob is kDemosPerBlob demonstrations of
+// consecutive points, and the mixture has one component per blob with the blob's covariance.
+ClusteringCase Blobs(const std::vector<Eigen::VectorXd>& centres) {
+  ClusteringCase c;
+  const int dim = static_cast<int>(centres.front().size());
+  const int k = static_cast<int>(centres.size());
+  const Eigen::Index n = Eigen::Index{k} * kBlobPoints;
+  c.points.position.resize(dim, n);
+  c.points.velocity = Eigen::MatrixXd::Zero(dim, n);
+  const int per_demo = kBlobPoints / kDemosPerBlob;
+  for (int b = 0; b < k; ++b) {
+    c.points.position.middleCols(Eigen::Index{b} * kBlobPoints, kBlobPoints) =
+        Blob(centres[static_cast<size_t>(b)], kBlobRadius, kBlobPoints);
+    for (int i = 0; i < kBlobPoints; ++i) {
+      c.labels.push_back(b);
+      c.points.demo.push_back(b * kDemosPerBlob + i / per_demo);
+      c.points.sample.push_back(i % per_demo);
+    }
+  }
+  // Uniform disc: variance r^2 / 4 per axis; uniform on [-r, r]: r^2 / 3.
+  Eigen::VectorXd var = Eigen::VectorXd::Constant(dim, kBlobRadius * kBlobRadius / 4.0);
+  if (dim == 3) var(2) = kBlobRadius * kBlobRadius / 3.0;
+  c.mixture.priors = Eigen::VectorXd::Constant(k, 1.0 / k);
+  c.mixture.means = centres;
+  c.mixture.covariances.assign(static_cast<size_t>(k), Eigen::MatrixXd(var.asDiagonal()));
+  return c;
+}
+
+ClusteringCase TwoBlobs2d() {
+  return Blobs({Eigen::Vector2d(-5.0, 1.0), Eigen::Vector2d(4.0, -2.0)});
+}
+
+ClusteringCase TwoBlobs3d() {
+  return Blobs({Eigen::Vector3d(-5.0, 1.0, 3.0), Eigen::Vector3d(4.0, -2.0, -1.0)});
+}
+
+bool Near(std::uint32_t px, std::uint32_t want, int tolerance) {
+  return std::abs(Red(px) - Red(want)) <= tolerance &&
+         std::abs(Green(px) - Green(want)) <= tolerance &&
+         std::abs(Blue(px) - Blue(want)) <= tolerance;
+}
+
+// Where to look at a blob's colour: below left of its centre, clear of the centre marker and the
+// index label (above right), well inside the blob.
+Eigen::Vector2d BlobProbe(const internal::PlotPanel& p, const Eigen::VectorXd& centre,
+                          double offset) {
+  return p.ToDevice({centre(p.dim_x), centre(p.dim_y)}) + Eigen::Vector2d(-offset, offset);
+}
+
+// Fraction of the (2r + 1)^2 pixels around `at` that have component k's colour.
+double ColourFraction(const internal::PngImage& img, const Eigen::Vector2d& at, int r, int k) {
+  const std::uint32_t want = internal::ComponentColorArgb(k);
+  return CountNear(img, at, r, [want](std::uint32_t px) { return Near(px, want, 12); }) /
+         static_cast<double>((2 * r + 1) * (2 * r + 1));
+}
+
+TEST(PlotTest, ClusteringPngColoursEachBlobByItsComponent) {
+  const ClusteringCase c = TwoBlobs2d();
+  ClusteringPlotOptions options;
+  options.title = "two blobs";
+  const std::string path = OutPath("clustering2d.png");
+  fs::remove(path);
+  PlotClustering(c.points, c.labels, {}, c.mixture, options, path);
+  ASSERT_TRUE(fs::exists(path));
+  EXPECT_EQ(ReadPrefix(path, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+
+  const internal::PlotLayout layout =
+      internal::ComputeClusteringLayout(c.points, c.mixture, options);
+  const internal::PngImage img = internal::ReadPng(path);
+  // One panel, no colour bar; a title band (66) and a legend band (38).
+  EXPECT_EQ(img.width, options.panel_size);
+  EXPECT_EQ(img.height, options.panel_size + 66 + 38);
+  EXPECT_EQ(img.width, layout.width);
+  EXPECT_EQ(img.height, layout.height);
+  ASSERT_EQ(layout.panels.size(), 1u);
+  const internal::PlotPanel& p = layout.panels[0];
+  for (int n = 0; n < c.points.size(); ++n) {
+    const Eigen::Vector2d d = p.ToDevice(c.points.position.col(n));
+    ASSERT_GE(d.x(), p.left);
+    ASSERT_LE(d.x(), p.left + p.side);
+    ASSERT_GE(d.y(), p.top);
+    ASSERT_LE(d.y(), p.top + p.side);
+  }
+  // Inside each blob, most pixels have its component's colour and none the other's.
+  for (int k = 0; k < 2; ++k) {
+    const Eigen::Vector2d probe = BlobProbe(p, c.mixture.means[static_cast<size_t>(k)], 22.0);
+    EXPECT_GT(ColourFraction(img, probe, 8, k), 0.4) << "component " << k;
+    EXPECT_EQ(ColourFraction(img, probe, 8, 1 - k), 0.0) << "component " << k;
+    // The centre marker is drawn in the component's colour too.
+    const Eigen::Vector2d centre = p.ToDevice(c.mixture.means[static_cast<size_t>(k)]);
+    EXPECT_GE(
+        CountNear(img, centre, 1,
+                  [k](std::uint32_t px) { return Near(px, internal::ComponentColorArgb(k), 12); }),
+        5);
+  }
+  // Each ellipse's 2-sigma boundary, beyond the blob's edge along x, is drawn in its colour.
+  for (int k = 0; k < 2; ++k) {
+    const Eigen::Vector2d tip = c.mixture.means[static_cast<size_t>(k)] +
+                                Eigen::Vector2d(options.sigma * kBlobRadius / 2.0 + 0.02, 0.0);
+    EXPECT_GE(
+        CountNear(img, p.ToDevice(tip), 2,
+                  [k](std::uint32_t px) { return Near(px, internal::ComponentColorArgb(k), 40); }),
+        3)
+        << "component " << k;
+  }
+  // Far from the blobs (the top right corner of the plot area) nothing is drawn.
+  EXPECT_EQ(CountNear(img, {p.left + p.side - 12.0, p.top + 12.0}, 6,
+                      [](std::uint32_t px) { return !IsWhite(px); }),
+            0);
+}
+
+TEST(PlotTest, ClusteringLeftOutPointsAreSmallerAndLighter) {
+  const ClusteringCase c = TwoBlobs2d();
+  // The budget kept blob 0 and every tenth point of blob 1.
+  std::vector<bool> clustered(static_cast<size_t>(c.points.size()), true);
+  for (size_t i = 0; i < kBlobPoints; ++i) clustered[kBlobPoints + i] = i % 10 == 0;
+  ClusteringPlotOptions options;
+  options.show_trajectories = false;  // only dots inside the blobs
+  const std::string path = OutPath("clustering2d_budget.png");
+  PlotClustering(c.points, c.labels, clustered, c.mixture, options, path);
+  const internal::PngImage img = internal::ReadPng(path);
+  const internal::PlotPanel p =
+      internal::ComputeClusteringLayout(c.points, c.mixture, options).panels[0];
+
+  const Eigen::Vector2d probe0 = BlobProbe(p, c.mixture.means[0], 22.0);
+  const Eigen::Vector2d probe1 = BlobProbe(p, c.mixture.means[1], 22.0);
+  EXPECT_GT(ColourFraction(img, probe0, 8, 0), 0.4);
+  // Blob 1: few pixels of the full colour (the kept tenth), yet most of the blob is drawn, in a
+  // lighter tint of that colour (orange: red stays high, blue rises towards white).
+  EXPECT_LT(ColourFraction(img, probe1, 8, 1), 0.15);
+  const std::uint32_t orange = internal::ComponentColorArgb(1);
+  const int tinted = CountNear(img, probe1, 8, [orange](std::uint32_t px) {
+    return !IsWhite(px) && !Near(px, orange, 12) && Red(px) > 230 && Blue(px) > Blue(orange) + 40 &&
+           Chroma(px) > 40;
+  });
+  EXPECT_GT(tinted, 0.2 * 17 * 17);
+}
+
+TEST(PlotTest, ClusteringSubtitleCountsComponentsDemosAndPoints) {
+  const ClusteringCase c = TwoBlobs2d();
+  EXPECT_EQ(internal::ClusteringLine(c.points, {}, c.mixture),
+            "K = 2, M = 2, 6 demos, all 1,200 points clustered");
+  std::vector<bool> clustered(static_cast<size_t>(c.points.size()), false);
+  for (size_t i = 0; i < clustered.size(); i += 2) clustered[i] = true;
+  EXPECT_EQ(internal::ClusteringLine(c.points, clustered, c.mixture),
+            "K = 2, M = 2, 6 demos, 600 of 1,200 points clustered");
+  PointSet anonymous = c.points;  // no demo ids: no demo count
+  anonymous.demo.clear();
+  anonymous.sample.clear();
+  EXPECT_EQ(internal::ClusteringLine(anonymous, {}, c.mixture),
+            "K = 2, M = 2, all 1,200 points clustered");
+}
+
+TEST(PlotTest, ClusteringTrajectoriesJoinEachDemonstrationsPointsOnly) {
+  // Two demonstrations of two points each: (0, 0) -> (10, 0) and (0, 10) -> (10, 10).
+  PointSet points;
+  points.position.resize(2, 4);
+  points.position << 0.0, 10.0, 0.0, 10.0, 0.0, 0.0, 10.0, 10.0;
+  points.velocity = Eigen::MatrixXd::Zero(2, 4);
+  points.demo = {0, 0, 1, 1};
+  points.sample = {0, 1, 0, 1};
+  const std::vector<int> labels = {0, 0, 0, 0};
+  Mixture mixture;
+  mixture.priors = Eigen::VectorXd::Ones(1);
+  mixture.means = {Eigen::Vector2d(5.0, 5.0)};
+  mixture.covariances = {Eigen::MatrixXd::Identity(2, 2)};
+  ClusteringPlotOptions options;
+  options.show_ellipses = false;  // nothing but the points and the lines
+
+  auto render = [&](const PointSet& pts, bool trajectories, const std::string& name) {
+    options.show_trajectories = trajectories;
+    const std::string path = OutPath(name);
+    PlotClustering(pts, labels, {}, mixture, options, path);
+    return internal::ReadPng(path);
+  };
+  auto grey = [](std::uint32_t px) { return !IsWhite(px) && Chroma(px) < 30; };
+  const internal::PlotPanel p =
+      internal::ComputeClusteringLayout(points, mixture, options).panels[0];
+  const Eigen::Vector2d within = p.ToDevice({5.0, 0.0});  // on demo 0's line
+  const Eigen::Vector2d across = p.ToDevice({5.0, 5.0});  // on a line from demo 0 to demo 1
+
+  const internal::PngImage with = render(points, true, "clustering_lines.png");
+  EXPECT_GE(CountNear(with, within, 2, grey), 2);
+  EXPECT_EQ(CountNear(with, across, 3, [](std::uint32_t px) { return !IsWhite(px); }), 0);
+
+  const internal::PngImage without = render(points, false, "clustering_nolines.png");
+  EXPECT_EQ(CountNear(without, within, 3, [](std::uint32_t px) { return !IsWhite(px); }), 0);
+
+  // Without demo and sample ids all points are one run, joined in order.
+  PointSet anonymous = points;
+  anonymous.demo.clear();
+  anonymous.sample.clear();
+  const internal::PngImage joined = render(anonymous, true, "clustering_lines_anonymous.png");
+  EXPECT_GE(CountNear(joined, across, 2, grey), 2);
+}
+
+TEST(PlotTest, ClusteringSvgOutput) {
+  const ClusteringCase c = TwoBlobs2d();
+  const std::string path = OutPath("clustering2d.svg");
+  fs::remove(path);
+  PlotClustering(c.points, c.labels, {}, c.mixture, ClusteringPlotOptions{}, path);
+  ASSERT_TRUE(fs::exists(path));
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+  EXPECT_EQ(ReadPrefix(path, 5), "<?xml");
+  std::ifstream in(path);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_THAT(text, HasSubstr("<svg"));
+  EXPECT_THAT(text, HasSubstr("</svg>"));
+  EXPECT_GT(fs::file_size(path), 20000u);  // 1,200 dots, ellipses, text: not an empty page
+}
+
+TEST(PlotTest, ClusteringOfThreeDimensionalPointsHasThreePanels) {
+  const ClusteringCase c = TwoBlobs3d();
+  ClusteringPlotOptions options;
+  options.panel_size = 480;
+  const std::string path = OutPath("clustering3d.png");
+  PlotClustering(c.points, c.labels, {}, c.mixture, options, path);
+  const internal::PngImage img = internal::ReadPng(path);
+  const internal::PlotLayout layout =
+      internal::ComputeClusteringLayout(c.points, c.mixture, options);
+  ASSERT_EQ(layout.panels.size(), 3u);
+  EXPECT_EQ(img.width, 3 * options.panel_size);
+  EXPECT_EQ(img.height, options.panel_size + 66 + 38);
+  const std::array<std::array<int, 2>, 3> planes = {{{0, 1}, {0, 2}, {1, 2}}};
+  for (size_t i = 0; i < 3; ++i) {
+    const internal::PlotPanel& p = layout.panels[i];
+    EXPECT_EQ(p.dim_x, planes[i][0]);
+    EXPECT_EQ(p.dim_y, planes[i][1]);
+    EXPECT_GE(p.left, i * options.panel_size);  // side by side, no overlap
+    EXPECT_LE(p.left + p.side, (i + 1) * options.panel_size);
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Vector2d probe = BlobProbe(p, c.mixture.means[static_cast<size_t>(k)], 12.0);
+      EXPECT_GT(ColourFraction(img, probe, 4, k), 0.3) << "panel " << i << ", component " << k;
+      EXPECT_EQ(ColourFraction(img, probe, 4, 1 - k), 0.0) << "panel " << i << ", component " << k;
+    }
+  }
+}
+
+TEST(PlotTest, ClusteringColoursCycleAfterEightComponents) {
+  EXPECT_EQ(internal::ComponentColorArgb(8), internal::ComponentColorArgb(0));
+  EXPECT_EQ(internal::ComponentColorArgb(9), internal::ComponentColorArgb(1));
+  for (int a = 0; a < 8; ++a) {
+    for (int b = a + 1; b < 8; ++b) {
+      EXPECT_NE(internal::ComponentColorArgb(a), internal::ComponentColorArgb(b));
+    }
+  }
+  // Ten blobs on a 5 x 2 grid: blob 8 has component 0's colour.
+  std::vector<Eigen::VectorXd> centres;
+  centres.reserve(10);
+  for (int k = 0; k < 10; ++k) {
+    centres.emplace_back(Eigen::Vector2d(5.0 * (k % 5), k < 5 ? 0.0 : 5.0));
+  }
+  const ClusteringCase c = Blobs(centres);
+  const ClusteringPlotOptions options;
+  const std::string path = OutPath("clustering_k10.png");
+  PlotClustering(c.points, c.labels, {}, c.mixture, options, path);
+  const internal::PngImage img = internal::ReadPng(path);
+  const internal::PlotPanel p =
+      internal::ComputeClusteringLayout(c.points, c.mixture, options).panels[0];
+  EXPECT_GT(ColourFraction(img, BlobProbe(p, centres[8], 12.0), 5, 0), 0.3);
+  EXPECT_GT(ColourFraction(img, BlobProbe(p, centres[9], 12.0), 5, 1), 0.3);
+  EXPECT_GT(ColourFraction(img, BlobProbe(p, centres[7], 12.0), 5, 7), 0.3);
+}
+
+TEST(PlotTest, ClusteringSameInputsGiveIdenticalFiles) {
+  const ClusteringCase c = TwoBlobs3d();
+  auto bytes = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    // Cairo numbers the SVG surfaces of a process ("surface681"): the only part that may differ.
+    return std::regex_replace(text, std::regex("id=\"surface[0-9]+\""), "id=\"surface\"");
+  };
+  for (const char* ext : {".png", ".svg"}) {
+    const std::string a = OutPath(std::string("clustering_repeat_a") + ext);
+    const std::string b = OutPath(std::string("clustering_repeat_b") + ext);
+    PlotClustering(c.points, c.labels, {}, c.mixture, ClusteringPlotOptions{}, a);
+    PlotClustering(c.points, c.labels, {}, c.mixture, ClusteringPlotOptions{}, b);
+    const std::string first = bytes(a);
+    EXPECT_GT(first.size(), 1000u) << ext;
+    EXPECT_TRUE(first == bytes(b)) << ext << ": the two files differ";
+  }
+}
+
+TEST(PlotTest, ClusteringRejectsBadInput) {
+  struct Case {
+    std::string what;
+    std::function<void(ClusteringCase&, std::vector<bool>&, std::string&)> set;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {"extension", [](ClusteringCase&, std::vector<bool>&, std::string& path) { path = "c.jpg"; },
+       "has extension '.jpg': extension must be .png or .svg"},
+      {"no points",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) {
+         c.points.position.resize(2, 0);
+         c.points.velocity.resize(2, 0);
+         c.points.demo.clear();
+         c.points.sample.clear();
+         c.labels.clear();
+       },
+       "plot: points is empty (N = 0, points.position is 2 x 0): need at least one point"},
+      {"M = 1",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) {
+         c.points.position = Eigen::MatrixXd(c.points.position.topRows(1));
+       },
+       "plot: points dimension M = 1: only 2-D and 3-D points can be plotted"},
+      {"M = 4",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) {
+         c.points.position = Eigen::MatrixXd::Zero(4, c.points.size());
+       },
+       "plot: points dimension M = 4: only 2-D and 3-D points can be plotted"},
+      {"demo ids",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) { c.points.demo.resize(3); },
+       "plot: points.demo has 3 entries for N = 1200 points: must be 0 or N"},
+      {"sample ids",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) { c.points.sample.resize(1201); },
+       "plot: points.sample has 1201 entries for N = 1200 points: must be 0 or N"},
+      {"non-finite",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) {
+         c.points.position(1, 5) = std::numeric_limits<double>::infinity();
+       },
+       "plot: points.position(1, 5) = inf: must be finite"},
+      {"invalid mixture",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) {
+         c.mixture.covariances[1] = -Eigen::MatrixXd::Identity(2, 2);
+       },
+       "plot: mixture: Mixture.covariances[1] is not positive definite"},
+      {"mixture dimension",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) {
+         c.mixture = TwoBlobs3d().mixture;
+       },
+       "plot: mixture dimension 3, points M = 2: they must be equal"},
+      {"labels size",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) { c.labels.resize(5); },
+       "plot: labels has 5 entries for N = 1200 points: must be N (one per point)"},
+      {"label too large",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) { c.labels[7] = 2; },
+       "plot: labels[7] = 2: must be in [0, K) with K = 2 (the mixture's components)"},
+      {"negative label",
+       [](ClusteringCase& c, std::vector<bool>&, std::string&) { c.labels[1199] = -1; },
+       "plot: labels[1199] = -1: must be in [0, K) with K = 2"},
+      {"clustered size",
+       [](ClusteringCase&, std::vector<bool>& clustered, std::string&) { clustered.resize(3); },
+       "plot: clustered has 3 entries for N = 1200 points: must be 0 (all clustered) or N"},
+  };
+  for (const Case& k : cases) {
+    ClusteringCase c = TwoBlobs2d();
+    std::vector<bool> clustered;
+    std::string name = "never_clustering.png";
+    k.set(c, clustered, name);
+    const std::string path = OutPath(name);
+    fs::remove(path);
+    EXPECT_THAT(
+        ErrorOf([&] { PlotClustering(c.points, c.labels, clustered, c.mixture, {}, path); }),
+        HasSubstr(k.message))
+        << k.what;
+    EXPECT_FALSE(fs::exists(path)) << k.what;
+    EXPECT_FALSE(fs::exists(path + ".tmp")) << k.what;
+  }
+}
+
+TEST(PlotTest, ClusteringOptionsValidation) {
+  EXPECT_NO_THROW(ClusteringPlotOptions{}.Validate());
+  struct Case {
+    std::function<void(ClusteringPlotOptions&)> set;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {[](ClusteringPlotOptions& o) { o.panel_size = 239; },
+       "ClusteringPlotOptions.panel_size = 239: must be in [240, 4000]"},
+      {[](ClusteringPlotOptions& o) { o.panel_size = 4001; },
+       "ClusteringPlotOptions.panel_size = 4001"},
+      {[](ClusteringPlotOptions& o) { o.sigma = 0.0; },
+       "ClusteringPlotOptions.sigma = 0: must be in (0, 10]"},
+      {[](ClusteringPlotOptions& o) { o.sigma = 11.0; }, "ClusteringPlotOptions.sigma = 11"},
+      {[](ClusteringPlotOptions& o) { o.sigma = NAN; }, "ClusteringPlotOptions.sigma = nan"},
+      {[](ClusteringPlotOptions& o) { o.margin = 1.5; },
+       "ClusteringPlotOptions.margin = 1.5: must be in [0, 1]"},
+  };
+  const ClusteringCase c = TwoBlobs2d();
+  for (const Case& k : cases) {
+    ClusteringPlotOptions o;
+    k.set(o);
+    EXPECT_THAT(ErrorOf([&] { o.Validate(); }), HasSubstr(k.message));
+    // PlotClustering validates too, before writing anything.
+    const std::string path = OutPath("never_clustering_options.png");
+    fs::remove(path);
+    EXPECT_THAT(ErrorOf([&] { PlotClustering(c.points, c.labels, {}, c.mixture, o, path); }),
+                HasSubstr(k.message));
+    EXPECT_FALSE(fs::exists(path));
+  }
+}
+
+TEST(PlotTest, ClusteringUnwritablePathIsAnError) {
+  const ClusteringCase c = TwoBlobs2d();
+  const std::string path = OutPath("no_such_dir/clustering.png");
+  try {
+    PlotClustering(c.points, c.labels, {}, c.mixture, ClusteringPlotOptions{}, path);
+    FAIL() << "no exception";
+  } catch (const InvalidArgument& e) {
+    FAIL() << "InvalidArgument instead of Error: " << e.what();
+  } catch (const Error& e) {
+    EXPECT_THAT(std::string(e.what()), HasSubstr("plot: cannot write '" + path + "'"));
   }
 }
 

@@ -8,18 +8,31 @@
 /// x2-x3 with the projections of the demonstrations, reproductions and ellipses (the marginal
 /// covariances) and the streamlines of the in-plane part of f on the slice through x*.
 ///
-/// Coordinates: data units, equal aspect ratio, each panel a square covering the demonstrations,
-/// the component means (with their ellipses when drawn) and x*, plus a margin. Rendering uses
-/// Cairo; no Cairo type appears here. Output is deterministic for given inputs (no randomness; the
-/// streamline seeds are a fixed grid).
+/// Figures of a clustering alone (PlotClustering), the first picture to look at when a model
+/// goes wrong: every point in the colour of its component, the points the data budget left out
+/// smaller and lighter, each component's n-sigma ellipse, centre and index, and a thin grey line
+/// through each demonstration's points; one panel for 2-D points, three projections for 3-D.
 ///
-/// Thread safety: PlotModel shares no state and may run concurrently on different paths.
+/// Coordinates: data units, equal aspect ratio, each panel a square covering the demonstrations,
+/// the component means (with their ellipses when drawn) and x* (PlotModel) or the points
+/// (PlotClustering), plus a margin. Rendering uses Cairo; no Cairo type appears here. Output is
+/// deterministic for given inputs (no randomness; the streamline seeds are a fixed grid): PNG
+/// files are byte-identical, SVG files too apart from the id Cairo numbers its surfaces with
+/// within a process (id="surfaceN").
+///
+/// Component colours: the Tableau 10 palette without its red and grey (8 colours, cycled for
+/// K > 8); a component has the same colour in both figures, for its points and its ellipse.
+///
+/// Thread safety: PlotModel and PlotClustering share no state and may run concurrently on
+/// different paths.
 
 #include <string>
+#include <vector>
 
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/lpvds.hpp"
 #include "attractor/core/metrics.hpp"
+#include "attractor/core/mixture.hpp"
 
 namespace attractor::core {
 
@@ -70,5 +83,52 @@ struct PlotOptions {
 /// cannot be written.
 void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOptions& options,
                const std::string& path);
+
+/// What PlotClustering draws and how. Defaults make a figure fit for a report.
+struct ClusteringPlotOptions {
+  /// First title line, e.g. the skill and the method ("CShape, PC-GMM"); empty gives
+  /// "Clustering". The second line is always generated:
+  /// "K = 5, M = 2, 7 demos, 717 of 7,000 points clustered" ("all 7,000 points clustered" when
+  /// none was left out; the demo count only when the points carry demo ids).
+  std::string title;
+  /// Appended to the generated second line after a separator when non-empty.
+  std::string subtitle;
+  /// Width and height of one panel in pixels (PNG) or points (SVG); in [240, 4000].
+  int panel_size = 720;
+  /// Ellipse radius in standard deviations (1 and 2 are usual); in (0, 10].
+  double sigma = 2.0;
+  /// Margin added around the data on each side, as a fraction of the data's extent; in [0, 1].
+  double margin = 0.08;
+  /// Draw each component's ellipse, centre and index.
+  bool show_ellipses = true;
+  /// Draw a thin grey polyline through each demonstration's points, in order. Demonstrations
+  /// are the runs of consecutive points with one points.demo id and increasing points.sample
+  /// (either may be empty; with neither, all points form one run).
+  bool show_trajectories = true;
+
+  /// @throws InvalidArgument naming the field, the value and the rule.
+  void Validate() const;
+};
+
+/// Renders a clustering to `path`: PNG for a path ending in ".png", SVG for ".svg"
+/// (case-insensitive), written to `path`.tmp and renamed into place. Each point is a dot in the
+/// colour of its component labels[n] (in [0, K), K = mixture.size()); points with
+/// clustered[n] true are drawn as filled dots, the others (those the data budget left out of
+/// the clustering) smaller and lighter, under them. `clustered` is either empty (every point
+/// was clustered) or has one entry per point; ClusterResult::clustered (indices) converts to it
+/// by setting those entries of an N-vector of false to true. The data box covers every point and
+/// the component means (with their ellipses when drawn); velocities are not used. The image is
+/// options.panel_size tall plus a title band (66) and a legend band (38), and one panel wide for
+/// M = 2, three (x1-x2, x1-x3, x2-x3, marginal covariances) for M = 3.
+/// @throws InvalidArgument, naming the argument, the value and the rule, for another extension
+/// ("plot: path 'x.jpg' ...: extension must be .png or .svg"), no points, M other than 2 or 3
+/// ("plot: points dimension M = 4: only 2-D and 3-D points can be plotted"), points.demo or
+/// points.sample sizes other than 0 or N, a non-finite position, an invalid mixture
+/// (Mixture::Validate, prefixed with "plot: mixture: "), a mixture dimension other than M,
+/// labels of a size other than N or with an entry outside [0, K), clustered of a size other than
+/// 0 or N, and invalid options; Error when the file cannot be written.
+void PlotClustering(const PointSet& points, const std::vector<int>& labels,
+                    const std::vector<bool>& clustered, const Mixture& mixture,
+                    const ClusteringPlotOptions& options, const std::string& path);
 
 }  // namespace attractor::core
