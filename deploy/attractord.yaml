@@ -22,7 +22,22 @@ learning:
   seed: 1                     # PC-GMM sampler seed (first fits and every update)
   subsample: 1                # learn from every n-th sample of each demonstration
   tau: 1.0                    # KL threshold of the incremental merge [nats]
+  consolidate: true           # after the merge, join components one Gaussian explains better
   stability_margin: ~         # absolute eps [1/s]; ~ (null) = relative to the data's rate:
   relative_stability_margin: 0.01  # eps = this x rms|v| / rms|x - x*| of the training data
   attractor_tolerance: 0.02   # a batch must end within this fraction of its extent of x*
   workers: 1                  # learning threads (skills in parallel, each in batch order)
+  clustering:                 # the same options, names and rules as `attractorctl cluster`
+    method: pcgmm             # the daemon learns PC-GMM models
+    relative_spacing: 0.015   # data budget: samples kept this fraction of the data's diagonal apart
+    spacing: 0                # ... or this many position units (0 = relative); updates use the model's
+    max_points: 4000          # at most this many points clustered per fit or batch
+    sweeps: 50                # Gibbs sweeps
+    alpha: 2                  # concentration (self-link weight)
+    rule: paper               # length-scale rule: paper or reference
+    sensitivity: 2            # multiplies the data-driven length scale
+    similarity: sparse        # sparse (linear memory) or dense (exact N x N)
+    neighbors: 30             # sparse: most similar neighbours per point
+    long_range_links: 60      # sparse: random far links that keep the kernel's long-range mass
+    min_cluster_size: 3       # smaller clusters are dropped, their points reassigned
+    k_max: 15                 # EM only (not used by the daemon)

@@ -1,10 +1,14 @@
-// attractorctl plot: a figure of a model (streamlines, ellipses, demos, reproductions).
+// attractorctl plot: a figure of a model (streamlines, ellipses, demos, reproductions), or of a
+// clustering alone (points coloured by component, ellipses) from `cluster --out`.
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <optional>
 
+#include "attractor/core/error.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/core/plot.hpp"
+#include "clustering_file.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 
@@ -13,6 +17,7 @@ namespace {
 
 struct PlotArgs {
   std::string model;
+  std::string clustering;
   DataArgs data;
   std::string out;
   std::string title;
@@ -20,7 +25,25 @@ struct PlotArgs {
   int size = 720;
 };
 
+int RunPlotClustering(const PlotArgs& a) {
+  const ClusteringFile f = ReadClusteringFile(a.clustering);
+  core::ClusteringPlotOptions o;
+  o.title = !a.title.empty()    ? a.title
+            : !f.source.empty() ? std::filesystem::path(f.source).stem().string()
+                                : a.clustering;
+  if (a.title.empty() && !f.method.empty()) o.title += ", " + f.method;
+  o.sigma = a.sigma;
+  o.panel_size = a.size;
+  core::PlotClustering(f.points, f.labels, f.clustered, f.mixture, o, a.out);
+  std::printf("plot written to %s\n", a.out.c_str());
+  return kExitOk;
+}
+
 int RunPlot(const PlotArgs& a) {
+  if (!a.clustering.empty()) return RunPlotClustering(a);
+  ATTRACTOR_THROW_UNLESS(!a.model.empty(),
+                         "plot: give --model MODEL.pb (a model) or --clustering FILE.json (a "
+                         "clustering from `attractorctl cluster --out`)");
   core::LoadOptions lo;
   lo.require_stable = false;  // an unstable model can be looked at; the title says what it is
   const core::ModelFile file = core::LoadModel(a.model, lo);
@@ -44,9 +67,16 @@ int RunPlot(const PlotArgs& a) {
 
 void RegisterPlot(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<PlotArgs>();
-  CLI::App* cmd = app.add_subcommand("plot", "Draw a 2-D or 3-D model to PNG or SVG");
-  cmd->add_option("--model", args->model, "Model file (.pb or .json)")->required();
-  cmd->add_option("--data", args->data.path, "Demonstrations CSV to draw with their reproductions");
+  CLI::App* cmd =
+      app.add_subcommand("plot", "Draw a 2-D or 3-D model, or a clustering, to PNG or SVG");
+  CLI::Option* model = cmd->add_option("--model", args->model, "Model file (.pb or .json)");
+  CLI::Option* clustering =
+      cmd->add_option("--clustering", args->clustering,
+                      "Clustering file from `attractorctl cluster --out` (points coloured by "
+                      "component, ellipses)");
+  model->excludes(clustering);
+  cmd->add_option("--data", args->data.path, "Demonstrations CSV to draw with their reproductions")
+      ->excludes(clustering);
   cmd->add_option("--demos", args->data.demos, "Demos to draw (default: all)");
   cmd->add_option("--subsample", args->data.subsample, "Keep every S-th sample")
       ->check(CLI::PositiveNumber);

@@ -23,6 +23,7 @@ struct UpdateArgs {
   double tau = 1.0;
   ClusteringArgs clustering;
   bool reestimate_merged = false;
+  bool no_consolidate = false;
   std::string out;
   std::string state_out;
   bool json = false;
@@ -57,6 +58,17 @@ nlohmann::json SummaryJson(const core::UpdateSummary& s) {
                      {"nearest_kl", Finite(a.nearest_kl)},
                      {"reason", a.reason}});
   }
+  nlohmann::json consolidated = nlohmann::json::array();
+  for (const core::ConsolidatedComponent& c : s.consolidated) {
+    consolidated.push_back({{"kept", c.kept},
+                            {"removed", c.removed},
+                            {"result_index", c.result_index},
+                            {"log_bayes_factor", c.log_bayes_factor},
+                            {"cosine", c.cosine},
+                            {"n_kept", c.n_kept},
+                            {"n_removed", c.n_removed},
+                            {"a_fitted", c.a_fitted}});
+  }
   nlohmann::json kept = nlohmann::json::array();
   for (const core::KeptComponent& k : s.kept) {
     kept.push_back({{"model_index", k.model_index},
@@ -71,6 +83,7 @@ nlohmann::json SummaryJson(const core::UpdateSummary& s) {
           {"K_batch", s.k_batch},
           {"K_after", s.k_after},
           {"merged", merged},
+          {"consolidated", consolidated},
           {"added", added},
           {"kept", kept},
           {"stable", s.stable},
@@ -110,6 +123,13 @@ void PrintSummary(const core::UpdateSummary& s) {
   for (const core::KeptComponent& k : s.kept) {
     std::printf("  kept:   component %d: %s\n", k.model_index, k.reason.c_str());
   }
+  for (const core::ConsolidatedComponent& c : s.consolidated) {
+    std::printf(
+        "  consolidated: component %d into %d (log Bayes factor %.3g, directions cos %.2f; n "
+        "%.0f + %.0f)%s\n",
+        c.removed, c.kept, c.log_bayes_factor, c.cosine, c.n_kept, c.n_removed,
+        c.a_fitted ? "" : ", A = count-weighted mean");
+  }
   if (s.optimized) {
     std::printf("A_k of the new components (%s): %s, %d iterations, %.3f s\n",
                 std::string(core::ToString(s.optimize.variant_used)).c_str(),
@@ -131,6 +151,7 @@ int RunUpdate(const UpdateArgs& a) {
   o.subsample = a.data.subsample;
   o.clustering = MakeClusteringOptions(a.clustering);
   o.reestimate_merged = a.reestimate_merged;
+  o.consolidate = !a.no_consolidate;
   const core::UpdateResult r = core::Update(state, demos, o);
   const core::UpdateSummary& s = r.summary;
   const bool updated = s.termination == core::UpdateTermination::kUpdated;
@@ -189,6 +210,9 @@ void RegisterUpdate(CLI::App& app, int* exit_code) {
   AddClusteringOptions(cmd, &args->clustering, "Random seed of the batch's clustering (default 1)");
   cmd->add_flag("--reestimate-merged", args->reestimate_merged,
                 "Also re-estimate the A_k of merged components on the batch");
+  cmd->add_flag("--no-consolidate", args->no_consolidate,
+                "Skip the consolidation after the KL merge (components that one Gaussian "
+                "explains better than two, moving the same way, are merged by default)");
   cmd->add_option("--out", args->out, "Updated model file: .pb (binary) or .json")->required();
   cmd->add_option("--state-out", args->state_out,
                   "Also write the learner state (exact statistics and provenance; pass it as "

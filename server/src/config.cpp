@@ -170,6 +170,7 @@ std::string DaemonConfig::ToYaml() const {
   out << YAML::Key << "seed" << YAML::Value << learning.seed;
   out << YAML::Key << "subsample" << YAML::Value << learning.subsample;
   out << YAML::Key << "tau" << YAML::Value << learning.tau;
+  out << YAML::Key << "consolidate" << YAML::Value << learning.consolidate;
   if (learning.stability_margin) {
     out << YAML::Key << "stability_margin" << YAML::Value << *learning.stability_margin;
   } else {
@@ -204,6 +205,7 @@ core::FitOptions DaemonConfig::MakeFitOptions(std::optional<core::StabilityVaria
 core::UpdateOptions DaemonConfig::MakeUpdateOptions() const {
   core::UpdateOptions o;
   o.tau = learning.tau;
+  o.consolidate = learning.consolidate;
   o.clustering = learning.clustering;
   o.clustering.seed = learning.seed;
   o.subsample = learning.subsample;
@@ -251,7 +253,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   }
   if (const YAML::Node learning = root["learning"]) {
     r.CheckKeys(learning, "learning",
-                {"variant", "seed", "subsample", "tau", "stability_margin",
+                {"variant", "seed", "subsample", "tau", "consolidate", "stability_margin",
                  "relative_stability_margin", "attractor_tolerance", "workers", "clustering"});
     LearningConfig& l = config.learning;
     if (learning["variant"]) {
@@ -265,6 +267,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
     r.Get(learning, "seed", "learning.seed", l.seed);
     r.Get(learning, "subsample", "learning.subsample", l.subsample);
     r.Get(learning, "tau", "learning.tau", l.tau);
+    r.Get(learning, "consolidate", "learning.consolidate", l.consolidate);
     if (const YAML::Node eps = learning["stability_margin"]) {
       if (eps.IsNull()) {
         l.stability_margin.reset();

@@ -4,6 +4,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "attractor/core/clustering_options.hpp"
 #include "attractor/core/error.hpp"
 
 namespace attractor::server {
@@ -55,6 +56,54 @@ TEST(ConfigTest, FileOverridesDefaults) {
             core::StabilityVariant::kO1);
 }
 
+TEST(ConfigTest, ClusteringSectionTakesTheCommandLinesOptions) {
+  DaemonConfig c;
+  ParseConfig(
+      "learning:\n  consolidate: false\n  clustering:\n    relative_spacing: 0.02\n"
+      "    max_points: 900\n    rule: reference\n    similarity: dense\n    sweeps: 20\n"
+      "    neighbors: 12\n    long_range_links: 5\n    alpha: 1.5\n",
+      "test.yaml", c);
+  EXPECT_NO_THROW(c.Validate());
+  const core::FitOptions fit = c.MakeFitOptions();
+  EXPECT_EQ(fit.clustering.budget.relative_spacing, 0.02);
+  EXPECT_EQ(fit.clustering.budget.max_points, 900);
+  EXPECT_EQ(fit.clustering.pcgmm.similarity.rule, core::LengthScaleRule::kReference);
+  EXPECT_FALSE(fit.clustering.pcgmm.sparse);
+  EXPECT_EQ(fit.clustering.pcgmm.sweeps, 20);
+  EXPECT_EQ(fit.clustering.pcgmm.similarity.max_neighbors, 12);
+  EXPECT_EQ(fit.clustering.pcgmm.similarity.long_range_links, 5);
+  EXPECT_EQ(fit.clustering.pcgmm.alpha, 1.5);
+  const core::UpdateOptions update = c.MakeUpdateOptions();
+  EXPECT_FALSE(update.consolidate);
+  EXPECT_EQ(update.clustering.budget.relative_spacing, 0.02);
+  EXPECT_EQ(update.clustering.pcgmm.sweeps, 20);
+  // The effective configuration lists every clustering option.
+  const std::string yaml = c.ToYaml();
+  for (const auto& option : core::ClusteringOptionTable()) {
+    EXPECT_THAT(yaml, HasSubstr(std::string(option.name) + ":")) << option.name;
+  }
+}
+
+TEST(ConfigTest, ClusteringRejectionsUseTheKeysName) {
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    relative_spacing: 0.7\n"),
+              HasSubstr("learning.clustering.relative_spacing = 0.7: must be in [0, 0.5]"));
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    relative_spacing: lots\n"),
+              HasSubstr("test.yaml:3:23: learning.clustering.relative_spacing = \"lots\": must be "
+                        "a number"));
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    neighbors: -1\n"),
+              HasSubstr("learning.clustering.neighbors = -1: must be >= 0"));
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    max_points: 1\n"),
+              HasSubstr("learning.clustering.max_points = 1: must be >= 2"));
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    rule: mine\n"),
+              HasSubstr("learning.clustering.rule = \"mine\": must be paper or reference"));
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    method: em\n"),
+              HasSubstr("learning.clustering.method = em: must be pcgmm"));
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    spacng: 1\n"),
+              HasSubstr("unknown key \"learning.clustering.spacng\""));
+  EXPECT_THAT(ParseError("learning:\n  clustering:\n    sweeps: [1]\n"),
+              HasSubstr("learning.clustering.sweeps: must be a single value"));
+}
+
 TEST(ConfigTest, EmptyFileKeepsDefaults) {
   DaemonConfig c;
   ParseConfig("", "empty.yaml", c);
@@ -90,6 +139,8 @@ TEST(ConfigTest, RejectionsNameTheFieldValueAndRule) {
   EXPECT_THAT(ParseError("learning:\n  relative_stability_margin: -2\n"),
               HasSubstr("learning.relative_stability_margin = -2: must be > 0"));
   EXPECT_THAT(ParseError("learning: [1, 2\n"), HasSubstr("test.yaml:"));
+  EXPECT_THAT(ParseError("learning:\n  consolidate: maybe\n"),
+              HasSubstr("learning.consolidate = \"maybe\": must be true or false"));
   DaemonConfig c;
   EXPECT_THROW(LoadConfigFile("/nonexistent/attractord.yaml", c), core::DataError);
 }

@@ -40,6 +40,8 @@ struct LearningConfig {
   int subsample = 1;
   /// KL threshold of the incremental merge [nats]. > 0.
   double tau = 1.0;
+  /// Consolidate the components of every update (core::UpdateOptions::consolidate).
+  bool consolidate = true;
   /// Absolute stability margin eps [1/s]; unset = relative_stability_margin times the data's
   /// rate (core::OptimizeOptions).
   std::optional<double> stability_margin;
