@@ -299,6 +299,32 @@ PointSet SelectPoints(const PointSet& points, const std::vector<int>& indices) {
   return out;
 }
 
+double MeanResultantLength(const Mixture& mixture, const PointSet& points) {
+  mixture.Validate();
+  ATTRACTOR_THROW_UNLESS(mixture.dim() == points.dim(),
+                         "MeanResultantLength: the mixture has dimension " +
+                             std::to_string(mixture.dim()) + ", the points " +
+                             std::to_string(points.dim()));
+  ATTRACTOR_THROW_UNLESS(
+      points.velocity.rows() == points.dim() && points.velocity.cols() == points.size(),
+      "MeanResultantLength: points.velocity must be M x N like the positions");
+  const Eigen::MatrixXd r = Responsibilities(mixture, points.position);
+  std::vector<Eigen::VectorXd> sum(static_cast<size_t>(mixture.size()),
+                                   Eigen::VectorXd::Zero(points.dim()));
+  int counted = 0;
+  for (int i = 0; i < points.size(); ++i) {
+    const double norm = points.velocity.col(i).norm();
+    if (!(norm > 0.0) || !std::isfinite(norm)) continue;
+    Eigen::Index k = 0;
+    r.col(i).maxCoeff(&k);
+    sum[static_cast<size_t>(k)] += points.velocity.col(i) / norm;
+    ++counted;
+  }
+  double total = 0.0;
+  for (const Eigen::VectorXd& s : sum) total += s.norm();
+  return counted > 0 ? total / counted : 0.0;
+}
+
 BudgetedPoints ApplyDataBudget(const PointSet& points, const DataBudgetOptions& options) {
   options.Validate();
   ValidatePoints(points);
@@ -318,14 +344,13 @@ BudgetedPoints ApplyDataBudget(const PointSet& points, const DataBudgetOptions& 
     // Widen the spacing until the points fit (the count falls about as 1/h along a path).
     out.capped = true;
     if (h <= 0.0) h = std::max(diagonal, std::numeric_limits<double>::min()) * 1e-3;
-    for (int round = 0; round < 60 && static_cast<int>(out.kept.size()) > options.max_points;
-         ++round) {
+    // Beyond the diagonal only the trajectories' end points remain.
+    const double limit = 2.0 * std::max(diagonal, h);
+    while (static_cast<int>(out.kept.size()) > options.max_points && h <= limit) {
       const double ratio =
           static_cast<double>(out.kept.size()) / static_cast<double>(options.max_points);
       h *= std::max(1.05, ratio);
-      const std::vector<int> next = Thin(points, runs, h);
-      if (next.size() == out.kept.size()) break;  // only the trajectories' end points remain
-      out.kept = next;
+      out.kept = Thin(points, runs, h);
     }
     if (static_cast<int>(out.kept.size()) > options.max_points) {
       // More trajectories than the budget has room for end points: an even stride over them.

@@ -1,6 +1,7 @@
 // The clustering options by their user-facing names (clustering_options.hpp).
 #include "attractor/core/clustering_options.hpp"
 
+#include <array>
 #include <charconv>
 #include <functional>
 #include <sstream>
@@ -18,11 +19,11 @@ struct Entry {
   std::function<std::string(const ClusteringOptions&)> get;
 };
 
+// The shortest text that reads back as the same double.
 std::string Text(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
+  std::array<char, 64> buffer{};
+  const auto [end, ec] = std::to_chars(buffer.data(), buffer.data() + buffer.size(), value);
+  return ec == std::errc() ? std::string(buffer.data(), end) : std::to_string(value);
 }
 
 [[noreturn]] void BadValue(const std::string& what, std::string_view value, const char* rule) {

@@ -221,6 +221,14 @@ struct NiwPrior;
 ClusterResult MixtureFromLabels(const PointSet& points, const std::vector<int>& labels,
                                 const FinalizeOptions& options, const NiwPrior* niw = nullptr);
 
+/// Physical consistency of a mixture on trajectory data: every point with a direction is given
+/// to the component most responsible for it, and the mean resultant length of the unit
+/// velocities of each component's points is averaged, weighted by points:
+/// (1 / N') sum_k |sum_{i in k} v_i / |v_i||, over the N' points with a nonzero velocity. 1 when
+/// the points of every component move the same way; near 0 for components that mix opposing
+/// motions. @throws InvalidArgument for sizes that disagree or an invalid mixture.
+double MeanResultantLength(const Mixture& mixture, const PointSet& points);
+
 /// Checks that a point set is usable for clustering (N >= 2, sizes agree, finite).
 /// @throws InvalidArgument naming the field.
 void ValidatePoints(const PointSet& points);
