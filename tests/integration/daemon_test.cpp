@@ -28,7 +28,8 @@ class DaemonTest : public ::testing::Test {
   }
   void TearDown() override {
     if (daemon_) {
-      if (HasFailure()) std::fprintf(stderr, "---- attractord log ----\n%s\n", daemon_->Log().c_str());
+      if (HasFailure())
+        std::fprintf(stderr, "---- attractord log ----\n%s\n", daemon_->Log().c_str());
       daemon_->Terminate();
     }
     std::filesystem::remove_all(dir_);
@@ -43,8 +44,7 @@ class DaemonTest : public ::testing::Test {
     daemon_->Start();
     ASSERT_TRUE(peer_->WaitForDaemon(daemon_->current_id())) << daemon_->Log();
   }
-  AckInfo SubmitOk(const std::string& skill, const core::Demonstrations& demos,
-                   std::uint64_t seq) {
+  AckInfo SubmitOk(const std::string& skill, const core::Demonstrations& demos, std::uint64_t seq) {
     auto msg = WireBatch(skill, demos, seq);
     const auto ack = peer_->Submit(msg.get());
     EXPECT_TRUE(ack.has_value()) << "no ack for batch " << seq;
@@ -249,11 +249,13 @@ TEST_F(DaemonTest, MalformedBatchesAreRejectedWithTheirReason) {
   }
   // Still serving: a valid batch is accepted and learned; nothing rejected became a version.
   SubmitOk("reach", MakeMotion(2, 6, 30), ++seq);
-  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2).has_value()) << daemon_->Log();
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2).has_value())
+      << daemon_->Log();
   const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
   EXPECT_EQ(status.payload["batches_rejected"], cases.size() + 4);
   EXPECT_EQ(status.payload["batches_accepted"], 2);
-  EXPECT_EQ(AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach").payload["versions"].size(), 2u);
+  EXPECT_EQ(AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach").payload["versions"].size(),
+            2u);
 }
 
 // kill -9 right after the acknowledgement: the batch is in the store, and on restart it is
@@ -342,7 +344,8 @@ TEST_F(DaemonTest, RefitExportImportAndDelete) {
   const ReplyInfo exported = AdminOk(attractor_msg_ADMIN_VERB_EXPORT, "reach", 1);
   const core::ModelFile v1 = core::ParseModel(exported.bytes);
   EXPECT_EQ(v1.metadata.version, 1u);
-  const auto imported = peer_->Admin(attractor_msg_ADMIN_VERB_IMPORT, "copy", 0, "binary", exported.bytes);
+  const auto imported =
+      peer_->Admin(attractor_msg_ADMIN_VERB_IMPORT, "copy", 0, "binary", exported.bytes);
   ASSERT_TRUE(imported.has_value());
   ASSERT_EQ(imported->status, attractor_msg_ADMIN_STATUS_OK) << imported->message;
   const auto copy = WaitForModel(peer_->participant(), *models, "copy", 1);
@@ -363,6 +366,26 @@ TEST_F(DaemonTest, RefitExportImportAndDelete) {
   EXPECT_EQ(skills.payload["skills"][0]["skill"], "reach");
 }
 
+// Compact incremental models (the consolidation): ten one-demo batches of a motion end within
+// 1.3x the components of a refit on the same ten demos, and every version is stable.
+TEST_F(DaemonTest, OneDemoBatchesStayAsCompactAsARefit) {
+  StartDaemon();
+  auto models = peer_->NewModelReader();
+  std::optional<core::ModelFile> last;
+  for (int b = 1; b <= 10; ++b) {
+    SubmitOk("reach", MakeMotion(1, static_cast<std::uint32_t>(40 + b)),
+             static_cast<std::uint64_t>(b));
+    last = WaitForModel(peer_->participant(), *models, "reach", static_cast<std::uint64_t>(b));
+    ASSERT_TRUE(last.has_value()) << "version " << b << "\n" << daemon_->Log();
+    EXPECT_TRUE(core::CheckStability(last->params).stable) << "version " << b;
+  }
+  AdminOk(attractor_msg_ADMIN_VERB_REFIT, "reach", 0, "O1");
+  const auto refit = WaitForModel(peer_->participant(), *models, "reach", 11);
+  ASSERT_TRUE(refit.has_value()) << daemon_->Log();
+  EXPECT_LE(last->params.size(), 1.3 * refit->params.size())
+      << "incremental K " << last->params.size() << " vs refit K " << refit->params.size();
+}
+
 // The daemon learns the same model as the offline pipeline from the same batches and seed:
 // FitModel for the first batch, Update for the second (what `attractorctl fit` / `update` run).
 TEST_F(DaemonTest, DaemonLearnsWhatTheOfflinePipelineLearns) {
@@ -381,15 +404,15 @@ TEST_F(DaemonTest, DaemonLearnsWhatTheOfflinePipelineLearns) {
   WriteCsv(first, dir_ + "/first.csv");
   WriteCsv(second, dir_ + "/second.csv");
   auto [fit_rc, fit_out] = RunProgram(ATTRACTORCTL_PATH,
-                               {"fit", "--data", dir_ + "/first.csv", "--variant", "o1",
-                                "--seed", "1", "--out",
-                                dir_ + "/offline1.pb"},
-                               dir_ + "/fit.log");
+                                      {"fit", "--data", dir_ + "/first.csv", "--variant", "o1",
+                                       "--seed", "1", "--out", dir_ + "/offline1.pb"},
+                                      dir_ + "/fit.log");
   ASSERT_EQ(fit_rc, 0) << fit_out;
-  auto [up_rc, up_out] = RunProgram(ATTRACTORCTL_PATH,
-                             {"update", "--model", dir_ + "/offline1.pb", "--data",
-                              dir_ + "/second.csv", "--seed", "1", "--out", dir_ + "/offline2.pb"},
-                             dir_ + "/update.log");
+  auto [up_rc, up_out] =
+      RunProgram(ATTRACTORCTL_PATH,
+                 {"update", "--model", dir_ + "/offline1.pb", "--data", dir_ + "/second.csv",
+                  "--seed", "1", "--out", dir_ + "/offline2.pb"},
+                 dir_ + "/update.log");
   ASSERT_EQ(up_rc, 0) << up_out;
   const core::ModelFile offline1 = core::LoadModel(dir_ + "/offline1.pb");
   const core::ModelFile offline2 = core::LoadModel(dir_ + "/offline2.pb");
@@ -400,7 +423,8 @@ TEST_F(DaemonTest, DaemonLearnsWhatTheOfflinePipelineLearns) {
     EXPECT_LE((a.mixture.priors - b.mixture.priors).norm(), 1e-9);
     for (int k = 0; k < a.size(); ++k) {
       const auto sk = static_cast<std::size_t>(k);
-      EXPECT_LE((a.mixture.means[sk] - b.mixture.means[sk]).norm(), 1e-9 * (1 + a.mixture.means[sk].norm()));
+      EXPECT_LE((a.mixture.means[sk] - b.mixture.means[sk]).norm(),
+                1e-9 * (1 + a.mixture.means[sk].norm()));
       EXPECT_LE((a.mixture.covariances[sk] - b.mixture.covariances[sk]).norm(),
                 1e-9 * (1 + a.mixture.covariances[sk].norm()));
       EXPECT_LE((a.a[sk] - b.a[sk]).norm(), 1e-6 * (1 + a.a[sk].norm()));
@@ -423,21 +447,24 @@ TEST_F(DaemonTest, ConfigurationErrorsNameTheField) {
     std::ofstream out(config);
     out << "learning:\n  variant: o3\n  workerz: 2\n";
   }
-  auto [rc, out] = RunProgram(ATTRACTORD_PATH, {"--config", config, "--data-dir", dir_}, dir_ + "/bad.log");
+  auto [rc, out] =
+      RunProgram(ATTRACTORD_PATH, {"--config", config, "--data-dir", dir_}, dir_ + "/bad.log");
   EXPECT_EQ(rc, 2);
   EXPECT_THAT(out, HasSubstr("bad.yaml:3:3: unknown key \"learning.workerz\""));
-  auto [rc2, out2] = RunProgram(ATTRACTORD_PATH, {"--data-dir", dir_, "--domain", "400"}, dir_ + "/bad2.log");
+  auto [rc2, out2] =
+      RunProgram(ATTRACTORD_PATH, {"--data-dir", dir_, "--domain", "400"}, dir_ + "/bad2.log");
   EXPECT_EQ(rc2, 2);
   EXPECT_THAT(out2, HasSubstr("domain = 400: must be in [0, 232]"));
   {
     std::ofstream o(config);
     o << "limits:\n  min_samples: 1\n";
   }
-  auto [rc3, out3] = RunProgram(ATTRACTORD_PATH, {"--config", config, "--data-dir", dir_}, dir_ + "/bad3.log");
+  auto [rc3, out3] =
+      RunProgram(ATTRACTORD_PATH, {"--config", config, "--data-dir", dir_}, dir_ + "/bad3.log");
   EXPECT_EQ(rc3, 2);
   EXPECT_THAT(out3, HasSubstr("limits.min_samples = 1: must be >= 2"));
-  auto [rc4, out4] = RunProgram(ATTRACTORD_PATH, {"--data-dir", dir_, "--print-config", "--variant", "o3"},
-                         dir_ + "/ok.log");
+  auto [rc4, out4] = RunProgram(
+      ATTRACTORD_PATH, {"--data-dir", dir_, "--print-config", "--variant", "o3"}, dir_ + "/ok.log");
   EXPECT_EQ(rc4, 0);
   EXPECT_THAT(out4, HasSubstr("variant: o3"));
 }

@@ -20,10 +20,10 @@
 namespace attractor::core {
 namespace {
 
-using ::testing::HasSubstr;
 using testing::AppendCircle;
 using testing::AppendGaussianStroke;
 using testing::AppendSegment;
+using ::testing::HasSubstr;
 using testing::Purity;
 
 PointSet OpposingLines(std::uint64_t seed, int samples = 150) {
@@ -42,7 +42,9 @@ std::vector<int> Groups(const PointSet& p) { return p.demo; }
 std::vector<int> ComponentsOf(const std::vector<int>& links) {
   std::vector<int> parent(links.size());
   std::iota(parent.begin(), parent.end(), 0);
-  std::function<int(int)> find = [&](int a) { return parent[a] == a ? a : parent[a] = find(parent[a]); };
+  std::function<int(int)> find = [&](int a) {
+    return parent[a] == a ? a : parent[a] = find(parent[a]);
+  };
   for (size_t i = 0; i < links.size(); ++i) parent[find(static_cast<int>(i))] = find(links[i]);
   std::vector<int> out(links.size());
   for (size_t i = 0; i < links.size(); ++i) out[i] = find(static_cast<int>(i));
@@ -129,8 +131,8 @@ TEST(Pcgmm, RecoversKForSeparateGaussianStrokesWithDistinctDirections) {
     AppendGaussianStroke(p, {10.0, 0.0}, {0.0, 1.0}, 1.0, 0.1, 60, 1, rng);
     AppendGaussianStroke(p, {0.0, 10.0}, Eigen::Vector2d(-1.0, -1.0).normalized(), 1.0, 0.1, 60, 2,
                          rng);
-    AppendGaussianStroke(p, {10.0, 10.0}, Eigen::Vector2d(1.0, -1.0).normalized(), 1.0, 0.1, 60,
-                         3, rng);
+    AppendGaussianStroke(p, {10.0, 10.0}, Eigen::Vector2d(1.0, -1.0).normalized(), 1.0, 0.1, 60, 3,
+                         rng);
     PcgmmOptions o;
     o.seed = seed;
     const ClusterResult r = FitPcgmm(p, o);
@@ -209,8 +211,8 @@ TEST(Pcgmm, PriorsSumToOneOverThePointsClustered) {
 
 TEST(Pcgmm, EveryInitReachesTheSameSeparation) {
   const PointSet p = OpposingLines(6);
-  for (auto init : {PcgmmOptions::Init::kSelf, PcgmmOptions::Init::kSuccessor,
-                    PcgmmOptions::Init::kNearest}) {
+  for (auto init :
+       {PcgmmOptions::Init::kSelf, PcgmmOptions::Init::kSuccessor, PcgmmOptions::Init::kNearest}) {
     PcgmmOptions o;
     o.init = init;
     const ClusterResult r = FitPcgmm(p, o);
@@ -271,6 +273,57 @@ TEST(PcgmmDatasets, ConcentricCirclesAreSeparatedWhereEmMixesThem) {
 TEST(PcgmmDatasets, OpposingMotionsAreSeparatedWhereEmMixesThem) {
   ATTRACTOR_REQUIRE_DATASET(path, "pcgmm-2d/2D_opposing.csv");
   ExpectPcgmmSeparatesWhatEmMixes(path, 4, 0.97);
+}
+
+// Physical consistency at equal K (the paper's claim): with the compact defaults, PC-GMM's
+// components are more coherent in direction than EM's with the same number of components.
+void ExpectMoreConsistentThanEmAtEqualK(const std::string& path, double margin) {
+  const PointSet p = Flatten(LoadCsv(path));
+  const ClusterResult pc = Cluster(p, ClusteringOptions{});
+  ClusteringOptions em;
+  em.method = ClusterMethod::kEm;
+  em.em.k_min = em.em.k_max = pc.summary.K;
+  const ClusterResult e = Cluster(p, em);
+  ASSERT_EQ(e.summary.K, pc.summary.K);
+  const double r_pc = MeanResultantLength(pc.mixture, p);
+  const double r_em = MeanResultantLength(e.mixture, p);
+  std::cout << path << ": K = " << pc.summary.K << ", mean resultant length PC-GMM " << r_pc
+            << ", EM " << r_em << "\n";
+  EXPECT_GT(r_pc, r_em + margin);
+}
+
+TEST(PcgmmDatasets, ConcentricComponentsAreMoreConsistentThanEmAtEqualK) {
+  ATTRACTOR_REQUIRE_DATASET(path, "pcgmm-2d/2D_concentric.csv");
+  ExpectMoreConsistentThanEmAtEqualK(path, 0.15);
+}
+
+TEST(PcgmmDatasets, OpposingComponentsAreMoreConsistentThanEmAtEqualK) {
+  ATTRACTOR_REQUIRE_DATASET(path, "pcgmm-2d/2D_opposing.csv");
+  ExpectMoreConsistentThanEmAtEqualK(path, 0.08);
+}
+
+TEST(MeanResultantLength, IsOneForAlignedAndLowForOpposingComponents) {
+  const PointSet p = OpposingLines(3, 100);  // two lines on the same positions, opposite ways
+  Mixture one;
+  one.priors = Eigen::VectorXd::Ones(1);
+  one.means = {p.position.rowwise().mean()};
+  const Eigen::MatrixXd centred = p.position.colwise() - one.means[0];
+  one.covariances = {centred * centred.transpose() / (p.size() - 1.0) +
+                     1e-6 * Eigen::MatrixXd::Identity(2, 2)};
+  EXPECT_LT(MeanResultantLength(one, p), 0.1);  // one component mixing both directions
+  // Each point's own direction, one line only: every component coherent.
+  PointSet forward = p;
+  for (int i = 0; i < p.size(); ++i) forward.velocity.col(i) = Eigen::Vector2d(1.0, 0.0);
+  EXPECT_NEAR(MeanResultantLength(one, forward), 1.0, 1e-12);
+  Mixture three = one;
+  three.means[0] = Eigen::Vector3d::Zero();
+  three.covariances[0] = Eigen::Matrix3d::Identity();
+  try {
+    MeanResultantLength(three, p);
+    ADD_FAILURE() << "a 3-D mixture on 2-D points must be rejected";
+  } catch (const InvalidArgument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("the mixture has dimension 3, the points 2"));
+  }
 }
 
 TEST(PcgmmOptions, RejectsEachInvalidField) {
