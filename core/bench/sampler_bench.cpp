@@ -4,6 +4,9 @@
 //   + CShape demos 0-1 (16,000), not sub-sampled.
 // Reports per run: seconds per sweep, sampler and total seconds, K, neighbours per point, the
 // similarity structure's bytes (linear in N on the sparse path) and the process's peak RSS.
+// BM_Cluster: the default clustering (Cluster(): data budget + sparse sampler) of all 7 demos
+// of Angle and of CShape at 1x, 2x, 5x, 10x sampling density (every 10th, 5th, 2nd, every
+// sample): K should not follow the density.
 //   build/release/core/sampler_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
@@ -59,7 +62,8 @@ double PeakRssMb() {
 
 void BM_Pcgmm(benchmark::State& state) {
   if (!std::filesystem::exists(LasaDir() + "/Angle.csv")) {
-    state.SkipWithError(("LASA data not found in " + LasaDir() + " (set ATTRACTOR_DATASETS)").c_str());
+    state.SkipWithError(
+        ("LASA data not found in " + LasaDir() + " (set ATTRACTOR_DATASETS)").c_str());
     return;
   }
   const int n = static_cast<int>(state.range(0));
@@ -86,13 +90,51 @@ void BM_Pcgmm(benchmark::State& state) {
   state.counters["peak_RSS_MB"] = PeakRssMb();
 }
 
+void BM_Cluster(benchmark::State& state) {
+  const std::string motion = state.range(0) == 0 ? "Angle" : "CShape";
+  const std::string path = LasaDir() + "/" + motion + ".csv";
+  if (!std::filesystem::exists(path)) {
+    state.SkipWithError(
+        ("LASA data not found in " + LasaDir() + " (set ATTRACTOR_DATASETS)").c_str());
+    return;
+  }
+  const int step = static_cast<int>(state.range(1));
+  const PointSet points = Flatten(attractor::core::LoadCsv(path).Subsample(step));
+  const attractor::core::ClusteringOptions options;
+  attractor::core::ClusterResult r;
+  for (auto _ : state) {
+    r = attractor::core::Cluster(points, options);
+    benchmark::DoNotOptimize(r.labels.data());
+  }
+  state.SetLabel(motion);
+  state.counters["density"] = 10.0 / step;
+  state.counters["N"] = points.size();
+  state.counters["clustered"] = r.summary.n_points;
+  state.counters["K"] = r.summary.K;
+  state.counters["s_total"] = r.summary.seconds_total;
+  state.counters["peak_RSS_MB"] = PeakRssMb();
+}
+
 }  // namespace
 
-// Sparse path (the default: 30 most similar neighbours per point).
-BENCHMARK(BM_Pcgmm)->ArgsProduct({{1000, 4000, 7000, 16000}, {1}})->Unit(benchmark::kMillisecond)
-    ->Iterations(3)->ArgNames({"N", "sparse"});
+// Default clustering per sampling density (motion 0 = Angle, 1 = CShape; sub-sample step).
+BENCHMARK(BM_Cluster)
+    ->ArgsProduct({{0, 1}, {10, 5, 2, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(3)
+    ->ArgNames({"motion", "step"});
+// The raw sampler on every point (no data budget), sparse path (30 most similar neighbours and
+// 60 long-range links per point).
+BENCHMARK(BM_Pcgmm)
+    ->ArgsProduct({{1000, 4000, 7000, 16000}, {1}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(3)
+    ->ArgNames({"N", "sparse"});
 // Dense reference path, exact (O(N^2) memory and time per sweep).
-BENCHMARK(BM_Pcgmm)->ArgsProduct({{1000, 4000}, {0}})->Unit(benchmark::kMillisecond)
-    ->Iterations(1)->ArgNames({"N", "sparse"});
+BENCHMARK(BM_Pcgmm)
+    ->ArgsProduct({{1000, 4000}, {0}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->ArgNames({"N", "sparse"});
 
 BENCHMARK_MAIN();

@@ -8,16 +8,16 @@
 //    from its STATUS reply.
 //  - throughput: N small batches written back to back to one skill; batches acknowledged per
 //    second (learning of them runs afterwards on the worker and is not timed here).
+//  - compactness: --compact-batches one-demo batches of --compact-data (its demos in turn) into
+//    one skill, then a refit (O1) on all of them: K after every version and the refit's K.
 // Data: a LASA motion from ATTRACTOR_DATASETS (default ../shared/datasets) or --data.
 #include <CLI/CLI.hpp>
-
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <map>
-#include <numeric>
-
 #include <nlohmann/json.hpp>
+#include <numeric>
 
 #include "daemon_peer.hpp"
 
@@ -37,14 +37,18 @@ struct Stats {
     std::sort(v.begin(), v.end());
     return v[v.size() / 2];
   }
-  double Min() const { return values.empty() ? 0 : *std::min_element(values.begin(), values.end()); }
-  double Max() const { return values.empty() ? 0 : *std::max_element(values.begin(), values.end()); }
+  double Min() const {
+    return values.empty() ? 0 : *std::min_element(values.begin(), values.end());
+  }
+  double Max() const {
+    return values.empty() ? 0 : *std::max_element(values.begin(), values.end());
+  }
 };
 
-std::string DefaultData() {
+std::string DefaultData(const char* motion = "Angle") {
   const char* env = std::getenv("ATTRACTOR_DATASETS");
   const std::string root = env != nullptr && *env != '\0' ? env : ATTRACTOR_DEFAULT_DATASETS;
-  return root + "/lasa/Angle.csv";
+  return root + "/lasa/" + motion + ".csv";
 }
 
 }  // namespace
@@ -56,11 +60,18 @@ int main(int argc, char** argv) {
   int throughput_batches = 200;
   int domain = 0;
   bool as_json = false;
+  std::string compact_data = DefaultData("CShape");
+  int compact_batches = 10;
   app.add_option("--data", data, "CSV of demonstrations (LASA layout)");
-  app.add_option("--rounds", rounds, "Latency rounds (one new skill each)")->check(CLI::Range(1, 100));
+  app.add_option("--rounds", rounds, "Latency rounds (one new skill each)")
+      ->check(CLI::Range(1, 100));
   app.add_option("--throughput-batches", throughput_batches, "Small batches for the throughput run")
       ->check(CLI::Range(1, 100000));
   app.add_option("--domain", domain, "DDS domain id (default: a free one)");
+  app.add_option("--compact-data", compact_data, "CSV for the compactness run (LASA layout)");
+  app.add_option("--compact-batches", compact_batches,
+                 "One-demo batches of the compactness run (0 = skip it)")
+      ->check(CLI::Range(0, 1000));
   app.add_flag("--json", as_json, "Print one JSON object");
   CLI11_PARSE(app, argc, argv);
 
@@ -99,11 +110,13 @@ int main(int argc, char** argv) {
       const auto ack = peer.Submit(msg.get(), std::chrono::seconds(60));
       const auto t_ack = Clock::now();
       if (!ack || ack->status != attractor_msg_BATCH_STATUS_ACCEPTED) {
-        std::fprintf(stderr, "daemon_bench: batch not accepted: %s\n", ack ? ack->reason.c_str() : "timeout");
+        std::fprintf(stderr, "daemon_bench: batch not accepted: %s\n",
+                     ack ? ack->reason.c_str() : "timeout");
         return 1;
       }
-      const auto model = WaitForModel(peer.participant(), *models, skill, static_cast<std::uint64_t>(step + 1),
-                                      std::chrono::seconds(120));
+      const auto model =
+          WaitForModel(peer.participant(), *models, skill, static_cast<std::uint64_t>(step + 1),
+                       std::chrono::seconds(120));
       const auto t_model = Clock::now();
       if (!model) {
         std::fprintf(stderr, "daemon_bench: no model v%d for %s:\n%s\n", step + 1, skill.c_str(),
@@ -123,7 +136,8 @@ int main(int argc, char** argv) {
   }
   for (const auto& t : status->payload["recent"]) {
     auto& s = t["version"] == 1 ? fit : update;
-    for (const char* key : {"validate_s", "persist_s", "queued_s", "learn_s", "store_s", "publish_s"}) {
+    for (const char* key :
+         {"validate_s", "persist_s", "queued_s", "learn_s", "store_s", "publish_s"}) {
       s[std::string(key).substr(0, std::string(key).size() - 2) + "_ms"].values.push_back(
           t[key].get<double>() * 1e3);
     }
@@ -133,7 +147,8 @@ int main(int argc, char** argv) {
   std::vector<dds::Message<attractor_msg_DemonstrationBatch>> small;
   const core::Demonstrations tiny = demos.Select(std::vector<int>{d0}).Subsample(33);
   for (int i = 0; i < throughput_batches; ++i) {
-    small.push_back(WireBatch("bench-throughput", tiny, static_cast<std::uint64_t>(i + 1), "robot-tput"));
+    small.push_back(
+        WireBatch("bench-throughput", tiny, static_cast<std::uint64_t>(i + 1), "robot-tput"));
   }
   const auto t0 = Clock::now();
   for (const auto& m : small) peer.Write(m.get());
@@ -147,6 +162,43 @@ int main(int argc, char** argv) {
     }
   }
   const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+
+  // ---- Compactness: one-demo batches, then a refit on all of them ----
+  std::vector<int> compact_k;
+  int refit_k = 0;
+  if (compact_batches > 0 && std::filesystem::exists(compact_data)) {
+    const core::Demonstrations cdemos = core::LoadCsv(compact_data);
+    const std::vector<int> ids = cdemos.ids();
+    const std::string skill = "bench-compact";
+    for (int b = 0; b < compact_batches; ++b) {
+      const std::vector<int> pick = {ids[static_cast<size_t>(b) % ids.size()]};
+      auto msg =
+          WireBatch(skill, cdemos.Select(pick), static_cast<std::uint64_t>(b + 1), "robot-compact");
+      const auto ack = peer.Submit(msg.get(), std::chrono::seconds(60));
+      if (!ack || ack->status != attractor_msg_BATCH_STATUS_ACCEPTED) {
+        std::fprintf(stderr, "daemon_bench: compact batch %d not accepted: %s\n", b + 1,
+                     ack ? ack->reason.c_str() : "timeout");
+        return 1;
+      }
+      const auto model = WaitForModel(peer.participant(), *models, skill,
+                                      static_cast<std::uint64_t>(b + 1), std::chrono::seconds(120));
+      if (!model) {
+        std::fprintf(stderr, "daemon_bench: no compact model v%d\n", b + 1);
+        return 1;
+      }
+      compact_k.push_back(model->params.size());
+    }
+    const auto refit = peer.Admin(attractor_msg_ADMIN_VERB_REFIT, skill, 0, "O1");
+    const auto refit_model = refit ? WaitForModel(peer.participant(), *models, skill,
+                                                  static_cast<std::uint64_t>(compact_batches + 1),
+                                                  std::chrono::seconds(120))
+                                   : std::nullopt;
+    if (!refit_model) {
+      std::fprintf(stderr, "daemon_bench: no refit model\n");
+      return 1;
+    }
+    refit_k = refit_model->params.size();
+  }
   daemon.Terminate();
   std::filesystem::remove_all(dir);
 
@@ -155,28 +207,41 @@ int main(int argc, char** argv) {
     json j;
     for (auto* which : {&fit, &update}) {
       json part;
-      for (const auto& [key, s] : *which) part[key] = {{"median", s.Median()}, {"min", s.Min()}, {"max", s.Max()}};
+      for (const auto& [key, s] : *which)
+        part[key] = {{"median", s.Median()}, {"min", s.Min()}, {"max", s.Max()}};
       j[which == &fit ? "first_fit" : "update"] = part;
     }
-    j["throughput"] = {{"batches", throughput_batches}, {"acked", acked}, {"accepted", accepted},
-                       {"samples_per_batch", tiny.total_samples()}, {"seconds", seconds},
+    j["throughput"] = {{"batches", throughput_batches},
+                       {"acked", acked},
+                       {"accepted", accepted},
+                       {"samples_per_batch", tiny.total_samples()},
+                       {"seconds", seconds},
                        {"batches_per_s", rate}};
     j["data"] = data;
     j["rounds"] = rounds;
+    j["compact"] = {{"data", compact_data}, {"K_per_version", compact_k}, {"K_refit", refit_k}};
     std::printf("%s\n", j.dump(2).c_str());
   } else {
     std::printf("daemon_bench: %s, %d rounds (median [min, max], ms)\n", data.c_str(), rounds);
     for (auto* which : {&fit, &update}) {
       std::printf("  %s\n", which == &fit ? "first batch (fit)" : "second batch (update)");
-      for (const char* key : {"ack_ms", "model_ms", "validate_ms", "persist_ms", "queued_ms", "learn_ms",
-                              "store_ms", "publish_ms", "K"}) {
+      for (const char* key : {"ack_ms", "model_ms", "validate_ms", "persist_ms", "queued_ms",
+                              "learn_ms", "store_ms", "publish_ms", "K"}) {
         const Stats& s = (*which)[key];
         std::printf("    %-12s %10.3f [%.3f, %.3f]\n", key, s.Median(), s.Min(), s.Max());
       }
     }
-    std::printf("  throughput: %d/%d batches acknowledged (%d accepted) of %d samples in %.3f s: "
-                "%.0f batches/s\n",
-                acked, throughput_batches, accepted, tiny.total_samples(), seconds, rate);
+    std::printf(
+        "  throughput: %d/%d batches acknowledged (%d accepted) of %d samples in %.3f s: "
+        "%.0f batches/s\n",
+        acked, throughput_batches, accepted, tiny.total_samples(), seconds, rate);
+    if (!compact_k.empty()) {
+      std::printf("  compactness (%s, one demo per batch): K per version", compact_data.c_str());
+      for (int k : compact_k) std::printf(" %d", k);
+      std::printf("; refit on all %zu batches K = %d (incremental / refit %.2f)\n",
+                  compact_k.size(), refit_k,
+                  static_cast<double>(compact_k.back()) / std::max(refit_k, 1));
+    }
   }
   return acked == throughput_batches && accepted == throughput_batches ? 0 : 1;
 }
