@@ -3,12 +3,14 @@
 // with a full refit on all 4 demos (test e_dot and DTWD on demos 4-6, the README's protocol).
 // Then the demos 0..6 arrive one per batch, and the time of each update is compared with the time
 // of a refit on all the demos seen so far, as the history grows to 7 batches.
-// Sub-sampling 2, PC-GMM, seed 1. Prints Markdown tables; exits non-zero if an update does not
-// return a stable model or a reproduction of a test demo fails to converge within the protocol's
-// 20,000 steps (100 s). A stable model can take longer: with O3, P is estimated from the first
-// batch and kept, and a P fitted to one demo can leave slow regions for the later components.
+// Sub-sampling 2 (--subsample), PC-GMM, seed 1. Prints Markdown tables; exits non-zero if an update
+// does not return a stable model or a reproduction of a test demo fails to converge within the
+// protocol's 20,000 steps (100 s). A stable model can take longer: with O3, P is estimated from the
+// first batch and kept, and a P fitted to one demo can leave slow regions for the later components.
+// Every update consolidates its components (UpdateOptions::consolidate) unless --no-consolidate.
 //   build/release/core/incremental_eval [--motions Angle,CShape] [--variant o1|o3] [--tau 1]
-//                                       [--repeats 3] [--json FILE]
+//                                       [--subsample 2] [--no-consolidate] [--repeats 3]
+//                                       [--json FILE]
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -108,9 +110,22 @@ int main(int argc, char** argv) {
   std::string json_path, variant = "o1";
   double tau = 1.0;
   int repeats = 3;
-  for (int i = 1; i + 1 < argc; i += 2) {
+  int subsample = 2;
+  bool consolidate = true;
+  for (int i = 1; i < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--motions") {
+    if (flag == "--no-consolidate") {
+      consolidate = false;
+      --i;  // no value
+      continue;
+    }
+    if (i + 1 >= argc) {
+      std::fprintf(stderr, "%s needs a value\n", flag.c_str());
+      return 2;
+    }
+    if (flag == "--subsample") {
+      subsample = std::max(1, std::atoi(argv[i + 1]));
+    } else if (flag == "--motions") {
       motions = Split(argv[i + 1]);
     } else if (flag == "--variant") {
       variant = argv[i + 1];
@@ -139,10 +154,11 @@ int main(int argc, char** argv) {
   Config c;
   c.fit.clustering.method = ClusterMethod::kPcgmm;
   c.fit.optimize.variant = ParseStabilityVariant(variant);
-  c.fit.subsample = 2;
+  c.fit.subsample = subsample;
   c.fit.clustering.seed = 1;
   c.fit.compute_train_metrics = false;
-  c.update.subsample = 2;
+  c.update.subsample = subsample;
+  c.update.consolidate = consolidate;
   c.update.tau = tau;
   c.update.clustering.seed = 1;
 
@@ -155,9 +171,9 @@ int main(int argc, char** argv) {
   bool all_good = true;
   nlohmann::json out = nlohmann::json::object();
   std::printf(
-      "\n### Incremental vs full refit (PC-GMM + %s, tau %g; train demos 0-3 sub-sampled "
-      "by 2, test demos 4-6)\n\n",
-      variant.c_str(), tau);
+      "\n### Incremental vs full refit (PC-GMM + %s, tau %g, %s; train demos 0-3 sub-sampled "
+      "by %d, test demos 4-6)\n\n",
+      variant.c_str(), tau, consolidate ? "consolidation" : "no consolidation", subsample);
   std::printf(
       "| motion | K refit | e_dot refit | DTWD refit | K 2 batches | e_dot 2b | DTWD 2b | "
       "K 4 batches | e_dot 4b | DTWD 4b | converged refit/2b/4b |\n");
