@@ -81,12 +81,13 @@ int main(int argc, char** argv) {
   int seeds = 3;
   std::vector<std::string> sets;
   std::string json_path;
+  DataBudgetOptions budget;
   for (int i = 1; i < argc; ++i) {
     const std::string flag = argv[i];
     if (flag == "--help" || flag == "-h") {
       std::printf(
           "usage: cluster_eval [--seeds S] [--sets lasa/CShape,pcgmm-2d/2D_snake,...] "
-          "[--json FILE]\n");
+          "[--relative-spacing H] [--json FILE]\n");
       return 0;
     }
     if (i + 1 >= argc) {
@@ -100,6 +101,8 @@ int main(int argc, char** argv) {
       sets = Split(value);
     } else if (flag == "--json") {
       json_path = value;
+    } else if (flag == "--relative-spacing") {
+      budget.relative_spacing = std::strtod(value.c_str(), nullptr);
     } else {
       std::fprintf(stderr, "cluster_eval: unknown flag %s\n", flag.c_str());
       return 2;
@@ -121,6 +124,7 @@ int main(int argc, char** argv) {
     }
   }
   const std::vector<int> steps{10, 5, 2, 1};
+  const DataBudgetOptions budget_options = budget;
   const std::vector<std::string> consistency_sets{"pcgmm-2d/2D_opposing",
                                                   "pcgmm-2d/2D_multi-behavior",
                                                   "pcgmm-2d/2D_concentric",
@@ -147,6 +151,7 @@ int main(int argc, char** argv) {
     Row row;
     row.set = set;
     ClusteringOptions defaults;
+    defaults.budget = budget;
     for (int s : steps) {
       int n = 0;
       row.k_density.push_back(MeanK(Flatten(demos.Subsample(s)), defaults, seeds, &n));
@@ -230,9 +235,10 @@ int main(int argc, char** argv) {
     const PointSet full = Flatten(LoadCsv(dir + "/" + set + ".csv"));
     Consistent c;
     c.set = set;
-    for (int budget = 1; budget >= 0; --budget) {
+    for (int use_budget = 1; use_budget >= 0; --use_budget) {
       ClusteringOptions o;
-      if (budget == 0) o.budget.relative_spacing = 0.0;
+      o.budget = budget_options;
+      if (use_budget == 0) o.budget.relative_spacing = 0.0;
       const ClusterResult pc = Cluster(full, o);
       ClusteringOptions e = o;
       e.method = ClusterMethod::kEm;
@@ -240,9 +246,9 @@ int main(int argc, char** argv) {
       const ClusterResult em = Cluster(full, e);
       const double r_pc = MeanResultantLength(pc.mixture, full);
       const double r_em = MeanResultantLength(em.mixture, full);
-      (budget ? c.k : c.k_all) = pc.summary.K;
-      (budget ? c.pc : c.pc_all) = r_pc;
-      (budget ? c.em : c.em_all) = r_em;
+      (use_budget ? c.k : c.k_all) = pc.summary.K;
+      (use_budget ? c.pc : c.pc_all) = r_pc;
+      (use_budget ? c.em : c.em_all) = r_em;
     }
     const bool crossing = set.rfind("pcgmm-2d/", 0) == 0;
     const bool wins = c.pc > c.em;

@@ -10,6 +10,7 @@
 // Every update consolidates its components (UpdateOptions::consolidate) unless --no-consolidate.
 //   build/release/core/incremental_eval [--motions Angle,CShape] [--variant o1|o3] [--tau 1]
 //                                       [--subsample 2] [--no-consolidate] [--repeats 3]
+//                                       [--relative-spacing H]
 //                                       [--json FILE]
 #include <algorithm>
 #include <array>
@@ -112,6 +113,7 @@ int main(int argc, char** argv) {
   int repeats = 3;
   int subsample = 2;
   bool consolidate = true;
+  double relative_spacing = DataBudgetOptions{}.relative_spacing;
   for (int i = 1; i < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--no-consolidate") {
@@ -125,6 +127,8 @@ int main(int argc, char** argv) {
     }
     if (flag == "--subsample") {
       subsample = std::max(1, std::atoi(argv[i + 1]));
+    } else if (flag == "--relative-spacing") {
+      relative_spacing = std::strtod(argv[i + 1], nullptr);
     } else if (flag == "--motions") {
       motions = Split(argv[i + 1]);
     } else if (flag == "--variant") {
@@ -159,6 +163,8 @@ int main(int argc, char** argv) {
   c.fit.compute_train_metrics = false;
   c.update.subsample = subsample;
   c.update.consolidate = consolidate;
+  c.fit.clustering.budget.relative_spacing = relative_spacing;
+  c.update.clustering.budget.relative_spacing = relative_spacing;
   c.update.tau = tau;
   c.update.clustering.seed = 1;
 

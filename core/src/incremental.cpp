@@ -142,23 +142,24 @@ Eigen::MatrixXd SecondMoment(const ComponentRecord& r, const Eigen::VectorXd& at
   return r.scatter + r.n * d * d.transpose();
 }
 
-// The A of one linear DS that best reproduces, in least squares over the points behind two
-// components, what each component's own A_k predicts there:
-//   min_A sum_{i in {a, b}} tr((A_i - A) S_i (A_i - A)^T),  S_i = SecondMoment(i),
+// The A of one linear DS that best reproduces, in least squares over the points behind a group
+// of components, what each component's own A_i predicts there:
+//   min_A sum_i tr((A_i - A) S_i (A_i - A)^T),  S_i = sum over i's points of (x - x*)(x - x*)^T,
 // subject to the model's stability condition (O1, or O3 with its P) and margin. The data term
-// is tr(A S A^T) - 2 tr(A R^T) + const with S = S_a + S_b, R = A_a S_a + A_b S_b; it is handed
-// to OptimizeLpvDs as M pseudo-points x* + L e_c with velocities R L^-T e_c (S = L L^T), which
+// is tr(A S A^T) - 2 tr(A R^T) + const with S = sum S_i, R = sum A_i S_i; it is handed to
+// OptimizeLpvDs as M pseudo-points x* + L e_c with velocities R L^-T e_c (S = L L^T), which
 // reproduce S and R exactly. Returns nullopt when the solve fails.
-std::optional<Eigen::MatrixXd> MergedDynamics(const LpvDsParameters& params, int a, int b,
-                                              const std::vector<ComponentRecord>& records,
-                                              const OptimizeOptions& solver) {
+std::optional<Eigen::MatrixXd> GroupDynamics(const LpvDsParameters& params,
+                                             const std::vector<Eigen::MatrixXd>& a,
+                                             const std::vector<Eigen::MatrixXd>& second_moment,
+                                             double n, const OptimizeOptions& solver) {
   const int m = params.dim();
-  const auto sa = static_cast<size_t>(a);
-  const auto sb = static_cast<size_t>(b);
-  const Eigen::MatrixXd s_a = SecondMoment(records[sa], params.attractor);
-  const Eigen::MatrixXd s_b = SecondMoment(records[sb], params.attractor);
-  Eigen::MatrixXd s = s_a + s_b;
-  const Eigen::MatrixXd r = params.a[sa] * s_a + params.a[sb] * s_b;
+  Eigen::MatrixXd s = Eigen::MatrixXd::Zero(m, m);
+  Eigen::MatrixXd r = Eigen::MatrixXd::Zero(m, m);
+  for (size_t i = 0; i < a.size(); ++i) {
+    s += second_moment[i];
+    r += a[i] * second_moment[i];
+  }
   s += 1e-9 * s.trace() / m * Eigen::MatrixXd::Identity(m, m);
   const Eigen::LLT<Eigen::MatrixXd> llt(s);
   if (llt.info() != Eigen::Success) return std::nullopt;
@@ -170,7 +171,7 @@ std::optional<Eigen::MatrixXd> MergedDynamics(const LpvDsParameters& params, int
   Mixture one;
   one.priors = Eigen::VectorXd::Ones(1);
   one.means = {params.attractor + l.rowwise().mean()};
-  one.covariances = {s / std::max(records[sa].n + records[sb].n, 1.0)};
+  one.covariances = {s / std::max(n, 1.0)};
   OptimizeOptions o = solver;
   o.variant = params.lyapunov == LyapunovType::kQlf ? StabilityVariant::kO1 : StabilityVariant::kO3;
   o.stability_margin = params.stability_margin;
@@ -225,6 +226,13 @@ std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
   }
   std::vector<double> lml(records.size());
   for (size_t k = 0; k < records.size(); ++k) lml[k] = NiwLogMarginal(prior, StatsOf(records[k]));
+  // Per current component: the A_k and second moments of the original components in it.
+  std::vector<std::vector<Eigen::MatrixXd>> member_a(records.size());
+  std::vector<std::vector<Eigen::MatrixXd>> member_s(records.size());
+  for (size_t k = 0; k < records.size(); ++k) {
+    member_a[k] = {params.a[k]};
+    member_s[k] = {SecondMoment(records[k], params.attractor)};
+  }
   for (;;) {
     const int kk = static_cast<int>(records.size());
     double best = 0.0;
@@ -267,11 +275,13 @@ std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
         MomentMatch(wi, mix.means[si], mix.covariances[si], wj, mix.means[sj], mix.covariances[sj]);
     mix.means[si] = std::move(mean);
     mix.covariances[si] = 0.5 * (cov + cov.transpose());
-    const std::optional<Eigen::MatrixXd> merged_a = MergedDynamics(params, bi, bj, records, solver);
-    c.a_fitted = merged_a.has_value();
-    params.a[si] =
-        merged_a ? *merged_a : Eigen::MatrixXd((wi * params.a[si] + wj * params.a[sj]) / (wi + wj));
+    // The count-weighted mean of the two A_k (stable; replaced by GroupDynamics below).
+    params.a[si] = (wi * params.a[si] + wj * params.a[sj]) / (wi + wj);
     params.b[si] = -(params.a[si] * params.attractor);
+    member_a[si].insert(member_a[si].end(), member_a[sj].begin(), member_a[sj].end());
+    member_s[si].insert(member_s[si].end(), member_s[sj].begin(), member_s[sj].end());
+    member_a.erase(member_a.begin() + bj);
+    member_s.erase(member_s.begin() + bj);
     ComponentRecord u = Combine(records[si], records[sj]);
     u.created_batch = std::min(records[si].created_batch, records[sj].created_batch);
     u.last_merged_batch = u.created_batch < batch ? batch : -1;
@@ -294,6 +304,18 @@ std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
     out.push_back(c);
   }
   mix.priors = PriorsFromCounts(records);
+  // One A per merged component: fitted to what all its original components' A_k predict.
+  for (size_t k = 0; k < records.size(); ++k) {
+    if (member_a[k].size() < 2) continue;
+    const std::optional<Eigen::MatrixXd> fitted =
+        GroupDynamics(params, member_a[k], member_s[k], records[k].n, solver);
+    for (ConsolidatedComponent& c : out) {
+      if (c.result_index == static_cast<int>(k)) c.a_fitted = fitted.has_value();
+    }
+    if (!fitted) continue;  // the count-weighted mean stays: also stable
+    params.a[k] = *fitted;
+    params.b[k] = -(params.a[k] * params.attractor);
+  }
   return out;
 }
 
