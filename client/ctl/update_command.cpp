@@ -67,6 +67,7 @@ nlohmann::json SummaryJson(const core::UpdateSummary& s) {
                             {"cosine", c.cosine},
                             {"n_kept", c.n_kept},
                             {"n_removed", c.n_removed},
+                            {"a_from_batch", c.a_from_batch},
                             {"a_fitted", c.a_fitted}});
   }
   nlohmann::json kept = nlohmann::json::array();
@@ -98,6 +99,7 @@ nlohmann::json SummaryJson(const core::UpdateSummary& s) {
           {"attractor_limit", s.attractor_limit},
           {"seconds_cluster", s.seconds_cluster},
           {"seconds_match", s.seconds_match},
+          {"seconds_consolidate", s.seconds_consolidate},
           {"seconds_optimize", s.seconds_optimize},
           {"seconds_total", s.seconds_total}};
 }
@@ -128,7 +130,9 @@ void PrintSummary(const core::UpdateSummary& s) {
         "  consolidated: component %d into %d (log Bayes factor %.3g, directions cos %.2f; n "
         "%.0f + %.0f)%s\n",
         c.removed, c.kept, c.log_bayes_factor, c.cosine, c.n_kept, c.n_removed,
-        c.a_fitted ? "" : ", A = count-weighted mean");
+        c.a_from_batch ? ", A from the batch"
+        : c.a_fitted   ? ", A fitted to its parts'"
+                       : ", A = count-weighted mean");
   }
   if (s.optimized) {
     std::printf("A_k of the new components (%s): %s, %d iterations, %.3f s\n",

@@ -202,10 +202,12 @@ SufficientStats StatsOf(const ComponentRecord& r) {
 // candidate with the largest log Bayes factor > 0 is merged (exact statistics, moment-matched
 // Gaussian, count-weighted mean of the two A_k: a convex combination, so the stability
 // condition with the same P and margin still holds), until no candidate is left.
-// holds_batch[k] (updated alongside) says whether component k holds points of this batch.
+// free[k] (updated alongside: a merge is free when either part is) marks the components whose
+// A_k the batch solve that follows will fit (new ones have no A_k yet); the others get theirs
+// from GroupDynamics here.
 std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
                                                std::vector<ComponentRecord>& records,
-                                               std::vector<bool>& holds_batch, std::int64_t batch,
+                                               std::vector<bool>& free, std::int64_t batch,
                                                const OptimizeOptions& solver) {
   std::vector<ConsolidatedComponent> out;
   const int m = params.dim();
@@ -275,7 +277,8 @@ std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
         MomentMatch(wi, mix.means[si], mix.covariances[si], wj, mix.means[sj], mix.covariances[sj]);
     mix.means[si] = std::move(mean);
     mix.covariances[si] = 0.5 * (cov + cov.transpose());
-    // The count-weighted mean of the two A_k (stable; replaced by GroupDynamics below).
+    // The count-weighted mean of the two A_k (stable; replaced by GroupDynamics below, or by
+    // the batch solve when the merge is free).
     params.a[si] = (wi * params.a[si] + wj * params.a[sj]) / (wi + wj);
     params.b[si] = -(params.a[si] * params.attractor);
     member_a[si].insert(member_a[si].end(), member_a[sj].begin(), member_a[sj].end());
@@ -288,8 +291,8 @@ std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
     records[si] = std::move(u);
     lml[si] = NiwLogMarginal(prior, StatsOf(records[si]));
     records.erase(records.begin() + bj);
-    holds_batch[si] = holds_batch[si] || holds_batch[sj];
-    holds_batch.erase(holds_batch.begin() + bj);
+    free[si] = free[si] || free[sj];
+    free.erase(free.begin() + bj);
     lml.erase(lml.begin() + bj);
     mix.means.erase(mix.means.begin() + bj);
     mix.covariances.erase(mix.covariances.begin() + bj);
@@ -307,6 +310,12 @@ std::vector<ConsolidatedComponent> Consolidate(LpvDsParameters& params,
   // One A per merged component: fitted to what all its original components' A_k predict.
   for (size_t k = 0; k < records.size(); ++k) {
     if (member_a[k].size() < 2) continue;
+    if (free[k]) {
+      for (ConsolidatedComponent& c : out) {
+        if (c.result_index == static_cast<int>(k)) c.a_from_batch = true;
+      }
+      continue;
+    }
     const std::optional<Eigen::MatrixXd> fitted =
         GroupDynamics(params, member_a[k], member_s[k], records[k].n, solver);
     for (ConsolidatedComponent& c : out) {
@@ -673,22 +682,35 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   const auto t2 = Clock::now();
   summary.seconds_match = Seconds(t1, t2);
 
-  // 4. A_k of the added (and, as an option, the merged) components: O1, or O3 with the model's
-  //    P, on the batch data with every other component held fixed.
+  // 4. Consolidation: components of the updated model that one Gaussian explains better than
+  //    two (NIW Bayes factor > 1) and that move the same way are merged. A merge of components
+  //    that all have an A_k gets the A fitted to what theirs predict; one with a new component
+  //    is solved with the new ones in step 5.
   LpvDsParameters& params = next.model.params;
+  params.a.resize(static_cast<size_t>(k1), Eigen::MatrixXd::Zero(m, m));
+  params.b.resize(static_cast<size_t>(k1), Eigen::VectorXd::Zero(m));
   std::vector<bool> free(static_cast<size_t>(k1), false);
   for (int k = k0; k < k1; ++k) free[static_cast<size_t>(k)] = true;
   if (options.reestimate_merged) {
     for (const ComponentMatch& p : match.pairs) free[static_cast<size_t>(p.existing)] = true;
   }
+  if (options.consolidate && k1 > 1) {
+    summary.consolidated =
+        Consolidate(params, next.components, free, summary.batch, options.optimize);
+    k1 = static_cast<int>(next.components.size());
+  }
+  const auto t3 = Clock::now();
+  summary.seconds_consolidate = Seconds(t2, t3);
+
+  // 5. A_k of the added, the consolidated-with-added (and, as an option, the merged)
+  //    components: O1, or O3 with the model's P, on the batch data with every other component
+  //    held fixed.
   const bool any_free = std::find(free.begin(), free.end(), true) != free.end();
   if (any_free) {
-    params.a.resize(static_cast<size_t>(k1), Eigen::MatrixXd::Zero(m, m));
-    params.b.resize(static_cast<size_t>(k1), Eigen::VectorXd::Zero(m));
     const OptimizeResult opt = SolveFree(params, free, points, options.optimize, old);
     summary.optimize = opt.summary;
     summary.optimized = true;
-    summary.seconds_optimize = Seconds(t2, Clock::now());
+    summary.seconds_optimize = Seconds(t3, Clock::now());
     if (opt.summary.termination == OptimizeTermination::kFailed) {
       summary.termination = UpdateTermination::kFailed;
       summary.message = "batch " + std::to_string(summary.batch) +
@@ -697,44 +719,9 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
     }
     for (int k = 0; k < k1; ++k) {
       const auto sk = static_cast<size_t>(k);
-      if (!free[sk]) continue;  // fixed: exactly the old A_k and b_k
+      if (!free[sk]) continue;  // fixed: exactly their A_k and b_k
       params.a[sk] = opt.parameters.a[sk];
       params.b[sk] = -(params.a[sk] * old.attractor);
-    }
-  }
-
-  // 5. Consolidation: components of the updated model that one Gaussian explains better than
-  //    two (NIW Bayes factor > 1) and that move the same way are merged; those that hold batch
-  //    points get their A_k from the batch again, every other component fixed.
-  if (options.consolidate && k1 > 1) {
-    std::vector<bool> holds_batch(static_cast<size_t>(k1), false);
-    for (int k = 0; k < k1; ++k) {
-      const ComponentRecord& r = next.components[static_cast<size_t>(k)];
-      holds_batch[static_cast<size_t>(k)] =
-          r.created_batch == summary.batch || r.last_merged_batch == summary.batch;
-    }
-    summary.consolidated =
-        Consolidate(params, next.components, holds_batch, summary.batch, options.optimize);
-    k1 = static_cast<int>(next.components.size());
-    std::vector<bool> touched(static_cast<size_t>(k1), false);
-    bool any = false;
-    for (const ConsolidatedComponent& c : summary.consolidated) {
-      const auto k = static_cast<size_t>(c.result_index);
-      touched[k] = holds_batch[k];
-      any = any || touched[k];
-    }
-    if (any) {
-      const auto t3 = Clock::now();
-      const OptimizeResult opt = SolveFree(params, touched, points, options.optimize, old);
-      summary.seconds_optimize += Seconds(t3, Clock::now());
-      if (opt.summary.termination != OptimizeTermination::kFailed) {
-        for (int k = 0; k < k1; ++k) {
-          if (!touched[static_cast<size_t>(k)]) continue;
-          params.a[static_cast<size_t>(k)] = opt.parameters.a[static_cast<size_t>(k)];
-          params.b[static_cast<size_t>(k)] = -(params.a[static_cast<size_t>(k)] * old.attractor);
-        }
-        summary.reoptimized = true;
-      }
     }
   }
 

@@ -439,6 +439,123 @@ TEST(IncrementalUpdate, IsDeterministic) {
   EXPECT_EQ(a.state.model.params.mixture.priors, b.state.model.params.mixture.priors);
 }
 
+// ---- Consolidation ----
+
+// Demonstrations of one motion (a polyline with two turns), each a little offset and bent.
+Demonstrations OneMotionDemo(int id) {
+  const double dy = 1.3 * (id % 5) - 2.5;
+  const double bend = 2.0 * ((id * 7) % 3) - 2.0;
+  std::vector<Trajectory> out;
+  out.push_back(Polyline(
+      id, {{-45.0, 25.0 + dy}, {-30.0, 32.0 + dy + bend}, {-15.0, 4.0 + bend}, {0.0, 0.0}}, 300));
+  return Demonstrations(std::move(out));
+}
+
+TEST(Consolidation, OneDemoBatchesStayAsCompactAsARefit) {
+  const FitOptions o = InitialFitOptions();
+  LearnerState state = InitialState(OneMotionDemo(0));
+  std::vector<Trajectory> all = OneMotionDemo(0).trajectories();
+  int consolidated = 0;
+  for (int b = 1; b < 7; ++b) {
+    const Demonstrations batch = OneMotionDemo(b);
+    const UpdateResult r = Update(state, batch, BatchOptions(static_cast<std::uint64_t>(b + 1)));
+    ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+    EXPECT_TRUE(r.summary.stable);
+    EXPECT_NO_THROW(r.state.Validate());
+    EXPECT_NEAR(r.state.total_points(), state.total_points() + r.summary.n_points_clustered, 1e-6);
+    consolidated += static_cast<int>(r.summary.consolidated.size());
+    state = r.state;
+    all.push_back(batch[0]);
+  }
+  EXPECT_GT(consolidated, 0);
+  const FitResult refit = FitModel(Demonstrations(all), o);
+  ASSERT_EQ(refit.summary.termination, FitTermination::kStable);
+  EXPECT_LE(state.size(), 1.3 * refit.parameters.size())
+      << "incremental K " << state.size() << " vs refit K " << refit.parameters.size();
+  // Without the consolidation the same batches leave a larger model.
+  LearnerState plain = InitialState(OneMotionDemo(0));
+  for (int b = 1; b < 7; ++b) {
+    UpdateOptions u = BatchOptions(static_cast<std::uint64_t>(b + 1));
+    u.consolidate = false;
+    const UpdateResult r = Update(plain, OneMotionDemo(b), u);
+    ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+    plain = r.state;
+  }
+  EXPECT_GT(plain.size(), state.size());
+  ExpectGloballyStable(state, 17);
+}
+
+TEST(Consolidation, KeepsCountsAndDirectionsAndNeverMergesOpposingMotions) {
+  // The batch crosses the old demonstrations' first stroke in the opposite direction (from
+  // (-25, 30) back to (-48, 30), then down and right to x*): a consolidated component must never
+  // hold both directions.
+  const LearnerState state = InitialState(LeftDemos(0, 3));
+  std::vector<Trajectory> back;
+  for (int d = 0; d < 2; ++d) {
+    const double dy = 2.0 * d;
+    back.push_back(Polyline(
+        30 + d, {{-25.0, 29.0 + dy}, {-48.0, 30.0 + dy}, {-40.0, -10.0 - dy}, {0.0, 0.0}}, 300));
+  }
+  const Demonstrations batch(std::move(back));
+  const UpdateResult r = Update(state, batch, BatchOptions(3));
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  for (const ConsolidatedComponent& c : r.summary.consolidated) {
+    EXPECT_GT(c.cosine, 0.0);
+    EXPECT_GT(c.log_bayes_factor, 0.0);
+  }
+  // Every component's points still move one way: a mean resultant length well above what a
+  // mix of opposite directions gives.
+  for (const ComponentRecord& rec : r.state.components) {
+    EXPECT_GT(rec.direction.norm() / rec.n, 0.5) << "a component mixes opposing motions";
+  }
+  // Counts and direction sums are conserved: the old ones plus the batch's clustered points.
+  Eigen::VectorXd before = Eigen::VectorXd::Zero(2);
+  for (const ComponentRecord& rec : state.components) before += rec.direction;
+  Eigen::VectorXd after = Eigen::VectorXd::Zero(2);
+  for (const ComponentRecord& rec : r.state.components) after += rec.direction;
+  const PointSet batch_points = Flatten(batch.AlignEndpoints(Eigen::Vector2d::Zero()).Subsample(2));
+  ClusteringOptions co;
+  co.budget.spacing = *state.model.metadata.clustering_spacing;
+  const BudgetedPoints kept = ApplyDataBudget(batch_points, co.budget);
+  Eigen::VectorXd batch_direction = Eigen::VectorXd::Zero(2);
+  for (int i : kept.kept) {
+    const Eigen::VectorXd v = batch_points.velocity.col(i);
+    if (v.norm() > 0.0) batch_direction += v / v.norm();
+  }
+  EXPECT_TRUE(after.isApprox(before + batch_direction, 1e-9));
+  EXPECT_NEAR(r.state.total_points(), state.total_points() + static_cast<double>(kept.kept.size()),
+              1e-9);
+  ExpectGloballyStable(r.state, 23);
+}
+
+TEST(Consolidation, MergesOfOldComponentsGetAFittedAAndMergesWithNewOnesTheBatchs) {
+  const LearnerState state = InitialState(OneMotionDemo(0));
+  bool old_only = false, with_new = false;
+  LearnerState s = state;
+  for (int b = 1; b < 5; ++b) {
+    const UpdateResult r = Update(s, OneMotionDemo(b), BatchOptions(static_cast<std::uint64_t>(b)));
+    ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+    for (const ConsolidatedComponent& c : r.summary.consolidated) {
+      if (c.a_from_batch) {
+        with_new = true;
+      } else {
+        old_only = true;
+        EXPECT_TRUE(c.a_fitted) << "the fit of a merged component's A failed";
+      }
+    }
+    // Every A_k meets the model's condition with its margin.
+    const LpvDsParameters& p = r.state.model.params;
+    for (const Eigen::MatrixXd& a : p.a) {
+      EXPECT_LE(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(a + a.transpose())
+                    .eigenvalues()
+                    .maxCoeff(),
+                -p.stability_margin * (1.0 - 1e-9));
+    }
+    s = r.state;
+  }
+  EXPECT_TRUE(with_new || old_only);
+}
+
 // ---- Matching ----
 
 TEST(MatchComponents, IsOneToOneWhenTwoBatchComponentsFitOneExisting) {
@@ -700,6 +817,28 @@ TEST(LearnerStateStorage, RoundTripsBitForBitInBothEncodings) {
   EXPECT_EQ(j["batches_seen"], "3");  // int64 is a string in Protobuf's JSON mapping
   EXPECT_EQ(j["components"].size(), state.components.size());
   EXPECT_TRUE(j["components"][0].contains("scatter"));
+}
+
+TEST(LearnerStateStorage, StateWithoutDirectionsTakesThemFromTheModel) {
+  // States written before directions were recorded have none: each is rebuilt as n_k times the
+  // unit vector of A_k (mu_k - x*).
+  const LearnerState state = UpdatedState();
+  nlohmann::json j = nlohmann::json::parse(LearnerStateToJson(state));
+  for (auto& c : j["components"]) c.erase("direction");
+  const LearnerState read = LearnerStateFromJson(j.dump());
+  const LpvDsParameters& p = read.model.params;
+  for (int k = 0; k < read.size(); ++k) {
+    const auto sk = static_cast<size_t>(k);
+    const Eigen::VectorXd v = p.a[sk] * (p.mixture.means[sk] - p.attractor);
+    EXPECT_TRUE(
+        read.components[sk].direction.isApprox(read.components[sk].n * v / v.norm(), 1e-12));
+  }
+  // A direction of the wrong size, or longer than n unit vectors, is refused.
+  j["components"][0]["direction"] = {{"data", {1.0}}};
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }),
+              HasSubstr("components[0].direction has 1 values, expected M = 2"));
+  j["components"][0]["direction"] = {{"data", {1e9, 0.0}}};
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }), HasSubstr("direction has norm"));
 }
 
 TEST(LearnerStateStorage, LoadLearnerAlsoReadsAModelFile) {

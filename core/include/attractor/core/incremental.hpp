@@ -6,22 +6,24 @@
 /// new batch only, so its cost does not depend on how many batches came before:
 ///
 ///  1. the batch is checked (dimension, attractor within tolerance) and aligned to x*;
-///  2. a PC-GMM is fitted to the batch alone;
+///  2. a PC-GMM is fitted to the batch alone, at the model's data-budget spacing;
 ///  3. each batch component is compared with each existing one by KL divergence in both
 ///     directions; a pair is the same component when min(KL(old || new), KL(new || old)) < tau.
 ///     Pairs are matched one-to-one, greedily from the smallest divergence up (MatchComponents);
 ///  4. matched pairs are merged by moment matching with the counts as weights (their sufficient
 ///     statistics are combined exactly); unmatched batch components are appended; priors are
 ///     counts / total count;
-///  5. the A_k of the appended components come from O1 on the batch data, with gamma from the
-///     merged mixture and the existing components' A_k held fixed. A P-QLF model (O2/O3) keeps
-///     its P and the new A_k are constrained by A_k^T P + P A_k <= -eps I with that same P (O3
-///     with a known P), so the whole model keeps one Lyapunov function. Merged components keep
-///     their A_k unless UpdateOptions::reestimate_merged;
-///  6. the result is checked (CheckStability); only a stable model is returned as an update.
+///  5. consolidation (UpdateOptions::consolidate): components of the merged model that one
+///     Gaussian explains better than two and that move the same way are merged;
+///  6. the A_k of the appended components (and of consolidated components that hold one) come
+///     from O1 on the batch data, with gamma from the final mixture and every other A_k fixed. A
+///     P-QLF model (O2/O3) keeps its P and the new A_k are constrained by A_k^T P + P A_k <= -eps I
+///     with that same P (O3 with a known P), so the whole model keeps one Lyapunov function. Merged
+///     components keep their A_k unless UpdateOptions::reestimate_merged;
+///  7. the result is checked (CheckStability); only a stable model is returned as an update.
 ///
 /// Every A_k satisfies the same condition with the same x* and the gammas are convex weights,
-/// so the updated DS is globally asymptotically stable (paper theorem 1); step 6 verifies it.
+/// so the updated DS is globally asymptotically stable (paper theorem 1); step 7 verifies it.
 ///
 /// Thread safety: all functions are reentrant; LearnerState is plain data.
 
@@ -139,12 +141,13 @@ struct UpdateOptions {
   /// Consolidation after the merge: the updated model's components are agglomerated while
   /// some pair is better explained by one Gaussian than by two (NIW marginal likelihood of the
   /// union over the product, computed exactly from the records, with the NIW prior a refit on
-  /// all the data would use) and the two move the same way (their velocities A_k (mu_k - x*)
-  /// within 90 degrees). The merged A_k is the count-weighted mean of the two (a convex
-  /// combination keeps the stability condition); a merged component that holds batch points
-  /// gets its A_k from the batch again, every other component fixed. Without it a one-demo
-  /// batch, cut into segments elsewhere than the model's, adds most of its components: K grew
-  /// 23.6 after 7 one-demo LASA batches against 6.8 for a refit; with it 7.3.
+  /// all the data would use) and the two move the same way (their mean directions of motion,
+  /// ComponentRecord::direction, within 90 degrees). A merged component whose parts all have an
+  /// A_k gets the A that best reproduces what theirs predict over their points, under the
+  /// model's condition; one that holds a new component is solved with the new ones on the
+  /// batch. Without it a one-demo batch, cut into segments elsewhere than the model's, adds most
+  /// of its components: K grew to 23.6 after 7 one-demo LASA batches against 6.8 for a refit;
+  /// with it 7.3.
   bool consolidate = true;
   /// Clustering of the batch (method, data budget, seed). Unless clustering.budget.spacing is
   /// set, the batch is clustered at the spacing recorded in the model
@@ -209,8 +212,11 @@ struct ConsolidatedComponent {
   double cosine = 0.0;
   double n_kept = 0.0;  ///< Points behind each before the merge.
   double n_removed = 0.0;
-  /// The merged A_k was fitted to what the two A_k predict over their points (false: the solve
-  /// failed and it is their count-weighted mean, also stable).
+  /// How the merged component's A_k was found, recorded on every merge into it: from the batch
+  /// solve (it holds a component new in this batch, or one re-estimated), else fitted to what
+  /// its parts' A_k predict over their points (a_fitted; false: that solve failed and it is
+  /// their count-weighted mean, also stable).
+  bool a_from_batch = false;
   bool a_fitted = false;
 };
 
@@ -245,19 +251,18 @@ struct UpdateSummary {
   /// Whether an A_k solve ran (false when every batch component merged and nothing is
   /// re-estimated: the A_k are unchanged).
   bool optimized = false;
-  /// The consolidation's merges (indices of merged/added/kept above are those of the model
-  /// before it) and whether the A_k of consolidated components holding batch points were
-  /// solved again (a failed re-solve keeps their count-weighted means, which are stable).
+  /// The consolidation's merges, in order (indices of merged/added/kept above are those of the
+  /// model before it).
   std::vector<ConsolidatedComponent> consolidated;
-  bool reoptimized = false;
   /// The stability check of the new model (when clustering and the solve succeeded).
   bool stable = false;
   StabilityReport stability;
   ClusterSummary cluster;
   OptimizeSummary optimize;
-  double seconds_cluster = 0.0;   ///< PC-GMM on the batch.
-  double seconds_match = 0.0;     ///< KL matrices, matching, merging.
-  double seconds_optimize = 0.0;  ///< The A_k solve.
+  double seconds_cluster = 0.0;      ///< PC-GMM on the batch.
+  double seconds_match = 0.0;        ///< KL matrices, matching, merging.
+  double seconds_consolidate = 0.0;  ///< The consolidation (with its A fits).
+  double seconds_optimize = 0.0;     ///< The A_k solve.
   double seconds_total = 0.0;
 };
 
