@@ -7,7 +7,7 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   cyclonedds-dev cyclonedds-tools
   libeigen3-dev
-  coinor-libipopt-dev
+  coinor-libipopt-dev liblapack-dev libblas-dev
   libprotobuf-dev protobuf-compiler
   libspdlog-dev libfmt-dev
   libcli11-dev
