@@ -32,7 +32,7 @@ find_package(nanoflann REQUIRED)
 find_package(Threads REQUIRED)
 
 add_subdirectory(idl)
-add_subdirectory(server/dds)
+add_subdirectory(dds)
 add_subdirectory(core)
 add_subdirectory(server)
 add_subdirectory(client)

@@ -21,6 +21,7 @@ RUN /tmp/install-deps.sh && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
 WORKDIR /src
 COPY CMakeLists.txt ./
 COPY idl idl
+COPY dds dds
 COPY core core
 COPY server server
 COPY client client

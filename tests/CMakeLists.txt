@@ -11,7 +11,7 @@ function(attractor_add_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE attractor::core GTest::gtest GTest::gtest_main ${ARG_LIBS})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support
-                             ${PROJECT_SOURCE_DIR}/core/src)
+                             ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/server/src)
   target_compile_definitions(${name} PRIVATE
     ATTRACTOR_DEFAULT_DATASETS="${ATTRACTOR_DEFAULT_DATASETS}"
     ATTRACTOR_BINARY_DIR="${PROJECT_BINARY_DIR}")

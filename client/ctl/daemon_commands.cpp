@@ -154,7 +154,7 @@ int Ask(const GlobalOptions& g, const client::AdminCall& call, std::string_view 
                  DomainText(g).c_str());
     return kExitTimeout;
   }
-  if (r.status != attractor_msg_ADMIN_STATUS_OK) {
+  if (r.status != client::AdminStatus::kOk) {
     const std::string_view status = client::ToString(r.status);
     std::fprintf(stderr, "attractorctl: %.*s: %.*s: %s\n", static_cast<int>(verb.size()),
                  verb.data(), static_cast<int>(status.size()), status.data(), r.message.c_str());
@@ -187,7 +187,7 @@ const json& Array(const json& j, const char* key) {
 
 int RunStatus(const GlobalOptions& g) {
   client::AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_STATUS;
+  call.verb = client::AdminVerb::kStatus;
   Reply reply;
   if (const int rc = Ask(g, call, "status", &reply); rc != kExitOk) return rc;
   const json& s = reply.payload;
@@ -230,7 +230,7 @@ int RunStatus(const GlobalOptions& g) {
 
 int RunSkills(const GlobalOptions& g) {
   client::AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_LIST_SKILLS;
+  call.verb = client::AdminVerb::kListSkills;
   Reply reply;
   if (const int rc = Ask(g, call, "skills", &reply); rc != kExitOk) return rc;
   const json& skills = Array(reply.payload, "skills");
@@ -258,7 +258,7 @@ int RunSkills(const GlobalOptions& g) {
 int RunVersions(const GlobalOptions& g, const std::string& skill) {
   dds::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_LIST_VERSIONS;
+  call.verb = client::AdminVerb::kListVersions;
   call.skill = skill;
   Reply reply;
   if (const int rc = Ask(g, call, "versions", &reply); rc != kExitOk) return rc;
@@ -290,7 +290,7 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
 
 // ---- pin, unpin, rollback, delete ------------------------------------------------------------
 
-int RunAlias(const GlobalOptions& g, attractor_msg_AdminVerb verb, std::string_view name,
+int RunAlias(const GlobalOptions& g, client::AdminVerb verb, std::string_view name,
              const std::string& skill, std::uint64_t version) {
   dds::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
@@ -304,7 +304,7 @@ int RunAlias(const GlobalOptions& g, attractor_msg_AdminVerb verb, std::string_v
     PrintJson(a);
     return kExitOk;
   }
-  if (verb == attractor_msg_ADMIN_VERB_DELETE) {
+  if (verb == client::AdminVerb::kDelete) {
     std::printf("deleted skill %s\n", skill.c_str());
   } else {
     std::printf("%s: active version %s%s\n", Field(a, "skill").c_str(),
@@ -336,7 +336,7 @@ int ReportNewVersion(const GlobalOptions& g, std::string_view verb, const Reply&
 int RunRefit(const GlobalOptions& g, const std::string& skill, const std::string& variant) {
   dds::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_REFIT;
+  call.verb = client::AdminVerb::kRefit;
   call.skill = skill;
   call.variant = variant == "o1" ? "O1" : variant == "o3" ? "O3" : "";
   Reply reply;
@@ -351,7 +351,7 @@ int RunImport(const GlobalOptions& g, const std::string& skill, const std::strin
   core::ModelFile model = core::LoadModel(path, lo);
   model.metadata.skill = skill;  // imported as SKILL, whatever the file was fitted as
   client::AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_IMPORT;
+  call.verb = client::AdminVerb::kImport;
   call.skill = skill;
   call.variant = "binary";
   call.payload = core::SerializeModel(model);
@@ -367,7 +367,7 @@ int RunExport(const GlobalOptions& g, const std::string& skill, std::uint64_t ve
   dds::ValidateSkillName(skill, "SKILL");
   const core::FileEncoding encoding = core::EncodingForPath(out);  // bad extension: bad input
   client::AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_EXPORT;
+  call.verb = client::AdminVerb::kExport;
   call.skill = skill;
   call.version = version;
   call.variant = encoding == core::FileEncoding::kJson ? "json" : "binary";
@@ -404,7 +404,7 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
                   bool json_output) {
   dds::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_SHOW;
+  call.verb = client::AdminVerb::kShow;
   call.skill = skill;
   call.version = version;
   Reply reply;
@@ -583,9 +583,7 @@ int RunWatch(const GlobalOptions& g, const std::string& skill, int count) {
   dds::Topic<attractor_msg_Model> topic(participant);
   // The model profile (TRANSIENT_LOCAL: the current version arrives at once), but a KEEP_ALL
   // reader history so that versions published in quick succession are all printed.
-  dds::Qos qos = dds::ModelQos();
-  dds_qset_history(qos.get(), DDS_HISTORY_KEEP_ALL, 0);
-  dds::Reader<attractor_msg_Model> reader(participant, topic, qos);
+  dds::Reader<attractor_msg_Model> reader(participant, topic, dds::ModelKeepAllQos());
   dds::ReadCondition condition(reader);
   dds::WaitSet waitset(participant);
   waitset.Attach(condition, 1);
@@ -684,7 +682,7 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
     cmd->add_option("SKILL", *skill, "Skill name")->required();
     cmd->add_option("V", *version, "Version (>= 1)")->required()->check(CLI::PositiveNumber);
     cmd->callback([exit_code, globals, skill, version] {
-      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_PIN, "pin", *skill, *version);
+      *exit_code = RunAlias(*globals, client::AdminVerb::kPin, "pin", *skill, *version);
     });
   }
   {
@@ -693,7 +691,7 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
         "unpin", "Release the pin of SKILL: the newest learned version becomes active again");
     cmd->add_option("SKILL", *skill, "Skill name")->required();
     cmd->callback([exit_code, globals, skill] {
-      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_UNPIN, "unpin", *skill, 0);
+      *exit_code = RunAlias(*globals, client::AdminVerb::kUnpin, "unpin", *skill, 0);
     });
   }
   {
@@ -704,7 +702,7 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
         "pin it (unpin follows new versions again)");
     cmd->add_option("SKILL", *skill, "Skill name")->required();
     cmd->callback([exit_code, globals, skill] {
-      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_ROLLBACK, "rollback", *skill, 0);
+      *exit_code = RunAlias(*globals, client::AdminVerb::kRollback, "rollback", *skill, 0);
     });
   }
   {
@@ -734,7 +732,7 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
                                     ": deletes every batch and version of the skill; add --yes "
                                     "to confirm");
       }
-      *exit_code = RunAlias(*globals, attractor_msg_ADMIN_VERB_DELETE, "delete", *skill, 0);
+      *exit_code = RunAlias(*globals, client::AdminVerb::kDelete, "delete", *skill, 0);
     });
   }
   {

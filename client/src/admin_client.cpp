@@ -1,5 +1,6 @@
 #include "attractor/client/admin_client.hpp"
 
+#include <attractor.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -15,25 +16,73 @@
 
 namespace attractor::client {
 
-std::string_view ToString(attractor_msg_AdminStatus status) {
+std::string_view ToString(AdminStatus status) {
   switch (status) {
-    case attractor_msg_ADMIN_STATUS_OK:
+    case AdminStatus::kOk:
       return "ok";
-    case attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT:
+    case AdminStatus::kInvalidArgument:
       return "invalid_argument";
-    case attractor_msg_ADMIN_STATUS_NOT_FOUND:
+    case AdminStatus::kNotFound:
       return "not_found";
-    case attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION:
+    case AdminStatus::kFailedPrecondition:
       return "failed_precondition";
-    case attractor_msg_ADMIN_STATUS_UNIMPLEMENTED:
+    case AdminStatus::kUnimplemented:
       return "unimplemented";
-    case attractor_msg_ADMIN_STATUS_INTERNAL:
+    case AdminStatus::kInternal:
       return "internal";
   }
   return "unknown";
 }
 
 namespace {
+
+// The conversions between the API's enums and the wire's. A value outside the enum keeps its
+// number both ways.
+attractor_msg_AdminVerb ToWire(AdminVerb verb) {
+  switch (verb) {
+    case AdminVerb::kStatus:
+      return attractor_msg_ADMIN_VERB_STATUS;
+    case AdminVerb::kListSkills:
+      return attractor_msg_ADMIN_VERB_LIST_SKILLS;
+    case AdminVerb::kListVersions:
+      return attractor_msg_ADMIN_VERB_LIST_VERSIONS;
+    case AdminVerb::kShow:
+      return attractor_msg_ADMIN_VERB_SHOW;
+    case AdminVerb::kPin:
+      return attractor_msg_ADMIN_VERB_PIN;
+    case AdminVerb::kUnpin:
+      return attractor_msg_ADMIN_VERB_UNPIN;
+    case AdminVerb::kRollback:
+      return attractor_msg_ADMIN_VERB_ROLLBACK;
+    case AdminVerb::kExport:
+      return attractor_msg_ADMIN_VERB_EXPORT;
+    case AdminVerb::kImport:
+      return attractor_msg_ADMIN_VERB_IMPORT;
+    case AdminVerb::kRefit:
+      return attractor_msg_ADMIN_VERB_REFIT;
+    case AdminVerb::kDelete:
+      return attractor_msg_ADMIN_VERB_DELETE;
+  }
+  return static_cast<attractor_msg_AdminVerb>(verb);
+}
+
+AdminStatus FromWire(attractor_msg_AdminStatus status) {
+  switch (status) {
+    case attractor_msg_ADMIN_STATUS_OK:
+      return AdminStatus::kOk;
+    case attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT:
+      return AdminStatus::kInvalidArgument;
+    case attractor_msg_ADMIN_STATUS_NOT_FOUND:
+      return AdminStatus::kNotFound;
+    case attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION:
+      return AdminStatus::kFailedPrecondition;
+    case attractor_msg_ADMIN_STATUS_UNIMPLEMENTED:
+      return AdminStatus::kUnimplemented;
+    case attractor_msg_ADMIN_STATUS_INTERNAL:
+      return AdminStatus::kInternal;
+  }
+  return static_cast<AdminStatus>(status);
+}
 
 // Waitset tokens.
 constexpr dds_attach_t kReplyToken = 1;
@@ -84,23 +133,19 @@ struct AdminClient::Impl {
         next_id(FirstRequestId()) {
     // A newly matched peer on either topic is a reason to re-send at once: the request may
     // have been written before the daemon's reader was known, or the reply before ours was.
-    dds::Check(dds_set_status_mask(writer.handle(), DDS_PUBLICATION_MATCHED_STATUS),
-               "dds_set_status_mask(attractor_admin_requests)");
-    dds::Check(dds_set_status_mask(reader.handle(), DDS_SUBSCRIPTION_MATCHED_STATUS),
-               "dds_set_status_mask(attractor_admin_replies)");
+    writer.EnableMatchedStatus();
+    reader.EnableMatchedStatus();
     waitset.Attach(reply_condition, kReplyToken);
     waitset.Attach(writer, kWriterMatchedToken);
     waitset.Attach(reader, kReaderMatchedToken);
   }
 
   // Reads (and so clears) both matched statuses; true when a new peer matched since last time.
+  // Both are read (no short circuit), so that neither status stays "changed" and wakes the
+  // next wait.
   bool NewMatches() const {
-    dds_publication_matched_status_t pub{};
-    dds::Check(dds_get_publication_matched_status(writer.handle(), &pub),
-               "dds_get_publication_matched_status(attractor_admin_requests)");
-    dds_subscription_matched_status_t sub{};
-    dds::Check(dds_get_subscription_matched_status(reader.handle(), &sub),
-               "dds_get_subscription_matched_status(attractor_admin_replies)");
+    const dds::MatchedStatus pub = writer.PublicationMatched();
+    const dds::MatchedStatus sub = reader.SubscriptionMatched();
     return pub.current_count_change > 0 || sub.current_count_change > 0;
   }
 
@@ -139,7 +184,7 @@ AdminResult AdminClient::Call(const AdminCall& call, std::chrono::nanoseconds ti
   request.header.frame_id = dds::BorrowString(frame_id);
   request.requester = dds::BorrowString(im.requester);
   request.request_id = id;
-  request.verb = call.verb;
+  request.verb = ToWire(call.verb);
   request.skill = dds::BorrowString(call.skill);
   request.version = call.version;
   request.variant = dds::BorrowString(call.variant);
@@ -164,7 +209,7 @@ AdminResult AdminClient::Call(const AdminCall& call, std::chrono::nanoseconds ti
       const attractor_msg_AdminReply& reply = sample.data();
       if (dds::AsStringView(reply.requester) != im.requester || reply.request_id != id) continue;
       result.replied = true;
-      result.status = reply.status;
+      result.status = FromWire(reply.status);
       result.message = std::string(dds::AsStringView(reply.message));
       result.payload_json = std::string(dds::AsStringView(reply.payload_json));
       const auto bytes = dds::AsSpan(reply.payload);

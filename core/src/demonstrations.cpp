@@ -499,6 +499,34 @@ Eigen::VectorXd Demonstrations::EstimateAttractor() const {
   return sum / static_cast<double>(trajectories_.size());
 }
 
+double Demonstrations::Extent() const {
+  ATTRACTOR_THROW_UNLESS(!trajectories_.empty(), "Extent: no trajectories");
+  Eigen::VectorXd lo = trajectories_.front().position.rowwise().minCoeff();
+  Eigen::VectorXd hi = trajectories_.front().position.rowwise().maxCoeff();
+  for (const Trajectory& t : trajectories_) {
+    lo = lo.cwiseMin(t.position.rowwise().minCoeff());
+    hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
+  }
+  return (hi - lo).norm();
+}
+
+AttractorCheck CheckAttractor(const Demonstrations& demos, const Eigen::VectorXd& attractor,
+                              double tolerance) {
+  ATTRACTOR_THROW_UNLESS(!demos.empty(), "CheckAttractor: no demonstrations");
+  ATTRACTOR_THROW_UNLESS(attractor.size() == demos.dim() && attractor.allFinite(),
+                         "CheckAttractor: the attractor must be a finite vector of size M = " +
+                             std::to_string(demos.dim()));
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(tolerance) && tolerance > 0.0 && tolerance <= 1.0,
+      "CheckAttractor: tolerance = " + std::to_string(tolerance) + ": must be in (0, 1]");
+  AttractorCheck c;
+  c.estimate = demos.EstimateAttractor();
+  c.offset = (c.estimate - attractor).norm();
+  c.extent = demos.Extent();
+  c.limit = tolerance * c.extent;
+  return c;
+}
+
 Demonstrations Demonstrations::AlignEndpoints(const Eigen::VectorXd& attractor) const {
   ATTRACTOR_THROW_UNLESS(attractor.size() == dim_,
                          "AlignEndpoints: attractor has size " + std::to_string(attractor.size()) +

@@ -544,24 +544,16 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   summary.k_before = old.size();
   summary.n_demos = batch.size();
 
-  // The attractor: the batch must lead to the model's x* (within a tolerance of the data scale).
-  Eigen::VectorXd lo = Eigen::VectorXd::Constant(m, kInf);
-  Eigen::VectorXd hi = Eigen::VectorXd::Constant(m, -kInf);
-  for (const Trajectory& t : batch.trajectories()) {
-    lo = lo.cwiseMin(t.position.rowwise().minCoeff());
-    hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
-  }
-  const double diagonal = (hi - lo).norm();
-  const Eigen::VectorXd batch_attractor = batch.EstimateAttractor();
-  summary.attractor_offset = (batch_attractor - old.attractor).norm();
-  summary.attractor_limit = options.attractor_tolerance * diagonal;
+  // The attractor: the batch must lead to the model's x* (within a tolerance of its extent).
+  const AttractorCheck check = CheckAttractor(batch, old.attractor, options.attractor_tolerance);
+  summary.attractor_offset = check.offset;
+  summary.attractor_limit = check.limit;
   ATTRACTOR_THROW_UNLESS(
-      summary.attractor_offset <= summary.attractor_limit,
-      "Update: the batch's attractor " + Vec(batch_attractor) + " is " +
-          Num(summary.attractor_offset) + " from the model's " + Vec(old.attractor) +
+      check.ok(),
+      "Update: the batch's attractor " + Vec(check.estimate) + " is " + Num(check.offset) +
+          " from the model's " + Vec(old.attractor) +
           ", more than UpdateOptions.attractor_tolerance = " + Num(options.attractor_tolerance) +
-          " x the batch's bounding-box diagonal " + Num(diagonal) + " = " +
-          Num(summary.attractor_limit) +
+          " x the batch's bounding-box diagonal " + Num(check.extent) + " = " + Num(check.limit) +
           ": the batch does not lead to this model's target (another skill?)");
 
   const Demonstrations aligned =

@@ -11,8 +11,8 @@
 namespace attractor::server::internal {
 
 Database::Database(const std::string& path, std::string label) : label_(std::move(label)) {
-  const int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX |
-                    SQLITE_OPEN_EXRESCODE;
+  const int flags =
+      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX | SQLITE_OPEN_EXRESCODE;
   const int rc = sqlite3_open_v2(path.c_str(), &db_, flags, nullptr);
   if (rc != SQLITE_OK) {
     // db_ may be a handle carrying the message, or null when SQLite could not allocate one.
@@ -48,8 +48,8 @@ void Database::Fail(std::string_view what, int rc) const {
 }
 
 Statement::Statement(const Database& db, std::string_view sql) : db_(db), sql_(sql) {
-  const int rc = sqlite3_prepare_v2(db_.get(), sql.data(), static_cast<int>(sql.size()), &stmt_,
-                                    nullptr);
+  const int rc =
+      sqlite3_prepare_v2(db_.get(), sql.data(), static_cast<int>(sql.size()), &stmt_, nullptr);
   if (rc != SQLITE_OK) db_.Fail("prepare \"" + sql_ + "\"", rc);
 }
 
@@ -69,9 +69,9 @@ Statement& Statement::BindOptionalInt64(int index, const std::optional<std::int6
 }
 
 Statement& Statement::BindText(int index, std::string_view value) {
-  Check(sqlite3_bind_text64(stmt_, index, value.data(), value.size(), SQLITE_TRANSIENT,
-                            SQLITE_UTF8),
-        "bind");
+  Check(
+      sqlite3_bind_text64(stmt_, index, value.data(), value.size(), SQLITE_TRANSIENT, SQLITE_UTF8),
+      "bind");
   return *this;
 }
 
@@ -80,8 +80,7 @@ Statement& Statement::BindBlob(int index, std::string_view bytes) {
   if (bytes.empty()) {
     Check(sqlite3_bind_zeroblob(stmt_, index, 0), "bind");
   } else {
-    Check(sqlite3_bind_blob64(stmt_, index, bytes.data(), bytes.size(), SQLITE_TRANSIENT),
-          "bind");
+    Check(sqlite3_bind_blob64(stmt_, index, bytes.data(), bytes.size(), SQLITE_TRANSIENT), "bind");
   }
   return *this;
 }

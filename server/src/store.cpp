@@ -93,8 +93,7 @@ CREATE TABLE learner_states (
 ) STRICT;
 )sql",
 };
-static_assert(std::size(kMigrations) == Store::kSchemaVersion,
-              "one migration per schema version");
+static_assert(std::size(kMigrations) == Store::kSchemaVersion, "one migration per schema version");
 
 constexpr const char* kBatchColumns =
     "id, skill, robot, epoch, sequence, received_at, payload, status, error, model_version";
@@ -163,8 +162,7 @@ std::int64_t PragmaInt(const Database& db, const char* pragma) {
 }
 
 void RequireSkillName(std::string_view skill, std::string_view function) {
-  ATTRACTOR_THROW_UNLESS(!skill.empty(),
-                         std::string(function) + " skill = '': must not be empty");
+  ATTRACTOR_THROW_UNLESS(!skill.empty(), std::string(function) + " skill = '': must not be empty");
 }
 
 std::optional<SkillInfo> LoadSkill(const Database& db, std::string_view skill) {
@@ -217,9 +215,8 @@ BatchRecord RequireQueuedBatch(const Database& db, std::int64_t batch_id) {
   std::optional<BatchRecord> batch = LoadBatch(db, batch_id);
   ATTRACTOR_THROW_UNLESS(batch.has_value(), "unknown batch " + std::to_string(batch_id));
   ATTRACTOR_THROW_UNLESS(batch->status == BatchStatus::kQueued,
-                         "batch " + std::to_string(batch_id) + " of skill " +
-                             Quote(batch->skill) + " is " +
-                             std::string(StatusText(batch->status)) + ", not queued");
+                         "batch " + std::to_string(batch_id) + " of skill " + Quote(batch->skill) +
+                             " is " + std::string(StatusText(batch->status)) + ", not queued");
   return *batch;
 }
 
@@ -248,8 +245,7 @@ void SetAlias(const Database& db, std::string_view skill, std::optional<std::int
   s.BindOptionalInt64(1, active).BindInt64(2, pinned ? 1 : 0).BindText(3, skill).Run();
 }
 
-std::vector<BatchRecord> LoadBatches(const Database& db, std::string_view skill,
-                                     bool queued_only) {
+std::vector<BatchRecord> LoadBatches(const Database& db, std::string_view skill, bool queued_only) {
   Statement s(db, std::string("SELECT ") + kBatchColumns + " FROM batches WHERE skill = ?1" +
                       (queued_only ? " AND status = 'queued'" : "") + " ORDER BY id");
   s.BindText(1, skill);
@@ -268,9 +264,15 @@ StoreCounts LoadCounts(const Database& db, const std::string_view* skill) {
     while (s.Step() == StepResult::kRow) {
       const std::int64_t n = s.ColumnInt64(1);
       switch (ParseBatchStatus(db, s.ColumnText(0))) {
-        case BatchStatus::kQueued: counts.batches_queued = n; break;
-        case BatchStatus::kLearned: counts.batches_learned = n; break;
-        case BatchStatus::kFailed: counts.batches_failed = n; break;
+        case BatchStatus::kQueued:
+          counts.batches_queued = n;
+          break;
+        case BatchStatus::kLearned:
+          counts.batches_learned = n;
+          break;
+        case BatchStatus::kFailed:
+          counts.batches_failed = n;
+          break;
       }
     }
   }
@@ -280,8 +282,12 @@ StoreCounts LoadCounts(const Database& db, const std::string_view* skill) {
     while (s.Step() == StepResult::kRow) {
       const std::int64_t n = s.ColumnInt64(1);
       switch (ParseVersionStatus(db, s.ColumnText(0))) {
-        case VersionStatus::kOk: counts.versions_ok = n; break;
-        case VersionStatus::kFailed: counts.versions_failed = n; break;
+        case VersionStatus::kOk:
+          counts.versions_ok = n;
+          break;
+        case VersionStatus::kFailed:
+          counts.versions_failed = n;
+          break;
       }
     }
   }
@@ -386,43 +392,53 @@ void Prepare(const Database& db, const StoreOptions& options) {
 
 std::string_view ToString(BatchStatus status) {
   switch (status) {
-    case BatchStatus::kQueued: return "queued";
-    case BatchStatus::kLearned: return "learned";
-    case BatchStatus::kFailed: return "failed";
+    case BatchStatus::kQueued:
+      return "queued";
+    case BatchStatus::kLearned:
+      return "learned";
+    case BatchStatus::kFailed:
+      return "failed";
   }
   return "unknown";
 }
 
 std::string_view ToString(VersionStatus status) {
   switch (status) {
-    case VersionStatus::kOk: return "ok";
-    case VersionStatus::kFailed: return "failed";
+    case VersionStatus::kOk:
+      return "ok";
+    case VersionStatus::kFailed:
+      return "failed";
   }
   return "unknown";
 }
 
 std::string_view ToString(InsertOutcome outcome) {
   switch (outcome) {
-    case InsertOutcome::kInserted: return "inserted";
-    case InsertOutcome::kDuplicate: return "duplicate";
+    case InsertOutcome::kInserted:
+      return "inserted";
+    case InsertOutcome::kDuplicate:
+      return "duplicate";
   }
   return "unknown";
 }
 
 std::string_view ToString(Activation activation) {
   switch (activation) {
-    case Activation::kActivated: return "activated";
-    case Activation::kPinned: return "pinned";
-    case Activation::kNotOk: return "not ok";
+    case Activation::kActivated:
+      return "activated";
+    case Activation::kPinned:
+      return "pinned";
+    case Activation::kNotOk:
+      return "not ok";
   }
   return "unknown";
 }
 
 void NewModelVersion::Validate() const {
   if (parent_version.has_value()) {
-    ATTRACTOR_THROW_UNLESS(*parent_version >= 1, "NewModelVersion.parent_version = " +
-                                                     std::to_string(*parent_version) +
-                                                     ": must be >= 1");
+    ATTRACTOR_THROW_UNLESS(
+        *parent_version >= 1,
+        "NewModelVersion.parent_version = " + std::to_string(*parent_version) + ": must be >= 1");
   }
   ATTRACTOR_THROW_UNLESS(k >= 0, "NewModelVersion.k = " + std::to_string(k) + ": must be >= 0");
   if (status == VersionStatus::kFailed) {
@@ -430,9 +446,9 @@ void NewModelVersion::Validate() const {
                            "NewModelVersion.failure_reason = '': must not be empty when status "
                            "is failed");
   } else {
-    ATTRACTOR_THROW_UNLESS(failure_reason.empty(), "NewModelVersion.failure_reason = " +
-                                                       Quote(failure_reason) +
-                                                       ": must be empty when status is ok");
+    ATTRACTOR_THROW_UNLESS(failure_reason.empty(),
+                           "NewModelVersion.failure_reason = " + Quote(failure_reason) +
+                               ": must be empty when status is ok");
   }
   std::set<std::int64_t> seen;
   for (const std::int64_t id : learned_batches) {
@@ -443,9 +459,9 @@ void NewModelVersion::Validate() const {
 }
 
 void StoreOptions::Validate() const {
-  ATTRACTOR_THROW_UNLESS(busy_timeout_ms >= 0, "StoreOptions.busy_timeout_ms = " +
-                                                   std::to_string(busy_timeout_ms) +
-                                                   ": must be >= 0");
+  ATTRACTOR_THROW_UNLESS(
+      busy_timeout_ms >= 0,
+      "StoreOptions.busy_timeout_ms = " + std::to_string(busy_timeout_ms) + ": must be >= 0");
 }
 
 struct Store::Impl {
@@ -586,10 +602,10 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   Transaction txn(d.db);
   EnsureSkill(d.db, skill);
   if (version.parent_version.has_value()) {
-    ATTRACTOR_THROW_UNLESS(LoadVersionInfo(d.db, skill, *version.parent_version).has_value(),
-                           "NewModelVersion.parent_version = " +
-                               std::to_string(*version.parent_version) + ": skill " +
-                               Quote(skill) + " has no such version");
+    ATTRACTOR_THROW_UNLESS(
+        LoadVersionInfo(d.db, skill, *version.parent_version).has_value(),
+        "NewModelVersion.parent_version = " + std::to_string(*version.parent_version) + ": skill " +
+            Quote(skill) + " has no such version");
   }
   std::int64_t number = 1;
   {
@@ -633,8 +649,7 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
     const BatchRecord batch = RequireQueuedBatch(d.db, batch_id);
     ATTRACTOR_THROW_UNLESS(batch.skill == skill,
                            "NewModelVersion.learned_batches: batch " + std::to_string(batch_id) +
-                               " belongs to skill " + Quote(batch.skill) + ", not " +
-                               Quote(skill));
+                               " belongs to skill " + Quote(batch.skill) + ", not " + Quote(skill));
     SetBatchOutcome(d.db, batch_id, ok ? BatchStatus::kLearned : BatchStatus::kFailed, number,
                     version.failure_reason);
   }
@@ -651,8 +666,7 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   return result;
 }
 
-std::optional<ModelVersion> Store::GetVersion(std::string_view skill,
-                                              std::int64_t version) const {
+std::optional<ModelVersion> Store::GetVersion(std::string_view skill, std::int64_t version) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Statement s(d.db, std::string("SELECT ") + kVersionColumns +
@@ -725,13 +739,11 @@ void Store::SetActive(std::string_view skill, std::int64_t version) {
   RequireSkill(d.db, skill);
   const std::optional<ModelVersionInfo> info = LoadVersionInfo(d.db, skill, version);
   ATTRACTOR_THROW_UNLESS(info.has_value(), "SetActive version = " + std::to_string(version) +
-                                               ": skill " + Quote(skill) +
-                                               " has no such version");
+                                               ": skill " + Quote(skill) + " has no such version");
   ATTRACTOR_THROW_UNLESS(info->status == VersionStatus::kOk,
                          "SetActive version = " + std::to_string(version) + ": version " +
-                             std::to_string(version) + " of skill " + Quote(skill) +
-                             " failed (" + info->failure_reason +
-                             "): only ok versions can be active");
+                             std::to_string(version) + " of skill " + Quote(skill) + " failed (" +
+                             info->failure_reason + "): only ok versions can be active");
   SetAlias(d.db, skill, version, /*pinned=*/true);
   txn.Commit();
 }
@@ -779,8 +791,8 @@ DeleteOutcome Store::DeleteSkill(std::string_view skill) {
     Statement s(d.db, "DELETE FROM skills WHERE name = ?1");
     s.BindText(1, skill).Run();
   }
-  const DeleteOutcome outcome = d.db.Changes() == 1 ? DeleteOutcome::kDeleted
-                                                    : DeleteOutcome::kNotFound;
+  const DeleteOutcome outcome =
+      d.db.Changes() == 1 ? DeleteOutcome::kDeleted : DeleteOutcome::kNotFound;
   txn.Commit();
   return outcome;
 }

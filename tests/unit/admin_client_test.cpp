@@ -1,10 +1,12 @@
 // Tests of client::AdminClient over loopback DDS, in process: a responder thread plays the
 // daemon's side of the admin topics (answers every copy of a request with the same reply, may
 // drop copies or send decoys). Covers reply matching by (requester, request_id), re-sending
-// when a copy is lost, timeouts without a responder, and the requester id.
+// when a copy is lost, timeouts without a responder, the requester id, and the conversion of
+// the API's verbs and statuses to and from the wire's.
 
 #include "attractor/client/admin_client.hpp"
 
+#include <attractor.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -178,14 +180,14 @@ TEST_F(AdminClientTest, ReplyCarriesStatusMessageAndPayloads) {
   Responder responder(domain_, [](const SeenRequest& r, int) { return std::vector{Echo(r)}; });
   AdminClient client(participant_);
   AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_SHOW;
+  call.verb = AdminVerb::kShow;
   call.skill = "reach";
   call.version = 7;
   call.variant = "json";
   call.payload = std::string("a\0b\xff", 4);  // bytes, not a C string
   const AdminResult r = client.Call(call, kTimeout);
   ASSERT_TRUE(r.replied);
-  EXPECT_EQ(r.status, attractor_msg_ADMIN_STATUS_OK);
+  EXPECT_EQ(r.status, AdminStatus::kOk);
   EXPECT_EQ(r.message, "echo reach v7 json");
   EXPECT_EQ(r.payload, call.payload);
   const std::vector<SeenRequest> seen = responder.seen();
@@ -299,14 +301,72 @@ TEST_F(AdminClientTest, ErrorStatusAndMessageArePassedThrough) {
   });
   AdminClient client(participant_);
   AdminCall call;
-  call.verb = attractor_msg_ADMIN_VERB_LIST_VERSIONS;
+  call.verb = AdminVerb::kListVersions;
   call.skill = "nope";
   const AdminResult r = client.Call(call, kTimeout);
   ASSERT_TRUE(r.replied);
-  EXPECT_EQ(r.status, attractor_msg_ADMIN_STATUS_NOT_FOUND);
+  EXPECT_EQ(r.status, AdminStatus::kNotFound);
   EXPECT_EQ(r.message, "skill = \"nope\": not found");
   EXPECT_EQ(r.payload_json, "");
   EXPECT_EQ(ToString(r.status), "not_found");
+}
+
+TEST_F(AdminClientTest, EveryVerbGoesOutAsTheWireVerbOfTheSameName) {
+  Responder responder(domain_, [](const SeenRequest& r, int) { return std::vector{Echo(r)}; });
+  AdminClient client(participant_);
+  const std::vector<std::pair<AdminVerb, attractor_msg_AdminVerb>> verbs = {
+      {AdminVerb::kStatus, attractor_msg_ADMIN_VERB_STATUS},
+      {AdminVerb::kListSkills, attractor_msg_ADMIN_VERB_LIST_SKILLS},
+      {AdminVerb::kListVersions, attractor_msg_ADMIN_VERB_LIST_VERSIONS},
+      {AdminVerb::kShow, attractor_msg_ADMIN_VERB_SHOW},
+      {AdminVerb::kPin, attractor_msg_ADMIN_VERB_PIN},
+      {AdminVerb::kUnpin, attractor_msg_ADMIN_VERB_UNPIN},
+      {AdminVerb::kRollback, attractor_msg_ADMIN_VERB_ROLLBACK},
+      {AdminVerb::kExport, attractor_msg_ADMIN_VERB_EXPORT},
+      {AdminVerb::kImport, attractor_msg_ADMIN_VERB_IMPORT},
+      {AdminVerb::kRefit, attractor_msg_ADMIN_VERB_REFIT},
+      {AdminVerb::kDelete, attractor_msg_ADMIN_VERB_DELETE},
+  };
+  for (std::size_t i = 0; i < verbs.size(); ++i) {
+    AdminCall call;
+    call.verb = verbs[i].first;
+    call.skill = "verb" + std::to_string(i);
+    ASSERT_TRUE(client.Call(call, kTimeout).replied) << call.skill;
+  }
+  // Every copy of call i (re-sends included) carries the wire verb i.
+  std::size_t checked = 0;
+  for (const SeenRequest& s : responder.seen()) {
+    const std::size_t i = std::stoul(s.skill.substr(4));
+    ASSERT_LT(i, verbs.size());
+    EXPECT_EQ(s.verb, verbs[i].second) << s.skill;
+    checked |= std::size_t{1} << i;
+  }
+  EXPECT_EQ(checked, (std::size_t{1} << verbs.size()) - 1);  // each verb was seen
+}
+
+TEST_F(AdminClientTest, EveryWireStatusComesBackAsTheStatusOfTheSameName) {
+  // The responder answers call "status<n>" with wire status n.
+  Responder responder(domain_, [](const SeenRequest& r, int) {
+    Answer a = Echo(r);
+    a.status = static_cast<attractor_msg_AdminStatus>(std::stoi(r.skill.substr(6)));
+    return std::vector{a};
+  });
+  AdminClient client(participant_);
+  const std::vector<std::pair<attractor_msg_AdminStatus, AdminStatus>> statuses = {
+      {attractor_msg_ADMIN_STATUS_OK, AdminStatus::kOk},
+      {attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, AdminStatus::kInvalidArgument},
+      {attractor_msg_ADMIN_STATUS_NOT_FOUND, AdminStatus::kNotFound},
+      {attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION, AdminStatus::kFailedPrecondition},
+      {attractor_msg_ADMIN_STATUS_UNIMPLEMENTED, AdminStatus::kUnimplemented},
+      {attractor_msg_ADMIN_STATUS_INTERNAL, AdminStatus::kInternal},
+  };
+  for (const auto& [wire, expected] : statuses) {
+    AdminCall call;
+    call.skill = "status" + std::to_string(static_cast<int>(wire));
+    const AdminResult r = client.Call(call, kTimeout);
+    ASSERT_TRUE(r.replied) << call.skill;
+    EXPECT_EQ(r.status, expected) << call.skill;
+  }
 }
 
 TEST_F(AdminClientTest, DefaultRequesterIsCtlHostPid) {
@@ -331,12 +391,13 @@ TEST_F(AdminClientTest, ExplicitRequesterIsKeptAndValidated) {
 }
 
 TEST(AdminStatusTest, ToStringNamesEveryStatus) {
-  EXPECT_EQ(ToString(attractor_msg_ADMIN_STATUS_OK), "ok");
-  EXPECT_EQ(ToString(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT), "invalid_argument");
-  EXPECT_EQ(ToString(attractor_msg_ADMIN_STATUS_NOT_FOUND), "not_found");
-  EXPECT_EQ(ToString(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION), "failed_precondition");
-  EXPECT_EQ(ToString(attractor_msg_ADMIN_STATUS_UNIMPLEMENTED), "unimplemented");
-  EXPECT_EQ(ToString(attractor_msg_ADMIN_STATUS_INTERNAL), "internal");
+  EXPECT_EQ(ToString(AdminStatus::kOk), "ok");
+  EXPECT_EQ(ToString(AdminStatus::kInvalidArgument), "invalid_argument");
+  EXPECT_EQ(ToString(AdminStatus::kNotFound), "not_found");
+  EXPECT_EQ(ToString(AdminStatus::kFailedPrecondition), "failed_precondition");
+  EXPECT_EQ(ToString(AdminStatus::kUnimplemented), "unimplemented");
+  EXPECT_EQ(ToString(AdminStatus::kInternal), "internal");
+  EXPECT_EQ(ToString(static_cast<AdminStatus>(99)), "unknown");  // a newer daemon's status
 }
 
 }  // namespace

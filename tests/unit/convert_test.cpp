@@ -1,4 +1,4 @@
-// Tests of the wire conversions (server/dds convert.hpp): core -> wire -> core round trips of
+// Tests of the wire conversions (attractor/dds/convert.hpp): core -> wire -> core round trips of
 // models and batches bit for bit, the row-major layout on the wire, and every rejection path of
 // FromWire with its message.
 

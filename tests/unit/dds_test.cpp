@@ -1,5 +1,6 @@
-// Tests of the DDS layer (server/dds): round trips over Cyclone on the loopback configuration,
-// latching of models for late joiners, KEEP_LAST 1 per instance, and error mapping.
+// Tests of the DDS layer (dds/): round trips over Cyclone on the loopback configuration,
+// latching of models for late joiners, KEEP_LAST 1 per instance, the KEEP_ALL model reader,
+// matched statuses, and error mapping.
 // Each test process uses its own domain id so that parallel runs do not meet.
 
 #include <gmock/gmock.h>
@@ -9,6 +10,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -212,8 +214,7 @@ TEST_F(DdsTest, LateReaderReceivesModelWrittenBeforeItExisted) {
 
 // Collects latched models until `skills` distinct skills were seen; returns skill -> versions.
 std::map<std::string, std::vector<std::uint64_t>> CollectModels(
-    const Participant& participant, const Reader<attractor_msg_Model>& reader,
-    std::size_t skills) {
+    const Participant& participant, const Reader<attractor_msg_Model>& reader, std::size_t skills) {
   std::map<std::string, std::vector<std::uint64_t>> seen;
   WaitSet waitset(participant);
   ReadCondition condition(reader);
@@ -225,7 +226,8 @@ std::map<std::string, std::vector<std::uint64_t>> CollectModels(
       break;
     }
     for (auto& s : reader.Take()) {
-      if (s.valid_data()) seen[std::string(AsStringView(s.data().skill))].push_back(s.data().version);
+      if (s.valid_data())
+        seen[std::string(AsStringView(s.data().skill))].push_back(s.data().version);
     }
   }
   return seen;
@@ -258,6 +260,98 @@ TEST_F(DdsTest, KeepLastOnePerSkillLatchesOnlyTheNewestVersionOfEachSkill) {
     // Nothing else is pending: an older version did not arrive late.
     EXPECT_TRUE(r->Take().empty());
   }
+}
+
+TEST_F(DdsTest, KeepAllModelReaderKeepsEveryVersionAfterTheLatchedOne) {
+  Topic<attractor_msg_Model> topic(participant_);
+  Writer<attractor_msg_Model> writer(participant_, topic);
+  ModelData reach;
+  reach.skill = "reach";
+  writer.Write(reach.Message(1));
+  writer.Write(reach.Message(2));
+
+  // Late: only the newest version is latched for it. Then three versions in quick succession,
+  // none taken in between: a KEEP_LAST 1 reader would keep only the last of them.
+  Reader<attractor_msg_Model> reader(participant_, topic, ModelKeepAllQos());
+  ASSERT_EQ(WaitForWriters(reader, 1, kTimeout), WaitOutcome::kTriggered);
+  ASSERT_EQ(WaitForData(participant_, reader, kTimeout), WaitOutcome::kTriggered);
+  writer.Write(reach.Message(3));
+  writer.Write(reach.Message(4));
+  writer.Write(reach.Message(5));
+
+  std::vector<std::uint64_t> versions;
+  WaitSet waitset(participant_);
+  ReadCondition condition(reader);
+  waitset.Attach(condition, 1);
+  const auto deadline = std::chrono::steady_clock::now() + kTimeout;
+  while ((versions.empty() || versions.back() < 5) &&
+         waitset.Wait(deadline - std::chrono::steady_clock::now()).outcome ==
+             WaitOutcome::kTriggered) {
+    for (auto& s : reader.Take()) {
+      if (s.valid_data()) versions.push_back(s.data().version);
+    }
+  }
+  EXPECT_THAT(versions, ElementsAreArray({2u, 3u, 4u, 5u}));
+}
+
+TEST_F(DdsTest, MatchedStatusCountsPeersResetsOnReadAndWakesAWaitSet) {
+  Topic<attractor_msg_BatchAck> topic(participant_);
+  Writer<attractor_msg_BatchAck> writer(participant_, topic);
+  writer.EnableMatchedStatus();
+  WaitSet writer_waitset(participant_);
+  writer_waitset.Attach(writer, 1);
+  const MatchedStatus none = writer.PublicationMatched();
+  EXPECT_EQ(none.total_count, 0u);
+  EXPECT_EQ(none.current_count, 0u);
+  EXPECT_EQ(writer_waitset.Wait(0ms).outcome, WaitOutcome::kTimeout);
+
+  // A reader matches: the writer's waitset wakes, and the status says one new peer.
+  auto reader = std::make_unique<Reader<attractor_msg_BatchAck>>(participant_, topic);
+  const WaitResult matched = writer_waitset.Wait(kTimeout);
+  ASSERT_EQ(matched.outcome, WaitOutcome::kTriggered);
+  EXPECT_THAT(matched.triggered, ElementsAreArray({dds_attach_t{1}}));
+  const MatchedStatus pub = writer.PublicationMatched();
+  EXPECT_EQ(pub.total_count, 1u);
+  EXPECT_EQ(pub.total_count_change, 1);
+  EXPECT_EQ(pub.current_count, 1u);
+  EXPECT_EQ(pub.current_count_change, 1);
+  // Read means reset: no change any more, and the waitset no longer triggers.
+  const MatchedStatus pub_again = writer.PublicationMatched();
+  EXPECT_EQ(pub_again.current_count, 1u);
+  EXPECT_EQ(pub_again.total_count_change, 0);
+  EXPECT_EQ(pub_again.current_count_change, 0);
+  EXPECT_EQ(writer_waitset.Wait(0ms).outcome, WaitOutcome::kTimeout);
+
+  // The reader's side: a second writer matches, then goes.
+  reader->EnableMatchedStatus();
+  ASSERT_EQ(WaitForWriters(*reader, 1, kTimeout), WaitOutcome::kTriggered);
+  EXPECT_EQ(reader->SubscriptionMatched().current_count, 1u);
+  WaitSet reader_waitset(participant_);
+  reader_waitset.Attach(*reader, 2);
+  EXPECT_EQ(reader_waitset.Wait(0ms).outcome, WaitOutcome::kTimeout);
+  auto second = std::make_unique<Writer<attractor_msg_BatchAck>>(participant_, topic);
+  ASSERT_EQ(reader_waitset.Wait(kTimeout).outcome, WaitOutcome::kTriggered);
+  const MatchedStatus sub = reader->SubscriptionMatched();
+  EXPECT_EQ(sub.total_count, 2u);
+  EXPECT_EQ(sub.total_count_change, 1);
+  EXPECT_EQ(sub.current_count, 2u);
+  EXPECT_EQ(sub.current_count_change, 1);
+  second.reset();
+  ASSERT_EQ(reader_waitset.Wait(kTimeout).outcome, WaitOutcome::kTriggered);
+  const MatchedStatus sub_gone = reader->SubscriptionMatched();
+  EXPECT_EQ(sub_gone.total_count, 2u);
+  EXPECT_EQ(sub_gone.total_count_change, 0);
+  EXPECT_EQ(sub_gone.current_count, 1u);
+  EXPECT_EQ(sub_gone.current_count_change, -1);
+
+  // The reader goes: the writer's waitset wakes again and the count drops.
+  reader_waitset.Detach(*reader);
+  reader.reset();
+  ASSERT_EQ(writer_waitset.Wait(kTimeout).outcome, WaitOutcome::kTriggered);
+  const MatchedStatus pub_gone = writer.PublicationMatched();
+  EXPECT_EQ(pub_gone.total_count, 1u);
+  EXPECT_EQ(pub_gone.current_count, 0u);
+  EXPECT_EQ(pub_gone.current_count_change, -1);
 }
 
 TEST_F(DdsTest, ErrorCodeBecomesExceptionNamingTheCall) {
@@ -299,6 +393,38 @@ TEST_F(DdsTest, UseAfterParticipantDeletionThrowsNamingTheCall) {
   } catch (const DdsError& e) {
     EXPECT_THAT(e.what(), HasSubstr("dds_write(attractor_batch_acks)"));
   }
+  try {
+    writer.PublicationMatched();
+    FAIL() << "a matched status of a deleted writer was read";
+  } catch (const DdsError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("dds_get_publication_matched_status(attractor_batch_acks)"));
+  }
+  try {
+    writer.EnableMatchedStatus();
+    FAIL() << "the status mask of a deleted writer was set";
+  } catch (const DdsError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("dds_set_status_mask(attractor_batch_acks)"));
+  }
+}
+
+TEST_F(DdsTest, MatchedStatusOfADeletedReaderThrowsNamingTheCall) {
+  auto participant = std::make_unique<Participant>(TestDomain());
+  Topic<attractor_msg_AdminReply> topic(*participant);
+  Reader<attractor_msg_AdminReply> reader(*participant, topic);
+  participant.reset();  // deletes the reader's entity with it
+  try {
+    reader.SubscriptionMatched();
+    FAIL() << "a matched status of a deleted reader was read";
+  } catch (const DdsError& e) {
+    EXPECT_THAT(e.what(),
+                HasSubstr("dds_get_subscription_matched_status(attractor_admin_replies)"));
+  }
+  try {
+    reader.EnableMatchedStatus();
+    FAIL() << "the status mask of a deleted reader was set";
+  } catch (const DdsError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("dds_set_status_mask(attractor_admin_replies)"));
+  }
 }
 
 TEST_F(DdsTest, GuardConditionWakesAWaitAndTimeoutIsAnOutcome) {
@@ -337,21 +463,25 @@ TEST(DdsQosTest, ProfilesMatchTheWireTable) {
     EXPECT_EQ(durability(q), DDS_DURABILITY_VOLATILE);
     EXPECT_EQ(history(q).first, DDS_HISTORY_KEEP_ALL);
   }
-  for (const Qos& q : {ModelQos(), StatusQos()}) {
+  for (const Qos& q : {ModelQos(), StatusQos(), ModelKeepAllQos()}) {
     EXPECT_TRUE(reliable(q));
     EXPECT_EQ(durability(q), DDS_DURABILITY_TRANSIENT_LOCAL);
-    EXPECT_EQ(history(q), std::pair(DDS_HISTORY_KEEP_LAST, int32_t{1}));
     dds_duration_t cleanup = 0;
     dds_history_kind_t kind{};
     int32_t depth = 0, samples = 0, instances = 0, per_instance = 0;
-    ASSERT_TRUE(dds_qget_durability_service(q.get(), &cleanup, &kind, &depth, &samples,
-                                            &instances, &per_instance));
+    ASSERT_TRUE(dds_qget_durability_service(q.get(), &cleanup, &kind, &depth, &samples, &instances,
+                                            &per_instance));
     EXPECT_EQ(kind, DDS_HISTORY_KEEP_LAST);
     EXPECT_EQ(depth, 1);  // what late joiners get per instance
   }
-  bool autodispose = true;
-  ASSERT_TRUE(dds_qget_writer_data_lifecycle(ModelQos().get(), &autodispose));
-  EXPECT_FALSE(autodispose);
+  EXPECT_EQ(history(ModelQos()), std::pair(DDS_HISTORY_KEEP_LAST, int32_t{1}));
+  EXPECT_EQ(history(StatusQos()), std::pair(DDS_HISTORY_KEEP_LAST, int32_t{1}));
+  EXPECT_EQ(history(ModelKeepAllQos()).first, DDS_HISTORY_KEEP_ALL);  // the one difference
+  for (const Qos& q : {ModelQos(), ModelKeepAllQos()}) {
+    bool autodispose = true;
+    ASSERT_TRUE(dds_qget_writer_data_lifecycle(q.get(), &autodispose));
+    EXPECT_FALSE(autodispose);
+  }
   EXPECT_EQ(TopicTraits<attractor_msg_Model>::kName, "attractor_models");
   EXPECT_EQ(TopicTraits<attractor_msg_DemonstrationBatch>::kName, "attractor_batches");
   EXPECT_EQ(kStatusTopic.find('/'), std::string_view::npos);

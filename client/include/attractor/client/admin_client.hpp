@@ -6,35 +6,65 @@
 /// re-sends the same reply when it sees a repeat of a request it has answered (it keeps recent
 /// replies), so the client may re-send a request (same id) until the reply arrives: this covers
 /// the window in which the daemon has not yet discovered the client's reply reader.
-
-#include <attractor.h>
+///
+/// The API speaks C++ types only: AdminVerb and AdminStatus mirror the IDL's enums
+/// (idl/attractor.idl, where each verb's fields and reply documents are described) and are
+/// converted to and from the wire in admin_client.cpp.
 
 #include <chrono>
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "attractor/dds/entity.hpp"
 
 namespace attractor::client {
 
+/// What a request asks the daemon to do: the IDL's AdminVerb, one value each, in its order.
+enum class AdminVerb {
+  kStatus,        ///< The daemon status (reply payload_json).
+  kListSkills,    ///< Skills with active / latest versions.
+  kListVersions,  ///< skill: the skill's versions.
+  kShow,          ///< skill, version (0 = active): one model.
+  kPin,           ///< skill, version: make it active and keep it active.
+  kUnpin,         ///< skill: the newest learned version becomes active again.
+  kRollback,      ///< skill, version (0 = the newest ok version below the active one).
+  kExport,        ///< skill, version (0 = active), variant "binary" | "json"; reply payload.
+  kImport,        ///< payload: a Protobuf model file; variant as for kExport.
+  kRefit,         ///< skill, variant "O1" | "O3" ("" = the configured one).
+  kDelete,        ///< skill: delete the skill, its batches and versions.
+};
+
+/// How the daemon answered: the IDL's AdminStatus, one value each, in its order. A wire value
+/// outside the IDL's (a newer daemon) keeps its number; ToString() calls it "unknown".
+enum class AdminStatus {
+  kOk,
+  kInvalidArgument,     ///< The request is malformed; the message says what to fix.
+  kNotFound,            ///< Unknown skill or version.
+  kFailedPrecondition,  ///< Valid, but not now (e.g. a version that failed checks).
+  kUnimplemented,       ///< Unknown verb.
+  kInternal,            ///< The daemon failed; the message carries the error.
+};
+
 struct AdminCall {
-  attractor_msg_AdminVerb verb = attractor_msg_ADMIN_VERB_STATUS;
+  AdminVerb verb = AdminVerb::kStatus;
   std::string skill;
   std::uint64_t version = 0;
   std::string variant;
-  std::string payload;  ///< Bytes (IMPORT: a binary model file).
+  std::string payload;  ///< Bytes (kImport: a binary model file).
 };
 
 struct AdminResult {
   bool replied = false;  ///< false: no reply within the timeout.
-  attractor_msg_AdminStatus status = attractor_msg_ADMIN_STATUS_INTERNAL;
+  AdminStatus status = AdminStatus::kInternal;
   std::string message;
   std::string payload_json;
   std::string payload;
 };
 /// "ok", "invalid_argument", "not_found", "failed_precondition", "unimplemented", "internal".
-std::string_view ToString(attractor_msg_AdminStatus status);
+/// "unknown" for a value outside the enum.
+std::string_view ToString(AdminStatus status);
 
 class AdminClient {
  public:

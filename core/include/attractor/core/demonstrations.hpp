@@ -59,6 +59,10 @@ class Demonstrations {
   /// @throws InvalidArgument when empty.
   Eigen::VectorXd EstimateAttractor() const;
 
+  /// The diagonal of the bounding box of every position (0 for a single point).
+  /// @throws InvalidArgument when empty.
+  double Extent() const;
+
   /// Translates every trajectory so that its final position is exactly `attractor`.
   /// @throws InvalidArgument when attractor's size is not dim() or it is not finite.
   Demonstrations AlignEndpoints(const Eigen::VectorXd& attractor) const;
@@ -67,6 +71,21 @@ class Demonstrations {
   std::vector<Trajectory> trajectories_;
   int dim_ = 0;
 };
+
+/// Whether demonstrations lead to a given attractor: the mean of their final points lies within
+/// tolerance x their extent (the bounding-box diagonal) of it. The one rule for batches of a
+/// skill (the daemon's ingest) and for incremental updates.
+struct AttractorCheck {
+  Eigen::VectorXd estimate;  ///< The demonstrations' attractor: the mean of their final points.
+  double offset = 0.0;       ///< ||estimate - attractor|| [position units].
+  double extent = 0.0;       ///< Demonstrations::Extent().
+  double limit = 0.0;        ///< tolerance x extent: the largest accepted offset.
+  bool ok() const { return offset <= limit; }
+};
+/// @throws InvalidArgument when demos is empty, the attractor's size is not demos.dim() or it is
+/// not finite, or the tolerance is not in (0, 1].
+AttractorCheck CheckAttractor(const Demonstrations& demos, const Eigen::VectorXd& attractor,
+                              double tolerance);
 
 /// All samples of a set of demonstrations as one point set, the input of the clustering and
 /// optimization code. Columns are in trajectory order, then time order.

@@ -6,7 +6,9 @@
 namespace attractor::dds {
 namespace {
 
-dds_duration_t ToDuration(std::chrono::nanoseconds d) { return static_cast<dds_duration_t>(d.count()); }
+dds_duration_t ToDuration(std::chrono::nanoseconds d) {
+  return static_cast<dds_duration_t>(d.count());
+}
 
 Qos Reliable() {
   Qos qos;
@@ -71,6 +73,12 @@ Qos BatchAckQos() { return ReliableVolatileKeepAll(); }
 Qos ModelQos() {
   Qos qos = ReliableLatched();
   dds_qset_writer_data_lifecycle(qos.get(), false);
+  return qos;
+}
+
+Qos ModelKeepAllQos() {
+  Qos qos = ModelQos();
+  dds_qset_history(qos.get(), DDS_HISTORY_KEEP_ALL, 0);
   return qos;
 }
 

@@ -59,8 +59,7 @@ class Participant : public Entity {
 template <typename T>
 class Topic : public Entity {
  public:
-  explicit Topic(const Participant& participant,
-                 std::string_view name = TopicTraits<T>::kName,
+  explicit Topic(const Participant& participant, std::string_view name = TopicTraits<T>::kName,
                  const Qos& qos = TopicTraits<T>::MakeQos())
       : Entity(dds_create_topic(participant.handle(), TopicTraits<T>::Descriptor(),
                                 std::string(name).c_str(), qos.get(), nullptr),
@@ -73,6 +72,17 @@ class Topic : public Entity {
   std::string name_;
 };
 
+/// A publication-matched (writer) or subscription-matched (reader) status: the peers matched
+/// with one writer or reader. The *_change fields count since the previous read of the status;
+/// reading it resets them and clears the status's "changed" flag (which a WaitSet holding the
+/// writer or reader waits for, see EnableMatchedStatus()).
+struct MatchedStatus {
+  std::uint32_t total_count = 0;          ///< Peers ever matched.
+  std::int32_t total_count_change = 0;    ///< New matches since the previous read.
+  std::uint32_t current_count = 0;        ///< Peers matched now.
+  std::int32_t current_count_change = 0;  ///< Change of current_count since the previous read.
+};
+
 namespace internal {
 /// Writer/reader plumbing shared by all T (entity.cpp).
 dds_entity_t CreateWriter(dds_entity_t participant, dds_entity_t topic, const Qos& qos);
@@ -80,11 +90,16 @@ dds_entity_t CreateReader(dds_entity_t participant, dds_entity_t topic, const Qo
 /// current_count of the publication / subscription matched status.
 std::uint32_t MatchedReaders(dds_entity_t writer);
 std::uint32_t MatchedWriters(dds_entity_t reader);
+/// Read (and reset) the matched status; errors name the call and `topic`.
+MatchedStatus PublicationMatched(dds_entity_t writer, std::string_view topic);
+MatchedStatus SubscriptionMatched(dds_entity_t reader, std::string_view topic);
+/// dds_set_status_mask(entity, mask); errors name the call and `topic`.
+void SetStatusMask(dds_entity_t entity, std::uint32_t mask, std::string_view topic);
 /// Takes up to `max` samples into freshly allocated memory; the caller owns each returned
 /// pointer (free with dds_sample_free(ptr, desc, DDS_FREE_ALL)).
 std::vector<std::pair<void*, dds_sample_info_t>> Take(dds_entity_t reader_or_condition,
-                                                     const dds_topic_descriptor_t* desc,
-                                                     std::size_t max, std::string_view topic);
+                                                      const dds_topic_descriptor_t* desc,
+                                                      std::size_t max, std::string_view topic);
 }  // namespace internal
 
 /// Publishes samples of T. The sample passed to Write() is only read: its strings and
@@ -110,8 +125,19 @@ class Writer : public Entity {
   void Unregister(const T& sample) const {
     Check(dds_unregister_instance(handle(), &sample), Call("dds_unregister_instance"));
   }
-  /// Readers currently matched (publication-matched current_count).
+  /// Readers currently matched (publication-matched current_count). Reads the status, so it
+  /// resets the *_change counters as PublicationMatched() does.
   std::uint32_t MatchedReaders() const { return internal::MatchedReaders(handle()); }
+  /// The publication-matched status; reading it resets its *_change fields (MatchedStatus).
+  MatchedStatus PublicationMatched() const {
+    return internal::PublicationMatched(handle(), topic_name_);
+  }
+  /// Sets the writer's status mask to the publication-matched status alone, so that a WaitSet
+  /// holding the writer (WaitSet::Attach) wakes when a reader matches or unmatches, until the
+  /// status is read (PublicationMatched()). Other statuses no longer trigger it.
+  void EnableMatchedStatus() const {
+    internal::SetStatusMask(handle(), DDS_PUBLICATION_MATCHED_STATUS, topic_name_);
+  }
 
  private:
   std::string Call(std::string_view what) const {
@@ -135,9 +161,7 @@ class Sample {
 
  private:
   struct Free {
-    void operator()(T* p) const {
-      dds_sample_free(p, TopicTraits<T>::Descriptor(), DDS_FREE_ALL);
-    }
+    void operator()(T* p) const { dds_sample_free(p, TopicTraits<T>::Descriptor(), DDS_FREE_ALL); }
   };
   std::unique_ptr<T, Free> data_;
   dds_sample_info_t info_;
@@ -164,8 +188,19 @@ class Reader : public Entity {
     for (auto& [ptr, info] : taken) out.emplace_back(static_cast<T*>(ptr), info);
     return out;
   }
-  /// Writers currently matched (subscription-matched current_count).
+  /// Writers currently matched (subscription-matched current_count). Reads the status, so it
+  /// resets the *_change counters as SubscriptionMatched() does.
   std::uint32_t MatchedWriters() const { return internal::MatchedWriters(handle()); }
+  /// The subscription-matched status; reading it resets its *_change fields (MatchedStatus).
+  MatchedStatus SubscriptionMatched() const {
+    return internal::SubscriptionMatched(handle(), topic_name_);
+  }
+  /// Sets the reader's status mask to the subscription-matched status alone, so that a WaitSet
+  /// holding the reader (WaitSet::Attach) wakes when a writer matches or unmatches, until the
+  /// status is read (SubscriptionMatched()). Other statuses no longer trigger it.
+  void EnableMatchedStatus() const {
+    internal::SetStatusMask(handle(), DDS_SUBSCRIPTION_MATCHED_STATUS, topic_name_);
+  }
 
   const std::string& topic_name() const { return topic_name_; }
 

@@ -23,8 +23,7 @@ Entity::~Entity() {
 Participant::Participant(dds_domainid_t domain)
     : Entity(dds_create_participant(domain, nullptr, nullptr),
              "dds_create_participant(domain " +
-                 (domain == DDS_DOMAIN_DEFAULT ? std::string("default")
-                                               : std::to_string(domain)) +
+                 (domain == DDS_DOMAIN_DEFAULT ? std::string("default") : std::to_string(domain)) +
                  ")") {}
 
 dds_domainid_t Participant::domain_id() const {
@@ -45,8 +44,7 @@ dds_entity_t CreateReader(dds_entity_t participant, dds_entity_t topic, const Qo
 
 std::uint32_t MatchedReaders(dds_entity_t writer) {
   dds_publication_matched_status_t status{};
-  Check(dds_get_publication_matched_status(writer, &status),
-        "dds_get_publication_matched_status");
+  Check(dds_get_publication_matched_status(writer, &status), "dds_get_publication_matched_status");
   return status.current_count;
 }
 
@@ -57,9 +55,29 @@ std::uint32_t MatchedWriters(dds_entity_t reader) {
   return status.current_count;
 }
 
+MatchedStatus PublicationMatched(dds_entity_t writer, std::string_view topic) {
+  dds_publication_matched_status_t status{};
+  Check(dds_get_publication_matched_status(writer, &status),
+        "dds_get_publication_matched_status(" + std::string(topic) + ")");
+  return {status.total_count, status.total_count_change, status.current_count,
+          status.current_count_change};
+}
+
+MatchedStatus SubscriptionMatched(dds_entity_t reader, std::string_view topic) {
+  dds_subscription_matched_status_t status{};
+  Check(dds_get_subscription_matched_status(reader, &status),
+        "dds_get_subscription_matched_status(" + std::string(topic) + ")");
+  return {status.total_count, status.total_count_change, status.current_count,
+          status.current_count_change};
+}
+
+void SetStatusMask(dds_entity_t entity, std::uint32_t mask, std::string_view topic) {
+  Check(dds_set_status_mask(entity, mask), "dds_set_status_mask(" + std::string(topic) + ")");
+}
+
 std::vector<std::pair<void*, dds_sample_info_t>> Take(dds_entity_t reader_or_condition,
-                                                     const dds_topic_descriptor_t* desc,
-                                                     std::size_t max, std::string_view topic) {
+                                                      const dds_topic_descriptor_t* desc,
+                                                      std::size_t max, std::string_view topic) {
   if (max == 0) max = 1;
   // Non-null buffers: Cyclone deserialises into them (allocating strings and sequences), so
   // every sample is owned by the caller, not loaned.

@@ -1,0 +1,25 @@
+#pragma once
+/// @file format.hpp
+/// How numbers, vectors and matrix shapes are written in messages: one way everywhere, so that
+/// the same value reads the same in every error and log line; and elapsed time.
+
+#include <Eigen/Core>
+#include <chrono>
+#include <string>
+
+namespace attractor::core {
+
+/// 6 significant digits, without trailing zeros, like printf's %g: 0.015, 1e-09, 123457,
+/// -3.83694e-15, nan, inf.
+std::string FormatNumber(double value);
+
+/// "(1, 2.5, -3)": the entries as FormatNumber writes them.
+std::string FormatVector(const Eigen::Ref<const Eigen::VectorXd>& v);
+
+/// "3x2": rows x columns.
+std::string FormatShape(Eigen::Index rows, Eigen::Index cols);
+
+/// Seconds elapsed since `start` on the steady clock.
+double SecondsSince(std::chrono::steady_clock::time_point start);
+
+}  // namespace attractor::core

@@ -1,0 +1,95 @@
+#pragma once
+// The admin verbs: every request on the admin topic gets exactly one reply; a repeated request
+// (same requester and id) gets the same reply again from a bounded cache. Verbs that create or
+// remove versions (REFIT, IMPORT, DELETE) are queued to the skill's learning (Scheduler) and
+// answered when done (RunJob, on the worker).
+#include <attractor.h>
+
+#include <deque>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
+#include <string>
+
+#include "attractor/dds/entity.hpp"
+#include "attractor/server/config.hpp"
+#include "attractor/server/store.hpp"
+#include "publisher.hpp"
+#include "registry.hpp"
+#include "scheduler.hpp"
+#include "status.hpp"
+#include "versions.hpp"
+
+namespace attractor::server {
+
+/// The outcome of an admin request.
+struct ReplyData {
+  attractor_msg_AdminStatus status = attractor_msg_ADMIN_STATUS_OK;
+  std::string message;
+  std::string payload_json;
+  std::string payload;
+};
+
+/// "STATUS", "REFIT", ...
+std::string VerbName(attractor_msg_AdminVerb verb);
+
+class AdminService {
+ public:
+  AdminService(const DaemonConfig& config, Store& store, SkillRegistry& registry,
+               Publisher& publisher, VersionWriter& versions, Scheduler& scheduler,
+               const StatusService& status, StatusSignal& signal,
+               dds::Writer<attractor_msg_AdminReply>& writer)
+      : config_(config),
+        store_(store),
+        registry_(registry),
+        publisher_(publisher),
+        versions_(versions),
+        scheduler_(scheduler),
+        status_(status),
+        signal_(signal),
+        writer_(writer) {}
+
+  /// Answers one request (the admin thread), or queues it to the skill's learning.
+  void Handle(const attractor_msg_AdminRequest& request);
+  /// Runs a queued verb on the skill's learning worker and replies.
+  void RunJob(const std::string& skill, SkillJob job);
+
+ private:
+  /// The reply, or none when the request was queued to a skill's learning.
+  std::optional<ReplyData> Dispatch(const attractor_msg_AdminRequest& request,
+                                    const RequestKey& key);
+  ReplyData ListSkills();
+  ReplyData ShowOrExport(const attractor_msg_AdminRequest& request, const std::string& skill);
+  ReplyData PinOrRollback(const attractor_msg_AdminRequest& request, const std::string& skill);
+  ReplyData Unpin(const std::string& skill);
+  /// Validates a REFIT, IMPORT or DELETE and queues it; the error reply when it is invalid.
+  std::optional<ReplyData> Queue(const attractor_msg_AdminRequest& request,
+                                 const std::string& skill, const RequestKey& key);
+  ReplyData Delete(const std::string& skill);
+  ReplyData Import(const std::string& skill, core::ModelFile model);
+  ReplyData Refit(const std::string& skill, std::optional<core::StabilityVariant> variant);
+  /// An error reply unless `skill` is a valid name of a stored skill.
+  std::optional<ReplyData> NeedSkill(const std::string& skill);
+  ReplyData ActiveJson(const std::string& skill, const std::string& message);
+  nlohmann::json VersionJson(const ModelVersionInfo& info);
+  void Reply(const RequestKey& key, ReplyData data);
+
+  const DaemonConfig& config_;
+  Store& store_;
+  SkillRegistry& registry_;
+  Publisher& publisher_;
+  VersionWriter& versions_;
+  Scheduler& scheduler_;
+  const StatusService& status_;
+  StatusSignal& signal_;
+  dds::Writer<attractor_msg_AdminReply>& writer_;
+
+  std::mutex mu_;  // guards the reply cache
+  std::map<RequestKey, ReplyData> replies_;
+  std::deque<RequestKey> order_;
+  std::set<RequestKey> in_progress_;
+};
+
+}  // namespace attractor::server

@@ -1,0 +1,62 @@
+#include "batch_check.hpp"
+
+#include <algorithm>
+#include <limits>
+
+#include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
+
+namespace attractor::server {
+namespace {
+constexpr std::uint64_t kMaxKey =
+    static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+}  // namespace
+
+BatchVerdict CheckBatch(const attractor_msg_DemonstrationBatch& msg, const dds::BatchLimits& limits,
+                        const std::string& skill, const SkillFacts& facts,
+                        double attractor_tolerance) {
+  BatchVerdict v;
+  try {
+    ATTRACTOR_THROW_UNLESS(msg.epoch <= kMaxKey, "epoch = " + std::to_string(msg.epoch) +
+                                                     ": must be <= " + std::to_string(kMaxKey));
+    ATTRACTOR_THROW_UNLESS(msg.sequence_number <= kMaxKey,
+                           "sequence_number = " + std::to_string(msg.sequence_number) +
+                               ": must be <= " + std::to_string(kMaxKey));
+    v.batch = dds::FromWire(msg, limits);
+  } catch (const core::Error& e) {
+    v.rejection = e.what();
+    return v;
+  }
+  const core::Demonstrations& demos = v.batch.demonstrations;
+  // A batch that does not move has nothing to learn from (the solver needs velocities).
+  double speed = 0.0;
+  for (const core::Trajectory& t : demos.trajectories()) {
+    speed = std::max(speed, t.velocity.cwiseAbs().maxCoeff());
+  }
+  if (!(speed > 0.0)) {
+    v.rejection =
+        "trajectories: every velocity is zero (given or derived from positions that never "
+        "change): a batch must move to be learned from";
+    return v;
+  }
+  if (facts.dim && *facts.dim != demos.dim()) {
+    v.rejection = "dim = " + std::to_string(demos.dim()) + ": skill \"" + skill +
+                  "\" has dimension " + std::to_string(*facts.dim) + " (its batches and models)";
+    return v;
+  }
+  if (facts.attractor) {
+    const core::AttractorCheck check =
+        core::CheckAttractor(demos, *facts.attractor, attractor_tolerance);
+    if (!check.ok()) {
+      v.rejection = "attractor: the trajectories end at " + core::FormatVector(check.estimate) +
+                    ", " + core::FormatNumber(check.offset) + " from skill \"" + skill +
+                    "\"'s attractor " + core::FormatVector(*facts.attractor) + ": must be within " +
+                    core::FormatNumber(check.limit) +
+                    " (learning.attractor_tolerance = " + core::FormatNumber(attractor_tolerance) +
+                    " of the batch's extent)";
+    }
+  }
+  return v;
+}
+
+}  // namespace attractor::server

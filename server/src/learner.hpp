@@ -1,0 +1,45 @@
+#pragma once
+// The daemon's learning step, one function for batch learning and for refit: from the skill's
+// head (its newest learned version and learner state, or none) and demonstrations to the version
+// to store, or the reason the batch cannot be learned. Pure: no store, no DDS; the caller stores.
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "attractor/core/incremental.hpp"
+#include "attractor/core/pipeline.hpp"
+#include "attractor/server/store.hpp"
+
+namespace attractor::server {
+
+/// The newest learned version of a skill and its learner state.
+struct Head {
+  std::int64_t version = 0;
+  core::LearnerState state;
+};
+
+/// What a version will be called.
+struct VersionName {
+  std::string skill;
+  std::int64_t version = 0;            ///< the version this becomes
+  std::optional<std::int64_t> parent;  ///< its parent, if any
+  std::string notes;                   ///< ModelMetadata::notes
+};
+
+struct LearnOutcome {
+  /// The version to store (status ok or failed, with its learner state when ok); unset when
+  /// the data could not be learned from at all (failure says why).
+  std::optional<NewModelVersion> version;
+  std::string failure;
+  double learn_s = 0.0;
+};
+
+/// Without a head: a fit (PC-GMM + O1/O3, `fit`); with one: an incremental update (`update`)
+/// of the head with the demonstrations. An unstable result is a failed version (stored, never
+/// published); a failed fit, a failed update or a batch the update rejects (another attractor)
+/// is a failure. Never throws for expected outcomes; core::Error only for corrupt inputs.
+LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& demos,
+                   const VersionName& name, const core::FitOptions& fit,
+                   const core::UpdateOptions& update);
+
+}  // namespace attractor::server

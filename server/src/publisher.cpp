@@ -1,0 +1,42 @@
+#include "publisher.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include "attractor/core/error.hpp"
+#include "attractor/core/model_io.hpp"
+#include "attractor/dds/convert.hpp"
+
+namespace attractor::server {
+
+void Publisher::PublishActive(const std::string& skill, bool force) {
+  std::lock_guard lock(mu_);
+  const std::optional<SkillInfo> info = store_.GetSkill(skill);
+  const auto last = published_.find(skill);
+  if (!info || !info->active_version) {
+    if (last != published_.end()) {
+      dds::Message<attractor_msg_Model> key;
+      key->skill = dds::DupString(skill);
+      key->header.frame_id = dds::DupString("");
+      key->layout = dds::DupString("row-major");
+      key->variant = dds::DupString("");
+      key->clustering = dds::DupString("");
+      writer_.Dispose(key.get());
+      published_.erase(last);
+      spdlog::info("{}: model instance disposed (no active version)", skill);
+    }
+    return;
+  }
+  if (!force && last != published_.end() && last->second == *info->active_version) return;
+  const std::optional<ModelVersion> version = store_.GetVersion(skill, *info->active_version);
+  if (!version) throw core::Error(skill + ": active version missing from the store");
+  const core::ModelFile model =
+      core::ParseModel(version->payload, {}, skill + " v" + std::to_string(*info->active_version));
+  const dds::Message<attractor_msg_Model> msg = dds::ToWire(model);
+  // Counted before the write, so that a status asked for after the model arrives includes it.
+  registry_.CountPublished();
+  writer_.Write(msg.get());
+  published_[skill] = *info->active_version;
+  spdlog::info("{} v{} published (K = {})", skill, *info->active_version, model.params.size());
+}
+
+}  // namespace attractor::server

@@ -1,0 +1,209 @@
+#include "registry.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+
+#include "attractor/dds/convert.hpp"
+
+namespace attractor::server {
+namespace {
+constexpr std::size_t kMaxTimings = 1000;
+}  // namespace
+
+void StatusSignal::Raise() {
+  {
+    std::lock_guard lock(mu_);
+    raised_ = true;
+  }
+  cv_.notify_all();
+}
+
+void StatusSignal::Notify() {
+  { std::lock_guard lock(mu_); }
+  cv_.notify_all();
+}
+
+SkillFacts SkillRegistry::Facts(const std::string& skill) const {
+  std::lock_guard lock(mu_);
+  const auto it = runtime_.find(skill);
+  return it == runtime_.end() ? SkillFacts{} : it->second.facts;
+}
+
+void SkillRegistry::LearnFacts(const std::string& skill, int dim,
+                               const Eigen::VectorXd& attractor) {
+  std::lock_guard lock(mu_);
+  SkillFacts& f = runtime_[skill].facts;
+  if (!f.dim) {
+    f.dim = dim;
+    f.attractor = attractor;
+  }
+}
+
+void SkillRegistry::SetFacts(const std::string& skill, SkillFacts facts) {
+  std::lock_guard lock(mu_);
+  runtime_[skill].facts = std::move(facts);
+}
+
+void SkillRegistry::CountRejected(const std::string& skill) {
+  {
+    std::lock_guard lock(mu_);
+    ++data_.counters.batches_rejected;
+    if (auto it = data_.skills.find(skill); it != data_.skills.end()) ++it->second.rejected;
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::CountDuplicate(const std::string& skill, const std::string& label) {
+  {
+    std::lock_guard lock(mu_);
+    ++data_.counters.batches_duplicate;
+    ++data_.skills[skill].duplicate;
+    runtime_[skill].ingest.erase(label);
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::CountAccepted(const std::string& skill, const std::string& label,
+                                  double persist_s) {
+  {
+    std::lock_guard lock(mu_);
+    SkillCounts& c = data_.skills[skill];
+    ++c.accepted;
+    ++c.queue_depth;
+    ++data_.counters.batches_accepted;
+    auto& ingest = runtime_[skill].ingest;
+    if (auto it = ingest.find(label); it != ingest.end()) {
+      it->second.persist_s = persist_s;
+      it->second.acked_at = SteadyClock::now();
+    }
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::RecordIngest(const std::string& skill, const std::string& label,
+                                 double validate_s) {
+  std::lock_guard lock(mu_);
+  runtime_[skill].ingest[label] = IngestTiming{validate_s, 0.0, SteadyClock::now()};
+}
+
+std::optional<IngestTiming> SkillRegistry::TakeIngest(const std::string& skill,
+                                                      const std::string& label) {
+  std::lock_guard lock(mu_);
+  auto& ingest = runtime_[skill].ingest;
+  const auto it = ingest.find(label);
+  if (it == ingest.end()) return std::nullopt;
+  IngestTiming t = it->second;
+  ingest.erase(it);
+  return t;
+}
+
+void SkillRegistry::SetQueued(const std::string& skill, std::uint32_t depth) {
+  {
+    std::lock_guard lock(mu_);
+    data_.skills[skill].queue_depth = depth;
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::Dequeue(const std::string& skill, std::size_t batches) {
+  {
+    std::lock_guard lock(mu_);
+    SkillCounts& c = data_.skills[skill];
+    c.queue_depth -= std::min<std::uint32_t>(c.queue_depth, static_cast<std::uint32_t>(batches));
+  }
+  status_.Raise();
+}
+
+std::uint32_t SkillRegistry::QueueDepth(const std::string& skill) const {
+  std::lock_guard lock(mu_);
+  const auto it = data_.skills.find(skill);
+  return it == data_.skills.end() ? 0 : it->second.queue_depth;
+}
+
+void SkillRegistry::Forget(const std::string& skill) {
+  {
+    std::lock_guard lock(mu_);
+    runtime_[skill] = Runtime{};
+    data_.skills[skill].queue_depth = 0;
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::CountPublished() {
+  {
+    std::lock_guard lock(mu_);
+    ++data_.counters.models_published;
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::CountFailedModel(const std::string& skill) {
+  {
+    std::lock_guard lock(mu_);
+    ++data_.counters.models_failed;
+    ++data_.skills[skill].failed;
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::CountAdminRequest() {
+  std::lock_guard lock(mu_);
+  ++data_.counters.admin_requests;
+}
+
+void SkillRegistry::AddTiming(VersionTiming timing) {
+  {
+    std::lock_guard lock(mu_);
+    data_.timings.push_back(std::move(timing));
+    while (data_.timings.size() > kMaxTimings) data_.timings.pop_front();
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::SetPublishSeconds(const std::string& skill, std::int64_t version,
+                                      double seconds) {
+  std::lock_guard lock(mu_);
+  for (auto it = data_.timings.rbegin(); it != data_.timings.rend(); ++it) {
+    if (it->skill == skill && it->version == version) {
+      it->publish_s = seconds;
+      return;
+    }
+  }
+}
+
+void SkillRegistry::NoteError(const std::string& error) {
+  spdlog::error("{}", error);
+  {
+    std::lock_guard lock(mu_);
+    data_.last_error = error;
+    data_.last_error_ms = dds::UnixMillisNow();
+  }
+  status_.Raise();
+}
+
+DaemonCounters SkillRegistry::counters() const {
+  std::lock_guard lock(mu_);
+  return data_.counters;
+}
+
+std::size_t SkillRegistry::queue_depth() const {
+  std::lock_guard lock(mu_);
+  std::size_t n = 0;
+  for (const auto& [name, c] : data_.skills) n += c.queue_depth;
+  return n;
+}
+
+std::vector<VersionTiming> SkillRegistry::timings() const {
+  std::lock_guard lock(mu_);
+  return {data_.timings.begin(), data_.timings.end()};
+}
+
+std::vector<std::string> SkillRegistry::skills() const {
+  std::lock_guard lock(mu_);
+  std::vector<std::string> out;
+  for (const auto& [name, c] : data_.skills) out.push_back(name);
+  return out;
+}
+
+}  // namespace attractor::server

@@ -1,0 +1,141 @@
+#pragma once
+// What the daemon keeps in memory besides the store (which is the truth): per skill its facts
+// (dimension, attractor), counts and queue depth, the ingest timings of accepted batches until
+// they are learned; the daemon's counters, recent version timings and last error. One part with
+// one lock; every change raises the status signal.
+#include <Eigen/Core>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "attractor/server/daemon.hpp"
+
+namespace attractor::server {
+
+using SteadyClock = std::chrono::steady_clock;
+
+/// "Something the status reports changed": the status writer waits on it.
+class StatusSignal {
+ public:
+  void Raise();
+  /// Waits until raised, `stop()` holds or `deadline`; clears and returns whether raised.
+  template <typename Stop>
+  bool WaitUntil(SteadyClock::time_point deadline, Stop stop) {
+    std::unique_lock lock(mu_);
+    cv_.wait_until(lock, deadline, [&] { return raised_ || stop(); });
+    const bool raised = raised_;
+    raised_ = false;
+    return raised;
+  }
+  /// Waits until `deadline` or `stop()`, leaving a raise for the next WaitUntil.
+  template <typename Stop>
+  void Pause(SteadyClock::time_point deadline, Stop stop) {
+    std::unique_lock lock(mu_);
+    cv_.wait_until(lock, deadline, [&] { return stop(); });
+  }
+  /// Wakes waiters (e.g. to notice a stop).
+  void Notify();
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool raised_ = true;
+};
+
+/// A skill's dimension and attractor, once known (from its first batch or model).
+struct SkillFacts {
+  std::optional<int> dim;
+  std::optional<Eigen::VectorXd> attractor;
+};
+
+/// Ingest timings of an accepted batch, until it is learned.
+struct IngestTiming {
+  double validate_s = 0.0;
+  double persist_s = 0.0;
+  SteadyClock::time_point acked_at;
+};
+
+/// Per-skill counts of the status.
+struct SkillCounts {
+  std::uint32_t queue_depth = 0;
+  std::uint64_t accepted = 0;
+  std::uint64_t duplicate = 0;
+  std::uint64_t rejected = 0;
+  std::uint64_t failed = 0;
+};
+
+/// Everything the registry holds, as one consistent view (RegistryView).
+struct RegistryData {
+  std::map<std::string, SkillCounts> skills;
+  DaemonCounters counters;
+  std::deque<VersionTiming> timings;
+  std::string last_error;
+  std::int64_t last_error_ms = 0;
+};
+
+class SkillRegistry {
+ public:
+  explicit SkillRegistry(StatusSignal& status) : status_(status) {}
+
+  SkillFacts Facts(const std::string& skill) const;
+  /// Sets the facts when the skill has none yet.
+  void LearnFacts(const std::string& skill, int dim, const Eigen::VectorXd& attractor);
+  /// Sets them, whatever they were (an import, a restart).
+  void SetFacts(const std::string& skill, SkillFacts facts);
+
+  void CountRejected(const std::string& skill);
+  /// A duplicate: its ingest timing is dropped.
+  void CountDuplicate(const std::string& skill, const std::string& label);
+  /// An accepted batch: counted, queued, its persist time recorded.
+  void CountAccepted(const std::string& skill, const std::string& label, double persist_s);
+  /// Recorded before the batch is inserted (a worker may learn it as soon as it commits).
+  void RecordIngest(const std::string& skill, const std::string& label, double validate_s);
+  std::optional<IngestTiming> TakeIngest(const std::string& skill, const std::string& label);
+
+  void SetQueued(const std::string& skill, std::uint32_t depth);
+  void Dequeue(const std::string& skill, std::size_t batches);
+  std::uint32_t QueueDepth(const std::string& skill) const;
+  /// A deleted skill: facts, queue and ingest timings forgotten (its counts stay).
+  void Forget(const std::string& skill);
+
+  void CountPublished();
+  void CountFailedModel(const std::string& skill);
+  void CountAdminRequest();
+  void AddTiming(VersionTiming timing);
+  /// Fills in the publish time of a recorded timing.
+  void SetPublishSeconds(const std::string& skill, std::int64_t version, double seconds);
+  /// Logs the error and keeps it as the last one.
+  void NoteError(const std::string& error);
+
+  DaemonCounters counters() const;
+  std::size_t queue_depth() const;
+  std::vector<VersionTiming> timings() const;
+  std::vector<std::string> skills() const;
+
+  /// Calls f(const RegistryData&) under the registry's lock, so that what f reads from the store
+  /// and the counts agree (every path changes the store first, then the counts).
+  template <typename F>
+  auto View(F f) const {
+    std::lock_guard lock(mu_);
+    return f(data_);
+  }
+
+ private:
+  struct Runtime {
+    SkillFacts facts;
+    std::map<std::string, IngestTiming> ingest;  ///< By dds::BatchLabel.
+  };
+
+  StatusSignal& status_;
+  mutable std::mutex mu_;
+  RegistryData data_;
+  std::map<std::string, Runtime> runtime_;
+};
+
+}  // namespace attractor::server

@@ -1,0 +1,49 @@
+#pragma once
+// The loop of the daemon's reader threads (ingest, admin): wait on the reader's data and the
+// stop guard, take samples in groups of 16 and pass each valid one to `handle`; an exception of
+// `handle` goes to `on_error(sample, what)`, a DDS failure to `on_dds_error(what)`. Nothing
+// escapes: a DDS callback never throws.
+#include <chrono>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include "attractor/dds/entity.hpp"
+#include "attractor/dds/waitset.hpp"
+
+namespace attractor::server {
+
+template <typename T, typename Stopping, typename Handle, typename OnError, typename OnDdsError>
+void Serve(const dds::Participant& participant, const dds::GuardCondition& stop_guard,
+           const dds::Reader<T>& reader, Stopping stopping, Handle handle, OnError on_error,
+           OnDdsError on_dds_error) {
+  dds::WaitSet waitset(participant);
+  dds::ReadCondition data(reader);
+  waitset.Attach(data, 1);
+  waitset.Attach(stop_guard, 2);
+  while (!stopping()) {
+    waitset.Wait(std::chrono::seconds(10));
+    for (;;) {
+      std::vector<dds::Sample<T>> samples;
+      try {
+        samples = reader.Take(16);
+      } catch (const std::exception& e) {
+        on_dds_error(e.what());
+        break;
+      }
+      if (samples.empty()) break;
+      for (const auto& sample : samples) {
+        if (!sample.valid_data()) continue;
+        try {
+          handle(sample.data());
+        } catch (const std::exception& e) {
+          on_error(sample.data(), e.what());
+        }
+      }
+    }
+  }
+  waitset.Detach(data);
+  waitset.Detach(stop_guard);
+}
+
+}  // namespace attractor::server

@@ -1,0 +1,155 @@
+#include "status.hpp"
+
+#include <dds/dds.h>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <ctime>
+
+#include "attractor/core/format.hpp"
+#include "attractor/dds/convert.hpp"
+
+namespace attractor::server {
+
+using json = nlohmann::json;
+
+std::string FormatTime(std::int64_t unix_ms) {
+  const std::time_t seconds =
+      static_cast<std::time_t>(unix_ms >= 0 ? unix_ms / 1000 : (unix_ms - 999) / 1000);
+  const int ms = static_cast<int>(unix_ms - static_cast<std::int64_t>(seconds) * 1000);
+  std::tm tm{};
+  gmtime_r(&seconds, &tm);
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900,
+                tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, ms);
+  return buffer;
+}
+
+StatusService::StatusService(const DaemonConfig& config, Store& store, SkillRegistry& registry,
+                             StatusSignal& signal, dds::Writer<attractor_msg_DaemonStatus>& writer)
+    : config_(config),
+      store_(store),
+      registry_(registry),
+      signal_(signal),
+      writer_(writer),
+      started_at_ms_(dds::UnixMillisNow()),
+      started_steady_(SteadyClock::now()) {}
+
+json StatusService::Json() const {
+  return registry_.View([&](const RegistryData& d) {
+    const std::vector<SkillInfo> infos = store_.ListSkills();
+    json skills = json::array();
+    std::uint32_t depth = 0;
+    for (const SkillInfo& info : infos) {
+      SkillCounts c;
+      if (auto it = d.skills.find(info.name); it != d.skills.end()) c = it->second;
+      depth += c.queue_depth;
+      skills.push_back(json{{"skill", info.name},
+                            {"active_version", info.active_version.value_or(0)},
+                            {"latest_version", info.latest_version.value_or(0)},
+                            {"pinned", info.pinned},
+                            {"queue_depth", c.queue_depth},
+                            {"batches_accepted", c.accepted},
+                            {"batches_duplicate", c.duplicate},
+                            {"batches_rejected", c.rejected},
+                            {"models_failed", c.failed}});
+    }
+    json recent = json::array();
+    const std::size_t first = d.timings.size() > 20 ? d.timings.size() - 20 : 0;
+    for (std::size_t i = first; i < d.timings.size(); ++i) {
+      const VersionTiming& t = d.timings[i];
+      recent.push_back(json{{"skill", t.skill},
+                            {"version", t.version},
+                            {"batch", t.batch},
+                            {"validate_s", t.validate_s},
+                            {"persist_s", t.persist_s},
+                            {"queued_s", t.queued_s},
+                            {"learn_s", t.learn_s},
+                            {"store_s", t.store_s},
+                            {"publish_s", t.publish_s}});
+    }
+    const DaemonCounters& k = d.counters;
+    return json{{"daemon_id", config_.daemon_id},
+                {"recent", std::move(recent)},
+                {"started_at", FormatTime(started_at_ms_)},
+                {"uptime_s", core::SecondsSince(started_steady_)},
+                {"queue_depth", depth},
+                {"batches_accepted", k.batches_accepted},
+                {"batches_duplicate", k.batches_duplicate},
+                {"batches_rejected", k.batches_rejected},
+                {"models_published", k.models_published},
+                {"models_failed", k.models_failed},
+                {"admin_requests", k.admin_requests},
+                {"last_error", d.last_error},
+                {"skills", std::move(skills)}};
+  });
+}
+
+void StatusService::Write() {
+  registry_.View([&](const RegistryData& d) {
+    const std::vector<SkillInfo> infos = store_.ListSkills();
+    dds::Message<attractor_msg_DaemonStatus> msg;
+    attractor_msg_DaemonStatus& s = msg.get();
+    s.header.stamp = dds::WireNow();
+    s.header.frame_id = dds::DupString("");
+    s.daemon_id = dds::DupString(config_.daemon_id);
+    s.started_at = dds::ToWireTime(started_at_ms_);
+    s.uptime_s = core::SecondsSince(started_steady_);
+    s.skills._buffer = static_cast<attractor_msg_SkillStatus*>(
+        dds_alloc(std::max<std::size_t>(infos.size(), 1) * sizeof(attractor_msg_SkillStatus)));
+    s.skills._maximum = static_cast<std::uint32_t>(infos.size());
+    s.skills._length = 0;
+    s.skills._release = true;
+    std::uint32_t depth = 0;
+    for (const SkillInfo& info : infos) {
+      attractor_msg_SkillStatus& k = s.skills._buffer[s.skills._length++];
+      k = attractor_msg_SkillStatus{};
+      k.skill = dds::DupString(info.name);
+      k.active_version = static_cast<std::uint64_t>(info.active_version.value_or(0));
+      k.latest_version = static_cast<std::uint64_t>(info.latest_version.value_or(0));
+      k.pinned = info.pinned;
+      if (auto it = d.skills.find(info.name); it != d.skills.end()) {
+        const SkillCounts& c = it->second;
+        k.queue_depth = c.queue_depth;
+        k.batches_accepted = c.accepted;
+        k.batches_duplicate = c.duplicate;
+        k.batches_rejected = c.rejected;
+        k.models_failed = c.failed;
+        depth += c.queue_depth;
+      }
+    }
+    const DaemonCounters& counters = d.counters;
+    s.queue_depth = depth;
+    s.batches_accepted = counters.batches_accepted;
+    s.batches_duplicate = counters.batches_duplicate;
+    s.batches_rejected = counters.batches_rejected;
+    s.models_published = counters.models_published;
+    s.models_failed = counters.models_failed;
+    s.admin_requests = counters.admin_requests;
+    s.last_error = dds::DupString(d.last_error);
+    s.last_error_at = d.last_error_ms ? dds::ToWireTime(d.last_error_ms) : attractor_msg_Time{};
+    writer_.Write(s);
+    return 0;
+  });
+}
+
+void StatusService::Loop(const std::function<bool()>& stopping) {
+  const auto period = std::chrono::duration_cast<SteadyClock::duration>(
+      std::chrono::duration<double>(config_.status_period_s));
+  auto next = SteadyClock::now();
+  for (;;) {
+    // Changes are reported at most every 50 ms; otherwise once per period.
+    signal_.WaitUntil(next, stopping);
+    if (stopping()) return;
+    try {
+      Write();
+    } catch (const std::exception& e) {
+      spdlog::error("status: {}", e.what());
+    }
+    next = SteadyClock::now() + period;
+    signal_.Pause(SteadyClock::now() + std::chrono::milliseconds(50), stopping);
+    if (stopping()) return;
+  }
+}
+
+}  // namespace attractor::server
