@@ -12,6 +12,7 @@
 #include <string>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 
 namespace attractor::core {
@@ -214,14 +215,6 @@ ClusterResult MixtureFromLabels(const PointSet& points, const std::vector<int>& 
 namespace attractor::core {
 
 namespace {
-
-std::string Number(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
-}
-
 // [begin, end) ranges of the trajectories of a point set: runs of one demo id with increasing
 // sample index; the whole set when it has no trajectory information.
 std::vector<std::pair<int, int>> Runs(const PointSet& points) {
@@ -265,11 +258,11 @@ std::vector<int> Thin(const PointSet& points, const std::vector<std::pair<int, i
 void DataBudgetOptions::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(relative_spacing) && relative_spacing >= 0.0 && relative_spacing <= 0.5,
-      "DataBudgetOptions.relative_spacing = " + Number(relative_spacing) +
+      "DataBudgetOptions.relative_spacing = " + FormatNumber(relative_spacing) +
           ": must be in [0, 0.5] (a fraction of the data's bounding-box "
           "diagonal; 0 = keep every point)");
   ATTRACTOR_THROW_UNLESS(std::isfinite(spacing) && spacing >= 0.0,
-                         "DataBudgetOptions.spacing = " + Number(spacing) +
+                         "DataBudgetOptions.spacing = " + FormatNumber(spacing) +
                              ": must be finite and >= 0 (0 = relative_spacing decides)");
   ATTRACTOR_THROW_UNLESS(max_points >= 2, "DataBudgetOptions.max_points = " +
                                               std::to_string(max_points) + ": must be >= 2");

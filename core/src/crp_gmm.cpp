@@ -22,6 +22,7 @@
 
 #include "attractor/core/clustering.hpp"
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "crp_gmm_internal.hpp"
 #include "text_internal.hpp"
@@ -38,7 +39,6 @@ constexpr int kSplitMergeMoves = 3;
 
 constexpr double kLogPi = 1.1447298858494001741;
 
-using internal::SecondsSince;
 using internal::Str;
 
 std::string Rule(const std::string& field, double value, const std::string& rule) {

@@ -18,6 +18,7 @@
 #include <utility>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 
 namespace attractor::core {
 namespace {
@@ -28,14 +29,8 @@ constexpr std::int64_t kMaxIndexListSize = std::int64_t{1} << 20;
 constexpr size_t kMaxQuoted = 40;
 constexpr size_t kReadChunk = size_t{1} << 16;
 
-// Shortest text that reads back as `value`.
-std::string Num(double value) {
-  std::array<char, 32> buffer{};
-  const auto result = std::to_chars(buffer.data(), buffer.data() + buffer.size(), value);
-  return std::string(buffer.data(), result.ptr);
-}
-
-// `text` in single quotes, truncated, with bytes that are not printable ASCII escaped.
+// Shortest text that reads back as `value`.// `text` in single quotes, truncated, with bytes that
+// are not printable ASCII escaped.
 std::string Quote(std::string_view text) {
   std::string out = "'";
   const size_t n = std::min(text.size(), kMaxQuoted);
@@ -113,23 +108,25 @@ void ValidateTrajectory(const Trajectory& trajectory, size_t index) {
                              " x " + std::to_string(trajectory.velocity.cols()) + ", position is " +
                              std::to_string(m) + " x " + std::to_string(t) + ": must match");
   for (Eigen::Index j = 0; j < t; ++j) {
-    ATTRACTOR_THROW_UNLESS(std::isfinite(trajectory.time[j]), name + ": time(" + std::to_string(j) +
-                                                                  ") = " + Num(trajectory.time[j]) +
-                                                                  ": must be finite");
+    ATTRACTOR_THROW_UNLESS(std::isfinite(trajectory.time[j]),
+                           name + ": time(" + std::to_string(j) +
+                               ") = " + FormatNumber(trajectory.time[j]) + ": must be finite");
     for (Eigen::Index i = 0; i < m; ++i) {
       ATTRACTOR_THROW_UNLESS(std::isfinite(trajectory.position(i, j)),
                              name + ": position(" + std::to_string(i) + ", " + std::to_string(j) +
-                                 ") = " + Num(trajectory.position(i, j)) + ": must be finite");
+                                 ") = " + FormatNumber(trajectory.position(i, j)) +
+                                 ": must be finite");
       ATTRACTOR_THROW_UNLESS(std::isfinite(trajectory.velocity(i, j)),
                              name + ": velocity(" + std::to_string(i) + ", " + std::to_string(j) +
-                                 ") = " + Num(trajectory.velocity(i, j)) + ": must be finite");
+                                 ") = " + FormatNumber(trajectory.velocity(i, j)) +
+                                 ": must be finite");
     }
     if (j > 0) {
       ATTRACTOR_THROW_UNLESS(trajectory.time[j] > trajectory.time[j - 1],
                              name + ": time(" + std::to_string(j) +
-                                 ") = " + Num(trajectory.time[j]) + " does not increase (time(" +
-                                 std::to_string(j - 1) + ") = " + Num(trajectory.time[j - 1]) +
-                                 ")");
+                                 ") = " + FormatNumber(trajectory.time[j]) +
+                                 " does not increase (time(" + std::to_string(j - 1) +
+                                 ") = " + FormatNumber(trajectory.time[j - 1]) + ")");
     }
   }
 }
@@ -320,8 +317,8 @@ class CsvParser {
     PendingDemo& demo = *current_;
     const double t = Value(1);
     if (!demo.time.empty() && !(t > demo.time.back())) {
-      FailField(2, "t = " + Num(t) + " does not increase (previous " + Num(demo.time.back()) +
-                       ") within demo " + std::to_string(id));
+      FailField(2, "t = " + FormatNumber(t) + " does not increase (previous " +
+                       FormatNumber(demo.time.back()) + ") within demo " + std::to_string(id));
     }
     demo.time.push_back(t);
     const size_t m = static_cast<size_t>(header_.dim);
@@ -344,7 +341,7 @@ class CsvParser {
         FailField(column, fields_[index].empty() ? std::string("empty field is not a number")
                                                  : Quote(fields_[index]) + " is not a number");
     }
-    if (!std::isfinite(value)) FailField(column, "value " + Num(value) + " is not finite");
+    if (!std::isfinite(value)) FailField(column, "value " + FormatNumber(value) + " is not finite");
     return value;
   }
 
@@ -534,7 +531,7 @@ Demonstrations Demonstrations::AlignEndpoints(const Eigen::VectorXd& attractor) 
   for (Eigen::Index i = 0; i < attractor.size(); ++i) {
     ATTRACTOR_THROW_UNLESS(std::isfinite(attractor[i]),
                            "AlignEndpoints: attractor(" + std::to_string(i) +
-                               ") = " + Num(attractor[i]) + ": must be finite");
+                               ") = " + FormatNumber(attractor[i]) + ": must be finite");
   }
   std::vector<Trajectory> out = trajectories_;
   for (Trajectory& trajectory : out) {
@@ -628,9 +625,9 @@ Eigen::MatrixXd DeriveVelocities(const Eigen::MatrixXd& position, const Eigen::V
                          "DeriveVelocities: " + std::to_string(t) + " samples: must be >= 2");
   for (Eigen::Index j = 1; j < t; ++j) {
     ATTRACTOR_THROW_UNLESS(time[j] > time[j - 1],
-                           "DeriveVelocities: time(" + std::to_string(j) + ") = " + Num(time[j]) +
-                               " does not increase (time(" + std::to_string(j - 1) +
-                               ") = " + Num(time[j - 1]) + ")");
+                           "DeriveVelocities: time(" + std::to_string(j) +
+                               ") = " + FormatNumber(time[j]) + " does not increase (time(" +
+                               std::to_string(j - 1) + ") = " + FormatNumber(time[j - 1]) + ")");
   }
   Eigen::MatrixXd velocity(position.rows(), t);
   velocity.col(0) = (position.col(1) - position.col(0)) / (time[1] - time[0]);

@@ -16,6 +16,7 @@
 
 #include "attractor/core/clustering.hpp"
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "text_internal.hpp"
 
@@ -25,7 +26,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-using internal::SecondsSince;
 using internal::Str;
 
 std::string Rule(const std::string& field, double value, const std::string& rule) {

@@ -1,5 +1,5 @@
 #pragma once
-// Whole-file reads and atomic writes shared by the model and learner-state files (model_io.cpp).
+// Whole-file reads and atomic writes shared by the model and learner-state files (file_io.cpp).
 #include <string>
 
 #include "attractor/core/model_io.hpp"

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 
 namespace attractor::core {
 namespace {
@@ -19,18 +20,6 @@ const double kLogPi = std::log(std::numbers::pi);
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 using StackVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kStackDim, 1>;
-
-std::string Num(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
-}
-
-std::string Shape(const Eigen::MatrixXd& m) {
-  return std::to_string(m.rows()) + "x" + std::to_string(m.cols());
-}
-
 void CheckVector(const Eigen::VectorXd& v, int expected, const std::string& what) {
   ATTRACTOR_THROW_UNLESS(v.size() == expected, what + " has size " + std::to_string(v.size()) +
                                                    ", expected " + std::to_string(expected));
@@ -40,14 +29,14 @@ void CheckVector(const Eigen::VectorXd& v, int expected, const std::string& what
 /// Checks shape, finiteness, symmetry and positive definiteness; returns the Cholesky factor.
 Eigen::LLT<Eigen::MatrixXd> CheckedCholesky(const Eigen::MatrixXd& c, int dim,
                                             const std::string& what) {
-  ATTRACTOR_THROW_UNLESS(
-      c.rows() == dim && c.cols() == dim,
-      what + " is " + Shape(c) + ", expected " + std::to_string(dim) + "x" + std::to_string(dim));
+  ATTRACTOR_THROW_UNLESS(c.rows() == dim && c.cols() == dim,
+                         what + " is " + FormatShape((c).rows(), (c).cols()) + ", expected " +
+                             std::to_string(dim) + "x" + std::to_string(dim));
   ATTRACTOR_THROW_UNLESS(c.allFinite(), what + " has a non-finite entry");
   const double scale = dim > 0 ? c.cwiseAbs().maxCoeff() : 0.0;
   const double asym = dim > 0 ? (c - c.transpose()).cwiseAbs().maxCoeff() : 0.0;
   ATTRACTOR_THROW_UNLESS(asym <= kSymmetryTolerance * scale,
-                         what + " is not symmetric (max |C - C^T| = " + Num(asym) + ")");
+                         what + " is not symmetric (max |C - C^T| = " + FormatNumber(asym) + ")");
   Eigen::LLT<Eigen::MatrixXd> llt(c);
   ATTRACTOR_THROW_UNLESS(llt.info() == Eigen::Success, what + " is not positive definite");
   return llt;
@@ -214,9 +203,9 @@ std::pair<Eigen::VectorXd, Eigen::MatrixXd> MomentMatch(double w_a, const Eigen:
                                                         const Eigen::VectorXd& mu_b,
                                                         const Eigen::MatrixXd& cov_b) {
   ATTRACTOR_THROW_UNLESS(std::isfinite(w_a) && w_a >= 0.0,
-                         "MomentMatch: w_a = " + Num(w_a) + ": must be finite and >= 0");
+                         "MomentMatch: w_a = " + FormatNumber(w_a) + ": must be finite and >= 0");
   ATTRACTOR_THROW_UNLESS(std::isfinite(w_b) && w_b >= 0.0,
-                         "MomentMatch: w_b = " + Num(w_b) + ": must be finite and >= 0");
+                         "MomentMatch: w_b = " + FormatNumber(w_b) + ": must be finite and >= 0");
   ATTRACTOR_THROW_UNLESS(w_a + w_b > 0.0, "MomentMatch: w_a = w_b = 0: weights must not both be 0");
   const int m = static_cast<int>(mu_a.size());
   ATTRACTOR_THROW_UNLESS(m > 0, "MomentMatch: mu_a is empty");
@@ -224,8 +213,8 @@ std::pair<Eigen::VectorXd, Eigen::MatrixXd> MomentMatch(double w_a, const Eigen:
   CheckVector(mu_b, m, "MomentMatch: mu_b");
   const auto check_cov = [m](const Eigen::MatrixXd& c, const std::string& what) {
     ATTRACTOR_THROW_UNLESS(c.rows() == m && c.cols() == m,
-                           "MomentMatch: " + what + " is " + Shape(c) + ", expected " +
-                               std::to_string(m) + "x" + std::to_string(m));
+                           "MomentMatch: " + what + " is " + FormatShape((c).rows(), (c).cols()) +
+                               ", expected " + std::to_string(m) + "x" + std::to_string(m));
     ATTRACTOR_THROW_UNLESS(c.allFinite(), "MomentMatch: " + what + " has a non-finite entry");
   };
   check_cov(cov_a, "cov_a");
@@ -260,8 +249,8 @@ void SufficientStats::Add(const Eigen::Ref<const Eigen::VectorXd>& x) {
 }
 
 void SufficientStats::Remove(const Eigen::Ref<const Eigen::VectorXd>& x) {
-  ATTRACTOR_THROW_UNLESS(
-      n >= 1.0, "SufficientStats::Remove: n = " + Num(n) + ": must be >= 1 to remove a point");
+  ATTRACTOR_THROW_UNLESS(n >= 1.0, "SufficientStats::Remove: n = " + FormatNumber(n) +
+                                       ": must be >= 1 to remove a point");
   ATTRACTOR_THROW_UNLESS(x.size() == dim(), "SufficientStats::Remove: x has size " +
                                                 std::to_string(x.size()) + ", expected " +
                                                 std::to_string(dim()));
@@ -290,12 +279,14 @@ void SufficientStats::Merge(const SufficientStats& other) {
 }
 
 Eigen::VectorXd SufficientStats::Mean() const {
-  ATTRACTOR_THROW_UNLESS(n > 0.0, "SufficientStats::Mean: n = " + Num(n) + ": must be > 0");
+  ATTRACTOR_THROW_UNLESS(n > 0.0,
+                         "SufficientStats::Mean: n = " + FormatNumber(n) + ": must be > 0");
   return sum / n;
 }
 
 Eigen::MatrixXd SufficientStats::Scatter() const {
-  ATTRACTOR_THROW_UNLESS(n > 0.0, "SufficientStats::Scatter: n = " + Num(n) + ": must be > 0");
+  ATTRACTOR_THROW_UNLESS(n > 0.0,
+                         "SufficientStats::Scatter: n = " + FormatNumber(n) + ": must be > 0");
   Eigen::MatrixXd s = outer - sum * sum.transpose() / n;
   return 0.5 * (s + s.transpose());
 }
@@ -323,17 +314,18 @@ void NiwPrior::Validate() const {
   ATTRACTOR_THROW_UNLESS(m > 0, "NiwPrior.mu0 is empty: dimension must be >= 1");
   ATTRACTOR_THROW_UNLESS(mu0.allFinite(), "NiwPrior.mu0 has a non-finite entry");
   ATTRACTOR_THROW_UNLESS(std::isfinite(kappa0) && kappa0 > 0.0,
-                         "NiwPrior.kappa0 = " + Num(kappa0) + ": must be > 0");
+                         "NiwPrior.kappa0 = " + FormatNumber(kappa0) + ": must be > 0");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(nu0) && nu0 > static_cast<double>(m - 1),
-      "NiwPrior.nu0 = " + Num(nu0) + ": must be > M - 1 = " + std::to_string(m - 1));
+      "NiwPrior.nu0 = " + FormatNumber(nu0) + ": must be > M - 1 = " + std::to_string(m - 1));
   CheckedCholesky(lambda0, m, "NiwPrior.lambda0");
 }
 
 Eigen::MatrixXd NiwPosterior::MeanCovariance() const {
   const auto m = static_cast<double>(mu_n.size());
-  ATTRACTOR_THROW_UNLESS(nu_n > m + 1.0, "NiwPosterior::MeanCovariance: nu_n = " + Num(nu_n) +
-                                             ": must be > M + 1 = " + Num(m + 1.0));
+  ATTRACTOR_THROW_UNLESS(nu_n > m + 1.0,
+                         "NiwPosterior::MeanCovariance: nu_n = " + FormatNumber(nu_n) +
+                             ": must be > M + 1 = " + FormatNumber(m + 1.0));
   return lambda_n / (nu_n - m - 1.0);
 }
 
@@ -344,7 +336,8 @@ Eigen::MatrixXd NiwPosterior::ModeCovariance() const {
 
 NiwPosterior Posterior(const NiwPrior& prior, const SufficientStats& stats) {
   const int m = prior.dim();
-  ATTRACTOR_THROW_UNLESS(stats.n >= 0.0, "Posterior: stats.n = " + Num(stats.n) + ": must be >= 0");
+  ATTRACTOR_THROW_UNLESS(stats.n >= 0.0,
+                         "Posterior: stats.n = " + FormatNumber(stats.n) + ": must be >= 0");
   NiwPosterior post;
   post.kappa_n = prior.kappa0 + stats.n;
   post.nu_n = prior.nu0 + stats.n;
@@ -368,9 +361,9 @@ NiwPosterior Posterior(const NiwPrior& prior, const SufficientStats& stats) {
 double LogMultiGamma(int dim, double a) {
   ATTRACTOR_THROW_UNLESS(dim >= 1,
                          "LogMultiGamma: dim = " + std::to_string(dim) + ": must be >= 1");
-  ATTRACTOR_THROW_UNLESS(
-      std::isfinite(a) && a > 0.5 * (dim - 1),
-      "LogMultiGamma: a = " + Num(a) + ": must be > (dim - 1) / 2 = " + Num(0.5 * (dim - 1)));
+  ATTRACTOR_THROW_UNLESS(std::isfinite(a) && a > 0.5 * (dim - 1),
+                         "LogMultiGamma: a = " + FormatNumber(a) +
+                             ": must be > (dim - 1) / 2 = " + FormatNumber(0.5 * (dim - 1)));
   double out = 0.25 * dim * (dim - 1) * kLogPi;
   for (int j = 0; j < dim; ++j) out += std::lgamma(a - 0.5 * j);
   return out;
@@ -382,12 +375,14 @@ double NiwLogMarginal(const NiwPrior& prior, const SufficientStats& stats) {
   // Cheap checks only: this runs in the Gibbs sampler's inner loop. The Cholesky factor of
   // lambda0 is needed for its log-determinant anyway and doubles as the SPD check.
   ATTRACTOR_THROW_UNLESS(m > 0, "NiwLogMarginal: prior.mu0 is empty");
-  ATTRACTOR_THROW_UNLESS(prior.kappa0 > 0.0,
-                         "NiwLogMarginal: prior.kappa0 = " + Num(prior.kappa0) + ": must be > 0");
-  ATTRACTOR_THROW_UNLESS(prior.nu0 > m - 1.0, "NiwLogMarginal: prior.nu0 = " + Num(prior.nu0) +
-                                                  ": must be > M - 1 = " + std::to_string(m - 1));
+  ATTRACTOR_THROW_UNLESS(prior.kappa0 > 0.0, "NiwLogMarginal: prior.kappa0 = " +
+                                                 FormatNumber(prior.kappa0) + ": must be > 0");
+  ATTRACTOR_THROW_UNLESS(prior.nu0 > m - 1.0,
+                         "NiwLogMarginal: prior.nu0 = " + FormatNumber(prior.nu0) +
+                             ": must be > M - 1 = " + std::to_string(m - 1));
   ATTRACTOR_THROW_UNLESS(prior.lambda0.rows() == m && prior.lambda0.cols() == m,
-                         "NiwLogMarginal: prior.lambda0 is " + Shape(prior.lambda0) +
+                         "NiwLogMarginal: prior.lambda0 is " +
+                             FormatShape((prior.lambda0).rows(), (prior.lambda0).cols()) +
                              ", expected " + std::to_string(m) + "x" + std::to_string(m));
   const NiwPosterior post = Posterior(prior, stats);
   const Eigen::LLT<Eigen::MatrixXd> llt0(prior.lambda0);

@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "incremental_internal.hpp"
 
@@ -29,27 +30,6 @@ constexpr double kPriorTolerance = 1e-9;
 constexpr double kScatterTolerance = 1e-9;
 
 using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration<double>(b - a).count();
-}
-
-std::string Num(double value) {
-  std::ostringstream out;
-  out.precision(6);
-  out << value;
-  return out.str();
-}
-
-std::string Vec(const Eigen::VectorXd& v) {
-  std::ostringstream out;
-  out.precision(6);
-  out << "(";
-  for (Eigen::Index i = 0; i < v.size(); ++i) out << (i > 0 ? ", " : "") << v(i);
-  out << ")";
-  return out.str();
-}
-
 std::string Field(int k, const char* name) {
   return "LearnerState.components[" + std::to_string(k) + "]." + name;
 }
@@ -114,7 +94,7 @@ std::vector<ComponentRecord> BatchRecords(const PointSet& points, const std::vec
 
 UpdateResult Unchanged(const LearnerState& state, UpdateSummary summary, Clock::time_point t0) {
   summary.k_after = summary.k_before;
-  summary.seconds_total = Seconds(t0, Clock::now());
+  summary.seconds_total = SecondsBetween(t0, Clock::now());
   return UpdateResult{state, std::move(summary), std::nullopt};
 }
 
@@ -353,7 +333,7 @@ void LearnerState::Validate() const {
   for (int c = 0; c < k; ++c) {
     const ComponentRecord& r = components[static_cast<size_t>(c)];
     ATTRACTOR_THROW_UNLESS(std::isfinite(r.n) && r.n > 0.0,
-                           Field(c, "n") + " = " + Num(r.n) + ": must be finite and > 0");
+                           Field(c, "n") + " = " + FormatNumber(r.n) + ": must be finite and > 0");
     ATTRACTOR_THROW_UNLESS(r.mean.size() == m, Field(c, "mean") + " has size " +
                                                    std::to_string(r.mean.size()) +
                                                    ", expected M = " + std::to_string(m));
@@ -367,20 +347,20 @@ void LearnerState::Validate() const {
     const double asym = (r.scatter - r.scatter.transpose()).cwiseAbs().maxCoeff();
     ATTRACTOR_THROW_UNLESS(
         asym <= kScatterTolerance * scale,
-        Field(c, "scatter") + " is not symmetric (max |S - S^T| = " + Num(asym) + ")");
+        Field(c, "scatter") + " is not symmetric (max |S - S^T| = " + FormatNumber(asym) + ")");
     if (scale > 0.0) {
       const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(r.scatter, Eigen::EigenvaluesOnly);
       ATTRACTOR_THROW_UNLESS(eig.eigenvalues().minCoeff() >= -kScatterTolerance * scale,
                              Field(c, "scatter") + " has the negative eigenvalue " +
-                                 Num(eig.eigenvalues().minCoeff()) +
+                                 FormatNumber(eig.eigenvalues().minCoeff()) +
                                  ": must be positive semidefinite");
     }
     ATTRACTOR_THROW_UNLESS(r.direction.size() == m, Field(c, "direction") + " has size " +
                                                         std::to_string(r.direction.size()) +
                                                         ", expected M = " + std::to_string(m));
     ATTRACTOR_THROW_UNLESS(r.direction.allFinite() && r.direction.norm() <= r.n * (1.0 + 1e-9),
-                           Field(c, "direction") + " has norm " + Num(r.direction.norm()) +
-                               ": must be finite and <= n = " + Num(r.n) +
+                           Field(c, "direction") + " has norm " + FormatNumber(r.direction.norm()) +
+                               ": must be finite and <= n = " + FormatNumber(r.n) +
                                " (a sum of n unit vectors)");
     ATTRACTOR_THROW_UNLESS(r.created_batch >= 0 && r.created_batch < batches_seen,
                            Field(c, "created_batch") + " = " + std::to_string(r.created_batch) +
@@ -400,7 +380,8 @@ void LearnerState::Validate() const {
     const double prior = model.params.mixture.priors(c);
     ATTRACTOR_THROW_UNLESS(std::abs(prior - expected) <= kPriorTolerance * expected,
                            "LearnerState.model.mixture.priors[" + std::to_string(c) +
-                               "] = " + Num(prior) + ", expected n_k / sum n = " + Num(expected) +
+                               "] = " + FormatNumber(prior) +
+                               ", expected n_k / sum n = " + FormatNumber(expected) +
                                ": priors must be the counts over their total");
   }
 }
@@ -413,8 +394,9 @@ LearnerState StartLearner(const ModelFile& model, double n_points) {
   }
   const int k = model.params.size();
   ATTRACTOR_THROW_UNLESS(std::isfinite(n_points) && n_points >= k,
-                         "StartLearner: n_points = " + Num(n_points) + ": must be >= K = " +
-                             std::to_string(k) + " (at least one point per component)");
+                         "StartLearner: n_points = " + FormatNumber(n_points) +
+                             ": must be >= K = " + std::to_string(k) +
+                             " (at least one point per component)");
   LearnerState state;
   state.model = model;
   state.batches_seen = 1;
@@ -451,8 +433,9 @@ LearnerState StartLearner(const FitResult& fit, const FitOptions& options) {
 }
 
 ComponentMatching MatchComponents(const Mixture& existing, const Mixture& batch, double tau) {
-  ATTRACTOR_THROW_UNLESS(std::isfinite(tau) && tau > 0.0,
-                         "MatchComponents: tau = " + Num(tau) + ": must be finite and > 0");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(tau) && tau > 0.0,
+      "MatchComponents: tau = " + FormatNumber(tau) + ": must be finite and > 0");
   ATTRACTOR_THROW_UNLESS(existing.size() == 0 || batch.size() == 0 || existing.dim() == batch.dim(),
                          "MatchComponents: the existing mixture has dimension " +
                              std::to_string(existing.dim()) + ", the batch mixture " +
@@ -500,12 +483,13 @@ ComponentMatching MatchComponents(const Mixture& existing, const Mixture& batch,
 
 void UpdateOptions::Validate() const {
   ATTRACTOR_THROW_UNLESS(std::isfinite(tau) && tau > 0.0,
-                         "UpdateOptions.tau = " + Num(tau) + ": must be finite and > 0");
+                         "UpdateOptions.tau = " + FormatNumber(tau) + ": must be finite and > 0");
   ATTRACTOR_THROW_UNLESS(
       subsample >= 1, "UpdateOptions.subsample = " + std::to_string(subsample) + ": must be >= 1");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(attractor_tolerance) && attractor_tolerance > 0.0 && attractor_tolerance <= 1.0,
-      "UpdateOptions.attractor_tolerance = " + Num(attractor_tolerance) + ": must be in (0, 1]");
+      "UpdateOptions.attractor_tolerance = " + FormatNumber(attractor_tolerance) +
+          ": must be in (0, 1]");
   clustering.Validate();
   // The variant and margin are the model's; check the rest with values that are always valid.
   OptimizeOptions o = optimize;
@@ -550,10 +534,11 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   summary.attractor_limit = check.limit;
   ATTRACTOR_THROW_UNLESS(
       check.ok(),
-      "Update: the batch's attractor " + Vec(check.estimate) + " is " + Num(check.offset) +
-          " from the model's " + Vec(old.attractor) +
-          ", more than UpdateOptions.attractor_tolerance = " + Num(options.attractor_tolerance) +
-          " x the batch's bounding-box diagonal " + Num(check.extent) + " = " + Num(check.limit) +
+      "Update: the batch's attractor " + FormatVector(check.estimate) + " is " +
+          FormatNumber(check.offset) + " from the model's " + FormatVector(old.attractor) +
+          ", more than UpdateOptions.attractor_tolerance = " +
+          FormatNumber(options.attractor_tolerance) + " x the batch's bounding-box diagonal " +
+          FormatNumber(check.extent) + " = " + FormatNumber(check.limit) +
           ": the batch does not lead to this model's target (another skill?)");
 
   const Demonstrations aligned =
@@ -571,7 +556,7 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   const ClusterResult cluster = Cluster(points, clustering);
   const auto t1 = Clock::now();
   summary.cluster = cluster.summary;
-  summary.seconds_cluster = Seconds(t0, t1);
+  summary.seconds_cluster = SecondsBetween(t0, t1);
   if (cluster.summary.termination == ClusterTermination::kFailed || cluster.mixture.size() == 0) {
     summary.termination = UpdateTermination::kFailed;
     summary.message = "batch " + std::to_string(summary.batch) +
@@ -638,12 +623,12 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
     if (ac.nearest_existing < 0) {
       ac.reason = "the model has no component to merge with";
     } else if (ac.nearest_kl >= options.tau) {
-      ac.reason = "no existing component within tau = " + Num(options.tau) + " (nearest " +
-                  std::to_string(ac.nearest_existing) + ": KL " + Num(ac.nearest_kl) + ")";
+      ac.reason = "no existing component within tau = " + FormatNumber(options.tau) + " (nearest " +
+                  std::to_string(ac.nearest_existing) + ": KL " + FormatNumber(ac.nearest_kl) + ")";
     } else {
-      ac.reason = "every existing component within tau = " + Num(options.tau) +
+      ac.reason = "every existing component within tau = " + FormatNumber(options.tau) +
                   " was matched to a closer batch component (nearest " +
-                  std::to_string(ac.nearest_existing) + ": KL " + Num(ac.nearest_kl) + ")";
+                  std::to_string(ac.nearest_existing) + ": KL " + FormatNumber(ac.nearest_kl) + ")";
     }
     mix.means.push_back(new_mix.means[static_cast<size_t>(j)]);
     mix.covariances.push_back(new_mix.covariances[static_cast<size_t>(j)]);
@@ -661,18 +646,19 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
         kc.nearest_batch = j;
       }
     }
-    kc.reason = kc.nearest_kl >= options.tau
-                    ? "no batch component within tau = " + Num(options.tau) + " (nearest " +
-                          std::to_string(kc.nearest_batch) + ": KL " + Num(kc.nearest_kl) + ")"
-                    : "every batch component within tau = " + Num(options.tau) +
-                          " was matched to a closer existing component (nearest " +
-                          std::to_string(kc.nearest_batch) + ": KL " + Num(kc.nearest_kl) + ")";
+    kc.reason =
+        kc.nearest_kl >= options.tau
+            ? "no batch component within tau = " + FormatNumber(options.tau) + " (nearest " +
+                  std::to_string(kc.nearest_batch) + ": KL " + FormatNumber(kc.nearest_kl) + ")"
+            : "every batch component within tau = " + FormatNumber(options.tau) +
+                  " was matched to a closer existing component (nearest " +
+                  std::to_string(kc.nearest_batch) + ": KL " + FormatNumber(kc.nearest_kl) + ")";
     summary.kept.push_back(kc);
   }
   mix.priors = PriorsFromCounts(records);
   int k1 = static_cast<int>(records.size());
   const auto t2 = Clock::now();
-  summary.seconds_match = Seconds(t1, t2);
+  summary.seconds_match = SecondsBetween(t1, t2);
 
   // 4. Consolidation: components of the updated model that one Gaussian explains better than
   //    two (NIW Bayes factor > 1) and that move the same way are merged. A merge of components
@@ -692,7 +678,7 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
     k1 = static_cast<int>(next.components.size());
   }
   const auto t3 = Clock::now();
-  summary.seconds_consolidate = Seconds(t2, t3);
+  summary.seconds_consolidate = SecondsBetween(t2, t3);
 
   // 5. A_k of the added, the consolidated-with-added (and, as an option, the merged)
   //    components: O1, or O3 with the model's P, on the batch data with every other component
@@ -702,7 +688,7 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
     const OptimizeResult opt = SolveFree(params, free, points, options.optimize, old);
     summary.optimize = opt.summary;
     summary.optimized = true;
-    summary.seconds_optimize = Seconds(t3, Clock::now());
+    summary.seconds_optimize = SecondsBetween(t3, Clock::now());
     if (opt.summary.termination == OptimizeTermination::kFailed) {
       summary.termination = UpdateTermination::kFailed;
       summary.message = "batch " + std::to_string(summary.batch) +
@@ -735,14 +721,15 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
 
   summary.termination = UpdateTermination::kUpdated;
   summary.k_after = k1;
-  summary.seconds_total = Seconds(t0, Clock::now());
+  summary.seconds_total = SecondsBetween(t0, Clock::now());
   summary.message =
       "batch " + std::to_string(summary.batch) + ": K " + std::to_string(k0) + " -> " +
       std::to_string(k1) + " (batch K " + std::to_string(kb) + ": " +
       std::to_string(summary.merged.size()) + " merged, " + std::to_string(summary.added.size()) +
       " added; " + std::to_string(summary.kept.size()) + " kept; " +
       std::to_string(summary.consolidated.size()) + " consolidated), stable, worst eigenvalue " +
-      Num(summary.stability.worst) + " (margin " + Num(old.stability_margin) + ")";
+      FormatNumber(summary.stability.worst) + " (margin " + FormatNumber(old.stability_margin) +
+      ")";
   return UpdateResult{std::move(next), std::move(summary), std::nullopt};
 }
 

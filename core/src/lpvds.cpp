@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 
 namespace attractor::core {
 namespace {
@@ -20,18 +21,6 @@ constexpr double kSymmetryTolerance = 1e-9;
 constexpr double kIdentityTolerance = 1e-12;
 // Equilibrium rule of CheckStability: ||b_k + A_k x*|| <= kEquilibriumTolerance (1 + |A_k| |x*|).
 constexpr double kEquilibriumTolerance = 1e-9;
-
-std::string Num(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
-}
-
-std::string Shape(const Eigen::MatrixXd& m) {
-  return std::to_string(m.rows()) + "x" + std::to_string(m.cols());
-}
-
 std::string Index(const char* field, int k) {
   return std::string("LpvDsParameters.") + field + "[" + std::to_string(k) + "]";
 }
@@ -47,8 +36,9 @@ void CheckShapes(const LpvDsParameters& params) {
   for (int k = 0; k < static_cast<int>(params.a.size()); ++k) {
     const Eigen::MatrixXd& a = params.a[static_cast<size_t>(k)];
     ATTRACTOR_THROW_UNLESS(a.rows() == m && a.cols() == m,
-                           Index("a", k) + " is " + Shape(a) + ", expected " + std::to_string(m) +
-                               "x" + std::to_string(m) + " (M = attractor size)");
+                           Index("a", k) + " is " + FormatShape((a).rows(), (a).cols()) +
+                               ", expected " + std::to_string(m) + "x" + std::to_string(m) +
+                               " (M = attractor size)");
     const Eigen::VectorXd& b = params.b[static_cast<size_t>(k)];
     ATTRACTOR_THROW_UNLESS(b.size() == m, Index("b", k) + " has size " + std::to_string(b.size()) +
                                               ", expected " + std::to_string(m) +
@@ -56,7 +46,8 @@ void CheckShapes(const LpvDsParameters& params) {
   }
   if (params.lyapunov == LyapunovType::kPqlf || params.p.size() != 0) {
     ATTRACTOR_THROW_UNLESS(params.p.rows() == m && params.p.cols() == m,
-                           "LpvDsParameters.p is " + Shape(params.p) + ", expected " +
+                           "LpvDsParameters.p is " +
+                               FormatShape((params.p).rows(), (params.p).cols()) + ", expected " +
                                std::to_string(m) + "x" + std::to_string(m) +
                                (params.lyapunov == LyapunovType::kQlf ? " or empty" : ""));
   }
@@ -68,15 +59,15 @@ std::string SpdProblem(const Eigen::MatrixXd& p) {
   const double scale = p.cwiseAbs().maxCoeff();
   const double asym = (p - p.transpose()).cwiseAbs().maxCoeff();
   if (asym > kSymmetryTolerance * scale) {
-    return "is not symmetric (max |P - P^T| = " + Num(asym) + ")";
+    return "is not symmetric (max |P - P^T| = " + FormatNumber(asym) + ")";
   }
   const Eigen::MatrixXd sym = 0.5 * (p + p.transpose());
   const Eigen::LLT<Eigen::MatrixXd> llt(sym);
   if (llt.info() != Eigen::Success) return "is not positive definite";
   const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(sym, Eigen::EigenvaluesOnly);
   if (!(eig.eigenvalues().minCoeff() > 0.0)) {
-    return "is not positive definite (smallest eigenvalue " + Num(eig.eigenvalues().minCoeff()) +
-           ")";
+    return "is not positive definite (smallest eigenvalue " +
+           FormatNumber(eig.eigenvalues().minCoeff()) + ")";
   }
   return {};
 }
@@ -105,8 +96,8 @@ std::string_view ToString(LyapunovType type) {
 StabilityReport CheckStability(const LpvDsParameters& params) {
   CheckShapes(params);
   ATTRACTOR_THROW_UNLESS(std::isfinite(params.stability_margin) && params.stability_margin >= 0.0,
-                         "LpvDsParameters.stability_margin = " + Num(params.stability_margin) +
-                             ": must be finite and >= 0");
+                         "LpvDsParameters.stability_margin = " +
+                             FormatNumber(params.stability_margin) + ": must be finite and >= 0");
   const int m = params.dim();
   const int k_count = static_cast<int>(params.a.size());
   const bool pqlf = params.lyapunov == LyapunovType::kPqlf;
@@ -145,7 +136,7 @@ StabilityReport CheckStability(const LpvDsParameters& params) {
     if (std::isnan(lambda) || lambda > report.worst) report.worst = lambda;
     if (!(lambda <= -params.stability_margin)) {
       unstable.push_back(k);
-      unstable_detail += " k=" + std::to_string(k) + ": " + Num(lambda) + ";";
+      unstable_detail += " k=" + std::to_string(k) + ": " + FormatNumber(lambda) + ";";
     }
 
     double error = std::numeric_limits<double>::quiet_NaN();
@@ -156,7 +147,7 @@ StabilityReport CheckStability(const LpvDsParameters& params) {
     const double bound = kEquilibriumTolerance * (1.0 + a.norm() * params.attractor.norm());
     if (!(error <= bound)) {
       off_equilibrium.push_back(k);
-      equilibrium_detail += " k=" + std::to_string(k) + ": " + Num(error) + ";";
+      equilibrium_detail += " k=" + std::to_string(k) + ": " + FormatNumber(error) + ";";
     }
   }
 
@@ -164,7 +155,7 @@ StabilityReport CheckStability(const LpvDsParameters& params) {
     const char* rule = pqlf ? "lambda_max(A_k^T P + P A_k)" : "lambda_max(A_k + A_k^T)";
     problems.push_back("components " + JoinIndices(unstable) + " break the " +
                        std::string(ToString(params.lyapunov)) + " condition " + rule +
-                       " <= -margin = " + Num(-params.stability_margin) + " (" +
+                       " <= -margin = " + FormatNumber(-params.stability_margin) + " (" +
                        unstable_detail.substr(1, unstable_detail.size() - 2) + ")");
   }
   if (!off_equilibrium.empty()) {
@@ -223,8 +214,8 @@ LpvDs::LpvDs(LpvDsParameters params) : params_(std::move(params)) {
                            "LpvDsParameters.p " + spd + ": must be symmetric positive definite");
   }
   ATTRACTOR_THROW_UNLESS(std::isfinite(params_.stability_margin) && params_.stability_margin >= 0.0,
-                         "LpvDsParameters.stability_margin = " + Num(params_.stability_margin) +
-                             ": must be finite and >= 0");
+                         "LpvDsParameters.stability_margin = " +
+                             FormatNumber(params_.stability_margin) + ": must be finite and >= 0");
 
   inv_chol_.reserve(static_cast<size_t>(k_count));
   log_weight_.resize(k_count);

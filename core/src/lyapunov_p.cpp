@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/optimize.hpp"
 #include "ipopt_lyapunov_nlp.hpp"
 #include "ipopt_solver.hpp"
@@ -16,8 +17,6 @@
 
 namespace attractor::core {
 namespace {
-
-using internal::Num;
 
 double UphillFraction(const Eigen::VectorXd& cosines) {
   return (cosines.array() > 0.0).cast<double>().mean();
@@ -34,16 +33,18 @@ void FillEigenvalues(const Eigen::MatrixXd& p, LyapunovPSummary* summary) {
 void LyapunovPOptions::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(min_eigenvalue) && min_eigenvalue > 0.0 && min_eigenvalue <= 1.0,
-      "LyapunovPOptions.min_eigenvalue = " + Num(min_eigenvalue) + ": must be in (0, 1]");
+      "LyapunovPOptions.min_eigenvalue = " + FormatNumber(min_eigenvalue) + ": must be in (0, 1]");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(regularization) && regularization >= 0.0,
-      "LyapunovPOptions.regularization = " + Num(regularization) + ": must be >= 0");
+      "LyapunovPOptions.regularization = " + FormatNumber(regularization) + ": must be >= 0");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(downhill_margin) && downhill_margin >= 0.0 && downhill_margin < 1.0,
-      "LyapunovPOptions.downhill_margin = " + Num(downhill_margin) + ": must be in [0, 1)");
+      "LyapunovPOptions.downhill_margin = " + FormatNumber(downhill_margin) +
+          ": must be in [0, 1)");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(min_relative_norm) && min_relative_norm >= 0.0 && min_relative_norm < 1.0,
-      "LyapunovPOptions.min_relative_norm = " + Num(min_relative_norm) + ": must be in [0, 1)");
+      "LyapunovPOptions.min_relative_norm = " + FormatNumber(min_relative_norm) +
+          ": must be in [0, 1)");
   solver.Validate();
 }
 
@@ -127,8 +128,8 @@ LyapunovPResult EstimateLyapunovP(const PointSet& points, const Eigen::VectorXd&
       worse > 1e-9 * (1.0 + summary.objective_identity)) {
     summary.termination = OptimizeTermination::kFallback;
     summary.message = "P estimation failed (Ipopt: " + outcome.status_name +
-                      (valid ? ", objective " + Num(objective) + " vs " +
-                                   Num(summary.objective_identity) + " at P = I"
+                      (valid ? ", objective " + FormatNumber(objective) + " vs " +
+                                   FormatNumber(summary.objective_identity) + " at P = I"
                              : ", no positive definite P") +
                       "); using P = I";
     summary.objective = summary.objective_identity;

@@ -8,17 +8,10 @@
 #include <utility>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 
 namespace attractor::core {
 namespace {
-
-std::string Num(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
-}
-
 // Running sums behind VelocityErrors, so that several trajectories pool their points.
 struct VelocitySums {
   double norm_sum = 0.0;
@@ -94,10 +87,10 @@ std::string_view ToString(SimulationTermination termination) {
 
 void SimulationOptions::Validate() const {
   ATTRACTOR_THROW_UNLESS(std::isfinite(dt) && dt > 0.0,
-                         "SimulationOptions.dt = " + Num(dt) + ": must be finite and > 0");
+                         "SimulationOptions.dt = " + FormatNumber(dt) + ": must be finite and > 0");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(tolerance) && tolerance > 0.0,
-      "SimulationOptions.tolerance = " + Num(tolerance) + ": must be finite and > 0");
+      "SimulationOptions.tolerance = " + FormatNumber(tolerance) + ": must be finite and > 0");
   ATTRACTOR_THROW_UNLESS(max_steps >= 1, "SimulationOptions.max_steps = " +
                                              std::to_string(max_steps) + ": must be >= 1");
   ATTRACTOR_THROW_UNLESS(
@@ -110,7 +103,7 @@ void MetricsOptions::Validate() const {
   simulation.Validate();
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(min_speed) && min_speed >= 0.0,
-      "MetricsOptions.min_speed = " + Num(min_speed) + ": must be finite and >= 0");
+      "MetricsOptions.min_speed = " + FormatNumber(min_speed) + ": must be finite and >= 0");
 }
 
 Reproduction Simulate(const LpvDs& model, const Eigen::VectorXd& x0,
@@ -210,9 +203,9 @@ double DtwDistance(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
 
 VelocityErrors ComputeVelocityErrors(const LpvDs& model, const Eigen::MatrixXd& position,
                                      const Eigen::MatrixXd& velocity, double min_speed) {
-  ATTRACTOR_THROW_UNLESS(
-      std::isfinite(min_speed) && min_speed >= 0.0,
-      "ComputeVelocityErrors: min_speed = " + Num(min_speed) + ": must be finite and >= 0");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(min_speed) && min_speed >= 0.0,
+                         "ComputeVelocityErrors: min_speed = " + FormatNumber(min_speed) +
+                             ": must be finite and >= 0");
   CheckPointMatrices(model, position, velocity, "ComputeVelocityErrors: ");
   VelocitySums sums;
   sums.Add(model, position, velocity, min_speed);

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "ipopt_lpvds_nlp.hpp"
 #include "ipopt_solver.hpp"
@@ -25,14 +26,6 @@
 namespace attractor::core {
 
 namespace internal {
-
-std::string Num(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
-}
-
 void ValidatePointsAndAttractor(const PointSet& points, const Eigen::VectorXd& attractor,
                                 const std::string& who) {
   const Eigen::Index m = points.position.rows();
@@ -59,8 +52,6 @@ void ValidatePointsAndAttractor(const PointSet& points, const Eigen::VectorXd& a
 
 namespace {
 
-using internal::Num;
-
 // The solve uses the margin eps (1 + kMarginGuard): headroom for the rounding of A = P^-1 Y and of
 // the verification, so that the verified eigenvalues land at or below -eps.
 constexpr double kMarginGuard = 1e-6;
@@ -75,11 +66,6 @@ constexpr double kRepairExtra = 1e-9;
 // solved (not rescaled), so the certificate A^T P + P A <= -eps I holds exactly for it; the
 // trace is only the normalization that gives eps its meaning.
 constexpr double kTraceTolerance = 1e-4;
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
-
 // lambda_max and max |lambda| of A^T P + P A.
 std::pair<double, double> LyapunovEigen(const Eigen::MatrixXd& a, const Eigen::MatrixXd& p) {
   const Eigen::MatrixXd q = a.transpose() * p + p * a;
@@ -122,8 +108,8 @@ Verification VerifyAndRepair(std::vector<Eigen::MatrixXd>* a, const Eigen::Matri
         v.max_violation_repaired = std::max(v.max_violation_repaired, violation);
       }
       if (lambda > -eps) {
-        v.failure += " component " + std::to_string(k) + ": lambda_max = " + Num(lambda) + " > -" +
-                     Num(eps) + ";";
+        v.failure += " component " + std::to_string(k) + ": lambda_max = " + FormatNumber(lambda) +
+                     " > -" + FormatNumber(eps) + ";";
       }
     }
     v.max_eigenvalue.push_back(lambda);
@@ -178,11 +164,11 @@ void CheckKnown(const KnownParameters& known, const OptimizeOptions& options, do
     const double asym = (known.p - known.p.transpose()).cwiseAbs().maxCoeff();
     ATTRACTOR_THROW_UNLESS(
         asym <= 1e-9 * known.p.cwiseAbs().maxCoeff(),
-        "KnownParameters.p is not symmetric (max |P - P^T| = " + Num(asym) + ")");
+        "KnownParameters.p is not symmetric (max |P - P^T| = " + FormatNumber(asym) + ")");
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(known.p, Eigen::EigenvaluesOnly);
     ATTRACTOR_THROW_UNLESS(eig.eigenvalues().minCoeff() > 0.0,
                            "KnownParameters.p is not positive definite (smallest eigenvalue " +
-                               Num(eig.eigenvalues().minCoeff()) + ")");
+                               FormatNumber(eig.eigenvalues().minCoeff()) + ")");
   } else {
     ATTRACTOR_THROW_UNLESS(known.fixed.empty() || options.variant != StabilityVariant::kO3,
                            "KnownParameters.p is empty with " + std::to_string(known.fixed.size()) +
@@ -196,8 +182,8 @@ void CheckKnown(const KnownParameters& known, const OptimizeOptions& options, do
     ATTRACTOR_THROW_UNLESS(lambda <= -eps, "KnownParameters.fixed_a[" + std::to_string(i) +
                                                "] (component " + std::to_string(known.fixed[i]) +
                                                "): " + LyapunovName(options.variant) + " = " +
-                                               Num(lambda) + ", must be <= -" + Num(eps) +
-                                               " (the stability margin)");
+                                               FormatNumber(lambda) + ", must be <= -" +
+                                               FormatNumber(eps) + " (the stability margin)");
   }
 }
 
@@ -249,7 +235,7 @@ SolveOutcome SolveAndVerify(const internal::LpvDsNlpSpec& spec,
   out.verification = VerifyAndRepair(&out.a, out.p, eps, options.repair_tolerance, free);
   for (size_t k = 0; k < a_hat.size(); ++k) a_hat[k] = out.a[k] / to_original;
   out.objective = internal::DataTerm(gram, a_hat);
-  out.seconds = Seconds(start);
+  out.seconds = SecondsSince(start);
   return out;
 }
 
@@ -270,8 +256,9 @@ Margin ResolveMargin(const OptimizeOptions& options, const Eigen::MatrixXd& xt,
   margin.eps = options.stability_margin ? *options.stability_margin
                                         : options.relative_stability_margin * margin.rate;
   ATTRACTOR_THROW_UNLESS(std::isfinite(margin.eps) && margin.eps > 0.0,
-                         who + ": the stability margin resolved to " + Num(margin.eps) +
-                             " (data rate " + Num(margin.rate) + "): must be finite and > 0");
+                         who + ": the stability margin resolved to " + FormatNumber(margin.eps) +
+                             " (data rate " + FormatNumber(margin.rate) +
+                             "): must be finite and > 0");
   return margin;
 }
 
@@ -321,16 +308,18 @@ std::string_view ToString(OptimizeTermination termination) {
 }
 
 void NlpSolverOptions::Validate() const {
-  ATTRACTOR_THROW_UNLESS(std::isfinite(tolerance) && tolerance > 0.0,
-                         "NlpSolverOptions.tolerance = " + Num(tolerance) + ": must be > 0");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(tolerance) && tolerance > 0.0,
+      "NlpSolverOptions.tolerance = " + FormatNumber(tolerance) + ": must be > 0");
   ATTRACTOR_THROW_UNLESS(
       max_iterations >= 1,
       "NlpSolverOptions.max_iterations = " + std::to_string(max_iterations) + ": must be >= 1");
-  ATTRACTOR_THROW_UNLESS(!std::isnan(max_seconds) && max_seconds > 0.0,
-                         "NlpSolverOptions.max_seconds = " + Num(max_seconds) + ": must be > 0");
   ATTRACTOR_THROW_UNLESS(
-      std::isfinite(objective_tolerance) && objective_tolerance >= 0.0,
-      "NlpSolverOptions.objective_tolerance = " + Num(objective_tolerance) + ": must be >= 0");
+      !std::isnan(max_seconds) && max_seconds > 0.0,
+      "NlpSolverOptions.max_seconds = " + FormatNumber(max_seconds) + ": must be > 0");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(objective_tolerance) && objective_tolerance >= 0.0,
+                         "NlpSolverOptions.objective_tolerance = " +
+                             FormatNumber(objective_tolerance) + ": must be >= 0");
   ATTRACTOR_THROW_UNLESS(
       stall_iterations >= 1,
       "NlpSolverOptions.stall_iterations = " + std::to_string(stall_iterations) + ": must be >= 1");
@@ -350,17 +339,18 @@ void OptimizeOptions::Validate() const {
   if (stability_margin) {
     ATTRACTOR_THROW_UNLESS(
         std::isfinite(*stability_margin) && *stability_margin > 0.0,
-        "OptimizeOptions.stability_margin = " + Num(*stability_margin) + ": must be > 0");
+        "OptimizeOptions.stability_margin = " + FormatNumber(*stability_margin) + ": must be > 0");
   }
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(relative_stability_margin) && relative_stability_margin > 0.0,
-      "OptimizeOptions.relative_stability_margin = " + Num(relative_stability_margin) +
+      "OptimizeOptions.relative_stability_margin = " + FormatNumber(relative_stability_margin) +
           ": must be > 0");
   ATTRACTOR_THROW_UNLESS(std::isfinite(ridge) && ridge >= 0.0,
-                         "OptimizeOptions.ridge = " + Num(ridge) + ": must be >= 0");
+                         "OptimizeOptions.ridge = " + FormatNumber(ridge) + ": must be >= 0");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(repair_tolerance) && repair_tolerance >= 0.0 && repair_tolerance <= 1e-2,
-      "OptimizeOptions.repair_tolerance = " + Num(repair_tolerance) + ": must be in [0, 1e-2]");
+      "OptimizeOptions.repair_tolerance = " + FormatNumber(repair_tolerance) +
+          ": must be in [0, 1e-2]");
   lyapunov.Validate();
   solver.Validate();
 }
@@ -426,7 +416,7 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
   const std::vector<Eigen::MatrixXd> a_ls =
       internal::LeastSquares(gram, free_list, a_fixed_hat, options.ridge);
   summary.objective_unconstrained = internal::DataTerm(gram, a_ls);
-  summary.seconds_precompute = Seconds(start_pre);
+  summary.seconds_precompute = SecondsSince(start_pre);
 
   // P: identity (O1), given or estimated (O3, and O2's start).
   Eigen::MatrixXd p = Eigen::MatrixXd::Identity(m, m);
@@ -441,7 +431,7 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
       LyapunovPResult estimate = EstimateLyapunovP(points, attractor, options.lyapunov);
       summary.lyapunov = std::move(estimate.summary);
       p = std::move(estimate.p);
-      summary.seconds_lyapunov = Seconds(start_p);
+      summary.seconds_lyapunov = SecondsSince(start_p);
     }
   }
 
@@ -494,10 +484,10 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
       } else if (!second.verification.failure.empty()) {
         reason = "verification failed:" + second.verification.failure;
       } else if (!(trace_error <= kTraceTolerance)) {
-        reason = "trace(P) = " + Num(second.p.trace()) + " misses " + std::to_string(m);
+        reason = "trace(P) = " + FormatNumber(second.p.trace()) + " misses " + std::to_string(m);
       } else if (!(second.objective <= first.objective * (1.0 + 1e-9) + 1e-15)) {
-        reason =
-            "objective " + Num(second.objective) + " is worse than O3's " + Num(first.objective);
+        reason = "objective " + FormatNumber(second.objective) + " is worse than O3's " +
+                 FormatNumber(first.objective);
       }
       if (reason.empty()) {
         chosen = &second;
@@ -507,8 +497,8 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
         message = "o2: Ipopt " + second.nlp.status_name + " after " +
                   std::to_string(second.nlp.iterations) + " iterations from the O3 solution (" +
                   first.nlp.status_name + ", " + std::to_string(first.nlp.iterations) +
-                  " iterations); objective " + Num(second.objective) + " vs O3's " +
-                  Num(first.objective);
+                  " iterations); objective " + FormatNumber(second.objective) + " vs O3's " +
+                  FormatNumber(first.objective);
       }
     }
     if (!reason.empty() && summary.termination != OptimizeTermination::kFailed) {
@@ -566,7 +556,7 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
     message = "P estimation fell back to P = I (" + summary.lyapunov.message + "); " + message;
   }
   summary.message = message + tail.str();
-  summary.seconds_total = Seconds(start_total);
+  summary.seconds_total = SecondsSince(start_total);
   return result;
 }
 

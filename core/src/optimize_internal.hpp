@@ -8,9 +8,6 @@
 
 namespace attractor::core::internal {
 
-/// A number for messages: up to 12 significant digits.
-std::string Num(double value);
-
 /// Checks positions and velocities (M x N each, M >= 1, N >= 1, finite) and the attractor (size
 /// M, finite). `who` prefixes the messages, e.g. "OptimizeLpvDs".
 /// @throws InvalidArgument naming the field, the value and the rule.

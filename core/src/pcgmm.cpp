@@ -18,6 +18,7 @@
 
 #include "attractor/core/clustering.hpp"
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "pcgmm_internal.hpp"
 
@@ -367,11 +368,6 @@ std::vector<int> LinkSampler::Labels() const { return table_; }
 }  // namespace internal
 
 namespace {
-
-double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
-  return std::chrono::duration<double>(b - a).count();
-}
-
 // Dense similarity as a CSR with every nonzero pair: the exact reference path.
 SparseSimilarity DenseAsSparse(const Eigen::MatrixXd& dense) {
   SparseSimilarity s;
@@ -433,9 +429,9 @@ ClusterResult FitPcgmm(const PointSet& points, const PcgmmOptions& options) {
 
   // Similarity.
   const double l = EstimateLengthScale(points.position, options.similarity, options.seed);
-  SparseSimilarity delta = options.sparse
-                               ? ComputeSparseSimilarity(points, l, options.similarity, options.seed)
-                               : DenseAsSparse(DenseSimilarity(points, l, options.similarity));
+  SparseSimilarity delta =
+      options.sparse ? ComputeSparseSimilarity(points, l, options.similarity, options.seed)
+                     : DenseAsSparse(DenseSimilarity(points, l, options.similarity));
   const auto t1 = std::chrono::steady_clock::now();
 
   // NIW prior from the data; the sampler works in coordinates centred on the data mean.
@@ -480,10 +476,10 @@ ClusterResult FitPcgmm(const PointSet& points, const PcgmmOptions& options) {
   result.summary.dim = m;
   result.summary.dropped_clusters = from_labels.dropped_clusters;
   result.summary.termination = ClusterTermination::kCompleted;
-  result.summary.seconds_similarity = Seconds(t0, t1);
-  result.summary.seconds_sampler = Seconds(t1, t2);
-  result.summary.seconds_finalize = Seconds(t2, t3);
-  result.summary.seconds_total = Seconds(t0, t3);
+  result.summary.seconds_similarity = SecondsBetween(t0, t1);
+  result.summary.seconds_sampler = SecondsBetween(t1, t2);
+  result.summary.seconds_finalize = SecondsBetween(t2, t3);
+  result.summary.seconds_total = SecondsBetween(t0, t3);
   result.summary.message = "PC-GMM: K = " + std::to_string(from_labels.K) + " after " +
                            std::to_string(options.sweeps) + " sweeps (MAP at sweep " +
                            std::to_string(summary.map_iteration) + ")";

@@ -4,14 +4,11 @@
 #include <cmath>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 
 namespace attractor::core {
 
-namespace {
-double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
-  return std::chrono::duration<double>(b - a).count();
-}
-}  // namespace
+namespace {}  // namespace
 
 std::string_view ToString(FitTermination termination) {
   switch (termination) {
@@ -82,18 +79,18 @@ FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
   result.clustered = clusters.clustered;
   const auto t1 = std::chrono::steady_clock::now();
   s.cluster = clusters.summary;
-  s.seconds_cluster = Seconds(t0, t1);
+  s.seconds_cluster = SecondsBetween(t0, t1);
   if (clusters.summary.termination == ClusterTermination::kFailed || clusters.mixture.size() == 0) {
     s.termination = FitTermination::kFailed;
     s.message = "clustering failed: " + clusters.summary.message;
-    s.seconds_total = Seconds(t0, t1);
+    s.seconds_total = SecondsBetween(t0, t1);
     return result;
   }
 
   OptimizeResult opt = OptimizeLpvDs(clusters.mixture, points, attractor, options.optimize);
   const auto t2 = std::chrono::steady_clock::now();
   s.optimize = opt.summary;
-  s.seconds_optimize = Seconds(t1, t2);
+  s.seconds_optimize = SecondsBetween(t1, t2);
   result.parameters = std::move(opt.parameters);
   s.stability = CheckStability(result.parameters);
   if (opt.summary.termination == OptimizeTermination::kFailed) {
@@ -115,8 +112,8 @@ FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
     s.train = ComputeMetrics(model, result.aligned, mo);
   }
   const auto t3 = std::chrono::steady_clock::now();
-  s.seconds_metrics = Seconds(t2, t3);
-  s.seconds_total = Seconds(t0, t3);
+  s.seconds_metrics = SecondsBetween(t2, t3);
+  s.seconds_total = SecondsBetween(t0, t3);
   return result;
 }
 

@@ -1,7 +1,7 @@
 #pragma once
-// Private pieces of plot.cpp, exposed for the unit tests: the figure layouts (where each panel and
-// its data box land on the canvas), the component colours, the evenly spaced streamline tracer and
-// a PNG reader.
+// Private pieces of the plot_*.cpp files, exposed for the unit tests: the figure layouts (where
+// each panel and its data box land on the canvas), the component colours, the evenly spaced
+// streamline tracer and a PNG reader.
 
 #include <Eigen/Core>
 #include <cstdint>

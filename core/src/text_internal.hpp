@@ -1,15 +1,10 @@
 #pragma once
-// Small helpers shared by the clustering baselines (em_gmm.cpp, crp_gmm.cpp): elapsed time and
-// the "Options.field = value: rule" message of a rejected option.
-#include <chrono>
+// Small helpers shared by the clustering baselines (em_gmm.cpp, crp_gmm.cpp): the
+// "Options.field = value: rule" message of a rejected option (elapsed time: core/format.hpp).
 #include <sstream>
 #include <string>
 
 namespace attractor::core::internal {
-
-inline double SecondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 template <typename T>
 std::string Str(const T& value) {

@@ -5,11 +5,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <set>
 #include <sstream>
 #include <vector>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 
 namespace attractor::dds {
 namespace {
@@ -17,14 +19,6 @@ namespace {
 using core::InvalidArgument;
 
 constexpr std::string_view kRowMajor = "row-major";
-
-std::string Num(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
-}
-
 std::string Idx(std::string_view field, std::size_t i) {
   return std::string(field) + "[" + std::to_string(i) + "]";
 }
@@ -73,16 +67,16 @@ std::optional<double> ReadOptional(const double* p) {
 
 void CheckLength(std::size_t actual, std::size_t expected, std::string_view field,
                  std::string_view why) {
-  ATTRACTOR_THROW_UNLESS(actual == expected, std::string(field) + " has " +
-                                                 std::to_string(actual) + " values, expected " +
-                                                 std::to_string(expected) + " (" +
-                                                 std::string(why) + ")");
+  ATTRACTOR_THROW_UNLESS(actual == expected, std::string(field) + " has " + std::to_string(actual) +
+                                                 " values, expected " + std::to_string(expected) +
+                                                 " (" + std::string(why) + ")");
 }
 
 void CheckFiniteValues(const double* data, std::size_t n, std::string_view field) {
   for (std::size_t i = 0; i < n; ++i) {
-    ATTRACTOR_THROW_UNLESS(std::isfinite(data[i]),
-                           Idx(field, i) + " = " + Num(data[i]) + ": must be finite");
+    ATTRACTOR_THROW_UNLESS(
+        std::isfinite(data[i]),
+        Idx(field, i) + " = " + core::FormatNumber(data[i]) + ": must be finite");
   }
 }
 
@@ -141,12 +135,12 @@ attractor_msg_Time WireNow() {
 void ValidateSkillName(std::string_view skill, std::string_view field) {
   const std::string shown = std::string(field) + " = \"" + std::string(skill.substr(0, 80)) +
                             (skill.size() > 80 ? "..." : "") + "\"";
-  ATTRACTOR_THROW_UNLESS(!skill.empty() && skill.size() <= 64,
-                         shown + ": must have 1..64 characters (has " +
-                             std::to_string(skill.size()) + ")");
+  ATTRACTOR_THROW_UNLESS(
+      !skill.empty() && skill.size() <= 64,
+      shown + ": must have 1..64 characters (has " + std::to_string(skill.size()) + ")");
   for (const char ch : skill) {
-    const bool ok = std::isalnum(static_cast<unsigned char>(ch)) != 0 || ch == '_' || ch == '.' ||
-                    ch == '-';
+    const bool ok =
+        std::isalnum(static_cast<unsigned char>(ch)) != 0 || ch == '_' || ch == '.' || ch == '-';
     ATTRACTOR_THROW_UNLESS(ok, shown + ": must use only the characters [A-Za-z0-9_.-]");
   }
 }
@@ -154,9 +148,9 @@ void ValidateSkillName(std::string_view skill, std::string_view field) {
 void ValidateId(std::string_view id, std::string_view field) {
   const std::string shown = std::string(field) + " = \"" + std::string(id.substr(0, 80)) +
                             (id.size() > 80 ? "..." : "") + "\"";
-  ATTRACTOR_THROW_UNLESS(!id.empty() && id.size() <= 128,
-                         shown + ": must have 1..128 characters (has " +
-                             std::to_string(id.size()) + ")");
+  ATTRACTOR_THROW_UNLESS(
+      !id.empty() && id.size() <= 128,
+      shown + ": must have 1..128 characters (has " + std::to_string(id.size()) + ")");
   for (const char ch : id) {
     ATTRACTOR_THROW_UNLESS(ch > ' ' && ch < 127,
                            shown + ": must use only printable ASCII characters without spaces");
@@ -208,7 +202,7 @@ Message<attractor_msg_Model> ToWire(const core::ModelFile& model, std::string_vi
     PutRowMajor(p.a[c], msg.A._buffer + c * m * m);
   }
   msg.lyapunov_type = p.lyapunov == core::LyapunovType::kQlf ? attractor_msg_LYAPUNOV_TYPE_QLF
-                                                              : attractor_msg_LYAPUNOV_TYPE_PQLF;
+                                                             : attractor_msg_LYAPUNOV_TYPE_PQLF;
   msg.P = AllocSequence<dds_sequence_double>(m * m);
   const Eigen::MatrixXd pm =
       p.p.size() == 0 ? Eigen::MatrixXd::Identity(static_cast<int>(m), static_cast<int>(m)) : p.p;
@@ -236,9 +230,9 @@ core::ModelFile FromWire(const attractor_msg_Model& msg, bool require_stable,
                            "layout = \"" + layout + "\": must be \"row-major\"");
     ATTRACTOR_THROW_UNLESS(msg.dim >= 1 && msg.dim <= 1024,
                            "dim = " + std::to_string(msg.dim) + ": must be in [1, 1024]");
-    ATTRACTOR_THROW_UNLESS(msg.num_components >= 1 && msg.num_components <= 100000,
-                           "num_components = " + std::to_string(msg.num_components) +
-                               ": must be in [1, 100000]");
+    ATTRACTOR_THROW_UNLESS(
+        msg.num_components >= 1 && msg.num_components <= 100000,
+        "num_components = " + std::to_string(msg.num_components) + ": must be in [1, 100000]");
     const std::size_t m = msg.dim;
     const std::size_t k = msg.num_components;
     CheckLength(msg.attractor._length, m, "attractor", "M = dim");
@@ -253,7 +247,7 @@ core::ModelFile FromWire(const attractor_msg_Model& msg, bool require_stable,
                            "lyapunov_type = " + std::to_string(msg.lyapunov_type) +
                                ": must be LYAPUNOV_TYPE_QLF or LYAPUNOV_TYPE_PQLF");
     ATTRACTOR_THROW_UNLESS(std::isfinite(msg.stability_margin) && msg.stability_margin >= 0.0,
-                           "stability_margin = " + Num(msg.stability_margin) +
+                           "stability_margin = " + core::FormatNumber(msg.stability_margin) +
                                ": must be finite and >= 0");
     CheckFiniteValues(msg.attractor._buffer, m, "attractor");
     CheckFiniteValues(msg.priors._buffer, k, "priors");
@@ -269,13 +263,14 @@ core::ModelFile FromWire(const attractor_msg_Model& msg, bool require_stable,
     p.attractor = Eigen::Map<const Eigen::VectorXd>(msg.attractor._buffer, mi);
     p.mixture.priors = Eigen::Map<const Eigen::VectorXd>(msg.priors._buffer, static_cast<int>(k));
     for (std::size_t c = 0; c < k; ++c) {
-      p.mixture.means.emplace_back(Eigen::Map<const Eigen::VectorXd>(msg.means._buffer + c * m, mi));
+      p.mixture.means.emplace_back(
+          Eigen::Map<const Eigen::VectorXd>(msg.means._buffer + c * m, mi));
       p.mixture.covariances.push_back(GetRowMajor(msg.covariances._buffer + c * m * m, mi, mi));
       p.a.push_back(GetRowMajor(msg.A._buffer + c * m * m, mi, mi));
       p.b.emplace_back(Eigen::Map<const Eigen::VectorXd>(msg.b._buffer + c * m, mi));
     }
     p.lyapunov = msg.lyapunov_type == attractor_msg_LYAPUNOV_TYPE_QLF ? core::LyapunovType::kQlf
-                                                                        : core::LyapunovType::kPqlf;
+                                                                      : core::LyapunovType::kPqlf;
     p.p = GetRowMajor(msg.P._buffer, mi, mi);
     p.stability_margin = msg.stability_margin;
 
@@ -313,18 +308,18 @@ core::ModelFile FromWire(const attractor_msg_Model& msg, bool require_stable,
 void BatchLimits::Validate() const {
   ATTRACTOR_THROW_UNLESS(max_dim >= 1,
                          "BatchLimits.max_dim = " + std::to_string(max_dim) + ": must be >= 1");
-  ATTRACTOR_THROW_UNLESS(max_trajectories >= 1, "BatchLimits.max_trajectories = " +
-                                                    std::to_string(max_trajectories) +
-                                                    ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(
+      max_trajectories >= 1,
+      "BatchLimits.max_trajectories = " + std::to_string(max_trajectories) + ": must be >= 1");
   ATTRACTOR_THROW_UNLESS(min_samples >= 2, "BatchLimits.min_samples = " +
                                                std::to_string(min_samples) + ": must be >= 2");
-  ATTRACTOR_THROW_UNLESS(max_samples_per_trajectory >= min_samples,
-                         "BatchLimits.max_samples_per_trajectory = " +
-                             std::to_string(max_samples_per_trajectory) +
-                             ": must be >= min_samples = " + std::to_string(min_samples));
-  ATTRACTOR_THROW_UNLESS(max_total_samples >= 1, "BatchLimits.max_total_samples = " +
-                                                     std::to_string(max_total_samples) +
-                                                     ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(
+      max_samples_per_trajectory >= min_samples,
+      "BatchLimits.max_samples_per_trajectory = " + std::to_string(max_samples_per_trajectory) +
+          ": must be >= min_samples = " + std::to_string(min_samples));
+  ATTRACTOR_THROW_UNLESS(
+      max_total_samples >= 1,
+      "BatchLimits.max_total_samples = " + std::to_string(max_total_samples) + ": must be >= 1");
 }
 
 Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch& batch,
@@ -372,6 +367,14 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
   ValidateSkillName(batch.skill);
   batch.id.robot = View(msg.robot);
   ValidateId(batch.id.robot, "robot");
+  // The store keys batches by signed 64-bit integers.
+  constexpr std::uint64_t kMaxKey =
+      static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+  ATTRACTOR_THROW_UNLESS(msg.epoch <= kMaxKey, "epoch = " + std::to_string(msg.epoch) +
+                                                   ": must be <= " + std::to_string(kMaxKey));
+  ATTRACTOR_THROW_UNLESS(msg.sequence_number <= kMaxKey,
+                         "sequence_number = " + std::to_string(msg.sequence_number) +
+                             ": must be <= " + std::to_string(kMaxKey));
   batch.id.epoch = msg.epoch;
   batch.id.sequence = msg.sequence_number;
 
@@ -409,10 +412,11 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
     ATTRACTOR_THROW_UNLESS(
         w.velocities._length == 0 || w.velocities._length == static_cast<std::size_t>(n) * m,
         field + ".velocities has " + std::to_string(w.velocities._length) +
-            " values, expected 0 (derive) or T x M = " + std::to_string(static_cast<std::size_t>(n) * m));
-    ATTRACTOR_THROW_UNLESS(ids.insert(w.id).second,
-                           field + ".id = " + std::to_string(w.id) +
-                               ": must be distinct within the batch (repeated)");
+            " values, expected 0 (derive) or T x M = " +
+            std::to_string(static_cast<std::size_t>(n) * m));
+    ATTRACTOR_THROW_UNLESS(
+        ids.insert(w.id).second,
+        field + ".id = " + std::to_string(w.id) + ": must be distinct within the batch (repeated)");
   }
 
   std::vector<core::Trajectory> trajectories;
@@ -423,10 +427,11 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
     const auto n = w.time._length;
     CheckFiniteValues(w.time._buffer, n, field + ".time");
     for (std::size_t s = 1; s < n; ++s) {
-      ATTRACTOR_THROW_UNLESS(w.time._buffer[s] > w.time._buffer[s - 1],
-                             Idx(field + ".time", s) + " = " + Num(w.time._buffer[s]) +
-                                 ": must be > time[" + std::to_string(s - 1) +
-                                 "] = " + Num(w.time._buffer[s - 1]) + " (strictly increasing)");
+      ATTRACTOR_THROW_UNLESS(
+          w.time._buffer[s] > w.time._buffer[s - 1],
+          Idx(field + ".time", s) + " = " + core::FormatNumber(w.time._buffer[s]) +
+              ": must be > time[" + std::to_string(s - 1) +
+              "] = " + core::FormatNumber(w.time._buffer[s - 1]) + " (strictly increasing)");
     }
     CheckFiniteValues(w.positions._buffer, n * m, field + ".positions");
     core::Trajectory t;

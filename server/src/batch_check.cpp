@@ -1,27 +1,16 @@
 #include "batch_check.hpp"
 
 #include <algorithm>
-#include <limits>
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
 
 namespace attractor::server {
-namespace {
-constexpr std::uint64_t kMaxKey =
-    static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
-}  // namespace
-
 BatchVerdict CheckBatch(const attractor_msg_DemonstrationBatch& msg, const dds::BatchLimits& limits,
                         const std::string& skill, const SkillFacts& facts,
                         double attractor_tolerance) {
   BatchVerdict v;
   try {
-    ATTRACTOR_THROW_UNLESS(msg.epoch <= kMaxKey, "epoch = " + std::to_string(msg.epoch) +
-                                                     ": must be <= " + std::to_string(kMaxKey));
-    ATTRACTOR_THROW_UNLESS(msg.sequence_number <= kMaxKey,
-                           "sequence_number = " + std::to_string(msg.sequence_number) +
-                               ": must be <= " + std::to_string(kMaxKey));
     v.batch = dds::FromWire(msg, limits);
   } catch (const core::Error& e) {
     v.rejection = e.what();

@@ -10,19 +10,12 @@
 #include <sstream>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 
 namespace attractor::server {
 namespace {
 
 using core::DataError;
-
-std::string Num(double value) {
-  std::ostringstream out;
-  out.precision(12);
-  out << value;
-  return out.str();
-}
-
 constexpr std::array<std::string_view, 7> kLogLevels = {"trace", "debug",    "info", "warn",
                                                         "error", "critical", "off"};
 
@@ -103,7 +96,8 @@ void DaemonConfig::Validate() const {
                                        "critical, off");
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(status_period_s) && status_period_s >= 0.01 && status_period_s <= 3600,
-      "status_period_s = " + Num(status_period_s) + ": must be in [0.01, 3600] seconds");
+      "status_period_s = " + core::FormatNumber(status_period_s) +
+          ": must be in [0.01, 3600] seconds");
   ATTRACTOR_THROW_UNLESS(
       admin_reply_cache >= 1 && admin_reply_cache <= 100000,
       "admin_reply_cache = " + std::to_string(admin_reply_cache) + ": must be in [1, 100000]");
@@ -119,31 +113,38 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       l.variant == core::StabilityVariant::kO1 || l.variant == core::StabilityVariant::kO3,
       "learning.variant = " + std::string(core::ToString(l.variant)) + ": must be o1 or o3");
-  ATTRACTOR_THROW_UNLESS(l.subsample >= 1,
-                         "learning.subsample = " + std::to_string(l.subsample) + ": must be >= 1");
-  ATTRACTOR_THROW_UNLESS(std::isfinite(l.tau) && l.tau > 0,
-                         "learning.tau = " + Num(l.tau) + ": must be > 0");
-  if (l.stability_margin) {
-    ATTRACTOR_THROW_UNLESS(std::isfinite(*l.stability_margin) && *l.stability_margin > 0,
-                           "learning.stability_margin = " + Num(*l.stability_margin) +
-                               ": must be > 0 (or absent for the default)");
-  }
-  ATTRACTOR_THROW_UNLESS(
-      std::isfinite(l.relative_stability_margin) && l.relative_stability_margin > 0,
-      "learning.relative_stability_margin = " + Num(l.relative_stability_margin) + ": must be > 0");
-  ATTRACTOR_THROW_UNLESS(
-      std::isfinite(l.attractor_tolerance) && l.attractor_tolerance > 0 &&
-          l.attractor_tolerance <= 1,
-      "learning.attractor_tolerance = " + Num(l.attractor_tolerance) + ": must be in (0, 1]");
-  ATTRACTOR_THROW_UNLESS(
-      l.workers >= 1 && l.workers <= 64,
-      "learning.workers = " + std::to_string(l.workers) + ": must be in [1, 64]");
   ATTRACTOR_THROW_UNLESS(
       l.clustering.method == core::ClusterMethod::kPcgmm,
       "learning.clustering.method = " + std::string(core::ToString(l.clustering.method)) +
           ": must be pcgmm (the daemon learns PC-GMM models)");
   core::ValidateClusteringOptions(l.clustering,
                                   core::OptionSpelling{"learning.clustering.", false});
+  // The learning options' rules are core's: the fit's and the update's own Validate, their
+  // fields spelled as the configuration's keys.
+  try {
+    MakeFitOptions().Validate();
+    MakeUpdateOptions().Validate();
+  } catch (const core::InvalidArgument& e) {
+    std::string what = e.what();
+    static const std::pair<const char*, const char*> kFields[] = {
+        {"FitOptions.subsample", "learning.subsample"},
+        {"UpdateOptions.subsample", "learning.subsample"},
+        {"UpdateOptions.tau", "learning.tau"},
+        {"UpdateOptions.attractor_tolerance", "learning.attractor_tolerance"},
+        {"OptimizeOptions.stability_margin", "learning.stability_margin"},
+        {"OptimizeOptions.relative_stability_margin", "learning.relative_stability_margin"}};
+    for (const auto& [core_field, key] : kFields) {
+      const std::string field = std::string(core_field) + " ";
+      if (what.rfind(field, 0) == 0) {
+        what = std::string(key) + what.substr(field.size() - 1);
+        break;
+      }
+    }
+    throw core::InvalidArgument(what);
+  }
+  ATTRACTOR_THROW_UNLESS(
+      l.workers >= 1 && l.workers <= 64,
+      "learning.workers = " + std::to_string(l.workers) + ": must be in [1, 64]");
 }
 
 std::string DaemonConfig::ToYaml() const {

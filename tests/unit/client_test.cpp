@@ -33,6 +33,7 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "attractor/client/batch_publisher.hpp"
@@ -42,6 +43,8 @@
 #include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"
 #include "dds_env.hpp"
+#include "exception_message.hpp"
+#include "model_fixtures.hpp"
 
 #include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 
@@ -52,6 +55,7 @@ using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using namespace std::chrono_literals;
 namespace fs = std::filesystem;
+using testing::RandomMatrix;
 
 constexpr auto kTimeout = 10s;  // for things that must happen; generous for a loaded machine
 
@@ -63,13 +67,6 @@ long CountAllocations(const std::function<void()>& body) {
 
 // ---------------------------------------------------------------------------------------------
 // Fixtures (fixed seeds).
-
-Eigen::MatrixXd RandomMatrix(int rows, int cols, std::mt19937_64& rng) {
-  std::normal_distribution<double> gauss(0.0, 1.0);
-  Eigen::MatrixXd m(rows, cols);
-  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = gauss(rng);
-  return m;
-}
 
 // A QLF-stable model of `skill`: A_k = (W_k - W_k^T) - (L_k L_k^T + 0.5 I), b_k = -A_k x*.
 core::ModelFile StableModel(const std::string& skill, std::uint64_t version, int k_count,
@@ -140,16 +137,7 @@ void ExpectSameDemos(const core::Demonstrations& a, const core::Demonstrations& 
 
 template <typename Fn>
 std::string InvalidArgumentOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const core::InvalidArgument& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "expected InvalidArgument, got: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "expected InvalidArgument, nothing thrown";
-  return {};
+  return testing::MessageOf<core::InvalidArgument>(std::forward<Fn>(fn));
 }
 
 // Strings reported by callbacks on another thread, with a wait for the n-th.

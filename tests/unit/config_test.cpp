@@ -130,7 +130,8 @@ TEST(ConfigTest, RejectionsNameTheFieldValueAndRule) {
   EXPECT_THAT(ParseError("learning:\n  variant: best\n"),
               HasSubstr("learning.variant = \"best\": must be o1 or o3"));
   EXPECT_THAT(ParseError("learning:\n  subsample: 0\n"), HasSubstr("learning.subsample = 0"));
-  EXPECT_THAT(ParseError("learning:\n  tau: -1\n"), HasSubstr("learning.tau = -1: must be > 0"));
+  EXPECT_THAT(ParseError("learning:\n  tau: -1\n"),
+              HasSubstr("learning.tau = -1: must be finite and > 0"));
   EXPECT_THAT(ParseError("learning:\n  stability_margin: 0\n"),
               HasSubstr("learning.stability_margin = 0: must be > 0"));
   EXPECT_THAT(ParseError("learning:\n  attractor_tolerance: 2\n"),

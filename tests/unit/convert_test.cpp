@@ -7,9 +7,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <Eigen/LU>
 #include <cmath>
-#include <cstring>
 #include <functional>
 #include <limits>
 #include <optional>
@@ -19,6 +17,8 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/dds/sequence.hpp"
+#include "exception_message.hpp"
+#include "model_fixtures.hpp"
 
 namespace attractor::dds {
 namespace {
@@ -26,47 +26,25 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
+using testing::ExpectBitEqual;
+using testing::ExpectModelsBitEqual;
+using testing::MakeComponentOneUnstable;
+using testing::MessageOf;
+using testing::RandomMatrix;
+using testing::RandomPqlfParameters;
+using testing::SmallQlfParameters;
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // ---------------------------------------------------------------------------------------------
 // Fixtures (fixed seeds).
 
-Eigen::MatrixXd RandomMatrix(int rows, int cols, std::mt19937_64& rng) {
-  std::normal_distribution<double> gauss(0.0, 1.0);
-  Eigen::MatrixXd m(rows, cols);
-  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = gauss(rng);
-  return m;
-}
-
-// A P-QLF-stable model whose doubles use all their bits: A_k = P^-1 (W_k - S_k), W_k skew,
-// S_k SPD, so A_k^T P + P A_k = -2 S_k < 0; b_k = -A_k x*.
+// A P-QLF-stable model (model_fixtures.hpp) with wire metadata in every field (notes are not on
+// the wire).
 core::ModelFile RandomPqlfModel(int m, int k_count, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> uniform(0.2, 1.0);
   core::ModelFile model;
-  core::LpvDsParameters& p = model.params;
-  p.attractor = RandomMatrix(m, 1, rng);
-  const Eigen::MatrixXd r = RandomMatrix(m, m, rng);
-  p.p = r.transpose() * r + Eigen::MatrixXd::Identity(m, m);
-  p.p = 0.5 * (p.p + p.p.transpose());
-  p.lyapunov = core::LyapunovType::kPqlf;
-  p.stability_margin = 1e-3;
-  p.mixture.priors.resize(k_count);
-  for (int k = 0; k < k_count; ++k) p.mixture.priors(k) = uniform(rng);
-  p.mixture.priors /= p.mixture.priors.sum();
-  const Eigen::MatrixXd p_inv = p.p.inverse();
-  for (int k = 0; k < k_count; ++k) {
-    p.mixture.means.push_back(RandomMatrix(m, 1, rng));
-    const Eigen::MatrixXd b = RandomMatrix(m, m, rng);
-    p.mixture.covariances.push_back(b * b.transpose() + 0.1 * Eigen::MatrixXd::Identity(m, m));
-    const Eigen::MatrixXd w = RandomMatrix(m, m, rng);
-    const Eigen::MatrixXd l = RandomMatrix(m, m, rng);
-    const Eigen::MatrixXd s = l * l.transpose() + 0.5 * Eigen::MatrixXd::Identity(m, m);
-    const Eigen::MatrixXd a = p_inv * ((w - w.transpose()) - s);
-    p.a.push_back(a);
-    p.b.push_back(-a * p.attractor);
-  }
+  model.params = RandomPqlfParameters(m, k_count, seed);
   core::ModelMetadata& md = model.metadata;
   md.skill = "pick-and-place.v2";
   md.version = 7;
@@ -85,24 +63,12 @@ core::ModelFile RandomPqlfModel(int m, int k_count, std::uint64_t seed) {
   return model;
 }
 
-// M = 2, K = 2, x* = (1.5, -0.25); A_0 and A_1 are not symmetric, so the layout shows.
+// M = 2, K = 2, x* = (1.5, -0.25); A_0 and A_1 are not symmetric, so the layout shows
+// (model_fixtures.hpp), and the second mean is (2, 3).
 core::ModelFile SmallQlfModel() {
   core::ModelFile model;
-  core::LpvDsParameters& p = model.params;
-  p.attractor = Eigen::Vector2d(1.5, -0.25);
-  p.lyapunov = core::LyapunovType::kQlf;
-  p.p = Eigen::MatrixXd::Identity(2, 2);
-  p.stability_margin = 1e-3;
-  p.mixture.priors = Eigen::Vector2d(0.25, 0.75);
-  p.mixture.means = {Eigen::Vector2d(0.0, 1.0), Eigen::Vector2d(2.0, 3.0)};
-  Eigen::MatrixXd c0(2, 2), c1(2, 2), a0(2, 2), a1(2, 2);
-  c0 << 2.0, 0.5, 0.5, 1.0;
-  c1 << 1.0, -0.25, -0.25, 0.5;
-  a0 << -2.0, 1.0, -1.0, -2.0;
-  a1 << -1.0, 0.25, 0.125, -3.0;
-  p.mixture.covariances = {c0, c1};
-  p.a = {a0, a1};
-  p.b = {-a0 * p.attractor, -a1 * p.attractor};
+  model.params = SmallQlfParameters();
+  model.params.mixture.means[1] = Eigen::Vector2d(2.0, 3.0);
   model.metadata.skill = "small";
   model.metadata.version = 1;
   model.metadata.created_at_unix_ms = 1700000000000;
@@ -114,10 +80,7 @@ core::ModelFile SmallQlfModel() {
 // Component 1's A_1 + A_1^T has eigenvalues 0.62 and -2: unstable.
 core::ModelFile UnstableModel() {
   core::ModelFile model = SmallQlfModel();
-  Eigen::MatrixXd a1(2, 2);
-  a1 << 0.31, 0.0, 0.0, -1.0;
-  model.params.a[1] = a1;
-  model.params.b[1] = -a1 * model.params.attractor;
+  MakeComponentOneUnstable(model.params);
   return model;
 }
 
@@ -143,73 +106,11 @@ core::DemonstrationBatch RandomBatch(std::uint64_t seed, bool extremes = true) {
   if (extremes) trajectories[1].position(0, 7) = 1e308;
   core::DemonstrationBatch batch;
   batch.skill = "wipe_table";
-  batch.id = {"robot-7/arm:left", std::numeric_limits<std::uint64_t>::max(), 42};
+  // The largest epoch the wire accepts (the store's keys are signed 64-bit).
+  batch.id = {"robot-7/arm:left",
+              static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()), 42};
   batch.demonstrations = core::Demonstrations(std::move(trajectories));
   return batch;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Comparisons.
-
-void ExpectBitEqual(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const std::string& what) {
-  ASSERT_EQ(a.rows(), b.rows()) << what;
-  ASSERT_EQ(a.cols(), b.cols()) << what;
-  EXPECT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<size_t>(a.size())))
-      << what << "\n"
-      << a << "\nvs\n"
-      << b;
-}
-
-void ExpectBitEqual(const std::optional<double>& a, const std::optional<double>& b,
-                    const std::string& what) {
-  ASSERT_EQ(a.has_value(), b.has_value()) << what;
-  if (a) {
-    EXPECT_EQ(0, std::memcmp(&*a, &*b, sizeof(double))) << what;
-  }
-}
-
-void ExpectModelsBitEqual(const core::ModelFile& x, const core::ModelFile& y) {
-  const core::LpvDsParameters& a = x.params;
-  const core::LpvDsParameters& b = y.params;
-  ExpectBitEqual(a.attractor, b.attractor, "attractor");
-  ExpectBitEqual(a.p, b.p, "p");
-  EXPECT_EQ(a.lyapunov, b.lyapunov);
-  EXPECT_EQ(0, std::memcmp(&a.stability_margin, &b.stability_margin, sizeof(double)));
-  ExpectBitEqual(a.mixture.priors, b.mixture.priors, "priors");
-  ASSERT_EQ(a.mixture.means.size(), b.mixture.means.size());
-  ASSERT_EQ(a.mixture.covariances.size(), b.mixture.covariances.size());
-  ASSERT_EQ(a.a.size(), b.a.size());
-  ASSERT_EQ(a.b.size(), b.b.size());
-  for (size_t k = 0; k < a.a.size(); ++k) {
-    const std::string i = std::to_string(k);
-    ExpectBitEqual(a.mixture.means[k], b.mixture.means[k], "means " + i);
-    ExpectBitEqual(a.mixture.covariances[k], b.mixture.covariances[k], "covariances " + i);
-    ExpectBitEqual(a.a[k], b.a[k], "a " + i);
-    ExpectBitEqual(a.b[k], b.b[k], "b " + i);
-  }
-  const core::TrainingMetrics& m = x.metadata.metrics;
-  const core::TrainingMetrics& n = y.metadata.metrics;
-  ExpectBitEqual(m.rmse, n.rmse, "rmse");
-  ExpectBitEqual(m.e_dot, n.e_dot, "e_dot");
-  ExpectBitEqual(m.dtwd, n.dtwd, "dtwd");
-  ExpectBitEqual(m.fit_time_s, n.fit_time_s, "fit_time_s");
-  ExpectBitEqual(m.converged_fraction, n.converged_fraction, "converged_fraction");
-  ExpectBitEqual(m.max_final_distance, n.max_final_distance, "max_final_distance");
-  EXPECT_EQ(x.metadata, y.metadata);  // every metadata field (notes are not on the wire: empty)
-}
-
-template <typename Exception, typename Fn>
-std::string MessageOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const Exception& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "another exception type: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "nothing thrown";
-  return {};
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -610,7 +511,7 @@ TEST(ConvertBatchTest, RoundTripIsBitExactAndPositionsAreRowMajorSamples) {
   EXPECT_EQ(View(wire->header.frame_id), "table");
   EXPECT_EQ(View(wire->skill), "wipe_table");
   EXPECT_EQ(View(wire->robot), "robot-7/arm:left");
-  EXPECT_EQ(wire->epoch, std::numeric_limits<std::uint64_t>::max());
+  EXPECT_EQ(wire->epoch, static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()));
   EXPECT_EQ(wire->sequence_number, 42u);
   EXPECT_EQ(wire->dim, 3u);
   ASSERT_EQ(wire->trajectories._length, 2u);
@@ -664,6 +565,14 @@ struct BatchCase {
 
 TEST(ConvertBatchTest, FromWireRejectsEveryBrokenRuleNamingFieldValueAndRule) {
   const std::vector<BatchCase> cases = {
+      {"epoch beyond the store's keys",
+       [](WireBatch& w, BatchLimits&) {
+         w.scalars.epoch = std::numeric_limits<std::uint64_t>::max();
+       },
+       "epoch = 18446744073709551615: must be <= 9223372036854775807"},
+      {"sequence beyond the store's keys",
+       [](WireBatch& w, BatchLimits&) { w.scalars.sequence_number = 9223372036854775808ull; },
+       "sequence_number = 9223372036854775808: must be <= 9223372036854775807"},
       {"empty skill", [](WireBatch& w, BatchLimits&) { w.skill = ""; },
        "skill = \"\": must have 1..64 characters (has 0)"},
       {"long skill", [](WireBatch& w, BatchLimits&) { w.skill = std::string(65, 's'); },

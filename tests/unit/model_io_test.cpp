@@ -4,9 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
-#include <Eigen/LU>
 #include <cmath>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -14,9 +12,12 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "attractor/core/error.hpp"
+#include "exception_message.hpp"
+#include "model_fixtures.hpp"
 
 namespace attractor::core {
 namespace {
@@ -24,45 +25,22 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::Not;
 using json = nlohmann::json;
+using testing::ExpectBitEqual;
+using testing::ExpectModelsBitEqual;
+using testing::MakeComponentOneUnstable;
+using testing::MessageOf;
+using testing::RandomMatrix;
+using testing::RandomPqlfParameters;
+using testing::SmallQlfParameters;
 
 // ---------------------------------------------------------------------------------------------
 // Fixtures built in code (fixed seeds).
 
-Eigen::MatrixXd RandomMatrix(int rows, int cols, std::mt19937_64& rng) {
-  std::normal_distribution<double> gauss(0.0, 1.0);
-  Eigen::MatrixXd m(rows, cols);
-  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = gauss(rng);
-  return m;
-}
-
-// A random P-QLF model whose doubles use all their bits: A_k = P^-1 (W_k - S_k) with W_k skew
-// and S_k SPD gives A_k^T P + P A_k = -2 S_k < 0.
+// A random P-QLF model (model_fixtures.hpp) with metadata: JSON escaping and UTF-8 in the skill,
+// a two-line note.
 ModelFile RandomPqlfModel(int m, int k_count, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> uniform(0.2, 1.0);
   ModelFile model;
-  LpvDsParameters& p = model.params;
-  p.attractor = RandomMatrix(m, 1, rng);
-  const Eigen::MatrixXd r = RandomMatrix(m, m, rng);
-  p.p = r.transpose() * r + Eigen::MatrixXd::Identity(m, m);
-  p.p = 0.5 * (p.p + p.p.transpose());
-  p.lyapunov = LyapunovType::kPqlf;
-  p.stability_margin = 1e-3;
-  p.mixture.priors.resize(k_count);
-  for (int k = 0; k < k_count; ++k) p.mixture.priors(k) = uniform(rng);
-  p.mixture.priors /= p.mixture.priors.sum();
-  const Eigen::MatrixXd p_inv = p.p.inverse();
-  for (int k = 0; k < k_count; ++k) {
-    p.mixture.means.push_back(RandomMatrix(m, 1, rng));
-    const Eigen::MatrixXd b = RandomMatrix(m, m, rng);
-    p.mixture.covariances.push_back(b * b.transpose() + 0.1 * Eigen::MatrixXd::Identity(m, m));
-    const Eigen::MatrixXd w0 = RandomMatrix(m, m, rng);
-    const Eigen::MatrixXd l = RandomMatrix(m, m, rng);
-    const Eigen::MatrixXd s = l * l.transpose() + 0.5 * Eigen::MatrixXd::Identity(m, m);
-    const Eigen::MatrixXd a = p_inv * ((w0 - w0.transpose()) - s);
-    p.a.push_back(a);
-    p.b.push_back(-a * p.attractor);
-  }
+  model.params = RandomPqlfParameters(m, k_count, seed);
   ModelMetadata& md = model.metadata;
   md.skill = "pick/place \"quoted\" \xc3\xa9";  // JSON escaping and UTF-8.
   md.version = 3;
@@ -80,101 +58,25 @@ ModelFile RandomPqlfModel(int m, int k_count, std::uint64_t seed) {
   return model;
 }
 
-// A small hand-made QLF model: M = 2, K = 2, x* = (1.5, -0.25).
+// The hand-made QLF model of model_fixtures.hpp: M = 2, K = 2, x* = (1.5, -0.25).
 ModelFile SmallQlfModel() {
   ModelFile model;
-  LpvDsParameters& p = model.params;
-  p.attractor = Eigen::Vector2d(1.5, -0.25);
-  p.lyapunov = LyapunovType::kQlf;
-  p.p = Eigen::MatrixXd::Identity(2, 2);
-  p.stability_margin = 1e-3;
-  p.mixture.priors = Eigen::Vector2d(0.25, 0.75);
-  p.mixture.means = {Eigen::Vector2d(0.0, 1.0), Eigen::Vector2d(1.0, 0.0)};
-  Eigen::MatrixXd c0(2, 2), c1(2, 2), a0(2, 2), a1(2, 2);
-  c0 << 2.0, 0.5, 0.5, 1.0;
-  c1 << 1.0, -0.25, -0.25, 0.5;
-  a0 << -2.0, 1.0, -1.0, -2.0;
-  a1 << -1.0, 0.25, 0.125, -3.0;
-  p.mixture.covariances = {c0, c1};
-  p.a = {a0, a1};
-  p.b = {-a0 * p.attractor, -a1 * p.attractor};
+  model.params = SmallQlfParameters();
   model.metadata.skill = "small";
   return model;
 }
 
-// Components 1's A has sym eigenvalues 0.62 and -2: unstable.
+// Component 1's A has sym eigenvalues 0.62 and -2: unstable.
 ModelFile UnstableModel() {
   ModelFile model = SmallQlfModel();
-  Eigen::MatrixXd a1(2, 2);
-  a1 << 0.31, 0.0, 0.0, -1.0;
-  model.params.a[1] = a1;
-  model.params.b[1] = -a1 * model.params.attractor;
+  MakeComponentOneUnstable(model.params);
   return model;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Bit-exact comparison.
-
-void ExpectBitEqual(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const std::string& what) {
-  ASSERT_EQ(a.rows(), b.rows()) << what;
-  ASSERT_EQ(a.cols(), b.cols()) << what;
-  EXPECT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<size_t>(a.size())))
-      << what << "\n"
-      << a << "\nvs\n"
-      << b;
-}
-
-void ExpectBitEqual(const std::optional<double>& a, const std::optional<double>& b,
-                    const std::string& what) {
-  ASSERT_EQ(a.has_value(), b.has_value()) << what;
-  if (a) {
-    EXPECT_EQ(0, std::memcmp(&*a, &*b, sizeof(double))) << what;
-  }
-}
-
-void ExpectModelsBitEqual(const ModelFile& x, const ModelFile& y) {
-  const LpvDsParameters& a = x.params;
-  const LpvDsParameters& b = y.params;
-  ExpectBitEqual(a.attractor, b.attractor, "attractor");
-  ExpectBitEqual(a.p, b.p, "p");
-  EXPECT_EQ(a.lyapunov, b.lyapunov);
-  EXPECT_EQ(0, std::memcmp(&a.stability_margin, &b.stability_margin, sizeof(double)));
-  ExpectBitEqual(a.mixture.priors, b.mixture.priors, "priors");
-  ASSERT_EQ(a.size(), b.size());
-  ASSERT_EQ(a.mixture.means.size(), b.mixture.means.size());
-  ASSERT_EQ(a.a.size(), b.a.size());
-  ASSERT_EQ(a.b.size(), b.b.size());
-  for (size_t k = 0; k < a.a.size(); ++k) {
-    const std::string i = std::to_string(k);
-    ExpectBitEqual(a.mixture.means[k], b.mixture.means[k], "means " + i);
-    ExpectBitEqual(a.mixture.covariances[k], b.mixture.covariances[k], "covariances " + i);
-    ExpectBitEqual(a.a[k], b.a[k], "a " + i);
-    ExpectBitEqual(a.b[k], b.b[k], "b " + i);
-  }
-  const ModelMetadata& m = x.metadata;
-  const ModelMetadata& n = y.metadata;
-  ExpectBitEqual(m.metrics.rmse, n.metrics.rmse, "rmse");
-  ExpectBitEqual(m.metrics.e_dot, n.metrics.e_dot, "e_dot");
-  ExpectBitEqual(m.metrics.dtwd, n.metrics.dtwd, "dtwd");
-  ExpectBitEqual(m.metrics.fit_time_s, n.metrics.fit_time_s, "fit_time_s");
-  ExpectBitEqual(m.metrics.converged_fraction, n.metrics.converged_fraction, "converged");
-  ExpectBitEqual(m.metrics.max_final_distance, n.metrics.max_final_distance, "max_final");
-  EXPECT_EQ(m, n);  // Every metadata field, doubles compared with ==.
 }
 
 // The message of the DataError `fn` throws; fails the test when it throws nothing or another type.
 template <typename Fn>
 std::string DataErrorOf(Fn&& fn) {
-  try {
-    fn();
-  } catch (const DataError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "expected DataError, got: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "expected DataError, nothing thrown";
-  return {};
+  return MessageOf<DataError>(std::forward<Fn>(fn));
 }
 
 template <typename Fn>

@@ -15,6 +15,7 @@
 
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "attractor/core/lpvds.hpp"
 #include "attractor/core/pipeline.hpp"
@@ -950,7 +951,7 @@ TEST(OptimizeLpvDs, InvalidInputsAreRejectedWithMessages) {
   EXPECT_THAT(run(points, attractor, mixture, o1, known),
               HasSubstr("KnownParameters.fixed_a[0] (component 1): lambda_max(A_k + A_k^T) = "
                         "-2e-06, must be <= -" +
-                        internal::Num(ResolveStabilityMargin({}, points, attractor))));
+                        FormatNumber(ResolveStabilityMargin({}, points, attractor))));
   KnownParameters with_p;
   with_p.p = Eigen::Matrix2d::Identity();
   EXPECT_THAT(run(points, attractor, mixture, o1, with_p),

@@ -9,8 +9,8 @@
 
 namespace attractor::core {
 
-/// 6 significant digits, without trailing zeros, like printf's %g: 0.015, 1e-09, 123457,
-/// -3.83694e-15, nan, inf.
+/// Up to 12 significant digits without trailing zeros, like printf's %.12g: 0.015, 1e-09,
+/// 123456.789, nan, inf (enough to show a value as it was typed).
 std::string FormatNumber(double value);
 
 /// "(1, 2.5, -3)": the entries as FormatNumber writes them.
@@ -21,5 +21,8 @@ std::string FormatShape(Eigen::Index rows, Eigen::Index cols);
 
 /// Seconds elapsed since `start` on the steady clock.
 double SecondsSince(std::chrono::steady_clock::time_point start);
+/// Seconds from `start` to `end`.
+double SecondsBetween(std::chrono::steady_clock::time_point start,
+                      std::chrono::steady_clock::time_point end);
 
 }  // namespace attractor::core

@@ -106,7 +106,8 @@ Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch&
                                                  bool with_velocities = true,
                                                  std::string_view frame_id = "");
 
-/// A received batch, validated: skill and robot names, dim in [1, max_dim], 1..max_trajectories
+/// A received batch, validated: skill and robot names, epoch and sequence_number at most
+/// 2^63 - 1 (the store's keys are signed 64-bit), dim in [1, max_dim], 1..max_trajectories
 /// trajectories with distinct ids, every length consistent (time T, positions T*M, velocities
 /// T*M or empty), T in [min_samples, max_samples_per_trajectory], the total within
 /// max_total_samples, finite values, strictly increasing time stamps. Empty velocities are

@@ -1,0 +1,183 @@
+// The layers both figures draw: components and legend.
+
+#include <cairo.h>
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "plot_axes_internal.hpp"
+#include "plot_cairo_internal.hpp"
+#include "plot_internal.hpp"
+#include "plot_layers_internal.hpp"
+
+namespace attractor::core::internal {
+namespace {
+
+// The n-sigma ellipse of a 2 x 2 covariance around mean, as a closed polygon in data units.
+std::vector<Eigen::Vector2d> EllipsePoints(const Eigen::Vector2d& mean, const Eigen::Matrix2d& cov,
+                                           double sigma, int n) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(0.5 * (cov + cov.transpose()));
+  const Eigen::Vector2d radii = sigma * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt();
+  const Eigen::Matrix2d axes = eig.eigenvectors();
+  std::vector<Eigen::Vector2d> pts;
+  pts.reserve(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    const double a = 2.0 * M_PI * i / n;
+    pts.emplace_back(mean + axes * Eigen::Vector2d(radii(0) * std::cos(a), radii(1) * std::sin(a)));
+  }
+  return pts;
+}
+
+}  // namespace
+
+void DrawEllipses(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel& p, double sigma,
+                  double line_width, EllipsePart part) {
+  for (int k = 0; k < mixture.size(); ++k) {
+    const Eigen::VectorXd& mu = mixture.means[static_cast<size_t>(k)];
+    const Eigen::MatrixXd& cov = mixture.covariances[static_cast<size_t>(k)];
+    Eigen::Matrix2d sub;
+    sub << cov(p.dim_x, p.dim_x), cov(p.dim_x, p.dim_y), cov(p.dim_y, p.dim_x),
+        cov(p.dim_y, p.dim_y);
+    const std::vector<Eigen::Vector2d> dev =
+        ToDevice(p, EllipsePoints(Project(mu, p), sub, sigma, 160));
+    PolylinePath(cr, dev);
+    cairo_close_path(cr);
+    const Rgb c = ComponentColor(k);
+    if (part == EllipsePart::kFill) {
+      SetColor(cr, c, 0.14);
+      cairo_fill(cr);
+    } else {
+      SetColor(cr, c, 0.95);
+      cairo_set_line_width(cr, line_width);
+      cairo_stroke(cr);
+    }
+  }
+}
+
+void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel& p,
+                         double scale, bool over_points) {
+  const double font = (mixture.size() > 12 ? 11.0 : 13.0) * scale;  // many labels: smaller
+  for (int k = 0; k < mixture.size(); ++k) {
+    const Eigen::Vector2d c = p.ToDevice(Project(mixture.means[static_cast<size_t>(k)], p));
+    if (c.x() < p.left || c.x() > p.left + p.side || c.y() < p.top || c.y() > p.top + p.side) {
+      continue;
+    }
+    const Rgb color = ComponentColor(k);
+    cairo_new_path(cr);
+    cairo_arc(cr, c.x(), c.y(), 3.6 * scale, 0.0, 2.0 * M_PI);
+    SetColor(cr, color);
+    cairo_fill_preserve(cr);
+    SetColor(cr, kWhite);
+    cairo_set_line_width(cr, 1.2 * scale);
+    cairo_stroke(cr);
+    if (over_points) {
+      cairo_arc(cr, c.x(), c.y(), 4.8 * scale, 0.0, 2.0 * M_PI);
+      SetColor(cr, kText);
+      cairo_set_line_width(cr, 1.2 * scale);
+      cairo_stroke(cr);
+    }
+    DrawText(cr, std::to_string(k), c.x() + 6.0 * scale, c.y() - 5.0 * scale,
+             TextStyle{font, true, over_points ? kText : color, 3.2 * scale}, HAlign::kLeft,
+             VAlign::kBottom);
+  }
+}
+
+void DrawLegendItems(cairo_t* cr, const internal::PlotLayout& layout,
+                     const std::vector<std::pair<LegendIcon, std::string>>& items) {
+  TextStyle style{12.5, false, kText, 0.0};
+  const double icon_w = 26.0;
+  const double gap = 22.0;
+  auto text_width = [&] {
+    double w = 0.0;
+    for (const auto& item : items) w += TextWidth(cr, item.second, style);
+    return w;
+  };
+  const double fixed = static_cast<double>(items.size()) * (icon_w + 6.0 + gap) - gap;
+  const double available = layout.width - 16.0;
+  if (const double w = text_width(); w > 0.0 && fixed + w > available) {
+    style.size = std::max(8.0, style.size * std::max(0.0, available - fixed) / w);
+  }
+  const double total = fixed + text_width();
+  double x = std::max(8.0, (layout.width - total) / 2.0);
+  const double y = layout.legend_top + kLegendHeight / 2.0;
+  for (const auto& [icon, text] : items) {
+    const double cx = x + icon_w / 2.0;
+    switch (icon) {
+      case LegendIcon::kLine:
+        SetColor(cr, kStreamline);
+        cairo_set_line_width(cr, 1.2);
+        cairo_move_to(cr, x, y);
+        cairo_line_to(cr, x + icon_w, y);
+        cairo_stroke(cr);
+        DrawArrowhead(cr, {cx + 5.0, y}, {1.0, 0.0}, 8.0, 3.4);
+        break;
+      case LegendIcon::kGaussian:
+        cairo_new_path(cr);
+        cairo_save(cr);
+        cairo_translate(cr, cx, y);
+        cairo_scale(cr, 12.0, 7.0);
+        cairo_arc(cr, 0.0, 0.0, 1.0, 0.0, 2.0 * M_PI);
+        cairo_restore(cr);
+        SetColor(cr, ComponentColor(0), 0.13);
+        cairo_fill_preserve(cr);
+        SetColor(cr, ComponentColor(0));
+        cairo_set_line_width(cr, 2.0);
+        cairo_stroke(cr);
+        break;
+      case LegendIcon::kDots:
+        SetColor(cr, kBlack, 0.85);
+        for (int i = 0; i < 4; ++i) {
+          cairo_new_sub_path(cr);
+          cairo_arc(cr, x + 4.0 + i * 6.0, y, 1.9, 0.0, 2.0 * M_PI);
+        }
+        cairo_fill(cr);
+        break;
+      case LegendIcon::kRedLine:
+        SetColor(cr, kReproduction);
+        cairo_set_line_width(cr, 2.2);
+        cairo_move_to(cr, x, y);
+        cairo_line_to(cr, x + icon_w, y);
+        cairo_stroke(cr);
+        break;
+      case LegendIcon::kStar:
+        DrawAttractor(cr, cx, y, 0.85);
+        break;
+      case LegendIcon::kCross:
+        DrawCross(cr, cx, y, 5.0, kReproduction);
+        break;
+      case LegendIcon::kClustered:
+      case LegendIcon::kLeftOut:
+        for (int i = 0; i < 3; ++i) {
+          const Rgb c = ComponentColor(i);
+          cairo_new_path(cr);
+          if (icon == LegendIcon::kClustered) {
+            cairo_arc(cr, x + 4.0 + i * 9.0, y, 2.8, 0.0, 2.0 * M_PI);
+            SetColor(cr, c);
+          } else {
+            cairo_arc(cr, x + 4.0 + i * 9.0, y, 1.8, 0.0, 2.0 * M_PI);
+            SetColor(cr, Lighten(c, 0.55));
+          }
+          cairo_fill(cr);
+        }
+        break;
+      case LegendIcon::kTrajectory:
+        SetColor(cr, kStreamline, 0.6);
+        cairo_set_line_width(cr, 1.0);
+        cairo_move_to(cr, x, y + 3.0);
+        cairo_line_to(cr, x + icon_w / 3.0, y - 3.0);
+        cairo_line_to(cr, x + 2.0 * icon_w / 3.0, y + 2.0);
+        cairo_line_to(cr, x + icon_w, y - 3.0);
+        cairo_stroke(cr);
+        break;
+    }
+    DrawText(cr, text, x + icon_w + 6.0, y, style, HAlign::kLeft, VAlign::kMiddle);
+    x += icon_w + 6.0 + TextWidth(cr, text, style) + gap;
+  }
+}
+
+}  // namespace attractor::core::internal

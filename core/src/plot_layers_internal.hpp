@@ -1,0 +1,44 @@
+#pragma once
+// Layers both figures draw (plot_layers.cpp): the components' ellipses, centres and indices, and
+// the legend row.
+
+#include <cairo.h>
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "attractor/core/mixture.hpp"
+#include "plot_internal.hpp"
+
+namespace attractor::core::internal {
+
+// Fills (under the streamlines) or outlines (over them) of the components' ellipses.
+enum class EllipsePart { kFill, kOutline };
+
+// The sigma-ellipses of every component on the panel, in the component's colour.
+void DrawEllipses(cairo_t* cr, const Mixture& mixture, const PlotPanel& p, double sigma,
+                  double line_width, EllipsePart part);
+
+// Centre and index of each component. `over_points`: drawn on top of dots of the component's own
+// colour, so the centre gets a dark ring and the index dark text (both keep a white halo).
+void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const PlotPanel& p, double scale,
+                         bool over_points = false);
+
+enum class LegendIcon {
+  kLine,        // a streamline
+  kGaussian,    // an ellipse
+  kDots,        // demonstrations
+  kRedLine,     // a reproduction
+  kStar,        // the attractor
+  kCross,       // a reproduction that did not reach x*
+  kClustered,   // clustered points, one dot per colour
+  kLeftOut,     // points left out of the clustering
+  kTrajectory,  // the thin line through a demonstration's points
+};
+
+// One row of items centred in the legend band; the text shrinks when the row would not fit.
+void DrawLegendItems(cairo_t* cr, const PlotLayout& layout,
+                     const std::vector<std::pair<LegendIcon, std::string>>& items);
+
+}  // namespace attractor::core::internal

@@ -1,0 +1,249 @@
+// PlotModel: the figure of an LPV-DS model (field, components, demonstrations, reproductions).
+
+#include <cairo.h>
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
+#include "attractor/core/plot.hpp"
+#include "plot_axes_internal.hpp"
+#include "plot_cairo_internal.hpp"
+#include "plot_field_internal.hpp"
+#include "plot_internal.hpp"
+#include "plot_layers_internal.hpp"
+
+namespace attractor::core {
+namespace internal {
+namespace {
+
+void DrawDemonstrations(cairo_t* cr, const Demonstrations& demos, const internal::PlotPanel& p,
+                        double scale) {
+  const double radius = 1.9 * scale;
+  const double min_gap = 5.0 * scale;  // device units between drawn dots
+  SetColor(cr, kBlack, 0.85);
+  for (const Trajectory& t : demos.trajectories()) {
+    const std::vector<Eigen::Vector2d> dev = PathToDevice(p, t.position);
+    Eigen::Vector2d last(std::numeric_limits<double>::infinity(), 0.0);
+    for (const Eigen::Vector2d& q : dev) {
+      if ((q - last).norm() < min_gap) continue;
+      cairo_new_sub_path(cr);
+      cairo_arc(cr, q.x(), q.y(), radius, 0.0, 2.0 * M_PI);
+      last = q;
+    }
+    cairo_fill(cr);
+  }
+}
+
+void DrawReproductions(cairo_t* cr, const std::vector<Reproduction>& reps,
+                       const internal::PlotPanel& p, double scale) {
+  cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
+  cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
+  for (const Reproduction& r : reps) {
+    const std::vector<Eigen::Vector2d> dev = PathToDevice(p, r.path);
+    // Thinner than the dots are wide, so that demonstrations show on both sides of a close fit.
+    PolylinePath(cr, dev);
+    SetColor(cr, kReproduction, 0.95);
+    cairo_set_line_width(cr, 2.0 * scale);
+    cairo_stroke(cr);
+    if (!dev.empty()) {
+      cairo_new_path(cr);
+      cairo_arc(cr, dev.front().x(), dev.front().y(), 3.4 * scale, 0.0, 2.0 * M_PI);
+      SetColor(cr, kReproduction);
+      cairo_fill_preserve(cr);
+      SetColor(cr, kWhite);
+      cairo_set_line_width(cr, 1.0 * scale);
+      cairo_stroke(cr);
+    }
+  }
+  for (const Reproduction& r : reps) {
+    if (r.converged || r.path.cols() == 0) continue;
+    const Eigen::Vector2d end = Clamp(p.ToDevice(Project(r.path.col(r.path.cols() - 1), p)));
+    DrawCross(cr, end.x(), end.y(), 5.0 * scale, kReproduction);
+  }
+}
+
+struct LegendFlags {
+  bool streamlines = false;
+  bool ellipses = false;
+  bool demos = false;
+  bool reproductions = false;
+  bool not_converged = false;
+};
+
+void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFlags& flags,
+                double sigma) {
+  std::vector<std::pair<LegendIcon, std::string>> items;
+  if (flags.streamlines) items.emplace_back(LegendIcon::kLine, "streamlines of f");
+  if (flags.ellipses)
+    items.emplace_back(LegendIcon::kGaussian, "Gaussians (" + FormatNumber(sigma) + "σ)");
+  if (flags.demos) items.emplace_back(LegendIcon::kDots, "demonstrations");
+  if (flags.reproductions) items.emplace_back(LegendIcon::kRedLine, "reproductions");
+  if (flags.not_converged) items.emplace_back(LegendIcon::kCross, "did not reach x*");
+  items.emplace_back(LegendIcon::kStar, "attractor x*");
+  DrawLegendItems(cr, layout, items);
+}
+
+std::string ModelLine(const LpvDs& model, const Demonstrations* demos) {
+  const LpvDsParameters& params = model.parameters();
+  std::string line = "K = " + std::to_string(model.size()) +
+                     ", M = " + std::to_string(model.dim()) + ", " +
+                     (params.lyapunov == LyapunovType::kQlf ? "QLF" : "P-QLF") +
+                     ", ε = " + FormatNumber(params.stability_margin);
+  if (demos != nullptr && !demos->empty()) {
+    line += ", " + std::to_string(demos->size()) +
+            (demos->size() == 1 ? " demonstration" : " demonstrations");
+  }
+  const StabilityReport report = model.CheckStability();
+  line += report.stable ? ", stable" : ", NOT STABLE";
+  return line;
+}
+
+void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
+            const PlotOptions& options, const internal::PlotLayout& layout) {
+  const bool have_demos = demos != nullptr && !demos->empty();
+  const double scale = std::clamp(options.panel_size / 720.0, 0.75, 3.0);
+
+  SetColor(cr, kWhite);
+  cairo_paint(cr);
+
+  std::vector<Reproduction> reps;
+  LegendFlags flags;
+  flags.streamlines = options.show_streamlines;
+  flags.ellipses = options.show_ellipses && model.size() > 0;
+  flags.demos = have_demos && options.show_demonstrations;
+  if (have_demos && options.show_reproductions) {
+    SimulationOptions sim = options.simulation;
+    double side = std::numeric_limits<double>::infinity();
+    for (const internal::PlotPanel& p : layout.panels) side = std::min(side, p.span);
+    sim.tolerance = std::min(sim.tolerance, options.reproduction_tolerance_fraction * side);
+    for (const Trajectory& t : demos->trajectories()) {
+      reps.push_back(Simulate(model, t.position.col(0), sim));
+      if (!reps.back().converged) flags.not_converged = true;
+    }
+    flags.reproductions = true;
+  }
+
+  SpeedMap speeds;
+  if (options.show_speed) speeds = ComputeSpeeds(model, layout);
+
+  for (size_t i = 0; i < layout.panels.size(); ++i) {
+    const internal::PlotPanel& p = layout.panels[i];
+    cairo_save(cr);
+    cairo_rectangle(cr, p.left, p.top, p.side, p.side);
+    cairo_clip(cr);
+    if (options.show_speed) DrawSpeed(cr, p, speeds.per_panel[i], speeds.vmax);
+    const Mixture& mixture = model.parameters().mixture;
+    if (flags.ellipses) {
+      DrawEllipses(cr, mixture, p, options.sigma, 2.0 * scale, EllipsePart::kFill);
+    }
+    if (options.show_streamlines) DrawStreamlines(cr, model, p, options.streamline_density);
+    if (flags.ellipses) {
+      DrawEllipses(cr, mixture, p, options.sigma, 2.0 * scale, EllipsePart::kOutline);
+    }
+    if (flags.demos) DrawDemonstrations(cr, *demos, p, scale);
+    if (flags.reproductions) DrawReproductions(cr, reps, p, scale);
+    if (flags.ellipses) DrawComponentLabels(cr, mixture, p, scale);
+    const Eigen::Vector2d star = p.ToDevice(Project(model.parameters().attractor, p));
+    DrawAttractor(cr, star.x(), star.y(), scale);
+    cairo_restore(cr);
+    DrawAxes(cr, p);
+    if (layout.panels.size() > 1) {
+      const int other = 3 - p.dim_x - p.dim_y;
+      const std::string label = AxisName(p.dim_x) + "–" + AxisName(p.dim_y) +
+                                " plane   (f on the slice " + AxisName(other) + " = " +
+                                FormatNumber(model.parameters().attractor(other)) + ")";
+      DrawText(cr, label, p.left + p.side / 2.0, p.top - 9.0, TextStyle{12.5, false, kText, 0.0},
+               HAlign::kCenter, VAlign::kBottom);
+    }
+  }
+  if (options.show_speed) DrawColorbar(cr, layout, speeds.vmax);
+  DrawLegend(cr, layout, flags, options.sigma);
+
+  const double left = layout.panels.front().left;
+  DrawText(cr, options.title.empty() ? "LPV-DS" : options.title, left, 30.0,
+           TextStyle{19.0, true, kText, 0.0}, HAlign::kLeft, VAlign::kBaseline);
+  std::string second = ModelLine(model, demos);
+  if (!options.subtitle.empty()) second += "  ·  " + options.subtitle;
+  DrawText(cr, second, left, 53.0, TextStyle{13.0, false, kSubtleText, 0.0}, HAlign::kLeft,
+           VAlign::kBaseline);
+}
+
+}  // namespace
+
+PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
+                             const PlotOptions& options) {
+  PlotLayout layout = LayoutFrame(model.dim() == 3 ? 3 : 1, options.panel_size,
+                                  options.show_speed ? kColorbarWidth : 0.0);
+  const LpvDsParameters& params = model.parameters();
+  for (PlotPanel& p : layout.panels) {
+    // The data box: demonstrations, components (their ellipses when drawn) and the attractor.
+    Bounds b;
+    b.Grow(Project(params.attractor, p));
+    GrowByMixture(b, params.mixture, p, options.show_ellipses, options.sigma);
+    if (demos != nullptr && !demos->empty()) {
+      for (const Trajectory& t : demos->trajectories()) {
+        for (Eigen::Index c = 0; c < t.position.cols(); ++c) b.Grow(Project(t.position.col(c), p));
+      }
+    }
+    FitDataBox(p, b, params.mixture, options.margin);
+  }
+  return layout;
+}
+
+}  // namespace internal
+
+using internal::FormatForPath;
+using internal::ImageFormat;
+using internal::kMaxPanelSize;
+using internal::kMinPanelSize;
+using internal::Render;
+using internal::WriteFigure;
+
+void PlotOptions::Validate() const {
+  ATTRACTOR_THROW_UNLESS(panel_size >= kMinPanelSize && panel_size <= kMaxPanelSize,
+                         "PlotOptions.panel_size = " + std::to_string(panel_size) +
+                             ": must be in [" + std::to_string(kMinPanelSize) + ", " +
+                             std::to_string(kMaxPanelSize) + "]");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(sigma) && sigma > 0.0 && sigma <= 10.0,
+                         "PlotOptions.sigma = " + FormatNumber(sigma) + ": must be in (0, 10]");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(streamline_density) && streamline_density > 0.0 && streamline_density <= 5.0,
+      "PlotOptions.streamline_density = " + FormatNumber(streamline_density) +
+          ": must be in (0, 5]");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(reproduction_tolerance_fraction) &&
+                             reproduction_tolerance_fraction > 0.0 &&
+                             reproduction_tolerance_fraction <= 1.0,
+                         "PlotOptions.reproduction_tolerance_fraction = " +
+                             FormatNumber(reproduction_tolerance_fraction) + ": must be in (0, 1]");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(margin) && margin >= 0.0 && margin <= 1.0,
+                         "PlotOptions.margin = " + FormatNumber(margin) + ": must be in [0, 1]");
+  simulation.Validate();
+}
+
+void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOptions& options,
+               const std::string& path) {
+  const ImageFormat format = FormatForPath(path);
+  ATTRACTOR_THROW_UNLESS(model.dim() == 2 || model.dim() == 3,
+                         "plot: model dimension M = " + std::to_string(model.dim()) +
+                             ": only 2-D and 3-D models can be plotted");
+  if (demos != nullptr && !demos->empty()) {
+    ATTRACTOR_THROW_UNLESS(demos->dim() == model.dim(),
+                           "plot: demonstrations have dimension " + std::to_string(demos->dim()) +
+                               ", the model " + std::to_string(model.dim()) +
+                               ": they must be equal");
+  }
+  options.Validate();
+
+  const internal::PlotLayout layout = internal::ComputePlotLayout(model, demos, options);
+  WriteFigure(path, format, layout,
+              [&](cairo_t* cr) { Render(cr, model, demos, options, layout); });
+}
+
+}  // namespace attractor::core
