@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Builds Attractor in Release with warnings as errors and runs every test with ctest.
-# Installs the Debian dependencies first when any is missing. Exits non-zero on any failure.
+# Installs the Debian dependencies first when any is missing, checks formatting (clang-format).
+# Exits non-zero on any failure.
 #   BUILD_DIR   build folder (default: build/release)
 #   JOBS        parallel build jobs (default: nproc)
 set -euo pipefail
@@ -14,6 +15,16 @@ if [ -z "${ATTRACTOR_DATASETS:-}" ] && [ -d "$root/../shared/datasets" ]; then
   export ATTRACTOR_DATASETS="$(cd "$root/../shared/datasets" && pwd)"
 fi
 echo "test.sh: datasets: ${ATTRACTOR_DATASETS:-<none: dataset tests will be skipped>}"
+
+# Formatting is part of the build: every tracked C++ file must match .clang-format.
+if git -C "$root" rev-parse --git-dir >/dev/null 2>&1; then
+  mapfile -t sources < <(git -C "$root" ls-files '*.cpp' '*.hpp')
+  if ! (cd "$root" && clang-format --dry-run --Werror "${sources[@]}"); then
+    echo "test.sh: files above are not formatted; run: clang-format -i \$(git ls-files '*.cpp' '*.hpp')" >&2
+    exit 1
+  fi
+  echo "test.sh: ${#sources[@]} C++ files formatted"
+fi
 
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DATTRACTOR_WERROR=ON
 cmake --build "$build" -j "$jobs"

@@ -1,5 +1,6 @@
 // The robot-side API in a few lines (README "Robot side and examples"): follow the current model
-// of a skill and evaluate x_dot = f(x) in a control loop. Build target attractor_minimal_controller;
+// of a skill and evaluate x_dot = f(x) in a control loop. Build target
+// attractor_minimal_controller;
 //   attractor_minimal_controller SKILL X0 Y0   (DDS domain from CYCLONEDDS_URI's default)
 #include <Eigen/Core>
 #include <chrono>

@@ -62,7 +62,8 @@ struct Row {
 
 int main(int argc, char** argv) {
   const char* env = std::getenv("ATTRACTOR_DATASETS");
-  const std::string dir = std::string(env != nullptr && *env ? env : ATTRACTOR_DEFAULT_DATASETS) + "/lasa";
+  const std::string dir =
+      std::string(env != nullptr && *env ? env : ATTRACTOR_DEFAULT_DATASETS) + "/lasa";
   std::vector<std::string> motions, configs{"pcgmm-o1", "pcgmm-o3", "em-o1", "em-o3"};
   std::string json_path;
   OptimizeOptions margin;
@@ -70,22 +71,39 @@ int main(int argc, char** argv) {
   int subsample = 2;
   for (int i = 1; i < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--help" || flag == "-h") { std::printf("%s", kUsage); return 0; }
-    if (i + 1 >= argc) { std::fprintf(stderr, "lasa_eval: %s needs a value\n%s", flag.c_str(), kUsage); return 2; }
+    if (flag == "--help" || flag == "-h") {
+      std::printf("%s", kUsage);
+      return 0;
+    }
+    if (i + 1 >= argc) {
+      std::fprintf(stderr, "lasa_eval: %s needs a value\n%s", flag.c_str(), kUsage);
+      return 2;
+    }
     const std::string value = argv[i + 1];
-    if (flag == "--motions") motions = Split(value);
-    else if (flag == "--configs") configs = Split(value);
-    else if (flag == "--json") json_path = value;
-    else if (flag == "--eps") margin.stability_margin = std::strtod(value.c_str(), nullptr);
-    else if (flag == "--relative-eps") margin.relative_stability_margin = std::strtod(value.c_str(), nullptr);
-    else if (flag == "--relative-spacing") budget.relative_spacing = std::strtod(value.c_str(), nullptr);
-    else if (flag == "--subsample") subsample = std::atoi(value.c_str());
-    else { std::fprintf(stderr, "lasa_eval: unknown flag %s\n%s", flag.c_str(), kUsage); return 2; }
+    if (flag == "--motions")
+      motions = Split(value);
+    else if (flag == "--configs")
+      configs = Split(value);
+    else if (flag == "--json")
+      json_path = value;
+    else if (flag == "--eps")
+      margin.stability_margin = std::strtod(value.c_str(), nullptr);
+    else if (flag == "--relative-eps")
+      margin.relative_stability_margin = std::strtod(value.c_str(), nullptr);
+    else if (flag == "--relative-spacing")
+      budget.relative_spacing = std::strtod(value.c_str(), nullptr);
+    else if (flag == "--subsample")
+      subsample = std::atoi(value.c_str());
+    else {
+      std::fprintf(stderr, "lasa_eval: unknown flag %s\n%s", flag.c_str(), kUsage);
+      return 2;
+    }
   }
   try {
     margin.Validate();
     budget.Validate();
-    if (subsample < 1) throw std::invalid_argument("--subsample " + std::to_string(subsample) + ": must be >= 1");
+    if (subsample < 1)
+      throw std::invalid_argument("--subsample " + std::to_string(subsample) + ": must be >= 1");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "lasa_eval: %s\n", e.what());
     return 2;
@@ -121,9 +139,12 @@ int main(int argc, char** argv) {
     o.clustering.budget = budget;
     o.clustering.seed = 1;
     o.compute_train_metrics = false;  // computed below, keeping the reproductions
-    std::printf("\n### %s (train demos 0-3 sub-sampled by %d, test demos 4-6, %s, data budget %g)\n\n", config.c_str(), subsample,
-                margin_text, budget.relative_spacing);
-    std::printf("| motion | K | stable | eps [1/s] | RMSE train | e_dot train | DTWD train | RMSE test | e_dot test | DTWD test | converged | slowest [s] | t cluster [s] | t optimize [s] |\n");
+    std::printf(
+        "\n### %s (train demos 0-3 sub-sampled by %d, test demos 4-6, %s, data budget %g)\n\n",
+        config.c_str(), subsample, margin_text, budget.relative_spacing);
+    std::printf(
+        "| motion | K | stable | eps [1/s] | RMSE train | e_dot train | DTWD train | RMSE test | "
+        "e_dot test | DTWD test | converged | slowest [s] | t cluster [s] | t optimize [s] |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     std::vector<Row> rows;
     for (const std::string& motion : motions) {
@@ -140,33 +161,48 @@ int main(int argc, char** argv) {
         const LpvDs model(r.parameters);
         const MetricsOptions mo;  // the protocol; keeps the reproductions for their durations
         row.train = ComputeMetrics(model, r.aligned, mo);  // what FitModel's train metrics are
-        row.test = ComputeMetrics(model, all.Select(test_ids).AlignEndpoints(r.parameters.attractor), mo);
+        row.test =
+            ComputeMetrics(model, all.Select(test_ids).AlignEndpoints(r.parameters.attractor), mo);
         for (const Metrics* m : {&row.train, &row.test}) {
-          for (const Reproduction& rep : m->reproductions) row.slowest = std::max(row.slowest, rep.duration());
+          for (const Reproduction& rep : m->reproductions)
+            row.slowest = std::max(row.slowest, rep.duration());
         }
       }
-      const int converged = static_cast<int>(std::lround(row.train.converged_fraction * row.train.n_trajectories +
-                                                         row.test.converged_fraction * row.test.n_trajectories));
+      const int converged =
+          static_cast<int>(std::lround(row.train.converged_fraction * row.train.n_trajectories +
+                                       row.test.converged_fraction * row.test.n_trajectories));
       const int total = row.train.n_trajectories + row.test.n_trajectories;
       row.converged = converged;
       row.total = total;
       all_good = all_good && row.stable && converged == total;
-      std::printf("| %s | %d | %s | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %d/%d | %.1f | %.2f | %.3f |\n",
-                  motion.c_str(), row.k, row.stable ? "yes" : "NO", row.eps, row.train.rmse, row.train.e_dot,
-                  row.train.dtwd, row.test.rmse, row.test.e_dot, row.test.dtwd, converged, total,
-                  row.slowest, row.seconds_cluster, row.seconds_optimize);
+      std::printf(
+          "| %s | %d | %s | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %d/%d | %.1f | %.2f | "
+          "%.3f |\n",
+          motion.c_str(), row.k, row.stable ? "yes" : "NO", row.eps, row.train.rmse,
+          row.train.e_dot, row.train.dtwd, row.test.rmse, row.test.e_dot, row.test.dtwd, converged,
+          total, row.slowest, row.seconds_cluster, row.seconds_optimize);
       std::fflush(stdout);
       if (converged != total) {
-        std::fprintf(stderr, "lasa_eval: %s %s: %d of %d reproductions did not converge (max final distance train %.3g, test %.3g)\n",
-                     config.c_str(), motion.c_str(), total - converged, total, row.train.max_final_distance,
-                     row.test.max_final_distance);
+        std::fprintf(stderr,
+                     "lasa_eval: %s %s: %d of %d reproductions did not converge (max final "
+                     "distance train %.3g, test %.3g)\n",
+                     config.c_str(), motion.c_str(), total - converged, total,
+                     row.train.max_final_distance, row.test.max_final_distance);
       }
-      out[config][motion] = {{"K", row.k}, {"stable", row.stable}, {"stability_margin", row.eps},
-                             {"train", {{"rmse", row.train.rmse}, {"edot", row.train.e_dot}, {"dtwd", row.train.dtwd}}},
-                             {"test", {{"rmse", row.test.rmse}, {"edot", row.test.e_dot}, {"dtwd", row.test.dtwd}}},
-                             {"converged", converged}, {"trajectories", total}, {"slowest_reproduction_s", row.slowest},
-                             {"max_final_distance", std::max(row.train.max_final_distance, row.test.max_final_distance)},
-                             {"seconds_cluster", row.seconds_cluster}, {"seconds_optimize", row.seconds_optimize}};
+      out[config][motion] = {
+          {"K", row.k},
+          {"stable", row.stable},
+          {"stability_margin", row.eps},
+          {"train",
+           {{"rmse", row.train.rmse}, {"edot", row.train.e_dot}, {"dtwd", row.train.dtwd}}},
+          {"test", {{"rmse", row.test.rmse}, {"edot", row.test.e_dot}, {"dtwd", row.test.dtwd}}},
+          {"converged", converged},
+          {"trajectories", total},
+          {"slowest_reproduction_s", row.slowest},
+          {"max_final_distance",
+           std::max(row.train.max_final_distance, row.test.max_final_distance)},
+          {"seconds_cluster", row.seconds_cluster},
+          {"seconds_optimize", row.seconds_optimize}};
       rows.push_back(row);
     }
     Row mean;
@@ -177,15 +213,22 @@ int main(int argc, char** argv) {
       converged_all += r.converged;
       mean.slowest = std::max(mean.slowest, r.slowest);  // the max, not the mean
       total_all += r.total;
-      mean.train.rmse += r.train.rmse; mean.train.e_dot += r.train.e_dot; mean.train.dtwd += r.train.dtwd;
-      mean.test.rmse += r.test.rmse; mean.test.e_dot += r.test.e_dot; mean.test.dtwd += r.test.dtwd;
-      mean.seconds_cluster += r.seconds_cluster; mean.seconds_optimize += r.seconds_optimize;
+      mean.train.rmse += r.train.rmse;
+      mean.train.e_dot += r.train.e_dot;
+      mean.train.dtwd += r.train.dtwd;
+      mean.test.rmse += r.test.rmse;
+      mean.test.e_dot += r.test.e_dot;
+      mean.test.dtwd += r.test.dtwd;
+      mean.seconds_cluster += r.seconds_cluster;
+      mean.seconds_optimize += r.seconds_optimize;
     }
     const double n = static_cast<double>(rows.size());
-    std::printf("| **mean** | %.1f | | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %d/%d | max %.1f | %.2f | %.3f |\n",
-                mean.k / n, mean.eps / n, mean.train.rmse / n, mean.train.e_dot / n, mean.train.dtwd / n,
-                mean.test.rmse / n, mean.test.e_dot / n, mean.test.dtwd / n, converged_all, total_all,
-                mean.slowest, mean.seconds_cluster / n, mean.seconds_optimize / n);
+    std::printf(
+        "| **mean** | %.1f | | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %d/%d | max %.1f | "
+        "%.2f | %.3f |\n",
+        mean.k / n, mean.eps / n, mean.train.rmse / n, mean.train.e_dot / n, mean.train.dtwd / n,
+        mean.test.rmse / n, mean.test.e_dot / n, mean.test.dtwd / n, converged_all, total_all,
+        mean.slowest, mean.seconds_cluster / n, mean.seconds_optimize / n);
   }
   if (!json_path.empty()) std::ofstream(json_path) << out.dump(1) << "\n";
   std::printf("\n%s\n", all_good ? "all models stable, all reproductions converged"

@@ -2,10 +2,9 @@
 // Runs until SIGINT or SIGTERM, then finishes the learning job in progress and exits 0.
 // Exit codes: 0 clean shutdown, 2 invalid configuration or flags, 1 failure to start or run.
 #include <signal.h>
-
-#include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
 #include <optional>
@@ -32,7 +31,8 @@ int main(int argc, char** argv) {
   app.add_option("--data-dir", data_dir, "Folder of the store (created if missing)");
   app.add_option("--domain", domain, "DDS domain id, 0..232 (CYCLONEDDS_URI configures DDS)");
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off");
-  app.add_option("--daemon-id", daemon_id, "Id on the status topic (default attractord-<host>-<pid>)");
+  app.add_option("--daemon-id", daemon_id,
+                 "Id on the status topic (default attractord-<host>-<pid>)");
   app.add_option("--variant", variant, "Stability variant of first fits and refits: o1 or o3");
   app.add_option("--workers", workers, "Learning threads");
   app.add_flag("--print-config", print_config,

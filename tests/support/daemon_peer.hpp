@@ -10,12 +10,11 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/model_io.hpp"
@@ -32,7 +31,8 @@ using Clock = std::chrono::steady_clock;
 
 /// A 2-D reaching motion to the origin: n demos from starts spread around (-100, 40), each
 /// bulging sideways (a motion a QLF cannot follow exactly), T samples over 3 s. Seeded.
-inline core::Demonstrations MakeMotion(int n, std::uint32_t seed, int first_id = 0, int samples = 150,
+inline core::Demonstrations MakeMotion(int n, std::uint32_t seed, int first_id = 0,
+                                       int samples = 150,
                                        Eigen::Vector2d target = Eigen::Vector2d::Zero()) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> jitter(0.0, 4.0);
@@ -69,7 +69,8 @@ inline void WriteCsv(const core::Demonstrations& demos, const std::string& path)
 }
 
 inline std::string MakeTempDir(const std::string& tag) {
-  std::string pattern = (std::filesystem::temp_directory_path() / ("attractor-" + tag + "-XXXXXX")).string();
+  std::string pattern =
+      (std::filesystem::temp_directory_path() / ("attractor-" + tag + "-XXXXXX")).string();
   if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
   return pattern;
 }
@@ -79,10 +80,14 @@ class DaemonProcess {
  public:
   DaemonProcess(std::string data_dir, dds_domainid_t domain, std::string id,
                 std::vector<std::string> extra = {})
-      : data_dir_(std::move(data_dir)), domain_(domain), id_(std::move(id)), extra_(std::move(extra)) {}
+      : data_dir_(std::move(data_dir)),
+        domain_(domain),
+        id_(std::move(id)),
+        extra_(std::move(extra)) {}
 
   void Start() {
-    std::vector<std::string> args = {"--data-dir", data_dir_, "--domain", std::to_string(domain_),
+    std::vector<std::string> args = {"--data-dir",  data_dir_,
+                                     "--domain",    std::to_string(domain_),
                                      "--daemon-id", id_ + "-" + std::to_string(starts_)};
     if (std::find(extra_.begin(), extra_.end(), "--log-level") == extra_.end()) {
       args.insert(args.end(), {"--log-level", "debug"});
@@ -199,7 +204,8 @@ class Peer {
   /// Waits up to `timeout` for acks and returns the sequence numbers and statuses received.
   std::vector<std::pair<std::uint64_t, AckInfo>> TakeAcks(std::chrono::nanoseconds timeout) {
     std::vector<std::pair<std::uint64_t, AckInfo>> out;
-    if (dds::WaitForData(participant_, ack_reader_, timeout) == dds::WaitOutcome::kTimeout) return out;
+    if (dds::WaitForData(participant_, ack_reader_, timeout) == dds::WaitOutcome::kTimeout)
+      return out;
     for (const auto& s : ack_reader_.Take(256)) {
       if (!s.valid_data()) continue;
       out.emplace_back(s.data().sequence_number,
@@ -238,7 +244,8 @@ class Peer {
         dds::WaitForData(participant_, reply_reader_, resend - Clock::now());
         for (const auto& s : reply_reader_.Take(64)) {
           const auto& r = s.data();
-          if (!s.valid_data() || dds::View(r.requester) != requester_ || r.request_id != id) continue;
+          if (!s.valid_data() || dds::View(r.requester) != requester_ || r.request_id != id)
+            continue;
           ReplyInfo info;
           info.status = r.status;
           info.message = dds::View(r.message);
@@ -282,8 +289,7 @@ class Peer {
 /// Takes model samples from `reader` until one of `skill` with version `version` arrives.
 inline std::optional<core::ModelFile> WaitForModel(const dds::Participant& participant,
                                                    const dds::Reader<attractor_msg_Model>& reader,
-                                                   const std::string& skill,
-                                                   std::uint64_t version,
+                                                   const std::string& skill, std::uint64_t version,
                                                    std::chrono::milliseconds timeout = 90s,
                                                    std::vector<std::uint64_t>* seen = nullptr) {
   const auto deadline = Clock::now() + timeout;
@@ -298,11 +304,9 @@ inline std::optional<core::ModelFile> WaitForModel(const dds::Participant& parti
   return std::nullopt;
 }
 
-inline dds::Message<attractor_msg_DemonstrationBatch> WireBatch(const std::string& skill,
-                                                                const core::Demonstrations& demos,
-                                                                std::uint64_t sequence,
-                                                                const std::string& robot = "robot-1",
-                                                                std::uint64_t epoch = 7) {
+inline dds::Message<attractor_msg_DemonstrationBatch> WireBatch(
+    const std::string& skill, const core::Demonstrations& demos, std::uint64_t sequence,
+    const std::string& robot = "robot-1", std::uint64_t epoch = 7) {
   core::DemonstrationBatch b;
   b.skill = skill;
   b.id = core::BatchId{robot, epoch, sequence};

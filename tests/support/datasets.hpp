@@ -1,7 +1,8 @@
 #pragma once
 // Where the tests find ../shared/datasets: $ATTRACTOR_DATASETS, else the build's default path.
 // Tests that need a dataset call ATTRACTOR_REQUIRE_DATASET(path) and are skipped, with a visible
-// message, when it is absent (.ci/run sets ATTRACTOR_DATASETS and fails when the folder is missing).
+// message, when it is absent (.ci/run sets ATTRACTOR_DATASETS and fails when the folder is
+// missing).
 
 #include <gtest/gtest.h>
 
@@ -29,7 +30,7 @@ inline std::string DatasetPath(const std::string& relative) {
 }  // namespace attractor::testing
 
 #define ATTRACTOR_REQUIRE_DATASET(var, relative)                                           \
-  const std::string var = ::attractor::testing::DatasetPath(relative);                    \
+  const std::string var = ::attractor::testing::DatasetPath(relative);                     \
   if (!std::filesystem::exists(var)) {                                                     \
     GTEST_SKIP() << "dataset not found: " << var                                           \
                  << " (set ATTRACTOR_DATASETS to the folder holding lasa/ and pcgmm-2d/)"; \

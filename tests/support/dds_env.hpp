@@ -5,14 +5,13 @@
 // UniqueTestDomain() takes an exclusive lock on /tmp/attractor-test-domain-<id>.lock for the
 // first free id in [20, 220) (starting at an offset from the pid) and holds it until the process
 // exits; processes it starts (a daemon, attractorctl) are given the id on their command line.
+#include <dds/dds.h>
 #include <fcntl.h>
 #include <sys/file.h>
 #include <unistd.h>
 
 #include <cstdlib>
 #include <string>
-
-#include <dds/dds.h>
 
 namespace attractor::testing {
 

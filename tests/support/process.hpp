@@ -93,10 +93,9 @@ class Process {
 };
 
 /// Runs a program to completion (timeout: killed); returns {exit code, output}.
-inline std::pair<int, std::string> RunProgram(const std::string& program,
-                                       const std::vector<std::string>& args,
-                                       const std::string& log_path,
-                                       std::chrono::milliseconds timeout = std::chrono::minutes(2)) {
+inline std::pair<int, std::string> RunProgram(
+    const std::string& program, const std::vector<std::string>& args, const std::string& log_path,
+    std::chrono::milliseconds timeout = std::chrono::minutes(2)) {
   { std::ofstream truncate(log_path); }
   Process p(program, args, log_path);
   const auto code = p.WaitExitCode(timeout);

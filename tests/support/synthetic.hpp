@@ -11,8 +11,9 @@ namespace attractor::testing {
 
 /// Appends a straight segment from a to b with `samples` points moving at `speed` along it, with
 /// Gaussian position noise of standard deviation `noise`, as trajectory `demo`.
-inline void AppendSegment(core::PointSet& points, const Eigen::Vector2d& a, const Eigen::Vector2d& b,
-                          int samples, double noise, int demo, std::mt19937_64& rng) {
+inline void AppendSegment(core::PointSet& points, const Eigen::Vector2d& a,
+                          const Eigen::Vector2d& b, int samples, double noise, int demo,
+                          std::mt19937_64& rng) {
   std::normal_distribution<double> gauss(0.0, noise);
   const Eigen::Vector2d dir = (b - a).normalized();
   const int start = points.size();

@@ -42,11 +42,10 @@
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 #include "dds_env.hpp"
 #include "exception_message.hpp"
 #include "model_fixtures.hpp"
-
-#include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 
 namespace attractor::client {
 namespace {

@@ -620,7 +620,8 @@ TEST(IncrementalUpdate, RejectsBatchWithAnotherAttractor) {
     moved.push_back(t);
   }
   const std::string msg = MessageOf([&] { Update(state, Demonstrations(moved), BatchOptions()); });
-  EXPECT_THAT(msg, HasSubstr("the batch's attractor (5, 5) is 7.07106781187 from the model's (0, 0)"));
+  EXPECT_THAT(msg,
+              HasSubstr("the batch's attractor (5, 5) is 7.07106781187 from the model's (0, 0)"));
   EXPECT_THAT(msg, HasSubstr("UpdateOptions.attractor_tolerance = 0.02"));
   // A shift inside the tolerance is accepted (and aligned away).
   std::vector<Trajectory> nudged;

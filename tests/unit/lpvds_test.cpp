@@ -18,7 +18,6 @@
 #include <vector>
 
 #include "attractor/core/error.hpp"
-
 #include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 
 namespace attractor::core {

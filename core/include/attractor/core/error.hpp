@@ -46,13 +46,13 @@ namespace internal {
 
 /// Throws InvalidArgument(message) unless `condition` holds. `message` is any expression
 /// convertible to std::string; it is evaluated only on failure.
-#define ATTRACTOR_THROW_UNLESS(condition, message)                  \
-  do {                                                              \
+#define ATTRACTOR_THROW_UNLESS(condition, message)                       \
+  do {                                                                   \
     if (!(condition)) throw ::attractor::core::InvalidArgument(message); \
   } while (0)
 
 /// Aborts with file and line unless `condition` holds: for invariants that only a bug can break.
-#define ATTRACTOR_DEMAND(condition)                                                       \
-  do {                                                                                    \
+#define ATTRACTOR_DEMAND(condition)                                                           \
+  do {                                                                                        \
     if (!(condition)) ::attractor::core::internal::Abort(#condition, __FILE__, __LINE__, ""); \
   } while (0)

@@ -61,8 +61,8 @@ std::pair<Eigen::VectorXd, Eigen::MatrixXd> MomentMatch(double w_a, const Eigen:
 /// Sufficient statistics of a set of points: count, sum and sum of outer products.
 struct SufficientStats {
   double n = 0.0;
-  Eigen::VectorXd sum;      ///< sum x
-  Eigen::MatrixXd outer;    ///< sum x x^T
+  Eigen::VectorXd sum;    ///< sum x
+  Eigen::MatrixXd outer;  ///< sum x x^T
 
   explicit SufficientStats(int dim = 0)
       : sum(Eigen::VectorXd::Zero(dim)), outer(Eigen::MatrixXd::Zero(dim, dim)) {}
@@ -71,8 +71,8 @@ struct SufficientStats {
   void Remove(const Eigen::Ref<const Eigen::VectorXd>& x);
   void Merge(const SufficientStats& other);
   int dim() const { return static_cast<int>(sum.size()); }
-  Eigen::VectorXd Mean() const;      ///< requires n > 0
-  Eigen::MatrixXd Scatter() const;   ///< sum (x - mean)(x - mean)^T, requires n > 0
+  Eigen::VectorXd Mean() const;     ///< requires n > 0
+  Eigen::MatrixXd Scatter() const;  ///< sum (x - mean)(x - mean)^T, requires n > 0
 };
 
 /// Hyper-parameters lambda = {mu0, kappa0, Lambda0, nu0} of the Normal-Inverse-Wishart prior.

@@ -27,12 +27,12 @@ std::string_view ToString(LyapunovType type);  ///< "qlf", "pqlf"
 
 /// Everything that defines a model; plain data, checked by LpvDs's constructor.
 struct LpvDsParameters {
-  Mixture mixture;                ///< K components over positions.
+  Mixture mixture;                 ///< K components over positions.
   std::vector<Eigen::MatrixXd> a;  ///< K matrices M x M.
   std::vector<Eigen::VectorXd> b;  ///< K vectors, b_k = -A_k x*.
-  Eigen::VectorXd attractor;      ///< x*, size M.
+  Eigen::VectorXd attractor;       ///< x*, size M.
   LyapunovType lyapunov = LyapunovType::kQlf;
-  Eigen::MatrixXd p;              ///< M x M symmetric positive definite (identity for kQlf).
+  Eigen::MatrixXd p;  ///< M x M symmetric positive definite (identity for kQlf).
   /// Required margin eps: the stability condition is lambda_max(sym) <= -eps.
   double stability_margin = 1e-3;
 

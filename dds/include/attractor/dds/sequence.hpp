@@ -39,6 +39,8 @@ std::span<const SequenceElement<Seq>> AsSpan(const Seq& seq) {
 inline char* BorrowString(const std::string& s) { return const_cast<char*>(s.c_str()); }
 
 /// A received string field as a view; "" for a null pointer.
-inline std::string_view AsStringView(const char* s) { return s == nullptr ? std::string_view() : s; }
+inline std::string_view AsStringView(const char* s) {
+  return s == nullptr ? std::string_view() : s;
+}
 
 }  // namespace attractor::dds

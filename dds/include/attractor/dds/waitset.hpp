@@ -75,8 +75,7 @@ WaitOutcome WaitForMatched(dds_entity_t entity, std::uint32_t status, std::uint3
 template <typename T>
 WaitOutcome WaitForReaders(const Writer<T>& writer, std::uint32_t count,
                            std::chrono::nanoseconds timeout) {
-  return internal::WaitForMatched(writer.handle(), DDS_PUBLICATION_MATCHED_STATUS, count,
-                                  timeout);
+  return internal::WaitForMatched(writer.handle(), DDS_PUBLICATION_MATCHED_STATUS, count, timeout);
 }
 
 /// Waits until `reader` is matched with at least `count` writers, or `timeout`. The reliable
@@ -84,8 +83,7 @@ WaitOutcome WaitForReaders(const Writer<T>& writer, std::uint32_t count,
 template <typename T>
 WaitOutcome WaitForWriters(const Reader<T>& reader, std::uint32_t count,
                            std::chrono::nanoseconds timeout) {
-  return internal::WaitForMatched(reader.handle(), DDS_SUBSCRIPTION_MATCHED_STATUS, count,
-                                  timeout);
+  return internal::WaitForMatched(reader.handle(), DDS_SUBSCRIPTION_MATCHED_STATUS, count, timeout);
 }
 
 }  // namespace attractor::dds
