@@ -209,6 +209,10 @@ int RunStatus(const GlobalOptions& g) {
   const std::string last_error = Field(s, "last_error");
   std::printf("last error: %s\n",
               last_error.empty() || last_error == "-" ? "none" : last_error.c_str());
+  const std::string condition = Field(s, "condition");
+  if (!condition.empty() && condition != "-") {
+    std::printf("CONDITION since %s: %s\n", Field(s, "condition_since").c_str(), condition.c_str());
+  }
   const json& skills = Array(s, "skills");
   if (skills.empty()) {
     std::printf("no skills\n");
@@ -536,6 +540,10 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
       std::fprintf(stderr, "attractorctl: submit: batch %s rejected: %s\n", label.c_str(),
                    r.reason.c_str());
       return kExitFailed;
+    case client::AckStatus::kUnavailable:
+      std::fprintf(stderr, "attractorctl: submit: batch %s not stored: %s\n", label.c_str(),
+                   r.reason.c_str());
+      return kExitTimeout;
     case client::AckStatus::kTimeout:
       break;
   }

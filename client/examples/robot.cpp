@@ -90,7 +90,7 @@ void Print(const AckResult& r, bool json) {
 
 // The exit code so far after one more result.
 int Worse(int code, AckStatus status) {
-  if (status == AckStatus::kTimeout) return kExitTimeout;
+  if (status == AckStatus::kTimeout || status == AckStatus::kUnavailable) return kExitTimeout;
   if (status == AckStatus::kRejected && code == kExitOk) return kExitRejected;
   return code;
 }
@@ -175,12 +175,13 @@ int main(int argc, char** argv) {
       const AckResult r = publisher.Submit(skill, selections[i], timeout);
       Print(r, json);
       code = Worse(code, r.status);
-      if (r.status == AckStatus::kTimeout) {
+      if (r.status == AckStatus::kTimeout || r.status == AckStatus::kUnavailable) {
         const std::size_t unsent = selections.size() - i - 1;
-        std::fprintf(stderr,
-                     "attractor_robot: no acknowledgement within %g s: is the daemon running on "
-                     "the same domain and CYCLONEDDS_URI?%s\n",
-                     timeout_s,
+        const std::string why = r.status == AckStatus::kUnavailable
+                                    ? "the daemon cannot store batches now: " + r.reason
+                                    : "no acknowledgement within the timeout: is the daemon "
+                                      "running on the same domain and CYCLONEDDS_URI?";
+        std::fprintf(stderr, "attractor_robot: %s%s\n", why.c_str(),
                      unsent == 0
                          ? ""
                          : (" " + std::to_string(unsent) + " later batch(es) not sent").c_str());

@@ -78,6 +78,8 @@ std::string_view ToString(AckStatus status) {
       return "rejected";
     case AckStatus::kTimeout:
       return "timeout";
+    case AckStatus::kUnavailable:
+      return "unavailable";
   }
   return "unknown";
 }
@@ -97,6 +99,7 @@ struct BatchPublisher::Impl {
     fs::path file;  // outbox copy; empty = none
     AckResult result;
     bool done = false;
+    std::string unavailable;  // the daemon's last "cannot store it now" reason, if any
   };
 
   Impl(const dds::Participant& p, BatchPublisherOptions o)
@@ -152,6 +155,13 @@ void BatchPublisher::Impl::Send(Pending& p) {
 
 void BatchPublisher::Impl::Complete(Pending& p, const attractor_msg_BatchAck& ack) {
   AckResult& r = p.result;
+  if (ack.status == attractor_msg_BATCH_STATUS_UNAVAILABLE) {
+    // Not stored, not final: re-sent at the next interval until the deadline.
+    p.unavailable = std::string(dds::View(ack.reason));
+    spdlog::warn("BatchPublisher: {} not stored by the daemon (will re-send): {}",
+                 Label(p.batch.skill, p.batch.id), p.unavailable);
+    return;
+  }
   r.reason = std::string(dds::View(ack.reason));
   r.model_version = ack.model_version;
   r.resent = r.sends > 1;
@@ -246,10 +256,17 @@ void BatchPublisher::Impl::Exchange(std::vector<Pending>& pending, Clock::time_p
   }
   for (Pending& p : pending) {
     if (p.done) continue;
-    p.result.status = AckStatus::kTimeout;
     p.result.resent = p.result.sends > 1;
-    p.result.reason = "no acknowledgement within the timeout (" + std::to_string(p.result.sends) +
-                      " send(s))" + (p.file.empty() ? "" : "; kept in the outbox");
+    const std::string kept = p.file.empty() ? "" : "; kept in the outbox";
+    if (!p.unavailable.empty()) {
+      p.result.status = AckStatus::kUnavailable;
+      p.result.reason = "the daemon could not store it until the timeout (" +
+                        std::to_string(p.result.sends) + " send(s)): " + p.unavailable + kept;
+    } else {
+      p.result.status = AckStatus::kTimeout;
+      p.result.reason = "no acknowledgement within the timeout (" + std::to_string(p.result.sends) +
+                        " send(s))" + kept;
+    }
     spdlog::warn("BatchPublisher: {}: {}", Label(p.batch.skill, p.batch.id), p.result.reason);
   }
 }

@@ -452,9 +452,15 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
   return batch;
 }
 
+std::string ShownName(std::string_view name) {
+  constexpr std::size_t kShown = 128;  // the longest valid id
+  if (name.size() <= kShown) return std::string(name);
+  return std::string(name.substr(0, kShown)) + "...(" + std::to_string(name.size()) + " bytes)";
+}
+
 std::string BatchLabel(std::string_view skill, std::string_view robot, std::uint64_t epoch,
                        std::uint64_t sequence) {
-  return std::string(skill) + " " + std::string(robot) + "/" + std::to_string(epoch) + "/" +
+  return ShownName(skill) + " " + ShownName(robot) + "/" + std::to_string(epoch) + "/" +
          std::to_string(sequence);
 }
 

@@ -110,6 +110,7 @@ void AdminService::Reply(const RequestKey& key, ReplyData data) {
     }
   }
   writer_.Write(reply.get());
+  writer_.Unregister(reply.get());  // as the batch acks: no instance kept per requester
 }
 
 void AdminService::Handle(const Request& request) {
@@ -453,18 +454,12 @@ ReplyData AdminService::Import(const std::string& skill, core::ModelFile model) 
 ReplyData AdminService::Refit(const std::string& skill,
                               std::optional<core::StabilityVariant> variant) {
   const auto t0 = SteadyClock::now();
-  std::vector<core::Trajectory> all;
   const std::vector<BatchRecord> batches = store_.ListBatches(skill);
   std::vector<std::int64_t> pending;
   for (const BatchRecord& b : batches) {
     if (b.status == BatchStatus::kQueued) pending.push_back(b.id);
-    const core::DemonstrationBatch batch = core::ParseDemonstrations(b.payload);
-    for (core::Trajectory t : batch.demonstrations.trajectories()) {
-      t.id = static_cast<int>(all.size());
-      all.push_back(std::move(t));
-    }
   }
-  if (all.empty()) {
+  if (batches.empty()) {
     return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
                  "skill \"" + skill + "\" has no stored batches to refit from");
   }
@@ -474,7 +469,7 @@ ReplyData AdminService::Refit(const std::string& skill,
   name.version = versions_.NextVersion(skill);
   if (info && info->active_version) name.parent = *info->active_version;
   name.notes = "refit from " + std::to_string(batches.size()) + " batch(es)";
-  const LearnOutcome outcome = Learn(std::nullopt, core::Demonstrations(std::move(all)), name,
+  const LearnOutcome outcome = Learn(std::nullopt, CombineBatches(batches), name,
                                      config_.MakeFitOptions(variant), config_.MakeUpdateOptions());
   if (!outcome.version) {
     return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION, "refit: " + outcome.failure);

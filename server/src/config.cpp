@@ -145,6 +145,12 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       l.workers >= 1 && l.workers <= 64,
       "learning.workers = " + std::to_string(l.workers) + ": must be in [1, 64]");
+  ATTRACTOR_THROW_UNLESS(l.max_batches_per_version >= 1 && l.max_batches_per_version <= 10000,
+                         "learning.max_batches_per_version = " +
+                             std::to_string(l.max_batches_per_version) + ": must be in [1, 10000]");
+  ATTRACTOR_THROW_UNLESS(l.max_bytes_per_version >= 1, "learning.max_bytes_per_version = " +
+                                                           std::to_string(l.max_bytes_per_version) +
+                                                           ": must be >= 1");
 }
 
 std::string DaemonConfig::ToYaml() const {
@@ -181,6 +187,8 @@ std::string DaemonConfig::ToYaml() const {
       << learning.relative_stability_margin;
   out << YAML::Key << "attractor_tolerance" << YAML::Value << learning.attractor_tolerance;
   out << YAML::Key << "workers" << YAML::Value << learning.workers;
+  out << YAML::Key << "max_batches_per_version" << YAML::Value << learning.max_batches_per_version;
+  out << YAML::Key << "max_bytes_per_version" << YAML::Value << learning.max_bytes_per_version;
   out << YAML::Key << "clustering" << YAML::Value << YAML::BeginMap;
   for (const auto& option : core::ClusteringOptionTable()) {
     out << YAML::Key << std::string(option.name) << YAML::Value
@@ -255,7 +263,8 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   if (const YAML::Node learning = root["learning"]) {
     r.CheckKeys(learning, "learning",
                 {"variant", "seed", "subsample", "tau", "consolidate", "stability_margin",
-                 "relative_stability_margin", "attractor_tolerance", "workers", "clustering"});
+                 "relative_stability_margin", "attractor_tolerance", "workers",
+                 "max_batches_per_version", "max_bytes_per_version", "clustering"});
     LearningConfig& l = config.learning;
     if (learning["variant"]) {
       r.Get(learning, "variant", "learning.variant", text);
@@ -282,6 +291,10 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
           l.relative_stability_margin);
     r.Get(learning, "attractor_tolerance", "learning.attractor_tolerance", l.attractor_tolerance);
     r.Get(learning, "workers", "learning.workers", l.workers);
+    r.Get(learning, "max_batches_per_version", "learning.max_batches_per_version",
+          l.max_batches_per_version);
+    r.Get(learning, "max_bytes_per_version", "learning.max_bytes_per_version",
+          l.max_bytes_per_version);
     if (const YAML::Node clustering = learning["clustering"]) {
       std::set<std::string> known;
       for (const auto& option : core::ClusteringOptionTable()) known.emplace(option.name);

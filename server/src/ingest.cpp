@@ -24,6 +24,9 @@ void Ingest::Ack(const Batch& msg, attractor_msg_BatchStatus status, const std::
   ack->reason = dds::DupString(reason);
   ack->model_version = model_version;
   acks_.Write(ack.get());
+  // Written samples stay until the reliable readers have them; the instance need not (a flood
+  // of batch ids would otherwise keep one instance per (skill, robot) ever answered).
+  acks_.Unregister(ack.get());
 }
 
 void Ingest::Handle(const Batch& msg) {
@@ -48,10 +51,34 @@ void Ingest::Handle(const Batch& msg) {
   const auto t1 = SteadyClock::now();
   const BatchKey key{batch.id.robot, static_cast<std::int64_t>(batch.id.epoch),
                      static_cast<std::int64_t>(batch.id.sequence)};
-  const InsertBatchResult result =
-      store_.InsertBatch(skill, key, core::SerializeDemonstrations(batch));
+  InsertBatchResult result;
+  try {
+    result = store_.InsertBatch(skill, key, core::SerializeDemonstrations(batch));
+  } catch (const StoreError& e) {
+    // Valid, but not stored: the robot hears why and keeps the batch to re-send it.
+    registry_.TakeIngest(skill, label);
+    registry_.CountUnavailable();
+    registry_.SetCondition(std::string("storage: cannot store batches: ") + e.what());
+    Ack(msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
+        std::string("not stored, re-send later: ") + e.what(), 0);
+    return;
+  }
+  registry_.ClearCondition();
   const double persist_s = core::SecondsSince(t1);
 
+  if (result.outcome == InsertOutcome::kConflict) {
+    registry_.TakeIngest(skill, label);
+    registry_.CountRejected(skill);
+    const std::string reason =
+        "batch " + batch.id.robot + "/" + std::to_string(batch.id.epoch) + "/" +
+        std::to_string(batch.id.sequence) + " already stored with other content (stored batch " +
+        std::to_string(result.batch_id) + ", " + std::string(ToString(result.status)) +
+        "): the first is kept; send new content under a new id";
+    spdlog::warn("batch {} rejected: {}", label, reason);
+    Ack(msg, attractor_msg_BATCH_STATUS_REJECTED, reason,
+        result.model_version ? static_cast<std::uint64_t>(*result.model_version) : 0);
+    return;
+  }
   if (result.outcome == InsertOutcome::kDuplicate) {
     registry_.CountDuplicate(skill, label);
     spdlog::info("batch {} duplicate of stored batch {} ({})", label, result.batch_id,

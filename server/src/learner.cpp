@@ -27,6 +27,19 @@ NewModelVersion Version(const core::ModelFile& file, const VersionName& name) {
 
 }  // namespace
 
+core::Demonstrations CombineBatches(const std::vector<BatchRecord>& batches) {
+  std::vector<core::Trajectory> all;
+  for (const BatchRecord& b : batches) {
+    const core::DemonstrationBatch batch =
+        core::ParseDemonstrations(b.payload, {}, "stored batch " + std::to_string(b.id));
+    for (core::Trajectory t : batch.demonstrations.trajectories()) {
+      t.id = static_cast<int>(all.size());
+      all.push_back(std::move(t));
+    }
+  }
+  return core::Demonstrations(std::move(all));
+}
+
 LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& demos,
                    const VersionName& name, const core::FitOptions& fit_options,
                    const core::UpdateOptions& update_options) {

@@ -34,6 +34,10 @@ struct LearnOutcome {
   double learn_s = 0.0;
 };
 
+/// The trajectories of `batches` (stored payloads), in order, renumbered 0, 1, 2, ... (ids are
+/// only distinct within a batch). @throws core::DataError for a payload that does not parse.
+core::Demonstrations CombineBatches(const std::vector<BatchRecord>& batches);
+
 /// Without a head: a fit (PC-GMM + O1/O3, `fit`); with one: an incremental update (`update`)
 /// of the head with the demonstrations. An unstable result is a failed version (stored, never
 /// published); a failed fit, a failed update or a batch the update rejects (another attractor)

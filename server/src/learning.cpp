@@ -7,78 +7,121 @@
 #include "learner.hpp"
 
 namespace attractor::server {
+namespace {
 
-bool Learning::LearnQueued(const std::string& skill) {
+std::string Label(const std::string& skill, const BatchRecord& record) {
+  return dds::BatchLabel(skill, record.key.robot, static_cast<std::uint64_t>(record.key.epoch),
+                         static_cast<std::uint64_t>(record.key.sequence));
+}
+
+std::string GroupLabel(const std::string& skill, const std::vector<BatchRecord>& group) {
+  std::string label = Label(skill, group.front());
+  if (group.size() > 1) label += " (+" + std::to_string(group.size() - 1) + " more)";
+  return label;
+}
+
+}  // namespace
+
+LearnProgress Learning::StoreTrouble(const std::string& skill, const std::string& what,
+                                     const std::exception& e) {
+  registry_.SetCondition("storage: learning " + skill + ": " + what + ": " + e.what() +
+                         " (its batches stay queued; retried with backoff)");
+  return LearnProgress::kRetryLater;
+}
+
+LearnProgress Learning::LearnQueued(const std::string& skill) {
+  const auto max_group = static_cast<std::size_t>(config_.learning.max_batches_per_version);
+  std::size_t group_size = max_group;
   for (;;) {
-    if (stopping_()) return true;
-    std::vector<BatchRecord> pending;
+    if (stopping_()) return LearnProgress::kDone;
+    std::vector<BatchRecord> group;
     try {
-      if (!store_.GetSkill(skill)) return true;  // deleted
-      pending = store_.PendingBatches(skill);
+      if (!store_.GetSkill(skill)) return LearnProgress::kDone;  // deleted
+      group = store_.PendingBatches(skill, group_size, config_.learning.max_bytes_per_version);
     } catch (const std::exception& e) {
-      registry_.NoteError("learning " + skill + ": cannot read queued batches: " + e.what());
-      return false;
+      return StoreTrouble(skill, "cannot read queued batches", e);
     }
-    if (pending.empty()) return true;
+    if (group.empty()) return LearnProgress::kDone;
+    const bool alone = group.size() == 1;
     try {
-      LearnBatch(skill, pending.front());
+      const bool learned = LearnGroup(skill, group, /*record_failure=*/alone);
+      registry_.ClearCondition();
+      // A group that cannot be learned: its oldest batch alone next, to fail only that one.
+      group_size = learned || alone ? max_group : 1;
     } catch (const std::exception& e) {
+      if (IsTransient(e)) return StoreTrouble(skill, "cannot store the outcome", e);
+      if (!alone) {
+        group_size = 1;
+        continue;
+      }
       const std::string reason = std::string("learning failed: ") + e.what();
-      registry_.NoteError("batch " + std::to_string(pending.front().id) + " of " + skill + ": " +
-                          reason);
+      registry_.NoteError("batch " + Label(skill, group.front()) + ": " + reason);
       try {
-        store_.MarkBatchFailed(pending.front().id, reason);
+        store_.MarkBatchFailed(group.front().id, reason);
         registry_.Dequeue(skill, 1);
       } catch (const std::exception& e2) {
-        registry_.NoteError("batch " + std::to_string(pending.front().id) + " of " + skill +
-                            ": cannot mark it failed: " + e2.what());
-        return false;  // do not spin on a store that fails
+        return StoreTrouble(skill, "cannot mark batch " + Label(skill, group.front()) + " failed",
+                            e2);
       }
+      group_size = max_group;
     }
   }
 }
 
-void Learning::LearnBatch(const std::string& skill, const BatchRecord& record) {
+bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecord>& group,
+                          bool record_failure) {
   VersionTiming timing;
   timing.skill = skill;
-  timing.batch =
-      dds::BatchLabel(skill, record.key.robot, static_cast<std::uint64_t>(record.key.epoch),
-                      static_cast<std::uint64_t>(record.key.sequence));
-  if (const std::optional<IngestTiming> t = registry_.TakeIngest(skill, timing.batch)) {
-    timing.validate_s = t->validate_s;
-    timing.persist_s = t->persist_s;
-    timing.queued_s = std::chrono::duration<double>(SteadyClock::now() - t->acked_at).count();
-  }
-  const core::DemonstrationBatch batch =
-      core::ParseDemonstrations(record.payload, {}, "stored batch " + std::to_string(record.id));
+  timing.batch = GroupLabel(skill, group);
+  timing.batches = static_cast<int>(group.size());
+  const core::Demonstrations demos = CombineBatches(group);
   const std::optional<Head> head = versions_.HeadOf(skill);
   VersionName name;
   name.skill = skill;
   name.version = versions_.NextVersion(skill);
   if (head) name.parent = head->version;
-  const LearnOutcome outcome = Learn(head, batch.demonstrations, name, config_.MakeFitOptions(),
-                                     config_.MakeUpdateOptions());
+  if (group.size() > 1) name.notes = "learned from " + std::to_string(group.size()) + " batches";
+  const LearnOutcome outcome =
+      Learn(head, demos, name, config_.MakeFitOptions(), config_.MakeUpdateOptions());
   timing.learn_s = outcome.learn_s;
+  const bool ok = outcome.version && outcome.version->status == VersionStatus::kOk;
+  if (!ok && !record_failure) {
+    spdlog::warn("{}: {} batches could not be learned together ({}); learning the oldest alone",
+                 skill, group.size(),
+                 outcome.version ? outcome.version->failure_reason : outcome.failure);
+    return false;
+  }
+  // The outcome is recorded: the ingest timings of these batches are consumed.
+  const auto now = SteadyClock::now();
+  for (std::size_t i = 0; i < group.size(); ++i) {
+    const std::optional<IngestTiming> t = registry_.TakeIngest(skill, Label(skill, group[i]));
+    if (i == 0 && t) {
+      timing.validate_s = t->validate_s;
+      timing.persist_s = t->persist_s;
+      timing.queued_s = std::chrono::duration<double>(now - t->acked_at).count();
+    }
+  }
   if (!outcome.version) {
-    store_.MarkBatchFailed(record.id, outcome.failure);
+    store_.MarkBatchFailed(group.front().id, outcome.failure);
     registry_.NoteError("batch " + timing.batch + ": " + outcome.failure);
     registry_.Dequeue(skill, 1);
     registry_.AddTiming(timing);
-    return;
+    return false;
   }
   NewModelVersion nv = *outcome.version;
-  nv.learned_batches = {record.id};
+  for (const BatchRecord& b : group) nv.learned_batches.push_back(b.id);
   const AddVersionResult added = versions_.Add(skill, std::move(nv), &timing);
   if (added.info.version != name.version) {
     registry_.NoteError(skill + ": version numbering: stored v" +
                         std::to_string(added.info.version) + " but its payload says v" +
                         std::to_string(name.version));
   }
-  spdlog::info(
-      "{} v{} learned from batch {}: K = {}, learn {:.3f} s, store {:.1f} ms, publish "
-      "{:.1f} ms",
-      skill, added.info.version, timing.batch, added.info.k, timing.learn_s, timing.store_s * 1e3,
-      timing.publish_s * 1e3);
+  spdlog::info("{} v{} learned from {}: K = {}, learn {:.3f} s, store {:.1f} ms, publish {:.1f} ms",
+               skill, added.info.version,
+               group.size() > 1 ? std::to_string(group.size()) + " batches " + timing.batch
+                                : "batch " + timing.batch,
+               added.info.k, timing.learn_s, timing.store_s * 1e3, timing.publish_s * 1e3);
+  return ok;
 }
 
 }  // namespace attractor::server

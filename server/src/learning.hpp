@@ -1,12 +1,19 @@
 #pragma once
-// Learning a skill's queued batches on a worker: oldest first, one version each (Learn), stored
-// through the VersionWriter. A batch that cannot be learned is marked failed with the reason.
+// Learning a skill's queued batches on a worker, oldest first. A backlog is learned as one
+// update (up to learning.max_batches_per_version batches and max_bytes_per_version of payload
+// become one version); when a group cannot be learned, its oldest batch is learned alone, so
+// that one bad batch fails alone (marked failed with the reason). A transient store failure
+// (disk full, I/O, busy) never fails a batch: the batches stay queued, the condition is shown
+// by status and the scheduler looks at the skill again after a backoff.
+#include <exception>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
 #include "registry.hpp"
+#include "scheduler.hpp"
 #include "versions.hpp"
 
 namespace attractor::server {
@@ -21,12 +28,17 @@ class Learning {
         versions_(versions),
         stopping_(std::move(stopping)) {}
 
-  /// Learns the queued batches of `skill` until none is left or the daemon stops. Returns false
-  /// when the store failed (the skill is looked at again when woken).
-  bool LearnQueued(const std::string& skill);
+  /// Learns the queued batches of `skill` until none is left or the daemon stops
+  /// (LearnProgress::kDone), or until the store fails (kRetryLater: nothing was marked failed).
+  LearnProgress LearnQueued(const std::string& skill);
 
  private:
-  void LearnBatch(const std::string& skill, const BatchRecord& record);
+  /// Learns `group` (oldest first) into one version; false when it could not be learned (no
+  /// version, or a version that failed its checks) and nothing was stored.
+  bool LearnGroup(const std::string& skill, const std::vector<BatchRecord>& group,
+                  bool record_failure);
+  LearnProgress StoreTrouble(const std::string& skill, const std::string& what,
+                             const std::exception& e);
 
   const DaemonConfig& config_;
   Store& store_;

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <utility>
 
 #include "attractor/dds/convert.hpp"
 
@@ -50,6 +51,14 @@ void SkillRegistry::CountRejected(const std::string& skill) {
     std::lock_guard lock(mu_);
     ++data_.counters.batches_rejected;
     if (auto it = data_.skills.find(skill); it != data_.skills.end()) ++it->second.rejected;
+  }
+  status_.Raise();
+}
+
+void SkillRegistry::CountUnavailable() {
+  {
+    std::lock_guard lock(mu_);
+    ++data_.counters.batches_unavailable;
   }
   status_.Raise();
 }
@@ -180,6 +189,36 @@ void SkillRegistry::NoteError(const std::string& error) {
     data_.last_error_ms = dds::UnixMillisNow();
   }
   status_.Raise();
+}
+
+void SkillRegistry::SetCondition(const std::string& condition) {
+  {
+    std::lock_guard lock(mu_);
+    if (data_.condition == condition) return;
+    if (data_.condition.empty()) data_.condition_since_ms = dds::UnixMillisNow();
+    data_.condition = condition;
+    data_.last_error = condition;
+    data_.last_error_ms = dds::UnixMillisNow();
+  }
+  spdlog::error("{}", condition);
+  status_.Raise();
+}
+
+void SkillRegistry::ClearCondition() {
+  std::string was;
+  {
+    std::lock_guard lock(mu_);
+    if (data_.condition.empty()) return;
+    was = std::exchange(data_.condition, std::string());
+    data_.condition_since_ms = 0;
+  }
+  spdlog::info("condition over: {}", was);
+  status_.Raise();
+}
+
+std::string SkillRegistry::condition() const {
+  std::lock_guard lock(mu_);
+  return data_.condition;
 }
 
 DaemonCounters SkillRegistry::counters() const {

@@ -77,6 +77,9 @@ struct RegistryData {
   std::deque<VersionTiming> timings;
   std::string last_error;
   std::int64_t last_error_ms = 0;
+  /// What keeps the daemon from its work now ("" = nothing), e.g. a full disk, and since when.
+  std::string condition;
+  std::int64_t condition_since_ms = 0;
 };
 
 class SkillRegistry {
@@ -90,6 +93,8 @@ class SkillRegistry {
   void SetFacts(const std::string& skill, SkillFacts facts);
 
   void CountRejected(const std::string& skill);
+  /// A valid batch that the store could not take: answered UNAVAILABLE.
+  void CountUnavailable();
   /// A duplicate: its ingest timing is dropped.
   void CountDuplicate(const std::string& skill, const std::string& label);
   /// An accepted batch: counted, queued, its persist time recorded.
@@ -112,6 +117,12 @@ class SkillRegistry {
   void SetPublishSeconds(const std::string& skill, std::int64_t version, double seconds);
   /// Logs the error and keeps it as the last one.
   void NoteError(const std::string& error);
+  /// Reports a condition that keeps the daemon from its work (a transient store failure):
+  /// logged when it starts or changes, shown by status until ClearCondition().
+  void SetCondition(const std::string& condition);
+  /// The condition is over (e.g. the store took a write again); logged when there was one.
+  void ClearCondition();
+  std::string condition() const;
 
   DaemonCounters counters() const;
   std::size_t queue_depth() const;

@@ -19,7 +19,7 @@ Database::Database(const std::string& path, std::string label) : label_(std::mov
     const std::string message = db_ != nullptr ? sqlite3_errmsg(db_) : sqlite3_errstr(rc);
     sqlite3_close_v2(db_);
     db_ = nullptr;
-    throw StoreError("store '" + label_ + "': cannot open: " + message);
+    throw StoreError("store '" + label_ + "': cannot open: " + message, KindOf(rc));
   }
 }
 
@@ -41,10 +41,27 @@ std::int64_t Database::Changes() const { return sqlite3_changes64(db_); }
 
 std::int64_t Database::LastInsertRowId() const { return sqlite3_last_insert_rowid(db_); }
 
+StoreError::Kind KindOf(int rc) {
+  switch (rc & 0xff) {  // the primary code of an extended one
+    case SQLITE_FULL:
+    case SQLITE_IOERR:
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+    case SQLITE_NOMEM:
+    case SQLITE_READONLY:
+    case SQLITE_CANTOPEN:
+    case SQLITE_PROTOCOL:
+      return StoreError::Kind::kTransient;
+    default:
+      return StoreError::Kind::kPermanent;
+  }
+}
+
 void Database::Fail(std::string_view what, int rc) const {
   std::string message = db_ != nullptr ? sqlite3_errmsg(db_) : sqlite3_errstr(rc);
   throw StoreError("store '" + label_ + "': " + std::string(what) + ": " + message + " (" +
-                   sqlite3_errstr(rc) + ", code " + std::to_string(rc) + ")");
+                       sqlite3_errstr(rc) + ", code " + std::to_string(rc) + ")",
+                   KindOf(rc));
 }
 
 Statement::Statement(const Database& db, std::string_view sql) : db_(db), sql_(sql) {

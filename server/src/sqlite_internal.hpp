@@ -14,6 +14,10 @@
 
 namespace attractor::server::internal {
 
+// How a SQLite result code is classified (StoreError::Kind): disk full, I/O, busy, locked, no
+// memory, read-only and cannot-open are transient.
+StoreError::Kind KindOf(int rc);
+
 class Database {
  public:
   // Opens (creating) the file read-write. `label` names the store in error messages.

@@ -61,6 +61,7 @@ json StatusService::Json() const {
       recent.push_back(json{{"skill", t.skill},
                             {"version", t.version},
                             {"batch", t.batch},
+                            {"batches", t.batches},
                             {"validate_s", t.validate_s},
                             {"persist_s", t.persist_s},
                             {"queued_s", t.queued_s},
@@ -77,10 +78,14 @@ json StatusService::Json() const {
                 {"batches_accepted", k.batches_accepted},
                 {"batches_duplicate", k.batches_duplicate},
                 {"batches_rejected", k.batches_rejected},
+                {"batches_unavailable", k.batches_unavailable},
                 {"models_published", k.models_published},
                 {"models_failed", k.models_failed},
                 {"admin_requests", k.admin_requests},
                 {"last_error", d.last_error},
+                {"condition", d.condition},
+                {"condition_since",
+                 d.condition_since_ms ? json(FormatTime(d.condition_since_ms)) : json(nullptr)},
                 {"skills", std::move(skills)}};
   });
 }
@@ -128,6 +133,10 @@ void StatusService::Write() {
     s.admin_requests = counters.admin_requests;
     s.last_error = dds::DupString(d.last_error);
     s.last_error_at = d.last_error_ms ? dds::ToWireTime(d.last_error_ms) : attractor_msg_Time{};
+    s.batches_unavailable = counters.batches_unavailable;
+    s.condition = dds::DupString(d.condition);
+    s.condition_since =
+        d.condition_since_ms ? dds::ToWireTime(d.condition_since_ms) : attractor_msg_Time{};
     writer_.Write(s);
     return 0;
   });

@@ -412,12 +412,19 @@ std::string_view ToString(VersionStatus status) {
   return "unknown";
 }
 
+bool IsTransient(const std::exception& e) {
+  const auto* store_error = dynamic_cast<const StoreError*>(&e);
+  return store_error != nullptr && store_error->transient();
+}
+
 std::string_view ToString(InsertOutcome outcome) {
   switch (outcome) {
     case InsertOutcome::kInserted:
       return "inserted";
     case InsertOutcome::kDuplicate:
       return "duplicate";
+    case InsertOutcome::kConflict:
+      return "conflict";
   }
   return "unknown";
 }
@@ -532,13 +539,17 @@ InsertBatchResult Store::InsertBatch(std::string_view skill, const BatchKey& key
     result.status = BatchStatus::kQueued;
   } else {
     Statement s(d.db,
-                "SELECT id, status, model_version FROM batches"
+                "SELECT id, status, model_version, payload = ?5 FROM batches"
                 " WHERE skill = ?1 AND robot = ?2 AND epoch = ?3 AND sequence = ?4");
-    s.BindText(1, skill).BindText(2, key.robot).BindInt64(3, key.epoch).BindInt64(4, key.sequence);
+    s.BindText(1, skill)
+        .BindText(2, key.robot)
+        .BindInt64(3, key.epoch)
+        .BindInt64(4, key.sequence)
+        .BindBlob(5, payload);
     if (s.Step() != StepResult::kRow) {
       throw StoreError("store '" + d.db.label() + "': batch insert neither inserted nor found");
     }
-    result.outcome = InsertOutcome::kDuplicate;
+    result.outcome = s.ColumnInt64(3) != 0 ? InsertOutcome::kDuplicate : InsertOutcome::kConflict;
     result.batch_id = s.ColumnInt64(0);
     result.status = ParseBatchStatus(d.db, s.ColumnText(1));
     result.model_version = s.ColumnOptionalInt64(2);
@@ -563,6 +574,27 @@ std::vector<BatchRecord> Store::PendingBatches(std::string_view skill) const {
   std::lock_guard lock(d.mutex);
   RequireSkill(d.db, skill);
   return LoadBatches(d.db, skill, /*queued_only=*/true);
+}
+
+std::vector<BatchRecord> Store::PendingBatches(std::string_view skill, std::size_t max_batches,
+                                               std::int64_t max_bytes) const {
+  ATTRACTOR_THROW_UNLESS(max_batches >= 1, "PendingBatches max_batches = 0: must be >= 1");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(d.db, skill);
+  Statement s(d.db, std::string("SELECT ") + kBatchColumns +
+                        " FROM batches WHERE skill = ?1 AND status = 'queued' ORDER BY id"
+                        " LIMIT ?2");
+  s.BindText(1, skill).BindInt64(2, static_cast<std::int64_t>(max_batches));
+  std::vector<BatchRecord> batches;
+  std::int64_t bytes = 0;
+  while (s.Step() == StepResult::kRow) {
+    BatchRecord b = ReadBatch(d.db, s);
+    bytes += static_cast<std::int64_t>(b.payload.size());
+    if (!batches.empty() && bytes > max_bytes) break;  // rows after this one are never read
+    batches.push_back(std::move(b));
+  }
+  return batches;
 }
 
 std::vector<BatchRecord> Store::ListBatches(std::string_view skill) const {

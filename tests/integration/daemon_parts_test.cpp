@@ -12,7 +12,12 @@
 #include "batch_check.hpp"
 #include "daemon_peer.hpp"
 #include "learner.hpp"
+#include "learning.hpp"
+#include "publisher.hpp"
+#include "registry.hpp"
 #include "scheduler.hpp"
+#include "small_fs.hpp"
+#include "versions.hpp"
 
 namespace attractor::testing {
 namespace {
@@ -130,7 +135,7 @@ TEST(Scheduler, RunsEachSkillOnOneWorkerAtATimeAndJobsAfterItsBatches) {
     max_busy = std::max(max_busy, ++busy[skill]);
     log.push_back("learn " + skill);
     --busy[skill];
-    return true;
+    return server::LearnProgress::kDone;
   };
   hooks.run_job = [&](const std::string& skill, server::SkillJob job) {
     {
@@ -162,6 +167,146 @@ TEST(Scheduler, RunsEachSkillOnOneWorkerAtATimeAndJobsAfterItsBatches) {
   }
   EXPECT_EQ(jobs, (std::vector<std::string>{"job a 0", "job a 1", "job a 2"}));
   EXPECT_EQ(log.front(), "learn a");
+}
+
+TEST(Scheduler, RetriesATransientFailureAfterABackoffByItself) {
+  std::mutex mu;
+  std::condition_variable cv;
+  int calls = 0;
+  server::Scheduler::Hooks hooks;
+  hooks.learn_queued = [&](const std::string&) {
+    std::lock_guard lock(mu);
+    ++calls;
+    cv.notify_all();
+    return calls < 4 ? server::LearnProgress::kRetryLater : server::LearnProgress::kDone;
+  };
+  hooks.run_job = [](const std::string&, server::SkillJob) {};
+  server::Scheduler s(
+      1, hooks, server::RetryPolicy{std::chrono::milliseconds(1), std::chrono::milliseconds(4)});
+  s.Start();
+  s.Wake("a");  // one wake; the three retries come from the backoff alone
+  {
+    std::unique_lock lock(mu);
+    ASSERT_TRUE(cv.wait_for(lock, std::chrono::seconds(30), [&] { return calls == 4; }));
+  }
+  s.Stop();
+  s.Join();
+  EXPECT_EQ(calls, 4);
+  EXPECT_EQ(s.retrying(), 0u);
+}
+
+// ---- Learning: backlogs as one version, bad batches alone, transient failures retried ----
+
+// The learning part with its store, registry, version writer and publisher, in this process.
+class LearningParts {
+ public:
+  explicit LearningParts(const std::filesystem::path& store_path)
+      : store_(server::Store::Open(store_path)),
+        participant_((UseLoopbackConfig(), UniqueTestDomain())),
+        topic_(participant_),
+        writer_(participant_, topic_),
+        registry_(signal_),
+        publisher_(store_, writer_, registry_),
+        versions_(store_, registry_, publisher_),
+        learning_(config_, store_, registry_, versions_, [] { return false; }) {}
+
+  void Insert(const std::string& skill, const core::Demonstrations& demos, int sequence) {
+    core::DemonstrationBatch batch;
+    batch.skill = skill;
+    batch.id = core::BatchId{"robot-1", 7, static_cast<std::uint64_t>(sequence)};
+    batch.demonstrations = demos;
+    ASSERT_EQ(
+        store_.InsertBatch(skill, {"robot-1", 7, sequence}, core::SerializeDemonstrations(batch))
+            .outcome,
+        server::InsertOutcome::kInserted);
+    registry_.SetQueued(skill, registry_.QueueDepth(skill) + 1);
+  }
+  /// Sequence number -> (status, version) of every batch of the skill.
+  std::map<std::int64_t, std::pair<server::BatchStatus, std::int64_t>> Batches(
+      const std::string& skill) {
+    std::map<std::int64_t, std::pair<server::BatchStatus, std::int64_t>> out;
+    for (const server::BatchRecord& b : store_.ListBatches(skill)) {
+      out[b.key.sequence] = {b.status, b.model_version.value_or(0)};
+    }
+    return out;
+  }
+
+  server::Store& store() { return store_; }
+  server::Learning& learning() { return learning_; }
+  server::SkillRegistry& registry() { return registry_; }
+
+ private:
+  server::DaemonConfig config_;
+  server::Store store_;
+  dds::Participant participant_;
+  dds::Topic<attractor_msg_Model> topic_;
+  dds::Writer<attractor_msg_Model> writer_;
+  server::StatusSignal signal_;
+  server::SkillRegistry registry_;
+  server::Publisher publisher_;
+  server::VersionWriter versions_;
+  server::Learning learning_;
+};
+
+TEST(Learning, ABacklogBecomesOneVersionAndABadBatchFailsAlone) {
+  const std::string dir = MakeTempDir("learning_backlog");
+  LearningParts parts(std::filesystem::path(dir) / "store.db");
+  parts.Insert("reach", MakeMotion(3, 1), 1);
+  ASSERT_EQ(parts.learning().LearnQueued("reach"), server::LearnProgress::kDone);
+  ASSERT_EQ(parts.store().ListVersions("reach").size(), 1u);
+
+  // Four queued batches: one update, one version, all four learned by it.
+  for (int i = 2; i <= 5; ++i) parts.Insert("reach", MakeMotion(1, 10 + i, 10), i);
+  ASSERT_EQ(parts.learning().LearnQueued("reach"), server::LearnProgress::kDone);
+  const std::vector<server::ModelVersionInfo> versions = parts.store().ListVersions("reach");
+  ASSERT_EQ(versions.size(), 2u);
+  EXPECT_EQ(versions[1].status, server::VersionStatus::kOk);
+  for (int i = 2; i <= 5; ++i) {
+    EXPECT_EQ(parts.Batches("reach")[i],
+              std::make_pair(server::BatchStatus::kLearned, std::int64_t{2}))
+        << "batch " << i;
+  }
+  EXPECT_EQ(parts.registry().QueueDepth("reach"), 0u);
+  const std::optional<server::ModelVersion> v2 = parts.store().GetVersion("reach", 2);
+  EXPECT_THAT(core::ParseModel(v2->payload).metadata.notes, HasSubstr("4 batches"));
+
+  // good, bad (another attractor), good: the bad one fails alone, the good ones are learned.
+  parts.Insert("reach", MakeMotion(1, 20, 10), 6);
+  parts.Insert("reach", MakeMotion(1, 21, 20, 150, Eigen::Vector2d(60.0, 60.0)), 7);
+  parts.Insert("reach", MakeMotion(1, 22, 30), 8);
+  ASSERT_EQ(parts.learning().LearnQueued("reach"), server::LearnProgress::kDone);
+  auto batches = parts.Batches("reach");
+  EXPECT_EQ(batches[6].first, server::BatchStatus::kLearned);
+  EXPECT_EQ(batches[7].first, server::BatchStatus::kFailed);
+  EXPECT_EQ(batches[8].first, server::BatchStatus::kLearned);
+  EXPECT_EQ(parts.store().Counts("reach").batches_queued, 0);
+  EXPECT_EQ(parts.registry().QueueDepth("reach"), 0u);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Learning, AFullDiskLeavesTheBatchQueuedAndLearningResumesWhenSpaceIsBack) {
+  std::string why;
+  const auto small = SmallFilesystem::Make(4 << 20, &why);
+  if (!small) GTEST_SKIP() << "cannot make a small filesystem: " << why;
+  LearningParts parts(small->dir() / "store.db");
+  parts.Insert("reach", MakeMotion(3, 1), 1);
+  ASSERT_GT(small->Fill(), 0u);
+  EXPECT_EQ(parts.learning().LearnQueued("reach"), server::LearnProgress::kRetryLater);
+  EXPECT_EQ(parts.store().Counts("reach").batches_queued, 1);
+  EXPECT_EQ(parts.store().Counts("reach").batches_failed, 0);
+  EXPECT_TRUE(parts.store().ListVersions("reach").empty());
+  EXPECT_THAT(parts.registry().condition(), HasSubstr("storage: learning reach"));
+  EXPECT_EQ(parts.registry().QueueDepth("reach"), 1u);
+  // Still full: still queued, never failed.
+  EXPECT_EQ(parts.learning().LearnQueued("reach"), server::LearnProgress::kRetryLater);
+  EXPECT_EQ(parts.store().Counts("reach").batches_failed, 0);
+
+  small->Free();
+  EXPECT_EQ(parts.learning().LearnQueued("reach"), server::LearnProgress::kDone);
+  EXPECT_EQ(parts.Batches("reach")[1],
+            std::make_pair(server::BatchStatus::kLearned, std::int64_t{1}));
+  EXPECT_EQ(parts.registry().condition(), "");
+  EXPECT_EQ(parts.registry().QueueDepth("reach"), 0u);
 }
 
 // ---- The daemon as a library in this process ----
@@ -208,6 +353,63 @@ TEST(InProcessDaemon, LearnsAPublishedVersionAndStopsCleanly) {
     daemon.Wait();
   }
   std::filesystem::remove_all(dir);
+}
+
+// A full disk at ingest: the robot hears UNAVAILABLE with the reason (not silence), status shows
+// the condition, and the same batch re-sent once there is space is accepted and learned. The
+// same id with other content is a conflict; the first content is kept.
+TEST(InProcessDaemon, AFullDiskAnswersUnavailableAndOtherContentUnderAnIdIsAConflict) {
+  std::string why;
+  const auto small = SmallFilesystem::Make(8 << 20, &why);
+  if (!small) GTEST_SKIP() << "cannot make a small filesystem: " << why;
+  UseLoopbackConfig();
+  const dds_domainid_t domain = UniqueTestDomain();
+  server::DaemonConfig config;
+  config.data_dir = small->dir();
+  config.domain = static_cast<int>(domain);
+  config.daemon_id = "fulldisk";
+  config.log_level = "warn";
+  server::Daemon daemon(config);
+  daemon.Start();
+  Peer peer(domain);
+  ASSERT_TRUE(peer.WaitForDaemon("fulldisk"));
+  auto models = peer.NewModelReader();
+  auto first = WireBatch("reach", MakeMotion(3, 5), 1);
+  ASSERT_EQ(peer.Submit(first.get())->status, attractor_msg_BATCH_STATUS_ACCEPTED);
+  ASSERT_TRUE(WaitForModel(peer.participant(), *models, "reach", 1).has_value());
+
+  // Same id, other content: rejected as a conflict, and the stored batch is unchanged.
+  auto other = WireBatch("reach", MakeMotion(3, 6), 1);
+  const auto conflict = peer.Submit(other.get());
+  ASSERT_TRUE(conflict.has_value());
+  EXPECT_EQ(conflict->status, attractor_msg_BATCH_STATUS_REJECTED);
+  EXPECT_THAT(conflict->reason, HasSubstr("batch robot-1/7/1 already stored with other content"));
+  EXPECT_EQ(peer.Submit(first.get())->status, attractor_msg_BATCH_STATUS_DUPLICATE);
+
+  ASSERT_GT(small->Fill(), 0u);
+  auto second = WireBatch("reach", MakeMotion(2, 7, 10), 2);
+  const auto unavailable = peer.Submit(second.get());
+  ASSERT_TRUE(unavailable.has_value());
+  EXPECT_EQ(unavailable->status, attractor_msg_BATCH_STATUS_UNAVAILABLE);
+  EXPECT_THAT(unavailable->reason, HasSubstr("not stored, re-send later"));
+  EXPECT_THAT(unavailable->reason, HasSubstr("full"));
+  EXPECT_GE(daemon.counters().batches_unavailable, 1u);
+  const auto status = peer.Admin(attractor_msg_ADMIN_VERB_STATUS);
+  ASSERT_TRUE(status.has_value());
+  EXPECT_THAT(status->payload.value("condition", ""), HasSubstr("storage: cannot store batches"));
+  EXPECT_TRUE(status->payload["condition_since"].is_string()) << status->payload.dump();
+
+  small->Free();
+  const auto accepted = peer.Submit(second.get());
+  ASSERT_TRUE(accepted.has_value());
+  EXPECT_EQ(accepted->status, attractor_msg_BATCH_STATUS_ACCEPTED) << accepted->reason;
+  ASSERT_TRUE(WaitForModel(peer.participant(), *models, "reach", 2).has_value());
+  const auto after = peer.Admin(attractor_msg_ADMIN_VERB_STATUS);
+  ASSERT_TRUE(after.has_value());
+  EXPECT_EQ(after->payload.value("condition", "?"), "");
+  EXPECT_EQ(after->payload.value("batches_accepted", 0), 2);
+  daemon.Stop();
+  daemon.Wait();
 }
 
 }  // namespace

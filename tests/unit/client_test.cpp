@@ -781,6 +781,35 @@ TEST_F(ClientTest, RejectedBatchCarriesTheReasonAndLeavesTheOutbox) {
   EXPECT_TRUE(OutboxFiles(outbox).empty());  // answered: nothing left to re-send
 }
 
+// UNAVAILABLE is not final: re-sent until accepted, and the outbox copy is kept meanwhile.
+TEST_F(ClientTest, UnavailableIsResentUntilAcceptedAndReportedWhenItLasts) {
+  const fs::path outbox = TestDir();
+  BatchPublisherOptions options = PublisherOptions();
+  options.outbox_dir = outbox;
+  BatchPublisher publisher(participant_, options);
+  {
+    Responder daemon(domain_, [](const core::DemonstrationBatch&, int copy) {
+      return std::optional<Answer>(copy < 3 ? Answer{attractor_msg_BATCH_STATUS_UNAVAILABLE,
+                                                     "not stored, re-send later: disk is full", 0}
+                                            : Answer{attractor_msg_BATCH_STATUS_ACCEPTED, "", 0});
+    });
+    const AckResult result = publisher.Submit("reach", SmallDemos(4), kTimeout);
+    EXPECT_EQ(result.status, AckStatus::kAccepted) << result.reason;
+    EXPECT_GE(result.sends, 3);
+    EXPECT_TRUE(OutboxFiles(outbox).empty());
+  }
+
+  // A daemon that stays unable: kUnavailable with its reason, the batch kept in the outbox.
+  Responder full(domain_, Always(attractor_msg_BATCH_STATUS_UNAVAILABLE, "disk is full"));
+  const AckResult lasting = publisher.Submit("grasp", SmallDemos(5), 400ms);
+  EXPECT_EQ(lasting.status, AckStatus::kUnavailable);
+  EXPECT_THAT(lasting.reason, HasSubstr("could not store it until the timeout"));
+  EXPECT_THAT(lasting.reason, HasSubstr("disk is full"));
+  EXPECT_THAT(lasting.reason, HasSubstr("kept in the outbox"));
+  EXPECT_EQ(OutboxFiles(outbox).size(), 1u);
+  EXPECT_EQ(ToString(AckStatus::kUnavailable), "unavailable");
+}
+
 TEST_F(ClientTest, DuplicateOfAFirstSendIsReportedAsDuplicate) {
   Responder daemon(domain_, Always(attractor_msg_BATCH_STATUS_DUPLICATE, "seen before"));
   BatchPublisher publisher(participant_, PublisherOptions());

@@ -1,6 +1,8 @@
 // The daemon's embedded store: idempotent batches, versions and the active alias, durability
 // across reopen and kill -9, cascading delete, concurrency, and rejection of foreign files.
 
+#include "attractor/server/store.hpp"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -19,7 +21,7 @@
 #include <vector>
 
 #include "attractor/core/error.hpp"
-#include "attractor/server/store.hpp"
+#include "small_fs.hpp"
 
 namespace attractor::server {
 namespace {
@@ -76,8 +78,8 @@ class StoreTest : public ::testing::Test {
  protected:
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() / ("attractor_store_test_" + std::to_string(::getpid()) +
-                                        "_" + info->name());
+    dir_ = fs::temp_directory_path() /
+           ("attractor_store_test_" + std::to_string(::getpid()) + "_" + info->name());
     fs::remove_all(dir_);
     path_ = dir_ / "nested" / "folder" / "store.db";
   }
@@ -86,6 +88,76 @@ class StoreTest : public ::testing::Test {
   fs::path dir_;
   fs::path path_;
 };
+
+TEST_F(StoreTest, PendingBatchesWithinLimitsReadsTheOldestOnly) {
+  Store store = Store::Open(path_);
+  for (int i = 0; i < 5; ++i) {
+    store.InsertBatch("s", {"r", 1, i}, std::string(100, static_cast<char>('a' + i)));
+  }
+  const auto ids = [](const std::vector<BatchRecord>& batches) {
+    std::vector<std::int64_t> out;
+    for (const BatchRecord& b : batches) out.push_back(b.key.sequence);
+    return out;
+  };
+  EXPECT_EQ(ids(store.PendingBatches("s", 3, 1 << 20)), (std::vector<std::int64_t>{0, 1, 2}));
+  EXPECT_EQ(ids(store.PendingBatches("s", 10, 250)), (std::vector<std::int64_t>{0, 1}));
+  // The oldest is returned even when it alone is over the byte budget.
+  EXPECT_EQ(ids(store.PendingBatches("s", 10, 1)), (std::vector<std::int64_t>{0}));
+  EXPECT_EQ(store.PendingBatches("s", 1, 1 << 20)[0].payload, std::string(100, 'a'));
+  EXPECT_EQ(store.PendingBatches("s", 10, 1 << 20).size(), 5u);
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.PendingBatches("s", 0, 1); }),
+              HasSubstr("max_batches = 0: must be >= 1"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.PendingBatches("t", 1, 1); }),
+              HasSubstr("t"));
+}
+
+// On a full filesystem every write fails with a transient StoreError, what was committed stays
+// readable, and writes succeed again once there is space: nothing is lost or marked for good.
+TEST_F(StoreTest, AFullDiskIsATransientErrorAndWritesResumeWhenThereIsSpace) {
+  std::string why;
+  const auto fs_small = testing::SmallFilesystem::Make(2 << 20, &why);
+  if (!fs_small) GTEST_SKIP() << "cannot make a small filesystem: " << why;
+  Store store = Store::Open(fs_small->dir() / "store.db");
+  ASSERT_EQ(store.InsertBatch("s", {"r", 1, 1}, std::string(1000, 'a')).outcome,
+            InsertOutcome::kInserted);
+  ASSERT_GT(fs_small->Fill(), 0u);
+  bool failed = false;
+  int inserted = 0;
+  // The first writes may still fit in pages SQLite has already allocated.
+  for (int i = 2; i < 200 && !failed; ++i) {
+    try {
+      store.InsertBatch("s", {"r", 1, i}, std::string(64 * 1024, 'b'));
+      ++inserted;
+    } catch (const StoreError& e) {
+      failed = true;
+      EXPECT_TRUE(e.transient()) << e.what();
+      EXPECT_TRUE(IsTransient(e));
+      EXPECT_THAT(e.what(), ::testing::AnyOf(HasSubstr("full"), HasSubstr("I/O")));
+    }
+  }
+  ASSERT_TRUE(failed) << inserted << " batches of 64 KiB fitted on a full 2 MiB filesystem";
+  EXPECT_THROW(store.AddModelVersion("s", OkVersion(std::nullopt, std::string(256 * 1024, 'm'))),
+               StoreError);
+  // What was committed is intact.
+  EXPECT_EQ(store.PendingBatches("s").size(), static_cast<std::size_t>(1 + inserted));
+  EXPECT_EQ(store.PendingBatches("s").front().payload, std::string(1000, 'a'));
+  EXPECT_FALSE(store.GetSkill("s")->latest_version.has_value());
+
+  fs_small->Free();
+  EXPECT_EQ(store.InsertBatch("s", {"r", 1, 1000}, std::string(64 * 1024, 'c')).outcome,
+            InsertOutcome::kInserted);
+  NewModelVersion v = OkVersion(std::nullopt, std::string(64 * 1024, 'm'));
+  v.learned_batches = {store.PendingBatches("s").front().id};
+  EXPECT_EQ(store.AddModelVersion("s", v).info.version, 1);
+  EXPECT_EQ(store.Counts().batches_learned, 1);
+}
+
+TEST(StoreErrorTest, KindsOfErrors) {
+  EXPECT_FALSE(StoreError("x").transient());
+  EXPECT_TRUE(StoreError("x", StoreError::Kind::kTransient).transient());
+  EXPECT_FALSE(IsTransient(core::InvalidArgument("x")));
+  EXPECT_FALSE(IsTransient(StoreError("x")));
+}
 
 TEST_F(StoreTest, OpenCreatesFileAndFolders) {
   ASSERT_FALSE(fs::exists(path_.parent_path()));
@@ -104,9 +176,13 @@ TEST_F(StoreTest, InvalidOptionsAndArgumentsAreRejected) {
   EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { Store::Open(path_, options); }),
               HasSubstr("StoreOptions.busy_timeout_ms = -1: must be >= 0"));
   Store store = Store::Open(path_);
-  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.InsertBatch("", {"r", 0, 0}, ""); }),
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] {
+                store.InsertBatch("", {"r", 0, 0}, "");
+              }),
               HasSubstr("skill = '': must not be empty"));
-  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.InsertBatch("s", {"", 0, 0}, ""); }),
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] {
+                store.InsertBatch("s", {"", 0, 0}, "");
+              }),
               HasSubstr("BatchKey.robot = '': must not be empty"));
   NewModelVersion v = OkVersion(std::nullopt, "m");
   v.k = -1;
@@ -140,9 +216,16 @@ TEST_F(StoreTest, DuplicateBatchIsDetectedAndNotOverwritten) {
   const InsertBatchResult first = store.InsertBatch("reach", key, std::string("first\0x", 7));
   EXPECT_EQ(first.outcome, InsertOutcome::kInserted);
   EXPECT_EQ(first.status, BatchStatus::kQueued);
-  const InsertBatchResult again = store.InsertBatch("reach", key, "second payload");
+  const InsertBatchResult again = store.InsertBatch("reach", key, std::string("first\0x", 7));
   EXPECT_EQ(again.outcome, InsertOutcome::kDuplicate);
   EXPECT_EQ(again.batch_id, first.batch_id);
+  // The same key with other content is a conflict, and the first content is kept.
+  const InsertBatchResult other = store.InsertBatch("reach", key, "second payload");
+  EXPECT_EQ(other.outcome, InsertOutcome::kConflict);
+  EXPECT_EQ(other.batch_id, first.batch_id);
+  EXPECT_EQ(other.status, BatchStatus::kQueued);
+  EXPECT_EQ(store.InsertBatch("reach", key, std::string("first\0", 6)).outcome,
+            InsertOutcome::kConflict);  // a prefix is other content
 
   const std::optional<BatchRecord> stored = store.FindBatch("reach", key);
   ASSERT_TRUE(stored.has_value());
@@ -167,10 +250,14 @@ TEST_F(StoreTest, DuplicateBatchIsDetectedAndNotOverwritten) {
     n.learned_batches = {first.batch_id};
     return n;
   }());
-  const InsertBatchResult late = store.InsertBatch("reach", key, "third");
+  const InsertBatchResult late = store.InsertBatch("reach", key, std::string("first\0x", 7));
   EXPECT_EQ(late.outcome, InsertOutcome::kDuplicate);
   EXPECT_EQ(late.status, BatchStatus::kLearned);
   EXPECT_EQ(late.model_version, v.info.version);
+  const InsertBatchResult late_other = store.InsertBatch("reach", key, "third");
+  EXPECT_EQ(late_other.outcome, InsertOutcome::kConflict);
+  EXPECT_EQ(late_other.status, BatchStatus::kLearned);
+  EXPECT_EQ(late_other.model_version, v.info.version);
 }
 
 TEST_F(StoreTest, PendingBatchesInArrivalOrderAndMarking) {
@@ -272,9 +359,9 @@ TEST_F(StoreTest, VersionsIncreaseWithParentsAndLearnerState) {
 
   // A missing parent, a learned batch of another skill or one already learned: rejected, and
   // the version number is not consumed.
-  EXPECT_THAT(ThrownMessage<core::InvalidArgument>(
-                  [&] { store.AddModelVersion("s", OkVersion(9, "x")); }),
-              HasSubstr("parent_version = 9: skill 's' has no such version"));
+  EXPECT_THAT(
+      ThrownMessage<core::InvalidArgument>([&] { store.AddModelVersion("s", OkVersion(9, "x")); }),
+      HasSubstr("parent_version = 9: skill 's' has no such version"));
   const std::int64_t tb = store.InsertBatch("t", {"r", 0, 1}, "t").batch_id;
   NewModelVersion wrong = OkVersion(3, "x");
   wrong.learned_batches = {tb};
@@ -397,7 +484,8 @@ TEST_F(StoreTest, ReopenSeesEverything) {
   EXPECT_EQ(store.PendingBatches("s")[0].payload, "b1");
   EXPECT_EQ(store.GetVersion("s", 2)->payload, "model-2");
   EXPECT_EQ(store.GetLearnerState("s", 1), "state");
-  EXPECT_EQ(store.InsertBatch("s", {"r", 1, 2}, "again").outcome, InsertOutcome::kDuplicate);
+  EXPECT_EQ(store.InsertBatch("s", {"r", 1, 2}, "b2").outcome, InsertOutcome::kDuplicate);
+  EXPECT_EQ(store.InsertBatch("s", {"r", 1, 2}, "again").outcome, InsertOutcome::kConflict);
   // Numbering continues where it stopped.
   EXPECT_EQ(store.AddModelVersion("s", OkVersion(2, "model-3")).info.version, 3);
 }
@@ -448,7 +536,8 @@ TEST_F(StoreTest, AcknowledgedBatchesSurviveKill9) {
     EXPECT_EQ(batches[i].key.sequence, static_cast<std::int64_t>(i));
     EXPECT_EQ(batches[i].payload, "payload-" + std::to_string(i));
   }
-  EXPECT_EQ(store.InsertBatch("s", {"robot", 1, 0}, "x").outcome, InsertOutcome::kDuplicate);
+  EXPECT_EQ(store.InsertBatch("s", {"robot", 1, 0}, "payload-0").outcome,
+            InsertOutcome::kDuplicate);
 }
 
 TEST_F(StoreTest, DeleteSkillCascades) {
@@ -533,7 +622,7 @@ TEST_F(StoreTest, DamagedPageIsRejected) {
   Patch(path_, 2 * 4096, std::string(4096, '\xAB'));  // page 3: a b-tree page
   const std::string message = ThrownMessage<StoreError>([&] { Store::Open(path_); });
   EXPECT_THAT(message, HasSubstr(path_.string()));
-  EXPECT_THAT(message, testing::AnyOf(HasSubstr("integrity check"), HasSubstr("malformed")));
+  EXPECT_THAT(message, ::testing::AnyOf(HasSubstr("integrity check"), HasSubstr("malformed")));
 }
 
 TEST_F(StoreTest, ForeignDatabaseAndNewerSchemaAreRejected) {
@@ -563,6 +652,7 @@ TEST_F(StoreTest, MovedStoreKeepsWorking) {
   Store b = std::move(a);
   EXPECT_EQ(b.Counts().batches_queued, 1);
   EXPECT_EQ(ToString(InsertOutcome::kDuplicate), "duplicate");
+  EXPECT_EQ(ToString(InsertOutcome::kConflict), "conflict");
   EXPECT_EQ(ToString(BatchStatus::kLearned), "learned");
   EXPECT_EQ(ToString(VersionStatus::kFailed), "failed");
   EXPECT_EQ(ToString(Activation::kPinned), "pinned");

@@ -8,9 +8,10 @@
 /// producer id: robot, epoch, sequence) every resend_interval until an acknowledgement for that
 /// id arrives; the daemon stores a batch once and answers repeats with DUPLICATE. An ack with
 /// DUPLICATE for a batch this publisher has sent more than once means "accepted earlier": it is
-/// reported as kAccepted with `resent` set. With an outbox folder, unacknowledged batches are
-/// also kept on disk (one Protobuf file per batch, written atomically) and re-sent after the
-/// robot restarts (ResendOutbox).
+/// reported as kAccepted with `resent` set. An UNAVAILABLE answer (the daemon cannot store the
+/// batch now) is not final: the batch is re-sent until the timeout. With an outbox folder,
+/// unacknowledged batches are also kept on disk (one Protobuf file per batch, written atomically)
+/// and re-sent after the robot restarts (ResendOutbox).
 
 #include <chrono>
 #include <cstdint>
@@ -29,17 +30,21 @@ enum class AckStatus {
   kDuplicate,  ///< The daemon already had this batch id (sent before by someone).
   kRejected,   ///< Invalid: reason says why (field, value, rule).
   kTimeout,    ///< No acknowledgement within the timeout.
+  /// Until the timeout, the daemon answered that it cannot store the batch now (reason says
+  /// why, e.g. its disk is full). Not final: the batch stays in the outbox and can be re-sent.
+  kUnavailable,
 };
-std::string_view ToString(AckStatus status);  ///< "accepted", "duplicate", "rejected", "timeout"
+/// "accepted", "duplicate", "rejected", "timeout", "unavailable"
+std::string_view ToString(AckStatus status);
 
 struct AckResult {
   AckStatus status = AckStatus::kTimeout;
-  std::string reason;              ///< The daemon's reason ("" when accepted).
+  std::string reason;               ///< The daemon's reason ("" when accepted).
   std::uint64_t model_version = 0;  ///< As in BatchAck (0 = not yet known).
-  int sends = 0;                   ///< How many times the batch was written.
-  bool resent = false;             ///< sends > 1.
+  int sends = 0;                    ///< How many times the batch was written.
+  bool resent = false;              ///< sends > 1.
   core::BatchId id;
-  std::string skill;               ///< The batch's skill.
+  std::string skill;  ///< The batch's skill.
 };
 
 struct BatchPublisherOptions {

@@ -117,7 +117,11 @@ Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch&
 core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
                                   const BatchLimits& limits = {});
 
-/// "robot/epoch/sequence" of a batch or an ack, for logs and messages.
+/// A name as logs and messages show it: names longer than 128 bytes (never valid) are cut, with
+/// their length, so that a hostile name cannot flood a log.
+std::string ShownName(std::string_view name);
+
+/// "skill robot/epoch/sequence" of a batch or an ack, for logs and messages (names as ShownName).
 std::string BatchLabel(std::string_view skill, std::string_view robot, std::uint64_t epoch,
                        std::uint64_t sequence);
 

@@ -16,7 +16,8 @@
 ///   limits: {max_dim, max_trajectories, max_samples_per_trajectory, max_total_samples,
 ///            min_samples}
 ///   learning: {variant: o1|o3, seed, subsample, tau, stability_margin (absent = relative),
-///              relative_stability_margin, attractor_tolerance, workers}
+///              relative_stability_margin, attractor_tolerance, workers,
+///              max_batches_per_version, max_bytes_per_version, clustering}
 
 #include <cstdint>
 #include <filesystem>
@@ -52,6 +53,12 @@ struct LearningConfig {
   double attractor_tolerance = 0.02;
   /// Learning threads (skills are learned in parallel, each skill in batch order). >= 1.
   int workers = 1;
+  /// A skill's backlog is learned as one update: up to this many queued batches (oldest first)
+  /// become one version. 1 = one version per batch. In [1, 10000].
+  int max_batches_per_version = 64;
+  /// ... and no more than this many bytes of stored batch payload per version (the oldest batch
+  /// is always taken), so that what one update loads stays bounded. >= 1.
+  std::int64_t max_bytes_per_version = 64LL << 20;
   /// The clustering of first fits, refits and batch updates: `learning.clustering`, with the
   /// names of core/clustering_options.hpp (those of `attractorctl cluster`). Its seed is `seed`.
   core::ClusteringOptions clustering;

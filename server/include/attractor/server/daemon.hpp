@@ -34,11 +34,13 @@
 
 namespace attractor::server {
 
-/// Where the time went for one learned batch [s].
+/// Where the time went for one learned version [s]; a backlog learned as one update is one
+/// version of several batches (the ingest figures are those of its oldest batch).
 struct VersionTiming {
   std::string skill;
   std::int64_t version = 0;  ///< 0 when no version was stored (the batch failed).
-  std::string batch;         ///< dds::BatchLabel of the batch.
+  std::string batch;         ///< dds::BatchLabel of the (oldest) batch, "(+N more)" for a group.
+  int batches = 1;           ///< How many batches the version learned.
   double validate_s = 0.0;   ///< Ingest: FromWire + skill checks.
   double persist_s = 0.0;    ///< Ingest: the InsertBatch transaction.
   double queued_s = 0.0;     ///< From the ack to the start of learning.
@@ -51,6 +53,8 @@ struct DaemonCounters {
   std::uint64_t batches_accepted = 0;
   std::uint64_t batches_duplicate = 0;
   std::uint64_t batches_rejected = 0;
+  /// Valid batches answered UNAVAILABLE because the store could not take them (e.g. disk full).
+  std::uint64_t batches_unavailable = 0;
   std::uint64_t models_published = 0;
   std::uint64_t models_failed = 0;
   std::uint64_t admin_requests = 0;

@@ -24,6 +24,7 @@
 ///
 /// Times are Unix time in milliseconds (system clock) assigned by the store.
 
+#include <cstddef>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
@@ -42,8 +43,23 @@ using Bytes = std::string;
 /// A storage failure: the message names the store file, the operation and SQLite's reason.
 class StoreError : public core::Error {
  public:
-  using core::Error::Error;
+  /// Transient failures are conditions of the machine, not of the data: the disk or the
+  /// filesystem is full, an I/O error, a lock held past the busy timeout, no memory, a store
+  /// that became read-only. The same call may succeed once the cause is gone, so callers retry
+  /// them (with backoff) and never turn the work into a permanent failure.
+  enum class Kind { kPermanent, kTransient };
+
+  explicit StoreError(const std::string& what, Kind kind = Kind::kPermanent)
+      : core::Error(what), kind_(kind) {}
+  Kind kind() const { return kind_; }
+  bool transient() const { return kind_ == Kind::kTransient; }
+
+ private:
+  Kind kind_;
 };
+
+/// Whether `e` is a transient store failure (a StoreError of kind kTransient).
+bool IsTransient(const std::exception& e);
 
 /// Where a batch is in the learning pipeline.
 enum class BatchStatus {
@@ -62,6 +78,8 @@ enum class VersionStatus {
 enum class InsertOutcome {
   kInserted,   ///< New batch, committed.
   kDuplicate,  ///< (skill, robot, epoch, sequence) was already stored; nothing changed.
+  /// The key was already stored with another payload; the first one is kept, nothing changed.
+  kConflict,
 };
 
 /// Result of DeleteSkill.
@@ -97,12 +115,12 @@ struct BatchRecord {
   std::int64_t received_at_ms = 0;  ///< When it was first stored.
   Bytes payload;
   BatchStatus status = BatchStatus::kQueued;
-  std::string error;                         ///< Empty unless kFailed.
+  std::string error;                          ///< Empty unless kFailed.
   std::optional<std::int64_t> model_version;  ///< The version that learned (or failed on) it.
 };
 
-/// Result of InsertBatch. For a duplicate, status and model_version are those of the batch
-/// already stored, so that the re-sent batch can be acknowledged as the first one was.
+/// Result of InsertBatch. For a duplicate or a conflict, status and model_version are those of
+/// the batch already stored, so that the re-sent batch can be acknowledged as the first one was.
 struct InsertBatchResult {
   InsertOutcome outcome = InsertOutcome::kInserted;
   std::int64_t batch_id = 0;  ///< BatchRecord::id of the stored batch.
@@ -219,7 +237,8 @@ class Store {
   // ---- Batches ---------------------------------------------------------------------------
 
   /// Stores a batch (creating the skill on its first batch) in one transaction and returns after
-  /// the commit, or reports kDuplicate, leaving the stored batch (payload included) untouched.
+  /// the commit, or reports kDuplicate (same key, same payload) or kConflict (same key, other
+  /// payload), leaving the stored batch (payload included) untouched.
   /// @throws core::InvalidArgument for an empty skill or robot.
   InsertBatchResult InsertBatch(std::string_view skill, const BatchKey& key, const Bytes& payload);
 
@@ -229,6 +248,13 @@ class Store {
   /// The skill's queued batches, in arrival order.
   /// @throws core::InvalidArgument for an unknown skill.
   std::vector<BatchRecord> PendingBatches(std::string_view skill) const;
+
+  /// The skill's oldest queued batches, in arrival order: at most `max_batches` (>= 1), and no
+  /// more than fit in `max_bytes` of payload, except that the oldest is always returned. Later
+  /// batches are not read.
+  /// @throws core::InvalidArgument for an unknown skill or max_batches = 0.
+  std::vector<BatchRecord> PendingBatches(std::string_view skill, std::size_t max_batches,
+                                          std::int64_t max_bytes) const;
 
   /// All of the skill's batches (any status), in arrival order; the input of a full refit.
   /// @throws core::InvalidArgument for an unknown skill.
