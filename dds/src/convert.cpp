@@ -458,6 +458,11 @@ std::string ShownName(std::string_view name) {
   return std::string(name.substr(0, kShown)) + "...(" + std::to_string(name.size()) + " bytes)";
 }
 
+std::string EchoName(std::string_view name) {
+  constexpr std::size_t kEchoed = 1024;
+  return std::string(name.substr(0, kEchoed));
+}
+
 std::string BatchLabel(std::string_view skill, std::string_view robot, std::uint64_t epoch,
                        std::uint64_t sequence) {
   return ShownName(skill) + " " + ShownName(robot) + "/" + std::to_string(epoch) + "/" +

@@ -23,14 +23,6 @@ Qos ReliableVolatileKeepAll() {
   return qos;
 }
 
-// Answers: the daemon unregisters each instance after writing it (every (skill, robot) or
-// requester it ever answered would otherwise stay registered), without disposing it.
-Qos Answers() {
-  Qos qos = ReliableVolatileKeepAll();
-  dds_qset_writer_data_lifecycle(qos.get(), false);
-  return qos;
-}
-
 // Latched: the newest sample per instance is kept and given to late joiners. Cyclone sizes the
 // history it replays to late joiners by the durability service history (not by the writer's
 // history), so both are KEEP_LAST 1; dds_test proves a late reader sees only the newest.
@@ -76,7 +68,7 @@ Qos& Qos::operator=(const Qos& other) {
 
 Qos BatchQos() { return ReliableVolatileKeepAll(); }
 
-Qos BatchAckQos() { return Answers(); }
+Qos BatchAckQos() { return ReliableVolatileKeepAll(); }
 
 Qos ModelQos() {
   Qos qos = ReliableLatched();
@@ -92,7 +84,7 @@ Qos ModelKeepAllQos() {
 
 Qos AdminRequestQos() { return ReliableVolatileKeepAll(); }
 
-Qos AdminReplyQos() { return Answers(); }
+Qos AdminReplyQos() { return ReliableVolatileKeepAll(); }
 
 Qos StatusQos() { return ReliableLatched(); }
 

@@ -84,11 +84,11 @@ json AdminService::VersionJson(const ModelVersionInfo& info) {
               {"active", active}};
 }
 
-void AdminService::Reply(const RequestKey& key, ReplyData data) {
+void AdminService::Reply(const RequestKey& key, ReplyData data, bool cache) {
   dds::Message<attractor_msg_AdminReply> reply;
   reply->header.stamp = dds::WireNow();
   reply->header.frame_id = dds::DupString("");
-  reply->requester = dds::DupString(key.first);
+  reply->requester = dds::DupString(dds::EchoName(key.first));
   reply->request_id = key.second;
   reply->status = data.status;
   reply->message = dds::DupString(data.message);
@@ -100,7 +100,7 @@ void AdminService::Reply(const RequestKey& key, ReplyData data) {
         static_cast<std::uint32_t>(data.payload.size());
     reply->payload._release = true;
   }
-  {
+  if (cache) {
     std::lock_guard lock(mu_);
     in_progress_.erase(key);
     if (replies_.emplace(key, data).second) order_.push_back(key);
@@ -110,11 +110,20 @@ void AdminService::Reply(const RequestKey& key, ReplyData data) {
     }
   }
   writer_.Write(reply.get());
-  writer_.Unregister(reply.get());  // as the batch acks: no instance kept per requester
 }
 
 void AdminService::Handle(const Request& request) {
   const RequestKey key{std::string(dds::View(request.requester)), request.request_id};
+  try {
+    dds::ValidateId(key.first, "requester");
+  } catch (const core::InvalidArgument& e) {
+    // Answered (its reader matches on the requester) but neither cached nor logged in full.
+    registry_.CountAdminRequest();
+    spdlog::warn("admin request from {}#{} refused: {}", dds::ShownName(key.first), key.second,
+                 e.what());
+    Reply(key, Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what()), /*cache=*/false);
+    return;
+  }
   std::optional<ReplyData> cached;
   {
     std::lock_guard lock(mu_);
@@ -134,8 +143,9 @@ void AdminService::Handle(const Request& request) {
   }
   registry_.CountAdminRequest();
   spdlog::info("admin {} from {}#{} (skill \"{}\", version {}, variant \"{}\")",
-               VerbName(request.verb), key.first, key.second, dds::View(request.skill),
-               request.version, dds::View(request.variant));
+               VerbName(request.verb), key.first, key.second,
+               dds::ShownName(dds::View(request.skill)), request.version,
+               dds::ShownName(dds::View(request.variant)));
   std::optional<ReplyData> reply;
   try {
     reply = Dispatch(request, key);

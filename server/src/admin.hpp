@@ -74,7 +74,8 @@ class AdminService {
   std::optional<ReplyData> NeedSkill(const std::string& skill);
   ReplyData ActiveJson(const std::string& skill, const std::string& message);
   nlohmann::json VersionJson(const ModelVersionInfo& info);
-  void Reply(const RequestKey& key, ReplyData data);
+  /// Writes the reply; cached (answered again to a repeat) unless `cache` is false.
+  void Reply(const RequestKey& key, ReplyData data, bool cache = true);
 
   const DaemonConfig& config_;
   Store& store_;

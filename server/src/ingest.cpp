@@ -16,17 +16,14 @@ void Ingest::Ack(const Batch& msg, attractor_msg_BatchStatus status, const std::
   dds::Message<attractor_msg_BatchAck> ack;
   ack->header.stamp = dds::WireNow();
   ack->header.frame_id = dds::DupString(dds::View(msg.header.frame_id));
-  ack->skill = dds::DupString(dds::View(msg.skill));
-  ack->robot = dds::DupString(dds::View(msg.robot));
+  ack->skill = dds::DupString(dds::EchoName(dds::View(msg.skill)));
+  ack->robot = dds::DupString(dds::EchoName(dds::View(msg.robot)));
   ack->epoch = msg.epoch;
   ack->sequence_number = msg.sequence_number;
   ack->status = status;
   ack->reason = dds::DupString(reason);
   ack->model_version = model_version;
   acks_.Write(ack.get());
-  // Written samples stay until the reliable readers have them; the instance need not (a flood
-  // of batch ids would otherwise keep one instance per (skill, robot) ever answered).
-  acks_.Unregister(ack.get());
 }
 
 void Ingest::Handle(const Batch& msg) {

@@ -261,6 +261,61 @@ TEST_F(DaemonTest, MalformedBatchesAreRejectedWithTheirReason) {
 // kill -9 right after the acknowledgement: the batch is in the store, and on restart it is
 // learned and published as version 1; a second kill -9 and restart republishes the same version
 // without learning anything again.
+// Resident memory of a process [bytes], from /proc/PID/status (VmRSS).
+std::size_t ResidentBytes(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoul(line.substr(6)) * 1024;  // in kB
+  }
+  return 0;
+}
+
+// A bounded flood of hostile batches, each naming a new 1 MB skill and a new 1 MB robot: every
+// one is answered (rejected, the names cut in the reason), the daemon's memory stays flat and
+// its log does not grow with the names.
+TEST_F(DaemonTest, AFloodOfHostileNamesKeepsMemoryAndTheLogFlat) {
+  StartDaemon({"--log-level", "info"});
+  const auto flood = [&](int from, int to) {
+    for (int i = from; i < to; ++i) {
+      auto msg = WireBatch("reach", MakeMotion(1, 1, 0, 20), static_cast<std::uint64_t>(i));
+      const std::string skill =
+          std::string(1 << 20, static_cast<char>('a' + i % 26)) + std::to_string(i);
+      const std::string robot = "r" + skill;
+      dds_string_free(msg->skill);
+      msg->skill = dds_string_dup(skill.c_str());
+      dds_string_free(msg->robot);
+      msg->robot = dds_string_dup(robot.c_str());
+      peer_->Write(msg.get());
+      // The answer names the batch with its names cut: matched here by epoch and sequence.
+      const auto ack = peer_->WaitForAck(msg->epoch, msg->sequence_number);
+      ASSERT_TRUE(ack.has_value()) << "no answer to hostile batch " << i;
+      EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_REJECTED);
+      EXPECT_THAT(ack->reason, HasSubstr("must have 1..64 characters"));
+      EXPECT_LT(ack->reason.size(), 400u) << "the reason carries the name";
+    }
+  };
+  flood(0, 30);  // warm-up: allocator arenas and DDS buffers reach their working size
+  if (HasFatalFailure()) return;
+  const std::size_t rss_before = ResidentBytes(daemon_->process().pid());
+  const std::size_t log_before = daemon_->Log().size();
+  flood(30, 180);
+  if (HasFatalFailure()) return;
+  const std::size_t rss_after = ResidentBytes(daemon_->process().pid());
+  const std::size_t log_after = daemon_->Log().size();
+  ASSERT_GT(rss_before, 0u);
+  // 150 more names of 2 MB each would be 300 MB if any of them were kept.
+  EXPECT_LT(rss_after, rss_before + (32u << 20))
+      << "RSS " << rss_before / 1e6 << " MB -> " << rss_after / 1e6 << " MB";
+  EXPECT_LT(log_after - log_before, 150u * 1024) << "log grew by " << log_after - log_before;
+  // The daemon still serves.
+  SubmitOk("reach", MakeMotion(2, 3), 1);
+  const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["batches_rejected"], 180);
+  std::fprintf(stderr, "hostile flood: RSS %.1f MB -> %.1f MB over 150 batches, log +%zu bytes\n",
+               rss_before / 1e6, rss_after / 1e6, log_after - log_before);
+}
+
 TEST_F(DaemonTest, KillNineAfterAckThenRestartLosesNothing) {
   StartDaemon();
   auto msg = WireBatch("reach", MakeMotion(3, 1), 1);

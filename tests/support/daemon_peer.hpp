@@ -198,6 +198,22 @@ class Peer {
     return std::nullopt;
   }
 
+  /// Waits for the ack of the batch (epoch, sequence), whatever names it carries.
+  std::optional<AckInfo> WaitForAck(std::uint64_t epoch, std::uint64_t sequence,
+                                    std::chrono::milliseconds timeout = 60s) {
+    const auto deadline = Clock::now() + timeout;
+    while (Clock::now() < deadline) {
+      dds::WaitForData(participant_, ack_reader_, deadline - Clock::now());
+      for (const auto& s : ack_reader_.Take(64)) {
+        if (!s.valid_data() || s.data().epoch != epoch || s.data().sequence_number != sequence)
+          continue;
+        return AckInfo{s.data().status, std::string(dds::View(s.data().reason)),
+                       s.data().model_version};
+      }
+    }
+    return std::nullopt;
+  }
+
   /// Writes a batch once (no waiting for its ack).
   void Write(const attractor_msg_DemonstrationBatch& batch) { batch_writer_.Write(batch); }
 

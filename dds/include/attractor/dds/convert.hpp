@@ -121,6 +121,10 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
 /// their length, so that a hostile name cannot flood a log.
 std::string ShownName(std::string_view name);
 
+/// A name as an answer echoes it: unchanged up to 1024 bytes (every valid name and far more),
+/// else cut, so that an answer to a hostile name is not as large as the name.
+std::string EchoName(std::string_view name);
+
 /// "skill robot/epoch/sequence" of a batch or an ack, for logs and messages (names as ShownName).
 std::string BatchLabel(std::string_view skill, std::string_view robot, std::uint64_t epoch,
                        std::uint64_t sequence);

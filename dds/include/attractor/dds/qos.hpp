@@ -8,11 +8,11 @@
 ///
 /// | topic                      | type               | key             | QoS                                          |
 /// |----------------------------|--------------------|-----------------|----------------------------------------------|
-/// | attractor_batches          | DemonstrationBatch | skill, robot    | RELIABLE, VOLATILE, KEEP_ALL                 |
-/// | attractor_batch_acks       | BatchAck           | skill, robot    | RELIABLE, VOLATILE, KEEP_ALL                 |
+/// | attractor_batches          | DemonstrationBatch | (none)          | RELIABLE, VOLATILE, KEEP_ALL                 |
+/// | attractor_batch_acks       | BatchAck           | (none)          | RELIABLE, VOLATILE, KEEP_ALL                 |
 /// | attractor_models           | Model              | skill           | RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1       |
-/// | attractor_admin_requests   | AdminRequest       | requester       | RELIABLE, VOLATILE, KEEP_ALL                 |
-/// | attractor_admin_replies    | AdminReply         | requester       | RELIABLE, VOLATILE, KEEP_ALL                 |
+/// | attractor_admin_requests   | AdminRequest       | (none)          | RELIABLE, VOLATILE, KEEP_ALL                 |
+/// | attractor_admin_replies    | AdminReply         | (none)          | RELIABLE, VOLATILE, KEEP_ALL                 |
 /// | attractor_status           | DaemonStatus       | daemon_id       | RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1       |
 ///
 /// Topic names use '_' rather than '/': '/' is legal in DDS topic names but some tools (and the
@@ -31,6 +31,10 @@
 ///    does (history is not a matched policy) and still receives the latched version at once.
 ///  - DDS reliability does not survive process restarts: the robot-side outbox re-sends batches
 ///    until acknowledged, and the daemon answers repeats with BATCH_STATUS_DUPLICATE.
+///  - Batches, acks, admin requests and replies are events, not the state of an instance: they
+///    are keyless, so that no writer or reader keeps an instance per name ever used (measured
+///    with Cyclone 0.10: a writer kept every distinct key it wrote, even after unregistering the
+///    instance). Readers match answers by their fields (robot, epoch, sequence; requester, id).
 ///  - A KEEP_ALL writer blocks for at most kMaxBlockingTime when the readers fall behind; then
 ///    Write() throws DdsError with DDS_RETCODE_TIMEOUT.
 // clang-format on
