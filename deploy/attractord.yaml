@@ -16,6 +16,7 @@ limits:                       # ingest: larger batches are rejected before they 
   max_samples_per_trajectory: 1000000
   max_total_samples: 5000000  # per batch
   min_samples: 2              # per trajectory
+  max_components: 1000        # largest K of an imported model
 
 learning:
   variant: o1                 # first fits and refits: o1 (QLF) or o3 (P-QLF, P from the data)

@@ -320,6 +320,9 @@ void BatchLimits::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       max_total_samples >= 1,
       "BatchLimits.max_total_samples = " + std::to_string(max_total_samples) + ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(max_components >= 1 && max_components <= 100000,
+                         "BatchLimits.max_components = " + std::to_string(max_components) +
+                             ": must be in [1, 100000]");
 }
 
 Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch& batch,

@@ -225,7 +225,8 @@ ReplyData AdminService::ListSkills() {
                         {"pinned", info.pinned},
                         {"created_at", FormatTime(info.created_at_ms)},
                         {"batches", c.batches_queued + c.batches_learned + c.batches_failed},
-                        {"queue_depth", registry_.QueueDepth(info.name)}});
+                        {"queue_depth", registry_.QueueDepth(info.name)},
+                        {"quarantined", registry_.QuarantineOf(info.name)}});
   }
   return Ok(std::to_string(list.size()) + " skill(s)", json{{"skills", std::move(list)}});
 }
@@ -372,12 +373,7 @@ std::optional<ReplyData> AdminService::Queue(const Request& request, const std::
                        ": must be >= K = " + std::to_string(model.params.size()) +
                        " (the point count behind the model, for incremental learning)");
     }
-    const SkillFacts facts = registry_.Facts(skill);
-    if (facts.dim && *facts.dim != model.params.dim()) {
-      return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
-                   "payload: dim = " + std::to_string(model.params.dim()) + ": skill \"" + skill +
-                       "\" has dimension " + std::to_string(*facts.dim));
-    }
+    if (auto refused = CheckImport(model, skill)) return refused;
     job.model = std::move(model);
   } else if (auto e = NeedSkill(skill)) {
     return e;
@@ -398,6 +394,52 @@ std::optional<ReplyData> AdminService::Queue(const Request& request, const std::
     }
   }
   scheduler_.Enqueue(skill, std::move(job));
+  return std::nullopt;
+}
+
+// The limits and skill facts that batches meet, applied to a model from outside.
+std::optional<ReplyData> AdminService::CheckImport(const core::ModelFile& model,
+                                                   const std::string& skill) {
+  const dds::BatchLimits& limits = config_.limits;
+  const int dim = model.params.dim();
+  const int k = model.params.size();
+  if (dim > limits.max_dim) {
+    return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                 "payload: dim = " + std::to_string(dim) +
+                     ": must be <= limits.max_dim = " + std::to_string(limits.max_dim));
+  }
+  if (k > limits.max_components) {
+    return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                 "payload: K = " + std::to_string(k) + ": must be <= limits.max_components = " +
+                     std::to_string(limits.max_components));
+  }
+  const SkillFacts facts = registry_.Facts(skill);
+  if (facts.dim && *facts.dim != dim) {
+    return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
+                 "payload: dim = " + std::to_string(dim) + ": skill \"" + skill +
+                     "\" has dimension " + std::to_string(*facts.dim));
+  }
+  if (facts.attractor) {
+    // The batches' rule: within attractor_tolerance of the extent, here the extent of the
+    // model's components and attractor (the region it was learned on).
+    Eigen::VectorXd lo = model.params.attractor, hi = model.params.attractor;
+    for (int i = 0; i < k; ++i) {
+      lo = lo.cwiseMin(model.params.mixture.means[static_cast<std::size_t>(i)]);
+      hi = hi.cwiseMax(model.params.mixture.means[static_cast<std::size_t>(i)]);
+    }
+    const double extent = (hi - lo).norm();
+    const double offset = (model.params.attractor - *facts.attractor).norm();
+    const double limit = config_.learning.attractor_tolerance * extent;
+    if (!(offset <= limit)) {
+      return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
+                   "payload: attractor " + core::FormatVector(model.params.attractor) + " is " +
+                       core::FormatNumber(offset) + " from skill \"" + skill + "\"'s attractor " +
+                       core::FormatVector(*facts.attractor) + ": must be within " +
+                       core::FormatNumber(limit) + " (learning.attractor_tolerance = " +
+                       core::FormatNumber(config_.learning.attractor_tolerance) +
+                       " of the model's extent); delete the skill first to move its attractor");
+    }
+  }
   return std::nullopt;
 }
 
@@ -456,6 +498,7 @@ ReplyData AdminService::Import(const std::string& skill, core::ModelFile model) 
   nv.learner_state = core::SerializeLearnerState(state);
   const AddVersionResult added = versions_.Add(skill, std::move(nv), nullptr);
   registry_.SetFacts(skill, SkillFacts{model.params.dim(), model.params.attractor});
+  registry_.Release(skill);  // the skill has a readable head again
   return Ok(skill + " v" + std::to_string(added.info.version) + " imported (" +
                 std::string(ToString(added.activation)) + ")",
             VersionJson(added.info));

@@ -70,6 +70,8 @@ class AdminService {
   ReplyData Delete(const std::string& skill);
   ReplyData Import(const std::string& skill, core::ModelFile model);
   ReplyData Refit(const std::string& skill, std::optional<core::StabilityVariant> variant);
+  /// The refusal of an imported model that breaks the limits or the skill's facts, if any.
+  std::optional<ReplyData> CheckImport(const core::ModelFile& model, const std::string& skill);
   /// An error reply unless `skill` is a valid name of a stored skill.
   std::optional<ReplyData> NeedSkill(const std::string& skill);
   ReplyData ActiveJson(const std::string& skill, const std::string& message);

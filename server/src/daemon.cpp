@@ -73,6 +73,7 @@ struct Daemon::Impl {
   void Start();
   void Stop();
   void Resume();
+  void ResumeSkill(const SkillInfo& info, std::size_t& resumed, std::vector<std::string>& queued);
 
   DaemonConfig config;
   Store store;
@@ -145,6 +146,22 @@ void Daemon::Impl::Resume() {
   std::vector<std::string> queued;
   const std::vector<SkillInfo> skills = store.ListSkills();
   for (const SkillInfo& info : skills) {
+    try {
+      ResumeSkill(info, resumed, queued);
+    } catch (const std::exception& e) {
+      // One unreadable skill does not stop the others from being served.
+      registry.Quarantine(info.name, std::string("its stored state cannot be read: ") + e.what() +
+                                         " (delete the skill, or import a model, to lift it)");
+    }
+  }
+  for (const std::string& skill : queued) scheduler.Wake(skill);
+  spdlog::info("attractord {} serving domain {}: {} skill(s), {} queued batch(es) resumed",
+               config.daemon_id, config.domain, skills.size(), resumed);
+}
+
+void Daemon::Impl::ResumeSkill(const SkillInfo& info, std::size_t& resumed,
+                               std::vector<std::string>& queued) {
+  {
     SkillFacts facts;
     const std::vector<ModelVersionInfo> versions_list = store.ListVersions(info.name);
     for (auto it = versions_list.rbegin(); it != versions_list.rend(); ++it) {
@@ -158,21 +175,20 @@ void Daemon::Impl::Resume() {
       }
       break;
     }
-    const std::vector<BatchRecord> pending = store.PendingBatches(info.name);
-    if (!facts.dim && !pending.empty()) {
-      const core::DemonstrationBatch first = core::ParseDemonstrations(pending.front().payload);
+    // Only the oldest queued batch is read (for the facts of a skill without a model).
+    const auto depth = static_cast<std::size_t>(store.Counts(info.name).batches_queued);
+    if (!facts.dim && depth > 0) {
+      const std::vector<BatchRecord> oldest = store.PendingBatches(info.name, 1, 1);
+      const core::DemonstrationBatch first = core::ParseDemonstrations(oldest.front().payload);
       facts.dim = first.demonstrations.dim();
       facts.attractor = first.demonstrations.EstimateAttractor();
     }
     registry.SetFacts(info.name, std::move(facts));
-    registry.SetQueued(info.name, static_cast<std::uint32_t>(pending.size()));
-    resumed += pending.size();
-    if (!pending.empty()) queued.push_back(info.name);
+    registry.SetQueued(info.name, static_cast<std::uint32_t>(depth));
+    resumed += depth;
+    if (depth > 0) queued.push_back(info.name);
     publisher.PublishActive(info.name, /*force=*/true);
   }
-  for (const std::string& skill : queued) scheduler.Wake(skill);
-  spdlog::info("attractord {} serving domain {}: {} skill(s), {} queued batch(es) resumed",
-               config.daemon_id, config.domain, skills.size(), resumed);
 }
 
 void Daemon::Impl::Start() {

@@ -31,6 +31,12 @@ void Ingest::Handle(const Batch& msg) {
   const std::string skill(dds::View(msg.skill));
   const std::string label =
       dds::BatchLabel(skill, dds::View(msg.robot), msg.epoch, msg.sequence_number);
+  if (const std::string quarantine = registry_.QuarantineOf(skill); !quarantine.empty()) {
+    registry_.CountUnavailable();
+    Ack(msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
+        "not stored, re-send later: skill \"" + skill + "\" is quarantined: " + quarantine, 0);
+    return;
+  }
   const SkillFacts facts = registry_.Facts(skill);
   BatchVerdict verdict =
       CheckBatch(msg, config_.limits, skill, facts, config_.learning.attractor_tolerance);

@@ -34,6 +34,7 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
   std::size_t group_size = max_group;
   for (;;) {
     if (stopping_()) return LearnProgress::kDone;
+    if (!registry_.QuarantineOf(skill).empty()) return LearnProgress::kDone;
     std::vector<BatchRecord> group;
     try {
       if (!store_.GetSkill(skill)) return LearnProgress::kDone;  // deleted

@@ -135,8 +135,34 @@ void SkillRegistry::Forget(const std::string& skill) {
     std::lock_guard lock(mu_);
     runtime_[skill] = Runtime{};
     data_.skills[skill].queue_depth = 0;
+    data_.skills[skill].quarantine.clear();
   }
   status_.Raise();
+}
+
+void SkillRegistry::Quarantine(const std::string& skill, const std::string& reason) {
+  {
+    std::lock_guard lock(mu_);
+    data_.skills[skill].quarantine = reason;
+  }
+  NoteError("skill " + skill + " quarantined: " + reason);
+}
+
+void SkillRegistry::Release(const std::string& skill) {
+  {
+    std::lock_guard lock(mu_);
+    auto it = data_.skills.find(skill);
+    if (it == data_.skills.end() || it->second.quarantine.empty()) return;
+    it->second.quarantine.clear();
+  }
+  spdlog::info("skill {}: quarantine lifted", skill);
+  status_.Raise();
+}
+
+std::string SkillRegistry::QuarantineOf(const std::string& skill) const {
+  std::lock_guard lock(mu_);
+  auto it = data_.skills.find(skill);
+  return it == data_.skills.end() ? std::string() : it->second.quarantine;
 }
 
 void SkillRegistry::CountPublished() {

@@ -68,6 +68,9 @@ struct SkillCounts {
   std::uint64_t duplicate = 0;
   std::uint64_t rejected = 0;
   std::uint64_t failed = 0;
+  /// Why the skill is quarantined ("" = it is not): its stored state could not be read at start,
+  /// so it is neither learned nor published until an operator deletes or imports it.
+  std::string quarantine;
 };
 
 /// Everything the registry holds, as one consistent view (RegistryView).
@@ -106,8 +109,15 @@ class SkillRegistry {
   void SetQueued(const std::string& skill, std::uint32_t depth);
   void Dequeue(const std::string& skill, std::size_t batches);
   std::uint32_t QueueDepth(const std::string& skill) const;
-  /// A deleted skill: facts, queue and ingest timings forgotten (its counts stay).
+  /// A deleted skill: facts, queue and ingest timings forgotten (its counts stay), and its
+  /// quarantine lifted.
   void Forget(const std::string& skill);
+  /// Quarantines the skill (reported as an error): see SkillCounts::quarantine.
+  void Quarantine(const std::string& skill, const std::string& reason);
+  /// Lifts the quarantine (an import gave the skill a readable version).
+  void Release(const std::string& skill);
+  /// The reason the skill is quarantined, or "".
+  std::string QuarantineOf(const std::string& skill) const;
 
   void CountPublished();
   void CountFailedModel(const std::string& skill);

@@ -52,7 +52,8 @@ json StatusService::Json() const {
                             {"batches_accepted", c.accepted},
                             {"batches_duplicate", c.duplicate},
                             {"batches_rejected", c.rejected},
-                            {"models_failed", c.failed}});
+                            {"models_failed", c.failed},
+                            {"quarantined", c.quarantine}});
     }
     json recent = json::array();
     const std::size_t first = d.timings.size() > 20 ? d.timings.size() - 20 : 0;

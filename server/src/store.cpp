@@ -1,5 +1,8 @@
 #include "attractor/server/store.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
@@ -303,6 +306,16 @@ StoreCounts LoadCounts(const Database& db, const std::string_view* skill) {
 
 // Checks that the file is empty or an Attractor store, runs the migrations and sets the
 // connection's pragmas.
+// Makes a rename in the folder of `path` durable (best effort: a folder that cannot be opened
+// for syncing, e.g. on some network filesystems, is skipped).
+void SyncFolder(const std::filesystem::path& path) {
+  const std::filesystem::path folder = path.has_parent_path() ? path.parent_path() : ".";
+  const int fd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY);
+  if (fd < 0) return;
+  ::fsync(fd);
+  ::close(fd);
+}
+
 void Prepare(const Database& db, const StoreOptions& options) {
   std::int64_t application_id = 0;
   try {
@@ -502,9 +515,56 @@ Store Store::Open(const std::filesystem::path& path, const StoreOptions& options
                        path.parent_path().string() + "': " + ec.message());
     }
   }
+  std::error_code ec;
+  const bool exists = std::filesystem::exists(path, ec);
+  if (exists && std::filesystem::is_regular_file(path, ec) &&
+      std::filesystem::file_size(path, ec) == 0 && !ec) {
+    // New stores are made under another name and renamed when complete (below), so an empty
+    // file here is not one of ours: a truncated or lost store, or a placeholder. Opening it
+    // would start an empty store and silently drop every skill.
+    throw StoreError("store '" + label +
+                     "' is an empty file, which attractord never leaves behind (a new store is "
+                     "renamed into place only once its schema is written): it may be a "
+                     "truncated or lost store. Restore it, or remove the file to start an empty "
+                     "store");
+  }
+  if (!exists) {
+    // A crash while the schema is written leaves only the temporary file. Linked, not renamed,
+    // into place: when another process made the store meanwhile, the link fails and theirs is
+    // opened.
+    const std::filesystem::path fresh = path.string() + ".new-" + std::to_string(::getpid());
+    const auto remove_fresh = [&] {
+      for (const char* suffix : {"", "-wal", "-shm", "-journal"}) {
+        std::filesystem::remove(fresh.string() + suffix, ec);
+      }
+    };
+    remove_fresh();
+    {
+      Database db(fresh.string(), label);
+      sqlite3_extended_result_codes(db.get(), 1);
+      Prepare(db, options);
+    }  // closing the only connection checkpoints the log into the file
+    std::filesystem::create_hard_link(fresh, path, ec);
+    if (ec && ec != std::errc::file_exists) {
+      ec.clear();
+      std::filesystem::rename(fresh, path, ec);  // a filesystem without hard links
+    }
+    if (ec && ec != std::errc::file_exists) {
+      const std::string why = ec.message();
+      remove_fresh();
+      throw StoreError("store '" + label + "': cannot move the new store into place: " + why);
+    }
+    remove_fresh();
+    SyncFolder(path);
+  }
   Database db(label, label);
   sqlite3_extended_result_codes(db.get(), 1);
   sqlite3_busy_timeout(db.get(), options.busy_timeout_ms);
+  if (sqlite3_db_readonly(db.get(), "main") == 1) {
+    throw StoreError("store '" + label +
+                     "' can only be read (a read-only file or filesystem): attractord writes "
+                     "every batch it accepts, so it does not start on it");
+  }
   Prepare(db, options);
   return Store(std::make_unique<Impl>(path, std::move(db)));
 }

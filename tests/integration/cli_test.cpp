@@ -534,7 +534,8 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   EXPECT_EQ(
       MissingKeys(s, {"daemon_id", "started_at", "uptime_s", "queue_depth", "batches_accepted",
                       "batches_duplicate", "batches_rejected", "models_published", "models_failed",
-                      "admin_requests", "last_error", "skills", "recent"}),
+                      "admin_requests", "last_error", "skills", "recent", "batches_unavailable",
+                      "condition", "condition_since"}),
       kNone)
       << s.dump();
   EXPECT_EQ(s.value("daemon_id", ""), daemon_->current_id());
@@ -551,9 +552,9 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   ASSERT_TRUE(s["skills"].is_array());
   ASSERT_EQ(s["skills"].size(), 1u) << s.dump();
   const json& k = s["skills"][0];
-  EXPECT_EQ(MissingKeys(
-                k, {"skill", "active_version", "latest_version", "pinned", "queue_depth",
-                    "batches_accepted", "batches_duplicate", "batches_rejected", "models_failed"}),
+  EXPECT_EQ(MissingKeys(k, {"skill", "active_version", "latest_version", "pinned", "queue_depth",
+                            "batches_accepted", "batches_duplicate", "batches_rejected",
+                            "models_failed", "quarantined"}),
             kNone)
       << k.dump();
   EXPECT_EQ(k, (json{{"skill", "reach"},
@@ -564,12 +565,13 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
                      {"batches_accepted", 1},
                      {"batches_duplicate", 1},
                      {"batches_rejected", 1},
-                     {"models_failed", 0}}));
+                     {"models_failed", 0},
+                     {"quarantined", ""}}));
   ASSERT_TRUE(s["recent"].is_array());
   ASSERT_EQ(s["recent"].size(), 1u) << s.dump();  // learned batches only, not the refit
   const json& t = s["recent"][0];
-  EXPECT_EQ(MissingKeys(t, {"skill", "version", "batch", "validate_s", "persist_s", "queued_s",
-                            "learn_s", "store_s", "publish_s"}),
+  EXPECT_EQ(MissingKeys(t, {"skill", "version", "batch", "batches", "validate_s", "persist_s",
+                            "queued_s", "learn_s", "store_s", "publish_s"}),
             kNone)
       << t.dump();
   EXPECT_EQ(t.value("skill", ""), "reach");
@@ -589,7 +591,7 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   ASSERT_EQ(skills.Lines().size(), 1u) << skills.Describe();
   const json sk = skills.Lines()[0];
   EXPECT_EQ(MissingKeys(sk, {"skill", "active_version", "latest_version", "pinned", "created_at",
-                             "batches", "queue_depth"}),
+                             "batches", "queue_depth", "quarantined"}),
             kNone)
       << sk.dump();
   EXPECT_EQ(sk.value("skill", ""), "reach");

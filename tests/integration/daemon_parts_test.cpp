@@ -412,5 +412,62 @@ TEST(InProcessDaemon, AFullDiskAnswersUnavailableAndOtherContentUnderAnIdIsAConf
   daemon.Wait();
 }
 
+// A skill whose stored version cannot be read is quarantined at start; the others serve.
+TEST(InProcessDaemon, AnUnreadableSkillIsQuarantinedAndTheOthersServe) {
+  UseLoopbackConfig();
+  const dds_domainid_t domain = UniqueTestDomain();
+  const std::string dir = MakeTempDir("quarantine");
+  server::DaemonConfig config;
+  config.data_dir = dir;
+  config.domain = static_cast<int>(domain);
+  config.daemon_id = "quarantine";
+  config.log_level = "warn";
+  {
+    // A good skill and one whose version record holds garbage.
+    server::Store store = server::Store::Open(config.store_path());
+    const server::LearnOutcome good =
+        server::Learn(std::nullopt, MakeMotion(3, 2), server::VersionName{"good", 1, {}, ""},
+                      config.MakeFitOptions(), config.MakeUpdateOptions());
+    ASSERT_TRUE(good.version.has_value()) << good.failure;
+    store.AddModelVersion("good", *good.version);
+    server::NewModelVersion garbage;
+    garbage.k = 3;
+    garbage.stable = true;
+    garbage.payload = "this is not a model";
+    store.AddModelVersion("broken", garbage);
+  }
+  server::Daemon daemon(config);
+  daemon.Start();
+  Peer peer(domain);
+  ASSERT_TRUE(peer.WaitForDaemon("quarantine"));
+  auto models = peer.NewModelReader();
+  EXPECT_TRUE(WaitForModel(peer.participant(), *models, "good", 1).has_value());
+  const auto skills = peer.Admin(attractor_msg_ADMIN_VERB_LIST_SKILLS);
+  ASSERT_TRUE(skills.has_value());
+  ASSERT_EQ(skills->payload["skills"].size(), 2u) << skills->payload.dump();
+  EXPECT_EQ(skills->payload["skills"][0]["skill"], "broken");
+  EXPECT_THAT(skills->payload["skills"][0].value("quarantined", ""),
+              HasSubstr("its stored state cannot be read"));
+  EXPECT_EQ(skills->payload["skills"][1].value("quarantined", "?"), "");
+  const auto status = peer.Admin(attractor_msg_ADMIN_VERB_STATUS);
+  ASSERT_TRUE(status.has_value());
+  EXPECT_THAT(status->payload["skills"][0].value("quarantined", ""), HasSubstr("cannot be read"));
+  // Batches of the quarantined skill are not taken (and not lost: the robot keeps them).
+  auto batch = WireBatch("broken", MakeMotion(1, 3), 1);
+  const auto ack = peer.Submit(batch.get());
+  ASSERT_TRUE(ack.has_value());
+  EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_UNAVAILABLE);
+  EXPECT_THAT(ack->reason, HasSubstr("quarantined"));
+  // Deleting the skill lifts the quarantine; its batches are taken again.
+  const auto deleted = peer.Admin(attractor_msg_ADMIN_VERB_DELETE, "broken");
+  ASSERT_TRUE(deleted.has_value());
+  EXPECT_EQ(deleted->status, attractor_msg_ADMIN_STATUS_OK) << deleted->message;
+  EXPECT_EQ(peer.Submit(batch.get())->status, attractor_msg_BATCH_STATUS_ACCEPTED);
+  EXPECT_TRUE(WaitForModel(peer.participant(), *models, "broken", 1).has_value());
+  daemon.Stop();
+  daemon.Wait();
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace attractor::testing

@@ -12,6 +12,7 @@
 #include "attractor/core/pipeline.hpp"
 #include "attractor/server/config.hpp"
 #include "daemon_peer.hpp"
+#include "model_fixtures.hpp"
 
 namespace attractor::testing {
 namespace {
@@ -410,6 +411,33 @@ TEST_F(DaemonTest, RefitExportImportAndDelete) {
   auto bad = peer_->Admin(attractor_msg_ADMIN_VERB_IMPORT, "copy", 0, "binary", "not a model");
   ASSERT_TRUE(bad.has_value());
   EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT);
+
+  // Imports meet the limits and the skill's facts, as batches do.
+  const auto refused = [&](const core::ModelFile& model, const std::string& skill) {
+    const auto r = peer_->Admin(attractor_msg_ADMIN_VERB_IMPORT, skill, 0, "binary",
+                                core::SerializeModel(model));
+    EXPECT_TRUE(r.has_value());
+    EXPECT_NE(r->status, attractor_msg_ADMIN_STATUS_OK) << r->message;
+    return r ? r->message : std::string();
+  };
+  core::ModelFile moved = v1;
+  const Eigen::VectorXd shift = Eigen::VectorXd::Constant(v1.params.dim(), 5000.0);
+  moved.params.attractor += shift;
+  for (std::size_t k = 0; k < moved.params.b.size(); ++k) {
+    moved.params.b[k] = -moved.params.a[k] * moved.params.attractor;
+  }
+  EXPECT_THAT(refused(moved, "reach"), HasSubstr("from skill \"reach\"'s attractor"));
+  EXPECT_THAT(refused(moved, "reach"), HasSubstr("learning.attractor_tolerance"));
+  core::ModelFile wide;
+  wide.params = RandomPqlfParameters(33, 2, 5);
+  wide.metadata.n_points = 100;
+  EXPECT_THAT(refused(wide, "wide"), HasSubstr("dim = 33: must be <= limits.max_dim = 32"));
+  core::ModelFile many;
+  many.params = RandomPqlfParameters(2, 1001, 6);
+  many.metadata.n_points = 5000;
+  EXPECT_THAT(refused(many, "many"), HasSubstr("K = 1001: must be <= limits.max_components"));
+  const ReplyInfo listed = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  EXPECT_EQ(listed.payload["versions"].size(), 3u);  // nothing was added
   bad = peer_->Admin(attractor_msg_ADMIN_VERB_REFIT, "reach", 0, "O7");
   ASSERT_TRUE(bad.has_value());
   EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT);

@@ -66,6 +66,11 @@ class SmallFilesystem {
     return total;
   }
 
+  /// Makes the filesystem read-only (false when the remount fails).
+  bool RemountReadOnly() {
+    return mount("tmpfs", dir_.c_str(), "tmpfs", MS_REMOUNT | MS_RDONLY, nullptr) == 0;
+  }
+
   /// Removes the filler: the space is free again.
   void Free() {
     std::error_code ec;

@@ -152,6 +152,38 @@ TEST_F(StoreTest, AFullDiskIsATransientErrorAndWritesResumeWhenThereIsSpace) {
   EXPECT_EQ(store.Counts().batches_learned, 1);
 }
 
+TEST_F(StoreTest, AnEmptyFileIsRefusedAndANewStoreAppearsOnlyWhenComplete) {
+  fs::create_directories(path_.parent_path());
+  std::ofstream(path_).close();  // 0 bytes: what a lost or truncated store looks like
+  const std::string message = ThrownMessage<StoreError>([&] { Store::Open(path_); });
+  EXPECT_THAT(message, HasSubstr("is an empty file"));
+  EXPECT_THAT(message, HasSubstr("remove the file to start an empty store"));
+  EXPECT_EQ(fs::file_size(path_), 0u);  // untouched
+  fs::remove(path_);
+  // A leftover of a crash while creating the store does not matter.
+  std::ofstream(path_.string() + ".new-" + std::to_string(::getpid())) << "half a store";
+  {
+    Store store = Store::Open(path_);
+    store.InsertBatch("s", {"r", 1, 1}, "b");
+  }
+  EXPECT_GT(fs::file_size(path_), 0u);
+  for (const auto& entry : fs::directory_iterator(path_.parent_path())) {
+    EXPECT_EQ(entry.path().string().find(".new-"), std::string::npos) << entry.path();
+  }
+  EXPECT_EQ(Store::Open(path_).PendingBatches("s").size(), 1u);
+}
+
+TEST_F(StoreTest, AReadOnlyStoreIsRefusedAtOpen) {
+  std::string why;
+  const auto small = testing::SmallFilesystem::Make(4 << 20, &why);
+  if (!small) GTEST_SKIP() << "cannot make a small filesystem: " << why;
+  const fs::path path = small->dir() / "store.db";
+  Store::Open(path).InsertBatch("s", {"r", 1, 1}, "b");
+  ASSERT_TRUE(small->RemountReadOnly());
+  const std::string message = ThrownMessage<StoreError>([&] { Store::Open(path); });
+  EXPECT_THAT(message, HasSubstr("can only be read"));
+}
+
 TEST(StoreErrorTest, KindsOfErrors) {
   EXPECT_FALSE(StoreError("x").transient());
   EXPECT_TRUE(StoreError("x", StoreError::Kind::kTransient).transient());

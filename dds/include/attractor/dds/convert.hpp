@@ -95,6 +95,8 @@ struct BatchLimits {
   std::int64_t max_samples_per_trajectory = 1'000'000;  ///< Largest T. >= min_samples.
   std::int64_t max_total_samples = 5'000'000;           ///< Sum of T over the batch. >= 1.
   int min_samples = 2;                                  ///< Smallest T. >= 2.
+  /// Largest K of a model the daemon takes from outside (IMPORT). In [1, 100000] (the wire's).
+  int max_components = 1000;
   /// @throws core::InvalidArgument naming the field, the value and the rule.
   void Validate() const;
 };
