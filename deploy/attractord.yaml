@@ -30,6 +30,7 @@ learning:
   workers: 1                  # learning threads (skills in parallel, each in batch order)
   max_batches_per_version: 64 # a backlog is learned as one update of up to this many batches
   max_bytes_per_version: 67108864  # ... and of at most this much stored batch data (64 MiB)
+  max_learn_s: 120            # time budget of one learning job (version or refit) [s]
   clustering:                 # the same options, names and rules as `attractorctl cluster`
     method: pcgmm             # the daemon learns PC-GMM models
     relative_spacing: 0.015   # data budget: samples kept this fraction of the data's diagonal apart

@@ -25,6 +25,7 @@
 #include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "crp_gmm_internal.hpp"
+#include "stop_internal.hpp"
 #include "text_internal.hpp"
 
 namespace attractor::core {
@@ -384,6 +385,7 @@ ClusterResult FitCrpGmm(const PointSet& points, const CrpOptions& options) {
   int map_sweep = -1;
   int map_tables = 0;
   for (int s = 0; s < options.sweeps; ++s) {
+    internal::CheckStop();
     sampler.Sweep(rng);
     const double value = sampler.LogPosterior();
     log_posterior.push_back(value);

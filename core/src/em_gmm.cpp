@@ -18,6 +18,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
+#include "stop_internal.hpp"
 #include "text_internal.hpp"
 
 namespace attractor::core {
@@ -99,6 +100,7 @@ class EmFitter {
     run.model = Initialize(k, rng);
     double previous = EStep(run.model, &run.resp);
     for (int it = 1; it <= options_.max_iterations; ++it) {
+      internal::CheckStop();
       MStep(run.resp, &run.model);
       const double current = EStep(run.model, &run.resp);
       run.log_likelihood.push_back(current);

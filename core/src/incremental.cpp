@@ -14,6 +14,7 @@
 #include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "incremental_internal.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core {
 namespace {
@@ -113,7 +114,9 @@ OptimizeResult SolveFree(const LpvDsParameters& params, const std::vector<bool>&
     known.fixed_a.push_back(params.a[k]);
   }
   if (o.variant == StabilityVariant::kO3) known.p = old.p;
-  return OptimizeLpvDs(params.mixture, points, old.attractor, o, known);
+  OptimizeResult r = OptimizeLpvDs(params.mixture, points, old.attractor, o, known);
+  internal::CheckStop();  // the solver stops early when asked; its result is not an update
+  return r;
 }
 
 // Second moment about x* of a component's points: sum (x - x*)(x - x*)^T, exact from the record.
@@ -510,9 +513,34 @@ std::string_view ToString(UpdateTermination termination) {
   return "unknown";
 }
 
+namespace {
+UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations& batch,
+                                const UpdateOptions& options, Clock::time_point t0);
+}  // namespace
+
 UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
                     const UpdateOptions& options) {
   const auto t0 = Clock::now();
+  const internal::StopScope scope(options.stop);
+  try {
+    return UpdateUntilStopped(state, batch, options, t0);
+  } catch (const internal::StopRequested& e) {
+    UpdateSummary summary;
+    summary.batch = state.batches_seen;
+    summary.k_before = state.model.params.size();
+    summary.n_demos = batch.size();
+    summary.termination = UpdateTermination::kFailed;
+    summary.stopped = e.what();
+    summary.message = std::string("stopped: ") + e.what();
+    return Unchanged(state, std::move(summary), t0);
+  }
+}
+
+namespace {
+
+// Update, throwing internal::StopRequested at a check point when asked to stop.
+UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations& batch,
+                                const UpdateOptions& options, Clock::time_point t0) {
   options.Validate();
   state.Validate();
   ATTRACTOR_THROW_UNLESS(!batch.empty(), "Update: the batch has no demonstration");
@@ -733,4 +761,5 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
   return UpdateResult{std::move(next), std::move(summary), std::nullopt};
 }
 
+}  // namespace
 }  // namespace attractor::core

@@ -13,6 +13,8 @@
 #include <mutex>
 #include <string>
 
+#include "stop_internal.hpp"
+
 namespace attractor::core::internal {
 namespace {
 
@@ -214,6 +216,7 @@ class DenseTnlp : public Ipopt::TNLP {
                              Number, Number, Number, Number, Number, Number, Index,
                              const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
     iterations_ = iter;
+    if (internal::StopPending()) return false;  // FitModel / Update report the stop
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time_).count();
     if (elapsed > max_seconds_) {

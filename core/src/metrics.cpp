@@ -9,6 +9,7 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core {
 namespace {
@@ -190,6 +191,7 @@ double DtwDistance(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
         prev[static_cast<size_t>(j - 1)] + (lng.col(0) - shrt.col(j)).norm();
   }
   for (Eigen::Index i = 1; i < n; ++i) {
+    if ((i & 1023) == 0) internal::CheckStop();  // long paths: a stop within ~1024 rows
     cur[0] = prev[0] + (lng.col(i) - shrt.col(0)).norm();
     for (Eigen::Index j = 1; j < w; ++j) {
       const size_t sj = static_cast<size_t>(j);
@@ -230,6 +232,7 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
   double dtw_sum = 0.0;
   int converged = 0;
   for (const Trajectory& t : trajectories) {
+    internal::CheckStop();
     sums.Add(model, t.position, t.velocity, options.min_speed);
     Reproduction r = Simulate(model, t.position.col(0), options.simulation);
     const double d = DtwDistance(t.position, r.path);

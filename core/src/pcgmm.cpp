@@ -21,6 +21,7 @@
 #include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "pcgmm_internal.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core {
 
@@ -452,6 +453,7 @@ ClusterResult FitPcgmm(const PointSet& points, const PcgmmOptions& options) {
   std::vector<int> best_labels;
   double best = -std::numeric_limits<double>::infinity();
   for (int s = 0; s < options.sweeps; ++s) {
+    internal::CheckStop();
     sampler.Sweep();
     const double lp = sampler.LogPosterior();
     summary.log_posterior.push_back(lp);

@@ -5,6 +5,7 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core {
 
@@ -56,16 +57,42 @@ ModelFile ModelFileFromFit(const FitResult& fit, const FitOptions& options) {
   return file;
 }
 
+namespace {
+
+// The fit into `result`; throws internal::StopRequested at a check point when asked to stop.
+void FitUntilStopped(const Demonstrations& demos, const FitOptions& options,
+                     std::chrono::steady_clock::time_point t0, FitResult& result);
+
+}  // namespace
+
 FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   options.Validate();
+  const internal::StopScope scope(options.stop);
+  FitResult result;
+  try {
+    FitUntilStopped(demos, options, t0, result);
+  } catch (const internal::StopRequested& e) {
+    FitSummary& s = result.summary;
+    s.termination = FitTermination::kFailed;
+    s.stopped = e.what();
+    s.message = std::string("stopped: ") + e.what();
+    s.seconds_total = SecondsBetween(t0, std::chrono::steady_clock::now());
+    result.parameters = {};
+  }
+  return result;
+}
+
+namespace {
+
+void FitUntilStopped(const Demonstrations& demos, const FitOptions& options,
+                     std::chrono::steady_clock::time_point t0, FitResult& result) {
   ATTRACTOR_THROW_UNLESS(!demos.empty(), "FitModel: no demonstrations");
   const int m = demos.dim();
   Eigen::VectorXd attractor = options.attractor ? *options.attractor : demos.EstimateAttractor();
   ATTRACTOR_THROW_UNLESS(attractor.size() == m, "FitOptions.attractor has size " +
                                                     std::to_string(attractor.size()) +
                                                     ", expected M = " + std::to_string(m));
-  FitResult result;
   result.aligned = options.align_endpoints ? demos.AlignEndpoints(attractor) : demos;
   FitSummary& s = result.summary;
   s.n_demos = demos.size();
@@ -84,10 +111,11 @@ FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
     s.termination = FitTermination::kFailed;
     s.message = "clustering failed: " + clusters.summary.message;
     s.seconds_total = SecondsBetween(t0, t1);
-    return result;
+    return;
   }
 
   OptimizeResult opt = OptimizeLpvDs(clusters.mixture, points, attractor, options.optimize);
+  internal::CheckStop();  // the solver stops early when asked; its result is not a model
   const auto t2 = std::chrono::steady_clock::now();
   s.optimize = opt.summary;
   s.seconds_optimize = SecondsBetween(t1, t2);
@@ -114,7 +142,8 @@ FitResult FitModel(const Demonstrations& demos, const FitOptions& options) {
   const auto t3 = std::chrono::steady_clock::now();
   s.seconds_metrics = SecondsBetween(t2, t3);
   s.seconds_total = SecondsBetween(t0, t3);
-  return result;
 }
+
+}  // namespace
 
 }  // namespace attractor::core

@@ -522,8 +522,10 @@ ReplyData AdminService::Refit(const std::string& skill,
   name.version = versions_.NextVersion(skill);
   if (info && info->active_version) name.parent = *info->active_version;
   name.notes = "refit from " + std::to_string(batches.size()) + " batch(es)";
-  const LearnOutcome outcome = Learn(std::nullopt, CombineBatches(batches), name,
-                                     config_.MakeFitOptions(variant), config_.MakeUpdateOptions());
+  core::FitOptions fit = config_.MakeFitOptions(variant);
+  fit.stop = cancel_.WithBudget(config_.learning.max_learn_s);
+  const LearnOutcome outcome =
+      Learn(std::nullopt, CombineBatches(batches), name, fit, config_.MakeUpdateOptions());
   if (!outcome.version) {
     return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION, "refit: " + outcome.failure);
   }

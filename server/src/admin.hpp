@@ -40,7 +40,7 @@ class AdminService {
   AdminService(const DaemonConfig& config, Store& store, SkillRegistry& registry,
                Publisher& publisher, VersionWriter& versions, Scheduler& scheduler,
                const StatusService& status, StatusSignal& signal,
-               dds::Writer<attractor_msg_AdminReply>& writer)
+               dds::Writer<attractor_msg_AdminReply>& writer, core::StopToken cancel = {})
       : config_(config),
         store_(store),
         registry_(registry),
@@ -49,7 +49,8 @@ class AdminService {
         scheduler_(scheduler),
         status_(status),
         signal_(signal),
-        writer_(writer) {}
+        writer_(writer),
+        cancel_(std::move(cancel)) {}
 
   /// Answers one request (the admin thread), or queues it to the skill's learning.
   void Handle(const attractor_msg_AdminRequest& request);
@@ -88,6 +89,7 @@ class AdminService {
   const StatusService& status_;
   StatusSignal& signal_;
   dds::Writer<attractor_msg_AdminReply>& writer_;
+  core::StopToken cancel_;  ///< raised when the daemon stops (a refit then stops)
 
   std::mutex mu_;  // guards the reply cache
   std::map<RequestKey, ReplyData> replies_;

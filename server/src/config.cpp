@@ -148,6 +148,9 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(l.max_batches_per_version >= 1 && l.max_batches_per_version <= 10000,
                          "learning.max_batches_per_version = " +
                              std::to_string(l.max_batches_per_version) + ": must be in [1, 10000]");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(l.max_learn_s) && l.max_learn_s > 0.0,
+      "learning.max_learn_s = " + core::FormatNumber(l.max_learn_s) + ": must be finite and > 0");
   ATTRACTOR_THROW_UNLESS(l.max_bytes_per_version >= 1, "learning.max_bytes_per_version = " +
                                                            std::to_string(l.max_bytes_per_version) +
                                                            ": must be >= 1");
@@ -190,6 +193,7 @@ std::string DaemonConfig::ToYaml() const {
   out << YAML::Key << "workers" << YAML::Value << learning.workers;
   out << YAML::Key << "max_batches_per_version" << YAML::Value << learning.max_batches_per_version;
   out << YAML::Key << "max_bytes_per_version" << YAML::Value << learning.max_bytes_per_version;
+  out << YAML::Key << "max_learn_s" << YAML::Value << learning.max_learn_s;
   out << YAML::Key << "clustering" << YAML::Value << YAML::BeginMap;
   for (const auto& option : core::ClusteringOptionTable()) {
     out << YAML::Key << std::string(option.name) << YAML::Value
@@ -266,7 +270,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
     r.CheckKeys(learning, "learning",
                 {"variant", "seed", "subsample", "tau", "consolidate", "stability_margin",
                  "relative_stability_margin", "attractor_tolerance", "workers",
-                 "max_batches_per_version", "max_bytes_per_version", "clustering"});
+                 "max_batches_per_version", "max_bytes_per_version", "max_learn_s", "clustering"});
     LearningConfig& l = config.learning;
     if (learning["variant"]) {
       r.Get(learning, "variant", "learning.variant", text);
@@ -297,6 +301,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
           l.max_batches_per_version);
     r.Get(learning, "max_bytes_per_version", "learning.max_bytes_per_version",
           l.max_bytes_per_version);
+    r.Get(learning, "max_learn_s", "learning.max_learn_s", l.max_learn_s);
     if (const YAML::Node clustering = learning["clustering"]) {
       std::set<std::string> known;
       for (const auto& option : core::ClusteringOptionTable()) known.emplace(option.name);

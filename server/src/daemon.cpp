@@ -58,7 +58,7 @@ struct Daemon::Impl {
         registry(signal),
         publisher(store, model_writer, registry),
         versions(store, registry, publisher),
-        learning(config, store, registry, versions, [this] { return stopping.load(); }),
+        learning(config, store, registry, versions, core::StopToken(cancel)),
         scheduler(config.learning.workers,
                   Scheduler::Hooks{
                       [this](const std::string& skill) { return learning.LearnQueued(skill); },
@@ -66,8 +66,8 @@ struct Daemon::Impl {
                         admin.RunJob(skill, std::move(job));
                       }}),
         status(config, store, registry, signal, status_writer),
-        admin(config, store, registry, publisher, versions, scheduler, status, signal,
-              reply_writer),
+        admin(config, store, registry, publisher, versions, scheduler, status, signal, reply_writer,
+              core::StopToken(cancel)),
         ingest(config, store, registry, scheduler, ack_writer) {}
 
   void Start();
@@ -93,6 +93,8 @@ struct Daemon::Impl {
   dds::GuardCondition stop_guard;
 
   std::atomic<bool> stopping{false};
+  /// Raised by Stop(): learning and refits in progress stop within a unit of work.
+  std::shared_ptr<std::atomic<bool>> cancel = std::make_shared<std::atomic<bool>>(false);
   StatusSignal signal;
   SkillRegistry registry;
   Publisher publisher;
@@ -230,6 +232,7 @@ void Daemon::Impl::Start() {
 
 void Daemon::Impl::Stop() {
   if (stopping.exchange(true)) return;
+  cancel->store(true);
   spdlog::info("attractord {} stopping", config.daemon_id);
   try {
     stop_guard.Trigger();

@@ -50,6 +50,7 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
     out.learn_s = core::SecondsSince(t0);
     if (fit.summary.termination == core::FitTermination::kFailed) {
       out.failure = "fit failed: " + fit.summary.message;
+      out.stopped = fit.summary.stopped;
       return out;
     }
     core::ModelFile file = core::ModelFileFromFit(fit, fit_options);
@@ -100,6 +101,7 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
     }
     case core::UpdateTermination::kFailed:
       out.failure = "update failed: " + r.summary.message;
+      out.stopped = r.summary.stopped;
       return out;
   }
   out.failure = "update: unknown termination";

@@ -31,6 +31,9 @@ struct LearnOutcome {
   /// the data could not be learned from at all (failure says why).
   std::optional<NewModelVersion> version;
   std::string failure;
+  /// Why learning stopped early (core::StopToken::reason(): "cancelled" or the time budget),
+  /// "" when it ran to its end; a stopped learn has no version.
+  std::string stopped;
   double learn_s = 0.0;
 };
 

@@ -20,6 +20,22 @@ std::string GroupLabel(const std::string& skill, const std::vector<BatchRecord>&
   return label;
 }
 
+// Status shows the skill as learning while this lives.
+class LearningFlag {
+ public:
+  LearningFlag(SkillRegistry& registry, const std::string& skill)
+      : registry_(registry), skill_(skill) {
+    registry_.SetLearning(skill_, true);
+  }
+  ~LearningFlag() { registry_.SetLearning(skill_, false); }
+  LearningFlag(const LearningFlag&) = delete;
+  LearningFlag& operator=(const LearningFlag&) = delete;
+
+ private:
+  SkillRegistry& registry_;
+  const std::string& skill_;
+};
+
 }  // namespace
 
 LearnProgress Learning::StoreTrouble(const std::string& skill, const std::string& what,
@@ -33,7 +49,7 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
   const auto max_group = static_cast<std::size_t>(config_.learning.max_batches_per_version);
   std::size_t group_size = max_group;
   for (;;) {
-    if (stopping_()) return LearnProgress::kDone;
+    if (cancel_.cancelled()) return LearnProgress::kDone;
     if (!registry_.QuarantineOf(skill).empty()) return LearnProgress::kDone;
     std::vector<BatchRecord> group;
     try {
@@ -82,9 +98,22 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
   name.version = versions_.NextVersion(skill);
   if (head) name.parent = head->version;
   if (group.size() > 1) name.notes = "learned from " + std::to_string(group.size()) + " batches";
-  const LearnOutcome outcome =
-      Learn(head, demos, name, config_.MakeFitOptions(), config_.MakeUpdateOptions());
+  const core::StopToken stop = cancel_.WithBudget(config_.learning.max_learn_s);
+  core::FitOptions fit = config_.MakeFitOptions();
+  fit.stop = stop;
+  core::UpdateOptions update = config_.MakeUpdateOptions();
+  update.stop = stop;
+  LearnOutcome outcome;
+  {
+    const LearningFlag flag(registry_, skill);
+    outcome = Learn(head, demos, name, fit, update);
+  }
   timing.learn_s = outcome.learn_s;
+  if (cancel_.cancelled()) {
+    // The daemon stops: nothing is recorded, the batches stay queued for the next start.
+    spdlog::info("{}: learning {} stopped, its batch(es) stay queued", skill, timing.batch);
+    return true;
+  }
   const bool ok = outcome.version && outcome.version->status == VersionStatus::kOk;
   if (!ok && !record_failure) {
     spdlog::warn("{}: {} batches could not be learned together ({}); learning the oldest alone",

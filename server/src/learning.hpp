@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "attractor/core/stop.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
 #include "registry.hpp"
@@ -20,13 +21,15 @@ namespace attractor::server {
 
 class Learning {
  public:
+  /// `cancel` is raised when the daemon stops: learning in progress stops within a unit of work
+  /// and its batches stay queued.
   Learning(const DaemonConfig& config, Store& store, SkillRegistry& registry,
-           VersionWriter& versions, std::function<bool()> stopping)
+           VersionWriter& versions, core::StopToken cancel)
       : config_(config),
         store_(store),
         registry_(registry),
         versions_(versions),
-        stopping_(std::move(stopping)) {}
+        cancel_(std::move(cancel)) {}
 
   /// Learns the queued batches of `skill` until none is left or the daemon stops
   /// (LearnProgress::kDone), or until the store fails (kRetryLater: nothing was marked failed).
@@ -44,7 +47,7 @@ class Learning {
   Store& store_;
   SkillRegistry& registry_;
   VersionWriter& versions_;
-  std::function<bool()> stopping_;
+  core::StopToken cancel_;
 };
 
 }  // namespace attractor::server

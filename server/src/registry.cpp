@@ -140,6 +140,14 @@ void SkillRegistry::Forget(const std::string& skill) {
   status_.Raise();
 }
 
+void SkillRegistry::SetLearning(const std::string& skill, bool learning) {
+  {
+    std::lock_guard lock(mu_);
+    data_.skills[skill].learning = learning;
+  }
+  status_.Raise();
+}
+
 void SkillRegistry::Quarantine(const std::string& skill, const std::string& reason) {
   {
     std::lock_guard lock(mu_);

@@ -71,6 +71,7 @@ struct SkillCounts {
   /// Why the skill is quarantined ("" = it is not): its stored state could not be read at start,
   /// so it is neither learned nor published until an operator deletes or imports it.
   std::string quarantine;
+  bool learning = false;  ///< A learning job of the skill runs now.
 };
 
 /// Everything the registry holds, as one consistent view (RegistryView).
@@ -112,6 +113,8 @@ class SkillRegistry {
   /// A deleted skill: facts, queue and ingest timings forgotten (its counts stay), and its
   /// quarantine lifted.
   void Forget(const std::string& skill);
+  /// A learning job of the skill starts (true) or ends (false).
+  void SetLearning(const std::string& skill, bool learning);
   /// Quarantines the skill (reported as an error): see SkillCounts::quarantine.
   void Quarantine(const std::string& skill, const std::string& reason);
   /// Lifts the quarantine (an import gave the skill a readable version).

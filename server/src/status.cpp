@@ -53,7 +53,8 @@ json StatusService::Json() const {
                             {"batches_duplicate", c.duplicate},
                             {"batches_rejected", c.rejected},
                             {"models_failed", c.failed},
-                            {"quarantined", c.quarantine}});
+                            {"quarantined", c.quarantine},
+                            {"learning", c.learning}});
     }
     json recent = json::array();
     const std::size_t first = d.timings.size() > 20 ? d.timings.size() - 20 : 0;
@@ -121,8 +122,11 @@ void StatusService::Write() {
         k.batches_duplicate = c.duplicate;
         k.batches_rejected = c.rejected;
         k.models_failed = c.failed;
+        k.learning = c.learning;
+        k.quarantined = dds::DupString(c.quarantine);
         depth += c.queue_depth;
       }
+      if (k.quarantined == nullptr) k.quarantined = dds::DupString("");
     }
     const DaemonCounters& counters = d.counters;
     s.queue_depth = depth;

@@ -554,7 +554,7 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   const json& k = s["skills"][0];
   EXPECT_EQ(MissingKeys(k, {"skill", "active_version", "latest_version", "pinned", "queue_depth",
                             "batches_accepted", "batches_duplicate", "batches_rejected",
-                            "models_failed", "quarantined"}),
+                            "models_failed", "quarantined", "learning"}),
             kNone)
       << k.dump();
   EXPECT_EQ(k, (json{{"skill", "reach"},
@@ -566,7 +566,8 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
                      {"batches_duplicate", 1},
                      {"batches_rejected", 1},
                      {"models_failed", 0},
-                     {"quarantined", ""}}));
+                     {"quarantined", ""},
+                     {"learning", false}}));
   ASSERT_TRUE(s["recent"].is_array());
   ASSERT_EQ(s["recent"].size(), 1u) << s.dump();  // learned batches only, not the refit
   const json& t = s["recent"][0];

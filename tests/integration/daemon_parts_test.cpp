@@ -200,15 +200,16 @@ TEST(Scheduler, RetriesATransientFailureAfterABackoffByItself) {
 // The learning part with its store, registry, version writer and publisher, in this process.
 class LearningParts {
  public:
-  explicit LearningParts(const std::filesystem::path& store_path)
-      : store_(server::Store::Open(store_path)),
+  explicit LearningParts(const std::filesystem::path& store_path, server::DaemonConfig config = {})
+      : config_(std::move(config)),
+        store_(server::Store::Open(store_path)),
         participant_((UseLoopbackConfig(), UniqueTestDomain())),
         topic_(participant_),
         writer_(participant_, topic_),
         registry_(signal_),
         publisher_(store_, writer_, registry_),
         versions_(store_, registry_, publisher_),
-        learning_(config_, store_, registry_, versions_, [] { return false; }) {}
+        learning_(config_, store_, registry_, versions_, core::StopToken()) {}
 
   void Insert(const std::string& skill, const core::Demonstrations& demos, int sequence) {
     core::DemonstrationBatch batch;
@@ -281,6 +282,20 @@ TEST(Learning, ABacklogBecomesOneVersionAndABadBatchFailsAlone) {
   EXPECT_EQ(batches[8].first, server::BatchStatus::kLearned);
   EXPECT_EQ(parts.store().Counts("reach").batches_queued, 0);
   EXPECT_EQ(parts.registry().QueueDepth("reach"), 0u);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Learning, AJobOverItsTimeBudgetFailsWithTheReason) {
+  const std::string dir = MakeTempDir("learning_budget");
+  server::DaemonConfig config;
+  config.learning.max_learn_s = 1e-6;
+  LearningParts parts(std::filesystem::path(dir) / "store.db", config);
+  parts.Insert("reach", MakeMotion(3, 1), 1);
+  ASSERT_EQ(parts.learning().LearnQueued("reach"), server::LearnProgress::kDone);
+  const std::vector<server::BatchRecord> batches = parts.store().ListBatches("reach");
+  ASSERT_EQ(batches.size(), 1u);
+  EXPECT_EQ(batches[0].status, server::BatchStatus::kFailed);
+  EXPECT_THAT(batches[0].error, HasSubstr("time budget of 1e-06 s exceeded"));
   std::filesystem::remove_all(dir);
 }
 
@@ -410,6 +425,43 @@ TEST(InProcessDaemon, AFullDiskAnswersUnavailableAndOtherContentUnderAnIdIsAConf
   EXPECT_EQ(after->payload.value("batches_accepted", 0), 2);
   daemon.Stop();
   daemon.Wait();
+}
+
+// Stopping the daemon while it learns a large batch: learning stops within a unit of work (the
+// batch takes seconds to learn), the daemon is down well within a second or two, and the batch
+// is still queued for the next start (neither learned nor failed).
+TEST(InProcessDaemon, StopDuringLearningIsPromptAndLosesNothing) {
+  UseLoopbackConfig();
+  const dds_domainid_t domain = UniqueTestDomain();
+  const std::string dir = MakeTempDir("stoplearning");
+  server::DaemonConfig config;
+  config.data_dir = dir;
+  config.domain = static_cast<int>(domain);
+  config.daemon_id = "stoplearning";
+  config.log_level = "warn";
+  {
+    server::Daemon daemon(config);
+    daemon.Start();
+    Peer peer(domain);
+    ASSERT_TRUE(peer.WaitForDaemon("stoplearning"));
+    auto big = WireBatch("reach", MakeMotion(4, 9, 0, 250000), 1);  // 1,000,000 samples
+    const auto ack = peer.Submit(big.get(), std::chrono::milliseconds(120000));
+    ASSERT_TRUE(ack.has_value());
+    ASSERT_EQ(ack->status, attractor_msg_BATCH_STATUS_ACCEPTED) << ack->reason;
+    ASSERT_TRUE(peer.WaitForLearning("reach"));  // status: the job runs
+    const auto t0 = std::chrono::steady_clock::now();
+    daemon.Stop();
+    daemon.Wait();
+    const double stop_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_LT(stop_s, 1.5) << "the daemon took " << stop_s << " s to stop";
+  }
+  server::Store store = server::Store::Open(config.store_path());
+  const std::vector<server::BatchRecord> batches = store.ListBatches("reach");
+  ASSERT_EQ(batches.size(), 1u);
+  EXPECT_EQ(batches[0].status, server::BatchStatus::kQueued) << batches[0].error;
+  EXPECT_TRUE(store.ListVersions("reach").empty());
+  std::filesystem::remove_all(dir);
 }
 
 // A skill whose stored version cannot be read is quarantined at start; the others serve.

@@ -176,6 +176,25 @@ class Peer {
     return false;
   }
 
+  /// Waits until a status sample shows `skill` learning (SkillStatus::learning).
+  bool WaitForLearning(const std::string& skill, std::chrono::milliseconds timeout = 60s) {
+    const auto deadline = Clock::now() + timeout;
+    while (Clock::now() < deadline) {
+      if (dds::WaitForData(participant_, status_reader_, deadline - Clock::now()) ==
+          dds::WaitOutcome::kTimeout)
+        return false;
+      for (const auto& s : status_reader_.Take(64)) {
+        if (!s.valid_data()) continue;
+        const auto& skills = s.data().skills;
+        for (std::uint32_t i = 0; i < skills._length; ++i) {
+          if (dds::View(skills._buffer[i].skill) == skill && skills._buffer[i].learning)
+            return true;
+        }
+      }
+    }
+    return false;
+  }
+
   /// Writes the batch and waits for its ack, re-sending every second meanwhile (an outbox).
   std::optional<AckInfo> Submit(const attractor_msg_DemonstrationBatch& batch,
                                 std::chrono::milliseconds timeout = 60s) {

@@ -8,9 +8,12 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
@@ -23,6 +26,7 @@
 #include "attractor/core/metrics.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/core/pipeline.hpp"
+#include "attractor/core/stop.hpp"
 #include "datasets.hpp"
 
 namespace attractor::core {
@@ -160,6 +164,95 @@ std::string MessageOf(Fn&& fn) {
     return e.what();
   }
   return "(no exception)";
+}
+
+// ---- Stopping early ----
+
+TEST(StopToken, ReasonsAndBudgets) {
+  EXPECT_FALSE(StopToken().stop_requested());
+  EXPECT_EQ(StopToken().reason(), "");
+  auto flag = std::make_shared<std::atomic<bool>>(false);
+  const StopToken token(flag);
+  const StopToken budgeted = token.WithBudget(3600.0);
+  EXPECT_FALSE(budgeted.stop_requested());
+  flag->store(true);
+  EXPECT_TRUE(budgeted.cancelled());  // copies share the flag
+  EXPECT_EQ(budgeted.reason(), "cancelled");
+  EXPECT_THROW(StopToken().WithBudget(0.0), InvalidArgument);
+  EXPECT_THROW(StopToken().WithBudget(std::nan("")), InvalidArgument);
+}
+
+TEST(StopToken, AStoppedFitOrUpdateFailsWithTheReasonAndChangesNothing) {
+  auto flag = std::make_shared<std::atomic<bool>>(true);  // raised before the start
+  FitOptions fit = InitialFitOptions();
+  fit.stop = StopToken(flag);
+  const FitResult stopped = FitModel(LeftDemos(0, 2), fit);
+  EXPECT_EQ(stopped.summary.termination, FitTermination::kFailed);
+  EXPECT_EQ(stopped.summary.stopped, "cancelled");
+  EXPECT_EQ(stopped.summary.message, "stopped: cancelled");
+
+  // A spent budget: the reason names it.
+  FitOptions spent = InitialFitOptions();
+  spent.stop = StopToken().WithBudget(1e-9);
+  const FitResult late = FitModel(LeftDemos(0, 2), spent);
+  EXPECT_EQ(late.summary.termination, FitTermination::kFailed);
+  EXPECT_THAT(late.summary.stopped, ::testing::HasSubstr("time budget of 1e-09 s exceeded"));
+
+  const LearnerState state = InitialState(LeftDemos(0, 2));
+  UpdateOptions update = BatchOptions(2);
+  update.stop = StopToken(flag);
+  const UpdateResult r = Update(state, RightDemos(10, 2), update);
+  EXPECT_EQ(r.summary.termination, UpdateTermination::kFailed);
+  EXPECT_EQ(r.summary.stopped, "cancelled");
+  EXPECT_EQ(r.state.size(), state.size());
+  EXPECT_EQ(r.state.batches_seen, state.batches_seen);
+  // Without a stop the same update goes through.
+  EXPECT_EQ(Update(state, RightDemos(10, 2), BatchOptions(2)).summary.termination,
+            UpdateTermination::kUpdated);
+}
+
+// A budget that runs out while a long fit runs ends it early: the fit of 200,000 samples takes
+// seconds (clustering, the O1 solve on every point, then the metrics); with a budget of 50 ms
+// it returns stopped long before it would have finished (the check points are those a raised
+// flag goes through).
+TEST(StopToken, ABudgetSpentDuringALongFitStopsIt) {
+  const Demonstrations big = LeftDemos(0, 4).Subsample(1);
+  std::vector<Trajectory> dense;
+  for (const Trajectory& t : big.trajectories()) {
+    Trajectory d;
+    d.id = t.id;
+    const int n = 50000;
+    d.time = Eigen::VectorXd::LinSpaced(n, t.time(0), t.time(t.time.size() - 1));
+    d.position.resize(2, n);
+    for (int i = 0; i < n; ++i) {
+      const double u = static_cast<double>(i) / (n - 1) * (t.position.cols() - 1);
+      const auto j = std::min<Eigen::Index>(static_cast<Eigen::Index>(u), t.position.cols() - 2);
+      const double f = u - static_cast<double>(j);
+      d.position.col(i) = (1 - f) * t.position.col(j) + f * t.position.col(j + 1);
+    }
+    d.velocity = DeriveVelocities(d.position, d.time);
+    dense.push_back(std::move(d));
+  }
+  const Demonstrations demos(std::move(dense));
+  FitOptions full = InitialFitOptions();
+  full.subsample = 1;
+  full.compute_train_metrics = true;
+  const auto t0 = std::chrono::steady_clock::now();
+  const FitResult done = FitModel(demos, full);
+  const double uninterrupted =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_EQ(done.summary.termination, FitTermination::kStable) << done.summary.message;
+
+  FitOptions stoppable = full;
+  stoppable.stop = StopToken().WithBudget(0.05);
+  const auto t1 = std::chrono::steady_clock::now();
+  const FitResult stopped = FitModel(demos, stoppable);
+  const double interrupted =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  EXPECT_EQ(stopped.summary.stopped, "time budget of 0.05 s exceeded");
+  EXPECT_EQ(stopped.summary.termination, FitTermination::kFailed);
+  EXPECT_LT(interrupted, 0.5 * uninterrupted)
+      << "stopped after " << interrupted << " s; the whole fit takes " << uninterrupted << " s";
 }
 
 // ---- Stability ----

@@ -40,6 +40,7 @@
 #include "attractor/core/model_io.hpp"
 #include "attractor/core/optimize.hpp"
 #include "attractor/core/pipeline.hpp"
+#include "attractor/core/stop.hpp"
 
 namespace attractor::core {
 
@@ -166,6 +167,9 @@ struct UpdateOptions {
   /// relative_stability_margin here are ignored.
   OptimizeOptions optimize;
   /// @throws InvalidArgument naming the field, the value and the rule.
+  /// Stops the update early (a raised flag, a time budget): it then fails, leaving the state
+  /// unchanged, with UpdateSummary::stopped set. Default: never.
+  StopToken stop;
   void Validate() const;
 };
 
@@ -232,6 +236,8 @@ struct KeptComponent {
 struct UpdateSummary {
   UpdateTermination termination = UpdateTermination::kFailed;
   std::string message;
+  /// Why the update was stopped early (StopToken::reason()), "" when it ran to its end.
+  std::string stopped;
   /// The number of this batch (the old state's batches_seen).
   std::int64_t batch = 0;
   int k_before = 0;  ///< Components of the old model.

@@ -15,6 +15,7 @@
 #include "attractor/core/metrics.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/core/optimize.hpp"
+#include "attractor/core/stop.hpp"
 
 namespace attractor::core {
 
@@ -35,6 +36,9 @@ struct FitOptions {
   /// Compute the metrics on the (full-resolution, aligned) training demonstrations.
   bool compute_train_metrics = true;
   MetricsOptions metrics;
+  /// Stops the fit early (a raised flag, a time budget): it then fails with
+  /// FitSummary::stopped set. Default: never.
+  StopToken stop;
   /// @throws InvalidArgument naming the field.
   void Validate() const;
 };
@@ -49,6 +53,8 @@ std::string_view ToString(FitTermination termination);  ///< "stable", "unstable
 struct FitSummary {
   FitTermination termination = FitTermination::kFailed;
   std::string message;
+  /// Why the fit was stopped early (StopToken::reason()), "" when it ran to its end.
+  std::string stopped;
   ClusterSummary cluster;
   OptimizeSummary optimize;
   StabilityReport stability;

@@ -59,6 +59,9 @@ struct LearningConfig {
   /// ... and no more than this many bytes of stored batch payload per version (the oldest batch
   /// is always taken), so that what one update loads stays bounded. >= 1.
   std::int64_t max_bytes_per_version = 64LL << 20;
+  /// Time budget of one learning job (a version of one or more batches, a refit) [s]: a job
+  /// that takes longer is stopped and its batch fails with the reason. > 0.
+  double max_learn_s = 120.0;
   /// The clustering of first fits, refits and batch updates: `learning.clustering`, with the
   /// names of core/clustering_options.hpp (those of `attractorctl cluster`). Its seed is `seed`.
   core::ClusteringOptions clustering;

@@ -1,0 +1,43 @@
+#include "attractor/core/stop.hpp"
+
+#include <cmath>
+
+#include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
+#include "stop_internal.hpp"
+
+namespace attractor::core {
+
+StopToken StopToken::WithBudget(double seconds) const {
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(seconds) && seconds > 0.0,
+      "StopToken budget = " + FormatNumber(seconds) + " s: must be finite and > 0");
+  StopToken t = *this;
+  t.deadline_ = Clock::now() +
+                std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  t.budget_s_ = seconds;
+  return t;
+}
+
+std::string StopToken::reason() const {
+  if (cancelled()) return "cancelled";
+  if (expired()) return "time budget of " + FormatNumber(budget_s_) + " s exceeded";
+  return "";
+}
+
+namespace internal {
+namespace {
+thread_local const StopToken* current = nullptr;
+}  // namespace
+
+StopScope::StopScope(const StopToken& token) : previous_(current) { current = &token; }
+StopScope::~StopScope() { current = previous_; }
+
+bool StopPending() { return current != nullptr && current->stop_requested(); }
+
+void CheckStop() {
+  if (current != nullptr && current->stop_requested()) throw StopRequested(current->reason());
+}
+
+}  // namespace internal
+}  // namespace attractor::core

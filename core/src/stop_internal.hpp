@@ -1,0 +1,36 @@
+#pragma once
+// How the computations below FitModel and Update see their StopToken without passing it down
+// every call: StopScope installs it for the current thread (the computations are single
+// threaded), CheckStop() throws StopRequested at a check point when a stop is requested, and
+// FitModel / Update catch it at their top and report the stop in their summary.
+#include <stdexcept>
+#include <string>
+
+#include "attractor/core/stop.hpp"
+
+namespace attractor::core::internal {
+
+/// Thrown at a check point; never leaves FitModel or Update.
+class StopRequested : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Installs `token` for this thread until destroyed (scopes nest: the inner one wins).
+class StopScope {
+ public:
+  explicit StopScope(const StopToken& token);
+  ~StopScope();
+  StopScope(const StopScope&) = delete;
+  StopScope& operator=(const StopScope&) = delete;
+
+ private:
+  const StopToken* previous_;
+};
+
+/// Whether the token of this thread asks to stop (false without a scope).
+bool StopPending();
+/// Throws StopRequested(reason) when the token of this thread asks to stop.
+void CheckStop();
+
+}  // namespace attractor::core::internal
