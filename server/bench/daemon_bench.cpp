@@ -8,6 +8,10 @@
 //    from its STATUS reply.
 //  - throughput: N small batches written back to back to one skill; batches acknowledged per
 //    second (learning of them runs afterwards on the worker and is not timed here).
+//  - sustained load: --publishers robots publishing --rate batches/s each into one skill for
+//    --sustain-s seconds (paced by this process): ingest rate, acknowledgement latency p50 / p99,
+//    the queue depth sampled every 5 s, and how many versions learned the backlog (a backlog is
+//    learned as one update), then the time until the queue is empty.
 //  - compactness: --compact-batches one-demo batches of --compact-data (its demos in turn) into
 //    one skill, then a refit (O1) on all of them: K after every version and the refit's K.
 // Data: a LASA motion from ATTRACTOR_DATASETS (default ../shared/datasets) or --data.
@@ -18,6 +22,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <numeric>
+#include <thread>
 
 #include "daemon_peer.hpp"
 
@@ -72,6 +77,18 @@ int main(int argc, char** argv) {
   app.add_option("--compact-batches", compact_batches,
                  "One-demo batches of the compactness run (0 = skip it)")
       ->check(CLI::Range(0, 1000));
+  int publishers = 10;
+  double rate_per_publisher = 10.0;
+  double sustain_s = 30.0;
+  app.add_option("--publishers", publishers, "Sustained run: robots publishing into one skill")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  app.add_option("--rate", rate_per_publisher, "Sustained run: batches per second per robot")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--sustain-s", sustain_s, "Sustained run: seconds of load (0 = skip it)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   app.add_flag("--json", as_json, "Print one JSON object");
   CLI11_PARSE(app, argc, argv);
 
@@ -163,6 +180,92 @@ int main(int argc, char** argv) {
   }
   const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
 
+  // ---- Sustained load from several robots into one skill ----
+  json sustained;
+  if (sustain_s > 0) {
+    const std::string skill = "bench-sustained";
+    const core::Demonstrations one = demos.Select(std::vector<int>{d0}).Subsample(10);
+    // The first batch makes the model; the load is updates.
+    auto first = WireBatch(skill, one, 1, "pub-0");
+    if (!peer.Submit(first.get(), std::chrono::seconds(60)) ||
+        !WaitForModel(peer.participant(), *models, skill, 1, std::chrono::seconds(120))) {
+      std::fprintf(stderr, "daemon_bench: sustained run: no first model\n");
+      return 1;
+    }
+    const double total_rate = publishers * rate_per_publisher;
+    const auto n_batches = static_cast<std::uint64_t>(total_rate * sustain_s);
+    std::vector<dds::Message<attractor_msg_DemonstrationBatch>> load;
+    for (std::uint64_t i = 0; i < n_batches; ++i) {
+      load.push_back(WireBatch(skill, one, i + 2, "pub-" + std::to_string(i % publishers)));
+    }
+    std::vector<Clock::time_point> sent(n_batches);
+    const auto start = Clock::now();
+    std::thread writer([&] {
+      for (std::uint64_t i = 0; i < n_batches; ++i) {
+        const auto due = start + std::chrono::duration_cast<Clock::duration>(
+                                     std::chrono::duration<double>(i / total_rate));
+        std::this_thread::sleep_until(due);  // pacing the load, not synchronisation
+        sent[i] = Clock::now();
+        peer.Write(load[i].get());
+      }
+    });
+    Stats latency;
+    std::vector<double> depth;
+    std::uint64_t acked_load = 0;
+    auto next_status = start + std::chrono::seconds(5);
+    const auto load_deadline = start + std::chrono::duration_cast<Clock::duration>(
+                                           std::chrono::duration<double>(sustain_s + 60.0));
+    while (acked_load < n_batches && Clock::now() < load_deadline) {
+      for (const auto& [seq, a] : peer.TakeAcks(std::chrono::milliseconds(200))) {
+        if (seq < 2 || seq >= n_batches + 2) continue;
+        ++acked_load;
+        latency.values.push_back(Ms(Clock::now() - sent[seq - 2]));
+      }
+      if (Clock::now() >= next_status) {
+        if (auto st = peer.Admin(attractor_msg_ADMIN_VERB_STATUS)) {
+          depth.push_back(st->payload.value("queue_depth", 0));
+        }
+        next_status += std::chrono::seconds(5);
+      }
+    }
+    writer.join();
+    const double load_s = std::chrono::duration<double>(Clock::now() - start).count();
+    // Drain: until the queue is empty.
+    double drain_s = 0;
+    int versions = 0;
+    for (;;) {
+      const auto st = peer.Admin(attractor_msg_ADMIN_VERB_STATUS);
+      if (st && st->payload.value("queue_depth", 1) == 0) {
+        for (const auto& k : st->payload["skills"]) {
+          if (k.value("skill", "") == skill) versions = k.value("latest_version", 0);
+        }
+        break;
+      }
+      if (drain_s > 300) break;
+      peer.TakeAcks(std::chrono::milliseconds(500));  // waits, and keeps the reader empty
+      drain_s = std::chrono::duration<double>(Clock::now() - start).count() - load_s;
+    }
+    std::sort(latency.values.begin(), latency.values.end());
+    const auto pct = [&](double q) {
+      return latency.values.empty()
+                 ? 0.0
+                 : latency.values[static_cast<size_t>(q * (latency.values.size() - 1))];
+    };
+    sustained = {{"publishers", publishers},
+                 {"batches_per_s_offered", total_rate},
+                 {"seconds", sustain_s},
+                 {"batches", n_batches},
+                 {"acked", acked_load},
+                 {"ingest_batches_per_s", acked_load / load_s},
+                 {"ack_ms_p50", pct(0.5)},
+                 {"ack_ms_p99", pct(0.99)},
+                 {"queue_depth_every_5s", depth},
+                 {"versions", versions},
+                 {"batches_per_version",
+                  versions > 1 ? static_cast<double>(n_batches) / (versions - 1) : 0.0},
+                 {"drain_s", drain_s}};
+  }
+
   // ---- Compactness: one-demo batches, then a refit on all of them ----
   std::vector<int> compact_k;
   int refit_k = 0;
@@ -220,6 +323,7 @@ int main(int argc, char** argv) {
     j["data"] = data;
     j["rounds"] = rounds;
     j["compact"] = {{"data", compact_data}, {"K_per_version", compact_k}, {"K_refit", refit_k}};
+    j["sustained"] = sustained;
     std::printf("%s\n", j.dump(2).c_str());
   } else {
     std::printf("daemon_bench: %s, %d rounds (median [min, max], ms)\n", data.c_str(), rounds);
@@ -235,6 +339,17 @@ int main(int argc, char** argv) {
         "  throughput: %d/%d batches acknowledged (%d accepted) of %d samples in %.3f s: "
         "%.0f batches/s\n",
         acked, throughput_batches, accepted, tiny.total_samples(), seconds, rate);
+    if (!sustained.is_null()) {
+      std::printf(
+          "  sustained: %d robots x %.0f batches/s for %.0f s: %.1f batches/s acknowledged, ack "
+          "p50 %.1f ms, p99 %.1f ms; queue depth every 5 s: %s; %d versions (%.1f batches per "
+          "version), queue empty %.1f s after the load\n",
+          publishers, rate_per_publisher, sustain_s,
+          sustained["ingest_batches_per_s"].get<double>(), sustained["ack_ms_p50"].get<double>(),
+          sustained["ack_ms_p99"].get<double>(), sustained["queue_depth_every_5s"].dump().c_str(),
+          sustained["versions"].get<int>(), sustained["batches_per_version"].get<double>(),
+          sustained["drain_s"].get<double>());
+    }
     if (!compact_k.empty()) {
       std::printf("  compactness (%s, one demo per batch): K per version", compact_data.c_str());
       for (int k : compact_k) std::printf(" %d", k);
