@@ -4,7 +4,7 @@
 set -euo pipefail
 
 PACKAGES=(
-  build-essential cmake ninja-build pkg-config git ca-certificates clang-format
+  build-essential cmake ninja-build pkg-config git ca-certificates clang-format clang-tidy
   cyclonedds-dev cyclonedds-tools
   libeigen3-dev
   coinor-libipopt-dev liblapack-dev libblas-dev

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Builds Attractor in Release with warnings as errors and runs every test with ctest.
-# Installs the Debian dependencies first when any is missing, checks formatting (clang-format).
+# Installs the Debian dependencies first when any is missing, checks formatting (clang-format)
+# and runs the .clang-tidy checks (ATTRACTOR_SKIP_TIDY=1 skips them for a quick local run).
 # Exits non-zero on any failure.
 #   BUILD_DIR   build folder (default: build/release)
 #   JOBS        parallel build jobs (default: nproc)
@@ -28,5 +29,16 @@ fi
 
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DATTRACTOR_WERROR=ON
 cmake --build "$build" -j "$jobs"
+
+# The .clang-tidy checks on every library, program and example source (warnings are errors).
+if [ "${ATTRACTOR_SKIP_TIDY:-0}" != 1 ]; then
+  echo "test.sh: clang-tidy (.clang-tidy) on core, dds, server and client sources"
+  run-clang-tidy -p "$build" -j "$jobs" -quiet \
+    "$root/(core|server|dds|client)/(src|ctl|app|examples)/.*\.cpp" > "$build/clang-tidy.log" 2>&1 || {
+    sed 's/\x1b\[[0-9;]*m//g' "$build/clang-tidy.log" | grep -E "(warning|error):" | sort -u >&2
+    echo "test.sh: clang-tidy found the problems above (full log: $build/clang-tidy.log)" >&2
+    exit 1
+  }
+fi
 cd "$build"
 ctest --output-on-failure -j "$jobs" --timeout 1200

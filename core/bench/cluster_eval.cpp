@@ -32,20 +32,12 @@
 #include <vector>
 
 #include "attractor/core/clustering.hpp"
+#include "bench_args.hpp"
 
 namespace {
 
 using namespace attractor::core;
 using Clock = std::chrono::steady_clock;
-
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  for (std::string item; std::getline(ss, item, ',');) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
 
 struct Row {
   std::string set;
@@ -98,7 +90,7 @@ int main(int argc, char** argv) {
     if (flag == "--seeds") {
       seeds = std::max(1, std::atoi(value.c_str()));
     } else if (flag == "--sets") {
-      sets = Split(value);
+      sets = attractor::bench::SplitList(value);
     } else if (flag == "--json") {
       json_path = value;
     } else if (flag == "--relative-spacing") {

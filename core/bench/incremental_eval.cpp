@@ -28,6 +28,7 @@
 #include "attractor/core/incremental.hpp"
 #include "attractor/core/metrics.hpp"
 #include "attractor/core/pipeline.hpp"
+#include "bench_args.hpp"
 
 namespace {
 
@@ -38,15 +39,6 @@ constexpr int kMaxBatches = 7;
 
 double Since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  for (std::string item; std::getline(ss, item, ',');) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
 }
 
 struct Scored {
@@ -130,7 +122,7 @@ int main(int argc, char** argv) {
     } else if (flag == "--relative-spacing") {
       relative_spacing = std::strtod(argv[i + 1], nullptr);
     } else if (flag == "--motions") {
-      motions = Split(argv[i + 1]);
+      motions = attractor::bench::SplitList(argv[i + 1]);
     } else if (flag == "--variant") {
       variant = argv[i + 1];
     } else if (flag == "--tau") {

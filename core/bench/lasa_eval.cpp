@@ -20,19 +20,11 @@
 
 #include "attractor/core/metrics.hpp"
 #include "attractor/core/pipeline.hpp"
+#include "bench_args.hpp"
 
 namespace {
 
 using namespace attractor::core;
-
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  for (std::string item; std::getline(ss, item, ',');) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
 
 constexpr const char* kUsage =
     "usage: lasa_eval [--motions A,B,...] [--configs pcgmm-o1,pcgmm-o3,em-o1,em-o3]\n"
@@ -81,9 +73,9 @@ int main(int argc, char** argv) {
     }
     const std::string value = argv[i + 1];
     if (flag == "--motions")
-      motions = Split(value);
+      motions = attractor::bench::SplitList(value);
     else if (flag == "--configs")
-      configs = Split(value);
+      configs = attractor::bench::SplitList(value);
     else if (flag == "--json")
       json_path = value;
     else if (flag == "--eps")

@@ -348,6 +348,7 @@ BudgetedPoints ApplyDataBudget(const PointSet& points, const DataBudgetOptions& 
     if (static_cast<int>(out.kept.size()) > options.max_points) {
       // More trajectories than the budget has room for end points: an even stride over them.
       std::vector<int> strided;
+      strided.reserve(static_cast<size_t>(options.max_points));
       const double step =
           static_cast<double>(out.kept.size()) / static_cast<double>(options.max_points);
       for (int r = 0; r < options.max_points; ++r) {

@@ -467,7 +467,7 @@ Demonstrations Demonstrations::Subsample(int step) const {
   for (const Trajectory& trajectory : trajectories_) {
     const int t = trajectory.size();
     std::vector<int> keep;
-    keep.reserve(static_cast<size_t>(t / step + 2));
+    keep.reserve(static_cast<size_t>(t) / static_cast<size_t>(step) + 2);
     for (int j = 0; j < t; j += step) keep.push_back(j);
     if (keep.back() != t - 1) keep.push_back(t - 1);
     const Eigen::Index n = static_cast<Eigen::Index>(keep.size());

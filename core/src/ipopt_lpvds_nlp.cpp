@@ -258,7 +258,8 @@ double LpvDsNlp::Objective(const Eigen::Ref<const Eigen::VectorXd>& z) const {
 Eigen::MatrixXd LpvDsNlp::ThetaGradient(const State& s) const {
   Eigen::MatrixXd e = 2.0 * (s.theta * spec_.gram->g - spec_.gram->c.transpose());
   for (const int c : spec_.free)
-    e.middleCols(c * m_, m_) += 2.0 * spec_.ridge * s.a[static_cast<size_t>(c)];
+    e.middleCols(static_cast<Eigen::Index>(c) * m_, m_) +=
+        2.0 * spec_.ridge * s.a[static_cast<size_t>(c)];
   return e;
 }
 
@@ -279,18 +280,20 @@ Eigen::MatrixXd LpvDsNlp::Basis(const Variable& v, const State& s) const {
 }
 
 std::vector<Eigen::MatrixXd> LpvDsNlp::ThetaJacobian(const State& s) const {
-  std::vector<Eigen::MatrixXd> d(static_cast<size_t>(n_), Eigen::MatrixXd::Zero(m_, k_ * m_));
+  std::vector<Eigen::MatrixXd> d(static_cast<size_t>(n_),
+                                 Eigen::MatrixXd::Zero(m_, static_cast<Eigen::Index>(k_) * m_));
   for (int a = 0; a < n_; ++a) {
     const Variable& v = vars_[static_cast<size_t>(a)];
     const Eigen::MatrixXd basis = Basis(v, s);
     if (v.kind == Kind::kP) {
       const Eigen::MatrixXd left = s.p_inv * basis;
       for (const int c : spec_.free) {
-        d[static_cast<size_t>(a)].middleCols(c * m_, m_) = -left * s.a[static_cast<size_t>(c)];
+        d[static_cast<size_t>(a)].middleCols(static_cast<Eigen::Index>(c) * m_, m_) =
+            -left * s.a[static_cast<size_t>(c)];
       }
     } else {
       const int c = spec_.free[static_cast<size_t>(v.slot)];
-      d[static_cast<size_t>(a)].middleCols(c * m_, m_) = s.p_inv * basis;
+      d[static_cast<size_t>(a)].middleCols(static_cast<Eigen::Index>(c) * m_, m_) = s.p_inv * basis;
     }
   }
   return d;
@@ -341,7 +344,7 @@ void LpvDsNlp::LagrangianHessian(const Eigen::Ref<const Eigen::VectorXd>& z, dou
   Eigen::MatrixXd r = Eigen::MatrixXd::Zero(m_, m_);  // sum_k P^-1 E_k A_k^T
   for (size_t sl = 0; sl < spec_.free.size(); ++sl) {
     const int c = spec_.free[sl];
-    f[sl] = s.p_inv * e.middleCols(c * m_, m_);
+    f[sl] = s.p_inv * e.middleCols(static_cast<Eigen::Index>(c) * m_, m_);
     r += f[sl] * s.a[static_cast<size_t>(c)].transpose();
   }
   std::vector<Eigen::MatrixXd> basis(static_cast<size_t>(n_));

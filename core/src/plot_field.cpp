@@ -78,7 +78,8 @@ SpeedMap ComputeSpeeds(const LpvDs& model, const internal::PlotLayout& layout) {
       for (int col = 0; col < kSpeedGrid; ++col) {
         const double x = p.lo.x() + p.span * (col + 0.5) / kSpeedGrid;
         const double v = field({x, y}).norm();
-        speeds[static_cast<size_t>(row * kSpeedGrid + col)] = std::isfinite(v) ? v : 0.0;
+        speeds[static_cast<size_t>(row) * kSpeedGrid + static_cast<size_t>(col)] =
+            std::isfinite(v) ? v : 0.0;
       }
     }
     all.insert(all.end(), speeds.begin(), speeds.end());
@@ -104,7 +105,8 @@ void DrawSpeed(cairo_t* cr, const internal::PlotPanel& p, const std::vector<doub
   for (int row = 0; row < kSpeedGrid; ++row) {
     auto* line = reinterpret_cast<std::uint32_t*>(data + static_cast<std::ptrdiff_t>(row) * stride);
     for (int col = 0; col < kSpeedGrid; ++col) {
-      const Rgb c = SpeedColor(speeds[static_cast<size_t>(row * kSpeedGrid + col)] / vmax);
+      const Rgb c = SpeedColor(
+          speeds[static_cast<size_t>(row) * kSpeedGrid + static_cast<size_t>(col)] / vmax);
       const auto r = static_cast<std::uint32_t>(std::lround(255.0 * c.r));
       const auto g = static_cast<std::uint32_t>(std::lround(255.0 * c.g));
       const auto b = static_cast<std::uint32_t>(std::lround(255.0 * c.b));
@@ -282,7 +284,9 @@ std::vector<std::vector<Eigen::Vector2d>> ComputeStreamlines(const PlaneField& f
   int id = 0;
   for (int c : order) {
     if (owner[static_cast<size_t>(c)] != -1) continue;  // crossed by a line: no seed here
-    const Eigen::Vector2d seed((c % n + 0.5) / n, (c / n + 0.5) / n);
+    const int cell_row = c / n;  // the cell's row and column in the n x n grid
+    const int cell_col = c % n;
+    const Eigen::Vector2d seed((cell_col + 0.5) / n, (cell_row + 0.5) / n);
     if ((seed - goal).norm() < stop_radius) continue;
     std::vector<int> marked = {c};
     owner[static_cast<size_t>(c)] = id;

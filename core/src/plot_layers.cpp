@@ -23,7 +23,7 @@ std::vector<Eigen::Vector2d> EllipsePoints(const Eigen::Vector2d& mean, const Ei
                                            double sigma, int n) {
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(0.5 * (cov + cov.transpose()));
   const Eigen::Vector2d radii = sigma * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt();
-  const Eigen::Matrix2d axes = eig.eigenvectors();
+  const Eigen::Matrix2d& axes = eig.eigenvectors();
   std::vector<Eigen::Vector2d> pts;
   pts.reserve(static_cast<size_t>(n));
   for (int i = 0; i < n; ++i) {

@@ -191,8 +191,9 @@ std::optional<ReplyData> AdminService::Dispatch(const Request& request, const Re
       for (const ModelVersionInfo& info : store_.ListVersions(skill)) {
         list.push_back(VersionJson(info));
       }
-      return Ok(std::to_string(list.size()) + " version(s)",
-                json{{"skill", skill}, {"versions", std::move(list)}});
+      // The message first: the order in which arguments are evaluated is unspecified.
+      const std::string message = std::to_string(list.size()) + " version(s)";
+      return Ok(message, json{{"skill", skill}, {"versions", std::move(list)}});
     }
     case attractor_msg_ADMIN_VERB_SHOW:
     case attractor_msg_ADMIN_VERB_EXPORT:
@@ -228,7 +229,8 @@ ReplyData AdminService::ListSkills() {
                         {"queue_depth", registry_.QueueDepth(info.name)},
                         {"quarantined", registry_.QuarantineOf(info.name)}});
   }
-  return Ok(std::to_string(list.size()) + " skill(s)", json{{"skills", std::move(list)}});
+  const std::string message = std::to_string(list.size()) + " skill(s)";  // before the move
+  return Ok(message, json{{"skills", std::move(list)}});
 }
 
 ReplyData AdminService::ShowOrExport(const Request& request, const std::string& skill) {

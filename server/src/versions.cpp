@@ -9,7 +9,7 @@
 
 namespace attractor::server {
 
-AddVersionResult VersionWriter::Add(const std::string& skill, NewModelVersion version,
+AddVersionResult VersionWriter::Add(const std::string& skill, const NewModelVersion& version,
                                     VersionTiming* timing) {
   const auto t0 = SteadyClock::now();
   const bool ok = version.status == VersionStatus::kOk;

@@ -20,7 +20,8 @@ class VersionWriter {
   /// transaction), takes its batches off the skill's queue count and publishes it if it became
   /// active. A failed version is counted and reported, never published. timing may be null;
   /// else its store and publish times are filled in and it is recorded (before publishing).
-  AddVersionResult Add(const std::string& skill, NewModelVersion version, VersionTiming* timing);
+  AddVersionResult Add(const std::string& skill, const NewModelVersion& version,
+                       VersionTiming* timing);
 
   /// The newest ok version and its learner state (rebuilt from the model when the version has
   /// none), if the skill has one.

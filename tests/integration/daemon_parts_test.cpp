@@ -326,15 +326,22 @@ TEST(Learning, AFullDiskLeavesTheBatchQueuedAndLearningResumesWhenSpaceIsBack) {
 
 // ---- The daemon as a library in this process ----
 
-TEST(InProcessDaemon, LearnsAPublishedVersionAndStopsCleanly) {
+// The configuration of an in-process daemon `id` with its store in `dir`, on a fresh domain
+// over the loopback Cyclone configuration.
+server::DaemonConfig InProcessConfig(const std::string& id, const std::filesystem::path& dir) {
   UseLoopbackConfig();
-  const dds_domainid_t domain = UniqueTestDomain();
-  const std::string dir = MakeTempDir("inprocess");
   server::DaemonConfig config;
   config.data_dir = dir;
-  config.domain = static_cast<int>(domain);
-  config.daemon_id = "inprocess";
+  config.domain = static_cast<int>(UniqueTestDomain());
+  config.daemon_id = id;
   config.log_level = "warn";
+  return config;
+}
+
+TEST(InProcessDaemon, LearnsAPublishedVersionAndStopsCleanly) {
+  const std::string dir = MakeTempDir("inprocess");
+  const server::DaemonConfig config = InProcessConfig("inprocess", dir);
+  const auto domain = static_cast<dds_domainid_t>(config.domain);
   {
     server::Daemon daemon(config);
     daemon.Start();
@@ -377,13 +384,8 @@ TEST(InProcessDaemon, AFullDiskAnswersUnavailableAndOtherContentUnderAnIdIsAConf
   std::string why;
   const auto small = SmallFilesystem::Make(8 << 20, &why);
   if (!small) GTEST_SKIP() << "cannot make a small filesystem: " << why;
-  UseLoopbackConfig();
-  const dds_domainid_t domain = UniqueTestDomain();
-  server::DaemonConfig config;
-  config.data_dir = small->dir();
-  config.domain = static_cast<int>(domain);
-  config.daemon_id = "fulldisk";
-  config.log_level = "warn";
+  const server::DaemonConfig config = InProcessConfig("fulldisk", small->dir());
+  const auto domain = static_cast<dds_domainid_t>(config.domain);
   server::Daemon daemon(config);
   daemon.Start();
   Peer peer(domain);
@@ -431,14 +433,9 @@ TEST(InProcessDaemon, AFullDiskAnswersUnavailableAndOtherContentUnderAnIdIsAConf
 // batch takes seconds to learn), the daemon is down well within a second or two, and the batch
 // is still queued for the next start (neither learned nor failed).
 TEST(InProcessDaemon, StopDuringLearningIsPromptAndLosesNothing) {
-  UseLoopbackConfig();
-  const dds_domainid_t domain = UniqueTestDomain();
   const std::string dir = MakeTempDir("stoplearning");
-  server::DaemonConfig config;
-  config.data_dir = dir;
-  config.domain = static_cast<int>(domain);
-  config.daemon_id = "stoplearning";
-  config.log_level = "warn";
+  const server::DaemonConfig config = InProcessConfig("stoplearning", dir);
+  const auto domain = static_cast<dds_domainid_t>(config.domain);
   {
     server::Daemon daemon(config);
     daemon.Start();
@@ -466,14 +463,9 @@ TEST(InProcessDaemon, StopDuringLearningIsPromptAndLosesNothing) {
 
 // A skill whose stored version cannot be read is quarantined at start; the others serve.
 TEST(InProcessDaemon, AnUnreadableSkillIsQuarantinedAndTheOthersServe) {
-  UseLoopbackConfig();
-  const dds_domainid_t domain = UniqueTestDomain();
   const std::string dir = MakeTempDir("quarantine");
-  server::DaemonConfig config;
-  config.data_dir = dir;
-  config.domain = static_cast<int>(domain);
-  config.daemon_id = "quarantine";
-  config.log_level = "warn";
+  const server::DaemonConfig config = InProcessConfig("quarantine", dir);
+  const auto domain = static_cast<dds_domainid_t>(config.domain);
   {
     // A good skill and one whose version record holds garbage.
     server::Store store = server::Store::Open(config.store_path());
@@ -497,6 +489,7 @@ TEST(InProcessDaemon, AnUnreadableSkillIsQuarantinedAndTheOthersServe) {
   const auto skills = peer.Admin(attractor_msg_ADMIN_VERB_LIST_SKILLS);
   ASSERT_TRUE(skills.has_value());
   ASSERT_EQ(skills->payload["skills"].size(), 2u) << skills->payload.dump();
+  EXPECT_EQ(skills->message, "2 skill(s)");
   EXPECT_EQ(skills->payload["skills"][0]["skill"], "broken");
   EXPECT_THAT(skills->payload["skills"][0].value("quarantined", ""),
               HasSubstr("its stored state cannot be read"));

@@ -152,47 +152,48 @@ class Peer {
 
   const dds::Participant& participant() const { return participant_; }
 
-  /// Waits until a status sample of daemon `id` arrives (the daemon is serving).
-  bool WaitForDaemon(const std::string& id, std::chrono::milliseconds timeout = 60s) {
-    const auto deadline = Clock::now() + timeout;
+  /// Waits until a status sample for which match(sample) holds arrives; false on timeout.
+  template <typename Match>
+  bool WaitForStatus(Match match, Clock::time_point deadline) {
     while (Clock::now() < deadline) {
       if (dds::WaitForData(participant_, status_reader_, deadline - Clock::now()) ==
           dds::WaitOutcome::kTimeout)
         return false;
       for (const auto& s : status_reader_.Take(64)) {
-        if (s.valid_data() && dds::View(s.data().daemon_id) == id) {
-          // Also wait for the request/batch paths to be matched.
-          return dds::WaitForReaders(batch_writer_, 1, deadline - Clock::now()) ==
-                     dds::WaitOutcome::kTriggered &&
-                 dds::WaitForReaders(request_writer_, 1, deadline - Clock::now()) ==
-                     dds::WaitOutcome::kTriggered &&
-                 dds::WaitForWriters(ack_reader_, 1, deadline - Clock::now()) ==
-                     dds::WaitOutcome::kTriggered &&
-                 dds::WaitForWriters(reply_reader_, 1, deadline - Clock::now()) ==
-                     dds::WaitOutcome::kTriggered;
-        }
+        if (s.valid_data() && match(s.data())) return true;
       }
     }
     return false;
   }
 
+  /// Waits until a status sample of daemon `id` arrives (the daemon is serving) and the batch
+  /// and request paths are matched.
+  bool WaitForDaemon(const std::string& id, std::chrono::milliseconds timeout = 60s) {
+    const auto deadline = Clock::now() + timeout;
+    const auto ours = [&](const attractor_msg_DaemonStatus& s) {
+      return dds::View(s.daemon_id) == id;
+    };
+    return WaitForStatus(ours, deadline) &&
+           dds::WaitForReaders(batch_writer_, 1, deadline - Clock::now()) ==
+               dds::WaitOutcome::kTriggered &&
+           dds::WaitForReaders(request_writer_, 1, deadline - Clock::now()) ==
+               dds::WaitOutcome::kTriggered &&
+           dds::WaitForWriters(ack_reader_, 1, deadline - Clock::now()) ==
+               dds::WaitOutcome::kTriggered &&
+           dds::WaitForWriters(reply_reader_, 1, deadline - Clock::now()) ==
+               dds::WaitOutcome::kTriggered;
+  }
+
   /// Waits until a status sample shows `skill` learning (SkillStatus::learning).
   bool WaitForLearning(const std::string& skill, std::chrono::milliseconds timeout = 60s) {
-    const auto deadline = Clock::now() + timeout;
-    while (Clock::now() < deadline) {
-      if (dds::WaitForData(participant_, status_reader_, deadline - Clock::now()) ==
-          dds::WaitOutcome::kTimeout)
-        return false;
-      for (const auto& s : status_reader_.Take(64)) {
-        if (!s.valid_data()) continue;
-        const auto& skills = s.data().skills;
-        for (std::uint32_t i = 0; i < skills._length; ++i) {
-          if (dds::View(skills._buffer[i].skill) == skill && skills._buffer[i].learning)
-            return true;
-        }
+    const auto learning = [&](const attractor_msg_DaemonStatus& s) {
+      for (std::uint32_t i = 0; i < s.skills._length; ++i) {
+        if (dds::View(s.skills._buffer[i].skill) == skill && s.skills._buffer[i].learning)
+          return true;
       }
-    }
-    return false;
+      return false;
+    };
+    return WaitForStatus(learning, Clock::now() + timeout);
   }
 
   /// Writes the batch and waits for its ack, re-sending every second meanwhile (an outbox).

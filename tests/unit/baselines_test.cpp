@@ -20,6 +20,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/core/gaussian.hpp"
 #include "crp_gmm_internal.hpp"
+#include "exception_message.hpp"
 
 namespace attractor::core {
 namespace {
@@ -113,12 +114,7 @@ void ExpectPartitionRecovered(const std::vector<int>& labels, const PointSet& po
 }
 
 std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InvalidArgument& e) {
-    return e.what();
-  }
-  return "<no InvalidArgument thrown>";
+  return attractor::testing::MessageOf<InvalidArgument>(f);
 }
 
 // ---------------------------------------------------------------------------------------------

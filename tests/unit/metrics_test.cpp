@@ -14,6 +14,7 @@
 
 #include "attractor/core/error.hpp"
 #include "datasets.hpp"
+#include "exception_message.hpp"
 
 namespace attractor::core {
 namespace {
@@ -21,12 +22,7 @@ namespace {
 using ::testing::HasSubstr;
 
 std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InvalidArgument& e) {
-    return e.what();
-  }
-  return "(no exception)";
+  return attractor::testing::MessageOf<InvalidArgument>(f);
 }
 
 // A = -a I + w J with J = [[0, 1], [-1, 0]]: exp(A t) = e^{-a t} [[cos wt, sin wt],

@@ -20,6 +20,7 @@
 #include "attractor/core/lpvds.hpp"
 #include "attractor/core/pipeline.hpp"
 #include "datasets.hpp"
+#include "exception_message.hpp"
 #include "ipopt_lpvds_nlp.hpp"
 #include "ipopt_lyapunov_nlp.hpp"
 #include "optimize_internal.hpp"
@@ -136,12 +137,7 @@ void ExpectMatrixNear(const Eigen::MatrixXd& actual, const Eigen::MatrixXd& expe
 }
 
 std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InvalidArgument& e) {
-    return e.what();
-  }
-  return "<no exception>";
+  return attractor::testing::MessageOf<InvalidArgument>(f);
 }
 
 // Every component satisfies the model's Lyapunov condition with the margin.

@@ -18,6 +18,7 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/metrics.hpp"
+#include "exception_message.hpp"
 #include "plot_internal.hpp"
 
 namespace attractor::core {
@@ -27,12 +28,7 @@ using ::testing::HasSubstr;
 namespace fs = std::filesystem;
 
 std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InvalidArgument& e) {
-    return e.what();
-  }
-  return "(no exception)";
+  return attractor::testing::MessageOf<InvalidArgument>(f);
 }
 
 // Images land in the build tree (kept, so that a person can look at them).
