@@ -5,6 +5,7 @@ set -euo pipefail
 
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git ca-certificates clang-format clang-tidy
+  clang libclang-rt-14-dev
   cyclonedds-dev cyclonedds-tools
   libeigen3-dev
   coinor-libipopt-dev liblapack-dev libblas-dev

@@ -42,3 +42,8 @@ if [ "${ATTRACTOR_SKIP_TIDY:-0}" != 1 ]; then
 fi
 cd "$build"
 ctest --output-on-failure -j "$jobs" --timeout 1200
+
+# The libFuzzer targets, bounded (deploy/fuzz.sh; ATTRACTOR_SKIP_FUZZ=1 skips them).
+if [ "${ATTRACTOR_SKIP_FUZZ:-0}" != 1 ]; then
+  "$root/deploy/fuzz.sh"
+fi
