@@ -7,10 +7,13 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <random>
+#include <set>
 
 #include "attractor/core/incremental.hpp"
 #include "attractor/core/pipeline.hpp"
 #include "attractor/server/config.hpp"
+#include "attractor/server/store.hpp"
 #include "daemon_peer.hpp"
 #include "model_fixtures.hpp"
 
@@ -346,6 +349,90 @@ TEST_F(DaemonTest, KillNineAfterAckThenRestartLosesNothing) {
   const auto dup = peer_->Submit(msg.get());
   ASSERT_TRUE(dup.has_value());
   EXPECT_EQ(dup->status, attractor_msg_BATCH_STATUS_DUPLICATE);
+}
+
+// Fault injection: rounds of a batch stream into one skill, each ended by kill -9 at a seeded
+// random point (after a random number of batches written and of their acks received, so the
+// kill falls before, during or after ingest and learning), then a restart and the re-send of
+// every batch not acknowledged yet, as a robot's outbox does. At the end: every batch stored
+// once and learned, versions gap-free from 1, and the published version the store's active one.
+TEST_F(DaemonTest, KillNineAtSeededRandomPointsLosesNothing) {
+  constexpr int kRounds = 12;
+  constexpr int kBatchesPerRound = 5;
+  std::mt19937 rng(20261217);
+  StartDaemon({"--log-level", "info"});
+  std::vector<dds::Message<attractor_msg_DemonstrationBatch>> sent;
+  std::set<std::uint64_t> acked;
+  const auto take_acks = [&](std::chrono::milliseconds wait) {
+    for (const auto& [seq, a] : peer_->TakeAcks(wait)) {
+      EXPECT_NE(a.status, attractor_msg_BATCH_STATUS_REJECTED) << a.reason;
+      acked.insert(seq);
+    }
+  };
+  // Re-sends what is not acknowledged until it is (the outbox after a restart).
+  const auto resend_all = [&] {
+    const auto deadline = Clock::now() + std::chrono::seconds(120);
+    while (acked.size() < sent.size() && Clock::now() < deadline) {
+      for (const auto& m : sent) {
+        if (acked.count(m->sequence_number) == 0) peer_->Write(m.get());
+      }
+      take_acks(std::chrono::milliseconds(500));
+    }
+    ASSERT_EQ(acked.size(), sent.size()) << daemon_->Log();
+  };
+  for (int round = 0; round < kRounds; ++round) {
+    const int write = std::uniform_int_distribution<int>(1, kBatchesPerRound)(rng);
+    const int wait_for = std::uniform_int_distribution<int>(0, write)(rng);
+    const std::size_t before = acked.size();
+    for (int b = 0; b < write; ++b) {
+      const auto seq = static_cast<std::uint64_t>(sent.size() + 1);
+      sent.push_back(WireBatch(
+          "fault", MakeMotion(1, static_cast<std::uint32_t>(seq), static_cast<int>(seq), 80), seq,
+          "robot-fault"));
+      peer_->Write(sent.back().get());
+    }
+    const auto deadline = Clock::now() + std::chrono::seconds(60);
+    while (acked.size() < before + static_cast<std::size_t>(wait_for) && Clock::now() < deadline) {
+      take_acks(std::chrono::milliseconds(200));
+    }
+    daemon_->Kill9();
+    Restart();
+    resend_all();
+    if (HasFatalFailure()) return;
+  }
+  // Everything learned: the queue drains, then the store is checked directly.
+  const auto drained_by = Clock::now() + std::chrono::seconds(120);
+  ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  while (status.payload.value("queue_depth", 1) != 0 && Clock::now() < drained_by) {
+    take_acks(std::chrono::milliseconds(200));
+    status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  }
+  ASSERT_EQ(status.payload.value("queue_depth", -1), 0) << status.payload.dump();
+  auto models = peer_->NewModelReader();
+  const ReplyInfo versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "fault");
+  const std::int64_t latest = versions.payload["versions"].back().value("version", 0);
+  ASSERT_TRUE(
+      WaitForModel(peer_->participant(), *models, "fault", static_cast<std::uint64_t>(latest))
+          .has_value())
+      << "the published version is not the newest";
+  daemon_->Terminate();
+  server::Store store = server::Store::Open(std::filesystem::path(dir_) / "attractor.db");
+  const std::vector<server::BatchRecord> batches = store.ListBatches("fault");
+  ASSERT_EQ(batches.size(), sent.size());  // each once
+  std::set<std::int64_t> sequences;
+  for (const server::BatchRecord& b : batches) {
+    sequences.insert(b.key.sequence);
+    EXPECT_EQ(b.status, server::BatchStatus::kLearned)
+        << "batch " << b.key.sequence << " " << b.error;
+  }
+  EXPECT_EQ(sequences.size(), sent.size());
+  const std::vector<server::ModelVersionInfo> infos = store.ListVersions("fault");
+  for (std::size_t i = 0; i < infos.size(); ++i) {
+    EXPECT_EQ(infos[i].version, static_cast<std::int64_t>(i + 1)) << "versions have a gap";
+  }
+  EXPECT_EQ(store.ActiveVersion("fault"), std::optional<std::int64_t>(latest));
+  std::fprintf(stderr, "fault injection: %d kill -9 over %zu batches, %zu versions\n", kRounds,
+               sent.size(), infos.size());
 }
 
 TEST_F(DaemonTest, RollbackAndPinChangeWhatIsPublished) {
