@@ -120,7 +120,7 @@ void LyapunovPNlp::LagrangianHessian(const Eigen::Ref<const Eigen::VectorXd>& z,
   Eigen::MatrixXd h =
       (2.0 / static_cast<double>(points)) * (w * active.asDiagonal() * w.transpose());
   for (int a = 0; a < n_; ++a) {
-    const int ia = index[static_cast<size_t>(a)].first;  // no structured binding: a lambda
+    const int ia = index[static_cast<size_t>(a)].first;   // no structured binding: a lambda
     const int ja = index[static_cast<size_t>(a)].second;  // captures these (clang 14)
     const Eigen::MatrixXd dpa = [&] {
       Eigen::MatrixXd d = Eigen::MatrixXd::Zero(m_, m_);

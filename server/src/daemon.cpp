@@ -205,15 +205,16 @@ void Daemon::Impl::Start() {
     registry.NoteError(std::string("dds: ") + what);
   };
   threads.emplace_back([this, is_stopping, dds_error] {
-    Serve(
-        participant, stop_guard, batch_reader, is_stopping,
-        [this](const attractor_msg_DemonstrationBatch& msg) { ingest.Handle(msg); },
-        [this](const attractor_msg_DemonstrationBatch& msg, const char* error) {
-          // A store failure: the batch is not acknowledged, so its producer re-sends it.
-          registry.NoteError("ingest of batch " +
-                             dds::BatchLabel(dds::View(msg.skill), dds::View(msg.robot), msg.epoch,
-                                             msg.sequence_number) +
-                             " failed, not acknowledged: " + error);
+    // Batches that arrived together are committed together (up to 64 per commit).
+    ServeGroups(
+        participant, stop_guard, batch_reader, 64, is_stopping,
+        [this](std::span<const attractor_msg_DemonstrationBatch* const> group) {
+          ingest.HandleGroup(group);
+        },
+        [this](const char* error) {
+          // Not acknowledged, so their producers re-send them.
+          registry.NoteError(
+              std::string("ingest of a group of batches failed, not acknowledged: ") + error);
         },
         dds_error);
   });

@@ -2,6 +2,12 @@
 
 #include <spdlog/spdlog.h>
 
+#include <map>
+#include <set>
+#include <span>
+#include <string>
+#include <vector>
+
 #include "attractor/core/format.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/dds/convert.hpp"
@@ -27,81 +33,126 @@ void Ingest::Ack(const Batch& msg, attractor_msg_BatchStatus status, const std::
 }
 
 void Ingest::Handle(const Batch& msg) {
-  const auto t0 = SteadyClock::now();
-  const std::string skill(dds::View(msg.skill));
-  const std::string label =
-      dds::BatchLabel(skill, dds::View(msg.robot), msg.epoch, msg.sequence_number);
-  if (const std::string quarantine = registry_.QuarantineOf(skill); !quarantine.empty()) {
-    registry_.CountUnavailable();
-    Ack(msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
-        "not stored, re-send later: skill \"" + skill + "\" is quarantined: " + quarantine, 0);
-    return;
-  }
-  const SkillFacts facts = registry_.Facts(skill);
-  BatchVerdict verdict =
-      CheckBatch(msg, config_.limits, skill, facts, config_.learning.attractor_tolerance);
-  if (verdict.rejection) {
-    spdlog::warn("batch {} rejected: {}", label, *verdict.rejection);
-    registry_.CountRejected(skill);
-    Ack(msg, attractor_msg_BATCH_STATUS_REJECTED, *verdict.rejection, 0);
-    return;
-  }
-  const core::DemonstrationBatch& batch = verdict.batch;
-  const double validate_s = core::SecondsSince(t0);
+  const Batch* one = &msg;
+  HandleGroup(std::span<const Batch* const>(&one, 1));
+}
 
-  // Recorded before the insert: a worker may pick the batch up as soon as it is committed.
-  registry_.RecordIngest(skill, label, validate_s);
+void Ingest::HandleGroup(std::span<const Batch* const> group) {
+  // 1. Check each batch; rejections are answered at once (they store nothing).
+  struct Candidate {
+    const Batch* msg;
+    std::string skill;
+    std::string label;
+    core::DemonstrationBatch batch;
+    double validate_s = 0.0;
+  };
+  std::vector<Candidate> candidates;
+  // The facts of a skill that this group introduces: its later batches are checked against
+  // its first one, as they would be one at a time.
+  std::map<std::string, SkillFacts> introduced;
+  for (const Batch* msg : group) {
+    const auto t0 = SteadyClock::now();
+    std::string skill(dds::View(msg->skill));
+    std::string label =
+        dds::BatchLabel(skill, dds::View(msg->robot), msg->epoch, msg->sequence_number);
+    if (const std::string quarantine = registry_.QuarantineOf(skill); !quarantine.empty()) {
+      registry_.CountUnavailable();
+      Ack(*msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
+          "not stored, re-send later: skill \"" + skill + "\" is quarantined: " + quarantine, 0);
+      continue;
+    }
+    SkillFacts facts = registry_.Facts(skill);
+    if (!facts.dim) {
+      if (auto it = introduced.find(skill); it != introduced.end()) facts = it->second;
+    }
+    BatchVerdict verdict =
+        CheckBatch(*msg, config_.limits, skill, facts, config_.learning.attractor_tolerance);
+    if (verdict.rejection) {
+      spdlog::warn("batch {} rejected: {}", label, *verdict.rejection);
+      registry_.CountRejected(skill);
+      Ack(*msg, attractor_msg_BATCH_STATUS_REJECTED, *verdict.rejection, 0);
+      continue;
+    }
+    if (!facts.dim) {
+      introduced[skill] = SkillFacts{verdict.batch.demonstrations.dim(),
+                                     verdict.batch.demonstrations.EstimateAttractor()};
+    }
+    candidates.push_back(Candidate{msg, std::move(skill), std::move(label),
+                                   std::move(verdict.batch), core::SecondsSince(t0)});
+  }
+  if (candidates.empty()) return;
+
+  // 2. One transaction, one fsync, for every valid batch of the group. Timings are recorded
+  // before the commit: a worker may pick a batch up as soon as it is committed.
+  std::vector<NewBatch> rows;
+  rows.reserve(candidates.size());
+  for (const Candidate& c : candidates) {
+    registry_.RecordIngest(c.skill, c.label, c.validate_s);
+    rows.push_back(NewBatch{c.skill,
+                            BatchKey{c.batch.id.robot, static_cast<std::int64_t>(c.batch.id.epoch),
+                                     static_cast<std::int64_t>(c.batch.id.sequence)},
+                            core::SerializeDemonstrations(c.batch)});
+  }
   const auto t1 = SteadyClock::now();
-  const BatchKey key{batch.id.robot, static_cast<std::int64_t>(batch.id.epoch),
-                     static_cast<std::int64_t>(batch.id.sequence)};
-  InsertBatchResult result;
+  std::vector<InsertBatchResult> results;
   try {
-    result = store_.InsertBatch(skill, key, core::SerializeDemonstrations(batch));
+    results = store_.InsertBatches(rows);
   } catch (const StoreError& e) {
-    // Valid, but not stored: the robot hears why and keeps the batch to re-send it.
-    registry_.TakeIngest(skill, label);
-    registry_.CountUnavailable();
+    // Valid, but not stored: the robots hear why and keep the batches to re-send them.
     registry_.SetCondition(std::string("storage: cannot store batches: ") + e.what());
-    Ack(msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
-        std::string("not stored, re-send later: ") + e.what(), 0);
+    for (const Candidate& c : candidates) {
+      registry_.TakeIngest(c.skill, c.label);
+      registry_.CountUnavailable();
+      Ack(*c.msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
+          std::string("not stored, re-send later: ") + e.what(), 0);
+    }
     return;
   }
   registry_.ClearCondition();
   const double persist_s = core::SecondsSince(t1);
 
-  if (result.outcome == InsertOutcome::kConflict) {
-    registry_.TakeIngest(skill, label);
-    registry_.CountRejected(skill);
-    const std::string reason =
-        "batch " + batch.id.robot + "/" + std::to_string(batch.id.epoch) + "/" +
-        std::to_string(batch.id.sequence) + " already stored with other content (stored batch " +
-        std::to_string(result.batch_id) + ", " + std::string(ToString(result.status)) +
-        "): the first is kept; send new content under a new id";
-    spdlog::warn("batch {} rejected: {}", label, reason);
-    Ack(msg, attractor_msg_BATCH_STATUS_REJECTED, reason,
-        result.model_version ? static_cast<std::uint64_t>(*result.model_version) : 0);
-    return;
+  // 3. Acknowledge only now: every batch of the group is committed.
+  std::set<std::string> woken;
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    const Candidate& c = candidates[i];
+    const InsertBatchResult& result = results[i];
+    const std::uint64_t stored_version =
+        result.model_version ? static_cast<std::uint64_t>(*result.model_version) : 0;
+    if (result.outcome == InsertOutcome::kConflict) {
+      registry_.TakeIngest(c.skill, c.label);
+      registry_.CountRejected(c.skill);
+      const std::string reason =
+          "batch " + c.batch.id.robot + "/" + std::to_string(c.batch.id.epoch) + "/" +
+          std::to_string(c.batch.id.sequence) +
+          " already stored with other content (stored batch " + std::to_string(result.batch_id) +
+          ", " + std::string(ToString(result.status)) +
+          "): the first is kept; send new content under a new id";
+      spdlog::warn("batch {} rejected: {}", c.label, reason);
+      Ack(*c.msg, attractor_msg_BATCH_STATUS_REJECTED, reason, stored_version);
+      continue;
+    }
+    if (result.outcome == InsertOutcome::kDuplicate) {
+      registry_.CountDuplicate(c.skill, c.label);
+      spdlog::info("batch {} duplicate of stored batch {} ({})", c.label, result.batch_id,
+                   ToString(result.status));
+      Ack(*c.msg, attractor_msg_BATCH_STATUS_DUPLICATE,
+          "batch id already accepted (stored batch " + std::to_string(result.batch_id) + ", " +
+              std::string(ToString(result.status)) + ")",
+          stored_version);
+      continue;
+    }
+    const core::Demonstrations& demos = c.batch.demonstrations;
+    registry_.LearnFacts(c.skill, demos.dim(), demos.EstimateAttractor());
+    registry_.CountAccepted(c.skill, c.label, persist_s);
+    Ack(*c.msg, attractor_msg_BATCH_STATUS_ACCEPTED, "", 0);
+    spdlog::info(
+        "batch {} accepted as stored batch {} ({} trajectories, {} samples; validate {:.1f} ms, "
+        "persist {:.1f} ms, {} in the commit)",
+        c.label, result.batch_id, demos.size(), demos.total_samples(), c.validate_s * 1e3,
+        persist_s * 1e3, candidates.size());
+    woken.insert(c.skill);
   }
-  if (result.outcome == InsertOutcome::kDuplicate) {
-    registry_.CountDuplicate(skill, label);
-    spdlog::info("batch {} duplicate of stored batch {} ({})", label, result.batch_id,
-                 ToString(result.status));
-    Ack(msg, attractor_msg_BATCH_STATUS_DUPLICATE,
-        "batch id already accepted (stored batch " + std::to_string(result.batch_id) + ", " +
-            std::string(ToString(result.status)) + ")",
-        result.model_version ? static_cast<std::uint64_t>(*result.model_version) : 0);
-    return;
-  }
-  registry_.LearnFacts(skill, batch.demonstrations.dim(), batch.demonstrations.EstimateAttractor());
-  registry_.CountAccepted(skill, label, persist_s);
-  // Acknowledge only now: the batch is committed.
-  Ack(msg, attractor_msg_BATCH_STATUS_ACCEPTED, "", 0);
-  spdlog::info(
-      "batch {} accepted as stored batch {} ({} trajectories, {} samples; validate "
-      "{:.1f} ms, persist {:.1f} ms)",
-      label, result.batch_id, batch.demonstrations.size(), batch.demonstrations.total_samples(),
-      validate_s * 1e3, persist_s * 1e3);
-  scheduler_.Wake(skill);
+  for (const std::string& skill : woken) scheduler_.Wake(skill);
 }
 
 }  // namespace attractor::server

@@ -1,8 +1,11 @@
 #pragma once
 // Ingest of demonstration batches (the ingest thread; it never learns): check (CheckBatch),
-// persist (one SQLite transaction), and only then acknowledge: accepted, duplicate or rejected
+// persist (one SQLite transaction per group of batches that arrived together), and only then
+// acknowledge: accepted, duplicate or rejected
 // with the reason; then wake the skill's learning.
 #include <attractor.h>
+
+#include <span>
 
 #include "attractor/dds/entity.hpp"
 #include "attractor/server/config.hpp"
@@ -18,9 +21,12 @@ class Ingest {
          dds::Writer<attractor_msg_BatchAck>& acks)
       : config_(config), store_(store), registry_(registry), scheduler_(scheduler), acks_(acks) {}
 
-  /// Handles one batch. @throws on a store failure: the batch is then not acknowledged, so
-  /// that its producer sends it again.
+  /// Handles one batch (HandleGroup of one).
   void Handle(const attractor_msg_DemonstrationBatch& msg);
+  /// Handles batches that arrived together: checks each (rejections answered at once), stores
+  /// the valid ones in one transaction (one fsync: a group commit), and only then acknowledges
+  /// each (accepted, duplicate or conflict); a store failure answers them all UNAVAILABLE.
+  void HandleGroup(std::span<const attractor_msg_DemonstrationBatch* const> group);
 
  private:
   void Ack(const attractor_msg_DemonstrationBatch& msg, attractor_msg_BatchStatus status,

@@ -4,7 +4,9 @@
 // `handle` goes to `on_error(sample, what)`, a DDS failure to `on_dds_error(what)`. Nothing
 // escapes: a DDS callback never throws.
 #include <chrono>
+#include <cstddef>
 #include <exception>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -39,6 +41,44 @@ void Serve(const dds::Participant& participant, const dds::GuardCondition& stop_
         } catch (const std::exception& e) {
           on_error(sample.data(), e.what());
         }
+      }
+    }
+  }
+  waitset.Detach(data);
+  waitset.Detach(stop_guard);
+}
+
+/// As Serve, but `handle_group(std::span<const T* const>)` gets every valid sample of one take
+/// (up to `group` of them) at once, e.g. to commit them together; an exception of it goes to
+/// `on_error(what)`.
+template <typename T, typename Stopping, typename HandleGroup, typename OnError,
+          typename OnDdsError>
+void ServeGroups(const dds::Participant& participant, const dds::GuardCondition& stop_guard,
+                 const dds::Reader<T>& reader, std::size_t group, Stopping stopping,
+                 HandleGroup handle_group, OnError on_error, OnDdsError on_dds_error) {
+  dds::WaitSet waitset(participant);
+  dds::ReadCondition data(reader);
+  waitset.Attach(data, 1);
+  waitset.Attach(stop_guard, 2);
+  while (!stopping()) {
+    waitset.Wait(std::chrono::seconds(10));
+    for (;;) {
+      std::vector<dds::Sample<T>> samples;
+      try {
+        samples = reader.Take(group);
+      } catch (const std::exception& e) {
+        on_dds_error(e.what());
+        break;
+      }
+      if (samples.empty()) break;
+      std::vector<const T*> valid;
+      for (const auto& sample : samples) {
+        if (sample.valid_data()) valid.push_back(&sample.data());
+      }
+      try {
+        if (!valid.empty()) handle_group(std::span<const T* const>(valid));
+      } catch (const std::exception& e) {
+        on_error(e.what());
       }
     }
   }

@@ -571,17 +571,15 @@ Store Store::Open(const std::filesystem::path& path, const StoreOptions& options
 
 const std::filesystem::path& Store::path() const { return impl().path; }
 
-InsertBatchResult Store::InsertBatch(std::string_view skill, const BatchKey& key,
-                                     const Bytes& payload) {
-  RequireSkillName(skill, "InsertBatch");
-  ATTRACTOR_THROW_UNLESS(!key.robot.empty(), "BatchKey.robot = '': must not be empty");
-  Impl& d = impl();
-  std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
-  EnsureSkill(d.db, skill);
+namespace {
+
+// One batch into an open transaction.
+InsertBatchResult InsertOne(const Database& db, std::string_view skill, const BatchKey& key,
+                            const Bytes& payload) {
+  EnsureSkill(db, skill);
   InsertBatchResult result;
   {
-    Statement s(d.db,
+    Statement s(db,
                 "INSERT INTO batches (skill, robot, epoch, sequence, received_at, payload, status)"
                 " VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'queued')"
                 " ON CONFLICT (skill, robot, epoch, sequence) DO NOTHING");
@@ -593,29 +591,51 @@ InsertBatchResult Store::InsertBatch(std::string_view skill, const BatchKey& key
         .BindBlob(6, payload)
         .Run();
   }
-  if (d.db.Changes() == 1) {
+  if (db.Changes() == 1) {
     result.outcome = InsertOutcome::kInserted;
-    result.batch_id = d.db.LastInsertRowId();
+    result.batch_id = db.LastInsertRowId();
     result.status = BatchStatus::kQueued;
-  } else {
-    Statement s(d.db,
-                "SELECT id, status, model_version, payload = ?5 FROM batches"
-                " WHERE skill = ?1 AND robot = ?2 AND epoch = ?3 AND sequence = ?4");
-    s.BindText(1, skill)
-        .BindText(2, key.robot)
-        .BindInt64(3, key.epoch)
-        .BindInt64(4, key.sequence)
-        .BindBlob(5, payload);
-    if (s.Step() != StepResult::kRow) {
-      throw StoreError("store '" + d.db.label() + "': batch insert neither inserted nor found");
-    }
-    result.outcome = s.ColumnInt64(3) != 0 ? InsertOutcome::kDuplicate : InsertOutcome::kConflict;
-    result.batch_id = s.ColumnInt64(0);
-    result.status = ParseBatchStatus(d.db, s.ColumnText(1));
-    result.model_version = s.ColumnOptionalInt64(2);
+    return result;
   }
-  txn.Commit();
+  Statement s(db,
+              "SELECT id, status, model_version, payload = ?5 FROM batches"
+              " WHERE skill = ?1 AND robot = ?2 AND epoch = ?3 AND sequence = ?4");
+  s.BindText(1, skill)
+      .BindText(2, key.robot)
+      .BindInt64(3, key.epoch)
+      .BindInt64(4, key.sequence)
+      .BindBlob(5, payload);
+  if (s.Step() != StepResult::kRow) {
+    throw StoreError("store '" + db.label() + "': batch insert neither inserted nor found");
+  }
+  result.outcome = s.ColumnInt64(3) != 0 ? InsertOutcome::kDuplicate : InsertOutcome::kConflict;
+  result.batch_id = s.ColumnInt64(0);
+  result.status = ParseBatchStatus(db, s.ColumnText(1));
+  result.model_version = s.ColumnOptionalInt64(2);
   return result;
+}
+
+}  // namespace
+
+InsertBatchResult Store::InsertBatch(std::string_view skill, const BatchKey& key,
+                                     const Bytes& payload) {
+  const NewBatch batch{std::string(skill), key, payload};
+  return InsertBatches(std::span<const NewBatch>(&batch, 1)).front();
+}
+
+std::vector<InsertBatchResult> Store::InsertBatches(std::span<const NewBatch> batches) {
+  for (const NewBatch& b : batches) {
+    RequireSkillName(b.skill, "InsertBatch");
+    ATTRACTOR_THROW_UNLESS(!b.key.robot.empty(), "BatchKey.robot = '': must not be empty");
+  }
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(d.db);
+  std::vector<InsertBatchResult> results;
+  results.reserve(batches.size());
+  for (const NewBatch& b : batches) results.push_back(InsertOne(d.db, b.skill, b.key, b.payload));
+  txn.Commit();
+  return results;
 }
 
 std::optional<BatchRecord> Store::FindBatch(std::string_view skill, const BatchKey& key) const {

@@ -89,6 +89,38 @@ class StoreTest : public ::testing::Test {
   fs::path path_;
 };
 
+TEST_F(StoreTest, InsertBatchesCommitsAGroupAtOnce) {
+  Store store = Store::Open(path_);
+  store.InsertBatch("s", {"r", 1, 1}, "one");
+  const auto row = [](const char* skill, std::int64_t sequence, const char* payload) {
+    NewBatch b;
+    b.skill = skill;
+    b.key = BatchKey{"r", 1, sequence};
+    b.payload = payload;
+    return b;
+  };
+  const std::vector<NewBatch> group = {row("s", 2, "two"), row("t", 1, "t-one"),
+                                       row("s", 2, "two"),    // again in the group
+                                       row("s", 1, "other"),  // other content
+                                       row("s", 3, "three")};
+  const std::vector<InsertBatchResult> r = store.InsertBatches(group);
+  ASSERT_EQ(r.size(), 5u);
+  EXPECT_EQ(r[0].outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(r[1].outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(r[2].outcome, InsertOutcome::kDuplicate);
+  EXPECT_EQ(r[2].batch_id, r[0].batch_id);
+  EXPECT_EQ(r[3].outcome, InsertOutcome::kConflict);
+  EXPECT_EQ(r[4].outcome, InsertOutcome::kInserted);
+  EXPECT_EQ(store.PendingBatches("s").size(), 3u);
+  EXPECT_EQ(store.PendingBatches("t").size(), 1u);
+  // A group with an invalid member stores nothing.
+  std::vector<NewBatch> bad = {row("s", 9, "nine"), row("s", 10, "no robot")};
+  bad[1].key.robot.clear();
+  EXPECT_THROW(store.InsertBatches(bad), core::InvalidArgument);
+  EXPECT_FALSE(store.FindBatch("s", {"r", 1, 9}).has_value());
+  EXPECT_TRUE(store.InsertBatches({}).empty());
+}
+
 TEST_F(StoreTest, PendingBatchesWithinLimitsReadsTheOldestOnly) {
   Store store = Store::Open(path_);
   for (int i = 0; i < 5; ++i) {

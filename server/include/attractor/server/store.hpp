@@ -29,6 +29,7 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -126,6 +127,13 @@ struct InsertBatchResult {
   std::int64_t batch_id = 0;  ///< BatchRecord::id of the stored batch.
   BatchStatus status = BatchStatus::kQueued;
   std::optional<std::int64_t> model_version;
+};
+
+/// A batch to insert (InsertBatches).
+struct NewBatch {
+  std::string skill;
+  BatchKey key;
+  Bytes payload;
 };
 
 /// A model version to add; the store assigns the version number.
@@ -241,6 +249,13 @@ class Store {
   /// payload), leaving the stored batch (payload included) untouched.
   /// @throws core::InvalidArgument for an empty skill or robot.
   InsertBatchResult InsertBatch(std::string_view skill, const BatchKey& key, const Bytes& payload);
+
+  /// InsertBatch for several batches in one transaction, so one commit (one fsync) makes them
+  /// all durable: a group commit for batches that arrived together. Results are in input order;
+  /// a key given twice is inserted once, the second a duplicate (or a conflict). On a failure
+  /// nothing is stored. @throws core::InvalidArgument for an empty skill or robot (nothing
+  /// stored).
+  std::vector<InsertBatchResult> InsertBatches(std::span<const NewBatch> batches);
 
   /// The batch with this key, if stored.
   std::optional<BatchRecord> FindBatch(std::string_view skill, const BatchKey& key) const;
