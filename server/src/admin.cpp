@@ -498,7 +498,7 @@ ReplyData AdminService::Import(const std::string& skill, core::ModelFile model) 
   nv.payload = core::SerializeModel(model);
   nv.created_at_ms = model.metadata.created_at_unix_ms;
   nv.learner_state = core::SerializeLearnerState(state);
-  const AddVersionResult added = versions_.Add(skill, std::move(nv), nullptr);
+  const AddVersionResult added = versions_.Add(skill, nv, nullptr);
   registry_.SetFacts(skill, SkillFacts{model.params.dim(), model.params.attractor});
   registry_.Release(skill);  // the skill has a readable head again
   return Ok(skill + " v" + std::to_string(added.info.version) + " imported (" +
@@ -534,7 +534,7 @@ ReplyData AdminService::Refit(const std::string& skill,
   NewModelVersion nv = *outcome.version;
   nv.learned_batches = pending;
   const bool ok = nv.status == VersionStatus::kOk;
-  const AddVersionResult added = versions_.Add(skill, std::move(nv), nullptr);
+  const AddVersionResult added = versions_.Add(skill, nv, nullptr);
   if (!ok) {
     ReplyData r = Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
                         skill + " v" + std::to_string(added.info.version) +

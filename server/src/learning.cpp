@@ -140,7 +140,7 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
   }
   NewModelVersion nv = *outcome.version;
   for (const BatchRecord& b : group) nv.learned_batches.push_back(b.id);
-  const AddVersionResult added = versions_.Add(skill, std::move(nv), &timing);
+  const AddVersionResult added = versions_.Add(skill, nv, &timing);
   if (added.info.version != name.version) {
     registry_.NoteError(skill + ": version numbering: stored v" +
                         std::to_string(added.info.version) + " but its payload says v" +
