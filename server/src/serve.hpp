@@ -1,8 +1,9 @@
 #pragma once
 // The loop of the daemon's reader threads (ingest, admin): wait on the reader's data and the
-// stop guard, take samples in groups of 16 and pass each valid one to `handle`; an exception of
-// `handle` goes to `on_error(sample, what)`, a DDS failure to `on_dds_error(what)`. Nothing
-// escapes: a DDS callback never throws.
+// stop guard, take the samples that are there (in groups) and pass the valid ones on, as a group
+// (ServeGroups: ingest commits them together) or one by one (Serve: admin); an exception of the
+// handler goes to `on_error`, a DDS failure to `on_dds_error(what)`. Nothing escapes: a DDS
+// callback never throws.
 #include <chrono>
 #include <cstddef>
 #include <exception>
@@ -15,42 +16,9 @@
 
 namespace attractor::server {
 
-template <typename T, typename Stopping, typename Handle, typename OnError, typename OnDdsError>
-void Serve(const dds::Participant& participant, const dds::GuardCondition& stop_guard,
-           const dds::Reader<T>& reader, Stopping stopping, Handle handle, OnError on_error,
-           OnDdsError on_dds_error) {
-  dds::WaitSet waitset(participant);
-  dds::ReadCondition data(reader);
-  waitset.Attach(data, 1);
-  waitset.Attach(stop_guard, 2);
-  while (!stopping()) {
-    waitset.Wait(std::chrono::seconds(10));
-    for (;;) {
-      std::vector<dds::Sample<T>> samples;
-      try {
-        samples = reader.Take(16);
-      } catch (const std::exception& e) {
-        on_dds_error(e.what());
-        break;
-      }
-      if (samples.empty()) break;
-      for (const auto& sample : samples) {
-        if (!sample.valid_data()) continue;
-        try {
-          handle(sample.data());
-        } catch (const std::exception& e) {
-          on_error(sample.data(), e.what());
-        }
-      }
-    }
-  }
-  waitset.Detach(data);
-  waitset.Detach(stop_guard);
-}
-
-/// As Serve, but `handle_group(std::span<const T* const>)` gets every valid sample of one take
-/// (up to `group` of them) at once, e.g. to commit them together; an exception of it goes to
-/// `on_error(what)`.
+/// The loop with groups: `handle_group(std::span<const T* const>)` gets every valid sample of
+/// one take (up to `group` of them) at once, e.g. to commit them together; an exception of it
+/// goes to `on_error(what)`.
 template <typename T, typename Stopping, typename HandleGroup, typename OnError,
           typename OnDdsError>
 void ServeGroups(const dds::Participant& participant, const dds::GuardCondition& stop_guard,
@@ -84,6 +52,27 @@ void ServeGroups(const dds::Participant& participant, const dds::GuardCondition&
   }
   waitset.Detach(data);
   waitset.Detach(stop_guard);
+}
+
+/// The loop one sample at a time (groups of 16 taken together): `handle(sample)`, an exception
+/// of which goes to `on_error(sample, what)`.
+template <typename T, typename Stopping, typename Handle, typename OnError, typename OnDdsError>
+void Serve(const dds::Participant& participant, const dds::GuardCondition& stop_guard,
+           const dds::Reader<T>& reader, Stopping stopping, Handle handle, OnError on_error,
+           OnDdsError on_dds_error) {
+  ServeGroups(
+      participant, stop_guard, reader, 16, stopping,
+      [&](std::span<const T* const> group) {
+        for (const T* sample : group) {
+          try {
+            handle(*sample);
+          } catch (const std::exception& e) {
+            on_error(*sample, e.what());
+          }
+        }
+      },
+      [](const char*) {},  // never called: every sample's exception is caught above
+      on_dds_error);
 }
 
 }  // namespace attractor::server
