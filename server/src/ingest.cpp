@@ -32,11 +32,6 @@ void Ingest::Ack(const Batch& msg, attractor_msg_BatchStatus status, const std::
   acks_.Write(ack.get());
 }
 
-void Ingest::Handle(const Batch& msg) {
-  const Batch* one = &msg;
-  HandleGroup(std::span<const Batch* const>(&one, 1));
-}
-
 void Ingest::HandleGroup(std::span<const Batch* const> group) {
   // 1. Check each batch; rejections are answered at once (they store nothing).
   struct Candidate {

@@ -21,8 +21,6 @@ class Ingest {
          dds::Writer<attractor_msg_BatchAck>& acks)
       : config_(config), store_(store), registry_(registry), scheduler_(scheduler), acks_(acks) {}
 
-  /// Handles one batch (HandleGroup of one).
-  void Handle(const attractor_msg_DemonstrationBatch& msg);
   /// Handles batches that arrived together: checks each (rejections answered at once), stores
   /// the valid ones in one transaction (one fsync: a group commit), and only then acknowledges
   /// each (accepted, duplicate or conflict); a store failure answers them all UNAVAILABLE.
