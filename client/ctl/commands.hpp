@@ -25,6 +25,7 @@ struct GlobalOptions {
   std::optional<std::uint32_t> domain;  ///< unset: DDS_DOMAIN_DEFAULT (CYCLONEDDS_URI's default)
   std::optional<double> timeout_s;      ///< unset: kDefaultTimeoutS (watch: no limit)
   bool json = false;
+  std::optional<std::string> identity;  ///< --identity DIR: DIR/cyclonedds.xml (security.hpp)
 
   std::chrono::nanoseconds Timeout() const;
 };

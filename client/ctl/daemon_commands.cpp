@@ -27,6 +27,7 @@
 #include "attractor/core/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
 #include "commands.hpp"
 #include "common.hpp"
@@ -46,6 +47,9 @@ void AddGlobalOptions(CLI::App& app, GlobalOptions* globals) {
          "DDS domain id of the daemon, 0..232 (default: the Cyclone configuration's default, "
          "normally 0)")
       ->check(CLI::Range(0, 232));
+  app.add_option_function<std::string>(
+      "--identity", [globals](const std::string& dir) { globals->identity = dir; },
+      std::string("DIR: ") + dds::kIdentityHelp);
   app.add_option_function<double>(
          "--timeout", [globals](const double& s) { globals->timeout_s = s; },
          "Seconds to wait for the daemon's reply or acknowledgement (default 10; watch: no "
@@ -116,6 +120,14 @@ dds_domainid_t Domain(const GlobalOptions& g) {
   return g.domain ? static_cast<dds_domainid_t>(*g.domain) : DDS_DOMAIN_DEFAULT;
 }
 
+// The participant of a daemon verb, under the profile CYCLONEDDS_URI (or --identity) selects,
+// said on stderr first. Refused credentials throw dds::CredentialError (one line, exit 3).
+dds::Participant Join(const GlobalOptions& g) {
+  if (g.identity) dds::UseIdentity(*g.identity);
+  std::fprintf(stderr, "attractorctl: %s\n", dds::ReadSecurityProfile().Describe().c_str());
+  return dds::Participant(Domain(g));
+}
+
 // "reach v2 (parent 1): K 5, stable, ok, created 2026-..., active, pinned"
 std::string VersionLine(const json& v) {
   std::string line = Field(v, "skill") + " v" + Field(v, "version") + " (parent " +
@@ -140,7 +152,7 @@ struct Reply {
 // printing why: kExitTimeout without a reply, kExitFailed for an error status or a payload that
 // is not JSON.
 int Ask(const GlobalOptions& g, const client::AdminCall& call, std::string_view verb, Reply* out) {
-  dds::Participant participant(Domain(g));
+  dds::Participant participant = Join(g);
   client::AdminClient admin(participant);
   out->result = admin.Call(call, g.Timeout());
   const client::AdminResult& r = out->result;
@@ -148,10 +160,10 @@ int Ask(const GlobalOptions& g, const client::AdminCall& call, std::string_view 
     std::fprintf(stderr,
                  "attractorctl: %.*s: no reply from the daemon within %s s on %s (is attractord "
                  "running with the same domain and CYCLONEDDS_URI? raise --timeout for slow "
-                 "verbs such as refit)\n",
+                 "verbs such as refit; %s)\n",
                  static_cast<int>(verb.size()), verb.data(),
-                 SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str(),
-                 DomainText(g).c_str());
+                 SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str(), DomainText(g).c_str(),
+                 dds::NoAnswerHint(dds::ReadSecurityProfile()).c_str());
     return kExitTimeout;
   }
   if (r.status != client::AdminStatus::kOk) {
@@ -467,8 +479,12 @@ core::BatchId MakeBatchId(const SubmitArgs& a) {
   const auto now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                           std::chrono::system_clock::now().time_since_epoch())
                           .count();
-  core::BatchId id{a.robot.empty() ? "attractorctl-" + HostName() : a.robot,
-                   static_cast<std::uint64_t>(now_ns), 1};
+  // Secured, a robot is its identity: its name is the default.
+  const dds::SecurityProfile profile = dds::ReadSecurityProfile();
+  const std::string default_robot =
+      profile.secured && !profile.name.empty() ? profile.name : "attractorctl-" + HostName();
+  core::BatchId id{a.robot.empty() ? default_robot : a.robot, static_cast<std::uint64_t>(now_ns),
+                   1};
   if (a.batch_id.empty()) return id;
   const std::string shown = "--batch-id = \"" + a.batch_id + "\"";
   const std::size_t last = a.batch_id.rfind('/');
@@ -491,6 +507,7 @@ core::BatchId MakeBatchId(const SubmitArgs& a) {
 }
 
 int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
+  if (g.identity) dds::UseIdentity(*g.identity);  // before the default robot name is chosen
   dds::ValidateSkillName(a.skill, "SKILL");
   const core::BatchId id = MakeBatchId(a);
   dds::ValidateId(id.robot, "--robot");
@@ -501,7 +518,7 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   ATTRACTOR_THROW_UNLESS(!demos.empty(), a.file + ": no demonstrations selected");
   const int samples = demos.total_samples();
 
-  dds::Participant participant(Domain(g));
+  dds::Participant participant = Join(g);
   client::BatchPublisherOptions options;
   options.robot = id.robot;
   options.epoch = id.epoch;
@@ -587,11 +604,13 @@ int RunWatch(const GlobalOptions& g, const std::string& skill, int count) {
   const Clock::time_point deadline =
       limited ? Clock::now() + g.Timeout() : Clock::time_point::max();
 
-  dds::Participant participant(Domain(g));
+  dds::Participant participant = Join(g);
   dds::Topic<attractor_msg_Model> topic(participant);
   // The model profile (TRANSIENT_LOCAL: the current version arrives at once), but a KEEP_ALL
   // reader history so that versions published in quick succession are all printed.
-  dds::Reader<attractor_msg_Model> reader(participant, topic, dds::ModelKeepAllQos());
+  // In the skill's partition (an operator's or viewer's permissions grant every skill's).
+  dds::Reader<attractor_msg_Model> reader(
+      participant, topic, dds::WithPartition(dds::ModelKeepAllQos(), dds::ModelPartition(skill)));
   dds::ReadCondition condition(reader);
   dds::WaitSet waitset(participant);
   waitset.Attach(condition, 1);

@@ -8,6 +8,7 @@
 #include <exception>
 
 #include "attractor/core/error.hpp"
+#include "attractor/dds/security.hpp"
 #include "commands.hpp"
 
 int main(int argc, char** argv) {
@@ -28,7 +29,8 @@ int main(int argc, char** argv) {
       "Daemon verbs (over DDS; CYCLONEDDS_URI selects the Cyclone configuration, e.g.\n"
       "file:///path/to/deploy/cyclonedds-loopback.xml): status, skills, versions, show SKILL,\n"
       "submit, watch, pin, unpin, rollback, refit, delete, export, import.\n"
-      "Global options (before or after the verb): --domain ID, --timeout S, --json.\n"
+      "Global options (before or after the verb): --domain ID, --timeout S, --json,\n"
+      "--identity DIR (a DDS Security identity made by deploy/security/make-identities.sh).\n"
       "Exit codes: 0 ok (accepted, or a duplicate batch), 2 bad input, 3 failed or rejected\n"
       "(the daemon's message on stderr), 4 no reply from the daemon within --timeout.");
   attractor::ctl::GlobalOptions globals;
@@ -44,6 +46,12 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     // --help prints and exits 0; every malformed command line is bad input.
     return app.exit(e) == 0 ? attractor::ctl::kExitOk : attractor::ctl::kExitError;
+  } catch (const attractor::dds::PermissionError& e) {
+    std::fprintf(stderr, "attractorctl: %s\n", e.what());
+    return attractor::ctl::kExitFailed;
+  } catch (const attractor::dds::CredentialError& e) {
+    std::fprintf(stderr, "attractorctl: DDS credentials refused: %s\n", e.what());
+    return attractor::ctl::kExitFailed;
   } catch (const attractor::core::Error& e) {
     std::fprintf(stderr, "attractorctl: error: %s\n", e.what());
     return attractor::ctl::kExitError;

@@ -32,6 +32,7 @@
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/dds/convert.hpp"
+#include "attractor/dds/security.hpp"
 
 namespace {
 
@@ -107,6 +108,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
       ->capture_default_str();
   app.add_flag("--json", json, "Print the result as one JSON object");
+  std::string identity;
+  app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -134,6 +137,9 @@ int main(int argc, char** argv) {
   }
 
   try {
+    if (!identity.empty()) attractor::dds::UseIdentity(identity);
+    std::fprintf(stderr, "attractor_controller: %s\n",
+                 attractor::dds::ReadSecurityProfile().Describe().c_str());
     attractor::dds::Participant participant(domain >= 0 ? static_cast<dds_domainid_t>(domain)
                                                         : DDS_DOMAIN_DEFAULT);
     attractor::client::ModelSubscriberOptions options;

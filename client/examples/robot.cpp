@@ -27,6 +27,7 @@
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/dds/convert.hpp"
+#include "attractor/dds/security.hpp"
 
 namespace {
 
@@ -100,7 +101,8 @@ int Worse(int code, AckStatus status) {
 int main(int argc, char** argv) {
   CLI::App app{"attractor_robot: a simulated robot publishing demonstrations from a CSV file"};
   std::string skill, data, batches, outbox, log_level = "warn";
-  std::string robot = DefaultRobot();
+  std::string robot;
+  std::string identity;
   int domain = -1;
   double timeout_s = 30.0, resend_s = 1.0;
   bool json = false;
@@ -109,7 +111,10 @@ int main(int argc, char** argv) {
   app.add_option("--batches", batches,
                  "Demo ids per batch, batches separated by ';', e.g. \"0,1;2;3-5\" (default: one "
                  "batch with every demo)");
-  app.add_option("--robot", robot, "Producer id (part of every batch id)")->capture_default_str();
+  app.add_option("--robot", robot,
+                 "Producer id (part of every batch id; default: the DDS identity's name when "
+                 "secured, else sim-<host>)");
+  app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
   app.add_option("--domain", domain, "DDS domain id, 0..232 (default: the configuration's)")
       ->check(CLI::Range(0, 232));
   app.add_option("--timeout", timeout_s, "Seconds to wait for each acknowledgement")
@@ -131,6 +136,16 @@ int main(int argc, char** argv) {
   }
   spdlog::set_default_logger(spdlog::stderr_color_mt("attractor_robot"));
   spdlog::set_level(spdlog::level::from_str(log_level));
+  try {
+    if (!identity.empty()) attractor::dds::UseIdentity(identity);
+    const attractor::dds::SecurityProfile profile = attractor::dds::ReadSecurityProfile();
+    std::fprintf(stderr, "attractor_robot: %s\n", profile.Describe().c_str());
+    if (robot.empty())
+      robot = profile.secured && !profile.name.empty() ? profile.name : DefaultRobot();
+  } catch (const attractor::dds::CredentialError& e) {
+    std::fprintf(stderr, "attractor_robot: DDS credentials refused: %s\n", e.what());
+    return kExitError;
+  }
 
   attractor::client::BatchPublisherOptions options;
   std::vector<attractor::core::Demonstrations> selections;
@@ -191,6 +206,12 @@ int main(int argc, char** argv) {
   } catch (const attractor::core::Error& e) {
     std::fprintf(stderr, "attractor_robot: error: %s\n", e.what());
     return kExitBadInput;
+  } catch (const attractor::dds::PermissionError& e) {
+    std::fprintf(stderr, "attractor_robot: %s\n", e.what());
+    return kExitError;
+  } catch (const attractor::dds::CredentialError& e) {
+    std::fprintf(stderr, "attractor_robot: DDS credentials refused: %s\n", e.what());
+    return kExitError;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "attractor_robot: error: %s\n", e.what());
     return kExitError;

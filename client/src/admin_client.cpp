@@ -7,10 +7,12 @@
 #include <array>
 #include <cstdint>
 #include <mutex>
+#include <optional>
 #include <span>
 #include <string>
 
 #include "attractor/dds/convert.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"
 
@@ -30,6 +32,8 @@ std::string_view ToString(AdminStatus status) {
       return "unimplemented";
     case AdminStatus::kInternal:
       return "internal";
+    case AdminStatus::kPermissionDenied:
+      return "permission_denied";
   }
   return "unknown";
 }
@@ -80,6 +84,8 @@ AdminStatus FromWire(attractor_msg_AdminStatus status) {
       return AdminStatus::kUnimplemented;
     case attractor_msg_ADMIN_STATUS_INTERNAL:
       return AdminStatus::kInternal;
+    case attractor_msg_ADMIN_STATUS_PERMISSION_DENIED:
+      return AdminStatus::kPermissionDenied;
   }
   return static_cast<AdminStatus>(status);
 }
@@ -88,6 +94,19 @@ AdminStatus FromWire(attractor_msg_AdminStatus status) {
 constexpr dds_attach_t kReplyToken = 1;
 constexpr dds_attach_t kWriterMatchedToken = 2;
 constexpr dds_attach_t kReaderMatchedToken = 3;
+constexpr dds_attach_t kWriteWriterMatchedToken = 4;
+
+// Creating an entity that the identity's permissions do not allow fails with
+// NOT_ALLOWED_BY_SECURITY: said as such, in one line, instead of a later time-out.
+template <typename Make>
+auto Guarded(const std::string& name, const std::string& what, Make make) {
+  return dds::CreateOrExplain(make, [&] {
+    return "not permitted: the DDS identity \"" + name + "\" may not " + what +
+           " (its signed permissions do not grant it; an operator identity is made with "
+           "deploy/security/make-identities.sh DIR --operator NAME, a read-only one with "
+           "--viewer NAME)";
+  });
+}
 
 std::string DefaultRequester() {
   std::array<char, 256> host{};
@@ -121,13 +140,26 @@ std::string Validated(std::string requester) {
 
 // Members are destroyed in reverse order: the waitset goes before the entities attached to it.
 struct AdminClient::Impl {
-  Impl(const dds::Participant& p, std::string r)
+  // A read-only writer first (every operator and viewer may have one); the writer of requests
+  // that change state is made when one is sent (WriteWriter): a viewer never has one.
+  Impl(const dds::Participant& p, std::string r, std::string n)
       : participant(p),
         requester(Validated(r.empty() ? DefaultRequester() : std::move(r))),
-        request_topic(participant),
-        reply_topic(participant),
-        writer(participant, request_topic, dds::AdminRequestQos()),
-        reader(participant, reply_topic, dds::AdminReplyQos()),
+        name(std::move(n)),
+        request_topic(Guarded(name, "send admin requests",
+                              [&] { return dds::Topic<attractor_msg_AdminRequest>(participant); })),
+        reply_topic(Guarded(name, "read admin replies",
+                            [&] { return dds::Topic<attractor_msg_AdminReply>(participant); })),
+        writer(Guarded(name, "send admin requests",
+                       [&] {
+                         return dds::Writer<attractor_msg_AdminRequest>(
+                             participant, request_topic, dds::AdminRequestWriterQos(false, name));
+                       })),
+        reader(Guarded(name, "read admin replies",
+                       [&] {
+                         return dds::Reader<attractor_msg_AdminReply>(participant, reply_topic,
+                                                                      dds::AdminReplyQos());
+                       })),
         reply_condition(reader),
         waitset(participant),
         next_id(FirstRequestId()) {
@@ -146,15 +178,56 @@ struct AdminClient::Impl {
   bool NewMatches() const {
     const dds::MatchedStatus pub = writer.PublicationMatched();
     const dds::MatchedStatus sub = reader.SubscriptionMatched();
-    return pub.current_count_change > 0 || sub.current_count_change > 0;
+    const bool write_pub =
+        write_writer && write_writer->PublicationMatched().current_count_change > 0;
+    return pub.current_count_change > 0 || sub.current_count_change > 0 || write_pub;
+  }
+
+  // The writer for `verb`: the read-only one, or the one of requests that change state.
+  const dds::Writer<attractor_msg_AdminRequest>& WriterFor(attractor_msg_AdminVerb verb) {
+    if (!dds::AdminVerbWrites(verb)) return writer;
+    if (!write_writer) {
+      write_writer.emplace(Guarded(
+          name, "send admin requests that change state (" + std::string(VerbText(verb)) + ")", [&] {
+            return dds::Writer<attractor_msg_AdminRequest>(participant, request_topic,
+                                                           dds::AdminRequestWriterQos(true, name));
+          }));
+      write_writer->EnableMatchedStatus();
+      waitset.Attach(*write_writer, kWriteWriterMatchedToken);
+      // A new writer is matched with the daemon's reader after discovery: wait for it (up to
+      // a second; re-sends cover a slower discovery).
+      dds::WaitForReaders(*write_writer, 1, std::chrono::seconds(1));
+    }
+    return *write_writer;
+  }
+
+  static std::string_view VerbText(attractor_msg_AdminVerb verb) {
+    switch (verb) {
+      case attractor_msg_ADMIN_VERB_PIN:
+        return "pin";
+      case attractor_msg_ADMIN_VERB_UNPIN:
+        return "unpin";
+      case attractor_msg_ADMIN_VERB_ROLLBACK:
+        return "rollback";
+      case attractor_msg_ADMIN_VERB_IMPORT:
+        return "import";
+      case attractor_msg_ADMIN_VERB_REFIT:
+        return "refit";
+      case attractor_msg_ADMIN_VERB_DELETE:
+        return "delete";
+      default:
+        return "a verb that changes state";
+    }
   }
 
   const dds::Participant& participant;
   const std::string requester;
+  const std::string name;  // the identity's name in the admin partitions
   dds::Topic<attractor_msg_AdminRequest> request_topic;
   dds::Topic<attractor_msg_AdminReply> reply_topic;
   dds::Writer<attractor_msg_AdminRequest> writer;
   dds::Reader<attractor_msg_AdminReply> reader;
+  std::optional<dds::Writer<attractor_msg_AdminRequest>> write_writer;
   dds::ReadCondition reply_condition;
   dds::WaitSet waitset;
   std::mutex mutex;
@@ -162,7 +235,8 @@ struct AdminClient::Impl {
 };
 
 AdminClient::AdminClient(const dds::Participant& participant, std::string requester)
-    : impl_(std::make_unique<Impl>(participant, std::move(requester))) {}
+    : impl_(std::make_unique<Impl>(participant, std::move(requester),
+                                   dds::ReadSecurityProfile().PartitionName())) {}
 
 AdminClient::~AdminClient() = default;
 
@@ -190,9 +264,10 @@ AdminResult AdminClient::Call(const AdminCall& call, std::chrono::nanoseconds ti
   request.variant = dds::BorrowString(call.variant);
   request.payload = dds::BorrowSequence<dds_sequence_octet>(std::span<const std::uint8_t>(
       reinterpret_cast<const std::uint8_t*>(call.payload.data()), call.payload.size()));
+  const dds::Writer<attractor_msg_AdminRequest>& writer = im.WriterFor(request.verb);
   const auto send = [&] {
     request.header.stamp = dds::WireNow();
-    im.writer.Write(request);
+    writer.Write(request);
   };
 
   // Replies left from earlier calls (answers to their re-sends) are dropped unseen.

@@ -6,6 +6,7 @@
 #include <array>
 #include <atomic>
 #include <cstdio>
+#include <map>
 #include <mutex>
 #include <system_error>
 #include <tuple>
@@ -15,6 +16,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/qos.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
 #include "wait_internal.hpp"
 
@@ -86,10 +88,30 @@ std::string_view ToString(AckStatus status) {
 
 void BatchPublisherOptions::Validate() const {
   dds::ValidateId(robot, "BatchPublisherOptions.robot");
+  // The robot's name is part of its DDS partition (dds::BatchPartition), where these are
+  // pattern characters.
+  ATTRACTOR_THROW_UNLESS(robot.find_first_of("*?[]\\") == std::string::npos,
+                         "BatchPublisherOptions.robot = \"" + robot.substr(0, 80) +
+                             "\": must not contain * ? [ ] or \\ (DDS partition patterns)");
   ATTRACTOR_THROW_UNLESS(resend_interval.count() > 0, "BatchPublisherOptions.resend_interval = " +
                                                           std::to_string(resend_interval.count()) +
                                                           " ms: must be > 0");
 }
+
+namespace {
+
+// An entity the robot's DDS permissions do not allow: said in one line, not a time-out.
+template <typename Make>
+auto Guarded(const std::string& robot, const std::string& what, Make make) {
+  return dds::CreateOrExplain(make, [&] {
+    return "not permitted: robot \"" + robot + "\" may not " + what +
+           " (its DDS permissions do not grant it: deploy/security/make-identities.sh DIR "
+           "--robot " +
+           robot + ":SKILL,... makes a robot identity, named as the robot, with its skills)";
+  });
+}
+
+}  // namespace
 
 struct BatchPublisher::Impl {
   // One batch on its way: sent until acknowledged or the deadline passes.
@@ -106,10 +128,14 @@ struct BatchPublisher::Impl {
       : options((o.Validate(), std::move(o))),
         epoch(options.epoch.value_or(UnixNanosNow())),
         next_sequence(options.first_sequence),
-        batch_topic(p),
-        writer(p, batch_topic, dds::BatchQos()),
-        ack_topic(p),
-        ack_reader(p, ack_topic, dds::BatchAckQos()),
+        participant(p),
+        batch_topic(Guarded(options.robot, "publish demonstration batches",
+                            [&] { return dds::Topic<attractor_msg_DemonstrationBatch>(p); })),
+        ack_topic(Guarded(options.robot, "read batch acknowledgements",
+                          [&] { return dds::Topic<attractor_msg_BatchAck>(p); })),
+        ack_reader(Guarded(
+            options.robot, "read batch acknowledgements",
+            [&] { return dds::Reader<attractor_msg_BatchAck>(p, ack_topic, dds::BatchAckQos()); })),
         acks(ack_reader),
         waitset(p) {
     waitset.Attach(acks, 1);
@@ -122,6 +148,23 @@ struct BatchPublisher::Impl {
     }
   }
 
+  // The writer of `skill`'s batches, in the partition of this robot and skill (made once).
+  const dds::Writer<attractor_msg_DemonstrationBatch>& WriterOf(const std::string& skill) {
+    auto it = writers.find(skill);
+    if (it == writers.end()) {
+      it = writers
+               .try_emplace(skill,
+                            Guarded(options.robot, "publish batches of skill \"" + skill + "\"",
+                                    [&] {
+                                      return dds::Writer<attractor_msg_DemonstrationBatch>(
+                                          participant, batch_topic,
+                                          dds::BatchWriterQos(options.robot, skill));
+                                    }))
+               .first;
+    }
+    return it->second;
+  }
+
   void Send(Pending& p);
   void Complete(Pending& p, const attractor_msg_BatchAck& ack);
   void DrainAcks(std::vector<Pending>& pending);
@@ -130,8 +173,9 @@ struct BatchPublisher::Impl {
   const BatchPublisherOptions options;
   const std::uint64_t epoch;
   std::atomic<std::uint64_t> next_sequence;
+  const dds::Participant& participant;
   dds::Topic<attractor_msg_DemonstrationBatch> batch_topic;
-  dds::Writer<attractor_msg_DemonstrationBatch> writer;
+  std::map<std::string, dds::Writer<attractor_msg_DemonstrationBatch>> writers;  // per skill
   dds::Topic<attractor_msg_BatchAck> ack_topic;
   dds::Reader<attractor_msg_BatchAck> ack_reader;
   dds::ReadCondition acks;
@@ -141,7 +185,7 @@ struct BatchPublisher::Impl {
 
 void BatchPublisher::Impl::Send(Pending& p) {
   try {
-    writer.Write(p.message.get());
+    WriterOf(p.batch.skill).Write(p.message.get());
     ++p.result.sends;
     spdlog::debug("BatchPublisher: sent {} (copy {})", Label(p.batch.skill, p.batch.id),
                   p.result.sends);
@@ -231,8 +275,11 @@ void BatchPublisher::Impl::Exchange(std::vector<Pending>& pending, Clock::time_p
       std::chrono::duration_cast<std::chrono::nanoseconds>(options.resend_interval);
   // A write before the daemon's reader is matched goes nowhere: give discovery up to one
   // interval first (a re-send would cover it too, one interval later).
-  if (writer.MatchedReaders() == 0) {
-    dds::WaitForReaders(writer, 1, std::min(interval, internal::Remaining(deadline)));
+  for (const Pending& p : pending) {
+    const auto& writer = WriterOf(p.batch.skill);
+    if (writer.MatchedReaders() == 0) {
+      dds::WaitForReaders(writer, 1, std::min(interval, internal::Remaining(deadline)));
+    }
   }
   const auto send_all = [&] {
     for (Pending& p : pending) {

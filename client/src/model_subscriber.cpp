@@ -12,6 +12,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/qos.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
 #include "wait_internal.hpp"
 
@@ -45,11 +46,31 @@ void ModelSubscriberOptions::Validate() const {
           ": must be >= 1 (versions start at 1)");
 }
 
+namespace {
+
+// A reader the identity's DDS permissions do not allow: said in one line, not a time-out.
+template <typename Make>
+auto Guarded(const std::string& skill, Make make) {
+  return dds::CreateOrExplain(make, [&] {
+    return "not permitted: the DDS identity \"" + dds::ReadSecurityProfile().name +
+           "\" may not read the models of skill \"" + skill +
+           "\" (its permissions do not grant it: deploy/security/make-identities.sh DIR "
+           "--controller NAME:" +
+           skill + ",... makes a controller identity with its skills)";
+  });
+}
+
+}  // namespace
+
 struct ModelSubscriber::Impl {
   Impl(const dds::Participant& p, ModelSubscriberOptions o)
       : options((o.Validate(), std::move(o))),
-        topic(p),
-        reader(p, topic, dds::ModelQos()),
+        topic(Guarded(options.skill, [&] { return dds::Topic<attractor_msg_Model>(p); })),
+        reader(Guarded(options.skill,
+                       [&] {
+                         return dds::Reader<attractor_msg_Model>(p, topic,
+                                                                 dds::ModelSkillQos(options.skill));
+                       })),
         data(reader),
         stop(p),
         waitset(p) {

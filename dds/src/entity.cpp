@@ -2,6 +2,8 @@
 
 #include <string>
 
+#include "attractor/dds/security.hpp"
+
 namespace attractor::dds {
 
 Entity::Entity(dds_entity_t handle, std::string_view call)
@@ -20,11 +22,34 @@ Entity::~Entity() {
   if (handle_ > 0) dds_delete(handle_);
 }
 
+namespace {
+
+std::string DomainName(dds_domainid_t domain) {
+  return domain == DDS_DOMAIN_DEFAULT ? std::string("default") : std::to_string(domain);
+}
+
+// Credentials are checked first so that a refusal names the file and the reason in one line
+// (Cyclone only returns a code, and logs its reason).
+dds_entity_t CreateParticipant(dds_domainid_t domain) {
+  const SecurityProfile profile = ReadSecurityProfile();
+  CheckCredentials(profile);
+  const dds_entity_t participant = dds_create_participant(domain, nullptr, nullptr);
+  if (participant < 0 && profile.secured) {
+    throw CredentialError("cannot join DDS domain " + DomainName(domain) + " as " +
+                          (profile.name.empty() ? std::string("(unknown)") : profile.name) +
+                          ": Cyclone DDS refused the secured configuration (" +
+                          dds_strretcode(participant) +
+                          "; its log line above says why, e.g. permissions or governance not "
+                          "signed by the PermissionsCA, or a key that does not match)");
+  }
+  return participant;
+}
+
+}  // namespace
+
 Participant::Participant(dds_domainid_t domain)
-    : Entity(dds_create_participant(domain, nullptr, nullptr),
-             "dds_create_participant(domain " +
-                 (domain == DDS_DOMAIN_DEFAULT ? std::string("default") : std::to_string(domain)) +
-                 ")") {}
+    : Entity(CreateParticipant(domain),
+             "dds_create_participant(domain " + DomainName(domain) + ")") {}
 
 dds_domainid_t Participant::domain_id() const {
   dds_domainid_t id = 0;
@@ -69,6 +94,21 @@ MatchedStatus SubscriptionMatched(dds_entity_t reader, std::string_view topic) {
         "dds_get_subscription_matched_status(" + std::string(topic) + ")");
   return {status.total_count, status.total_count_change, status.current_count,
           status.current_count_change};
+}
+
+std::optional<std::string> WriterPartition(dds_entity_t reader, dds_instance_handle_t publication) {
+  dds_builtintopic_endpoint_t* endpoint = dds_get_matched_publication_data(reader, publication);
+  if (endpoint == nullptr) return std::nullopt;
+  std::string partition;
+  std::uint32_t n = 0;
+  char** names = nullptr;
+  if (endpoint->qos != nullptr && dds_qget_partition(endpoint->qos, &n, &names) && n > 0) {
+    partition = names[0];
+  }
+  for (std::uint32_t i = 0; i < n; ++i) dds_free(names[i]);
+  dds_free(names);
+  dds_builtintopic_free_endpoint(endpoint);
+  return partition;
 }
 
 void SetStatusMask(dds_entity_t entity, std::uint32_t mask, std::string_view topic) {

@@ -66,9 +66,58 @@ Qos& Qos::operator=(const Qos& other) {
   return *this;
 }
 
+bool AdminVerbWrites(attractor_msg_AdminVerb verb) {
+  switch (verb) {
+    case attractor_msg_ADMIN_VERB_STATUS:
+    case attractor_msg_ADMIN_VERB_LIST_SKILLS:
+    case attractor_msg_ADMIN_VERB_LIST_VERSIONS:
+    case attractor_msg_ADMIN_VERB_SHOW:
+    case attractor_msg_ADMIN_VERB_EXPORT:
+      return false;
+    default:
+      return true;
+  }
+}
+
+std::string BatchPartition(std::string_view robot, std::string_view skill) {
+  std::string p(kBatchPartitionPrefix);
+  p.append(robot).append("/").append(skill);
+  return p;
+}
+
+std::string ModelPartition(std::string_view skill) {
+  return std::string(kModelPartitionPrefix) + std::string(skill);
+}
+
+std::string AdminPartition(bool writes, std::string_view name) {
+  return std::string(writes ? kAdminWritePrefix : kAdminReadPrefix) + std::string(name);
+}
+
+Qos WithPartition(Qos qos, std::string_view partition) {
+  const std::string name(partition);
+  dds_qset_partition1(qos.get(), name.c_str());
+  return qos;
+}
+
 Qos BatchQos() { return ReliableVolatileKeepAll(); }
 
-Qos BatchAckQos() { return ReliableVolatileKeepAll(); }
+Qos BatchAckQos() { return WithPartition(ReliableVolatileKeepAll(), kAckPartition); }
+
+Qos BatchWriterQos(std::string_view robot, std::string_view skill) {
+  return WithPartition(BatchQos(), BatchPartition(robot, skill));
+}
+
+Qos BatchReaderQos() { return WithPartition(BatchQos(), std::string(kBatchPartitionPrefix) + "*"); }
+
+Qos ModelSkillQos(std::string_view skill) {
+  return WithPartition(ModelQos(), ModelPartition(skill));
+}
+
+Qos AdminRequestWriterQos(bool writes, std::string_view name) {
+  return WithPartition(AdminRequestQos(), AdminPartition(writes, name));
+}
+
+Qos AdminRequestReaderQos() { return WithPartition(AdminRequestQos(), "attractor/admin/*"); }
 
 Qos ModelQos() {
   Qos qos = ReliableLatched();
@@ -84,8 +133,8 @@ Qos ModelKeepAllQos() {
 
 Qos AdminRequestQos() { return ReliableVolatileKeepAll(); }
 
-Qos AdminReplyQos() { return ReliableVolatileKeepAll(); }
+Qos AdminReplyQos() { return WithPartition(ReliableVolatileKeepAll(), kReplyPartition); }
 
-Qos StatusQos() { return ReliableLatched(); }
+Qos StatusQos() { return WithPartition(ReliableLatched(), kStatusPartition); }
 
 }  // namespace attractor::dds

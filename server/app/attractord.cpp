@@ -11,6 +11,7 @@
 #include <string>
 
 #include "attractor/core/error.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/daemon.hpp"
 
@@ -27,6 +28,7 @@ int main(int argc, char** argv) {
   std::optional<std::string> variant;
   std::optional<int> workers;
   bool print_config = false;
+  std::string identity;
   app.add_option("--config", config_file, "YAML configuration file (see deploy/attractord.yaml)");
   app.add_option("--data-dir", data_dir, "Folder of the store (created if missing)");
   app.add_option("--domain", domain, "DDS domain id, 0..232 (CYCLONEDDS_URI configures DDS)");
@@ -35,6 +37,7 @@ int main(int argc, char** argv) {
                  "Id on the status topic (default attractord-<host>-<pid>)");
   app.add_option("--variant", variant, "Stability variant of first fits and refits: o1 or o3");
   app.add_option("--workers", workers, "Learning threads");
+  app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
   app.add_flag("--print-config", print_config,
                "Print the effective configuration (YAML) and exit without starting");
   CLI11_PARSE(app, argc, argv);
@@ -61,6 +64,13 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(config.log_level));
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ attractord: %v");
   spdlog::info("effective configuration:\n{}", config.ToYaml());
+  try {
+    if (!identity.empty()) attractor::dds::UseIdentity(identity);
+    spdlog::info("{}", attractor::dds::ReadSecurityProfile().Describe());
+  } catch (const attractor::dds::CredentialError& e) {
+    spdlog::critical("DDS credentials refused: {}", e.what());
+    return 1;
+  }
 
   // Signals are received by sigwait below, never by a handler: every thread the daemon starts
   // inherits this mask.

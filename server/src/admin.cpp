@@ -112,7 +112,7 @@ void AdminService::Reply(const RequestKey& key, ReplyData data, bool cache) {
   writer_.Write(reply.get());
 }
 
-void AdminService::Handle(const Request& request) {
+void AdminService::Handle(const Request& request, const std::optional<std::string>& partition) {
   const RequestKey key{std::string(dds::View(request.requester)), request.request_id};
   try {
     dds::ValidateId(key.first, "requester");
@@ -122,6 +122,34 @@ void AdminService::Handle(const Request& request) {
     spdlog::warn("admin request from {}#{} refused: {}", dds::ShownName(key.first), key.second,
                  e.what());
     Reply(key, Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what()), /*cache=*/false);
+    return;
+  }
+  // Who sent it, and may they? (With DDS Security the partition is what their permissions
+  // allowed them to write.)
+  const std::string_view from = partition ? std::string_view(*partition) : std::string_view();
+  const auto starts = [&](std::string_view prefix) {
+    return from.size() > prefix.size() && from.substr(0, prefix.size()) == prefix;
+  };
+  const bool may_write = starts(dds::kAdminWritePrefix);
+  const bool may_read = may_write || starts(dds::kAdminReadPrefix);
+  const std::string sender =
+      may_read ? std::string(from.substr(dds::kAdminWritePrefix.size())) : std::string();
+  if (!may_read || (dds::AdminVerbWrites(request.verb) && !may_write)) {
+    const std::string reason =
+        !partition ? std::string("the request's writer left before it was read (sender unknown)")
+        : !may_read
+            ? "its writer is in partition \"" + dds::ShownName(from) +
+                  "\", not an admin partition (attractor/admin/rw/NAME or attractor/admin/ro/NAME)"
+            : "operator \"" + dds::ShownName(sender) + "\" may make read-only requests only " +
+                  "(status, skills, versions, show, watch, export): " + VerbName(request.verb) +
+                  " needs an operator identity (make-identities.sh --operator NAME)";
+    registry_.CountAdminRequest();
+    registry_.CountRefused(true, "admin " + VerbName(request.verb) + " from " +
+                                     dds::ShownName(key.first) + ": " + reason);
+    spdlog::warn("admin {} from {}#{} refused: not permitted: {}", VerbName(request.verb),
+                 dds::ShownName(key.first), key.second, reason);
+    Reply(key, Error(attractor_msg_ADMIN_STATUS_PERMISSION_DENIED, "not permitted: " + reason),
+          /*cache=*/false);
     return;
   }
   std::optional<ReplyData> cached;
@@ -142,8 +170,8 @@ void AdminService::Handle(const Request& request) {
     return;
   }
   registry_.CountAdminRequest();
-  spdlog::info("admin {} from {}#{} (skill \"{}\", version {}, variant \"{}\")",
-               VerbName(request.verb), key.first, key.second,
+  spdlog::info("admin {} by {} from {}#{} (skill \"{}\", version {}, variant \"{}\")",
+               VerbName(request.verb), dds::ShownName(sender), key.first, key.second,
                dds::ShownName(dds::View(request.skill)), request.version,
                dds::ShownName(dds::View(request.variant)));
   std::optional<ReplyData> reply;

@@ -53,7 +53,11 @@ class AdminService {
         cancel_(std::move(cancel)) {}
 
   /// Answers one request (the admin thread), or queues it to the skill's learning.
-  void Handle(const attractor_msg_AdminRequest& request);
+  /// `partition`: the request's writer's (serve.hpp Received): a verb that changes state must
+  /// come from an attractor/admin/rw/ writer (an operator), any other from .../ro/ or .../rw/;
+  /// else the request is answered PERMISSION_DENIED, counted and logged.
+  void Handle(const attractor_msg_AdminRequest& request,
+              const std::optional<std::string>& partition);
   /// Runs a queued verb on the skill's learning worker and replies.
   void RunJob(const std::string& skill, SkillJob job);
 

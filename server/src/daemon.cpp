@@ -48,15 +48,14 @@ struct Daemon::Impl {
         request_topic(participant),
         reply_topic(participant),
         status_topic(participant),
-        batch_reader(participant, batch_topic),
+        batch_reader(participant, batch_topic, dds::BatchReaderQos()),
         ack_writer(participant, ack_topic),
-        model_writer(participant, model_topic),
-        request_reader(participant, request_topic),
+        request_reader(participant, request_topic, dds::AdminRequestReaderQos()),
         reply_writer(participant, reply_topic),
         status_writer(participant, status_topic),
         stop_guard(participant),
         registry(signal),
-        publisher(store, model_writer, registry),
+        publisher(store, participant, model_topic, registry),
         versions(store, registry, publisher),
         learning(config, store, registry, versions, core::StopToken(cancel)),
         scheduler(config.learning.workers,
@@ -86,7 +85,6 @@ struct Daemon::Impl {
   dds::Topic<attractor_msg_DaemonStatus> status_topic;
   dds::Reader<attractor_msg_DemonstrationBatch> batch_reader;
   dds::Writer<attractor_msg_BatchAck> ack_writer;
-  dds::Writer<attractor_msg_Model> model_writer;
   dds::Reader<attractor_msg_AdminRequest> request_reader;
   dds::Writer<attractor_msg_AdminReply> reply_writer;
   dds::Writer<attractor_msg_DaemonStatus> status_writer;
@@ -208,7 +206,7 @@ void Daemon::Impl::Start() {
     // Batches that arrived together are committed together (up to 64 per commit).
     ServeGroups(
         participant, stop_guard, batch_reader, 64, is_stopping,
-        [this](std::span<const attractor_msg_DemonstrationBatch* const> group) {
+        [this](std::span<const Received<attractor_msg_DemonstrationBatch>> group) {
           ingest.HandleGroup(group);
         },
         [this](const char* error) {
@@ -221,7 +219,8 @@ void Daemon::Impl::Start() {
   threads.emplace_back([this, is_stopping, dds_error] {
     Serve(
         participant, stop_guard, request_reader, is_stopping,
-        [this](const attractor_msg_AdminRequest& request) { admin.Handle(request); },
+        [this](const attractor_msg_AdminRequest& request,
+               const std::optional<std::string>& partition) { admin.Handle(request, partition); },
         [this](const attractor_msg_AdminRequest&, const char* error) {
           registry.NoteError(std::string("admin: ") + error);
         },

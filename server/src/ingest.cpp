@@ -18,12 +18,12 @@ namespace attractor::server {
 using Batch = attractor_msg_DemonstrationBatch;
 
 void Ingest::Ack(const Batch& msg, attractor_msg_BatchStatus status, const std::string& reason,
-                 std::uint64_t model_version) {
+                 std::uint64_t model_version, std::optional<std::string_view> robot) {
   dds::Message<attractor_msg_BatchAck> ack;
   ack->header.stamp = dds::WireNow();
   ack->header.frame_id = dds::DupString(dds::View(msg.header.frame_id));
   ack->skill = dds::DupString(dds::EchoName(dds::View(msg.skill)));
-  ack->robot = dds::DupString(dds::EchoName(dds::View(msg.robot)));
+  ack->robot = dds::DupString(dds::EchoName(robot ? *robot : dds::View(msg.robot)));
   ack->epoch = msg.epoch;
   ack->sequence_number = msg.sequence_number;
   ack->status = status;
@@ -32,7 +32,45 @@ void Ingest::Ack(const Batch& msg, attractor_msg_BatchStatus status, const std::
   acks_.Write(ack.get());
 }
 
-void Ingest::HandleGroup(std::span<const Batch* const> group) {
+bool Ingest::Permitted(const Received<Batch>& received) {
+  const Batch& msg = *received.data;
+  const std::string_view skill = dds::View(msg.skill);
+  const std::string_view robot = dds::View(msg.robot);
+  const std::string label = dds::BatchLabel(skill, robot, msg.epoch, msg.sequence_number);
+  if (!received.partition) {
+    // Its writer left before the batch was read: who sent it cannot be told. Not final.
+    registry_.CountUnavailable();
+    spdlog::warn("batch {} not taken: its writer left before it was read (sender unknown)", label);
+    Ack(msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
+        "not stored, re-send: its writer left before the daemon read it", 0);
+    return false;
+  }
+  const std::string expected = dds::BatchPartition(robot, skill);
+  if (*received.partition == expected) return true;
+  // The robot that really sent it: the one its writer's partition names (with DDS Security,
+  // the authenticated robot), never the one the batch claims.
+  const std::string_view partition = *received.partition;
+  std::optional<std::string> sender;
+  if (partition.substr(0, dds::kBatchPartitionPrefix.size()) == dds::kBatchPartitionPrefix) {
+    const std::string_view rest = partition.substr(dds::kBatchPartitionPrefix.size());
+    if (const auto slash = rest.rfind('/'); slash != std::string_view::npos && slash > 0) {
+      sender = std::string(rest.substr(0, slash));
+    }
+  }
+  const std::string reason =
+      "not permitted: a batch of skill \"" + dds::ShownName(skill) + "\" from robot \"" +
+      dds::ShownName(robot) + "\" must come from a writer in partition \"" +
+      dds::ShownName(expected) + "\"; its writer is in \"" + dds::ShownName(partition) +
+      "\" (with DDS Security: the sender's permissions do not grant this robot and skill)";
+  spdlog::warn("batch {} refused: {}", label, reason);
+  registry_.CountRefused(false, "batch " + label + ": " + reason);
+  if (sender) {
+    Ack(msg, attractor_msg_BATCH_STATUS_REJECTED, reason, 0, *sender);
+  }
+  return false;
+}
+
+void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
   // 1. Check each batch; rejections are answered at once (they store nothing).
   struct Candidate {
     const Batch* msg;
@@ -45,7 +83,9 @@ void Ingest::HandleGroup(std::span<const Batch* const> group) {
   // The facts of a skill that this group introduces: its later batches are checked against
   // its first one, as they would be one at a time.
   std::map<std::string, SkillFacts> introduced;
-  for (const Batch* msg : group) {
+  for (const Received<Batch>& received : group) {
+    if (!Permitted(received)) continue;
+    const Batch* msg = received.data;
     const auto t0 = SteadyClock::now();
     std::string skill(dds::View(msg->skill));
     std::string label =

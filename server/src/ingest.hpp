@@ -5,13 +5,16 @@
 // with the reason; then wake the skill's learning.
 #include <attractor.h>
 
+#include <optional>
 #include <span>
+#include <string_view>
 
 #include "attractor/dds/entity.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
 #include "registry.hpp"
 #include "scheduler.hpp"
+#include "serve.hpp"
 
 namespace attractor::server {
 
@@ -24,11 +27,18 @@ class Ingest {
   /// Handles batches that arrived together: checks each (rejections answered at once), stores
   /// the valid ones in one transaction (one fsync: a group commit), and only then acknowledges
   /// each (accepted, duplicate or conflict); a store failure answers them all UNAVAILABLE.
-  void HandleGroup(std::span<const attractor_msg_DemonstrationBatch* const> group);
+  /// First, each batch's writer must be in the partition of the batch's robot and skill
+  /// (dds::BatchPartition; with DDS Security, what its permissions grant): a batch from any
+  /// other writer is refused, counted and logged, and answered to the robot that sent it.
+  void HandleGroup(std::span<const Received<attractor_msg_DemonstrationBatch>> group);
 
  private:
+  /// `robot`: the robot the ack names (the batch's own unless the batch was refused).
   void Ack(const attractor_msg_DemonstrationBatch& msg, attractor_msg_BatchStatus status,
-           const std::string& reason, std::uint64_t model_version);
+           const std::string& reason, std::uint64_t model_version,
+           std::optional<std::string_view> robot = std::nullopt);
+  /// Whether the batch's writer may send it; refuses it (log, status, ack) when not.
+  bool Permitted(const Received<attractor_msg_DemonstrationBatch>& received);
 
   const DaemonConfig& config_;
   Store& store_;

@@ -8,6 +8,14 @@
 
 namespace attractor::server {
 
+const dds::Writer<attractor_msg_Model>& Publisher::WriterOf(const std::string& skill) {
+  auto it = writers_.find(skill);
+  if (it == writers_.end()) {
+    it = writers_.try_emplace(skill, participant_, topic_, dds::ModelSkillQos(skill)).first;
+  }
+  return it->second;
+}
+
 void Publisher::PublishActive(const std::string& skill, bool force) {
   std::lock_guard lock(mu_);
   const std::optional<SkillInfo> info = store_.GetSkill(skill);
@@ -20,7 +28,8 @@ void Publisher::PublishActive(const std::string& skill, bool force) {
       key->layout = dds::DupString("row-major");
       key->variant = dds::DupString("");
       key->clustering = dds::DupString("");
-      writer_.Dispose(key.get());
+      WriterOf(skill).Dispose(key.get());
+      writers_.erase(skill);  // disposed first: readers see the skill deleted, not orphaned
       published_.erase(last);
       spdlog::info("{}: model instance disposed (no active version)", skill);
     }
@@ -34,7 +43,7 @@ void Publisher::PublishActive(const std::string& skill, bool force) {
   const dds::Message<attractor_msg_Model> msg = dds::ToWire(model);
   // Counted before the write, so that a status asked for after the model arrives includes it.
   registry_.CountPublished();
-  writer_.Write(msg.get());
+  WriterOf(skill).Write(msg.get());
   published_[skill] = *info->active_version;
   spdlog::info("{} v{} published (K = {})", skill, *info->active_version, model.params.size());
 }

@@ -1,6 +1,7 @@
 #pragma once
 // The model topic: per skill, the store's active version. One part with its own lock, so that
-// two publications of a skill never interleave.
+// two publications of a skill never interleave. Each skill has its own writer, in the skill's
+// partition (dds::ModelPartition): a controller's permissions grant the models of its skills.
 #include <attractor.h>
 
 #include <cstdint>
@@ -16,8 +17,9 @@ namespace attractor::server {
 
 class Publisher {
  public:
-  Publisher(Store& store, dds::Writer<attractor_msg_Model>& writer, SkillRegistry& registry)
-      : store_(store), writer_(writer), registry_(registry) {}
+  Publisher(Store& store, const dds::Participant& participant,
+            const dds::Topic<attractor_msg_Model>& topic, SkillRegistry& registry)
+      : store_(store), participant_(participant), topic_(topic), registry_(registry) {}
 
   /// Publishes the store's active version of `skill` if it is not what was published last
   /// (always when force); disposes the instance of a skill without one. The stored payload is
@@ -26,10 +28,14 @@ class Publisher {
   void PublishActive(const std::string& skill, bool force = false);
 
  private:
+  const dds::Writer<attractor_msg_Model>& WriterOf(const std::string& skill);
+
   Store& store_;
-  dds::Writer<attractor_msg_Model>& writer_;
+  const dds::Participant& participant_;
+  const dds::Topic<attractor_msg_Model>& topic_;
   SkillRegistry& registry_;
   std::mutex mu_;
+  std::map<std::string, dds::Writer<attractor_msg_Model>> writers_;  // per skill
   std::map<std::string, std::int64_t> published_;
 };
 

@@ -190,6 +190,15 @@ void SkillRegistry::CountFailedModel(const std::string& skill) {
   status_.Raise();
 }
 
+void SkillRegistry::CountRefused(bool admin, const std::string& refusal) {
+  {
+    std::lock_guard lock(mu_);
+    ++(admin ? data_.counters.admin_refused : data_.counters.batches_refused);
+    data_.last_refusal = refusal;
+  }
+  status_.Raise();
+}
+
 void SkillRegistry::CountAdminRequest() {
   std::lock_guard lock(mu_);
   ++data_.counters.admin_requests;

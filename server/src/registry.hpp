@@ -81,6 +81,7 @@ struct RegistryData {
   std::deque<VersionTiming> timings;
   std::string last_error;
   std::int64_t last_error_ms = 0;
+  std::string last_refusal;  ///< The most recent permission refusal (CountRefused).
   /// What keeps the daemon from its work now ("" = nothing), e.g. a full disk, and since when.
   std::string condition;
   std::int64_t condition_since_ms = 0;
@@ -125,6 +126,9 @@ class SkillRegistry {
   void CountPublished();
   void CountFailedModel(const std::string& skill);
   void CountAdminRequest();
+  /// A batch (`admin` false) or admin request refused for its sender's lack of permission;
+  /// `refusal` (who, what, why) becomes the status's last_refusal.
+  void CountRefused(bool admin, const std::string& refusal);
   void AddTiming(VersionTiming timing);
   /// Fills in the publish time of a recorded timing.
   void SetPublishSeconds(const std::string& skill, std::int64_t version, double seconds);

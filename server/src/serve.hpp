@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cstddef>
 #include <exception>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -16,9 +17,18 @@
 
 namespace attractor::server {
 
-/// The loop with groups: `handle_group(std::span<const T* const>)` gets every valid sample of
-/// one take (up to `group` of them) at once, e.g. to commit them together; an exception of it
-/// goes to `on_error(what)`.
+/// A valid sample and the partition of its writer (Reader::WriterPartition: nullopt when the
+/// writer left before the sample was taken). The daemon checks the partition against the
+/// content: with DDS Security it is what the sender's permissions allowed it to write.
+template <typename T>
+struct Received {
+  const T* data;
+  std::optional<std::string> partition;
+};
+
+/// The loop with groups: `handle_group(std::span<const Received<T>>)` gets every valid sample
+/// of one take (up to `group` of them) at once, e.g. to commit them together; an exception of
+/// it goes to `on_error(what)`.
 template <typename T, typename Stopping, typename HandleGroup, typename OnError,
           typename OnDdsError>
 void ServeGroups(const dds::Participant& participant, const dds::GuardCondition& stop_guard,
@@ -39,12 +49,12 @@ void ServeGroups(const dds::Participant& participant, const dds::GuardCondition&
         break;
       }
       if (samples.empty()) break;
-      std::vector<const T*> valid;
+      std::vector<Received<T>> valid;
       for (const auto& sample : samples) {
-        if (sample.valid_data()) valid.push_back(&sample.data());
+        if (sample.valid_data()) valid.push_back({&sample.data(), reader.WriterPartition(sample)});
       }
       try {
-        if (!valid.empty()) handle_group(std::span<const T* const>(valid));
+        if (!valid.empty()) handle_group(std::span<const Received<T>>(valid));
       } catch (const std::exception& e) {
         on_error(e.what());
       }
@@ -54,20 +64,20 @@ void ServeGroups(const dds::Participant& participant, const dds::GuardCondition&
   waitset.Detach(stop_guard);
 }
 
-/// The loop one sample at a time (groups of 16 taken together): `handle(sample)`, an exception
-/// of which goes to `on_error(sample, what)`.
+/// The loop one sample at a time (groups of 16 taken together): `handle(sample, partition)`,
+/// an exception of which goes to `on_error(sample, what)`.
 template <typename T, typename Stopping, typename Handle, typename OnError, typename OnDdsError>
 void Serve(const dds::Participant& participant, const dds::GuardCondition& stop_guard,
            const dds::Reader<T>& reader, Stopping stopping, Handle handle, OnError on_error,
            OnDdsError on_dds_error) {
   ServeGroups(
       participant, stop_guard, reader, 16, stopping,
-      [&](std::span<const T* const> group) {
-        for (const T* sample : group) {
+      [&](std::span<const Received<T>> group) {
+        for (const Received<T>& sample : group) {
           try {
-            handle(*sample);
+            handle(*sample.data, sample.partition);
           } catch (const std::exception& e) {
-            on_error(*sample, e.what());
+            on_error(*sample.data, e.what());
           }
         }
       },

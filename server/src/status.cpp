@@ -8,6 +8,7 @@
 
 #include "attractor/core/format.hpp"
 #include "attractor/dds/convert.hpp"
+#include "attractor/dds/security.hpp"
 
 namespace attractor::server {
 
@@ -32,6 +33,7 @@ StatusService::StatusService(const DaemonConfig& config, Store& store, SkillRegi
       registry_(registry),
       signal_(signal),
       writer_(writer),
+      security_profile_(dds::ReadSecurityProfile().secured ? "secured" : "plain"),
       started_at_ms_(dds::UnixMillisNow()),
       started_steady_(SteadyClock::now()) {}
 
@@ -84,6 +86,10 @@ json StatusService::Json() const {
                 {"models_published", k.models_published},
                 {"models_failed", k.models_failed},
                 {"admin_requests", k.admin_requests},
+                {"batches_refused", k.batches_refused},
+                {"admin_refused", k.admin_refused},
+                {"last_refusal", d.last_refusal},
+                {"security_profile", security_profile_},
                 {"last_error", d.last_error},
                 {"condition", d.condition},
                 {"condition_since",
@@ -140,6 +146,10 @@ void StatusService::Write() {
     s.last_error_at = d.last_error_ms ? dds::ToWireTime(d.last_error_ms) : attractor_msg_Time{};
     s.batches_unavailable = counters.batches_unavailable;
     s.condition = dds::DupString(d.condition);
+    s.batches_refused = counters.batches_refused;
+    s.admin_refused = counters.admin_refused;
+    s.last_refusal = dds::DupString(d.last_refusal);
+    s.security_profile = dds::DupString(security_profile_);
     s.condition_since =
         d.condition_since_ms ? dds::ToWireTime(d.condition_since_ms) : attractor_msg_Time{};
     writer_.Write(s);

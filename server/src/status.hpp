@@ -39,6 +39,7 @@ class StatusService {
   SkillRegistry& registry_;
   StatusSignal& signal_;
   dds::Writer<attractor_msg_DaemonStatus>& writer_;
+  std::string security_profile_;  ///< "secured" or "plain" (from CYCLONEDDS_URI at start)
   std::int64_t started_at_ms_;
   SteadyClock::time_point started_steady_;
 };

@@ -205,9 +205,8 @@ class LearningParts {
         store_(server::Store::Open(store_path)),
         participant_((UseLoopbackConfig(), UniqueTestDomain())),
         topic_(participant_),
-        writer_(participant_, topic_),
         registry_(signal_),
-        publisher_(store_, writer_, registry_),
+        publisher_(store_, participant_, topic_, registry_),
         versions_(store_, registry_, publisher_),
         learning_(config_, store_, registry_, versions_, core::StopToken()) {}
 
@@ -241,7 +240,6 @@ class LearningParts {
   server::Store store_;
   dds::Participant participant_;
   dds::Topic<attractor_msg_Model> topic_;
-  dds::Writer<attractor_msg_Model> writer_;
   server::StatusSignal signal_;
   server::SkillRegistry registry_;
   server::Publisher publisher_;

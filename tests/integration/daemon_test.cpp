@@ -280,6 +280,7 @@ std::size_t ResidentBytes(pid_t pid) {
 // its log does not grow with the names.
 TEST_F(DaemonTest, AFloodOfHostileNamesKeepsMemoryAndTheLogFlat) {
   StartDaemon({"--log-level", "info"});
+  const auto& writer = peer_->BatchWriterIn(dds::BatchPartition("flood", "reach"));
   const auto flood = [&](int from, int to) {
     for (int i = from; i < to; ++i) {
       auto msg = WireBatch("reach", MakeMotion(1, 1, 0, 20), static_cast<std::uint64_t>(i));
@@ -290,13 +291,15 @@ TEST_F(DaemonTest, AFloodOfHostileNamesKeepsMemoryAndTheLogFlat) {
       msg->skill = dds_string_dup(skill.c_str());
       dds_string_free(msg->robot);
       msg->robot = dds_string_dup(robot.c_str());
-      peer_->Write(msg.get());
+      // From a writer of robot "flood" (names in the data, not in the partition: Cyclone cannot
+      // make a writer with a 2 MB partition name), so refused as not the sender's to send.
+      writer.Write(msg.get());
       // The answer names the batch with its names cut: matched here by epoch and sequence.
       const auto ack = peer_->WaitForAck(msg->epoch, msg->sequence_number);
       ASSERT_TRUE(ack.has_value()) << "no answer to hostile batch " << i;
       EXPECT_EQ(ack->status, attractor_msg_BATCH_STATUS_REJECTED);
-      EXPECT_THAT(ack->reason, HasSubstr("must have 1..64 characters"));
-      EXPECT_LT(ack->reason.size(), 400u) << "the reason carries the name";
+      EXPECT_THAT(ack->reason, HasSubstr("not permitted"));
+      EXPECT_LT(ack->reason.size(), 1024u) << "the reason carries the name";
     }
   };
   flood(0, 30);  // warm-up: allocator arenas and DDS buffers reach their working size
@@ -315,7 +318,8 @@ TEST_F(DaemonTest, AFloodOfHostileNamesKeepsMemoryAndTheLogFlat) {
   // The daemon still serves.
   SubmitOk("reach", MakeMotion(2, 3), 1);
   const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
-  EXPECT_EQ(status.payload["batches_rejected"], 180);
+  EXPECT_EQ(status.payload["batches_refused"], 180);
+  EXPECT_EQ(status.payload["batches_rejected"], 0);
   std::fprintf(stderr, "hostile flood: RSS %.1f MB -> %.1f MB over 150 batches, log +%zu bytes\n",
                rss_before / 1e6, rss_after / 1e6, log_after - log_before);
 }

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <list>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -144,9 +145,9 @@ class Peer {
         request_topic_(participant_),
         reply_topic_(participant_),
         status_topic_(participant_),
-        batch_writer_(participant_, batch_topic_),
+        probe_writer_(participant_, batch_topic_, dds::BatchWriterQos("test-peer", "probe")),
         ack_reader_(participant_, ack_topic_),
-        request_writer_(participant_, request_topic_),
+        request_writer_(participant_, request_topic_, dds::AdminRequestWriterQos(true, "test")),
         reply_reader_(participant_, reply_topic_),
         status_reader_(participant_, status_topic_) {}
 
@@ -174,7 +175,7 @@ class Peer {
       return dds::View(s.daemon_id) == id;
     };
     return WaitForStatus(ours, deadline) &&
-           dds::WaitForReaders(batch_writer_, 1, deadline - Clock::now()) ==
+           dds::WaitForReaders(probe_writer_, 1, deadline - Clock::now()) ==
                dds::WaitOutcome::kTriggered &&
            dds::WaitForReaders(request_writer_, 1, deadline - Clock::now()) ==
                dds::WaitOutcome::kTriggered &&
@@ -200,8 +201,9 @@ class Peer {
   std::optional<AckInfo> Submit(const attractor_msg_DemonstrationBatch& batch,
                                 std::chrono::milliseconds timeout = 60s) {
     const auto deadline = Clock::now() + timeout;
+    const auto& writer = BatchWriter(batch);
     while (Clock::now() < deadline) {
-      batch_writer_.Write(batch);
+      writer.Write(batch);
       const auto resend = std::min(Clock::now() + 1s, deadline);
       while (Clock::now() < resend) {
         dds::WaitForData(participant_, ack_reader_, resend - Clock::now());
@@ -235,7 +237,32 @@ class Peer {
   }
 
   /// Writes a batch once (no waiting for its ack).
-  void Write(const attractor_msg_DemonstrationBatch& batch) { batch_writer_.Write(batch); }
+  void Write(const attractor_msg_DemonstrationBatch& batch) { BatchWriter(batch).Write(batch); }
+
+  /// The writer of batches in the partition of the batch's robot and skill (as a robot
+  /// writes them: dds::BatchPartition), made when first needed and matched with the daemon's
+  /// reader before it is returned. The last 16 are kept (hostile tests use many names).
+  const dds::Writer<attractor_msg_DemonstrationBatch>& BatchWriter(
+      const attractor_msg_DemonstrationBatch& batch) {
+    return BatchWriterIn(dds::BatchPartition(dds::View(batch.robot), dds::View(batch.skill)));
+  }
+
+  /// A batch writer in any partition (e.g. another robot's, to test the daemon's refusal).
+  const dds::Writer<attractor_msg_DemonstrationBatch>& BatchWriterIn(const std::string& partition) {
+    for (auto it = batch_writers_.begin(); it != batch_writers_.end(); ++it) {
+      if (it->first == partition) {
+        batch_writers_.splice(batch_writers_.begin(), batch_writers_, it);
+        return batch_writers_.front().second;
+      }
+    }
+    if (batch_writers_.size() >= 16) batch_writers_.pop_back();
+    batch_writers_.emplace_front(
+        std::piecewise_construct, std::forward_as_tuple(partition),
+        std::forward_as_tuple(participant_, batch_topic_,
+                              dds::WithPartition(dds::BatchQos(), partition)));
+    dds::WaitForReaders(batch_writers_.front().second, 1, std::chrono::seconds(30));
+    return batch_writers_.front().second;
+  }
 
   /// Waits up to `timeout` for acks and returns the sequence numbers and statuses received.
   std::vector<std::pair<std::uint64_t, AckInfo>> TakeAcks(std::chrono::nanoseconds timeout) {
@@ -303,7 +330,8 @@ class Peer {
   dds::Topic<attractor_msg_AdminRequest> request_topic_;
   dds::Topic<attractor_msg_AdminReply> reply_topic_;
   dds::Topic<attractor_msg_DaemonStatus> status_topic_;
-  dds::Writer<attractor_msg_DemonstrationBatch> batch_writer_;
+  dds::Writer<attractor_msg_DemonstrationBatch> probe_writer_;  // matched = daemon reads batches
+  std::list<std::pair<std::string, dds::Writer<attractor_msg_DemonstrationBatch>>> batch_writers_;
   dds::Reader<attractor_msg_BatchAck> ack_reader_;
   dds::Writer<attractor_msg_AdminRequest> request_writer_;
   dds::Reader<attractor_msg_AdminReply> reply_reader_;
@@ -316,9 +344,12 @@ class Peer {
   std::unique_ptr<dds::Reader<attractor_msg_DaemonStatus>> NewStatusReader() {
     return std::make_unique<dds::Reader<attractor_msg_DaemonStatus>>(participant_, status_topic_);
   }
-  /// A new model subscriber (a controller), with the model QoS (TRANSIENT_LOCAL).
+  /// A new model subscriber of every skill (an operator's view), with the model QoS
+  /// (TRANSIENT_LOCAL).
   std::unique_ptr<dds::Reader<attractor_msg_Model>> NewModelReader() {
-    return std::make_unique<dds::Reader<attractor_msg_Model>>(participant_, model_topic_);
+    return std::make_unique<dds::Reader<attractor_msg_Model>>(
+        participant_, model_topic_,
+        dds::WithPartition(dds::ModelQos(), std::string(dds::kModelPartitionPrefix) + "*"));
   }
 };
 

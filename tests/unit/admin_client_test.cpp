@@ -70,7 +70,7 @@ class Responder {
       : participant_(domain),
         request_topic_(participant_),
         reply_topic_(participant_),
-        reader_(participant_, request_topic_, dds::AdminRequestQos()),
+        reader_(participant_, request_topic_, dds::AdminRequestReaderQos()),
         writer_(participant_, reply_topic_, dds::AdminReplyQos()),
         condition_(reader_),
         stop_(participant_),

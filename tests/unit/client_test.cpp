@@ -169,19 +169,31 @@ class Events {
   std::vector<std::string> items_;
 };
 
-// The daemon's side of the model topic, on its own participant.
+// The daemon's side of the model topic, on its own participant: a writer per skill, in the
+// skill's partition, as the daemon's.
 class ModelPublisher {
  public:
-  explicit ModelPublisher(dds_domainid_t domain)
-      : participant_(domain), topic_(participant_), writer_(participant_, topic_) {}
-  void Publish(const core::ModelFile& model) { writer_.Write(dds::ToWire(model).get()); }
-  void Write(const attractor_msg_Model& msg) { writer_.Write(msg); }
-  void Dispose(const core::ModelFile& model) { writer_.Dispose(dds::ToWire(model).get()); }
+  explicit ModelPublisher(dds_domainid_t domain) : participant_(domain), topic_(participant_) {}
+  void Publish(const core::ModelFile& model) { Write(dds::ToWire(model).get()); }
+  void Write(const attractor_msg_Model& msg) { WriterOf(dds::View(msg.skill)).Write(msg); }
+  void Dispose(const core::ModelFile& model) {
+    const auto msg = dds::ToWire(model);
+    WriterOf(dds::View(msg->skill)).Dispose(msg.get());
+  }
 
  private:
+  const dds::Writer<attractor_msg_Model>& WriterOf(std::string_view skill) {
+    const std::string name(skill);
+    auto it = writers_.find(name);
+    if (it == writers_.end()) {
+      it = writers_.try_emplace(name, participant_, topic_, dds::ModelSkillQos(name)).first;
+    }
+    return it->second;
+  }
+
   dds::Participant participant_;
   dds::Topic<attractor_msg_Model> topic_;
-  dds::Writer<attractor_msg_Model> writer_;
+  std::map<std::string, dds::Writer<attractor_msg_Model>> writers_;
 };
 
 class ClientTest : public ::testing::Test {
@@ -567,7 +579,7 @@ class Responder {
       : policy_(std::move(policy)),
         participant_(domain),
         batch_topic_(participant_),
-        batches_(participant_, batch_topic_),
+        batches_(participant_, batch_topic_, dds::BatchReaderQos()),
         ack_topic_(participant_),
         acks_(participant_, ack_topic_),
         data_(batches_),

@@ -45,6 +45,7 @@ enum class AdminStatus {
   kFailedPrecondition,  ///< Valid, but not now (e.g. a version that failed checks).
   kUnimplemented,       ///< Unknown verb.
   kInternal,            ///< The daemon failed; the message carries the error.
+  kPermissionDenied,    ///< The sender may not make this request (e.g. a read-only operator).
 };
 
 struct AdminCall {

@@ -16,6 +16,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -93,6 +94,9 @@ std::uint32_t MatchedWriters(dds_entity_t reader);
 /// Read (and reset) the matched status; errors name the call and `topic`.
 MatchedStatus PublicationMatched(dds_entity_t writer, std::string_view topic);
 MatchedStatus SubscriptionMatched(dds_entity_t reader, std::string_view topic);
+/// The (first) partition of the matched writer `publication` of `reader` (a sample's
+/// info.publication_handle): "" when it has none, nullopt when it is no longer matched.
+std::optional<std::string> WriterPartition(dds_entity_t reader, dds_instance_handle_t publication);
 /// dds_set_status_mask(entity, mask); errors name the call and `topic`.
 void SetStatusMask(dds_entity_t entity, std::uint32_t mask, std::string_view topic);
 /// Takes up to `max` samples into freshly allocated memory; the caller owns each returned
@@ -200,6 +204,12 @@ class Reader : public Entity {
   /// status is read (SubscriptionMatched()). Other statuses no longer trigger it.
   void EnableMatchedStatus() const {
     internal::SetStatusMask(handle(), DDS_SUBSCRIPTION_MATCHED_STATUS, topic_name_);
+  }
+
+  /// The partition of the writer that sent `sample` (see internal::WriterPartition): with
+  /// DDS Security, what its signed permissions allowed it to write.
+  std::optional<std::string> WriterPartition(const Sample<T>& sample) const {
+    return internal::WriterPartition(handle(), sample.info().publication_handle);
   }
 
   const std::string& topic_name() const { return topic_name_; }

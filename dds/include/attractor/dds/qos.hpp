@@ -35,6 +35,9 @@
 ///    are keyless, so that no writer or reader keeps an instance per name ever used (measured
 ///    with Cyclone 0.10: a writer kept every distinct key it wrote, even after unregistering the
 ///    instance). Readers match answers by their fields (robot, epoch, sequence; requester, id).
+///  - Partitions carry who may say what (DDS Security grants are per topic and partition; see
+///    deploy/security/make-identities.sh and "Partitions" below). Every reader and writer of
+///    the system is in exactly one partition, in both the secured and the plain profile.
 ///  - A KEEP_ALL writer blocks for at most kMaxBlockingTime when the readers fall behind; then
 ///    Write() throws DdsError with DDS_RETCODE_TIMEOUT.
 // clang-format on
@@ -43,6 +46,7 @@
 #include <dds/dds.h>
 
 #include <chrono>
+#include <string>
 #include <string_view>
 
 namespace attractor::dds {
@@ -53,6 +57,45 @@ inline constexpr std::string_view kModelTopic = "attractor_models";
 inline constexpr std::string_view kAdminRequestTopic = "attractor_admin_requests";
 inline constexpr std::string_view kAdminReplyTopic = "attractor_admin_replies";
 inline constexpr std::string_view kStatusTopic = "attractor_status";
+
+// ---- Partitions ---------------------------------------------------------------------------
+// | topic                    | writers' partition            | readers' partition             |
+// |--------------------------|-------------------------------|--------------------------------|
+// | attractor_batches        | attractor/batch/ROBOT/SKILL   | daemon: attractor/batch/ *     |
+// | attractor_batch_acks     | attractor/ack                 | attractor/ack                  |
+// | attractor_models         | attractor/model/SKILL         | attractor/model/SKILL, or / *  |
+// | attractor_admin_requests | attractor/admin/rw/NAME (any  | daemon: attractor/admin/ *     |
+// |                          | verb), attractor/admin/ro/NAME|                                |
+// |                          | (read-only verbs)             |                                |
+// | attractor_admin_replies  | attractor/reply               | attractor/reply                |
+// | attractor_status         | attractor/status              | attractor/status               |
+// A robot's permissions grant attractor/batch/ROBOT/SKILL for each skill it may teach, a
+// controller's attractor/model/SKILL for each skill it may follow, an operator's
+// attractor/admin/rw/NAME, a viewer's only attractor/admin/ro/NAME. The daemon reads the
+// partition of the writer of every batch and request (WriterPartition) and refuses what does
+// not match its content: a batch of skill B from a writer granted A, a pin from a read-only
+// writer. Names are [A-Za-z0-9_.-] (ValidateSkillName / the robot rule), so '/' separates.
+
+inline constexpr std::string_view kAckPartition = "attractor/ack";
+inline constexpr std::string_view kReplyPartition = "attractor/reply";
+inline constexpr std::string_view kStatusPartition = "attractor/status";
+inline constexpr std::string_view kBatchPartitionPrefix = "attractor/batch/";
+inline constexpr std::string_view kModelPartitionPrefix = "attractor/model/";
+inline constexpr std::string_view kAdminWritePrefix = "attractor/admin/rw/";
+inline constexpr std::string_view kAdminReadPrefix = "attractor/admin/ro/";
+
+/// Whether an admin verb changes state (pin, unpin, rollback, import, refit, delete, and any
+/// verb unknown to this build): such requests must come from an attractor/admin/rw/ writer.
+/// STATUS, LIST_SKILLS, LIST_VERSIONS, SHOW and EXPORT are read-only.
+bool AdminVerbWrites(attractor_msg_AdminVerb verb);
+
+/// "attractor/batch/ROBOT/SKILL": where robot ROBOT writes the batches of SKILL.
+std::string BatchPartition(std::string_view robot, std::string_view skill);
+/// "attractor/model/SKILL": where the models of SKILL are published.
+std::string ModelPartition(std::string_view skill);
+/// "attractor/admin/rw/NAME" (`writes`: any verb) or "attractor/admin/ro/NAME" (read-only
+/// verbs): where participant NAME writes its admin requests.
+std::string AdminPartition(bool writes, std::string_view name);
 
 /// Longest time a reliable writer blocks in Write() when its history or the readers are full.
 inline constexpr std::chrono::milliseconds kMaxBlockingTime{5000};
@@ -74,7 +117,14 @@ class Qos {
   dds_qos_t* qos_;
 };
 
-/// Profiles, one per topic (see the table above). Each call returns a new object.
+/// `qos` with its partition set to `partition` (one name; may be a wildcard pattern for
+/// readers, e.g. "attractor/model/*").
+Qos WithPartition(Qos qos, std::string_view partition);
+
+/// Profiles, one per topic (see the tables above). Each call returns a new object. The ack,
+/// reply and status profiles carry their one partition; batches, models and requests are in
+/// a partition per sender or skill, so their base profiles carry none and the functions below
+/// add it.
 Qos BatchQos();
 Qos BatchAckQos();
 Qos ModelQos();
@@ -84,6 +134,17 @@ Qos ModelKeepAllQos();
 Qos AdminRequestQos();
 Qos AdminReplyQos();
 Qos StatusQos();
+
+/// Robot ROBOT's batch writer for SKILL.
+Qos BatchWriterQos(std::string_view robot, std::string_view skill);
+/// The daemon's batch reader: every robot, every skill.
+Qos BatchReaderQos();
+/// The daemon's model writer for SKILL; a controller's model reader for SKILL.
+Qos ModelSkillQos(std::string_view skill);
+/// Participant NAME's admin request writer: `writes` for any verb, else read-only verbs.
+Qos AdminRequestWriterQos(bool writes, std::string_view name);
+/// The daemon's admin request reader: every operator and viewer.
+Qos AdminRequestReaderQos();
 
 /// Maps an IDL type to its topic: descriptor, name and QoS profile. Specialised below for the
 /// six topic types; Topic<T>, Writer<T> and Reader<T> use it for their defaults.

@@ -58,6 +58,9 @@ struct DaemonCounters {
   std::uint64_t models_published = 0;
   std::uint64_t models_failed = 0;
   std::uint64_t admin_requests = 0;
+  /// Batches and admin requests refused because their writer was not permitted to send them.
+  std::uint64_t batches_refused = 0;
+  std::uint64_t admin_refused = 0;
 };
 
 class Daemon {

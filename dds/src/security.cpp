@@ -1,0 +1,258 @@
+#include "attractor/dds/security.hpp"
+
+#include <openssl/bio.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
+#include <openssl/x509_vfy.h>
+
+#include <cstdlib>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <memory>
+#include <sstream>
+#include <utility>
+
+namespace attractor::dds {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string Trim(std::string s) {
+  const auto first = s.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos) return "";
+  const auto last = s.find_last_not_of(" \t\r\n");
+  return s.substr(first, last - first + 1);
+}
+
+// "file:/a", "file:///a", "file://a" -> the path; anything else (e.g. "data:,...") -> "".
+std::string FilePath(const std::string& uri) {
+  constexpr std::string_view kFile = "file:";
+  if (uri.rfind(kFile, 0) != 0) return "";
+  std::string path = uri.substr(kFile.size());
+  if (path.rfind("///", 0) == 0)
+    path = path.substr(2);
+  else if (path.rfind("//", 0) == 0)
+    path = path.substr(2);
+  return path;
+}
+
+std::string ReadText(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    throw CredentialError(what + " \"" + path + "\" cannot be read (" +
+                          (fs::exists(path) ? "no permission to read it" : "no such file") + ")");
+  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// The text of the first <tag>...</tag> in `xml`, trimmed; "" when absent.
+std::string Element(const std::string& xml, const std::string& tag) {
+  const std::string open = "<" + tag + ">";
+  const std::string close = "</" + tag + ">";
+  const auto begin = xml.find(open);
+  if (begin == std::string::npos) return "";
+  const auto start = begin + open.size();
+  const auto end = xml.find(close, start);
+  if (end == std::string::npos) return "";
+  return Trim(xml.substr(start, end - start));
+}
+
+std::string Time(const ASN1_TIME* t) {
+  std::unique_ptr<BIO, decltype(&BIO_free)> bio(BIO_new(BIO_s_mem()), BIO_free);
+  if (!bio || ASN1_TIME_print(bio.get(), t) != 1) return "(unknown time)";
+  char* data = nullptr;
+  const long n = BIO_get_mem_data(bio.get(), &data);
+  return std::string(data, static_cast<std::size_t>(n));
+}
+
+using X509Ptr = std::unique_ptr<X509, decltype(&X509_free)>;
+
+X509Ptr LoadCertificate(const std::string& path, const std::string& what) {
+  ReadText(path, what);  // readable?
+  std::unique_ptr<BIO, decltype(&BIO_free)> bio(BIO_new_file(path.c_str(), "r"), BIO_free);
+  X509Ptr cert(bio ? PEM_read_bio_X509(bio.get(), nullptr, nullptr, nullptr) : nullptr, X509_free);
+  if (!cert) throw CredentialError(what + " \"" + path + "\" is not a PEM certificate");
+  return cert;
+}
+
+// "YYYY-MM-DDTHH:MM:SS" (UTC) -> seconds since the epoch; nullopt when malformed.
+std::optional<std::time_t> ParseIso(const std::string& s) {
+  std::tm tm{};
+  std::istringstream in(s);
+  in >> std::get_time(&tm, "%Y-%m-%dT%H:%M:%S");
+  if (in.fail()) return std::nullopt;
+  return timegm(&tm);
+}
+
+}  // namespace
+
+std::string SecurityProfile::Describe() const {
+  if (!secured) {
+    return "DDS profile: plain (no authentication, no encryption, no access control: for local "
+           "development only; CYCLONEDDS_URI " +
+           source + ")";
+  }
+  return "DDS profile: secured, as " + (name.empty() ? std::string("(unknown name)") : name) +
+         (not_after.empty() ? std::string() : " (permissions valid until " + not_after + " UTC)") +
+         "; CYCLONEDDS_URI " + source;
+}
+
+std::string SecurityProfile::PartitionName() const { return secured ? name : "local"; }
+
+SecurityProfile ReadSecurityProfile() {
+  SecurityProfile p;
+  const char* env = std::getenv("CYCLONEDDS_URI");
+  p.source = env != nullptr && *env != '\0' ? std::string(env) : std::string("(unset)");
+  if (env == nullptr || *env == '\0') return p;
+  std::string xml;
+  const std::string uri = Trim(env);
+  if (uri.rfind('<', 0) == 0) {
+    xml = uri;  // inline XML (it may hold commas)
+  } else {
+    std::istringstream items(uri);
+    std::string item;
+    while (std::getline(items, item, ',')) {
+      item = Trim(item);
+      if (item.empty()) continue;
+      if (item.rfind('<', 0) == 0) {
+        xml += item;
+      } else {
+        const std::string path = FilePath(item).empty() ? item : FilePath(item);
+        xml += ReadText(path, "CYCLONEDDS_URI names a configuration file:");
+      }
+    }
+  }
+  p.secured =
+      xml.find("<Security>") != std::string::npos || xml.find("<Security ") != std::string::npos;
+  if (!p.secured) return p;
+  p.identity_certificate = FilePath(Element(xml, "IdentityCertificate"));
+  p.identity_ca = FilePath(Element(xml, "IdentityCA"));
+  p.private_key = FilePath(Element(xml, "PrivateKey"));
+  p.permissions_ca = FilePath(Element(xml, "PermissionsCA"));
+  p.governance = FilePath(Element(xml, "Governance"));
+  p.permissions = FilePath(Element(xml, "Permissions"));
+  p.crl = FilePath(Element(xml, "CRL"));
+  if (!p.identity_certificate.empty()) {
+    try {
+      X509Ptr cert = LoadCertificate(p.identity_certificate, "the identity certificate");
+      char cn[256] = {0};
+      if (X509_NAME_get_text_by_NID(X509_get_subject_name(cert.get()), NID_commonName, cn,
+                                    sizeof cn) > 0) {
+        p.name = cn;
+      }
+    } catch (const CredentialError&) {
+      // Reported by CheckCredentials with the reason.
+    }
+  }
+  if (!p.permissions.empty()) {
+    std::ifstream in(p.permissions, std::ios::binary);
+    if (in) {
+      std::ostringstream text;
+      text << in.rdbuf();
+      p.not_after = Element(text.str(), "not_after");
+    }
+  }
+  return p;
+}
+
+void CheckCredentials(const SecurityProfile& profile) {
+  if (!profile.secured) return;
+  const std::string fix = ": make new credentials with deploy/security/make-identities.sh";
+  const std::pair<const std::string*, const char*> files[] = {
+      {&profile.identity_ca, "the identity CA (IdentityCA)"},
+      {&profile.identity_certificate, "the identity certificate (IdentityCertificate)"},
+      {&profile.private_key, "the private key (PrivateKey)"},
+      {&profile.permissions_ca, "the permissions CA (PermissionsCA)"},
+      {&profile.governance, "the governance (Governance)"},
+      {&profile.permissions, "the permissions (Permissions)"},
+      {&profile.crl, "the revocation list (CRL)"}};
+  for (const auto& [path, what] : files) {
+    if (!path->empty()) ReadText(*path, std::string(what));
+  }
+  if (profile.identity_certificate.empty() || profile.identity_ca.empty()) return;
+
+  X509Ptr cert = LoadCertificate(profile.identity_certificate, "the identity certificate");
+  X509Ptr ca = LoadCertificate(profile.identity_ca, "the identity CA");
+  std::unique_ptr<X509_STORE, decltype(&X509_STORE_free)> store(X509_STORE_new(), X509_STORE_free);
+  std::unique_ptr<X509_STORE_CTX, decltype(&X509_STORE_CTX_free)> ctx(X509_STORE_CTX_new(),
+                                                                      X509_STORE_CTX_free);
+  if (!store || !ctx || X509_STORE_add_cert(store.get(), ca.get()) != 1) {
+    throw CredentialError("cannot check the identity certificate (OpenSSL out of memory)");
+  }
+  if (!profile.crl.empty()) {
+    std::unique_ptr<BIO, decltype(&BIO_free)> bio(BIO_new_file(profile.crl.c_str(), "r"), BIO_free);
+    std::unique_ptr<X509_CRL, decltype(&X509_CRL_free)> crl(
+        bio ? PEM_read_bio_X509_CRL(bio.get(), nullptr, nullptr, nullptr) : nullptr, X509_CRL_free);
+    if (!crl) {
+      throw CredentialError("the revocation list (CRL) \"" + profile.crl +
+                            "\" is not a PEM certificate revocation list");
+    }
+    X509_STORE_add_crl(store.get(), crl.get());
+    X509_STORE_set_flags(store.get(), X509_V_FLAG_CRL_CHECK);
+  }
+  X509_STORE_CTX_init(ctx.get(), store.get(), cert.get(), nullptr);
+  if (X509_verify_cert(ctx.get()) != 1) {
+    const int err = X509_STORE_CTX_get_error(ctx.get());
+    const std::string who = "the identity certificate \"" + profile.identity_certificate + "\"" +
+                            (profile.name.empty() ? "" : " (" + profile.name + ")");
+    switch (err) {
+      case X509_V_ERR_CERT_HAS_EXPIRED:
+        throw CredentialError(who + " expired on " + Time(X509_get0_notAfter(cert.get())) + fix);
+      case X509_V_ERR_CERT_NOT_YET_VALID:
+        throw CredentialError(who + " is not valid before " +
+                              Time(X509_get0_notBefore(cert.get())) +
+                              " (check this machine's clock)");
+      case X509_V_ERR_CERT_REVOKED:
+        throw CredentialError(who + " is revoked by the identity CA's revocation list \"" +
+                              profile.crl + "\"" + fix);
+      default:
+        throw CredentialError(who + " is not accepted by the identity CA \"" + profile.identity_ca +
+                              "\": " + X509_verify_cert_error_string(err) + fix);
+    }
+  }
+  if (!profile.permissions.empty()) {
+    const std::string text = ReadText(profile.permissions, "the permissions (Permissions)");
+    const std::string not_before = Element(text, "not_before");
+    const std::string not_after = Element(text, "not_after");
+    const auto from = ParseIso(not_before);
+    const auto until = ParseIso(not_after);
+    const std::time_t now = std::time(nullptr);
+    const std::string who = "the permissions \"" + profile.permissions + "\"";
+    if (!from || !until) {
+      throw CredentialError(who + " have no readable validity (not_before \"" + not_before +
+                            "\", not_after \"" + not_after + "\")" + fix);
+    }
+    if (now > *until) throw CredentialError(who + " expired on " + not_after + " UTC" + fix);
+    if (now < *from) {
+      throw CredentialError(who + " are not valid before " + not_before +
+                            " UTC (check this machine's clock)");
+    }
+  }
+}
+
+std::string NoAnswerHint(const SecurityProfile& profile) {
+  if (!profile.secured) {
+    return "this process runs the plain DDS profile: a daemon running secured never matches it "
+           "(give it an identity: --identity DIR/NAME)";
+  }
+  return "this process runs secured as " + profile.name +
+         ": a daemon whose identity CA, permissions CA or governance differ never matches it";
+}
+
+void UseIdentity(const std::string& dir) {
+  std::error_code ec;
+  const fs::path config = fs::absolute(fs::path(dir) / "cyclonedds.xml", ec);
+  if (ec || !fs::is_regular_file(config)) {
+    throw CredentialError("--identity \"" + dir + "\": no cyclonedds.xml in it (make one with " +
+                          "deploy/security/make-identities.sh DIR --robot NAME:SKILL ...; " +
+                          "--identity takes DIR/NAME)");
+  }
+  const std::string uri = "file://" + config.string();
+  setenv("CYCLONEDDS_URI", uri.c_str(), 1);
+}
+
+}  // namespace attractor::dds
