@@ -59,3 +59,20 @@ foreach(src ${ATTRACTOR_INTEGRATION_TESTS})
     endif()
   endforeach()
 endforeach()
+
+# security_probe: one raw DDS attempt under the identity CYCLONEDDS_URI gives it (what an
+# attacker's publisher would do); security_test runs it beside real daemons and clients.
+add_executable(security_probe support/security_probe.cpp)
+target_link_libraries(security_probe PRIVATE attractor::dds attractor::core
+                      nlohmann_json::nlohmann_json)
+target_include_directories(security_probe PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_compile_definitions(security_probe PRIVATE
+  ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml"
+  ATTRACTORD_PATH="$<TARGET_FILE:attractord>")
+attractor_set_warnings(security_probe)
+if(TARGET security_test)
+  target_compile_definitions(security_test PRIVATE
+    ATTRACTOR_SECURITY_PROBE_PATH="$<TARGET_FILE:security_probe>"
+    ATTRACTOR_MAKE_IDENTITIES="${PROJECT_SOURCE_DIR}/deploy/security/make-identities.sh")
+  add_dependencies(security_test security_probe)
+endif()

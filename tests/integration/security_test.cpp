@@ -1,0 +1,313 @@
+// DDS Security over real processes on loopback: identities made by
+// deploy/security/make-identities.sh, a secured attractord, and the real clients
+// (attractor_robot, attractor_controller, attractorctl) plus security_probe, which makes the raw
+// attempts an attacker with a publisher built from idl/attractor.idl would make. Every test
+// checks what the daemon stored and published (through an operator's attractorctl), not only
+// what the client printed.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "daemon_peer.hpp"
+#include "dds_env.hpp"
+#include "process.hpp"
+
+namespace attractor::testing {
+namespace {
+
+using nlohmann::json;
+using ::testing::HasSubstr;
+namespace fs = std::filesystem;
+
+constexpr int kProbeRefused = 10;
+constexpr int kProbeUnmatched = 11;
+
+struct Outcome {
+  int code;
+  std::string out;
+};
+
+class SecurityTest : public ::testing::Test {
+ protected:
+  // One set of identities, one daemon and one learned skill for the suite (openssl and the
+  // first fit take seconds; each test uses its own batch ids and skills).
+  static void SetUpTestSuite() {
+    dir_ = new std::string(MakeTempDir("security"));
+    other_ = new std::string(MakeTempDir("security-other"));
+    domain_ = UniqueTestDomain();
+    const std::string ids = *dir_ + "/ids";
+    ASSERT_EQ(Shell(std::string(ATTRACTOR_MAKE_IDENTITIES) + " " + ids +
+                    " --daemon d1 --robot r1:alpha --robot r2:alpha --controller c1:alpha"
+                    " --operator op1 --viewer v1 --operator gone >" +
+                    *dir_ + "/make.log 2>&1"),
+              0)
+        << ReadFile(*dir_ + "/make.log");
+    // Expired permissions; a revoked identity; another CA's robot of the same name.
+    ASSERT_EQ(Shell(std::string(ATTRACTOR_MAKE_IDENTITIES) + " " + ids +
+                    " --viewer old --valid-until 2020-01-01T00:00:00 --revoke gone >>" + *dir_ +
+                    "/make.log 2>&1"),
+              0)
+        << ReadFile(*dir_ + "/make.log");
+    ASSERT_EQ(Shell(std::string(ATTRACTOR_MAKE_IDENTITIES) + " " + *other_ +
+                    "/ids --robot r1:alpha --operator op1 >" + *other_ + "/make.log 2>&1"),
+              0)
+        << ReadFile(*other_ + "/make.log");
+    daemon_ = new DaemonProcess(*dir_ + "/data", domain_, "secured",
+                                {"--identity", ids + "/d1", "--log-level", "info"});
+    fs::create_directories(*dir_ + "/data");
+    daemon_->Start();
+    WriteCsv(MakeMotion(3, 11), *dir_ + "/alpha.csv");
+    // r1 teaches alpha: version 1 is what controllers may (or may not) read below.
+    const Outcome robot =
+        Program(ATTRACTOR_ROBOT_PATH,
+                {"--identity", Id("r1"), "--skill", "alpha", "--data", *dir_ + "/alpha.csv",
+                 "--domain", std::to_string(domain_), "--timeout", "60", "--json"});
+    ASSERT_EQ(robot.code, 0) << robot.out << daemon_->Log();
+    const Outcome versions = Ctl("op1", {"versions", "alpha", "--json", "--timeout", "120"});
+    ASSERT_EQ(versions.code, 0) << versions.out;
+  }
+  static void TearDownTestSuite() {
+    if (daemon_ != nullptr) daemon_->Terminate();
+    delete daemon_;
+    daemon_ = nullptr;
+  }
+
+  static int Shell(const std::string& command) { return std::system(command.c_str()); }
+  static std::string ReadFile(const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+  }
+  static std::string Id(const std::string& name) { return *dir_ + "/ids/" + name; }
+  static std::string OtherId(const std::string& name) { return *other_ + "/ids/" + name; }
+
+  static Outcome Program(const std::string& program, const std::vector<std::string>& args) {
+    static int n = 0;
+    const auto [code, out] =
+        RunProgram(program, args, *dir_ + "/run-" + std::to_string(++n) + ".log");
+    return {code, out};
+  }
+  /// attractorctl as identity `name` (a directory of the suite's identities, or a path).
+  static Outcome Ctl(const std::string& name, std::vector<std::string> args) {
+    const std::string identity = name.find('/') == std::string::npos ? Id(name) : name;
+    args.insert(args.begin(), {"--identity", identity, "--domain", std::to_string(domain_)});
+    return Program(ATTRACTORCTL_PATH, args);
+  }
+  /// security_probe under `identity_dir` ("" = the plain profile, no credentials).
+  static Outcome Probe(const std::string& identity_dir, std::vector<std::string> args) {
+    const std::string uri = identity_dir.empty()
+                                ? std::string("file://") + ATTRACTOR_DDS_LOOPBACK_CONFIG
+                                : "file://" + identity_dir + "/cyclonedds.xml";
+    setenv("CYCLONEDDS_URI", uri.c_str(), 1);
+    args.insert(args.begin(), std::to_string(domain_));
+    return Program(ATTRACTOR_SECURITY_PROBE_PATH, args);
+  }
+  /// The daemon's status, asked by the operator.
+  static json Status() {
+    const Outcome r = Ctl("op1", {"status", "--json"});
+    EXPECT_EQ(r.code, 0) << r.out;
+    std::istringstream lines(r.out);
+    for (std::string line; std::getline(lines, line);) {
+      if (!line.empty() && line.front() == '{') return json::parse(line);
+    }
+    ADD_FAILURE() << "no status: " << r.out;
+    return json::object();
+  }
+  /// The stored skills' names, asked by the operator.
+  static std::vector<std::string> Skills() {
+    const Outcome r = Ctl("op1", {"skills", "--json"});
+    EXPECT_EQ(r.code, 0) << r.out;
+    std::vector<std::string> names;  // one JSON object per line
+    std::istringstream lines(r.out);
+    for (std::string line; std::getline(lines, line);) {
+      if (!line.empty() && line.front() == '{') names.push_back(json::parse(line)["skill"]);
+    }
+    return names;
+  }
+
+  static std::string* dir_;
+  static std::string* other_;
+  static dds_domainid_t domain_;
+  static DaemonProcess* daemon_;
+};
+
+std::string* SecurityTest::dir_ = nullptr;
+std::string* SecurityTest::other_ = nullptr;
+dds_domainid_t SecurityTest::domain_ = 0;
+DaemonProcess* SecurityTest::daemon_ = nullptr;
+
+TEST_F(SecurityTest, EveryProgramSaysItsProfileAtStart) {
+  EXPECT_THAT(daemon_->Log(), HasSubstr("DDS profile: secured, as d1"));
+  const Outcome r = Ctl("v1", {"status"});
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("DDS profile: secured, as v1"));
+  EXPECT_EQ(Status()["security_profile"], "secured");
+}
+
+TEST_F(SecurityTest, WithoutCredentialsNothingMatches) {
+  const json before = Status();
+  // Submit (raw, in r1's own partition), admin, models: no secured peer matches it.
+  EXPECT_EQ(Probe("", {"batch", "attractor/batch/r1/alpha", "alpha", "r1", "9001"}).code,
+            kProbeUnmatched);
+  EXPECT_EQ(Probe("", {"admin", "attractor/admin/rw/op1", "delete", "alpha", "0"}).code,
+            kProbeUnmatched);
+  EXPECT_EQ(Probe("", {"models", "alpha"}).code, kProbeUnmatched);
+  // attractorctl without an identity: a time-out that says why it may be one.
+  setenv("CYCLONEDDS_URI", "file://" ATTRACTOR_DDS_LOOPBACK_CONFIG, 1);
+  const Outcome ctl =
+      Program(ATTRACTORCTL_PATH, {"--domain", std::to_string(domain_), "--timeout", "3", "status"});
+  EXPECT_EQ(ctl.code, 4) << ctl.out;
+  EXPECT_THAT(ctl.out, HasSubstr("a daemon running secured never matches it"));
+  const json after = Status();
+  EXPECT_EQ(after["batches_accepted"], before["batches_accepted"]);
+  EXPECT_EQ(after["admin_requests"].get<int>(), before["admin_requests"].get<int>() + 1)
+      << "only the operator's own status request reached the daemon";
+  EXPECT_THAT(Skills(), ::testing::ElementsAre("alpha"));
+}
+
+TEST_F(SecurityTest, AnotherCasCredentialsMatchNothing) {
+  const json before = Status();
+  EXPECT_EQ(Probe(OtherId("r1"), {"batch", "attractor/batch/r1/alpha", "alpha", "r1", "9002"}).code,
+            kProbeUnmatched);
+  EXPECT_EQ(Probe(OtherId("op1"), {"admin", "attractor/admin/rw/op1", "delete", "alpha", "0"}).code,
+            kProbeUnmatched);
+  const Outcome ctl = Ctl(OtherId("op1"), {"--timeout", "3", "delete", "alpha", "--yes"});
+  EXPECT_EQ(ctl.code, 4) << ctl.out;
+  const json after = Status();
+  EXPECT_EQ(after["batches_accepted"], before["batches_accepted"]);
+  EXPECT_THAT(Skills(), ::testing::ElementsAre("alpha"));
+}
+
+TEST_F(SecurityTest, ARobotGrantedOneSkillCannotSubmitAnother) {
+  // The real robot program: refused at once, in one line.
+  const Outcome robot = Program(ATTRACTOR_ROBOT_PATH, {"--identity", Id("r1"), "--skill", "beta",
+                                                       "--data", *dir_ + "/alpha.csv", "--domain",
+                                                       std::to_string(domain_), "--timeout", "10"});
+  EXPECT_NE(robot.code, 0);
+  EXPECT_THAT(robot.out, HasSubstr("not permitted: robot \"r1\" may not publish batches of skill "
+                                   "\"beta\""));
+  // Raw: beta's partition is refused by r1's own access control...
+  EXPECT_EQ(Probe(Id("r1"), {"batch", "attractor/batch/r1/beta", "beta", "r1", "9003"}).code,
+            kProbeRefused);
+  // ... and a batch of beta written in alpha's partition is refused by the daemon.
+  const json before = Status();
+  const Outcome raw = Probe(Id("r1"), {"batch", "attractor/batch/r1/alpha", "beta", "r1", "9004"});
+  ASSERT_EQ(raw.code, 0) << raw.out;
+  EXPECT_THAT(raw.out, HasSubstr("not permitted"));
+  const json after = Status();
+  EXPECT_EQ(after["batches_refused"].get<int>(), before["batches_refused"].get<int>() + 1);
+  EXPECT_EQ(after["batches_accepted"], before["batches_accepted"]);
+  EXPECT_THAT(after["last_refusal"].get<std::string>(), HasSubstr("skill \"beta\""));
+  EXPECT_THAT(Skills(), ::testing::ElementsAre("alpha")) << "beta was never stored";
+  EXPECT_THAT(daemon_->Log(), HasSubstr("refused: not permitted"));
+}
+
+TEST_F(SecurityTest, ABatchIdBelongsToTheAuthenticatedRobot) {
+  // r2 sends a batch under r1's next id from its own (granted) partition: refused, and the
+  // refusal goes to r2, not to r1.
+  const Outcome forged =
+      Probe(Id("r2"), {"batch", "attractor/batch/r2/alpha", "alpha", "r1", "77"});
+  ASSERT_EQ(forged.code, 0) << forged.out;
+  EXPECT_THAT(forged.out, HasSubstr("robot=r2"));
+  EXPECT_THAT(forged.out, HasSubstr("not permitted"));
+  // r1's own batch with that id is then accepted, not answered DUPLICATE.
+  const Outcome real = Ctl("r1", {"submit", "alpha", *dir_ + "/alpha.csv", "--batch-id", "r1/1/77",
+                                  "--json", "--timeout", "30"});
+  ASSERT_EQ(real.code, 0) << real.out;
+  EXPECT_THAT(real.out, HasSubstr("\"status\":\"accepted\""));
+  const Outcome versions = Ctl("op1", {"status", "--json"});
+  EXPECT_THAT(versions.out, HasSubstr("\"batches_accepted\""));
+}
+
+TEST_F(SecurityTest, AControllerReadsItsSkillsModelsAndSendsNoAdminRequests) {
+  const Outcome mine = Probe(Id("c1"), {"models", "alpha"});
+  ASSERT_EQ(mine.code, 0) << mine.out;
+  EXPECT_THAT(mine.out, HasSubstr("model alpha v"));
+  EXPECT_EQ(Probe(Id("c1"), {"models", "beta"}).code, kProbeRefused);
+  const json before = Status();
+  const Outcome ctl = Ctl("c1", {"status"});
+  EXPECT_EQ(ctl.code, 3) << ctl.out;
+  EXPECT_THAT(ctl.out, HasSubstr("not permitted: the DDS identity \"c1\" may not send admin"));
+  EXPECT_EQ(Probe(Id("c1"), {"admin", "attractor/admin/ro/c1", "status", "", "0"}).code,
+            kProbeRefused);
+  EXPECT_EQ(Status()["admin_requests"].get<int>(), before["admin_requests"].get<int>() + 1);
+}
+
+TEST_F(SecurityTest, AReadOnlyOperatorReadsButCannotPinDeleteOrImport) {
+  const Outcome versions = Ctl("v1", {"versions", "alpha"});
+  EXPECT_EQ(versions.code, 0) << versions.out;
+  const std::string model = *dir_ + "/alpha-v1.pb";
+  const Outcome exported = Ctl("v1", {"export", "alpha", "--out", model});
+  ASSERT_EQ(exported.code, 0) << exported.out;
+  for (const std::vector<std::string>& verb : std::vector<std::vector<std::string>>{
+           {"pin", "alpha", "1"}, {"delete", "alpha", "--yes"}, {"import", "alpha", model}}) {
+    const Outcome r = Ctl("v1", verb);
+    EXPECT_EQ(r.code, 3) << verb[0] << ": " << r.out;
+    EXPECT_THAT(r.out, HasSubstr("not permitted")) << verb[0];
+  }
+  // A patched client writing a pin in the read-only partition: refused by the daemon.
+  const json before = Status();
+  const Outcome raw = Probe(Id("v1"), {"admin", "attractor/admin/ro/v1", "pin", "alpha", "1"});
+  ASSERT_EQ(raw.code, 0) << raw.out;
+  EXPECT_THAT(raw.out, HasSubstr("not permitted"));
+  const json after = Status();
+  EXPECT_EQ(after["admin_refused"].get<int>(), before["admin_refused"].get<int>() + 1);
+  for (const auto& s : after["skills"]) {
+    if (s["skill"] == "alpha") {
+      EXPECT_FALSE(s["pinned"].get<bool>());
+    }
+  }
+  EXPECT_THAT(Skills(), ::testing::ElementsAre("alpha"));
+}
+
+TEST_F(SecurityTest, AnOperatorCanPinAndUnpin) {
+  const Outcome pin = Ctl("op1", {"pin", "alpha", "1"});
+  ASSERT_EQ(pin.code, 0) << pin.out;
+  bool pinned = false;
+  const json status = Status();
+  for (const auto& s : status["skills"]) {
+    if (s["skill"] == "alpha") pinned = s["pinned"].get<bool>();
+  }
+  EXPECT_TRUE(pinned) << status.dump();
+  ASSERT_EQ(Ctl("op1", {"unpin", "alpha"}).code, 0);
+  EXPECT_THAT(daemon_->Log(), HasSubstr("admin PIN by op1"));
+}
+
+TEST_F(SecurityTest, AcknowledgementsComeOnlyFromTheDaemon) {
+  // A robot identity may not write acks at all.
+  EXPECT_EQ(Probe(Id("r2"), {"ack", "r1"}).code, kProbeRefused);
+  // A writer without credentials is never matched with a secured robot's ack reader: the
+  // robot (here attractorctl submit as r1, waiting for its ack) never hears from it.
+  setenv("CYCLONEDDS_URI", "file://" ATTRACTOR_DDS_LOOPBACK_CONFIG, 1);
+  Process robot(ATTRACTORCTL_PATH,
+                {"--identity", Id("r1"), "--domain", std::to_string(domain_), "submit", "alpha",
+                 *dir_ + "/alpha.csv", "--batch-id", "r1/1/501", "--timeout", "20"},
+                *dir_ + "/waiting-robot.log");
+  const Outcome plain = Probe("", {"ack", "r1"});
+  EXPECT_EQ(plain.code, kProbeUnmatched) << plain.out;
+  ASSERT_EQ(robot.WaitExitCode(std::chrono::seconds(60)), 0) << robot.Log();
+}
+
+TEST_F(SecurityTest, ExpiredOrRevokedCredentialsAreRefusedAtStart) {
+  const Outcome expired = Ctl("old", {"status"});
+  EXPECT_EQ(expired.code, 3) << expired.out;
+  EXPECT_THAT(expired.out, HasSubstr("expired"));
+  const Outcome revoked = Ctl("gone", {"status"});
+  EXPECT_EQ(revoked.code, 3) << revoked.out;
+  EXPECT_THAT(revoked.out, HasSubstr("revoked"));
+  // The daemon refuses to start with them too.
+  DaemonProcess bad(*dir_ + "/bad-data", domain_, "bad", {"--identity", Id("gone")});
+  fs::create_directories(*dir_ + "/bad-data");
+  bad.Start();
+  EXPECT_EQ(bad.process().WaitExitCode(std::chrono::seconds(30)), 1);
+  EXPECT_THAT(bad.Log(), HasSubstr("revoked"));
+}
+
+}  // namespace
+}  // namespace attractor::testing
