@@ -34,6 +34,7 @@ RUN cmake -S /src -B /tmp/build -G Ninja -DCMAKE_BUILD_TYPE=${BUILD_TYPE} \
       --target attractord attractorctl attractor_robot attractor_controller \
  && install -m 0755 /tmp/build/server/attractord /tmp/build/client/attractorctl \
       /tmp/build/client/attractor_robot /tmp/build/client/attractor_controller /usr/local/bin/ \
+ && install -m 0755 deploy/security/make-identities.sh /usr/local/bin/make-identities.sh \
  && install -D -m 0644 deploy/cyclonedds-loopback.xml /etc/attractor/cyclonedds-loopback.xml \
  && if [ -f deploy/attractord.yaml ]; then \
       install -D -m 0644 deploy/attractord.yaml /etc/attractor/attractord.yaml; fi \
@@ -42,11 +43,12 @@ RUN cmake -S /src -B /tmp/build -G Ninja -DCMAKE_BUILD_TYPE=${BUILD_TYPE} \
 # An unprivileged user owns the data folder; a named volume mounted on /data starts with this
 # ownership.
 RUN useradd --system --create-home --home-dir /home/attractor attractor \
- && mkdir -p /data /outbox && chown attractor:attractor /data /outbox
+ && mkdir -p /data /outbox /security && chown attractor:attractor /data /outbox /security
 USER attractor
 WORKDIR /home/attractor
 
-# Defaults for one host; the compose file mounts deploy/cyclonedds-loopback.xml over it.
+# Defaults for one host (the plain profile); the compose file runs each service secured, with
+# an identity from the /security volume.
 ENV CYCLONEDDS_URI=file:///etc/attractor/cyclonedds-loopback.xml
 VOLUME ["/data"]
 CMD ["attractord", "--data-dir", "/data"]

@@ -9,9 +9,17 @@
 #       export angle --out /files/angle.pb
 #   docker-compose -f deploy/docker-compose.yml down          # keeps the data volume
 #
-# Every process uses the host's network (network_mode: host) and deploy/cyclonedds-loopback.xml
-# (loopback only, multicast off, unicast peer 127.0.0.1), mounted in as CYCLONEDDS_URI: the
-# containers meet each other, and processes started directly on the host, in one DDS domain.
+# Secured by default (DDS Security: authenticated, encrypted, access-controlled): the one-shot
+# `identities` service makes an identity per service on first run, with
+# deploy/security/make-identities.sh, into the attractor-security volume (mounted at /security in
+# every container, so the paths in each identity's cyclonedds.xml hold everywhere):
+#   attractord (daemon), compose-robot (robot of ATTRACTOR_SKILL),
+#   compose-controller (controller of ATTRACTOR_SKILL), operator (the ctl service).
+# Every process uses the host's network (network_mode: host) and loopback only (multicast off,
+# unicast peer 127.0.0.1), as deploy/cyclonedds-loopback.xml: the containers meet each other in
+# one DDS domain, and so do host processes started with an identity from the volume. To grant
+# another skill, remove the volume (docker-compose down -v also removes the store) or run
+# make-identities.sh in it again (see README, Security).
 #
 # Settings (environment variables, or a .env file next to this one):
 #   ATTRACTOR_IMAGE     image to build / run               (default attractor:latest)
@@ -30,12 +38,28 @@ x-attractor: &attractor
     context: ..
     dockerfile: deploy/Dockerfile
   network_mode: host
-  environment:
-    CYCLONEDDS_URI: file:///etc/attractor/cyclonedds.xml
 
 services:
+  # Makes the identities once (kept in the volume; re-running with them present does nothing).
+  identities:
+    <<: *attractor
+    entrypoint:
+      - sh
+      - -c
+    command:
+      - >-
+        test -f /security/operator/cyclonedds.xml ||
+        make-identities.sh /security --daemon attractord
+        --robot compose-robot:${ATTRACTOR_SKILL:-angle}
+        --controller compose-controller:${ATTRACTOR_SKILL:-angle} --operator operator
+    volumes:
+      - attractor-security:/security
+    restart: "no"
+
   attractord:
     <<: *attractor
+    environment:
+      CYCLONEDDS_URI: file:///security/attractord/cyclonedds.xml
     command:
       - attractord
       - --data-dir
@@ -44,13 +68,18 @@ services:
       - "${ATTRACTOR_DOMAIN:-0}"
     volumes:
       - attractor-data:/data
-      - ./cyclonedds-loopback.xml:/etc/attractor/cyclonedds.xml:ro
+      - attractor-security:/security:ro
+    depends_on:
+      identities:
+        condition: service_completed_successfully
     restart: unless-stopped
     stop_signal: SIGTERM
     stop_grace_period: 30s
 
   robot:
     <<: *attractor
+    environment:
+      CYCLONEDDS_URI: file:///security/compose-robot/cyclonedds.xml
     command:
       - attractor_robot
       - --skill
@@ -70,13 +99,15 @@ services:
     volumes:
       - ${ATTRACTOR_DATASETS:-../../shared/datasets}:/datasets:ro
       - robot-outbox:/outbox
-      - ./cyclonedds-loopback.xml:/etc/attractor/cyclonedds.xml:ro
+      - attractor-security:/security:ro
     depends_on:
       - attractord
     restart: "no"
 
   controller:
     <<: *attractor
+    environment:
+      CYCLONEDDS_URI: file:///security/compose-controller/cyclonedds.xml
     command:
       - attractor_controller
       - --skill
@@ -90,7 +121,7 @@ services:
       - "${ATTRACTOR_DOMAIN:-0}"
     volumes:
       - ${ATTRACTOR_DATASETS:-../../shared/datasets}:/datasets:ro
-      - ./cyclonedds-loopback.xml:/etc/attractor/cyclonedds.xml:ro
+      - attractor-security:/security:ro
     depends_on:
       - attractord
     restart: "no"
@@ -100,14 +131,19 @@ services:
     <<: *attractor
     profiles:
       - ctl
+    environment:
+      CYCLONEDDS_URI: file:///security/operator/cyclonedds.xml
     entrypoint:
       - attractorctl
+      - --domain
+      - "${ATTRACTOR_DOMAIN:-0}"
     command:
       - status
     volumes:
       - ${ATTRACTOR_DATASETS:-../../shared/datasets}:/datasets:ro
-      - ./cyclonedds-loopback.xml:/etc/attractor/cyclonedds.xml:ro
+      - attractor-security:/security:ro
 
 volumes:
   attractor-data:
   robot-outbox:
+  attractor-security:

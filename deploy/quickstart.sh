@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The main job on one machine, over loopback DDS with an embedded store:
 #   1. installs the Debian dependencies (when missing) and builds Attractor in Release;
-#   2. starts attractord (store under $OUT/data, DDS domain $DOMAIN, deploy/cyclonedds-loopback.xml);
+#      makes the DDS Security identities on first run ($OUT/security, see
+#      deploy/security/make-identities.sh): every process below runs secured, as its own role;
+#   2. starts attractord (store under $OUT/data, DDS domain $DOMAIN, loopback only);
 #   3. a controller subscribes to the skill and waits for its first model;
 #   4. a simulated robot streams two batches of a LASA motion (demos 0-3, then 4-5) and waits for
 #      each acknowledgement; the daemon learns version 1 (PC-GMM + O1) and version 2 (incremental);
@@ -12,6 +14,8 @@
 #   OUT         output folder (default: build/quickstart)
 #   DOMAIN      DDS domain id (default: 7)
 #   BUILD_DIR   build folder (default: build/release)
+#   SECURITY    "on" (default: authenticated, encrypted, access-controlled) or "off" (the plain
+#               profile, deploy/cyclonedds-loopback.xml: local development only)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${BUILD_DIR:-$root/build/release}"
@@ -39,9 +43,30 @@ export CYCLONEDDS_URI="file://$root/deploy/cyclonedds-loopback.xml"
 rm -rf "$out/data"
 mkdir -p "$out"
 
+# Identities: one per process, made once (re-running keeps them; the robot and controller are
+# granted this motion's skill).
+security="${SECURITY:-on}"
+as_daemon=() as_robot=() as_controller=() as_operator=()
+if [ "$security" = "on" ]; then
+  ids="$out/security"
+  if [ ! -f "$ids/quickstart-robot-$skill/cyclonedds.xml" ]; then
+    echo "== 0. DDS Security identities -> $ids"
+    "$root/deploy/security/make-identities.sh" "$ids" --daemon attractord \
+      --robot "quickstart-robot-$skill:$skill" --controller "quickstart-controller-$skill:$skill" \
+      --operator operator >/dev/null
+  fi
+  as_daemon=(--identity "$ids/attractord")
+  as_robot=(--identity "$ids/quickstart-robot-$skill")
+  as_controller=(--identity "$ids/quickstart-controller-$skill")
+  as_operator=(--identity "$ids/operator")
+elif [ "$security" != "off" ]; then
+  echo "quickstart.sh: SECURITY=\"$security\": must be on or off" >&2
+  exit 2
+fi
+
 echo
 echo "== 1. attractord on DDS domain $domain, store $out/data (log: $out/attractord.log)"
-"$daemon" --data-dir "$out/data" --domain "$domain" >"$out/attractord.log" 2>&1 &
+"$daemon" "${as_daemon[@]}" --data-dir "$out/data" --domain "$domain" >"$out/attractord.log" 2>&1 &
 daemon_pid=$!
 controller_pid=""
 cleanup() {
@@ -51,17 +76,17 @@ cleanup() {
 }
 trap cleanup EXIT
 # `status` waits (up to --timeout) for the daemon's reply: no sleeping here.
-"$ctl" --domain "$domain" --timeout 60 status
+"$ctl" "${as_operator[@]}" --domain "$domain" --timeout 60 status
 
 echo
 echo "== 2. a controller waits for '$skill' version 2, then follows it from the start of demo 6"
-"$controller" --skill "$skill" --domain "$domain" --data "$csv" --demo 6 --min-version 2 \
+"$controller" "${as_controller[@]}" --skill "$skill" --domain "$domain" --data "$csv" --demo 6 --min-version 2 \
   --wait 300 --json >"$out/controller.json" 2>"$out/controller.log" &
 controller_pid=$!
 
 echo
 echo "== 3. a simulated robot streams two batches of '$motion': demos 0-3, then 4-5"
-"$robot" --skill "$skill" --data "$csv" --batches "0,1,2,3;4,5" --domain "$domain" --timeout 120
+"$robot" "${as_robot[@]}" --skill "$skill" --data "$csv" --batches "0,1,2,3;4,5" --domain "$domain" --timeout 120
 
 echo
 echo "== 4. the controller's run (it waited for version 2)"
@@ -75,13 +100,13 @@ echo
 
 echo
 echo "== 5. the current version (watch), and every version"
-"$ctl" --domain "$domain" --timeout 300 watch "$skill" --count 1
-"$ctl" --domain "$domain" versions "$skill"
+"$ctl" "${as_operator[@]}" --domain "$domain" --timeout 300 watch "$skill" --count 1
+"$ctl" "${as_operator[@]}" --domain "$domain" versions "$skill"
 
 echo
 echo "== 6. export the active model and plot it -> $out/$skill.png"
-"$ctl" --domain "$domain" show "$skill"
-"$ctl" --domain "$domain" export "$skill" --out "$out/$skill.pb"
+"$ctl" "${as_operator[@]}" --domain "$domain" show "$skill"
+"$ctl" "${as_operator[@]}" --domain "$domain" export "$skill" --out "$out/$skill.pb"
 "$ctl" eval --model "$out/$skill.pb" --data "$csv" --demos 6
 "$ctl" plot --model "$out/$skill.pb" --data "$csv" --out "$out/$skill.png"
 

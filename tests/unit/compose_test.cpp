@@ -80,7 +80,7 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   const ShellResult services = Shell(std::string(kUnsetSettings) + "docker-compose -f " +
                                      ComposeFile() + " config --services");
   ASSERT_EQ(services.exit_code, 0) << services.output;
-  EXPECT_EQ(services.output, "attractord\nrobot\ncontroller\nctl\n");
+  EXPECT_EQ(services.output, "identities\nattractord\nrobot\ncontroller\nctl\n");
 
   const ShellResult r =
       Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() + " config");
@@ -92,10 +92,16 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
        at = c.find("network_mode: host", at + 1)) {
     ++host;
   }
-  EXPECT_EQ(host, 4u) << c;
-  EXPECT_THAT(c, HasSubstr("CYCLONEDDS_URI: file:///etc/attractor/cyclonedds.xml"));
-  EXPECT_THAT(c, HasSubstr(DeployDir() + "/cyclonedds-loopback.xml:/etc/attractor/"
-                                         "cyclonedds.xml:ro"));
+  EXPECT_EQ(host, 5u) << c;
+  // Secured: each service runs as its own identity, made once by the identities service into
+  // a volume mounted at the same path everywhere.
+  for (const char* name : {"attractord", "compose-robot", "compose-controller", "operator"}) {
+    EXPECT_THAT(c, HasSubstr(std::string("CYCLONEDDS_URI: file:///security/") + name +
+                             "/cyclonedds.xml"));
+  }
+  EXPECT_THAT(c, HasSubstr("make-identities.sh /security --daemon\n"));
+  EXPECT_THAT(c, HasSubstr("attractor-security:/security:ro"));
+  EXPECT_THAT(c, HasSubstr("condition: service_completed_successfully"));
   // The daemon keeps its store on a volume.
   EXPECT_THAT(c, HasSubstr("- attractord\n    - --data-dir\n    - /data\n"));
   EXPECT_THAT(c, HasSubstr("attractor-data:/data:rw"));
