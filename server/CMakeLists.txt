@@ -30,6 +30,7 @@ target_link_libraries(daemon_bench PRIVATE attractor::core attractor::dds CLI11:
 target_compile_definitions(daemon_bench PRIVATE
   ATTRACTORD_PATH="$<TARGET_FILE:attractord>"
   ATTRACTOR_DEFAULT_DATASETS="${ATTRACTOR_BENCH_DATASETS}"
-  ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+  ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml"
+  ATTRACTOR_MAKE_IDENTITIES="${PROJECT_SOURCE_DIR}/deploy/security/make-identities.sh")
 add_dependencies(daemon_bench attractord)
 attractor_set_warnings(daemon_bench)

@@ -17,7 +17,7 @@
 #   NAME/cyclonedds.xml       CYCLONEDDS_URI=file://DIR/NAME/cyclonedds.xml runs any Attractor
 #                             program as NAME, on loopback like deploy/cyclonedds-loopback.xml
 #                             (or pass --identity DIR/NAME to the program)
-#   NAME/role                 daemon, robot, controller, operator or viewer
+#   NAME/role                 daemon, robot, controller, operator, viewer or bench
 #
 # Roles (partitions are how skill grants ride on DDS, see dds/include/attractor/dds/qos.hpp):
 #   daemon      reads batches and admin requests; the only writer of acks, models, replies and
@@ -29,6 +29,10 @@
 #               models of every skill and status
 #   viewer      sends read-only admin requests only (attractor/admin/ro/NAME), reads replies,
 #               models and status
+#   bench       (--bench NAME) every client grant at once: batches of any robot and skill, acks,
+#               models, any admin request, replies, status. For benchmarks that play robots,
+#               controllers and an operator in one process (daemon_bench --secure); never give
+#               it to a robot
 #
 # Options:
 #   --days N            validity of the certificates and permissions made now (default 365)
@@ -78,7 +82,7 @@ while [ $# -gt 0 ]; do
   val="$2"
   shift 2
   case "$opt" in
-    --daemon | --operator | --viewer)
+    --daemon | --operator | --viewer | --bench)
       check_name "$opt" "$val"
       participants+=("${opt#--} $val -")
       ;;
@@ -317,6 +321,14 @@ for entry in "${participants[@]}"; do
         rule publish attractor_admin_requests "attractor/admin/rw/$name" "attractor/admin/ro/$name"
         rule subscribe attractor_admin_replies attractor/reply
         rule subscribe attractor_models 'attractor/model/*'
+        rule subscribe attractor_status attractor/status
+        ;;
+      bench)
+        rule publish attractor_batches 'attractor/batch/*'
+        rule subscribe attractor_batch_acks attractor/ack
+        rule subscribe attractor_models 'attractor/model/*'
+        rule publish attractor_admin_requests 'attractor/admin/*'
+        rule subscribe attractor_admin_replies attractor/reply
         rule subscribe attractor_status attractor/status
         ;;
       viewer)

@@ -12,6 +12,11 @@
 //    --sustain-s seconds (paced by this process): ingest rate, acknowledgement latency p50 / p99,
 //    the queue depth sampled every 5 s, and how many versions learned the backlog (a backlog is
 //    learned as one update), then the time until the queue is empty.
+//  - --controllers N (default 10) more participants, each with a model reader (controllers):
+//    batch -> model at every one of them (delivery_ms: the slowest of the N, per batch).
+//  - --secure: the same under DDS Security (identities made in the temporary folder with
+//    deploy/security/make-identities.sh: the daemon, and one "bench" identity for this process),
+//    for the cost of authentication, access control and encryption.
 //  - compactness: --compact-batches one-demo batches of --compact-data (its demos in turn) into
 //    one skill, then a refit (O1) on all of them: K after every version and the refit's K.
 // Data: a LASA motion from ATTRACTOR_DATASETS (default ../shared/datasets) or --data.
@@ -89,6 +94,12 @@ int main(int argc, char** argv) {
   app.add_option("--sustain-s", sustain_s, "Sustained run: seconds of load (0 = skip it)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  int controllers = 10;
+  bool secure = false;
+  app.add_option("--controllers", controllers, "Controllers (participants) reading the models")
+      ->check(CLI::Range(0, 100))
+      ->capture_default_str();
+  app.add_flag("--secure", secure, "Run secured (DDS Security), as a deployment does");
   app.add_flag("--json", as_json, "Print one JSON object");
   CLI11_PARSE(app, argc, argv);
 
@@ -105,9 +116,38 @@ int main(int argc, char** argv) {
     return 2;
   }
   const std::string dir = MakeTempDir("bench");
-  DaemonProcess daemon(dir, dom, "bench", {"--log-level", "warn"});
+  std::vector<std::string> daemon_args = {"--log-level", "warn"};
+  if (secure) {
+    const std::string make = std::string(ATTRACTOR_MAKE_IDENTITIES) + " " + dir +
+                             "/ids --daemon bench-daemon --bench bench-peer >" + dir +
+                             "/make.log 2>&1";
+    if (std::system(make.c_str()) != 0) {
+      std::fprintf(stderr, "daemon_bench: make-identities.sh failed (see %s/make.log)\n",
+                   dir.c_str());
+      return 1;
+    }
+    daemon_args.insert(daemon_args.end(), {"--identity", dir + "/ids/bench-daemon"});
+    const std::string uri = "file://" + dir + "/ids/bench-peer/cyclonedds.xml";
+    setenv("CYCLONEDDS_URI", uri.c_str(), 1);
+  }
+  DaemonProcess daemon(dir + "/store", dom, "bench", daemon_args);
+  std::filesystem::create_directories(dir + "/store");
   daemon.Start();
   Peer peer(dom);
+  // The controllers: participants of their own, each with a reader of every skill's models.
+  struct Controller {
+    dds::Participant participant;
+    dds::Topic<attractor_msg_Model> topic;
+    dds::Reader<attractor_msg_Model> reader;
+    explicit Controller(dds_domainid_t d)
+        : participant(d),
+          topic(participant),
+          reader(participant, topic,
+                 dds::WithPartition(dds::ModelQos(),
+                                    std::string(dds::kModelPartitionPrefix) + "*")) {}
+  };
+  std::vector<std::unique_ptr<Controller>> fleet;
+  for (int c = 0; c < controllers; ++c) fleet.push_back(std::make_unique<Controller>(dom));
   if (!peer.WaitForDaemon(daemon.current_id())) {
     std::fprintf(stderr, "daemon_bench: attractord did not come up:\n%s\n", daemon.Log().c_str());
     return 1;
@@ -141,6 +181,18 @@ int main(int argc, char** argv) {
         return 1;
       }
       auto& s = step == 0 ? fit : update;
+      // Every controller has it (or gets it): the slowest one's arrival.
+      Clock::time_point t_all = t_model;
+      for (const auto& c : fleet) {
+        if (!WaitForModel(c->participant, c->reader, skill, static_cast<std::uint64_t>(step + 1),
+                          std::chrono::seconds(60))) {
+          std::fprintf(stderr, "daemon_bench: a controller did not get %s v%d\n", skill.c_str(),
+                       step + 1);
+          return 1;
+        }
+        t_all = std::max(t_all, Clock::now());
+      }
+      if (!fleet.empty()) s["delivery_ms"].values.push_back(Ms(t_all - t0));
       s["ack_ms"].values.push_back(Ms(t_ack - t0));
       s["model_ms"].values.push_back(Ms(t_model - t0));
       s["K"].values.push_back(model->params.size());
@@ -322,15 +374,19 @@ int main(int argc, char** argv) {
                        {"batches_per_s", rate}};
     j["data"] = data;
     j["rounds"] = rounds;
+    j["secure"] = secure;
+    j["controllers"] = controllers;
     j["compact"] = {{"data", compact_data}, {"K_per_version", compact_k}, {"K_refit", refit_k}};
     j["sustained"] = sustained;
     std::printf("%s\n", j.dump(2).c_str());
   } else {
-    std::printf("daemon_bench: %s, %d rounds (median [min, max], ms)\n", data.c_str(), rounds);
+    std::printf("daemon_bench: %s, %d rounds, %s, %d controllers (median [min, max], ms)\n",
+                data.c_str(), rounds, secure ? "secured (DDS Security)" : "plain profile",
+                controllers);
     for (auto* which : {&fit, &update}) {
       std::printf("  %s\n", which == &fit ? "first batch (fit)" : "second batch (update)");
-      for (const char* key : {"ack_ms", "model_ms", "validate_ms", "persist_ms", "queued_ms",
-                              "learn_ms", "store_ms", "publish_ms", "K"}) {
+      for (const char* key : {"ack_ms", "model_ms", "delivery_ms", "validate_ms", "persist_ms",
+                              "queued_ms", "learn_ms", "store_ms", "publish_ms", "K"}) {
         const Stats& s = (*which)[key];
         std::printf("    %-12s %10.3f [%.3f, %.3f]\n", key, s.Median(), s.Min(), s.Max());
       }
