@@ -31,10 +31,8 @@ std::string FilePath(const std::string& uri) {
   constexpr std::string_view kFile = "file:";
   if (uri.rfind(kFile, 0) != 0) return "";
   std::string path = uri.substr(kFile.size());
-  if (path.rfind("///", 0) == 0)
-    path = path.substr(2);
-  else if (path.rfind("//", 0) == 0)
-    path = path.substr(2);
+  // "file:///a" and "file://a" both drop the "//" (an empty or a relative authority).
+  if (path.rfind("//", 0) == 0) path = path.substr(2);
   return path;
 }
 

@@ -67,7 +67,7 @@ struct Daemon::Impl {
         status(config, store, registry, signal, status_writer),
         admin(config, store, registry, publisher, versions, scheduler, status, signal, reply_writer,
               core::StopToken(cancel)),
-        ingest(config, store, registry, scheduler, ack_writer) {}
+        ingest(config, store, registry, scheduler, publisher, ack_writer) {}
 
   void Start();
   void Stop();

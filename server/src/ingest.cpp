@@ -58,10 +58,10 @@ bool Ingest::Permitted(const Received<Batch>& received) {
     }
   }
   const std::string reason =
-      "not permitted: a batch of skill \"" + dds::ShownName(skill) + "\" from robot \"" +
-      dds::ShownName(robot) + "\" must come from a writer in partition \"" +
-      dds::ShownName(expected) + "\"; its writer is in \"" + dds::ShownName(partition) +
-      "\" (with DDS Security: the sender's permissions do not grant this robot and skill)";
+      "not permitted: its writer is in partition \"" + dds::ShownName(partition) + "\", not in \"" +
+      dds::ShownName(expected) +
+      "\" of the batch's robot and skill (with DDS Security: the sender's permissions do not "
+      "grant this robot and skill)";
   spdlog::warn("batch {} refused: {}", label, reason);
   registry_.CountRefused(false, "batch " + label + ": " + reason);
   if (sender) {
@@ -187,7 +187,10 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
         persist_s * 1e3, candidates.size());
     woken.insert(c.skill);
   }
-  for (const std::string& skill : woken) scheduler_.Wake(skill);
+  for (const std::string& skill : woken) {
+    publisher_.Prepare(skill);
+    scheduler_.Wake(skill);
+  }
 }
 
 }  // namespace attractor::server

@@ -12,6 +12,7 @@
 #include "attractor/dds/entity.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
+#include "publisher.hpp"
 #include "registry.hpp"
 #include "scheduler.hpp"
 #include "serve.hpp"
@@ -21,8 +22,13 @@ namespace attractor::server {
 class Ingest {
  public:
   Ingest(const DaemonConfig& config, Store& store, SkillRegistry& registry, Scheduler& scheduler,
-         dds::Writer<attractor_msg_BatchAck>& acks)
-      : config_(config), store_(store), registry_(registry), scheduler_(scheduler), acks_(acks) {}
+         Publisher& publisher, dds::Writer<attractor_msg_BatchAck>& acks)
+      : config_(config),
+        store_(store),
+        registry_(registry),
+        scheduler_(scheduler),
+        publisher_(publisher),
+        acks_(acks) {}
 
   /// Handles batches that arrived together: checks each (rejections answered at once), stores
   /// the valid ones in one transaction (one fsync: a group commit), and only then acknowledges
@@ -44,6 +50,7 @@ class Ingest {
   Store& store_;
   SkillRegistry& registry_;
   Scheduler& scheduler_;
+  Publisher& publisher_;
   dds::Writer<attractor_msg_BatchAck>& acks_;
 };
 

@@ -16,6 +16,11 @@ const dds::Writer<attractor_msg_Model>& Publisher::WriterOf(const std::string& s
   return it->second;
 }
 
+void Publisher::Prepare(const std::string& skill) {
+  std::lock_guard lock(mu_);
+  WriterOf(skill);
+}
+
 void Publisher::PublishActive(const std::string& skill, bool force) {
   std::lock_guard lock(mu_);
   const std::optional<SkillInfo> info = store_.GetSkill(skill);

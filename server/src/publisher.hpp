@@ -26,6 +26,11 @@ class Publisher {
   /// checked again, stability included: an unstable model is never published.
   /// @throws core::Error when the active version is missing or invalid, dds::DdsError.
   void PublishActive(const std::string& skill, bool force = false);
+  /// Makes the skill's writer now, so that it is discovered by the model readers (e.g. a
+  /// `watch`) while the skill's first version is learned: a reader matched only after the first
+  /// versions were written would receive just the newest (KEEP_LAST 1). Ingest calls it for
+  /// every accepted batch (a map lookup when the writer exists).
+  void Prepare(const std::string& skill);
 
  private:
   const dds::Writer<attractor_msg_Model>& WriterOf(const std::string& skill);
