@@ -17,6 +17,7 @@ limits:                       # ingest: larger batches are rejected before they 
   max_total_samples: 5000000  # per batch
   min_samples: 2              # per trajectory
   max_components: 1000        # largest K of an imported model
+  max_rate: 1000.0            # largest |eigenvalue| of an imported model's A_k [1/s]
 
 learning:
   variant: o1                 # first fits and refits: o1 (QLF) or o3 (P-QLF, P from the data)

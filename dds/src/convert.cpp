@@ -323,6 +323,9 @@ void BatchLimits::Validate() const {
   ATTRACTOR_THROW_UNLESS(max_components >= 1 && max_components <= 100000,
                          "BatchLimits.max_components = " + std::to_string(max_components) +
                              ": must be in [1, 100000]");
+  ATTRACTOR_THROW_UNLESS(std::isfinite(max_rate) && max_rate > 0.0,
+                         "BatchLimits.max_rate = " + core::FormatNumber(max_rate) +
+                             ": must be a finite number > 0 [1/s]");
 }
 
 Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch& batch,

@@ -142,9 +142,9 @@ int main(int argc, char** argv) {
     explicit Controller(dds_domainid_t d)
         : participant(d),
           topic(participant),
-          reader(participant, topic,
-                 dds::WithPartition(dds::ModelQos(),
-                                    std::string(dds::kModelPartitionPrefix) + "*")) {}
+          reader(
+              participant, topic,
+              dds::WithPartition(dds::ModelQos(), std::string(dds::kModelPartitionPrefix) + "*")) {}
   };
   std::vector<std::unique_ptr<Controller>> fleet;
   for (int c = 0; c < controllers; ++c) fleet.push_back(std::make_unique<Controller>(dom));

@@ -4,6 +4,7 @@
 #include <dds/dds.h>
 #include <spdlog/spdlog.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cctype>
 
@@ -442,6 +443,17 @@ std::optional<ReplyData> AdminService::CheckImport(const core::ModelFile& model,
     return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
                  "payload: K = " + std::to_string(k) + ": must be <= limits.max_components = " +
                      std::to_string(limits.max_components));
+  }
+  for (int i = 0; i < k; ++i) {
+    const Eigen::MatrixXd& a = model.params.a[static_cast<std::size_t>(i)];
+    const double rate = a.eigenvalues().cwiseAbs().maxCoeff();
+    if (!(rate <= limits.max_rate)) {
+      return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                   "payload: components[" + std::to_string(i) + "].A: largest |eigenvalue| " +
+                       core::FormatNumber(rate) +
+                       " 1/s: must be <= limits.max_rate = " + core::FormatNumber(limits.max_rate) +
+                       " 1/s (a controller integrating it at its control rate would diverge)");
+    }
   }
   const SkillFacts facts = registry_.Facts(skill);
   if (facts.dim && *facts.dim != dim) {

@@ -175,6 +175,7 @@ std::string DaemonConfig::ToYaml() const {
   out << YAML::Key << "max_total_samples" << YAML::Value << limits.max_total_samples;
   out << YAML::Key << "min_samples" << YAML::Value << limits.min_samples;
   out << YAML::Key << "max_components" << YAML::Value << limits.max_components;
+  out << YAML::Key << "max_rate" << YAML::Value << limits.max_rate;
   out << YAML::EndMap;
   out << YAML::Key << "learning" << YAML::Value << YAML::BeginMap;
   out << YAML::Key << "variant" << YAML::Value << std::string(core::ToString(learning.variant));
@@ -256,7 +257,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   if (const YAML::Node limits = root["limits"]) {
     r.CheckKeys(limits, "limits",
                 {"max_dim", "max_trajectories", "max_samples_per_trajectory", "max_total_samples",
-                 "max_components", "min_samples"});
+                 "max_components", "min_samples", "max_rate"});
     dds::BatchLimits& l = config.limits;
     r.Get(limits, "max_dim", "limits.max_dim", l.max_dim);
     r.Get(limits, "max_trajectories", "limits.max_trajectories", l.max_trajectories);
@@ -265,6 +266,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
     r.Get(limits, "max_total_samples", "limits.max_total_samples", l.max_total_samples);
     r.Get(limits, "min_samples", "limits.min_samples", l.min_samples);
     r.Get(limits, "max_components", "limits.max_components", l.max_components);
+    r.Get(limits, "max_rate", "limits.max_rate", l.max_rate);
   }
   if (const YAML::Node learning = root["learning"]) {
     r.CheckKeys(learning, "learning",

@@ -527,6 +527,12 @@ TEST_F(DaemonTest, RefitExportImportAndDelete) {
   many.params = RandomPqlfParameters(2, 1001, 6);
   many.metadata.n_points = 5000;
   EXPECT_THAT(refused(many, "many"), HasSubstr("K = 1001: must be <= limits.max_components"));
+  core::ModelFile stiff = v1;  // stable, but no controller integrates x_dot = -1e6 (x - x*)
+  for (std::size_t k = 0; k < stiff.params.a.size(); ++k) {
+    stiff.params.a[k] = -1e6 * Eigen::MatrixXd::Identity(stiff.params.dim(), stiff.params.dim());
+    stiff.params.b[k] = -stiff.params.a[k] * stiff.params.attractor;
+  }
+  EXPECT_THAT(refused(stiff, "reach"), HasSubstr("must be <= limits.max_rate = 1000 1/s"));
   const ReplyInfo listed = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
   EXPECT_EQ(listed.payload["versions"].size(), 3u);  // nothing was added
   bad = peer_->Admin(attractor_msg_ADMIN_VERB_REFIT, "reach", 0, "O7");

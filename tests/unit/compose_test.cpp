@@ -96,8 +96,8 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   // Secured: each service runs as its own identity, made once by the identities service into
   // a volume mounted at the same path everywhere.
   for (const char* name : {"attractord", "compose-robot", "compose-controller", "operator"}) {
-    EXPECT_THAT(c, HasSubstr(std::string("CYCLONEDDS_URI: file:///security/") + name +
-                             "/cyclonedds.xml"));
+    EXPECT_THAT(
+        c, HasSubstr(std::string("CYCLONEDDS_URI: file:///security/") + name + "/cyclonedds.xml"));
   }
   EXPECT_THAT(c, HasSubstr("make-identities.sh /security --daemon\n"));
   EXPECT_THAT(c, HasSubstr("attractor-security:/security:ro"));

@@ -97,6 +97,10 @@ struct BatchLimits {
   int min_samples = 2;                                  ///< Smallest T. >= 2.
   /// Largest K of a model the daemon takes from outside (IMPORT). In [1, 100000] (the wire's).
   int max_components = 1000;
+  /// Largest |eigenvalue| of an imported model's A_k [1/s]: a controller integrating the model
+  /// at control period dt needs |lambda| dt well below 2 (explicit steps), so A = -1e6 I is
+  /// refused although it is stable. > 0.
+  double max_rate = 1000.0;
   /// @throws core::InvalidArgument naming the field, the value and the rule.
   void Validate() const;
 };
