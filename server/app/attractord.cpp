@@ -88,6 +88,17 @@ int main(int argc, char** argv) {
     spdlog::info("received {}, shutting down", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
     daemon.Stop();
     daemon.Wait();
+  } catch (const attractor::dds::DdsError& e) {
+    if (e.code() == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) {
+      spdlog::critical(
+          "not permitted: the DDS identity \"{}\" may not run the daemon ({}): its permissions "
+          "are not a daemon's (make one with deploy/security/make-identities.sh DIR --daemon "
+          "NAME)",
+          attractor::dds::ReadSecurityProfile().name, e.what());
+    } else {
+      spdlog::critical("{}", e.what());
+    }
+    return 1;
   } catch (const std::exception& e) {
     spdlog::critical("{}", e.what());
     return 1;

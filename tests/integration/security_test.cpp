@@ -309,5 +309,16 @@ TEST_F(SecurityTest, ExpiredOrRevokedCredentialsAreRefusedAtStart) {
   EXPECT_THAT(bad.Log(), HasSubstr("revoked"));
 }
 
+TEST_F(SecurityTest, OnlyADaemonIdentityRunsTheDaemon) {
+  DaemonProcess impostor(*dir_ + "/impostor-data", domain_, "impostor", {"--identity", Id("op1")});
+  fs::create_directories(*dir_ + "/impostor-data");
+  impostor.Start();
+  EXPECT_EQ(impostor.process().WaitExitCode(std::chrono::seconds(30)), 1);
+  EXPECT_THAT(impostor.Log(), HasSubstr("not permitted: the DDS identity \"op1\" may not run "
+                                        "the daemon"));
+  // Nothing of the real daemon's changed.
+  EXPECT_THAT(Skills(), ::testing::ElementsAre("alpha"));
+}
+
 }  // namespace
 }  // namespace attractor::testing
