@@ -9,6 +9,7 @@
 #include <exception>
 #include <optional>
 #include <string>
+#include <thread>
 
 #include "attractor/core/error.hpp"
 #include "attractor/dds/security.hpp"
@@ -83,11 +84,21 @@ int main(int argc, char** argv) {
   try {
     attractor::server::Daemon daemon(config);
     daemon.Start();
-    int signal_number = 0;
-    sigwait(&signals, &signal_number);
-    spdlog::info("received {}, shutting down", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
-    daemon.Stop();
+    // SIGINT/SIGTERM stop the daemon; so may the daemon itself (another daemon with another
+    // store on the domain): then this thread is woken with SIGTERM to end.
+    std::thread signal_thread([&daemon, &signals] {
+      int signal_number = 0;
+      sigwait(&signals, &signal_number);
+      if (daemon.refusal().empty()) {
+        spdlog::info("received {}, shutting down",
+                     signal_number == SIGINT ? "SIGINT" : "SIGTERM");
+      }
+      daemon.Stop();
+    });
     daemon.Wait();
+    pthread_kill(signal_thread.native_handle(), SIGTERM);
+    signal_thread.join();
+    if (!daemon.refusal().empty()) return 1;
   } catch (const attractor::dds::DdsError& e) {
     if (e.code() == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) {
       spdlog::critical(

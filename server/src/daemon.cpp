@@ -10,6 +10,8 @@
 #include <atomic>
 #include <condition_variable>
 #include <mutex>
+#include <set>
+#include <tuple>
 #include <thread>
 
 #include "admin.hpp"
@@ -53,6 +55,7 @@ struct Daemon::Impl {
         request_reader(participant, request_topic, dds::AdminRequestReaderQos()),
         reply_writer(participant, reply_topic),
         status_writer(participant, status_topic),
+        peer_status_reader(participant, status_topic),
         stop_guard(participant),
         registry(signal),
         publisher(store, participant, model_topic, registry),
@@ -73,6 +76,7 @@ struct Daemon::Impl {
   void Stop();
   void Resume();
   void ResumeSkill(const SkillInfo& info, std::size_t& resumed, std::vector<std::string>& queued);
+  void CheckPeer(const attractor_msg_DaemonStatus& peer);
 
   DaemonConfig config;
   Store store;
@@ -88,6 +92,7 @@ struct Daemon::Impl {
   dds::Reader<attractor_msg_AdminRequest> request_reader;
   dds::Writer<attractor_msg_AdminReply> reply_writer;
   dds::Writer<attractor_msg_DaemonStatus> status_writer;
+  dds::Reader<attractor_msg_DaemonStatus> peer_status_reader;  // the other daemons of the domain
   dds::GuardCondition stop_guard;
 
   std::atomic<bool> stopping{false};
@@ -102,6 +107,10 @@ struct Daemon::Impl {
   StatusService status;
   AdminService admin;
   Ingest ingest;
+
+  mutable std::mutex refusal_mu;
+  std::string refusal;
+  std::set<std::string> warned_peers;  // peer thread only
 
   std::mutex lifecycle_mu;
   std::condition_variable stopped_cv;
@@ -139,6 +148,45 @@ const DaemonConfig& Daemon::config() const { return impl_->config; }
 DaemonCounters Daemon::counters() const { return impl_->registry.counters(); }
 std::size_t Daemon::queue_depth() const { return impl_->registry.queue_depth(); }
 std::vector<VersionTiming> Daemon::timings() const { return impl_->registry.timings(); }
+
+std::string Daemon::refusal() const {
+  std::lock_guard lock(impl_->refusal_mu);
+  return impl_->refusal;
+}
+
+// Another daemon's status. With another store, two daemons on one domain would each acknowledge
+// every batch into their own store and publish their own versions: the one that started later
+// (then the larger id) refuses to serve, and stops.
+void Daemon::Impl::CheckPeer(const attractor_msg_DaemonStatus& peer) {
+  const std::string id(dds::View(peer.daemon_id));
+  const std::string peer_store(dds::View(peer.store_id));
+  if (id == config.daemon_id || peer_store.empty() || peer_store == status.store_id()) return;
+  const std::int64_t peer_ms = static_cast<std::int64_t>(peer.started_at.sec) * 1000 +
+                               static_cast<std::int64_t>(peer.started_at.nanosec / 1'000'000);
+  const std::int64_t own_ms = status.started_at_ms();
+  const bool later = std::tie(own_ms, config.daemon_id) > std::tie(peer_ms, id);
+  const std::string facts = "daemon \"" + dds::ShownName(id) + "\" (store " + peer_store +
+                            ", started " + FormatTime(peer_ms) + ") serves DDS domain " +
+                            std::to_string(config.domain) + " with another store than this one (" +
+                            status.store_id() + ", started " + FormatTime(own_ms) + ")";
+  if (!later) {
+    if (warned_peers.insert(id).second) {
+      spdlog::warn("{}: it started later and must refuse to serve", facts);
+    }
+    return;
+  }
+  {
+    std::lock_guard lock(refusal_mu);
+    if (!refusal.empty()) return;
+    refusal = facts +
+              ": two daemons with separate stores would each acknowledge every batch and "
+              "publish their own versions; this one started later and refuses to serve (stop "
+              "one, give one another --domain, or let them share one store)";
+  }
+  spdlog::critical("refusing to serve: {}", refusal);
+  registry.NoteError("refusing to serve: " + refusal);
+  Stop();
+}
 
 // Rebuilds the in-memory view of every skill from the store, republishes, resumes.
 void Daemon::Impl::Resume() {
@@ -227,6 +275,14 @@ void Daemon::Impl::Start() {
         dds_error);
   });
   threads.emplace_back([this, is_stopping] { status.Loop(is_stopping); });
+  threads.emplace_back([this, is_stopping, dds_error] {
+    Serve(
+        participant, stop_guard, peer_status_reader, is_stopping,
+        [this](const attractor_msg_DaemonStatus& peer, const std::optional<std::string>&) {
+          CheckPeer(peer);
+        },
+        [](const attractor_msg_DaemonStatus&, const char*) {}, dds_error);
+  });
   scheduler.Start();
 }
 

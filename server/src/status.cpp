@@ -34,6 +34,7 @@ StatusService::StatusService(const DaemonConfig& config, Store& store, SkillRegi
       signal_(signal),
       writer_(writer),
       security_profile_(dds::ReadSecurityProfile().secured ? "secured" : "plain"),
+      store_id_(store.StoreId()),
       started_at_ms_(dds::UnixMillisNow()),
       started_steady_(SteadyClock::now()) {}
 
@@ -90,6 +91,7 @@ json StatusService::Json() const {
                 {"admin_refused", k.admin_refused},
                 {"last_refusal", d.last_refusal},
                 {"security_profile", security_profile_},
+                {"store_id", store_id_},
                 {"last_error", d.last_error},
                 {"condition", d.condition},
                 {"condition_since",
@@ -150,6 +152,7 @@ void StatusService::Write() {
     s.admin_refused = counters.admin_refused;
     s.last_refusal = dds::DupString(d.last_refusal);
     s.security_profile = dds::DupString(security_profile_);
+    s.store_id = dds::DupString(store_id_);
     s.condition_since =
         d.condition_since_ms ? dds::ToWireTime(d.condition_since_ms) : attractor_msg_Time{};
     writer_.Write(s);

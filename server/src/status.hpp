@@ -32,6 +32,9 @@ class StatusService {
   /// Writes it at least every status_period_s and at most every 50 ms after a change, until
   /// stopping() (the caller notifies the signal when it stops).
   void Loop(const std::function<bool()>& stopping);
+  /// When this daemon started (Unix ms) and its store's identity, as on the status topic.
+  std::int64_t started_at_ms() const { return started_at_ms_; }
+  const std::string& store_id() const { return store_id_; }
 
  private:
   const DaemonConfig& config_;
@@ -40,6 +43,7 @@ class StatusService {
   StatusSignal& signal_;
   dds::Writer<attractor_msg_DaemonStatus>& writer_;
   std::string security_profile_;  ///< "secured" or "plain" (from CYCLONEDDS_URI at start)
+  std::string store_id_;          ///< Store::StoreId(), read once
   std::int64_t started_at_ms_;
   SteadyClock::time_point started_steady_;
 };

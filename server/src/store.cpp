@@ -95,6 +95,14 @@ CREATE TABLE learner_states (
   FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
 ) STRICT;
 )sql",
+    // 1 -> 2: the store's identity (daemons on one domain compare it: see Store::StoreId).
+    R"sql(
+CREATE TABLE store_info (
+  key TEXT PRIMARY KEY,
+  value TEXT NOT NULL
+) STRICT;
+INSERT INTO store_info (key, value) VALUES ('store_id', lower(hex(randomblob(16))));
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion, "one migration per schema version");
 
@@ -810,6 +818,13 @@ std::vector<ModelVersionInfo> Store::ListVersions(std::string_view skill) const 
   std::vector<ModelVersionInfo> versions;
   while (s.Step() == StepResult::kRow) versions.push_back(ReadVersionInfo(d.db, s));
   return versions;
+}
+
+std::string Store::StoreId() const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Statement s(d.db, "SELECT value FROM store_info WHERE key = 'store_id'");
+  return s.Step() == StepResult::kRow ? s.ColumnText(0) : std::string();
 }
 
 std::vector<SkillInfo> Store::ListSkills() const {

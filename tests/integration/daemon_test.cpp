@@ -71,6 +71,27 @@ class DaemonTest : public ::testing::Test {
   std::unique_ptr<DaemonProcess> daemon_;
 };
 
+// Two daemons on one domain with different stores would each acknowledge every batch: the one
+// that started later refuses to serve and exits 1, saying why; the first serves on. The same
+// store again (a restart) is not refused (the kill -9 tests restart on the same store).
+TEST_F(DaemonTest, ASecondDaemonWithAnotherStoreRefusesToServe) {
+  StartDaemon();
+  SubmitOk("reach", MakeMotion(2, 3), 1);
+  const std::string other_dir = MakeTempDir("daemon-other");
+  DaemonProcess second(other_dir, domain_, "second", {"--log-level", "info"});
+  second.Start();
+  EXPECT_EQ(second.process().WaitExitCode(60s), 1) << second.Log();
+  EXPECT_THAT(second.Log(), HasSubstr("refusing to serve: daemon \"" + daemon_->current_id()));
+  EXPECT_THAT(second.Log(), HasSubstr("with another store than this one"));
+  // The first one still serves, and learned its batch once.
+  const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["batches_accepted"], 1);
+  EXPECT_EQ(status.payload["store_id"].get<std::string>().size(), 32u);
+  SubmitOk("reach", MakeMotion(2, 4), 2);
+  EXPECT_THAT(daemon_->Log(), HasSubstr("it started later and must refuse to serve"));
+  std::filesystem::remove_all(other_dir);
+}
+
 TEST_F(DaemonTest, BatchesYieldAcksThenVersionsWithParents) {
   StartDaemon();
   auto models = peer_->NewModelReader();

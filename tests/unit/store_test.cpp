@@ -689,12 +689,24 @@ TEST_F(StoreTest, DamagedPageIsRejected) {
   EXPECT_THAT(message, ::testing::AnyOf(HasSubstr("integrity check"), HasSubstr("malformed")));
 }
 
+TEST_F(StoreTest, AStoreHasOneIdentityAcrossOpens) {
+  std::string id;
+  {
+    Store store = Store::Open(path_);
+    id = store.StoreId();
+  }
+  EXPECT_EQ(id.size(), 32u) << id;
+  EXPECT_EQ(Store::Open(path_).StoreId(), id);
+  const fs::path other = path_.parent_path() / "other.db";
+  EXPECT_NE(Store::Open(other).StoreId(), id) << "another store, another identity";
+}
+
 TEST_F(StoreTest, ForeignDatabaseAndNewerSchemaAreRejected) {
   { Store store = Store::Open(path_); }
   // The SQLite header stores user_version at byte 60 and application_id at byte 68.
   Patch(path_, 60, BigEndian32(Store::kSchemaVersion + 1));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
-              HasSubstr("has schema version 2, newer than this build supports (1)"));
+              HasSubstr("has schema version 3, newer than this build supports (2)"));
   Patch(path_, 60, BigEndian32(Store::kSchemaVersion));
   Patch(path_, 68, BigEndian32(0x12345678));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),

@@ -85,6 +85,9 @@ class Daemon {
 
   const DaemonConfig& config() const;
   DaemonCounters counters() const;
+  /// Why this daemon stopped itself, "" when it did not: another daemon with another store
+  /// serves the same domain and started first (the later one refuses to serve).
+  std::string refusal() const;
   /// Accepted batches waiting to be learned, over all skills.
   std::size_t queue_depth() const;
   /// Timings of the most recent learned batches (at most 1000, oldest first).

@@ -224,7 +224,7 @@ class Store {
  public:
   /// The schema version this build writes (SQLite's PRAGMA user_version). Older stores are
   /// migrated on Open, newer ones are rejected.
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
 
   /// Opens the store at `path`, creating the file and its parent folders when absent, and
   /// migrating the schema to kSchemaVersion.
@@ -309,6 +309,9 @@ class Store {
 
   /// All skills, by name.
   std::vector<SkillInfo> ListSkills() const;
+  /// The store's identity: 32 hex digits drawn when the store was made (or migrated to schema
+  /// 2), the same for every process that opens it. Daemons on one domain compare it.
+  std::string StoreId() const;
 
   /// The skill, if it exists.
   std::optional<SkillInfo> GetSkill(std::string_view skill) const;
