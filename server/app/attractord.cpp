@@ -90,8 +90,7 @@ int main(int argc, char** argv) {
       int signal_number = 0;
       sigwait(&signals, &signal_number);
       if (daemon.refusal().empty()) {
-        spdlog::info("received {}, shutting down",
-                     signal_number == SIGINT ? "SIGINT" : "SIGTERM");
+        spdlog::info("received {}, shutting down", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
       }
       daemon.Stop();
     });

@@ -11,8 +11,8 @@
 #include <condition_variable>
 #include <mutex>
 #include <set>
-#include <tuple>
 #include <thread>
+#include <tuple>
 
 #include "admin.hpp"
 #include "attractor/core/error.hpp"
