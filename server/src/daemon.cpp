@@ -77,6 +77,12 @@ struct Daemon::Impl {
   void Resume();
   void ResumeSkill(const SkillInfo& info, std::size_t& resumed, std::vector<std::string>& queued);
   void CheckPeer(const attractor_msg_DaemonStatus& peer);
+  std::string Refusal() const {
+    std::lock_guard lock(refusal_mu);
+    return refusal;
+  }
+  /// How long Start() looks for the other daemons of the domain before it serves.
+  static constexpr std::chrono::milliseconds kPeerLook{1000};
 
   DaemonConfig config;
   Store store;
@@ -149,10 +155,7 @@ DaemonCounters Daemon::counters() const { return impl_->registry.counters(); }
 std::size_t Daemon::queue_depth() const { return impl_->registry.queue_depth(); }
 std::vector<VersionTiming> Daemon::timings() const { return impl_->registry.timings(); }
 
-std::string Daemon::refusal() const {
-  std::lock_guard lock(impl_->refusal_mu);
-  return impl_->refusal;
-}
+std::string Daemon::refusal() const { return impl_->Refusal(); }
 
 // Another daemon's status. With another store, two daemons on one domain would each acknowledge
 // every batch into their own store and publish their own versions: the one that started later
@@ -245,6 +248,17 @@ void Daemon::Impl::Start() {
     ATTRACTOR_THROW_UNLESS(!started, "Daemon::Start: already started");
     started = true;
   }
+  // Before anything is published or acknowledged: the status of the domain's other daemons
+  // (latched) arrives within discovery; one with another store that started first means this
+  // daemon must not serve (CheckPeer). Later arrivals are checked by the peer thread.
+  const auto look_until = SteadyClock::now() + kPeerLook;
+  while (SteadyClock::now() < look_until && Refusal().empty()) {
+    dds::WaitForData(participant, peer_status_reader, look_until - SteadyClock::now());
+    for (const auto& sample : peer_status_reader.Take(16)) {
+      if (sample.valid_data()) CheckPeer(sample.data());
+    }
+  }
+  if (!Refusal().empty()) return;  // stopped by CheckPeer; Wait() returns
   Resume();
   const auto is_stopping = [this] { return stopping.load(); };
   const auto dds_error = [this](const char* what) {
