@@ -203,7 +203,8 @@ TEST_F(SecurityTest, ARobotGrantedOneSkillCannotSubmitAnother) {
   const json after = Status();
   EXPECT_EQ(after["batches_refused"].get<int>(), before["batches_refused"].get<int>() + 1);
   EXPECT_EQ(after["batches_accepted"], before["batches_accepted"]);
-  EXPECT_THAT(after["last_refusal"].get<std::string>(), HasSubstr("skill \"beta\""));
+  EXPECT_THAT(after["last_refusal"].get<std::string>(),
+              HasSubstr("batch beta r1/1/9004: not permitted"));
   EXPECT_THAT(Skills(), ::testing::ElementsAre("alpha")) << "beta was never stored";
   EXPECT_THAT(daemon_->Log(), HasSubstr("refused: not permitted"));
 }
