@@ -283,16 +283,26 @@ TEST_F(SecurityTest, AnOperatorCanPinAndUnpin) {
 TEST_F(SecurityTest, AcknowledgementsComeOnlyFromTheDaemon) {
   // A robot identity may not write acks at all.
   EXPECT_EQ(Probe(Id("r2"), {"ack", "r1"}).code, kProbeRefused);
-  // A writer without credentials is never matched with a secured robot's ack reader: the
-  // robot (here attractorctl submit as r1, waiting for its ack) never hears from it.
-  setenv("CYCLONEDDS_URI", "file://" ATTRACTOR_DDS_LOOPBACK_CONFIG, 1);
-  Process robot(ATTRACTORCTL_PATH,
-                {"--identity", Id("r1"), "--domain", std::to_string(domain_), "submit", "alpha",
-                 *dir_ + "/alpha.csv", "--batch-id", "r1/1/501", "--timeout", "20"},
-                *dir_ + "/waiting-robot.log");
-  const Outcome plain = Probe("", {"ack", "r1"});
-  EXPECT_EQ(plain.code, kProbeUnmatched) << plain.out;
-  ASSERT_EQ(robot.WaitExitCode(std::chrono::seconds(60)), 0) << robot.Log();
+  // A writer without credentials is never matched with a secured robot's ack reader: r2's
+  // reader, held open longer than the forger tries, receives none of its acks. (Control: a
+  // reader without credentials does receive them.)
+  const auto forged_into = [&](const std::string& holder_identity, const std::string& log) {
+    setenv("CYCLONEDDS_URI",
+           holder_identity.empty() ? "file://" ATTRACTOR_DDS_LOOPBACK_CONFIG
+                                   : ("file://" + holder_identity + "/cyclonedds.xml").c_str(),
+           1);
+    Process holder(ATTRACTOR_SECURITY_PROBE_PATH,
+                   {std::to_string(domain_), "hold-acks", "forged", "20"}, *dir_ + "/" + log);
+    const Outcome forger = Probe("", {"ack", "forged"});
+    EXPECT_EQ(holder.WaitExitCode(std::chrono::seconds(60)), 0) << holder.Log();
+    return std::make_pair(forger, holder.Log());
+  };
+  const auto [control_forger, control] = forged_into("", "hold-plain.log");
+  EXPECT_EQ(control_forger.code, 0) << control_forger.out;
+  EXPECT_THAT(control, HasSubstr("acks naming forged: 10")) << "the control reader gets them";
+  const auto [forger, held] = forged_into(Id("r2"), "hold-secured.log");
+  EXPECT_EQ(forger.code, kProbeUnmatched) << forger.out;
+  EXPECT_THAT(held, HasSubstr("acks naming forged: 0"));
 }
 
 TEST_F(SecurityTest, ExpiredOrRevokedCredentialsAreRefusedAtStart) {

@@ -3,6 +3,8 @@
 // idl/attractor.idl would do, and says what happened on stdout (one line):
 //   security_probe DOMAIN batch PARTITION SKILL ROBOT SEQUENCE   write a batch, wait for its ack
 //   security_probe DOMAIN ack ROBOT                              write ACCEPTED acks for ROBOT
+//   security_probe DOMAIN hold-acks ROBOT SECONDS                read acks for SECONDS, count
+//                                                                those naming ROBOT
 //   security_probe DOMAIN models SKILL                           read SKILL's latched model
 //   security_probe DOMAIN admin PARTITION VERB SKILL VERSION     send a request, wait for a reply
 // Exit codes: 0 done (see the line), 10 the entity was refused (NOT_ALLOWED_BY_SECURITY),
@@ -90,6 +92,36 @@ int Ack(const attractor::dds::Participant& p, char** argv) {
     return kUnmatched;
   }
   std::printf("matched %u ack reader(s)\n", writer.MatchedReaders());
+  dds::Message<attractor_msg_BatchAck> ack;
+  ack->header.frame_id = dds::DupString("");
+  ack->skill = dds::DupString("alpha");
+  ack->robot = dds::DupString(robot);
+  ack->epoch = 1;
+  ack->sequence_number = 1;
+  ack->status = attractor_msg_BATCH_STATUS_ACCEPTED;
+  ack->reason = dds::DupString("forged");
+  for (int i = 0; i < 10; ++i) writer.Write(ack.get());
+  return 0;
+}
+
+int HoldAcks(const attractor::dds::Participant& p, char** argv) {
+  namespace dds = attractor::dds;
+  const std::string robot = argv[3];
+  const auto deadline = Clock::now() + std::chrono::seconds(std::stoi(argv[4]));
+  dds::Topic<attractor_msg_BatchAck> topic =
+      Make_([&] { return dds::Topic<attractor_msg_BatchAck>(p); });
+  dds::Reader<attractor_msg_BatchAck> acks =
+      Make_([&] { return dds::Reader<attractor_msg_BatchAck>(p, topic); });
+  std::printf("holding\n");
+  std::fflush(stdout);
+  int named = 0;
+  while (Clock::now() < deadline) {
+    dds::WaitForData(p, acks, deadline - Clock::now());
+    for (const auto& s : acks.Take(64)) {
+      if (s.valid_data() && dds::View(s.data().robot) == robot) ++named;
+    }
+  }
+  std::printf("acks naming %s: %d\n", robot.c_str(), named);
   return 0;
 }
 
@@ -173,6 +205,7 @@ int main(int argc, char** argv) {
     const attractor::dds::Participant p(static_cast<dds_domainid_t>(std::atoi(argv[1])));
     if (mode == "batch" && argc == 7) return Batch(p, argv);
     if (mode == "ack" && argc == 4) return Ack(p, argv);
+    if (mode == "hold-acks" && argc == 5) return HoldAcks(p, argv);
     if (mode == "models" && argc == 4) return Models(p, argv);
     if (mode == "admin" && argc == 7) return Admin(p, argv);
   } catch (const std::exception& e) {
