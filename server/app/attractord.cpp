@@ -79,23 +79,24 @@ int main(int argc, char** argv) {
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGUSR1);  // from main itself: the daemon stopped on its own
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   try {
     attractor::server::Daemon daemon(config);
     daemon.Start();
     // SIGINT/SIGTERM stop the daemon; so may the daemon itself (another daemon with another
-    // store on the domain): then this thread is woken with SIGTERM to end.
+    // store on the domain): then this thread is woken with SIGUSR1 to end.
     std::thread signal_thread([&daemon, &signals] {
       int signal_number = 0;
       sigwait(&signals, &signal_number);
-      if (daemon.refusal().empty()) {
+      if (signal_number != SIGUSR1 && daemon.refusal().empty()) {
         spdlog::info("received {}, shutting down", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
       }
       daemon.Stop();
     });
     daemon.Wait();
-    pthread_kill(signal_thread.native_handle(), SIGTERM);
+    pthread_kill(signal_thread.native_handle(), SIGUSR1);
     signal_thread.join();
     if (!daemon.refusal().empty()) return 1;
   } catch (const attractor::dds::DdsError& e) {
