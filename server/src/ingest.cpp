@@ -36,11 +36,13 @@ bool Ingest::Permitted(const Received<Batch>& received) {
   const Batch& msg = *received.data;
   const std::string_view skill = dds::View(msg.skill);
   const std::string_view robot = dds::View(msg.robot);
-  const std::string label = dds::BatchLabel(skill, robot, msg.epoch, msg.sequence_number);
+  // Only refusals are logged here (the accepted path labels the batch in HandleGroup).
+  const auto label = [&] { return dds::BatchLabel(skill, robot, msg.epoch, msg.sequence_number); };
   if (!received.partition) {
     // Its writer left before the batch was read: who sent it cannot be told. Not final.
     registry_.CountUnavailable();
-    spdlog::warn("batch {} not taken: its writer left before it was read (sender unknown)", label);
+    spdlog::warn("batch {} not taken: its writer left before it was read (sender unknown)",
+                 label());
     Ack(msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,
         "not stored, re-send: its writer left before the daemon read it", 0);
     return false;
@@ -62,8 +64,9 @@ bool Ingest::Permitted(const Received<Batch>& received) {
       dds::ShownName(expected) +
       "\" of the batch's robot and skill (with DDS Security: the sender's permissions do not "
       "grant this robot and skill)";
-  spdlog::warn("batch {} refused: {}", label, reason);
-  registry_.CountRefused(false, "batch " + label + ": " + reason);
+  const std::string shown = label();
+  spdlog::warn("batch {} refused: {}", shown, reason);
+  registry_.CountRefused(false, "batch " + shown + ": " + reason);
   if (sender) {
     Ack(msg, attractor_msg_BATCH_STATUS_REJECTED, reason, 0, *sender);
   }
