@@ -2,6 +2,9 @@
 
 #include <spdlog/spdlog.h>
 
+#include <chrono>
+#include <utility>
+
 #include "attractor/core/error.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/dds/convert.hpp"
@@ -12,6 +15,7 @@ const dds::Writer<attractor_msg_Model>& Publisher::WriterOf(const std::string& s
   auto it = writers_.find(skill);
   if (it == writers_.end()) {
     it = writers_.try_emplace(skill, participant_, topic_, dds::ModelSkillQos(skill)).first;
+    unwritten_[skill] = true;
   }
   return it->second;
 }
@@ -22,7 +26,7 @@ void Publisher::Prepare(const std::string& skill) {
 }
 
 void Publisher::PublishActive(const std::string& skill, bool force) {
-  std::lock_guard lock(mu_);
+  std::unique_lock lock(mu_);
   const std::optional<SkillInfo> info = store_.GetSkill(skill);
   const auto last = published_.find(skill);
   if (!info || !info->active_version) {
@@ -35,6 +39,7 @@ void Publisher::PublishActive(const std::string& skill, bool force) {
       key->clustering = dds::DupString("");
       WriterOf(skill).Dispose(key.get());
       writers_.erase(skill);  // disposed first: readers see the skill deleted, not orphaned
+      unwritten_.erase(skill);
       published_.erase(last);
       spdlog::info("{}: model instance disposed (no active version)", skill);
     }
@@ -48,9 +53,22 @@ void Publisher::PublishActive(const std::string& skill, bool force) {
   const dds::Message<attractor_msg_Model> msg = dds::ToWire(model);
   // Counted before the write, so that a status asked for after the model arrives includes it.
   registry_.CountPublished();
-  WriterOf(skill).Write(msg.get());
+  const dds::Writer<attractor_msg_Model>& writer = WriterOf(skill);
+  writer.Write(msg.get());
   published_[skill] = *info->active_version;
   spdlog::info("{} v{} published (K = {})", skill, *info->active_version, model.params.size());
+  const bool first = std::exchange(unwritten_[skill], false);
+  if (!first) return;
+  // Outside the lock: ingest (Prepare) and other skills' publications go on meanwhile. The
+  // writer may be deleted by then (the skill disposed): the wait then fails, which is harmless.
+  const dds_entity_t handle = writer.handle();
+  lock.unlock();
+  const dds_return_t acked =
+      dds_wait_for_acks(handle, std::chrono::nanoseconds(kFirstAckWait).count());
+  if (acked != DDS_RETCODE_OK) {
+    spdlog::debug("{}: not every model reader acknowledged the first version within {} ms ({})",
+                  skill, kFirstAckWait.count(), dds_strretcode(acked));
+  }
 }
 
 }  // namespace attractor::server

@@ -4,6 +4,7 @@
 // partition (dds::ModelPartition): a controller's permissions grant the models of its skills.
 #include <attractor.h>
 
+#include <chrono>
 #include <cstdint>
 #include <map>
 #include <mutex>
@@ -17,6 +18,8 @@ namespace attractor::server {
 
 class Publisher {
  public:
+  static constexpr std::chrono::milliseconds kFirstAckWait{2000};
+
   Publisher(Store& store, const dds::Participant& participant,
             const dds::Topic<attractor_msg_Model>& topic, SkillRegistry& registry)
       : store_(store), participant_(participant), topic_(topic), registry_(registry) {}
@@ -24,6 +27,10 @@ class Publisher {
   /// Publishes the store's active version of `skill` if it is not what was published last
   /// (always when force); disposes the instance of a skill without one. The stored payload is
   /// checked again, stability included: an unstable model is never published.
+  /// A writer's first write waits (at most kFirstAckWait, outside the lock) until every reader it
+  /// matched has acknowledged it: a reader that the writer matched but that has not discovered
+  /// the writer yet (e.g. a `watch` on a loaded machine) would otherwise miss that version when
+  /// the next one replaces it (KEEP_LAST 1).
   /// @throws core::Error when the active version is missing or invalid, dds::DdsError.
   void PublishActive(const std::string& skill, bool force = false);
   /// Makes the skill's writer now, so that it is discovered by the model readers (e.g. a
@@ -42,6 +49,8 @@ class Publisher {
   std::mutex mu_;
   std::map<std::string, dds::Writer<attractor_msg_Model>> writers_;  // per skill
   std::map<std::string, std::int64_t> published_;
+  // Skills whose writer has not written yet: its first write waits for the readers' acks.
+  std::map<std::string, bool> unwritten_;
 };
 
 }  // namespace attractor::server
