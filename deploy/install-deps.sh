@@ -13,6 +13,7 @@ PACKAGES=(
   libspdlog-dev libfmt-dev
   libcli11-dev
   libsqlite3-dev sqlite3
+  libpq-dev postgresql postgresql-client
   libyaml-cpp-dev
   libnanoflann-dev
   libcairo2-dev

@@ -16,6 +16,8 @@ if [ -z "${ATTRACTOR_DATASETS:-}" ] && [ -d "$root/../shared/datasets" ]; then
   export ATTRACTOR_DATASETS="$(cd "$root/../shared/datasets" && pwd)"
 fi
 echo "test.sh: datasets: ${ATTRACTOR_DATASETS:-<none: dataset tests will be skipped>}"
+# install-deps.sh installed the PostgreSQL server: the store tests on it fail rather than skip.
+export ATTRACTOR_REQUIRE_POSTGRES="${ATTRACTOR_REQUIRE_POSTGRES:-1}"
 
 # Formatting is part of the build: every tracked C++ file must match .clang-format.
 if git -C "$root" rev-parse --git-dir >/dev/null 2>&1; then

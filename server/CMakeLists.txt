@@ -1,7 +1,8 @@
 # attractor_server: the daemon's library (config, store, ingest, learning, publishing, admin,
-# status) and attractord, its thin main. SQLite and yaml-cpp stay behind .cpp files: the public
+# status) and attractord, its thin main. SQLite, libpq and yaml-cpp stay behind .cpp files: the public
 # headers include only the STL, attractor::core and attractor::dds.
 find_package(SQLite3 REQUIRED)
+find_package(PostgreSQL REQUIRED)
 find_package(yaml-cpp REQUIRED)
 
 file(GLOB ATTRACTOR_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
@@ -13,7 +14,7 @@ target_include_directories(attractor_server
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(attractor_server
   PUBLIC attractor::core attractor::dds
-  PRIVATE SQLite::SQLite3 yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
+  PRIVATE SQLite::SQLite3 PostgreSQL::PostgreSQL yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
 attractor_set_warnings(attractor_server)
 
 add_executable(attractord app/attractord.cpp)

@@ -5,25 +5,55 @@ include(GoogleTest)
 # with a visible message when it is absent.
 get_filename_component(ATTRACTOR_DEFAULT_DATASETS "${PROJECT_SOURCE_DIR}/../shared/datasets" ABSOLUTE)
 
+# A real PostgreSQL server for the tests that use one (tests/support/postgres_server.hpp): the
+# `postgres` fixture starts it once per ctest run, in a folder named after this build tree, and
+# stops it at the end. A machine without the server still runs the fixture (the tests then skip,
+# or fail under ATTRACTOR_REQUIRE_POSTGRES=1).
+string(MD5 ATTRACTOR_BUILD_HASH "${PROJECT_BINARY_DIR}")
+string(SUBSTRING "${ATTRACTOR_BUILD_HASH}" 0 10 ATTRACTOR_BUILD_HASH)
+set(ATTRACTOR_TEST_POSTGRES_DIR "/tmp/attractor-pg-ctest-${ATTRACTOR_BUILD_HASH}")
+set(ATTRACTOR_POSTGRES_SCRIPT "${CMAKE_CURRENT_SOURCE_DIR}/support/postgres_server.sh")
+add_test(NAME postgres_start
+         COMMAND sh -c "\"$0\" start \"$1\" || [ $? -eq 77 ]"
+                 ${ATTRACTOR_POSTGRES_SCRIPT} ${ATTRACTOR_TEST_POSTGRES_DIR})
+set_tests_properties(postgres_start PROPERTIES FIXTURES_SETUP postgres TIMEOUT 120)
+add_test(NAME postgres_stop COMMAND ${ATTRACTOR_POSTGRES_SCRIPT} stop ${ATTRACTOR_TEST_POSTGRES_DIR})
+set_tests_properties(postgres_stop PROPERTIES FIXTURES_CLEANUP postgres TIMEOUT 120)
+
 # One helper for every test executable: our warnings, gtest_main, discovery with a per-test timeout.
+# POSTGRES: its tests use the `postgres` fixture's server.
 function(attractor_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "POSTGRES" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE attractor::core GTest::gtest GTest::gtest_main ${ARG_LIBS})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support
                              ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/server/src)
   target_compile_definitions(${name} PRIVATE
     ATTRACTOR_DEFAULT_DATASETS="${ATTRACTOR_DEFAULT_DATASETS}"
-    ATTRACTOR_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    ATTRACTOR_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    ATTRACTOR_POSTGRES_SERVER_SCRIPT="${ATTRACTOR_POSTGRES_SCRIPT}")
   attractor_set_warnings(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  if(ARG_POSTGRES)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
+                         FIXTURES_REQUIRED postgres
+                         ENVIRONMENT ATTRACTOR_TEST_POSTGRES=${ATTRACTOR_TEST_POSTGRES_DIR})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  endif()
 endfunction()
+
+# The test executables whose tests use the PostgreSQL server.
+set(ATTRACTOR_POSTGRES_TESTS store_test daemon_test)
 
 # Every tests/unit/<name>_test.cpp is one test executable.
 file(GLOB ATTRACTOR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cpp)
 foreach(src ${ATTRACTOR_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
-  attractor_add_test(${name} SOURCES ${src} LIBS rapidcheck nlohmann_json::nlohmann_json)
+  set(postgres "")
+  if(name IN_LIST ATTRACTOR_POSTGRES_TESTS)
+    set(postgres POSTGRES)
+  endif()
+  attractor_add_test(${name} ${postgres} SOURCES ${src} LIBS rapidcheck nlohmann_json::nlohmann_json)
 endforeach()
 
 # Every unit test may use the daemon library, the DDS layer and the client library, and the
@@ -42,7 +72,11 @@ file(GLOB ATTRACTOR_INTEGRATION_TESTS CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/integration/*_test.cpp)
 foreach(src ${ATTRACTOR_INTEGRATION_TESTS})
   get_filename_component(name ${src} NAME_WE)
-  attractor_add_test(${name} SOURCES ${src}
+  set(postgres "")
+  if(name IN_LIST ATTRACTOR_POSTGRES_TESTS)
+    set(postgres POSTGRES)
+  endif()
+  attractor_add_test(${name} ${postgres} SOURCES ${src}
                      LIBS attractor::server attractor::dds attractor::client
                           nlohmann_json::nlohmann_json)
   target_compile_definitions(${name} PRIVATE

@@ -18,12 +18,15 @@
 #include <vector>
 
 #include "attractor/core/error.hpp"
+#include "postgres_internal.hpp"
 #include "sqlite_internal.hpp"
 
 namespace attractor::server {
 namespace {
 
+using internal::Connection;
 using internal::Database;
+using internal::PgConnection;
 using internal::Statement;
 using internal::StepResult;
 using internal::Transaction;
@@ -121,21 +124,21 @@ std::string Quote(std::string_view s) { return "'" + std::string(s) + "'"; }
 
 std::string_view StatusText(BatchStatus status) { return ToString(status); }
 
-BatchStatus ParseBatchStatus(const Database& db, const std::string& text) {
+BatchStatus ParseBatchStatus(const Connection& db, const std::string& text) {
   if (text == "queued") return BatchStatus::kQueued;
   if (text == "learned") return BatchStatus::kLearned;
   if (text == "failed") return BatchStatus::kFailed;
   throw StoreError("store '" + db.label() + "': unknown batch status " + Quote(text));
 }
 
-VersionStatus ParseVersionStatus(const Database& db, const std::string& text) {
+VersionStatus ParseVersionStatus(const Connection& db, const std::string& text) {
   if (text == "ok") return VersionStatus::kOk;
   if (text == "failed") return VersionStatus::kFailed;
   throw StoreError("store '" + db.label() + "': unknown version status " + Quote(text));
 }
 
 // Reads a row selected with kBatchColumns.
-BatchRecord ReadBatch(const Database& db, const Statement& s) {
+BatchRecord ReadBatch(const Connection& db, const Statement& s) {
   BatchRecord b;
   b.id = s.ColumnInt64(0);
   b.skill = s.ColumnText(1);
@@ -151,7 +154,7 @@ BatchRecord ReadBatch(const Database& db, const Statement& s) {
 }
 
 // Reads a row selected with kVersionColumns.
-ModelVersionInfo ReadVersionInfo(const Database& db, const Statement& s) {
+ModelVersionInfo ReadVersionInfo(const Connection& db, const Statement& s) {
   ModelVersionInfo v;
   v.skill = s.ColumnText(0);
   v.version = s.ColumnInt64(1);
@@ -176,7 +179,7 @@ void RequireSkillName(std::string_view skill, std::string_view function) {
   ATTRACTOR_THROW_UNLESS(!skill.empty(), std::string(function) + " skill = '': must not be empty");
 }
 
-std::optional<SkillInfo> LoadSkill(const Database& db, std::string_view skill) {
+std::optional<SkillInfo> LoadSkill(const Connection& db, std::string_view skill) {
   Statement s(db,
               "SELECT name, created_at, active_version, pinned,"
               " (SELECT MAX(version) FROM model_versions WHERE skill = skills.name)"
@@ -192,20 +195,20 @@ std::optional<SkillInfo> LoadSkill(const Database& db, std::string_view skill) {
   return info;
 }
 
-SkillInfo RequireSkill(const Database& db, std::string_view skill) {
+SkillInfo RequireSkill(const Connection& db, std::string_view skill) {
   std::optional<SkillInfo> info = LoadSkill(db, skill);
   ATTRACTOR_THROW_UNLESS(info.has_value(), "unknown skill " + Quote(skill));
   return *info;
 }
 
-void EnsureSkill(const Database& db, std::string_view skill) {
+void EnsureSkill(const Connection& db, std::string_view skill) {
   Statement s(db,
               "INSERT INTO skills (name, created_at) VALUES (?1, ?2)"
               " ON CONFLICT (name) DO NOTHING");
   s.BindText(1, skill).BindInt64(2, NowMs()).Run();
 }
 
-std::optional<ModelVersionInfo> LoadVersionInfo(const Database& db, std::string_view skill,
+std::optional<ModelVersionInfo> LoadVersionInfo(const Connection& db, std::string_view skill,
                                                 std::int64_t version) {
   Statement s(db, std::string("SELECT ") + kVersionColumns +
                       " FROM model_versions WHERE skill = ?1 AND version = ?2");
@@ -214,7 +217,7 @@ std::optional<ModelVersionInfo> LoadVersionInfo(const Database& db, std::string_
   return ReadVersionInfo(db, s);
 }
 
-std::optional<BatchRecord> LoadBatch(const Database& db, std::int64_t batch_id) {
+std::optional<BatchRecord> LoadBatch(const Connection& db, std::int64_t batch_id) {
   Statement s(db, std::string("SELECT ") + kBatchColumns + " FROM batches WHERE id = ?1");
   s.BindInt64(1, batch_id);
   if (s.Step() != StepResult::kRow) return std::nullopt;
@@ -222,7 +225,7 @@ std::optional<BatchRecord> LoadBatch(const Database& db, std::int64_t batch_id) 
 }
 
 // The queued batch `batch_id`, or InvalidArgument.
-BatchRecord RequireQueuedBatch(const Database& db, std::int64_t batch_id) {
+BatchRecord RequireQueuedBatch(const Connection& db, std::int64_t batch_id) {
   std::optional<BatchRecord> batch = LoadBatch(db, batch_id);
   ATTRACTOR_THROW_UNLESS(batch.has_value(), "unknown batch " + std::to_string(batch_id));
   ATTRACTOR_THROW_UNLESS(batch->status == BatchStatus::kQueued,
@@ -231,7 +234,7 @@ BatchRecord RequireQueuedBatch(const Database& db, std::int64_t batch_id) {
   return *batch;
 }
 
-void SetBatchOutcome(const Database& db, std::int64_t batch_id, BatchStatus status,
+void SetBatchOutcome(const Connection& db, std::int64_t batch_id, BatchStatus status,
                      std::optional<std::int64_t> model_version, std::string_view error) {
   Statement s(db, "UPDATE batches SET status = ?1, model_version = ?2, error = ?3 WHERE id = ?4");
   s.BindText(1, ToString(status)).BindOptionalInt64(2, model_version);
@@ -243,20 +246,21 @@ void SetBatchOutcome(const Database& db, std::int64_t batch_id, BatchStatus stat
   s.BindInt64(4, batch_id).Run();
 }
 
-std::optional<std::int64_t> LatestOkVersion(const Database& db, std::string_view skill) {
+std::optional<std::int64_t> LatestOkVersion(const Connection& db, std::string_view skill) {
   Statement s(db, "SELECT MAX(version) FROM model_versions WHERE skill = ?1 AND status = 'ok'");
   s.BindText(1, skill);
   s.Step();
   return s.ColumnOptionalInt64(0);
 }
 
-void SetAlias(const Database& db, std::string_view skill, std::optional<std::int64_t> active,
+void SetAlias(const Connection& db, std::string_view skill, std::optional<std::int64_t> active,
               bool pinned) {
   Statement s(db, "UPDATE skills SET active_version = ?1, pinned = ?2 WHERE name = ?3");
   s.BindOptionalInt64(1, active).BindInt64(2, pinned ? 1 : 0).BindText(3, skill).Run();
 }
 
-std::vector<BatchRecord> LoadBatches(const Database& db, std::string_view skill, bool queued_only) {
+std::vector<BatchRecord> LoadBatches(const Connection& db, std::string_view skill,
+                                     bool queued_only) {
   Statement s(db, std::string("SELECT ") + kBatchColumns + " FROM batches WHERE skill = ?1" +
                       (queued_only ? " AND status = 'queued'" : "") + " ORDER BY id");
   s.BindText(1, skill);
@@ -266,7 +270,7 @@ std::vector<BatchRecord> LoadBatches(const Database& db, std::string_view skill,
 }
 
 // Counts, over all skills when `skill` is null.
-StoreCounts LoadCounts(const Database& db, const std::string_view* skill) {
+StoreCounts LoadCounts(const Connection& db, const std::string_view* skill) {
   const std::string where = skill != nullptr ? " WHERE skill = ?1" : "";
   StoreCounts counts;
   {
@@ -409,6 +413,123 @@ void Prepare(const Database& db, const StoreOptions& options) {
   }
 }
 
+// The schema of a store on a PostgreSQL server (Store::kSchemaVersion), with the concepts and
+// constraints of the SQLite one: 64-bit integers, BYTEA payloads, byte-order ("C") collation of
+// names so that listings sort as in SQLite, and the circular foreign key of the active alias
+// added once both tables exist. store_info holds the application's mark, the schema version and
+// the store's identity.
+constexpr const char* kPostgresSchema = R"sql(
+CREATE TABLE store_info (
+  key TEXT PRIMARY KEY,
+  value TEXT NOT NULL
+);
+CREATE TABLE skills (
+  name TEXT COLLATE "C" PRIMARY KEY CHECK (length(name) > 0),
+  created_at BIGINT NOT NULL,
+  active_version BIGINT,
+  pinned BIGINT NOT NULL DEFAULT 0 CHECK (pinned IN (0, 1))
+);
+CREATE TABLE model_versions (
+  skill TEXT COLLATE "C" NOT NULL REFERENCES skills (name) ON DELETE CASCADE,
+  version BIGINT NOT NULL CHECK (version >= 1),
+  parent_version BIGINT CHECK (parent_version IS NULL OR parent_version < version),
+  created_at BIGINT NOT NULL,
+  status TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
+  failure_reason TEXT,
+  k BIGINT NOT NULL CHECK (k >= 0),
+  stable BIGINT NOT NULL CHECK (stable IN (0, 1)),
+  payload BYTEA NOT NULL,
+  PRIMARY KEY (skill, version),
+  FOREIGN KEY (skill, parent_version) REFERENCES model_versions (skill, version)
+    DEFERRABLE INITIALLY DEFERRED,
+  CHECK ((status = 'failed') = (failure_reason IS NOT NULL))
+);
+ALTER TABLE skills ADD FOREIGN KEY (name, active_version)
+  REFERENCES model_versions (skill, version) DEFERRABLE INITIALLY DEFERRED;
+CREATE TABLE batches (
+  id BIGINT GENERATED ALWAYS AS IDENTITY PRIMARY KEY,
+  skill TEXT COLLATE "C" NOT NULL REFERENCES skills (name) ON DELETE CASCADE,
+  robot TEXT COLLATE "C" NOT NULL CHECK (length(robot) > 0),
+  epoch BIGINT NOT NULL,
+  sequence BIGINT NOT NULL,
+  received_at BIGINT NOT NULL,
+  payload BYTEA NOT NULL,
+  status TEXT NOT NULL CHECK (status IN ('queued', 'learned', 'failed')),
+  error TEXT,
+  model_version BIGINT,
+  UNIQUE (skill, robot, epoch, sequence),
+  FOREIGN KEY (skill, model_version) REFERENCES model_versions (skill, version)
+    DEFERRABLE INITIALLY DEFERRED,
+  CHECK ((status = 'failed') = (error IS NOT NULL)),
+  CHECK (status <> 'learned' OR model_version IS NOT NULL),
+  CHECK (status <> 'queued' OR model_version IS NULL)
+);
+CREATE INDEX batches_by_status ON batches (skill, status, id);
+CREATE INDEX batches_by_version ON batches (skill, model_version);
+CREATE TABLE learner_states (
+  skill TEXT COLLATE "C" NOT NULL,
+  version BIGINT NOT NULL,
+  payload BYTEA NOT NULL,
+  PRIMARY KEY (skill, version),
+  FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
+);
+INSERT INTO store_info (key, value) VALUES
+  ('application', 'attractor'),
+  ('store_id', md5(random()::text || clock_timestamp()::text || pg_backend_pid()::text));
+)sql";
+
+std::optional<std::string> InfoValue(const Connection& db, std::string_view key) {
+  Statement s(db, "SELECT value FROM store_info WHERE key = ?1");
+  s.BindText(1, key);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  return s.ColumnText(0);
+}
+
+// Makes the schema in an empty database, or checks that the database is an Attractor store of a
+// schema this build reads. One transaction under the store's write lock, so that daemons starting
+// together make it once.
+void PrepareShared(const Connection& db) {
+  Transaction txn(db);
+  bool exists = false;
+  {
+    Statement s(db, "SELECT to_regclass('store_info') IS NOT NULL");
+    s.Step();
+    exists = s.ColumnInt64(0) != 0;
+  }
+  if (!exists) {
+    std::int64_t tables = 0;
+    {
+      Statement s(db,
+                  "SELECT COUNT(*) FROM pg_catalog.pg_tables WHERE schemaname = current_schema()");
+      s.Step();
+      tables = s.ColumnInt64(0);
+    }
+    if (tables != 0) {
+      throw StoreError("store '" + db.label() + "' is not an Attractor store: the database has " +
+                       std::to_string(tables) +
+                       " tables in its schema and no store_info table. Use an empty database");
+    }
+    db.Exec(kPostgresSchema, "make the schema");
+    db.Exec("INSERT INTO store_info (key, value) VALUES ('schema_version', '" +
+                std::to_string(Store::kSchemaVersion) + "')",
+            "record the schema version");
+  } else {
+    const std::optional<std::string> application = InfoValue(db, "application");
+    if (application != "attractor") {
+      throw StoreError("store '" + db.label() +
+                       "' is not an Attractor store: its store_info table has application " +
+                       Quote(application.value_or("(none)")) + ", expected 'attractor'");
+    }
+    const std::string version = InfoValue(db, "schema_version").value_or("?");
+    if (version != std::to_string(Store::kSchemaVersion)) {
+      throw StoreError("store '" + db.label() + "' has schema version " + Quote(version) +
+                       ", which this build does not read (it reads " +
+                       std::to_string(Store::kSchemaVersion) + "): use a matching attractord");
+    }
+  }
+  txn.Commit();
+}
+
 }  // namespace
 
 std::string_view ToString(BatchStatus status) {
@@ -493,11 +614,12 @@ void StoreOptions::Validate() const {
 }
 
 struct Store::Impl {
-  Impl(std::filesystem::path p, Database d) : path(std::move(p)), db(std::move(d)) {}
+  Impl(std::filesystem::path p, std::unique_ptr<Connection> d)
+      : path(std::move(p)), db(std::move(d)) {}
 
-  std::filesystem::path path;
-  Database db;
-  // Guards db: one SQLite connection is used by one thread at a time.
+  std::filesystem::path path;  // empty for a database server
+  std::unique_ptr<Connection> db;
+  // Guards db: one connection is used by one thread at a time.
   std::mutex mutex;
 };
 
@@ -565,24 +687,38 @@ Store Store::Open(const std::filesystem::path& path, const StoreOptions& options
     remove_fresh();
     SyncFolder(path);
   }
-  Database db(label, label);
-  sqlite3_extended_result_codes(db.get(), 1);
-  sqlite3_busy_timeout(db.get(), options.busy_timeout_ms);
-  if (sqlite3_db_readonly(db.get(), "main") == 1) {
+  auto db = std::make_unique<Database>(label, label);
+  sqlite3_extended_result_codes(db->get(), 1);
+  sqlite3_busy_timeout(db->get(), options.busy_timeout_ms);
+  if (sqlite3_db_readonly(db->get(), "main") == 1) {
     throw StoreError("store '" + label +
                      "' can only be read (a read-only file or filesystem): attractord writes "
                      "every batch it accepts, so it does not start on it");
   }
-  Prepare(db, options);
+  Prepare(*db, options);
   return Store(std::make_unique<Impl>(path, std::move(db)));
+}
+
+bool Store::IsDatabaseUri(std::string_view location) { return internal::IsPostgresUri(location); }
+
+Store Store::Connect(const std::string& uri, const StoreOptions& options) {
+  options.Validate();
+  ATTRACTOR_THROW_UNLESS(IsDatabaseUri(uri),
+                         "Store::Connect uri = " + Quote(internal::RedactedUri(uri)) +
+                             ": must start with postgresql:// or postgres://");
+  auto db = std::make_unique<PgConnection>(uri);
+  PrepareShared(*db);
+  return Store(std::make_unique<Impl>(std::filesystem::path(), std::move(db)));
 }
 
 const std::filesystem::path& Store::path() const { return impl().path; }
 
+const std::string& Store::location() const { return impl().db->label(); }
+
 namespace {
 
 // One batch into an open transaction.
-InsertBatchResult InsertOne(const Database& db, std::string_view skill, const BatchKey& key,
+InsertBatchResult InsertOne(const Connection& db, std::string_view skill, const BatchKey& key,
                             const Bytes& payload) {
   EnsureSkill(db, skill);
   InsertBatchResult result;
@@ -590,20 +726,19 @@ InsertBatchResult InsertOne(const Database& db, std::string_view skill, const Ba
     Statement s(db,
                 "INSERT INTO batches (skill, robot, epoch, sequence, received_at, payload, status)"
                 " VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'queued')"
-                " ON CONFLICT (skill, robot, epoch, sequence) DO NOTHING");
+                " ON CONFLICT (skill, robot, epoch, sequence) DO NOTHING RETURNING id");
     s.BindText(1, skill)
         .BindText(2, key.robot)
         .BindInt64(3, key.epoch)
         .BindInt64(4, key.sequence)
         .BindInt64(5, NowMs())
-        .BindBlob(6, payload)
-        .Run();
-  }
-  if (db.Changes() == 1) {
-    result.outcome = InsertOutcome::kInserted;
-    result.batch_id = db.LastInsertRowId();
-    result.status = BatchStatus::kQueued;
-    return result;
+        .BindBlob(6, payload);
+    if (s.Step() == StepResult::kRow) {
+      result.outcome = InsertOutcome::kInserted;
+      result.batch_id = s.ColumnInt64(0);
+      result.status = BatchStatus::kQueued;
+      return result;
+    }
   }
   Statement s(db,
               "SELECT id, status, model_version, payload = ?5 FROM batches"
@@ -638,10 +773,10 @@ std::vector<InsertBatchResult> Store::InsertBatches(std::span<const NewBatch> ba
   }
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
+  Transaction txn(*d.db);
   std::vector<InsertBatchResult> results;
   results.reserve(batches.size());
-  for (const NewBatch& b : batches) results.push_back(InsertOne(d.db, b.skill, b.key, b.payload));
+  for (const NewBatch& b : batches) results.push_back(InsertOne(*d.db, b.skill, b.key, b.payload));
   txn.Commit();
   return results;
 }
@@ -649,19 +784,19 @@ std::vector<InsertBatchResult> Store::InsertBatches(std::span<const NewBatch> ba
 std::optional<BatchRecord> Store::FindBatch(std::string_view skill, const BatchKey& key) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Statement s(d.db, std::string("SELECT ") + kBatchColumns +
-                        " FROM batches WHERE skill = ?1 AND robot = ?2 AND epoch = ?3"
-                        " AND sequence = ?4");
+  Statement s(*d.db, std::string("SELECT ") + kBatchColumns +
+                         " FROM batches WHERE skill = ?1 AND robot = ?2 AND epoch = ?3"
+                         " AND sequence = ?4");
   s.BindText(1, skill).BindText(2, key.robot).BindInt64(3, key.epoch).BindInt64(4, key.sequence);
   if (s.Step() != StepResult::kRow) return std::nullopt;
-  return ReadBatch(d.db, s);
+  return ReadBatch(*d.db, s);
 }
 
 std::vector<BatchRecord> Store::PendingBatches(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  RequireSkill(d.db, skill);
-  return LoadBatches(d.db, skill, /*queued_only=*/true);
+  RequireSkill(*d.db, skill);
+  return LoadBatches(*d.db, skill, /*queued_only=*/true);
 }
 
 std::vector<BatchRecord> Store::PendingBatches(std::string_view skill, std::size_t max_batches,
@@ -669,15 +804,15 @@ std::vector<BatchRecord> Store::PendingBatches(std::string_view skill, std::size
   ATTRACTOR_THROW_UNLESS(max_batches >= 1, "PendingBatches max_batches = 0: must be >= 1");
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  RequireSkill(d.db, skill);
-  Statement s(d.db, std::string("SELECT ") + kBatchColumns +
-                        " FROM batches WHERE skill = ?1 AND status = 'queued' ORDER BY id"
-                        " LIMIT ?2");
+  RequireSkill(*d.db, skill);
+  Statement s(*d.db, std::string("SELECT ") + kBatchColumns +
+                         " FROM batches WHERE skill = ?1 AND status = 'queued' ORDER BY id"
+                         " LIMIT ?2");
   s.BindText(1, skill).BindInt64(2, static_cast<std::int64_t>(max_batches));
   std::vector<BatchRecord> batches;
   std::int64_t bytes = 0;
   while (s.Step() == StepResult::kRow) {
-    BatchRecord b = ReadBatch(d.db, s);
+    BatchRecord b = ReadBatch(*d.db, s);
     bytes += static_cast<std::int64_t>(b.payload.size());
     if (!batches.empty() && bytes > max_bytes) break;  // rows after this one are never read
     batches.push_back(std::move(b));
@@ -688,19 +823,19 @@ std::vector<BatchRecord> Store::PendingBatches(std::string_view skill, std::size
 std::vector<BatchRecord> Store::ListBatches(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  RequireSkill(d.db, skill);
-  return LoadBatches(d.db, skill, /*queued_only=*/false);
+  RequireSkill(*d.db, skill);
+  return LoadBatches(*d.db, skill, /*queued_only=*/false);
 }
 
 void Store::MarkBatchLearned(std::int64_t batch_id, std::int64_t model_version) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
-  const BatchRecord batch = RequireQueuedBatch(d.db, batch_id);
-  ATTRACTOR_THROW_UNLESS(LoadVersionInfo(d.db, batch.skill, model_version).has_value(),
+  Transaction txn(*d.db);
+  const BatchRecord batch = RequireQueuedBatch(*d.db, batch_id);
+  ATTRACTOR_THROW_UNLESS(LoadVersionInfo(*d.db, batch.skill, model_version).has_value(),
                          "MarkBatchLearned model_version = " + std::to_string(model_version) +
                              ": skill " + Quote(batch.skill) + " has no such version");
-  SetBatchOutcome(d.db, batch_id, BatchStatus::kLearned, model_version, "");
+  SetBatchOutcome(*d.db, batch_id, BatchStatus::kLearned, model_version, "");
   txn.Commit();
 }
 
@@ -708,9 +843,9 @@ void Store::MarkBatchFailed(std::int64_t batch_id, std::string_view error) {
   ATTRACTOR_THROW_UNLESS(!error.empty(), "MarkBatchFailed error = '': must not be empty");
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
-  RequireQueuedBatch(d.db, batch_id);
-  SetBatchOutcome(d.db, batch_id, BatchStatus::kFailed, std::nullopt, error);
+  Transaction txn(*d.db);
+  RequireQueuedBatch(*d.db, batch_id);
+  SetBatchOutcome(*d.db, batch_id, BatchStatus::kFailed, std::nullopt, error);
   txn.Commit();
 }
 
@@ -719,17 +854,17 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   version.Validate();
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
-  EnsureSkill(d.db, skill);
+  Transaction txn(*d.db);
+  EnsureSkill(*d.db, skill);
   if (version.parent_version.has_value()) {
     ATTRACTOR_THROW_UNLESS(
-        LoadVersionInfo(d.db, skill, *version.parent_version).has_value(),
+        LoadVersionInfo(*d.db, skill, *version.parent_version).has_value(),
         "NewModelVersion.parent_version = " + std::to_string(*version.parent_version) + ": skill " +
             Quote(skill) + " has no such version");
   }
   std::int64_t number = 1;
   {
-    Statement s(d.db, "SELECT COALESCE(MAX(version), 0) + 1 FROM model_versions WHERE skill = ?1");
+    Statement s(*d.db, "SELECT COALESCE(MAX(version), 0) + 1 FROM model_versions WHERE skill = ?1");
     s.BindText(1, skill);
     s.Step();
     number = s.ColumnInt64(0);
@@ -745,7 +880,7 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   result.info.k = version.k;
   result.info.stable = version.stable;
   {
-    Statement s(d.db,
+    Statement s(*d.db,
                 "INSERT INTO model_versions (skill, version, parent_version, created_at, status,"
                 " failure_reason, k, stable, payload) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)");
     s.BindText(1, skill)
@@ -762,24 +897,24 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
     s.Run();
   }
   if (version.learner_state.has_value()) {
-    Statement s(d.db, "INSERT INTO learner_states (skill, version, payload) VALUES (?1, ?2, ?3)");
+    Statement s(*d.db, "INSERT INTO learner_states (skill, version, payload) VALUES (?1, ?2, ?3)");
     s.BindText(1, skill).BindInt64(2, number).BindBlob(3, *version.learner_state).Run();
   }
   for (const std::int64_t batch_id : version.learned_batches) {
-    const BatchRecord batch = RequireQueuedBatch(d.db, batch_id);
+    const BatchRecord batch = RequireQueuedBatch(*d.db, batch_id);
     ATTRACTOR_THROW_UNLESS(batch.skill == skill,
                            "NewModelVersion.learned_batches: batch " + std::to_string(batch_id) +
                                " belongs to skill " + Quote(batch.skill) + ", not " + Quote(skill));
-    SetBatchOutcome(d.db, batch_id, ok ? BatchStatus::kLearned : BatchStatus::kFailed, number,
+    SetBatchOutcome(*d.db, batch_id, ok ? BatchStatus::kLearned : BatchStatus::kFailed, number,
                     version.failure_reason);
   }
-  const SkillInfo info = RequireSkill(d.db, skill);
+  const SkillInfo info = RequireSkill(*d.db, skill);
   if (!ok) {
     result.activation = Activation::kNotOk;
   } else if (info.pinned) {
     result.activation = Activation::kPinned;
   } else {
-    SetAlias(d.db, skill, number, /*pinned=*/false);
+    SetAlias(*d.db, skill, number, /*pinned=*/false);
     result.activation = Activation::kActivated;
   }
   txn.Commit();
@@ -789,12 +924,12 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
 std::optional<ModelVersion> Store::GetVersion(std::string_view skill, std::int64_t version) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Statement s(d.db, std::string("SELECT ") + kVersionColumns +
-                        ", payload FROM model_versions WHERE skill = ?1 AND version = ?2");
+  Statement s(*d.db, std::string("SELECT ") + kVersionColumns +
+                         ", payload FROM model_versions WHERE skill = ?1 AND version = ?2");
   s.BindText(1, skill).BindInt64(2, version);
   if (s.Step() != StepResult::kRow) return std::nullopt;
   ModelVersion v;
-  v.info = ReadVersionInfo(d.db, s);
+  v.info = ReadVersionInfo(*d.db, s);
   v.payload = s.ColumnBlob(8);
   return v;
 }
@@ -802,7 +937,7 @@ std::optional<ModelVersion> Store::GetVersion(std::string_view skill, std::int64
 std::optional<Bytes> Store::GetLearnerState(std::string_view skill, std::int64_t version) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Statement s(d.db, "SELECT payload FROM learner_states WHERE skill = ?1 AND version = ?2");
+  Statement s(*d.db, "SELECT payload FROM learner_states WHERE skill = ?1 AND version = ?2");
   s.BindText(1, skill).BindInt64(2, version);
   if (s.Step() != StepResult::kRow) return std::nullopt;
   return s.ColumnBlob(0);
@@ -811,26 +946,26 @@ std::optional<Bytes> Store::GetLearnerState(std::string_view skill, std::int64_t
 std::vector<ModelVersionInfo> Store::ListVersions(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  RequireSkill(d.db, skill);
-  Statement s(d.db, std::string("SELECT ") + kVersionColumns +
-                        " FROM model_versions WHERE skill = ?1 ORDER BY version");
+  RequireSkill(*d.db, skill);
+  Statement s(*d.db, std::string("SELECT ") + kVersionColumns +
+                         " FROM model_versions WHERE skill = ?1 ORDER BY version");
   s.BindText(1, skill);
   std::vector<ModelVersionInfo> versions;
-  while (s.Step() == StepResult::kRow) versions.push_back(ReadVersionInfo(d.db, s));
+  while (s.Step() == StepResult::kRow) versions.push_back(ReadVersionInfo(*d.db, s));
   return versions;
 }
 
 std::string Store::StoreId() const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Statement s(d.db, "SELECT value FROM store_info WHERE key = 'store_id'");
+  Statement s(*d.db, "SELECT value FROM store_info WHERE key = 'store_id'");
   return s.Step() == StepResult::kRow ? s.ColumnText(0) : std::string();
 }
 
 std::vector<SkillInfo> Store::ListSkills() const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Statement s(d.db,
+  Statement s(*d.db,
               "SELECT name, created_at, active_version, pinned,"
               " (SELECT MAX(version) FROM model_versions WHERE skill = skills.name)"
               " FROM skills ORDER BY name");
@@ -850,41 +985,41 @@ std::vector<SkillInfo> Store::ListSkills() const {
 std::optional<SkillInfo> Store::GetSkill(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  return LoadSkill(d.db, skill);
+  return LoadSkill(*d.db, skill);
 }
 
 std::optional<std::int64_t> Store::ActiveVersion(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  return RequireSkill(d.db, skill).active_version;
+  return RequireSkill(*d.db, skill).active_version;
 }
 
 void Store::SetActive(std::string_view skill, std::int64_t version) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
-  RequireSkill(d.db, skill);
-  const std::optional<ModelVersionInfo> info = LoadVersionInfo(d.db, skill, version);
+  Transaction txn(*d.db);
+  RequireSkill(*d.db, skill);
+  const std::optional<ModelVersionInfo> info = LoadVersionInfo(*d.db, skill, version);
   ATTRACTOR_THROW_UNLESS(info.has_value(), "SetActive version = " + std::to_string(version) +
                                                ": skill " + Quote(skill) + " has no such version");
   ATTRACTOR_THROW_UNLESS(info->status == VersionStatus::kOk,
                          "SetActive version = " + std::to_string(version) + ": version " +
                              std::to_string(version) + " of skill " + Quote(skill) + " failed (" +
                              info->failure_reason + "): only ok versions can be active");
-  SetAlias(d.db, skill, version, /*pinned=*/true);
+  SetAlias(*d.db, skill, version, /*pinned=*/true);
   txn.Commit();
 }
 
 std::int64_t Store::Rollback(std::string_view skill) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
-  const SkillInfo info = RequireSkill(d.db, skill);
+  Transaction txn(*d.db);
+  const SkillInfo info = RequireSkill(*d.db, skill);
   ATTRACTOR_THROW_UNLESS(info.active_version.has_value(),
                          "Rollback: skill " + Quote(skill) + " has no active version");
   std::optional<std::int64_t> previous;
   {
-    Statement s(d.db,
+    Statement s(*d.db,
                 "SELECT MAX(version) FROM model_versions"
                 " WHERE skill = ?1 AND status = 'ok' AND version < ?2");
     s.BindText(1, skill).BindInt64(2, *info.active_version);
@@ -894,7 +1029,7 @@ std::int64_t Store::Rollback(std::string_view skill) {
   ATTRACTOR_THROW_UNLESS(previous.has_value(),
                          "Rollback: skill " + Quote(skill) + " has no ok version before its " +
                              "active version " + std::to_string(*info.active_version));
-  SetAlias(d.db, skill, previous, /*pinned=*/true);
+  SetAlias(*d.db, skill, previous, /*pinned=*/true);
   txn.Commit();
   return *previous;
 }
@@ -902,10 +1037,10 @@ std::int64_t Store::Rollback(std::string_view skill) {
 std::optional<std::int64_t> Store::Unpin(std::string_view skill) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
-  RequireSkill(d.db, skill);
-  const std::optional<std::int64_t> latest = LatestOkVersion(d.db, skill);
-  SetAlias(d.db, skill, latest, /*pinned=*/false);
+  Transaction txn(*d.db);
+  RequireSkill(*d.db, skill);
+  const std::optional<std::int64_t> latest = LatestOkVersion(*d.db, skill);
+  SetAlias(*d.db, skill, latest, /*pinned=*/false);
   txn.Commit();
   return latest;
 }
@@ -913,13 +1048,13 @@ std::optional<std::int64_t> Store::Unpin(std::string_view skill) {
 DeleteOutcome Store::DeleteSkill(std::string_view skill) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  Transaction txn(d.db);
+  Transaction txn(*d.db);
+  DeleteOutcome outcome = DeleteOutcome::kNotFound;
   {
-    Statement s(d.db, "DELETE FROM skills WHERE name = ?1");
-    s.BindText(1, skill).Run();
+    Statement s(*d.db, "DELETE FROM skills WHERE name = ?1 RETURNING name");
+    s.BindText(1, skill);
+    if (s.Step() == StepResult::kRow) outcome = DeleteOutcome::kDeleted;
   }
-  const DeleteOutcome outcome =
-      d.db.Changes() == 1 ? DeleteOutcome::kDeleted : DeleteOutcome::kNotFound;
   txn.Commit();
   return outcome;
 }
@@ -927,14 +1062,14 @@ DeleteOutcome Store::DeleteSkill(std::string_view skill) {
 StoreCounts Store::Counts() const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  return LoadCounts(d.db, nullptr);
+  return LoadCounts(*d.db, nullptr);
 }
 
 StoreCounts Store::Counts(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  RequireSkill(d.db, skill);
-  return LoadCounts(d.db, &skill);
+  RequireSkill(*d.db, skill);
+  return LoadCounts(*d.db, &skill);
 }
 
 }  // namespace attractor::server

@@ -1,5 +1,6 @@
-// The daemon's embedded store: idempotent batches, versions and the active alias, durability
-// across reopen and kill -9, cascading delete, concurrency, and rejection of foreign files.
+// The daemon's store (the SQLite file, and the same guarantees on PostgreSQL): idempotent batches,
+// versions and the active alias, durability across reopen and kill -9, cascading delete,
+// concurrency, and rejection of foreign files.
 
 #include "attractor/server/store.hpp"
 
@@ -21,6 +22,7 @@
 #include <vector>
 
 #include "attractor/core/error.hpp"
+#include "postgres_server.hpp"
 #include "small_fs.hpp"
 
 namespace attractor::server {
@@ -89,8 +91,40 @@ class StoreTest : public ::testing::Test {
   fs::path path_;
 };
 
-TEST_F(StoreTest, InsertBatchesCommitsAGroupAtOnce) {
-  Store store = Store::Open(path_);
+// The tests of what every backend guarantees, run on the embedded SQLite file and on a real
+// PostgreSQL server (tests/support/postgres_server.hpp): a fresh store each.
+class StoreBackendTest : public StoreTest, public ::testing::WithParamInterface<std::string> {
+ protected:
+  void SetUp() override {
+    StoreTest::SetUp();
+    if (GetParam() != "postgresql") return;
+    testing::PostgresServer& server = testing::PostgresServer::Get();
+    if (!server.available()) {
+      if (testing::PostgresServer::required()) FAIL() << server.why();
+      GTEST_SKIP() << server.why();
+    }
+    uri_ = server.NewDatabase(::testing::UnitTest::GetInstance()->current_test_info()->name());
+  }
+  void TearDown() override {
+    if (!uri_.empty()) testing::PostgresServer::Get().DropDatabases();
+    StoreTest::TearDown();
+  }
+
+  Store OpenStore() const { return uri_.empty() ? Store::Open(path_) : Store::Connect(uri_); }
+  // Another store of the same backend.
+  Store OpenOther() const {
+    if (uri_.empty()) return Store::Open(path_.parent_path() / "other.db");
+    return Store::Connect(testing::PostgresServer::Get().NewDatabase("other"));
+  }
+
+  std::string uri_;  // empty for SQLite
+};
+
+INSTANTIATE_TEST_SUITE_P(Backends, StoreBackendTest, ::testing::Values("sqlite", "postgresql"),
+                         [](const ::testing::TestParamInfo<std::string>& p) { return p.param; });
+
+TEST_P(StoreBackendTest, InsertBatchesCommitsAGroupAtOnce) {
+  Store store = OpenStore();
   store.InsertBatch("s", {"r", 1, 1}, "one");
   const auto row = [](const char* skill, std::int64_t sequence, const char* payload) {
     NewBatch b;
@@ -121,8 +155,8 @@ TEST_F(StoreTest, InsertBatchesCommitsAGroupAtOnce) {
   EXPECT_TRUE(store.InsertBatches({}).empty());
 }
 
-TEST_F(StoreTest, PendingBatchesWithinLimitsReadsTheOldestOnly) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, PendingBatchesWithinLimitsReadsTheOldestOnly) {
+  Store store = OpenStore();
   for (int i = 0; i < 5; ++i) {
     store.InsertBatch("s", {"r", 1, i}, std::string(100, static_cast<char>('a' + i)));
   }
@@ -234,12 +268,12 @@ TEST_F(StoreTest, OpenCreatesFileAndFolders) {
   EXPECT_TRUE(store.ListSkills().empty());
 }
 
-TEST_F(StoreTest, InvalidOptionsAndArgumentsAreRejected) {
+TEST_P(StoreBackendTest, InvalidOptionsAndArgumentsAreRejected) {
   StoreOptions options;
   options.busy_timeout_ms = -1;
   EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { Store::Open(path_, options); }),
               HasSubstr("StoreOptions.busy_timeout_ms = -1: must be >= 0"));
-  Store store = Store::Open(path_);
+  Store store = OpenStore();
   EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] {
                 store.InsertBatch("", {"r", 0, 0}, "");
               }),
@@ -274,8 +308,8 @@ TEST_F(StoreTest, InvalidOptionsAndArgumentsAreRejected) {
   EXPECT_EQ(store.Counts().skills, 0);
 }
 
-TEST_F(StoreTest, DuplicateBatchIsDetectedAndNotOverwritten) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, DuplicateBatchIsDetectedAndNotOverwritten) {
+  Store store = OpenStore();
   const BatchKey key{"robot-1", 7, 42};
   const InsertBatchResult first = store.InsertBatch("reach", key, std::string("first\0x", 7));
   EXPECT_EQ(first.outcome, InsertOutcome::kInserted);
@@ -324,8 +358,8 @@ TEST_F(StoreTest, DuplicateBatchIsDetectedAndNotOverwritten) {
   EXPECT_EQ(late_other.model_version, v.info.version);
 }
 
-TEST_F(StoreTest, PendingBatchesInArrivalOrderAndMarking) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, PendingBatchesInArrivalOrderAndMarking) {
+  Store store = OpenStore();
   // Keys deliberately out of order: arrival order is what counts.
   const std::int64_t a = store.InsertBatch("s", {"r", 0, 9}, "a").batch_id;
   const std::int64_t b = store.InsertBatch("s", {"r", 0, 1}, "b").batch_id;
@@ -373,8 +407,8 @@ TEST_F(StoreTest, PendingBatchesInArrivalOrderAndMarking) {
   EXPECT_EQ(store.Counts().batches_queued, 2);  // includes "other"
 }
 
-TEST_F(StoreTest, VersionsIncreaseWithParentsAndLearnerState) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, VersionsIncreaseWithParentsAndLearnerState) {
+  Store store = OpenStore();
   const std::int64_t b1 = store.InsertBatch("s", {"r", 0, 1}, "b1").batch_id;
   const std::int64_t b2 = store.InsertBatch("s", {"r", 0, 2}, "b2").batch_id;
 
@@ -439,8 +473,8 @@ TEST_F(StoreTest, VersionsIncreaseWithParentsAndLearnerState) {
   EXPECT_EQ(store.FindBatch("t", {"r", 0, 1})->status, BatchStatus::kQueued);
 }
 
-TEST_F(StoreTest, FailedVersionsAreStoredButNeverActive) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, FailedVersionsAreStoredButNeverActive) {
+  Store store = OpenStore();
   const std::int64_t b = store.InsertBatch("s", {"r", 0, 1}, "b").batch_id;
   NewModelVersion failed = FailedVersion(std::nullopt, "covariance 2 not positive definite");
   failed.learned_batches = {b};
@@ -470,8 +504,8 @@ TEST_F(StoreTest, FailedVersionsAreStoredButNeverActive) {
   EXPECT_EQ(store.GetSkill("s")->latest_version, 3);
 }
 
-TEST_F(StoreTest, PinToFailedOrMissingVersionIsRejected) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, PinToFailedOrMissingVersionIsRejected) {
+  Store store = OpenStore();
   store.AddModelVersion("s", OkVersion(std::nullopt, "1"));
   store.AddModelVersion("s", FailedVersion(1, "priors do not sum to 1"));
   EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.SetActive("s", 2); }),
@@ -485,8 +519,8 @@ TEST_F(StoreTest, PinToFailedOrMissingVersionIsRejected) {
   EXPECT_FALSE(store.GetSkill("s")->pinned);
 }
 
-TEST_F(StoreTest, PinRollbackAndUnpin) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, PinRollbackAndUnpin) {
+  Store store = OpenStore();
   store.AddModelVersion("s", OkVersion(std::nullopt, "1"));  // 1 ok
   store.AddModelVersion("s", OkVersion(1, "2"));             // 2 ok
   store.AddModelVersion("s", FailedVersion(2, "unstable"));  // 3 failed
@@ -522,9 +556,9 @@ TEST_F(StoreTest, PinRollbackAndUnpin) {
               HasSubstr("skill 'fresh' has no active version"));
 }
 
-TEST_F(StoreTest, ReopenSeesEverything) {
+TEST_P(StoreBackendTest, ReopenSeesEverything) {
   {
-    Store store = Store::Open(path_);
+    Store store = OpenStore();
     store.InsertBatch("s", {"r", 1, 1}, "b1");
     const std::int64_t b2 = store.InsertBatch("s", {"r", 1, 2}, "b2").batch_id;
     NewModelVersion v = OkVersion(std::nullopt, "model");
@@ -535,7 +569,7 @@ TEST_F(StoreTest, ReopenSeesEverything) {
     store.SetActive("s", 1);
     store.InsertBatch("t", {"r", 1, 1}, "t1");
   }
-  Store store = Store::Open(path_);
+  Store store = OpenStore();
   const std::vector<SkillInfo> skills = store.ListSkills();
   ASSERT_EQ(skills.size(), 2u);
   EXPECT_EQ(skills[0].name, "s");
@@ -557,8 +591,8 @@ TEST_F(StoreTest, ReopenSeesEverything) {
 // A child process inserts batches one after another and writes a byte to a pipe after each
 // InsertBatch returns; the parent reads some bytes, SIGKILLs the child mid-stream and reopens
 // the store: every acknowledged batch is there, intact, and the store is consistent.
-TEST_F(StoreTest, AcknowledgedBatchesSurviveKill9) {
-  { Store create = Store::Open(path_); }  // the file exists before the child starts
+TEST_P(StoreBackendTest, AcknowledgedBatchesSurviveKill9) {
+  { Store create = OpenStore(); }  // the file exists before the child starts
   int pipe_fds[2];
   ASSERT_EQ(::pipe(pipe_fds), 0);
   const pid_t child = ::fork();
@@ -566,7 +600,7 @@ TEST_F(StoreTest, AcknowledgedBatchesSurviveKill9) {
   if (child == 0) {
     ::close(pipe_fds[0]);
     try {
-      Store store = Store::Open(path_);
+      Store store = OpenStore();
       for (int i = 0; i < 1000000; ++i) {
         store.InsertBatch("s", {"robot", 1, i}, "payload-" + std::to_string(i));
         const char ack = 'A';
@@ -592,7 +626,7 @@ TEST_F(StoreTest, AcknowledgedBatchesSurviveKill9) {
   ASSERT_TRUE(WIFSIGNALED(status));
   EXPECT_EQ(WTERMSIG(status), SIGKILL);
 
-  Store store = Store::Open(path_);  // integrity check included
+  Store store = OpenStore();  // integrity check included
   const std::vector<BatchRecord> batches = store.PendingBatches("s");
   ASSERT_GE(batches.size(), static_cast<std::size_t>(kAcknowledged));
   // Committed batches form a prefix of the sequence: nothing torn, nothing skipped.
@@ -604,8 +638,8 @@ TEST_F(StoreTest, AcknowledgedBatchesSurviveKill9) {
             InsertOutcome::kDuplicate);
 }
 
-TEST_F(StoreTest, DeleteSkillCascades) {
-  Store store = Store::Open(path_);
+TEST_P(StoreBackendTest, DeleteSkillCascades) {
+  Store store = OpenStore();
   const std::int64_t b = store.InsertBatch("s", {"r", 0, 1}, "b").batch_id;
   store.InsertBatch("s", {"r", 0, 2}, "queued");
   NewModelVersion v = OkVersion(std::nullopt, "m");
@@ -637,10 +671,10 @@ TEST_F(StoreTest, DeleteSkillCascades) {
   EXPECT_EQ(store.AddModelVersion("s", OkVersion(std::nullopt, "n")).info.version, 1);
 }
 
-TEST_F(StoreTest, ConcurrentInsertsAreAllStored) {
+TEST_P(StoreBackendTest, ConcurrentInsertsAreAllStored) {
   constexpr int kPerThread = 150;
-  Store shared = Store::Open(path_);
-  Store second = Store::Open(path_);  // another connection to the same file
+  Store shared = OpenStore();
+  Store second = OpenStore();  // another connection to the same file
   auto insert = [](Store& store, const std::string& robot) {
     for (int i = 0; i < kPerThread; ++i) {
       store.InsertBatch("s", {robot, 0, i}, robot + std::to_string(i));
@@ -689,16 +723,15 @@ TEST_F(StoreTest, DamagedPageIsRejected) {
   EXPECT_THAT(message, ::testing::AnyOf(HasSubstr("integrity check"), HasSubstr("malformed")));
 }
 
-TEST_F(StoreTest, AStoreHasOneIdentityAcrossOpens) {
+TEST_P(StoreBackendTest, AStoreHasOneIdentityAcrossOpens) {
   std::string id;
   {
-    Store store = Store::Open(path_);
+    Store store = OpenStore();
     id = store.StoreId();
   }
   EXPECT_EQ(id.size(), 32u) << id;
-  EXPECT_EQ(Store::Open(path_).StoreId(), id);
-  const fs::path other = path_.parent_path() / "other.db";
-  EXPECT_NE(Store::Open(other).StoreId(), id) << "another store, another identity";
+  EXPECT_EQ(OpenStore().StoreId(), id);
+  EXPECT_NE(OpenOther().StoreId(), id) << "another store, another identity";
 }
 
 TEST_F(StoreTest, ForeignDatabaseAndNewerSchemaAreRejected) {
@@ -722,8 +755,8 @@ TEST_F(StoreTest, DirectoryAsPathIsRejected) {
               HasSubstr("store '" + path_.string() + "'"));
 }
 
-TEST_F(StoreTest, MovedStoreKeepsWorking) {
-  Store a = Store::Open(path_);
+TEST_P(StoreBackendTest, MovedStoreKeepsWorking) {
+  Store a = OpenStore();
   a.InsertBatch("s", {"r", 0, 0}, "x");
   Store b = std::move(a);
   EXPECT_EQ(b.Counts().batches_queued, 1);
@@ -732,6 +765,115 @@ TEST_F(StoreTest, MovedStoreKeepsWorking) {
   EXPECT_EQ(ToString(BatchStatus::kLearned), "learned");
   EXPECT_EQ(ToString(VersionStatus::kFailed), "failed");
   EXPECT_EQ(ToString(Activation::kPinned), "pinned");
+}
+
+// ---- PostgreSQL only -----------------------------------------------------------------------
+
+class PostgresStoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    testing::PostgresServer& server = testing::PostgresServer::Get();
+    if (!server.available()) {
+      if (testing::PostgresServer::required()) FAIL() << server.why();
+      GTEST_SKIP() << server.why();
+    }
+  }
+  void TearDown() override { testing::PostgresServer::Get().DropDatabases(); }
+  std::string NewDatabase() {
+    return testing::PostgresServer::Get().NewDatabase(
+        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  }
+  // The database name of a URI made by NewDatabase.
+  static std::string NameOf(const std::string& uri) {
+    const std::size_t slash = uri.find("@/") + 2;
+    return uri.substr(slash, uri.find('?') - slash);
+  }
+};
+
+TEST_F(PostgresStoreTest, ADatabaseOfAnotherApplicationOrSchemaIsRefused) {
+  testing::PostgresServer& server = testing::PostgresServer::Get();
+  const std::string foreign = NewDatabase();
+  server.Sql("CREATE TABLE orders (id INT)", NameOf(foreign));
+  std::string message = ThrownMessage<StoreError>([&] { Store::Connect(foreign); });
+  EXPECT_THAT(message, HasSubstr("is not an Attractor store: the database has 1 tables"));
+  EXPECT_THAT(message, HasSubstr("/" + NameOf(foreign) + "'"));
+
+  const std::string uri = NewDatabase();
+  { Store store = Store::Connect(uri); }
+  server.Sql("UPDATE store_info SET value = '3' WHERE key = 'schema_version'", NameOf(uri));
+  EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Connect(uri); }),
+              HasSubstr("has schema version '3', which this build does not read (it reads 2)"));
+  server.Sql("UPDATE store_info SET value = 'billing' WHERE key = 'application'", NameOf(uri));
+  EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Connect(uri); }),
+              HasSubstr("its store_info table has application 'billing', expected 'attractor'"));
+  server.Sql(
+      "UPDATE store_info SET value = CASE key WHEN 'application' THEN 'attractor' "
+      "ELSE '2' END WHERE key IN ('application', 'schema_version')",
+      NameOf(uri));
+  EXPECT_NO_THROW(Store::Connect(uri));
+}
+
+TEST_F(PostgresStoreTest, AnUnreachableServerIsTransientAndTheMessageHidesThePassword) {
+  const std::string uri = "postgresql://robot:s3cret@/attractor?host=/nonexistent-folder&port=5432";
+  try {
+    Store::Connect(uri);
+    ADD_FAILURE() << "connected to a server that does not exist";
+  } catch (const StoreError& e) {
+    EXPECT_TRUE(e.transient()) << e.what();
+    EXPECT_THAT(e.what(),
+                HasSubstr("store 'postgresql://robot@/nonexistent-folder:5432/attractor'"));
+    EXPECT_THAT(e.what(), HasSubstr("cannot connect"));
+    EXPECT_THAT(e.what(), ::testing::Not(HasSubstr("s3cret")));
+  }
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { Store::Connect("/var/lib/a.db"); }),
+              HasSubstr("must start with postgresql:// or postgres://"));
+  EXPECT_TRUE(Store::IsDatabaseUri("postgres://h/db"));
+  EXPECT_FALSE(Store::IsDatabaseUri("attractor.db"));
+}
+
+// The server ends the store's connection (as a restart or a failover does): the next call fails
+// with a transient error, nothing committed is lost, and the call after it reconnects.
+TEST_F(PostgresStoreTest, ALostConnectionIsTransientAndTheNextCallReconnects) {
+  const std::string uri = NewDatabase();
+  Store store = Store::Connect(uri);
+  store.InsertBatch("s", {"r", 1, 1}, "one");
+  testing::PostgresServer::Get().Sql(
+      "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = '" + NameOf(uri) +
+      "' AND pid <> pg_backend_pid()");
+  try {
+    store.InsertBatch("s", {"r", 1, 2}, "two");
+    // libpq may notice the closed socket only now: then the insert was re-sent on a new one.
+  } catch (const StoreError& e) {
+    EXPECT_TRUE(e.transient()) << e.what();
+  }
+  store.InsertBatch("s", {"r", 1, 3}, "three");
+  const std::vector<BatchRecord> batches = store.PendingBatches("s");
+  ASSERT_GE(batches.size(), 2u);
+  EXPECT_EQ(batches.front().payload, "one");
+  EXPECT_EQ(batches.back().payload, "three");
+}
+
+// Two daemons' stores on one database: versions of a skill are numbered without gaps or
+// duplicates, because every write takes the store's write lock.
+TEST_F(PostgresStoreTest, TwoConnectionsNumberVersionsWithoutGaps) {
+  const std::string uri = NewDatabase();
+  Store a = Store::Connect(uri);
+  Store b = Store::Connect(uri);
+  EXPECT_EQ(a.StoreId(), b.StoreId());
+  constexpr int kEach = 40;
+  auto add = [](Store& store) {
+    for (int i = 0; i < kEach; ++i) store.AddModelVersion("s", OkVersion(std::nullopt, "m"));
+  };
+  std::thread ta(add, std::ref(a));
+  std::thread tb(add, std::ref(b));
+  ta.join();
+  tb.join();
+  const std::vector<ModelVersionInfo> versions = a.ListVersions("s");
+  ASSERT_EQ(versions.size(), static_cast<std::size_t>(2 * kEach));
+  for (std::size_t i = 0; i < versions.size(); ++i) {
+    EXPECT_EQ(versions[i].version, static_cast<std::int64_t>(i) + 1);
+  }
+  EXPECT_EQ(b.ActiveVersion("s"), 2 * kEach);
 }
 
 }  // namespace

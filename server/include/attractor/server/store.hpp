@@ -1,8 +1,9 @@
 #pragma once
 /// @file store.hpp
-/// The daemon's embedded transactional store: every accepted batch, every model version (ok or
-/// failed), the learner state behind each version and the per-skill "active" alias, in one SQLite
-/// file (WAL mode). Payloads are opaque bytes: the caller encodes them (Protobuf) and the store
+/// The daemon's transactional store: every accepted batch, every model version (ok or failed),
+/// the learner state behind each version and the per-skill "active" alias, in one SQLite file
+/// (WAL mode; Open, the default) or in a PostgreSQL database that several daemons share
+/// (Connect). Payloads are opaque bytes: the caller encodes them (Protobuf) and the store
 /// never looks inside.
 ///
 /// Durability: a mutating call returns only after its transaction has committed with
@@ -234,13 +235,31 @@ class Store {
   ///         integrity check, or has a schema newer than kSchemaVersion.
   static Store Open(const std::filesystem::path& path, const StoreOptions& options = {});
 
+  /// Whether `location` names a database server (a postgresql:// or postgres:// URI) rather
+  /// than a file.
+  static bool IsDatabaseUri(std::string_view location);
+
+  /// Connects to the store in a PostgreSQL database (a libpq connection URI, e.g.
+  /// postgresql://user@host:5432/attractor), making its schema when the database is empty.
+  /// Several daemons (Stores) may share it: each write transaction takes the store's write lock
+  /// (an advisory lock), and every commit is synchronous (on disk before the call returns), as
+  /// with the file. A connection that breaks is re-made at the next call: calls in between fail
+  /// with transient StoreErrors. Messages name the URI without its password.
+  /// @throws core::InvalidArgument when options are invalid or `uri` is not such a URI.
+  /// @throws StoreError when the server cannot be reached (transient), the database holds
+  ///         other tables and no store, or its schema is not kSchemaVersion.
+  static Store Connect(const std::string& uri, const StoreOptions& options = {});
+
   Store(Store&&) noexcept;
   Store& operator=(Store&&) noexcept;
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
   ~Store();
 
+  /// The file of an embedded store; empty for a database server.
   const std::filesystem::path& path() const;
+  /// The store as messages name it: the file, or the database URI without its password.
+  const std::string& location() const;
 
   // ---- Batches ---------------------------------------------------------------------------
 
