@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
       "received over DDS, stores every version and publishes the active model of every skill"};
   std::string config_file;
   std::optional<std::string> data_dir;
+  std::optional<std::string> store;
   std::optional<int> domain;
   std::optional<std::string> log_level;
   std::optional<std::string> daemon_id;
@@ -32,6 +33,9 @@ int main(int argc, char** argv) {
   std::string identity;
   app.add_option("--config", config_file, "YAML configuration file (see deploy/attractord.yaml)");
   app.add_option("--data-dir", data_dir, "Folder of the store (created if missing)");
+  app.add_option("--store", store,
+                 "The store: a PostgreSQL URI (postgresql://user@host:port/db) that several "
+                 "daemons share, or a SQLite file (default: attractor.db in --data-dir)");
   app.add_option("--domain", domain, "DDS domain id, 0..232 (CYCLONEDDS_URI configures DDS)");
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off");
   app.add_option("--daemon-id", daemon_id,
@@ -47,6 +51,7 @@ int main(int argc, char** argv) {
   try {
     if (!config_file.empty()) attractor::server::LoadConfigFile(config_file, config);
     if (data_dir) config.data_dir = *data_dir;
+    if (store) config.store = *store;
     if (domain) config.domain = *domain;
     if (log_level) config.log_level = *log_level;
     if (daemon_id) config.daemon_id = *daemon_id;

@@ -11,6 +11,8 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
+#include "attractor/server/store.hpp"
+#include "postgres_internal.hpp"
 
 namespace attractor::server {
 namespace {
@@ -70,7 +72,14 @@ class Reader {
 }  // namespace
 
 std::filesystem::path DaemonConfig::store_path() const {
-  return store_file.is_absolute() ? store_file : data_dir / store_file;
+  const std::filesystem::path file = store.empty() ? store_file : std::filesystem::path(store);
+  return file.is_absolute() ? file : data_dir / file;
+}
+
+bool DaemonConfig::shared_store() const { return Store::IsDatabaseUri(store); }
+
+std::string DaemonConfig::store_label() const {
+  return shared_store() ? internal::RedactedUri(store) : store_path().string();
 }
 
 void DaemonConfig::Resolve() {
@@ -161,7 +170,12 @@ std::string DaemonConfig::ToYaml() const {
   out << YAML::BeginMap;
   out << YAML::Key << "data_dir" << YAML::Value << data_dir.string();
   out << YAML::Key << "store_file" << YAML::Value << store_file.string();
-  out << YAML::Key << "store_path" << YAML::Value << store_path().string();
+  if (shared_store()) {
+    out << YAML::Key << "store" << YAML::Value << store_label();
+  } else {
+    if (!store.empty()) out << YAML::Key << "store" << YAML::Value << store;
+    out << YAML::Key << "store_path" << YAML::Value << store_path().string();
+  }
   out << YAML::Key << "domain" << YAML::Value << domain;
   out << YAML::Key << "daemon_id" << YAML::Value << daemon_id;
   out << YAML::Key << "log_level" << YAML::Value << log_level;
@@ -238,7 +252,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   if (!root || root.IsNull()) return;  // an empty file: all defaults
   const Reader r(source);
   r.CheckKeys(root, "",
-              {"data_dir", "store_file", "domain", "daemon_id", "log_level", "status_period_s",
+              {"data_dir", "store_file", "store", "domain", "daemon_id", "log_level", "status_period_s",
                "admin_reply_cache", "limits", "learning"});
   std::string text;
   if (root["data_dir"]) {
@@ -249,6 +263,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
     r.Get(root, "store_file", "store_file", text);
     config.store_file = text;
   }
+  r.Get(root, "store", "store", config.store);
   r.Get(root, "domain", "domain", config.domain);
   r.Get(root, "daemon_id", "daemon_id", config.daemon_id);
   r.Get(root, "log_level", "log_level", config.log_level);

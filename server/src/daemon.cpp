@@ -42,7 +42,7 @@ DaemonConfig Validated(DaemonConfig c) {
 struct Daemon::Impl {
   explicit Impl(DaemonConfig c)
       : config(Validated(std::move(c))),
-        store(Store::Open(config.store_path())),
+        store(config.shared_store() ? Store::Connect(config.store) : Store::Open(config.store_path())),
         participant(static_cast<dds_domainid_t>(config.domain)),
         batch_topic(participant),
         ack_topic(participant),

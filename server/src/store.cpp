@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -14,6 +15,7 @@
 #include <string>
 #include <string_view>
 #include <system_error>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -105,6 +107,19 @@ CREATE TABLE store_info (
   value TEXT NOT NULL
 ) STRICT;
 INSERT INTO store_info (key, value) VALUES ('store_id', lower(hex(randomblob(16))));
+)sql",
+    // 2 -> 3: leases, so that daemons sharing a store divide its skills (Store::ClaimSkill).
+    R"sql(
+CREATE TABLE daemons (
+  id TEXT PRIMARY KEY,
+  seen_at INTEGER NOT NULL
+) STRICT;
+CREATE TABLE skill_leases (
+  skill TEXT PRIMARY KEY,
+  owner TEXT NOT NULL CHECK (length(owner) > 0),
+  token INTEGER NOT NULL CHECK (token >= 1),
+  expires_at INTEGER NOT NULL
+) STRICT;
 )sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion, "one migration per schema version");
@@ -466,6 +481,16 @@ CREATE TABLE batches (
 );
 CREATE INDEX batches_by_status ON batches (skill, status, id);
 CREATE INDEX batches_by_version ON batches (skill, model_version);
+CREATE TABLE daemons (
+  id TEXT COLLATE "C" PRIMARY KEY,
+  seen_at BIGINT NOT NULL
+);
+CREATE TABLE skill_leases (
+  skill TEXT COLLATE "C" PRIMARY KEY,
+  owner TEXT COLLATE "C" NOT NULL CHECK (length(owner) > 0),
+  token BIGINT NOT NULL CHECK (token >= 1),
+  expires_at BIGINT NOT NULL
+);
 CREATE TABLE learner_states (
   skill TEXT COLLATE "C" NOT NULL,
   version BIGINT NOT NULL,
@@ -619,9 +644,41 @@ struct Store::Impl {
 
   std::filesystem::path path;  // empty for a database server
   std::unique_ptr<Connection> db;
-  // Guards db: one connection is used by one thread at a time.
+  // Guards db (one connection is used by one thread at a time) and the fencing state.
   std::mutex mutex;
+  // FenceWrites: the daemon whose leases every write checks, and the tokens it holds.
+  std::string fence_owner;
+  std::map<std::string, std::int64_t, std::less<>> tokens;
+
+  // In a write transaction: throws LeaseLost unless fencing is off or fence_owner holds the
+  // skill's live lease with the token it was given.
+  void CheckFence(std::string_view skill) const;
 };
+
+void Store::Impl::CheckFence(std::string_view skill) const {
+  if (fence_owner.empty()) return;
+  Statement s(*db, "SELECT owner, token, expires_at FROM skill_leases WHERE skill = ?1");
+  s.BindText(1, skill);
+  const auto held = tokens.find(skill);
+  std::string why;
+  if (s.Step() != StepResult::kRow) {
+    why = "the skill has no lease";
+  } else if (s.ColumnText(0) != fence_owner) {
+    why = "daemon \"" + s.ColumnText(0) + "\" holds it (token " + std::to_string(s.ColumnInt64(1)) +
+          ")";
+  } else if (held == tokens.end() || held->second != s.ColumnInt64(1)) {
+    why = "its token is " + std::to_string(s.ColumnInt64(1)) + ", this daemon was given " +
+          (held == tokens.end() ? std::string("none") : std::to_string(held->second));
+  } else if (s.ColumnInt64(2) <= NowMs()) {
+    why = "the lease expired " + std::to_string(NowMs() - s.ColumnInt64(2)) + " ms ago";
+  } else {
+    return;
+  }
+  throw LeaseLost("store '" + db->label() + "': daemon \"" + fence_owner +
+                      "\" no longer holds skill " + Quote(skill) + " (" + why +
+                      "): nothing written",
+                  std::string(skill));
+}
 
 Store::Store(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Store::Store(Store&&) noexcept = default;
@@ -774,6 +831,7 @@ std::vector<InsertBatchResult> Store::InsertBatches(std::span<const NewBatch> ba
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
+  for (const NewBatch& b : batches) d.CheckFence(b.skill);
   std::vector<InsertBatchResult> results;
   results.reserve(batches.size());
   for (const NewBatch& b : batches) results.push_back(InsertOne(*d.db, b.skill, b.key, b.payload));
@@ -832,6 +890,7 @@ void Store::MarkBatchLearned(std::int64_t batch_id, std::int64_t model_version) 
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
   const BatchRecord batch = RequireQueuedBatch(*d.db, batch_id);
+  d.CheckFence(batch.skill);
   ATTRACTOR_THROW_UNLESS(LoadVersionInfo(*d.db, batch.skill, model_version).has_value(),
                          "MarkBatchLearned model_version = " + std::to_string(model_version) +
                              ": skill " + Quote(batch.skill) + " has no such version");
@@ -844,7 +903,7 @@ void Store::MarkBatchFailed(std::int64_t batch_id, std::string_view error) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
-  RequireQueuedBatch(*d.db, batch_id);
+  d.CheckFence(RequireQueuedBatch(*d.db, batch_id).skill);
   SetBatchOutcome(*d.db, batch_id, BatchStatus::kFailed, std::nullopt, error);
   txn.Commit();
 }
@@ -855,6 +914,7 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
+  d.CheckFence(skill);
   EnsureSkill(*d.db, skill);
   if (version.parent_version.has_value()) {
     ATTRACTOR_THROW_UNLESS(
@@ -998,6 +1058,7 @@ void Store::SetActive(std::string_view skill, std::int64_t version) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
+  d.CheckFence(skill);
   RequireSkill(*d.db, skill);
   const std::optional<ModelVersionInfo> info = LoadVersionInfo(*d.db, skill, version);
   ATTRACTOR_THROW_UNLESS(info.has_value(), "SetActive version = " + std::to_string(version) +
@@ -1014,6 +1075,7 @@ std::int64_t Store::Rollback(std::string_view skill) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
+  d.CheckFence(skill);
   const SkillInfo info = RequireSkill(*d.db, skill);
   ATTRACTOR_THROW_UNLESS(info.active_version.has_value(),
                          "Rollback: skill " + Quote(skill) + " has no active version");
@@ -1038,6 +1100,7 @@ std::optional<std::int64_t> Store::Unpin(std::string_view skill) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
+  d.CheckFence(skill);
   RequireSkill(*d.db, skill);
   const std::optional<std::int64_t> latest = LatestOkVersion(*d.db, skill);
   SetAlias(*d.db, skill, latest, /*pinned=*/false);
@@ -1049,6 +1112,7 @@ DeleteOutcome Store::DeleteSkill(std::string_view skill) {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   Transaction txn(*d.db);
+  d.CheckFence(skill);
   DeleteOutcome outcome = DeleteOutcome::kNotFound;
   {
     Statement s(*d.db, "DELETE FROM skills WHERE name = ?1 RETURNING name");
@@ -1057,6 +1121,142 @@ DeleteOutcome Store::DeleteSkill(std::string_view skill) {
   }
   txn.Commit();
   return outcome;
+}
+
+namespace {
+
+void CheckLeaseArguments(std::string_view daemon, std::int64_t ttl_ms, std::string_view what) {
+  ATTRACTOR_THROW_UNLESS(!daemon.empty(), std::string(what) + " daemon = '': must not be empty");
+  ATTRACTOR_THROW_UNLESS(
+      ttl_ms >= 1, std::string(what) + " ttl_ms = " + std::to_string(ttl_ms) + ": must be >= 1");
+}
+
+void MarkAlive(const Connection& db, std::string_view daemon, std::int64_t now) {
+  Statement s(db,
+              "INSERT INTO daemons (id, seen_at) VALUES (?1, ?2)"
+              " ON CONFLICT (id) DO UPDATE SET seen_at = excluded.seen_at");
+  s.BindText(1, daemon).BindInt64(2, now).Run();
+}
+
+Lease ReadLease(const Statement& s) {
+  return Lease{s.ColumnText(0), s.ColumnText(1), s.ColumnInt64(2), s.ColumnInt64(3)};
+}
+
+}  // namespace
+
+std::vector<Lease> Store::Heartbeat(std::string_view daemon, std::int64_t ttl_ms) {
+  CheckLeaseArguments(daemon, ttl_ms, "Heartbeat");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  const std::int64_t now = NowMs();
+  MarkAlive(*d.db, daemon, now);
+  {
+    // An expired lease that nobody took is still this daemon's: renewing it is safe.
+    Statement s(*d.db, "UPDATE skill_leases SET expires_at = ?1 WHERE owner = ?2");
+    s.BindInt64(1, now + ttl_ms).BindText(2, daemon).Run();
+  }
+  std::vector<Lease> held;
+  {
+    Statement s(*d.db,
+                "SELECT skill, owner, token, expires_at FROM skill_leases WHERE owner = ?1"
+                " ORDER BY skill");
+    s.BindText(1, daemon);
+    while (s.Step() == StepResult::kRow) held.push_back(ReadLease(s));
+  }
+  txn.Commit();
+  if (d.fence_owner == daemon) {
+    d.tokens.clear();
+    for (const Lease& l : held) d.tokens[l.skill] = l.token;
+  }
+  return held;
+}
+
+Lease Store::ClaimSkill(std::string_view skill, std::string_view daemon, std::int64_t ttl_ms) {
+  CheckLeaseArguments(daemon, ttl_ms, "ClaimSkill");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  const std::int64_t now = NowMs();
+  MarkAlive(*d.db, daemon, now);
+  std::optional<Lease> current;
+  {
+    Statement s(*d.db, "SELECT skill, owner, token, expires_at FROM skill_leases WHERE skill = ?1");
+    s.BindText(1, skill);
+    if (s.Step() == StepResult::kRow) current = ReadLease(s);
+  }
+  if (current && current->owner != daemon && current->expires_at_ms > now) return *current;
+  if (!current || current->owner != daemon) {
+    // Free (never held, released, or its owner stopped renewing): the least loaded live daemon
+    // takes it. Loads count live leases; a daemon is live while its heartbeat is younger than
+    // the time to live.
+    Statement s(*d.db,
+                "SELECT daemons.id, (SELECT COUNT(*) FROM skill_leases"
+                " WHERE skill_leases.owner = daemons.id AND skill_leases.expires_at > ?2)"
+                " FROM daemons WHERE daemons.seen_at > ?1 OR daemons.id = ?3");
+    s.BindInt64(1, now - ttl_ms).BindInt64(2, now).BindText(3, daemon);
+    std::string best;
+    std::int64_t best_load = 0;
+    while (s.Step() == StepResult::kRow) {
+      const std::string id = s.ColumnText(0);
+      const std::int64_t load = s.ColumnInt64(1);
+      if (best.empty() || std::tie(load, id) < std::tie(best_load, best)) {
+        best = id;
+        best_load = load;
+      }
+    }
+    if (best != daemon) return Lease{std::string(skill), "", current ? current->token : 0, 0};
+  }
+  Lease lease{std::string(skill), std::string(daemon),
+              current ? current->token + (current->owner == daemon ? 0 : 1) : 1, now + ttl_ms};
+  {
+    Statement s(*d.db,
+                "INSERT INTO skill_leases (skill, owner, token, expires_at) VALUES (?1, ?2, ?3, ?4)"
+                " ON CONFLICT (skill) DO UPDATE SET owner = excluded.owner,"
+                " token = excluded.token, expires_at = excluded.expires_at");
+    s.BindText(1, skill)
+        .BindText(2, daemon)
+        .BindInt64(3, lease.token)
+        .BindInt64(4, lease.expires_at_ms);
+    s.Run();
+  }
+  txn.Commit();
+  if (d.fence_owner == daemon) d.tokens[lease.skill] = lease.token;
+  return lease;
+}
+
+void Store::ReleaseLeases(std::string_view daemon) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  {
+    // Expired now, token kept: the next owner's token is still larger.
+    Statement s(*d.db, "UPDATE skill_leases SET expires_at = 0 WHERE owner = ?1");
+    s.BindText(1, daemon).Run();
+  }
+  {
+    Statement s(*d.db, "DELETE FROM daemons WHERE id = ?1");
+    s.BindText(1, daemon).Run();
+  }
+  txn.Commit();
+  if (d.fence_owner == daemon) d.tokens.clear();
+}
+
+std::vector<Lease> Store::ListLeases() const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Statement s(*d.db, "SELECT skill, owner, token, expires_at FROM skill_leases ORDER BY skill");
+  std::vector<Lease> leases;
+  while (s.Step() == StepResult::kRow) leases.push_back(ReadLease(s));
+  return leases;
+}
+
+void Store::FenceWrites(std::string daemon) {
+  ATTRACTOR_THROW_UNLESS(!daemon.empty(), "FenceWrites daemon = '': must not be empty");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  d.fence_owner = std::move(daemon);
+  d.tokens.clear();
 }
 
 StoreCounts Store::Counts() const {

@@ -11,6 +11,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -739,7 +740,7 @@ TEST_F(StoreTest, ForeignDatabaseAndNewerSchemaAreRejected) {
   // The SQLite header stores user_version at byte 60 and application_id at byte 68.
   Patch(path_, 60, BigEndian32(Store::kSchemaVersion + 1));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
-              HasSubstr("has schema version 3, newer than this build supports (2)"));
+              HasSubstr("has schema version 4, newer than this build supports (3)"));
   Patch(path_, 60, BigEndian32(Store::kSchemaVersion));
   Patch(path_, 68, BigEndian32(0x12345678));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
@@ -765,6 +766,107 @@ TEST_P(StoreBackendTest, MovedStoreKeepsWorking) {
   EXPECT_EQ(ToString(BatchStatus::kLearned), "learned");
   EXPECT_EQ(ToString(VersionStatus::kFailed), "failed");
   EXPECT_EQ(ToString(Activation::kPinned), "pinned");
+}
+
+std::int64_t NowForTest() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// Spins (no sleep) until the system clock has passed `ms` (Unix ms): a lease with that expiry has
+// then expired.
+void UntilClockPasses(std::int64_t ms) {
+  while (std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+             .count() <= ms) {
+    std::this_thread::yield();
+  }
+}
+
+constexpr std::int64_t kLongTtl = 600'000;  // outlives the test
+
+// Daemons sharing a store divide its skills: the least loaded live daemon takes a new skill, the
+// owner renews, nobody takes a live lease, and a released one goes to another with a larger token.
+TEST_P(StoreBackendTest, LeasesGoToTheLeastLoadedDaemonAndChangeOwnerWithALargerToken) {
+  Store store = OpenStore();
+  EXPECT_TRUE(store.Heartbeat("d1", kLongTtl).empty());
+  const Lease first = store.ClaimSkill("a", "d1", kLongTtl);
+  EXPECT_EQ(first.owner, "d1");
+  EXPECT_EQ(first.token, 1);
+  EXPECT_EQ(store.ClaimSkill("a", "d2", kLongTtl).owner, "d1") << "a live lease is not taken";
+  store.Heartbeat("d2", kLongTtl);
+  // d1 holds one skill, d2 none: a new skill is d2's, not d1's.
+  EXPECT_EQ(store.ClaimSkill("b", "d1", kLongTtl).owner, "");
+  EXPECT_EQ(store.ClaimSkill("b", "d2", kLongTtl).owner, "d2");
+  // Equal loads: the smaller id.
+  EXPECT_EQ(store.ClaimSkill("c", "d2", kLongTtl).owner, "");
+  EXPECT_EQ(store.ClaimSkill("c", "d1", kLongTtl).owner, "d1");
+  // Renewal keeps the token.
+  EXPECT_EQ(store.ClaimSkill("a", "d1", kLongTtl).token, 1);
+  const std::vector<Lease> held = store.Heartbeat("d1", kLongTtl);
+  ASSERT_EQ(held.size(), 2u);
+  EXPECT_EQ(held[0].skill, "a");
+  EXPECT_EQ(held[1].skill, "c");
+
+  store.ReleaseLeases("d1");  // a clean stop
+  const Lease taken = store.ClaimSkill("a", "d2", kLongTtl);
+  EXPECT_EQ(taken.owner, "d2");
+  EXPECT_EQ(taken.token, 2);
+  const std::vector<Lease> all = store.ListLeases();
+  ASSERT_EQ(all.size(), 3u);
+  EXPECT_EQ(all[0].owner, "d2");
+  EXPECT_EQ(all[2].owner, "d1");  // c: released, free for whoever claims it
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.ClaimSkill("a", "", 1); }),
+              HasSubstr("ClaimSkill daemon = '': must not be empty"));
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.Heartbeat("d1", 0); }),
+              HasSubstr("Heartbeat ttl_ms = 0: must be >= 1"));
+}
+
+// An owner that stops renewing loses the skill once its lease expires, and from then on its
+// fenced writes fail with LeaseLost and write nothing, even though it never heard of the loss.
+TEST_P(StoreBackendTest, AnOwnerWhoseLeaseWasTakenCannotWrite) {
+  Store old_owner = OpenStore();
+  old_owner.FenceWrites("d1");
+  EXPECT_THAT(ThrownMessage<LeaseLost>([&] {
+                old_owner.InsertBatch("s", {"r", 1, 1}, "x");
+              }),
+              HasSubstr("no longer holds skill 's' (the skill has no lease)"));
+  const Lease lease = old_owner.ClaimSkill("s", "d1", 1);  // expires at once
+  ASSERT_EQ(lease.owner, "d1");
+  UntilClockPasses(lease.expires_at_ms);
+  EXPECT_THAT(ThrownMessage<LeaseLost>([&] {
+                old_owner.InsertBatch("s", {"r", 1, 1}, "x");
+              }),
+              HasSubstr("the lease expired"));
+  EXPECT_EQ(old_owner.Heartbeat("d1", kLongTtl).size(), 1u) << "nobody took it: renewed";
+  EXPECT_EQ(old_owner.InsertBatch("s", {"r", 1, 1}, "x").outcome, InsertOutcome::kInserted);
+
+  Store new_owner = OpenStore();
+  new_owner.FenceWrites("d2");
+  old_owner.ClaimSkill("s", "d1", 1);
+  UntilClockPasses(NowForTest() + 1);
+  // d1 was last seen over 1 ms ago: with a 1 ms time to live it is not live, its lease expired.
+  const Lease taken = new_owner.ClaimSkill("s", "d2", 1);
+  ASSERT_EQ(taken.owner, "d2");
+  EXPECT_EQ(taken.token, 2);
+  new_owner.Heartbeat("d2", kLongTtl);
+  try {
+    old_owner.InsertBatch("s", {"r", 1, 2}, "stale");
+    ADD_FAILURE() << "the old owner wrote after losing its lease";
+  } catch (const LeaseLost& e) {
+    EXPECT_EQ(e.skill(), "s");
+    EXPECT_TRUE(e.transient());
+    EXPECT_THAT(e.what(), HasSubstr("daemon \"d2\" holds it (token 2)"));
+  }
+  EXPECT_THROW(old_owner.AddModelVersion("s", OkVersion(std::nullopt, "m")), LeaseLost);
+  EXPECT_THROW(old_owner.DeleteSkill("s"), LeaseLost);
+  EXPECT_TRUE(old_owner.Heartbeat("d1", kLongTtl).empty());
+  EXPECT_EQ(new_owner.PendingBatches("s").size(), 1u) << "nothing of the old owner's was written";
+  EXPECT_EQ(new_owner.AddModelVersion("s", OkVersion(std::nullopt, "m")).info.version, 1);
+  // An unfenced store (one daemon on its own file) writes without leases.
+  Store unfenced = OpenStore();
+  EXPECT_EQ(unfenced.InsertBatch("t", {"r", 1, 1}, "y").outcome, InsertOutcome::kInserted);
 }
 
 // ---- PostgreSQL only -----------------------------------------------------------------------
@@ -800,15 +902,15 @@ TEST_F(PostgresStoreTest, ADatabaseOfAnotherApplicationOrSchemaIsRefused) {
 
   const std::string uri = NewDatabase();
   { Store store = Store::Connect(uri); }
-  server.Sql("UPDATE store_info SET value = '3' WHERE key = 'schema_version'", NameOf(uri));
+  server.Sql("UPDATE store_info SET value = '4' WHERE key = 'schema_version'", NameOf(uri));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Connect(uri); }),
-              HasSubstr("has schema version '3', which this build does not read (it reads 2)"));
+              HasSubstr("has schema version '4', which this build does not read (it reads 3)"));
   server.Sql("UPDATE store_info SET value = 'billing' WHERE key = 'application'", NameOf(uri));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Connect(uri); }),
               HasSubstr("its store_info table has application 'billing', expected 'attractor'"));
   server.Sql(
       "UPDATE store_info SET value = CASE key WHEN 'application' THEN 'attractor' "
-      "ELSE '2' END WHERE key IN ('application', 'schema_version')",
+      "ELSE '3' END WHERE key IN ('application', 'schema_version')",
       NameOf(uri));
   EXPECT_NO_THROW(Store::Connect(uri));
 }

@@ -8,6 +8,7 @@
 /// YAML layout (every key optional; see deploy/attractord.yaml for the annotated defaults):
 ///   data_dir: ./attractor-data       # the store lives here
 ///   store_file: attractor.db         # relative to data_dir unless absolute
+///   store: ""                        # a postgresql:// URI (a store daemons share), or a file
 ///   domain: 0                        # DDS domain id, 0..232
 ///   daemon_id: ""                    # "" = attractord-<host>-<pid>
 ///   log_level: info                  # trace, debug, info, warn, error, critical, off
@@ -70,6 +71,10 @@ struct LearningConfig {
 struct DaemonConfig {
   std::filesystem::path data_dir = "attractor-data";
   std::filesystem::path store_file = "attractor.db";
+  /// Where the store is: "" = the SQLite file store_path(); a postgresql:// or postgres:// URI =
+  /// a PostgreSQL database that several daemons may share (data_dir is then unused); anything
+  /// else = a SQLite file (relative to data_dir unless absolute), as store_file.
+  std::string store;
   int domain = 0;
   std::string daemon_id;  ///< "" = attractord-<host>-<pid> (resolved by Resolve()).
   std::string log_level = "info";
@@ -78,8 +83,13 @@ struct DaemonConfig {
   dds::BatchLimits limits;
   LearningConfig learning;
 
-  /// data_dir / store_file (store_file when absolute).
+  /// The SQLite file: data_dir / store_file (store_file when absolute); `store` when it names
+  /// a file.
   std::filesystem::path store_path() const;
+  /// Whether `store` is a database URI (a shared PostgreSQL store).
+  bool shared_store() const;
+  /// The store as logs and the status name it: the file, or the URI without its password.
+  std::string store_label() const;
   /// Fills defaults that depend on the machine (daemon_id).
   void Resolve();
   /// @throws core::InvalidArgument "<field> = <value>: <rule>" with the YAML field name.

@@ -60,6 +60,20 @@ class StoreError : public core::Error {
   Kind kind_;
 };
 
+/// A write refused by fencing (Store::FenceWrites): the daemon no longer holds the lease of the
+/// skill it wrote for (it expired and another daemon took the skill, or was taken with a newer
+/// token). Nothing was written. Transient, so that callers never turn it into a failed batch:
+/// the skill's new owner does the work.
+class LeaseLost : public StoreError {
+ public:
+  LeaseLost(const std::string& what, std::string skill)
+      : StoreError(what, Kind::kTransient), skill_(std::move(skill)) {}
+  const std::string& skill() const { return skill_; }
+
+ private:
+  std::string skill_;
+};
+
 /// Whether `e` is a transient store failure (a StoreError of kind kTransient).
 bool IsTransient(const std::exception& e);
 
@@ -208,6 +222,18 @@ struct StoreCounts {
   std::int64_t versions_failed = 0;
 };
 
+/// A daemon's lease on a skill: while it holds it (until expires_at_ms, renewed by its
+/// heartbeats), it alone learns, stores and publishes the skill. The skill "" is the domain's
+/// admin requests that name no skill. token grows by one at every change of owner: the fencing
+/// token that every write of the owner is checked against, and the DDS ownership strength of its
+/// model writer.
+struct Lease {
+  std::string skill;
+  std::string owner;  ///< The daemon id; empty when ClaimSkill left the skill to another.
+  std::int64_t token = 0;
+  std::int64_t expires_at_ms = 0;
+};
+
 struct StoreOptions {
   /// How long a write waits for a lock held by another connection before StoreError [ms].
   /// Must be >= 0.
@@ -225,7 +251,7 @@ class Store {
  public:
   /// The schema version this build writes (SQLite's PRAGMA user_version). Older stores are
   /// migrated on Open, newer ones are rejected.
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 3;
 
   /// Opens the store at `path`, creating the file and its parent folders when absent, and
   /// migrating the schema to kSchemaVersion.
@@ -356,6 +382,38 @@ class Store {
 
   /// Deletes the skill with all its batches, versions and learner states, in one transaction.
   DeleteOutcome DeleteSkill(std::string_view skill);
+
+  // ---- Leases: skills divided between the daemons that share a store ----------------------
+  // Times are the daemons' clocks (Unix ms): hosts that share a store keep their clocks in step
+  // (NTP) to well within a lease's time to live.
+
+  /// Records `daemon` as alive now and extends every lease it holds to now + ttl_ms; returns
+  /// them (a lease that another daemon took meanwhile is not among them). Remembers their
+  /// tokens for fencing.
+  /// @throws core::InvalidArgument for an empty daemon or ttl_ms < 1.
+  std::vector<Lease> Heartbeat(std::string_view daemon, std::int64_t ttl_ms);
+
+  /// Gives `skill` to `daemon` for ttl_ms when it holds it already (renewed), or when the skill
+  /// has no live owner and no live daemon (one whose heartbeat is younger than ttl_ms) holds
+  /// fewer live leases (ties go to the smaller id): the least loaded daemon takes a new or
+  /// orphaned skill. Returns the lease as it stands after the call: owner == daemon when held,
+  /// another daemon's id when that one holds it, empty when it was left to a less loaded daemon.
+  /// @throws core::InvalidArgument for an empty daemon or ttl_ms < 1.
+  Lease ClaimSkill(std::string_view skill, std::string_view daemon, std::int64_t ttl_ms);
+
+  /// Ends every lease of `daemon` at once (a clean stop: the others take its skills at their
+  /// next look, not after the time to live) and forgets the daemon.
+  void ReleaseLeases(std::string_view daemon);
+
+  /// Every lease, by skill.
+  std::vector<Lease> ListLeases() const;
+
+  /// From now on every write of a skill's data through this Store (batches, versions, marking,
+  /// the active alias, deletion) checks, in its own transaction, that `daemon` holds the skill's
+  /// live lease with the token it last got from ClaimSkill or Heartbeat; if not, nothing is
+  /// written and LeaseLost is thrown. A daemon paused past its lease cannot write after another
+  /// took the skill.
+  void FenceWrites(std::string daemon);
 
   // ---- Status ----------------------------------------------------------------------------
 
