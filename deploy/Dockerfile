@@ -41,9 +41,10 @@ RUN cmake -S /src -B /tmp/build -G Ninja -DCMAKE_BUILD_TYPE=${BUILD_TYPE} \
  && rm -rf /tmp/build
 
 # An unprivileged user owns the data folder; a named volume mounted on /data starts with this
-# ownership.
+# ownership. /pgdata is the compose file's PostgreSQL cluster (the server package's user).
 RUN useradd --system --create-home --home-dir /home/attractor attractor \
- && mkdir -p /data /outbox /security && chown attractor:attractor /data /outbox /security
+ && mkdir -p /data /outbox /security && chown attractor:attractor /data /outbox /security \
+ && mkdir -p -m 0700 /pgdata && chown postgres:postgres /pgdata
 USER attractor
 WORKDIR /home/attractor
 

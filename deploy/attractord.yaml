@@ -4,11 +4,15 @@
 
 data_dir: attractor-data      # the store lives here (created if missing)
 store_file: attractor.db      # SQLite (WAL) file, relative to data_dir unless absolute
+store: ""                     # "" = that file; postgresql://user@host:port/db = a PostgreSQL
+                              # store that several daemons share (they divide the skills)
 domain: 0                     # DDS domain id, 0..232; DDS itself is configured by CYCLONEDDS_URI
 daemon_id: ""                 # id on the status topic; "" = attractord-<host>-<pid>
 log_level: info               # trace, debug, info, warn, error, critical, off
 status_period_s: 1.0          # the latched status is rewritten at least this often [s]
 admin_reply_cache: 256        # replies kept to answer re-sent admin requests
+lease_s: 5.0                  # shared store: a daemon's skills go to the others this long after
+                              # its last heartbeat (sent every lease_s / 4) [s]
 
 limits:                       # ingest: larger batches are rejected before they are read
   max_dim: 32                 # state dimension M

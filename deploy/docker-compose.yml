@@ -1,5 +1,7 @@
-# Attractor on one host with docker compose: the daemon, a simulated robot that streams a LASA
-# motion to it, a controller that follows the learned model, and the CLI (profile "ctl").
+# Attractor with docker compose: two daemons sharing a PostgreSQL store (they divide the skills,
+# and either takes the other's over when it dies), a simulated robot that streams a LASA motion,
+# a controller that follows the learned model, and the CLI (profile "ctl"). The quickstart
+# (deploy/quickstart.sh) runs one daemon on its embedded SQLite store instead.
 #
 #   docker-compose -f deploy/docker-compose.yml build
 #   docker-compose -f deploy/docker-compose.yml up            # attractord, robot, controller
@@ -7,13 +9,13 @@
 #   docker-compose -f deploy/docker-compose.yml run --rm ctl watch angle --count 3
 #   docker-compose -f deploy/docker-compose.yml run --rm -v "$PWD:/files" ctl \
 #       export angle --out /files/angle.pb
-#   docker-compose -f deploy/docker-compose.yml down          # keeps the data volume
+#   docker-compose -f deploy/docker-compose.yml down          # keeps the store's volume
 #
 # Secured by default (DDS Security: authenticated, encrypted, access-controlled): the one-shot
 # `identities` service makes an identity per service on first run, with
 # deploy/security/make-identities.sh, into the attractor-security volume (mounted at /security in
 # every container, so the paths in each identity's cyclonedds.xml hold everywhere):
-#   attractord (daemon), compose-robot (robot of ATTRACTOR_SKILL),
+#   attractord-a and attractord-b (daemons), compose-robot (robot of ATTRACTOR_SKILL),
 #   compose-controller (controller of ATTRACTOR_SKILL), operator (the ctl service).
 # Every process uses the host's network (network_mode: host) and loopback only (multicast off,
 # unicast peer 127.0.0.1), as deploy/cyclonedds-loopback.xml: the containers meet each other in
@@ -29,6 +31,9 @@
 #   ATTRACTOR_CSV       the robot's and controller's CSV under that folder (default lasa/Angle.csv)
 #   ATTRACTOR_SKILL     skill name                          (default angle)
 #   ATTRACTOR_BATCHES   the robot's batches of demo ids     (default "0,1,2;3,4;5,6")
+#   ATTRACTOR_PG_PORT   the store's PostgreSQL port on 127.0.0.1 (default 5433)
+#   ATTRACTOR_PG_PASSWORD  its password (default attractor; set your own), given to the daemons
+#                       as PGPASSWORD, never on a command line
 #
 # Kept to the keys Debian's docker-compose 1.29 knows (no top-level name/include, no develop).
 
@@ -49,29 +54,89 @@ services:
     command:
       - >-
         test -f /security/operator/cyclonedds.xml ||
-        make-identities.sh /security --daemon attractord
+        make-identities.sh /security --daemon attractord-a --daemon attractord-b
         --robot compose-robot:${ATTRACTOR_SKILL:-angle}
         --controller compose-controller:${ATTRACTOR_SKILL:-angle} --operator operator
     volumes:
       - attractor-security:/security
     restart: "no"
 
+  # The shared store: Debian's PostgreSQL server from the same image, its cluster in the
+  # attractor-pg volume, listening on 127.0.0.1 only, password (SCRAM) authentication.
+  postgres:
+    <<: *attractor
+    user: postgres
+    entrypoint:
+      - sh
+      - -c
+    command:
+      - >-
+        bin=$$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -n 1);
+        if [ ! -f /pgdata/PG_VERSION ]; then
+        printf '%s\n' "$$PGPASSWORD" > /tmp/pwfile &&
+        $$bin/initdb -D /pgdata -U attractor -A scram-sha-256 --pwfile=/tmp/pwfile -E UTF8 &&
+        rm -f /tmp/pwfile || exit 1; fi;
+        exec $$bin/postgres -D /pgdata -c listen_addresses=127.0.0.1
+        -p ${ATTRACTOR_PG_PORT:-5433} -k /tmp
+    environment:
+      PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
+    volumes:
+      - attractor-pg:/pgdata
+    healthcheck:
+      test: ["CMD", "pg_isready", "-q", "-h", "127.0.0.1", "-p", "${ATTRACTOR_PG_PORT:-5433}"]
+      interval: 2s
+      timeout: 5s
+      retries: 60
+    restart: unless-stopped
+    stop_signal: SIGINT
+    stop_grace_period: 30s
+
+  # Two daemons on the shared store: each skill is learned and published by one of them at a
+  # time (leases in the store); when one dies, the other takes its skills within lease_s.
   attractord:
     <<: *attractor
     environment:
-      CYCLONEDDS_URI: file:///security/attractord/cyclonedds.xml
+      CYCLONEDDS_URI: file:///security/attractord-a/cyclonedds.xml
+      PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
     command:
       - attractord
-      - --data-dir
-      - /data
+      - --store
+      - postgresql://attractor@127.0.0.1:${ATTRACTOR_PG_PORT:-5433}/postgres
+      - --daemon-id
+      - attractord-a
       - --domain
       - "${ATTRACTOR_DOMAIN:-0}"
     volumes:
-      - attractor-data:/data
       - attractor-security:/security:ro
     depends_on:
       identities:
         condition: service_completed_successfully
+      postgres:
+        condition: service_healthy
+    restart: unless-stopped
+    stop_signal: SIGTERM
+    stop_grace_period: 30s
+
+  attractord-b:
+    <<: *attractor
+    environment:
+      CYCLONEDDS_URI: file:///security/attractord-b/cyclonedds.xml
+      PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
+    command:
+      - attractord
+      - --store
+      - postgresql://attractor@127.0.0.1:${ATTRACTOR_PG_PORT:-5433}/postgres
+      - --daemon-id
+      - attractord-b
+      - --domain
+      - "${ATTRACTOR_DOMAIN:-0}"
+    volumes:
+      - attractor-security:/security:ro
+    depends_on:
+      identities:
+        condition: service_completed_successfully
+      postgres:
+        condition: service_healthy
     restart: unless-stopped
     stop_signal: SIGTERM
     stop_grace_period: 30s
@@ -144,6 +209,6 @@ services:
       - attractor-security:/security:ro
 
 volumes:
-  attractor-data:
+  attractor-pg:
   robot-outbox:
   attractor-security:

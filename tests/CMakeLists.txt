@@ -43,7 +43,7 @@ function(attractor_add_test name)
 endfunction()
 
 # The test executables whose tests use the PostgreSQL server.
-set(ATTRACTOR_POSTGRES_TESTS store_test daemon_test)
+set(ATTRACTOR_POSTGRES_TESTS store_test fleet_test)
 
 # Every tests/unit/<name>_test.cpp is one test executable.
 file(GLOB ATTRACTOR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cpp)

@@ -122,6 +122,13 @@ Qos AdminRequestReaderQos() { return WithPartition(AdminRequestQos(), "attractor
 Qos ModelQos() {
   Qos qos = ReliableLatched();
   dds_qset_writer_data_lifecycle(qos.get(), false);
+  dds_qset_ownership(qos.get(), DDS_OWNERSHIP_EXCLUSIVE);
+  return qos;
+}
+
+Qos ModelWriterQos(std::string_view skill, std::int32_t strength) {
+  Qos qos = ModelSkillQos(skill);
+  dds_qset_ownership_strength(qos.get(), strength);
   return qos;
 }
 

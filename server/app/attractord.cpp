@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   std::optional<std::string> daemon_id;
   std::optional<std::string> variant;
   std::optional<int> workers;
+  std::optional<double> lease_s;
   bool print_config = false;
   std::string identity;
   app.add_option("--config", config_file, "YAML configuration file (see deploy/attractord.yaml)");
@@ -42,6 +43,9 @@ int main(int argc, char** argv) {
                  "Id on the status topic (default attractord-<host>-<pid>)");
   app.add_option("--variant", variant, "Stability variant of first fits and refits: o1 or o3");
   app.add_option("--workers", workers, "Learning threads");
+  app.add_option("--lease-s", lease_s,
+                 "Shared store: seconds after its last heartbeat that a daemon's skills go to "
+                 "the others (default 5)");
   app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
   app.add_flag("--print-config", print_config,
                "Print the effective configuration (YAML) and exit without starting");
@@ -57,6 +61,7 @@ int main(int argc, char** argv) {
     if (daemon_id) config.daemon_id = *daemon_id;
     if (variant) config.learning.variant = attractor::core::ParseStabilityVariant(*variant);
     if (workers) config.learning.workers = *workers;
+    if (lease_s) config.lease_s = *lease_s;
     config.Resolve();
     config.Validate();
   } catch (const attractor::core::Error& e) {

@@ -110,6 +110,9 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       admin_reply_cache >= 1 && admin_reply_cache <= 100000,
       "admin_reply_cache = " + std::to_string(admin_reply_cache) + ": must be in [1, 100000]");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(lease_s) && lease_s >= 0.5 && lease_s <= 600,
+      "lease_s = " + core::FormatNumber(lease_s) + ": must be in [0.5, 600] seconds");
   try {
     limits.Validate();
   } catch (const core::InvalidArgument& e) {
@@ -181,6 +184,7 @@ std::string DaemonConfig::ToYaml() const {
   out << YAML::Key << "log_level" << YAML::Value << log_level;
   out << YAML::Key << "status_period_s" << YAML::Value << status_period_s;
   out << YAML::Key << "admin_reply_cache" << YAML::Value << admin_reply_cache;
+  out << YAML::Key << "lease_s" << YAML::Value << lease_s;
   out << YAML::Key << "limits" << YAML::Value << YAML::BeginMap;
   out << YAML::Key << "max_dim" << YAML::Value << limits.max_dim;
   out << YAML::Key << "max_trajectories" << YAML::Value << limits.max_trajectories;
@@ -252,8 +256,8 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   if (!root || root.IsNull()) return;  // an empty file: all defaults
   const Reader r(source);
   r.CheckKeys(root, "",
-              {"data_dir", "store_file", "store", "domain", "daemon_id", "log_level", "status_period_s",
-               "admin_reply_cache", "limits", "learning"});
+              {"data_dir", "store_file", "store", "domain", "daemon_id", "log_level",
+               "status_period_s", "admin_reply_cache", "lease_s", "limits", "learning"});
   std::string text;
   if (root["data_dir"]) {
     r.Get(root, "data_dir", "data_dir", text);
@@ -269,6 +273,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   r.Get(root, "log_level", "log_level", config.log_level);
   r.Get(root, "status_period_s", "status_period_s", config.status_period_s);
   r.Get(root, "admin_reply_cache", "admin_reply_cache", config.admin_reply_cache);
+  r.Get(root, "lease_s", "lease_s", config.lease_s);
   if (const YAML::Node limits = root["limits"]) {
     r.CheckKeys(limits, "limits",
                 {"max_dim", "max_trajectories", "max_samples_per_trajectory", "max_total_samples",

@@ -21,6 +21,7 @@
 #include "attractor/dds/waitset.hpp"
 #include "ingest.hpp"
 #include "learning.hpp"
+#include "ownership.hpp"
 #include "publisher.hpp"
 #include "registry.hpp"
 #include "scheduler.hpp"
@@ -42,7 +43,8 @@ DaemonConfig Validated(DaemonConfig c) {
 struct Daemon::Impl {
   explicit Impl(DaemonConfig c)
       : config(Validated(std::move(c))),
-        store(config.shared_store() ? Store::Connect(config.store) : Store::Open(config.store_path())),
+        store(config.shared_store() ? Store::Connect(config.store)
+                                    : Store::Open(config.store_path())),
         participant(static_cast<dds_domainid_t>(config.domain)),
         batch_topic(participant),
         ack_topic(participant),
@@ -58,6 +60,7 @@ struct Daemon::Impl {
         peer_status_reader(participant, status_topic),
         stop_guard(participant),
         registry(signal),
+        ownership(config, store, registry),
         publisher(store, participant, model_topic, registry),
         versions(store, registry, publisher),
         learning(config, store, registry, versions, core::StopToken(cancel)),
@@ -70,11 +73,21 @@ struct Daemon::Impl {
         status(config, store, registry, signal, status_writer),
         admin(config, store, registry, publisher, versions, scheduler, status, signal, reply_writer,
               core::StopToken(cancel)),
-        ingest(config, store, registry, scheduler, publisher, ack_writer) {}
+        ingest(config, store, registry, scheduler, publisher, ack_writer) {
+    publisher.SetOwnership(&ownership);
+    learning.SetOwnership(&ownership);
+    ingest.SetOwnership(&ownership);
+    ownership.SetHooks(Ownership::Hooks{[this](const std::string& skill) { Gained(skill); },
+                                        [this](const std::string& skill) {
+                                          publisher.Forget(skill);
+                                          registry.Forget(skill);
+                                        }});
+  }
 
   void Start();
   void Stop();
   void Resume();
+  void Gained(const std::string& skill);
   void ResumeSkill(const SkillInfo& info, std::size_t& resumed, std::vector<std::string>& queued);
   void CheckPeer(const attractor_msg_DaemonStatus& peer);
   std::string Refusal() const {
@@ -106,6 +119,7 @@ struct Daemon::Impl {
   std::shared_ptr<std::atomic<bool>> cancel = std::make_shared<std::atomic<bool>>(false);
   StatusSignal signal;
   SkillRegistry registry;
+  Ownership ownership;
   Publisher publisher;
   VersionWriter versions;
   Learning learning;
@@ -147,6 +161,7 @@ void Daemon::Wait() {
     if (t.joinable()) t.join();
   }
   d.scheduler.Join();
+  d.ownership.Release();  // nothing is learned any more: the others may take the skills now
   spdlog::info("attractord {} stopped", d.config.daemon_id);
 }
 
@@ -191,8 +206,32 @@ void Daemon::Impl::CheckPeer(const attractor_msg_DaemonStatus& peer) {
   Stop();
 }
 
-// Rebuilds the in-memory view of every skill from the store, republishes, resumes.
+// A skill this daemon took (a shared store): its view from the store, its model republished,
+// its queued batches learned.
+void Daemon::Impl::Gained(const std::string& skill) {
+  std::size_t resumed = 0;
+  std::vector<std::string> queued;
+  try {
+    const std::optional<SkillInfo> info = store.GetSkill(skill);
+    if (!info) return;  // a new skill: its first batch makes it
+    ResumeSkill(*info, resumed, queued);
+  } catch (const std::exception& e) {
+    registry.Quarantine(skill, std::string("its stored state cannot be read: ") + e.what() +
+                                   " (delete the skill, or import a model, to lift it)");
+  }
+  for (const std::string& s : queued) scheduler.Wake(s);
+  if (resumed > 0) spdlog::info("{}: {} queued batch(es) resumed", skill, resumed);
+}
+
+// Rebuilds the in-memory view of every skill from the store, republishes, resumes. With a
+// shared store, only of the skills this daemon takes (Ownership::Look).
 void Daemon::Impl::Resume() {
+  if (ownership.shared()) {
+    ownership.Look();
+    spdlog::info("attractord {} serving domain {} on a shared store ({}): {} skill lease(s) held",
+                 config.daemon_id, config.domain, config.store_label(), ownership.held());
+    return;
+  }
   std::size_t resumed = 0;
   std::vector<std::string> queued;
   const std::vector<SkillInfo> skills = store.ListSkills();
@@ -282,13 +321,19 @@ void Daemon::Impl::Start() {
     Serve(
         participant, stop_guard, request_reader, is_stopping,
         [this](const attractor_msg_AdminRequest& request,
-               const std::optional<std::string>& partition) { admin.Handle(request, partition); },
+               const std::optional<std::string>& partition) {
+          // With a shared store, the skill's owner answers (and the holder of "" the requests
+          // naming no skill): every request is answered once.
+          if (!ownership.Serves(std::string(dds::View(request.skill)))) return;
+          admin.Handle(request, partition);
+        },
         [this](const attractor_msg_AdminRequest&, const char* error) {
           registry.NoteError(std::string("admin: ") + error);
         },
         dds_error);
   });
   threads.emplace_back([this, is_stopping] { status.Loop(is_stopping); });
+  threads.emplace_back([this, is_stopping] { ownership.Loop(is_stopping); });
   threads.emplace_back([this, is_stopping, dds_error] {
     Serve(
         participant, stop_guard, peer_status_reader, is_stopping,
@@ -310,6 +355,7 @@ void Daemon::Impl::Stop() {
     spdlog::error("stop: {}", e.what());
   }
   scheduler.Stop();
+  ownership.Wake();
   signal.Notify();
   { std::lock_guard lock(lifecycle_mu); }
   stopped_cv.notify_all();

@@ -87,6 +87,11 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
   // its first one, as they would be one at a time.
   std::map<std::string, SkillFacts> introduced;
   for (const Received<Batch>& received : group) {
+    // Another daemon's skill: it answers (every daemon of a shared store reads every batch).
+    if (ownership_ != nullptr &&
+        !ownership_->Serves(std::string(dds::View(received.data->skill)))) {
+      continue;
+    }
     if (!Permitted(received)) continue;
     const Batch* msg = received.data;
     const auto t0 = SteadyClock::now();
@@ -134,7 +139,31 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
   const auto t1 = SteadyClock::now();
   std::vector<InsertBatchResult> results;
   try {
-    results = store_.InsertBatches(rows);
+    for (;;) {
+      try {
+        results = store_.InsertBatches(rows);
+        break;
+      } catch (const LeaseLost& e) {
+        // The skill went to another daemon since this one took the batch: that one stores and
+        // answers it (its robot re-sends until answered). The rest of the group is stored.
+        spdlog::warn("{}", e.what());
+        if (ownership_ != nullptr) ownership_->NoteLost(e.skill());
+        std::vector<NewBatch> kept_rows;
+        std::vector<Candidate> kept;
+        for (std::size_t i = 0; i < rows.size(); ++i) {
+          if (rows[i].skill == e.skill()) {
+            registry_.TakeIngest(candidates[i].skill, candidates[i].label);
+            continue;
+          }
+          kept_rows.push_back(std::move(rows[i]));
+          kept.push_back(std::move(candidates[i]));
+        }
+        if (kept.size() == candidates.size()) throw;  // not one of this group's skills
+        rows = std::move(kept_rows);
+        candidates = std::move(kept);
+        if (candidates.empty()) return;
+      }
+    }
   } catch (const StoreError& e) {
     // Valid, but not stored: the robots hear why and keep the batches to re-send them.
     registry_.SetCondition(std::string("storage: cannot store batches: ") + e.what());

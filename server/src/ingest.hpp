@@ -12,6 +12,7 @@
 #include "attractor/dds/entity.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
+#include "ownership.hpp"
 #include "publisher.hpp"
 #include "registry.hpp"
 #include "scheduler.hpp"
@@ -37,6 +38,10 @@ class Ingest {
   /// (dds::BatchPartition; with DDS Security, what its permissions grant): a batch from any
   /// other writer is refused, counted and logged, and answered to the robot that sent it.
   void HandleGroup(std::span<const Received<attractor_msg_DemonstrationBatch>> group);
+  /// With a shared store: a batch of a skill another daemon holds is left to it (not answered),
+  /// and a group whose commit is fenced off for a skill (LeaseLost) is stored without that
+  /// skill's batches, which are not answered either. Set before use.
+  void SetOwnership(Ownership* ownership) { ownership_ = ownership; }
 
  private:
   /// `robot`: the robot the ack names (the batch's own unless the batch was refused).
@@ -52,6 +57,7 @@ class Ingest {
   Scheduler& scheduler_;
   Publisher& publisher_;
   dds::Writer<attractor_msg_BatchAck>& acks_;
+  Ownership* ownership_ = nullptr;
 };
 
 }  // namespace attractor::server

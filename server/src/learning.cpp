@@ -40,6 +40,11 @@ class LearningFlag {
 
 LearnProgress Learning::StoreTrouble(const std::string& skill, const std::string& what,
                                      const std::exception& e) {
+  if (dynamic_cast<const LeaseLost*>(&e) != nullptr) {
+    // Another daemon holds the skill now: it learns these batches.
+    if (ownership_ != nullptr) ownership_->NoteLost(skill);
+    return LearnProgress::kDone;
+  }
   registry_.SetCondition("storage: learning " + skill + ": " + what + ": " + e.what() +
                          " (its batches stay queued; retried with backoff)");
   return LearnProgress::kRetryLater;
@@ -51,6 +56,7 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
   for (;;) {
     if (cancel_.cancelled()) return LearnProgress::kDone;
     if (!registry_.QuarantineOf(skill).empty()) return LearnProgress::kDone;
+    if (ownership_ != nullptr && !ownership_->Owns(skill)) return LearnProgress::kDone;
     std::vector<BatchRecord> group;
     try {
       if (!store_.GetSkill(skill)) return LearnProgress::kDone;  // deleted

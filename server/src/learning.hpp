@@ -13,6 +13,7 @@
 #include "attractor/core/stop.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
+#include "ownership.hpp"
 #include "registry.hpp"
 #include "scheduler.hpp"
 #include "versions.hpp"
@@ -33,7 +34,10 @@ class Learning {
 
   /// Learns the queued batches of `skill` until none is left or the daemon stops
   /// (LearnProgress::kDone), or until the store fails (kRetryLater: nothing was marked failed).
+  /// With a shared store, a skill this daemon does not hold is not learned, and a write fenced
+  /// off (LeaseLost) hands the skill over (Ownership::NoteLost). Set before use.
   LearnProgress LearnQueued(const std::string& skill);
+  void SetOwnership(Ownership* ownership) { ownership_ = ownership; }
 
  private:
   /// Learns `group` (oldest first) into one version; false when it could not be learned (no
@@ -48,6 +52,7 @@ class Learning {
   SkillRegistry& registry_;
   VersionWriter& versions_;
   core::StopToken cancel_;
+  Ownership* ownership_ = nullptr;
 };
 
 }  // namespace attractor::server

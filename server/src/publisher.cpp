@@ -14,7 +14,9 @@ namespace attractor::server {
 const dds::Writer<attractor_msg_Model>& Publisher::WriterOf(const std::string& skill) {
   auto it = writers_.find(skill);
   if (it == writers_.end()) {
-    it = writers_.try_emplace(skill, participant_, topic_, dds::ModelSkillQos(skill)).first;
+    const std::int32_t strength = ownership_ != nullptr ? ownership_->Strength(skill) : 0;
+    it = writers_.try_emplace(skill, participant_, topic_, dds::ModelWriterQos(skill, strength))
+             .first;
     unwritten_[skill] = true;
   }
   return it->second;
@@ -22,11 +24,20 @@ const dds::Writer<attractor_msg_Model>& Publisher::WriterOf(const std::string& s
 
 void Publisher::Prepare(const std::string& skill) {
   std::lock_guard lock(mu_);
+  if (ownership_ != nullptr && !ownership_->Owns(skill)) return;
   WriterOf(skill);
+}
+
+void Publisher::Forget(const std::string& skill) {
+  std::lock_guard lock(mu_);
+  writers_.erase(skill);
+  unwritten_.erase(skill);
+  published_.erase(skill);
 }
 
 void Publisher::PublishActive(const std::string& skill, bool force) {
   std::unique_lock lock(mu_);
+  if (ownership_ != nullptr && !ownership_->Owns(skill)) return;  // another daemon's
   const std::optional<SkillInfo> info = store_.GetSkill(skill);
   const auto last = published_.find(skill);
   if (!info || !info->active_version) {

@@ -12,6 +12,7 @@
 
 #include "attractor/dds/entity.hpp"
 #include "attractor/server/store.hpp"
+#include "ownership.hpp"
 #include "registry.hpp"
 
 namespace attractor::server {
@@ -38,6 +39,13 @@ class Publisher {
   /// versions were written would receive just the newest (KEEP_LAST 1). Ingest calls it for
   /// every accepted batch (a map lookup when the writer exists).
   void Prepare(const std::string& skill);
+  /// With a shared store: only skills this daemon holds are published, each by a writer whose
+  /// DDS ownership strength is its lease token (the model topic's ownership is EXCLUSIVE, so
+  /// readers follow the newest owner even while an old one still writes). Set before use.
+  void SetOwnership(const Ownership* ownership) { ownership_ = ownership; }
+  /// The skill went to another daemon: its writer is deleted (not disposed, so readers keep the
+  /// model until the new owner's arrives).
+  void Forget(const std::string& skill);
 
  private:
   const dds::Writer<attractor_msg_Model>& WriterOf(const std::string& skill);
@@ -46,6 +54,7 @@ class Publisher {
   const dds::Participant& participant_;
   const dds::Topic<attractor_msg_Model>& topic_;
   SkillRegistry& registry_;
+  const Ownership* ownership_ = nullptr;
   std::mutex mu_;
   std::map<std::string, dds::Writer<attractor_msg_Model>> writers_;  // per skill
   std::map<std::string, std::int64_t> published_;

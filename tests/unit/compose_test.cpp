@@ -80,7 +80,8 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   const ShellResult services = Shell(std::string(kUnsetSettings) + "docker-compose -f " +
                                      ComposeFile() + " config --services");
   ASSERT_EQ(services.exit_code, 0) << services.output;
-  EXPECT_EQ(services.output, "identities\nattractord\nrobot\ncontroller\nctl\n");
+  EXPECT_EQ(services.output,
+            "identities\npostgres\nattractord\nattractord-b\nrobot\ncontroller\nctl\n");
 
   const ShellResult r =
       Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() + " config");
@@ -92,19 +93,27 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
        at = c.find("network_mode: host", at + 1)) {
     ++host;
   }
-  EXPECT_EQ(host, 5u) << c;
+  EXPECT_EQ(host, 7u) << c;
   // Secured: each service runs as its own identity, made once by the identities service into
   // a volume mounted at the same path everywhere.
-  for (const char* name : {"attractord", "compose-robot", "compose-controller", "operator"}) {
+  for (const char* name :
+       {"attractord-a", "attractord-b", "compose-robot", "compose-controller", "operator"}) {
     EXPECT_THAT(
         c, HasSubstr(std::string("CYCLONEDDS_URI: file:///security/") + name + "/cyclonedds.xml"));
   }
   EXPECT_THAT(c, HasSubstr("make-identities.sh /security --daemon\n"));
   EXPECT_THAT(c, HasSubstr("attractor-security:/security:ro"));
   EXPECT_THAT(c, HasSubstr("condition: service_completed_successfully"));
-  // The daemon keeps its store on a volume.
-  EXPECT_THAT(c, HasSubstr("- attractord\n    - --data-dir\n    - /data\n"));
-  EXPECT_THAT(c, HasSubstr("attractor-data:/data:rw"));
+  // Two daemons share a PostgreSQL store, whose cluster is on a volume; the password reaches
+  // them in the environment, never on a command line.
+  EXPECT_THAT(c, HasSubstr("- attractord\n    - --store\n    - "
+                           "postgresql://attractor@127.0.0.1:5433/postgres\n    - --daemon-id\n"
+                           "    - attractord-a\n"));
+  EXPECT_THAT(c, HasSubstr("    - attractord-b\n"));
+  EXPECT_THAT(c, HasSubstr("attractor-pg:/pgdata:rw"));
+  EXPECT_THAT(c, HasSubstr("condition: service_healthy"));
+  EXPECT_THAT(c, HasSubstr("PGPASSWORD: attractor\n"));
+  EXPECT_THAT(c, Not(HasSubstr("attractor:attractor@")));
   // The robot streams a LASA CSV from the shared datasets, mounted read-only.
   EXPECT_THAT(c, HasSubstr("- attractor_robot\n"));
   EXPECT_THAT(c, HasSubstr("- /datasets/lasa/Angle.csv\n"));

@@ -141,6 +141,10 @@ Qos BatchWriterQos(std::string_view robot, std::string_view skill);
 Qos BatchReaderQos();
 /// The daemon's model writer for SKILL; a controller's model reader for SKILL.
 Qos ModelSkillQos(std::string_view skill);
+/// ModelSkillQos(skill) with the writer's ownership strength: the model topic's ownership is
+/// EXCLUSIVE, so of several daemons writing a skill (an old owner that has not noticed its lease
+/// expired, and the new owner), readers take the samples of the strongest: the newest lease's.
+Qos ModelWriterQos(std::string_view skill, std::int32_t strength);
 /// Participant NAME's admin request writer: `writes` for any verb, else read-only verbs.
 Qos AdminRequestWriterQos(bool writes, std::string_view name);
 /// The daemon's admin request reader: every operator and viewer.

@@ -14,6 +14,8 @@
 ///   log_level: info                  # trace, debug, info, warn, error, critical, off
 ///   status_period_s: 1.0             # status topic refresh
 ///   admin_reply_cache: 256           # replies kept to answer re-sent admin requests
+///   lease_s: 5.0                     # shared store: a skill's owner is replaced this long
+///                                    # after its last heartbeat
 ///   limits: {max_dim, max_trajectories, max_samples_per_trajectory, max_total_samples,
 ///            min_samples}
 ///   learning: {variant: o1|o3, seed, subsample, tau, stability_margin (absent = relative),
@@ -80,6 +82,10 @@ struct DaemonConfig {
   std::string log_level = "info";
   double status_period_s = 1.0;
   int admin_reply_cache = 256;
+  /// With a shared store: how long a daemon's lease on a skill lasts without renewal [s]. A
+  /// daemon that dies or is cut off loses its skills this long after its last heartbeat (sent
+  /// every lease_s / 4), and the others take them. In [0.5, 600].
+  double lease_s = 5.0;
   dds::BatchLimits limits;
   LearningConfig learning;
 

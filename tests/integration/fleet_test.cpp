@@ -1,0 +1,219 @@
+// Several attractord sharing one PostgreSQL store (a real server: tests/support/
+// postgres_server.hpp), over loopback DDS: skills divided between them by leases, every batch
+// and request answered once, and a killed owner's skills taken over with nothing acknowledged
+// lost and versions gap-free.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <map>
+#include <random>
+#include <regex>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "attractor/server/store.hpp"
+#include "daemon_peer.hpp"
+#include "postgres_server.hpp"
+
+namespace attractor::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+// How many lines of `log` match `pattern`.
+std::size_t CountMatches(const std::string& log, const std::string& pattern) {
+  const std::regex re(pattern);
+  return static_cast<std::size_t>(
+      std::distance(std::sregex_iterator(log.begin(), log.end(), re), std::sregex_iterator()));
+}
+
+class FleetTest : public ::testing::Test {
+ protected:
+  static constexpr double kLeaseS = 2.0;
+
+  void SetUp() override {
+    PostgresServer& server = PostgresServer::Get();
+    if (!server.available()) {
+      if (PostgresServer::required()) FAIL() << server.why();
+      GTEST_SKIP() << server.why();
+    }
+    uri_ = server.NewDatabase(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    UseLoopbackConfig();
+    domain_ = UniqueTestDomain();
+    peer_ = std::make_unique<Peer>(domain_);
+  }
+  void TearDown() override {
+    for (auto& d : daemons_) {
+      if (HasFailure()) {
+        std::fprintf(stderr, "---- %s log ----\n%s\n", d->current_id().c_str(), d->Log().c_str());
+      }
+      d->Terminate();
+    }
+    for (const std::string& dir : dirs_) std::filesystem::remove_all(dir);
+    if (!uri_.empty()) PostgresServer::Get().DropDatabases();
+  }
+
+  // Starts a daemon on the shared store (its folder holds only its log).
+  DaemonProcess& StartDaemon(const std::string& name) {
+    dirs_.push_back(MakeTempDir("fleet-" + name));
+    daemons_.push_back(std::make_unique<DaemonProcess>(
+        dirs_.back(), domain_, name + "-" + std::to_string(getpid()),
+        std::vector<std::string>{"--store", uri_, "--lease-s", std::to_string(kLeaseS),
+                                 "--log-level", "info"}));
+    DaemonProcess& d = *daemons_.back();
+    d.Start();
+    EXPECT_TRUE(peer_->WaitForDaemon(d.current_id())) << d.Log();
+    return d;
+  }
+
+  AckInfo SubmitOk(const std::string& skill, const core::Demonstrations& demos, std::uint64_t seq,
+                   std::uint64_t epoch = 7) {
+    auto msg = WireBatch(skill, demos, seq, "robot-1", epoch);
+    const auto ack = peer_->Submit(msg.get(), 90s);
+    EXPECT_TRUE(ack.has_value()) << "no ack for batch " << skill << "/" << seq;
+    if (!ack) return {};
+    EXPECT_TRUE(ack->status == attractor_msg_BATCH_STATUS_ACCEPTED ||
+                ack->status == attractor_msg_BATCH_STATUS_DUPLICATE)
+        << ack->reason;
+    return *ack;
+  }
+
+  // The store as the daemons see it (a connection of the test's own).
+  server::Store Store() const { return server::Store::Connect(uri_); }
+  std::map<std::string, std::string> Owners() const {
+    std::map<std::string, std::string> owners;
+    for (const server::Lease& l : Store().ListLeases()) owners[l.skill] = l.owner;
+    return owners;
+  }
+  std::string AllLogs() const {
+    std::string all;
+    for (const auto& d : daemons_) all += d->Log();
+    return all;
+  }
+
+  std::string uri_;
+  dds_domainid_t domain_ = 0;
+  std::unique_ptr<Peer> peer_;
+  std::vector<std::string> dirs_;
+  std::vector<std::unique_ptr<DaemonProcess>> daemons_;
+};
+
+// Two daemons: new skills go to the least loaded, so four skills split two and two; each batch
+// is stored and answered by one daemon, each admin request answered by one.
+TEST_F(FleetTest, SkillsAreDividedAndEveryBatchAndRequestIsAnsweredOnce) {
+  DaemonProcess& a = StartDaemon("a");
+  DaemonProcess& b = StartDaemon("b");
+  const std::vector<std::string> skills = {"reach", "wipe", "pour", "stack"};
+  for (std::size_t i = 0; i < skills.size(); ++i) {
+    SubmitOk(skills[i], MakeMotion(2, static_cast<unsigned>(i + 1)), 1);
+  }
+  const std::map<std::string, std::string> owners = Owners();
+  std::map<std::string, int> load;
+  for (const std::string& s : skills) {
+    ASSERT_EQ(owners.count(s), 1u) << s;
+    ++load[owners.at(s)];
+  }
+  ASSERT_EQ(load.size(), 2u) << "both daemons hold skills";
+  EXPECT_EQ(load[a.current_id()] + load[b.current_id()], 4);
+  EXPECT_LE(std::abs(load[a.current_id()] - load[b.current_id()]), 2) << "the '' lease counts";
+  ASSERT_EQ(owners.count(""), 1u) << "one daemon answers the requests naming no skill";
+
+  // Requests: each answered, and by the skill's owner alone.
+  for (const std::string& s : skills) {
+    const auto reply = peer_->Admin(attractor_msg_ADMIN_VERB_LIST_VERSIONS, s);
+    ASSERT_TRUE(reply.has_value()) << s;
+    EXPECT_EQ(reply->status, attractor_msg_ADMIN_STATUS_OK) << reply->message;
+  }
+  const auto status = peer_->Admin(attractor_msg_ADMIN_VERB_STATUS);
+  ASSERT_TRUE(status.has_value());
+  // Every version learned, by its owner: wait for them through the store.
+  server::Store store = Store();
+  for (const std::string& s : skills) {
+    auto models = peer_->NewModelReader();
+    ASSERT_TRUE(WaitForModel(peer_->participant(), *models, s, 1).has_value()) << s;
+  }
+  // The audit, from the daemons' own logs and the store: 4 batches accepted once in all, each by
+  // its skill's owner; 4 + 1 requests handled once in all.
+  const std::string logs = AllLogs();
+  EXPECT_EQ(CountMatches(logs, R"(batch [a-z]+ robot-1/7/1 accepted as stored batch)"), 4u);
+  for (const std::string& s : skills) {
+    DaemonProcess& owner = owners.at(s) == a.current_id() ? a : b;
+    EXPECT_EQ(CountMatches(owner.Log(), "batch " + s + " robot-1/7/1 accepted"), 1u) << s;
+    EXPECT_EQ(CountMatches(logs, "admin LIST_VERSIONS[^\\n]*skill \"" + s + "\""), 1u) << s;
+    EXPECT_EQ(store.ListVersions(s).size(), 1u) << s;
+  }
+  EXPECT_EQ(CountMatches(logs, "admin STATUS "), 1u);
+  EXPECT_EQ(store.Counts().batches_learned, 4);
+}
+
+// Kill -9 of a skill's owner while its robot streams batches: the other daemon takes the skill
+// within the lease time plus a heartbeat, republishes its active version, and goes on; after
+// each of several seeded rounds every acknowledged batch is stored once and learned, and the
+// versions are gap-free and increasing. The takeover times are printed.
+TEST_F(FleetTest, AKilledOwnersSkillsAreTakenOverWithNothingAcknowledgedLost) {
+  StartDaemon("a");
+  StartDaemon("b");
+  std::mt19937 rng(20261217);
+  std::uint64_t seq = 0;
+  std::vector<double> takeover_s;
+  for (int round = 0; round < 3; ++round) {
+    SCOPED_TRACE("round " + std::to_string(round));
+    const int before = std::uniform_int_distribution<int>(1, 2)(rng);
+    for (int i = 0; i < before; ++i) {
+      ++seq;
+      SubmitOk("reach", MakeMotion(2, static_cast<unsigned>(100 + seq)), seq);
+    }
+    const std::map<std::string, std::string> owners = Owners();
+    ASSERT_EQ(owners.count("reach"), 1u);
+    auto victim = std::find_if(daemons_.begin(), daemons_.end(), [&](const auto& d) {
+      return d->current_id() == owners.at("reach");
+    });
+    ASSERT_NE(victim, daemons_.end()) << owners.at("reach");
+    auto models = peer_->NewModelReader();
+    const auto killed_at = Clock::now();
+    (*victim)->Kill9();
+    // The next batch is answered once the survivor holds the skill (Submit re-sends each 1 s).
+    ++seq;
+    SubmitOk("reach", MakeMotion(2, static_cast<unsigned>(100 + seq)), seq);
+    takeover_s.push_back(std::chrono::duration<double>(Clock::now() - killed_at).count());
+    EXPECT_LT(takeover_s.back(), kLeaseS + 8.0) << "takeover took too long";
+    // The survivor republished the active version (controllers keep a model meanwhile).
+    const std::int64_t active = Store().ActiveVersion("reach").value_or(0);
+    if (active > 0) {
+      EXPECT_TRUE(WaitForModel(peer_->participant(), *models, "reach",
+                               static_cast<std::uint64_t>(active), 60s)
+                      .has_value());
+    }
+    (*victim)->Start();  // back as a standby
+    ASSERT_TRUE(peer_->WaitForDaemon((*victim)->current_id())) << (*victim)->Log();
+  }
+  // Everything acknowledged is stored once and, in the end, learned.
+  const auto deadline = Clock::now() + 180s;
+  auto models = peer_->NewModelReader();
+  while (Clock::now() < deadline && Store().Counts("reach").batches_queued > 0) {
+    dds::WaitForData(peer_->participant(), *models, 1s);
+    models->Take(64);
+  }
+  server::Store store = Store();
+  const std::vector<server::BatchRecord> batches = store.ListBatches("reach");
+  ASSERT_EQ(batches.size(), seq);
+  std::set<std::int64_t> sequences;
+  for (const server::BatchRecord& b : batches) {
+    sequences.insert(b.key.sequence);
+    EXPECT_EQ(b.status, server::BatchStatus::kLearned) << b.key.sequence << ": " << b.error;
+  }
+  EXPECT_EQ(sequences.size(), seq);
+  const std::vector<server::ModelVersionInfo> versions = store.ListVersions("reach");
+  for (std::size_t i = 0; i < versions.size(); ++i) {
+    EXPECT_EQ(versions[i].version, static_cast<std::int64_t>(i) + 1) << "gap-free";
+  }
+  std::string figures;
+  for (const double t : takeover_s) figures += std::to_string(t) + " ";
+  std::printf("takeover times [s] (lease %.1f s): %s\n", kLeaseS, figures.c_str());
+}
+
+}  // namespace
+}  // namespace attractor::testing
