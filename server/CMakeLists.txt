@@ -26,12 +26,14 @@ attractor_set_warnings(attractord)
 get_filename_component(ATTRACTOR_BENCH_DATASETS "${PROJECT_SOURCE_DIR}/../shared/datasets" ABSOLUTE)
 add_executable(daemon_bench bench/daemon_bench.cpp)
 target_include_directories(daemon_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
-target_link_libraries(daemon_bench PRIVATE attractor::core attractor::dds CLI11::CLI11
+target_link_libraries(daemon_bench PRIVATE attractor::server attractor::core attractor::dds CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_compile_definitions(daemon_bench PRIVATE
   ATTRACTORD_PATH="$<TARGET_FILE:attractord>"
   ATTRACTOR_DEFAULT_DATASETS="${ATTRACTOR_BENCH_DATASETS}"
   ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml"
-  ATTRACTOR_MAKE_IDENTITIES="${PROJECT_SOURCE_DIR}/deploy/security/make-identities.sh")
+  ATTRACTOR_MAKE_IDENTITIES="${PROJECT_SOURCE_DIR}/deploy/security/make-identities.sh"
+  ATTRACTOR_POSTGRES_SERVER_SCRIPT="${PROJECT_SOURCE_DIR}/tests/support/postgres_server.sh")
 add_dependencies(daemon_bench attractord)
 attractor_set_warnings(daemon_bench)
+

@@ -19,6 +19,9 @@
 //    for the cost of authentication, access control and encryption.
 //  - compactness: --compact-batches one-demo batches of --compact-data (its demos in turn) into
 //    one skill, then a refit (O1) on all of them: K after every version and the refit's K.
+//  - --fleet: instead of the above, daemons sharing a PostgreSQL store (bench/fleet.hpp):
+//    learning throughput over --skills new skills with each count of --daemons (1,2,3), and the
+//    takeover time distribution over --takeovers kill -9 rounds.
 // Data: a LASA motion from ATTRACTOR_DATASETS (default ../shared/datasets) or --data.
 #include <CLI/CLI.hpp>
 #include <algorithm>
@@ -30,6 +33,7 @@
 #include <thread>
 
 #include "daemon_peer.hpp"
+#include "fleet.hpp"
 
 namespace {
 
@@ -101,7 +105,27 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--secure", secure, "Run secured (DDS Security), as a deployment does");
   app.add_flag("--json", as_json, "Print one JSON object");
+  bench::FleetOptions fleet_options;
+  bool fleet_run = false;
+  app.add_flag("--fleet", fleet_run,
+               "Daemons sharing a PostgreSQL store: throughput per daemon count, takeover times");
+  app.add_option("--skills", fleet_options.skills, "--fleet: new skills of the throughput run")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  app.add_option("--daemons", fleet_options.daemons, "--fleet: daemon counts, e.g. 1,2,3")
+      ->capture_default_str();
+  app.add_option("--takeovers", fleet_options.takeovers, "--fleet: kill -9 rounds (0 = skip)")
+      ->check(CLI::Range(0, 1000))
+      ->capture_default_str();
+  app.add_option("--lease-s", fleet_options.lease_s, "--fleet: the daemons' lease_s")
+      ->check(CLI::Range(0.5, 600.0))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (fleet_run) {
+    fleet_options.data = data;
+    fleet_options.json = as_json;
+    return bench::RunFleet(fleet_options);
+  }
 
   if (!std::filesystem::exists(data)) {
     std::fprintf(stderr, "daemon_bench: SKIPPED: dataset %s not found (set ATTRACTOR_DATASETS)\n",
