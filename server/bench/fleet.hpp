@@ -2,9 +2,10 @@
 // daemon_bench --fleet: several attractord sharing one PostgreSQL store, over loopback DDS, with
 // a real server started in a temporary folder (tests/support/postgres_server.sh).
 //  - learning throughput: for each daemon count in --daemons (default 1,2,3), a fresh database,
-//    that many daemons, and --skills new skills whose first batch (a PC-GMM + O1 fit each) is
-//    written at once: the time until every skill's v1 arrived at a model reader, versions per
-//    second, and how the skills were divided.
+//    that many daemons (one learning worker each, the default), and --skills new skills whose
+//    first batch (3 demonstrations: a PC-GMM + O1 fit each) is written at once: the time until
+//    every skill's v1 arrived at a model reader, versions per second, and how the skills were
+//    divided.
 //  - takeover: two daemons, one skill; --takeovers rounds of kill -9 of its owner: the time from
 //    the kill until the survivor's republished model arrives (the survivor holds the lease and
 //    serves the skill), with --lease-s (default 2); the killed daemon is restarted as a standby.
@@ -111,9 +112,13 @@ inline int RunFleet(const FleetOptions& options) {
     auto models = peer.NewModelReader();
     std::vector<dds::Message<attractor_msg_DemonstrationBatch>> batches;
     for (int s = 0; s < skills; ++s) {
-      const int id = demos.ids()[static_cast<std::size_t>(s) % demos.ids().size()];
-      batches.push_back(WireBatch("skill-" + std::to_string(s), demos.Select(std::vector<int>{id}),
-                                  1, "robot-bench"));
+      // Three demonstrations per first batch (a fit of 3 x 1000 samples), rotating.
+      std::vector<int> pick;
+      for (std::size_t k = 0; k < 3; ++k) {
+        pick.push_back(demos.ids()[(static_cast<std::size_t>(s) + k) % demos.ids().size()]);
+      }
+      batches.push_back(
+          WireBatch("skill-" + std::to_string(s), demos.Select(pick), 1, "robot-bench"));
     }
     const auto t0 = Clock::now();
     for (const auto& b : batches) peer.Write(b.get());

@@ -74,9 +74,8 @@ bool Ownership::Serves(const std::string& skill) {
     return true;
   }
   std::lock_guard lock(mu_);
-  // Held by another: not asked again while its lease lasts. Left to a less loaded daemon: asked
-  // again after a heartbeat period, in case that one does not take it.
-  elsewhere_[skill] = lease.owner.empty() ? NowMs() + ttl_ms_ / 4 : lease.expires_at_ms;
+  // Held by (or just given to) another: not asked again while its lease lasts.
+  elsewhere_[skill] = lease.expires_at_ms;
   return false;
 }
 
@@ -114,6 +113,11 @@ void Ownership::Look() {
       }
     }
     for (const std::string& skill : lost) NoteLost(skill);
+    // Leases another daemon gave this one (it saw the skill first and this one was the least
+    // loaded).
+    for (const Lease& l : held) {
+      if (!Owns(l.skill)) Gain(l.skill, l.token);
+    }
     // Skills without a live owner: every skill in the store, and "" (requests naming none).
     const std::int64_t now = NowMs();
     std::map<std::string, Lease> leases;

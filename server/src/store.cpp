@@ -1205,7 +1205,23 @@ Lease Store::ClaimSkill(std::string_view skill, std::string_view daemon, std::in
         best_load = load;
       }
     }
-    if (best != daemon) return Lease{std::string(skill), "", current ? current->token : 0, 0};
+    if (best != daemon) {
+      // Given to that daemon now, so that whichever daemon looks first decides: the others
+      // (that one included) then find a live lease, whatever order they see the skill in.
+      Lease given{std::string(skill), best, current ? current->token + 1 : 1, now + ttl_ms};
+      Statement u(
+          *d.db,
+          "INSERT INTO skill_leases (skill, owner, token, expires_at) VALUES (?1, ?2, ?3, ?4)"
+          " ON CONFLICT (skill) DO UPDATE SET owner = excluded.owner,"
+          " token = excluded.token, expires_at = excluded.expires_at");
+      u.BindText(1, skill)
+          .BindText(2, best)
+          .BindInt64(3, given.token)
+          .BindInt64(4, given.expires_at_ms);
+      u.Run();
+      txn.Commit();
+      return given;
+    }
   }
   Lease lease{std::string(skill), std::string(daemon),
               current ? current->token + (current->owner == daemon ? 0 : 1) : 1, now + ttl_ms};

@@ -796,11 +796,14 @@ TEST_P(StoreBackendTest, LeasesGoToTheLeastLoadedDaemonAndChangeOwnerWithALarger
   EXPECT_EQ(first.token, 1);
   EXPECT_EQ(store.ClaimSkill("a", "d2", kLongTtl).owner, "d1") << "a live lease is not taken";
   store.Heartbeat("d2", kLongTtl);
-  // d1 holds one skill, d2 none: a new skill is d2's, not d1's.
-  EXPECT_EQ(store.ClaimSkill("b", "d1", kLongTtl).owner, "");
+  // d1 holds one skill, d2 none: a new skill is d2's, even when d1 asks first.
+  const Lease given = store.ClaimSkill("b", "d1", kLongTtl);
+  EXPECT_EQ(given.owner, "d2");
+  EXPECT_EQ(given.token, 1);
   EXPECT_EQ(store.ClaimSkill("b", "d2", kLongTtl).owner, "d2");
+  EXPECT_EQ(store.ClaimSkill("b", "d1", kLongTtl).owner, "d2");
   // Equal loads: the smaller id.
-  EXPECT_EQ(store.ClaimSkill("c", "d2", kLongTtl).owner, "");
+  EXPECT_EQ(store.ClaimSkill("c", "d2", kLongTtl).owner, "d1");
   EXPECT_EQ(store.ClaimSkill("c", "d1", kLongTtl).owner, "d1");
   // Renewal keeps the token.
   EXPECT_EQ(store.ClaimSkill("a", "d1", kLongTtl).token, 1);

@@ -393,11 +393,11 @@ class Store {
   /// @throws core::InvalidArgument for an empty daemon or ttl_ms < 1.
   std::vector<Lease> Heartbeat(std::string_view daemon, std::int64_t ttl_ms);
 
-  /// Gives `skill` to `daemon` for ttl_ms when it holds it already (renewed), or when the skill
-  /// has no live owner and no live daemon (one whose heartbeat is younger than ttl_ms) holds
-  /// fewer live leases (ties go to the smaller id): the least loaded daemon takes a new or
-  /// orphaned skill. Returns the lease as it stands after the call: owner == daemon when held,
-  /// another daemon's id when that one holds it, empty when it was left to a less loaded daemon.
+  /// Renews `skill`'s lease when `daemon` holds it. When the skill has no live owner, gives it
+  /// for ttl_ms to the least loaded live daemon (fewest live leases among those whose heartbeat
+  /// is younger than ttl_ms, `daemon` included; ties go to the smaller id), which may be another
+  /// daemon: whichever daemon asks first decides, the others then find a live lease. Returns
+  /// the lease as it stands after the call (owner == daemon when this daemon holds it).
   /// @throws core::InvalidArgument for an empty daemon or ttl_ms < 1.
   Lease ClaimSkill(std::string_view skill, std::string_view daemon, std::int64_t ttl_ms);
 
