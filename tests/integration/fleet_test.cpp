@@ -11,6 +11,7 @@
 #include <random>
 #include <regex>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -156,6 +157,7 @@ TEST_F(FleetTest, SkillsAreDividedAndEveryBatchAndRequestIsAnsweredOnce) {
 TEST_F(FleetTest, AKilledOwnersSkillsAreTakenOverWithNothingAcknowledgedLost) {
   StartDaemon("a");
   StartDaemon("b");
+  auto history = peer_->NewModelHistoryReader();  // a controller's view of the whole test
   std::mt19937 rng(20261217);
   std::uint64_t seq = 0;
   std::vector<double> takeover_s;
@@ -210,9 +212,47 @@ TEST_F(FleetTest, AKilledOwnersSkillsAreTakenOverWithNothingAcknowledgedLost) {
   for (std::size_t i = 0; i < versions.size(); ++i) {
     EXPECT_EQ(versions[i].version, static_cast<std::int64_t>(i) + 1) << "gap-free";
   }
+  // The controller's view: versions of the skill never went backwards across the takeovers
+  // (EXCLUSIVE ownership, the newest lease the strongest writer).
+  std::vector<std::uint64_t> seen;
+  for (auto batch = history->Take(256); !batch.empty(); batch = history->Take(256)) {
+    for (const auto& m : batch) {
+      if (m.valid_data() && dds::View(m.data().skill) == "reach") seen.push_back(m.data().version);
+    }
+  }
+  ASSERT_FALSE(seen.empty());
+  EXPECT_TRUE(std::is_sorted(seen.begin(), seen.end())) << ::testing::PrintToString(seen);
+  EXPECT_EQ(seen.back(), versions.back().version);
   std::string figures;
   for (const double t : takeover_s) figures += std::to_string(t) + " ";
   std::printf("takeover times [s] (lease %.1f s): %s\n", kLeaseS, figures.c_str());
+}
+
+// attractorctl --json submit, with two daemons on the domain, prints exactly one
+// acknowledgement line: for a new skill (given to one of them) and for its next batch.
+TEST_F(FleetTest, SubmitPrintsOneAcknowledgementWhicheverDaemonAnswers) {
+  StartDaemon("a");
+  StartDaemon("b");
+  const std::string csv = dirs_.front() + "/three.csv";
+  WriteCsv(MakeMotion(3, 5), csv);
+  for (int id = 1; id <= 2; ++id) {
+    SCOPED_TRACE("batch " + std::to_string(id));
+    const auto [code, output] = RunProgram(
+        ATTRACTORCTL_PATH,
+        {"--json", "--domain", std::to_string(domain_), "--timeout", "90", "submit", "pick", csv,
+         "--demos", id == 1 ? "0,1" : "2", "--robot", "op-1", "--batch-id", std::to_string(id)},
+        dirs_.front() + "/ctl.log");
+    EXPECT_EQ(code, 0) << output;
+    std::vector<nlohmann::json> acks;
+    std::istringstream lines(output);
+    for (std::string line; std::getline(lines, line);) {
+      if (!line.empty() && line.front() == '{') acks.push_back(nlohmann::json::parse(line));
+    }
+    ASSERT_EQ(acks.size(), 1u) << output;
+    EXPECT_EQ(acks[0].value("status", ""), "accepted") << output;
+    EXPECT_EQ(acks[0].value("sequence", 0), id);
+  }
+  EXPECT_EQ(CountMatches(AllLogs(), R"(batch pick op-1/\d+/\d+ accepted as stored batch)"), 2u);
 }
 
 }  // namespace

@@ -344,6 +344,13 @@ class Peer {
   std::unique_ptr<dds::Reader<attractor_msg_DaemonStatus>> NewStatusReader() {
     return std::make_unique<dds::Reader<attractor_msg_DaemonStatus>>(participant_, status_topic_);
   }
+  /// A model reader of every skill that keeps every sample it receives (KEEP_ALL), in arrival
+  /// order: what a controller saw, version after version.
+  std::unique_ptr<dds::Reader<attractor_msg_Model>> NewModelHistoryReader() {
+    return std::make_unique<dds::Reader<attractor_msg_Model>>(
+        participant_, model_topic_,
+        dds::WithPartition(dds::ModelKeepAllQos(), std::string(dds::kModelPartitionPrefix) + "*"));
+  }
   /// A new model subscriber of every skill (an operator's view), with the model QoS
   /// (TRANSIENT_LOCAL).
   std::unique_ptr<dds::Reader<attractor_msg_Model>> NewModelReader() {
