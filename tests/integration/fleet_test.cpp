@@ -228,6 +228,59 @@ TEST_F(FleetTest, AKilledOwnersSkillsAreTakenOverWithNothingAcknowledgedLost) {
   std::printf("takeover times [s] (lease %.1f s): %s\n", kLeaseS, figures.c_str());
 }
 
+// An owner paused (SIGSTOP) past its lease loses the skill to the other daemon, which serves
+// on; woken up (SIGCONT), the old owner finds its lease gone at its next heartbeat and drops the
+// skill: later batches are answered once, by the new owner, and versions stay gap-free.
+TEST_F(FleetTest, APausedOwnerLosesItsSkillsAndDropsThemWhenItWakes) {
+  StartDaemon("a");
+  StartDaemon("b");
+  auto history = peer_->NewModelHistoryReader();
+  SubmitOk("reach", MakeMotion(2, 11), 1);
+  const std::string first_owner = Owners().at("reach");
+  auto paused = std::find_if(daemons_.begin(), daemons_.end(),
+                             [&](const auto& d) { return d->current_id() == first_owner; });
+  ASSERT_NE(paused, daemons_.end());
+  (*paused)->process().Signal(SIGSTOP);
+  SubmitOk("reach", MakeMotion(2, 12), 2);  // answered once the other holds the lease
+  const std::string second_owner = Owners().at("reach");
+  EXPECT_NE(second_owner, first_owner);
+  (*paused)->process().Signal(SIGCONT);
+  // Its next heartbeat (lease_s / 4) tells it; the status it then publishes comes after.
+  const auto deadline = Clock::now() + 60s;
+  while (Clock::now() < deadline &&
+         (*paused)->Log().find("skill reach: lost to another daemon") == std::string::npos) {
+    ASSERT_TRUE(peer_->WaitForDaemon((*paused)->current_id(), 5s));
+  }
+  EXPECT_THAT((*paused)->Log(), HasSubstr("skill reach: lost to another daemon"));
+  SubmitOk("reach", MakeMotion(2, 13), 3);
+  const std::string logs = AllLogs();
+  for (int seq = 1; seq <= 3; ++seq) {
+    EXPECT_EQ(CountMatches(logs, "batch reach robot-1/7/" + std::to_string(seq) + " accepted"), 1u)
+        << seq;
+  }
+  // Learned to the end by the new owner: versions 1..N, and what a controller saw never went
+  // backwards.
+  server::Store store = Store();
+  const auto until = Clock::now() + 120s;
+  auto models = peer_->NewModelReader();
+  while (Clock::now() < until && store.Counts("reach").batches_queued > 0) {
+    dds::WaitForData(peer_->participant(), *models, 1s);
+    models->Take(64);
+  }
+  const std::vector<server::ModelVersionInfo> versions = store.ListVersions("reach");
+  ASSERT_FALSE(versions.empty());
+  for (std::size_t i = 0; i < versions.size(); ++i) {
+    EXPECT_EQ(versions[i].version, static_cast<std::int64_t>(i) + 1);
+  }
+  std::vector<std::uint64_t> seen;
+  for (auto batch = history->Take(256); !batch.empty(); batch = history->Take(256)) {
+    for (const auto& m : batch) {
+      if (m.valid_data() && dds::View(m.data().skill) == "reach") seen.push_back(m.data().version);
+    }
+  }
+  EXPECT_TRUE(std::is_sorted(seen.begin(), seen.end())) << ::testing::PrintToString(seen);
+}
+
 // attractorctl --json submit, with two daemons on the domain, prints exactly one
 // acknowledgement line: for a new skill (given to one of them) and for its next batch.
 TEST_F(FleetTest, SubmitPrintsOneAcknowledgementWhicheverDaemonAnswers) {
