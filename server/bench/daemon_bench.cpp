@@ -109,8 +109,9 @@ int main(int argc, char** argv) {
   bool fleet_run = false;
   app.add_flag("--fleet", fleet_run,
                "Daemons sharing a PostgreSQL store: throughput per daemon count, takeover times");
-  app.add_option("--skills", fleet_options.skills, "--fleet: new skills of the throughput run")
-      ->check(CLI::Range(1, 1000))
+  app.add_option("--skills", fleet_options.skills,
+                 "--fleet: new skills of the throughput run (the bench keeps 16 batch writers)")
+      ->check(CLI::Range(1, 16))
       ->capture_default_str();
   app.add_option("--daemons", fleet_options.daemons, "--fleet: daemon counts, e.g. 1,2,3")
       ->capture_default_str();

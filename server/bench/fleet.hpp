@@ -109,6 +109,7 @@ inline int RunFleet(const FleetOptions& options) {
         return 1;
       }
     }
+    peer.SetBatchReaders(static_cast<std::uint32_t>(n));  // every daemon reads every batch
     auto models = peer.NewModelReader();
     std::vector<dds::Message<attractor_msg_DemonstrationBatch>> batches;
     for (int s = 0; s < skills; ++s) {
@@ -169,6 +170,7 @@ inline int RunFleet(const FleetOptions& options) {
       DaemonProcess& d = fleet.Add(domain, name, lease_s);
       if (!peer.WaitForDaemon(d.current_id())) return 1;
     }
+    peer.SetBatchReaders(2);
     auto first = WireBatch("take", demos.Select(std::vector<int>{demos.ids()[0]}), 1, "robot-t");
     auto models = peer.NewModelReader();
     if (!peer.Submit(first.get(), std::chrono::seconds(120)) ||

@@ -247,6 +247,10 @@ class Peer {
     return BatchWriterIn(dds::BatchPartition(dds::View(batch.robot), dds::View(batch.skill)));
   }
 
+  /// How many daemons' batch readers a new batch writer waits for (default 1): with several
+  /// daemons, a batch written before one of them matched would not reach it.
+  void SetBatchReaders(std::uint32_t n) { batch_readers_ = n; }
+
   /// A batch writer in any partition (e.g. another robot's, to test the daemon's refusal).
   const dds::Writer<attractor_msg_DemonstrationBatch>& BatchWriterIn(const std::string& partition) {
     for (auto it = batch_writers_.begin(); it != batch_writers_.end(); ++it) {
@@ -260,7 +264,7 @@ class Peer {
         std::piecewise_construct, std::forward_as_tuple(partition),
         std::forward_as_tuple(participant_, batch_topic_,
                               dds::WithPartition(dds::BatchQos(), partition)));
-    dds::WaitForReaders(batch_writers_.front().second, 1, std::chrono::seconds(30));
+    dds::WaitForReaders(batch_writers_.front().second, batch_readers_, std::chrono::seconds(30));
     return batch_writers_.front().second;
   }
 
@@ -337,6 +341,7 @@ class Peer {
   dds::Reader<attractor_msg_AdminReply> reply_reader_;
   dds::Reader<attractor_msg_DaemonStatus> status_reader_;
   std::string requester_ = "test-" + std::to_string(getpid());
+  std::uint32_t batch_readers_ = 1;
   std::uint64_t request_id_ = 0;
 
  public:
