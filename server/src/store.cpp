@@ -1138,6 +1138,18 @@ void MarkAlive(const Connection& db, std::string_view daemon, std::int64_t now) 
   s.BindText(1, daemon).BindInt64(2, now).Run();
 }
 
+void WriteLease(const Connection& db, const Lease& lease) {
+  Statement s(db,
+              "INSERT INTO skill_leases (skill, owner, token, expires_at) VALUES (?1, ?2, ?3, ?4)"
+              " ON CONFLICT (skill) DO UPDATE SET owner = excluded.owner,"
+              " token = excluded.token, expires_at = excluded.expires_at");
+  s.BindText(1, lease.skill)
+      .BindText(2, lease.owner)
+      .BindInt64(3, lease.token)
+      .BindInt64(4, lease.expires_at_ms)
+      .Run();
+}
+
 Lease ReadLease(const Statement& s) {
   return Lease{s.ColumnText(0), s.ColumnText(1), s.ColumnInt64(2), s.ColumnInt64(3)};
 }
@@ -1208,34 +1220,16 @@ Lease Store::ClaimSkill(std::string_view skill, std::string_view daemon, std::in
     if (best != daemon) {
       // Given to that daemon now, so that whichever daemon looks first decides: the others
       // (that one included) then find a live lease, whatever order they see the skill in.
-      Lease given{std::string(skill), best, current ? current->token + 1 : 1, now + ttl_ms};
-      Statement u(
-          *d.db,
-          "INSERT INTO skill_leases (skill, owner, token, expires_at) VALUES (?1, ?2, ?3, ?4)"
-          " ON CONFLICT (skill) DO UPDATE SET owner = excluded.owner,"
-          " token = excluded.token, expires_at = excluded.expires_at");
-      u.BindText(1, skill)
-          .BindText(2, best)
-          .BindInt64(3, given.token)
-          .BindInt64(4, given.expires_at_ms);
-      u.Run();
+      const Lease given{std::string(skill), best, current ? current->token + 1 : 1, now + ttl_ms};
+      WriteLease(*d.db, given);
       txn.Commit();
       return given;
     }
   }
-  Lease lease{std::string(skill), std::string(daemon),
-              current ? current->token + (current->owner == daemon ? 0 : 1) : 1, now + ttl_ms};
-  {
-    Statement s(*d.db,
-                "INSERT INTO skill_leases (skill, owner, token, expires_at) VALUES (?1, ?2, ?3, ?4)"
-                " ON CONFLICT (skill) DO UPDATE SET owner = excluded.owner,"
-                " token = excluded.token, expires_at = excluded.expires_at");
-    s.BindText(1, skill)
-        .BindText(2, daemon)
-        .BindInt64(3, lease.token)
-        .BindInt64(4, lease.expires_at_ms);
-    s.Run();
-  }
+  const Lease lease{std::string(skill), std::string(daemon),
+                    current ? current->token + (current->owner == daemon ? 0 : 1) : 1,
+                    now + ttl_ms};
+  WriteLease(*d.db, lease);
   txn.Commit();
   if (d.fence_owner == daemon) d.tokens[lease.skill] = lease.token;
   return lease;
