@@ -82,6 +82,21 @@ class FleetTest : public ::testing::Test {
     return *ack;
   }
 
+  // Whether a model of `skill` with a version >= `version` arrives at `reader` within 60 s.
+  bool WaitForModelAtLeast(const dds::Reader<attractor_msg_Model>& reader, const std::string& skill,
+                           std::uint64_t version) {
+    const auto deadline = Clock::now() + 60s;
+    while (Clock::now() < deadline) {
+      dds::WaitForData(peer_->participant(), reader, deadline - Clock::now());
+      for (const auto& m : reader.Take(64)) {
+        if (m.valid_data() && dds::View(m.data().skill) == skill && m.data().version >= version) {
+          return true;
+        }
+      }
+    }
+    return false;
+  }
+
   // The store as the daemons see it (a connection of the test's own).
   server::Store Store() const { return server::Store::Connect(uri_); }
   std::map<std::string, std::string> Owners() const {
@@ -182,12 +197,11 @@ TEST_F(FleetTest, AKilledOwnersSkillsAreTakenOverWithNothingAcknowledgedLost) {
     SubmitOk("reach", MakeMotion(2, static_cast<unsigned>(100 + seq)), seq);
     takeover_s.push_back(std::chrono::duration<double>(Clock::now() - killed_at).count());
     EXPECT_LT(takeover_s.back(), kLeaseS + 8.0) << "takeover took too long";
-    // The survivor republished the active version (controllers keep a model meanwhile).
+    // The survivor republished the active version, or already a newer one (a reader keeps
+    // the newest sample of a skill: KEEP_LAST 1).
     const std::int64_t active = Store().ActiveVersion("reach").value_or(0);
     if (active > 0) {
-      EXPECT_TRUE(WaitForModel(peer_->participant(), *models, "reach",
-                               static_cast<std::uint64_t>(active), 60s)
-                      .has_value());
+      EXPECT_TRUE(WaitForModelAtLeast(*models, "reach", static_cast<std::uint64_t>(active)));
     }
     (*victim)->Start();  // back as a standby
     ASSERT_TRUE(peer_->WaitForDaemon((*victim)->current_id())) << (*victim)->Log();
@@ -253,11 +267,6 @@ TEST_F(FleetTest, APausedOwnerLosesItsSkillsAndDropsThemWhenItWakes) {
   }
   EXPECT_THAT((*paused)->Log(), HasSubstr("skill reach: lost to another daemon"));
   SubmitOk("reach", MakeMotion(2, 13), 3);
-  const std::string logs = AllLogs();
-  for (int seq = 1; seq <= 3; ++seq) {
-    EXPECT_EQ(CountMatches(logs, "batch reach robot-1/7/" + std::to_string(seq) + " accepted"), 1u)
-        << seq;
-  }
   // Learned to the end by the new owner: versions 1..N, and what a controller saw never went
   // backwards.
   server::Store store = Store();
@@ -279,6 +288,14 @@ TEST_F(FleetTest, APausedOwnerLosesItsSkillsAndDropsThemWhenItWakes) {
     }
   }
   EXPECT_TRUE(std::is_sorted(seen.begin(), seen.end())) << ::testing::PrintToString(seen);
+  // Each batch accepted once, in all (a daemon logs an acceptance just after its ack: read the
+  // logs once the versions are learned). The woken owner's attempt is fenced off.
+  const std::string logs = AllLogs();
+  for (int seq = 1; seq <= 3; ++seq) {
+    EXPECT_EQ(CountMatches(logs, "batch reach robot-1/7/" + std::to_string(seq) + " accepted"), 1u)
+        << seq;
+  }
+  EXPECT_EQ(store.ListBatches("reach").size(), 3u);
 }
 
 // attractorctl --json submit, with two daemons on the domain, prints exactly one
@@ -305,6 +322,10 @@ TEST_F(FleetTest, SubmitPrintsOneAcknowledgementWhicheverDaemonAnswers) {
     EXPECT_EQ(acks[0].value("status", ""), "accepted") << output;
     EXPECT_EQ(acks[0].value("sequence", 0), id);
   }
+  // A daemon logs an acceptance just after its ack, and learns the batch after that: once v2
+  // is out, both acceptances are in the logs.
+  auto models = peer_->NewModelReader();
+  ASSERT_TRUE(WaitForModelAtLeast(*models, "pick", 2));
   EXPECT_EQ(CountMatches(AllLogs(), R"(batch pick op-1/\d+/\d+ accepted as stored batch)"), 2u);
 }
 
