@@ -38,6 +38,22 @@ StatusService::StatusService(const DaemonConfig& config, Store& store, SkillRegi
       started_at_ms_(dds::UnixMillisNow()),
       started_steady_(SteadyClock::now()) {}
 
+json StatusService::Leases() const {
+  json leases = json::array();
+  if (!config_.shared_store()) return leases;
+  try {
+    for (const Lease& l : store_.ListLeases()) {
+      leases.push_back({{"skill", l.skill},
+                        {"daemon", l.owner},
+                        {"token", l.token},
+                        {"expires_at", FormatTime(l.expires_at_ms)}});
+    }
+  } catch (const std::exception& e) {
+    leases.push_back({{"error", e.what()}});
+  }
+  return leases;
+}
+
 json StatusService::Json() const {
   return registry_.View([&](const RegistryData& d) {
     const std::vector<SkillInfo> infos = store_.ListSkills();
@@ -92,6 +108,8 @@ json StatusService::Json() const {
                 {"last_refusal", d.last_refusal},
                 {"security_profile", security_profile_},
                 {"store_id", store_id_},
+                {"store", config_.store_label()},
+                {"leases", Leases()},
                 {"last_error", d.last_error},
                 {"condition", d.condition},
                 {"condition_since",

@@ -25,7 +25,8 @@ class StatusService {
   StatusService(const DaemonConfig& config, Store& store, SkillRegistry& registry,
                 StatusSignal& signal, dds::Writer<attractor_msg_DaemonStatus>& writer);
 
-  /// The STATUS reply's document.
+  /// The STATUS reply's document. With a shared store it lists the skills' leases ("leases":
+  /// skill, daemon, token, expires_at; the skill "" is the requests naming no skill).
   nlohmann::json Json() const;
   /// Writes the status topic once.
   void Write();
@@ -37,6 +38,8 @@ class StatusService {
   const std::string& store_id() const { return store_id_; }
 
  private:
+  nlohmann::json Leases() const;
+
   const DaemonConfig& config_;
   Store& store_;
   SkillRegistry& registry_;

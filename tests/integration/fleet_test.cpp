@@ -145,6 +145,12 @@ TEST_F(FleetTest, SkillsAreDividedAndEveryBatchAndRequestIsAnsweredOnce) {
   }
   const auto status = peer_->Admin(attractor_msg_ADMIN_VERB_STATUS);
   ASSERT_TRUE(status.has_value());
+  // The status shows the division (the store's leases) and the store, without its password.
+  ASSERT_EQ(status->payload["leases"].size(), 5u) << status->payload.dump();
+  for (const auto& l : status->payload["leases"]) {
+    EXPECT_EQ(l["daemon"], owners.at(l["skill"].get<std::string>())) << l.dump();
+  }
+  EXPECT_THAT(status->payload["store"].get<std::string>(), HasSubstr("postgresql://attractor@/"));
   // Every version learned, by its owner: wait for them through the store.
   server::Store store = Store();
   for (const std::string& s : skills) {
