@@ -1220,15 +1220,14 @@ Lease Store::ClaimSkill(std::string_view skill, std::string_view daemon, std::in
     if (best != daemon) {
       // Given to that daemon now, so that whichever daemon looks first decides: the others
       // (that one included) then find a live lease, whatever order they see the skill in.
-      const Lease given{std::string(skill), best, current ? current->token + 1 : 1, now + ttl_ms};
+      Lease given{std::string(skill), best, current ? current->token + 1 : 1, now + ttl_ms};
       WriteLease(*d.db, given);
       txn.Commit();
       return given;
     }
   }
-  const Lease lease{std::string(skill), std::string(daemon),
-                    current ? current->token + (current->owner == daemon ? 0 : 1) : 1,
-                    now + ttl_ms};
+  Lease lease{std::string(skill), std::string(daemon),
+              current ? current->token + (current->owner == daemon ? 0 : 1) : 1, now + ttl_ms};
   WriteLease(*d.db, lease);
   txn.Commit();
   if (d.fence_owner == daemon) d.tokens[lease.skill] = lease.token;
