@@ -88,6 +88,10 @@ struct Daemon::Impl {
   void Stop();
   void Resume();
   void Gained(const std::string& skill);
+  void QuarantineUnreadable(const std::string& skill, const std::exception& e) {
+    registry.Quarantine(skill, std::string("its stored state cannot be read: ") + e.what() +
+                                   " (delete the skill, or import a model, to lift it)");
+  }
   void ResumeSkill(const SkillInfo& info, std::size_t& resumed, std::vector<std::string>& queued);
   void CheckPeer(const attractor_msg_DaemonStatus& peer);
   std::string Refusal() const {
@@ -216,8 +220,7 @@ void Daemon::Impl::Gained(const std::string& skill) {
     if (!info) return;  // a new skill: its first batch makes it
     ResumeSkill(*info, resumed, queued);
   } catch (const std::exception& e) {
-    registry.Quarantine(skill, std::string("its stored state cannot be read: ") + e.what() +
-                                   " (delete the skill, or import a model, to lift it)");
+    QuarantineUnreadable(skill, e);
   }
   for (const std::string& s : queued) scheduler.Wake(s);
   if (resumed > 0) spdlog::info("{}: {} queued batch(es) resumed", skill, resumed);
@@ -240,8 +243,7 @@ void Daemon::Impl::Resume() {
       ResumeSkill(info, resumed, queued);
     } catch (const std::exception& e) {
       // One unreadable skill does not stop the others from being served.
-      registry.Quarantine(info.name, std::string("its stored state cannot be read: ") + e.what() +
-                                         " (delete the skill, or import a model, to lift it)");
+      QuarantineUnreadable(info.name, e);
     }
   }
   for (const std::string& skill : queued) scheduler.Wake(skill);

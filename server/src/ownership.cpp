@@ -9,14 +9,10 @@
 #include <string>
 #include <vector>
 
+#include "attractor/dds/convert.hpp"
+
 namespace attractor::server {
 namespace {
-
-std::int64_t NowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 std::string Shown(const std::string& skill) {
   return skill.empty() ? std::string("the requests naming no skill") : "skill " + skill;
@@ -58,7 +54,8 @@ bool Ownership::Serves(const std::string& skill) {
   {
     std::lock_guard lock(mu_);
     if (owned_.count(skill) != 0) return true;
-    if (const auto it = elsewhere_.find(skill); it != elsewhere_.end() && it->second > NowMs()) {
+    if (const auto it = elsewhere_.find(skill);
+        it != elsewhere_.end() && it->second > dds::UnixMillisNow()) {
       return false;
     }
   }
@@ -119,7 +116,7 @@ void Ownership::Look() {
       if (!Owns(l.skill)) Gain(l.skill, l.token);
     }
     // Skills without a live owner: every skill in the store, and "" (requests naming none).
-    const std::int64_t now = NowMs();
+    const std::int64_t now = dds::UnixMillisNow();
     std::map<std::string, Lease> leases;
     for (Lease& l : store_.ListLeases()) leases.emplace(l.skill, std::move(l));
     std::vector<std::string> candidates{""};
