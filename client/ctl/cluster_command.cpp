@@ -21,7 +21,10 @@ struct ClusterArgs {
 
 int RunCluster(const ClusterArgs& a) {
   const core::ClusteringOptions options = MakeClusteringOptions(a.clustering);
-  const core::Demonstrations demos = LoadDemos(a.data);
+  // The points `fit` clusters: each demonstration moved to end at x* (the mean end point), so
+  // that `cluster` and `fit` give the same mixture from the same data and seed.
+  const core::Demonstrations raw = LoadDemos(a.data);
+  const core::Demonstrations demos = raw.AlignEndpoints(raw.EstimateAttractor());
   const core::PointSet points = core::Flatten(demos);
   const core::ClusterMethod method = options.method;
   const core::ClusterResult r = core::Cluster(points, options);

@@ -474,7 +474,24 @@ struct SubmitArgs {
   std::string batch_id;
 };
 
-// --batch-id: "SEQUENCE" or "ROBOT/EPOCH/SEQUENCE" (the robot may itself contain '/').
+// The epoch of an operator's batch id (--batch-id TEXT, e.g. "b45"): the same text gives the
+// same epoch in every process, so a re-run of submit is the same batch: FNV-1a (64 bits) in 62
+// bits, with bit 62 set to keep it apart from epoch 0 (the numeric ids') and the store's keys
+// signed 64-bit.
+std::uint64_t EpochOfLabel(std::string_view text) {
+  std::uint64_t h = 14695981039346656037ULL;
+  for (const char c : text) {
+    h ^= static_cast<unsigned char>(c);
+    h *= 1099511628211ULL;
+  }
+  return (h >> 2) | (std::uint64_t{1} << 62);
+}
+
+// --batch-id: the operator's id of the batch, stable across processes:
+//  - ROBOT/EPOCH/SEQUENCE: exactly that id (the robot may itself contain '/');
+//  - a number N: epoch 0, sequence N;
+//  - other text (1..64 of [A-Za-z0-9_.:-], e.g. "b45"): epoch EpochOfLabel(text), sequence 1.
+// Without --batch-id, a new batch: epoch = now in ns, sequence 1.
 core::BatchId MakeBatchId(const SubmitArgs& a) {
   const auto now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                           std::chrono::system_clock::now().time_since_epoch())
@@ -489,12 +506,26 @@ core::BatchId MakeBatchId(const SubmitArgs& a) {
   const std::string shown = "--batch-id = \"" + a.batch_id + "\"";
   const std::size_t last = a.batch_id.rfind('/');
   if (last == std::string::npos) {
-    id.sequence = ParseUnsigned(a.batch_id, shown + " (a sequence number)");
+    const bool numeric = a.batch_id.find_first_not_of("0123456789") == std::string::npos;
+    if (numeric) {
+      id.epoch = 0;
+      id.sequence = ParseUnsigned(a.batch_id, shown + " (a sequence number)");
+      return id;
+    }
+    const bool label_ok =
+        a.batch_id.size() <= 64 && a.batch_id.find_first_not_of(
+                                       "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                                       "0123456789_.:-") == std::string::npos;
+    ATTRACTOR_THROW_UNLESS(label_ok, shown +
+                                         ": must be 1..64 characters of A-Z a-z 0-9 _ . : - "
+                                         "(e.g. b45), a number, or ROBOT/EPOCH/SEQUENCE");
+    id.epoch = EpochOfLabel(a.batch_id);
+    id.sequence = 1;
     return id;
   }
   const std::size_t middle = last == 0 ? std::string::npos : a.batch_id.rfind('/', last - 1);
   ATTRACTOR_THROW_UNLESS(middle != std::string::npos && middle > 0,
-                         shown + ": must be SEQUENCE or ROBOT/EPOCH/SEQUENCE");
+                         shown + ": must be TEXT (e.g. b45), a number, or ROBOT/EPOCH/SEQUENCE");
   const std::string robot = a.batch_id.substr(0, middle);
   ATTRACTOR_THROW_UNLESS(
       a.robot.empty() || a.robot == robot,
@@ -525,18 +556,21 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   options.first_sequence = id.sequence;
   client::BatchPublisher publisher(participant, options);
   const client::AckResult r = publisher.Submit(a.skill, demos, g.Timeout(), id);
-  const std::string label = dds::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
+  std::string label = dds::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
+  if (!a.batch_id.empty()) label += " (--batch-id " + a.batch_id + ")";
   if (g.json) {
-    PrintJson({{"skill", a.skill},
-               {"robot", id.robot},
-               {"epoch", id.epoch},
-               {"sequence", id.sequence},
-               {"status", std::string(client::ToString(r.status))},
-               {"reason", r.reason},
-               {"model_version", r.model_version},
-               {"sends", r.sends},
-               {"demos", demos.size()},
-               {"samples", samples}});
+    PrintJson(
+        {{"skill", a.skill},
+         {"batch_id", a.batch_id.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.batch_id)},
+         {"robot", id.robot},
+         {"epoch", id.epoch},
+         {"sequence", id.sequence},
+         {"status", std::string(client::ToString(r.status))},
+         {"reason", r.reason},
+         {"model_version", r.model_version},
+         {"sends", r.sends},
+         {"demos", demos.size()},
+         {"samples", samples}});
   }
   switch (r.status) {
     case client::AckStatus::kAccepted:
@@ -684,8 +718,9 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
     cmd->add_option("--demos", args->demos, "Demos to send, e.g. 0,1 or 0-3 (default: all)");
     cmd->add_option("--robot", args->robot, "Producer id (default: attractorctl-<host>)");
     cmd->add_option("--batch-id", args->batch_id,
-                    "SEQUENCE, or ROBOT/EPOCH/SEQUENCE to re-send a batch idempotently "
-                    "(default: epoch = now in ns, sequence 1)");
+                    "The batch's id, the same in every run, so that a re-run is a duplicate (or "
+                    "refused if the content differs): TEXT such as b45, a number, or "
+                    "ROBOT/EPOCH/SEQUENCE (default: a new batch each run)");
     cmd->callback([exit_code, globals, args] { *exit_code = RunSubmit(*globals, *args); });
   }
   {

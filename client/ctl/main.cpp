@@ -10,6 +10,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/dds/security.hpp"
 #include "commands.hpp"
+#include "common.hpp"
 
 int main(int argc, char** argv) {
   // attractorctl reports outcomes itself; library logs (e.g. the batch publisher's) are off
@@ -51,6 +52,9 @@ int main(int argc, char** argv) {
     return attractor::ctl::kExitFailed;
   } catch (const attractor::dds::CredentialError& e) {
     std::fprintf(stderr, "attractorctl: DDS credentials refused: %s\n", e.what());
+    return attractor::ctl::kExitFailed;
+  } catch (const attractor::ctl::UnstableModel& e) {
+    std::fprintf(stderr, "attractorctl: %s\n", e.what());
     return attractor::ctl::kExitFailed;
   } catch (const attractor::core::Error& e) {
     std::fprintf(stderr, "attractorctl: error: %s\n", e.what());

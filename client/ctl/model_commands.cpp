@@ -24,16 +24,18 @@ nlohmann::json MetricsJson(const core::Metrics& m) {
           {"converged_fraction", m.converged_fraction},
           {"max_final_distance", m.max_final_distance},
           {"n_points", m.n_points},
-          {"n_trajectories", m.n_trajectories}};
+          {"n_trajectories", m.n_trajectories},
+          {"extent", m.extent},
+          {"tolerance", m.tolerance}};
 }
 
 void PrintMetrics(const char* label, const core::Metrics& m) {
   std::printf(
-      "%s: RMSE %.4g, e_dot %.4g, DTWD %.6g, converged %.0f%% (%d of %d), max final "
+      "%s: RMSE %.4g, e_dot %.4g, DTWD %.6g, converged %.0f%% (%d of %d within %.4g), max final "
       "distance %.4g, %d points\n",
       label, m.rmse, m.e_dot, m.dtwd, 100.0 * m.converged_fraction,
       static_cast<int>(std::lround(m.converged_fraction * m.n_trajectories)), m.n_trajectories,
-      m.max_final_distance, m.n_points);
+      m.tolerance, m.max_final_distance, m.n_points);
 }
 
 std::string ShortNumber(double value) {
@@ -53,7 +55,11 @@ struct FitArgs {
   DataArgs data;
   ClusteringArgs clustering;
   std::string variant = "o3";
-  std::optional<double> eps;  // unset: relative to the data's rate (OptimizeOptions)
+  std::optional<double> eps;        // unset: relative to the data's rate (OptimizeOptions)
+  std::optional<double> tolerance;  // unset: 1 % of the data's extent (MetricsOptions)
+  double max_seconds = core::NlpSolverOptions{}.max_seconds;
+  bool best_effort = false;
+  bool quiet = false;
   std::string out;
   std::string skill;
   bool json = false;
@@ -69,15 +75,25 @@ int RunFit(const FitArgs& a) {
   o.optimize.variant = core::ParseStabilityVariant(a.variant);
   o.optimize.stability_margin = a.eps;
   o.subsample = a.data.subsample;
+  o.metrics.tolerance = a.tolerance;
+  o.optimize.solver.max_seconds = a.max_seconds;
+  o.optimize.lyapunov.solver.max_seconds = a.max_seconds;
+  ProgressPrinter progress("attractorctl fit", a.quiet);
+  o.progress = progress.Callback();
   const core::FitResult r = core::FitModel(demos, o);
+  progress.Finish();
   const core::FitSummary& s = r.summary;
   if (s.termination == core::FitTermination::kFailed) {
     std::fprintf(stderr, "attractorctl: fit failed: %s\n", s.message.c_str());
     return kExitFailed;
   }
+  // A result that ran into a cap (the solver's time or iteration limit, EM's largest K) is
+  // stable but not what the method gives: a failure unless --best-effort.
+  const bool capped = core::AnyCap(s.warnings);
   const bool stable = s.termination == core::FitTermination::kStable;
+  const bool written = stable && (!capped || a.best_effort);
   const std::string method(core::ToString(o.clustering.method));
-  if (stable) {
+  if (written) {
     core::ModelFile file = core::ModelFileFromFit(r, o);
     file.metadata.skill = a.skill;
     file.metadata.created_at_unix_ms = NowUnixMs();
@@ -106,8 +122,14 @@ int RunFit(const FitArgs& a) {
                      {"seconds_metrics", s.seconds_metrics},
                      {"seconds_total", s.seconds_total},
                      {"solver_status", s.optimize.solver_status},
+                     {"optimizer_status", s.optimize.solver_status},
+                     {"optimizer_termination", std::string(core::ToString(s.optimize.termination))},
+                     {"max_seconds", a.max_seconds},
+                     {"warnings", WarningsJson(s.warnings)},
+                     {"capped", capped},
+                     {"best_effort", a.best_effort},
                      {"message", s.message},
-                     {"out", stable ? nlohmann::json(a.out) : nlohmann::json(nullptr)}};
+                     {"out", written ? nlohmann::json(a.out) : nlohmann::json(nullptr)}};
     if (s.train) j["train"] = MetricsJson(*s.train);
     std::cout << j.dump() << "\n";
   } else {
@@ -123,12 +145,20 @@ int RunFit(const FitArgs& a) {
         s.optimize.solver_status.c_str(), s.optimize.iterations, s.seconds_optimize,
         s.stability.worst, r.parameters.stability_margin);
     if (s.train) PrintMetrics("train", *s.train);
-    if (stable) {
-      std::printf("model written to %s\n", a.out.c_str());
+    PrintWarnings(s.warnings);
+    if (written) {
+      std::printf("model written to %s%s\n", a.out.c_str(),
+                  capped ? " (best effort: it ran into a cap, see the warnings)" : "");
     }
   }
   if (!stable) {
     std::fprintf(stderr, "attractorctl: model not written: %s\n", s.message.c_str());
+    return kExitFailed;
+  }
+  if (!written) {
+    std::fprintf(stderr,
+                 "attractorctl: model not written: the fit ran into a cap (see the warnings); "
+                 "raise it (e.g. --max-seconds) or keep the result with --best-effort\n");
     return kExitFailed;
   }
   return kExitOk;
@@ -138,29 +168,30 @@ int RunFit(const FitArgs& a) {
 struct EvalArgs {
   std::string model;
   DataArgs data;
+  std::optional<double> tolerance;
   bool json = false;
 };
 
 int RunEval(const EvalArgs& a) {
-  const core::ModelFile file = core::LoadModel(a.model);
+  const core::ModelFile file = LoadUsableModel(a.model);
   const core::LpvDs model(file.params);
   // DTW compares with the demonstrations at the resolution given (--subsample applies).
-  core::Demonstrations demos = LoadDemos(a.data);
-  ATTRACTOR_THROW_UNLESS(demos.dim() == model.dim(),
-                         "--data has dimension " + std::to_string(demos.dim()) +
-                             ", the model has " + std::to_string(model.dim()));
-  demos = demos.AlignEndpoints(file.params.attractor);
+  const core::Demonstrations demos = LoadDemosFor(a.data, file, a.model);
   core::MetricsOptions mo;
   mo.keep_reproductions = false;
+  mo.tolerance = a.tolerance;
   const core::Metrics m = core::ComputeMetrics(model, demos, mo);
+  const std::vector<core::FitWarning> warnings = core::MetricsWarnings(m);
   if (a.json) {
     nlohmann::json j = MetricsJson(m);
+    j["warnings"] = WarningsJson(warnings);
     j["model"] = a.model;
     j["K"] = model.size();
     j["dtw_per_demo"] = m.dtw;
     std::cout << j.dump() << "\n";
   } else {
     PrintMetrics("eval", m);
+    PrintWarnings(warnings);
   }
   return kExitOk;
 }
@@ -210,19 +241,37 @@ nlohmann::json ModelJson(const core::ModelFile& f) {
   if (tm.converged_fraction) train["converged_fraction"] = *tm.converged_fraction;
   if (tm.max_final_distance) train["max_final_distance"] = *tm.max_final_distance;
   if (tm.fit_time_s) train["fit_time_s"] = *tm.fit_time_s;
+  if (tm.extent) train["extent"] = *tm.extent;
+  if (tm.tolerance) train["tolerance"] = *tm.tolerance;
   j["train"] = train;
   j["notes"] = f.metadata.notes;
   return j;
 }
 
+// The one verb that reads an unstable model: it shows what is there, says that it is not
+// stable, and exits kExitFailed so that scripts see it (LoadUsableModel).
 int RunShow(const ShowArgs& a) {
-  core::LoadOptions lo;
-  lo.require_stable = false;  // show what is there, and say whether it is stable
-  const core::ModelFile f = core::LoadModel(a.model, lo);
-  const nlohmann::json j = ModelJson(f);
+  const InspectedModel inspected = LoadForInspection(a.model);
+  const core::ModelFile& f = inspected.file;
+  nlohmann::json j = ModelJson(f);
+  if (inspected.batches_seen) {
+    j["learner_state"] = true;
+    j["batches_seen"] = *inspected.batches_seen;
+  }
+  const int code = j["stable"].get<bool>() ? kExitOk : kExitFailed;
+  if (!j["stable"].get<bool>()) {
+    std::fprintf(stderr,
+                 "attractorctl: show: %s is NOT STABLE: it is refused by every verb that "
+                 "uses a model\n",
+                 a.model.c_str());
+  }
   if (a.json) {
     std::cout << j.dump() << "\n";
-    return kExitOk;
+    return code;
+  }
+  if (inspected.batches_seen) {
+    std::printf("learner state %s: %llu batches seen; its model:\n", a.model.c_str(),
+                static_cast<unsigned long long>(*inspected.batches_seen));
   }
   const core::LpvDsParameters& p = f.params;
   std::printf("model %s: M = %d, K = %d, %s, margin %.3g, %s\n", a.model.c_str(), p.dim(), p.size(),
@@ -241,7 +290,7 @@ int RunShow(const ShowArgs& a) {
   }
   if (!j["train"].empty()) std::printf("train metrics %s\n", j["train"].dump().c_str());
   if (!f.metadata.notes.empty()) std::printf("notes: %s\n", f.metadata.notes.c_str());
-  return kExitOk;
+  return code;
 }
 
 // ---- convert ----
@@ -251,9 +300,7 @@ struct ConvertArgs {
 };
 
 int RunConvert(const ConvertArgs& a) {
-  core::LoadOptions lo;
-  lo.require_stable = false;  // converting does not change what the model is
-  core::SaveModel(core::LoadModel(a.in, lo), a.out);
+  core::SaveModel(LoadUsableModel(a.in), a.out);
   std::printf("%s -> %s\n", a.in.c_str(), a.out.c_str());
   return kExitOk;
 }
@@ -272,6 +319,19 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
                         ShortNumber(core::kDefaultRelativeStabilityMargin) +
                         " x the data's rate rms|v| / rms|x - x*|")
         ->check(CLI::PositiveNumber);
+    cmd->add_option("--tolerance", args->tolerance,
+                    "Reproductions count as converged within this distance of x* [position "
+                    "units]; default: 1 % of the data's extent (the diagonal of its bounding box)")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--max-seconds", args->max_seconds,
+                    "Wall-clock limit of each optimizer solve [s]; reaching it is a failure unless "
+                    "--best-effort")
+        ->check(CLI::PositiveNumber)
+        ->capture_default_str();
+    cmd->add_flag("--best-effort", args->best_effort,
+                  "Keep a stable result that ran into a cap (the time or iteration limit, EM's "
+                  "largest K): exit 0 and write the model, with the warnings");
+    AddQuietOption(cmd, &args->quiet);
     AddClusteringOptions(cmd, &args->clustering, "Random seed of the clustering");
     cmd->add_option("--skill", args->skill, "Skill name stored in the model");
     cmd->add_option("--out", args->out, "Model file: .pb (binary) or .json")->required();
@@ -283,6 +343,10 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
     CLI::App* cmd = app.add_subcommand("eval", "Metrics of a model on demonstrations");
     cmd->add_option("--model", args->model, "Model file (.pb or .json)")->required();
     AddDataOptions(cmd, &args->data);
+    cmd->add_option("--tolerance", args->tolerance,
+                    "Reproductions count as converged within this distance of x* [position "
+                    "units]; default: 1 % of the data's extent (the diagonal of its bounding box)")
+        ->check(CLI::PositiveNumber);
     cmd->add_flag("--json", args->json, "Print one JSON object");
     cmd->callback([args, exit_code] { *exit_code = RunEval(*args); });
   }

@@ -44,18 +44,15 @@ int RunPlot(const PlotArgs& a) {
   ATTRACTOR_THROW_UNLESS(!a.model.empty(),
                          "plot: give --model MODEL.pb (a model) or --clustering FILE.json (a "
                          "clustering from `attractorctl cluster --out`)");
-  core::LoadOptions lo;
-  lo.require_stable = false;  // an unstable model can be looked at; the title says what it is
-  const core::ModelFile file = core::LoadModel(a.model, lo);
+  const core::ModelFile file = LoadUsableModel(a.model);
   const core::LpvDs model(file.params);
   std::optional<core::Demonstrations> demos;
-  if (!a.data.path.empty()) demos = LoadDemos(a.data).AlignEndpoints(file.params.attractor);
+  if (!a.data.path.empty()) demos = LoadDemosFor(a.data, file, a.model);
   core::PlotOptions o;
   o.title = !a.title.empty()               ? a.title
             : !file.metadata.skill.empty() ? file.metadata.skill
                                            : a.model;
   if (file.metadata.variant) o.title += ", " + std::string(core::ToString(*file.metadata.variant));
-  if (!core::CheckStability(file.params).stable) o.subtitle = "NOT STABLE";
   o.sigma = a.sigma;
   o.panel_size = a.size;
   core::PlotModel(model, demos ? &*demos : nullptr, o, a.out);

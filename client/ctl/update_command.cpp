@@ -27,6 +27,8 @@ struct UpdateArgs {
   std::string out;
   std::string state_out;
   bool json = false;
+  bool quiet = false;
+  bool best_effort = false;
 };
 
 std::int64_t NowUnixMs() {
@@ -145,6 +147,7 @@ void PrintSummary(const core::UpdateSummary& s) {
 }
 
 int RunUpdate(const UpdateArgs& a) {
+  RefuseUnstable(LoadForInspection(a.model).file, a.model);  // the rule's message and exit code
   const core::LearnerState state = core::LoadLearner(a.model);
   // Learn at every S-th sample (Update sub-samples after aligning the end points).
   DataArgs full = a.data;
@@ -156,9 +159,18 @@ int RunUpdate(const UpdateArgs& a) {
   o.clustering = MakeClusteringOptions(a.clustering);
   o.reestimate_merged = a.reestimate_merged;
   o.consolidate = !a.no_consolidate;
+  ProgressPrinter progress("attractorctl update", a.quiet);
+  o.progress = progress.Callback();
   const core::UpdateResult r = core::Update(state, demos, o);
+  progress.Finish();
   const core::UpdateSummary& s = r.summary;
-  const bool updated = s.termination == core::UpdateTermination::kUpdated;
+  const std::vector<core::FitWarning> warnings =
+      s.termination == core::UpdateTermination::kUpdated && s.optimized
+          ? core::SolveWarnings(s.optimize, s.cluster, o.clustering)
+          : std::vector<core::FitWarning>{};
+  const bool capped = core::AnyCap(warnings);
+  const bool updated =
+      s.termination == core::UpdateTermination::kUpdated && (!capped || a.best_effort);
   if (updated) {
     core::ModelFile file = r.state.model;
     file.metadata.created_at_unix_ms = NowUnixMs();
@@ -178,6 +190,9 @@ int RunUpdate(const UpdateArgs& a) {
   if (a.json) {
     nlohmann::json j = SummaryJson(s);
     j["seed"] = a.clustering.seed;
+    j["optimizer_status"] = s.optimize.solver_status;
+    j["warnings"] = WarningsJson(warnings);
+    j["capped"] = capped;
     j["tau"] = a.tau;
     j["out"] = updated ? nlohmann::json(a.out) : nlohmann::json(nullptr);
     j["state_out"] =
@@ -185,13 +200,16 @@ int RunUpdate(const UpdateArgs& a) {
     std::cout << j.dump() << "\n";
   } else {
     PrintSummary(s);
+    PrintWarnings(warnings);
     if (updated) {
       std::printf("model written to %s\n", a.out.c_str());
       if (!a.state_out.empty()) std::printf("learner state written to %s\n", a.state_out.c_str());
     }
   }
   if (!updated) {
-    std::fprintf(stderr, "attractorctl: model not written: %s\n", s.message.c_str());
+    std::fprintf(stderr, "attractorctl: model not written: %s\n",
+                 capped ? "the update ran into a cap (see the warnings); --best-effort keeps it"
+                        : s.message.c_str());
     return kExitFailed;
   }
   return kExitOk;
@@ -221,6 +239,9 @@ void RegisterUpdate(CLI::App& app, int* exit_code) {
   cmd->add_option("--state-out", args->state_out,
                   "Also write the learner state (exact statistics and provenance; pass it as "
                   "--model next time)");
+  cmd->add_flag("--best-effort", args->best_effort,
+                "Keep a stable update whose solve ran into a cap (time or iteration limit)");
+  AddQuietOption(cmd, &args->quiet);
   cmd->add_flag("--json", args->json, "Print one JSON object");
   cmd->callback([args, exit_code] { *exit_code = RunUpdate(*args); });
 }

@@ -2,17 +2,19 @@
 // control loop would, and reports whether it reached the attractor.
 //
 //   attractor_controller --skill S [--start x,y,...] [--data FILE.csv [--demo D]] [--rate 500]
-//                        [--duration 60] [--tolerance 0.5] [--min-version V] [--wait S]
+//                        [--duration 60] [--tolerance T] [--min-version V] [--wait S]
 //                        [--domain ID] [--json]
 //
 // Waits up to --wait seconds for a model of version >= --min-version, then integrates
 // x += f(x) dt with dt = 1 / rate in SIMULATED time, as fast as it can (a real robot would pace
 // the loop by its clock). f comes from a ModelEvaluator, so a version published meanwhile is
 // picked up between two steps. Stops when ||x - x*|| < tolerance or after --duration simulated
-// seconds. The start is --start, or the first point of demo D of --data (default: its first
-// demo).
-// Prints the result (with --json: {"skill","version","converged","steps","sim_time_s",
-// "final_distance","start","final","versions_seen"}).
+// seconds. The tolerance is --tolerance (absolute, in the data's units), else the model's own
+// (core::DefaultTolerance: 1 % of the training data's extent), so that data in millimetres and
+// in metres get the same verdict. The start is --start, or the first point of demo D of --data
+// (default: its first demo). Prints the result (with --json:
+// {"skill","version","converged","steps","sim_time_s",
+// "final_distance","tolerance","start","final","versions_seen"}).
 // Exit codes: 0 converged, 3 not converged, 4 no model within --wait, 2 bad input, 1 a DDS
 // failure. Honours CYCLONEDDS_URI; logs go to stderr.
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -25,12 +27,14 @@
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "attractor/client/model_subscriber.hpp"
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/error.hpp"
+#include "attractor/core/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 
@@ -77,7 +81,8 @@ int main(int argc, char** argv) {
   CLI::App app{"attractor_controller: follow a skill's current model and report convergence"};
   std::string skill, start_text, data, log_level = "warn";
   int demo = -1, domain = -1;
-  double rate = 500.0, duration = 60.0, tolerance = 0.5, wait_s = 30.0;
+  double rate = 500.0, duration = 60.0, wait_s = 30.0;
+  std::optional<double> tolerance_arg;
   std::uint64_t min_version = 1;
   bool json = false;
   app.add_option("--skill", skill, "Skill name")->required();
@@ -93,9 +98,10 @@ int main(int argc, char** argv) {
   app.add_option("--duration", duration, "Longest simulated time [s]")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  app.add_option("--tolerance", tolerance, "Converged when ||x - x*|| < tolerance")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
+  app.add_option("--tolerance", tolerance_arg,
+                 "Converged when ||x - x*|| < tolerance [position units]; default: the model's "
+                 "(1 % of its training data's extent)")
+      ->check(CLI::PositiveNumber);
   app.add_option("--min-version", min_version, "Wait for at least this version")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
@@ -171,6 +177,8 @@ int main(int argc, char** argv) {
       return kExitBadInput;
     }
 
+    const double tolerance =
+        tolerance_arg ? *tolerance_arg : attractor::core::DefaultTolerance(model->file);
     // The control loop: no allocation, no lock; a new version is picked up between steps.
     attractor::client::ModelEvaluator evaluator(subscriber);
     const double dt = 1.0 / rate;
@@ -205,15 +213,11 @@ int main(int argc, char** argv) {
 
     const double sim_time = static_cast<double>(steps) * dt;
     if (json) {
-      const nlohmann::json result = {{"skill", skill},
-                                     {"version", evaluator.version()},
-                                     {"converged", converged},
-                                     {"steps", steps},
-                                     {"sim_time_s", sim_time},
-                                     {"final_distance", distance},
-                                     {"start", ToJson(start)},
-                                     {"final", ToJson(x)},
-                                     {"versions_seen", versions_seen}};
+      const nlohmann::json result = {{"skill", skill},         {"version", evaluator.version()},
+                                     {"converged", converged}, {"steps", steps},
+                                     {"sim_time_s", sim_time}, {"final_distance", distance},
+                                     {"tolerance", tolerance}, {"start", ToJson(start)},
+                                     {"final", ToJson(x)},     {"versions_seen", versions_seen}};
       std::printf("%s\n", result.dump().c_str());
     } else {
       std::string seen;

@@ -387,6 +387,7 @@ ClusterResult FitCrpGmm(const PointSet& points, const CrpOptions& options) {
   for (int s = 0; s < options.sweeps; ++s) {
     internal::CheckStop();
     sampler.Sweep(rng);
+    internal::ReportProgress("clustering", s + 1, options.sweeps);
     const double value = sampler.LogPosterior();
     log_posterior.push_back(value);
     if (value > map_value || map_sweep < 0) {

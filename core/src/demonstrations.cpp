@@ -142,7 +142,23 @@ struct Header {
   std::vector<std::string> names;  // All columns, names[0] = "demo", names[1] = "t".
   int dim = 0;
   bool has_velocity = false;
+  std::vector<size_t> position_columns;  // dim column indices, in header order
+  std::vector<size_t> velocity_columns;  // dim column indices (has_velocity): of each position
 };
+
+// The velocity column names that belong to position column `name`: "v<name>", and for a name
+// "p<s>" also "v<s>" (px, py / vx, vy).
+std::string VelocityName(std::string_view position) {
+  std::string out(1, 'v');  // appended, not "v" + ...: GCC 12's -Wrestrict misfires on that
+  out.append(position);
+  return out;
+}
+
+std::vector<std::string> VelocityNamesOf(std::string_view name) {
+  std::vector<std::string> out{VelocityName(name)};
+  if (name.size() >= 2 && name[0] == 'p') out.push_back(VelocityName(name.substr(1)));
+  return out;
+}
 
 // A demo being read: values appended sample by sample, so each sample is contiguous.
 struct PendingDemo {
@@ -270,20 +286,69 @@ class CsvParser {
       }
       header_.names.emplace_back(fields_[i]);
     }
-    const size_t p = fields_.size() - 2;
-    header_.has_velocity = false;
-    if (p % 2 == 0) {
-      const size_t m = p / 2;
-      bool match = true;
-      for (size_t i = 0; i < m && match; ++i) {
-        const std::string_view position = fields_[2 + i];
-        const std::string_view velocity = fields_[2 + m + i];
-        match = velocity.size() == position.size() + 1 && velocity[0] == 'v' &&
-                velocity.substr(1) == position;
+    MatchColumns(line, seen);
+  }
+
+  // Positions and velocities by name, in any order (never by place): a column named v<name>
+  // (or v<s> beside p<s>) is the velocity of column <name>. Either every position has its
+  // velocity, or there is no velocity column at all and velocities are derived.
+  void MatchColumns(std::string_view line,
+                    const std::unordered_map<std::string_view, size_t>& seen) {
+    std::vector<size_t> velocity_of(fields_.size(), 0);  // 0: not a velocity
+    for (size_t i = 2; i < fields_.size(); ++i) {
+      for (const std::string& v : VelocityNamesOf(fields_[i])) {
+        const auto it = seen.find(v);
+        if (it == seen.end() || it->second < 2) continue;
+        if (velocity_of[it->second] != 0 && velocity_of[it->second] != i) {
+          FailLayout(line, "column " + Quote(v) + " could be the velocity of " +
+                               Quote(fields_[velocity_of[it->second]]) + " or of " +
+                               Quote(fields_[i]));
+        }
+        velocity_of[it->second] = i;
       }
-      header_.has_velocity = match;
     }
-    header_.dim = static_cast<int>(header_.has_velocity ? p / 2 : p);
+    std::vector<size_t> velocity_column(fields_.size(), 0);
+    for (size_t i = 2; i < fields_.size(); ++i) {
+      if (velocity_of[i] == 0) continue;
+      if (velocity_column[velocity_of[i]] != 0) {
+        FailLayout(line, "position column " + Quote(fields_[velocity_of[i]]) +
+                             " has two velocity columns, " +
+                             Quote(fields_[velocity_column[velocity_of[i]]]) + " and " +
+                             Quote(fields_[i]));
+      }
+      velocity_column[velocity_of[i]] = i;
+    }
+    for (size_t i = 2; i < fields_.size(); ++i) {
+      if (velocity_of[i] != 0 && velocity_of[velocity_of[i]] != 0) {
+        FailLayout(line, "column " + Quote(fields_[i]) + " is the velocity of " +
+                             Quote(fields_[velocity_of[i]]) + ", itself a velocity column");
+      }
+      if (velocity_of[i] == 0) header_.position_columns.push_back(i);
+    }
+    const size_t velocities = fields_.size() - 2 - header_.position_columns.size();
+    header_.has_velocity = velocities > 0;
+    header_.dim = static_cast<int>(header_.position_columns.size());
+    for (const size_t i : header_.position_columns) {
+      if (header_.has_velocity && velocity_column[i] == 0) {
+        FailLayout(line, "position column " + Quote(fields_[i]) + " has no velocity column " +
+                             Quote(VelocityName(fields_[i])));
+      }
+      // A name like a velocity whose position is missing (vx without x) is not a position.
+      if (!header_.has_velocity && fields_[i].size() >= 2 && fields_[i][0] == 'v') {
+        FailLayout(line, "column " + Quote(fields_[i]) + " looks like a velocity, but no column " +
+                             Quote(fields_[i].substr(1)) + " holds its position");
+      }
+      header_.velocity_columns.push_back(velocity_column[i]);
+    }
+  }
+
+  [[noreturn]] void FailLayout(std::string_view line, const std::string& problem) const {
+    Fail(1, 1,
+         "line 1: header " + Quote(line) + ": " + problem +
+             ". Expected demo,t, the position columns, then optionally one velocity column per "
+             "position named v<position> (or v<s> for a position p<s>), in any order: e.g. "
+             "demo,t,x,y,vx,vy or demo,t,px,py,vx,vy; without velocity columns they are derived "
+             "from the positions");
   }
 
   void ParseRow(std::string_view line) {
@@ -322,9 +387,9 @@ class CsvParser {
     }
     demo.time.push_back(t);
     const size_t m = static_cast<size_t>(header_.dim);
-    for (size_t i = 0; i < m; ++i) demo.position.push_back(Value(2 + i));
+    for (size_t i = 0; i < m; ++i) demo.position.push_back(Value(header_.position_columns[i]));
     if (header_.has_velocity) {
-      for (size_t i = 0; i < m; ++i) demo.velocity.push_back(Value(2 + m + i));
+      for (size_t i = 0; i < m; ++i) demo.velocity.push_back(Value(header_.velocity_columns[i]));
     }
     demo.last_line = line_;
   }

@@ -101,6 +101,7 @@ class EmFitter {
     double previous = EStep(run.model, &run.resp);
     for (int it = 1; it <= options_.max_iterations; ++it) {
       internal::CheckStop();
+      internal::ReportProgress("clustering", it, options_.max_iterations);
       MStep(run.resp, &run.model);
       const double current = EStep(run.model, &run.resp);
       run.log_likelihood.push_back(current);

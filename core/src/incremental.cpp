@@ -522,6 +522,7 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
                     const UpdateOptions& options) {
   const auto t0 = Clock::now();
   const internal::StopScope scope(options.stop);
+  const internal::ProgressScope progress(&options.progress);
   try {
     return UpdateUntilStopped(state, batch, options, t0);
   } catch (const internal::StopRequested& e) {
@@ -745,7 +746,12 @@ UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations&
   }
   next.batches_seen = state.batches_seen + 1;
   next.model.metadata.n_points = static_cast<std::uint64_t>(std::llround(next.total_points()));
-  next.model.metadata.metrics = TrainingMetrics{};
+  // No training metrics for an update; the data's scale (extent and the reproductions' stop
+  // tolerance) is the first fit's, which controllers default to.
+  TrainingMetrics scale;
+  scale.extent = state.model.metadata.metrics.extent;
+  scale.tolerance = state.model.metadata.metrics.tolerance;
+  next.model.metadata.metrics = scale;
 
   summary.termination = UpdateTermination::kUpdated;
   summary.k_after = k1;

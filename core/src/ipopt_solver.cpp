@@ -217,6 +217,7 @@ class DenseTnlp : public Ipopt::TNLP {
                              const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
     iterations_ = iter;
     if (internal::StopPending()) return false;  // FitModel / Update report the stop
+    internal::ReportProgress("optimization", iter, 0);
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time_).count();
     if (elapsed > max_seconds_) {

@@ -100,11 +100,55 @@ void SimulationOptions::Validate() const {
           ": must be kEuler or kRk4");
 }
 
+double Extent(std::span<const Trajectory> trajectories) {
+  ATTRACTOR_THROW_UNLESS(!trajectories.empty(), "Extent: no trajectories");
+  Eigen::VectorXd lo;
+  Eigen::VectorXd hi;
+  for (const Trajectory& t : trajectories) {
+    ATTRACTOR_THROW_UNLESS(t.position.cols() >= 1, "Extent: a trajectory has no samples");
+    if (lo.size() == 0) {
+      lo = t.position.rowwise().minCoeff();
+      hi = t.position.rowwise().maxCoeff();
+    } else {
+      lo = lo.cwiseMin(t.position.rowwise().minCoeff());
+      hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
+    }
+  }
+  return (hi - lo).norm();
+}
+
+double MetricsOptions::ResolveTolerance(double extent) const {
+  if (tolerance) return *tolerance;
+  return std::max(relative_tolerance * extent, std::numeric_limits<double>::min());
+}
+
+double MetricsOptions::ResolveMinSpeed(double extent) const {
+  if (min_speed) return *min_speed;
+  return relative_min_speed * extent;
+}
+
 void MetricsOptions::Validate() const {
-  simulation.Validate();
+  SimulationOptions sim = simulation;
+  sim.tolerance = 1.0;  // not used (ResolveTolerance): its value is not the caller's error
+  sim.Validate();
+  if (tolerance) {
+    ATTRACTOR_THROW_UNLESS(std::isfinite(*tolerance) && *tolerance > 0.0,
+                           "MetricsOptions.tolerance = " + FormatNumber(*tolerance) +
+                               ": must be finite and > 0 [position units]");
+  }
   ATTRACTOR_THROW_UNLESS(
-      std::isfinite(min_speed) && min_speed >= 0.0,
-      "MetricsOptions.min_speed = " + FormatNumber(min_speed) + ": must be finite and >= 0");
+      std::isfinite(relative_tolerance) && relative_tolerance > 0.0 && relative_tolerance <= 1.0,
+      "MetricsOptions.relative_tolerance = " + FormatNumber(relative_tolerance) +
+          ": must be in (0, 1] (a fraction of the data's extent)");
+  if (min_speed) {
+    ATTRACTOR_THROW_UNLESS(
+        std::isfinite(*min_speed) && *min_speed >= 0.0,
+        "MetricsOptions.min_speed = " + FormatNumber(*min_speed) + ": must be finite and >= 0");
+  }
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(relative_min_speed) && relative_min_speed >= 0.0 && relative_min_speed <= 1.0,
+      "MetricsOptions.relative_min_speed = " + FormatNumber(relative_min_speed) +
+          ": must be in [0, 1]");
 }
 
 Reproduction Simulate(const LpvDs& model, const Eigen::VectorXd& x0,
@@ -228,17 +272,36 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
 
   Metrics out;
   out.n_trajectories = static_cast<int>(trajectories.size());
+  out.extent = Extent(trajectories);
+  out.tolerance = options.ResolveTolerance(out.extent);
+  out.min_speed = options.ResolveMinSpeed(out.extent);
+  SimulationOptions simulation = options.simulation;
+  simulation.tolerance = out.tolerance;
+  Eigen::VectorXd lo = trajectories.front().position.rowwise().minCoeff();
+  Eigen::VectorXd hi = trajectories.front().position.rowwise().maxCoeff();
+  for (const Trajectory& t : trajectories) {
+    lo = lo.cwiseMin(t.position.rowwise().minCoeff());
+    hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
+  }
+  lo.array() -= kDataRegionMargin * out.extent;
+  hi.array() += kDataRegionMargin * out.extent;
   VelocitySums sums;
   double dtw_sum = 0.0;
   int converged = 0;
   for (const Trajectory& t : trajectories) {
     internal::CheckStop();
-    sums.Add(model, t.position, t.velocity, options.min_speed);
-    Reproduction r = Simulate(model, t.position.col(0), options.simulation);
+    internal::ReportProgress("metrics", static_cast<std::int64_t>(out.dtw.size()),
+                             out.n_trajectories);
+    sums.Add(model, t.position, t.velocity, out.min_speed);
+    Reproduction r = Simulate(model, t.position.col(0), simulation);
     const double d = DtwDistance(t.position, r.path);
     out.dtw.push_back(d);
     dtw_sum += d;
     if (r.converged) ++converged;
+    if ((r.path.rowwise().minCoeff() - lo).minCoeff() < 0.0 ||
+        (hi - r.path.rowwise().maxCoeff()).minCoeff() < 0.0) {
+      out.left_region.push_back(t.id);
+    }
     out.max_final_distance = std::max(out.max_final_distance, r.final_distance);
     if (options.keep_reproductions) out.reproductions.push_back(std::move(r));
   }

@@ -166,6 +166,8 @@ void CheckModel(const ModelFile& model, bool require_stable) {
   CheckOptionalFinite(md.metrics.fit_time_s, "metrics.fit_time_s");
   CheckOptionalFinite(md.metrics.converged_fraction, "metrics.converged_fraction");
   CheckOptionalFinite(md.metrics.max_final_distance, "metrics.max_final_distance");
+  CheckOptionalFinite(md.metrics.extent, "metrics.extent");
+  CheckOptionalFinite(md.metrics.tolerance, "metrics.tolerance");
   if (md.clustering_spacing) {
     ATTRACTOR_THROW_UNLESS(
         std::isfinite(*md.clustering_spacing) && *md.clustering_spacing > 0.0,

@@ -8,13 +8,16 @@
 #include <algorithm>
 #include <cctype>
 #include <climits>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <string_view>
 
 #include "attractor.pb.h"
 #include "attractor/core/error.hpp"
+#include "attractor/core/metrics.hpp"
 #include "file_io_internal.hpp"
 #include "model_internal.hpp"
 #include "model_proto_internal.hpp"
@@ -193,6 +196,21 @@ DemonstrationBatch LoadDemonstrations(const std::string& path, const LoadOptions
   const std::string content = ReadFile(path, options);
   return encoding == FileEncoding::kJson ? DemonstrationsFromJson(content, options, path)
                                          : ParseDemonstrations(content, options, path);
+}
+
+double DefaultTolerance(const ModelFile& model) {
+  const std::optional<double>& recorded = model.metadata.metrics.tolerance;
+  if (recorded && std::isfinite(*recorded) && *recorded > 0.0) return *recorded;
+  const LpvDsParameters& p = model.params;
+  Eigen::VectorXd lo = p.attractor;
+  Eigen::VectorXd hi = p.attractor;
+  for (int k = 0; k < p.size(); ++k) {
+    const auto sk = static_cast<size_t>(k);
+    const Eigen::VectorXd sigma = p.mixture.covariances[sk].diagonal().cwiseMax(0.0).cwiseSqrt();
+    lo = lo.cwiseMin(p.mixture.means[sk] - sigma);
+    hi = hi.cwiseMax(p.mixture.means[sk] + sigma);
+  }
+  return std::max(kDefaultRelativeTolerance * (hi - lo).norm(), std::numeric_limits<double>::min());
 }
 
 }  // namespace attractor::core

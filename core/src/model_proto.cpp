@@ -153,6 +153,8 @@ pb::LpvDsModel ToProto(const ModelFile& model, const char* what) {
   SetOptional(md.metrics.fit_time_s, metrics, &pb::TrainingMetrics::set_fit_time_s);
   SetOptional(md.metrics.converged_fraction, metrics, &pb::TrainingMetrics::set_converged_fraction);
   SetOptional(md.metrics.max_final_distance, metrics, &pb::TrainingMetrics::set_max_final_distance);
+  SetOptional(md.metrics.extent, metrics, &pb::TrainingMetrics::set_extent);
+  SetOptional(md.metrics.tolerance, metrics, &pb::TrainingMetrics::set_tolerance);
 
   const int m = p.dim();
   out.set_dim(static_cast<std::uint32_t>(m));
@@ -238,6 +240,8 @@ ModelFile FromProto(const pb::LpvDsModel& in) {
       ReadOptional(mt.has_converged_fraction(), mt.converged_fraction());
   md.metrics.max_final_distance =
       ReadOptional(mt.has_max_final_distance(), mt.max_final_distance());
+  md.metrics.extent = ReadOptional(mt.has_extent(), mt.extent());
+  md.metrics.tolerance = ReadOptional(mt.has_tolerance(), mt.tolerance());
 
   LpvDsParameters& p = out.params;
   p.attractor = ReadVector(in.attractor());

@@ -455,6 +455,7 @@ ClusterResult FitPcgmm(const PointSet& points, const PcgmmOptions& options) {
   for (int s = 0; s < options.sweeps; ++s) {
     internal::CheckStop();
     sampler.Sweep();
+    internal::ReportProgress("clustering", s + 1, options.sweeps);
     const double lp = sampler.LogPosterior();
     summary.log_posterior.push_back(lp);
     if (lp > best) {

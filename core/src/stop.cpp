@@ -28,7 +28,17 @@ std::string StopToken::reason() const {
 namespace internal {
 namespace {
 thread_local const StopToken* current = nullptr;
+thread_local const ProgressFn* current_progress = nullptr;
 }  // namespace
+
+ProgressScope::ProgressScope(const ProgressFn* progress) : previous_(current_progress) {
+  current_progress = progress != nullptr && *progress ? progress : nullptr;
+}
+ProgressScope::~ProgressScope() { current_progress = previous_; }
+
+void ReportProgress(std::string_view stage, std::int64_t done, std::int64_t total) {
+  if (current_progress != nullptr) (*current_progress)(Progress{stage, done, total});
+}
 
 StopScope::StopScope(const StopToken& token) : previous_(current) { current = &token; }
 StopScope::~StopScope() { current = previous_; }

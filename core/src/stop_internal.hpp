@@ -3,6 +3,7 @@
 // every call: StopScope installs it for the current thread (the computations are single
 // threaded), CheckStop() throws StopRequested at a check point when a stop is requested, and
 // FitModel / Update catch it at their top and report the stop in their summary.
+#include <cstdint>
 #include <stdexcept>
 #include <string>
 
@@ -27,6 +28,21 @@ class StopScope {
  private:
   const StopToken* previous_;
 };
+
+/// Installs a progress callback for this thread until destroyed (null or empty: none).
+class ProgressScope {
+ public:
+  explicit ProgressScope(const ProgressFn* progress);
+  ~ProgressScope();
+  ProgressScope(const ProgressScope&) = delete;
+  ProgressScope& operator=(const ProgressScope&) = delete;
+
+ private:
+  const ProgressFn* previous_;
+};
+
+/// Calls this thread's progress callback, if any.
+void ReportProgress(std::string_view stage, std::int64_t done, std::int64_t total);
 
 /// Whether the token of this thread asks to stop (false without a scope).
 bool StopPending();

@@ -217,6 +217,8 @@ Message<attractor_msg_Model> ToWire(const core::ModelFile& model, std::string_vi
   msg.metrics.fit_time_s = OptionalDouble(meta.metrics.fit_time_s);
   msg.metrics.converged_fraction = OptionalDouble(meta.metrics.converged_fraction);
   msg.metrics.max_final_distance = OptionalDouble(meta.metrics.max_final_distance);
+  msg.metrics.extent = OptionalDouble(meta.metrics.extent);
+  msg.metrics.tolerance = OptionalDouble(meta.metrics.tolerance);
   msg.metrics.n_points = meta.n_points;
   msg.metrics.n_demos = 0;
   return out;
@@ -291,6 +293,8 @@ core::ModelFile FromWire(const attractor_msg_Model& msg, bool require_stable,
     meta.metrics.fit_time_s = ReadOptional(msg.metrics.fit_time_s);
     meta.metrics.converged_fraction = ReadOptional(msg.metrics.converged_fraction);
     meta.metrics.max_final_distance = ReadOptional(msg.metrics.max_final_distance);
+    meta.metrics.extent = ReadOptional(msg.metrics.extent);
+    meta.metrics.tolerance = ReadOptional(msg.metrics.tolerance);
 
     core::LoadOptions check;
     check.require_stable = require_stable;

@@ -315,7 +315,9 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
                         {"dtwd", Optional(m.dtwd)},
                         {"fit_time_s", Optional(m.fit_time_s)},
                         {"converged_fraction", Optional(m.converged_fraction)},
-                        {"max_final_distance", Optional(m.max_final_distance)}};
+                        {"max_final_distance", Optional(m.max_final_distance)},
+                        {"extent", Optional(m.extent)},
+                        {"tolerance", Optional(m.tolerance)}};
   doc["max_eigenvalue"] = report.max_eigenvalue;
   json learned = json::array();
   for (const BatchRecord& b : store_.ListBatches(skill)) {

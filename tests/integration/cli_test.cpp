@@ -212,9 +212,9 @@ class CliTest : public ::testing::Test {
   std::string Domain() const { return std::to_string(domain_); }
 
   /// Starts attractord on the test's domain and waits until it answers.
-  void StartDaemon() {
-    daemon_ =
-        std::make_unique<DaemonProcess>(dir_ + "/data", domain_, "cli" + std::to_string(getpid()));
+  void StartDaemon(std::vector<std::string> extra = {}) {
+    daemon_ = std::make_unique<DaemonProcess>(dir_ + "/data", domain_,
+                                              "cli" + std::to_string(getpid()), std::move(extra));
     daemon_->Start();
     ASSERT_NO_FATAL_FAILURE(WaitUntilServing());
   }
@@ -267,7 +267,11 @@ class CliTest : public ::testing::Test {
     const json& j = lines[0];
     EXPECT_EQ(j.value("skill", ""), skill) << r.Describe();
     EXPECT_EQ(j.value("converged", false), true) << r.Describe();
-    EXPECT_LT(j.value("final_distance", 1e9), 0.5) << r.Describe();
+    // The controller's default tolerance is the model's: 1 % of its training data's extent
+    // (the test motions span about 120 units).
+    EXPECT_LT(j.value("final_distance", 1e9), j.value("tolerance", 0.0)) << r.Describe();
+    EXPECT_GT(j.value("tolerance", 0.0), 0.5) << r.Describe();
+    EXPECT_LT(j.value("tolerance", 1e9), 2.0) << r.Describe();
     return j.value("version", std::uint64_t{0});
   }
   /// `attractorctl --json watch SKILL --count 1`: the version the model topic carries now.
@@ -303,7 +307,12 @@ class CliTest : public ::testing::Test {
 TEST_F(CliTest, RobotBatchesBecomeVersionsThatWatchPrints) {
   // The watcher runs before the daemon exists, so it is matched long before the first model.
   auto watch = StartCtl({"--json", "--timeout", "150", "watch", "reach", "--count", "2"});
-  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  // One version per batch: two batches queued together would otherwise make one version.
+  {
+    std::ofstream config(Path("one-batch.yaml"));
+    config << "learning:\n  max_batches_per_version: 1\n";
+  }
+  ASSERT_NO_FATAL_FAILURE(StartDaemon({"--config", Path("one-batch.yaml")}));
 
   const Outcome robot = Robot({"--skill", "reach", "--data", Path("five.csv"), "--batches",
                                "0,1,2;3,4", "--robot", "arm-1"});
@@ -423,6 +432,50 @@ TEST_F(CliTest, SubmitExitCodesAndMessages) {
   EXPECT_EQ(status.Lines()[0].value("batches_rejected", -1), 1);
 }
 
+// 2b. --batch-id as operators write it: the same id from a new process is the same batch (a
+// duplicate), other content under it is refused, and a number is an id too.
+TEST_F(CliTest, SubmitRetriedWithTheSameBatchIdIsTheSameBatch) {
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  const std::vector<std::string> b45 = {"--json",  "submit", "reach",      Path("first.csv"),
+                                        "--robot", "r1",     "--batch-id", "b45"};
+  const Outcome first = Ctl(b45);
+  ASSERT_EQ(first.code, 0) << first.Describe();
+  ASSERT_EQ(first.Lines().size(), 1u) << first.Describe();
+  EXPECT_EQ(first.Lines()[0].value("status", ""), "accepted");
+  EXPECT_EQ(first.Lines()[0].value("batch_id", ""), "b45");
+  const Outcome again = Ctl(b45);  // a new process: a new publisher, the same id
+  ASSERT_EQ(again.code, 0) << again.Describe();
+  ASSERT_EQ(again.Lines().size(), 1u) << again.Describe();
+  EXPECT_EQ(again.Lines()[0].value("status", ""), "duplicate");
+  EXPECT_EQ(again.Lines()[0].value("epoch", std::uint64_t{0}),
+            first.Lines()[0].value("epoch", std::uint64_t{1}));
+
+  const Outcome other = Ctl(
+      {"submit", "reach", Path("first.csv"), "--demos", "0", "--robot", "r1", "--batch-id", "b45"});
+  EXPECT_EQ(other.code, 3) << other.Describe();
+  EXPECT_THAT(other.err, HasSubstr("already stored with other content")) << other.Describe();
+  EXPECT_THAT(other.err, HasSubstr("--batch-id b45")) << other.Describe();
+
+  const Outcome seven =
+      Ctl({"submit", "reach", Path("second.csv"), "--robot", "r1", "--batch-id", "7"});
+  EXPECT_EQ(seven.code, 0) << seven.Describe();
+  EXPECT_THAT(seven.out, HasSubstr("accepted: batch reach r1/0/7")) << seven.Describe();
+  const Outcome seven_again =
+      Ctl({"submit", "reach", Path("second.csv"), "--robot", "r1", "--batch-id", "7"});
+  EXPECT_EQ(seven_again.code, 0) << seven_again.Describe();
+  EXPECT_THAT(seven_again.out, HasSubstr("duplicate: batch reach r1/0/7"))
+      << seven_again.Describe();
+
+  for (const std::string& bad : std::vector<std::string>{"b 45", "b/45", std::string(65, 'b')}) {
+    const Outcome refused = Ctl({"submit", "reach", Path("first.csv"), "--batch-id", bad});
+    EXPECT_EQ(refused.code, 2) << refused.Describe();
+    EXPECT_THAT(refused.err, HasSubstr("--batch-id = \"" + bad + "\"")) << refused.Describe();
+  }
+  // Two batches learned (b45 and 7), whatever the re-sends.
+  EXPECT_EQ(ControllerConverges("reach", "2"), 2u);  // waits for v2
+  EXPECT_EQ(Versions("reach").size(), 2u);
+}
+
 // 3. A controller started before the daemon waits for the model and converges; one started
 // after the model exists converges at once on the current version.
 TEST_F(CliTest, ControllersBeforeTheDaemonAndAfterTheModelConverge) {
@@ -440,7 +493,7 @@ TEST_F(CliTest, ControllersBeforeTheDaemonAndAfterTheModelConverge) {
   EXPECT_EQ(e.value("converged", false), true);
   EXPECT_EQ(e.value("version", 0), 1);
   EXPECT_EQ(e["versions_seen"], json::array({1}));
-  EXPECT_LT(e.value("final_distance", 1e9), 0.5);
+  EXPECT_LT(e.value("final_distance", 1e9), e.value("tolerance", 0.0));
   EXPECT_GT(e.value("steps", 0), 0);
 
   // After the model exists (v1, and v2 once the second batch is learned).

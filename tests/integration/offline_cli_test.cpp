@@ -20,6 +20,7 @@ namespace {
 
 using nlohmann::json;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 class OfflineCliTest : public ::testing::Test {
  protected:
@@ -160,6 +161,284 @@ TEST_F(OfflineCliTest, FitThenUpdateConsolidatesUnlessAskedNot) {
   EXPECT_TRUE(plain["consolidated"].empty());
   EXPECT_EQ(plain["K_after"].get<int>(),
             plain["K_before"].get<int>() + static_cast<int>(plain["added"].size()));
+}
+
+// The demonstrations of `demos` in another unit (positions and velocities times `scale`), with
+// the columns in the order `header` names them (any order of demo,t,x,y,vx,vy).
+void WriteScaledCsv(const core::Demonstrations& demos, const std::string& path, double scale,
+                    const std::vector<std::string>& header) {
+  std::ofstream out(path);
+  out.precision(17);
+  for (size_t c = 0; c < header.size(); ++c) out << (c ? "," : "") << header[c];
+  out << "\n";
+  for (const core::Trajectory& t : demos.trajectories()) {
+    for (int i = 0; i < t.size(); ++i) {
+      for (size_t c = 0; c < header.size(); ++c) {
+        const std::string& h = header[c];
+        if (c) out << ",";
+        if (h == "demo") out << t.id;
+        if (h == "t") out << t.time(i);
+        if (h == "x" || h == "px") out << scale * t.position(0, i);
+        if (h == "y" || h == "py") out << scale * t.position(1, i);
+        if (h == "vx") out << scale * t.velocity(0, i);
+        if (h == "vy") out << scale * t.velocity(1, i);
+      }
+      out << "\n";
+    }
+  }
+}
+
+// 1. The same motion in millimetres and in metres: the same model and verdicts, the distances
+// scaled by 1000 (the tolerance is 1 % of the data's extent); --tolerance is absolute.
+TEST_F(OfflineCliTest, TheSameMotionInMillimetresAndMetresGetsTheSameVerdicts) {
+  const core::Demonstrations demos = MakeMotion(4, 7);
+  WriteScaledCsv(demos, dir_ + "/mm.csv", 1.0, {"demo", "t", "x", "y", "vx", "vy"});
+  // In metres, and with the velocity columns in another order: matched by name.
+  WriteScaledCsv(demos, dir_ + "/m.csv", 1e-3, {"demo", "t", "x", "y", "vy", "vx"});
+  json fit[2];
+  json eval[2];
+  const char* units[2] = {"mm", "m"};
+  for (int u = 0; u < 2; ++u) {
+    const std::string data = dir_ + "/" + units[u] + ".csv";
+    const std::string model = dir_ + "/" + units[u] + ".pb";
+    const auto [rc, log] = Ctl({"fit", "--data", data, "--demos", "0-2", "--out", model, "--json"});
+    ASSERT_EQ(rc, 0) << log;
+    fit[u] = JsonLine(log);
+    const auto [erc, elog] =
+        Ctl({"eval", "--model", model, "--data", data, "--demos", "3", "--json"});
+    ASSERT_EQ(erc, 0) << elog;
+    eval[u] = JsonLine(elog);
+  }
+  EXPECT_EQ(fit[0]["K"], fit[1]["K"]);
+  EXPECT_NEAR(fit[1]["train"]["edot"].get<double>(), fit[0]["train"]["edot"].get<double>(), 1e-6);
+  for (const json* j : {&fit[0]["train"], &fit[1]["train"], &eval[0], &eval[1]}) {
+    EXPECT_EQ((*j)["converged_fraction"], 1.0) << j->dump();
+    EXPECT_NEAR((*j)["tolerance"].get<double>(), 0.01 * (*j)["extent"].get<double>(), 1e-12);
+  }
+  for (const char* key : {"dtwd", "rmse", "tolerance", "extent", "max_final_distance"}) {
+    EXPECT_NEAR(fit[1]["train"][key].get<double>() * 1e3, fit[0]["train"][key].get<double>(),
+                1e-4 * fit[0]["train"][key].get<double>())
+        << key;
+    EXPECT_NEAR(eval[1][key].get<double>() * 1e3, eval[0][key].get<double>(),
+                1e-4 * eval[0][key].get<double>())
+        << key;
+  }
+  // An absolute --tolerance of 0.5 is 0.5 m on data in metres: every reproduction "arrives" at
+  // its start, which the DTWD shows.
+  const auto [trc, tlog] = Ctl({"eval", "--model", dir_ + "/m.pb", "--data", dir_ + "/m.csv",
+                                "--demos", "3", "--json", "--tolerance", "0.5"});
+  ASSERT_EQ(trc, 0) << tlog;
+  const json absolute = JsonLine(tlog);
+  EXPECT_EQ(absolute["tolerance"], 0.5);
+  EXPECT_GT(absolute["max_final_distance"].get<double>(),
+            50.0 * eval[1]["max_final_distance"].get<double>());
+  const auto [frc, flog] = Ctl({"fit", "--data", dir_ + "/m.csv", "--out", dir_ + "/t.pb", "--json",
+                                "--tolerance", "0.0001"});
+  ASSERT_EQ(frc, 0) << flog;
+  EXPECT_EQ(JsonLine(flog)["train"]["tolerance"], 0.0001);
+  const std::vector<std::vector<std::string>> bad{
+      {"fit", "--data", dir_ + "/m.csv", "--out", dir_ + "/x.pb", "--tolerance", "-1"},
+      {"eval", "--data", dir_ + "/m.csv", "--model", dir_ + "/m.pb", "--tolerance", "0"}};
+  for (const auto& args : bad) {
+    const auto [brc, blog] = Ctl(args);
+    EXPECT_EQ(brc, 2) << blog;
+    EXPECT_THAT(blog, HasSubstr("--tolerance")) << blog;
+  }
+}
+
+// 2. Columns are matched by name or refused with the layout expected (exit 2), never guessed.
+TEST_F(OfflineCliTest, CsvColumnsAreMatchedByNameOrRefused) {
+  const core::Demonstrations demos = MakeMotion(3, 7);
+  WriteScaledCsv(demos, dir_ + "/pv.csv", 1.0, {"demo", "t", "px", "py", "vx", "vy"});
+  const auto [rc, log] =
+      Ctl({"fit", "--data", dir_ + "/pv.csv", "--out", dir_ + "/pv.pb", "--json"});
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_EQ(JsonLine(log)["M"], 2);
+  { std::ofstream(dir_ + "/odd.csv") << "demo,t,x,y,vz,vy\n0,0,1,2,3,4\n0,1,1,2,3,4\n"; }
+  const auto [brc, blog] = Ctl({"fit", "--data", dir_ + "/odd.csv", "--out", dir_ + "/o.pb"});
+  EXPECT_EQ(brc, 2) << blog;
+  EXPECT_THAT(blog, HasSubstr("position column 'x' has no velocity column 'vx'"));
+  EXPECT_THAT(blog, HasSubstr("e.g. demo,t,x,y,vx,vy or demo,t,px,py,vx,vy"));
+}
+
+// 4. Caps are reported (human output and --json) and fail the fit unless --best-effort.
+TEST_F(OfflineCliTest, CapsAreReportedAndFailTheFitUnlessBestEffort) {
+  const std::string data = dir_ + "/train.csv";
+  const auto [rc, log] =
+      Ctl({"fit", "--data", data, "--out", dir_ + "/capped.pb", "--json", "--max-seconds", "1e-9"});
+  EXPECT_EQ(rc, 3) << log;
+  const json j = JsonLine(log);
+  EXPECT_EQ(j["optimizer_status"], "Time_Limit_Exceeded");
+  EXPECT_EQ(j["capped"], true);
+  EXPECT_EQ(j["out"], nullptr);
+  ASSERT_FALSE(j["warnings"].empty()) << j.dump();
+  EXPECT_EQ(j["warnings"][0]["code"], "optimizer_time_limit");
+  EXPECT_EQ(j["warnings"][0]["cap"], true);
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/capped.pb"));
+  EXPECT_THAT(log, HasSubstr("--best-effort"));
+
+  const auto [hrc, hlog] = Ctl({"fit", "--data", data, "--out", dir_ + "/capped.pb",
+                                "--max-seconds", "1e-9", "--best-effort"});
+  EXPECT_EQ(hrc, 0) << hlog;
+  EXPECT_THAT(hlog, HasSubstr("warning: the optimizer reached its time limit"));
+  EXPECT_THAT(hlog, HasSubstr("[optimizer_time_limit]"));
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/capped.pb"));
+
+  // EM at its largest K.
+  const auto [erc, elog] = Ctl({"fit", "--data", data, "--out", dir_ + "/em.pb", "--json",
+                                "--method", "em", "--k-max", "2"});
+  EXPECT_EQ(erc, 3) << elog;
+  const json em = JsonLine(elog);
+  ASSERT_FALSE(em["warnings"].empty()) << em.dump();
+  EXPECT_EQ(em["warnings"][0]["code"], "em_k_max");
+  // Without caps: no warning, exit 0.
+  const auto [orc, olog] = Ctl({"fit", "--data", data, "--out", dir_ + "/ok.pb", "--json"});
+  ASSERT_EQ(orc, 0) << olog;
+  EXPECT_EQ(JsonLine(olog)["warnings"], json::array());
+  EXPECT_EQ(JsonLine(olog)["optimizer_status"], "Solve_Succeeded");
+}
+
+// 4. Progress on stderr: lines when stderr is not a terminal (every interval), none with --quiet.
+TEST_F(OfflineCliTest, ProgressLinesUnlessQuiet) {
+  ASSERT_EQ(setenv("ATTRACTOR_PROGRESS_INTERVAL_S", "0", 1), 0);
+  const auto [rc, log] = Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/p.pb"});
+  const auto [qrc, qlog] =
+      Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/q.pb", "--quiet"});
+  ASSERT_EQ(setenv("ATTRACTOR_PROGRESS_INTERVAL_S", "soon", 1), 0);
+  const auto [brc, blog] = Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/b.pb"});
+  ASSERT_EQ(unsetenv("ATTRACTOR_PROGRESS_INTERVAL_S"), 0);
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_THAT(log, HasSubstr("attractorctl fit: clustering "));
+  EXPECT_THAT(log, HasSubstr("attractorctl fit: optimization iteration "));
+  EXPECT_THAT(log, HasSubstr("attractorctl fit: metrics "));
+  ASSERT_EQ(qrc, 0) << qlog;
+  EXPECT_THAT(qlog, Not(HasSubstr("attractorctl fit: clustering")));
+  EXPECT_EQ(brc, 2) << blog;
+  EXPECT_THAT(blog, HasSubstr("ATTRACTOR_PROGRESS_INTERVAL_S = \"soon\""));
+}
+
+// 5. Warnings about the data: demonstrations that end apart, or start at x*.
+TEST_F(OfflineCliTest, DataThatDoesNotFitOneAttractorIsFlagged) {
+  core::Demonstrations demos = MakeMotion(3, 7);
+  std::vector<core::Trajectory> moved = demos.trajectories();
+  moved[2].position.row(0).array() += 30.0;  // ends 30 units from the others
+  WriteCsv(core::Demonstrations(moved), dir_ + "/apart.csv");
+  const auto [rc, log] =
+      Ctl({"fit", "--data", dir_ + "/apart.csv", "--out", dir_ + "/a.pb", "--json"});
+  ASSERT_EQ(rc, 0) << log;  // a warning, not a failure
+  bool endpoints = false;
+  const json fit = JsonLine(log);
+  for (const json& w : fit["warnings"]) endpoints |= w["code"] == "endpoints_differ";
+  EXPECT_TRUE(endpoints) << log;
+
+  // A demo that starts at the end point: its reproduction takes no step.
+  core::Trajectory still = demos[0];
+  still.id = 9;
+  for (int i = 0; i < still.size(); ++i) {
+    still.position.col(i) = demos[0].position.col(demos[0].size() - 1);
+  }
+  still.velocity.setZero();
+  std::vector<core::Trajectory> with_still = demos.trajectories();
+  with_still.push_back(still);
+  WriteCsv(core::Demonstrations(with_still), dir_ + "/still.csv");
+  const auto [src, slog] = Ctl({"fit", "--data", dir_ + "/still.csv", "--out", dir_ + "/s.pb"});
+  ASSERT_EQ(src, 0) << slog;
+  EXPECT_THAT(slog, HasSubstr("demo(s) 9 start within the tolerance"));
+  EXPECT_THAT(slog, HasSubstr("[starts_at_attractor]"));
+}
+
+// 6. One rule for unstable models: only show reads one (and exits 3); every verb that would
+// use it refuses it with exit 3.
+TEST_F(OfflineCliTest, UnstableModelsAreShownAndRefusedByEveryOtherVerb) {
+  const auto [rc, log] = Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.json"});
+  ASSERT_EQ(rc, 0) << log;
+  json model;
+  {
+    std::ifstream in(dir_ + "/m.json");
+    model = json::parse(in);
+  }
+  // A_0 = +I (b_0 = -A_0 x*): the motion leaves x*.
+  const json x = model["attractor"]["data"];
+  model["a"][0]["data"] = json::array({1.0, 0.0, 0.0, 1.0});
+  model["b"][0]["data"] = json::array({-x[0].get<double>(), -x[1].get<double>()});
+  { std::ofstream(dir_ + "/unstable.json") << model.dump(); }
+
+  const auto [src, slog] = Ctl({"show", "--model", dir_ + "/unstable.json"});
+  EXPECT_EQ(src, 3) << slog;
+  EXPECT_THAT(slog, HasSubstr("NOT STABLE"));
+  EXPECT_THAT(slog, HasSubstr("component  0"));  // it is shown
+  const std::vector<std::vector<std::string>> uses{
+      {"eval", "--model", dir_ + "/unstable.json", "--data", dir_ + "/train.csv"},
+      {"plot", "--model", dir_ + "/unstable.json", "--out", dir_ + "/u.png"},
+      {"convert", "--in", dir_ + "/unstable.json", "--out", dir_ + "/u.pb"},
+      {"update", "--model", dir_ + "/unstable.json", "--data", dir_ + "/batch.csv", "--out",
+       dir_ + "/u2.pb"},
+  };
+  for (const auto& args : uses) {
+    const auto [urc, ulog] = Ctl(args);
+    EXPECT_EQ(urc, 3) << args[0] << "\n" << ulog;
+    EXPECT_THAT(ulog, HasSubstr("the model is NOT STABLE")) << args[0];
+    EXPECT_THAT(ulog, HasSubstr("refused")) << args[0];
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/u.pb"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/u.png"));
+}
+
+// 6. show --model reads learner-state files (what update --state-out writes).
+TEST_F(OfflineCliTest, ShowReadsLearnerStateFiles) {
+  ASSERT_EQ(Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.pb"}).first, 0);
+  const auto [urc, ulog] = Ctl({"update", "--model", dir_ + "/m.pb", "--data", dir_ + "/batch.csv",
+                                "--out", dir_ + "/m2.pb", "--state-out", dir_ + "/state.pb"});
+  ASSERT_EQ(urc, 0) << ulog;
+  const auto [src, slog] = Ctl({"show", "--model", dir_ + "/state.pb"});
+  EXPECT_EQ(src, 0) << slog;
+  EXPECT_THAT(slog, HasSubstr("learner state"));
+  EXPECT_THAT(slog, HasSubstr("2 batches seen"));
+  const auto [jrc, jlog] = Ctl({"show", "--model", dir_ + "/state.pb", "--json"});
+  ASSERT_EQ(jrc, 0) << jlog;
+  EXPECT_EQ(JsonLine(jlog)["learner_state"], true);
+  EXPECT_EQ(JsonLine(jlog)["batches_seen"], 2);
+  // Neither a model nor a state: the model reader's reason, exit 2.
+  { std::ofstream(dir_ + "/junk.pb") << "not a model"; }
+  EXPECT_EQ(Ctl({"show", "--model", dir_ + "/junk.pb"}).first, 2);
+}
+
+// 9 and 11. Messages name the flag and the file; cluster and fit cluster the same points.
+TEST_F(OfflineCliTest, MessagesNameFlagsAndClusterAgreesWithFit) {
+  const auto [drc, dlog] =
+      Ctl({"fit", "--data", dir_ + "/train.csv", "--demos", "7", "--out", dir_ + "/x.pb"});
+  EXPECT_EQ(drc, 2) << dlog;
+  EXPECT_THAT(dlog, HasSubstr("--demos: no demo 7 in " + dir_ + "/train.csv (it has 0-3)"));
+  const auto [rrc, rlog] =
+      Ctl({"fit", "--data", dir_ + "/train.csv", "--demos", "1,1", "--out", dir_ + "/x.pb"});
+  EXPECT_EQ(rrc, 2) << rlog;
+  EXPECT_THAT(rlog, HasSubstr("--demos: demo 1 is listed twice"));
+  // A model of another dimension than the data: the flags, not a function, in the message.
+  ASSERT_EQ(Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.pb"}).first, 0);
+  {
+    std::ofstream out(dir_ + "/z.csv");
+    out << "demo,t,x,y,z\n0,0,1,2,3\n0,1,0,0,0\n";
+  }
+  for (const std::string verb : {"eval", "plot"}) {
+    std::vector<std::string> args{verb, "--model", dir_ + "/m.pb", "--data", dir_ + "/z.csv"};
+    if (verb == "plot") args.insert(args.end(), {"--out", dir_ + "/z.png"});
+    const auto [prc, plog] = Ctl(args);
+    EXPECT_EQ(prc, 2) << plog;
+    EXPECT_THAT(plog, HasSubstr("--data " + dir_ + "/z.csv has dimension 3, the model")) << verb;
+    EXPECT_THAT(plog, Not(HasSubstr("AlignEndpoints"))) << verb;
+  }
+
+  // The same points and seed: the same K from cluster and fit, even when the demos end apart.
+  std::vector<core::Trajectory> moved = MakeMotion(4, 11).trajectories();
+  moved[1].position.row(1).array() += 2.0;
+  WriteCsv(core::Demonstrations(moved), dir_ + "/ends.csv");
+  const auto [crc, clog] = Ctl({"cluster", "--data", dir_ + "/ends.csv", "--json"});
+  ASSERT_EQ(crc, 0) << clog;
+  const auto [frc, flog] =
+      Ctl({"fit", "--data", dir_ + "/ends.csv", "--out", dir_ + "/e.pb", "--json"});
+  ASSERT_EQ(frc, 0) << flog;
+  EXPECT_EQ(JsonLine(clog)["K"], JsonLine(flog)["K"]);
+  EXPECT_EQ(JsonLine(clog)["n_points"], JsonLine(flog)["n_points_clustered"]);
 }
 
 }  // namespace

@@ -411,12 +411,38 @@ TEST(CsvTest, InfersDimensionFromHeader) {
   EXPECT_EQ(Parse("demo,t,x,vx\n0,0,1,9\n0,1,2,9\n")[0].velocity(0, 0), 9.0);
   // demo,t,a,b,c,va,vb,vc: M = 3 with velocity.
   EXPECT_EQ(Parse("demo,t,a,b,c,va,vb,vc\n0,0,1,2,3,4,5,6\n0,1,1,2,3,4,5,6\n").dim(), 3);
-  // Velocity names in the wrong order: all four are positions, M = 4.
+  // No velocity columns: positions only.
+  EXPECT_EQ(Parse("demo,t,x,y,z\n0,0,1,2,3\n0,1,1,2,3\n").dim(), 3);
+}
+
+TEST(CsvTest, MatchesVelocitiesToPositionsByNameInAnyOrder) {
+  // Velocities in the other order: still vx of x and vy of y.
   const Demonstrations swapped = Parse("demo,t,x,y,vy,vx\n0,0,1,2,3,4\n0,1,1,2,3,4\n");
-  EXPECT_EQ(swapped.dim(), 4);
-  EXPECT_EQ(swapped[0].velocity, Eigen::MatrixXd::Zero(4, 2));
-  // Odd count: positions only, M = 3.
-  EXPECT_EQ(Parse("demo,t,x,y,vx\n0,0,1,2,3\n0,1,1,2,3\n").dim(), 3);
+  ASSERT_EQ(swapped.dim(), 2);
+  EXPECT_EQ(swapped[0].position.col(0), Eigen::Vector2d(1.0, 2.0));
+  EXPECT_EQ(swapped[0].velocity.col(0), Eigen::Vector2d(4.0, 3.0));
+  // px,py with vx,vy.
+  const Demonstrations pv = Parse("demo,t,px,py,vx,vy\n0,0,1,2,3,4\n0,1,1,2,3,4\n");
+  ASSERT_EQ(pv.dim(), 2);
+  EXPECT_EQ(pv[0].velocity.col(1), Eigen::Vector2d(3.0, 4.0));
+  // Interleaved: x,vx,y,vy.
+  const Demonstrations mixed = Parse("demo,t,x,vx,y,vy\n0,0,1,2,3,4\n0,1,1,2,3,4\n");
+  ASSERT_EQ(mixed.dim(), 2);
+  EXPECT_EQ(mixed[0].position.col(0), Eigen::Vector2d(1.0, 3.0));
+  EXPECT_EQ(mixed[0].velocity.col(0), Eigen::Vector2d(2.0, 4.0));
+}
+
+TEST(CsvErrorTest, UnmatchedColumnsAreRefusedWithTheExpectedLayout) {
+  const auto refused = [](const std::string& header, const std::string& problem) {
+    const DataError e = ParseError(header + "\n0,0,1,2,3\n0,1,1,2,3\n");
+    EXPECT_EQ(e.line(), 1) << header;
+    EXPECT_THAT(e.what(), HasSubstr(problem)) << header;
+    EXPECT_THAT(e.what(), HasSubstr("e.g. demo,t,x,y,vx,vy or demo,t,px,py,vx,vy")) << header;
+  };
+  refused("demo,t,x,y,vx", "position column 'y' has no velocity column 'vy'");
+  refused("demo,t,x,y,vz", "column 'vz' looks like a velocity, but no column 'z'");
+  refused("demo,t,px,vpx,vx", "position column 'px' has two velocity columns, 'vpx' and 'vx'");
+  refused("demo,t,x,vx,vvx", "column 'vvx' is the velocity of 'vx', itself a velocity column");
 }
 
 // ---------------------------------------------------------------------------------------------

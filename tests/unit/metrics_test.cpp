@@ -132,7 +132,14 @@ TEST(MetricsTest, DefaultOptionsAreTheProtocol) {
   EXPECT_EQ(sim.integrator, Integrator::kRk4);
   EXPECT_NO_THROW(sim.Validate());
   const MetricsOptions metrics;
-  EXPECT_EQ(metrics.min_speed, 1e-6);
+  EXPECT_FALSE(metrics.tolerance.has_value());
+  EXPECT_EQ(metrics.relative_tolerance, 0.01);
+  EXPECT_FALSE(metrics.min_speed.has_value());
+  EXPECT_EQ(metrics.relative_min_speed, 1e-8);
+  EXPECT_EQ(metrics.ResolveTolerance(50.0), 0.5);
+  EXPECT_EQ(metrics.ResolveTolerance(0.05), 5e-4);
+  EXPECT_GT(metrics.ResolveTolerance(0.0), 0.0);  // a single point still converges
+  EXPECT_DOUBLE_EQ(metrics.ResolveMinSpeed(50.0), 5e-7);
   EXPECT_NO_THROW(metrics.Validate());
 }
 
@@ -156,6 +163,27 @@ TEST(MetricsTest, OptionsValidationNamesFieldAndRule) {
   m.min_speed = -1.0;
   EXPECT_THAT(ErrorOf([&] { m.Validate(); }),
               HasSubstr("MetricsOptions.min_speed = -1: must be finite and >= 0"));
+  m = MetricsOptions();
+  m.tolerance = 0.0;
+  EXPECT_THAT(ErrorOf([&] { m.Validate(); }),
+              HasSubstr("MetricsOptions.tolerance = 0: must be finite and > 0"));
+  m = MetricsOptions();
+  m.tolerance = std::nan("");
+  EXPECT_THAT(ErrorOf([&] { m.Validate(); }), HasSubstr("MetricsOptions.tolerance = nan"));
+  m = MetricsOptions();
+  m.relative_tolerance = 1.5;
+  EXPECT_THAT(ErrorOf([&] { m.Validate(); }),
+              HasSubstr("MetricsOptions.relative_tolerance = 1.5: must be in (0, 1]"));
+  m = MetricsOptions();
+  m.relative_tolerance = 0.0;
+  EXPECT_THAT(ErrorOf([&] { m.Validate(); }), HasSubstr("MetricsOptions.relative_tolerance = 0"));
+  m = MetricsOptions();
+  m.relative_min_speed = -1.0;
+  EXPECT_THAT(ErrorOf([&] { m.Validate(); }),
+              HasSubstr("MetricsOptions.relative_min_speed = -1: must be in [0, 1]"));
+  m = MetricsOptions();
+  m.simulation.tolerance = -1.0;  // not used by ComputeMetrics: not an error of its options
+  EXPECT_NO_THROW(m.Validate());
   m = MetricsOptions();
   m.simulation.dt = -1.0;
   EXPECT_THAT(ErrorOf([&] { m.Validate(); }), HasSubstr("SimulationOptions.dt = -1"));
@@ -462,6 +490,7 @@ Trajectory ExactDemo(int id, const Eigen::Vector2d& x0, double dt, int samples) 
 TEST(MetricsTest, ModelsOwnMotionScoresZero) {
   const LpvDs model = SpiralModel();
   MetricsOptions o;
+  o.tolerance = o.simulation.tolerance;  // absolute: the demos are made with it
   // The demos end where the reproductions stop: at the first sample within tolerance.
   std::vector<Trajectory> demos;
   const std::vector<Eigen::Vector2d> starts = {{-30.0, 20.0}, {25.0, 10.0}};
@@ -479,6 +508,7 @@ TEST(MetricsTest, ModelsOwnMotionScoresZero) {
   EXPECT_LE(m.dtwd, 1e-4);
   EXPECT_EQ(m.converged_fraction, 1.0);
   EXPECT_LE(m.max_final_distance, o.simulation.tolerance);
+  EXPECT_EQ(m.tolerance, o.simulation.tolerance);
   ASSERT_EQ(m.dtw.size(), 2u);
   EXPECT_NEAR(m.dtwd, 0.5 * (m.dtw[0] + m.dtw[1]), 1e-15);
   ASSERT_EQ(m.reproductions.size(), 2u);
@@ -494,12 +524,82 @@ TEST(MetricsTest, MetricsCountUnconvergedReproductions) {
   std::vector<Trajectory> demos = {
       ExactDemo(3, SpiralTarget() + Eigen::Vector2d(0.6, 0.0), 0.01, 20),
       ExactDemo(5, Eigen::Vector2d(40.0, 0.0), 0.01, 20)};
+  o.tolerance = 0.5;
   const Metrics m = ComputeMetrics(model, demos, o);
   EXPECT_EQ(m.converged_fraction, 0.5);
-  EXPECT_GT(m.max_final_distance, o.simulation.tolerance);
+  EXPECT_GT(m.max_final_distance, m.tolerance);
   EXPECT_TRUE(m.reproductions.empty());
   EXPECT_EQ(m.dtw.size(), 2u);
   EXPECT_GT(m.dtw[1], 0.0);
+}
+
+// The model of NonlinearModel with its positions in units 1/scale as large (e.g. mm -> m at
+// scale 1e-3): f_s(s x) = s f(x), since the activations are invariant under the change of units.
+LpvDs ScaledModel(const LpvDs& model, double scale) {
+  LpvDsParameters p = model.parameters();
+  p.attractor *= scale;
+  for (int k = 0; k < p.size(); ++k) {
+    const auto sk = static_cast<size_t>(k);
+    p.mixture.means[sk] *= scale;
+    p.mixture.covariances[sk] *= scale * scale;
+    p.b[sk] = -p.a[sk] * p.attractor;
+  }
+  return LpvDs(p);
+}
+
+std::vector<Trajectory> ScaledDemos(std::vector<Trajectory> demos, double scale) {
+  for (Trajectory& t : demos) {
+    t.position *= scale;
+    t.velocity *= scale;
+  }
+  return demos;
+}
+
+TEST(MetricsTest, ToleranceIsRelativeToTheDataSoUnitsDoNotChangeVerdicts) {
+  const LpvDs mm = NonlinearModel(LyapunovType::kPqlf, 11);
+  const LpvDs m = ScaledModel(mm, 1e-3);
+  // Demos that do not follow the model exactly: its own motion, bent by a smooth offset.
+  std::vector<Trajectory> demos_mm;
+  const std::vector<Eigen::Vector2d> starts = {{-30.0, 20.0}, {25.0, 10.0}, {-10.0, -35.0}};
+  for (const Eigen::Vector2d& x0 : starts) {
+    MetricsOptions probe;
+    const Reproduction r = Simulate(mm, x0, probe.simulation);
+    Trajectory t;
+    t.id = static_cast<int>(demos_mm.size());
+    const Eigen::Index n = std::min<Eigen::Index>(r.path.cols(), 600);
+    t.time = Eigen::VectorXd::LinSpaced(n, 0.0, (n - 1) * r.dt);
+    t.position = r.path.leftCols(n);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      t.position(1, i) += 2.0 * std::sin(0.01 * static_cast<double>(i));
+    }
+    t.velocity = Eigen::MatrixXd::Zero(2, n);
+    for (Eigen::Index i = 1; i < n; ++i) {
+      t.velocity.col(i) = (t.position.col(i) - t.position.col(i - 1)) / r.dt;
+    }
+    demos_mm.push_back(std::move(t));
+  }
+  const std::vector<Trajectory> demos_m = ScaledDemos(demos_mm, 1e-3);
+  const Metrics a = ComputeMetrics(mm, demos_mm);
+  const Metrics b = ComputeMetrics(m, demos_m);
+  EXPECT_NEAR(b.extent, 1e-3 * a.extent, 1e-12 * a.extent);
+  EXPECT_NEAR(a.tolerance, 0.01 * a.extent, 1e-12);
+  EXPECT_NEAR(b.tolerance, 1e-3 * a.tolerance, 1e-15);
+  EXPECT_EQ(a.converged_fraction, b.converged_fraction);
+  EXPECT_GT(a.converged_fraction, 0.0);
+  EXPECT_NEAR(b.dtwd, 1e-3 * a.dtwd, 1e-6 * a.dtwd);
+  EXPECT_NEAR(b.rmse, 1e-3 * a.rmse, 1e-9 * a.rmse);
+  EXPECT_NEAR(b.e_dot, a.e_dot, 1e-9);
+  EXPECT_EQ(a.n_skipped, b.n_skipped);
+  ASSERT_EQ(a.reproductions.size(), b.reproductions.size());
+  for (size_t i = 0; i < a.reproductions.size(); ++i) {
+    EXPECT_EQ(a.reproductions[i].steps, b.reproductions[i].steps) << "demo " << i;
+  }
+  // A fixed tolerance does not scale: 0.5 in metres stops every reproduction at its start.
+  MetricsOptions fixed;
+  fixed.tolerance = 0.5;
+  const Metrics c = ComputeMetrics(m, demos_m, fixed);
+  EXPECT_EQ(c.tolerance, 0.5);
+  for (const Reproduction& r : c.reproductions) EXPECT_EQ(r.steps, 0);
 }
 
 TEST(MetricsTest, ComputeMetricsRejectsBadTrajectories) {

@@ -110,11 +110,14 @@ struct CsvOptions {
 
 /// Reads demonstrations from CSV with one header line.
 ///
-/// Format: `demo,t,<p_1>..<p_M>,v<p_1>..v<p_M>` (the ../shared/datasets layout, e.g.
-/// `demo,t,x,y,vx,vy`). M is inferred from the header: the columns after `demo,t` are positions;
-/// if the last M of 2M of them are named `v` + the name of the matching position column, they are
-/// the velocities. Otherwise all columns after `t` are positions and velocities are derived by
-/// finite differences (central inside, one-sided at the ends). Rows must be grouped by demo and
+/// Format: `demo,t,` then position and velocity columns matched by name, in any order (the
+/// ../shared/datasets layout is `demo,t,x,y,vx,vy`): a column named `v<name>` is the velocity of
+/// position column `<name>`, and `v<s>` that of a position `p<s>` (`px,py,vx,vy`). M is the number
+/// of positions, in header order. Either every position has its velocity column, or there is no
+/// velocity column and velocities are derived by finite differences (central inside, one-sided
+/// at the ends); anything else (a position without its velocity, a `v...` column without its
+/// position, two velocities for one position) is refused with the expected layout: columns are
+/// never assigned by place. Rows must be grouped by demo and
 /// sorted by time within a demo; `demo` is a non-negative integer.
 /// @throws DataError with file, line and column for a missing file, malformed or ragged rows,
 /// non-numeric or non-finite values, demos with a single sample, non-increasing time, a demo id

@@ -170,6 +170,8 @@ struct UpdateOptions {
   /// Stops the update early (a raised flag, a time budget): it then fails, leaving the state
   /// unchanged, with UpdateSummary::stopped set. Default: never.
   StopToken stop;
+  /// Told of the progress of the batch's clustering and the solver (stop.hpp). Default: none.
+  ProgressFn progress;
   void Validate() const;
 };
 

@@ -7,9 +7,14 @@
 /// The evaluation protocol (fixed here so that DTWD figures are comparable; quoted by the README):
 ///  - Reproduction: fixed-step classical Runge-Kutta 4 (RK4) integration of x_dot = f(x) from the
 ///    demonstration's first position, dt = 0.005 s (LASA demos are sampled every 0.002-0.009 s),
-///    until ||x - x*|| <= 0.5 position units (mm on LASA, about 1 % of its +-40 mm workspace) or
-///    20,000 steps (100 s of simulated time; LASA demos last 2-9 s). The path holds x0 and every
-///    step's state: steps + 1 columns; a converged path ends at its first state within tolerance.
+///    until ||x - x*|| <= the tolerance or 20,000 steps (100 s of simulated time; LASA demos last
+///    2-9 s). The path holds x0 and every step's state: steps + 1 columns; a converged path ends at
+///    its first state within tolerance. The tolerance is relative to the data: 1 % of the evaluated
+///    demonstrations' extent (the diagonal of their positions' bounding box: 0.55-0.71 mm on all
+///    demos of a LASA motion, whose extents are 55-71 mm; the protocol used a fixed 0.5 mm before),
+///    or an absolute value the caller gives. Metrics
+///    records it, so the same motion in millimetres and in metres gives the same verdicts and DTWD
+///    scaled by 1000.
 ///  - DTW: Euclidean point cost, no window, steps (i-1,j), (i,j-1), (i-1,j-1) each of weight 1,
 ///    distance = accumulated cost of the optimal alignment (not normalized by the path length).
 ///    Neither path is resampled: the demonstration is used at the sampling it is given (pass the
@@ -17,7 +22,8 @@
 ///  - RMSE = (1/N) sum_n ||v_n - f(x_n)|| over all N points (the paper's definition: a mean of
 ///    norms, not the root of a mean of squares), in position units per second.
 ///  - e_dot = mean over points of |1 - cos(f(x_n), v_n)|, in [0, 2]. A point with ||v_n|| or
-///    ||f(x_n)|| <= min_speed (1e-6 position units per second) has no direction: it is skipped
+///    ||f(x_n)|| <= min_speed (1e-8 x the extent per second, 6e-7 mm/s on a 60 mm motion) has no
+///    direction: it is skipped
 ///    (left out of the mean, not counted as 0 or 1) and the number skipped is reported. The final
 ///    sample of every LASA demo has zero velocity and f(x*) = 0.
 ///  - DTWD = mean over demonstrations of DTW(demo positions, reproduction path).
@@ -25,6 +31,7 @@
 /// Every function here is a pure function of its arguments and thread-compatible.
 
 #include <Eigen/Core>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -46,8 +53,8 @@ std::string_view ToString(Integrator integrator);  ///< "euler", "rk4"
 struct SimulationOptions {
   /// Fixed time step [s]; > 0 and finite.
   double dt = 0.005;
-  /// Stop when ||x - x*|| <= tolerance [position units]; > 0 and finite. Data-scale dependent:
-  /// the default suits LASA millimetres, scale it for data in metres.
+  /// Stop when ||x - x*|| <= tolerance [position units]; > 0 and finite. Absolute: ComputeMetrics
+  /// replaces it by MetricsOptions' tolerance, resolved on the data.
   double tolerance = 0.5;
   /// Largest number of integration steps; >= 1.
   int max_steps = 20000;
@@ -105,14 +112,42 @@ struct VelocityErrors {
 VelocityErrors ComputeVelocityErrors(const LpvDs& model, const Eigen::MatrixXd& position,
                                      const Eigen::MatrixXd& velocity, double min_speed = 1e-6);
 
-/// Options of ComputeMetrics. Defaults are the evaluation protocol.
+/// The protocol's stop tolerance, as a fraction of the demonstrations' extent.
+inline constexpr double kDefaultRelativeTolerance = 0.01;
+/// The protocol's min_speed of e_dot, as a fraction of the extent per second.
+inline constexpr double kDefaultRelativeMinSpeed = 1e-8;
+
+/// How far beyond the data's bounding box a reproduction may go before Metrics::left_region
+/// lists it, as a fraction of the extent, on every side.
+inline constexpr double kDataRegionMargin = 0.25;
+
+/// The extent of a set of trajectories: the diagonal of the bounding box of every position
+/// (0 for a single point). @throws InvalidArgument when empty or a trajectory has no sample.
+double Extent(std::span<const Trajectory> trajectories);
+
+/// Options of ComputeMetrics. Defaults are the evaluation protocol: tolerances relative to the
+/// extent of the trajectories evaluated.
 struct MetricsOptions {
+  /// dt, max_steps and the integrator of the reproductions. Its tolerance is not used: the
+  /// reproductions stop at the tolerance resolved from the fields below.
   SimulationOptions simulation;
-  /// Speed [position units / s] at or below which a point has no direction for e_dot; >= 0.
-  double min_speed = 1e-6;
+  /// Absolute stop tolerance [position units]; unset: relative_tolerance x the extent.
+  std::optional<double> tolerance;
+  /// Stop tolerance as a fraction of the extent when tolerance is unset; in (0, 1].
+  double relative_tolerance = kDefaultRelativeTolerance;
+  /// Absolute speed [position units / s] at or below which a point has no direction for e_dot;
+  /// unset: relative_min_speed x the extent per second.
+  std::optional<double> min_speed;
+  /// min_speed as a fraction of the extent per second when min_speed is unset; in [0, 1].
+  double relative_min_speed = kDefaultRelativeMinSpeed;
   /// Keep every reproduction in Metrics::reproductions (for plots); off saves memory.
   bool keep_reproductions = true;
 
+  /// The stop tolerance for data of this extent: tolerance if set, else relative_tolerance x
+  /// extent (at least the smallest positive double, so that a zero extent still converges).
+  double ResolveTolerance(double extent) const;
+  /// The min_speed for data of this extent.
+  double ResolveMinSpeed(double extent) const;
   /// @throws InvalidArgument naming the field, the value and the rule.
   void Validate() const;
 };
@@ -127,6 +162,12 @@ struct Metrics {
   int n_points = 0;                 ///< Points behind rmse.
   int n_skipped = 0;                ///< Points left out of e_dot (zero velocity).
   int n_trajectories = 0;
+  double extent = 0.0;     ///< Extent of the trajectories evaluated [position units].
+  double tolerance = 0.0;  ///< The stop tolerance the reproductions used [position units].
+  double min_speed = 0.0;  ///< The min_speed of e_dot [position units / s].
+  /// Ids of the trajectories whose reproduction left the data's region: the bounding box of
+  /// every position, grown by kDataRegionMargin x the extent on every side.
+  std::vector<int> left_region;
   std::vector<double> dtw;                  ///< Per trajectory, in order.
   std::vector<Reproduction> reproductions;  ///< Per trajectory if keep_reproductions.
 };

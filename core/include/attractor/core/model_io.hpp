@@ -48,6 +48,9 @@ struct TrainingMetrics {
   std::optional<double> fit_time_s;          ///< Wall time of the fit [s].
   std::optional<double> converged_fraction;  ///< Share of reproductions reaching x*, in [0, 1].
   std::optional<double> max_final_distance;  ///< Largest final ||x - x*|| of the reproductions.
+  std::optional<double> extent;              ///< Bounding-box diagonal of the training positions.
+  /// Stop tolerance of the reproductions (default 1 % of extent); controllers default to it.
+  std::optional<double> tolerance;
 
   bool operator==(const TrainingMetrics&) const = default;
 };
@@ -78,6 +81,12 @@ struct ModelFile {
   LpvDsParameters params;
   ModelMetadata metadata;
 };
+
+/// The distance to x* at which a controller or a reproduction counts the model's motion as
+/// arrived, in the model's position units: the tolerance recorded at training
+/// (metadata.metrics.tolerance), else kDefaultRelativeTolerance x the diagonal of the bounding
+/// box of x* and of every mu_k +- one standard deviation (the region the mixture covers).
+double DefaultTolerance(const ModelFile& model);
 
 /// How models and batches are read.
 struct LoadOptions {

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "attractor/core/clustering.hpp"
 #include "attractor/core/demonstrations.hpp"
@@ -39,6 +40,9 @@ struct FitOptions {
   /// Stops the fit early (a raised flag, a time budget): it then fails with
   /// FitSummary::stopped set. Default: never.
   StopToken stop;
+  /// Told of the progress of the clustering, the solver and the metrics (stop.hpp). Default:
+  /// none.
+  ProgressFn progress;
   /// @throws InvalidArgument naming the field.
   void Validate() const;
 };
@@ -50,6 +54,33 @@ enum class FitTermination {
 };
 std::string_view ToString(FitTermination termination);  ///< "stable", "unstable", "failed"
 
+/// Something the user of a fit or an update needs to know: a cap the computation ran into, or
+/// data that does not look like what the model assumes.
+struct FitWarning {
+  /// Stable identifier for scripts: optimizer_time_limit, optimizer_iteration_limit,
+  /// optimizer_acceptable, optimizer_fallback, em_k_max, em_max_iterations, data_budget_capped,
+  /// endpoints_differ, starts_at_attractor, reproduction_left_data, not_converged.
+  std::string code;
+  std::string message;  ///< What happened, with the figures, and what to do.
+  /// A cap (a solver limit, EM's largest K or its iteration limit): the result is usable (a
+  /// model is still checked stable) but not what the method would give without the cap. Callers
+  /// treat it as a failure unless best effort was asked for.
+  bool cap = false;
+};
+
+/// The warnings of an optimizer's and a clustering's summaries (codes optimizer_*, em_*,
+/// data_budget_capped). `clustering` gives the caps (EM's k_max, the data budget's max_points).
+std::vector<FitWarning> SolveWarnings(const OptimizeSummary& optimize,
+                                      const ClusterSummary& cluster,
+                                      const ClusteringOptions& clustering);
+
+/// The warnings of metrics: reproductions that left the data's region (reproduction_left_data)
+/// or did not converge (not_converged).
+std::vector<FitWarning> MetricsWarnings(const Metrics& metrics);
+
+/// Whether any of the warnings is a cap.
+bool AnyCap(const std::vector<FitWarning>& warnings);
+
 struct FitSummary {
   FitTermination termination = FitTermination::kFailed;
   std::string message;
@@ -60,6 +91,8 @@ struct FitSummary {
   StabilityReport stability;
   /// Present when FitOptions::compute_train_metrics.
   std::optional<Metrics> train;
+  /// Caps hit and doubts about the data (FitWarning), in the order found.
+  std::vector<FitWarning> warnings;
   int n_demos = 0;
   int n_points = 0;            ///< points fitted by the optimizer (after sub-sampling)
   int n_points_clustered = 0;  ///< points the clustering saw (the data budget's)

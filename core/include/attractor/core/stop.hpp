@@ -7,11 +7,27 @@
 /// UpdateSummary::stopped): an expected outcome, never an exception.
 #include <atomic>
 #include <chrono>
+#include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 
 namespace attractor::core {
+
+/// Where a long computation is, for a progress display: the stage ("clustering",
+/// "optimization", "metrics"), the units of work done in it (Gibbs sweeps, EM or Ipopt
+/// iterations, reproductions) and the units planned (0 when not known in advance, as for the
+/// solver's iterations).
+struct Progress {
+  std::string_view stage;
+  std::int64_t done = 0;
+  std::int64_t total = 0;
+};
+/// Called on the computing thread after each unit of work: keep it cheap (rate-limit any
+/// output). An exception it throws propagates out of the computation.
+using ProgressFn = std::function<void(const Progress&)>;
 
 class StopToken {
  public:
