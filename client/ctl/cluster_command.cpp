@@ -3,6 +3,7 @@
 #include <iostream>
 #include <memory>
 
+#include "attractor/client/cli_checks.hpp"
 #include "attractor/core/clustering.hpp"
 #include "attractor/core/error.hpp"
 #include "clustering_file.hpp"
@@ -87,7 +88,7 @@ void AddDataOptions(CLI::App* cmd, DataArgs* data) {
       ->required();
   cmd->add_option("--demos", data->demos, "Demos to use, e.g. 0,1,2,3 or 0-3 (default: all)");
   cmd->add_option("--subsample", data->subsample, "Keep every S-th sample (and the last)")
-      ->check(CLI::PositiveNumber);
+      ->check(attractor::client::Positive());
 }
 
 void RegisterCluster(CLI::App& app, int* exit_code) {

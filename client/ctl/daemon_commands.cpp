@@ -22,6 +22,7 @@
 
 #include "attractor/client/admin_client.hpp"
 #include "attractor/client/batch_publisher.hpp"
+#include "attractor/client/cli_checks.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/core/lpvds.hpp"
 #include "attractor/core/model_io.hpp"
@@ -54,7 +55,7 @@ void AddGlobalOptions(CLI::App& app, GlobalOptions* globals) {
          "--timeout", [globals](const double& s) { globals->timeout_s = s; },
          "Seconds to wait for the daemon's reply or acknowledgement (default 10; watch: no "
          "limit unless given)")
-      ->check(CLI::PositiveNumber);
+      ->check(attractor::client::Positive());
   CLI::Option* json_flag = app.add_flag("--json", globals->json, "One JSON object per result line");
   // The offline verbs have a --json flag of their own; --json before the verb sets it too.
   // The app's parse-complete callback runs before the subcommands' callbacks.
@@ -732,7 +733,7 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
         "(until --count versions, or --timeout S if given; exit 4 if --count was not reached)");
     cmd->add_option("SKILL", *skill, "Skill name")->required();
     cmd->add_option("--count", *count, "Stop after N versions (default: never)")
-        ->check(CLI::PositiveNumber);
+        ->check(attractor::client::Positive());
     cmd->callback(
         [exit_code, globals, skill, count] { *exit_code = RunWatch(*globals, *skill, *count); });
   }
@@ -742,7 +743,9 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
     CLI::App* cmd = app.add_subcommand(
         "pin", "Make version V of SKILL active and keep it active (until unpin)");
     cmd->add_option("SKILL", *skill, "Skill name")->required();
-    cmd->add_option("V", *version, "Version (>= 1)")->required()->check(CLI::PositiveNumber);
+    cmd->add_option("V", *version, "Version (>= 1)")
+        ->required()
+        ->check(attractor::client::Positive());
     cmd->callback([exit_code, globals, skill, version] {
       *exit_code = RunAlias(*globals, client::AdminVerb::kPin, "pin", *skill, *version);
     });
@@ -805,7 +808,7 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
         "export", "Write a version of SKILL to a model file (.pb binary or .json)");
     cmd->add_option("SKILL", *skill, "Skill name")->required();
     cmd->add_option("--version", *version, "Version (default: the active one)")
-        ->check(CLI::PositiveNumber);
+        ->check(attractor::client::Positive());
     cmd->add_option("--out", *out, "Model file: .pb (binary) or .json")->required();
     cmd->callback([exit_code, globals, skill, version, out] {
       *exit_code = RunExport(*globals, *skill, *version, *out);

@@ -2,11 +2,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <memory>
 #include <optional>
 #include <sstream>
 
+#include "attractor/client/cli_checks.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/core/metrics.hpp"
 #include "attractor/core/model_io.hpp"
@@ -169,8 +171,43 @@ struct EvalArgs {
   std::string model;
   DataArgs data;
   std::optional<double> tolerance;
+  std::string reproductions;  // --reproductions OUT.csv
   bool json = false;
 };
+
+// The reproductions as a demonstrations CSV (demo,t,x,y[,z],vx,vy[,vz]; x1..xM beyond 3-D), one
+// demo per reproduction with its demonstration's id and the model's velocity f(x): a file that
+// every verb reads back.
+void WriteReproductions(const std::string& path, const core::LpvDs& model,
+                        const core::Demonstrations& demos, const core::Metrics& m) {
+  std::ofstream out(path);
+  ATTRACTOR_THROW_UNLESS(out.good(), "--reproductions " + path + ": cannot write the file");
+  out.precision(17);
+  const int dim = model.dim();
+  std::vector<std::string> names;
+  for (int i = 0; i < dim; ++i) {
+    names.push_back(dim <= 3 ? std::string(1, "xyz"[i]) : "x" + std::to_string(i + 1));
+  }
+  out << "demo,t";
+  for (const std::string& n : names) out << "," << n;
+  for (const std::string& n : names) out << ",v" << n;
+  out << "\n";
+  core::LpvDsWorkspace ws(model);
+  Eigen::VectorXd v(dim);
+  for (size_t r = 0; r < m.reproductions.size(); ++r) {
+    const core::Reproduction& rep = m.reproductions[r];
+    for (Eigen::Index c = 0; c < rep.path.cols(); ++c) {
+      const Eigen::VectorXd x = rep.path.col(c);
+      model.Evaluate(x, ws, v);
+      out << demos[static_cast<int>(r)].id << "," << static_cast<double>(c) * rep.dt;
+      for (int i = 0; i < dim; ++i) out << "," << x(i);
+      for (int i = 0; i < dim; ++i) out << "," << v(i);
+      out << "\n";
+    }
+  }
+  out.close();
+  ATTRACTOR_THROW_UNLESS(!out.fail(), "--reproductions " + path + ": writing failed");
+}
 
 int RunEval(const EvalArgs& a) {
   const core::ModelFile file = LoadUsableModel(a.model);
@@ -178,9 +215,10 @@ int RunEval(const EvalArgs& a) {
   // DTW compares with the demonstrations at the resolution given (--subsample applies).
   const core::Demonstrations demos = LoadDemosFor(a.data, file, a.model);
   core::MetricsOptions mo;
-  mo.keep_reproductions = false;
+  mo.keep_reproductions = !a.reproductions.empty();
   mo.tolerance = a.tolerance;
   const core::Metrics m = core::ComputeMetrics(model, demos, mo);
+  if (!a.reproductions.empty()) WriteReproductions(a.reproductions, model, demos, m);
   const std::vector<core::FitWarning> warnings = core::MetricsWarnings(m);
   if (a.json) {
     nlohmann::json j = MetricsJson(m);
@@ -188,6 +226,8 @@ int RunEval(const EvalArgs& a) {
     j["model"] = a.model;
     j["K"] = model.size();
     j["dtw_per_demo"] = m.dtw;
+    j["reproductions"] =
+        a.reproductions.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.reproductions);
     std::cout << j.dump() << "\n";
   } else {
     PrintMetrics("eval", m);
@@ -318,15 +358,15 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
                     "Stability margin eps > 0 [1/s]; default: " +
                         ShortNumber(core::kDefaultRelativeStabilityMargin) +
                         " x the data's rate rms|v| / rms|x - x*|")
-        ->check(CLI::PositiveNumber);
+        ->check(attractor::client::Positive());
     cmd->add_option("--tolerance", args->tolerance,
                     "Reproductions count as converged within this distance of x* [position "
                     "units]; default: 1 % of the data's extent (the diagonal of its bounding box)")
-        ->check(CLI::PositiveNumber);
+        ->check(attractor::client::Positive());
     cmd->add_option("--max-seconds", args->max_seconds,
                     "Wall-clock limit of each optimizer solve [s]; reaching it is a failure unless "
                     "--best-effort")
-        ->check(CLI::PositiveNumber)
+        ->check(attractor::client::Positive())
         ->capture_default_str();
     cmd->add_flag("--best-effort", args->best_effort,
                   "Keep a stable result that ran into a cap (the time or iteration limit, EM's "
@@ -346,8 +386,11 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
     cmd->add_option("--tolerance", args->tolerance,
                     "Reproductions count as converged within this distance of x* [position "
                     "units]; default: 1 % of the data's extent (the diagonal of its bounding box)")
-        ->check(CLI::PositiveNumber);
+        ->check(attractor::client::Positive());
     cmd->add_flag("--json", args->json, "Print one JSON object");
+    cmd->add_option("--reproductions", args->reproductions,
+                    "Also write the reproduced trajectories to this CSV (the data's layout, the "
+                    "model's velocities; one demo per reproduction, with its demonstration's id)");
     cmd->callback([args, exit_code] { *exit_code = RunEval(*args); });
   }
   {
@@ -360,7 +403,7 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
     CLI::Option* skill = cmd->add_option("SKILL", args->skill, "Skill of the daemon to show");
     CLI::Option* version =
         cmd->add_option("--version", args->version, "Version of SKILL (default: the active one)")
-            ->check(CLI::PositiveNumber);
+            ->check(attractor::client::Positive());
     model->excludes(skill);
     model->excludes(version);
     version->needs(skill);

@@ -5,6 +5,7 @@
 #include <memory>
 #include <optional>
 
+#include "attractor/client/cli_checks.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/core/plot.hpp"
@@ -76,11 +77,16 @@ void RegisterPlot(CLI::App& app, int* exit_code) {
       ->excludes(clustering);
   cmd->add_option("--demos", args->data.demos, "Demos to draw (default: all)");
   cmd->add_option("--subsample", args->data.subsample, "Keep every S-th sample")
-      ->check(CLI::PositiveNumber);
+      ->check(attractor::client::Positive());
   cmd->add_option("--out", args->out, "Figure: .png or .svg")->required();
   cmd->add_option("--title", args->title, "Title (default: skill or file name, and variant)");
-  cmd->add_option("--sigma", args->sigma, "Ellipse radius in standard deviations");
-  cmd->add_option("--size", args->size, "Panel size in pixels");
+  cmd->add_option("--sigma", args->sigma, "Ellipse radius in standard deviations, in (0, 10]")
+      ->check(attractor::client::Positive())
+      ->check(CLI::Range(0.0, 10.0).description(""))
+      ->capture_default_str();
+  cmd->add_option("--size", args->size, "Panel size in pixels, 240..4000")
+      ->check(CLI::Range(240, 4000).description(""))
+      ->capture_default_str();
   cmd->callback([args, exit_code] { *exit_code = RunPlot(*args); });
 }
 

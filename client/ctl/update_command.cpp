@@ -8,6 +8,7 @@
 #include <limits>
 #include <memory>
 
+#include "attractor/client/cli_checks.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/core/incremental.hpp"
 #include "attractor/core/model_io.hpp"
@@ -153,6 +154,10 @@ int RunUpdate(const UpdateArgs& a) {
   DataArgs full = a.data;
   full.subsample = 1;
   const core::Demonstrations demos = LoadDemos(full);
+  ATTRACTOR_THROW_UNLESS(demos.dim() == state.model.params.dim(),
+                         "--data " + a.data.path + " has dimension " + std::to_string(demos.dim()) +
+                             ", the model " + a.model + " has dimension " +
+                             std::to_string(state.model.params.dim()));
   core::UpdateOptions o;
   o.tau = a.tau;
   o.subsample = a.data.subsample;
@@ -228,7 +233,7 @@ void RegisterUpdate(CLI::App& app, int* exit_code) {
   cmd->add_option("--tau", args->tau,
                   "KL threshold: a new component merges with an existing one when either KL "
                   "divergence is below it (default 1)")
-      ->check(CLI::PositiveNumber);
+      ->check(attractor::client::Positive());
   AddClusteringOptions(cmd, &args->clustering, "Random seed of the batch's clustering (default 1)");
   cmd->add_flag("--reestimate-merged", args->reestimate_merged,
                 "Also re-estimate the A_k of merged components on the batch");

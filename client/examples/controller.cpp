@@ -31,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "attractor/client/cli_checks.hpp"
 #include "attractor/client/model_subscriber.hpp"
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/error.hpp"
@@ -90,23 +91,23 @@ int main(int argc, char** argv) {
   auto* data_opt = app.add_option("--data", data, "CSV file whose demo gives the start point");
   app.add_option("--demo", demo, "Demo id in --data (default: the first demo)")
       ->needs(data_opt)
-      ->check(CLI::NonNegativeNumber);
+      ->check(attractor::client::NonNegative());
   start_opt->excludes(data_opt);
   app.add_option("--rate", rate, "Control rate [Hz]; dt = 1 / rate")
-      ->check(CLI::PositiveNumber)
+      ->check(attractor::client::Positive())
       ->capture_default_str();
   app.add_option("--duration", duration, "Longest simulated time [s]")
-      ->check(CLI::PositiveNumber)
+      ->check(attractor::client::Positive())
       ->capture_default_str();
   app.add_option("--tolerance", tolerance_arg,
                  "Converged when ||x - x*|| < tolerance [position units]; default: the model's "
                  "(1 % of its training data's extent)")
-      ->check(CLI::PositiveNumber);
+      ->check(attractor::client::Positive());
   app.add_option("--min-version", min_version, "Wait for at least this version")
-      ->check(CLI::PositiveNumber)
+      ->check(attractor::client::Positive())
       ->capture_default_str();
   app.add_option("--wait", wait_s, "Seconds to wait for the model")
-      ->check(CLI::NonNegativeNumber)
+      ->check(attractor::client::NonNegative())
       ->capture_default_str();
   app.add_option("--domain", domain, "DDS domain id, 0..232 (default: the configuration's)")
       ->check(CLI::Range(0, 232));

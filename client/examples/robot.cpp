@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "attractor/client/batch_publisher.hpp"
+#include "attractor/client/cli_checks.hpp"
 #include "attractor/core/demonstrations.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/dds/convert.hpp"
@@ -118,10 +119,10 @@ int main(int argc, char** argv) {
   app.add_option("--domain", domain, "DDS domain id, 0..232 (default: the configuration's)")
       ->check(CLI::Range(0, 232));
   app.add_option("--timeout", timeout_s, "Seconds to wait for each acknowledgement")
-      ->check(CLI::PositiveNumber)
+      ->check(attractor::client::Positive())
       ->capture_default_str();
   app.add_option("--resend-interval", resend_s, "Seconds between re-sends of an unacked batch")
-      ->check(CLI::PositiveNumber)
+      ->check(attractor::client::Positive())
       ->capture_default_str();
   app.add_option("--outbox", outbox,
                  "Keep unacknowledged batches in this folder and re-send those of earlier runs");

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -223,6 +224,21 @@ TEST_F(OfflineCliTest, TheSameMotionInMillimetresAndMetresGetsTheSameVerdicts) {
                 1e-4 * eval[0][key].get<double>())
         << key;
   }
+  // eval --reproductions: the reproduced trajectories as a CSV that reads back.
+  const auto [prc, plog] = Ctl({"eval", "--model", dir_ + "/mm.pb", "--data", dir_ + "/mm.csv",
+                                "--demos", "3", "--reproductions", dir_ + "/rep.csv", "--json"});
+  ASSERT_EQ(prc, 0) << plog;
+  std::ifstream rep(dir_ + "/rep.csv");
+  std::string header;
+  std::getline(rep, header);
+  EXPECT_EQ(header, "demo,t,x,y,vx,vy");
+  const auto [rrc, rlog] =
+      Ctl({"eval", "--model", dir_ + "/mm.pb", "--data", dir_ + "/rep.csv", "--json"});
+  ASSERT_EQ(rrc, 0) << rlog;
+  // The model's own motion (up to the alignment of its end, within the tolerance, onto x*).
+  EXPECT_LT(JsonLine(rlog)["edot"].get<double>(), 1e-3);
+  EXPECT_EQ(JsonLine(rlog)["converged_fraction"], 1.0);
+
   // An absolute --tolerance of 0.5 is 0.5 m on data in metres: every reproduction "arrives" at
   // its start, which the DTWD shows.
   const auto [trc, tlog] = Ctl({"eval", "--model", dir_ + "/m.pb", "--data", dir_ + "/m.csv",
@@ -439,6 +455,65 @@ TEST_F(OfflineCliTest, MessagesNameFlagsAndClusterAgreesWithFit) {
   ASSERT_EQ(frc, 0) << flog;
   EXPECT_EQ(JsonLine(clog)["K"], JsonLine(flog)["K"]);
   EXPECT_EQ(JsonLine(clog)["n_points"], JsonLine(flog)["n_points_clustered"]);
+}
+
+// 9. Every verb with bad flags or input: exit 2 and a message in the user's terms, never the name
+// of an internal function or struct ("Select:", "PlotOptions.panel_size") or a 300-digit bound.
+TEST_F(OfflineCliTest, BadFlagsGetMessagesInTheUsersTerms) {
+  ASSERT_EQ(Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.pb"}).first, 0);
+  {
+    std::ofstream out(dir_ + "/z.csv");
+    out << "demo,t,x,y,z\n0,0,1,2,3\n0,1,0,0,0\n";
+  }
+  const std::string data = dir_ + "/train.csv";
+  const std::string model = dir_ + "/m.pb";
+  const std::vector<std::vector<std::string>> cases{
+      {"cluster", "--data", data, "--subsample", "0"},
+      {"cluster", "--data", data, "--demos", "9"},
+      {"cluster", "--data", dir_ + "/missing.csv"},
+      {"fit", "--data", data, "--out", dir_ + "/x.pb", "--eps", "-1"},
+      {"fit", "--data", data, "--out", dir_ + "/x.pb", "--demos", "3-1"},
+      {"fit", "--data", data, "--out", dir_ + "/x.pb", "--tolerance", "nan"},
+      {"fit", "--data", data, "--out", dir_ + "/x.pb", "--max-seconds", "0"},
+      {"fit", "--data", data, "--out", dir_ + "/x.txt"},
+      {"eval", "--model", model, "--data", dir_ + "/z.csv"},
+      {"eval", "--model", model, "--data", data, "--demos", "0,0"},
+      {"eval", "--model", dir_ + "/missing.pb", "--data", data},
+      {"show", "--model", dir_ + "/missing.pb"},
+      {"show"},
+      {"convert", "--in", model, "--out", dir_ + "/m.txt"},
+      {"plot", "--model", model, "--out", dir_ + "/x.png", "--size", "0"},
+      {"plot", "--model", model, "--out", dir_ + "/x.png", "--sigma", "-1"},
+      {"plot", "--model", model, "--out", dir_ + "/x.bmp"},
+      {"plot", "--model", model, "--data", dir_ + "/z.csv", "--out", dir_ + "/x.png"},
+      {"update", "--model", model, "--data", data, "--tau", "0", "--out", dir_ + "/u.pb"},
+      {"update", "--model", model, "--data", dir_ + "/z.csv", "--out", dir_ + "/u.pb"},
+      {"submit", "a%b", data, "--timeout", "1"},
+      {"submit", "reach", data, "--demos", "9", "--timeout", "1"},
+      {"submit", "reach", data, "--batch-id", "b 4", "--timeout", "1"},
+      {"versions", "a%b", "--timeout", "1"},
+      {"pin", "reach", "0", "--timeout", "1"},
+      {"watch", "reach", "--count", "-1", "--timeout", "1"},
+      {"export", "reach", "--out", dir_ + "/x.txt", "--timeout", "1"},
+      {"import", "reach", dir_ + "/missing.pb", "--timeout", "1"},
+      {"refit", "reach", "--variant", "o7", "--timeout", "1"},
+      {"delete", "reach", "--timeout", "1"},
+      {"--timeout", "-3", "status"},
+  };
+  // CamelCase followed by ':' or a field ("AlignEndpoints: ", "PlotOptions.panel_size").
+  const std::regex internal_name(R"(\b[A-Z][a-z]+[A-Z][A-Za-z]*(: |\.[a-z_]))");
+  const std::regex function_first(R"(error: [A-Z][A-Za-z]*: )");  // "error: Update: the batch"
+  const std::regex long_number(R"([0-9]{30})");
+  for (const auto& args : cases) {
+    const auto [rc, log] = Ctl(args);
+    std::string shown;
+    for (const std::string& a : args) shown += a + " ";
+    EXPECT_EQ(rc, 2) << shown << "\n" << log;
+    EXPECT_FALSE(log.empty()) << shown;
+    EXPECT_FALSE(std::regex_search(log, internal_name)) << shown << "\n" << log;
+    EXPECT_FALSE(std::regex_search(log, function_first)) << shown << "\n" << log;
+    EXPECT_FALSE(std::regex_search(log, long_number)) << shown << "\n" << log;
+  }
 }
 
 }  // namespace
