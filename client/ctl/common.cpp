@@ -74,7 +74,8 @@ void ProgressPrinter::Report(const core::Progress& p) {
   const double elapsed = std::chrono::duration<double>(now - start_).count();
   std::string what;
   if (p.total > 0) {
-    const double fraction = std::clamp(static_cast<double>(p.done) / p.total, 0.0, 1.0);
+    const double fraction =
+        std::clamp(static_cast<double>(p.done) / static_cast<double>(p.total), 0.0, 1.0);
     what = std::to_string(static_cast<int>(100.0 * fraction)) + " % (" + std::to_string(p.done) +
            " of " + std::to_string(p.total) + ")";
     if (terminal_) {

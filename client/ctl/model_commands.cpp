@@ -185,6 +185,7 @@ void WriteReproductions(const std::string& path, const core::LpvDs& model,
   out.precision(17);
   const int dim = model.dim();
   std::vector<std::string> names;
+  names.reserve(static_cast<size_t>(dim));
   for (int i = 0; i < dim; ++i) {
     names.push_back(dim <= 3 ? std::string(1, "xyz"[i]) : "x" + std::to_string(i + 1));
   }

@@ -1,8 +1,11 @@
 #include "learner.hpp"
 
+#include <spdlog/spdlog.h>
+
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
 #include "attractor/core/model_io.hpp"
+#include "attractor/core/pipeline.hpp"
 #include "attractor/dds/convert.hpp"
 
 namespace attractor::server {
@@ -40,6 +43,17 @@ core::Demonstrations CombineBatches(const std::vector<BatchRecord>& batches) {
   return core::Demonstrations(std::move(all));
 }
 
+// What the user of the skill needs to know about a version (caps hit, demonstrations that end
+// apart, ...): logged; the version is learned as usual (the daemon has no one to ask for best
+// effort, and a capped model is still checked stable).
+namespace {
+void LogWarnings(const VersionName& name, const std::vector<core::FitWarning>& warnings) {
+  for (const core::FitWarning& w : warnings) {
+    spdlog::warn("{} v{}: {} [{}]", name.skill, name.version, w.message, w.code);
+  }
+}
+}  // namespace
+
 LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& demos,
                    const VersionName& name, const core::FitOptions& fit_options,
                    const core::UpdateOptions& update_options) {
@@ -53,6 +67,7 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
       out.stopped = fit.summary.stopped;
       return out;
     }
+    LogWarnings(name, fit.summary.warnings);
     core::ModelFile file = core::ModelFileFromFit(fit, fit_options);
     Stamp(file.metadata, name);
     NewModelVersion nv = Version(file, name);
@@ -79,6 +94,10 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
   out.learn_s = core::SecondsSince(t0);
   switch (r.summary.termination) {
     case core::UpdateTermination::kUpdated: {
+      if (r.summary.optimized) {
+        LogWarnings(name, core::SolveWarnings(r.summary.optimize, r.summary.cluster,
+                                              update_options.clustering));
+      }
       core::LearnerState next = std::move(r.state);
       Stamp(next.model.metadata, name);
       NewModelVersion nv = Version(next.model, name);
