@@ -18,6 +18,7 @@ PACKAGES=(
   libnanoflann-dev
   libcairo2-dev
   nlohmann-json3-dev
+  python3 python3-jsonschema
   libgtest-dev libgmock-dev googletest
   libbenchmark-dev
   librapidcheck-dev

@@ -82,7 +82,8 @@ foreach(src ${ATTRACTOR_INTEGRATION_TESTS})
   target_compile_definitions(${name} PRIVATE
     ATTRACTOR_DDS_LOOPBACK_CONFIG="${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml"
     ATTRACTORD_PATH="$<TARGET_FILE:attractord>"
-    ATTRACTORCTL_PATH="$<TARGET_FILE:attractorctl>")
+    ATTRACTORCTL_PATH="$<TARGET_FILE:attractorctl>"
+    ATTRACTOR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(${name} attractord attractorctl)
   foreach(example robot controller)
     if(TARGET attractor_${example})

@@ -246,46 +246,20 @@ struct ShowArgs {
   bool json = false;
 };
 
-nlohmann::json ModelJson(const core::ModelFile& f) {
-  const core::LpvDsParameters& p = f.params;
-  nlohmann::json j = MixtureJson(p.mixture);
-  nlohmann::json a = nlohmann::json::array();
-  nlohmann::json b = nlohmann::json::array();
-  for (int k = 0; k < p.size(); ++k) {
-    a.push_back(ToJson(p.a[static_cast<size_t>(k)]));
-    b.push_back(ToJson(p.b[static_cast<size_t>(k)]));
+// show --json: the model file's own JSON document (schema/attractor-model.v1.schema.json) and a
+// `derived` object of what is computed from it.
+nlohmann::json ShowJson(const InspectedModel& inspected, const core::StabilityReport& st) {
+  const core::ModelFile& f = inspected.file;
+  nlohmann::json j = nlohmann::json::parse(core::ModelToJson(f));
+  nlohmann::json derived = {{"K", f.params.size()},
+                            {"M", f.params.dim()},
+                            {"stable", st.stable},
+                            {"max_eigenvalue", st.max_eigenvalue}};
+  if (inspected.batches_seen) {
+    derived["learner_state"] = true;
+    derived["batches_seen"] = *inspected.batches_seen;
   }
-  const core::StabilityReport st = core::CheckStability(p);
-  j["K"] = p.size();
-  j["M"] = p.dim();
-  j["attractor"] = ToJson(p.attractor);
-  j["A"] = a;
-  j["b"] = b;
-  j["lyapunov"] = std::string(core::ToString(p.lyapunov));
-  j["P"] = ToJson(p.p);
-  j["stability_margin"] = p.stability_margin;
-  j["stable"] = st.stable;
-  j["max_eigenvalue"] = st.max_eigenvalue;
-  j["skill"] = f.metadata.skill;
-  j["version"] = f.metadata.version;
-  j["parent_version"] = f.metadata.parent_version;
-  j["created_at"] = f.metadata.created_at_unix_ms;
-  if (f.metadata.method) j["method"] = std::string(core::ToString(*f.metadata.method));
-  if (f.metadata.variant) j["variant"] = std::string(core::ToString(*f.metadata.variant));
-  j["seed"] = f.metadata.seed;
-  j["n_points"] = f.metadata.n_points;
-  const core::TrainingMetrics& tm = f.metadata.metrics;
-  nlohmann::json train = nlohmann::json::object();
-  if (tm.rmse) train["rmse"] = *tm.rmse;
-  if (tm.e_dot) train["edot"] = *tm.e_dot;
-  if (tm.dtwd) train["dtwd"] = *tm.dtwd;
-  if (tm.converged_fraction) train["converged_fraction"] = *tm.converged_fraction;
-  if (tm.max_final_distance) train["max_final_distance"] = *tm.max_final_distance;
-  if (tm.fit_time_s) train["fit_time_s"] = *tm.fit_time_s;
-  if (tm.extent) train["extent"] = *tm.extent;
-  if (tm.tolerance) train["tolerance"] = *tm.tolerance;
-  j["train"] = train;
-  j["notes"] = f.metadata.notes;
+  j["derived"] = derived;
   return j;
 }
 
@@ -294,42 +268,39 @@ nlohmann::json ModelJson(const core::ModelFile& f) {
 int RunShow(const ShowArgs& a) {
   const InspectedModel inspected = LoadForInspection(a.model);
   const core::ModelFile& f = inspected.file;
-  nlohmann::json j = ModelJson(f);
-  if (inspected.batches_seen) {
-    j["learner_state"] = true;
-    j["batches_seen"] = *inspected.batches_seen;
-  }
-  const int code = j["stable"].get<bool>() ? kExitOk : kExitFailed;
-  if (!j["stable"].get<bool>()) {
+  const core::LpvDsParameters& p = f.params;
+  const core::StabilityReport st = core::CheckStability(p);
+  const int code = st.stable ? kExitOk : kExitFailed;
+  if (!st.stable) {
     std::fprintf(stderr,
                  "attractorctl: show: %s is NOT STABLE: it is refused by every verb that "
                  "uses a model\n",
                  a.model.c_str());
   }
   if (a.json) {
-    std::cout << j.dump() << "\n";
+    std::cout << ShowJson(inspected, st).dump() << "\n";
     return code;
   }
   if (inspected.batches_seen) {
     std::printf("learner state %s: %llu batches seen; its model:\n", a.model.c_str(),
                 static_cast<unsigned long long>(*inspected.batches_seen));
   }
-  const core::LpvDsParameters& p = f.params;
   std::printf("model %s: M = %d, K = %d, %s, margin %.3g, %s\n", a.model.c_str(), p.dim(), p.size(),
               std::string(core::ToString(p.lyapunov)).c_str(), p.stability_margin,
-              j["stable"].get<bool>() ? "stable" : "NOT STABLE");
+              st.stable ? "stable" : "NOT STABLE");
   if (!f.metadata.skill.empty()) {
     std::printf("skill %s, version %llu (parent %llu)\n", f.metadata.skill.c_str(),
                 static_cast<unsigned long long>(f.metadata.version),
                 static_cast<unsigned long long>(f.metadata.parent_version));
   }
-  std::printf("attractor %s\n", j["attractor"].dump().c_str());
+  std::printf("attractor %s\n", ToJson(p.attractor).dump().c_str());
   for (int k = 0; k < p.size(); ++k) {
+    const auto sk = static_cast<size_t>(k);
     std::printf("  component %2d: prior %.4f mean %s max eig %.4g\n", k, p.mixture.priors(k),
-                j["means"][static_cast<size_t>(k)].dump().c_str(),
-                j["max_eigenvalue"][static_cast<size_t>(k)].get<double>());
+                ToJson(p.mixture.means[sk]).dump().c_str(), st.max_eigenvalue[sk]);
   }
-  if (!j["train"].empty()) std::printf("train metrics %s\n", j["train"].dump().c_str());
+  const nlohmann::json doc = nlohmann::json::parse(core::ModelToJson(f));
+  if (!doc["metrics"].empty()) std::printf("train metrics %s\n", doc["metrics"].dump().c_str());
   if (!f.metadata.notes.empty()) std::printf("notes: %s\n", f.metadata.notes.c_str());
   return code;
 }

@@ -344,7 +344,8 @@ class CsvParser {
 
   [[noreturn]] void FailLayout(std::string_view line, const std::string& problem) const {
     Fail(1, 1,
-         "line 1: header " + Quote(line) + ": " + problem +
+         "line 1: header " + Quote(line.substr(0, 256)) + (line.size() > 256 ? "..." : "") + ": " +
+             problem +
              ". Expected demo,t, the position columns, then optionally one velocity column per "
              "position named v<position> (or v<s> for a position p<s>), in any order: e.g. "
              "demo,t,x,y,vx,vy or demo,t,px,py,vx,vy; without velocity columns they are derived "

@@ -16,6 +16,16 @@ namespace {
 // different points: a single-attractor model pulls them all to x*.
 constexpr double kEndpointSpread = 0.05;
 
+// "3,5,9".
+std::string JoinIds(const std::vector<int>& list) {
+  std::string text;
+  for (const int id : list) {
+    if (!text.empty()) text += ',';
+    text += std::to_string(id);
+  }
+  return text;
+}
+
 // The warnings that need the data: ends apart, starts at x*, and the train metrics' verdicts.
 void AddDataWarnings(const Demonstrations& demos, const Eigen::VectorXd& attractor,
                      const FitSummary& s, std::vector<FitWarning>* out) {
@@ -47,17 +57,9 @@ void AddDataWarnings(const Demonstrations& demos, const Eigen::VectorXd& attract
   for (const Trajectory& t : demos.trajectories()) {
     if ((t.position.col(0) - attractor).norm() <= m.tolerance) at_start.push_back(t.id);
   }
-  const auto ids = [](const std::vector<int>& list) {
-    std::string text;
-    for (const int id : list) {
-      if (!text.empty()) text += ',';
-      text += std::to_string(id);
-    }
-    return text;
-  };
   if (!at_start.empty()) {
     out->push_back({"starts_at_attractor",
-                    "demo(s) " + ids(at_start) + " start within the tolerance " +
+                    "demo(s) " + JoinIds(at_start) + " start within the tolerance " +
                         FormatNumber(m.tolerance) +
                         " of x*: their reproductions take no step, so their DTWD says nothing",
                     false});
@@ -122,20 +124,11 @@ std::vector<FitWarning> SolveWarnings(const OptimizeSummary& optimize,
 }
 
 std::vector<FitWarning> MetricsWarnings(const Metrics& m) {
-  std::vector<FitWarning> out_list;
-  std::vector<FitWarning>* out = &out_list;
-  const auto ids = [](const std::vector<int>& list) {
-    std::string text;
-    for (const int id : list) {
-      if (!text.empty()) text += ',';
-      text += std::to_string(id);
-    }
-    return text;
-  };
+  std::vector<FitWarning> out;
   if (!m.left_region.empty()) {
-    out->push_back(
+    out.push_back(
         {"reproduction_left_data",
-         "the reproduction of demo(s) " + ids(m.left_region) +
+         "the reproduction of demo(s) " + JoinIds(m.left_region) +
              " left the data's region (its bounding box grown by " +
              FormatNumber(100.0 * kDataRegionMargin) +
              " % of the extent): the model is extrapolating there; more demonstrations that "
@@ -144,14 +137,14 @@ std::vector<FitWarning> MetricsWarnings(const Metrics& m) {
   }
   if (m.converged_fraction < 1.0) {
     const int n = static_cast<int>(std::lround((1.0 - m.converged_fraction) * m.n_trajectories));
-    out->push_back({"not_converged",
-                    std::to_string(n) + " of " + std::to_string(m.n_trajectories) +
-                        " reproductions did not come within the tolerance " +
-                        FormatNumber(m.tolerance) + " of x* (largest final distance " +
-                        FormatNumber(m.max_final_distance) + ")",
-                    false});
+    out.push_back({"not_converged",
+                   std::to_string(n) + " of " + std::to_string(m.n_trajectories) +
+                       " reproductions did not come within the tolerance " +
+                       FormatNumber(m.tolerance) + " of x* (largest final distance " +
+                       FormatNumber(m.max_final_distance) + ")",
+                   false});
   }
-  return out_list;
+  return out;
 }
 
 bool AnyCap(const std::vector<FitWarning>& warnings) {

@@ -705,15 +705,16 @@ TEST_F(CliTest, ExportShowImportAndRefit) {
   const Outcome show_pb = Ctl({"show", "--model", Path("v1.pb"), "--json"});
   ASSERT_EQ(show_pb.code, 0) << show_pb.Describe();
   ASSERT_EQ(show_pb.Lines().size(), 1u) << show_pb.Describe();
+  // The model file's schema (schema/attractor-model.v1.schema.json) and `derived`.
   const json m = show_pb.Lines()[0];
   EXPECT_EQ(m.value("skill", ""), "reach");
-  EXPECT_EQ(m.value("version", 0), 1);
-  EXPECT_EQ(m.value("parent_version", -1), 0);
-  EXPECT_EQ(m["K"], v1["K"]);
-  EXPECT_EQ(m.value("M", 0), 2);
-  EXPECT_EQ(m.value("lyapunov", ""), "qlf");
-  EXPECT_EQ(m.value("variant", ""), "o1");
-  EXPECT_EQ(m.value("stable", false), true);
+  EXPECT_EQ(m.value("version", ""), "1");  // Protobuf JSON writes 64-bit integers as strings
+  EXPECT_EQ(m.value("parent_version", ""), "0");
+  EXPECT_EQ(m["derived"]["K"], v1["K"]);
+  EXPECT_EQ(m["derived"]["M"], 2);
+  EXPECT_EQ(m.value("lyapunov", ""), "LYAPUNOV_TYPE_QLF");
+  EXPECT_EQ(m["provenance"]["variant"], "STABILITY_VARIANT_O1");
+  EXPECT_EQ(m["derived"]["stable"], true);
   const Outcome show_json = Ctl({"--json", "show", "--model", Path("v1.json")});
   ASSERT_EQ(show_json.code, 0) << show_json.Describe();
   ASSERT_EQ(show_json.Lines().size(), 1u) << show_json.Describe();
@@ -737,8 +738,8 @@ TEST_F(CliTest, ExportShowImportAndRefit) {
   ASSERT_EQ(show_copy.code, 0) << show_copy.Describe();
   ASSERT_EQ(show_copy.Lines().size(), 1u) << show_copy.Describe();
   EXPECT_EQ(show_copy.Lines()[0].value("skill", ""), "copy");
-  EXPECT_EQ(show_copy.Lines()[0]["A"], m["A"]);
-  EXPECT_EQ(show_copy.Lines()[0]["means"], m["means"]);
+  EXPECT_EQ(show_copy.Lines()[0]["a"], m["a"]);
+  EXPECT_EQ(show_copy.Lines()[0]["mixture"], m["mixture"]);
   EXPECT_EQ(show_copy.Lines()[0]["attractor"], m["attractor"]);
   EXPECT_EQ(ControllerConverges("copy"), 1u);
   const Outcome skills = Ctl({"--json", "skills"});

@@ -412,8 +412,8 @@ TEST_F(OfflineCliTest, ShowReadsLearnerStateFiles) {
   EXPECT_THAT(slog, HasSubstr("2 batches seen"));
   const auto [jrc, jlog] = Ctl({"show", "--model", dir_ + "/state.pb", "--json"});
   ASSERT_EQ(jrc, 0) << jlog;
-  EXPECT_EQ(JsonLine(jlog)["learner_state"], true);
-  EXPECT_EQ(JsonLine(jlog)["batches_seen"], 2);
+  EXPECT_EQ(JsonLine(jlog)["derived"]["learner_state"], true);
+  EXPECT_EQ(JsonLine(jlog)["derived"]["batches_seen"], 2);
   // Neither a model nor a state: the model reader's reason, exit 2.
   { std::ofstream(dir_ + "/junk.pb") << "not a model"; }
   EXPECT_EQ(Ctl({"show", "--model", dir_ + "/junk.pb"}).first, 2);
@@ -514,6 +514,54 @@ TEST_F(OfflineCliTest, BadFlagsGetMessagesInTheUsersTerms) {
     EXPECT_FALSE(std::regex_search(log, function_first)) << shown << "\n" << log;
     EXPECT_FALSE(std::regex_search(log, long_number)) << shown << "\n" << log;
   }
+}
+
+// 7. One JSON schema (schema/attractor-model.v1.schema.json) for the model file and show --json,
+// checked by a JSON Schema validator; a document that breaks it is caught.
+TEST_F(OfflineCliTest, ModelFilesAndShowJsonFollowOneSchema) {
+  const std::string schema =
+      std::string(ATTRACTOR_SOURCE_DIR) + "/schema/attractor-model.v1.schema.json";
+  const std::string validator =
+      std::string(ATTRACTOR_SOURCE_DIR) + "/tests/support/validate_json.py";
+  const auto validate = [&](const std::string& file) {
+    return RunProgram("/usr/bin/python3", {validator, schema, file}, dir_ + "/validate.log");
+  };
+  ASSERT_EQ(Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.json"}).first, 0);
+  ASSERT_EQ(Ctl({"update", "--model", dir_ + "/m.json", "--data", dir_ + "/batch.csv", "--out",
+                 dir_ + "/m2.json", "--state-out", dir_ + "/state.pb"})
+                .first,
+            0);
+  const auto [src, slog] = Ctl({"show", "--model", dir_ + "/m.json", "--json"});
+  ASSERT_EQ(src, 0) << slog;
+  { std::ofstream(dir_ + "/show.json") << JsonLine(slog).dump(); }
+  const auto [lrc, llog] = Ctl({"show", "--model", dir_ + "/state.pb", "--json"});
+  ASSERT_EQ(lrc, 0) << llog;
+  { std::ofstream(dir_ + "/show-state.json") << JsonLine(llog).dump(); }
+  for (const char* file : {"m.json", "m2.json", "show.json", "show-state.json"}) {
+    const auto [vrc, vlog] = validate(dir_ + "/" + file);
+    EXPECT_EQ(vrc, 0) << file << "\n" << vlog;
+  }
+  // The file and show --json are one document: show adds only `derived`.
+  json file_doc;
+  {
+    std::ifstream in(dir_ + "/m.json");
+    file_doc = json::parse(in);
+  }
+  json shown = JsonLine(slog);
+  EXPECT_EQ(shown["derived"]["K"], file_doc["mixture"]["components"].size());
+  EXPECT_EQ(shown["derived"]["stable"], true);
+  shown.erase("derived");
+  EXPECT_EQ(shown, file_doc);
+  EXPECT_TRUE(file_doc["created_at"].is_string());  // RFC 3339
+  // The validator can fail: a matrix given as nested rows, created_at in milliseconds.
+  json broken = file_doc;
+  broken["created_at"] = 1700000000000;
+  broken["p"] = json::array({json::array({1.0, 0.0}), json::array({0.0, 1.0})});
+  { std::ofstream(dir_ + "/broken.json") << broken.dump(); }
+  const auto [brc, blog] = validate(dir_ + "/broken.json");
+  EXPECT_EQ(brc, 1) << blog;
+  EXPECT_THAT(blog, HasSubstr("created_at"));
+  EXPECT_THAT(blog, HasSubstr("p:"));
 }
 
 }  // namespace

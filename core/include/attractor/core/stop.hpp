@@ -25,8 +25,8 @@ struct Progress {
   std::int64_t done = 0;
   std::int64_t total = 0;
 };
-/// Called on the computing thread after each unit of work: keep it cheap (rate-limit any
-/// output). An exception it throws propagates out of the computation.
+/// Called on the computing thread after each unit of work (also from inside the solver's
+/// callbacks): keep it cheap (rate-limit any output), and it must not throw.
 using ProgressFn = std::function<void(const Progress&)>;
 
 class StopToken {
