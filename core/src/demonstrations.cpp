@@ -562,15 +562,24 @@ Eigen::VectorXd Demonstrations::EstimateAttractor() const {
   return sum / static_cast<double>(trajectories_.size());
 }
 
-double Demonstrations::Extent() const {
-  ATTRACTOR_THROW_UNLESS(!trajectories_.empty(), "Extent: no trajectories");
-  Eigen::VectorXd lo = trajectories_.front().position.rowwise().minCoeff();
-  Eigen::VectorXd hi = trajectories_.front().position.rowwise().maxCoeff();
-  for (const Trajectory& t : trajectories_) {
-    lo = lo.cwiseMin(t.position.rowwise().minCoeff());
-    hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
+PositionBox BoundingBox(std::span<const Trajectory> trajectories) {
+  ATTRACTOR_THROW_UNLESS(!trajectories.empty(), "Extent: no trajectories");
+  PositionBox box;
+  for (const Trajectory& t : trajectories) {
+    ATTRACTOR_THROW_UNLESS(t.position.cols() >= 1, "Extent: a trajectory has no samples");
+    if (box.lo.size() == 0) {
+      box.lo = t.position.rowwise().minCoeff();
+      box.hi = t.position.rowwise().maxCoeff();
+    } else {
+      box.lo = box.lo.cwiseMin(t.position.rowwise().minCoeff());
+      box.hi = box.hi.cwiseMax(t.position.rowwise().maxCoeff());
+    }
   }
-  return (hi - lo).norm();
+  return box;
+}
+
+double Demonstrations::Extent() const {
+  return BoundingBox(std::span<const Trajectory>(trajectories_)).Diagonal();
 }
 
 AttractorCheck CheckAttractor(const Demonstrations& demos, const Eigen::VectorXd& attractor,

@@ -101,20 +101,7 @@ void SimulationOptions::Validate() const {
 }
 
 double Extent(std::span<const Trajectory> trajectories) {
-  ATTRACTOR_THROW_UNLESS(!trajectories.empty(), "Extent: no trajectories");
-  Eigen::VectorXd lo;
-  Eigen::VectorXd hi;
-  for (const Trajectory& t : trajectories) {
-    ATTRACTOR_THROW_UNLESS(t.position.cols() >= 1, "Extent: a trajectory has no samples");
-    if (lo.size() == 0) {
-      lo = t.position.rowwise().minCoeff();
-      hi = t.position.rowwise().maxCoeff();
-    } else {
-      lo = lo.cwiseMin(t.position.rowwise().minCoeff());
-      hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
-    }
-  }
-  return (hi - lo).norm();
+  return BoundingBox(trajectories).Diagonal();
 }
 
 double MetricsOptions::ResolveTolerance(double extent) const {
@@ -272,19 +259,15 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
 
   Metrics out;
   out.n_trajectories = static_cast<int>(trajectories.size());
-  out.extent = Extent(trajectories);
+  const PositionBox box = BoundingBox(trajectories);
+  out.extent = box.Diagonal();
   out.tolerance = options.ResolveTolerance(out.extent);
   out.min_speed = options.ResolveMinSpeed(out.extent);
   SimulationOptions simulation = options.simulation;
   simulation.tolerance = out.tolerance;
-  Eigen::VectorXd lo = trajectories.front().position.rowwise().minCoeff();
-  Eigen::VectorXd hi = trajectories.front().position.rowwise().maxCoeff();
-  for (const Trajectory& t : trajectories) {
-    lo = lo.cwiseMin(t.position.rowwise().minCoeff());
-    hi = hi.cwiseMax(t.position.rowwise().maxCoeff());
-  }
-  lo.array() -= kDataRegionMargin * out.extent;
-  hi.array() += kDataRegionMargin * out.extent;
+  // The data's region: the bounding box grown by a margin on every side.
+  const Eigen::VectorXd lo = box.lo.array() - kDataRegionMargin * out.extent;
+  const Eigen::VectorXd hi = box.hi.array() + kDataRegionMargin * out.extent;
   VelocitySums sums;
   double dtw_sum = 0.0;
   int converged = 0;

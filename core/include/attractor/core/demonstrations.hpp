@@ -28,6 +28,18 @@ struct Trajectory {
   int size() const { return static_cast<int>(position.cols()); }
 };
 
+/// The bounding box of a set of positions.
+struct PositionBox {
+  Eigen::VectorXd lo;  ///< Smallest coordinate of every dimension.
+  Eigen::VectorXd hi;  ///< Largest coordinate of every dimension.
+  /// The box's diagonal: the extent of the data (0 for a single point).
+  double Diagonal() const { return (hi - lo).norm(); }
+};
+
+/// The bounding box of every position of the trajectories.
+/// @throws InvalidArgument when empty or a trajectory has no sample.
+PositionBox BoundingBox(std::span<const Trajectory> trajectories);
+
 /// A set of demonstrations of one skill, all of the same dimension M. Immutable once built.
 class Demonstrations {
  public:
