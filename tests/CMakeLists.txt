@@ -66,6 +66,10 @@ foreach(src ${ATTRACTOR_UNIT_TESTS})
     ATTRACTOR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()
 
+# store_test turns a store back into an older schema with SQLite itself (the migration test).
+find_package(SQLite3 REQUIRED)
+target_link_libraries(store_test PRIVATE SQLite::SQLite3)
+
 # Integration tests: every tests/integration/<name>_test.cpp runs real processes (attractord,
 # attractorctl, the examples) over loopback DDS; it finds them through these definitions.
 file(GLOB ATTRACTOR_INTEGRATION_TESTS CONFIGURE_DEPENDS

@@ -7,6 +7,10 @@
 #include <optional>
 #include <string>
 
+namespace attractor::core {
+struct ModelFile;
+}  // namespace attractor::core
+
 namespace attractor::ctl {
 
 /// Exit codes shared by every subcommand.
@@ -48,6 +52,11 @@ void RegisterUpdate(CLI::App& app, int* exit_code);
 void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 
 /// `show SKILL [--version V]`: one version from the daemon (version 0 = the active one).
+/// Fetches version `version` of `skill` from the daemon (0 = the active one) into *model;
+/// *label names it in messages ("SKILL vN"). Returns kExitOk, or the exit code after printing why.
+int FetchVersion(const GlobalOptions& globals, const std::string& skill, std::uint64_t version,
+                 core::ModelFile* model, std::string* label);
+
 int RunDaemonShow(const GlobalOptions& globals, const std::string& skill, std::uint64_t version,
                   bool json);
 

@@ -1,7 +1,8 @@
-// attractorctl's daemon verbs: status, skills, versions, show SKILL, submit, watch, pin, unpin,
-// rollback, refit, delete, export, import. Each is one admin request/reply exchange
-// (client::AdminClient), except submit (client::BatchPublisher, waits for the batch's
-// acknowledgement) and watch (reads the model topic itself, so that every version is printed).
+// attractorctl's daemon verbs: status, skills, versions, show SKILL, diff, tag, note, submit,
+// watch, pin, unpin, rollback, refit, delete, export, import (and eval SKILL's fetch). Each is one
+// admin request/reply exchange (client::AdminClient), except submit (client::BatchPublisher, waits
+// for the batch's acknowledgement) and watch (reads the model topic itself, so that every version
+// is printed).
 //
 // Output: human-readable lines by default; with --json one JSON object per result line (the
 // daemon's payload_json documents, see idl/attractor.idl). Errors and notices go to stderr.
@@ -152,9 +153,8 @@ struct Reply {
 // Sends `call` and waits for the reply. Returns kExitOk with *out filled, or the exit code after
 // printing why: kExitTimeout without a reply, kExitFailed for an error status or a payload that
 // is not JSON.
-int Ask(const GlobalOptions& g, const client::AdminCall& call, std::string_view verb, Reply* out) {
-  dds::Participant participant = Join(g);
-  client::AdminClient admin(participant);
+int Ask(const GlobalOptions& g, client::AdminClient& admin, const client::AdminCall& call,
+        std::string_view verb, Reply* out) {
   out->result = admin.Call(call, g.Timeout());
   const client::AdminResult& r = out->result;
   if (!r.replied) {
@@ -188,6 +188,13 @@ int Ask(const GlobalOptions& g, const client::AdminCall& call, std::string_view 
     return kExitFailed;
   }
   return kExitOk;
+}
+
+// Ask on a participant of its own (one exchange).
+int Ask(const GlobalOptions& g, const client::AdminCall& call, std::string_view verb, Reply* out) {
+  dds::Participant participant = Join(g);
+  client::AdminClient admin(participant);
+  return Ask(g, admin, call, verb, out);
 }
 
 const json& Array(const json& j, const char* key) {
@@ -290,17 +297,154 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
   std::printf("skill %s: %zu version%s\n", skill.c_str(), versions.size(),
               versions.size() == 1 ? "" : "s");
   if (versions.empty()) return kExitOk;
-  std::printf("  %7s %7s %4s %7s %7s  %-26s %s\n", "VERSION", "PARENT", "K", "STABLE", "STATUS",
-              "CREATED", "NOTE");
+  std::printf("  %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %s\n", "VERSION", "PARENT", "K", "STABLE",
+              "STATUS", "VARIANT", "E_DOT", "CREATED", "TAGS / NOTE");
   for (const json& v : versions) {
-    std::string note;
-    if (Flag(v, "active")) note = "active";
-    const std::string reason = Field(v, "failure_reason");
-    if (reason != "-" && !reason.empty()) note += (note.empty() ? "" : "; ") + reason;
-    std::printf("%s %7s %7s %4s %7s %7s  %-26s %s\n", Flag(v, "active") ? "*" : " ",
+    std::string tags;
+    for (const json& t : Array(v, "tags")) {
+      if (!tags.empty()) tags += ", ";
+      tags += t.is_string() ? t.get<std::string>() : t.dump();
+    }
+    std::string note = tags;
+    const auto add = [&note](const std::string& text) {
+      if (text.empty() || text == "-") return;
+      if (!note.empty()) note += "; ";
+      note += text;
+    };
+    if (Flag(v, "active")) add("active");
+    add(Field(v, "failure_reason"));
+    // The first line of the operators' note.
+    add(Field(v, "note").substr(0, Field(v, "note").find('\n')));
+    const auto e_dot = v.find("e_dot");
+    char e_dot_text[32] = "-";
+    if (e_dot != v.end() && e_dot->is_number()) {
+      std::snprintf(e_dot_text, sizeof e_dot_text, "%.4g", e_dot->get<double>());
+    }
+    std::printf("%s %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %s\n", Flag(v, "active") ? "*" : " ",
                 Field(v, "version").c_str(), Field(v, "parent_version").c_str(),
                 Field(v, "K").c_str(), Field(v, "stable").c_str(), Field(v, "status").c_str(),
-                Field(v, "created_at").c_str(), note.c_str());
+                Field(v, "variant").c_str(), e_dot_text, Field(v, "created_at").c_str(),
+                note.c_str());
+  }
+  return kExitOk;
+}
+
+// ---- diff, tag, note -------------------------------------------------------------------------
+
+// The fields of a version object as "path" -> value, nested objects flattened with dots
+// (parameters.options.clustering.seed); arrays stay whole.
+void Flatten(const json& j, const std::string& prefix,
+             std::vector<std::pair<std::string, json>>* out) {
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string path = prefix.empty() ? it.key() : prefix + "." + it.key();
+    if (it->is_object()) {
+      Flatten(*it, path, out);
+    } else {
+      out->emplace_back(path, *it);
+    }
+  }
+}
+
+// What `diff` compares: what a version is and how it scores, not where it is now (active,
+// created_at) or what the daemon derived for display (the duplicated variant and e_dot).
+bool Compared(const std::string& field) {
+  return field == "K" || field == "stable" || field == "status" || field == "parent_version" ||
+         field == "failure_reason" || field == "tags" || field == "note" || field == "dim" ||
+         field == "attractor" || field == "n_points" || field == "batches_included" ||
+         field.rfind("parameters.", 0) == 0 || field.rfind("metrics.", 0) == 0;
+}
+
+std::string ValueText(const json& v) {
+  if (v.is_null()) return "-";
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_number_float()) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v.get<double>());
+    return buf;
+  }
+  return v.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
+int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, std::uint64_t b) {
+  dds::ValidateSkillName(skill, "SKILL");
+  dds::Participant participant = Join(g);
+  client::AdminClient admin(participant);
+  Reply replies[2];
+  const std::uint64_t versions[2] = {a, b};
+  for (int i = 0; i < 2; ++i) {
+    client::AdminCall call;
+    call.verb = client::AdminVerb::kShow;
+    call.skill = skill;
+    call.version = versions[i];
+    if (const int rc = Ask(g, admin, call, "diff", &replies[i]); rc != kExitOk) return rc;
+  }
+  std::vector<std::pair<std::string, json>> fields[2];
+  for (int i = 0; i < 2; ++i) Flatten(replies[i].payload, "", &fields[i]);
+  // Every compared field of either version, in the first one's order, then the second's new ones.
+  std::vector<std::string> names;
+  for (const auto& side : fields) {
+    for (const auto& [name, value] : side) {
+      if (Compared(name) && std::find(names.begin(), names.end(), name) == names.end()) {
+        names.push_back(name);
+      }
+    }
+  }
+  const auto value = [&fields](int i, const std::string& name) {
+    for (const auto& [n, v] : fields[i]) {
+      if (n == name) return v;
+    }
+    return json(nullptr);
+  };
+  json rows = json::array();
+  int changed = 0;
+  for (const std::string& name : names) {
+    const json va = value(0, name);
+    const json vb = value(1, name);
+    const bool same = va == vb;
+    if (!same) ++changed;
+    rows.push_back(json{{"field", name}, {"a", va}, {"b", vb}, {"same", same}});
+  }
+  if (g.json) {
+    PrintJson(json{{"skill", skill},
+                   {"a", replies[0].payload.value("version", 0)},
+                   {"b", replies[1].payload.value("version", 0)},
+                   {"changed", changed},
+                   {"fields", rows}});
+    return kExitOk;
+  }
+  const std::string ta = "v" + Field(replies[0].payload, "version");
+  const std::string tb = "v" + Field(replies[1].payload, "version");
+  std::printf("%s %s against %s: %d of %zu fields differ (* marks them)\n", skill.c_str(),
+              ta.c_str(), tb.c_str(), changed, names.size());
+  std::printf("  %-44s %-22s %s\n", "FIELD", ta.c_str(), tb.c_str());
+  for (const json& r : rows) {
+    const std::string name = r["field"].get<std::string>();
+    // Unchanged options are noise; K, the metrics and every change are shown.
+    const bool same = r["same"].get<bool>();
+    if (same && name.rfind("parameters.", 0) == 0) continue;
+    std::printf("%s %-44s %-22s %s\n", same ? " " : "*", name.c_str(), ValueText(r["a"]).c_str(),
+                ValueText(r["b"]).c_str());
+  }
+  return kExitOk;
+}
+
+// tag SKILL V TEXT [--remove], note SKILL V TEXT: ANNOTATE with variant "tag", "untag", "note".
+int RunAnnotate(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+                const std::string& what, const std::string& text) {
+  dds::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kAnnotate;
+  call.skill = skill;
+  call.version = version;
+  call.variant = what;
+  call.payload = text;
+  Reply reply;
+  const std::string verb = what == "note" ? "note" : "tag";
+  if (const int rc = Ask(g, call, verb, &reply); rc != kExitOk) return rc;
+  if (g.json) {
+    PrintJson(reply.payload);
+  } else {
+    std::printf("%s\n", reply.result.message.c_str());
   }
   return kExitOk;
 }
@@ -438,7 +582,39 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
               Field(v, "lyapunov").c_str(), Field(v, "stability_margin").c_str());
   std::printf("max eigenvalue per component %s\n", Field(v, "max_eigenvalue").c_str());
   std::printf("%s points; metrics %s\n", Field(v, "n_points").c_str(), Field(v, "metrics").c_str());
-  std::printf("learned batches %s\n", Field(v, "learned_batches").c_str());
+  const json& p = v.contains("parameters") ? v["parameters"] : json::object();
+  std::printf("learned by %s with %s\n", Field(p, "source").c_str(),
+              p.contains("options") ? p["options"].dump().c_str() : "(options not recorded)");
+  std::printf("learned batches %s (%s with its ancestors')\n", Field(v, "learned_batches").c_str(),
+              Field(v, "batches_included").c_str());
+  std::string tags;
+  for (const json& t : Array(v, "tags")) tags += (tags.empty() ? "" : ", ") + ValueText(t);
+  std::printf("tags %s\n", tags.empty() ? "-" : tags.c_str());
+  const std::string note = Field(v, "note");
+  std::printf("note %s\n", note.empty() ? "-" : note.c_str());
+  return kExitOk;
+}
+
+int FetchVersion(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+                 core::ModelFile* model, std::string* label) {
+  dds::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kExport;
+  call.skill = skill;
+  call.version = version;
+  call.variant = "binary";
+  Reply reply;
+  if (const int rc = Ask(g, call, "eval", &reply); rc != kExitOk) return rc;
+  *label = skill + " v" + Field(reply.payload, "version");
+  core::LoadOptions lo;
+  lo.require_stable = false;  // the caller applies the rule for unstable models
+  try {
+    *model = core::ParseModel(reply.result.payload, lo, *label);
+  } catch (const core::Error& e) {
+    std::fprintf(stderr, "attractorctl: eval: the daemon's export of %s: %s\n", label->c_str(),
+                 e.what());
+    return kExitFailed;
+  }
   return kExitOk;
 }
 
@@ -706,6 +882,47 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
         "versions", "List every stored version of SKILL (--json: one version object per line)");
     cmd->add_option("SKILL", *skill, "Skill name")->required();
     cmd->callback([exit_code, globals, skill] { *exit_code = RunVersions(*globals, *skill); });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto a = std::make_shared<std::uint64_t>(0);
+    auto b = std::make_shared<std::uint64_t>(0);
+    CLI::App* cmd = app.add_subcommand(
+        "diff",
+        "Compare two versions of SKILL: K, the training metrics, and every parameter that differs");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("V1", *a, "First version (>= 1)")->required()->check(client::Positive());
+    cmd->add_option("V2", *b, "Second version (>= 1)")->required()->check(client::Positive());
+    cmd->callback(
+        [exit_code, globals, skill, a, b] { *exit_code = RunDiff(*globals, *skill, *a, *b); });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto version = std::make_shared<std::uint64_t>(0);
+    auto text = std::make_shared<std::string>();
+    auto remove = std::make_shared<bool>(false);
+    CLI::App* cmd = app.add_subcommand(
+        "tag", "Tag version V of SKILL (e.g. production, tested-on-r2); --remove takes it off");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("V", *version, "Version (>= 1)")->required()->check(client::Positive());
+    cmd->add_option("TEXT", *text, "The tag: 1 to 64 bytes of printable text")->required();
+    cmd->add_flag("--remove", *remove, "Remove the tag instead");
+    cmd->callback([exit_code, globals, skill, version, text, remove] {
+      *exit_code = RunAnnotate(*globals, *skill, *version, *remove ? "untag" : "tag", *text);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto version = std::make_shared<std::uint64_t>(0);
+    auto text = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "note", "Set the note of version V of SKILL (\"\" removes it); show prints it");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("V", *version, "Version (>= 1)")->required()->check(client::Positive());
+    cmd->add_option("TEXT", *text, "The note: at most 4096 bytes, newlines allowed")->required();
+    cmd->callback([exit_code, globals, skill, version, text] {
+      *exit_code = RunAnnotate(*globals, *skill, *version, "note", *text);
+    });
   }
   {
     auto args = std::make_shared<SubmitArgs>();

@@ -169,6 +169,8 @@ int RunFit(const FitArgs& a) {
 // ---- eval ----
 struct EvalArgs {
   std::string model;
+  std::string skill;          // or SKILL [--version V]: a version stored by the daemon
+  std::uint64_t version = 0;  // 0 = the active one
   DataArgs data;
   std::optional<double> tolerance;
   std::string reproductions;  // --reproductions OUT.csv
@@ -210,11 +212,24 @@ void WriteReproductions(const std::string& path, const core::LpvDs& model,
   ATTRACTOR_THROW_UNLESS(!out.fail(), "--reproductions " + path + ": writing failed");
 }
 
-int RunEval(const EvalArgs& a) {
-  const core::ModelFile file = LoadUsableModel(a.model);
+int RunEval(const GlobalOptions& g, const EvalArgs& a) {
+  core::ModelFile file;
+  std::string label = a.model;
+  if (!a.skill.empty()) {
+    if (const int rc = FetchVersion(g, a.skill, a.version, &file, &label); rc != kExitOk) {
+      return rc;
+    }
+    RefuseUnstable(file, label);
+  } else if (!a.model.empty()) {
+    file = LoadUsableModel(a.model);
+  } else {
+    throw core::InvalidArgument(
+        "eval: give --model FILE (a model file) or SKILL [--version V] (a version the daemon "
+        "stored)");
+  }
   const core::LpvDs model(file.params);
   // DTW compares with the demonstrations at the resolution given (--subsample applies).
-  const core::Demonstrations demos = LoadDemosFor(a.data, file, a.model);
+  const core::Demonstrations demos = LoadDemosFor(a.data, file, label);
   core::MetricsOptions mo;
   mo.keep_reproductions = !a.reproductions.empty();
   mo.tolerance = a.tolerance;
@@ -224,7 +239,11 @@ int RunEval(const EvalArgs& a) {
   if (a.json) {
     nlohmann::json j = MetricsJson(m);
     j["warnings"] = WarningsJson(warnings);
-    j["model"] = a.model;
+    j["model"] = label;
+    if (!a.skill.empty()) {
+      j["skill"] = a.skill;
+      j["version"] = file.metadata.version;
+    }
     j["K"] = model.size();
     j["dtw_per_demo"] = m.dtw;
     j["reproductions"] =
@@ -352,8 +371,19 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
   }
   {
     auto args = std::make_shared<EvalArgs>();
-    CLI::App* cmd = app.add_subcommand("eval", "Metrics of a model on demonstrations");
-    cmd->add_option("--model", args->model, "Model file (.pb or .json)")->required();
+    CLI::App* cmd = app.add_subcommand(
+        "eval",
+        "Metrics of a model on demonstrations: a model file (--model FILE) or a version the "
+        "daemon stored (SKILL [--version V], default the active one)");
+    CLI::Option* model = cmd->add_option("--model", args->model, "Model file (.pb or .json)");
+    CLI::Option* skill =
+        cmd->add_option("SKILL", args->skill, "Skill of the daemon whose version to evaluate");
+    CLI::Option* version =
+        cmd->add_option("--version", args->version, "Version of SKILL (default: the active one)")
+            ->check(attractor::client::Positive());
+    model->excludes(skill);
+    model->excludes(version);
+    version->needs(skill);
     AddDataOptions(cmd, &args->data);
     cmd->add_option("--tolerance", args->tolerance,
                     "Reproductions count as converged within this distance of x* [position "
@@ -363,7 +393,7 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
     cmd->add_option("--reproductions", args->reproductions,
                     "Also write the reproduced trajectories to this CSV (the data's layout, the "
                     "model's velocities; one demo per reproduction, with its demonstration's id)");
-    cmd->callback([args, exit_code] { *exit_code = RunEval(*args); });
+    cmd->callback([args, exit_code, globals] { *exit_code = RunEval(*globals, *args); });
   }
   {
     auto args = std::make_shared<ShowArgs>();

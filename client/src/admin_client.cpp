@@ -66,6 +66,8 @@ attractor_msg_AdminVerb ToWire(AdminVerb verb) {
       return attractor_msg_ADMIN_VERB_REFIT;
     case AdminVerb::kDelete:
       return attractor_msg_ADMIN_VERB_DELETE;
+    case AdminVerb::kAnnotate:
+      return attractor_msg_ADMIN_VERB_ANNOTATE;
   }
   return static_cast<attractor_msg_AdminVerb>(verb);
 }
@@ -215,6 +217,8 @@ struct AdminClient::Impl {
         return "refit";
       case attractor_msg_ADMIN_VERB_DELETE:
         return "delete";
+      case attractor_msg_ADMIN_VERB_ANNOTATE:
+        return "tag or note";
       default:
         return "a verb that changes state";
     }

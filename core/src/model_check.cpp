@@ -82,38 +82,6 @@ std::string StabilityFailure(const LpvDsParameters& params, const StabilityRepor
 
 }  // namespace
 
-void CheckUtf8(const std::string& text, const std::string& field) {
-  const auto* s = reinterpret_cast<const unsigned char*>(text.data());
-  const size_t n = text.size();
-  size_t i = 0;
-  while (i < n) {
-    const unsigned char c = s[i];
-    size_t len = 0;
-    unsigned char lo = 0x80, hi = 0xBF;  // Range of the second byte.
-    if (c < 0x80) {
-      len = 1;
-    } else if (c >= 0xC2 && c <= 0xDF) {
-      len = 2;
-    } else if (c >= 0xE0 && c <= 0xEF) {
-      len = 3;
-      if (c == 0xE0) lo = 0xA0;
-      if (c == 0xED) hi = 0x9F;
-    } else if (c >= 0xF0 && c <= 0xF4) {
-      len = 4;
-      if (c == 0xF0) lo = 0x90;
-      if (c == 0xF4) hi = 0x8F;
-    }
-    bool ok = len > 0 && i + len <= n;
-    for (size_t j = 1; ok && j < len; ++j) {
-      const unsigned char b = s[i + j];
-      ok = j == 1 ? (b >= lo && b <= hi) : (b >= 0x80 && b <= 0xBF);
-    }
-    ATTRACTOR_THROW_UNLESS(
-        ok, field + " is not valid UTF-8 (bad byte at offset " + std::to_string(i) + ")");
-    i += len;
-  }
-}
-
 void CheckModel(const ModelFile& model, bool require_stable) {
   const LpvDsParameters& p = model.params;
   const int m = p.dim();

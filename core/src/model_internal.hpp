@@ -7,6 +7,7 @@
 #include <string>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/model_io.hpp"
 
 namespace attractor::core::internal {
@@ -31,10 +32,9 @@ inline std::string Shape(Eigen::Index rows, Eigen::Index cols) {
 // Everything LoadModel checks, as InvalidArgument without the source prefix.
 void CheckModel(const ModelFile& model, bool require_stable);
 
-// Protobuf string fields must hold UTF-8 (RFC 3629: no overlong forms, no surrogates, at most
-// U+10FFFF); a writer that ignored this would produce files that readers refuse.
-// @throws InvalidArgument naming `field` and the offset of the first bad byte.
-void CheckUtf8(const std::string& text, const std::string& field);
+// Protobuf string fields must hold UTF-8 (format.hpp): a writer that ignored this would
+// produce files that readers refuse.
+using core::CheckUtf8;
 
 // @throws DataError(source, 0, 0, what): an error of a whole file or buffer.
 [[noreturn]] inline void Fail(const std::string& source, const std::string& what) {

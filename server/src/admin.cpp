@@ -7,6 +7,8 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cctype>
+#include <map>
+#include <set>
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
@@ -39,8 +41,6 @@ std::string Lower(std::string s) {
   return s;
 }
 
-json Optional(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
-
 }  // namespace
 
 std::string VerbName(attractor_msg_AdminVerb verb) {
@@ -67,6 +67,8 @@ std::string VerbName(attractor_msg_AdminVerb verb) {
       return "REFIT";
     case attractor_msg_ADMIN_VERB_DELETE:
       return "DELETE";
+    case attractor_msg_ADMIN_VERB_ANNOTATE:
+      return "ANNOTATE";
   }
   return "verb " + std::to_string(static_cast<int>(verb));
 }
@@ -74,6 +76,33 @@ std::string VerbName(attractor_msg_AdminVerb verb) {
 json AdminService::VersionJson(const ModelVersionInfo& info) {
   const std::optional<SkillInfo> skill = store_.GetSkill(info.skill);
   const bool active = skill && skill->active_version && *skill->active_version == info.version;
+  // What the daemon recorded; for a version stored before the registry (schema < 4), what its
+  // model file says.
+  const auto parse = [](const std::string& text) {
+    return text.empty() ? json(nullptr) : json::parse(text, nullptr, /*allow_exceptions=*/false);
+  };
+  json parameters = parse(info.parameters);
+  json metrics = parse(info.metrics);
+  if (!parameters.is_object() || !metrics.is_object()) {
+    core::ModelFile model;
+    bool read = false;
+    if (const std::optional<ModelVersion> stored = store_.GetVersion(info.skill, info.version)) {
+      try {
+        core::LoadOptions lenient;
+        lenient.require_stable = false;
+        model = core::ParseModel(stored->payload, lenient, info.skill);
+        read = true;
+      } catch (const core::Error& e) {
+        spdlog::warn("{} v{}: stored model does not parse: {}", info.skill, info.version, e.what());
+      }
+    }
+    if (!parameters.is_object()) {
+      parameters = read ? ModelParametersJson(model) : json::object();
+      parameters["source"] = "unrecorded";
+    }
+    if (!metrics.is_object()) metrics = read ? MetricsJson(model) : json::object();
+  }
+  const auto e_dot = metrics.find("e_dot");
   return json{{"skill", info.skill},
               {"version", info.version},
               {"parent_version", info.parent_version.value_or(0)},
@@ -82,7 +111,13 @@ json AdminService::VersionJson(const ModelVersionInfo& info) {
               {"status", info.status == VersionStatus::kOk ? "ok" : "failed"},
               {"failure_reason", info.failure_reason},
               {"created_at", FormatTime(info.created_at_ms)},
-              {"active", active}};
+              {"active", active},
+              {"variant", parameters.value("variant", std::string())},
+              {"e_dot", e_dot != metrics.end() ? *e_dot : json(nullptr)},
+              {"tags", info.tags},
+              {"note", info.note},
+              {"parameters", std::move(parameters)},
+              {"metrics", std::move(metrics)}};
 }
 
 void AdminService::Reply(const RequestKey& key, ReplyData data, bool cache) {
@@ -235,6 +270,9 @@ std::optional<ReplyData> AdminService::Dispatch(const Request& request, const Re
     case attractor_msg_ADMIN_VERB_UNPIN:
       if (auto e = NeedSkill(skill)) return e;
       return Unpin(skill);
+    case attractor_msg_ADMIN_VERB_ANNOTATE:
+      if (auto e = NeedSkill(skill)) return e;
+      return Annotate(request, skill);
     case attractor_msg_ADMIN_VERB_REFIT:
     case attractor_msg_ADMIN_VERB_IMPORT:
     case attractor_msg_ADMIN_VERB_DELETE:
@@ -299,28 +337,32 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
   }
   const core::LpvDsParameters& p = model.params;
   const core::StabilityReport report = core::CheckStability(p);
-  const core::TrainingMetrics& m = model.metadata.metrics;
   doc["dim"] = p.dim();
   doc["attractor"] = std::vector<double>(p.attractor.data(), p.attractor.data() + p.dim());
-  doc["variant"] =
-      model.metadata.variant ? std::string(core::ToString(*model.metadata.variant)) : std::string();
   doc["clustering"] =
       model.metadata.method ? std::string(core::ToString(*model.metadata.method)) : "";
   doc["seed"] = model.metadata.seed;
   doc["stability_margin"] = p.stability_margin;
   doc["lyapunov"] = std::string(core::ToString(p.lyapunov));
   doc["n_points"] = model.metadata.n_points;
-  doc["metrics"] = json{{"rmse", Optional(m.rmse)},
-                        {"edot", Optional(m.e_dot)},
-                        {"dtwd", Optional(m.dtwd)},
-                        {"fit_time_s", Optional(m.fit_time_s)},
-                        {"converged_fraction", Optional(m.converged_fraction)},
-                        {"max_final_distance", Optional(m.max_final_distance)},
-                        {"extent", Optional(m.extent)},
-                        {"tolerance", Optional(m.tolerance)}};
   doc["max_eigenvalue"] = report.max_eigenvalue;
+  // The versions this one descends from: their batches are in it too.
+  std::set<std::int64_t> lineage{*v};
+  {
+    std::map<std::int64_t, std::optional<std::int64_t>> parent;
+    for (const ModelVersionInfo& i : store_.ListVersions(skill)) {
+      parent[i.version] = i.parent_version;
+    }
+    for (std::optional<std::int64_t> up = parent[*v]; up && lineage.insert(*up).second;) {
+      up = parent[*up];
+    }
+  }
   json learned = json::array();
+  std::int64_t included = 0;
   for (const BatchRecord& b : store_.ListBatches(skill)) {
+    if (b.model_version && b.status == BatchStatus::kLearned && lineage.count(*b.model_version)) {
+      ++included;
+    }
     if (b.model_version && *b.model_version == *v) {
       learned.push_back(json{{"robot", b.key.robot},
                              {"epoch", b.key.epoch},
@@ -329,7 +371,44 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
     }
   }
   doc["learned_batches"] = std::move(learned);
+  doc["batches_included"] = included;
   return Ok(skill + " v" + std::to_string(*v), doc);
+}
+
+ReplyData AdminService::Annotate(const Request& request, const std::string& skill) {
+  const auto version = static_cast<std::int64_t>(request.version);
+  if (version == 0) {
+    return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                 "version = 0: ANNOTATE needs the version to tag or note (>= 1)");
+  }
+  if (!store_.GetVersion(skill, version)) {
+    return Error(
+        attractor_msg_ADMIN_STATUS_NOT_FOUND,
+        "version = " + std::to_string(version) + ": skill \"" + skill + "\" has no such version");
+  }
+  const std::string what = Lower(std::string(dds::View(request.variant)));
+  const std::string text(reinterpret_cast<const char*>(request.payload._buffer),
+                         request.payload._length);
+  core::CheckUtf8(text, what == "note" ? "note" : "tag");
+  const std::string name = skill + " v" + std::to_string(version);
+  std::string message;
+  if (what == "tag") {
+    message = store_.TagVersion(skill, version, text) ? name + " tagged \"" + text + "\""
+                                                      : name + " already had tag \"" + text + "\"";
+  } else if (what == "untag") {
+    if (!store_.UntagVersion(skill, version, text)) {
+      return Error(attractor_msg_ADMIN_STATUS_NOT_FOUND,
+                   "tag \"" + text + "\": " + name + " has no such tag");
+    }
+    message = name + ": tag \"" + text + "\" removed";
+  } else if (what == "note") {
+    store_.SetVersionNote(skill, version, text);
+    message = text.empty() ? name + ": note removed" : name + ": note set";
+  } else {
+    return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                 "variant = \"" + what + "\": must be \"tag\", \"untag\" or \"note\"");
+  }
+  return Ok(message, VersionJson(store_.GetVersion(skill, version)->info));
 }
 
 ReplyData AdminService::PinOrRollback(const Request& request, const std::string& skill) {
@@ -540,6 +619,10 @@ ReplyData AdminService::Import(const std::string& skill, core::ModelFile model) 
   nv.payload = core::SerializeModel(model);
   nv.created_at_ms = model.metadata.created_at_unix_ms;
   nv.learner_state = core::SerializeLearnerState(state);
+  json parameters = ModelParametersJson(model);
+  parameters["source"] = "import";
+  nv.parameters = parameters.dump();
+  nv.metrics = MetricsJson(model).dump();
   const AddVersionResult added = versions_.Add(skill, nv, nullptr);
   registry_.SetFacts(skill, SkillFacts{model.params.dim(), model.params.attractor});
   registry_.Release(skill);  // the skill has a readable head again
@@ -566,6 +649,7 @@ ReplyData AdminService::Refit(const std::string& skill,
   name.version = versions_.NextVersion(skill);
   if (info && info->active_version) name.parent = *info->active_version;
   name.notes = "refit from " + std::to_string(batches.size()) + " batch(es)";
+  name.source = "refit";
   core::FitOptions fit = config_.MakeFitOptions(variant);
   fit.stop = cancel_.WithBudget(config_.learning.max_learn_s);
   const LearnOutcome outcome =

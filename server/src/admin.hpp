@@ -69,6 +69,7 @@ class AdminService {
   ReplyData ShowOrExport(const attractor_msg_AdminRequest& request, const std::string& skill);
   ReplyData PinOrRollback(const attractor_msg_AdminRequest& request, const std::string& skill);
   ReplyData Unpin(const std::string& skill);
+  ReplyData Annotate(const attractor_msg_AdminRequest& request, const std::string& skill);
   /// Validates a REFIT, IMPORT or DELETE and queues it; the error reply when it is invalid.
   std::optional<ReplyData> Queue(const attractor_msg_AdminRequest& request,
                                  const std::string& skill, const RequestKey& key);

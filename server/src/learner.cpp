@@ -4,6 +4,8 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
+#include "attractor/core/lpvds.hpp"
+#include "attractor/core/metrics.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/core/pipeline.hpp"
 #include "attractor/dds/convert.hpp"
@@ -19,16 +21,104 @@ void Stamp(core::ModelMetadata& m, const VersionName& name) {
   if (!name.notes.empty()) m.notes = name.notes;
 }
 
-NewModelVersion Version(const core::ModelFile& file, const VersionName& name) {
+using json = nlohmann::json;
+
+json Optional(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
+
+json ClusteringJson(const core::ClusteringOptions& c) {
+  json j{{"method", std::string(core::ToString(c.method))},
+         {"seed", c.seed},
+         {"data_budget",
+          {{"relative_spacing", c.budget.relative_spacing},
+           {"spacing", c.budget.spacing},
+           {"max_points", c.budget.max_points}}}};
+  switch (c.method) {
+    case core::ClusterMethod::kPcgmm:
+      j["pcgmm"] = {{"alpha", c.pcgmm.alpha}, {"sweeps", c.pcgmm.sweeps}};
+      break;
+    case core::ClusterMethod::kEm:
+      j["em"] = {{"k_min", c.em.k_min},
+                 {"k_max", c.em.k_max},
+                 {"restarts", c.em.restarts},
+                 {"max_iterations", c.em.max_iterations}};
+      break;
+    case core::ClusterMethod::kCrp:
+      j["crp"] = {{"alpha", c.crp.alpha}, {"sweeps", c.crp.sweeps}};
+      break;
+  }
+  return j;
+}
+
+json OptimizeJson(const core::OptimizeOptions& o) {
+  return json{{"variant", std::string(core::ToString(o.variant))},
+              {"stability_margin", Optional(o.stability_margin)},
+              {"relative_stability_margin", o.relative_stability_margin},
+              {"max_seconds", o.solver.max_seconds},
+              {"max_iterations", o.solver.max_iterations}};
+}
+
+// The version's parameters: what the model says, plus the options it was learned with.
+std::string ParametersJson(const core::ModelFile& file, const VersionName& name, bool updated,
+                           const core::FitOptions& fit, const core::UpdateOptions& update) {
+  json p = ModelParametersJson(file);
+  p["source"] = !name.source.empty() ? name.source : updated ? "update" : "fit";
+  if (updated) {
+    json optimize = OptimizeJson(update.optimize);
+    optimize.erase("variant");  // an update keeps the model's own variant (and its P)
+    p["options"] = {{"clustering", ClusteringJson(update.clustering)},
+                    {"optimize", std::move(optimize)},
+                    {"subsample", update.subsample},
+                    {"align_endpoints", update.align_endpoints},
+                    {"merge",
+                     {{"tau", update.tau},
+                      {"reestimate_merged", update.reestimate_merged},
+                      {"consolidate", update.consolidate}}},
+                    {"attractor_tolerance", update.attractor_tolerance}};
+  } else {
+    p["options"] = {{"clustering", ClusteringJson(fit.clustering)},
+                    {"optimize", OptimizeJson(fit.optimize)},
+                    {"subsample", fit.subsample},
+                    {"align_endpoints", fit.align_endpoints}};
+  }
+  return p.dump();
+}
+
+NewModelVersion Version(const core::ModelFile& file, const VersionName& name, bool updated,
+                        const core::FitOptions& fit, const core::UpdateOptions& update) {
   NewModelVersion nv;
   nv.parent_version = name.parent;
   nv.k = file.params.size();
   nv.payload = core::SerializeModel(file);
   nv.created_at_ms = file.metadata.created_at_unix_ms;
+  nv.parameters = ParametersJson(file, name, updated, fit, update);
+  nv.metrics = MetricsJson(file).dump();
   return nv;
 }
 
 }  // namespace
+
+json MetricsJson(const core::ModelFile& model) {
+  const core::TrainingMetrics& m = model.metadata.metrics;
+  return json{{"rmse", Optional(m.rmse)},
+              {"e_dot", Optional(m.e_dot)},
+              {"dtwd", Optional(m.dtwd)},
+              {"fit_time_s", Optional(m.fit_time_s)},
+              {"converged_fraction", Optional(m.converged_fraction)},
+              {"max_final_distance", Optional(m.max_final_distance)},
+              {"extent", Optional(m.extent)},
+              {"tolerance", Optional(m.tolerance)},
+              {"n_points", model.metadata.n_points}};
+}
+
+json ModelParametersJson(const core::ModelFile& model) {
+  const core::ModelMetadata& m = model.metadata;
+  return json{{"variant", m.variant ? std::string(core::ToString(*m.variant)) : std::string()},
+              {"clustering", m.method ? std::string(core::ToString(*m.method)) : std::string()},
+              {"seed", m.seed},
+              {"stability_margin", model.params.stability_margin},
+              {"lyapunov", std::string(core::ToString(model.params.lyapunov))},
+              {"clustering_spacing", Optional(m.clustering_spacing)}};
+}
 
 core::Demonstrations CombineBatches(const std::vector<BatchRecord>& batches) {
   std::vector<core::Trajectory> all;
@@ -54,6 +144,29 @@ void LogWarnings(const VersionName& name, const std::vector<core::FitWarning>& w
 }
 }  // namespace
 
+// An update's training metrics (core::Update computes none): the new model on the demonstrations
+// of the batch it learned, at full resolution, aligned as the update aligned them, with the first
+// fit's stop tolerance (the skill's scale, kept in the model).
+namespace {
+void TrainingMetricsOfUpdate(core::ModelFile& model, const core::Demonstrations& demos,
+                             const core::UpdateOptions& options, double learn_s) {
+  core::MetricsOptions mo;
+  mo.tolerance = model.metadata.metrics.tolerance;
+  const core::Demonstrations evaluated =
+      options.align_endpoints ? demos.AlignEndpoints(model.params.attractor) : demos;
+  const core::Metrics m = core::ComputeMetrics(core::LpvDs(model.params), evaluated, mo);
+  core::TrainingMetrics& t = model.metadata.metrics;
+  t.rmse = m.rmse;
+  t.e_dot = m.e_dot;
+  t.dtwd = m.dtwd;
+  t.converged_fraction = m.converged_fraction;
+  t.max_final_distance = m.max_final_distance;
+  t.fit_time_s = learn_s;
+  if (!t.tolerance) t.tolerance = m.tolerance;
+  if (!t.extent) t.extent = m.extent;
+}
+}  // namespace
+
 LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& demos,
                    const VersionName& name, const core::FitOptions& fit_options,
                    const core::UpdateOptions& update_options) {
@@ -70,7 +183,7 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
     LogWarnings(name, fit.summary.warnings);
     core::ModelFile file = core::ModelFileFromFit(fit, fit_options);
     Stamp(file.metadata, name);
-    NewModelVersion nv = Version(file, name);
+    NewModelVersion nv = Version(file, name, false, fit_options, update_options);
     if (fit.summary.termination == core::FitTermination::kStable) {
       core::LearnerState state = core::StartLearner(fit, fit_options);
       state.model = file;
@@ -99,8 +212,9 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
                                               update_options.clustering));
       }
       core::LearnerState next = std::move(r.state);
+      TrainingMetricsOfUpdate(next.model, demos, update_options, out.learn_s);
       Stamp(next.model.metadata, name);
-      NewModelVersion nv = Version(next.model, name);
+      NewModelVersion nv = Version(next.model, name, true, fit_options, update_options);
       nv.learner_state = core::SerializeLearnerState(next);
       nv.stable = true;
       out.version = std::move(nv);
@@ -112,7 +226,7 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
       file.metadata = head->state.model.metadata;
       file.metadata.metrics = {};
       Stamp(file.metadata, name);
-      NewModelVersion nv = Version(file, name);
+      NewModelVersion nv = Version(file, name, true, fit_options, update_options);
       nv.status = VersionStatus::kFailed;
       nv.failure_reason = "unstable: " + r.summary.message;
       out.version = std::move(nv);

@@ -3,6 +3,7 @@
 // head (its newest learned version and learner state, or none) and demonstrations to the version
 // to store, or the reason the batch cannot be learned. Pure: no store, no DDS; the caller stores.
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 
@@ -24,6 +25,9 @@ struct VersionName {
   std::int64_t version = 0;            ///< the version this becomes
   std::optional<std::int64_t> parent;  ///< its parent, if any
   std::string notes;                   ///< ModelMetadata::notes
+  /// How it is learned, for the registry: "fit", "update", "refit" or "import"; "" = "fit"
+  /// without a head, "update" with one.
+  std::string source;
 };
 
 struct LearnOutcome {
@@ -36,6 +40,16 @@ struct LearnOutcome {
   std::string stopped;
   double learn_s = 0.0;
 };
+
+/// The registry's record of a model's training metrics (NewModelVersion::metrics): rmse, e_dot,
+/// dtwd, fit_time_s, converged_fraction, max_final_distance, extent, tolerance (null when not
+/// computed) and n_points.
+nlohmann::json MetricsJson(const core::ModelFile& model);
+
+/// What the model file itself says about how it was learned: variant, clustering, seed,
+/// stability_margin (the one resolved), lyapunov, clustering_spacing (null when unknown). The
+/// start of every version's parameters (NewModelVersion::parameters).
+nlohmann::json ModelParametersJson(const core::ModelFile& model);
 
 /// The trajectories of `batches` (stored payloads), in order, renumbered 0, 1, 2, ... (ids are
 /// only distinct within a batch). @throws core::DataError for a payload that does not parse.

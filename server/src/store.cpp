@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
@@ -11,6 +12,7 @@
 #include <mutex>
 #include <optional>
 #include <set>
+#include <span>
 #include <sstream>
 #include <string>
 #include <string_view>
@@ -121,13 +123,30 @@ CREATE TABLE skill_leases (
   expires_at INTEGER NOT NULL
 ) STRICT;
 )sql",
+    // 3 -> 4: the registry: what each version was learned with and scored (JSON written by the
+    // daemon; empty for versions stored before), the operators' notes and tags.
+    R"sql(
+ALTER TABLE model_versions ADD COLUMN parameters TEXT NOT NULL DEFAULT '';
+ALTER TABLE model_versions ADD COLUMN metrics TEXT NOT NULL DEFAULT '';
+ALTER TABLE model_versions ADD COLUMN note TEXT NOT NULL DEFAULT '';
+CREATE TABLE version_tags (
+  skill TEXT NOT NULL,
+  version INTEGER NOT NULL,
+  tag TEXT NOT NULL CHECK (length(tag) > 0),
+  tagged_at INTEGER NOT NULL,
+  PRIMARY KEY (skill, version, tag),
+  FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
+) STRICT;
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion, "one migration per schema version");
 
 constexpr const char* kBatchColumns =
     "id, skill, robot, epoch, sequence, received_at, payload, status, error, model_version";
 constexpr const char* kVersionColumns =
-    "skill, version, parent_version, created_at, status, failure_reason, k, stable";
+    "skill, version, parent_version, created_at, status, failure_reason, k, stable, parameters,"
+    " metrics, note";
+constexpr int kVersionColumnCount = 11;
 
 std::int64_t NowMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -179,7 +198,26 @@ ModelVersionInfo ReadVersionInfo(const Connection& db, const Statement& s) {
   v.failure_reason = s.ColumnText(5);
   v.k = static_cast<int>(s.ColumnInt64(6));
   v.stable = s.ColumnInt64(7) != 0;
+  v.parameters = s.ColumnText(8);
+  v.metrics = s.ColumnText(9);
+  v.note = s.ColumnText(10);
   return v;
+}
+
+// The tags of one version (version > 0) or of every version of the skill (version = 0), by
+// version then tag, into the versions' `tags`.
+void LoadTags(const Connection& db, std::string_view skill, std::int64_t version,
+              std::span<ModelVersionInfo> versions) {
+  Statement s(db,
+              "SELECT version, tag FROM version_tags WHERE skill = ?1 AND (?2 = 0 OR version = ?2)"
+              " ORDER BY version, tag");
+  s.BindText(1, skill).BindInt64(2, version);
+  while (s.Step() == StepResult::kRow) {
+    const std::int64_t v = s.ColumnInt64(0);
+    for (ModelVersionInfo& info : versions) {
+      if (info.version == v) info.tags.push_back(s.ColumnText(1));
+    }
+  }
 }
 
 std::int64_t PragmaInt(const Database& db, const char* pragma) {
@@ -502,6 +540,27 @@ INSERT INTO store_info (key, value) VALUES
   ('application', 'attractor'),
   ('store_id', md5(random()::text || clock_timestamp()::text || pg_backend_pid()::text));
 )sql";
+// The schema above is version 3; migration i takes a PostgreSQL store from version 3 + i to
+// 4 + i, as the SQLite migrations of the same numbers do.
+constexpr int kPostgresBaseVersion = 3;
+constexpr const char* kPostgresMigrations[] = {
+    // 3 -> 4: the registry (see the SQLite migration 3 -> 4).
+    R"sql(
+ALTER TABLE model_versions ADD COLUMN parameters TEXT NOT NULL DEFAULT '';
+ALTER TABLE model_versions ADD COLUMN metrics TEXT NOT NULL DEFAULT '';
+ALTER TABLE model_versions ADD COLUMN note TEXT NOT NULL DEFAULT '';
+CREATE TABLE version_tags (
+  skill TEXT COLLATE "C" NOT NULL,
+  version BIGINT NOT NULL,
+  tag TEXT COLLATE "C" NOT NULL CHECK (length(tag) > 0),
+  tagged_at BIGINT NOT NULL,
+  PRIMARY KEY (skill, version, tag),
+  FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
+);
+)sql",
+};
+static_assert(kPostgresBaseVersion + std::size(kPostgresMigrations) == Store::kSchemaVersion,
+              "one PostgreSQL migration per schema version after the base");
 
 std::optional<std::string> InfoValue(const Connection& db, std::string_view key) {
   Statement s(db, "SELECT value FROM store_info WHERE key = ?1");
@@ -536,7 +595,7 @@ void PrepareShared(const Connection& db) {
     }
     db.Exec(kPostgresSchema, "make the schema");
     db.Exec("INSERT INTO store_info (key, value) VALUES ('schema_version', '" +
-                std::to_string(Store::kSchemaVersion) + "')",
+                std::to_string(kPostgresBaseVersion) + "')",
             "record the schema version");
   } else {
     const std::optional<std::string> application = InfoValue(db, "application");
@@ -545,12 +604,23 @@ void PrepareShared(const Connection& db) {
                        "' is not an Attractor store: its store_info table has application " +
                        Quote(application.value_or("(none)")) + ", expected 'attractor'");
     }
-    const std::string version = InfoValue(db, "schema_version").value_or("?");
-    if (version != std::to_string(Store::kSchemaVersion)) {
-      throw StoreError("store '" + db.label() + "' has schema version " + Quote(version) +
-                       ", which this build does not read (it reads " +
-                       std::to_string(Store::kSchemaVersion) + "): use a matching attractord");
-    }
+  }
+  const std::string version = InfoValue(db, "schema_version").value_or("?");
+  int number = 0;
+  for (int v = kPostgresBaseVersion; v <= Store::kSchemaVersion; ++v) {
+    if (version == std::to_string(v)) number = v;
+  }
+  if (number == 0) {
+    throw StoreError("store '" + db.label() + "' has schema version " + Quote(version) +
+                     ", which this build does not read (it reads " +
+                     std::to_string(kPostgresBaseVersion) + " to " +
+                     std::to_string(Store::kSchemaVersion) + "): use a matching attractord");
+  }
+  for (; number < Store::kSchemaVersion; ++number) {
+    const std::string to = std::to_string(number + 1);
+    db.Exec(kPostgresMigrations[number - kPostgresBaseVersion], "migrate schema to version " + to);
+    db.Exec("UPDATE store_info SET value = '" + to + "' WHERE key = 'schema_version'",
+            "set schema version");
   }
   txn.Commit();
 }
@@ -939,10 +1009,13 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   result.info.failure_reason = version.failure_reason;
   result.info.k = version.k;
   result.info.stable = version.stable;
+  result.info.parameters = version.parameters;
+  result.info.metrics = version.metrics;
   {
     Statement s(*d.db,
                 "INSERT INTO model_versions (skill, version, parent_version, created_at, status,"
-                " failure_reason, k, stable, payload) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)");
+                " failure_reason, k, stable, payload, parameters, metrics)"
+                " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)");
     s.BindText(1, skill)
         .BindInt64(2, number)
         .BindOptionalInt64(3, version.parent_version)
@@ -954,6 +1027,7 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
       s.BindText(6, version.failure_reason);
     }
     s.BindInt64(7, version.k).BindInt64(8, version.stable ? 1 : 0).BindBlob(9, version.payload);
+    s.BindText(10, version.parameters).BindText(11, version.metrics);
     s.Run();
   }
   if (version.learner_state.has_value()) {
@@ -990,7 +1064,8 @@ std::optional<ModelVersion> Store::GetVersion(std::string_view skill, std::int64
   if (s.Step() != StepResult::kRow) return std::nullopt;
   ModelVersion v;
   v.info = ReadVersionInfo(*d.db, s);
-  v.payload = s.ColumnBlob(8);
+  v.payload = s.ColumnBlob(kVersionColumnCount);
+  LoadTags(*d.db, skill, version, std::span<ModelVersionInfo>(&v.info, 1));
   return v;
 }
 
@@ -1012,7 +1087,104 @@ std::vector<ModelVersionInfo> Store::ListVersions(std::string_view skill) const 
   s.BindText(1, skill);
   std::vector<ModelVersionInfo> versions;
   while (s.Step() == StepResult::kRow) versions.push_back(ReadVersionInfo(*d.db, s));
+  LoadTags(*d.db, skill, 0, versions);
   return versions;
+}
+
+namespace {
+
+// Printable text: no control characters but, when `lines` is set, newlines and tabs.
+bool Printable(std::string_view text, bool lines) {
+  return std::none_of(text.begin(), text.end(), [lines](char c) {
+    const auto u = static_cast<unsigned char>(c);
+    if (lines && (c == '\n' || c == '\t')) return false;
+    return u < 0x20 || u == 0x7f;
+  });
+}
+
+// Messages of the registry's calls name the field as the operator typed it (tag, note, version):
+// they reach attractorctl as they are.
+void CheckTag(std::string_view tag) {
+  ATTRACTOR_THROW_UNLESS(!tag.empty() && tag.size() <= kMaxTagBytes &&
+                             Printable(tag, /*lines=*/false) && tag.front() != ' ' &&
+                             tag.back() != ' ',
+                         "tag = " + Quote(tag.substr(0, kMaxTagBytes)) + ": must be 1 to " +
+                             std::to_string(kMaxTagBytes) +
+                             " bytes of printable text, without leading or trailing spaces");
+}
+
+// The version's info, or InvalidArgument naming it.
+void RequireVersion(const Connection& db, std::string_view skill, std::int64_t version) {
+  RequireSkill(db, skill);
+  ATTRACTOR_THROW_UNLESS(
+      LoadVersionInfo(db, skill, version).has_value(),
+      "version = " + std::to_string(version) + ": skill " + Quote(skill) + " has no such version");
+}
+
+}  // namespace
+
+bool Store::TagVersion(std::string_view skill, std::int64_t version, std::string_view tag) {
+  CheckTag(tag);
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  d.CheckFence(skill);
+  RequireVersion(*d.db, skill, version);
+  std::int64_t count = 0;
+  {
+    Statement s(*d.db, "SELECT COUNT(*) FROM version_tags WHERE skill = ?1 AND version = ?2");
+    s.BindText(1, skill).BindInt64(2, version);
+    s.Step();
+    count = s.ColumnInt64(0);
+  }
+  bool added = false;
+  {
+    Statement s(*d.db,
+                "INSERT INTO version_tags (skill, version, tag, tagged_at) VALUES (?1, ?2, ?3, ?4)"
+                " ON CONFLICT (skill, version, tag) DO NOTHING RETURNING tag");
+    s.BindText(1, skill).BindInt64(2, version).BindText(3, tag).BindInt64(4, NowMs());
+    added = s.Step() == StepResult::kRow;
+  }
+  ATTRACTOR_THROW_UNLESS(!added || count < kMaxTagsPerVersion,
+                         "tag = " + Quote(tag) + ": version " + std::to_string(version) +
+                             " of skill " + Quote(skill) + " already has " + std::to_string(count) +
+                             " tags, the most allowed");
+  txn.Commit();
+  return added;
+}
+
+bool Store::UntagVersion(std::string_view skill, std::int64_t version, std::string_view tag) {
+  CheckTag(tag);
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  d.CheckFence(skill);
+  RequireVersion(*d.db, skill, version);
+  bool removed = false;
+  {
+    Statement s(*d.db,
+                "DELETE FROM version_tags WHERE skill = ?1 AND version = ?2 AND tag = ?3"
+                " RETURNING tag");
+    s.BindText(1, skill).BindInt64(2, version).BindText(3, tag);
+    removed = s.Step() == StepResult::kRow;
+  }
+  txn.Commit();
+  return removed;
+}
+
+void Store::SetVersionNote(std::string_view skill, std::int64_t version, std::string_view note) {
+  ATTRACTOR_THROW_UNLESS(note.size() <= kMaxNoteBytes && Printable(note, /*lines=*/true),
+                         "note (" + std::to_string(note.size()) + " bytes): must be at most " +
+                             std::to_string(kMaxNoteBytes) +
+                             " bytes of printable text (newlines and tabs allowed)");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  d.CheckFence(skill);
+  RequireVersion(*d.db, skill, version);
+  Statement s(*d.db, "UPDATE model_versions SET note = ?3 WHERE skill = ?1 AND version = ?2");
+  s.BindText(1, skill).BindInt64(2, version).BindText(3, note).Run();
+  txn.Commit();
 }
 
 std::string Store::StoreId() const {

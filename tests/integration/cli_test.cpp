@@ -17,6 +17,7 @@
 #include <csignal>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -32,6 +33,7 @@ namespace {
 
 using nlohmann::json;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 /// Longest wait for one program run (its own --timeout / --wait options are shorter).
 constexpr std::chrono::seconds kRunTimeout(180);
@@ -429,7 +431,9 @@ TEST_F(CliTest, SubmitExitCodesAndMessages) {
   ASSERT_EQ(status.Lines().size(), 1u) << status.Describe();
   EXPECT_EQ(status.Lines()[0].value("batches_accepted", -1), 1);
   EXPECT_EQ(status.Lines()[0].value("batches_duplicate", -1), 2);
-  EXPECT_EQ(status.Lines()[0].value("batches_rejected", -1), 1);
+  // Rejections are not stored: a re-send of the rejected batch (its acknowledgement late on a
+  // loaded machine) is validated and rejected again, and counted again.
+  EXPECT_GE(status.Lines()[0].value("batches_rejected", -1), 1);
 }
 
 // 2b. --batch-id as operators write it: the same id from a new process is the same batch (a
@@ -776,6 +780,171 @@ TEST_F(CliTest, ExportShowImportAndRefit) {
   const Outcome no_version = Ctl({"show", "reach", "--version", "7"});
   EXPECT_EQ(no_version.code, 3) << no_version.Describe();
   EXPECT_THAT(no_version.err, HasSubstr("version = 7: skill \"reach\" has no such version"));
+}
+
+// The registry: every version records what it was learned with and how it scored; operators tag
+// and note versions, compare two, and evaluate a stored one on held-out data.
+TEST_F(CliTest, TheRegistryRecordsParametersTagsNotesAndEvaluatesStoredVersions) {
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv"));
+  ASSERT_EQ(WatchOne("reach").value("version", 0), 1);  // v1 is learned before the next batch
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "second.csv"));
+  ASSERT_EQ(ControllerConverges("reach", "2"), 2u);
+
+  std::vector<json> versions = Versions("reach");
+  ASSERT_EQ(versions.size(), 2u);
+  for (const json& v : versions) {
+    EXPECT_EQ(v.value("variant", ""), "o1") << v.dump();  // the daemon's default
+    EXPECT_TRUE(v["e_dot"].is_number()) << v.dump();
+    EXPECT_EQ(v["e_dot"], v["metrics"]["e_dot"]) << v.dump();
+    EXPECT_EQ(v["parameters"]["options"]["clustering"]["method"], "pcgmm") << v.dump();
+    EXPECT_TRUE(v["parameters"]["options"]["clustering"]["data_budget"].contains("max_points"));
+    EXPECT_TRUE(v["tags"].is_array() && v["tags"].empty()) << v.dump();
+    EXPECT_EQ(v.value("note", "?"), "");
+  }
+  EXPECT_EQ(versions[0]["parameters"]["source"], "fit");
+  EXPECT_EQ(versions[1]["parameters"]["source"], "update");
+  EXPECT_TRUE(versions[1]["parameters"]["options"].contains("merge"));
+
+  // Tags and notes: stored, listed, shown; a tag twice is one tag.
+  const Outcome tagged = Ctl({"tag", "reach", "1", "production"});
+  ASSERT_EQ(tagged.code, 0) << tagged.Describe();
+  EXPECT_THAT(tagged.out, HasSubstr("reach v1 tagged \"production\""));
+  const Outcome again = Ctl({"tag", "reach", "1", "production"});
+  ASSERT_EQ(again.code, 0) << again.Describe();
+  EXPECT_THAT(again.out, HasSubstr("already had tag \"production\""));
+  ASSERT_EQ(Ctl({"tag", "reach", "1", "checked on r2"}).code, 0);
+  ASSERT_EQ(Ctl({"tag", "reach", "2", "candidate"}).code, 0);
+  const Outcome noted = Ctl({"--json", "note", "reach", "1", "reviewed by A.\nkeep"});
+  ASSERT_EQ(noted.code, 0) << noted.Describe();
+  ASSERT_EQ(noted.Lines().size(), 1u) << noted.Describe();
+  EXPECT_EQ(noted.Lines()[0].value("note", ""), "reviewed by A.\nkeep");
+  versions = Versions("reach");
+  ASSERT_EQ(versions.size(), 2u);
+  EXPECT_EQ(versions[0]["tags"], json({"checked on r2", "production"}));
+  EXPECT_EQ(versions[1]["tags"], json({"candidate"}));
+  const Outcome table = Ctl({"versions", "reach"});
+  ASSERT_EQ(table.code, 0) << table.Describe();
+  EXPECT_THAT(table.out, HasSubstr("VARIANT"));
+  EXPECT_THAT(table.out, HasSubstr("E_DOT"));
+  EXPECT_THAT(table.out, HasSubstr("checked on r2, production; reviewed by A."));
+  EXPECT_THAT(table.out, HasSubstr("candidate; active"));
+  const Outcome shown = Ctl({"show", "reach", "--version", "1"});
+  ASSERT_EQ(shown.code, 0) << shown.Describe();
+  EXPECT_THAT(shown.out, HasSubstr("tags checked on r2, production"));
+  EXPECT_THAT(shown.out, HasSubstr("note reviewed by A.\nkeep"));
+  EXPECT_THAT(shown.out, HasSubstr("learned by fit with"));
+  // Every record follows the registry's JSON Schema (schema/attractor-version.v1.schema.json).
+  {
+    const Outcome listed = Ctl({"--json", "versions", "reach"});
+    const Outcome show_json = Ctl({"--json", "show", "reach", "--version", "1"});
+    ASSERT_EQ(listed.code, 0) << listed.Describe();
+    ASSERT_EQ(show_json.code, 0) << show_json.Describe();
+    std::ofstream(Path("versions.jsonl")) << listed.out;
+    std::ofstream(Path("show.json")) << show_json.out;
+    json broken = versions[0];
+    broken["created_at"] = 1700000000000;  // milliseconds, not RFC 3339: caught
+    std::ofstream(Path("broken.json")) << broken.dump();
+    const std::string schema =
+        std::string(ATTRACTOR_SOURCE_DIR) + "/schema/attractor-version.v1.schema.json";
+    const std::string validator =
+        std::string(ATTRACTOR_SOURCE_DIR) + "/tests/support/validate_json.py";
+    for (const char* file : {"versions.jsonl", "show.json"}) {
+      const auto [rc, log] =
+          RunProgram("/usr/bin/python3", {validator, schema, Path(file)}, Path("validate.log"));
+      EXPECT_EQ(rc, 0) << file << "\n" << log;
+    }
+    const auto [rc, log] =
+        RunProgram("/usr/bin/python3", {validator, schema, Path("broken.json")}, Path("v.log"));
+    EXPECT_EQ(rc, 1) << log;
+    EXPECT_THAT(log, HasSubstr("created_at"));
+  }
+  const Outcome removed = Ctl({"tag", "reach", "2", "candidate", "--remove"});
+  ASSERT_EQ(removed.code, 0) << removed.Describe();
+  const Outcome gone = Ctl({"tag", "reach", "2", "candidate", "--remove"});
+  EXPECT_EQ(gone.code, 3) << gone.Describe();
+  EXPECT_THAT(gone.err, HasSubstr("tag \"candidate\": reach v2 has no such tag"));
+  ASSERT_EQ(Ctl({"note", "reach", "1", ""}).code, 0);
+  EXPECT_EQ(Versions("reach")[0].value("note", "?"), "");
+
+  // Refusals name what was typed, and change nothing.
+  const Outcome no_version = Ctl({"tag", "reach", "9", "x"});
+  EXPECT_EQ(no_version.code, 3) << no_version.Describe();
+  EXPECT_THAT(no_version.err, HasSubstr("version = 9: skill \"reach\" has no such version"));
+  const Outcome no_skill = Ctl({"tag", "ghost", "1", "x"});
+  EXPECT_EQ(no_skill.code, 3) << no_skill.Describe();
+  EXPECT_THAT(no_skill.err, HasSubstr("skill = \"ghost\": no such skill"));
+  const Outcome empty = Ctl({"tag", "reach", "1", ""});
+  EXPECT_EQ(empty.code, 3) << empty.Describe();
+  EXPECT_THAT(empty.err, HasSubstr("tag = '': must be 1 to 64 bytes of printable text"));
+  const Outcome long_tag = Ctl({"tag", "reach", "1", std::string(65, 't')});
+  EXPECT_EQ(long_tag.code, 3) << long_tag.Describe();
+  const Outcome zero = Ctl({"tag", "reach", "0", "x"});
+  EXPECT_EQ(zero.code, 2) << zero.Describe();
+  EXPECT_EQ(Versions("reach")[0]["tags"], json({"checked on r2", "production"}));
+
+  // diff: K, the metrics and the parameters that differ (v1 a fit, v2 an update of it).
+  const Outcome diff = Ctl({"--json", "diff", "reach", "1", "2"});
+  ASSERT_EQ(diff.code, 0) << diff.Describe();
+  ASSERT_EQ(diff.Lines().size(), 1u) << diff.Describe();
+  const json d = diff.Lines()[0];
+  EXPECT_EQ(d.value("a", 0), 1);
+  EXPECT_EQ(d.value("b", 0), 2);
+  std::map<std::string, json> rows;
+  for (const json& r : d["fields"]) rows[r.value("field", "")] = r;
+  ASSERT_TRUE(rows.count("K") && rows.count("metrics.e_dot") && rows.count("parameters.source"))
+      << d.dump();
+  EXPECT_EQ(rows["parameters.source"]["a"], "fit");
+  EXPECT_EQ(rows["parameters.source"]["b"], "update");
+  EXPECT_EQ(rows["parameters.source"]["same"], false);
+  EXPECT_EQ(rows["parameters.variant"]["same"], true);
+  EXPECT_EQ(rows["K"]["a"], versions[0]["K"]);
+  EXPECT_EQ(rows["K"]["b"], versions[1]["K"]);
+  EXPECT_EQ(rows["tags"]["a"], json({"checked on r2", "production"}));
+  EXPECT_FALSE(rows.count("created_at")) << "when, not what: not compared";
+  EXPECT_GE(d.value("changed", 0), 2);  // the source, the tags (and the metrics, in general)
+  const Outcome diff_text = Ctl({"diff", "reach", "1", "2"});
+  ASSERT_EQ(diff_text.code, 0) << diff_text.Describe();
+  EXPECT_THAT(diff_text.out, HasSubstr("* parameters.source"));
+  EXPECT_THAT(diff_text.out, HasSubstr("metrics.e_dot"));
+  EXPECT_THAT(diff_text.out, Not(HasSubstr("parameters.variant"))) << "unchanged options hidden";
+  const Outcome diff_missing = Ctl({"diff", "reach", "1", "7"});
+  EXPECT_EQ(diff_missing.code, 3) << diff_missing.Describe();
+  EXPECT_THAT(diff_missing.err, HasSubstr("version = 7: skill \"reach\" has no such version"));
+
+  // eval SKILL --version V: the stored version on held-out data, as the same model from a file.
+  const Outcome stored =
+      Ctl({"--json", "eval", "reach", "--version", "1", "--data", Path("five.csv")});
+  ASSERT_EQ(stored.code, 0) << stored.Describe();
+  ASSERT_EQ(stored.Lines().size(), 1u) << stored.Describe();
+  ASSERT_EQ(Ctl({"export", "reach", "--version", "1", "--out", Path("v1.pb")}).code, 0);
+  const Outcome file =
+      Ctl({"--json", "eval", "--model", Path("v1.pb"), "--data", Path("five.csv")});
+  ASSERT_EQ(file.code, 0) << file.Describe();
+  ASSERT_EQ(file.Lines().size(), 1u) << file.Describe();
+  const json es = stored.Lines()[0];
+  const json ef = file.Lines()[0];
+  EXPECT_EQ(es.value("model", ""), "reach v1");
+  EXPECT_EQ(es.value("skill", ""), "reach");
+  EXPECT_EQ(es.value("version", 0), 1);
+  EXPECT_EQ(es["K"], versions[0]["K"]);
+  EXPECT_EQ(es["dtwd"], ef["dtwd"]);
+  EXPECT_EQ(es["edot"], ef["edot"]);
+  EXPECT_EQ(es["converged_fraction"], ef["converged_fraction"]);
+  const Outcome active = Ctl({"eval", "reach", "--data", Path("five.csv")});
+  ASSERT_EQ(active.code, 0) << active.Describe();
+  EXPECT_THAT(active.out, HasSubstr("DTWD"));
+  const Outcome eval_missing = Ctl({"eval", "reach", "--version", "9", "--data", Path("five.csv")});
+  EXPECT_EQ(eval_missing.code, 3) << eval_missing.Describe();
+  EXPECT_THAT(eval_missing.err, HasSubstr("version = 9"));
+  const Outcome eval_dim = Ctl({"eval", "reach", "--data", Path("three_d.csv")});
+  EXPECT_EQ(eval_dim.code, 2) << eval_dim.Describe();
+  EXPECT_THAT(eval_dim.err, HasSubstr("--data"));
+  const Outcome both = Ctl({"eval", "reach", "--model", Path("v1.pb"), "--data", Path("five.csv")});
+  EXPECT_EQ(both.code, 2) << both.Describe();
+  const Outcome neither = Ctl({"eval", "--data", Path("five.csv")});
+  EXPECT_EQ(neither.code, 2) << neither.Describe();
+  EXPECT_THAT(neither.err, HasSubstr("give --model FILE (a model file) or SKILL"));
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <filesystem>
 #include <mutex>
+#include <nlohmann/json.hpp>
 
 #include "attractor/server/daemon.hpp"
 #include "batch_check.hpp"
@@ -91,7 +92,7 @@ TEST(BatchCheck, RejectsABatchThatDoesNotMoveAndWireErrors) {
 
 TEST(Learn, FitsWithoutAHeadAndUpdatesWithOne) {
   server::DaemonConfig config;
-  server::VersionName name{"reach", 1, std::nullopt, ""};
+  server::VersionName name{"reach", 1, std::nullopt, "", ""};
   const server::LearnOutcome first = server::Learn(
       std::nullopt, MakeMotion(3, 2), name, config.MakeFitOptions(), config.MakeUpdateOptions());
   ASSERT_TRUE(first.version.has_value()) << first.failure;
@@ -102,14 +103,32 @@ TEST(Learn, FitsWithoutAHeadAndUpdatesWithOne) {
   EXPECT_EQ(model.metadata.skill, "reach");
   EXPECT_EQ(model.metadata.version, 1u);
   EXPECT_EQ(model.metadata.parent_version, 0u);
+  // The registry's record: what it was learned with, and its training metrics.
+  const nlohmann::json p1 = nlohmann::json::parse(first.version->parameters);
+  EXPECT_EQ(p1["source"], "fit");
+  EXPECT_EQ(p1["variant"], "o1");
+  EXPECT_EQ(p1["options"]["clustering"]["data_budget"]["max_points"],
+            config.MakeFitOptions().clustering.budget.max_points);
+  EXPECT_DOUBLE_EQ(p1["stability_margin"].get<double>(), model.params.stability_margin);
+  const nlohmann::json m1 = nlohmann::json::parse(first.version->metrics);
+  ASSERT_TRUE(model.metadata.metrics.e_dot.has_value());
+  EXPECT_DOUBLE_EQ(m1["e_dot"].get<double>(), *model.metadata.metrics.e_dot);
 
   server::Head head{1, core::ParseLearnerState(*first.version->learner_state)};
-  name = server::VersionName{"reach", 2, 1, ""};
+  name = server::VersionName{"reach", 2, 1, "", ""};
   const server::LearnOutcome second = server::Learn(
       head, MakeMotion(1, 3, 10), name, config.MakeFitOptions(), config.MakeUpdateOptions());
   ASSERT_TRUE(second.version.has_value()) << second.failure;
   EXPECT_EQ(second.version->parent_version, std::optional<std::int64_t>(1));
   EXPECT_EQ(core::ParseModel(second.version->payload).metadata.parent_version, 1u);
+  const nlohmann::json p2 = nlohmann::json::parse(second.version->parameters);
+  EXPECT_EQ(p2["source"], "update");
+  EXPECT_EQ(p2["options"]["merge"]["tau"], config.MakeUpdateOptions().tau);
+  // An update's metrics: the new model on the batch it learned, at the first fit's tolerance.
+  const nlohmann::json m2 = nlohmann::json::parse(second.version->metrics);
+  EXPECT_TRUE(m2["e_dot"].is_number()) << m2.dump();
+  EXPECT_EQ(m2["converged_fraction"], 1.0) << m2.dump();
+  EXPECT_EQ(m2["tolerance"], m1["tolerance"]) << m2.dump();
 
   // A batch that leads elsewhere is a failure of the batch, not a version.
   core::Demonstrations elsewhere = MakeMotion(1, 4, 20, 150, Eigen::Vector2d(60.0, 60.0));
@@ -468,7 +487,7 @@ TEST(InProcessDaemon, AnUnreadableSkillIsQuarantinedAndTheOthersServe) {
     // A good skill and one whose version record holds garbage.
     server::Store store = server::Store::Open(config.store_path());
     const server::LearnOutcome good =
-        server::Learn(std::nullopt, MakeMotion(3, 2), server::VersionName{"good", 1, {}, ""},
+        server::Learn(std::nullopt, MakeMotion(3, 2), server::VersionName{"good", 1, {}, "", ""},
                       config.MakeFitOptions(), config.MakeUpdateOptions());
     ASSERT_TRUE(good.version.has_value()) << good.failure;
     store.AddModelVersion("good", *good.version);

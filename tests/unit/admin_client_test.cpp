@@ -326,6 +326,7 @@ TEST_F(AdminClientTest, EveryVerbGoesOutAsTheWireVerbOfTheSameName) {
       {AdminVerb::kImport, attractor_msg_ADMIN_VERB_IMPORT},
       {AdminVerb::kRefit, attractor_msg_ADMIN_VERB_REFIT},
       {AdminVerb::kDelete, attractor_msg_ADMIN_VERB_DELETE},
+      {AdminVerb::kAnnotate, attractor_msg_ADMIN_VERB_ANNOTATE},
   };
   for (std::size_t i = 0; i < verbs.size(); ++i) {
     AdminCall call;

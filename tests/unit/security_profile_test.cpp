@@ -133,7 +133,7 @@ TEST(PartitionsTest, GrantsRideOnPartitions) {
   for (auto verb : {attractor_msg_ADMIN_VERB_PIN, attractor_msg_ADMIN_VERB_UNPIN,
                     attractor_msg_ADMIN_VERB_ROLLBACK, attractor_msg_ADMIN_VERB_IMPORT,
                     attractor_msg_ADMIN_VERB_REFIT, attractor_msg_ADMIN_VERB_DELETE,
-                    static_cast<attractor_msg_AdminVerb>(99)}) {
+                    attractor_msg_ADMIN_VERB_ANNOTATE, static_cast<attractor_msg_AdminVerb>(99)}) {
     EXPECT_TRUE(AdminVerbWrites(verb)) << verb;
   }
 }

@@ -7,6 +7,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sqlite3.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -672,6 +673,73 @@ TEST_P(StoreBackendTest, DeleteSkillCascades) {
   EXPECT_EQ(store.AddModelVersion("s", OkVersion(std::nullopt, "n")).info.version, 1);
 }
 
+TEST_P(StoreBackendTest, VersionsKeepTheirParametersMetricsTagsAndNote) {
+  Store store = OpenStore();
+  NewModelVersion v = OkVersion(std::nullopt, "m1");
+  v.parameters = R"({"variant":"O1","clustering":"pcgmm"})";
+  v.metrics = R"({"e_dot":0.04})";
+  store.AddModelVersion("s", v);
+  store.AddModelVersion("s", OkVersion(1, "m2"));
+
+  EXPECT_TRUE(store.TagVersion("s", 1, "production"));
+  EXPECT_TRUE(store.TagVersion("s", 1, "checked on r2"));
+  EXPECT_FALSE(store.TagVersion("s", 1, "production")) << "a tag twice is one tag";
+  EXPECT_TRUE(store.TagVersion("s", 2, "candidate"));
+  store.SetVersionNote("s", 1, "first good model\nreviewed by A.");
+
+  std::vector<ModelVersionInfo> versions = store.ListVersions("s");
+  ASSERT_EQ(versions.size(), 2u);
+  EXPECT_EQ(versions[0].parameters, v.parameters);
+  EXPECT_EQ(versions[0].metrics, v.metrics);
+  EXPECT_EQ(versions[0].tags, (std::vector<std::string>{"checked on r2", "production"}));
+  EXPECT_EQ(versions[0].note, "first good model\nreviewed by A.");
+  EXPECT_EQ(versions[1].tags, std::vector<std::string>{"candidate"});
+  EXPECT_EQ(versions[1].parameters, "");
+  EXPECT_EQ(versions[1].note, "");
+  EXPECT_EQ(store.GetVersion("s", 1)->info.tags, versions[0].tags);
+
+  EXPECT_TRUE(store.UntagVersion("s", 1, "production"));
+  EXPECT_FALSE(store.UntagVersion("s", 1, "production"));
+  store.SetVersionNote("s", 1, "");
+  EXPECT_EQ(store.GetVersion("s", 1)->info.tags, std::vector<std::string>{"checked on r2"});
+  EXPECT_EQ(store.GetVersion("s", 1)->info.note, "");
+
+  // Every rejection names the field, the value and the rule, and changes nothing.
+  using core::InvalidArgument;
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.TagVersion("s", 9, "x"); }),
+              HasSubstr("version = 9: skill 's' has no such version"));
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.TagVersion("nope", 1, "x"); }),
+              HasSubstr("unknown skill 'nope'"));
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.TagVersion("s", 1, ""); }),
+              HasSubstr("tag = '': must be 1 to 64 bytes of printable text"));
+  EXPECT_THAT(
+      ThrownMessage<InvalidArgument>([&] { store.TagVersion("s", 1, std::string(65, 'a')); }),
+      HasSubstr("must be 1 to 64 bytes"));
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.TagVersion("s", 1, "a\tb"); }),
+              HasSubstr("printable"));
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.UntagVersion("s", 1, " padded"); }),
+              HasSubstr("without leading or trailing spaces"));
+  EXPECT_THAT(ThrownMessage<InvalidArgument>(
+                  [&] { store.SetVersionNote("s", 1, std::string(kMaxNoteBytes + 1, 'n')); }),
+              HasSubstr("note (4097 bytes): must be at most 4096 bytes"));
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.SetVersionNote("s", 1, "bell\a"); }),
+              HasSubstr("printable text"));
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.SetVersionNote("s", 3, "n"); }),
+              HasSubstr("version = 3: skill 's' has no such version"));
+  for (std::int64_t i = 1; i < kMaxTagsPerVersion; ++i) {
+    ASSERT_TRUE(store.TagVersion("s", 1, "t" + std::to_string(i)));
+  }
+  EXPECT_THAT(ThrownMessage<InvalidArgument>([&] { store.TagVersion("s", 1, "one too many"); }),
+              HasSubstr("already has 32 tags, the most allowed"));
+  EXPECT_FALSE(store.TagVersion("s", 1, "t1")) << "a tag it has is still no error";
+  EXPECT_EQ(store.GetVersion("s", 1)->info.tags.size(), static_cast<std::size_t>(32));
+
+  // Tags go with their skill.
+  EXPECT_EQ(store.DeleteSkill("s"), DeleteOutcome::kDeleted);
+  store.AddModelVersion("s", OkVersion(std::nullopt, "again"));
+  EXPECT_TRUE(store.GetVersion("s", 1)->info.tags.empty());
+}
+
 TEST_P(StoreBackendTest, ConcurrentInsertsAreAllStored) {
   constexpr int kPerThread = 150;
   Store shared = OpenStore();
@@ -740,7 +808,9 @@ TEST_F(StoreTest, ForeignDatabaseAndNewerSchemaAreRejected) {
   // The SQLite header stores user_version at byte 60 and application_id at byte 68.
   Patch(path_, 60, BigEndian32(Store::kSchemaVersion + 1));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
-              HasSubstr("has schema version 4, newer than this build supports (3)"));
+              HasSubstr("has schema version " + std::to_string(Store::kSchemaVersion + 1) +
+                        ", newer than this build supports (" +
+                        std::to_string(Store::kSchemaVersion) + ")"));
   Patch(path_, 60, BigEndian32(Store::kSchemaVersion));
   Patch(path_, 68, BigEndian32(0x12345678));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Open(path_); }),
@@ -748,6 +818,40 @@ TEST_F(StoreTest, ForeignDatabaseAndNewerSchemaAreRejected) {
                         "application_id 305419896"));
   Patch(path_, 68, BigEndian32(0x41545452));
   EXPECT_NO_THROW(Store::Open(path_));
+}
+
+// A store of schema 3 (before the registry's columns and tags) is migrated on open: its versions
+// read with nothing recorded, and take tags and notes.
+TEST_F(StoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
+  {
+    Store store = Store::Open(path_);
+    store.InsertBatch("s", {"r", 0, 1}, "b");
+    store.AddModelVersion("s", OkVersion(std::nullopt, "m1"));
+  }
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+    char* error = nullptr;
+    const int rc = sqlite3_exec(db,
+                                "DROP TABLE version_tags;"
+                                "ALTER TABLE model_versions DROP COLUMN parameters;"
+                                "ALTER TABLE model_versions DROP COLUMN metrics;"
+                                "ALTER TABLE model_versions DROP COLUMN note;"
+                                "PRAGMA user_version = 3;",
+                                nullptr, nullptr, &error);
+    const std::string message = error != nullptr ? error : "";
+    sqlite3_free(error);
+    sqlite3_close(db);
+    ASSERT_EQ(rc, SQLITE_OK) << message;
+  }
+  Store store = Store::Open(path_);
+  const std::vector<ModelVersionInfo> versions = store.ListVersions("s");
+  ASSERT_EQ(versions.size(), 1u);
+  EXPECT_EQ(versions[0].parameters, "");
+  EXPECT_TRUE(versions[0].tags.empty());
+  EXPECT_EQ(store.GetVersion("s", 1)->payload, "m1");
+  EXPECT_TRUE(store.TagVersion("s", 1, "kept"));
+  EXPECT_EQ(store.ListVersions("s")[0].tags, std::vector<std::string>{"kept"});
 }
 
 TEST_F(StoreTest, DirectoryAsPathIsRejected) {
@@ -905,17 +1009,43 @@ TEST_F(PostgresStoreTest, ADatabaseOfAnotherApplicationOrSchemaIsRefused) {
 
   const std::string uri = NewDatabase();
   { Store store = Store::Connect(uri); }
-  server.Sql("UPDATE store_info SET value = '4' WHERE key = 'schema_version'", NameOf(uri));
+  const std::string newer = std::to_string(Store::kSchemaVersion + 1);
+  server.Sql("UPDATE store_info SET value = '" + newer + "' WHERE key = 'schema_version'",
+             NameOf(uri));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Connect(uri); }),
-              HasSubstr("has schema version '4', which this build does not read (it reads 3)"));
+              HasSubstr("has schema version '" + newer + "', which this build does not read (it " +
+                        "reads 3 to " + std::to_string(Store::kSchemaVersion) + ")"));
   server.Sql("UPDATE store_info SET value = 'billing' WHERE key = 'application'", NameOf(uri));
   EXPECT_THAT(ThrownMessage<StoreError>([&] { Store::Connect(uri); }),
               HasSubstr("its store_info table has application 'billing', expected 'attractor'"));
   server.Sql(
       "UPDATE store_info SET value = CASE key WHEN 'application' THEN 'attractor' "
-      "ELSE '3' END WHERE key IN ('application', 'schema_version')",
+      "ELSE '" +
+          std::to_string(Store::kSchemaVersion) +
+          "' END WHERE key IN ('application', 'schema_version')",
       NameOf(uri));
   EXPECT_NO_THROW(Store::Connect(uri));
+}
+
+TEST_F(PostgresStoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
+  testing::PostgresServer& server = testing::PostgresServer::Get();
+  const std::string uri = NewDatabase();
+  {
+    Store store = Store::Connect(uri);
+    store.AddModelVersion("s", OkVersion(std::nullopt, "m1"));
+  }
+  server.Sql(
+      "DROP TABLE version_tags; ALTER TABLE model_versions DROP COLUMN parameters, DROP COLUMN "
+      "metrics, DROP COLUMN note; UPDATE store_info SET value = '3' WHERE key = "
+      "'schema_version'",
+      NameOf(uri));
+  Store store = Store::Connect(uri);
+  ASSERT_EQ(store.ListVersions("s").size(), 1u);
+  EXPECT_EQ(store.ListVersions("s")[0].metrics, "");
+  EXPECT_TRUE(store.TagVersion("s", 1, "kept"));
+  EXPECT_EQ(store.GetVersion("s", 1)->info.tags, std::vector<std::string>{"kept"});
+  EXPECT_THAT(server.Sql("SELECT value FROM store_info WHERE key = 'schema_version'", NameOf(uri)),
+              ::testing::StartsWith(std::to_string(Store::kSchemaVersion)));
 }
 
 TEST_F(PostgresStoreTest, AnUnreachableServerIsTransientAndTheMessageHidesThePassword) {

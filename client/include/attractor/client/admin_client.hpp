@@ -34,6 +34,7 @@ enum class AdminVerb {
   kImport,        ///< payload: a Protobuf model file; variant as for kExport.
   kRefit,         ///< skill, variant "O1" | "O3" ("" = the configured one).
   kDelete,        ///< skill: delete the skill, its batches and versions.
+  kAnnotate,      ///< skill, version, variant "tag" | "untag" | "note", payload: the text.
 };
 
 /// How the daemon answered: the IDL's AdminStatus, one value each, in its order. A wire value

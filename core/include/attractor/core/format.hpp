@@ -19,6 +19,11 @@ std::string FormatVector(const Eigen::Ref<const Eigen::VectorXd>& v);
 /// "3x2": rows x columns.
 std::string FormatShape(Eigen::Index rows, Eigen::Index cols);
 
+/// Checks that `text` is UTF-8 (RFC 3629: no overlong forms, no surrogates, at most U+10FFFF), as
+/// Protobuf string fields and JSON documents must be.
+/// @throws InvalidArgument naming `field` and the offset of the first bad byte.
+void CheckUtf8(const std::string& text, const std::string& field);
+
 /// Seconds elapsed since `start` on the steady clock.
 double SecondsSince(std::chrono::steady_clock::time_point start);
 /// Seconds from `start` to `end`.

@@ -172,6 +172,11 @@ struct NewModelVersion {
   /// Creation time [Unix ms] to record, e.g. the one inside the payload, so that a version has
   /// one creation time everywhere; unset = the time of the insert.
   std::optional<std::int64_t> created_at_ms;
+  /// What the version was learned with (variant, clustering and its options, margin, data
+  /// budget...) and its training metrics, as JSON objects written by the caller (the store
+  /// keeps them as text); empty = not recorded.
+  std::string parameters;
+  std::string metrics;
 
   /// @throws core::InvalidArgument naming the field, its value and the rule broken.
   void Validate() const;
@@ -187,7 +192,16 @@ struct ModelVersionInfo {
   std::string failure_reason;  ///< Empty unless kFailed.
   int k = 0;
   bool stable = false;
+  std::string parameters;  ///< NewModelVersion::parameters; empty for versions of schema < 4.
+  std::string metrics;     ///< NewModelVersion::metrics; empty for versions of schema < 4.
+  std::string note;        ///< The operators' note (SetVersionNote); empty when none.
+  std::vector<std::string> tags;  ///< The operators' tags (TagVersion), sorted.
 };
+
+/// The most tags a version may have, and the longest tag and note (TagVersion, SetVersionNote).
+inline constexpr std::int64_t kMaxTagsPerVersion = 32;
+inline constexpr std::size_t kMaxTagBytes = 64;
+inline constexpr std::size_t kMaxNoteBytes = 4096;
 
 /// A stored model version with its payload.
 struct ModelVersion {
@@ -251,7 +265,7 @@ class Store {
  public:
   /// The schema version this build writes (SQLite's PRAGMA user_version). Older stores are
   /// migrated on Open, newer ones are rejected.
-  static constexpr int kSchemaVersion = 3;
+  static constexpr int kSchemaVersion = 4;
 
   /// Opens the store at `path`, creating the file and its parent folders when absent, and
   /// migrating the schema to kSchemaVersion.
@@ -349,6 +363,23 @@ class Store {
   /// All versions of the skill, ok and failed, by increasing version.
   /// @throws core::InvalidArgument for an unknown skill.
   std::vector<ModelVersionInfo> ListVersions(std::string_view skill) const;
+
+  // ---- The operators' tags and notes of a version (a registry) ----------------------------
+
+  /// Adds `tag` to the version; returns false when it had it already (nothing changed).
+  /// @throws core::InvalidArgument for an unknown skill or version, a tag that is empty, longer
+  ///         than kMaxTagBytes, not printable or padded with spaces, or a version that has
+  ///         kMaxTagsPerVersion tags already.
+  bool TagVersion(std::string_view skill, std::int64_t version, std::string_view tag);
+
+  /// Removes `tag` from the version; returns false when it did not have it.
+  /// @throws core::InvalidArgument as TagVersion (but for the count).
+  bool UntagVersion(std::string_view skill, std::int64_t version, std::string_view tag);
+
+  /// Replaces the version's note (empty = none).
+  /// @throws core::InvalidArgument for an unknown skill or version, or a note longer than
+  ///         kMaxNoteBytes or with control characters other than newlines and tabs.
+  void SetVersionNote(std::string_view skill, std::int64_t version, std::string_view note);
 
   // ---- Skills and the active alias -------------------------------------------------------
 
