@@ -1,5 +1,6 @@
 // attractorctl plot: a figure of a model (streamlines, ellipses, demos, reproductions), or of a
 // clustering alone (points coloured by component, ellipses) from `cluster --out`.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -20,6 +21,7 @@ struct PlotArgs {
   std::string model;
   std::string clustering;
   DataArgs data;
+  std::string test_demos;  // --test-demos LIST: drawn as held out
   std::string out;
   std::string title;
   double sigma = 2.0;
@@ -56,6 +58,21 @@ int RunPlot(const PlotArgs& a) {
   if (file.metadata.variant) o.title += ", " + std::string(core::ToString(*file.metadata.variant));
   o.sigma = a.sigma;
   o.panel_size = a.size;
+  if (!a.test_demos.empty()) {
+    ATTRACTOR_THROW_UNLESS(demos.has_value(),
+                           "--test-demos: needs --data FILE, the demonstrations to draw");
+    try {
+      o.test_demos = core::ParseIndexList(a.test_demos);
+    } catch (const core::InvalidArgument& e) {
+      throw core::InvalidArgument("--test-demos: " + std::string(e.what()));
+    }
+    const std::vector<int> ids = demos->ids();
+    for (const int id : o.test_demos) {
+      ATTRACTOR_THROW_UNLESS(std::find(ids.begin(), ids.end(), id) != ids.end(),
+                             "--test-demos: demo " + std::to_string(id) +
+                                 " is not among the demos drawn from " + a.data.path);
+    }
+  }
   core::PlotModel(model, demos ? &*demos : nullptr, o, a.out);
   std::printf("plot written to %s\n", a.out.c_str());
   return kExitOk;
@@ -76,6 +93,9 @@ void RegisterPlot(CLI::App& app, int* exit_code) {
   cmd->add_option("--data", args->data.path, "Demonstrations CSV to draw with their reproductions")
       ->excludes(clustering);
   cmd->add_option("--demos", args->data.demos, "Demos to draw (default: all)");
+  cmd->add_option("--test-demos", args->test_demos,
+                  "Demos held out from training, e.g. 4-6: drawn as rings, their reproductions "
+                  "dashed (the others as dots); each demo and its reproduction share a colour");
   cmd->add_option("--subsample", args->data.subsample, "Keep every S-th sample")
       ->check(attractor::client::Positive());
   cmd->add_option("--out", args->out, "Figure: .png or .svg")->required();

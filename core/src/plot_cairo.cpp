@@ -35,6 +35,17 @@ constexpr std::array<Rgb, 8> kComponentColors = {{
     {0.090, 0.745, 0.812},  // cyan
 }};
 
+constexpr std::array<Rgb, 8> kDemoColors = {{
+    {0.106, 0.620, 0.467},  // teal
+    {0.459, 0.439, 0.702},  // slate purple
+    {0.906, 0.161, 0.541},  // magenta
+    {0.129, 0.306, 0.576},  // dark blue
+    {0.400, 0.651, 0.118},  // leaf green
+    {0.651, 0.463, 0.114},  // ochre
+    {0.902, 0.671, 0.008},  // mustard
+    {0.851, 0.373, 0.008},  // dark orange
+}};
+
 std::string Lower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
@@ -74,6 +85,8 @@ void Commit(const std::string& tmp, const std::string& path) {
 Rgb ComponentColor(int k) {
   return kComponentColors[static_cast<size_t>(k) % kComponentColors.size()];
 }
+
+Rgb DemoColor(int i) { return kDemoColors[static_cast<size_t>(i) % kDemoColors.size()]; }
 
 Rgb Lighten(const Rgb& c, double fraction) {
   return {c.r + fraction * (1.0 - c.r), c.g + fraction * (1.0 - c.g), c.b + fraction * (1.0 - c.b)};
@@ -218,11 +231,16 @@ void WriteFigure(const std::string& path, ImageFormat format, const internal::Pl
   Commit(tmp, path);
 }
 
-std::uint32_t ComponentColorArgb(int k) {
-  const Rgb c = ComponentColor(k);
+namespace {
+std::uint32_t Argb(const Rgb& c) {
   auto channel = [](double v) { return static_cast<std::uint32_t>(std::lround(255.0 * v)); };
   return 0xff000000u | (channel(c.r) << 16) | (channel(c.g) << 8) | channel(c.b);
 }
+}  // namespace
+
+std::uint32_t ComponentColorArgb(int k) { return Argb(ComponentColor(k)); }
+
+std::uint32_t DemoColorArgb(int i) { return Argb(DemoColor(i)); }
 
 PngImage ReadPng(const std::string& path) {
   SurfacePtr surface(cairo_image_surface_create_from_png(path.c_str()));

@@ -30,6 +30,10 @@ constexpr Rgb kReproduction{0.84, 0.11, 0.11};
 // The colour of component k: the palette (the Tableau 10 colours without red and grey), cycled.
 Rgb ComponentColor(int k);
 
+// The colour of the i-th demonstration and of its reproduction: a palette of dark colours (the
+// ColorBrewer "Dark2" hues without its grey, and a dark blue), cycled.
+Rgb DemoColor(int i);
+
 // The colour mixed with white: fraction 0 gives the colour, 1 white.
 Rgb Lighten(const Rgb& c, double fraction);
 

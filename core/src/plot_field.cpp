@@ -38,16 +38,19 @@ Rgb SpeedColor(double t) {
   return {a.r + w * (b.r - a.r), a.g + w * (b.g - a.g), a.b + w * (b.b - a.b)};
 }
 
-// The planar field of a panel: f on the slice through x*, its in-plane components.
+// The planar field of a panel: f on the panel's slice (in 3-D, the plane through the data at
+// PlotPanel::slice; x*'s coordinate when unset), its in-plane components.
 class SliceField {
  public:
-  SliceField(const LpvDs& model, int dim_x, int dim_y)
+  SliceField(const LpvDs& model, const internal::PlotPanel& p)
       : model_(model),
         ws_(model),
         x_(model.parameters().attractor),
         xdot_(model.dim()),
-        dim_x_(dim_x),
-        dim_y_(dim_y) {}
+        dim_x_(p.dim_x),
+        dim_y_(p.dim_y) {
+    if (model.dim() == 3 && std::isfinite(p.slice)) x_(3 - p.dim_x - p.dim_y) = p.slice;
+  }
 
   Eigen::Vector2d operator()(const Eigen::Vector2d& p) {
     x_(dim_x_) = p.x();
@@ -71,7 +74,7 @@ SpeedMap ComputeSpeeds(const LpvDs& model, const internal::PlotLayout& layout) {
   SpeedMap map;
   std::vector<double> all;
   for (const internal::PlotPanel& p : layout.panels) {
-    SliceField field(model, p.dim_x, p.dim_y);
+    SliceField field(model, p);
     std::vector<double> speeds(static_cast<size_t>(kSpeedGrid * kSpeedGrid));
     for (int row = 0; row < kSpeedGrid; ++row) {
       const double y = p.lo.y() + p.span * (1.0 - (row + 0.5) / kSpeedGrid);
@@ -162,7 +165,7 @@ void DrawColorbar(cairo_t* cr, const internal::PlotLayout& layout, double vmax) 
 
 void DrawStreamlines(cairo_t* cr, const LpvDs& model, const internal::PlotPanel& p,
                      double density) {
-  SliceField field(model, p.dim_x, p.dim_y);
+  SliceField field(model, p);
   const Eigen::Vector2d attractor = Project(model.parameters().attractor, p);
   const auto lines = internal::ComputeStreamlines(
       [&field](const Eigen::Vector2d& q) { return field(q); }, p.lo, p.span, attractor, density);

@@ -6,6 +6,8 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +28,9 @@ struct PlotPanel {
   double side = 0.0;
   Eigen::Vector2d lo = Eigen::Vector2d::Zero();  // data box: [lo, lo + span]^2
   double span = 1.0;
+  // 3-D: the value of the third coordinate on the panel's slice of f (the plane through the data:
+  // the median of the demonstrations' samples, else x*'s); NaN for 2-D.
+  double slice = std::numeric_limits<double>::quiet_NaN();
 
   Eigen::Vector2d ToDevice(const Eigen::Vector2d& p) const {
     return {left + (p.x() - lo.x()) / span * side, top + (lo.y() + span - p.y()) / span * side};
@@ -45,6 +50,15 @@ struct PlotLayout {
 PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
                              const PlotOptions& options);
 
+// Where the labels of component centres go (device units): for each centre, the top-left corner
+// of its label's box of size `label` (width, height), tried to the upper right, upper left,
+// lower right and lower left of the centre, the first place that overlaps no label placed before
+// and no other centre's dot (radius `dot`); none when every place overlaps: at high K a crowded
+// label is left out rather than drawn over another.
+std::vector<std::optional<Eigen::Vector2d>> PlaceLabels(const std::vector<Eigen::Vector2d>& centres,
+                                                        const std::vector<Eigen::Vector2d>& label,
+                                                        double gap, double dot);
+
 // Canvas size and panels of PlotClustering for valid inputs (the caller checks them).
 PlotLayout ComputeClusteringLayout(const PointSet& points, const Mixture& mixture,
                                    const ClusteringPlotOptions& options);
@@ -56,6 +70,8 @@ std::string ClusteringLine(const PointSet& points, const std::vector<bool>& clus
 
 // The colour of component k (the palette, cycled), 0xffRRGGBB with 8-bit channels.
 std::uint32_t ComponentColorArgb(int k);
+// The colour of the i-th demonstration and its reproduction, 0xffRRGGBB.
+std::uint32_t DemoColorArgb(int i);
 
 using PlaneField = std::function<Eigen::Vector2d(const Eigen::Vector2d&)>;
 

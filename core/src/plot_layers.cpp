@@ -6,6 +6,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -59,14 +60,67 @@ void DrawEllipses(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel
   }
 }
 
+std::vector<std::optional<Eigen::Vector2d>> PlaceLabels(const std::vector<Eigen::Vector2d>& centres,
+                                                        const std::vector<Eigen::Vector2d>& label,
+                                                        double gap, double dot) {
+  struct Box {
+    Eigen::Vector2d lo, hi;
+  };
+  const auto overlaps = [](const Box& a, const Box& b) {
+    return a.lo.x() < b.hi.x() && b.lo.x() < a.hi.x() && a.lo.y() < b.hi.y() && b.lo.y() < a.hi.y();
+  };
+  std::vector<Box> taken;
+  taken.reserve(2 * centres.size());  // every dot, and at most one label per centre
+  for (const Eigen::Vector2d& c : centres) {
+    taken.push_back({c.array() - dot, c.array() + dot});  // every centre's dot stays visible
+  }
+  std::vector<std::optional<Eigen::Vector2d>> out(centres.size());
+  for (size_t k = 0; k < centres.size(); ++k) {
+    const Eigen::Vector2d& c = centres[k];
+    const Eigen::Vector2d& size = label[k];
+    // Upper right, upper left, lower right, lower left of the centre.
+    const Eigen::Vector2d corners[] = {{c.x() + gap, c.y() - gap - size.y()},
+                                       {c.x() - gap - size.x(), c.y() - gap - size.y()},
+                                       {c.x() + gap, c.y() + gap},
+                                       {c.x() - gap - size.x(), c.y() + gap}};
+    for (const Eigen::Vector2d& corner : corners) {
+      const Box box{corner, corner + size};
+      bool free = true;
+      for (size_t j = 0; j < taken.size() && free; ++j) {
+        // A label may touch its own centre's dot.
+        if (j != k && overlaps(box, taken[j])) free = false;
+      }
+      if (free) {
+        out[k] = corner;
+        taken.push_back(box);
+        break;
+      }
+    }
+  }
+  return out;
+}
+
 void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel& p,
                          double scale, bool over_points) {
   const double font = (mixture.size() > 12 ? 11.0 : 13.0) * scale;  // many labels: smaller
+  std::vector<int> shown;  // components whose centre is in the panel
+  std::vector<Eigen::Vector2d> centres;
+  std::vector<Eigen::Vector2d> sizes;
   for (int k = 0; k < mixture.size(); ++k) {
     const Eigen::Vector2d c = p.ToDevice(Project(mixture.means[static_cast<size_t>(k)], p));
     if (c.x() < p.left || c.x() > p.left + p.side || c.y() < p.top || c.y() > p.top + p.side) {
       continue;
     }
+    const TextStyle style{font, true, kText, 0.0};
+    shown.push_back(k);
+    centres.push_back(c);
+    sizes.emplace_back(TextWidth(cr, std::to_string(k), style) + 2.0 * scale, font);
+  }
+  const std::vector<std::optional<Eigen::Vector2d>> places =
+      PlaceLabels(centres, sizes, 4.0 * scale, 3.6 * scale);
+  for (size_t i = 0; i < shown.size(); ++i) {
+    const int k = shown[i];
+    const Eigen::Vector2d& c = centres[i];
     const Rgb color = ComponentColor(k);
     cairo_new_path(cr);
     cairo_arc(cr, c.x(), c.y(), 3.6 * scale, 0.0, 2.0 * M_PI);
@@ -81,7 +135,8 @@ void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const internal::Pl
       cairo_set_line_width(cr, 1.2 * scale);
       cairo_stroke(cr);
     }
-    DrawText(cr, std::to_string(k), c.x() + 6.0 * scale, c.y() - 5.0 * scale,
+    if (!places[i]) continue;  // crowded: the ellipse's colour still tells the component
+    DrawText(cr, std::to_string(k), places[i]->x() + 1.0 * scale, places[i]->y() + sizes[i].y(),
              TextStyle{font, true, over_points ? kText : color, 3.2 * scale}, HAlign::kLeft,
              VAlign::kBottom);
   }
@@ -130,19 +185,30 @@ void DrawLegendItems(cairo_t* cr, const internal::PlotLayout& layout,
         cairo_stroke(cr);
         break;
       case LegendIcon::kDots:
-        SetColor(cr, kBlack, 0.85);
         for (int i = 0; i < 4; ++i) {
-          cairo_new_sub_path(cr);
+          cairo_new_path(cr);
           cairo_arc(cr, x + 4.0 + i * 6.0, y, 1.9, 0.0, 2.0 * M_PI);
+          SetColor(cr, DemoColor(i / 2), 0.9);
+          cairo_fill(cr);
         }
-        cairo_fill(cr);
+        break;
+      case LegendIcon::kRing:
+        for (int i = 0; i < 3; ++i) {
+          cairo_new_path(cr);
+          cairo_arc(cr, x + 5.0 + i * 8.0, y, 2.7, 0.0, 2.0 * M_PI);
+          SetColor(cr, DemoColor(i), 0.9);
+          cairo_set_line_width(cr, 1.1);
+          cairo_stroke(cr);
+        }
         break;
       case LegendIcon::kRedLine:
-        SetColor(cr, kReproduction);
         cairo_set_line_width(cr, 2.2);
-        cairo_move_to(cr, x, y);
-        cairo_line_to(cr, x + icon_w, y);
-        cairo_stroke(cr);
+        for (int i = 0; i < 2; ++i) {
+          SetColor(cr, DemoColor(i));
+          cairo_move_to(cr, x + i * icon_w / 2.0, y);
+          cairo_line_to(cr, x + (i + 1) * icon_w / 2.0, y);
+          cairo_stroke(cr);
+        }
         break;
       case LegendIcon::kStar:
         DrawAttractor(cr, cx, y, 0.85);

@@ -28,8 +28,9 @@ void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const PlotPanel& p
 enum class LegendIcon {
   kLine,        // a streamline
   kGaussian,    // an ellipse
-  kDots,        // demonstrations
-  kRedLine,     // a reproduction
+  kDots,        // demonstrations (dots in their colours)
+  kRing,        // held-out test demonstrations
+  kRedLine,     // reproductions (lines in their demonstrations' colours)
   kStar,        // the attractor
   kCross,       // a reproduction that did not reach x*
   kClustered,   // clustered points, one dot per colour

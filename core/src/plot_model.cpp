@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <string>
 #include <utility>
@@ -23,39 +24,68 @@ namespace attractor::core {
 namespace internal {
 namespace {
 
+bool IsTest(const PlotOptions& options, int id) {
+  return std::find(options.test_demos.begin(), options.test_demos.end(), id) !=
+         options.test_demos.end();
+}
+
+// Each demonstration in its colour: dots for the training ones, rings for held-out test ones.
 void DrawDemonstrations(cairo_t* cr, const Demonstrations& demos, const internal::PlotPanel& p,
-                        double scale) {
+                        double scale, const PlotOptions& options) {
   const double radius = 1.9 * scale;
   const double min_gap = 5.0 * scale;  // device units between drawn dots
-  SetColor(cr, kBlack, 0.85);
-  for (const Trajectory& t : demos.trajectories()) {
+  for (int i = 0; i < demos.size(); ++i) {
+    const Trajectory& t = demos[i];
+    const bool test = IsTest(options, t.id);
     const std::vector<Eigen::Vector2d> dev = PathToDevice(p, t.position);
     Eigen::Vector2d last(std::numeric_limits<double>::infinity(), 0.0);
+    cairo_new_path(cr);
     for (const Eigen::Vector2d& q : dev) {
       if ((q - last).norm() < min_gap) continue;
       cairo_new_sub_path(cr);
-      cairo_arc(cr, q.x(), q.y(), radius, 0.0, 2.0 * M_PI);
+      cairo_arc(cr, q.x(), q.y(), test ? 1.4 * radius : radius, 0.0, 2.0 * M_PI);
       last = q;
     }
-    cairo_fill(cr);
+    SetColor(cr, DemoColor(i), 0.9);
+    if (test) {
+      cairo_set_line_width(cr, 1.1 * scale);
+      cairo_stroke(cr);
+    } else {
+      cairo_fill(cr);
+    }
   }
 }
 
+// Each reproduction in its demonstration's colour (dashed from a test demonstration), over a white
+// halo that keeps it readable on the field; its start a dot, its end a red cross when it did not
+// reach x*.
 void DrawReproductions(cairo_t* cr, const std::vector<Reproduction>& reps,
-                       const internal::PlotPanel& p, double scale) {
+                       const Demonstrations& demos, const internal::PlotPanel& p, double scale,
+                       const PlotOptions& options) {
   cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
   cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
-  for (const Reproduction& r : reps) {
+  for (size_t i = 0; i < reps.size(); ++i) {
+    const Reproduction& r = reps[i];
+    const Rgb color = DemoColor(static_cast<int>(i));
+    const bool test = IsTest(options, demos[static_cast<int>(i)].id);
     const std::vector<Eigen::Vector2d> dev = PathToDevice(p, r.path);
     // Thinner than the dots are wide, so that demonstrations show on both sides of a close fit.
     PolylinePath(cr, dev);
-    SetColor(cr, kReproduction, 0.95);
+    SetColor(cr, kWhite, 0.7);
+    cairo_set_line_width(cr, 3.6 * scale);
+    cairo_stroke_preserve(cr);
+    SetColor(cr, color, 0.95);
     cairo_set_line_width(cr, 2.0 * scale);
+    if (test) {
+      const double dashes[] = {7.0 * scale, 4.0 * scale};
+      cairo_set_dash(cr, dashes, 2, 0.0);
+    }
     cairo_stroke(cr);
+    cairo_set_dash(cr, nullptr, 0, 0.0);
     if (!dev.empty()) {
       cairo_new_path(cr);
       cairo_arc(cr, dev.front().x(), dev.front().y(), 3.4 * scale, 0.0, 2.0 * M_PI);
-      SetColor(cr, kReproduction);
+      SetColor(cr, color);
       cairo_fill_preserve(cr);
       SetColor(cr, kWhite);
       cairo_set_line_width(cr, 1.0 * scale);
@@ -73,6 +103,7 @@ struct LegendFlags {
   bool streamlines = false;
   bool ellipses = false;
   bool demos = false;
+  bool test_demos = false;
   bool reproductions = false;
   bool not_converged = false;
 };
@@ -83,11 +114,24 @@ void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFla
   if (flags.streamlines) items.emplace_back(LegendIcon::kLine, "streamlines of f");
   if (flags.ellipses)
     items.emplace_back(LegendIcon::kGaussian, "Gaussians (" + FormatNumber(sigma) + "σ)");
-  if (flags.demos) items.emplace_back(LegendIcon::kDots, "demonstrations");
+  if (flags.demos) {
+    items.emplace_back(LegendIcon::kDots,
+                       flags.test_demos ? "training demos" : "demonstrations, one colour each");
+  }
+  if (flags.demos && flags.test_demos) {
+    items.emplace_back(LegendIcon::kRing, "test demos (held out; their reproductions dashed)");
+  }
   if (flags.reproductions) items.emplace_back(LegendIcon::kRedLine, "reproductions");
   if (flags.not_converged) items.emplace_back(LegendIcon::kCross, "did not reach x*");
   items.emplace_back(LegendIcon::kStar, "attractor x*");
   DrawLegendItems(cr, layout, items);
+}
+
+// The slice's value with 4 significant digits: enough to place it, short enough for the title.
+std::string SliceText(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
 }
 
 std::string ModelLine(const LpvDs& model, const Demonstrations* demos) {
@@ -118,6 +162,7 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
   flags.streamlines = options.show_streamlines;
   flags.ellipses = options.show_ellipses && model.size() > 0;
   flags.demos = have_demos && options.show_demonstrations;
+  flags.test_demos = have_demos && !options.test_demos.empty();
   if (have_demos && options.show_reproductions) {
     SimulationOptions sim = options.simulation;
     double side = std::numeric_limits<double>::infinity();
@@ -147,8 +192,8 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
     if (flags.ellipses) {
       DrawEllipses(cr, mixture, p, options.sigma, 2.0 * scale, EllipsePart::kOutline);
     }
-    if (flags.demos) DrawDemonstrations(cr, *demos, p, scale);
-    if (flags.reproductions) DrawReproductions(cr, reps, p, scale);
+    if (flags.demos) DrawDemonstrations(cr, *demos, p, scale, options);
+    if (flags.reproductions) DrawReproductions(cr, reps, *demos, p, scale, options);
     if (flags.ellipses) DrawComponentLabels(cr, mixture, p, scale);
     const Eigen::Vector2d star = p.ToDevice(Project(model.parameters().attractor, p));
     DrawAttractor(cr, star.x(), star.y(), scale);
@@ -158,7 +203,7 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
       const int other = 3 - p.dim_x - p.dim_y;
       const std::string label = AxisName(p.dim_x) + "–" + AxisName(p.dim_y) +
                                 " plane   (f on the slice " + AxisName(other) + " = " +
-                                FormatNumber(model.parameters().attractor(other)) + ")";
+                                SliceText(p.slice) + ")";
       DrawText(cr, label, p.left + p.side / 2.0, p.top - 9.0, TextStyle{12.5, false, kText, 0.0},
                HAlign::kCenter, VAlign::kBottom);
     }
@@ -193,6 +238,27 @@ PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
       }
     }
     FitDataBox(p, b, params.mixture, options.margin);
+  }
+  if (model.dim() == 3) {
+    // f is drawn on the plane through the data: the median of the demonstrations' third
+    // coordinate (x*'s without demonstrations), so that the field shown is where the motion is.
+    for (PlotPanel& p : layout.panels) {
+      const int other = 3 - p.dim_x - p.dim_y;
+      std::vector<double> values;
+      if (demos != nullptr) {
+        for (const Trajectory& t : demos->trajectories()) {
+          for (Eigen::Index c = 0; c < t.position.cols(); ++c)
+            values.push_back(t.position(other, c));
+        }
+      }
+      if (values.empty()) {
+        p.slice = params.attractor(other);
+      } else {
+        const auto mid = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+        std::nth_element(values.begin(), mid, values.end());
+        p.slice = *mid;
+      }
+    }
   }
   return layout;
 }
@@ -233,6 +299,12 @@ void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOption
   ATTRACTOR_THROW_UNLESS(model.dim() == 2 || model.dim() == 3,
                          "plot: model dimension M = " + std::to_string(model.dim()) +
                              ": only 2-D and 3-D models can be plotted");
+  const std::vector<int> ids = demos != nullptr ? demos->ids() : std::vector<int>();
+  for (const int id : options.test_demos) {
+    const bool known = std::find(ids.begin(), ids.end(), id) != ids.end();
+    ATTRACTOR_THROW_UNLESS(
+        known, "plot: test demo " + std::to_string(id) + " is not among the demonstrations drawn");
+  }
   if (demos != nullptr && !demos->empty()) {
     ATTRACTOR_THROW_UNLESS(demos->dim() == model.dim(),
                            "plot: demonstrations have dimension " + std::to_string(demos->dim()) +

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -128,6 +129,13 @@ int Green(std::uint32_t px) { return static_cast<int>((px >> 8) & 0xff); }
 int Blue(std::uint32_t px) { return static_cast<int>(px & 0xff); }
 bool IsWhite(std::uint32_t px) { return Red(px) > 250 && Green(px) > 250 && Blue(px) > 250; }
 bool IsDark(std::uint32_t px) { return Red(px) < 70 && Green(px) < 70 && Blue(px) < 70; }
+// Euclidean distance of a pixel from a colour, in 0..255 units per channel.
+double ColourDistance(std::uint32_t px, std::uint32_t c) {
+  const double dr = Red(px) - Red(c);
+  const double dg = Green(px) - Green(c);
+  const double db = Blue(px) - Blue(c);
+  return std::sqrt(dr * dr + dg * dg + db * db);
+}
 int Chroma(std::uint32_t px) {
   return std::max({Red(px), Green(px), Blue(px)}) - std::min({Red(px), Green(px), Blue(px)});
 }
@@ -183,15 +191,99 @@ TEST(PlotTest, PngOfA2dModelWithDemonstrations) {
   // The attractor is a black star.
   const Eigen::Vector2d star = p.ToDevice(Target2d());
   EXPECT_GE(CountNear(img, star, 2, IsDark), 20);
-  // Reproductions are red: some strongly red pixels around each demonstration's first point.
-  for (const Trajectory& t : demos.trajectories()) {
-    const Eigen::Vector2d start = p.ToDevice(t.position.col(0));
-    EXPECT_GE(CountNear(img, start, 3,
-                        [](std::uint32_t px) {
-                          return Red(px) > 170 && Green(px) < 90 && Blue(px) < 90;
-                        }),
-              5)
-        << "no red near the start of demo " << t.id;
+  // Each reproduction starts with a dot in its demonstration's colour, and no other's.
+  for (int i = 0; i < demos.size(); ++i) {
+    const Eigen::Vector2d start = p.ToDevice(demos[i].position.col(0));
+    for (int j = 0; j < demos.size(); ++j) {
+      const int n = CountNear(img, start, 2, [j](std::uint32_t px) {
+        return ColourDistance(px, internal::DemoColorArgb(j)) < 40.0;
+      });
+      if (i == j) {
+        EXPECT_GE(n, 8) << "no colour of demo " << i << " at its reproduction's start";
+      } else {
+        EXPECT_EQ(n, 0) << "the colour of demo " << j << " at demo " << i << "'s start";
+      }
+    }
+  }
+}
+
+TEST(PlotTest, TestDemosAreToldApartAndMustBeAmongTheDemosDrawn) {
+  const LpvDs model = Model2d();
+  const Demonstrations demos = Demos2d(model);
+  PlotOptions options;
+  options.test_demos = {2};
+  const std::string path = OutPath("model2d_test_demos.png");
+  PlotModel(model, &demos, options, path);
+  const internal::PngImage with_test = internal::ReadPng(path);
+  options.test_demos.clear();
+  PlotModel(model, &demos, options, OutPath("model2d_train_only.png"));
+  const internal::PngImage train_only = internal::ReadPng(OutPath("model2d_train_only.png"));
+  // Demo 2 is drawn as rings and its reproduction dashed: at its samples (the centres of its
+  // rings, on its reproduction) its colour shows only where a dash passes; as a training demo,
+  // at every sample (a filled dot under a solid line).
+  const internal::PlotPanel p = internal::ComputePlotLayout(model, &demos, options).panels[0];
+  const auto coloured = [&p, &demos](const internal::PngImage& img, int demo) {
+    const Trajectory& t = demos[demo];
+    int n = 0;
+    for (int i = 0; i < t.size(); ++i) {
+      const Eigen::Vector2d d = p.ToDevice(t.position.col(i));
+      const std::uint32_t px =
+          img.At(static_cast<int>(std::lround(d.x())), static_cast<int>(std::lround(d.y())));
+      if (ColourDistance(px, internal::DemoColorArgb(demo)) < 60.0) ++n;
+    }
+    return static_cast<double>(n) / t.size();
+  };
+  EXPECT_LT(coloured(with_test, 2), 0.8 * coloured(train_only, 2))
+      << coloured(with_test, 2) << " vs " << coloured(train_only, 2);
+  EXPECT_NEAR(coloured(with_test, 0), coloured(train_only, 0), 1e-12)
+      << "the training demos are drawn as before";
+  options.test_demos = {9};
+  EXPECT_THAT(ErrorOf([&] { PlotModel(model, &demos, options, OutPath("x.png")); }),
+              HasSubstr("plot: test demo 9 is not among the demonstrations drawn"));
+  EXPECT_THAT(ErrorOf([&] { PlotModel(model, nullptr, options, OutPath("x.png")); }),
+              HasSubstr("test demo 9"));
+}
+
+TEST(PlotTest, CrowdedComponentLabelsAreLeftOutRatherThanOverlap) {
+  // 40 centres on a line 6 px apart, labels 14 x 11 px: they cannot all be labelled.
+  std::vector<Eigen::Vector2d> centres;
+  std::vector<Eigen::Vector2d> sizes;
+  for (int k = 0; k < 40; ++k) {
+    centres.emplace_back(100.0 + 6.0 * k, 200.0);
+    sizes.emplace_back(14.0, 11.0);
+  }
+  // And four far apart: each gets its first place, to the upper right.
+  for (int k = 0; k < 4; ++k) {
+    centres.emplace_back(100.0 + 100.0 * k, 500.0);
+    sizes.emplace_back(14.0, 11.0);
+  }
+  const auto places = internal::PlaceLabels(centres, sizes, 4.0, 3.6);
+  ASSERT_EQ(places.size(), centres.size());
+  int placed = 0;
+  for (size_t a = 0; a < places.size(); ++a) {
+    if (!places[a]) continue;
+    ++placed;
+    for (size_t b = a + 1; b < places.size(); ++b) {
+      if (!places[b]) continue;
+      const Eigen::Vector2d lo = places[a]->cwiseMax(*places[b]);
+      const Eigen::Vector2d hi = (*places[a] + sizes[a]).cwiseMin(*places[b] + sizes[b]);
+      EXPECT_FALSE(lo.x() < hi.x() && lo.y() < hi.y()) << "labels " << a << " and " << b;
+    }
+    for (size_t c = 0; c < centres.size(); ++c) {  // no label covers another centre's dot
+      if (c == a) continue;
+      const bool inside = centres[c].x() + 3.6 > places[a]->x() &&
+                          centres[c].x() - 3.6 < places[a]->x() + sizes[a].x() &&
+                          centres[c].y() + 3.6 > places[a]->y() &&
+                          centres[c].y() - 3.6 < places[a]->y() + sizes[a].y();
+      EXPECT_FALSE(inside) << "label " << a << " covers centre " << c;
+    }
+  }
+  EXPECT_GE(placed, 10);
+  EXPECT_LT(placed, 44);
+  for (size_t k = 40; k < 44; ++k) {
+    ASSERT_TRUE(places[k].has_value());
+    EXPECT_NEAR(places[k]->x(), centres[k].x() + 4.0, 1e-12);
+    EXPECT_NEAR(places[k]->y(), centres[k].y() - 4.0 - 11.0, 1e-12);
   }
 }
 
@@ -288,6 +380,21 @@ TEST(PlotTest, ThreeDimensionalModelHasThreePanels) {
     EXPECT_LE(p.left + p.side, (i + 1) * options.panel_size);
     const Eigen::Vector2d star = p.ToDevice({target(p.dim_x), target(p.dim_y)});
     EXPECT_GE(CountNear(img, star, 2, IsDark), 20) << "panel " << i;
+  }
+  // f is drawn on the plane through the data: the median of the demos' third coordinate.
+  for (const internal::PlotPanel& p : layout.panels) {
+    const int other = 3 - p.dim_x - p.dim_y;
+    std::vector<double> values;
+    for (const Trajectory& t : demos.trajectories()) {
+      for (int c = 0; c < t.size(); ++c) values.push_back(t.position(other, c));
+    }
+    std::sort(values.begin(), values.end());
+    EXPECT_DOUBLE_EQ(p.slice, values[values.size() / 2]) << "panel " << other;
+    EXPECT_NE(p.slice, target(other)) << "not x*'s coordinate";
+  }
+  const internal::PlotLayout bare = internal::ComputePlotLayout(model, nullptr, options);
+  for (const internal::PlotPanel& p : bare.panels) {
+    EXPECT_EQ(p.slice, target(3 - p.dim_x - p.dim_y)) << "without data: the slice through x*";
   }
   PlotModel(model, nullptr, options, OutPath("model3d.svg"));
   EXPECT_EQ(ReadPrefix(OutPath("model3d.svg"), 5), "<?xml");

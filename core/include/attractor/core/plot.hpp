@@ -58,7 +58,11 @@ struct PlotOptions {
   /// Draw the demonstrations, when given.
   bool show_demonstrations = true;
   /// Draw the reproductions from each demonstration's first point, when demonstrations are given.
+  /// Each demonstration and its reproduction share a colour.
   bool show_reproductions = true;
+  /// Ids of the demonstrations held out from training: drawn as rings (the training ones as
+  /// dots), their reproductions dashed. Each must be a demonstration given to PlotModel.
+  std::vector<int> test_demos;
   /// Integration of the reproductions. The stop tolerance used is the smaller of
   /// simulation.tolerance and reproduction_tolerance_fraction times the panel's side in data
   /// units, so that the default works for data in millimetres and in metres alike.
