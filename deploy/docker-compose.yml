@@ -9,14 +9,22 @@
 #   docker-compose -f deploy/docker-compose.yml run --rm ctl watch angle --count 3
 #   docker-compose -f deploy/docker-compose.yml run --rm -v "$PWD:/files" ctl \
 #       export angle --out /files/angle.pb
-#   docker-compose -f deploy/docker-compose.yml down          # keeps the store's volume
+#   docker-compose -f deploy/docker-compose.yml down          # keeps the volumes: store,
+#                                                            # identities, robot's outbox
+#
+# Volumes: attractor-pg (the store: every version survives down/up), attractor-security (the
+# identities), robot-outbox (batches not yet acknowledged, re-sent by the next robot run).
+# The daemons restart when they fail (restart: unless-stopped); the robot and the controller
+# start once attractord is healthy. deploy/compose-test.sh runs all of this for real (CI).
 #
 # Secured by default (DDS Security: authenticated, encrypted, access-controlled): the one-shot
 # `identities` service makes an identity per service on first run, with
 # deploy/security/make-identities.sh, into the attractor-security volume (mounted at /security in
 # every container, so the paths in each identity's cyclonedds.xml hold everywhere):
 #   attractord-a and attractord-b (daemons), compose-robot (robot of ATTRACTOR_SKILL),
-#   compose-controller (controller of ATTRACTOR_SKILL), operator (the ctl service).
+#   compose-controller (controller of ATTRACTOR_SKILL), operator (the ctl service), healthcheck
+#   (a read-only viewer: the daemons' health check, `attractorctl status` inside each daemon's
+#   container, see deploy/Dockerfile; `docker ps` shows healthy once the fleet answers).
 # Every process uses the host's network (network_mode: host) and loopback only (multicast off,
 # unicast peer 127.0.0.1), as deploy/cyclonedds-loopback.xml: the containers meet each other in
 # one DDS domain, and so do host processes started with an identity from the volume. To grant
@@ -24,7 +32,8 @@
 # make-identities.sh in it again (see README, Security).
 #
 # Settings (environment variables, or a .env file next to this one):
-#   ATTRACTOR_IMAGE     image to build / run               (default attractor:latest)
+#   ATTRACTOR_IMAGE     image to build / run               (default attractor:latest; the
+#                       postgres service runs ATTRACTOR_IMAGE-postgres, the same plus the server)
 #   ATTRACTOR_DOMAIN    DDS domain id                      (default 0)
 #   ATTRACTOR_DATASETS  folder holding lasa/*.csv, mounted read-only at /datasets
 #                       (default ../../shared/datasets, relative to this folder)
@@ -45,7 +54,8 @@ x-attractor: &attractor
   network_mode: host
 
 services:
-  # Makes the identities once (kept in the volume; re-running with them present does nothing).
+  # Makes the identities once (kept in the volume; re-running with them present does nothing;
+  # the last one made is the health check's, so a volume of an earlier release gets it too).
   identities:
     <<: *attractor
     entrypoint:
@@ -53,18 +63,29 @@ services:
       - -c
     command:
       - >-
-        test -f /security/operator/cyclonedds.xml ||
+        test -f /security/healthcheck/cyclonedds.xml ||
         make-identities.sh /security --daemon attractord-a --daemon attractord-b
         --robot compose-robot:${ATTRACTOR_SKILL:-angle}
         --controller compose-controller:${ATTRACTOR_SKILL:-angle} --operator operator
+        --viewer healthcheck
+    environment:
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
     volumes:
       - attractor-security:/security
+    healthcheck:
+      disable: true
     restart: "no"
 
-  # The shared store: Debian's PostgreSQL server from the same image, its cluster in the
-  # attractor-pg volume, listening on 127.0.0.1 only, password (SCRAM) authentication.
+  # The shared store: Debian's PostgreSQL server, its cluster in the attractor-pg volume,
+  # listening on 127.0.0.1 only, password (SCRAM) authentication. Its image is ATTRACTOR_IMAGE
+  # plus the server (deploy/Dockerfile, target postgres), tagged ATTRACTOR_IMAGE-postgres.
   postgres:
     <<: *attractor
+    image: ${ATTRACTOR_IMAGE:-attractor:latest}-postgres
+    build:
+      context: ..
+      dockerfile: deploy/Dockerfile
+      target: postgres
     user: postgres
     entrypoint:
       - sh
@@ -80,10 +101,12 @@ services:
         -p ${ATTRACTOR_PG_PORT:-5433} -k /tmp
     environment:
       PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
     volumes:
       - attractor-pg:/pgdata
     healthcheck:
-      test: ["CMD", "pg_isready", "-q", "-h", "127.0.0.1", "-p", "${ATTRACTOR_PG_PORT:-5433}"]
+      test: ["CMD", "pg_isready", "-q", "-h", "127.0.0.1", "-p", "${ATTRACTOR_PG_PORT:-5433}",
+             "-U", "attractor", "-d", "postgres"]
       interval: 2s
       timeout: 5s
       retries: 60
@@ -98,6 +121,8 @@ services:
     environment:
       CYCLONEDDS_URI: file:///security/attractord-a/cyclonedds.xml
       PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_HEALTH_IDENTITY: /security/healthcheck
     command:
       - attractord
       - --store
@@ -122,6 +147,8 @@ services:
     environment:
       CYCLONEDDS_URI: file:///security/attractord-b/cyclonedds.xml
       PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_HEALTH_IDENTITY: /security/healthcheck
     command:
       - attractord
       - --store
@@ -145,6 +172,7 @@ services:
     <<: *attractor
     environment:
       CYCLONEDDS_URI: file:///security/compose-robot/cyclonedds.xml
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
     command:
       - attractor_robot
       - --skill
@@ -159,6 +187,7 @@ services:
       - /outbox
       - --timeout
       - "120"
+      - --json
       - --domain
       - "${ATTRACTOR_DOMAIN:-0}"
     volumes:
@@ -166,13 +195,17 @@ services:
       - robot-outbox:/outbox
       - attractor-security:/security:ro
     depends_on:
-      - attractord
+      attractord:
+        condition: service_healthy
+    healthcheck:
+      disable: true
     restart: "no"
 
   controller:
     <<: *attractor
     environment:
       CYCLONEDDS_URI: file:///security/compose-controller/cyclonedds.xml
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
     command:
       - attractor_controller
       - --skill
@@ -188,7 +221,10 @@ services:
       - ${ATTRACTOR_DATASETS:-../../shared/datasets}:/datasets:ro
       - attractor-security:/security:ro
     depends_on:
-      - attractord
+      attractord:
+        condition: service_healthy
+    healthcheck:
+      disable: true
     restart: "no"
 
   # The operator's CLI: `run --rm ctl VERB ...` (arguments replace the default `status`).
@@ -198,6 +234,7 @@ services:
       - ctl
     environment:
       CYCLONEDDS_URI: file:///security/operator/cyclonedds.xml
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
     entrypoint:
       - attractorctl
       - --domain
@@ -207,6 +244,8 @@ services:
     volumes:
       - ${ATTRACTOR_DATASETS:-../../shared/datasets}:/datasets:ro
       - attractor-security:/security:ro
+    healthcheck:
+      disable: true
 
 volumes:
   attractor-pg:

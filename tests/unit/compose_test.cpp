@@ -43,6 +43,29 @@ ShellResult Shell(const std::string& command) {
   return r;
 }
 
+// `text` with every line break and the indentation after it made one space: `config` folds a
+// long string over several lines wherever its width runs out.
+std::string Unfolded(const std::string& text) {
+  std::string out;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    if (text[i] != '\n') {
+      out += text[i];
+      continue;
+    }
+    while (i + 1 < text.size() && text[i + 1] == ' ') ++i;
+    out += ' ';
+  }
+  return out;
+}
+
+std::size_t Count(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (std::size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) {
+    ++n;
+  }
+  return n;
+}
+
 // The environment variables of the compose file, unset so that the defaults apply.
 const char* const kUnsetSettings =
     "env -u ATTRACTOR_IMAGE -u ATTRACTOR_DOMAIN -u ATTRACTOR_DATASETS -u ATTRACTOR_CSV "
@@ -88,12 +111,10 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string& c = r.output;
   // Every service on the host's network with the shipped loopback configuration mounted in.
-  std::size_t host = 0;
-  for (std::size_t at = c.find("network_mode: host"); at != std::string::npos;
-       at = c.find("network_mode: host", at + 1)) {
-    ++host;
-  }
-  EXPECT_EQ(host, 7u) << c;
+  EXPECT_EQ(Count(c, "network_mode: host"), 7u) << c;
+  // ATTRACTOR_DOMAIN reaches every service, the CLI included (its flag and its environment).
+  EXPECT_EQ(Count(c, "ATTRACTOR_DOMAIN: '0'\n"), 7u) << c;
+  EXPECT_THAT(c, HasSubstr("entrypoint:\n    - attractorctl\n    - --domain\n    - '0'\n"));
   // Secured: each service runs as its own identity, made once by the identities service into
   // a volume mounted at the same path everywhere.
   for (const char* name :
@@ -101,7 +122,14 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
     EXPECT_THAT(
         c, HasSubstr(std::string("CYCLONEDDS_URI: file:///security/") + name + "/cyclonedds.xml"));
   }
-  EXPECT_THAT(c, HasSubstr("make-identities.sh /security --daemon\n"));
+  EXPECT_THAT(Unfolded(c), HasSubstr("make-identities.sh /security --daemon attractord-a "
+                                     "--daemon attractord-b --robot compose-robot:angle "
+                                     "--controller compose-controller:angle --operator operator "
+                                     "--viewer healthcheck"));
+  // The daemons' health check (deploy/Dockerfile) asks as the read-only viewer; the robot and
+  // the controller start once attractord is healthy.
+  EXPECT_EQ(Count(c, "ATTRACTOR_HEALTH_IDENTITY: /security/healthcheck\n"), 2u) << c;
+  EXPECT_THAT(c, HasSubstr("depends_on:\n      attractord:\n        condition: service_healthy\n"));
   EXPECT_THAT(c, HasSubstr("attractor-security:/security:ro"));
   EXPECT_THAT(c, HasSubstr("condition: service_completed_successfully"));
   // Two daemons share a PostgreSQL store, whose cluster is on a volume; the password reaches
@@ -111,6 +139,13 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
                            "    - attractord-a\n"));
   EXPECT_THAT(c, HasSubstr("    - attractord-b\n"));
   EXPECT_THAT(c, HasSubstr("attractor-pg:/pgdata:rw"));
+  // The server runs from ATTRACTOR_IMAGE plus PostgreSQL (deploy/Dockerfile, target postgres).
+  EXPECT_THAT(c, HasSubstr("target: postgres\n"));
+  EXPECT_THAT(c, HasSubstr("image: attractor:latest-postgres\n"));
+  EXPECT_EQ(Count(c, "image: attractor:latest\n"), 6u) << c;
+  // The store and the daemons restart when they fail; the robot keeps its outbox on a volume.
+  EXPECT_EQ(Count(c, "restart: unless-stopped\n"), 3u) << c;
+  EXPECT_THAT(c, HasSubstr("robot-outbox:/outbox:rw"));
   EXPECT_THAT(c, HasSubstr("condition: service_healthy"));
   EXPECT_THAT(c, HasSubstr("PGPASSWORD: attractor\n"));
   EXPECT_THAT(c, Not(HasSubstr("attractor:attractor@")));
@@ -136,6 +171,7 @@ TEST_F(ComposeTest, DatasetsFolderAndDomainAreSettings) {
   EXPECT_THAT(r.output, HasSubstr("/srv/lasa-data:/datasets:ro"));
   EXPECT_THAT(r.output, HasSubstr("- /datasets/lasa/Sine.csv\n"));
   EXPECT_THAT(r.output, HasSubstr("- --domain\n    - '42'\n"));
+  EXPECT_THAT(r.output, HasSubstr("ATTRACTOR_DOMAIN: '42'\n"));
   EXPECT_THAT(r.output, Not(HasSubstr("shared/datasets:/datasets")));
 }
 
