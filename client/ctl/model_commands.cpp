@@ -338,6 +338,22 @@ int RunConvert(const ConvertArgs& a) {
 
 }  // namespace
 
+namespace {
+// The model a verb reads: a file (--model FILE), or a version the daemon stored (SKILL
+// [--version V], default the active one); not both.
+void AddModelSource(CLI::App* cmd, std::string* model, std::string* skill, std::uint64_t* version,
+                    const std::string& skill_help) {
+  CLI::Option* file = cmd->add_option("--model", *model, "Model file (.pb or .json)");
+  CLI::Option* name = cmd->add_option("SKILL", *skill, skill_help);
+  CLI::Option* number =
+      cmd->add_option("--version", *version, "Version of SKILL (default: the active one)")
+          ->check(attractor::client::Positive());
+  file->excludes(name);
+  file->excludes(number);
+  number->needs(name);
+}
+}  // namespace
+
 void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
   {
     auto args = std::make_shared<FitArgs>();
@@ -375,15 +391,8 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
         "eval",
         "Metrics of a model on demonstrations: a model file (--model FILE) or a version the "
         "daemon stored (SKILL [--version V], default the active one)");
-    CLI::Option* model = cmd->add_option("--model", args->model, "Model file (.pb or .json)");
-    CLI::Option* skill =
-        cmd->add_option("SKILL", args->skill, "Skill of the daemon whose version to evaluate");
-    CLI::Option* version =
-        cmd->add_option("--version", args->version, "Version of SKILL (default: the active one)")
-            ->check(attractor::client::Positive());
-    model->excludes(skill);
-    model->excludes(version);
-    version->needs(skill);
+    AddModelSource(cmd, &args->model, &args->skill, &args->version,
+                   "Skill of the daemon whose version to evaluate");
     AddDataOptions(cmd, &args->data);
     cmd->add_option("--tolerance", args->tolerance,
                     "Reproductions count as converged within this distance of x* [position "
@@ -401,14 +410,7 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
         "show",
         "Print a model: a file (--model FILE, offline) or a version of a skill of the daemon "
         "(SKILL [--version V], default the active version)");
-    CLI::Option* model = cmd->add_option("--model", args->model, "Model file (.pb or .json)");
-    CLI::Option* skill = cmd->add_option("SKILL", args->skill, "Skill of the daemon to show");
-    CLI::Option* version =
-        cmd->add_option("--version", args->version, "Version of SKILL (default: the active one)")
-            ->check(attractor::client::Positive());
-    model->excludes(skill);
-    model->excludes(version);
-    version->needs(skill);
+    AddModelSource(cmd, &args->model, &args->skill, &args->version, "Skill of the daemon to show");
     cmd->add_flag("--json", args->json, "Print one JSON object");
     cmd->callback([args, exit_code, globals] {
       if (!args->model.empty()) {

@@ -723,6 +723,11 @@ struct Store::Impl {
   // In a write transaction: throws LeaseLost unless fencing is off or fence_owner holds the
   // skill's live lease with the token it was given.
   void CheckFence(std::string_view skill) const;
+
+  // fn(db) in a fenced write transaction on an existing version of the skill (the registry's
+  // tags and note); its result is returned after the commit.
+  template <typename Fn>
+  auto WriteVersion(std::string_view skill, std::int64_t version, Fn&& fn);
 };
 
 void Store::Impl::CheckFence(std::string_view skill) const {
@@ -1123,53 +1128,58 @@ void RequireVersion(const Connection& db, std::string_view skill, std::int64_t v
 
 }  // namespace
 
+// A write to a version's tags or note: one transaction, fenced, on a version that exists.
+template <typename Fn>
+auto Store::Impl::WriteVersion(std::string_view skill, std::int64_t version, Fn&& fn) {
+  std::lock_guard lock(mutex);
+  Transaction txn(*db);
+  CheckFence(skill);
+  RequireVersion(*db, skill, version);
+  auto result = fn(*db);
+  txn.Commit();
+  return result;
+}
+
 bool Store::TagVersion(std::string_view skill, std::int64_t version, std::string_view tag) {
   CheckTag(tag);
-  Impl& d = impl();
-  std::lock_guard lock(d.mutex);
-  Transaction txn(*d.db);
-  d.CheckFence(skill);
-  RequireVersion(*d.db, skill, version);
-  std::int64_t count = 0;
-  {
-    Statement s(*d.db, "SELECT COUNT(*) FROM version_tags WHERE skill = ?1 AND version = ?2");
-    s.BindText(1, skill).BindInt64(2, version);
-    s.Step();
-    count = s.ColumnInt64(0);
-  }
-  bool added = false;
-  {
-    Statement s(*d.db,
-                "INSERT INTO version_tags (skill, version, tag, tagged_at) VALUES (?1, ?2, ?3, ?4)"
-                " ON CONFLICT (skill, version, tag) DO NOTHING RETURNING tag");
-    s.BindText(1, skill).BindInt64(2, version).BindText(3, tag).BindInt64(4, NowMs());
-    added = s.Step() == StepResult::kRow;
-  }
-  ATTRACTOR_THROW_UNLESS(!added || count < kMaxTagsPerVersion,
-                         "tag = " + Quote(tag) + ": version " + std::to_string(version) +
-                             " of skill " + Quote(skill) + " already has " + std::to_string(count) +
-                             " tags, the most allowed");
-  txn.Commit();
-  return added;
+  return impl().WriteVersion(skill, version, [&](const Connection& db) {
+    std::int64_t count = 0;
+    {
+      Statement s(db, "SELECT COUNT(*) FROM version_tags WHERE skill = ?1 AND version = ?2");
+      s.BindText(1, skill).BindInt64(2, version);
+      s.Step();
+      count = s.ColumnInt64(0);
+    }
+    bool added = false;
+    {
+      Statement s(
+          db,
+          "INSERT INTO version_tags (skill, version, tag, tagged_at) VALUES (?1, ?2, ?3, ?4)"
+          " ON CONFLICT (skill, version, tag) DO NOTHING RETURNING tag");
+      s.BindText(1, skill).BindInt64(2, version).BindText(3, tag).BindInt64(4, NowMs());
+      added = s.Step() == StepResult::kRow;
+    }
+    ATTRACTOR_THROW_UNLESS(!added || count < kMaxTagsPerVersion,
+                           "tag = " + Quote(tag) + ": version " + std::to_string(version) +
+                               " of skill " + Quote(skill) + " already has " +
+                               std::to_string(count) + " tags, the most allowed");
+    return added;
+  });
 }
 
 bool Store::UntagVersion(std::string_view skill, std::int64_t version, std::string_view tag) {
   CheckTag(tag);
-  Impl& d = impl();
-  std::lock_guard lock(d.mutex);
-  Transaction txn(*d.db);
-  d.CheckFence(skill);
-  RequireVersion(*d.db, skill, version);
-  bool removed = false;
-  {
-    Statement s(*d.db,
-                "DELETE FROM version_tags WHERE skill = ?1 AND version = ?2 AND tag = ?3"
-                " RETURNING tag");
-    s.BindText(1, skill).BindInt64(2, version).BindText(3, tag);
-    removed = s.Step() == StepResult::kRow;
-  }
-  txn.Commit();
-  return removed;
+  return impl().WriteVersion(skill, version, [&](const Connection& db) {
+    bool removed = false;
+    {
+      Statement s(db,
+                  "DELETE FROM version_tags WHERE skill = ?1 AND version = ?2 AND tag = ?3"
+                  " RETURNING tag");
+      s.BindText(1, skill).BindInt64(2, version).BindText(3, tag);
+      removed = s.Step() == StepResult::kRow;
+    }
+    return removed;
+  });
 }
 
 void Store::SetVersionNote(std::string_view skill, std::int64_t version, std::string_view note) {
@@ -1177,14 +1187,11 @@ void Store::SetVersionNote(std::string_view skill, std::int64_t version, std::st
                          "note (" + std::to_string(note.size()) + " bytes): must be at most " +
                              std::to_string(kMaxNoteBytes) +
                              " bytes of printable text (newlines and tabs allowed)");
-  Impl& d = impl();
-  std::lock_guard lock(d.mutex);
-  Transaction txn(*d.db);
-  d.CheckFence(skill);
-  RequireVersion(*d.db, skill, version);
-  Statement s(*d.db, "UPDATE model_versions SET note = ?3 WHERE skill = ?1 AND version = ?2");
-  s.BindText(1, skill).BindInt64(2, version).BindText(3, note).Run();
-  txn.Commit();
+  impl().WriteVersion(skill, version, [&](const Connection& db) {
+    Statement s(db, "UPDATE model_versions SET note = ?3 WHERE skill = ?1 AND version = ?2");
+    s.BindText(1, skill).BindInt64(2, version).BindText(3, note).Run();
+    return true;
+  });
 }
 
 std::string Store::StoreId() const {
