@@ -32,7 +32,8 @@ int RunCluster(const ClusterArgs& a) {
   if (!a.out.empty()) WriteClusteringFile(a.out, ClusteringJson(points, r, options, a.data));
   const core::ClusterSummary& s = r.summary;
   if (a.json) {
-    nlohmann::json j = MixtureJson(r.mixture);
+    nlohmann::json j;
+    j["mixture"] = MixtureJson(r.mixture);
     j["method"] = std::string(core::ToString(method));
     j["K"] = s.K;
     j["M"] = s.dim;

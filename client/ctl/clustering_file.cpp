@@ -38,11 +38,79 @@ const nlohmann::json& Member(const std::string& path, const nlohmann::json& j,
   return j.at(key);
 }
 
+// Format 2: "mixture" as the model file writes it (MixtureJson).
+core::Mixture ReadMixture(const std::string& path, const nlohmann::json& j, int m) {
+  const nlohmann::json& mixture = Member(path, j, "mixture", "");
+  const nlohmann::json& components = Member(path, mixture, "components", "mixture.");
+  if (!components.is_array() || components.empty()) {
+    Bad(path, "mixture.components: must be a non-empty array");
+  }
+  const int k = static_cast<int>(components.size());
+  core::Mixture out;
+  out.priors.resize(k);
+  for (int c = 0; c < k; ++c) {
+    const std::string at = "mixture.components[" + std::to_string(c) + "].";
+    const nlohmann::json& e = components[static_cast<size_t>(c)];
+    const nlohmann::json& prior = Member(path, e, "prior", at);
+    if (!prior.is_number() || !std::isfinite(prior.get<double>())) {
+      Bad(path, at + "prior: must be a finite number");
+    }
+    out.priors(c) = prior.get<double>();
+    const nlohmann::json& mean = Member(path, e, "mean", at);
+    out.means.push_back(
+        ReadVector(path, Member(path, mean, "data", at + "mean."), m, at + "mean.data"));
+    const nlohmann::json& cov = Member(path, e, "covariance", at);
+    const nlohmann::json& rows = Member(path, cov, "rows", at + "covariance.");
+    const nlohmann::json& cols = Member(path, cov, "cols", at + "covariance.");
+    if (rows != m || cols != m) {
+      Bad(path, at + "covariance: must be " + std::to_string(m) + " x " + std::to_string(m) +
+                    " (rows " + rows.dump() + ", cols " + cols.dump() + ")");
+    }
+    const Eigen::VectorXd data = ReadVector(path, Member(path, cov, "data", at + "covariance."),
+                                            m * m, at + "covariance.data");
+    out.covariances.push_back(Eigen::Map<const Eigen::MatrixXd>(data.data(), m, m).transpose());
+  }
+  return out;
+}
+
+// Format 1: "priors", "means" (one array per component) and "covariances" (lists of rows).
+core::Mixture ReadMixtureV1(const std::string& path, const nlohmann::json& j, int m) {
+  const nlohmann::json& priors = Member(path, j, "priors", "");
+  const nlohmann::json& means = Member(path, j, "means", "");
+  const nlohmann::json& covs = Member(path, j, "covariances", "");
+  if (!priors.is_array() || priors.empty()) Bad(path, "priors: must be a non-empty array");
+  const int k = static_cast<int>(priors.size());
+  if (!means.is_array() || static_cast<int>(means.size()) != k) {
+    Bad(path, "means: must have K = " + std::to_string(k) + " entries (one per prior)");
+  }
+  if (!covs.is_array() || static_cast<int>(covs.size()) != k) {
+    Bad(path, "covariances: must have K = " + std::to_string(k) + " entries (one per prior)");
+  }
+  core::Mixture out;
+  out.priors = ReadVector(path, priors, k, "priors");
+  for (int c = 0; c < k; ++c) {
+    const std::string at = "[" + std::to_string(c) + "]";
+    out.means.push_back(ReadVector(path, means[static_cast<size_t>(c)], m, "means" + at));
+    const nlohmann::json& cj = covs[static_cast<size_t>(c)];
+    if (!cj.is_array() || static_cast<int>(cj.size()) != m) {
+      Bad(path, "covariances" + at + ": must be " + std::to_string(m) + " rows");
+    }
+    Eigen::MatrixXd cov(m, m);
+    for (int r = 0; r < m; ++r) {
+      cov.row(r) = ReadVector(path, cj[static_cast<size_t>(r)], m,
+                              "covariances" + at + "[" + std::to_string(r) + "]")
+                       .transpose();
+    }
+    out.covariances.push_back(cov);
+  }
+  return out;
+}
+
 }  // namespace
 
 nlohmann::json ClusteringJson(const core::PointSet& points, const core::ClusterResult& result,
                               const core::ClusteringOptions& options, const DataArgs& source) {
-  nlohmann::json j = MixtureJson(result.mixture);
+  nlohmann::json j;
   j["format"] = "attractor-clustering";
   j["format_version"] = kClusteringFormatVersion;
   j["method"] = std::string(core::ToString(options.method));
@@ -58,6 +126,7 @@ nlohmann::json ClusteringJson(const core::PointSet& points, const core::ClusterR
     opts[std::string(o.name)] = core::GetClusteringOption(options, o.name);
   }
   j["options"] = opts;
+  j["mixture"] = MixtureJson(result.mixture);
   j["source"] = {{"data", source.path}, {"demos", source.demos}, {"subsample", source.subsample}};
   std::vector<bool> clustered(static_cast<size_t>(points.size()), result.clustered.empty());
   for (int i : result.clustered) clustered[static_cast<size_t>(i)] = true;
@@ -113,33 +182,7 @@ ClusteringFile ReadClusteringFile(const std::string& path) {
   if (j.contains("source") && j["source"].is_object()) {
     f.source = j["source"].value("data", std::string());
   }
-  const nlohmann::json& priors = Member(path, j, "priors", "");
-  const nlohmann::json& means = Member(path, j, "means", "");
-  const nlohmann::json& covs = Member(path, j, "covariances", "");
-  if (!priors.is_array() || priors.empty()) Bad(path, "priors: must be a non-empty array");
-  const int k = static_cast<int>(priors.size());
-  if (!means.is_array() || static_cast<int>(means.size()) != k) {
-    Bad(path, "means: must have K = " + std::to_string(k) + " entries (one per prior)");
-  }
-  if (!covs.is_array() || static_cast<int>(covs.size()) != k) {
-    Bad(path, "covariances: must have K = " + std::to_string(k) + " entries (one per prior)");
-  }
-  f.mixture.priors = ReadVector(path, priors, k, "priors");
-  for (int c = 0; c < k; ++c) {
-    const std::string at = "[" + std::to_string(c) + "]";
-    f.mixture.means.push_back(ReadVector(path, means[static_cast<size_t>(c)], m, "means" + at));
-    const nlohmann::json& cj = covs[static_cast<size_t>(c)];
-    if (!cj.is_array() || static_cast<int>(cj.size()) != m) {
-      Bad(path, "covariances" + at + ": must be " + std::to_string(m) + " rows");
-    }
-    Eigen::MatrixXd cov(m, m);
-    for (int r = 0; r < m; ++r) {
-      cov.row(r) = ReadVector(path, cj[static_cast<size_t>(r)], m,
-                              "covariances" + at + "[" + std::to_string(r) + "]")
-                       .transpose();
-    }
-    f.mixture.covariances.push_back(cov);
-  }
+  f.mixture = version.get<int>() == 1 ? ReadMixtureV1(path, j, m) : ReadMixture(path, j, m);
   try {
     f.mixture.Validate();
   } catch (const core::InvalidArgument& e) {
@@ -169,9 +212,9 @@ ClusteringFile ReadClusteringFile(const std::string& path) {
     f.points.velocity.col(i) =
         ReadVector(path, vel[static_cast<size_t>(i)], m, "points.velocity" + at);
     const nlohmann::json& l = lab[static_cast<size_t>(i)];
-    if (!l.is_number_integer() || l.get<int>() < 0 || l.get<int>() >= k) {
+    if (!l.is_number_integer() || l.get<int>() < 0 || l.get<int>() >= f.mixture.size()) {
       Bad(path, "points.label" + at + " = " + l.dump() +
-                    ": must be an integer in [0, K = " + std::to_string(k) + ")");
+                    ": must be an integer in [0, K = " + std::to_string(f.mixture.size()) + ")");
     }
     f.labels.push_back(l.get<int>());
     const nlohmann::json& c = clu[static_cast<size_t>(i)];

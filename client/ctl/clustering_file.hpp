@@ -2,16 +2,20 @@
 // The clustering file of `attractorctl cluster --out CLUSTERING.json`, read by `plot --clustering`:
 // one JSON object with the mixture and every point with its component label.
 //
-//   {"format": "attractor-clustering", "format_version": 1, "method": "pcgmm", "seed": 1,
+//   {"format": "attractor-clustering", "format_version": 2, "method": "pcgmm", "seed": 1,
 //    "K": 5, "M": 2, "n_points": 7000, "n_points_clustered": 717, "spacing": 1.05,
 //    "budget_capped": false, "options": {"relative_spacing": "0.015", ...},
 //    "source": {"data": "CShape.csv", "demos": "0-3", "subsample": 1},
-//    "priors": [...], "means": [[...], ...], "covariances": [[[...], ...], ...],
+//    "mixture": {"components": [{"prior": 0.2, "mean": {"data": [x, y]},
+//                                "covariance": {"rows": 2, "cols": 2, "data": [...]}}, ...]},
 //    "points": {"demo": [...], "sample": [...], "position": [[x, y], ...],
 //               "velocity": [[vx, vy], ...], "label": [...], "clustered": [true, ...]}}
 //
 // Positions are the data's own units; "clustered" marks the points the data budget kept (the
-// mixture is theirs); every point's label indexes the mixture.
+// mixture is theirs); every point's label indexes the mixture. The mixture has the model file's
+// form (schema/attractor-model.v1.schema.json); format 1 (this program reads it too) had
+// "priors", "means" and "covariances" as lists of rows instead. The JSON Schema of the file is
+// `clustering_file` in schema/attractor-cli.v1.schema.json.
 #include <string>
 #include <vector>
 
@@ -22,7 +26,7 @@
 
 namespace attractor::ctl {
 
-inline constexpr int kClusteringFormatVersion = 1;
+inline constexpr int kClusteringFormatVersion = 2;
 
 struct ClusteringFile {
   core::PointSet points;

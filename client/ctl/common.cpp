@@ -226,21 +226,20 @@ nlohmann::json ToJson(const Eigen::VectorXd& v) {
   return out;
 }
 
-nlohmann::json ToJson(const Eigen::MatrixXd& m) {
-  nlohmann::json out = nlohmann::json::array();
-  for (Eigen::Index r = 0; r < m.rows(); ++r)
-    out.push_back(ToJson(Eigen::VectorXd(m.row(r).transpose())));
-  return out;
-}
-
 nlohmann::json MixtureJson(const core::Mixture& mixture) {
-  nlohmann::json means = nlohmann::json::array();
-  nlohmann::json covs = nlohmann::json::array();
+  nlohmann::json components = nlohmann::json::array();
   for (int k = 0; k < mixture.size(); ++k) {
-    means.push_back(ToJson(mixture.means[static_cast<size_t>(k)]));
-    covs.push_back(ToJson(mixture.covariances[static_cast<size_t>(k)]));
+    const Eigen::MatrixXd& cov = mixture.covariances[static_cast<size_t>(k)];
+    nlohmann::json data = nlohmann::json::array();
+    for (Eigen::Index r = 0; r < cov.rows(); ++r) {
+      for (Eigen::Index c = 0; c < cov.cols(); ++c) data.push_back(cov(r, c));
+    }
+    components.push_back(
+        {{"prior", mixture.priors(k)},
+         {"mean", {{"data", ToJson(mixture.means[static_cast<size_t>(k)])}}},
+         {"covariance", {{"rows", cov.rows()}, {"cols", cov.cols()}, {"data", data}}}});
   }
-  return {{"priors", ToJson(mixture.priors)}, {"means", means}, {"covariances", covs}};
+  return {{"components", components}};
 }
 
 }  // namespace attractor::ctl

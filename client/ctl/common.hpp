@@ -112,7 +112,8 @@ struct InspectedModel {
 InspectedModel LoadForInspection(const std::string& path);
 
 nlohmann::json ToJson(const Eigen::VectorXd& v);
-nlohmann::json ToJson(const Eigen::MatrixXd& m);  ///< list of rows
+/// The mixture as the model file writes it (schema/attractor-model.v1.schema.json, `mixture`):
+/// {"components": [{"prior", "mean": {"data"}, "covariance": {"rows", "cols", "data" row-major}}]}.
 nlohmann::json MixtureJson(const core::Mixture& mixture);
 
 }  // namespace attractor::ctl

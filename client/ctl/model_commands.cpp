@@ -21,7 +21,7 @@ namespace {
 
 nlohmann::json MetricsJson(const core::Metrics& m) {
   return {{"rmse", m.rmse},
-          {"edot", m.e_dot},
+          {"e_dot", m.e_dot},
           {"dtwd", m.dtwd},
           {"converged_fraction", m.converged_fraction},
           {"max_final_distance", m.max_final_distance},

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "daemon_peer.hpp"
+#include "json_schema.hpp"
 
 namespace attractor::testing {
 namespace {
@@ -929,7 +930,7 @@ TEST_F(CliTest, TheRegistryRecordsParametersTagsNotesAndEvaluatesStoredVersions)
   EXPECT_EQ(es.value("version", 0), 1);
   EXPECT_EQ(es["K"], versions[0]["K"]);
   EXPECT_EQ(es["dtwd"], ef["dtwd"]);
-  EXPECT_EQ(es["edot"], ef["edot"]);
+  EXPECT_EQ(es["e_dot"], ef["e_dot"]);
   EXPECT_EQ(es["converged_fraction"], ef["converged_fraction"]);
   const Outcome active = Ctl({"eval", "reach", "--data", Path("five.csv")});
   ASSERT_EQ(active.code, 0) << active.Describe();
@@ -945,6 +946,70 @@ TEST_F(CliTest, TheRegistryRecordsParametersTagsNotesAndEvaluatesStoredVersions)
   const Outcome neither = Ctl({"eval", "--data", Path("five.csv")});
   EXPECT_EQ(neither.code, 2) << neither.Describe();
   EXPECT_THAT(neither.err, HasSubstr("give --model FILE (a model file) or SKILL"));
+}
+
+// One schema (issue 14.7): every JSON output of the daemon's verbs, of the robot and of the
+// controller follows its definition in schema/attractor-cli.v1.schema.json (version records
+// attractor-version.v1.schema.json); the check catches a document without a required property.
+TEST_F(CliTest, EveryDaemonJsonOutputFollowsTheCliSchema) {
+  {
+    std::ofstream config(Path("one-batch.yaml"));
+    config << "learning:\n  max_batches_per_version: 1\n";
+  }
+  ASSERT_NO_FATAL_FAILURE(StartDaemon({"--config", Path("one-batch.yaml")}));
+  SchemaCheck check(dir_);
+  // Each run's stdout lines, every one under `definition`; returns them.
+  const auto add = [&check](const std::string& definition, const Outcome& r) {
+    std::vector<json> lines = r.Lines();
+    EXPECT_FALSE(lines.empty()) << r.Describe();
+    for (const json& j : lines) check.Add(definition, j, r.command);
+    return lines;
+  };
+  const auto ctl = [&](const std::string& definition, std::vector<std::string> args,
+                       int expected_rc = 0) {
+    args.insert(args.begin(), "--json");
+    const Outcome r = Ctl(std::move(args));
+    EXPECT_EQ(r.code, expected_rc) << r.Describe();
+    return add(definition, r);
+  };
+  const Outcome robot =
+      Robot({"--skill", "reach", "--data", Path("five.csv"), "--batches", "0,1,2;3,4"});
+  ASSERT_EQ(robot.code, 0) << robot.Describe();
+  add("robot", robot);
+  // Both batches learned (one version each): v2 is on the model topic.
+  const Outcome watched = Ctl({"--json", "watch", "reach", "--count", "1"});
+  ASSERT_EQ(watched.code, 0) << watched.Describe();
+  add("watch", watched);
+  ASSERT_EQ(Versions("reach").size(), 2u);
+  ctl("submit", {"submit", "reach", Path("first.csv"), "--batch-id", "b45"});
+  ctl("submit", {"submit", "reach", Path("first.csv"), "--batch-id", "b45"});      // duplicate
+  ctl("submit", {"submit", "reach", Path("second.csv"), "--batch-id", "b45"}, 3);  // other content
+  ctl("status", {"status"});
+  ctl("skill_line", {"skills"});
+  ctl("version", {"versions", "reach"});
+  ctl("version", {"show", "reach"});
+  ctl("version", {"show", "reach", "--version", "1"});
+  ctl("diff", {"diff", "reach", "1", "2"});
+  ctl("version", {"tag", "reach", "1", "production"});
+  ctl("version", {"tag", "reach", "1", "production", "--remove"});
+  ctl("version", {"note", "reach", "2", "checked"});
+  ctl("alias", {"pin", "reach", "1"});
+  ctl("alias", {"unpin", "reach"});
+  ctl("alias", {"rollback", "reach"});
+  ctl("export", {"export", "reach", "--version", "1", "--out", Path("v1.json")});
+  ctl("version", {"import", "reach", Path("v1.json")});
+  ctl("version", {"refit", "reach"});
+  ctl("eval", {"eval", "reach", "--version", "2", "--data", Path("five.csv")});
+  add("controller", StartController("reach")->Finish());
+  const Outcome no_model = Spawn(ATTRACTOR_CONTROLLER_PATH, {"--skill", "nothing", "--start", "1,2",
+                                                             "--wait", "0.2", "--json"})
+                               ->Finish();
+  EXPECT_NE(no_model.code, 0) << no_model.Describe();
+  add("controller", no_model);
+  ctl("status", {"status"});  // now with recent work and a pinned skill
+  ctl("alias", {"delete", "reach", "--yes"});
+  ctl("status", {"status"});  // no skills
+  check.Run();
 }
 
 }  // namespace

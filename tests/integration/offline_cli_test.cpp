@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
@@ -15,6 +16,7 @@
 
 #include "attractor/core/clustering_options.hpp"
 #include "daemon_peer.hpp"
+#include "json_schema.hpp"
 
 namespace attractor::testing {
 namespace {
@@ -22,6 +24,11 @@ namespace {
 using nlohmann::json;
 using ::testing::HasSubstr;
 using ::testing::Not;
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
 
 class OfflineCliTest : public ::testing::Test {
  protected:
@@ -76,8 +83,13 @@ TEST_F(OfflineCliTest, ClusterReportsTheBudgetAndWritesAFileThatPlotDraws) {
   std::ifstream in(dir_ + "/clustering.json");
   const json file = json::parse(in);
   EXPECT_EQ(file["format"], "attractor-clustering");
-  EXPECT_EQ(file["format_version"], 1);
+  EXPECT_EQ(file["format_version"], 2);
   EXPECT_EQ(file["K"], j["K"]);
+  // The mixture in the model file's form, the same in --json and in the file.
+  ASSERT_EQ(file["mixture"]["components"].size(), j["K"].get<size_t>());
+  EXPECT_EQ(file["mixture"], j["mixture"]);
+  EXPECT_EQ(file["mixture"]["components"][0]["covariance"]["rows"], 2);
+  EXPECT_EQ(file["mixture"]["components"][0]["covariance"]["data"].size(), 4u);
   EXPECT_EQ(file["points"]["label"].size(), 4u * 150u);
   EXPECT_EQ(file["options"]["relative_spacing"], "0.02");
   int clustered = 0;
@@ -95,6 +107,35 @@ TEST_F(OfflineCliTest, ClusterReportsTheBudgetAndWritesAFileThatPlotDraws) {
   char magic[8] = {};
   png.read(magic, 8);
   EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+
+  // A file of format 1 (priors, means, covariances as lists of rows) is read too, to the same
+  // figure.
+  json v1 = file;
+  v1["format_version"] = 1;
+  v1.erase("mixture");
+  v1["priors"] = json::array();
+  v1["means"] = json::array();
+  v1["covariances"] = json::array();
+  for (const json& c : file["mixture"]["components"]) {
+    v1["priors"].push_back(c["prior"]);
+    v1["means"].push_back(c["mean"]["data"]);
+    const json& d = c["covariance"]["data"];
+    v1["covariances"].push_back(
+        json::array({json::array({d[0], d[1]}), json::array({d[2], d[3]})}));
+  }
+  { std::ofstream(dir_ + "/v1.json") << v1.dump(); }
+  const auto [v1rc, v1log] =
+      Ctl({"plot", "--clustering", dir_ + "/v1.json", "--out", dir_ + "/c1.png"});
+  ASSERT_EQ(v1rc, 0) << v1log;
+  EXPECT_EQ(ReadFile(dir_ + "/c1.png"), ReadFile(dir_ + "/c.png"));
+  // A covariance of the wrong size is refused, naming the field.
+  json bad = file;
+  bad["mixture"]["components"][1]["covariance"]["rows"] = 3;
+  { std::ofstream(dir_ + "/badcov.json") << bad.dump(); }
+  const auto [bcrc, bclog] =
+      Ctl({"plot", "--clustering", dir_ + "/badcov.json", "--out", dir_ + "/x.png"});
+  EXPECT_EQ(bcrc, 2);
+  EXPECT_THAT(bclog, HasSubstr("mixture.components[1].covariance: must be 2 x 2 (rows 3, cols 2)"));
 
   // A file that is not a clustering, and plot with neither input, are refused with exit 2.
   { std::ofstream(dir_ + "/not.json") << "{\"format\": \"something else\"}"; }
@@ -211,7 +252,7 @@ TEST_F(OfflineCliTest, TheSameMotionInMillimetresAndMetresGetsTheSameVerdicts) {
     eval[u] = JsonLine(elog);
   }
   EXPECT_EQ(fit[0]["K"], fit[1]["K"]);
-  EXPECT_NEAR(fit[1]["train"]["edot"].get<double>(), fit[0]["train"]["edot"].get<double>(), 1e-6);
+  EXPECT_NEAR(fit[1]["train"]["e_dot"].get<double>(), fit[0]["train"]["e_dot"].get<double>(), 1e-6);
   for (const json* j : {&fit[0]["train"], &fit[1]["train"], &eval[0], &eval[1]}) {
     EXPECT_EQ((*j)["converged_fraction"], 1.0) << j->dump();
     EXPECT_NEAR((*j)["tolerance"].get<double>(), 0.01 * (*j)["extent"].get<double>(), 1e-12);
@@ -236,7 +277,7 @@ TEST_F(OfflineCliTest, TheSameMotionInMillimetresAndMetresGetsTheSameVerdicts) {
       Ctl({"eval", "--model", dir_ + "/mm.pb", "--data", dir_ + "/rep.csv", "--json"});
   ASSERT_EQ(rrc, 0) << rlog;
   // The model's own motion (up to the alignment of its end, within the tolerance, onto x*).
-  EXPECT_LT(JsonLine(rlog)["edot"].get<double>(), 1e-3);
+  EXPECT_LT(JsonLine(rlog)["e_dot"].get<double>(), 1e-3);
   EXPECT_EQ(JsonLine(rlog)["converged_fraction"], 1.0);
 
   // An absolute --tolerance of 0.5 is 0.5 m on data in metres: every reproduction "arrives" at
@@ -562,6 +603,59 @@ TEST_F(OfflineCliTest, ModelFilesAndShowJsonFollowOneSchema) {
   EXPECT_EQ(brc, 1) << blog;
   EXPECT_THAT(blog, HasSubstr("created_at"));
   EXPECT_THAT(blog, HasSubstr("p:"));
+}
+
+// 7. Every JSON output of the offline verbs follows its definition in
+// schema/attractor-cli.v1.schema.json (one vocabulary: e_dot, the model file's mixture), and the
+// check catches a document without a property it requires.
+TEST_F(OfflineCliTest, EveryOfflineJsonOutputFollowsTheCliSchema) {
+  SchemaCheck check(dir_);
+  const std::string train = dir_ + "/train.csv";
+  const std::string batch = dir_ + "/batch.csv";
+  const auto run = [&](const std::string& definition, const std::vector<std::string>& args,
+                       int expected_rc) {
+    std::string shown = "attractorctl";
+    for (const std::string& a : args) shown += " " + a;
+    const auto [rc, log] = Ctl(args);
+    EXPECT_EQ(rc, expected_rc) << shown << "\n" << log;
+    json j = JsonLine(log);
+    check.Add(definition, j, shown);
+    return j;
+  };
+  const json cluster =
+      run("cluster", {"cluster", "--data", train, "--json", "--out", dir_ + "/c.json"}, 0);
+  {
+    std::ifstream in(dir_ + "/c.json");
+    check.Add("clustering_file", json::parse(in), "cluster --out c.json");
+  }
+  const json fit = run("fit", {"fit", "--data", train, "--out", dir_ + "/m.json", "--json"}, 0);
+  EXPECT_EQ(fit["train"]["e_dot"].is_number(), true) << fit.dump();
+  EXPECT_FALSE(fit["train"].contains("edot")) << fit.dump();
+  // A capped fit: out null, a warning.
+  run("fit", {"fit", "--data", train, "--out", dir_ + "/x.json", "--json", "--max-seconds", "1e-9"},
+      3);
+  run("eval", {"eval", "--model", dir_ + "/m.json", "--data", batch, "--json"}, 0);
+  run("eval",
+      {"eval", "--model", dir_ + "/m.json", "--data", train, "--demos", "1,2", "--reproductions",
+       dir_ + "/rep.csv", "--json"},
+      0);
+  run("update",
+      {"update", "--model", dir_ + "/m.json", "--data", batch, "--out", dir_ + "/m2.json",
+       "--state-out", dir_ + "/s.pb", "--json"},
+      0);
+  run("update",
+      {"update", "--model", dir_ + "/s.pb", "--data", batch, "--out", dir_ + "/m3.json", "--json"},
+      0);
+  // cluster --json and the model file write a mixture the same way.
+  std::ifstream in(dir_ + "/m.json");
+  const json model = json::parse(in);
+  ASSERT_FALSE(cluster["mixture"]["components"].empty());
+  for (const char* key : {"prior", "mean", "covariance"}) {
+    EXPECT_EQ(cluster["mixture"]["components"][0][key].type(),
+              model["mixture"]["components"][0][key].type())
+        << key;
+  }
+  check.Run();
 }
 
 }  // namespace

@@ -1,11 +1,16 @@
 #!/usr/bin/env python3
 """Validates JSON documents against a JSON Schema (draft 7) with python3-jsonschema.
 
-usage: validate_json.py SCHEMA FILE...   (FILE '-' is stdin; a file holds one JSON document, or
-one JSON object per line). Exit 0 when every document is valid, 1 (one line per error naming the
-file, the document's line and the path inside it) otherwise, 2 for unreadable input.
+usage: validate_json.py SCHEMA[#NAME] FILE...   (FILE '-' is stdin; a file holds one JSON
+document, or one JSON object per line). SCHEMA#NAME validates against the schema's
+definitions/NAME (e.g. schema/attractor-cli.v1.schema.json#fit). References between the schemas
+of SCHEMA's folder resolve to those files (by their $id), never to the network. Exit 0 when every
+document is valid, 1 (one line per error naming the file, the document's line and the path inside
+it) otherwise, 2 for unreadable input or an unknown NAME.
 """
+import glob
 import json
+import os
 import sys
 
 import jsonschema
@@ -27,10 +32,27 @@ def main(argv):
     if len(argv) < 3:
         print(__doc__.strip(), file=sys.stderr)
         return 2
-    with open(argv[1], encoding="utf-8") as f:
+    path, _, name = argv[1].partition("#")
+    store = {}
+    for other in glob.glob(os.path.join(os.path.dirname(os.path.abspath(path)), "*.schema.json")):
+        with open(other, encoding="utf-8") as f:
+            document = json.load(f)
+        jsonschema.Draft7Validator.check_schema(document)
+        store[document.get("$id", "file://" + other)] = document
+    with open(path, encoding="utf-8") as f:
         schema = json.load(f)
     jsonschema.Draft7Validator.check_schema(schema)
-    validator = jsonschema.Draft7Validator(schema)
+    base = schema.get("$id", "file://" + os.path.abspath(path))
+    store[base] = schema
+    resolver = jsonschema.RefResolver(base_uri=base, referrer=schema, store=store)
+    target = schema
+    if name:
+        if name not in schema.get("definitions", {}):
+            print(f"{path}: no definition {name!r} (it has {', '.join(sorted(schema.get('definitions', {})))})",
+                  file=sys.stderr)
+            return 2
+        target = {"$ref": base + "#/definitions/" + name}
+    validator = jsonschema.Draft7Validator(target, resolver=resolver)
     failed = 0
     for name in argv[2:]:
         try:
