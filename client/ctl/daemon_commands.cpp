@@ -581,7 +581,14 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
               Field(v, "variant").c_str(), Field(v, "clustering").c_str(), Field(v, "seed").c_str(),
               Field(v, "lyapunov").c_str(), Field(v, "stability_margin").c_str());
   std::printf("max eigenvalue per component %s\n", Field(v, "max_eigenvalue").c_str());
-  std::printf("%s points; metrics %s\n", Field(v, "n_points").c_str(), Field(v, "metrics").c_str());
+  json metrics = v.contains("metrics") && v["metrics"].is_object() ? v["metrics"] : json::object();
+  const json warnings = metrics.value("warnings", json::array());
+  metrics.erase("warnings");
+  std::printf("%s points; metrics %s\n", Field(v, "n_points").c_str(),
+              metrics.empty() ? "-" : metrics.dump().c_str());
+  for (const json& w : warnings) {
+    std::printf("warning: %s [%s]\n", Field(w, "message").c_str(), Field(w, "code").c_str());
+  }
   const json& p = v.contains("parameters") ? v["parameters"] : json::object();
   std::printf("learned by %s with %s\n", Field(p, "source").c_str(),
               p.contains("options") ? p["options"].dump().c_str() : "(options not recorded)");

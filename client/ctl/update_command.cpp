@@ -99,6 +99,11 @@ nlohmann::json SummaryJson(const core::UpdateSummary& s) {
           {"budget", BudgetJson(s.cluster)},
           {"n_demos", s.n_demos},
           {"attractor_offset", s.attractor_offset},
+          {"resemblance",
+           {{"e_dot", s.resemblance.e_dot},
+            {"outside_fraction", s.resemblance.outside_fraction},
+            {"n_points", s.resemblance.n_points},
+            {"unlike", s.resemblance.unlike}}},
           {"attractor_limit", s.attractor_limit},
           {"seconds_cluster", s.seconds_cluster},
           {"seconds_match", s.seconds_match},
@@ -169,10 +174,12 @@ int RunUpdate(const UpdateArgs& a) {
   const core::UpdateResult r = core::Update(state, demos, o);
   progress.Finish();
   const core::UpdateSummary& s = r.summary;
-  const std::vector<core::FitWarning> warnings =
-      s.termination == core::UpdateTermination::kUpdated && s.optimized
-          ? core::SolveWarnings(s.optimize, s.cluster, o.clustering)
-          : std::vector<core::FitWarning>{};
+  std::vector<core::FitWarning> warnings = core::ResemblanceWarnings(s.resemblance);
+  if (s.termination == core::UpdateTermination::kUpdated && s.optimized) {
+    for (core::FitWarning& w : core::SolveWarnings(s.optimize, s.cluster, o.clustering)) {
+      warnings.push_back(std::move(w));
+    }
+  }
   const bool capped = core::AnyCap(warnings);
   const bool updated =
       s.termination == core::UpdateTermination::kUpdated && (!capped || a.best_effort);

@@ -9,6 +9,7 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
+#include "attractor/core/gaussian.hpp"
 #include "stop_internal.hpp"
 
 namespace attractor::core {
@@ -301,6 +302,63 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
 Metrics ComputeMetrics(const LpvDs& model, const Demonstrations& demos,
                        const MetricsOptions& options) {
   return ComputeMetrics(model, std::span<const Trajectory>(demos.trajectories()), options);
+}
+
+double ChiSquareQuantile(int k, double p) {
+  ATTRACTOR_THROW_UNLESS(k >= 1, "ChiSquareQuantile: k = " + std::to_string(k) + ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(p > 0.0 && p < 1.0,
+                         "ChiSquareQuantile: p = " + FormatNumber(p) + ": must be in (0, 1)");
+  // The standard normal quantile z_p by bisection on Phi(z) = erfc(-z / sqrt 2) / 2.
+  double lo = -40.0;
+  double hi = 40.0;
+  for (int i = 0; i < 200 && hi - lo > 1e-12; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (0.5 * std::erfc(-mid / std::sqrt(2.0)) < p ? lo : hi) = mid;
+  }
+  const double z = 0.5 * (lo + hi);
+  // Wilson-Hilferty: (X / k)^(1/3) is nearly normal with mean 1 - 2 / (9k), variance 2 / (9k).
+  const double v = 2.0 / (9.0 * k);
+  const double c = 1.0 - v + z * std::sqrt(v);
+  return k * std::max(0.0, c * c * c);
+}
+
+BatchResemblance CompareWithModel(const LpvDs& model, const Demonstrations& batch) {
+  ATTRACTOR_THROW_UNLESS(!batch.empty(), "CompareWithModel: the batch has no demonstration");
+  ATTRACTOR_THROW_UNLESS(batch.dim() == model.dim(), "CompareWithModel: the batch has dimension " +
+                                                         std::to_string(batch.dim()) +
+                                                         ", the model " +
+                                                         std::to_string(model.dim()));
+  const MetricsOptions defaults;
+  const double min_speed = defaults.ResolveMinSpeed(batch.Extent());
+  VelocitySums sums;
+  const Mixture& mixture = model.parameters().mixture;
+  std::vector<GaussianDensity> components;
+  components.reserve(static_cast<size_t>(mixture.size()));
+  for (int k = 0; k < mixture.size(); ++k) {
+    components.emplace_back(mixture.means[static_cast<size_t>(k)],
+                            mixture.covariances[static_cast<size_t>(k)]);
+  }
+  const double limit = ChiSquareQuantile(model.dim(), kResemblanceCoverage);
+  int outside = 0;
+  for (const Trajectory& t : batch.trajectories()) {
+    sums.Add(model, t.position, t.velocity, min_speed);
+    for (Eigen::Index n = 0; n < t.position.cols(); ++n) {
+      const auto x = t.position.col(n);
+      const bool covered =
+          std::any_of(components.begin(), components.end(),
+                      [&](const GaussianDensity& g) { return g.Mahalanobis2(x) <= limit; });
+      if (!covered) ++outside;
+    }
+  }
+  const VelocityErrors errors = sums.Result();
+  BatchResemblance out;
+  out.e_dot = errors.e_dot;
+  out.n_points = errors.n_points;
+  out.outside_fraction =
+      out.n_points > 0 ? static_cast<double>(outside) / static_cast<double>(out.n_points) : 0.0;
+  out.unlike = out.e_dot > kUnlikeEDot || (out.e_dot > kUnlikeEDotWhenOutside &&
+                                           out.outside_fraction > kUnlikeOutsideFraction);
+  return out;
 }
 
 }  // namespace attractor::core

@@ -123,6 +123,21 @@ std::vector<FitWarning> SolveWarnings(const OptimizeSummary& optimize,
   return out;
 }
 
+std::vector<FitWarning> ResemblanceWarnings(const BatchResemblance& r) {
+  if (!r.unlike) return {};
+  return {{"batch_unlike_model",
+           "the batch does not look like the motion the model learned: the model's direction "
+           "error on it is e_dot = " +
+               FormatNumber(r.e_dot) + " (above " +
+               FormatNumber(r.outside_fraction > kUnlikeOutsideFraction ? kUnlikeEDotWhenOutside
+                                                                        : kUnlikeEDot) +
+               ") and " + FormatNumber(100.0 * r.outside_fraction) +
+               " % of its points lie outside every component's " +
+               FormatNumber(100.0 * kResemblanceCoverage) +
+               " % ellipsoid: is it another skill's? It is learned all the same",
+           false}};
+}
+
 std::vector<FitWarning> MetricsWarnings(const Metrics& m) {
   std::vector<FitWarning> out;
   if (!m.left_region.empty()) {

@@ -83,15 +83,23 @@ std::string ParametersJson(const core::ModelFile& file, const VersionName& name,
   return p.dump();
 }
 
+// `warnings`: what learning the version found (logged too), kept with its metrics.
 NewModelVersion Version(const core::ModelFile& file, const VersionName& name, bool updated,
-                        const core::FitOptions& fit, const core::UpdateOptions& update) {
+                        const core::FitOptions& fit, const core::UpdateOptions& update,
+                        const std::vector<core::FitWarning>& warnings) {
   NewModelVersion nv;
   nv.parent_version = name.parent;
   nv.k = file.params.size();
   nv.payload = core::SerializeModel(file);
   nv.created_at_ms = file.metadata.created_at_unix_ms;
   nv.parameters = ParametersJson(file, name, updated, fit, update);
-  nv.metrics = MetricsJson(file).dump();
+  json metrics = MetricsJson(file);
+  json listed = json::array();
+  for (const core::FitWarning& w : warnings) {
+    listed.push_back({{"code", w.code}, {"message", w.message}, {"cap", w.cap}});
+  }
+  metrics["warnings"] = std::move(listed);
+  nv.metrics = metrics.dump();
   return nv;
 }
 
@@ -183,7 +191,8 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
     LogWarnings(name, fit.summary.warnings);
     core::ModelFile file = core::ModelFileFromFit(fit, fit_options);
     Stamp(file.metadata, name);
-    NewModelVersion nv = Version(file, name, false, fit_options, update_options);
+    NewModelVersion nv =
+        Version(file, name, false, fit_options, update_options, fit.summary.warnings);
     if (fit.summary.termination == core::FitTermination::kStable) {
       core::LearnerState state = core::StartLearner(fit, fit_options);
       state.model = file;
@@ -205,16 +214,22 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
     return out;
   }
   out.learn_s = core::SecondsSince(t0);
+  // A batch that looks like another motion is learned all the same (the robot sent it for this
+  // skill), and said: in the log and in the version's metrics.
+  std::vector<core::FitWarning> warnings = core::ResemblanceWarnings(r.summary.resemblance);
+  if (r.summary.termination == core::UpdateTermination::kUpdated && r.summary.optimized) {
+    for (core::FitWarning& w :
+         core::SolveWarnings(r.summary.optimize, r.summary.cluster, update_options.clustering)) {
+      warnings.push_back(std::move(w));
+    }
+  }
+  LogWarnings(name, warnings);
   switch (r.summary.termination) {
     case core::UpdateTermination::kUpdated: {
-      if (r.summary.optimized) {
-        LogWarnings(name, core::SolveWarnings(r.summary.optimize, r.summary.cluster,
-                                              update_options.clustering));
-      }
       core::LearnerState next = std::move(r.state);
       TrainingMetricsOfUpdate(next.model, demos, update_options, out.learn_s);
       Stamp(next.model.metadata, name);
-      NewModelVersion nv = Version(next.model, name, true, fit_options, update_options);
+      NewModelVersion nv = Version(next.model, name, true, fit_options, update_options, warnings);
       nv.learner_state = core::SerializeLearnerState(next);
       nv.stable = true;
       out.version = std::move(nv);
@@ -226,7 +241,7 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
       file.metadata = head->state.model.metadata;
       file.metadata.metrics = {};
       Stamp(file.metadata, name);
-      NewModelVersion nv = Version(file, name, true, fit_options, update_options);
+      NewModelVersion nv = Version(file, name, true, fit_options, update_options, warnings);
       nv.status = VersionStatus::kFailed;
       nv.failure_reason = "unstable: " + r.summary.message;
       out.version = std::move(nv);

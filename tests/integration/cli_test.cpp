@@ -976,11 +976,30 @@ TEST_F(CliTest, EveryDaemonJsonOutputFollowsTheCliSchema) {
       Robot({"--skill", "reach", "--data", Path("five.csv"), "--batches", "0,1,2;3,4"});
   ASSERT_EQ(robot.code, 0) << robot.Describe();
   add("robot", robot);
-  // Both batches learned (one version each): v2 is on the model topic.
+  // Both batches learned (one version each): a controller waits for v2.
+  add("controller", StartController("reach", "2")->Finish());
   const Outcome watched = Ctl({"--json", "watch", "reach", "--count", "1"});
   ASSERT_EQ(watched.code, 0) << watched.Describe();
   add("watch", watched);
   ASSERT_EQ(Versions("reach").size(), 2u);
+  // A batch of another motion is learned (v3), and the version's metrics say what it is.
+  WriteCsv(MakeOtherMotion(), Path("other.csv"));
+  ctl("submit", {"submit", "reach", Path("other.csv")});
+  add("controller", StartController("reach", "3")->Finish());
+  const std::vector<json> learned = ctl("version", {"versions", "reach"});
+  ASSERT_EQ(learned.size(), 3u);
+  bool warned = false;
+  for (const json& w : learned[2]["metrics"].value("warnings", json::array())) {
+    warned |= w.value("code", "") == "batch_unlike_model";
+  }
+  EXPECT_TRUE(warned) << learned[2].dump();
+  const Outcome shown = Ctl({"show", "reach", "--version", "3"});
+  ASSERT_EQ(shown.code, 0) << shown.Describe();
+  EXPECT_THAT(shown.out, HasSubstr("[batch_unlike_model]")) << shown.Describe();
+  EXPECT_FALSE(
+      learned[1]["metrics"].value("warnings", json::array()).dump().find("batch_unlike_model") !=
+      std::string::npos)
+      << learned[1].dump();
   ctl("submit", {"submit", "reach", Path("first.csv"), "--batch-id", "b45"});
   ctl("submit", {"submit", "reach", Path("first.csv"), "--batch-id", "b45"});      // duplicate
   ctl("submit", {"submit", "reach", Path("second.csv"), "--batch-id", "b45"}, 3);  // other content

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "attractor/core/clustering_options.hpp"
+#include "attractor/core/metrics.hpp"
 #include "daemon_peer.hpp"
 #include "json_schema.hpp"
 
@@ -656,6 +657,36 @@ TEST_F(OfflineCliTest, EveryOfflineJsonOutputFollowsTheCliSchema) {
         << key;
   }
   check.Run();
+}
+
+// 5. A batch that looks like another motion than the model's is learned with a warning
+// (batch_unlike_model, in the human output and in --json with the figures behind it); a batch
+// of the model's own motion gets none.
+TEST_F(OfflineCliTest, ABatchOfAnotherMotionIsLearnedWithAWarning) {
+  ASSERT_EQ(Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.json"}).first, 0);
+  const auto [orc, olog] = Ctl({"update", "--model", dir_ + "/m.json", "--data",
+                                dir_ + "/batch.csv", "--out", dir_ + "/own.json", "--json"});
+  ASSERT_EQ(orc, 0) << olog;
+  const json own = JsonLine(olog);
+  EXPECT_EQ(own["resemblance"]["unlike"], false) << own.dump();
+  EXPECT_LT(own["resemblance"]["e_dot"].get<double>(), core::kUnlikeEDotWhenOutside);
+  for (const json& w : own["warnings"]) EXPECT_NE(w["code"], "batch_unlike_model");
+  WriteCsv(MakeOtherMotion(), dir_ + "/other.csv");  // to the same x*, from elsewhere
+  const auto [rc, log] = Ctl({"update", "--model", dir_ + "/m.json", "--data", dir_ + "/other.csv",
+                              "--out", dir_ + "/other.json", "--json"});
+  ASSERT_EQ(rc, 0) << log;  // learned all the same: a warning, not a refusal
+  const json other = JsonLine(log);
+  EXPECT_EQ(other["resemblance"]["unlike"], true) << other.dump();
+  EXPECT_GT(other["resemblance"]["outside_fraction"].get<double>(), core::kUnlikeOutsideFraction);
+  bool warned = false;
+  for (const json& w : other["warnings"]) warned |= w["code"] == "batch_unlike_model";
+  EXPECT_TRUE(warned) << other.dump();
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/other.json"));
+  const auto [hrc, hlog] = Ctl({"update", "--model", dir_ + "/m.json", "--data",
+                                dir_ + "/other.csv", "--out", dir_ + "/other2.json"});
+  ASSERT_EQ(hrc, 0) << hlog;
+  EXPECT_THAT(hlog, HasSubstr("does not look like the motion the model learned"));
+  EXPECT_THAT(hlog, HasSubstr("[batch_unlike_model]"));
 }
 
 }  // namespace

@@ -56,6 +56,22 @@ inline core::Demonstrations MakeMotion(int n, std::uint32_t seed, int first_id =
   return core::Demonstrations(std::move(out));
 }
 
+/// Another motion to the origin than MakeMotion's: half a circle up and over from (100, 0), T
+/// samples over 3 s. (MakeMotion turned about the origin would not do: far from its data an LPV-DS
+/// acts as the nearest component's linear system, which predicts the turned motion well.)
+inline core::Demonstrations MakeOtherMotion(int id = 0, int samples = 150) {
+  core::Trajectory t;
+  t.id = id;
+  t.time = Eigen::VectorXd::LinSpaced(samples, 0.0, 3.0);
+  t.position.resize(2, samples);
+  for (int i = 0; i < samples; ++i) {
+    const double a = M_PI * static_cast<double>(i) / (samples - 1);
+    t.position.col(i) = Eigen::Vector2d(50.0 + 50.0 * std::cos(a), 60.0 * std::sin(a));
+  }
+  t.velocity = core::DeriveVelocities(t.position, t.time);
+  return core::Demonstrations({t});
+}
+
 /// Writes demos as a CSV in the datasets' layout (demo,t,x,y,vx,vy), full precision.
 inline void WriteCsv(const core::Demonstrations& demos, const std::string& path) {
   std::ofstream out(path);

@@ -28,6 +28,7 @@
 #include "attractor/core/pipeline.hpp"
 #include "attractor/core/stop.hpp"
 #include "datasets.hpp"
+#include "exception_message.hpp"
 
 namespace attractor::core {
 namespace {
@@ -1031,6 +1032,115 @@ TEST(IncrementalUpdate, LasaTwoBatchesAreStableAndReproduceTheTestDemos) {
   EXPECT_LT(m.e_dot, 0.3);  // a refit on all four demos scores about 0.1
   std::printf("Angle, 2 batches: K %d -> %d (batch %d), test e_dot %.4f, DTWD %.0f\n", s0.size(),
               r.summary.k_after, r.summary.k_batch, m.e_dot, m.dtwd);
+}
+
+// ---- a batch that looks like another motion (CompareWithModel, batch_unlike_model) ----------
+
+Demonstrations Scaled(const Demonstrations& demos, double factor) {
+  std::vector<Trajectory> out = demos.trajectories();
+  for (Trajectory& t : out) {
+    t.position *= factor;
+    t.velocity *= factor;
+  }
+  return Demonstrations(std::move(out));
+}
+
+// Below the left demos, also from the left to the origin: another path in the same half.
+Demonstrations LowerLeftDemos(int first_id, int count) {
+  std::vector<Trajectory> out;
+  for (int d = 0; d < count; ++d) {
+    const double dy = 3.0 * d;
+    out.push_back(Polyline(
+        first_id + d, {{-45.0, -40.0 - dy}, {-10.0, -45.0 - dy}, {-5.0, -15.0}, {0.0, 0.0}}, 200));
+  }
+  return Demonstrations(std::move(out));
+}
+
+TEST(BatchResemblance, OwnDemonstrationsLookAlikeAndOtherMotionsDoNot) {
+  const LearnerState state = InitialState(LeftDemos(0, 3));
+  const LpvDs model(state.model.params);
+  const BatchResemblance own = CompareWithModel(model, LeftDemos(10, 2, 1.5));
+  EXPECT_FALSE(own.unlike);
+  EXPECT_LT(own.e_dot, 0.1);
+  EXPECT_LT(own.outside_fraction, 0.05);
+  EXPECT_EQ(own.n_points, 400);
+  EXPECT_TRUE(ResemblanceWarnings(own).empty());
+  for (const Demonstrations& other : {RightDemos(10, 3), LowerLeftDemos(10, 3)}) {
+    const BatchResemblance r = CompareWithModel(model, other);
+    EXPECT_TRUE(r.unlike) << "e_dot " << r.e_dot << ", outside " << r.outside_fraction;
+    EXPECT_GT(r.outside_fraction, kUnlikeOutsideFraction);
+    EXPECT_GT(r.e_dot, kUnlikeEDotWhenOutside);
+    const std::vector<FitWarning> w = ResemblanceWarnings(r);
+    ASSERT_EQ(w.size(), 1u);
+    EXPECT_EQ(w[0].code, "batch_unlike_model");
+    EXPECT_FALSE(w[0].cap);
+    EXPECT_THAT(w[0].message, HasSubstr("does not look like the motion the model learned"));
+    EXPECT_THAT(w[0].message, HasSubstr("99.9 % ellipsoid"));
+  }
+}
+
+TEST(BatchResemblance, IsTheSameInAnyUnits) {
+  // The same motion and batch in millimetres and in metres: the same figures.
+  const LearnerState mm = InitialState(LeftDemos(0, 3));
+  const LearnerState m = InitialState(Scaled(LeftDemos(0, 3), 1e-3));
+  ASSERT_EQ(mm.size(), m.size());
+  for (const Demonstrations& batch : {LeftDemos(10, 2, 1.5), RightDemos(10, 3)}) {
+    const BatchResemblance a = CompareWithModel(LpvDs(mm.model.params), batch);
+    const BatchResemblance b = CompareWithModel(LpvDs(m.model.params), Scaled(batch, 1e-3));
+    EXPECT_NEAR(a.e_dot, b.e_dot, 1e-6);
+    EXPECT_NEAR(a.outside_fraction, b.outside_fraction, 1e-9);
+    EXPECT_EQ(a.unlike, b.unlike);
+  }
+}
+
+TEST(BatchResemblance, UpdateReportsItBeforeLearningTheBatch) {
+  const LearnerState state = InitialState(LeftDemos(0, 3));
+  const UpdateResult other = Update(state, RightDemos(10, 3), BatchOptions());
+  ASSERT_EQ(other.summary.termination, UpdateTermination::kUpdated) << other.summary.message;
+  EXPECT_TRUE(other.summary.resemblance.unlike);
+  // Measured against the model before the batch: the same as comparing with it directly.
+  const BatchResemblance direct = CompareWithModel(
+      LpvDs(state.model.params), RightDemos(10, 3).AlignEndpoints(state.model.params.attractor));
+  EXPECT_DOUBLE_EQ(other.summary.resemblance.e_dot, direct.e_dot);
+  EXPECT_DOUBLE_EQ(other.summary.resemblance.outside_fraction, direct.outside_fraction);
+  const UpdateResult own = Update(state, LeftDemos(10, 2, 1.5), BatchOptions());
+  ASSERT_EQ(own.summary.termination, UpdateTermination::kUpdated) << own.summary.message;
+  EXPECT_FALSE(own.summary.resemblance.unlike);
+}
+
+TEST(BatchResemblance, RejectsEmptyAndMismatchedBatches) {
+  const LearnerState state = InitialState(LeftDemos(0, 3));
+  const LpvDs model(state.model.params);
+  EXPECT_THAT(attractor::testing::MessageOf<InvalidArgument>(
+                  [&] { (void)CompareWithModel(model, Demonstrations()); }),
+              HasSubstr("the batch has no demonstration"));
+  Trajectory t3;
+  t3.id = 0;
+  t3.time = Eigen::VectorXd::LinSpaced(3, 0.0, 1.0);
+  t3.position = Eigen::MatrixXd::Ones(3, 3);
+  t3.velocity = Eigen::MatrixXd::Zero(3, 3);
+  EXPECT_THAT(attractor::testing::MessageOf<InvalidArgument>(
+                  [&] { (void)CompareWithModel(model, Demonstrations({t3})); }),
+              HasSubstr("the batch has dimension 3, the model 2"));
+}
+
+TEST(ChiSquareQuantile, MatchesTablesWithinThreePercentAndRejectsBadArguments) {
+  // Reference quantiles (standard tables).
+  EXPECT_NEAR(ChiSquareQuantile(1, 0.99), 6.635, 0.03 * 6.635);
+  EXPECT_NEAR(ChiSquareQuantile(2, 0.999), 13.816, 0.03 * 13.816);
+  EXPECT_NEAR(ChiSquareQuantile(3, 0.999), 16.266, 0.03 * 16.266);
+  EXPECT_NEAR(ChiSquareQuantile(10, 0.999), 29.588, 0.03 * 29.588);
+  EXPECT_NEAR(ChiSquareQuantile(7, 0.95), 14.067, 0.03 * 14.067);
+  EXPECT_LT(ChiSquareQuantile(2, 0.99), ChiSquareQuantile(2, 0.999));
+  EXPECT_THAT(
+      attractor::testing::MessageOf<InvalidArgument>([] { (void)ChiSquareQuantile(0, 0.9); }),
+      HasSubstr("k = 0: must be >= 1"));
+  EXPECT_THAT(
+      attractor::testing::MessageOf<InvalidArgument>([] { (void)ChiSquareQuantile(2, 1.0); }),
+      HasSubstr("p = 1: must be in (0, 1)"));
+  EXPECT_THAT(
+      attractor::testing::MessageOf<InvalidArgument>([] { (void)ChiSquareQuantile(2, 0.0); }),
+      HasSubstr("p = 0: must be in (0, 1)"));
 }
 
 }  // namespace

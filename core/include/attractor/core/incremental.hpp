@@ -253,6 +253,9 @@ struct UpdateSummary {
   int n_demos = 0;
   int n_points = 0;            ///< Batch points fitted (after sub-sampling).
   int n_points_clustered = 0;  ///< Batch points clustered (the data budget's).
+  /// How much the batch (aligned as it is learned) looks like the old model's motion, before it
+  /// is learned; ResemblanceWarnings(resemblance) says when it looks like another.
+  BatchResemblance resemblance;
   /// ||batch attractor - x*|| and the largest accepted value [position units].
   double attractor_offset = 0.0;
   double attractor_limit = 0.0;

@@ -183,4 +183,39 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
 Metrics ComputeMetrics(const LpvDs& model, const Demonstrations& demos,
                        const MetricsOptions& options = {});
 
+/// How much a batch of demonstrations looks like the motion a model learned, from the model
+/// alone (no old data is needed): its direction error on the batch and how much of the batch lies
+/// where the mixture has no mass. Both are unit-free.
+struct BatchResemblance {
+  /// The model's e_dot at the batch's points with the batch's velocities (min_speed relative to
+  /// the batch's extent, as ComputeMetrics resolves it).
+  double e_dot = 0.0;
+  /// The fraction of the batch's points outside every component's kResemblanceCoverage
+  /// ellipsoid (squared Mahalanobis distance above the chi-square quantile for M degrees of
+  /// freedom).
+  double outside_fraction = 0.0;
+  int n_points = 0;
+  /// Looks like another motion: e_dot > kUnlikeEDot, or e_dot > kUnlikeEDotWhenOutside with
+  /// outside_fraction > kUnlikeOutsideFraction.
+  bool unlike = false;
+};
+
+/// The probability mass of the ellipsoid that "covers" a point in BatchResemblance.
+inline constexpr double kResemblanceCoverage = 0.999;
+/// Thresholds of BatchResemblance::unlike, chosen on LASA (README, "A batch that looks like
+/// another motion"): with them no held-out demonstration of a motion is flagged against a model of
+/// that motion, from 1 or 4 training demonstrations; most batches of other motions are.
+inline constexpr double kUnlikeEDot = 0.7;
+inline constexpr double kUnlikeEDotWhenOutside = 0.3;
+inline constexpr double kUnlikeOutsideFraction = 0.8;
+
+/// The chi-square distribution's quantile p for k degrees of freedom, by the Wilson-Hilferty
+/// approximation (within 3 % for k >= 1 and p in [0.9, 0.9999]). @throws InvalidArgument for
+/// k < 1 or p outside (0, 1).
+double ChiSquareQuantile(int k, double p);
+
+/// BatchResemblance of `batch` to `model` (the batch as it is given: align it first to compare
+/// shapes only). @throws InvalidArgument when the dimensions differ or the batch is empty.
+BatchResemblance CompareWithModel(const LpvDs& model, const Demonstrations& batch);
+
 }  // namespace attractor::core

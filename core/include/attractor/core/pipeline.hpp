@@ -59,7 +59,8 @@ std::string_view ToString(FitTermination termination);  ///< "stable", "unstable
 struct FitWarning {
   /// Stable identifier for scripts: optimizer_time_limit, optimizer_iteration_limit,
   /// optimizer_acceptable, optimizer_fallback, em_k_max, em_max_iterations, data_budget_capped,
-  /// endpoints_differ, starts_at_attractor, reproduction_left_data, not_converged.
+  /// endpoints_differ, starts_at_attractor, reproduction_left_data, not_converged,
+  /// batch_unlike_model.
   std::string code;
   std::string message;  ///< What happened, with the figures, and what to do.
   /// A cap (a solver limit, EM's largest K or its iteration limit): the result is usable (a
@@ -77,6 +78,10 @@ std::vector<FitWarning> SolveWarnings(const OptimizeSummary& optimize,
 /// The warnings of metrics: reproductions that left the data's region (reproduction_left_data)
 /// or did not converge (not_converged).
 std::vector<FitWarning> MetricsWarnings(const Metrics& metrics);
+
+/// The warning of a batch that looks like another motion than its model's (batch_unlike_model,
+/// BatchResemblance::unlike), none otherwise.
+std::vector<FitWarning> ResemblanceWarnings(const BatchResemblance& resemblance);
 
 /// Whether any of the warnings is a cap.
 bool AnyCap(const std::vector<FitWarning>& warnings);
