@@ -26,6 +26,7 @@ struct PlotArgs {
   std::string title;
   double sigma = 2.0;
   int size = 720;
+  bool no_perspective = false;
 };
 
 int RunPlotClustering(const PlotArgs& a) {
@@ -58,6 +59,7 @@ int RunPlot(const PlotArgs& a) {
   if (file.metadata.variant) o.title += ", " + std::string(core::ToString(*file.metadata.variant));
   o.sigma = a.sigma;
   o.panel_size = a.size;
+  o.show_perspective = !a.no_perspective;
   if (!a.test_demos.empty()) {
     ATTRACTOR_THROW_UNLESS(demos.has_value(),
                            "--test-demos: needs --data FILE, the demonstrations to draw");
@@ -107,6 +109,9 @@ void RegisterPlot(CLI::App& app, int* exit_code) {
   cmd->add_option("--size", args->size, "Panel size in pixels, 240..4000")
       ->check(CLI::Range(240, 4000).description(""))
       ->capture_default_str();
+  cmd->add_flag("--no-perspective", args->no_perspective,
+                "3-D models: leave out the perspective view (the three planes in a row)")
+      ->excludes(clustering);
   cmd->callback([args, exit_code] { *exit_code = RunPlot(*args); });
 }
 

@@ -111,21 +111,31 @@ std::vector<Eigen::Vector2d> PathToDevice(const internal::PlotPanel& p,
   return out;
 }
 
-internal::PlotLayout LayoutFrame(int n_panels, double size, double extra_width) {
+PlotArea CellPlotArea(int cell, int columns, double size) {
+  const int row = cell / columns;
+  const int column = cell % columns;
+  return {column * size + kPanelLeft, kTitleHeight + row * size + kPanelTop,
+          size - kPanelLeft - kPanelRight};
+}
+
+internal::PlotLayout LayoutFrame(int n_panels, int n_cells, int columns, double size,
+                                 double extra_width) {
   static constexpr std::array<std::array<int, 2>, 3> kPlanes = {{{0, 1}, {0, 2}, {1, 2}}};
+  const int rows = (n_cells + columns - 1) / columns;
   internal::PlotLayout layout;
   layout.title_height = kTitleHeight;
-  layout.colorbar_left = n_panels * size;
-  layout.width = static_cast<int>(n_panels * size + extra_width);
-  layout.legend_top = kTitleHeight + size;
-  layout.height = static_cast<int>(kTitleHeight + size + kLegendHeight);
+  layout.colorbar_left = columns * size;
+  layout.width = static_cast<int>(columns * size + extra_width);
+  layout.legend_top = kTitleHeight + rows * size;
+  layout.height = static_cast<int>(kTitleHeight + rows * size + kLegendHeight);
   for (int i = 0; i < n_panels; ++i) {
     internal::PlotPanel p;
     p.dim_x = kPlanes[static_cast<size_t>(i)][0];
     p.dim_y = kPlanes[static_cast<size_t>(i)][1];
-    p.left = i * size + kPanelLeft;
-    p.top = kTitleHeight + kPanelTop;
-    p.side = size - kPanelLeft - kPanelRight;
+    const PlotArea area = CellPlotArea(i, columns, size);
+    p.left = area.left;
+    p.top = area.top;
+    p.side = area.side;
     layout.panels.push_back(p);
   }
   return layout;

@@ -50,9 +50,19 @@ Eigen::Vector2d Project(const Eigen::Ref<const Eigen::VectorXd>& x, const PlotPa
 std::vector<Eigen::Vector2d> ToDevice(const PlotPanel& p, const std::vector<Eigen::Vector2d>& data);
 std::vector<Eigen::Vector2d> PathToDevice(const PlotPanel& p, const Eigen::MatrixXd& path);
 
-// A row of n_panels square panels of `size` below the title band, then the legend band, plus
-// extra_width on the right (the colour bar); the panels' data boxes are left to FitDataBox.
-PlotLayout LayoutFrame(int n_panels, double size, double extra_width);
+// A grid of n_cells square cells of `size`, `columns` to a row, below the title band, then the
+// legend band, plus extra_width on the right (the colour bar, beside the first row). The first
+// n_panels cells (n_panels <= n_cells) hold the planar panels x1-x2, x1-x3, x2-x3; their data
+// boxes are left to FitDataBox.
+PlotLayout LayoutFrame(int n_panels, int n_cells, int columns, double size, double extra_width);
+
+// The plot area of cell i of that grid: a square (left, top, side), device units.
+struct PlotArea {
+  double left = 0.0;
+  double top = 0.0;
+  double side = 0.0;
+};
+PlotArea CellPlotArea(int cell, int columns, double size);
 
 // The bounding box of what a panel shows, in data units; empty until a finite point is added.
 struct Bounds {

@@ -154,7 +154,8 @@ void RenderClustering(cairo_t* cr, const PointSet& points, const std::vector<int
 
 PlotLayout ComputeClusteringLayout(const PointSet& points, const Mixture& mixture,
                                    const ClusteringPlotOptions& options) {
-  PlotLayout layout = LayoutFrame(points.dim() == 3 ? 3 : 1, options.panel_size, 0.0);
+  const int n_panels = points.dim() == 3 ? 3 : 1;  // in a row
+  PlotLayout layout = LayoutFrame(n_panels, n_panels, n_panels, options.panel_size, 0.0);
   for (PlotPanel& p : layout.panels) {
     // The data box: every point, clustered or not, and the components (their ellipses when
     // drawn).

@@ -130,7 +130,7 @@ void DrawSpeed(cairo_t* cr, const internal::PlotPanel& p, const std::vector<doub
 }
 
 void DrawColorbar(cairo_t* cr, const internal::PlotLayout& layout, double vmax) {
-  const internal::PlotPanel& p = layout.panels.back();
+  const internal::PlotPanel& p = layout.panels.front();  // beside the first row
   const double x = layout.colorbar_left + 12.0;
   const double w = 14.0;
   const double top = p.top;

@@ -23,7 +23,7 @@ SpeedMap ComputeSpeeds(const LpvDs& model, const PlotLayout& layout);
 // The panel's speed samples as an image over its plot area.
 void DrawSpeed(cairo_t* cr, const PlotPanel& p, const std::vector<double>& speeds, double vmax);
 
-// The colour bar of the speed, beside the last panel.
+// The colour bar of the speed, beside the first row of panels.
 void DrawColorbar(cairo_t* cr, const PlotLayout& layout, double vmax);
 
 // The streamlines of f on the panel's slice through x*, with arrowheads.

@@ -1,7 +1,7 @@
 #pragma once
 // Private pieces of the plot_*.cpp files, exposed for the unit tests: the figure layouts (where
-// each panel and its data box land on the canvas), the component colours, the evenly spaced
-// streamline tracer and a PNG reader.
+// each panel and its data box land on the canvas), the perspective view of 3-D figures, the
+// component colours, the evenly spaced streamline tracer and a PNG reader.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -37,16 +37,59 @@ struct PlotPanel {
   }
 };
 
+// The perspective panel of a 3-D model's figure: a pinhole camera looking at the centre of the
+// cube [lo, hi] from the direction (cos e cos a, cos e sin a, sin e) (azimuth a about the x3 axis
+// from x1, elevation e above the x1-x2 plane, the convention of common 3-D plotting tools), at
+// kCameraDistance cube diagonals from the centre, x3 up on the screen. The image is scaled so
+// that the cube's corners fill kPerspectiveFill of the square plot area, centred on its centre.
+struct PerspectiveView {
+  double left = 0.0;  // plot area, device units
+  double top = 0.0;
+  double side = 0.0;
+  Eigen::Vector3d lo = Eigen::Vector3d::Zero();  // the data box, a cube, data units
+  Eigen::Vector3d hi = Eigen::Vector3d::Ones();
+  double azimuth = -60.0;  // degrees
+  double elevation = 30.0;
+  Eigen::Vector3d camera = Eigen::Vector3d::Zero();     // data units
+  Eigen::Matrix3d frame = Eigen::Matrix3d::Identity();  // rows: right, up, forward (unit)
+  double focal = 1.0;  // device units per unit of (lateral offset / depth)
+
+  Eigen::Vector3d centre() const { return 0.5 * (lo + hi); }
+  // The distance of x from the camera along the view direction, data units (> 0: in front).
+  double Depth(const Eigen::Vector3d& x) const { return frame.row(2).dot(x - camera); }
+  // The device position of x (y down); x must be in front of the camera.
+  Eigen::Vector2d ToDevice(const Eigen::Vector3d& x) const {
+    const Eigen::Vector3d c = frame * (x - camera);
+    return {left + side / 2.0 + focal * c.x() / c.z(), top + side / 2.0 - focal * c.y() / c.z()};
+  }
+  // The derivative of ToDevice at x (2 x 3, device units per data unit).
+  Eigen::Matrix<double, 2, 3> Jacobian(const Eigen::Vector3d& x) const;
+};
+
+constexpr double kCameraDistance = 2.5;  // cube diagonals from the camera to the cube's centre
+constexpr double kPerspectiveFill = 0.82;
+
+// The view of the cube [lo, hi] on the square plot area (left, top, side) from azimuth and
+// elevation in degrees (the elevation in (-90, 90)).
+PerspectiveView MakePerspectiveView(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
+                                    double azimuth, double elevation, double left, double top,
+                                    double side);
+
 struct PlotLayout {
   int width = 0;  // canvas, device units
   int height = 0;
   std::vector<PlotPanel> panels;
+  // A 3-D model's perspective panel (PlotOptions::show_perspective), in the grid cell after the
+  // planar panels; none for 2-D models and clusterings.
+  std::optional<PerspectiveView> perspective;
   double title_height = 0.0;
   double legend_top = 0.0;     // top of the legend band
   double colorbar_left = 0.0;  // left of the colour bar band (== width when there is none)
 };
 
-// Canvas size and panels for a model of dimension 2 or 3 (the caller checks it).
+// Canvas size and panels for a model of dimension 2 or 3 (the caller checks it): one panel for
+// 2-D; for 3-D the planes x1-x2, x1-x3 and x2-x3 in a row, or with the perspective panel a 2 x 2
+// grid (x1-x2 and x1-x3 above, x2-x3 and the perspective below).
 PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
                              const PlotOptions& options);
 

@@ -17,9 +17,6 @@
 #include "plot_layers_internal.hpp"
 
 namespace attractor::core::internal {
-namespace {
-
-// The n-sigma ellipse of a 2 x 2 covariance around mean, as a closed polygon in data units.
 std::vector<Eigen::Vector2d> EllipsePoints(const Eigen::Vector2d& mean, const Eigen::Matrix2d& cov,
                                            double sigma, int n) {
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(0.5 * (cov + cov.transpose()));
@@ -34,7 +31,19 @@ std::vector<Eigen::Vector2d> EllipsePoints(const Eigen::Vector2d& mean, const Ei
   return pts;
 }
 
-}  // namespace
+void PaintEllipse(cairo_t* cr, const std::vector<Eigen::Vector2d>& device, const Rgb& color,
+                  double line_width, EllipsePart part) {
+  PolylinePath(cr, device);
+  cairo_close_path(cr);
+  if (part == EllipsePart::kFill) {
+    SetColor(cr, color, 0.14);
+    cairo_fill(cr);
+  } else {
+    SetColor(cr, color, 0.95);
+    cairo_set_line_width(cr, line_width);
+    cairo_stroke(cr);
+  }
+}
 
 void DrawEllipses(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel& p, double sigma,
                   double line_width, EllipsePart part) {
@@ -44,19 +53,8 @@ void DrawEllipses(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel
     Eigen::Matrix2d sub;
     sub << cov(p.dim_x, p.dim_x), cov(p.dim_x, p.dim_y), cov(p.dim_y, p.dim_x),
         cov(p.dim_y, p.dim_y);
-    const std::vector<Eigen::Vector2d> dev =
-        ToDevice(p, EllipsePoints(Project(mu, p), sub, sigma, 160));
-    PolylinePath(cr, dev);
-    cairo_close_path(cr);
-    const Rgb c = ComponentColor(k);
-    if (part == EllipsePart::kFill) {
-      SetColor(cr, c, 0.14);
-      cairo_fill(cr);
-    } else {
-      SetColor(cr, c, 0.95);
-      cairo_set_line_width(cr, line_width);
-      cairo_stroke(cr);
-    }
+    PaintEllipse(cr, ToDevice(p, EllipsePoints(Project(mu, p), sub, sigma, 160)), ComponentColor(k),
+                 line_width, part);
   }
 }
 
@@ -102,13 +100,23 @@ std::vector<std::optional<Eigen::Vector2d>> PlaceLabels(const std::vector<Eigen:
 
 void DrawComponentLabels(cairo_t* cr, const Mixture& mixture, const internal::PlotPanel& p,
                          double scale, bool over_points) {
-  const double font = (mixture.size() > 12 ? 11.0 : 13.0) * scale;  // many labels: smaller
-  std::vector<int> shown;  // components whose centre is in the panel
+  std::vector<Eigen::Vector2d> device;
+  device.reserve(mixture.means.size());
+  for (const Eigen::VectorXd& mu : mixture.means) device.push_back(p.ToDevice(Project(mu, p)));
+  DrawComponentLabelsAt(cr, device, {p.left, p.top, p.side}, scale, over_points);
+}
+
+void DrawComponentLabelsAt(cairo_t* cr, const std::vector<Eigen::Vector2d>& device,
+                           const PlotArea& area, double scale, bool over_points) {
+  const int n = static_cast<int>(device.size());
+  const double font = (n > 12 ? 11.0 : 13.0) * scale;  // many labels: smaller
+  std::vector<int> shown;                              // components whose centre is in the panel
   std::vector<Eigen::Vector2d> centres;
   std::vector<Eigen::Vector2d> sizes;
-  for (int k = 0; k < mixture.size(); ++k) {
-    const Eigen::Vector2d c = p.ToDevice(Project(mixture.means[static_cast<size_t>(k)], p));
-    if (c.x() < p.left || c.x() > p.left + p.side || c.y() < p.top || c.y() > p.top + p.side) {
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector2d& c = device[static_cast<size_t>(k)];
+    if (!(c.x() >= area.left && c.x() <= area.left + area.side && c.y() >= area.top &&
+          c.y() <= area.top + area.side)) {
       continue;
     }
     const TextStyle style{font, true, kText, 0.0};

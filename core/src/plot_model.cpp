@@ -19,6 +19,7 @@
 #include "plot_field_internal.hpp"
 #include "plot_internal.hpp"
 #include "plot_layers_internal.hpp"
+#include "plot_perspective_internal.hpp"
 
 namespace attractor::core {
 namespace internal {
@@ -208,6 +209,18 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
                HAlign::kCenter, VAlign::kBottom);
     }
   }
+  if (layout.perspective) {
+    PerspectiveScene scene;
+    scene.attractor = model.parameters().attractor;
+    if (flags.ellipses) scene.mixture = &model.parameters().mixture;
+    scene.sigma = options.sigma;
+    if (flags.demos) scene.demos = demos;
+    if (flags.reproductions) scene.reproductions = &reps;
+    if (have_demos) {
+      for (const Trajectory& t : demos->trajectories()) scene.test.push_back(IsTest(options, t.id));
+    }
+    DrawPerspective(cr, *layout.perspective, scene, scale);
+  }
   if (options.show_speed) DrawColorbar(cr, layout, speeds.vmax);
   DrawLegend(cr, layout, flags, options.sigma);
 
@@ -224,8 +237,13 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
 
 PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
                              const PlotOptions& options) {
-  PlotLayout layout = LayoutFrame(model.dim() == 3 ? 3 : 1, options.panel_size,
-                                  options.show_speed ? kColorbarWidth : 0.0);
+  const bool perspective = model.dim() == 3 && options.show_perspective;
+  const double colorbar = options.show_speed ? kColorbarWidth : 0.0;
+  const int n_panels = model.dim() == 3 ? 3 : 1;
+  // With the perspective panel a 2 x 2 grid, else a row.
+  PlotLayout layout = perspective
+                          ? LayoutFrame(n_panels, 4, 2, options.panel_size, colorbar)
+                          : LayoutFrame(n_panels, n_panels, n_panels, options.panel_size, colorbar);
   const LpvDsParameters& params = model.parameters();
   for (PlotPanel& p : layout.panels) {
     // The data box: demonstrations, components (their ellipses when drawn) and the attractor.
@@ -260,6 +278,22 @@ PlotLayout ComputePlotLayout(const LpvDs& model, const Demonstrations* demos,
       }
     }
   }
+  if (perspective) {
+    std::vector<Eigen::Vector3d> points = {params.attractor};
+    if (demos != nullptr) {
+      for (const Trajectory& t : demos->trajectories()) {
+        for (Eigen::Index c = 0; c < t.position.cols(); ++c) points.emplace_back(t.position.col(c));
+      }
+    }
+    Eigen::Vector3d lo;
+    Eigen::Vector3d hi;
+    FitDataCube(points, params.mixture, options.show_ellipses, options.sigma, options.margin, lo,
+                hi);
+    const PlotArea area = CellPlotArea(3, 2, options.panel_size);
+    layout.perspective =
+        MakePerspectiveView(lo, hi, options.perspective_azimuth, options.perspective_elevation,
+                            area.left, area.top, area.side);
+  }
   return layout;
 }
 
@@ -290,6 +324,14 @@ void PlotOptions::Validate() const {
                              FormatNumber(reproduction_tolerance_fraction) + ": must be in (0, 1]");
   ATTRACTOR_THROW_UNLESS(std::isfinite(margin) && margin >= 0.0 && margin <= 1.0,
                          "PlotOptions.margin = " + FormatNumber(margin) + ": must be in [0, 1]");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(perspective_azimuth) && std::abs(perspective_azimuth) <= 360.0,
+      "PlotOptions.perspective_azimuth = " + FormatNumber(perspective_azimuth) +
+          ": must be in [-360, 360] (degrees)");
+  ATTRACTOR_THROW_UNLESS(
+      std::isfinite(perspective_elevation) && std::abs(perspective_elevation) < 90.0,
+      "PlotOptions.perspective_elevation = " + FormatNumber(perspective_elevation) +
+          ": must be in (-90, 90) (degrees)");
   simulation.Validate();
 }
 

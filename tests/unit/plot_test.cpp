@@ -356,10 +356,13 @@ TEST(PlotTest, UppercaseExtensionAccepted) {
   EXPECT_EQ(internal::ReadPng(path).width, 300 + 92);
 }
 
-TEST(PlotTest, ThreeDimensionalModelHasThreePanels) {
+Demonstrations Demos3d(const LpvDs& model) {
+  return DemosOf(model, {Eigen::Vector3d(-4.0, 3.0, 5.0), Eigen::Vector3d(-2.0, 3.5, 3.0)});
+}
+
+TEST(PlotTest, ThreeDimensionalModelHasThreePlanesAndAPerspective) {
   const LpvDs model = Model3d();
-  const Demonstrations demos =
-      DemosOf(model, {Eigen::Vector3d(-4.0, 3.0, 5.0), Eigen::Vector3d(-2.0, 3.5, 3.0)});
+  const Demonstrations demos = Demos3d(model);
   PlotOptions options;
   options.title = "synthetic 3-D";
   const std::string path = OutPath("model3d_demos.png");
@@ -367,20 +370,36 @@ TEST(PlotTest, ThreeDimensionalModelHasThreePanels) {
   const internal::PngImage img = internal::ReadPng(path);
   const internal::PlotLayout layout = internal::ComputePlotLayout(model, &demos, options);
   ASSERT_EQ(layout.panels.size(), 3u);
+  ASSERT_TRUE(layout.perspective.has_value());
   EXPECT_EQ(img.width, layout.width);
   EXPECT_EQ(img.height, layout.height);
-  EXPECT_GT(img.width, 2 * img.height);
+  // A 2 x 2 grid of cells: x1-x2 and x1-x3 above, x2-x3 and the perspective below, the colour bar
+  // band on the right.
+  const int size = options.panel_size;
+  EXPECT_EQ(layout.width, 2 * size + 92);
+  EXPECT_EQ(layout.height, 66 + 2 * size + 38);
   const int planes[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+  const std::array<std::array<int, 2>, 4> cells = {{{0, 0}, {1, 0}, {0, 1}, {1, 1}}};  // col, row
   const Eigen::Vector3d target = model.parameters().attractor;
+  const auto in_cell = [size](double left, double top, double side,
+                              const std::array<int, 2>& cell) {
+    return left >= cell[0] * size && left + side <= (cell[0] + 1) * size &&
+           top >= 66 + cell[1] * size && top + side <= 66 + (cell[1] + 1) * size;
+  };
   for (size_t i = 0; i < 3; ++i) {
     const internal::PlotPanel& p = layout.panels[i];
     EXPECT_EQ(p.dim_x, planes[i][0]);
     EXPECT_EQ(p.dim_y, planes[i][1]);
-    EXPECT_GE(p.left, i * options.panel_size);  // side by side, no overlap
-    EXPECT_LE(p.left + p.side, (i + 1) * options.panel_size);
+    EXPECT_NEAR(p.side, size - 96.0, 1e-9);
+    EXPECT_TRUE(in_cell(p.left, p.top, p.side, cells[i])) << "panel " << i;
     const Eigen::Vector2d star = p.ToDevice({target(p.dim_x), target(p.dim_y)});
     EXPECT_GE(CountNear(img, star, 2, IsDark), 20) << "panel " << i;
   }
+  const internal::PerspectiveView& v = *layout.perspective;
+  EXPECT_TRUE(in_cell(v.left, v.top, v.side, cells[3]));
+  EXPECT_NEAR(v.side, size - 96.0, 1e-9);
+  EXPECT_EQ(v.azimuth, -60.0);
+  EXPECT_EQ(v.elevation, 30.0);
   // f is drawn on the plane through the data: the median of the demos' third coordinate.
   for (const internal::PlotPanel& p : layout.panels) {
     const int other = 3 - p.dim_x - p.dim_y;
@@ -398,6 +417,194 @@ TEST(PlotTest, ThreeDimensionalModelHasThreePanels) {
   }
   PlotModel(model, nullptr, options, OutPath("model3d.svg"));
   EXPECT_EQ(ReadPrefix(OutPath("model3d.svg"), 5), "<?xml");
+}
+
+TEST(PlotTest, PerspectiveViewIsAPinholeCamera) {
+  const Eigen::Vector3d lo(-1.0, -2.0, 0.0);
+  const Eigen::Vector3d hi(3.0, 2.0, 4.0);
+  const double left = 100.0;
+  const double top = 50.0;
+  const double side = 600.0;
+  const internal::PerspectiveView v =
+      internal::MakePerspectiveView(lo, hi, -60.0, 30.0, left, top, side);
+  const Eigen::Vector3d centre(1.0, 0.0, 2.0);
+  const Eigen::Vector2d mid(left + side / 2.0, top + side / 2.0);
+  // The look-at point is the centre of the cube and lands on the centre of the plot area.
+  EXPECT_LT((v.ToDevice(centre) - mid).norm(), 1e-9);
+  // The camera: 2.5 cube diagonals from the centre towards azimuth -60, elevation 30 degrees.
+  const double a = -M_PI / 3.0;
+  const double e = M_PI / 6.0;
+  const Eigen::Vector3d camera =
+      centre +
+      2.5 * std::sqrt(48.0) *
+          Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e));
+  EXPECT_LT((v.camera - camera).norm(), 1e-9);
+  // The pinhole formula, written out: x3 up on the screen, lateral offsets over depth.
+  const Eigen::Vector3d forward = (centre - camera).normalized();
+  const Eigen::Vector3d right = forward.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d up = right.cross(forward);
+  const auto pinhole = [&](const Eigen::Vector3d& x) -> Eigen::Vector2d {
+    const Eigen::Vector3d d = x - camera;
+    return {mid.x() + v.focal * d.dot(right) / d.dot(forward),
+            mid.y() - v.focal * d.dot(up) / d.dot(forward)};
+  };
+  double reach = 0.0;
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d corner((i & 1) ? hi.x() : lo.x(), (i & 2) ? hi.y() : lo.y(),
+                                 (i & 4) ? hi.z() : lo.z());
+    const Eigen::Vector2d q = v.ToDevice(corner);
+    EXPECT_LT((q - pinhole(corner)).norm(), 1e-9) << "corner " << i;
+    reach = std::max(reach, (q - mid).cwiseAbs().maxCoeff());
+  }
+  // The cube fills 82 % of the half side at its farthest corner.
+  EXPECT_NEAR(reach, 0.82 * side / 2.0, 1e-9);
+  const Eigen::Vector3d x(2.5, -1.0, 3.5);
+  EXPECT_LT((v.ToDevice(x) - pinhole(x)).norm(), 1e-9);
+  // Orientation: x3 points up the screen; from azimuth -60, x1 points to the right.
+  EXPECT_LT(v.ToDevice(centre + Eigen::Vector3d::UnitZ()).y(), mid.y() - 10.0);
+  EXPECT_GT(v.ToDevice(centre + Eigen::Vector3d::UnitX()).x(), mid.x() + 10.0);
+  // The same offset across the view lands farther from the centre nearer the camera.
+  const Eigen::Vector3d offset = 1.5 * right;
+  const Eigen::Vector2d near = v.ToDevice(centre + offset - 2.0 * forward);
+  const Eigen::Vector2d far = v.ToDevice(centre + offset + 2.0 * forward);
+  EXPECT_GT((near - mid).norm(), 1.1 * (far - mid).norm());
+  EXPECT_GT(far.x(), mid.x());
+  EXPECT_NEAR(near.y(), mid.y(), 1e-9);
+  // The Jacobian is the derivative of ToDevice (central differences).
+  const Eigen::Matrix<double, 2, 3> j = v.Jacobian(x);
+  for (int c = 0; c < 3; ++c) {
+    const Eigen::Vector3d h = 1e-5 * Eigen::Vector3d::Unit(c);
+    const Eigen::Vector2d fd = (v.ToDevice(x + h) - v.ToDevice(x - h)) / 2e-5;
+    EXPECT_LT((j.col(c) - fd).norm(), 1e-5 * j.norm()) << "column " << c;
+  }
+  // Deterministic: the same inputs give the same view, bit for bit.
+  const internal::PerspectiveView w =
+      internal::MakePerspectiveView(lo, hi, -60.0, 30.0, left, top, side);
+  EXPECT_EQ(w.camera, v.camera);
+  EXPECT_EQ(w.frame, v.frame);
+  EXPECT_EQ(w.focal, v.focal);
+}
+
+TEST(PlotTest, PerspectivePanelShowsTheSceneWhereThePinholeProjectsIt) {
+  const LpvDs model = Model3d();
+  const Demonstrations demos = Demos3d(model);
+  PlotOptions options;
+  options.show_speed = false;
+  options.show_streamlines = false;
+  const std::string path = OutPath("model3d_perspective.png");
+  PlotModel(model, &demos, options, path);
+  const internal::PngImage img = internal::ReadPng(path);
+  const internal::PlotLayout layout = internal::ComputePlotLayout(model, &demos, options);
+  ASSERT_TRUE(layout.perspective.has_value());
+  const internal::PerspectiveView& v = *layout.perspective;
+  // The data cube holds every demonstration sample, every mean and x*.
+  for (const Trajectory& t : demos.trajectories()) {
+    for (int c = 0; c < t.size(); ++c) {
+      const Eigen::Vector3d x = t.position.col(c);
+      EXPECT_TRUE((x.array() >= v.lo.array()).all() && (x.array() <= v.hi.array()).all());
+    }
+  }
+  EXPECT_NEAR((v.hi - v.lo).maxCoeff(), (v.hi - v.lo).minCoeff(), 1e-9) << "a cube";
+  const auto in_panel = [&v](const Eigen::Vector2d& q) {
+    return q.x() > v.left && q.x() < v.left + v.side && q.y() > v.top && q.y() < v.top + v.side;
+  };
+  // x*: a black star where the pinhole puts it.
+  const Eigen::Vector2d star = v.ToDevice(model.parameters().attractor);
+  ASSERT_TRUE(in_panel(star));
+  EXPECT_GE(CountNear(img, star, 2, IsDark), 20);
+  // Each demonstration's colour: at its reproduction's start, and along it in the panel.
+  for (int i = 0; i < demos.size(); ++i) {
+    const auto colour = [i](std::uint32_t px) {
+      return ColourDistance(px, internal::DemoColorArgb(i)) < 40.0;
+    };
+    const Eigen::Vector2d start = v.ToDevice(demos[i].position.col(0));
+    ASSERT_TRUE(in_panel(start));
+    EXPECT_GE(CountNear(img, start, 2, colour), 8) << "demo " << i;
+    int n = 0;
+    for (int y = static_cast<int>(v.top); y < static_cast<int>(v.top + v.side); ++y) {
+      for (int x = static_cast<int>(v.left); x < static_cast<int>(v.left + v.side); ++x) {
+        if (colour(img.At(x, y))) ++n;
+      }
+    }
+    EXPECT_GT(n, 300) << "demo " << i;
+  }
+  // Each component's centre: a dot in its colour.
+  const Mixture& mix = model.parameters().mixture;
+  for (int k = 0; k < mix.size(); ++k) {
+    const Eigen::Vector2d c = v.ToDevice(mix.means[static_cast<size_t>(k)]);
+    ASSERT_TRUE(in_panel(c));
+    EXPECT_GE(CountNear(img, c, 2,
+                        [k](std::uint32_t px) {
+                          return ColourDistance(px, internal::ComponentColorArgb(k)) < 40.0;
+                        }),
+              8)
+        << "component " << k;
+  }
+  // The cube's topmost corner on the screen (its top far corner from this elevation), where
+  // solid back edges meet, is drawn in grey; the panel's corner, outside the cube's image, is left
+  // white.
+  Eigen::Vector2d top(0.0, std::numeric_limits<double>::infinity());
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d corner((i & 1) ? v.hi.x() : v.lo.x(), (i & 2) ? v.hi.y() : v.lo.y(),
+                                 (i & 4) ? v.hi.z() : v.lo.z());
+    if (v.ToDevice(corner).y() < top.y()) top = v.ToDevice(corner);
+  }
+  EXPECT_GE(
+      CountNear(img, top, 1, [](std::uint32_t px) { return Chroma(px) < 12 && Red(px) < 190; }), 2);
+  EXPECT_EQ(
+      CountNear(img, {v.left + 6.0, v.top + 6.0}, 4, [](std::uint32_t px) { return !IsWhite(px); }),
+      0);
+
+  // Without the perspective panel: the three planes in a row, as before it existed.
+  options.show_perspective = false;
+  const internal::PlotLayout row = internal::ComputePlotLayout(model, &demos, options);
+  EXPECT_FALSE(row.perspective.has_value());
+  EXPECT_EQ(row.width, 3 * options.panel_size);
+  EXPECT_EQ(row.height, 66 + options.panel_size + 38);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_NEAR(row.panels[i].left, i * options.panel_size + 74.0, 1e-9);
+    EXPECT_NEAR(row.panels[i].top, 66.0 + 28.0, 1e-9);
+  }
+  PlotModel(model, &demos, options, OutPath("model3d_row.png"));
+  EXPECT_EQ(internal::ReadPng(OutPath("model3d_row.png")).width, 3 * options.panel_size);
+}
+
+TEST(PlotTest, TwoDimensionalFiguresIgnoreThePerspectiveOptions) {
+  const LpvDs model = Model2d();
+  const Demonstrations demos = Demos2d(model);
+  PlotOptions options;
+  const internal::PlotLayout layout = internal::ComputePlotLayout(model, &demos, options);
+  EXPECT_FALSE(layout.perspective.has_value());
+  EXPECT_EQ(layout.width, options.panel_size + 92);
+  EXPECT_EQ(layout.height, 66 + options.panel_size + 38);
+  ASSERT_EQ(layout.panels.size(), 1u);
+  EXPECT_NEAR(layout.panels[0].left, 74.0, 1e-9);
+  EXPECT_NEAR(layout.panels[0].top, 94.0, 1e-9);
+  EXPECT_NEAR(layout.panels[0].side, options.panel_size - 96.0, 1e-9);
+  PlotModel(model, &demos, options, OutPath("model2d_a.png"));
+  options.show_perspective = false;
+  options.perspective_azimuth = 45.0;
+  options.perspective_elevation = -10.0;
+  PlotModel(model, &demos, options, OutPath("model2d_b.png"));
+  EXPECT_EQ(ReadPrefix(OutPath("model2d_a.png"), 1u << 24),
+            ReadPrefix(OutPath("model2d_b.png"), 1u << 24));
+}
+
+TEST(PlotTest, ThreeDimensionalFiguresAreByteIdenticalForTheSameInputs) {
+  const LpvDs model = Model3d();
+  const Demonstrations demos = Demos3d(model);
+  PlotOptions options;
+  options.panel_size = 400;
+  options.test_demos = {1};
+  PlotModel(model, &demos, options, OutPath("model3d_same_a.png"));
+  PlotModel(model, &demos, options, OutPath("model3d_same_b.png"));
+  const std::string a = ReadPrefix(OutPath("model3d_same_a.png"), 1u << 24);
+  EXPECT_GT(a.size(), 10000u);
+  EXPECT_EQ(a, ReadPrefix(OutPath("model3d_same_b.png"), 1u << 24));
+  // Another viewpoint gives another picture.
+  options.perspective_azimuth = 30.0;
+  PlotModel(model, &demos, options, OutPath("model3d_same_c.png"));
+  EXPECT_NE(a, ReadPrefix(OutPath("model3d_same_c.png"), 1u << 24));
 }
 
 TEST(PlotTest, StreamlinesFollowTheFieldAndStayInTheBox) {
@@ -497,6 +704,14 @@ TEST(PlotTest, OptionsValidation) {
       {[](PlotOptions& o) { o.reproduction_tolerance_fraction = 0.0; },
        "PlotOptions.reproduction_tolerance_fraction = 0: must be in (0, 1]"},
       {[](PlotOptions& o) { o.margin = -0.1; }, "PlotOptions.margin = -0.1: must be in [0, 1]"},
+      {[](PlotOptions& o) { o.perspective_azimuth = 400.0; },
+       "PlotOptions.perspective_azimuth = 400: must be in [-360, 360] (degrees)"},
+      {[](PlotOptions& o) { o.perspective_azimuth = NAN; },
+       "PlotOptions.perspective_azimuth = nan"},
+      {[](PlotOptions& o) { o.perspective_elevation = 90.0; },
+       "PlotOptions.perspective_elevation = 90: must be in (-90, 90) (degrees)"},
+      {[](PlotOptions& o) { o.perspective_elevation = -90.0; },
+       "PlotOptions.perspective_elevation = -90: must be in (-90, 90)"},
       {[](PlotOptions& o) { o.simulation.dt = -1.0; }, "dt"},
   };
   for (const Case& c : cases) {

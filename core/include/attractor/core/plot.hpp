@@ -6,14 +6,22 @@
 /// demonstrations (black dots), the model's reproductions from each demonstration's first
 /// point (red lines) and the attractor (a star); for a 3-D model three panels x1-x2, x1-x3 and
 /// x2-x3 with the projections of the demonstrations, reproductions and ellipses (the marginal
-/// covariances) and the streamlines of the in-plane part of f on the slice through x*.
+/// covariances) and the streamlines of the in-plane part of f on the plane through the data (the
+/// median of the demonstrations' third coordinate, x*'s without them), and a fourth panel, the
+/// perspective view: a pinhole camera looking at the centre of the data's cube from azimuth -60
+/// and elevation 30 degrees (PlotOptions::perspective_azimuth, perspective_elevation), 2.5 cube
+/// diagonals away, showing the cube as a wireframe (its back faces pale with grid lines, its
+/// front edges dashed, each axis's ticks and name x1, x2, x3 along one edge), the demonstrations
+/// and reproductions in their colours, each component's n-sigma ellipsoid (its outline,
+/// linearised at the mean), centre and index, and x*. No f is drawn there.
 ///
 /// Figures of a clustering alone (PlotClustering), the first picture to look at when a model
 /// goes wrong: every point in the colour of its component, the points the data budget left out
 /// smaller and lighter, each component's n-sigma ellipse, centre and index, and a thin grey line
 /// through each demonstration's points; one panel for 2-D points, three projections for 3-D.
 ///
-/// Coordinates: data units, equal aspect ratio, each panel a square covering the demonstrations,
+/// Coordinates: data units, equal aspect ratio, each panel a square (the perspective: a cube)
+/// covering the demonstrations,
 /// the component means (with their ellipses when drawn) and x* (PlotModel) or the points
 /// (PlotClustering), plus a margin. Rendering uses Cairo; no Cairo type appears here. Output is
 /// deterministic for given inputs (no randomness; the streamline seeds are a fixed grid): PNG
@@ -71,6 +79,12 @@ struct PlotOptions {
   double reproduction_tolerance_fraction = 0.002;
   /// Margin added around the data on each side, as a fraction of the data's extent; in [0, 1].
   double margin = 0.08;
+  /// 3-D models: add the perspective panel (ignored for 2-D models).
+  bool show_perspective = true;
+  /// The perspective panel's viewpoint, degrees: the azimuth about the x3 axis from x1, in
+  /// [-360, 360], and the elevation above the x1-x2 plane, in (-90, 90).
+  double perspective_azimuth = -60.0;
+  double perspective_elevation = 30.0;
 
   /// @throws InvalidArgument naming the field, the value and the rule.
   void Validate() const;
@@ -78,9 +92,11 @@ struct PlotOptions {
 
 /// Renders the model (and, if demos is not null, its demonstrations and reproductions) to
 /// `path`: PNG for a path ending in ".png", SVG for ".svg" (case-insensitive), written to
-/// `path`.tmp and renamed into place. The image is options.panel_size tall plus a title band
-/// (66) and a legend band (38), and one panel wide for M = 2, three for M = 3, plus a colour bar
-/// band (92) when options.show_speed. Reproductions that do not reach x* end in a red cross.
+/// `path`.tmp and renamed into place. The image is a title band (66), a grid of square cells of
+/// options.panel_size and a legend band (38) tall, plus a colour bar band (92) on the right when
+/// options.show_speed; the grid is one cell for M = 2, for M = 3 two by two (x1-x2 and x1-x3
+/// above, x2-x3 and the perspective below), or three in a row without
+/// options.show_perspective. Reproductions that do not reach x* end in a red cross.
 /// @throws InvalidArgument for M other than 2 or 3 ("plot: model dimension M = 1: only 2-D and
 /// 3-D models can be plotted"), demonstrations of another dimension, invalid options or another
 /// extension ("plot: path 'x.jpg' ...: extension must be .png or .svg"); Error when the file
