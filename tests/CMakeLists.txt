@@ -43,7 +43,7 @@ function(attractor_add_test name)
 endfunction()
 
 # The test executables whose tests use the PostgreSQL server.
-set(ATTRACTOR_POSTGRES_TESTS store_test fleet_test)
+set(ATTRACTOR_POSTGRES_TESTS store_test fleet_test bench_json_test)
 
 # Every tests/unit/<name>_test.cpp is one test executable.
 file(GLOB ATTRACTOR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cpp)
@@ -114,4 +114,26 @@ if(TARGET security_test)
     ATTRACTOR_SECURITY_PROBE_PATH="$<TARGET_FILE:security_probe>"
     ATTRACTOR_MAKE_IDENTITIES="${PROJECT_SOURCE_DIR}/deploy/security/make-identities.sh")
   add_dependencies(security_test security_probe)
+endif()
+
+# bench_json_test runs the evaluation and benchmark programs (when they are built) and checks
+# their --json documents against schema/attractor-bench.v1.schema.json.
+if(TARGET bench_json_test)
+  set(ATTRACTOR_JSON_BENCHES lasa_eval incremental_eval cluster_eval resemblance_eval daemon_bench)
+  set(ATTRACTOR_ALL_BENCHES_BUILT TRUE)
+  foreach(bench ${ATTRACTOR_JSON_BENCHES})
+    if(NOT TARGET ${bench})
+      set(ATTRACTOR_ALL_BENCHES_BUILT FALSE)
+    endif()
+  endforeach()
+  if(ATTRACTOR_ALL_BENCHES_BUILT)
+    foreach(bench ${ATTRACTOR_JSON_BENCHES})
+      string(TOUPPER ${bench} upper)
+      target_compile_definitions(bench_json_test PRIVATE
+        ATTRACTOR_${upper}_PATH="$<TARGET_FILE:${bench}>")
+      add_dependencies(bench_json_test ${bench})
+    endforeach()
+  else()
+    target_compile_definitions(bench_json_test PRIVATE ATTRACTOR_NO_BENCHMARKS=1)
+  endif()
 endif()

@@ -228,7 +228,7 @@ int main(int argc, char** argv) {
     for (int s = 0; s < 3; ++s) {
       out[motion][names[static_cast<size_t>(s)]] = {{"K", row[s].k},
                                                     {"ok", row[s].ok},
-                                                    {"edot", row[s].e_dot},
+                                                    {"e_dot", row[s].e_dot},
                                                     {"dtwd", row[s].dtwd},
                                                     {"converged", row[s].converged},
                                                     {"seconds", row[s].seconds}};
