@@ -178,6 +178,38 @@ void DrawAttractor(cairo_t* cr, double x, double y, double scale) {
   cairo_stroke(cr);
 }
 
+void DrawDot(cairo_t* cr, const Eigen::Vector2d& c, double radius, const Rgb& color,
+             double rim_width) {
+  cairo_new_path(cr);
+  cairo_arc(cr, c.x(), c.y(), radius, 0.0, 2.0 * M_PI);
+  SetColor(cr, color);
+  cairo_fill_preserve(cr);
+  SetColor(cr, kWhite);
+  cairo_set_line_width(cr, rim_width);
+  cairo_stroke(cr);
+}
+
+void DrawDemoDots(cairo_t* cr, const std::vector<Eigen::Vector2d>& device,
+                  const std::vector<double>& radii, int demo, bool test, double min_gap,
+                  double scale) {
+  Eigen::Vector2d last(std::numeric_limits<double>::infinity(), 0.0);
+  cairo_new_path(cr);
+  for (size_t i = 0; i < device.size(); ++i) {
+    const Eigen::Vector2d& q = device[i];
+    if ((q - last).norm() < min_gap) continue;
+    cairo_new_sub_path(cr);
+    cairo_arc(cr, q.x(), q.y(), test ? 1.4 * radii[i] : radii[i], 0.0, 2.0 * M_PI);
+    last = q;
+  }
+  SetColor(cr, DemoColor(demo), 0.9);
+  if (test) {
+    cairo_set_line_width(cr, 1.1 * scale);
+    cairo_stroke(cr);
+  } else {
+    cairo_fill(cr);
+  }
+}
+
 void DrawCross(cairo_t* cr, double x, double y, double r, const Rgb& color) {
   cairo_move_to(cr, x - r, y - r);
   cairo_line_to(cr, x + r, y + r);

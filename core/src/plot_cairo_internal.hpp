@@ -72,6 +72,16 @@ void PolylinePath(cairo_t* cr, const std::vector<Eigen::Vector2d>& device);
 // The attractor's marker: a black star with a white outline, centred at (x, y).
 void DrawAttractor(cairo_t* cr, double x, double y, double scale = 1.0);
 
+// A dot of `color` with a white rim (a reproduction's start, a component's centre), centred at c.
+void DrawDot(cairo_t* cr, const Eigen::Vector2d& c, double radius, const Rgb& color,
+             double rim_width);
+
+// Demonstration `demo`'s samples at `device` (radii[i] for sample i): dots in DemoColor(demo),
+// rings for a test demonstration (1.4 x the radius), thinned to one per min_gap device units.
+void DrawDemoDots(cairo_t* cr, const std::vector<Eigen::Vector2d>& device,
+                  const std::vector<double>& radii, int demo, bool test, double min_gap,
+                  double scale);
+
 // The marker of a reproduction that did not reach x*: a cross of `color` with a white outline.
 void DrawCross(cairo_t* cr, double x, double y, double r, const Rgb& color);
 

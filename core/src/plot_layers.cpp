@@ -130,13 +130,7 @@ void DrawComponentLabelsAt(cairo_t* cr, const std::vector<Eigen::Vector2d>& devi
     const int k = shown[i];
     const Eigen::Vector2d& c = centres[i];
     const Rgb color = ComponentColor(k);
-    cairo_new_path(cr);
-    cairo_arc(cr, c.x(), c.y(), 3.6 * scale, 0.0, 2.0 * M_PI);
-    SetColor(cr, color);
-    cairo_fill_preserve(cr);
-    SetColor(cr, kWhite);
-    cairo_set_line_width(cr, 1.2 * scale);
-    cairo_stroke(cr);
+    DrawDot(cr, c, 3.6 * scale, color, 1.2 * scale);
     if (over_points) {
       cairo_arc(cr, c.x(), c.y(), 4.8 * scale, 0.0, 2.0 * M_PI);
       SetColor(cr, kText);

@@ -39,21 +39,7 @@ void DrawDemonstrations(cairo_t* cr, const Demonstrations& demos, const internal
     const Trajectory& t = demos[i];
     const bool test = IsTest(options, t.id);
     const std::vector<Eigen::Vector2d> dev = PathToDevice(p, t.position);
-    Eigen::Vector2d last(std::numeric_limits<double>::infinity(), 0.0);
-    cairo_new_path(cr);
-    for (const Eigen::Vector2d& q : dev) {
-      if ((q - last).norm() < min_gap) continue;
-      cairo_new_sub_path(cr);
-      cairo_arc(cr, q.x(), q.y(), test ? 1.4 * radius : radius, 0.0, 2.0 * M_PI);
-      last = q;
-    }
-    SetColor(cr, DemoColor(i), 0.9);
-    if (test) {
-      cairo_set_line_width(cr, 1.1 * scale);
-      cairo_stroke(cr);
-    } else {
-      cairo_fill(cr);
-    }
+    DrawDemoDots(cr, dev, std::vector<double>(dev.size(), radius), i, test, min_gap, scale);
   }
 }
 
@@ -83,15 +69,7 @@ void DrawReproductions(cairo_t* cr, const std::vector<Reproduction>& reps,
     }
     cairo_stroke(cr);
     cairo_set_dash(cr, nullptr, 0, 0.0);
-    if (!dev.empty()) {
-      cairo_new_path(cr);
-      cairo_arc(cr, dev.front().x(), dev.front().y(), 3.4 * scale, 0.0, 2.0 * M_PI);
-      SetColor(cr, color);
-      cairo_fill_preserve(cr);
-      SetColor(cr, kWhite);
-      cairo_set_line_width(cr, 1.0 * scale);
-      cairo_stroke(cr);
-    }
+    if (!dev.empty()) DrawDot(cr, dev.front(), 3.4 * scale, color, 1.0 * scale);
   }
   for (const Reproduction& r : reps) {
     if (r.converged || r.path.cols() == 0) continue;

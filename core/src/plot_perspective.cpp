@@ -246,24 +246,15 @@ void DrawScene(cairo_t* cr, const PerspectiveView& v, const PerspectiveScene& sc
     for (int i = 0; i < scene.demos->size(); ++i) {
       const Eigen::MatrixXd& pos = (*scene.demos)[i].position;
       const bool test = scene.test[static_cast<size_t>(i)];
-      Eigen::Vector2d last(std::numeric_limits<double>::infinity(), 0.0);
-      cairo_new_path(cr);
+      std::vector<Eigen::Vector2d> device;
+      std::vector<double> radii;
       for (Eigen::Index c = 0; c < pos.cols(); ++c) {
         const Eigen::Vector3d x = pos.col(c);
         if (!InFront(v, x, near)) continue;
-        const Eigen::Vector2d q = Clamp(v.ToDevice(x));
-        if ((q - last).norm() < min_gap) continue;
-        cairo_new_sub_path(cr);
-        cairo_arc(cr, q.x(), q.y(), (test ? 1.4 : 1.0) * radius * size_at(x), 0.0, 2.0 * M_PI);
-        last = q;
+        device.push_back(Clamp(v.ToDevice(x)));
+        radii.push_back(radius * size_at(x));
       }
-      SetColor(cr, DemoColor(i), 0.9);
-      if (test) {
-        cairo_set_line_width(cr, 1.1 * scale);
-        cairo_stroke(cr);
-      } else {
-        cairo_fill(cr);
-      }
+      DrawDemoDots(cr, device, radii, i, test, min_gap, scale);
     }
   }
   if (scene.reproductions != nullptr) {
@@ -287,14 +278,7 @@ void DrawScene(cairo_t* cr, const PerspectiveView& v, const PerspectiveScene& sc
       cairo_stroke(cr);
       cairo_set_dash(cr, nullptr, 0, 0.0);
       if (reps[i].path.cols() > 0 && InFront(v, reps[i].path.col(0), near)) {
-        const Eigen::Vector2d start = Clamp(v.ToDevice(reps[i].path.col(0)));
-        cairo_new_path(cr);
-        cairo_arc(cr, start.x(), start.y(), 3.4 * scale, 0.0, 2.0 * M_PI);
-        SetColor(cr, color);
-        cairo_fill_preserve(cr);
-        SetColor(cr, kWhite);
-        cairo_set_line_width(cr, 1.0 * scale);
-        cairo_stroke(cr);
+        DrawDot(cr, Clamp(v.ToDevice(reps[i].path.col(0))), 3.4 * scale, color, 1.0 * scale);
       }
     }
     for (const Reproduction& r : reps) {
