@@ -47,8 +47,9 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
 void RegisterPlot(CLI::App& app, int* exit_code);
 /// update: incremental learning from a new batch.
 void RegisterUpdate(CLI::App& app, int* exit_code);
-/// The daemon's verbs: status, skills, versions, submit, watch, pin, unpin, rollback, refit,
-/// delete, export, import (show is registered with the model commands).
+/// The daemon's verbs: status, skills, versions, diff, tag, note, submit, watch, pin, unpin,
+/// rollback, refit, delete, export, import (show and eval SKILL are registered with the model
+/// commands).
 void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 
 /// `show SKILL [--version V]`: one version from the daemon (version 0 = the active one).
