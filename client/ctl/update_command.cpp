@@ -174,12 +174,7 @@ int RunUpdate(const UpdateArgs& a) {
   const core::UpdateResult r = core::Update(state, demos, o);
   progress.Finish();
   const core::UpdateSummary& s = r.summary;
-  std::vector<core::FitWarning> warnings = core::ResemblanceWarnings(s.resemblance);
-  if (s.termination == core::UpdateTermination::kUpdated && s.optimized) {
-    for (core::FitWarning& w : core::SolveWarnings(s.optimize, s.cluster, o.clustering)) {
-      warnings.push_back(std::move(w));
-    }
-  }
+  const std::vector<core::FitWarning> warnings = core::UpdateWarnings(s, o.clustering);
   const bool capped = core::AnyCap(warnings);
   const bool updated =
       s.termination == core::UpdateTermination::kUpdated && (!capped || a.best_effort);

@@ -501,6 +501,17 @@ void UpdateOptions::Validate() const {
   o.Validate();
 }
 
+std::vector<FitWarning> UpdateWarnings(const UpdateSummary& summary,
+                                       const ClusteringOptions& clustering) {
+  std::vector<FitWarning> out = ResemblanceWarnings(summary.resemblance);
+  if (summary.termination == UpdateTermination::kUpdated && summary.optimized) {
+    for (FitWarning& w : SolveWarnings(summary.optimize, summary.cluster, clustering)) {
+      out.push_back(std::move(w));
+    }
+  }
+  return out;
+}
+
 std::string_view ToString(UpdateTermination termination) {
   switch (termination) {
     case UpdateTermination::kUpdated:

@@ -216,13 +216,8 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
   out.learn_s = core::SecondsSince(t0);
   // A batch that looks like another motion is learned all the same (the robot sent it for this
   // skill), and said: in the log and in the version's metrics.
-  std::vector<core::FitWarning> warnings = core::ResemblanceWarnings(r.summary.resemblance);
-  if (r.summary.termination == core::UpdateTermination::kUpdated && r.summary.optimized) {
-    for (core::FitWarning& w :
-         core::SolveWarnings(r.summary.optimize, r.summary.cluster, update_options.clustering)) {
-      warnings.push_back(std::move(w));
-    }
-  }
+  const std::vector<core::FitWarning> warnings =
+      core::UpdateWarnings(r.summary, update_options.clustering);
   LogWarnings(name, warnings);
   switch (r.summary.termination) {
     case core::UpdateTermination::kUpdated: {

@@ -1103,9 +1103,15 @@ TEST(BatchResemblance, UpdateReportsItBeforeLearningTheBatch) {
       LpvDs(state.model.params), RightDemos(10, 3).AlignEndpoints(state.model.params.attractor));
   EXPECT_DOUBLE_EQ(other.summary.resemblance.e_dot, direct.e_dot);
   EXPECT_DOUBLE_EQ(other.summary.resemblance.outside_fraction, direct.outside_fraction);
+  const std::vector<FitWarning> warned = UpdateWarnings(other.summary, BatchOptions().clustering);
+  ASSERT_FALSE(warned.empty());
+  EXPECT_EQ(warned[0].code, "batch_unlike_model");
   const UpdateResult own = Update(state, LeftDemos(10, 2, 1.5), BatchOptions());
   ASSERT_EQ(own.summary.termination, UpdateTermination::kUpdated) << own.summary.message;
   EXPECT_FALSE(own.summary.resemblance.unlike);
+  for (const FitWarning& w : UpdateWarnings(own.summary, BatchOptions().clustering)) {
+    EXPECT_NE(w.code, "batch_unlike_model");
+  }
 }
 
 TEST(BatchResemblance, RejectsEmptyAndMismatchedBatches) {

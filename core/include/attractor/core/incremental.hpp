@@ -298,6 +298,12 @@ struct UpdateResult {
 UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
                     const UpdateOptions& options = {});
 
+/// What an update's user needs to know (FitWarning): a batch that looks like another motion
+/// (ResemblanceWarnings), and when the A_k solve ran, its caps and the clustering's (SolveWarnings;
+/// `clustering` gives the caps).
+std::vector<FitWarning> UpdateWarnings(const UpdateSummary& summary,
+                                       const ClusteringOptions& clustering);
+
 // ---- Storage (Protobuf message attractor.v1.LearnerState, core/proto/attractor.proto) ----
 
 /// The LearnerState.format_version this code writes and the newest it reads.
