@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -146,18 +147,83 @@ struct Header {
   std::vector<size_t> velocity_columns;  // dim column indices (has_velocity): of each position
 };
 
-// The velocity column names that belong to position column `name`: "v<name>", and for a name
-// "p<s>" also "v<s>" (px, py / vx, vy).
+// Column names are matched without regard to case ("X" and "vx" belong together).
+std::string Lower(std::string_view name) {
+  std::string out(name);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+// The velocity column of position <s> may be named v<s>, v_<s>, vel_<s>, velocity_<s>, d<s>
+// (an axis-like <s>), d_<s>, <s>dot, <s>_dot, <s>_vel or <s>_velocity; for a position p<s>,
+// p_<s>, pos<s>, pos_<s> or position_<s> the same forms of <s> count too (px, py / vx, vy).
+constexpr std::array<std::string_view, 6> kVelocityPrefixes{"v",         "v_", "vel_",
+                                                            "velocity_", "d",  "d_"};
+constexpr std::array<std::string_view, 4> kVelocitySuffixes{"_velocity", "_vel", "_dot",
+                                                            "dot"};  // longest first
+constexpr std::array<std::string_view, 5> kPositionPrefixes{"p", "p_", "pos", "pos_", "position_"};
+
 std::string VelocityName(std::string_view position) {
   std::string out(1, 'v');  // appended, not "v" + ...: GCC 12's -Wrestrict misfires on that
   out.append(position);
   return out;
 }
 
+// An axis-like name: one letter, then digits (x, q1, j12), or p and one (px): only these take
+// the bare prefix d for their velocity (dx, dq1, dpx; "depth" is not the velocity of "epth").
+bool IsAxisName(std::string_view name) {
+  if (name.empty() || std::isalpha(static_cast<unsigned char>(name[0])) == 0) return false;
+  return std::all_of(name.begin() + 1, name.end(),
+                     [](char c) { return std::isdigit(static_cast<unsigned char>(c)) != 0; });
+}
+bool IsAxisLike(std::string_view name) {
+  return IsAxisName(name) || (name.size() >= 2 && name[0] == 'p' && IsAxisName(name.substr(1)));
+}
+
+// Every lower-case name a velocity column of position column `name` may have.
 std::vector<std::string> VelocityNamesOf(std::string_view name) {
-  std::vector<std::string> out{VelocityName(name)};
-  if (name.size() >= 2 && name[0] == 'p') out.push_back(VelocityName(name.substr(1)));
+  const std::string lower = Lower(name);
+  std::vector<std::string> stems{lower};
+  for (const std::string_view prefix : kPositionPrefixes) {
+    if (lower.size() > prefix.size() && lower.starts_with(prefix)) {
+      stems.push_back(lower.substr(prefix.size()));
+    }
+  }
+  std::vector<std::string> out;
+  for (const std::string& stem : stems) {
+    for (const std::string_view prefix : kVelocityPrefixes) {
+      if (prefix == "d" && !IsAxisLike(stem)) continue;
+      std::string v(prefix);
+      v.append(stem);
+      out.push_back(std::move(v));
+    }
+    for (const std::string_view suffix : kVelocitySuffixes) {
+      out.push_back(stem + std::string(suffix));
+    }
+  }
   return out;
+}
+
+// The position a column's name says it is the velocity of, when it reads as one: v<s> (any s),
+// an explicit form (v_<s>, vel_<s>, velocity_<s>, d_<s>, <s>dot, <s>_dot, <s>_vel,
+// <s>_velocity), or d<s> for an axis-like s (dx, dq1, dpx; not "depth"). Empty otherwise.
+std::string VelocityStem(std::string_view name) {
+  const std::string lower = Lower(name);
+  for (const std::string_view prefix : {"v_", "vel_", "velocity_", "d_"}) {
+    if (lower.size() > prefix.size() && lower.starts_with(prefix)) {
+      return std::string(name.substr(std::string_view(prefix).size()));
+    }
+  }
+  for (const std::string_view suffix : kVelocitySuffixes) {
+    if (lower.size() > suffix.size() && lower.ends_with(suffix)) {
+      return std::string(name.substr(0, name.size() - suffix.size()));
+    }
+  }
+  if (lower.size() >= 2 && lower[0] == 'v') return std::string(name.substr(1));
+  if (lower.size() >= 2 && lower[0] == 'd' && IsAxisLike(std::string_view(lower).substr(1))) {
+    return std::string(name.substr(1));
+  }
+  return {};
 }
 
 // A demo being read: values appended sample by sample, so each sample is contiguous.
@@ -272,17 +338,18 @@ class CsvParser {
       Fail(1, 3,
            "line 1: header has only 'demo,t': expected at least one position column after 't'");
     }
-    std::unordered_map<std::string_view, size_t> seen;
+    std::unordered_map<std::string, size_t> seen;  // by lower-case name
     for (size_t i = 0; i < fields_.size(); ++i) {
       if (fields_[i].empty()) {
         Fail(1, static_cast<int>(i) + 1,
              "line 1, column " + std::to_string(i + 1) + ": header column name is empty");
       }
-      const auto [it, inserted] = seen.emplace(fields_[i], i);
+      const auto [it, inserted] = seen.emplace(Lower(fields_[i]), i);
       if (!inserted) {
         Fail(1, static_cast<int>(i) + 1,
              "line 1, column " + std::to_string(i + 1) + ": header column " + Quote(fields_[i]) +
-                 " repeats column " + std::to_string(it->second + 1));
+                 " repeats column " + std::to_string(it->second + 1) +
+                 (fields_[it->second] == fields_[i] ? "" : " (names are matched without case)"));
       }
       header_.names.emplace_back(fields_[i]);
     }
@@ -292,8 +359,7 @@ class CsvParser {
   // Positions and velocities by name, in any order (never by place): a column named v<name>
   // (or v<s> beside p<s>) is the velocity of column <name>. Either every position has its
   // velocity, or there is no velocity column at all and velocities are derived.
-  void MatchColumns(std::string_view line,
-                    const std::unordered_map<std::string_view, size_t>& seen) {
+  void MatchColumns(std::string_view line, const std::unordered_map<std::string, size_t>& seen) {
     std::vector<size_t> velocity_of(fields_.size(), 0);  // 0: not a velocity
     for (size_t i = 2; i < fields_.size(); ++i) {
       for (const std::string& v : VelocityNamesOf(fields_[i])) {
@@ -334,9 +400,10 @@ class CsvParser {
                              Quote(VelocityName(fields_[i])));
       }
       // A name like a velocity whose position is missing (vx without x) is not a position.
-      if (!header_.has_velocity && fields_[i].size() >= 2 && fields_[i][0] == 'v') {
+      if (const std::string stem = VelocityStem(fields_[i]);
+          !header_.has_velocity && !stem.empty()) {
         FailLayout(line, "column " + Quote(fields_[i]) + " looks like a velocity, but no column " +
-                             Quote(fields_[i].substr(1)) + " holds its position");
+                             Quote(stem) + " holds its position");
       }
       header_.velocity_columns.push_back(velocity_column[i]);
     }
@@ -347,9 +414,9 @@ class CsvParser {
          "line 1: header " + Quote(line.substr(0, 256)) + (line.size() > 256 ? "..." : "") + ": " +
              problem +
              ". Expected demo,t, the position columns, then optionally one velocity column per "
-             "position named v<position> (or v<s> for a position p<s>), in any order: e.g. "
-             "demo,t,x,y,vx,vy or demo,t,px,py,vx,vy; without velocity columns they are derived "
-             "from the positions");
+             "position <p> named v<p>, v_<p>, vel_<p>, d<p>, <p>_dot or <p>_vel (case aside; "
+             "v<s> also for a position p<s>), in any order: e.g. demo,t,x,y,vx,vy or "
+             "demo,t,px,py,vx,vy; without velocity columns they are derived from the positions");
   }
 
   void ParseRow(std::string_view line) {

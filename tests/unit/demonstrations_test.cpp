@@ -432,6 +432,25 @@ TEST(CsvTest, MatchesVelocitiesToPositionsByNameInAnyOrder) {
   EXPECT_EQ(mixed[0].velocity.col(0), Eigen::Vector2d(2.0, 4.0));
 }
 
+TEST(CsvTest, MatchesTheCommonVelocityNamesWithoutRegardToCase) {
+  // Each header has velocities (3, 4) for positions (1, 2), whatever their names' form.
+  for (const std::string header :
+       {"demo,t,x,y,dx,dy", "demo,t,x,y,xdot,ydot", "demo,t,x,y,x_dot,y_dot",
+        "demo,t,x,y,vel_x,vel_y", "demo,t,x,y,x_vel,y_vel", "demo,t,X,Y,VX,VY", "demo,t,x,y,Vx,Vy",
+        "demo,t,pos_x,pos_y,vel_x,vel_y", "demo,t,px,py,v_x,v_y", "demo,t,q1,q2,dq1,dq2",
+        "demo,t,x,y,velocity_x,velocity_y", "demo,t,x,y,d_x,d_y"}) {
+    const Demonstrations d = Parse(header + "\n0,0,1,2,3,4\n0,1,1,2,3,4\n");
+    ASSERT_EQ(d.dim(), 2) << header;
+    EXPECT_EQ(d[0].position.col(0), Eigen::Vector2d(1.0, 2.0)) << header;
+    EXPECT_EQ(d[0].velocity.col(0), Eigen::Vector2d(3.0, 4.0)) << header;
+  }
+  // In the other order too.
+  const Demonstrations swapped = Parse("demo,t,x,y,dy,dx\n0,0,1,2,3,4\n0,1,1,2,3,4\n");
+  EXPECT_EQ(swapped[0].velocity.col(0), Eigen::Vector2d(4.0, 3.0));
+  // A name that merely starts with d is a position ("depth" is not the velocity of "epth").
+  EXPECT_EQ(Parse("demo,t,x,depth\n0,0,1,2\n0,1,1,2\n").dim(), 2);
+}
+
 TEST(CsvErrorTest, UnmatchedColumnsAreRefusedWithTheExpectedLayout) {
   const auto refused = [](const std::string& header, const std::string& problem) {
     const DataError e = ParseError(header + "\n0,0,1,2,3\n0,1,1,2,3\n");
@@ -443,6 +462,19 @@ TEST(CsvErrorTest, UnmatchedColumnsAreRefusedWithTheExpectedLayout) {
   refused("demo,t,x,y,vz", "column 'vz' looks like a velocity, but no column 'z'");
   refused("demo,t,px,vpx,vx", "position column 'px' has two velocity columns, 'vpx' and 'vx'");
   refused("demo,t,x,vx,vvx", "column 'vvx' is the velocity of 'vx', itself a velocity column");
+  // The other velocity forms, which M = 4 positions would otherwise have swallowed.
+  refused("demo,t,x,y,dx", "position column 'y' has no velocity column 'vy'");
+  refused("demo,t,x,y,dz", "column 'dz' looks like a velocity, but no column 'z'");
+  refused("demo,t,x,y,z_dot", "column 'z_dot' looks like a velocity, but no column 'z'");
+  refused("demo,t,x,y,vel_z", "column 'vel_z' looks like a velocity, but no column 'z'");
+  refused("demo,t,x,dx,vx", "position column 'x' has two velocity columns, 'dx' and 'vx'");
+}
+
+TEST(CsvErrorTest, NamesThatDifferOnlyInCaseRepeatAColumn) {
+  const DataError e = ParseError("demo,t,x,X\n0,0,1,2\n0,1,1,2\n");
+  EXPECT_EQ(e.column(), 4);
+  EXPECT_THAT(e.what(),
+              HasSubstr("header column 'X' repeats column 3 (names are matched without case)"));
 }
 
 // ---------------------------------------------------------------------------------------------

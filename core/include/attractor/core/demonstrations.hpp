@@ -123,14 +123,17 @@ struct CsvOptions {
 /// Reads demonstrations from CSV with one header line.
 ///
 /// Format: `demo,t,` then position and velocity columns matched by name, in any order (the
-/// ../shared/datasets layout is `demo,t,x,y,vx,vy`): a column named `v<name>` is the velocity of
-/// position column `<name>`, and `v<s>` that of a position `p<s>` (`px,py,vx,vy`). M is the number
-/// of positions, in header order. Either every position has its velocity column, or there is no
-/// velocity column and velocities are derived by finite differences (central inside, one-sided
-/// at the ends); anything else (a position without its velocity, a `v...` column without its
-/// position, two velocities for one position) is refused with the expected layout: columns are
-/// never assigned by place. Rows must be grouped by demo and
-/// sorted by time within a demo; `demo` is a non-negative integer.
+/// ../shared/datasets layout is `demo,t,x,y,vx,vy`): the velocity of position column `<p>` is named
+/// `v<p>`, `v_<p>`, `vel_<p>`, `velocity_<p>`, `d<p>`, `d_<p>`, `<p>dot`, `<p>_dot`, `<p>_vel` or
+/// `<p>_velocity` (case aside; `d<p>` only for an axis-like `<p>`: a letter, then digits), and for
+/// a position `p<s>` (`p_`, `pos`, `pos_`, `position_`) the same forms of `<s>` count
+/// (`px,py,vx,vy`). M is the number of positions, in header order. Either every position has its
+/// velocity column, or there is no velocity column and velocities are derived by finite
+/// differences (central inside, one-sided at the ends); anything else (a position without its
+/// velocity, a `vz`, `dz` or `z_dot` without its position, two velocities for one position, names
+/// that differ only in case) is refused with the expected layout: columns are never assigned by
+/// place. Rows must be grouped by demo and sorted by time within a demo; `demo` is a non-negative
+/// integer.
 /// @throws DataError with file, line and column for a missing file, malformed or ragged rows,
 /// non-numeric or non-finite values, demos with a single sample, non-increasing time, a demo id
 /// that reappears after another demo, and files over CsvOptions::max_bytes.
