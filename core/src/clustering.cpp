@@ -14,6 +14,7 @@
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
 #include "attractor/core/gaussian.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core {
 
@@ -418,6 +419,7 @@ ClusterResult Cluster(const PointSet& points, const ClusteringOptions& options) 
     std::vector<GaussianDensity> densities;
     bool have_densities = false;
     for (const auto& [begin, end] : Runs(points)) {
+      internal::CheckStop();  // a trajectory at a time
       std::vector<int> next(static_cast<size_t>(end - begin), -1);
       int after = -1;
       for (int i = end - 1; i >= begin; --i) {

@@ -9,6 +9,7 @@
 
 #include "attractor/core/error.hpp"
 #include "attractor/core/format.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core {
 namespace {
@@ -131,6 +132,7 @@ Eigen::MatrixXd Responsibilities(const Mixture& mixture, const Eigen::MatrixXd& 
   Eigen::VectorXd log_w(k);
   std::vector<Whitened> whitened(k);
   for (Eigen::Index n = 0; n < x.cols(); ++n) {
+    if ((n & 0xffff) == 0xffff) internal::CheckStop();  // a stop within 65,536 points
     double q_min = kInf;
     for (int j = 0; j < k; ++j) {
       whitened[j] = Whiten(densities[j].cholesky_l(), densities[j].mean(), x.col(n));

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "attractor/core/error.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core::internal {
 namespace {
@@ -63,6 +64,8 @@ LpvDsGram ComputeLpvDsGram(const Eigen::MatrixXd& gamma, const Eigen::MatrixXd& 
   Eigen::MatrixXd phi(k * m, std::min(kChunk, n));
   Eigen::MatrixXd x_hat(m, phi.cols());
   for (Eigen::Index start = 0; start < n; start += kChunk) {
+    // A stop within ~64 chunks (the pass over a million points takes a few tenths of a second).
+    if ((start / kChunk) % 64 == 63) CheckStop();
     const Eigen::Index b = std::min(kChunk, n - start);
     x_hat.leftCols(b) = xt.middleCols(start, b) * inv_sx;
     for (Eigen::Index c = 0; c < k; ++c) {

@@ -22,6 +22,7 @@
 #include "ipopt_lpvds_nlp.hpp"
 #include "ipopt_solver.hpp"
 #include "optimize_internal.hpp"
+#include "stop_internal.hpp"
 
 namespace attractor::core {
 
@@ -397,6 +398,7 @@ OptimizeResult OptimizeLpvDs(const Mixture& mixture, const PointSet& points,
   // The only O(N) work: gammas and the Gram data.
   const auto start_pre = std::chrono::steady_clock::now();
   const Eigen::MatrixXd gamma = Responsibilities(mixture, points.position);
+  internal::CheckStop();
   const internal::LpvDsGram gram = internal::ComputeLpvDsGram(gamma, xt, points.velocity);
   const double to_hat = gram.position_scale / gram.velocity_scale;
 

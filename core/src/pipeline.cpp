@@ -252,9 +252,12 @@ void FitUntilStopped(const Demonstrations& demos, const FitOptions& options,
                                                     std::to_string(attractor.size()) +
                                                     ", expected M = " + std::to_string(m));
   result.aligned = options.align_endpoints ? demos.AlignEndpoints(attractor) : demos;
+  internal::CheckStop();  // each O(N) copy of a large batch is a unit of work
   FitSummary& s = result.summary;
   s.n_demos = demos.size();
-  const PointSet points = Flatten(result.aligned.Subsample(options.subsample));
+  const PointSet points =
+      Flatten(options.subsample > 1 ? result.aligned.Subsample(options.subsample) : result.aligned);
+  internal::CheckStop();
   s.n_points = points.size();
 
   ClusterResult clusters = Cluster(points, options.clustering);
