@@ -356,9 +356,9 @@ class CsvParser {
     MatchColumns(line, seen);
   }
 
-  // Positions and velocities by name, in any order (never by place): a column named v<name>
-  // (or v<s> beside p<s>) is the velocity of column <name>. Either every position has its
-  // velocity, or there is no velocity column at all and velocities are derived.
+  // Positions and velocities by name, in any order (never by place): a column with one of the
+  // names VelocityNamesOf(<name>) is the velocity of column <name>. Either every position has
+  // its velocity, or there is no velocity column at all and velocities are derived.
   void MatchColumns(std::string_view line, const std::unordered_map<std::string, size_t>& seen) {
     std::vector<size_t> velocity_of(fields_.size(), 0);  // 0: not a velocity
     for (size_t i = 2; i < fields_.size(); ++i) {
