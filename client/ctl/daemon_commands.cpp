@@ -656,6 +656,7 @@ struct SubmitArgs {
   std::string demos;
   std::string robot;
   std::string batch_id;
+  bool batch_id_given = false;  // --batch-id was on the command line (an empty value is refused)
 };
 
 // The epoch of an operator's batch id (--batch-id TEXT, e.g. "b45"): the same text gives the
@@ -686,8 +687,16 @@ core::BatchId MakeBatchId(const SubmitArgs& a) {
       profile.secured && !profile.name.empty() ? profile.name : "attractorctl-" + HostName();
   core::BatchId id{a.robot.empty() ? default_robot : a.robot, static_cast<std::uint64_t>(now_ns),
                    1};
-  if (a.batch_id.empty()) return id;
-  const std::string shown = "--batch-id = \"" + a.batch_id + "\"";
+  if (!a.batch_id_given) return id;
+  const std::string shown =
+      "--batch-id = \"" + (a.batch_id.size() > 72
+                               ? a.batch_id.substr(0, 64) + "...\" (" +
+                                     std::to_string(a.batch_id.size()) + " characters)"
+                               : a.batch_id + "\"");
+  ATTRACTOR_THROW_UNLESS(!a.batch_id.empty(),
+                         shown +
+                             ": is empty; give TEXT (e.g. b45), a number, or "
+                             "ROBOT/EPOCH/SEQUENCE, or leave --batch-id out for a new batch");
   const std::size_t last = a.batch_id.rfind('/');
   if (last == std::string::npos) {
     const bool numeric = a.batch_id.find_first_not_of("0123456789") == std::string::npos;
@@ -741,11 +750,11 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   client::BatchPublisher publisher(participant, options);
   const client::AckResult r = publisher.Submit(a.skill, demos, g.Timeout(), id);
   std::string label = dds::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
-  if (!a.batch_id.empty()) label += " (--batch-id " + a.batch_id + ")";
+  if (a.batch_id_given) label += " (--batch-id " + a.batch_id + ")";
   if (g.json) {
     PrintJson(
         {{"skill", a.skill},
-         {"batch_id", a.batch_id.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.batch_id)},
+         {"batch_id", a.batch_id_given ? nlohmann::json(a.batch_id) : nlohmann::json(nullptr)},
          {"robot", id.robot},
          {"epoch", id.epoch},
          {"sequence", id.sequence},
@@ -942,11 +951,15 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
         ->required();
     cmd->add_option("--demos", args->demos, "Demos to send, e.g. 0,1 or 0-3 (default: all)");
     cmd->add_option("--robot", args->robot, "Producer id (default: attractorctl-<host>)");
-    cmd->add_option("--batch-id", args->batch_id,
-                    "The batch's id, the same in every run, so that a re-run is a duplicate (or "
-                    "refused if the content differs): TEXT such as b45, a number, or "
-                    "ROBOT/EPOCH/SEQUENCE (default: a new batch each run)");
-    cmd->callback([exit_code, globals, args] { *exit_code = RunSubmit(*globals, *args); });
+    CLI::Option* batch_id = cmd->add_option(
+        "--batch-id", args->batch_id,
+        "The batch's id, the same in every run, so that a re-run is a duplicate (or "
+        "refused if the content differs): TEXT such as b45, a number, or "
+        "ROBOT/EPOCH/SEQUENCE (default: a new batch each run)");
+    cmd->callback([exit_code, globals, args, batch_id] {
+      args->batch_id_given = batch_id->count() > 0;
+      *exit_code = RunSubmit(*globals, *args);
+    });
   }
   {
     auto skill = std::make_shared<std::string>();

@@ -471,11 +471,22 @@ TEST_F(CliTest, SubmitRetriedWithTheSameBatchIdIsTheSameBatch) {
   EXPECT_THAT(seven_again.out, HasSubstr("duplicate: batch reach r1/0/7"))
       << seven_again.Describe();
 
-  for (const std::string& bad : std::vector<std::string>{"b 45", "b/45", std::string(65, 'b')}) {
+  for (const std::string& bad :
+       std::vector<std::string>{"b 45", "b/45", std::string(65, 'b'), ""}) {
     const Outcome refused = Ctl({"submit", "reach", Path("first.csv"), "--batch-id", bad});
     EXPECT_EQ(refused.code, 2) << refused.Describe();
     EXPECT_THAT(refused.err, HasSubstr("--batch-id = \"" + bad + "\"")) << refused.Describe();
   }
+  // An empty id is not "no id" (a new batch each run): it is refused, saying so.
+  EXPECT_THAT(Ctl({"submit", "reach", Path("first.csv"), "--batch-id", ""}).err,
+              HasSubstr("is empty; give TEXT (e.g. b45)"));
+  // A huge one is shown cut, with its length.
+  const Outcome huge =
+      Ctl({"submit", "reach", Path("first.csv"), "--batch-id", std::string(300, 'x')});
+  EXPECT_EQ(huge.code, 2) << huge.Describe();
+  EXPECT_THAT(huge.err, HasSubstr("--batch-id = \"" + std::string(64, 'x') +
+                                  "...\" (300 characters): must be 1..64 characters"));
+  EXPECT_THAT(huge.err, Not(HasSubstr(std::string(65, 'x'))));
   // Two batches learned (b45 and 7), whatever the re-sends.
   EXPECT_EQ(ControllerConverges("reach", "2"), 2u);  // waits for v2
   EXPECT_EQ(Versions("reach").size(), 2u);
