@@ -230,8 +230,9 @@ StoreError::Kind KindOfSqlState(std::string_view sqlstate) {
   if (cls == "08" || cls == "53" || cls == "57" || cls == "58") {
     return StoreError::Kind::kTransient;
   }
-  // Serialization failure, deadlock, lock not available, read-only transaction (a standby).
-  for (const std::string_view code : {"40001", "40P01", "55P03", "25006"}) {
+  // Serialization failure, deadlock, lock not available, read-only transaction (a standby), a
+  // transaction the server ended for idling (Setup: the process was paused).
+  for (const std::string_view code : {"40001", "40P01", "55P03", "25006", "25P03"}) {
     if (sqlstate == code) return StoreError::Kind::kTransient;
   }
   return StoreError::Kind::kPermanent;
@@ -260,7 +261,14 @@ PgConnection::~PgConnection() {
 void PgConnection::Setup() const {
   // A batch is acknowledged as soon as its commit returns: the commit must be on disk (the
   // server's default, which a database or role setting may have changed).
-  Result r(PQexec(conn_, "SET synchronous_commit = on; SET client_min_messages = warning"));
+  // A daemon paused (SIGSTOP, a frozen VM) inside a transaction would hold its row locks, and
+  // every other daemon's statements that need them would wait for ever: no takeover. The
+  // server ends a transaction left idle this long (the daemons' transactions send their
+  // statements back to back), which frees the locks; the paused daemon, once it runs again,
+  // finds its transaction gone (a transient error) and its lease taken.
+  Result r(PQexec(conn_,
+                  "SET synchronous_commit = on; SET client_min_messages = warning; "
+                  "SET idle_in_transaction_session_timeout = '10s'"));
   CheckResult(*this, r.get(), "set up the session");
 }
 

@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "attractor/core/error.hpp"
+#include "postgres_internal.hpp"
 #include "postgres_server.hpp"
 #include "small_fs.hpp"
 
@@ -1086,6 +1087,30 @@ TEST_F(PostgresStoreTest, ALostConnectionIsTransientAndTheNextCallReconnects) {
   ASSERT_GE(batches.size(), 2u);
   EXPECT_EQ(batches.front().payload, "one");
   EXPECT_EQ(batches.back().payload, "three");
+}
+
+// A daemon paused (SIGSTOP, a frozen VM) inside a transaction holds the store's write lock: the
+// server ends that transaction once it has idled 10 s (the session setting every store
+// connection makes), so another daemon's write waits for it, then goes through, and the paused
+// connection's next statement fails with a transient error. Without the setting the write
+// would wait for ever (the test's timeout).
+TEST_F(PostgresStoreTest, AConnectionPausedInsideATransactionDoesNotBlockTheOthers) {
+  const std::string uri = NewDatabase();
+  Store store = Store::Connect(uri);
+  const internal::PgConnection paused(uri);
+  paused.Begin();  // takes the write lock, then sends nothing more
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(store.InsertBatch("s", {"r", 1, 1}, "one").outcome, InsertOutcome::kInserted);
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_GE(waited, 5.0) << "the write did not wait for the paused transaction's lock";
+  try {
+    paused.Exec("SELECT 1", "run a statement after the pause");
+    ADD_FAILURE() << "the paused transaction was not ended";
+  } catch (const StoreError& e) {
+    EXPECT_TRUE(e.transient()) << e.what();
+  }
+  ASSERT_EQ(store.PendingBatches("s").size(), 1u);
 }
 
 // Two daemons' stores on one database: versions of a skill are numbered without gaps or
