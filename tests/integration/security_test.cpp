@@ -252,13 +252,24 @@ TEST_F(SecurityTest, AReadOnlyOperatorReadsButCannotPinDeleteOrImport) {
     EXPECT_EQ(r.code, 3) << verb[0] << ": " << r.out;
     EXPECT_THAT(r.out, HasSubstr("not permitted")) << verb[0];
   }
-  // A patched client writing a pin in the read-only partition: refused by the daemon.
+  // A patched client writing a pin in the read-only partition: refused by the daemon. A reply
+  // written before the daemon's reply writer has matched the probe's reader is lost (the probe
+  // sees only its own side of that match; a refusal is not cached for a repeat), so a run that
+  // got no reply is made again, at most three runs; each run the daemon read is refused and
+  // counted.
   const json before = Status();
-  const Outcome raw = Probe(Id("v1"), {"admin", "attractor/admin/ro/v1", "pin", "alpha", "1"});
+  Outcome raw{-1, ""};
+  int runs = 0;
+  while (runs < 3 && (runs == 0 || raw.out.find("no reply") != std::string::npos)) {
+    raw = Probe(Id("v1"), {"admin", "attractor/admin/ro/v1", "pin", "alpha", "1"});
+    ++runs;
+  }
   ASSERT_EQ(raw.code, 0) << raw.out;
   EXPECT_THAT(raw.out, HasSubstr("not permitted"));
   const json after = Status();
-  EXPECT_EQ(after["admin_refused"].get<int>(), before["admin_refused"].get<int>() + 1);
+  const int refused = after["admin_refused"].get<int>() - before["admin_refused"].get<int>();
+  EXPECT_GE(refused, 1);
+  EXPECT_LE(refused, runs);
   for (const auto& s : after["skills"]) {
     if (s["skill"] == "alpha") {
       EXPECT_FALSE(s["pinned"].get<bool>());
