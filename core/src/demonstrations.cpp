@@ -147,13 +147,6 @@ struct Header {
   std::vector<size_t> velocity_columns;  // dim column indices (has_velocity): of each position
 };
 
-// Column names are matched without regard to case ("X" and "vx" belong together).
-std::string Lower(std::string_view name) {
-  std::string out(name);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return out;
-}
-
 // The velocity column of position <s> may be named v<s>, v_<s>, vel_<s>, velocity_<s>, d<s>
 // (an axis-like <s>), d_<s>, <s>dot, <s>_dot, <s>_vel or <s>_velocity; for a position p<s>,
 // p_<s>, pos<s>, pos_<s> or position_<s> the same forms of <s> count too (px, py / vx, vy).
@@ -182,7 +175,7 @@ bool IsAxisLike(std::string_view name) {
 
 // Every lower-case name a velocity column of position column `name` may have.
 std::vector<std::string> VelocityNamesOf(std::string_view name) {
-  const std::string lower = Lower(name);
+  const std::string lower = AsciiLower(name);
   std::vector<std::string> stems{lower};
   for (const std::string_view prefix : kPositionPrefixes) {
     if (lower.size() > prefix.size() && lower.starts_with(prefix)) {
@@ -208,7 +201,7 @@ std::vector<std::string> VelocityNamesOf(std::string_view name) {
 // an explicit form (v_<s>, vel_<s>, velocity_<s>, d_<s>, <s>dot, <s>_dot, <s>_vel,
 // <s>_velocity), or d<s> for an axis-like s (dx, dq1, dpx; not "depth"). Empty otherwise.
 std::string VelocityStem(std::string_view name) {
-  const std::string lower = Lower(name);
+  const std::string lower = AsciiLower(name);
   for (const std::string_view prefix : {"v_", "vel_", "velocity_", "d_"}) {
     if (lower.size() > prefix.size() && lower.starts_with(prefix)) {
       return std::string(name.substr(std::string_view(prefix).size()));
@@ -338,13 +331,13 @@ class CsvParser {
       Fail(1, 3,
            "line 1: header has only 'demo,t': expected at least one position column after 't'");
     }
-    std::unordered_map<std::string, size_t> seen;  // by lower-case name
+    std::unordered_map<std::string, size_t> seen;  // by lower-case name: "X" and "vx" go together
     for (size_t i = 0; i < fields_.size(); ++i) {
       if (fields_[i].empty()) {
         Fail(1, static_cast<int>(i) + 1,
              "line 1, column " + std::to_string(i + 1) + ": header column name is empty");
       }
-      const auto [it, inserted] = seen.emplace(Lower(fields_[i]), i);
+      const auto [it, inserted] = seen.emplace(AsciiLower(fields_[i]), i);
       if (!inserted) {
         Fail(1, static_cast<int>(i) + 1,
              "line 1, column " + std::to_string(i + 1) + ": header column " + Quote(fields_[i]) +

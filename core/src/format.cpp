@@ -1,5 +1,6 @@
 #include "attractor/core/format.hpp"
 
+#include <cctype>
 #include <cstdio>
 
 #include "attractor/core/error.hpp"
@@ -64,6 +65,12 @@ void CheckUtf8(const std::string& text, const std::string& field) {
         ok, field + " is not valid UTF-8 (bad byte at offset " + std::to_string(i) + ")");
     i += len;
   }
+}
+
+std::string AsciiLower(std::string_view text) {
+  std::string out(text);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
 }
 
 }  // namespace attractor::core

@@ -17,6 +17,7 @@
 
 #include "attractor.pb.h"
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "attractor/core/metrics.hpp"
 #include "file_io_internal.hpp"
 #include "model_internal.hpp"
@@ -114,9 +115,7 @@ void LoadOptions::Validate() const {
 }
 
 FileEncoding EncodingForPath(const std::string& path) {
-  std::string ext = std::filesystem::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  const std::string ext = AsciiLower(std::filesystem::path(path).extension().string());
   if (ext == ".pb" || ext == ".bin") return FileEncoding::kBinary;
   if (ext == ".json") return FileEncoding::kJson;
   throw InvalidArgument("path '" + path + "' has extension '" + ext +

@@ -284,9 +284,7 @@ std::string_view ToString(StabilityVariant variant) {
 }
 
 StabilityVariant ParseStabilityVariant(std::string_view text) {
-  std::string lower(text);
-  std::transform(lower.begin(), lower.end(), lower.begin(),
-                 [](unsigned char ch) { return static_cast<char>(std::tolower(ch)); });
+  const std::string lower = AsciiLower(text);
   if (lower == "o1") return StabilityVariant::kO1;
   if (lower == "o2") return StabilityVariant::kO2;
   if (lower == "o3") return StabilityVariant::kO3;

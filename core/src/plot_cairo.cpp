@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "attractor/core/error.hpp"
+#include "attractor/core/format.hpp"
 #include "plot_cairo_internal.hpp"
 #include "plot_internal.hpp"
 
@@ -45,11 +46,6 @@ constexpr std::array<Rgb, 8> kDemoColors = {{
     {0.902, 0.671, 0.008},  // mustard
     {0.851, 0.373, 0.008},  // dark orange
 }};
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 void StarPath(cairo_t* cr, double x, double y, double outer, double inner) {
   for (int i = 0; i < 10; ++i) {
@@ -93,7 +89,7 @@ Rgb Lighten(const Rgb& c, double fraction) {
 }
 
 ImageFormat FormatForPath(const std::string& path) {
-  const std::string ext = Lower(std::filesystem::path(path).extension().string());
+  const std::string ext = AsciiLower(std::filesystem::path(path).extension().string());
   if (ext == ".png") return ImageFormat::kPng;
   if (ext == ".svg") return ImageFormat::kSvg;
   throw InvalidArgument("plot: path '" + path + "' has extension '" + ext +

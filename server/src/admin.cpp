@@ -36,11 +36,6 @@ ReplyData Ok(std::string message, const json& payload) {
   return r;
 }
 
-std::string Lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
-  return s;
-}
-
 }  // namespace
 
 std::string VerbName(attractor_msg_AdminVerb verb) {
@@ -321,7 +316,7 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
   const core::ModelFile model =
       core::ParseModel(stored->payload, lenient, skill + " v" + std::to_string(*v));
   if (request.verb == attractor_msg_ADMIN_VERB_EXPORT) {
-    const std::string format = Lower(std::string(dds::View(request.variant)));
+    const std::string format = core::AsciiLower(dds::View(request.variant));
     ReplyData r;
     if (format.empty() || format == "binary") {
       r.payload = stored->payload;
@@ -386,7 +381,7 @@ ReplyData AdminService::Annotate(const Request& request, const std::string& skil
         attractor_msg_ADMIN_STATUS_NOT_FOUND,
         "version = " + std::to_string(version) + ": skill \"" + skill + "\" has no such version");
   }
-  const std::string what = Lower(std::string(dds::View(request.variant)));
+  const std::string what = core::AsciiLower(dds::View(request.variant));
   const std::string text(reinterpret_cast<const char*>(request.payload._buffer),
                          request.payload._length);
   core::CheckUtf8(text, what == "note" ? "note" : "tag");
@@ -465,7 +460,7 @@ std::optional<ReplyData> AdminService::Queue(const Request& request, const std::
     }
     const std::string bytes(reinterpret_cast<const char*>(request.payload._buffer),
                             request.payload._length);
-    const std::string format = Lower(std::string(dds::View(request.variant)));
+    const std::string format = core::AsciiLower(dds::View(request.variant));
     core::ModelFile model;
     try {
       if (format.empty() || format == "binary") {

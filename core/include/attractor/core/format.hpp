@@ -6,12 +6,17 @@
 #include <Eigen/Core>
 #include <chrono>
 #include <string>
+#include <string_view>
 
 namespace attractor::core {
 
 /// Up to 12 significant digits without trailing zeros, like printf's %.12g: 0.015, 1e-09,
 /// 123456.789, nan, inf (enough to show a value as it was typed).
 std::string FormatNumber(double value);
+
+/// `text` with the ASCII letters in lower case (names compared without case: CSV columns, file
+/// extensions, option values).
+std::string AsciiLower(std::string_view text);
 
 /// "(1, 2.5, -3)": the entries as FormatNumber writes them.
 std::string FormatVector(const Eigen::Ref<const Eigen::VectorXd>& v);
