@@ -13,6 +13,8 @@ status_period_s: 1.0          # the latched status is rewritten at least this of
 admin_reply_cache: 256        # replies kept to answer re-sent admin requests
 lease_s: 5.0                  # shared store: a daemon's skills go to the others this long after
                               # its last heartbeat (sent every lease_s / 4) [s]
+require_security: false       # true: refuse to start unless DDS Security runs (an identity
+                              # whose configuration Cyclone runs secured); --require-security
 
 limits:                       # ingest: larger batches are rejected before they are read
   max_dim: 32                 # state dimension M

@@ -17,6 +17,7 @@ PACKAGES=(
   libyaml-cpp-dev
   libnanoflann-dev
   libcairo2-dev
+  libtinyxml2-dev
   nlohmann-json3-dev
   python3 python3-jsonschema
   libgtest-dev libgmock-dev googletest

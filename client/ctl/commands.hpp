@@ -30,6 +30,7 @@ struct GlobalOptions {
   std::optional<double> timeout_s;      ///< unset: kDefaultTimeoutS (watch: no limit)
   bool json = false;
   std::optional<std::string> identity;  ///< --identity DIR: DIR/cyclonedds.xml (security.hpp)
+  bool require_security = false;        ///< --require-security (dds::RequireSecurity)
 
   std::chrono::nanoseconds Timeout() const;
 };

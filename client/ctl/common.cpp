@@ -147,6 +147,11 @@ core::Demonstrations LoadDemos(const DataArgs& args) {
     }
     demos = demos.Select(ids);
   }
+  try {
+    core::ValidateScale(demos);
+  } catch (const core::InvalidArgument& e) {
+    throw core::InvalidArgument("--data " + args.path + ": " + e.what());
+  }
   return demos.Subsample(args.subsample);
 }
 

@@ -52,6 +52,9 @@ void AddGlobalOptions(CLI::App& app, GlobalOptions* globals) {
   app.add_option_function<std::string>(
       "--identity", [globals](const std::string& dir) { globals->identity = dir; },
       std::string("DIR: ") + dds::kIdentityHelp);
+  app.add_flag_function(
+      "--require-security", [globals](std::int64_t) { globals->require_security = true; },
+      dds::kRequireSecurityHelp);
   app.add_option_function<double>(
          "--timeout", [globals](const double& s) { globals->timeout_s = s; },
          "Seconds to wait for the daemon's reply or acknowledgement (default 10; watch: no "
@@ -126,8 +129,10 @@ dds_domainid_t Domain(const GlobalOptions& g) {
 // said on stderr first. Refused credentials throw dds::CredentialError (one line, exit 3).
 dds::Participant Join(const GlobalOptions& g) {
   if (g.identity) dds::UseIdentity(*g.identity);
-  std::fprintf(stderr, "attractorctl: %s\n", dds::ReadSecurityProfile().Describe().c_str());
-  return dds::Participant(Domain(g));
+  if (g.require_security) dds::RequireSecurity("--require-security");
+  dds::Participant participant(Domain(g));
+  std::fprintf(stderr, "attractorctl: %s\n", participant.profile().StartLine().c_str());
+  return participant;
 }
 
 // "reach v2 (parent 1): K 5, stable, ok, created 2026-..., active, pinned"

@@ -116,7 +116,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--json", json, "Print the result as one JSON object");
   std::string identity;
+  bool require_security = false;
   app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
+  app.add_flag("--require-security", require_security, attractor::dds::kRequireSecurityHelp);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -145,10 +147,10 @@ int main(int argc, char** argv) {
 
   try {
     if (!identity.empty()) attractor::dds::UseIdentity(identity);
-    std::fprintf(stderr, "attractor_controller: %s\n",
-                 attractor::dds::ReadSecurityProfile().Describe().c_str());
+    if (require_security) attractor::dds::RequireSecurity("--require-security");
     attractor::dds::Participant participant(domain >= 0 ? static_cast<dds_domainid_t>(domain)
                                                         : DDS_DOMAIN_DEFAULT);
+    std::fprintf(stderr, "attractor_controller: %s\n", participant.profile().StartLine().c_str());
     attractor::client::ModelSubscriberOptions options;
     options.skill = skill;
     attractor::client::ModelSubscriber subscriber(participant, options);

@@ -116,6 +116,8 @@ int main(int argc, char** argv) {
                  "Producer id (part of every batch id; default: the DDS identity's name when "
                  "secured, else sim-<host>)");
   app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
+  bool require_security = false;
+  app.add_flag("--require-security", require_security, attractor::dds::kRequireSecurityHelp);
   app.add_option("--domain", domain, "DDS domain id, 0..232 (default: the configuration's)")
       ->check(CLI::Range(0, 232));
   app.add_option("--timeout", timeout_s, "Seconds to wait for each acknowledgement")
@@ -139,8 +141,8 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(log_level));
   try {
     if (!identity.empty()) attractor::dds::UseIdentity(identity);
+    if (require_security) attractor::dds::RequireSecurity("--require-security");
     const attractor::dds::SecurityProfile profile = attractor::dds::ReadSecurityProfile();
-    std::fprintf(stderr, "attractor_robot: %s\n", profile.Describe().c_str());
     if (robot.empty())
       robot = profile.secured && !profile.name.empty() ? profile.name : DefaultRobot();
   } catch (const attractor::dds::CredentialError& e) {
@@ -173,6 +175,7 @@ int main(int argc, char** argv) {
   try {
     attractor::dds::Participant participant(domain >= 0 ? static_cast<dds_domainid_t>(domain)
                                                         : DDS_DOMAIN_DEFAULT);
+    std::fprintf(stderr, "attractor_robot: %s\n", participant.profile().StartLine().c_str());
     attractor::client::BatchPublisher publisher(participant, options);
     if (!outbox.empty()) {
       for (const AckResult& r : publisher.ResendOutbox(timeout)) {

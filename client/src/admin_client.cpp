@@ -159,8 +159,9 @@ struct AdminClient::Impl {
                        })),
         reader(Guarded(name, "read admin replies",
                        [&] {
+                         // Its own replies only (dds::ReplyPartition).
                          return dds::Reader<attractor_msg_AdminReply>(participant, reply_topic,
-                                                                      dds::AdminReplyQos());
+                                                                      dds::ReplyQos(name));
                        })),
         reply_condition(reader),
         waitset(participant),

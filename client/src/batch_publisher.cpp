@@ -135,7 +135,10 @@ struct BatchPublisher::Impl {
                           [&] { return dds::Topic<attractor_msg_BatchAck>(p); })),
         ack_reader(Guarded(
             options.robot, "read batch acknowledgements",
-            [&] { return dds::Reader<attractor_msg_BatchAck>(p, ack_topic, dds::BatchAckQos()); })),
+            // Its own acknowledgements only (dds::AckPartition).
+            [&] {
+              return dds::Reader<attractor_msg_BatchAck>(p, ack_topic, dds::AckQos(options.robot));
+            })),
         acks(ack_reader),
         waitset(p) {
     waitset.Attach(acks, 1);
@@ -211,6 +214,9 @@ void BatchPublisher::Impl::Complete(Pending& p, const attractor_msg_BatchAck& ac
   r.resent = r.sends > 1;
   switch (ack.status) {
     case attractor_msg_BATCH_STATUS_ACCEPTED:
+    // A follow-up (its learning recorded) whose ACCEPTED answer was missed: it was stored.
+    case attractor_msg_BATCH_STATUS_LEARNED:
+    case attractor_msg_BATCH_STATUS_FAILED:
       r.status = AckStatus::kAccepted;
       break;
     case attractor_msg_BATCH_STATUS_DUPLICATE:

@@ -642,6 +642,58 @@ double Demonstrations::Extent() const {
   return BoundingBox(std::span<const Trajectory>(trajectories_)).Diagonal();
 }
 
+void ValidateScale(const Demonstrations& demos, const ScaleLimits& limits) {
+  ATTRACTOR_THROW_UNLESS(!demos.empty(), "demonstrations: none given");
+  double largest_position = 0.0;
+  double largest_speed = 0.0;
+  for (int k = 0; k < demos.size(); ++k) {
+    const Trajectory& t = demos[k];
+    const std::string name = TrajectoryName(static_cast<size_t>(k), t.id);
+    for (Eigen::Index j = 0; j < t.position.cols(); ++j) {
+      ATTRACTOR_THROW_UNLESS(std::abs(t.time[j]) <= limits.max_time,
+                             name + ": time(" + std::to_string(j) + ") = " +
+                                 FormatNumber(t.time[j]) + ": must be at most " +
+                                 FormatNumber(limits.max_time) +
+                                 " s in magnitude (time stamps are in seconds)");
+      for (Eigen::Index i = 0; i < t.position.rows(); ++i) {
+        const double p = t.position(i, j);
+        const double v = t.velocity(i, j);
+        ATTRACTOR_THROW_UNLESS(std::abs(p) <= limits.max_magnitude,
+                               name + ": position(" + std::to_string(i) + ", " + std::to_string(j) +
+                                   ") = " + FormatNumber(p) + ": must be at most " +
+                                   FormatNumber(limits.max_magnitude) +
+                                   " in magnitude (beyond, the learner's squares overflow; "
+                                   "rescale the data, e.g. to metres)");
+        ATTRACTOR_THROW_UNLESS(std::abs(v) <= limits.max_magnitude,
+                               name + ": velocity(" + std::to_string(i) + ", " + std::to_string(j) +
+                                   ") = " + FormatNumber(v) + ": must be at most " +
+                                   FormatNumber(limits.max_magnitude) +
+                                   " in magnitude (beyond, the learner's squares overflow; "
+                                   "rescale the data, or check the time stamps: seconds)");
+        largest_position = std::max(largest_position, std::abs(p));
+        largest_speed = std::max(largest_speed, std::abs(v));
+      }
+    }
+  }
+  const double extent = demos.Extent();  // finite: every coordinate is bounded above
+  const double needed = std::max(limits.min_scale, limits.min_relative_extent * largest_position);
+  ATTRACTOR_THROW_UNLESS(
+      extent >= needed,
+      "positions: extent " + FormatNumber(extent) + " (the bounding-box diagonal" +
+          (extent == 0.0 ? std::string(": every position is the same") : std::string()) +
+          "): must be at least " + FormatNumber(needed) +
+          (needed > limits.min_scale
+               ? " (" + FormatNumber(limits.min_relative_extent) + " of the largest |position| " +
+                     FormatNumber(largest_position) + "; positions that differ only in their " +
+                     "last digits cannot be learned: move the origin near the motion)"
+               : std::string(" (smaller scales underflow in the learner; rescale the data)")));
+  ATTRACTOR_THROW_UNLESS(largest_speed >= limits.min_scale,
+                         "velocities: the largest is " + FormatNumber(largest_speed) +
+                             ": must be at least " + FormatNumber(limits.min_scale) +
+                             " (smaller speeds underflow in the learner; derived from time "
+                             "stamps far apart? time is in seconds)");
+}
+
 AttractorCheck CheckAttractor(const Demonstrations& demos, const Eigen::VectorXd& attractor,
                               double tolerance) {
   ATTRACTOR_THROW_UNLESS(!demos.empty(), "CheckAttractor: no demonstrations");

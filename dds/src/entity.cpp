@@ -29,9 +29,10 @@ std::string DomainName(dds_domainid_t domain) {
 }
 
 // Credentials are checked first so that a refusal names the file and the reason in one line
-// (Cyclone only returns a code, and logs its reason).
-dds_entity_t CreateParticipant(dds_domainid_t domain) {
-  const SecurityProfile profile = ReadSecurityProfile();
+// (Cyclone only returns a code, and logs its reason). Then Cyclone is asked what it runs: a
+// configuration that asks for DDS Security and does not get it, or the plain profile where
+// security is required, is refused rather than run open.
+dds_entity_t CreateParticipant(dds_domainid_t domain, SecurityProfile& profile) {
   CheckCredentials(profile);
   const dds_entity_t participant = dds_create_participant(domain, nullptr, nullptr);
   if (participant < 0 && profile.secured) {
@@ -42,14 +43,40 @@ dds_entity_t CreateParticipant(dds_domainid_t domain) {
                           "; its log line above says why, e.g. permissions or governance not "
                           "signed by the PermissionsCA, or a key that does not match)");
   }
+  if (participant < 0) return participant;
+  const bool runs_secured = RunsSecured(participant);
+  const std::string required = SecurityRequirement();
+  if (!runs_secured && (profile.secured || !required.empty())) {
+    dds_delete(participant);
+    throw CredentialError(
+        "DDS Security is " +
+        (profile.secured ? std::string("asked for by the configuration")
+                         : "required (" + required + ")") +
+        " but Cyclone DDS runs this participant of domain " + DomainName(domain) +
+        " without it (CYCLONEDDS_URI " + profile.source +
+        (profile.secured ? "; is its <Security> element inside a <Domain> of another id?"
+                         : "; is its <Security> element missing or inside a comment?") +
+        "): refusing to run open; use an identity made by deploy/security/make-identities.sh");
+  }
+  if (runs_secured && !profile.secured) {
+    profile.secured = true;  // configured in a form this process does not read: Cyclone's word
+  }
   return participant;
 }
 
 }  // namespace
 
-Participant::Participant(dds_domainid_t domain)
-    : Entity(CreateParticipant(domain),
-             "dds_create_participant(domain " + DomainName(domain) + ")") {}
+Participant::Created Participant::Create(dds_domainid_t domain) {
+  Created created{0, ReadSecurityProfile()};
+  created.handle = CreateParticipant(domain, created.profile);
+  return created;
+}
+
+Participant::Participant(dds_domainid_t domain) : Participant(Create(domain), domain) {}
+
+Participant::Participant(Created created, dds_domainid_t domain)
+    : Entity(created.handle, "dds_create_participant(domain " + DomainName(domain) + ")"),
+      profile_(std::move(created.profile)) {}
 
 dds_domainid_t Participant::domain_id() const {
   dds_domainid_t id = 0;

@@ -85,6 +85,14 @@ std::string BatchPartition(std::string_view robot, std::string_view skill) {
   return p;
 }
 
+std::string AckPartition(std::string_view robot) {
+  return std::string(kAckPartitionPrefix) + std::string(robot);
+}
+
+std::string ReplyPartition(std::string_view name) {
+  return std::string(kReplyPartitionPrefix) + std::string(name);
+}
+
 std::string ModelPartition(std::string_view skill) {
   return std::string(kModelPartitionPrefix) + std::string(skill);
 }
@@ -101,7 +109,11 @@ Qos WithPartition(Qos qos, std::string_view partition) {
 
 Qos BatchQos() { return ReliableVolatileKeepAll(); }
 
-Qos BatchAckQos() { return WithPartition(ReliableVolatileKeepAll(), kAckPartition); }
+Qos BatchAckQos() { return ReliableVolatileKeepAll(); }
+
+Qos AckQos(std::string_view robot) { return WithPartition(BatchAckQos(), AckPartition(robot)); }
+
+Qos ReplyQos(std::string_view name) { return WithPartition(AdminReplyQos(), ReplyPartition(name)); }
 
 Qos BatchWriterQos(std::string_view robot, std::string_view skill) {
   return WithPartition(BatchQos(), BatchPartition(robot, skill));
@@ -140,7 +152,7 @@ Qos ModelKeepAllQos() {
 
 Qos AdminRequestQos() { return ReliableVolatileKeepAll(); }
 
-Qos AdminReplyQos() { return WithPartition(ReliableVolatileKeepAll(), kReplyPartition); }
+Qos AdminReplyQos() { return ReliableVolatileKeepAll(); }
 
 Qos StatusQos() { return WithPartition(ReliableLatched(), kStatusPartition); }
 

@@ -1,9 +1,12 @@
 #include "attractor/dds/security.hpp"
 
+#include <attractor.h>
 #include <openssl/bio.h>
 #include <openssl/pem.h>
 #include <openssl/x509.h>
 #include <openssl/x509_vfy.h>
+#include <sys/stat.h>
+#include <tinyxml2.h>
 
 #include <cstdlib>
 #include <ctime>
@@ -11,8 +14,11 @@
 #include <fstream>
 #include <iomanip>
 #include <memory>
+#include <mutex>
 #include <sstream>
+#include <string_view>
 #include <utility>
+#include <vector>
 
 namespace attractor::dds {
 namespace {
@@ -47,7 +53,8 @@ std::string ReadText(const std::string& path, const std::string& what) {
   return text.str();
 }
 
-// The text of the first <tag>...</tag> in `xml`, trimmed; "" when absent.
+// The text of the first <tag>...</tag> in `xml`, trimmed; "" when absent. For the signed
+// permissions document only (its validity); configurations are parsed as XML (SecurityOf).
 std::string Element(const std::string& xml, const std::string& tag) {
   const std::string open = "<" + tag + ">";
   const std::string close = "</" + tag + ">";
@@ -65,6 +72,42 @@ std::string Time(const ASN1_TIME* t) {
   char* data = nullptr;
   const long n = BIO_get_mem_data(bio.get(), &data);
   return std::string(data, static_cast<std::size_t>(n));
+}
+
+// The first <Security> element of a Cyclone configuration document, searched in every element
+// (comments and processing instructions are not elements); nullptr when there is none.
+const tinyxml2::XMLElement* FindSecurity(const tinyxml2::XMLElement* element) {
+  for (; element != nullptr; element = element->NextSiblingElement()) {
+    if (std::string_view(element->Name()) == "Security") return element;
+    if (const auto* found = FindSecurity(element->FirstChildElement())) return found;
+  }
+  return nullptr;
+}
+
+// The trimmed text of the first descendant element `name` of `parent`; "" when absent.
+std::string TextOf(const tinyxml2::XMLElement* parent, std::string_view name) {
+  for (const auto* e = parent->FirstChildElement(); e != nullptr; e = e->NextSiblingElement()) {
+    if (std::string_view(e->Name()) == name) return Trim(e->GetText() != nullptr ? e->GetText() : "");
+    if (std::string text = TextOf(e, name); !text.empty()) return text;
+  }
+  return "";
+}
+
+// The security settings of one configuration document, into `p`; false when it has none. A
+// document that is not well-formed XML has none here (Cyclone refuses it at start anyway).
+bool SecurityOf(const std::string& xml, SecurityProfile& p) {
+  tinyxml2::XMLDocument doc;
+  if (doc.Parse(xml.c_str(), xml.size()) != tinyxml2::XML_SUCCESS) return false;
+  const tinyxml2::XMLElement* security = FindSecurity(doc.FirstChildElement());
+  if (security == nullptr) return false;
+  p.identity_certificate = FilePath(TextOf(security, "IdentityCertificate"));
+  p.identity_ca = FilePath(TextOf(security, "IdentityCA"));
+  p.private_key = FilePath(TextOf(security, "PrivateKey"));
+  p.permissions_ca = FilePath(TextOf(security, "PermissionsCA"));
+  p.governance = FilePath(TextOf(security, "Governance"));
+  p.permissions = FilePath(TextOf(security, "Permissions"));
+  p.crl = FilePath(TextOf(security, "CRL"));
+  return true;
 }
 
 using X509Ptr = std::unique_ptr<X509, decltype(&X509_free)>;
@@ -106,10 +149,12 @@ SecurityProfile ReadSecurityProfile() {
   const char* env = std::getenv("CYCLONEDDS_URI");
   p.source = env != nullptr && *env != '\0' ? std::string(env) : std::string("(unset)");
   if (env == nullptr || *env == '\0') return p;
-  std::string xml;
+  // Each source is one XML document (a file, or an inline fragment); the first with a
+  // <Security> element (not one inside a comment) gives the credentials.
+  std::vector<std::string> documents;
   const std::string uri = Trim(env);
   if (uri.rfind('<', 0) == 0) {
-    xml = uri;  // inline XML (it may hold commas)
+    documents.push_back(uri);  // inline XML (it may hold commas)
   } else {
     std::istringstream items(uri);
     std::string item;
@@ -117,23 +162,20 @@ SecurityProfile ReadSecurityProfile() {
       item = Trim(item);
       if (item.empty()) continue;
       if (item.rfind('<', 0) == 0) {
-        xml += item;
+        documents.push_back(item);
       } else {
         const std::string path = FilePath(item).empty() ? item : FilePath(item);
-        xml += ReadText(path, "CYCLONEDDS_URI names a configuration file:");
+        documents.push_back(ReadText(path, "CYCLONEDDS_URI names a configuration file:"));
       }
     }
   }
-  p.secured =
-      xml.find("<Security>") != std::string::npos || xml.find("<Security ") != std::string::npos;
+  for (const std::string& xml : documents) {
+    if (SecurityOf(xml, p)) {
+      p.secured = true;
+      break;
+    }
+  }
   if (!p.secured) return p;
-  p.identity_certificate = FilePath(Element(xml, "IdentityCertificate"));
-  p.identity_ca = FilePath(Element(xml, "IdentityCA"));
-  p.private_key = FilePath(Element(xml, "PrivateKey"));
-  p.permissions_ca = FilePath(Element(xml, "PermissionsCA"));
-  p.governance = FilePath(Element(xml, "Governance"));
-  p.permissions = FilePath(Element(xml, "Permissions"));
-  p.crl = FilePath(Element(xml, "CRL"));
   if (!p.identity_certificate.empty()) {
     try {
       X509Ptr cert = LoadCertificate(p.identity_certificate, "the identity certificate");
@@ -170,6 +212,15 @@ void CheckCredentials(const SecurityProfile& profile) {
       {&profile.crl, "the revocation list (CRL)"}};
   for (const auto& [path, what] : files) {
     if (!path->empty()) ReadText(*path, std::string(what));
+  }
+  if (struct stat st {}; !profile.private_key.empty() && stat(profile.private_key.c_str(), &st) == 0 &&
+                         (st.st_mode & (S_IRWXG | S_IRWXO)) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    throw CredentialError("the private key (PrivateKey) \"" + profile.private_key +
+                          "\" may be read or changed by other users (mode " + mode +
+                          "): only its owner may have access to it, as ssh demands of its keys "
+                          "(chmod 600 " + profile.private_key + ")");
   }
   if (profile.identity_certificate.empty() || profile.identity_ca.empty()) return;
 
@@ -241,6 +292,37 @@ std::string NoAnswerHint(const SecurityProfile& profile) {
          ": a daemon whose identity CA, permissions CA or governance differ never matches it";
 }
 
+namespace {
+std::mutex requirement_mu;
+std::string requirement;  // guarded by requirement_mu
+}  // namespace
+
+void RequireSecurity(std::string reason) {
+  std::lock_guard lock(requirement_mu);
+  if (requirement.empty()) requirement = std::move(reason);
+}
+
+std::string SecurityRequirement() {
+  {
+    std::lock_guard lock(requirement_mu);
+    if (!requirement.empty()) return requirement;
+  }
+  const char* env = std::getenv("ATTRACTOR_REQUIRE_SECURITY");
+  if (env != nullptr && std::string_view(env) != "" && std::string_view(env) != "0") {
+    return "ATTRACTOR_REQUIRE_SECURITY=" + std::string(env);
+  }
+  return "";
+}
+
+bool RunsSecured(dds_entity_t participant) {
+  // No permissions document grants this name; under access control Cyclone refuses it.
+  const dds_entity_t topic = dds_create_topic(participant, &attractor_msg_DaemonStatus_desc,
+                                              "attractor_security_probe", nullptr, nullptr);
+  if (topic == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) return true;
+  if (topic > 0) dds_delete(topic);
+  return false;
+}
+
 void UseIdentity(const std::string& dir) {
   std::error_code ec;
   const fs::path config = fs::absolute(fs::path(dir) / "cyclonedds.xml", ec);
@@ -251,6 +333,7 @@ void UseIdentity(const std::string& dir) {
   }
   const std::string uri = "file://" + config.string();
   setenv("CYCLONEDDS_URI", uri.c_str(), 1);
+  RequireSecurity("--identity " + dir + " was given");
 }
 
 }  // namespace attractor::dds

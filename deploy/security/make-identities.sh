@@ -11,7 +11,9 @@
 #   ca/*_key.pem              the two CA keys: keep them off the robots (see README, Security)
 #   ca/crl.pem                the identity CA's revocation list (see --revoke)
 #   governance.p7s            the domain's rules, signed (governance.xml is the readable copy)
-#   NAME/identity.pem         NAME's certificate, subject CN=NAME,O=Attractor
+#   NAME/identity.pem         NAME's certificate, subject CN=NAME,OU=issue-SERIAL,O=Attractor
+#                             (OU names the issue: permissions made for an earlier issue of
+#                             NAME never match a later certificate)
 #   NAME/identity_key.pem     NAME's private key (mode 600)
 #   NAME/permissions.p7s      NAME's grants, signed (permissions.xml is the readable copy)
 #   NAME/cyclonedds.xml       CYCLONEDDS_URI=file://DIR/NAME/cyclonedds.xml runs any Attractor
@@ -23,12 +25,12 @@
 #   daemon      reads batches and admin requests; the only writer of acks, models, replies and
 #               status
 #   robot       writes batches of its granted skills (partition attractor/batch/NAME/SKILL),
-#               reads acknowledgements and status
+#               reads its own acknowledgements (attractor/ack/NAME) and status
 #   controller  reads the models of its granted skills (partition attractor/model/SKILL), status
-#   operator    sends any admin request (attractor/admin/rw/NAME and .../ro/NAME), reads replies,
-#               models of every skill and status
-#   viewer      sends read-only admin requests only (attractor/admin/ro/NAME), reads replies,
-#               models and status
+#   operator    sends any admin request (attractor/admin/rw/NAME and .../ro/NAME), reads its
+#               own replies (attractor/reply/NAME), models of every skill and status
+#   viewer      sends read-only admin requests only (attractor/admin/ro/NAME), reads its own
+#               replies, models and status
 #   bench       (--bench NAME) every client grant at once: batches of any robot and skill, acks,
 #               models, any admin request, replies, status. For benchmarks that play robots,
 #               controllers and an operator in one process (daemon_bench --secure); never give
@@ -38,15 +40,19 @@
 #   --days N            validity of the certificates and permissions made now (default 365)
 #   --valid-until T     instead of --days: the end of validity, UTC, as YYYY-MM-DDTHH:MM:SS
 #                       (a time in the past makes expired material, for tests)
-#   --revoke NAME       revokes NAME's certificate (ca/crl.pem); every program started afterwards
-#                       refuses NAME, NAME itself included (restart running ones to apply it)
+#   --revoke NAME       revokes every certificate ever issued to NAME (the CA's index,
+#                       ca/index.txt, lists them all; ca/crl.pem); every program started
+#                       afterwards refuses NAME, NAME itself included (restart running ones)
 #   --plugins DIR       where libdds_security_auth.so and its siblings are (default: found under
 #                       the system's library folders)
 #   --interface IF      the network interface written into the configurations (default lo)
 #   --peer ADDR         a unicast discovery peer (repeatable; default 127.0.0.1 when IF is lo)
 #
 # Re-running on an existing DIR keeps its CAs and governance and (re)makes only the participants
-# named, so adding a robot later is one more call. The CAs are made when DIR has none.
+# named, so adding a robot later is one more call. The CAs are made when DIR has none. Re-making
+# a participant (e.g. a robot granted fewer skills) revokes its earlier certificates: the old
+# files (key, certificate, permissions) no longer work anywhere once the CRL is copied and the
+# daemon restarted, and the new certificate never takes the old permissions (a new subject).
 set -euo pipefail
 
 die() {
@@ -171,6 +177,7 @@ unique_subject = no
 copy_extensions = none
 [ policy_any ]
 commonName = supplied
+organizationalUnitName = optional
 organizationName = optional
 [ participant ]
 basicConstraints = critical, CA:FALSE
@@ -239,18 +246,34 @@ EOF
 fi
 
 # ---- revocations ----------------------------------------------------------------------------
+# The CA's index (ca/index.txt, one line per certificate the CA ever signed: status V valid,
+# R revoked, E expired; the serial; the subject) is the record of every issue of a name; each
+# signed certificate stays in ca/issued/SERIAL.pem.
+serials_of() {  # the serials of NAME's certificates still valid in the index
+  awk -F'\t' -v cn="/CN=$1" '$1 == "V" {
+    s = $6; n = length(cn)
+    if (substr(s, length(s) - n + 1) == cn || index(s, cn "/") > 0) print $4
+  }' "$ca/index.txt"
+}
+revoke_serial() {  # revoke_serial SERIAL WHY
+  local cert="$ca/issued/$1.pem"
+  [ -f "$cert" ] || die "$2: the CA's index lists certificate $1 but $cert is missing"
+  openssl ca -config "$ca/openssl.cnf" -revoke "$cert" 2>/dev/null ||
+    die "$2: openssl ca -revoke $cert failed"
+}
 for name in "${revoke[@]}"; do
-  if [ -f "$dir/$name/identity.pem" ]; then
-    openssl ca -config "$ca/openssl.cnf" -revoke "$dir/$name/identity.pem" 2>/dev/null ||
-      die "--revoke $name: openssl ca -revoke failed"
-    echo "revoked $name"
-  else
-    echo "make-identities.sh: --revoke $name: no $dir/$name/identity.pem (nothing revoked)" >&2
+  mapfile -t serials < <(serials_of "$name")
+  if [ ${#serials[@]} -eq 0 ]; then
+    if grep -q "/CN=$name\(/\|\$\)" "$ca/index.txt" 2>/dev/null; then
+      echo "make-identities.sh: --revoke $name: every certificate of $name is already revoked or expired"
+      continue
+    fi
+    echo "make-identities.sh: --revoke $name: the CA in $ca never issued a certificate to $name (nothing revoked)" >&2
     exit 2
   fi
+  for serial in "${serials[@]}"; do revoke_serial "$serial" "--revoke $name"; done
+  echo "revoked $name: ${#serials[@]} certificate(s), serial(s) ${serials[*]}"
 done
-openssl ca -config "$ca/openssl.cnf" -gencrl -out "$ca/crl.pem" 2>/dev/null ||
-  die "openssl ca -gencrl failed"
 
 # ---- participants -------------------------------------------------------------------------
 rule() {  # rule publish|subscribe TOPIC PARTITION...
@@ -271,14 +294,20 @@ for entry in "${participants[@]}"; do
   mkdir -p "$out"
   # Identity: a P-256 key and a certificate from the identity CA.
   newkey "$out/identity_key.pem"
+  mapfile -t superseded < <(serials_of "$name")
+  serial="$(cat "$ca/serial")"
   openssl req -new -key "$out/identity_key.pem" -out "$out/identity.csr" \
-    -subj "/O=Attractor/CN=$name" 2>/dev/null
+    -subj "/O=Attractor/OU=issue-$serial/CN=$name" 2>/dev/null
   openssl ca -batch -config "$ca/openssl.cnf" -extensions participant -notext \
     -startdate "$(stamp "$start_epoch")" -enddate "$(stamp "$end_epoch")" \
     -in "$out/identity.csr" -out "$out/identity.pem" 2>/dev/null ||
     die "$name: openssl ca could not sign the identity"
   rm -f "$out/identity.csr"
-  subject="CN=$name,O=Attractor"
+  subject="CN=$name,OU=issue-$serial,O=Attractor"
+  # The certificates this one replaces: revoked, so that the old grant cannot be used.
+  for old in "${superseded[@]}"; do revoke_serial "$old" "$name"; done
+  [ ${#superseded[@]} -eq 0 ] ||
+    echo "revoked $name's superseded certificate(s), serial(s) ${superseded[*]}"
 
   granted=()
   if [ "$skills" != "-" ]; then IFS=',' read -r -a granted <<<"$skills"; fi
@@ -298,9 +327,9 @@ for entry in "${participants[@]}"; do
       daemon)
         rule subscribe attractor_batches 'attractor/batch/*'
         rule subscribe attractor_admin_requests 'attractor/admin/*'
-        rule publish attractor_batch_acks attractor/ack
+        rule publish attractor_batch_acks 'attractor/ack/*'
         rule publish attractor_models 'attractor/model/*'
-        rule publish attractor_admin_replies attractor/reply
+        rule publish attractor_admin_replies 'attractor/reply/*'
         rule publish attractor_status attractor/status
         rule subscribe attractor_status attractor/status
         ;;
@@ -308,7 +337,7 @@ for entry in "${participants[@]}"; do
         parts=()
         for s in "${granted[@]}"; do parts+=("attractor/batch/$name/$s"); done
         rule publish attractor_batches "${parts[@]}"
-        rule subscribe attractor_batch_acks attractor/ack
+        rule subscribe attractor_batch_acks "attractor/ack/$name"
         rule subscribe attractor_status attractor/status
         ;;
       controller)
@@ -319,21 +348,21 @@ for entry in "${participants[@]}"; do
         ;;
       operator)
         rule publish attractor_admin_requests "attractor/admin/rw/$name" "attractor/admin/ro/$name"
-        rule subscribe attractor_admin_replies attractor/reply
+        rule subscribe attractor_admin_replies "attractor/reply/$name"
         rule subscribe attractor_models 'attractor/model/*'
         rule subscribe attractor_status attractor/status
         ;;
       bench)
         rule publish attractor_batches 'attractor/batch/*'
-        rule subscribe attractor_batch_acks attractor/ack
+        rule subscribe attractor_batch_acks 'attractor/ack/*'
         rule subscribe attractor_models 'attractor/model/*'
         rule publish attractor_admin_requests 'attractor/admin/*'
-        rule subscribe attractor_admin_replies attractor/reply
+        rule subscribe attractor_admin_replies 'attractor/reply/*'
         rule subscribe attractor_status attractor/status
         ;;
       viewer)
         rule publish attractor_admin_requests "attractor/admin/ro/$name"
-        rule subscribe attractor_admin_replies attractor/reply
+        rule subscribe attractor_admin_replies "attractor/reply/$name"
         rule subscribe attractor_models 'attractor/model/*'
         rule subscribe attractor_status attractor/status
         ;;
@@ -393,6 +422,8 @@ for entry in "${participants[@]}"; do
   chmod 755 "$out"
   echo "made $role $name$shown: $out/cyclonedds.xml (valid until $(iso "$end_epoch") UTC)"
 done
+openssl ca -config "$ca/openssl.cnf" -gencrl -out "$ca/crl.pem" 2>/dev/null ||
+  die "openssl ca -gencrl failed"
 chmod 755 "$dir" "$ca"
 chmod 644 "$ca/identity_ca.pem" "$ca/permissions_ca.pem" "$ca/crl.pem" "$dir/governance.p7s" \
   "$dir/governance.xml"

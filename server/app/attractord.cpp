@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   std::optional<int> workers;
   std::optional<double> lease_s;
   bool print_config = false;
+  bool require_security = false;
   std::string identity;
   app.add_option("--config", config_file, "YAML configuration file (see deploy/attractord.yaml)");
   app.add_option("--data-dir", data_dir, "Folder of the store (created if missing)");
@@ -47,6 +48,7 @@ int main(int argc, char** argv) {
                  "Shared store: seconds after its last heartbeat that a daemon's skills go to "
                  "the others (default 5)");
   app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
+  app.add_flag("--require-security", require_security, attractor::dds::kRequireSecurityHelp);
   app.add_flag("--print-config", print_config,
                "Print the effective configuration (YAML) and exit without starting");
   CLI11_PARSE(app, argc, argv);
@@ -62,6 +64,7 @@ int main(int argc, char** argv) {
     if (variant) config.learning.variant = attractor::core::ParseStabilityVariant(*variant);
     if (workers) config.learning.workers = *workers;
     if (lease_s) config.lease_s = *lease_s;
+    if (require_security) config.require_security = true;
     config.Resolve();
     config.Validate();
   } catch (const attractor::core::Error& e) {
@@ -77,7 +80,6 @@ int main(int argc, char** argv) {
   spdlog::info("effective configuration:\n{}", config.ToYaml());
   try {
     if (!identity.empty()) attractor::dds::UseIdentity(identity);
-    spdlog::info("{}", attractor::dds::ReadSecurityProfile().Describe());
   } catch (const attractor::dds::CredentialError& e) {
     spdlog::critical("DDS credentials refused: {}", e.what());
     return 1;
@@ -94,6 +96,14 @@ int main(int argc, char** argv) {
 
   try {
     attractor::server::Daemon daemon(config);
+    // What Cyclone runs, said once the participant exists; the plain profile is a warning.
+    const attractor::dds::SecurityProfile& profile = daemon.security_profile();
+    if (profile.secured) {
+      spdlog::info("{}", profile.Describe());
+    } else {
+      spdlog::warn("{} (--require-security or require_security: true refuses to run open)",
+                   profile.Describe());
+    }
     daemon.Start();
     // SIGINT/SIGTERM stop the daemon; so may the daemon itself (another daemon with another
     // store on the domain): then this thread is woken with SIGUSR1 to end.
@@ -109,6 +119,9 @@ int main(int argc, char** argv) {
     pthread_kill(signal_thread.native_handle(), SIGUSR1);
     signal_thread.join();
     if (!daemon.refusal().empty()) return 1;
+  } catch (const attractor::dds::CredentialError& e) {
+    spdlog::critical("DDS credentials refused: {}", e.what());
+    return 1;
   } catch (const attractor::dds::DdsError& e) {
     if (e.code() == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) {
       spdlog::critical(

@@ -119,8 +119,8 @@ void AdminService::Reply(const RequestKey& key, ReplyData data, bool cache) {
   dds::Message<attractor_msg_AdminReply> reply;
   reply->header.stamp = dds::WireNow();
   reply->header.frame_id = dds::DupString("");
-  reply->requester = dds::DupString(dds::EchoName(key.first));
-  reply->request_id = key.second;
+  reply->requester = dds::DupString(dds::EchoName(key.requester));
+  reply->request_id = key.id;
   reply->status = data.status;
   reply->message = dds::DupString(data.message);
   reply->payload_json = dds::DupString(data.payload_json);
@@ -140,21 +140,10 @@ void AdminService::Reply(const RequestKey& key, ReplyData data, bool cache) {
       order_.pop_front();
     }
   }
-  writer_.Write(reply.get());
+  writer_.Write(key.sender, reply.get());
 }
 
 void AdminService::Handle(const Request& request, const std::optional<std::string>& partition) {
-  const RequestKey key{std::string(dds::View(request.requester)), request.request_id};
-  try {
-    dds::ValidateId(key.first, "requester");
-  } catch (const core::InvalidArgument& e) {
-    // Answered (its reader matches on the requester) but neither cached nor logged in full.
-    registry_.CountAdminRequest();
-    spdlog::warn("admin request from {}#{} refused: {}", dds::ShownName(key.first), key.second,
-                 e.what());
-    Reply(key, Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what()), /*cache=*/false);
-    return;
-  }
   // Who sent it, and may they? (With DDS Security the partition is what their permissions
   // allowed them to write.)
   const std::string_view from = partition ? std::string_view(*partition) : std::string_view();
@@ -165,20 +154,43 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
   const bool may_read = may_write || starts(dds::kAdminReadPrefix);
   const std::string sender =
       may_read ? std::string(from.substr(dds::kAdminWritePrefix.size())) : std::string();
-  if (!may_read || (dds::AdminVerbWrites(request.verb) && !may_write)) {
+  const RequestKey key{sender, std::string(dds::View(request.requester)), request.request_id};
+  if (!may_read || sender.find_first_of("*?[]\\") != std::string::npos) {
+    // No participant to answer: its reply partition is unknown (or a pattern that would
+    // reach every reader).
     const std::string reason =
         !partition ? std::string("the request's writer left before it was read (sender unknown)")
-        : !may_read
-            ? "its writer is in partition \"" + dds::ShownName(from) +
-                  "\", not an admin partition (attractor/admin/rw/NAME or attractor/admin/ro/NAME)"
-            : "operator \"" + dds::ShownName(sender) + "\" may make read-only requests only " +
-                  "(status, skills, versions, show, watch, export): " + VerbName(request.verb) +
-                  " needs an operator identity (make-identities.sh --operator NAME)";
+                   : "its writer is in partition \"" + dds::ShownName(from) +
+                         "\", not an admin partition (attractor/admin/rw/NAME or "
+                         "attractor/admin/ro/NAME)";
     registry_.CountAdminRequest();
     registry_.CountRefused(true, "admin " + VerbName(request.verb) + " from " +
-                                     dds::ShownName(key.first) + ": " + reason);
+                                     dds::ShownName(key.requester) + ": " + reason);
+    spdlog::warn("admin {} from {}#{} refused, not answered: not permitted: {}",
+                 VerbName(request.verb), dds::ShownName(key.requester), key.id, reason);
+    return;
+  }
+  try {
+    dds::ValidateId(key.requester, "requester");
+  } catch (const core::InvalidArgument& e) {
+    // Answered (its reader matches on the requester) but neither cached nor logged in full.
+    registry_.CountAdminRequest();
+    spdlog::warn("admin request from {}#{} refused: {}", dds::ShownName(key.requester), key.id,
+                 e.what());
+    Reply(key, Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what()), /*cache=*/false);
+    return;
+  }
+  if (dds::AdminVerbWrites(request.verb) && !may_write) {
+    const std::string reason = "operator \"" + dds::ShownName(sender) +
+                               "\" may make read-only requests only " +
+                               "(status, skills, versions, show, watch, export): " +
+                               VerbName(request.verb) +
+                               " needs an operator identity (make-identities.sh --operator NAME)";
+    registry_.CountAdminRequest();
+    registry_.CountRefused(true, "admin " + VerbName(request.verb) + " from " +
+                                     dds::ShownName(key.requester) + ": " + reason);
     spdlog::warn("admin {} from {}#{} refused: not permitted: {}", VerbName(request.verb),
-                 dds::ShownName(key.first), key.second, reason);
+                 dds::ShownName(key.requester), key.id, reason);
     Reply(key, Error(attractor_msg_ADMIN_STATUS_PERMISSION_DENIED, "not permitted: " + reason),
           /*cache=*/false);
     return;
@@ -196,13 +208,14 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
   }
   if (cached) {
     // A repeat of an answered request (its first reply may have been missed): the same reply.
-    spdlog::debug("admin request {}#{} repeated: reply re-sent", key.first, key.second);
+    spdlog::debug("admin request {}#{} of {} repeated: reply re-sent", key.requester, key.id,
+                  key.sender);
     Reply(key, std::move(*cached));
     return;
   }
   registry_.CountAdminRequest();
   spdlog::info("admin {} by {} from {}#{} (skill \"{}\", version {}, variant \"{}\")",
-               VerbName(request.verb), dds::ShownName(sender), key.first, key.second,
+               VerbName(request.verb), dds::ShownName(sender), key.requester, key.id,
                dds::ShownName(dds::View(request.skill)), request.version,
                dds::ShownName(dds::View(request.variant)));
   std::optional<ReplyData> reply;

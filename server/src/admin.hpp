@@ -1,6 +1,7 @@
 #pragma once
-// The admin verbs: every request on the admin topic gets exactly one reply; a repeated request
-// (same requester and id) gets the same reply again from a bounded cache. Verbs that create or
+// The admin verbs: every request on the admin topic gets exactly one reply, in its sender's
+// reply partition; a repeated request (same sender, requester and id) gets the same reply again
+// from a bounded cache. Verbs that create or
 // remove versions (REFIT, IMPORT, DELETE) are queued to the skill's learning (Scheduler) and
 // answered when done (RunJob, on the worker).
 #include <attractor.h>
@@ -14,6 +15,7 @@
 #include <string>
 
 #include "attractor/dds/entity.hpp"
+#include "attractor/dds/partitioned_writer.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
 #include "publisher.hpp"
@@ -40,7 +42,8 @@ class AdminService {
   AdminService(const DaemonConfig& config, Store& store, SkillRegistry& registry,
                Publisher& publisher, VersionWriter& versions, Scheduler& scheduler,
                const StatusService& status, StatusSignal& signal,
-               dds::Writer<attractor_msg_AdminReply>& writer, core::StopToken cancel = {})
+               dds::PartitionedWriter<attractor_msg_AdminReply>& writer,
+               core::StopToken cancel = {})
       : config_(config),
         store_(store),
         registry_(registry),
@@ -55,7 +58,9 @@ class AdminService {
   /// Answers one request (the admin thread), or queues it to the skill's learning.
   /// `partition`: the request's writer's (serve.hpp Received): a verb that changes state must
   /// come from an attractor/admin/rw/ writer (an operator), any other from .../ro/ or .../rw/;
-  /// else the request is answered PERMISSION_DENIED, counted and logged.
+  /// else the request is answered PERMISSION_DENIED, counted and logged. Replies go to the
+  /// sender's reply partition (dds::ReplyPartition of the name in `partition`); a request from
+  /// a writer outside the admin partitions has no sender to answer: it is counted and logged.
   void Handle(const attractor_msg_AdminRequest& request,
               const std::optional<std::string>& partition);
   /// Runs a queued verb on the skill's learning worker and replies.
@@ -93,7 +98,7 @@ class AdminService {
   Scheduler& scheduler_;
   const StatusService& status_;
   StatusSignal& signal_;
-  dds::Writer<attractor_msg_AdminReply>& writer_;
+  dds::PartitionedWriter<attractor_msg_AdminReply>& writer_;
   core::StopToken cancel_;  ///< raised when the daemon stops (a refit then stops)
 
   std::mutex mu_;  // guards the reply cache

@@ -28,6 +28,13 @@ BatchVerdict CheckBatch(const attractor_msg_DemonstrationBatch& msg, const dds::
         "change): a batch must move to be learned from";
     return v;
   }
+  // What the learner is certain to fail on is refused now, not acknowledged and failed later.
+  try {
+    core::ValidateScale(demos);
+  } catch (const core::Error& e) {
+    v.rejection = e.what();
+    return v;
+  }
   if (facts.dim && *facts.dim != demos.dim()) {
     v.rejection = "dim = " + std::to_string(demos.dim()) + ": skill \"" + skill +
                   "\" has dimension " + std::to_string(*facts.dim) + " (its batches and models)";
@@ -37,12 +44,13 @@ BatchVerdict CheckBatch(const attractor_msg_DemonstrationBatch& msg, const dds::
     const core::AttractorCheck check =
         core::CheckAttractor(demos, *facts.attractor, attractor_tolerance);
     if (!check.ok()) {
+      // The robot hears its own batch's numbers, never the skill's attractor (the log has it).
       v.rejection = "attractor: the trajectories end at " + core::FormatVector(check.estimate) +
                     ", " + core::FormatNumber(check.offset) + " from skill \"" + skill +
-                    "\"'s attractor " + core::FormatVector(*facts.attractor) + ": must be within " +
-                    core::FormatNumber(check.limit) +
+                    "\"'s attractor: must be within " + core::FormatNumber(check.limit) +
                     " (learning.attractor_tolerance = " + core::FormatNumber(attractor_tolerance) +
                     " of the batch's extent)";
+      v.detail = "the skill's attractor is " + core::FormatVector(*facts.attractor);
     }
   }
   return v;

@@ -18,7 +18,10 @@ struct BatchVerdict {
   /// The decoded batch; meaningful when there is no rejection.
   core::DemonstrationBatch batch;
   /// Why the batch is refused, naming the field, the value and the rule; unset = accepted.
+  /// Sent to the robot: it carries the batch's own values, never the skill's.
   std::optional<std::string> rejection;
+  /// More for the daemon's log (e.g. the skill's attractor), "" when none.
+  std::string detail;
 };
 
 BatchVerdict CheckBatch(const attractor_msg_DemonstrationBatch& msg, const dds::BatchLimits& limits,

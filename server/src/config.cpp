@@ -185,6 +185,7 @@ std::string DaemonConfig::ToYaml() const {
   out << YAML::Key << "status_period_s" << YAML::Value << status_period_s;
   out << YAML::Key << "admin_reply_cache" << YAML::Value << admin_reply_cache;
   out << YAML::Key << "lease_s" << YAML::Value << lease_s;
+  out << YAML::Key << "require_security" << YAML::Value << require_security;
   out << YAML::Key << "limits" << YAML::Value << YAML::BeginMap;
   out << YAML::Key << "max_dim" << YAML::Value << limits.max_dim;
   out << YAML::Key << "max_trajectories" << YAML::Value << limits.max_trajectories;
@@ -257,7 +258,8 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   const Reader r(source);
   r.CheckKeys(root, "",
               {"data_dir", "store_file", "store", "domain", "daemon_id", "log_level",
-               "status_period_s", "admin_reply_cache", "lease_s", "limits", "learning"});
+               "status_period_s", "admin_reply_cache", "lease_s", "require_security", "limits",
+               "learning"});
   std::string text;
   if (root["data_dir"]) {
     r.Get(root, "data_dir", "data_dir", text);
@@ -274,6 +276,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   r.Get(root, "status_period_s", "status_period_s", config.status_period_s);
   r.Get(root, "admin_reply_cache", "admin_reply_cache", config.admin_reply_cache);
   r.Get(root, "lease_s", "lease_s", config.lease_s);
+  r.Get(root, "require_security", "require_security", config.require_security);
   if (const YAML::Node limits = root["limits"]) {
     r.CheckKeys(limits, "limits",
                 {"max_dim", "max_trajectories", "max_samples_per_trajectory", "max_total_samples",

@@ -14,10 +14,12 @@
 #include <thread>
 #include <tuple>
 
+#include "acks.hpp"
 #include "admin.hpp"
 #include "attractor/core/error.hpp"
 #include "attractor/core/model_io.hpp"
 #include "attractor/dds/convert.hpp"
+#include "attractor/dds/partitioned_writer.hpp"
 #include "attractor/dds/waitset.hpp"
 #include "ingest.hpp"
 #include "learning.hpp"
@@ -38,6 +40,13 @@ DaemonConfig Validated(DaemonConfig c) {
   return c;
 }
 
+// The daemon's participant; with require_security, one that does not run DDS Security is
+// refused before anything is served.
+dds::Participant Secured(const DaemonConfig& config, dds_domainid_t domain) {
+  if (config.require_security) dds::RequireSecurity("require_security is set");
+  return dds::Participant(domain);
+}
+
 }  // namespace
 
 struct Daemon::Impl {
@@ -45,7 +54,7 @@ struct Daemon::Impl {
       : config(Validated(std::move(c))),
         store(config.shared_store() ? Store::Connect(config.store)
                                     : Store::Open(config.store_path())),
-        participant(static_cast<dds_domainid_t>(config.domain)),
+        participant(Secured(config, static_cast<dds_domainid_t>(config.domain))),
         batch_topic(participant),
         ack_topic(participant),
         model_topic(participant),
@@ -53,9 +62,11 @@ struct Daemon::Impl {
         reply_topic(participant),
         status_topic(participant),
         batch_reader(participant, batch_topic, dds::BatchReaderQos()),
-        ack_writer(participant, ack_topic),
+        ack_writer(participant, ack_topic, [](std::string_view robot) { return dds::AckQos(robot); }),
+        acks(ack_writer),
         request_reader(participant, request_topic, dds::AdminRequestReaderQos()),
-        reply_writer(participant, reply_topic),
+        reply_writer(participant, reply_topic,
+                     [](std::string_view name) { return dds::ReplyQos(name); }),
         status_writer(participant, status_topic),
         peer_status_reader(participant, status_topic),
         stop_guard(participant),
@@ -63,17 +74,17 @@ struct Daemon::Impl {
         ownership(config, store, registry),
         publisher(store, participant, model_topic, registry),
         versions(store, registry, publisher),
-        learning(config, store, registry, versions, core::StopToken(cancel)),
+        learning(config, store, registry, versions, acks, core::StopToken(cancel)),
         scheduler(config.learning.workers,
                   Scheduler::Hooks{
                       [this](const std::string& skill) { return learning.LearnQueued(skill); },
                       [this](const std::string& skill, SkillJob job) {
                         admin.RunJob(skill, std::move(job));
                       }}),
-        status(config, store, registry, signal, status_writer),
+        status(config, store, registry, signal, status_writer, participant.profile().secured),
         admin(config, store, registry, publisher, versions, scheduler, status, signal, reply_writer,
               core::StopToken(cancel)),
-        ingest(config, store, registry, scheduler, publisher, ack_writer) {
+        ingest(config, store, registry, scheduler, publisher, acks) {
     publisher.SetOwnership(&ownership);
     learning.SetOwnership(&ownership);
     ingest.SetOwnership(&ownership);
@@ -111,9 +122,10 @@ struct Daemon::Impl {
   dds::Topic<attractor_msg_AdminReply> reply_topic;
   dds::Topic<attractor_msg_DaemonStatus> status_topic;
   dds::Reader<attractor_msg_DemonstrationBatch> batch_reader;
-  dds::Writer<attractor_msg_BatchAck> ack_writer;
+  dds::PartitionedWriter<attractor_msg_BatchAck> ack_writer;  // one per robot
+  Acknowledger acks;
   dds::Reader<attractor_msg_AdminRequest> request_reader;
-  dds::Writer<attractor_msg_AdminReply> reply_writer;
+  dds::PartitionedWriter<attractor_msg_AdminReply> reply_writer;  // one per requester
   dds::Writer<attractor_msg_DaemonStatus> status_writer;
   dds::Reader<attractor_msg_DaemonStatus> peer_status_reader;  // the other daemons of the domain
   dds::GuardCondition stop_guard;
@@ -170,29 +182,47 @@ void Daemon::Wait() {
 }
 
 const DaemonConfig& Daemon::config() const { return impl_->config; }
+const dds::SecurityProfile& Daemon::security_profile() const {
+  return impl_->participant.profile();
+}
 DaemonCounters Daemon::counters() const { return impl_->registry.counters(); }
 std::size_t Daemon::queue_depth() const { return impl_->registry.queue_depth(); }
 std::vector<VersionTiming> Daemon::timings() const { return impl_->registry.timings(); }
 
 std::string Daemon::refusal() const { return impl_->Refusal(); }
 
-// Another daemon's status. With another store, two daemons on one domain would each acknowledge
-// every batch into their own store and publish their own versions: the one that started later
-// (then the larger id) refuses to serve, and stops.
+// Another daemon's status. Two daemons on one domain with separate stores would each
+// acknowledge every batch into their own store and publish their own versions; two live daemons
+// with one daemon_id (this process is known by its instance id) would do the same, or on one
+// shared store both hold the same leases. The one that started later (then the larger id, then
+// the larger instance id) refuses to serve, and stops.
 void Daemon::Impl::CheckPeer(const attractor_msg_DaemonStatus& peer) {
   const std::string id(dds::View(peer.daemon_id));
   const std::string peer_store(dds::View(peer.store_id));
-  if (id == config.daemon_id || peer_store.empty() || peer_store == status.store_id()) return;
+  const bool same_id = id == config.daemon_id;
+  if (same_id && (peer.instance_id == status.instance_id() || peer.instance_id == 0)) {
+    return;  // this daemon's own status (or, for instance 0, an earlier release's: unknown)
+  }
+  if (!same_id && (peer_store.empty() || peer_store == status.store_id())) return;
   const std::int64_t peer_ms = static_cast<std::int64_t>(peer.started_at.sec) * 1000 +
                                static_cast<std::int64_t>(peer.started_at.nanosec / 1'000'000);
   const std::int64_t own_ms = status.started_at_ms();
-  const bool later = std::tie(own_ms, config.daemon_id) > std::tie(peer_ms, id);
-  const std::string facts = "daemon \"" + dds::ShownName(id) + "\" (store " + peer_store +
-                            ", started " + FormatTime(peer_ms) + ") serves DDS domain " +
-                            std::to_string(config.domain) + " with another store than this one (" +
-                            status.store_id() + ", started " + FormatTime(own_ms) + ")";
+  const std::uint64_t own_instance = status.instance_id();
+  const bool later = std::tie(own_ms, config.daemon_id, own_instance) >
+                     std::tie(peer_ms, id, peer.instance_id);
+  const std::string facts =
+      same_id ? "another live daemon has this daemon's id \"" + dds::ShownName(id) + "\" (store " +
+                    peer_store + ", started " + FormatTime(peer_ms) + ", instance " +
+                    std::to_string(peer.instance_id) + ") on DDS domain " +
+                    std::to_string(config.domain) + " (this one: store " + status.store_id() +
+                    ", started " + FormatTime(own_ms) + ", instance " +
+                    std::to_string(own_instance) + ")"
+              : "daemon \"" + dds::ShownName(id) + "\" (store " + peer_store + ", started " +
+                    FormatTime(peer_ms) + ") serves DDS domain " + std::to_string(config.domain) +
+                    " with another store than this one (" + status.store_id() + ", started " +
+                    FormatTime(own_ms) + ")";
   if (!later) {
-    if (warned_peers.insert(id).second) {
+    if (warned_peers.insert(id + "#" + std::to_string(peer.instance_id)).second) {
       spdlog::warn("{}: it started later and must refuse to serve", facts);
     }
     return;
@@ -201,9 +231,14 @@ void Daemon::Impl::CheckPeer(const attractor_msg_DaemonStatus& peer) {
     std::lock_guard lock(refusal_mu);
     if (!refusal.empty()) return;
     refusal = facts +
-              ": two daemons with separate stores would each acknowledge every batch and "
-              "publish their own versions; this one started later and refuses to serve (stop "
-              "one, give one another --domain, or let them share one store)";
+              (same_id ? std::string(": two daemons with one id would split the acknowledged "
+                                     "batches between their stores (or, on one store, both "
+                                     "hold its leases); this one started later and refuses "
+                                     "to serve (give each daemon its own --daemon-id)")
+                       : std::string(": two daemons with separate stores would each acknowledge "
+                                     "every batch and publish their own versions; this one "
+                                     "started later and refuses to serve (stop one, give one "
+                                     "another --domain, or let them share one store)"));
   }
   spdlog::critical("refusing to serve: {}", refusal);
   registry.NoteError("refusing to serve: " + refusal);

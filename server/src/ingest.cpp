@@ -19,17 +19,9 @@ using Batch = attractor_msg_DemonstrationBatch;
 
 void Ingest::Ack(const Batch& msg, attractor_msg_BatchStatus status, const std::string& reason,
                  std::uint64_t model_version, std::optional<std::string_view> robot) {
-  dds::Message<attractor_msg_BatchAck> ack;
-  ack->header.stamp = dds::WireNow();
-  ack->header.frame_id = dds::DupString(dds::View(msg.header.frame_id));
-  ack->skill = dds::DupString(dds::EchoName(dds::View(msg.skill)));
-  ack->robot = dds::DupString(dds::EchoName(robot ? *robot : dds::View(msg.robot)));
-  ack->epoch = msg.epoch;
-  ack->sequence_number = msg.sequence_number;
-  ack->status = status;
-  ack->reason = dds::DupString(reason);
-  ack->model_version = model_version;
-  acks_.Write(ack.get());
+  acks_.Send(AckFields{dds::View(msg.skill), robot ? *robot : dds::View(msg.robot), msg.epoch,
+                       msg.sequence_number, status, reason, model_version,
+                       dds::View(msg.header.frame_id)});
 }
 
 bool Ingest::Permitted(const Received<Batch>& received) {
@@ -111,7 +103,8 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
     BatchVerdict verdict =
         CheckBatch(*msg, config_.limits, skill, facts, config_.learning.attractor_tolerance);
     if (verdict.rejection) {
-      spdlog::warn("batch {} rejected: {}", label, *verdict.rejection);
+      spdlog::warn("batch {} rejected: {}{}", label, *verdict.rejection,
+                   verdict.detail.empty() ? "" : " (" + verdict.detail + ")");
       registry_.CountRejected(skill);
       Ack(*msg, attractor_msg_BATCH_STATUS_REJECTED, *verdict.rejection, 0);
       continue;

@@ -12,6 +12,7 @@
 #include "attractor/dds/entity.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
+#include "acks.hpp"
 #include "ownership.hpp"
 #include "publisher.hpp"
 #include "registry.hpp"
@@ -23,7 +24,7 @@ namespace attractor::server {
 class Ingest {
  public:
   Ingest(const DaemonConfig& config, Store& store, SkillRegistry& registry, Scheduler& scheduler,
-         Publisher& publisher, dds::Writer<attractor_msg_BatchAck>& acks)
+         Publisher& publisher, Acknowledger& acks)
       : config_(config),
         store_(store),
         registry_(registry),
@@ -37,6 +38,7 @@ class Ingest {
   /// First, each batch's writer must be in the partition of the batch's robot and skill
   /// (dds::BatchPartition; with DDS Security, what its permissions grant): a batch from any
   /// other writer is refused, counted and logged, and answered to the robot that sent it.
+  /// Every answer goes to its robot's ack partition (dds::AckPartition) alone.
   void HandleGroup(std::span<const Received<attractor_msg_DemonstrationBatch>> group);
   /// With a shared store: a batch of a skill another daemon holds is left to it (not answered),
   /// and a group whose commit is fenced off for a skill (LeaseLost) is stored without that
@@ -44,7 +46,8 @@ class Ingest {
   void SetOwnership(Ownership* ownership) { ownership_ = ownership; }
 
  private:
-  /// `robot`: the robot the ack names (the batch's own unless the batch was refused).
+  /// `robot`: the robot the ack names and is sent to (the batch's own unless the batch was
+  /// refused); a name that is not a robot's (a partition pattern) is answered nowhere.
   void Ack(const attractor_msg_DemonstrationBatch& msg, attractor_msg_BatchStatus status,
            const std::string& reason, std::uint64_t model_version,
            std::optional<std::string_view> robot = std::nullopt);
@@ -56,7 +59,7 @@ class Ingest {
   SkillRegistry& registry_;
   Scheduler& scheduler_;
   Publisher& publisher_;
-  dds::Writer<attractor_msg_BatchAck>& acks_;
+  Acknowledger& acks_;
   Ownership* ownership_ = nullptr;
 };
 

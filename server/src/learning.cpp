@@ -38,6 +38,16 @@ class LearningFlag {
 
 }  // namespace
 
+void Learning::FollowUp(const std::string& skill, const std::vector<BatchRecord>& batches,
+                        attractor_msg_BatchStatus status, const std::string& reason,
+                        std::uint64_t version) {
+  for (const BatchRecord& b : batches) {
+    acks_.FollowUp(AckFields{skill, b.key.robot, static_cast<std::uint64_t>(b.key.epoch),
+                             static_cast<std::uint64_t>(b.key.sequence), status, reason, version,
+                             ""});
+  }
+}
+
 LearnProgress Learning::StoreTrouble(const std::string& skill, const std::string& what,
                                      const std::exception& e) {
   if (dynamic_cast<const LeaseLost*>(&e) != nullptr) {
@@ -86,6 +96,7 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
         return StoreTrouble(skill, "cannot mark batch " + Label(skill, group.front()) + " failed",
                             e2);
       }
+      FollowUp(skill, {group.front()}, attractor_msg_BATCH_STATUS_FAILED, reason, 0);
       group_size = max_group;
     }
   }
@@ -142,6 +153,8 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
     registry_.NoteError("batch " + timing.batch + ": " + outcome.failure);
     registry_.Dequeue(skill, 1);
     registry_.AddTiming(timing);
+    FollowUp(skill, {group.front()}, attractor_msg_BATCH_STATUS_FAILED,
+             "learning failed: " + outcome.failure, 0);
     return false;
   }
   NewModelVersion nv = *outcome.version;
@@ -151,6 +164,15 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
     registry_.NoteError(skill + ": version numbering: stored v" +
                         std::to_string(added.info.version) + " but its payload says v" +
                         std::to_string(name.version));
+  }
+  const auto stored = static_cast<std::uint64_t>(added.info.version);
+  if (ok) {
+    FollowUp(skill, group, attractor_msg_BATCH_STATUS_LEARNED, "", stored);
+  } else {
+    FollowUp(skill, group, attractor_msg_BATCH_STATUS_FAILED,
+             "learning failed: the model of v" + std::to_string(stored) +
+                 " failed its checks: " + added.info.failure_reason,
+             stored);
   }
   spdlog::info("{} v{} learned from {}: K = {}, learn {:.3f} s, store {:.1f} ms, publish {:.1f} ms",
                skill, added.info.version,

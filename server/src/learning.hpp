@@ -4,7 +4,8 @@
 // become one version); when a group cannot be learned, its oldest batch is learned alone, so
 // that one bad batch fails alone (marked failed with the reason). A transient store failure
 // (disk full, I/O, busy) never fails a batch: the batches stay queued, the condition is shown
-// by status and the scheduler looks at the skill again after a backoff.
+// by status and the scheduler looks at the skill again after a backoff. Once a batch's outcome
+// is stored, its robot hears it (a LEARNED or FAILED follow-up to the ACCEPTED answer).
 #include <exception>
 #include <functional>
 #include <string>
@@ -13,6 +14,7 @@
 #include "attractor/core/stop.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
+#include "acks.hpp"
 #include "ownership.hpp"
 #include "registry.hpp"
 #include "scheduler.hpp"
@@ -25,11 +27,12 @@ class Learning {
   /// `cancel` is raised when the daemon stops: learning in progress stops within a unit of work
   /// and its batches stay queued.
   Learning(const DaemonConfig& config, Store& store, SkillRegistry& registry,
-           VersionWriter& versions, core::StopToken cancel)
+           VersionWriter& versions, Acknowledger& acks, core::StopToken cancel)
       : config_(config),
         store_(store),
         registry_(registry),
         versions_(versions),
+        acks_(acks),
         cancel_(std::move(cancel)) {}
 
   /// Learns the queued batches of `skill` until none is left or the daemon stops
@@ -46,11 +49,16 @@ class Learning {
                   bool record_failure);
   LearnProgress StoreTrouble(const std::string& skill, const std::string& what,
                              const std::exception& e);
+  /// Tells each batch's robot its stored outcome (LEARNED into `version`, or FAILED).
+  void FollowUp(const std::string& skill, const std::vector<BatchRecord>& batches,
+                attractor_msg_BatchStatus status, const std::string& reason,
+                std::uint64_t version);
 
   const DaemonConfig& config_;
   Store& store_;
   SkillRegistry& registry_;
   VersionWriter& versions_;
+  Acknowledger& acks_;
   core::StopToken cancel_;
   Ownership* ownership_ = nullptr;
 };

@@ -23,8 +23,16 @@
 
 namespace attractor::server {
 
-/// Identity of an admin request: (requester, request id).
-using RequestKey = std::pair<std::string, std::uint64_t>;
+/// Identity of an admin request: its sender (the participant its writer's partition names:
+/// with DDS Security the authenticated one, never a name the request claims), the requester id
+/// and the request id the sender chose. The reply goes to the sender's reply partition; the
+/// reply cache is keyed by all three, so nobody can occupy or answer another's request ids.
+struct RequestKey {
+  std::string sender;
+  std::string requester;
+  std::uint64_t id = 0;
+  auto operator<=>(const RequestKey&) const = default;
+};
 
 /// An admin verb queued to a skill's learning (it creates or removes versions).
 struct SkillJob {

@@ -5,12 +5,24 @@
 
 #include <algorithm>
 #include <ctime>
+#include <random>
 
 #include "attractor/core/format.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 
 namespace attractor::server {
+namespace {
+
+// Random (the clock alone could repeat for two daemons started at one instant), never 0.
+std::uint64_t NewInstanceId() {
+  std::random_device device;
+  std::uint64_t id = 0;
+  while (id == 0) id = (static_cast<std::uint64_t>(device()) << 32) ^ device();
+  return id;
+}
+
+}  // namespace
 
 using json = nlohmann::json;
 
@@ -27,15 +39,17 @@ std::string FormatTime(std::int64_t unix_ms) {
 }
 
 StatusService::StatusService(const DaemonConfig& config, Store& store, SkillRegistry& registry,
-                             StatusSignal& signal, dds::Writer<attractor_msg_DaemonStatus>& writer)
+                             StatusSignal& signal, dds::Writer<attractor_msg_DaemonStatus>& writer,
+                             bool secured)
     : config_(config),
       store_(store),
       registry_(registry),
       signal_(signal),
       writer_(writer),
-      security_profile_(dds::ReadSecurityProfile().secured ? "secured" : "plain"),
+      security_profile_(secured ? "secured" : "plain"),
       store_id_(store.StoreId()),
       started_at_ms_(dds::UnixMillisNow()),
+      instance_id_(NewInstanceId()),
       started_steady_(SteadyClock::now()) {}
 
 json StatusService::Leases() const {
@@ -171,6 +185,7 @@ void StatusService::Write() {
     s.last_refusal = dds::DupString(d.last_refusal);
     s.security_profile = dds::DupString(security_profile_);
     s.store_id = dds::DupString(store_id_);
+    s.instance_id = instance_id_;
     s.condition_since =
         d.condition_since_ms ? dds::ToWireTime(d.condition_since_ms) : attractor_msg_Time{};
     writer_.Write(s);

@@ -23,7 +23,8 @@ std::string FormatTime(std::int64_t unix_ms);
 class StatusService {
  public:
   StatusService(const DaemonConfig& config, Store& store, SkillRegistry& registry,
-                StatusSignal& signal, dds::Writer<attractor_msg_DaemonStatus>& writer);
+                StatusSignal& signal, dds::Writer<attractor_msg_DaemonStatus>& writer,
+                bool secured);
 
   /// The STATUS reply's document. With a shared store it lists the skills' leases ("leases":
   /// skill, daemon, token, expires_at; the skill "" is the requests naming no skill).
@@ -36,6 +37,9 @@ class StatusService {
   /// When this daemon started (Unix ms) and its store's identity, as on the status topic.
   std::int64_t started_at_ms() const { return started_at_ms_; }
   const std::string& store_id() const { return store_id_; }
+  /// This process's id on the status topic (random, never 0): two live daemons with one
+  /// daemon_id have different instance ids.
+  std::uint64_t instance_id() const { return instance_id_; }
 
  private:
   nlohmann::json Leases() const;
@@ -45,9 +49,10 @@ class StatusService {
   SkillRegistry& registry_;
   StatusSignal& signal_;
   dds::Writer<attractor_msg_DaemonStatus>& writer_;
-  std::string security_profile_;  ///< "secured" or "plain" (from CYCLONEDDS_URI at start)
+  std::string security_profile_;  ///< "secured" or "plain" (what the participant runs)
   std::string store_id_;          ///< Store::StoreId(), read once
   std::int64_t started_at_ms_;
+  std::uint64_t instance_id_;
   SteadyClock::time_point started_steady_;
 };
 

@@ -57,8 +57,11 @@ TEST(BatchCheck, RejectsAnotherAttractorWithTheOffsetAndTheLimit) {
   const BatchVerdict v = CheckBatch(msg.get(), Limits(), "reach", facts, 0.02);
   ASSERT_TRUE(v.rejection.has_value());
   EXPECT_THAT(*v.rejection, HasSubstr("attractor: the trajectories end at ("));
-  EXPECT_THAT(*v.rejection, HasSubstr("from skill \"reach\"'s attractor (30, 30)"));
+  EXPECT_THAT(*v.rejection, HasSubstr("from skill \"reach\"'s attractor: must be within"));
   EXPECT_THAT(*v.rejection, HasSubstr("learning.attractor_tolerance = 0.02"));
+  // The robot hears its own batch's numbers only; the skill's attractor is for the log.
+  EXPECT_THAT(*v.rejection, Not(HasSubstr("30")));
+  EXPECT_THAT(v.detail, HasSubstr("the skill's attractor is (30, 30)"));
   // Within the tolerance it is accepted.
   facts.attractor = Eigen::Vector2d(0.5, 0.0);
   EXPECT_FALSE(CheckBatch(msg.get(), Limits(), "reach", facts, 0.02).rejection.has_value());
@@ -86,6 +89,64 @@ TEST(BatchCheck, RejectsABatchThatDoesNotMoveAndWireErrors) {
   const BatchVerdict l = CheckBatch(two.get(), tight, "reach", SkillFacts{}, 0.02);
   ASSERT_TRUE(l.rejection.has_value());
   EXPECT_THAT(*l.rejection, HasSubstr("trajectories"));
+}
+
+// Finite but extreme batches that the learner is certain to fail on are refused at ingest with
+// the field and the rule (they were acknowledged ACCEPTED and then failed in learning).
+TEST(BatchCheck, RejectsWhatTheLearnerIsCertainToFailOn) {
+  const auto check = [](const std::function<void(core::Trajectory&)>& edit) {
+    std::vector<core::Trajectory> t = MakeMotion(2, 1).trajectories();
+    edit(t[1]);
+    const auto msg = WireBatch("reach", core::Demonstrations(t), 1);
+    return CheckBatch(msg.get(), Limits(), "reach", SkillFacts{}, 0.02).rejection;
+  };
+  const auto huge_position = check([](core::Trajectory& t) { t.position(1, 4) = 3e300; });
+  ASSERT_TRUE(huge_position.has_value());
+  EXPECT_THAT(*huge_position,
+              HasSubstr("trajectory 1 (id 1): position(1, 4) = 3e+300: must be at most 1e+20 in "
+                        "magnitude"));
+  const auto one_point = check([](core::Trajectory& t) { t.position(0, 0) = 1e308; });
+  ASSERT_TRUE(one_point.has_value());
+  EXPECT_THAT(*one_point, HasSubstr("position(0, 0) = 1e+308"));
+  const auto fast = check([](core::Trajectory& t) { t.velocity.setConstant(-2e300); });
+  ASSERT_TRUE(fast.has_value());
+  EXPECT_THAT(*fast, HasSubstr("velocity(0, 0) = -2e+300: must be at most 1e+20"));
+  const auto late = check([](core::Trajectory& t) {
+    t.time = Eigen::VectorXd::LinSpaced(t.time.size(), 1e300, 2e300);
+  });
+  ASSERT_TRUE(late.has_value());
+  EXPECT_THAT(*late, HasSubstr("time(0) = 1e+300: must be at most 1e+12 s in magnitude"));
+  // Scaled down to nothing: an extent the learner cannot resolve.
+  const auto nothing = [] {
+    std::vector<core::Trajectory> t = MakeMotion(2, 1).trajectories();
+    for (core::Trajectory& one : t) {
+      one.position *= 1e-300;
+      one.velocity *= 1e-300;
+    }
+    const auto msg = WireBatch("reach", core::Demonstrations(t), 1);
+    return CheckBatch(msg.get(), Limits(), "reach", SkillFacts{}, 0.02).rejection;
+  }();
+  ASSERT_TRUE(nothing.has_value());
+  EXPECT_THAT(*nothing, HasSubstr("positions: extent"));
+  EXPECT_THAT(*nothing, HasSubstr("must be at least 1e-20"));
+  // Far from the origin, moving in the last digits only.
+  const auto far = [] {
+    std::vector<core::Trajectory> t = MakeMotion(1, 1).trajectories();
+    t[0].position = (t[0].position * 1e-9).array() + 1e10;
+    const auto msg = WireBatch("reach", core::Demonstrations(t), 1);
+    return CheckBatch(msg.get(), Limits(), "reach", SkillFacts{}, 0.02).rejection;
+  }();
+  ASSERT_TRUE(far.has_value());
+  EXPECT_THAT(*far, HasSubstr("of the largest |position|"));
+  // At the edges of the range, a batch is accepted.
+  std::vector<core::Trajectory> edge = MakeMotion(2, 1).trajectories();
+  for (core::Trajectory& one : edge) {
+    one.position *= 1e17;
+    one.velocity *= 1e17;
+  }
+  const auto edge_msg = WireBatch("reach", core::Demonstrations(edge), 1);
+  EXPECT_FALSE(
+      CheckBatch(edge_msg.get(), Limits(), "reach", SkillFacts{}, 0.02).rejection.has_value());
 }
 
 // ---- The learning step: one function for first fits, updates and refits ----
@@ -159,7 +220,7 @@ TEST(Scheduler, RunsEachSkillOnOneWorkerAtATimeAndJobsAfterItsBatches) {
   hooks.run_job = [&](const std::string& skill, server::SkillJob job) {
     {
       std::lock_guard lock(mu);
-      log.push_back("job " + skill + " " + std::to_string(job.request.second));
+      log.push_back("job " + skill + " " + std::to_string(job.request.id));
     }
     ++done;
     cv.notify_all();
@@ -168,7 +229,7 @@ TEST(Scheduler, RunsEachSkillOnOneWorkerAtATimeAndJobsAfterItsBatches) {
   s.Start();
   for (int i = 0; i < 3; ++i) {
     server::SkillJob job;
-    job.request = {"test", static_cast<std::uint64_t>(i)};
+    job.request = {"test", "test", static_cast<std::uint64_t>(i)};
     s.Wake("a");
     s.Enqueue("a", job);
   }
@@ -227,7 +288,11 @@ class LearningParts {
         registry_(signal_),
         publisher_(store_, participant_, topic_, registry_),
         versions_(store_, registry_, publisher_),
-        learning_(config_, store_, registry_, versions_, core::StopToken()) {}
+        ack_topic_(participant_),
+        ack_writer_(participant_, ack_topic_,
+                    [](std::string_view robot) { return dds::AckQos(robot); }),
+        acks_(ack_writer_),
+        learning_(config_, store_, registry_, versions_, acks_, core::StopToken()) {}
 
   void Insert(const std::string& skill, const core::Demonstrations& demos, int sequence) {
     core::DemonstrationBatch batch;
@@ -263,6 +328,10 @@ class LearningParts {
   server::SkillRegistry registry_;
   server::Publisher publisher_;
   server::VersionWriter versions_;
+  dds::Topic<attractor_msg_BatchAck> ack_topic_;
+  // Follow-ups go to robot-1's partition, read by nobody here.
+  dds::PartitionedWriter<attractor_msg_BatchAck> ack_writer_;
+  server::Acknowledger acks_;
   server::Learning learning_;
 };
 

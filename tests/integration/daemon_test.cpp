@@ -93,6 +93,32 @@ TEST_F(DaemonTest, ASecondDaemonWithAnotherStoreRefusesToServe) {
   std::filesystem::remove_all(other_dir);
 }
 
+// Two live daemons with one --daemon-id on different stores would split the acknowledged
+// batches between them: the status topic carries each process's instance id, and the one that
+// started later refuses to serve and exits 1, saying why, before it stored or answered anything.
+TEST_F(DaemonTest, ASecondDaemonWithTheSameIdRefusesToServe) {
+  StartDaemon();
+  SubmitOk("reach", MakeMotion(2, 3), 1);
+  const std::string other_dir = MakeTempDir("daemon-same-id");
+  DaemonProcess twin(other_dir, domain_, "d" + std::to_string(getpid()), {"--log-level", "info"});
+  twin.Start();
+  ASSERT_EQ(twin.current_id(), daemon_->current_id());
+  EXPECT_EQ(twin.process().WaitExitCode(60s), 1) << twin.Log();
+  EXPECT_THAT(twin.Log(),
+              HasSubstr("refusing to serve: another live daemon has this daemon's id \"" +
+                        daemon_->current_id() + "\""));
+  EXPECT_THAT(twin.Log(), HasSubstr("give each daemon its own --daemon-id"));
+  EXPECT_THAT(twin.Log(), Not(HasSubstr("serving domain")));
+  // The first one serves on; every batch is acknowledged once, by it, into its store.
+  for (std::uint64_t seq = 2; seq <= 4; ++seq) SubmitOk("reach", MakeMotion(2, 3, seq), seq);
+  const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["batches_accepted"], 4);
+  EXPECT_TRUE(peer_->TakeAcks(1s).empty()) << "no second answer to any batch";
+  const server::Store twin_store = server::Store::Open(other_dir + "/attractor.db");
+  EXPECT_TRUE(twin_store.ListSkills().empty()) << "the twin stored nothing";
+  std::filesystem::remove_all(other_dir);
+}
+
 TEST_F(DaemonTest, BatchesYieldAcksThenVersionsWithParents) {
   StartDaemon();
   auto models = peer_->NewModelReader();
@@ -144,6 +170,43 @@ TEST_F(DaemonTest, DuplicateBatchIsAcknowledgedAsDuplicateAndNotLearnedTwice) {
   const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
   EXPECT_EQ(status.payload["batches_accepted"], 2);
   EXPECT_EQ(status.payload["batches_duplicate"], 1);
+}
+
+// ACCEPTED means "it will be learned": once its learning is recorded the robot hears the
+// outcome, LEARNED with the version, or FAILED with the reason (here: a time budget no fit can
+// meet), and the store marks the batch failed.
+TEST_F(DaemonTest, AnAcceptedBatchIsFollowedByItsOutcome) {
+  StartDaemon();
+  const AckInfo first = SubmitOk("reach", MakeMotion(3, 1), 1);
+  EXPECT_EQ(first.status, attractor_msg_BATCH_STATUS_ACCEPTED);
+  const auto learned = peer_->WaitForFollowUp(7, 1);
+  ASSERT_TRUE(learned.has_value()) << daemon_->Log();
+  EXPECT_EQ(learned->status, attractor_msg_BATCH_STATUS_LEARNED) << learned->reason;
+  EXPECT_EQ(learned->model_version, 1u);
+  daemon_->Terminate();
+
+  const std::string config = dir_ + "/budget.yaml";
+  {
+    std::ofstream out(config);
+    out << "learning:\n  max_learn_s: 0.000001\n";
+  }
+  daemon_ = std::make_unique<DaemonProcess>(dir_, domain_, "budget", std::vector<std::string>{
+                                                                         "--config", config});
+  daemon_->Start();
+  ASSERT_TRUE(peer_->WaitForDaemon(daemon_->current_id())) << daemon_->Log();
+  SubmitOk("reach", MakeMotion(2, 5, 10), 2);
+  const auto failed = peer_->WaitForFollowUp(7, 2);
+  ASSERT_TRUE(failed.has_value()) << daemon_->Log();
+  EXPECT_EQ(failed->status, attractor_msg_BATCH_STATUS_FAILED);
+  EXPECT_THAT(failed->reason, HasSubstr("learning failed"));
+  EXPECT_THAT(failed->reason, HasSubstr("time budget"));
+  daemon_->Terminate();
+  // What the daemon stored: batch 1 learned into v1, batch 2 failed with the reason.
+  const server::Store store = server::Store::Open(dir_ + "/attractor.db");
+  const server::StoreCounts counts = store.Counts("reach");
+  EXPECT_EQ(counts.batches_failed, 1);
+  EXPECT_EQ(counts.batches_queued, 0);
+  daemon_.reset();
 }
 
 // Every malformed batch is rejected with a reason naming the field; the daemon keeps serving.

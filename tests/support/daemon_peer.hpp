@@ -162,9 +162,9 @@ class Peer {
         reply_topic_(participant_),
         status_topic_(participant_),
         probe_writer_(participant_, batch_topic_, dds::BatchWriterQos("test-peer", "probe")),
-        ack_reader_(participant_, ack_topic_),
+        ack_reader_(participant_, ack_topic_, dds::AckQos("*")),  // every robot it plays
         request_writer_(participant_, request_topic_, dds::AdminRequestWriterQos(true, "test")),
-        reply_reader_(participant_, reply_topic_),
+        reply_reader_(participant_, reply_topic_, dds::ReplyQos("test")),
         status_reader_(participant_, status_topic_) {}
 
   const dds::Participant& participant() const { return participant_; }
@@ -184,7 +184,8 @@ class Peer {
   }
 
   /// Waits until a status sample of daemon `id` arrives (the daemon is serving) and the batch
-  /// and request paths are matched.
+  /// and request paths are matched. (The daemon's ack and reply writers, one per robot and
+  /// requester, are made with their first answer, which waits for the reader.)
   bool WaitForDaemon(const std::string& id, std::chrono::milliseconds timeout = 60s) {
     const auto deadline = Clock::now() + timeout;
     const auto ours = [&](const attractor_msg_DaemonStatus& s) {
@@ -194,10 +195,6 @@ class Peer {
            dds::WaitForReaders(probe_writer_, 1, deadline - Clock::now()) ==
                dds::WaitOutcome::kTriggered &&
            dds::WaitForReaders(request_writer_, 1, deadline - Clock::now()) ==
-               dds::WaitOutcome::kTriggered &&
-           dds::WaitForWriters(ack_reader_, 1, deadline - Clock::now()) ==
-               dds::WaitOutcome::kTriggered &&
-           dds::WaitForWriters(reply_reader_, 1, deadline - Clock::now()) ==
                dds::WaitOutcome::kTriggered;
   }
 
@@ -225,6 +222,7 @@ class Peer {
         dds::WaitForData(participant_, ack_reader_, resend - Clock::now());
         for (const auto& s : ack_reader_.Take(64)) {
           const auto& a = s.data();
+          if (KeptFollowUp(s)) continue;
           if (!s.valid_data() || dds::View(a.skill) != dds::View(batch.skill) ||
               dds::View(a.robot) != dds::View(batch.robot) || a.epoch != batch.epoch ||
               a.sequence_number != batch.sequence_number)
@@ -243,6 +241,7 @@ class Peer {
     while (Clock::now() < deadline) {
       dds::WaitForData(participant_, ack_reader_, deadline - Clock::now());
       for (const auto& s : ack_reader_.Take(64)) {
+        if (KeptFollowUp(s)) continue;
         if (!s.valid_data() || s.data().epoch != epoch || s.data().sequence_number != sequence)
           continue;
         return AckInfo{s.data().status, std::string(dds::View(s.data().reason)),
@@ -250,6 +249,25 @@ class Peer {
       }
     }
     return std::nullopt;
+  }
+
+  /// Waits for the follow-up (LEARNED or FAILED, sent once the batch's learning is recorded)
+  /// of the batch (epoch, sequence). The functions above keep follow-ups aside for this one.
+  std::optional<AckInfo> WaitForFollowUp(std::uint64_t epoch, std::uint64_t sequence,
+                                         std::chrono::milliseconds timeout = 120s) {
+    const auto deadline = Clock::now() + timeout;
+    for (;;) {
+      for (auto it = follow_ups_.begin(); it != follow_ups_.end(); ++it) {
+        if (it->first == std::make_pair(epoch, sequence)) {
+          AckInfo found = it->second;
+          follow_ups_.erase(it);
+          return found;
+        }
+      }
+      if (Clock::now() >= deadline) return std::nullopt;
+      dds::WaitForData(participant_, ack_reader_, deadline - Clock::now());
+      for (const auto& s : ack_reader_.Take(64)) KeptFollowUp(s);
+    }
   }
 
   /// Writes a batch once (no waiting for its ack).
@@ -290,7 +308,7 @@ class Peer {
     if (dds::WaitForData(participant_, ack_reader_, timeout) == dds::WaitOutcome::kTimeout)
       return out;
     for (const auto& s : ack_reader_.Take(256)) {
-      if (!s.valid_data()) continue;
+      if (!s.valid_data() || KeptFollowUp(s)) continue;
       out.emplace_back(s.data().sequence_number,
                        AckInfo{s.data().status, std::string(dds::View(s.data().reason)),
                                s.data().model_version});
@@ -352,7 +370,21 @@ class Peer {
   dds::Topic<attractor_msg_DaemonStatus> status_topic_;
   dds::Writer<attractor_msg_DemonstrationBatch> probe_writer_;  // matched = daemon reads batches
   std::list<std::pair<std::string, dds::Writer<attractor_msg_DemonstrationBatch>>> batch_writers_;
+  /// Whether `s` is a follow-up (kept in follow_ups_ for WaitForFollowUp), not a first answer.
+  bool KeptFollowUp(const dds::Sample<attractor_msg_BatchAck>& s) {
+    if (!s.valid_data()) return false;
+    const auto& a = s.data();
+    if (a.status != attractor_msg_BATCH_STATUS_LEARNED &&
+        a.status != attractor_msg_BATCH_STATUS_FAILED) {
+      return false;
+    }
+    follow_ups_.emplace_back(std::make_pair(a.epoch, a.sequence_number),
+                             AckInfo{a.status, std::string(dds::View(a.reason)), a.model_version});
+    return true;
+  }
+
   dds::Reader<attractor_msg_BatchAck> ack_reader_;
+  std::vector<std::pair<std::pair<std::uint64_t, std::uint64_t>, AckInfo>> follow_ups_;
   dds::Writer<attractor_msg_AdminRequest> request_writer_;
   dds::Reader<attractor_msg_AdminReply> reply_reader_;
   dds::Reader<attractor_msg_DaemonStatus> status_reader_;

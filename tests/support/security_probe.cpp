@@ -2,11 +2,20 @@
 // tests/integration/security_test.cpp. It does what an attacker with a publisher built from
 // idl/attractor.idl would do, and says what happened on stdout (one line):
 //   security_probe DOMAIN batch PARTITION SKILL ROBOT SEQUENCE   write a batch, wait for its ack
+//                                                                (read in this identity's own ack
+//                                                                partition; plain: ROBOT's)
 //   security_probe DOMAIN ack ROBOT                              write ACCEPTED acks for ROBOT
-//   security_probe DOMAIN hold-acks ROBOT SECONDS                read acks for SECONDS, count
-//                                                                those naming ROBOT
+//   security_probe DOMAIN hold-acks ROBOT SECONDS                read ROBOT's ack partition for
+//                                                                SECONDS, count acks naming ROBOT
+//   security_probe DOMAIN hold-replies NAME SECONDS              read NAME's reply partition for
+//                                                                SECONDS, count the replies
 //   security_probe DOMAIN models SKILL                           read SKILL's latched model
-//   security_probe DOMAIN admin PARTITION VERB SKILL VERSION     send a request, wait for a reply
+//   security_probe DOMAIN admin PARTITION VERB SKILL VERSION [REQUESTER ID]
+//                                                                send a request (requester
+//                                                                "security-probe", id 1 unless
+//                                                                given), wait for its reply (read
+//                                                                in this identity's own reply
+//                                                                partition; plain: "local")
 // Exit codes: 0 done (see the line), 10 the entity was refused (NOT_ALLOWED_BY_SECURITY),
 // 11 no peer matched within 10 s, 12 matched but no answer within 10 s, 2 bad arguments.
 #include <attractor.h>
@@ -18,6 +27,7 @@
 
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
 #include "daemon_peer.hpp"
 
@@ -30,6 +40,12 @@ using Clock = std::chrono::steady_clock;
 constexpr int kRefused = 10;
 constexpr int kUnmatched = 11;
 constexpr int kNoAnswer = 12;
+
+// The name this process's answers come to: its identity's, or `plain` without one.
+std::string OwnName(const std::string& plain) {
+  const attractor::dds::SecurityProfile profile = attractor::dds::ReadSecurityProfile();
+  return profile.secured ? profile.name : plain;
+}
 
 template <typename Make>
 auto Make_(Make make) -> decltype(make()) {
@@ -57,7 +73,7 @@ int Batch(const attractor::dds::Participant& p, char** argv) {
   dds::Topic<attractor_msg_BatchAck> ack_topic =
       Make_([&] { return dds::Topic<attractor_msg_BatchAck>(p); });
   dds::Reader<attractor_msg_BatchAck> acks =
-      Make_([&] { return dds::Reader<attractor_msg_BatchAck>(p, ack_topic); });
+      Make_([&] { return dds::Reader<attractor_msg_BatchAck>(p, ack_topic, dds::AckQos(OwnName(robot))); });
   if (dds::WaitForReaders(writer, 1, 10s) != dds::WaitOutcome::kTriggered) {
     std::printf("unmatched: no reader of batches\n");
     return kUnmatched;
@@ -86,7 +102,7 @@ int Ack(const attractor::dds::Participant& p, char** argv) {
   dds::Topic<attractor_msg_BatchAck> topic =
       Make_([&] { return dds::Topic<attractor_msg_BatchAck>(p); });
   dds::Writer<attractor_msg_BatchAck> writer =
-      Make_([&] { return dds::Writer<attractor_msg_BatchAck>(p, topic); });
+      Make_([&] { return dds::Writer<attractor_msg_BatchAck>(p, topic, dds::AckQos(robot)); });
   if (dds::WaitForReaders(writer, 1, 10s) != dds::WaitOutcome::kTriggered) {
     std::printf("unmatched: no reader of acks\n");
     return kUnmatched;
@@ -111,7 +127,7 @@ int HoldAcks(const attractor::dds::Participant& p, char** argv) {
   dds::Topic<attractor_msg_BatchAck> topic =
       Make_([&] { return dds::Topic<attractor_msg_BatchAck>(p); });
   dds::Reader<attractor_msg_BatchAck> acks =
-      Make_([&] { return dds::Reader<attractor_msg_BatchAck>(p, topic); });
+      Make_([&] { return dds::Reader<attractor_msg_BatchAck>(p, topic, dds::AckQos(robot)); });
   std::printf("holding\n");
   std::fflush(stdout);
   int named = 0;
@@ -122,6 +138,25 @@ int HoldAcks(const attractor::dds::Participant& p, char** argv) {
     }
   }
   std::printf("acks naming %s: %d\n", robot.c_str(), named);
+  return 0;
+}
+
+int HoldReplies(const attractor::dds::Participant& p, char** argv) {
+  namespace dds = attractor::dds;
+  const std::string name = argv[3];
+  const auto deadline = Clock::now() + std::chrono::seconds(std::stoi(argv[4]));
+  dds::Topic<attractor_msg_AdminReply> topic =
+      Make_([&] { return dds::Topic<attractor_msg_AdminReply>(p); });
+  dds::Reader<attractor_msg_AdminReply> replies =
+      Make_([&] { return dds::Reader<attractor_msg_AdminReply>(p, topic, dds::ReplyQos(name)); });
+  std::printf("holding\n");
+  std::fflush(stdout);
+  int seen = 0;
+  while (Clock::now() < deadline) {
+    dds::WaitForData(p, replies, deadline - Clock::now());
+    for (const auto& s : replies.Take(64)) seen += s.valid_data() ? 1 : 0;
+  }
+  std::printf("replies to %s: %d\n", name.c_str(), seen);
   return 0;
 }
 
@@ -149,10 +184,12 @@ int Models(const attractor::dds::Participant& p, char** argv) {
   return kNoAnswer;
 }
 
-int Admin(const attractor::dds::Participant& p, char** argv) {
+int Admin(const attractor::dds::Participant& p, int argc, char** argv) {
   namespace dds = attractor::dds;
   const std::string partition = argv[3], verb = argv[4], skill = argv[5];
   const auto version = std::stoull(argv[6]);
+  const std::string requester = argc > 7 ? argv[7] : "security-probe";
+  const std::uint64_t id = argc > 8 ? std::stoull(argv[8]) : 1;
   dds::Topic<attractor_msg_AdminRequest> topic =
       Make_([&] { return dds::Topic<attractor_msg_AdminRequest>(p); });
   dds::Writer<attractor_msg_AdminRequest> writer = Make_([&] {
@@ -162,16 +199,15 @@ int Admin(const attractor::dds::Participant& p, char** argv) {
   dds::Topic<attractor_msg_AdminReply> reply_topic =
       Make_([&] { return dds::Topic<attractor_msg_AdminReply>(p); });
   dds::Reader<attractor_msg_AdminReply> replies =
-      Make_([&] { return dds::Reader<attractor_msg_AdminReply>(p, reply_topic); });
+      Make_([&] { return dds::Reader<attractor_msg_AdminReply>(p, reply_topic, dds::ReplyQos(OwnName("local"))); });
   if (dds::WaitForReaders(writer, 1, 10s) != dds::WaitOutcome::kTriggered) {
     std::printf("unmatched: no reader of admin requests\n");
     return kUnmatched;
   }
-  dds::WaitForWriters(replies, 1, 10s);
   dds::Message<attractor_msg_AdminRequest> req;
   req->header.frame_id = dds::DupString("");
-  req->requester = dds::DupString("security-probe");
-  req->request_id = 1;
+  req->requester = dds::DupString(requester);
+  req->request_id = id;
   req->verb = verb == "pin"      ? attractor_msg_ADMIN_VERB_PIN
               : verb == "delete" ? attractor_msg_ADMIN_VERB_DELETE
                                  : attractor_msg_ADMIN_VERB_STATUS;
@@ -183,7 +219,10 @@ int Admin(const attractor::dds::Participant& p, char** argv) {
   while (Clock::now() < deadline) {
     dds::WaitForData(p, replies, deadline - Clock::now());
     for (const auto& s : replies.Take(64)) {
-      if (!s.valid_data() || dds::View(s.data().requester) != "security-probe") continue;
+      if (!s.valid_data() || dds::View(s.data().requester) != requester ||
+          s.data().request_id != id) {
+        continue;
+      }
       std::printf("reply %d %s\n", static_cast<int>(s.data().status),
                   std::string(dds::View(s.data().message)).c_str());
       return 0;
@@ -207,7 +246,8 @@ int main(int argc, char** argv) {
     if (mode == "ack" && argc == 4) return Ack(p, argv);
     if (mode == "hold-acks" && argc == 5) return HoldAcks(p, argv);
     if (mode == "models" && argc == 4) return Models(p, argv);
-    if (mode == "admin" && argc == 7) return Admin(p, argv);
+    if (mode == "hold-replies" && argc == 5) return HoldReplies(p, argv);
+    if (mode == "admin" && (argc == 7 || argc == 9)) return Admin(p, argc, argv);
   } catch (const std::exception& e) {
     std::printf("error %s\n", e.what());
     return 1;

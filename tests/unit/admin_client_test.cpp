@@ -71,7 +71,7 @@ class Responder {
         request_topic_(participant_),
         reply_topic_(participant_),
         reader_(participant_, request_topic_, dds::AdminRequestReaderQos()),
-        writer_(participant_, reply_topic_, dds::AdminReplyQos()),
+        writer_(participant_, reply_topic_, dds::ReplyQos("*")),  // every requester
         condition_(reader_),
         stop_(participant_),
         waitset_(participant_),

@@ -581,7 +581,7 @@ class Responder {
         batch_topic_(participant_),
         batches_(participant_, batch_topic_, dds::BatchReaderQos()),
         ack_topic_(participant_),
-        acks_(participant_, ack_topic_),
+        acks_(participant_, ack_topic_, dds::AckQos("*")),  // every robot
         data_(batches_),
         stop_(participant_),
         waitset_(participant_) {

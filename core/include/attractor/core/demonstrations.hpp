@@ -84,6 +84,23 @@ class Demonstrations {
   int dim_ = 0;
 };
 
+/// The numeric range the learners handle, whatever the units: beyond it their squares,
+/// covariances and length scales overflow or underflow and learning is certain to fail. Checked
+/// before anything is learned or stored (the daemon's ingest, attractorctl's data).
+struct ScaleLimits {
+  double max_magnitude = 1e20;  ///< Largest |position| and |velocity| [position units (/ s)].
+  double max_time = 1e12;       ///< Largest |time stamp| [s] (Unix times are about 1.8e9).
+  double min_scale = 1e-20;     ///< Smallest extent and largest speed [position units (/ s)].
+  /// Smallest extent relative to the largest |position|: below it the positions differ only in
+  /// their last digits (e.g. 1e-13 m of motion at 1 m from the origin).
+  double min_relative_extent = 1e-12;
+};
+/// Checks that `demos` lie within `limits`: every position, velocity and time stamp, the
+/// extent (the bounding-box diagonal of the positions) and the largest speed.
+/// @throws InvalidArgument naming the trajectory, the field, the value and the rule, with
+/// what to do (rescale the data, give time in seconds).
+void ValidateScale(const Demonstrations& demos, const ScaleLimits& limits = {});
+
 /// Whether demonstrations lead to a given attractor: the mean of their final points lies within
 /// tolerance x their extent (the bounding-box diagonal) of it. The one rule for batches of a
 /// skill (the daemon's ingest) and for incremental updates.

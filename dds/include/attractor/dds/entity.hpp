@@ -24,6 +24,7 @@
 
 #include "attractor/dds/error.hpp"
 #include "attractor/dds/qos.hpp"
+#include "attractor/dds/security.hpp"
 
 namespace attractor::dds {
 
@@ -52,8 +53,23 @@ class Entity {
 class Participant : public Entity {
  public:
   /// `domain` in [0, 232] or DDS_DOMAIN_DEFAULT (the configuration's default, normally 0).
+  /// Throws CredentialError when the credentials are refused (CheckCredentials), when the
+  /// configuration asks for DDS Security and Cyclone does not run it, or when security is
+  /// required (RequireSecurity) and the participant runs plain.
   explicit Participant(dds_domainid_t domain = DDS_DOMAIN_DEFAULT);
   dds_domainid_t domain_id() const;
+  /// The profile this participant runs under: `secured` is what Cyclone runs (RunsSecured).
+  const SecurityProfile& profile() const { return profile_; }
+
+ private:
+  struct Created {
+    dds_entity_t handle;
+    SecurityProfile profile;
+  };
+  static Created Create(dds_domainid_t domain);
+  Participant(Created created, dds_domainid_t domain);
+
+  SecurityProfile profile_;
 };
 
 /// A topic of type T. Defaults: TopicTraits<T>::kName and TopicTraits<T>::MakeQos().

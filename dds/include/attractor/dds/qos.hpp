@@ -62,23 +62,27 @@ inline constexpr std::string_view kStatusTopic = "attractor_status";
 // | topic                    | writers' partition            | readers' partition             |
 // |--------------------------|-------------------------------|--------------------------------|
 // | attractor_batches        | attractor/batch/ROBOT/SKILL   | daemon: attractor/batch/ *     |
-// | attractor_batch_acks     | attractor/ack                 | attractor/ack                  |
+// | attractor_batch_acks     | attractor/ack/ROBOT           | attractor/ack/ROBOT            |
 // | attractor_models         | attractor/model/SKILL         | attractor/model/SKILL, or / *  |
 // | attractor_admin_requests | attractor/admin/rw/NAME (any  | daemon: attractor/admin/ *     |
 // |                          | verb), attractor/admin/ro/NAME|                                |
 // |                          | (read-only verbs)             |                                |
-// | attractor_admin_replies  | attractor/reply               | attractor/reply                |
+// | attractor_admin_replies  | attractor/reply/NAME          | attractor/reply/NAME           |
 // | attractor_status         | attractor/status              | attractor/status               |
-// A robot's permissions grant attractor/batch/ROBOT/SKILL for each skill it may teach, a
-// controller's attractor/model/SKILL for each skill it may follow, an operator's
-// attractor/admin/rw/NAME, a viewer's only attractor/admin/ro/NAME. The daemon reads the
-// partition of the writer of every batch and request (WriterPartition) and refuses what does
-// not match its content: a batch of skill B from a writer granted A, a pin from a read-only
-// writer. Names are [A-Za-z0-9_.-] (ValidateSkillName / the robot rule), so '/' separates.
+// A robot's permissions grant attractor/batch/ROBOT/SKILL for each skill it may teach and
+// attractor/ack/ROBOT (its own acknowledgements only), a controller's attractor/model/SKILL for
+// each skill it may follow, an operator's attractor/admin/rw/NAME, a viewer's only
+// attractor/admin/ro/NAME; both read attractor/reply/NAME, their own replies only. The daemon
+// reads the partition of the writer of every batch and request (WriterPartition) and refuses
+// what does not match its content: a batch of skill B from a writer granted A, a pin from a
+// read-only writer. It answers in the partition of the sender that partition names (never the
+// one the message claims), and keys its reply cache by that sender, so nobody can read, occupy
+// or answer another participant's requests. Names are [A-Za-z0-9_.-] (ValidateSkillName / the
+// robot rule), so '/' separates.
 
-inline constexpr std::string_view kAckPartition = "attractor/ack";
-inline constexpr std::string_view kReplyPartition = "attractor/reply";
 inline constexpr std::string_view kStatusPartition = "attractor/status";
+inline constexpr std::string_view kAckPartitionPrefix = "attractor/ack/";
+inline constexpr std::string_view kReplyPartitionPrefix = "attractor/reply/";
 inline constexpr std::string_view kBatchPartitionPrefix = "attractor/batch/";
 inline constexpr std::string_view kModelPartitionPrefix = "attractor/model/";
 inline constexpr std::string_view kAdminWritePrefix = "attractor/admin/rw/";
@@ -91,6 +95,10 @@ bool AdminVerbWrites(attractor_msg_AdminVerb verb);
 
 /// "attractor/batch/ROBOT/SKILL": where robot ROBOT writes the batches of SKILL.
 std::string BatchPartition(std::string_view robot, std::string_view skill);
+/// "attractor/ack/ROBOT": where the daemon acknowledges robot ROBOT's batches.
+std::string AckPartition(std::string_view robot);
+/// "attractor/reply/NAME": where the daemon answers participant NAME's admin requests.
+std::string ReplyPartition(std::string_view name);
 /// "attractor/model/SKILL": where the models of SKILL are published.
 std::string ModelPartition(std::string_view skill);
 /// "attractor/admin/rw/NAME" (`writes`: any verb) or "attractor/admin/ro/NAME" (read-only
@@ -121,9 +129,9 @@ class Qos {
 /// readers, e.g. "attractor/model/*").
 Qos WithPartition(Qos qos, std::string_view partition);
 
-/// Profiles, one per topic (see the tables above). Each call returns a new object. The ack,
-/// reply and status profiles carry their one partition; batches, models and requests are in
-/// a partition per sender or skill, so their base profiles carry none and the functions below
+/// Profiles, one per topic (see the tables above). Each call returns a new object. The status
+/// profile carries its one partition; batches, acks, models, requests and replies are in a
+/// partition per sender or skill, so their base profiles carry none and the functions below
 /// add it.
 Qos BatchQos();
 Qos BatchAckQos();
@@ -135,6 +143,11 @@ Qos AdminRequestQos();
 Qos AdminReplyQos();
 Qos StatusQos();
 
+/// The acknowledgements of robot ROBOT: the daemon's writer, the robot's reader (`robot` may
+/// be a pattern for a reader that plays every robot, e.g. "*" in a benchmark).
+Qos AckQos(std::string_view robot);
+/// The replies to participant NAME: the daemon's writer, NAME's reader (a pattern as above).
+Qos ReplyQos(std::string_view name);
 /// Robot ROBOT's batch writer for SKILL.
 Qos BatchWriterQos(std::string_view robot, std::string_view skill);
 /// The daemon's batch reader: every robot, every skill.

@@ -16,6 +16,7 @@
 ///   admin_reply_cache: 256           # replies kept to answer re-sent admin requests
 ///   lease_s: 5.0                     # shared store: a skill's owner is replaced this long
 ///                                    # after its last heartbeat
+///   require_security: false          # refuse to start unless DDS Security runs
 ///   limits: {max_dim, max_trajectories, max_samples_per_trajectory, max_total_samples,
 ///            min_samples}
 ///   learning: {variant: o1|o3, seed, subsample, tau, stability_margin (absent = relative),
@@ -86,6 +87,8 @@ struct DaemonConfig {
   /// daemon that dies or is cut off loses its skills this long after its last heartbeat (sent
   /// every lease_s / 4), and the others take them. In [0.5, 600].
   double lease_s = 5.0;
+  /// Refuse to start unless the daemon's participant runs DDS Security (--require-security).
+  bool require_security = false;
   dds::BatchLimits limits;
   LearningConfig learning;
 

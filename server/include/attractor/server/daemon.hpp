@@ -30,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "attractor/dds/security.hpp"
 #include "attractor/server/config.hpp"
 
 namespace attractor::server {
@@ -68,7 +69,9 @@ class Daemon {
   /// Validates the configuration, opens (or creates) the store and creates the DDS entities on
   /// config.domain (Cyclone reads CYCLONEDDS_URI). Nothing runs before Start().
   /// @throws core::InvalidArgument for an invalid configuration; StoreError when the store
-  /// cannot be opened; dds::DdsError when DDS cannot start.
+  /// cannot be opened; dds::DdsError when DDS cannot start; dds::CredentialError when the
+  /// credentials are refused, or config.require_security is set and the participant does not
+  /// run DDS Security.
   explicit Daemon(DaemonConfig config);
   /// Stops and joins every thread.
   ~Daemon();
@@ -84,9 +87,12 @@ class Daemon {
   void Wait();
 
   const DaemonConfig& config() const;
+  /// The DDS profile the daemon's participant runs under (secured is what Cyclone runs).
+  const dds::SecurityProfile& security_profile() const;
   DaemonCounters counters() const;
   /// Why this daemon stopped itself, "" when it did not: another daemon with another store
-  /// serves the same domain and started first (the later one refuses to serve).
+  /// serves the same domain and started first, or another live daemon has the same daemon id
+  /// and started first (the later one refuses to serve).
   std::string refusal() const;
   /// Accepted batches waiting to be learned, over all skills.
   std::size_t queue_depth() const;
