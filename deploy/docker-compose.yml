@@ -17,7 +17,9 @@
 # The daemons restart when they fail (restart: unless-stopped); the robot and the controller
 # start once attractord is healthy. deploy/compose-test.sh runs all of this for real (CI).
 #
-# Secured by default (DDS Security: authenticated, encrypted, access-controlled): the one-shot
+# Secured by default and required (DDS Security: authenticated, encrypted, access-controlled;
+# ATTRACTOR_REQUIRE_SECURITY=1 in every service, so a missing or broken identity stops the
+# program instead of running it open): the one-shot
 # `identities` service makes an identity per service on first run, with
 # deploy/security/make-identities.sh, into the attractor-security volume (mounted at /security in
 # every container, so the paths in each identity's cyclonedds.xml hold everywhere):
@@ -54,8 +56,9 @@ x-attractor: &attractor
   network_mode: host
 
 services:
-  # Makes the identities once (kept in the volume; re-running with them present does nothing;
-  # the last one made is the health check's, so a volume of an earlier release gets it too).
+  # Makes the identities once (kept in the volume; re-running with them present does nothing).
+  # A volume of a release before per-robot ack and per-requester reply partitions (no
+  # partitions-v2 marker) gets them made again: the old permissions no longer match.
   identities:
     <<: *attractor
     entrypoint:
@@ -63,13 +66,14 @@ services:
       - -c
     command:
       - >-
-        test -f /security/healthcheck/cyclonedds.xml ||
-        make-identities.sh /security --daemon attractord-a --daemon attractord-b
+        test -f /security/partitions-v2 ||
+        { make-identities.sh /security --daemon attractord-a --daemon attractord-b
         --robot compose-robot:${ATTRACTOR_SKILL:-angle}
         --controller compose-controller:${ATTRACTOR_SKILL:-angle} --operator operator
-        --viewer healthcheck
+        --viewer healthcheck && touch /security/partitions-v2; }
     environment:
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
     volumes:
       - attractor-security:/security
     healthcheck:
@@ -102,6 +106,7 @@ services:
     environment:
       PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
     volumes:
       - attractor-pg:/pgdata
     healthcheck:
@@ -122,6 +127,7 @@ services:
       CYCLONEDDS_URI: file:///security/attractord-a/cyclonedds.xml
       PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
       ATTRACTOR_HEALTH_IDENTITY: /security/healthcheck
     command:
       - attractord
@@ -148,6 +154,7 @@ services:
       CYCLONEDDS_URI: file:///security/attractord-b/cyclonedds.xml
       PGPASSWORD: ${ATTRACTOR_PG_PASSWORD:-attractor}
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
       ATTRACTOR_HEALTH_IDENTITY: /security/healthcheck
     command:
       - attractord
@@ -173,6 +180,7 @@ services:
     environment:
       CYCLONEDDS_URI: file:///security/compose-robot/cyclonedds.xml
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
     command:
       - attractor_robot
       - --skill
@@ -206,6 +214,7 @@ services:
     environment:
       CYCLONEDDS_URI: file:///security/compose-controller/cyclonedds.xml
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
     command:
       - attractor_controller
       - --skill
@@ -235,6 +244,7 @@ services:
     environment:
       CYCLONEDDS_URI: file:///security/operator/cyclonedds.xml
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
     entrypoint:
       - attractorctl
       - --domain

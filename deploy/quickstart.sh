@@ -49,16 +49,21 @@ security="${SECURITY:-on}"
 as_daemon=() as_robot=() as_controller=() as_operator=()
 if [ "$security" = "on" ]; then
   ids="$out/security"
-  if [ ! -f "$ids/quickstart-robot-$skill/cyclonedds.xml" ]; then
+  # (partitions-v2: made since acks and replies have a partition per robot and requester;
+  # identities of an earlier release are made again.)
+  if [ ! -f "$ids/quickstart-robot-$skill/cyclonedds.xml" ] || [ ! -f "$ids/partitions-v2" ]; then
     echo "== 0. DDS Security identities -> $ids"
     "$root/deploy/security/make-identities.sh" "$ids" --daemon attractord \
       --robot "quickstart-robot-$skill:$skill" --controller "quickstart-controller-$skill:$skill" \
       --operator operator >/dev/null
+    touch "$ids/partitions-v2"
   fi
   as_daemon=(--identity "$ids/attractord")
   as_robot=(--identity "$ids/quickstart-robot-$skill")
   as_controller=(--identity "$ids/quickstart-controller-$skill")
   as_operator=(--identity "$ids/operator")
+  # Every program below refuses to run open if its identity does not end up secured.
+  export ATTRACTOR_REQUIRE_SECURITY=1
 elif [ "$security" != "off" ]; then
   echo "quickstart.sh: SECURITY=\"$security\": must be on or off" >&2
   exit 2

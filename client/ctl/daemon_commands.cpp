@@ -231,6 +231,12 @@ int RunStatus(const GlobalOptions& g) {
       Field(s, "batches_accepted").c_str(), Field(s, "batches_duplicate").c_str(),
       Field(s, "batches_rejected").c_str(), Field(s, "models_published").c_str(),
       Field(s, "models_failed").c_str(), Field(s, "admin_requests").c_str());
+  if (Field(s, "security_profile") == "plain") {
+    std::printf(
+        "warning: the daemon runs the plain DDS profile: no authentication, no encryption, no "
+        "access control (anyone on the network may submit, read or delete; run it with an "
+        "identity and --require-security)\n");
+  }
   const std::string last_error = Field(s, "last_error");
   std::printf("last error: %s\n",
               last_error.empty() || last_error == "-" ? "none" : last_error.c_str());

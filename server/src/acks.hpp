@@ -29,7 +29,8 @@ class Acknowledger {
       : writer_(writer) {}
 
   /// Writes the answer in `fields.robot`'s partition. A robot name that is a partition pattern
-  /// (the plain profile lets a writer claim any) is answered nowhere: logged. Throws DdsError
+  /// or longer than 128 bytes (the plain profile lets a writer claim any) is answered nowhere:
+  /// logged. Throws DdsError
   /// when the write fails (the caller decides whether that loses anything).
   void Send(const AckFields& fields, bool wait_for_reader = true);
   /// Send() for a follow-up: a failure is logged, not thrown (the outcome is stored already;

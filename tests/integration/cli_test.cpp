@@ -655,6 +655,9 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   EXPECT_THAT(text.out, HasSubstr("daemon " + daemon_->current_id() + ": up "));
   EXPECT_THAT(text.out, HasSubstr("batches: 1 accepted, 1 duplicate, 1 rejected"));
   EXPECT_THAT(text.out, HasSubstr("reach"));
+  // The plain profile is a warning, the client's own and the daemon's.
+  EXPECT_THAT(text.out, HasSubstr("warning: the daemon runs the plain DDS profile"));
+  EXPECT_THAT(text.err, HasSubstr("attractorctl: warning: DDS profile: plain"));
 
   const Outcome skills = Ctl({"--json", "skills"});
   ASSERT_EQ(skills.code, 0) << skills.Describe();

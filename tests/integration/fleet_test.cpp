@@ -23,6 +23,7 @@ namespace attractor::testing {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 // How many lines of `log` match `pattern`.
 std::size_t CountMatches(const std::string& log, const std::string& pattern) {
@@ -175,6 +176,27 @@ TEST_F(FleetTest, SkillsAreDividedAndEveryBatchAndRequestIsAnsweredOnce) {
 // within the lease time plus a heartbeat, republishes its active version, and goes on; after
 // each of several seeded rounds every acknowledged batch is stored once and learned, and the
 // versions are gap-free and increasing. The takeover times are printed.
+// Two live daemons with one --daemon-id on the shared store would both hold its leases: the
+// later one refuses to serve and exits 1, saying why, before it took a lease; the first serves on.
+TEST_F(FleetTest, ASecondDaemonWithTheSameIdRefusesToServe) {
+  DaemonProcess& a = StartDaemon("a");
+  SubmitOk("reach", MakeMotion(2, 3), 1);
+  dirs_.push_back(MakeTempDir("fleet-twin"));
+  DaemonProcess twin(dirs_.back(), domain_, "a-" + std::to_string(getpid()),
+                     {"--store", uri_, "--lease-s", std::to_string(kLeaseS), "--log-level", "info"});
+  twin.Start();
+  ASSERT_EQ(twin.current_id(), a.current_id());
+  EXPECT_EQ(twin.process().WaitExitCode(60s), 1) << twin.Log();
+  EXPECT_THAT(twin.Log(),
+              HasSubstr("refusing to serve: another live daemon has this daemon's id \"" +
+                        a.current_id() + "\""));
+  EXPECT_THAT(twin.Log(), Not(HasSubstr("lease(s) held")));
+  SubmitOk("reach", MakeMotion(2, 4), 2);
+  const server::StoreCounts counts = Store().Counts("reach");
+  EXPECT_EQ(counts.batches_queued + counts.batches_learned, 2) << "each batch stored once";
+  for (const auto& [skill, owner] : Owners()) EXPECT_EQ(owner, a.current_id()) << skill;
+}
+
 TEST_F(FleetTest, AKilledOwnersSkillsAreTakenOverWithNothingAcknowledgedLost) {
   StartDaemon("a");
   StartDaemon("b");

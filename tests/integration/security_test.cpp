@@ -22,6 +22,7 @@ namespace {
 
 using nlohmann::json;
 using ::testing::HasSubstr;
+using ::testing::Not;
 namespace fs = std::filesystem;
 
 constexpr int kProbeRefused = 10;
@@ -297,23 +298,233 @@ TEST_F(SecurityTest, AcknowledgementsComeOnlyFromTheDaemon) {
   // A writer without credentials is never matched with a secured robot's ack reader: r2's
   // reader, held open longer than the forger tries, receives none of its acks. (Control: a
   // reader without credentials does receive them.)
-  const auto forged_into = [&](const std::string& holder_identity, const std::string& log) {
+  const auto forged_into = [&](const std::string& holder_identity, const std::string& robot,
+                               const std::string& log) {
     setenv("CYCLONEDDS_URI",
            holder_identity.empty() ? "file://" ATTRACTOR_DDS_LOOPBACK_CONFIG
                                    : ("file://" + holder_identity + "/cyclonedds.xml").c_str(),
            1);
     Process holder(ATTRACTOR_SECURITY_PROBE_PATH,
-                   {std::to_string(domain_), "hold-acks", "forged", "20"}, *dir_ + "/" + log);
-    const Outcome forger = Probe("", {"ack", "forged"});
+                   {std::to_string(domain_), "hold-acks", robot, "20"}, *dir_ + "/" + log);
+    const Outcome forger = Probe("", {"ack", robot});
     EXPECT_EQ(holder.WaitExitCode(std::chrono::seconds(60)), 0) << holder.Log();
     return std::make_pair(forger, holder.Log());
   };
-  const auto [control_forger, control] = forged_into("", "hold-plain.log");
+  const auto [control_forger, control] = forged_into("", "forged", "hold-plain.log");
   EXPECT_EQ(control_forger.code, 0) << control_forger.out;
   EXPECT_THAT(control, HasSubstr("acks naming forged: 10")) << "the control reader gets them";
-  const auto [forger, held] = forged_into(Id("r2"), "hold-secured.log");
+  const auto [forger, held] = forged_into(Id("r2"), "r2", "hold-secured.log");
   EXPECT_EQ(forger.code, kProbeUnmatched) << forger.out;
-  EXPECT_THAT(held, HasSubstr("acks naming forged: 0"));
+  EXPECT_THAT(held, HasSubstr("acks naming r2: 0"));
+}
+
+// A viewer writes a request under the operator's requester and the operator's next request id
+// (ids are not secret). It is answered to the viewer alone, and the operator's pin with that id
+// is then run, not answered from the cache with the viewer's reply: requests are keyed by the
+// authenticated sender. Nor can the viewer read the operator's replies.
+TEST_F(SecurityTest, AViewerCannotOccupyReadOrAnswerAnOperatorsRequests) {
+  EXPECT_EQ(Probe(Id("v1"), {"hold-replies", "op1", "1"}).code, kProbeRefused)
+      << "the operator's reply partition is the operator's alone";
+  const Outcome squat = Probe(Id("v1"), {"admin", "attractor/admin/ro/v1", "status", "", "0",
+                                         "op1-console", "41"});
+  ASSERT_EQ(squat.code, 0) << squat.out;
+  EXPECT_THAT(squat.out, HasSubstr("reply 0 ok"));
+  const Outcome pin = Probe(Id("op1"), {"admin", "attractor/admin/rw/op1", "pin", "alpha", "1",
+                                        "op1-console", "41"});
+  ASSERT_EQ(pin.code, 0) << pin.out;
+  EXPECT_THAT(pin.out, HasSubstr("alpha: v1 active and pinned"));
+  bool pinned = false;
+  const json status = Status();
+  for (const json& skill : status["skills"]) {
+    if (skill["skill"] == "alpha") pinned = skill["pinned"].get<bool>();
+  }
+  EXPECT_TRUE(pinned) << "the operator's pin was run: " << status.dump();
+  const Outcome unpin = Probe(Id("op1"), {"admin", "attractor/admin/rw/op1", "unpin", "alpha", "0",
+                                          "op1-console", "42"});
+  EXPECT_THAT(unpin.out, HasSubstr("reply 0 alpha: unpinned")) << unpin.out;
+}
+
+// A robot reads its own acknowledgements only (its ack partition), and a rejection tells it
+// its own batch's numbers, never the skill's attractor (that is in the daemon's log).
+TEST_F(SecurityTest, ARobotReadsOnlyItsOwnAcknowledgements) {
+  EXPECT_EQ(Probe(Id("r2"), {"hold-acks", "r1", "1"}).code, kProbeRefused);
+  WriteCsv(MakeMotion(2, 21, 0, 150, Eigen::Vector2d(60.0, 60.0)), *dir_ + "/elsewhere.csv");
+  const Outcome r = Ctl("r1", {"submit", "alpha", *dir_ + "/elsewhere.csv", "--timeout", "30"});
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("from skill \"alpha\"'s attractor: must be within"));
+  EXPECT_THAT(r.out, Not(HasSubstr("attractor (")));
+  EXPECT_THAT(daemon_->Log(), HasSubstr("the skill's attractor is ("));
+}
+
+// Finite but extreme batches are refused at ingest, naming the field and the rule, and nothing
+// is stored (they were acknowledged ACCEPTED and then failed in learning).
+TEST_F(SecurityTest, ExtremeBatchesAreRefusedAtIngest) {
+  const json before = Status();
+  const Outcome huge =
+      Probe(Id("r1"), {"batch", "attractor/batch/r1/alpha", "alpha", "r1", "9101", "1e300"});
+  ASSERT_EQ(huge.code, 0) << huge.out;
+  EXPECT_THAT(huge.out, HasSubstr("ack 2 robot=r1"));
+  EXPECT_THAT(huge.out, HasSubstr("must be at most 1e+20 in magnitude"));
+  const Outcome tiny =
+      Probe(Id("r1"), {"batch", "attractor/batch/r1/alpha", "alpha", "r1", "9102", "1e-300"});
+  ASSERT_EQ(tiny.code, 0) << tiny.out;
+  EXPECT_THAT(tiny.out, HasSubstr("ack 2 robot=r1"));
+  EXPECT_THAT(tiny.out, HasSubstr("positions: extent"));
+  const json after = Status();
+  EXPECT_EQ(after["batches_accepted"], before["batches_accepted"]);
+  EXPECT_EQ(after["batches_rejected"].get<int>(), before["batches_rejected"].get<int>() + 2);
+}
+
+// Revocation covers every certificate ever issued to a name, and re-issuing a robot for fewer
+// skills revokes the certificate it supersedes: after the daemon restarts with the new CRL, the
+// old files (with their old grant) match nothing, and the new certificate does not take the old
+// permissions. The attacker's copies leave the CRL out of their own configuration, so that only
+// the daemon's check stands between them and the domain.
+TEST_F(SecurityTest, RevokedAndSupersededCertificatesMatchNothingAfterARestart) {
+  const std::string ids = *dir_ + "/ids";
+  const std::string make = std::string(ATTRACTOR_MAKE_IDENTITIES) + " " + ids;
+  const auto copy_without_crl = [&](const std::string& from, const std::string& to) {
+    fs::remove_all(to);
+    fs::copy(from, to, fs::copy_options::recursive);
+    std::string xml = ReadFile(to + "/cyclonedds.xml");
+    const auto begin = xml.find("<CRL>");
+    const auto end = xml.find("</CRL>");
+    ASSERT_NE(begin, std::string::npos);
+    xml.erase(begin, end + 6 - begin);
+    for (const char* file : {"identity.pem", "identity_key.pem", "permissions.p7s"}) {
+      const auto at = xml.find(from + "/" + file);
+      if (at != std::string::npos) xml.replace(at, from.size(), to);
+    }
+    std::ofstream(to + "/cyclonedds.xml") << xml;
+  };
+  ASSERT_EQ(Shell(make + " --robot r5:alpha,gamma >>" + *dir_ + "/make.log 2>&1"), 0);
+  copy_without_crl(Id("r5"), *dir_ + "/r5-first");
+  ASSERT_EQ(Shell(make + " --robot r5:alpha >>" + *dir_ + "/make.log 2>&1"), 0);
+  EXPECT_THAT(ReadFile(*dir_ + "/make.log"), HasSubstr("revoked r5's superseded certificate"));
+  copy_without_crl(Id("r5"), *dir_ + "/r5-second");
+  // The new certificate with the old (wider) permissions: Cyclone refuses the mismatch.
+  const std::string mixed = *dir_ + "/r5-mixed";
+  copy_without_crl(Id("r5"), mixed);
+  fs::copy_file(*dir_ + "/r5-first/permissions.p7s", mixed + "/permissions.p7s",
+                fs::copy_options::overwrite_existing);
+
+  const dds_domainid_t domain = UniqueTestDomain(1);  // not the suite daemon's
+  fs::create_directories(*dir_ + "/revoke-data");
+  DaemonProcess fresh(*dir_ + "/revoke-data", domain, "revoke", {"--identity", Id("d1")});
+  fresh.Start();
+  const auto probe = [&](const std::string& identity, std::vector<std::string> args) {
+    setenv("CYCLONEDDS_URI", ("file://" + identity + "/cyclonedds.xml").c_str(), 1);
+    args.insert(args.begin(), std::to_string(domain));
+    return Program(ATTRACTOR_SECURITY_PROBE_PATH, args);
+  };
+  // Control: the current certificate is matched and heard.
+  const Outcome current =
+      probe(*dir_ + "/r5-second", {"batch", "attractor/batch/r5/alpha", "alpha", "r5", "1"});
+  EXPECT_EQ(current.code, 0) << current.out << fresh.Log();
+  EXPECT_THAT(current.out, HasSubstr("ack 0 robot=r5"));
+  // The superseded certificate and its old grant: never matched.
+  EXPECT_EQ(
+      probe(*dir_ + "/r5-first", {"batch", "attractor/batch/r5/gamma", "gamma", "r5", "2"}).code,
+      kProbeUnmatched);
+  const Outcome mixed_run =
+      probe(mixed, {"batch", "attractor/batch/r5/gamma", "gamma", "r5", "3"});
+  EXPECT_NE(mixed_run.code, 0) << mixed_run.out;
+  EXPECT_THAT(mixed_run.out, Not(HasSubstr("ack 0")));
+
+  // Revoking the name revokes both certificates; after a restart the current one is refused too.
+  ASSERT_EQ(Shell(make + " --revoke r5 >>" + *dir_ + "/make.log 2>&1"), 0);
+  const Outcome crl = Program("/bin/sh", {"-c", "openssl crl -in " + ids +
+                                                    "/ca/crl.pem -noout -text | grep -c 'Serial "
+                                                    "Number'"});
+  EXPECT_EQ(std::stoi(crl.out), 3) << "gone, and both of r5's certificates";
+  fresh.Terminate();
+  fresh.Start();
+  EXPECT_EQ(
+      probe(*dir_ + "/r5-second", {"batch", "attractor/batch/r5/alpha", "alpha", "r5", "4"}).code,
+      kProbeUnmatched);
+  fresh.Terminate();
+}
+
+// The profile is what Cyclone runs: a <Security> element inside an XML comment is the plain
+// profile (said as a warning, and in status), and a daemon given an identity, or told to
+// require security, refuses to start when it does not end up secured.
+TEST_F(SecurityTest, ACommentedOutSecurityBlockIsPlainAndAnUnsecuredIdentityStopsTheDaemon) {
+  const std::string commented = *dir_ + "/commented";
+  fs::remove_all(commented);
+  fs::copy(Id("d1"), commented, fs::copy_options::recursive);
+  std::string xml = ReadFile(commented + "/cyclonedds.xml");
+  xml.replace(xml.find("<Security>"), 10, "<!-- <Security>");
+  xml.replace(xml.find("</Security>"), 11, "</Security> -->");
+  std::ofstream(commented + "/cyclonedds.xml") << xml;
+
+  // Given as an identity: refused at start, exit 1, with the reason.
+  fs::create_directories(*dir_ + "/commented-data");
+  const dds_domainid_t domain = UniqueTestDomain(1);  // not the suite daemon's
+  DaemonProcess given(*dir_ + "/commented-data", domain, "commented", {"--identity", commented});
+  given.Start();
+  EXPECT_EQ(given.process().WaitExitCode(std::chrono::seconds(30)), 1) << given.Log();
+  EXPECT_THAT(given.Log(), HasSubstr("DDS Security is required (--identity"));
+  EXPECT_THAT(given.Log(), HasSubstr("refusing to run open"));
+
+  // Through CYCLONEDDS_URI alone: plain, said as a warning, and status says plain.
+  setenv("CYCLONEDDS_URI", ("file://" + commented + "/cyclonedds.xml").c_str(), 1);
+  DaemonProcess open(*dir_ + "/commented-data", domain, "open");
+  open.Start();
+  setenv("CYCLONEDDS_URI", "file://" ATTRACTOR_DDS_LOOPBACK_CONFIG, 1);
+  const Outcome status = Program(ATTRACTORCTL_PATH, {"--domain", std::to_string(domain), "--json",
+                                                     "--timeout", "30", "status"});
+  EXPECT_EQ(status.code, 0) << status.out << open.Log();
+  EXPECT_THAT(status.out, HasSubstr("\"security_profile\":\"plain\""));
+  EXPECT_THAT(status.out, HasSubstr("attractorctl: warning: DDS profile: plain"));
+  EXPECT_THAT(open.Log(), HasSubstr("warning attractord: DDS profile: plain"));
+  open.Terminate();
+
+  // --require-security without credentials: the daemon and every client refuse to run.
+  DaemonProcess demanding(*dir_ + "/commented-data", domain, "demanding", {"--require-security"});
+  demanding.Start();
+  EXPECT_EQ(demanding.process().WaitExitCode(std::chrono::seconds(30)), 1) << demanding.Log();
+  EXPECT_THAT(demanding.Log(), HasSubstr("DDS Security is required (require_security is set)"));
+  const Outcome ctl = Program(ATTRACTORCTL_PATH, {"--domain", std::to_string(domain),
+                                                  "--require-security", "status"});
+  EXPECT_EQ(ctl.code, 3) << ctl.out;
+  EXPECT_THAT(ctl.out, HasSubstr("DDS Security is required (--require-security)"));
+  setenv("ATTRACTOR_REQUIRE_SECURITY", "1", 1);
+  const Outcome robot = Program(ATTRACTOR_ROBOT_PATH, {"--skill", "alpha", "--data",
+                                                       *dir_ + "/alpha.csv", "--domain",
+                                                       std::to_string(domain), "--timeout", "5"});
+  unsetenv("ATTRACTOR_REQUIRE_SECURITY");
+  EXPECT_NE(robot.code, 0) << robot.out;
+  EXPECT_THAT(robot.out, HasSubstr("DDS Security is required (ATTRACTOR_REQUIRE_SECURITY=1)"));
+}
+
+// A private key that others may read is refused before it is used, as ssh refuses its keys.
+TEST_F(SecurityTest, APrivateKeyReadableByOthersIsRefused) {
+  const std::string loose = *dir_ + "/v1-loose";
+  fs::remove_all(loose);
+  fs::copy(Id("v1"), loose, fs::copy_options::recursive);
+  std::string xml = ReadFile(loose + "/cyclonedds.xml");
+  xml.replace(xml.find(Id("v1") + "/identity_key.pem"), Id("v1").size(), loose);
+  std::ofstream(loose + "/cyclonedds.xml") << xml;
+  fs::permissions(loose + "/identity_key.pem", fs::perms::owner_read | fs::perms::owner_write |
+                                                   fs::perms::group_read | fs::perms::others_read);
+  const Outcome r = Ctl(loose, {"status"});
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("may be read or changed by other users (mode 0644)"));
+  EXPECT_THAT(r.out, HasSubstr("chmod 600"));
+  fs::permissions(loose + "/identity_key.pem", fs::perms::owner_read | fs::perms::owner_write);
+  EXPECT_EQ(Ctl(loose, {"status"}).code, 0);
+}
+
+// Two live daemons with one --daemon-id (here: both as d1, on separate stores): the later one
+// refuses to serve and exits 1, saying why; the first serves on.
+TEST_F(SecurityTest, ASecondDaemonWithTheSameIdRefusesToServe) {
+  fs::create_directories(*dir_ + "/twin-data");
+  DaemonProcess twin(*dir_ + "/twin-data", domain_, "secured", {"--identity", Id("d1")});
+  twin.Start();
+  EXPECT_EQ(twin.process().WaitExitCode(std::chrono::seconds(60)), 1) << twin.Log();
+  EXPECT_THAT(twin.Log(), HasSubstr("another live daemon has this daemon's id \"secured-0\""));
+  EXPECT_THAT(Skills(), ::testing::ElementsAre("alpha"));
+  EXPECT_EQ(Status()["daemon_id"], "secured-0");
 }
 
 TEST_F(SecurityTest, ExpiredOrRevokedCredentialsAreRefusedAtStart) {

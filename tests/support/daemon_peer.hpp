@@ -220,15 +220,18 @@ class Peer {
       const auto resend = std::min(Clock::now() + 1s, deadline);
       while (Clock::now() < resend) {
         dds::WaitForData(participant_, ack_reader_, resend - Clock::now());
+        // Every sample taken is looked at (a follow-up behind the answer is kept).
+        std::optional<AckInfo> answer;
         for (const auto& s : ack_reader_.Take(64)) {
           const auto& a = s.data();
-          if (KeptFollowUp(s)) continue;
+          if (KeptFollowUp(s) || answer) continue;
           if (!s.valid_data() || dds::View(a.skill) != dds::View(batch.skill) ||
               dds::View(a.robot) != dds::View(batch.robot) || a.epoch != batch.epoch ||
               a.sequence_number != batch.sequence_number)
             continue;
-          return AckInfo{a.status, std::string(dds::View(a.reason)), a.model_version};
+          answer = AckInfo{a.status, std::string(dds::View(a.reason)), a.model_version};
         }
+        if (answer) return answer;
       }
     }
     return std::nullopt;
@@ -240,13 +243,15 @@ class Peer {
     const auto deadline = Clock::now() + timeout;
     while (Clock::now() < deadline) {
       dds::WaitForData(participant_, ack_reader_, deadline - Clock::now());
+      std::optional<AckInfo> answer;
       for (const auto& s : ack_reader_.Take(64)) {
-        if (KeptFollowUp(s)) continue;
+        if (KeptFollowUp(s) || answer) continue;
         if (!s.valid_data() || s.data().epoch != epoch || s.data().sequence_number != sequence)
           continue;
-        return AckInfo{s.data().status, std::string(dds::View(s.data().reason)),
-                       s.data().model_version};
+        answer = AckInfo{s.data().status, std::string(dds::View(s.data().reason)),
+                         s.data().model_version};
       }
+      if (answer) return answer;
     }
     return std::nullopt;
   }

@@ -1,9 +1,12 @@
 // security_probe: one raw DDS attempt as whatever identity CYCLONEDDS_URI gives it, for
 // tests/integration/security_test.cpp. It does what an attacker with a publisher built from
 // idl/attractor.idl would do, and says what happened on stdout (one line):
-//   security_probe DOMAIN batch PARTITION SKILL ROBOT SEQUENCE   write a batch, wait for its ack
-//                                                                (read in this identity's own ack
-//                                                                partition; plain: ROBOT's)
+//   security_probe DOMAIN batch PARTITION SKILL ROBOT SEQUENCE [SCALE]
+//                                                                write a batch (its positions and
+//                                                                velocities times SCALE), wait for
+//                                                                its ack (read in this identity's
+//                                                                own ack partition; plain:
+//                                                                ROBOT's)
 //   security_probe DOMAIN ack ROBOT                              write ACCEPTED acks for ROBOT
 //   security_probe DOMAIN hold-acks ROBOT SECONDS                read ROBOT's ack partition for
 //                                                                SECONDS, count acks naming ROBOT
@@ -60,10 +63,11 @@ auto Make_(Make make) -> decltype(make()) {
   }
 }
 
-int Batch(const attractor::dds::Participant& p, char** argv) {
+int Batch(const attractor::dds::Participant& p, int argc, char** argv) {
   namespace dds = attractor::dds;
   const std::string partition = argv[3], skill = argv[4], robot = argv[5];
   const auto sequence = std::stoull(argv[6]);
+  const double scale = argc > 7 ? std::stod(argv[7]) : 1.0;
   dds::Topic<attractor_msg_DemonstrationBatch> topic =
       Make_([&] { return dds::Topic<attractor_msg_DemonstrationBatch>(p); });
   dds::Writer<attractor_msg_DemonstrationBatch> writer = Make_([&] {
@@ -78,8 +82,14 @@ int Batch(const attractor::dds::Participant& p, char** argv) {
     std::printf("unmatched: no reader of batches\n");
     return kUnmatched;
   }
-  const auto msg = attractor::testing::WireBatch(skill, attractor::testing::MakeMotion(2, 5),
-                                                 sequence, robot, /*epoch=*/1);
+  std::vector<attractor::core::Trajectory> motion =
+      attractor::testing::MakeMotion(2, 5).trajectories();
+  for (attractor::core::Trajectory& t : motion) {
+    t.position *= scale;
+    t.velocity *= scale;
+  }
+  const auto msg = attractor::testing::WireBatch(
+      skill, attractor::core::Demonstrations(std::move(motion)), sequence, robot, /*epoch=*/1);
   writer.Write(msg.get());
   const auto deadline = Clock::now() + 10s;
   while (Clock::now() < deadline) {
@@ -209,6 +219,7 @@ int Admin(const attractor::dds::Participant& p, int argc, char** argv) {
   req->requester = dds::DupString(requester);
   req->request_id = id;
   req->verb = verb == "pin"      ? attractor_msg_ADMIN_VERB_PIN
+              : verb == "unpin"  ? attractor_msg_ADMIN_VERB_UNPIN
               : verb == "delete" ? attractor_msg_ADMIN_VERB_DELETE
                                  : attractor_msg_ADMIN_VERB_STATUS;
   req->skill = dds::DupString(skill);
@@ -242,7 +253,7 @@ int main(int argc, char** argv) {
   const std::string mode = argv[2];
   try {
     const attractor::dds::Participant p(static_cast<dds_domainid_t>(std::atoi(argv[1])));
-    if (mode == "batch" && argc == 7) return Batch(p, argv);
+    if (mode == "batch" && (argc == 7 || argc == 8)) return Batch(p, argc, argv);
     if (mode == "ack" && argc == 4) return Ack(p, argv);
     if (mode == "hold-acks" && argc == 5) return HoldAcks(p, argv);
     if (mode == "models" && argc == 4) return Models(p, argv);

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <sstream>
 #include <string>
 #include <utility>
 
@@ -56,6 +57,49 @@ TEST_F(SecurityProfileTest, PlainWhenUnsetOrWithoutSecurity) {
   EXPECT_THAT(NoAnswerHint(plain), HasSubstr("--identity"));
   Use("<CycloneDDS><Domain id=\"any\"/></CycloneDDS>");  // inline XML
   EXPECT_FALSE(ReadSecurityProfile().secured);
+}
+
+// The configuration is read as XML: a <Security> element in a comment (or in text) asks for
+// nothing; one in an inline fragment does.
+TEST_F(SecurityProfileTest, ASecurityElementInACommentIsNotSecurity) {
+  Use("<CycloneDDS><Domain id=\"any\"><!-- <Security><Authentication><IdentityCertificate>"
+      "file:/x.pem</IdentityCertificate></Authentication></Security> --></Domain></CycloneDDS>");
+  EXPECT_FALSE(ReadSecurityProfile().secured);
+  Use("<CycloneDDS><Domain id=\"any\"><General/></Domain></CycloneDDS>,"
+      "<CycloneDDS><Domain id=\"any\"><Security><Authentication><IdentityCertificate>"
+      "file:/nowhere/identity.pem</IdentityCertificate></Authentication></Security></Domain>"
+      "</CycloneDDS>");
+  const SecurityProfile p = ReadSecurityProfile();
+  EXPECT_TRUE(p.secured);
+  EXPECT_EQ(p.identity_certificate, "/nowhere/identity.pem");
+}
+
+// --revoke NAME revokes every certificate the CA ever issued to NAME, and re-issuing NAME
+// revokes the one it replaces (the CA's index keeps them all).
+TEST_F(SecurityProfileTest, RevocationCoversEveryCertificateOfAName) {
+  const std::string dir = *dir_ + "/revocation";
+  const auto serials = [&] {
+    const std::string out = dir + "/crl.txt";
+    EXPECT_EQ(std::system(("openssl crl -in " + dir + "/ca/crl.pem -noout -text | grep -c "
+                           "'Serial Number' >" + out + " 2>/dev/null || true")
+                              .c_str()),
+              0);
+    std::ifstream in(out);
+    int n = 0;
+    in >> n;
+    return n;
+  };
+  ASSERT_EQ(std::system((kScript + " " + dir + " --robot r9:a,b >/dev/null").c_str()), 0);
+  EXPECT_EQ(serials(), 0);
+  ASSERT_EQ(std::system((kScript + " " + dir + " --robot r9:a >/dev/null").c_str()), 0);
+  EXPECT_EQ(serials(), 1) << "the superseded certificate";
+  ASSERT_EQ(std::system((kScript + " " + dir + " --revoke r9 >/dev/null").c_str()), 0);
+  EXPECT_EQ(serials(), 2) << "both of r9's certificates";
+  // Its subject names the issue, so permissions of the first never fit the second.
+  std::ifstream perms(dir + "/r9/permissions.xml");
+  std::stringstream text;
+  text << perms.rdbuf();
+  EXPECT_THAT(text.str(), HasSubstr("<subject_name>CN=r9,OU=issue-"));
 }
 
 TEST_F(SecurityProfileTest, SecuredNamesTheIdentity) {
@@ -107,7 +151,7 @@ TEST_F(SecurityProfileTest, MakeIdentitiesRefusesBadArguments) {
       {"--days abc --viewer v9", "--days \"abc\": must be a whole number"},
       {"--valid-until tomorrow --viewer v9", "must be YYYY-MM-DDTHH:MM:SS"},
       {"--frobnicate x", "unknown option \"--frobnicate\""},
-      {"--revoke nobody", "no " + *dir_ + "/a/nobody/identity.pem"},
+      {"--revoke nobody", "the CA in " + *dir_ + "/a/ca never issued a certificate to nobody"},
       {"", "nothing to make"}};
   for (const auto& [args, message] : cases) {
     const std::string out = *dir_ + "/refusal.log";
