@@ -1,13 +1,14 @@
 # The client side: attractor_client (robot-side library: model subscriber and evaluator, batch
-# publisher with its outbox, admin client), the examples (a simulated robot and a controller)
-# and attractorctl, the operator's command line.
+# publisher with its outbox, admin client; on the model library and the DDS layer only, no
+# learning code), the examples (a simulated robot and controllers, which link only it) and
+# attractorctl, the operator's command line (everything).
 file(GLOB ATTRACTOR_CLIENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(attractor_client ${ATTRACTOR_CLIENT_SOURCES})
 add_library(attractor::client ALIAS attractor_client)
 target_include_directories(attractor_client
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(attractor_client PUBLIC attractor::core attractor::dds
+target_link_libraries(attractor_client PUBLIC attractor::model attractor::dds
                       PRIVATE spdlog::spdlog Threads::Threads)
 attractor_set_warnings(attractor_client)
 

@@ -7,7 +7,7 @@ add_library(attractor_dds src/error.cpp src/qos.cpp src/entity.cpp src/waitset.c
   src/security.cpp)
 add_library(attractor::dds ALIAS attractor_dds)
 target_include_directories(attractor_dds PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
-target_link_libraries(attractor_dds PUBLIC attractor::idl attractor::core CycloneDDS::ddsc
+target_link_libraries(attractor_dds PUBLIC attractor::idl attractor::model CycloneDDS::ddsc
   PRIVATE OpenSSL::Crypto tinyxml2::tinyxml2)
 target_compile_features(attractor_dds PUBLIC cxx_std_20)
 set_target_properties(attractor_dds PROPERTIES POSITION_INDEPENDENT_CODE ON)

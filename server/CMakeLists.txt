@@ -1,6 +1,6 @@
 # attractor_server: the daemon's library (config, store, ingest, learning, publishing, admin,
 # status) and attractord, its thin main. SQLite, libpq and yaml-cpp stay behind .cpp files: the public
-# headers include only the STL, attractor::core and attractor::dds.
+# headers include only the STL, the core's model and learning libraries and attractor::dds.
 find_package(SQLite3 REQUIRED)
 find_package(PostgreSQL REQUIRED)
 find_package(yaml-cpp REQUIRED)
@@ -13,7 +13,7 @@ target_include_directories(attractor_server
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(attractor_server
-  PUBLIC attractor::core attractor::dds
+  PUBLIC attractor::learning attractor::dds
   PRIVATE SQLite::SQLite3 PostgreSQL::PostgreSQL yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
 attractor_set_warnings(attractor_server)
 

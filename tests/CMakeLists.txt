@@ -27,7 +27,8 @@ function(attractor_add_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE attractor::core GTest::gtest GTest::gtest_main ${ARG_LIBS})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support
-                             ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/server/src)
+                             ${PROJECT_SOURCE_DIR}/core/model/src ${PROJECT_SOURCE_DIR}/core/learning/src
+                             ${PROJECT_SOURCE_DIR}/core/plot/src ${PROJECT_SOURCE_DIR}/server/src)
   target_compile_definitions(${name} PRIVATE
     ATTRACTOR_DEFAULT_DATASETS="${ATTRACTOR_DEFAULT_DATASETS}"
     ATTRACTOR_BINARY_DIR="${PROJECT_BINARY_DIR}"
@@ -137,3 +138,13 @@ if(TARGET bench_json_test)
     target_compile_definitions(bench_json_test PRIVATE ATTRACTOR_NO_BENCHMARKS=1)
   endif()
 endif()
+
+# The robot side links no learning code (README, Layout): the example robot and controllers
+# name no Ipopt, MUMPS or Cairo library, and hold none of the learning library's functions.
+foreach(program attractor_minimal_controller attractor_controller attractor_robot)
+  add_test(NAME RobotSide.${program}LinksNoLearningCode
+           COMMAND sh -c "libs=$(ldd \"$0\" | grep -E 'ipopt|mumps|cairo'); \
+syms=$(nm -C \"$0\" | grep -E 'attractor::core::(FitModel|OptimizeLpvDs|FitPcgmm|Cluster)\\('); \
+if [ -n \"$libs$syms\" ]; then echo \"$0 links learning code: $libs $syms\"; exit 1; fi; \
+echo \"$0: no learning code\"" $<TARGET_FILE:${program}>)
+endforeach()

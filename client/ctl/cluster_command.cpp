@@ -4,8 +4,8 @@
 #include <memory>
 
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/error.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/model/error.hpp"
 #include "clustering_file.hpp"
 #include "commands.hpp"
 #include "common.hpp"

@@ -6,8 +6,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "attractor/core/clustering_options.hpp"
-#include "attractor/core/error.hpp"
+#include "attractor/learning/clustering_options.hpp"
+#include "attractor/model/error.hpp"
 
 namespace attractor::ctl {
 namespace {

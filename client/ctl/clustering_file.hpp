@@ -19,9 +19,9 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/mixture.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/mixture.hpp"
 #include "common.hpp"
 
 namespace attractor::ctl {

@@ -7,10 +7,10 @@
 #include <cstdio>
 #include <cstdlib>
 
-#include "attractor/core/clustering_options.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/incremental.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/learning/clustering_options.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/incremental.hpp"
+#include "attractor/model/model_io.hpp"
 
 namespace attractor::ctl {
 

@@ -10,13 +10,13 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/mixture.hpp"
-#include "attractor/core/model_io.hpp"
-#include "attractor/core/pipeline.hpp"
-#include "attractor/core/stop.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/mixture.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/learning/pipeline.hpp"
+#include "attractor/learning/stop.hpp"
 
 namespace attractor::ctl {
 

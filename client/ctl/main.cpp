@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <exception>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/security.hpp"
 #include "commands.hpp"
 #include "common.hpp"

@@ -7,9 +7,9 @@
 #include <optional>
 
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/model_io.hpp"
-#include "attractor/core/plot.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/plot/plot.hpp"
 #include "clustering_file.hpp"
 #include "commands.hpp"
 #include "common.hpp"

@@ -9,9 +9,9 @@
 #include <memory>
 
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/incremental.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/incremental.hpp"
+#include "attractor/model/model_io.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 

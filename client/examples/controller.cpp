@@ -33,9 +33,9 @@
 
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/client/model_subscriber.hpp"
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 

@@ -25,8 +25,8 @@
 
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/error.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 

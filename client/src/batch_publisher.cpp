@@ -13,7 +13,7 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/qos.hpp"
 #include "attractor/dds/security.hpp"
@@ -133,12 +133,12 @@ struct BatchPublisher::Impl {
                             [&] { return dds::Topic<attractor_msg_DemonstrationBatch>(p); })),
         ack_topic(Guarded(options.robot, "read batch acknowledgements",
                           [&] { return dds::Topic<attractor_msg_BatchAck>(p); })),
-        ack_reader(Guarded(
-            options.robot, "read batch acknowledgements",
-            // Its own acknowledgements only (dds::AckPartition).
-            [&] {
-              return dds::Reader<attractor_msg_BatchAck>(p, ack_topic, dds::AckQos(options.robot));
-            })),
+        ack_reader(Guarded(options.robot, "read batch acknowledgements",
+                           // Its own acknowledgements only (dds::AckPartition).
+                           [&] {
+                             return dds::Reader<attractor_msg_BatchAck>(p, ack_topic,
+                                                                        dds::AckQos(options.robot));
+                           })),
         acks(ack_reader),
         waitset(p) {
     waitset.Attach(acks, 1);

@@ -9,7 +9,7 @@
 #include <thread>
 #include <utility>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/qos.hpp"
 #include "attractor/dds/security.hpp"

@@ -31,7 +31,7 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/clustering.hpp"
+#include "attractor/learning/clustering.hpp"
 #include "bench_args.hpp"
 
 namespace {

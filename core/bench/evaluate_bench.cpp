@@ -8,8 +8,8 @@
 #include <random>
 #include <vector>
 
-#include "attractor/core/lpvds.hpp"
-#include "attractor/core/metrics.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/learning/metrics.hpp"
 
 namespace attractor::core {
 namespace {

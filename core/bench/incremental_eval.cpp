@@ -25,9 +25,9 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/incremental.hpp"
-#include "attractor/core/metrics.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/learning/incremental.hpp"
+#include "attractor/learning/metrics.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "bench_args.hpp"
 
 namespace {

@@ -18,8 +18,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/metrics.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/learning/metrics.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "bench_args.hpp"
 
 namespace {

@@ -26,10 +26,10 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/gaussian.hpp"
-#include "attractor/core/optimize.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/learning/gaussian.hpp"
+#include "attractor/learning/optimize.hpp"
 #include "ipopt_lpvds_nlp.hpp"
 #include "ipopt_solver.hpp"
 

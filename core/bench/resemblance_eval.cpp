@@ -25,8 +25,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/metrics.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/learning/metrics.hpp"
+#include "attractor/learning/pipeline.hpp"
 
 namespace {
 

@@ -16,8 +16,8 @@
 #include <filesystem>
 #include <string>
 
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/demonstrations.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/model/demonstrations.hpp"
 
 namespace {
 

@@ -10,8 +10,8 @@
 #include <sstream>
 #include <vector>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/format.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
 
 namespace attractor::dds {
 namespace {

@@ -87,7 +87,8 @@ const tinyxml2::XMLElement* FindSecurity(const tinyxml2::XMLElement* element) {
 // The trimmed text of the first descendant element `name` of `parent`; "" when absent.
 std::string TextOf(const tinyxml2::XMLElement* parent, std::string_view name) {
   for (const auto* e = parent->FirstChildElement(); e != nullptr; e = e->NextSiblingElement()) {
-    if (std::string_view(e->Name()) == name) return Trim(e->GetText() != nullptr ? e->GetText() : "");
+    if (std::string_view(e->Name()) == name)
+      return Trim(e->GetText() != nullptr ? e->GetText() : "");
     if (std::string text = TextOf(e, name); !text.empty()) return text;
   }
   return "";
@@ -213,14 +214,16 @@ void CheckCredentials(const SecurityProfile& profile) {
   for (const auto& [path, what] : files) {
     if (!path->empty()) ReadText(*path, std::string(what));
   }
-  if (struct stat st {}; !profile.private_key.empty() && stat(profile.private_key.c_str(), &st) == 0 &&
-                         (st.st_mode & (S_IRWXG | S_IRWXO)) != 0) {
+  if (struct stat st{}; !profile.private_key.empty() &&
+                        stat(profile.private_key.c_str(), &st) == 0 &&
+                        (st.st_mode & (S_IRWXG | S_IRWXO)) != 0) {
     char mode[8];
     std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
     throw CredentialError("the private key (PrivateKey) \"" + profile.private_key +
                           "\" may be read or changed by other users (mode " + mode +
                           "): only its owner may have access to it, as ssh demands of its keys "
-                          "(chmod 600 " + profile.private_key + ")");
+                          "(chmod 600 " +
+                          profile.private_key + ")");
   }
   if (profile.identity_certificate.empty() || profile.identity_ca.empty()) return;
 

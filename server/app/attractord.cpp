@@ -11,7 +11,7 @@
 #include <string>
 #include <thread>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/security.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/daemon.hpp"

@@ -11,8 +11,7 @@ namespace attractor::server {
 void Acknowledger::Send(const AckFields& f, bool wait_for_reader) {
   // A pattern would reach every robot's reader; a name longer than any robot's (dds::ValidateId)
   // would make a writer of its own (the plain profile lets a writer claim any name).
-  if (f.robot.size() > 128 ||
-      f.robot.find_first_of("*?[]\\") != std::string_view::npos) {
+  if (f.robot.size() > 128 || f.robot.find_first_of("*?[]\\") != std::string_view::npos) {
     spdlog::warn("batch {} not answered: \"{}\" is not a robot name",
                  dds::BatchLabel(f.skill, f.robot, f.epoch, f.sequence), dds::ShownName(f.robot));
     return;

@@ -25,8 +25,7 @@ struct AckFields {
 
 class Acknowledger {
  public:
-  explicit Acknowledger(dds::PartitionedWriter<attractor_msg_BatchAck>& writer)
-      : writer_(writer) {}
+  explicit Acknowledger(dds::PartitionedWriter<attractor_msg_BatchAck>& writer) : writer_(writer) {}
 
   /// Writes the answer in `fields.robot`'s partition. A robot name that is a partition pattern
   /// or longer than 128 bytes (the plain profile lets a writer claim any) is answered nowhere:

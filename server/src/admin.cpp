@@ -10,9 +10,9 @@
 #include <map>
 #include <set>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/format.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "learner.hpp"
 
@@ -181,11 +181,10 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
     return;
   }
   if (dds::AdminVerbWrites(request.verb) && !may_write) {
-    const std::string reason = "operator \"" + dds::ShownName(sender) +
-                               "\" may make read-only requests only " +
-                               "(status, skills, versions, show, watch, export): " +
-                               VerbName(request.verb) +
-                               " needs an operator identity (make-identities.sh --operator NAME)";
+    const std::string reason =
+        "operator \"" + dds::ShownName(sender) + "\" may make read-only requests only " +
+        "(status, skills, versions, show, watch, export): " + VerbName(request.verb) +
+        " needs an operator identity (make-identities.sh --operator NAME)";
     registry_.CountAdminRequest();
     registry_.CountRefused(true, "admin " + VerbName(request.verb) + " from " +
                                      dds::ShownName(key.requester) + ": " + reason);

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/format.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
 
 namespace attractor::server {
 BatchVerdict CheckBatch(const attractor_msg_DemonstrationBatch& msg, const dds::BatchLimits& limits,

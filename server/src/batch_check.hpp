@@ -8,7 +8,7 @@
 #include <optional>
 #include <string>
 
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "registry.hpp"
 

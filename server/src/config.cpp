@@ -9,8 +9,8 @@
 #include <set>
 #include <sstream>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/format.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
 #include "attractor/server/store.hpp"
 #include "postgres_internal.hpp"
 
@@ -256,10 +256,10 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   }
   if (!root || root.IsNull()) return;  // an empty file: all defaults
   const Reader r(source);
-  r.CheckKeys(root, "",
-              {"data_dir", "store_file", "store", "domain", "daemon_id", "log_level",
-               "status_period_s", "admin_reply_cache", "lease_s", "require_security", "limits",
-               "learning"});
+  r.CheckKeys(
+      root, "",
+      {"data_dir", "store_file", "store", "domain", "daemon_id", "log_level", "status_period_s",
+       "admin_reply_cache", "lease_s", "require_security", "limits", "learning"});
   std::string text;
   if (root["data_dir"]) {
     r.Get(root, "data_dir", "data_dir", text);

@@ -16,8 +16,8 @@
 
 #include "acks.hpp"
 #include "admin.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/partitioned_writer.hpp"
 #include "attractor/dds/waitset.hpp"
@@ -62,7 +62,8 @@ struct Daemon::Impl {
         reply_topic(participant),
         status_topic(participant),
         batch_reader(participant, batch_topic, dds::BatchReaderQos()),
-        ack_writer(participant, ack_topic, [](std::string_view robot) { return dds::AckQos(robot); }),
+        ack_writer(participant, ack_topic,
+                   [](std::string_view robot) { return dds::AckQos(robot); }),
         acks(ack_writer),
         request_reader(participant, request_topic, dds::AdminRequestReaderQos()),
         reply_writer(participant, reply_topic,
@@ -208,8 +209,8 @@ void Daemon::Impl::CheckPeer(const attractor_msg_DaemonStatus& peer) {
                                static_cast<std::int64_t>(peer.started_at.nanosec / 1'000'000);
   const std::int64_t own_ms = status.started_at_ms();
   const std::uint64_t own_instance = status.instance_id();
-  const bool later = std::tie(own_ms, config.daemon_id, own_instance) >
-                     std::tie(peer_ms, id, peer.instance_id);
+  const bool later =
+      std::tie(own_ms, config.daemon_id, own_instance) > std::tie(peer_ms, id, peer.instance_id);
   const std::string facts =
       same_id ? "another live daemon has this daemon's id \"" + dds::ShownName(id) + "\" (store " +
                     peer_store + ", started " + FormatTime(peer_ms) + ", instance " +
@@ -230,15 +231,15 @@ void Daemon::Impl::CheckPeer(const attractor_msg_DaemonStatus& peer) {
   {
     std::lock_guard lock(refusal_mu);
     if (!refusal.empty()) return;
-    refusal = facts +
-              (same_id ? std::string(": two daemons with one id would split the acknowledged "
-                                     "batches between their stores (or, on one store, both "
-                                     "hold its leases); this one started later and refuses "
-                                     "to serve (give each daemon its own --daemon-id)")
-                       : std::string(": two daemons with separate stores would each acknowledge "
-                                     "every batch and publish their own versions; this one "
-                                     "started later and refuses to serve (stop one, give one "
-                                     "another --domain, or let them share one store)"));
+    refusal =
+        facts + (same_id ? std::string(": two daemons with one id would split the acknowledged "
+                                       "batches between their stores (or, on one store, both "
+                                       "hold its leases); this one started later and refuses "
+                                       "to serve (give each daemon its own --daemon-id)")
+                         : std::string(": two daemons with separate stores would each acknowledge "
+                                       "every batch and publish their own versions; this one "
+                                       "started later and refuses to serve (stop one, give one "
+                                       "another --domain, or let them share one store)"));
   }
   spdlog::critical("refusing to serve: {}", refusal);
   registry.NoteError("refusing to serve: " + refusal);

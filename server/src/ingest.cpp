@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/format.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/format.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "batch_check.hpp"
 

@@ -9,10 +9,10 @@
 #include <span>
 #include <string_view>
 
+#include "acks.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
-#include "acks.hpp"
 #include "ownership.hpp"
 #include "publisher.hpp"
 #include "registry.hpp"

@@ -2,12 +2,12 @@
 
 #include <spdlog/spdlog.h>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/format.hpp"
-#include "attractor/core/lpvds.hpp"
-#include "attractor/core/metrics.hpp"
-#include "attractor/core/model_io.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/learning/metrics.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "attractor/dds/convert.hpp"
 
 namespace attractor::server {

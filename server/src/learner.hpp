@@ -7,8 +7,8 @@
 #include <optional>
 #include <string>
 
-#include "attractor/core/incremental.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/learning/incremental.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "attractor/server/store.hpp"
 
 namespace attractor::server {

@@ -2,7 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "learner.hpp"
 

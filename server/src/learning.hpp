@@ -11,10 +11,10 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/stop.hpp"
+#include "acks.hpp"
+#include "attractor/learning/stop.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
-#include "acks.hpp"
 #include "ownership.hpp"
 #include "registry.hpp"
 #include "scheduler.hpp"
@@ -51,8 +51,7 @@ class Learning {
                              const std::exception& e);
   /// Tells each batch's robot its stored outcome (LEARNED into `version`, or FAILED).
   void FollowUp(const std::string& skill, const std::vector<BatchRecord>& batches,
-                attractor_msg_BatchStatus status, const std::string& reason,
-                std::uint64_t version);
+                attractor_msg_BatchStatus status, const std::string& reason, std::uint64_t version);
 
   const DaemonConfig& config_;
   Store& store_;

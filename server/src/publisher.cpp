@@ -5,8 +5,8 @@
 #include <chrono>
 #include <utility>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 
 namespace attractor::server {

@@ -18,8 +18,8 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/core/model_io.hpp"
-#include "attractor/core/optimize.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/learning/optimize.hpp"
 
 namespace attractor::server {
 

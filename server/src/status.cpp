@@ -7,7 +7,7 @@
 #include <ctime>
 #include <random>
 
-#include "attractor/core/format.hpp"
+#include "attractor/model/format.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 

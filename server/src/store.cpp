@@ -21,7 +21,7 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "postgres_internal.hpp"
 #include "sqlite_internal.hpp"
 

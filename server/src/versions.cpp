@@ -4,8 +4,8 @@
 
 #include <algorithm>
 
-#include "attractor/core/format.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/format.hpp"
+#include "attractor/model/model_io.hpp"
 
 namespace attractor::server {
 

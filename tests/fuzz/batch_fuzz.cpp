@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 
 namespace {

@@ -5,8 +5,8 @@
 #include <sstream>
 #include <string>
 
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/error.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   std::istringstream in(std::string(reinterpret_cast<const char*>(data), size));

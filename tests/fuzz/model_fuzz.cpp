@@ -4,10 +4,10 @@
 #include <cstdint>
 #include <string_view>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/incremental.hpp"
-#include "attractor/core/lpvds.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/incremental.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
 
 namespace {
 

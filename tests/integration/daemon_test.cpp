@@ -10,8 +10,8 @@
 #include <random>
 #include <set>
 
-#include "attractor/core/incremental.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/learning/incremental.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/store.hpp"
 #include "daemon_peer.hpp"
@@ -190,8 +190,8 @@ TEST_F(DaemonTest, AnAcceptedBatchIsFollowedByItsOutcome) {
     std::ofstream out(config);
     out << "learning:\n  max_learn_s: 0.000001\n";
   }
-  daemon_ = std::make_unique<DaemonProcess>(dir_, domain_, "budget", std::vector<std::string>{
-                                                                         "--config", config});
+  daemon_ = std::make_unique<DaemonProcess>(dir_, domain_, "budget",
+                                            std::vector<std::string>{"--config", config});
   daemon_->Start();
   ASSERT_TRUE(peer_->WaitForDaemon(daemon_->current_id())) << daemon_->Log();
   SubmitOk("reach", MakeMotion(2, 5, 10), 2);

@@ -182,8 +182,9 @@ TEST_F(FleetTest, ASecondDaemonWithTheSameIdRefusesToServe) {
   DaemonProcess& a = StartDaemon("a");
   SubmitOk("reach", MakeMotion(2, 3), 1);
   dirs_.push_back(MakeTempDir("fleet-twin"));
-  DaemonProcess twin(dirs_.back(), domain_, "a-" + std::to_string(getpid()),
-                     {"--store", uri_, "--lease-s", std::to_string(kLeaseS), "--log-level", "info"});
+  DaemonProcess twin(
+      dirs_.back(), domain_, "a-" + std::to_string(getpid()),
+      {"--store", uri_, "--lease-s", std::to_string(kLeaseS), "--log-level", "info"});
   twin.Start();
   ASSERT_EQ(twin.current_id(), a.current_id());
   EXPECT_EQ(twin.process().WaitExitCode(60s), 1) << twin.Log();

@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/clustering_options.hpp"
-#include "attractor/core/metrics.hpp"
+#include "attractor/learning/clustering_options.hpp"
+#include "attractor/learning/metrics.hpp"
 #include "daemon_peer.hpp"
 #include "json_schema.hpp"
 

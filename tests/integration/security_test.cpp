@@ -325,12 +325,12 @@ TEST_F(SecurityTest, AcknowledgementsComeOnlyFromTheDaemon) {
 TEST_F(SecurityTest, AViewerCannotOccupyReadOrAnswerAnOperatorsRequests) {
   EXPECT_EQ(Probe(Id("v1"), {"hold-replies", "op1", "1"}).code, kProbeRefused)
       << "the operator's reply partition is the operator's alone";
-  const Outcome squat = Probe(Id("v1"), {"admin", "attractor/admin/ro/v1", "status", "", "0",
-                                         "op1-console", "41"});
+  const Outcome squat =
+      Probe(Id("v1"), {"admin", "attractor/admin/ro/v1", "status", "", "0", "op1-console", "41"});
   ASSERT_EQ(squat.code, 0) << squat.out;
   EXPECT_THAT(squat.out, HasSubstr("reply 0 ok"));
-  const Outcome pin = Probe(Id("op1"), {"admin", "attractor/admin/rw/op1", "pin", "alpha", "1",
-                                        "op1-console", "41"});
+  const Outcome pin = Probe(
+      Id("op1"), {"admin", "attractor/admin/rw/op1", "pin", "alpha", "1", "op1-console", "41"});
   ASSERT_EQ(pin.code, 0) << pin.out;
   EXPECT_THAT(pin.out, HasSubstr("alpha: v1 active and pinned"));
   bool pinned = false;
@@ -339,8 +339,8 @@ TEST_F(SecurityTest, AViewerCannotOccupyReadOrAnswerAnOperatorsRequests) {
     if (skill["skill"] == "alpha") pinned = skill["pinned"].get<bool>();
   }
   EXPECT_TRUE(pinned) << "the operator's pin was run: " << status.dump();
-  const Outcome unpin = Probe(Id("op1"), {"admin", "attractor/admin/rw/op1", "unpin", "alpha", "0",
-                                          "op1-console", "42"});
+  const Outcome unpin = Probe(
+      Id("op1"), {"admin", "attractor/admin/rw/op1", "unpin", "alpha", "0", "op1-console", "42"});
   EXPECT_THAT(unpin.out, HasSubstr("reply 0 alpha: unpinned")) << unpin.out;
 }
 
@@ -426,8 +426,7 @@ TEST_F(SecurityTest, RevokedAndSupersededCertificatesMatchNothingAfterARestart) 
   EXPECT_EQ(
       probe(*dir_ + "/r5-first", {"batch", "attractor/batch/r5/gamma", "gamma", "r5", "2"}).code,
       kProbeUnmatched);
-  const Outcome mixed_run =
-      probe(mixed, {"batch", "attractor/batch/r5/gamma", "gamma", "r5", "3"});
+  const Outcome mixed_run = probe(mixed, {"batch", "attractor/batch/r5/gamma", "gamma", "r5", "3"});
   EXPECT_NE(mixed_run.code, 0) << mixed_run.out;
   EXPECT_THAT(mixed_run.out, Not(HasSubstr("ack 0")));
 
@@ -484,14 +483,14 @@ TEST_F(SecurityTest, ACommentedOutSecurityBlockIsPlainAndAnUnsecuredIdentityStop
   demanding.Start();
   EXPECT_EQ(demanding.process().WaitExitCode(std::chrono::seconds(30)), 1) << demanding.Log();
   EXPECT_THAT(demanding.Log(), HasSubstr("DDS Security is required (require_security is set)"));
-  const Outcome ctl = Program(ATTRACTORCTL_PATH, {"--domain", std::to_string(domain),
-                                                  "--require-security", "status"});
+  const Outcome ctl = Program(ATTRACTORCTL_PATH,
+                              {"--domain", std::to_string(domain), "--require-security", "status"});
   EXPECT_EQ(ctl.code, 3) << ctl.out;
   EXPECT_THAT(ctl.out, HasSubstr("DDS Security is required (--require-security)"));
   setenv("ATTRACTOR_REQUIRE_SECURITY", "1", 1);
-  const Outcome robot = Program(ATTRACTOR_ROBOT_PATH, {"--skill", "alpha", "--data",
-                                                       *dir_ + "/alpha.csv", "--domain",
-                                                       std::to_string(domain), "--timeout", "5"});
+  const Outcome robot =
+      Program(ATTRACTOR_ROBOT_PATH, {"--skill", "alpha", "--data", *dir_ + "/alpha.csv", "--domain",
+                                     std::to_string(domain), "--timeout", "5"});
   unsetenv("ATTRACTOR_REQUIRE_SECURITY");
   EXPECT_NE(robot.code, 0) << robot.out;
   EXPECT_THAT(robot.out, HasSubstr("DDS Security is required (ATTRACTOR_REQUIRE_SECURITY=1)"));

@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/dds/waitset.hpp"

@@ -12,8 +12,8 @@
 #include <random>
 #include <string>
 
-#include "attractor/core/lpvds.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
 
 namespace attractor::testing {
 

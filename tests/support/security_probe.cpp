@@ -76,8 +76,9 @@ int Batch(const attractor::dds::Participant& p, int argc, char** argv) {
   });
   dds::Topic<attractor_msg_BatchAck> ack_topic =
       Make_([&] { return dds::Topic<attractor_msg_BatchAck>(p); });
-  dds::Reader<attractor_msg_BatchAck> acks =
-      Make_([&] { return dds::Reader<attractor_msg_BatchAck>(p, ack_topic, dds::AckQos(OwnName(robot))); });
+  dds::Reader<attractor_msg_BatchAck> acks = Make_([&] {
+    return dds::Reader<attractor_msg_BatchAck>(p, ack_topic, dds::AckQos(OwnName(robot)));
+  });
   if (dds::WaitForReaders(writer, 1, 10s) != dds::WaitOutcome::kTriggered) {
     std::printf("unmatched: no reader of batches\n");
     return kUnmatched;
@@ -208,8 +209,9 @@ int Admin(const attractor::dds::Participant& p, int argc, char** argv) {
   });
   dds::Topic<attractor_msg_AdminReply> reply_topic =
       Make_([&] { return dds::Topic<attractor_msg_AdminReply>(p); });
-  dds::Reader<attractor_msg_AdminReply> replies =
-      Make_([&] { return dds::Reader<attractor_msg_AdminReply>(p, reply_topic, dds::ReplyQos(OwnName("local"))); });
+  dds::Reader<attractor_msg_AdminReply> replies = Make_([&] {
+    return dds::Reader<attractor_msg_AdminReply>(p, reply_topic, dds::ReplyQos(OwnName("local")));
+  });
   if (dds::WaitForReaders(writer, 1, 10s) != dds::WaitOutcome::kTriggered) {
     std::printf("unmatched: no reader of admin requests\n");
     return kUnmatched;

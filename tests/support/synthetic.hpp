@@ -5,7 +5,7 @@
 #include <random>
 #include <vector>
 
-#include "attractor/core/demonstrations.hpp"
+#include "attractor/model/demonstrations.hpp"
 
 namespace attractor::testing {
 

@@ -23,7 +23,7 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/dds/sequence.hpp"

@@ -16,9 +16,9 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/gaussian.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/gaussian.hpp"
 #include "crp_gmm_internal.hpp"
 #include "exception_message.hpp"
 

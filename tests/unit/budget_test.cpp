@@ -15,11 +15,11 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/clustering_options.hpp"
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/similarity.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/learning/clustering_options.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/similarity.hpp"
 #include "synthetic.hpp"
 
 namespace attractor::core {

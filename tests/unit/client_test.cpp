@@ -38,7 +38,7 @@
 
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/model_subscriber.hpp"
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"

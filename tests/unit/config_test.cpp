@@ -4,8 +4,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "attractor/core/clustering_options.hpp"
-#include "attractor/core/error.hpp"
+#include "attractor/learning/clustering_options.hpp"
+#include "attractor/model/error.hpp"
 
 namespace attractor::server {
 namespace {

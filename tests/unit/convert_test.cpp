@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/dds/sequence.hpp"
 #include "exception_message.hpp"
 #include "model_fixtures.hpp"

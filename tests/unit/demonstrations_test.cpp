@@ -1,4 +1,4 @@
-#include "attractor/core/demonstrations.hpp"
+#include "attractor/model/demonstrations.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "datasets.hpp"
 
 namespace attractor::core {

@@ -1,4 +1,4 @@
-#include "attractor/core/gaussian.hpp"
+#include "attractor/learning/gaussian.hpp"
 
 #include <gtest/gtest.h>
 
@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/mixture.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/mixture.hpp"
 
 namespace attractor::core {
 namespace {

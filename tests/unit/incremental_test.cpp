@@ -2,7 +2,7 @@
 // add components and leave the old ones untouched, repeated batches merge, one-to-one matching,
 // rejections (attractor, dimension, options, states), the learner state's storage.
 
-#include "attractor/core/incremental.hpp"
+#include "attractor/learning/incremental.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -19,14 +19,14 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/gaussian.hpp"
-#include "attractor/core/lpvds.hpp"
-#include "attractor/core/metrics.hpp"
-#include "attractor/core/model_io.hpp"
-#include "attractor/core/pipeline.hpp"
-#include "attractor/core/stop.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/gaussian.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/learning/metrics.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/learning/pipeline.hpp"
+#include "attractor/learning/stop.hpp"
 #include "datasets.hpp"
 #include "exception_message.hpp"
 

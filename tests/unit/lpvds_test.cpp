@@ -1,4 +1,4 @@
-#include "attractor/core/lpvds.hpp"
+#include "attractor/model/lpvds.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 
 namespace attractor::core {

@@ -1,4 +1,4 @@
-#include "attractor/core/metrics.hpp"
+#include "attractor/learning/metrics.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "datasets.hpp"
 #include "exception_message.hpp"
 

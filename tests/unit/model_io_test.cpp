@@ -1,4 +1,4 @@
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/model_io.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -15,7 +15,7 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "exception_message.hpp"
 #include "model_fixtures.hpp"
 

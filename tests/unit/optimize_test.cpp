@@ -1,6 +1,6 @@
 // Tests of OptimizeLpvDs (O1, O3, O2), EstimateLyapunovP and the Ipopt programs behind them.
 
-#include "attractor/core/optimize.hpp"
+#include "attractor/learning/optimize.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -13,12 +13,12 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/demonstrations.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/format.hpp"
-#include "attractor/core/gaussian.hpp"
-#include "attractor/core/lpvds.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
+#include "attractor/learning/gaussian.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "datasets.hpp"
 #include "exception_message.hpp"
 #include "ipopt_lpvds_nlp.hpp"

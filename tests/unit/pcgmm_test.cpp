@@ -9,10 +9,10 @@
 #include <random>
 #include <set>
 
-#include "attractor/core/clustering.hpp"
-#include "attractor/core/error.hpp"
-#include "attractor/core/gaussian.hpp"
-#include "attractor/core/similarity.hpp"
+#include "attractor/learning/clustering.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/gaussian.hpp"
+#include "attractor/learning/similarity.hpp"
 #include "datasets.hpp"
 #include "pcgmm_internal.hpp"
 #include "synthetic.hpp"

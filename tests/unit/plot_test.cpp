@@ -1,4 +1,4 @@
-#include "attractor/core/plot.hpp"
+#include "attractor/plot/plot.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/core/error.hpp"
-#include "attractor/core/metrics.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/learning/metrics.hpp"
 #include "exception_message.hpp"
 #include "plot_internal.hpp"
 

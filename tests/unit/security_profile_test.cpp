@@ -80,8 +80,10 @@ TEST_F(SecurityProfileTest, RevocationCoversEveryCertificateOfAName) {
   const std::string dir = *dir_ + "/revocation";
   const auto serials = [&] {
     const std::string out = dir + "/crl.txt";
-    EXPECT_EQ(std::system(("openssl crl -in " + dir + "/ca/crl.pem -noout -text | grep -c "
-                           "'Serial Number' >" + out + " 2>/dev/null || true")
+    EXPECT_EQ(std::system(("openssl crl -in " + dir +
+                           "/ca/crl.pem -noout -text | grep -c "
+                           "'Serial Number' >" +
+                           out + " 2>/dev/null || true")
                               .c_str()),
               0);
     std::ifstream in(out);

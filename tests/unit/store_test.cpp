@@ -23,7 +23,7 @@
 #include <thread>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 #include "postgres_internal.hpp"
 #include "postgres_server.hpp"
 #include "small_fs.hpp"

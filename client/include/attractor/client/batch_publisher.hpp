@@ -20,7 +20,7 @@
 #include <optional>
 #include <string>
 
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/entity.hpp"
 
 namespace attractor::client {

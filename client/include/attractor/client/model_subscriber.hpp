@@ -29,8 +29,8 @@
 #include <optional>
 #include <string>
 
-#include "attractor/core/lpvds.hpp"
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/entity.hpp"
 
 namespace attractor::client {

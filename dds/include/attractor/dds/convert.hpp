@@ -20,7 +20,7 @@
 #include <string_view>
 #include <utility>
 
-#include "attractor/core/model_io.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/dds/qos.hpp"
 
 namespace attractor::dds {

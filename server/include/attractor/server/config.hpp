@@ -28,10 +28,10 @@
 #include <optional>
 #include <string>
 
-#include "attractor/core/clustering_options.hpp"
-#include "attractor/core/incremental.hpp"
-#include "attractor/core/optimize.hpp"
-#include "attractor/core/pipeline.hpp"
+#include "attractor/learning/clustering_options.hpp"
+#include "attractor/learning/incremental.hpp"
+#include "attractor/learning/optimize.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "attractor/dds/convert.hpp"
 
 namespace attractor::server {

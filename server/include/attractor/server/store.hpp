@@ -35,7 +35,7 @@
 #include <string_view>
 #include <vector>
 
-#include "attractor/core/error.hpp"
+#include "attractor/model/error.hpp"
 
 namespace attractor::server {
 
