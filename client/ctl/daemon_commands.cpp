@@ -21,6 +21,7 @@
 #include <string_view>
 #include <vector>
 
+#include "attractor/model/names.hpp"
 #include "attractor/client/admin_client.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
@@ -291,7 +292,7 @@ int RunSkills(const GlobalOptions& g) {
 // ---- versions --------------------------------------------------------------------------------
 
 int RunVersions(const GlobalOptions& g, const std::string& skill) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
   call.verb = client::AdminVerb::kListVersions;
   call.skill = skill;
@@ -377,7 +378,7 @@ std::string ValueText(const json& v) {
 }
 
 int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, std::uint64_t b) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   dds::Participant participant = Join(g);
   client::AdminClient admin(participant);
   Reply replies[2];
@@ -439,15 +440,15 @@ int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, s
   return kExitOk;
 }
 
-// tag SKILL V TEXT [--remove], note SKILL V TEXT: ANNOTATE with variant "tag", "untag", "note".
+// tag SKILL V TEXT [--remove], note SKILL V TEXT: ANNOTATE with annotation "tag", "untag", "note".
 int RunAnnotate(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
                 const std::string& what, const std::string& text) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
   call.verb = client::AdminVerb::kAnnotate;
   call.skill = skill;
   call.version = version;
-  call.variant = what;
+  call.annotation = what;
   call.payload = text;
   Reply reply;
   const std::string verb = what == "note" ? "note" : "tag";
@@ -464,7 +465,7 @@ int RunAnnotate(const GlobalOptions& g, const std::string& skill, std::uint64_t 
 
 int RunAlias(const GlobalOptions& g, client::AdminVerb verb, std::string_view name,
              const std::string& skill, std::uint64_t version) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
   call.verb = verb;
   call.skill = skill;
@@ -506,7 +507,7 @@ int ReportNewVersion(const GlobalOptions& g, std::string_view verb, const Reply&
 }
 
 int RunRefit(const GlobalOptions& g, const std::string& skill, const std::string& variant) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
   call.verb = client::AdminVerb::kRefit;
   call.skill = skill;
@@ -517,7 +518,7 @@ int RunRefit(const GlobalOptions& g, const std::string& skill, const std::string
 }
 
 int RunImport(const GlobalOptions& g, const std::string& skill, const std::string& path) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   core::LoadOptions lo;
   lo.require_stable = false;  // the daemon checks it and says why it refuses it
   core::ModelFile model = core::LoadModel(path, lo);
@@ -525,7 +526,7 @@ int RunImport(const GlobalOptions& g, const std::string& skill, const std::strin
   client::AdminCall call;
   call.verb = client::AdminVerb::kImport;
   call.skill = skill;
-  call.variant = "binary";
+  call.format = "binary";
   call.payload = core::SerializeModel(model);
   Reply reply;
   if (const int rc = Ask(g, call, "import", &reply); rc != kExitOk) return rc;
@@ -536,13 +537,13 @@ int RunImport(const GlobalOptions& g, const std::string& skill, const std::strin
 
 int RunExport(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
               const std::string& out) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   const core::FileEncoding encoding = core::EncodingForPath(out);  // bad extension: bad input
   client::AdminCall call;
   call.verb = client::AdminVerb::kExport;
   call.skill = skill;
   call.version = version;
-  call.variant = encoding == core::FileEncoding::kJson ? "json" : "binary";
+  call.format = encoding == core::FileEncoding::kJson ? "json" : "binary";
   Reply reply;
   if (const int rc = Ask(g, call, "export", &reply); rc != kExitOk) return rc;
   core::LoadOptions lo;
@@ -574,7 +575,7 @@ int RunExport(const GlobalOptions& g, const std::string& skill, std::uint64_t ve
 
 int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
                   bool json_output) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
   call.verb = client::AdminVerb::kShow;
   call.skill = skill;
@@ -615,12 +616,12 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
 
 int FetchVersion(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
                  core::ModelFile* model, std::string* label) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   client::AdminCall call;
   call.verb = client::AdminVerb::kExport;
   call.skill = skill;
   call.version = version;
-  call.variant = "binary";
+  call.format = "binary";
   Reply reply;
   if (const int rc = Ask(g, call, "eval", &reply); rc != kExitOk) return rc;
   *label = skill + " v" + Field(reply.payload, "version");
@@ -743,9 +744,9 @@ core::BatchId MakeBatchId(const SubmitArgs& a) {
 
 int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   if (g.identity) dds::UseIdentity(*g.identity);  // before the default robot name is chosen
-  dds::ValidateSkillName(a.skill, "SKILL");
+  core::ValidateSkillName(a.skill, "SKILL");
   const core::BatchId id = MakeBatchId(a);
-  dds::ValidateId(id.robot, "--robot");
+  core::ValidateId(id.robot, "--robot");
   DataArgs data;
   data.path = a.file;
   data.demos = a.demos;
@@ -760,7 +761,7 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   options.first_sequence = id.sequence;
   client::BatchPublisher publisher(participant, options);
   const client::AckResult r = publisher.Submit(a.skill, demos, g.Timeout(), id);
-  std::string label = dds::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
+  std::string label = core::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
   if (a.batch_id_given) label += " (--batch-id " + a.batch_id + ")";
   if (g.json) {
     PrintJson(
@@ -836,7 +837,7 @@ json WatchJson(const attractor_msg_Model& msg, const core::ModelFile& model) {
 }
 
 int RunWatch(const GlobalOptions& g, const std::string& skill, int count) {
-  dds::ValidateSkillName(skill, "SKILL");
+  core::ValidateSkillName(skill, "SKILL");
   using Clock = std::chrono::steady_clock;
   const bool limited = g.timeout_s.has_value();
   const Clock::time_point deadline =

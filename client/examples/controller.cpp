@@ -31,12 +31,12 @@
 #include <string>
 #include <vector>
 
+#include "attractor/model/names.hpp"
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/client/model_subscriber.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 
 namespace {
@@ -129,7 +129,7 @@ int main(int argc, char** argv) {
 
   Eigen::VectorXd start;
   try {
-    attractor::dds::ValidateSkillName(skill, "--skill");
+    attractor::core::ValidateSkillName(skill, "--skill");
     if (!start_text.empty()) {
       start = ParsePoint(start_text);
     } else if (!data.empty()) {

@@ -23,11 +23,11 @@
 #include <string>
 #include <vector>
 
+#include "attractor/model/names.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
-#include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 
 namespace {
@@ -83,7 +83,7 @@ void Print(const AckResult& r, bool json) {
     std::printf("%s\n", line.dump().c_str());
   } else {
     std::printf("%s %s (%d send%s)%s%s\n",
-                attractor::dds::BatchLabel(r.skill, r.id.robot, r.id.epoch, r.id.sequence).c_str(),
+                attractor::core::BatchLabel(r.skill, r.id.robot, r.id.epoch, r.id.sequence).c_str(),
                 std::string(ToString(r.status)).c_str(), r.sends, r.sends == 1 ? "" : "s",
                 r.reason.empty() ? "" : ": ", r.reason.c_str());
   }
@@ -153,7 +153,7 @@ int main(int argc, char** argv) {
   attractor::client::BatchPublisherOptions options;
   std::vector<attractor::core::Demonstrations> selections;
   try {
-    attractor::dds::ValidateSkillName(skill, "--skill");
+    attractor::core::ValidateSkillName(skill, "--skill");
     const attractor::core::Demonstrations demos = attractor::core::LoadCsv(data);
     for (const std::vector<int>& ids : ParseGroups(batches, demos)) {
       selections.push_back(demos.Select(ids));

@@ -1,3 +1,4 @@
+#include "attractor/model/names.hpp"
 #include "attractor/client/admin_client.hpp"
 
 #include <attractor.h>
@@ -41,35 +42,9 @@ std::string_view ToString(AdminStatus status) {
 namespace {
 
 // The conversions between the API's enums and the wire's. A value outside the enum keeps its
-// number both ways.
+// number both ways. (Verbs: the verb table's order is the IDL's, checked in admin_verbs.cpp.)
 attractor_msg_AdminVerb ToWire(AdminVerb verb) {
-  switch (verb) {
-    case AdminVerb::kStatus:
-      return attractor_msg_ADMIN_VERB_STATUS;
-    case AdminVerb::kListSkills:
-      return attractor_msg_ADMIN_VERB_LIST_SKILLS;
-    case AdminVerb::kListVersions:
-      return attractor_msg_ADMIN_VERB_LIST_VERSIONS;
-    case AdminVerb::kShow:
-      return attractor_msg_ADMIN_VERB_SHOW;
-    case AdminVerb::kPin:
-      return attractor_msg_ADMIN_VERB_PIN;
-    case AdminVerb::kUnpin:
-      return attractor_msg_ADMIN_VERB_UNPIN;
-    case AdminVerb::kRollback:
-      return attractor_msg_ADMIN_VERB_ROLLBACK;
-    case AdminVerb::kExport:
-      return attractor_msg_ADMIN_VERB_EXPORT;
-    case AdminVerb::kImport:
-      return attractor_msg_ADMIN_VERB_IMPORT;
-    case AdminVerb::kRefit:
-      return attractor_msg_ADMIN_VERB_REFIT;
-    case AdminVerb::kDelete:
-      return attractor_msg_ADMIN_VERB_DELETE;
-    case AdminVerb::kAnnotate:
-      return attractor_msg_ADMIN_VERB_ANNOTATE;
-  }
-  return static_cast<attractor_msg_AdminVerb>(verb);
+  return static_cast<attractor_msg_AdminVerb>(dds::WireValue(verb));
 }
 
 AdminStatus FromWire(attractor_msg_AdminStatus status) {
@@ -114,7 +89,7 @@ std::string DefaultRequester() {
   std::array<char, 256> host{};
   std::string h;
   if (gethostname(host.data(), host.size() - 1) == 0) h = host.data();
-  // Keep the id printable and free of spaces (dds::ValidateId) whatever the host name holds.
+  // Keep the id printable and free of spaces (core::ValidateId) whatever the host name holds.
   std::replace_if(
       h.begin(), h.end(), [](char c) { return c <= ' ' || c > '~'; }, '_');
   if (h.empty()) h = "unknown";
@@ -134,7 +109,7 @@ std::uint64_t FirstRequestId() {
 }
 
 std::string Validated(std::string requester) {
-  dds::ValidateId(requester, "requester");
+  core::ValidateId(requester, "requester");
   return requester;
 }
 
@@ -186,12 +161,18 @@ struct AdminClient::Impl {
     return pub.current_count_change > 0 || sub.current_count_change > 0 || write_pub;
   }
 
+  // The attractorctl verb of a wire value, for messages.
+  static std::string Command(attractor_msg_AdminVerb verb) {
+    const auto spec = dds::FindAdminVerb(verb);
+    return spec ? std::string(spec->command) : std::string("a verb that changes state");
+  }
+
   // The writer for `verb`: the read-only one, or the one of requests that change state.
   const dds::Writer<attractor_msg_AdminRequest>& WriterFor(attractor_msg_AdminVerb verb) {
     if (!dds::AdminVerbWrites(verb)) return writer;
     if (!write_writer) {
       write_writer.emplace(Guarded(
-          name, "send admin requests that change state (" + std::string(VerbText(verb)) + ")", [&] {
+          name, "send admin requests that change state (" + Command(verb) + ")", [&] {
             return dds::Writer<attractor_msg_AdminRequest>(participant, request_topic,
                                                            dds::AdminRequestWriterQos(true, name));
           }));
@@ -204,26 +185,7 @@ struct AdminClient::Impl {
     return *write_writer;
   }
 
-  static std::string_view VerbText(attractor_msg_AdminVerb verb) {
-    switch (verb) {
-      case attractor_msg_ADMIN_VERB_PIN:
-        return "pin";
-      case attractor_msg_ADMIN_VERB_UNPIN:
-        return "unpin";
-      case attractor_msg_ADMIN_VERB_ROLLBACK:
-        return "rollback";
-      case attractor_msg_ADMIN_VERB_IMPORT:
-        return "import";
-      case attractor_msg_ADMIN_VERB_REFIT:
-        return "refit";
-      case attractor_msg_ADMIN_VERB_DELETE:
-        return "delete";
-      case attractor_msg_ADMIN_VERB_ANNOTATE:
-        return "tag or note";
-      default:
-        return "a verb that changes state";
-    }
-  }
+
 
   const dds::Participant& participant;
   const std::string requester;
@@ -267,6 +229,8 @@ AdminResult AdminClient::Call(const AdminCall& call, std::chrono::nanoseconds ti
   request.skill = dds::BorrowString(call.skill);
   request.version = call.version;
   request.variant = dds::BorrowString(call.variant);
+  request.format = dds::BorrowString(call.format);
+  request.annotation = dds::BorrowString(call.annotation);
   request.payload = dds::BorrowSequence<dds_sequence_octet>(std::span<const std::uint8_t>(
       reinterpret_cast<const std::uint8_t*>(call.payload.data()), call.payload.size()));
   const dds::Writer<attractor_msg_AdminRequest>& writer = im.WriterFor(request.verb);

@@ -1,3 +1,4 @@
+#include "attractor/model/names.hpp"
 #include "attractor/client/batch_publisher.hpp"
 
 #include <spdlog/spdlog.h>
@@ -65,7 +66,7 @@ std::uint64_t UnixNanosNow() {
 }
 
 std::string Label(const std::string& skill, const core::BatchId& id) {
-  return dds::BatchLabel(skill, id.robot, id.epoch, id.sequence);
+  return core::BatchLabel(skill, id.robot, id.epoch, id.sequence);
 }
 
 }  // namespace
@@ -87,7 +88,7 @@ std::string_view ToString(AckStatus status) {
 }
 
 void BatchPublisherOptions::Validate() const {
-  dds::ValidateId(robot, "BatchPublisherOptions.robot");
+  core::ValidateId(robot, "BatchPublisherOptions.robot");
   // The robot's name is part of its DDS partition (dds::BatchPartition), where these are
   // pattern characters.
   ATTRACTOR_THROW_UNLESS(robot.find_first_of("*?[]\\") == std::string::npos,
@@ -270,7 +271,7 @@ void BatchPublisher::Impl::DrainAcks(std::vector<Pending>& pending) {
       std::error_code ec;
       if (fs::remove(file, ec)) {
         spdlog::info("BatchPublisher: late ack for {}: removed it from the outbox",
-                     dds::BatchLabel(skill, robot, ack.epoch, ack.sequence_number));
+                     core::BatchLabel(skill, robot, ack.epoch, ack.sequence_number));
       }
     }
   }
@@ -335,7 +336,7 @@ AckResult BatchPublisher::Submit(const std::string& skill, const core::Demonstra
   const Clock::time_point deadline = internal::DeadlineAfter(timeout);
   std::lock_guard<std::mutex> lock(impl_->mutex);
   const BatchPublisherOptions& options = impl_->options;
-  dds::ValidateSkillName(skill);
+  core::ValidateSkillName(skill);
   ATTRACTOR_THROW_UNLESS(!demos.empty(), "Submit: the batch of skill " + skill +
                                              " has no demonstrations: must have >= 1");
   if (id) {

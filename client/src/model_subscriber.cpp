@@ -1,3 +1,4 @@
+#include "attractor/model/names.hpp"
 #include "attractor/client/model_subscriber.hpp"
 
 #include <spdlog/spdlog.h>
@@ -39,7 +40,7 @@ void Notify(const F& callback, const Arg& arg, std::string_view which) {
 }  // namespace
 
 void ModelSubscriberOptions::Validate() const {
-  dds::ValidateSkillName(skill, "ModelSubscriberOptions.skill");
+  core::ValidateSkillName(skill, "ModelSubscriberOptions.skill");
   ATTRACTOR_THROW_UNLESS(
       !pin_version || *pin_version >= 1,
       "ModelSubscriberOptions.pin_version = " + std::to_string(pin_version.value_or(0)) +

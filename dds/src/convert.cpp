@@ -10,8 +10,10 @@
 #include <sstream>
 #include <vector>
 
+#include "attractor/dds/sequence.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::dds {
 namespace {
@@ -21,20 +23,6 @@ using core::InvalidArgument;
 constexpr std::string_view kRowMajor = "row-major";
 std::string Idx(std::string_view field, std::size_t i) {
   return std::string(field) + "[" + std::to_string(i) + "]";
-}
-
-template <typename Seq>
-Seq AllocSequence(std::size_t n) {
-  Seq seq{};
-  using Element = std::remove_pointer_t<decltype(Seq::_buffer)>;
-  if (n > 0) {
-    seq._buffer = static_cast<Element*>(dds_alloc(n * sizeof(Element)));
-    if (seq._buffer == nullptr) throw std::bad_alloc();
-  }
-  seq._maximum = static_cast<decltype(seq._maximum)>(n);
-  seq._length = seq._maximum;
-  seq._release = true;
-  return seq;
 }
 
 // Row-major copy of an Eigen matrix into out[offset, offset + rows * cols).
@@ -116,11 +104,6 @@ std::int64_t FromWireTime(const attractor_msg_Time& time) {
   return static_cast<std::int64_t>(time.sec) * 1000 + time.nanosec / 1'000'000;
 }
 
-std::int64_t UnixMillisNow() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 attractor_msg_Time WireNow() {
   const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -132,30 +115,7 @@ attractor_msg_Time WireNow() {
   return t;
 }
 
-void ValidateSkillName(std::string_view skill, std::string_view field) {
-  const std::string shown = std::string(field) + " = \"" + std::string(skill.substr(0, 80)) +
-                            (skill.size() > 80 ? "..." : "") + "\"";
-  ATTRACTOR_THROW_UNLESS(
-      !skill.empty() && skill.size() <= 64,
-      shown + ": must have 1..64 characters (has " + std::to_string(skill.size()) + ")");
-  for (const char ch : skill) {
-    const bool ok =
-        std::isalnum(static_cast<unsigned char>(ch)) != 0 || ch == '_' || ch == '.' || ch == '-';
-    ATTRACTOR_THROW_UNLESS(ok, shown + ": must use only the characters [A-Za-z0-9_.-]");
-  }
-}
 
-void ValidateId(std::string_view id, std::string_view field) {
-  const std::string shown = std::string(field) + " = \"" + std::string(id.substr(0, 80)) +
-                            (id.size() > 80 ? "..." : "") + "\"";
-  ATTRACTOR_THROW_UNLESS(
-      !id.empty() && id.size() <= 128,
-      shown + ": must have 1..128 characters (has " + std::to_string(id.size()) + ")");
-  for (const char ch : id) {
-    ATTRACTOR_THROW_UNLESS(ch > ' ' && ch < 127,
-                           shown + ": must use only printable ASCII characters without spaces");
-  }
-}
 
 // ---- Models --------------------------------------------------------------------------------
 
@@ -184,13 +144,13 @@ Message<attractor_msg_Model> ToWire(const core::ModelFile& model, std::string_vi
   msg.dim = static_cast<std::uint32_t>(m);
   msg.num_components = static_cast<std::uint32_t>(k);
 
-  msg.attractor = AllocSequence<dds_sequence_double>(m);
+  msg.attractor = OwnedSequence<dds_sequence_double>(m);
   for (std::size_t i = 0; i < m; ++i) msg.attractor._buffer[i] = p.attractor(static_cast<int>(i));
-  msg.priors = AllocSequence<dds_sequence_double>(k);
-  msg.means = AllocSequence<dds_sequence_double>(k * m);
-  msg.covariances = AllocSequence<dds_sequence_double>(k * m * m);
-  msg.A = AllocSequence<dds_sequence_double>(k * m * m);
-  msg.b = AllocSequence<dds_sequence_double>(k * m);
+  msg.priors = OwnedSequence<dds_sequence_double>(k);
+  msg.means = OwnedSequence<dds_sequence_double>(k * m);
+  msg.covariances = OwnedSequence<dds_sequence_double>(k * m * m);
+  msg.A = OwnedSequence<dds_sequence_double>(k * m * m);
+  msg.b = OwnedSequence<dds_sequence_double>(k * m);
   for (std::size_t c = 0; c < k; ++c) {
     const int ci = static_cast<int>(c);
     msg.priors._buffer[c] = p.mixture.priors(ci);
@@ -203,7 +163,7 @@ Message<attractor_msg_Model> ToWire(const core::ModelFile& model, std::string_vi
   }
   msg.lyapunov_type = p.lyapunov == core::LyapunovType::kQlf ? attractor_msg_LYAPUNOV_TYPE_QLF
                                                              : attractor_msg_LYAPUNOV_TYPE_PQLF;
-  msg.P = AllocSequence<dds_sequence_double>(m * m);
+  msg.P = OwnedSequence<dds_sequence_double>(m * m);
   const Eigen::MatrixXd pm =
       p.p.size() == 0 ? Eigen::MatrixXd::Identity(static_cast<int>(m), static_cast<int>(m)) : p.p;
   PutRowMajor(pm, msg.P._buffer);
@@ -334,8 +294,8 @@ void BatchLimits::Validate() const {
 
 Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch& batch,
                                                  bool with_velocities, std::string_view frame_id) {
-  ValidateSkillName(batch.skill);
-  ValidateId(batch.id.robot, "robot");
+  core::ValidateSkillName(batch.skill);
+  core::ValidateId(batch.id.robot, "robot");
   ATTRACTOR_THROW_UNLESS(!batch.demonstrations.empty(),
                          "ToWire: batch " + batch.skill + " has no trajectories: must have >= 1");
   Message<attractor_msg_DemonstrationBatch> out;
@@ -349,20 +309,20 @@ Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch&
   const int m = batch.demonstrations.dim();
   msg.dim = static_cast<std::uint32_t>(m);
   const auto& trajectories = batch.demonstrations.trajectories();
-  msg.trajectories = AllocSequence<dds_sequence_attractor_msg_Trajectory>(trajectories.size());
+  msg.trajectories = OwnedSequence<dds_sequence_attractor_msg_Trajectory>(trajectories.size());
   std::memset(msg.trajectories._buffer, 0, trajectories.size() * sizeof(attractor_msg_Trajectory));
   for (std::size_t i = 0; i < trajectories.size(); ++i) {
     const core::Trajectory& t = trajectories[i];
     attractor_msg_Trajectory& w = msg.trajectories._buffer[i];
     const auto n = static_cast<std::size_t>(t.size());
     w.id = t.id;
-    w.time = AllocSequence<dds_sequence_double>(n);
+    w.time = OwnedSequence<dds_sequence_double>(n);
     std::copy(t.time.data(), t.time.data() + n, w.time._buffer);
     // Eigen's column-major M x T is the wire's row-major T x M: column t is sample t.
-    w.positions = AllocSequence<dds_sequence_double>(n * static_cast<std::size_t>(m));
+    w.positions = OwnedSequence<dds_sequence_double>(n * static_cast<std::size_t>(m));
     std::copy(t.position.data(), t.position.data() + t.position.size(), w.positions._buffer);
     if (with_velocities) {
-      w.velocities = AllocSequence<dds_sequence_double>(n * static_cast<std::size_t>(m));
+      w.velocities = OwnedSequence<dds_sequence_double>(n * static_cast<std::size_t>(m));
       std::copy(t.velocity.data(), t.velocity.data() + t.velocity.size(), w.velocities._buffer);
     }
   }
@@ -374,9 +334,9 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
   limits.Validate();
   core::DemonstrationBatch batch;
   batch.skill = View(msg.skill);
-  ValidateSkillName(batch.skill);
+  core::ValidateSkillName(batch.skill);
   batch.id.robot = View(msg.robot);
-  ValidateId(batch.id.robot, "robot");
+  core::ValidateId(batch.id.robot, "robot");
   // The store keys batches by signed 64-bit integers.
   constexpr std::uint64_t kMaxKey =
       static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
@@ -462,21 +422,7 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
   return batch;
 }
 
-std::string ShownName(std::string_view name) {
-  constexpr std::size_t kShown = 128;  // the longest valid id
-  if (name.size() <= kShown) return std::string(name);
-  return std::string(name.substr(0, kShown)) + "...(" + std::to_string(name.size()) + " bytes)";
-}
 
-std::string EchoName(std::string_view name) {
-  constexpr std::size_t kEchoed = 1024;
-  return std::string(name.substr(0, kEchoed));
-}
 
-std::string BatchLabel(std::string_view skill, std::string_view robot, std::uint64_t epoch,
-                       std::uint64_t sequence) {
-  return ShownName(skill) + " " + ShownName(robot) + "/" + std::to_string(epoch) + "/" +
-         std::to_string(sequence);
-}
 
 }  // namespace attractor::dds

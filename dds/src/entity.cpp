@@ -94,6 +94,10 @@ dds_entity_t CreateReader(dds_entity_t participant, dds_entity_t topic, const Qo
   return dds_create_reader(participant, topic, qos.get(), nullptr);
 }
 
+bool WaitForAcks(dds_entity_t writer, std::chrono::nanoseconds timeout) {
+  return dds_wait_for_acks(writer, timeout.count()) == DDS_RETCODE_OK;
+}
+
 std::uint32_t MatchedReaders(dds_entity_t writer) {
   dds_publication_matched_status_t status{};
   Check(dds_get_publication_matched_status(writer, &status), "dds_get_publication_matched_status");

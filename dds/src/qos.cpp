@@ -66,19 +66,6 @@ Qos& Qos::operator=(const Qos& other) {
   return *this;
 }
 
-bool AdminVerbWrites(attractor_msg_AdminVerb verb) {
-  switch (verb) {
-    case attractor_msg_ADMIN_VERB_STATUS:
-    case attractor_msg_ADMIN_VERB_LIST_SKILLS:
-    case attractor_msg_ADMIN_VERB_LIST_VERSIONS:
-    case attractor_msg_ADMIN_VERB_SHOW:
-    case attractor_msg_ADMIN_VERB_EXPORT:
-      return false;
-    default:
-      return true;
-  }
-}
-
 std::string BatchPartition(std::string_view robot, std::string_view skill) {
   std::string p(kBatchPartitionPrefix);
   p.append(robot).append("/").append(skill);

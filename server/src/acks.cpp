@@ -4,22 +4,23 @@
 
 #include <exception>
 
+#include "attractor/model/names.hpp"
 #include "attractor/dds/convert.hpp"
 
 namespace attractor::server {
 
 void Acknowledger::Send(const AckFields& f, bool wait_for_reader) {
-  // A pattern would reach every robot's reader; a name longer than any robot's (dds::ValidateId)
+  // A pattern would reach every robot's reader; a name longer than any robot's (core::ValidateId)
   // would make a writer of its own (the plain profile lets a writer claim any name).
   if (f.robot.size() > 128 || f.robot.find_first_of("*?[]\\") != std::string_view::npos) {
     spdlog::warn("batch {} not answered: \"{}\" is not a robot name",
-                 dds::BatchLabel(f.skill, f.robot, f.epoch, f.sequence), dds::ShownName(f.robot));
+                 core::BatchLabel(f.skill, f.robot, f.epoch, f.sequence), core::ShownName(f.robot));
     return;
   }
   dds::Message<attractor_msg_BatchAck> ack;
   ack->header.stamp = dds::WireNow();
   ack->header.frame_id = dds::DupString(f.frame_id);
-  ack->skill = dds::DupString(dds::EchoName(f.skill));
+  ack->skill = dds::DupString(core::EchoName(f.skill));
   ack->robot = dds::DupString(f.robot);
   ack->epoch = f.epoch;
   ack->sequence_number = f.sequence;
@@ -34,7 +35,7 @@ void Acknowledger::FollowUp(const AckFields& fields) noexcept {
     Send(fields, /*wait_for_reader=*/false);
   } catch (const std::exception& e) {
     spdlog::warn("batch {}: follow-up not sent: {}",
-                 dds::BatchLabel(fields.skill, fields.robot, fields.epoch, fields.sequence),
+                 core::BatchLabel(fields.skill, fields.robot, fields.epoch, fields.sequence),
                  e.what());
   }
 }

@@ -10,9 +10,12 @@
 #include <map>
 #include <set>
 
+#include "attractor/model/names.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "attractor/model/model_io.hpp"
+#include "attractor/dds/sequence.hpp"
+#include "attractor/dds/admin_verbs.hpp"
 #include "attractor/dds/convert.hpp"
 #include "learner.hpp"
 
@@ -38,35 +41,6 @@ ReplyData Ok(std::string message, const json& payload) {
 
 }  // namespace
 
-std::string VerbName(attractor_msg_AdminVerb verb) {
-  switch (verb) {
-    case attractor_msg_ADMIN_VERB_STATUS:
-      return "STATUS";
-    case attractor_msg_ADMIN_VERB_LIST_SKILLS:
-      return "LIST_SKILLS";
-    case attractor_msg_ADMIN_VERB_LIST_VERSIONS:
-      return "LIST_VERSIONS";
-    case attractor_msg_ADMIN_VERB_SHOW:
-      return "SHOW";
-    case attractor_msg_ADMIN_VERB_PIN:
-      return "PIN";
-    case attractor_msg_ADMIN_VERB_UNPIN:
-      return "UNPIN";
-    case attractor_msg_ADMIN_VERB_ROLLBACK:
-      return "ROLLBACK";
-    case attractor_msg_ADMIN_VERB_EXPORT:
-      return "EXPORT";
-    case attractor_msg_ADMIN_VERB_IMPORT:
-      return "IMPORT";
-    case attractor_msg_ADMIN_VERB_REFIT:
-      return "REFIT";
-    case attractor_msg_ADMIN_VERB_DELETE:
-      return "DELETE";
-    case attractor_msg_ADMIN_VERB_ANNOTATE:
-      return "ANNOTATE";
-  }
-  return "verb " + std::to_string(static_cast<int>(verb));
-}
 
 json AdminService::VersionJson(const ModelVersionInfo& info) {
   const std::optional<SkillInfo> skill = store_.GetSkill(info.skill);
@@ -119,18 +93,13 @@ void AdminService::Reply(const RequestKey& key, ReplyData data, bool cache) {
   dds::Message<attractor_msg_AdminReply> reply;
   reply->header.stamp = dds::WireNow();
   reply->header.frame_id = dds::DupString("");
-  reply->requester = dds::DupString(dds::EchoName(key.requester));
+  reply->requester = dds::DupString(core::EchoName(key.requester));
   reply->request_id = key.id;
   reply->status = data.status;
   reply->message = dds::DupString(data.message);
   reply->payload_json = dds::DupString(data.payload_json);
-  if (!data.payload.empty()) {
-    reply->payload._buffer = static_cast<std::uint8_t*>(dds_alloc(data.payload.size()));
-    std::copy(data.payload.begin(), data.payload.end(), reply->payload._buffer);
-    reply->payload._length = reply->payload._maximum =
-        static_cast<std::uint32_t>(data.payload.size());
-    reply->payload._release = true;
-  }
+  reply->payload = dds::CopySequence<dds_sequence_octet>(std::span<const std::uint8_t>(
+      reinterpret_cast<const std::uint8_t*>(data.payload.data()), data.payload.size()));
   if (cache) {
     std::lock_guard lock(mu_);
     in_progress_.erase(key);
@@ -160,36 +129,36 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
     // reach every reader).
     const std::string reason =
         !partition ? std::string("the request's writer left before it was read (sender unknown)")
-                   : "its writer is in partition \"" + dds::ShownName(from) +
+                   : "its writer is in partition \"" + core::ShownName(from) +
                          "\", not an admin partition (attractor/admin/rw/NAME or "
                          "attractor/admin/ro/NAME)";
     registry_.CountAdminRequest();
-    registry_.CountRefused(true, "admin " + VerbName(request.verb) + " from " +
-                                     dds::ShownName(key.requester) + ": " + reason);
+    registry_.CountRefused(true, "admin " + dds::AdminVerbName(request.verb) + " from " +
+                                     core::ShownName(key.requester) + ": " + reason);
     spdlog::warn("admin {} from {}#{} refused, not answered: not permitted: {}",
-                 VerbName(request.verb), dds::ShownName(key.requester), key.id, reason);
+                 dds::AdminVerbName(request.verb), core::ShownName(key.requester), key.id, reason);
     return;
   }
   try {
-    dds::ValidateId(key.requester, "requester");
+    core::ValidateId(key.requester, "requester");
   } catch (const core::InvalidArgument& e) {
     // Answered (its reader matches on the requester) but neither cached nor logged in full.
     registry_.CountAdminRequest();
-    spdlog::warn("admin request from {}#{} refused: {}", dds::ShownName(key.requester), key.id,
+    spdlog::warn("admin request from {}#{} refused: {}", core::ShownName(key.requester), key.id,
                  e.what());
     Reply(key, Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what()), /*cache=*/false);
     return;
   }
   if (dds::AdminVerbWrites(request.verb) && !may_write) {
     const std::string reason =
-        "operator \"" + dds::ShownName(sender) + "\" may make read-only requests only " +
-        "(status, skills, versions, show, watch, export): " + VerbName(request.verb) +
+        "operator \"" + core::ShownName(sender) + "\" may make read-only requests only " +
+        "(" + dds::ReadOnlyCommands() + "): " + dds::AdminVerbName(request.verb) +
         " needs an operator identity (make-identities.sh --operator NAME)";
     registry_.CountAdminRequest();
-    registry_.CountRefused(true, "admin " + VerbName(request.verb) + " from " +
-                                     dds::ShownName(key.requester) + ": " + reason);
-    spdlog::warn("admin {} from {}#{} refused: not permitted: {}", VerbName(request.verb),
-                 dds::ShownName(key.requester), key.id, reason);
+    registry_.CountRefused(true, "admin " + dds::AdminVerbName(request.verb) + " from " +
+                                     core::ShownName(key.requester) + ": " + reason);
+    spdlog::warn("admin {} from {}#{} refused: not permitted: {}", dds::AdminVerbName(request.verb),
+                 core::ShownName(key.requester), key.id, reason);
     Reply(key, Error(attractor_msg_ADMIN_STATUS_PERMISSION_DENIED, "not permitted: " + reason),
           /*cache=*/false);
     return;
@@ -213,10 +182,13 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
     return;
   }
   registry_.CountAdminRequest();
-  spdlog::info("admin {} by {} from {}#{} (skill \"{}\", version {}, variant \"{}\")",
-               VerbName(request.verb), dds::ShownName(sender), key.requester, key.id,
-               dds::ShownName(dds::View(request.skill)), request.version,
-               dds::ShownName(dds::View(request.variant)));
+  spdlog::info("admin {} by {} from {}#{} (skill \"{}\", version {}, variant \"{}\", format "
+               "\"{}\", annotation \"{}\")",
+               dds::AdminVerbName(request.verb), core::ShownName(sender), key.requester, key.id,
+               core::ShownName(dds::View(request.skill)), request.version,
+               core::ShownName(dds::View(request.variant)),
+               core::ShownName(dds::View(request.format)),
+               core::ShownName(dds::View(request.annotation)));
   std::optional<ReplyData> reply;
   try {
     reply = Dispatch(request, key);
@@ -224,14 +196,14 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
     reply = Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what());
   } catch (const std::exception& e) {
     reply = Error(attractor_msg_ADMIN_STATUS_INTERNAL, e.what());
-    registry_.NoteError("admin " + VerbName(request.verb) + ": " + e.what());
+    registry_.NoteError("admin " + dds::AdminVerbName(request.verb) + ": " + e.what());
   }
   if (reply) Reply(key, std::move(*reply));
 }
 
 std::optional<ReplyData> AdminService::NeedSkill(const std::string& skill) {
   try {
-    dds::ValidateSkillName(skill);
+    core::ValidateSkillName(skill);
   } catch (const core::InvalidArgument& e) {
     return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what());
   }
@@ -251,13 +223,24 @@ ReplyData AdminService::ActiveJson(const std::string& skill, const std::string& 
 
 std::optional<ReplyData> AdminService::Dispatch(const Request& request, const RequestKey& key) {
   const std::string skill(dds::View(request.skill));
-  switch (request.verb) {
-    case attractor_msg_ADMIN_VERB_STATUS:
+  const std::optional<dds::AdminVerbSpec> spec = dds::FindAdminVerb(request.verb);
+  if (!spec) {
+    return Error(
+        attractor_msg_ADMIN_STATUS_UNIMPLEMENTED,
+        "verb = " + std::to_string(static_cast<int>(request.verb)) + ": unknown to this daemon");
+  }
+  // Verbs that create or remove versions run on the skill's learning worker (they check the
+  // skill there: an import may make a new one).
+  if (spec->queued) return Queue(request, skill, key);
+  if (spec->fields.skill) {
+    if (auto e = NeedSkill(skill)) return e;
+  }
+  switch (spec->verb) {
+    case dds::AdminVerb::kStatus:
       return Ok("ok", status_.Json());
-    case attractor_msg_ADMIN_VERB_LIST_SKILLS:
+    case dds::AdminVerb::kListSkills:
       return ListSkills();
-    case attractor_msg_ADMIN_VERB_LIST_VERSIONS: {
-      if (auto e = NeedSkill(skill)) return e;
+    case dds::AdminVerb::kListVersions: {
       json list = json::array();
       for (const ModelVersionInfo& info : store_.ListVersions(skill)) {
         list.push_back(VersionJson(info));
@@ -266,28 +249,23 @@ std::optional<ReplyData> AdminService::Dispatch(const Request& request, const Re
       const std::string message = std::to_string(list.size()) + " version(s)";
       return Ok(message, json{{"skill", skill}, {"versions", std::move(list)}});
     }
-    case attractor_msg_ADMIN_VERB_SHOW:
-    case attractor_msg_ADMIN_VERB_EXPORT:
-      if (auto e = NeedSkill(skill)) return e;
+    case dds::AdminVerb::kShow:
+    case dds::AdminVerb::kExport:
       return ShowOrExport(request, skill);
-    case attractor_msg_ADMIN_VERB_PIN:
-    case attractor_msg_ADMIN_VERB_ROLLBACK:
-      if (auto e = NeedSkill(skill)) return e;
+    case dds::AdminVerb::kPin:
+    case dds::AdminVerb::kRollback:
       return PinOrRollback(request, skill);
-    case attractor_msg_ADMIN_VERB_UNPIN:
-      if (auto e = NeedSkill(skill)) return e;
+    case dds::AdminVerb::kUnpin:
       return Unpin(skill);
-    case attractor_msg_ADMIN_VERB_ANNOTATE:
-      if (auto e = NeedSkill(skill)) return e;
+    case dds::AdminVerb::kAnnotate:
       return Annotate(request, skill);
-    case attractor_msg_ADMIN_VERB_REFIT:
-    case attractor_msg_ADMIN_VERB_IMPORT:
-    case attractor_msg_ADMIN_VERB_DELETE:
-      return Queue(request, skill, key);
+    case dds::AdminVerb::kImport:
+    case dds::AdminVerb::kRefit:
+    case dds::AdminVerb::kDelete:
+      break;  // queued above
   }
-  return Error(
-      attractor_msg_ADMIN_STATUS_UNIMPLEMENTED,
-      "verb = " + std::to_string(static_cast<int>(request.verb)) + ": unknown to this daemon");
+  return Error(attractor_msg_ADMIN_STATUS_INTERNAL,
+               spec->name.data() + std::string(": no handler in this daemon"));
 }
 
 ReplyData AdminService::ListSkills() {
@@ -328,7 +306,7 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
   const core::ModelFile model =
       core::ParseModel(stored->payload, lenient, skill + " v" + std::to_string(*v));
   if (request.verb == attractor_msg_ADMIN_VERB_EXPORT) {
-    const std::string format = core::AsciiLower(dds::View(request.variant));
+    const std::string format = core::AsciiLower(dds::View(request.format));
     ReplyData r;
     if (format.empty() || format == "binary") {
       r.payload = stored->payload;
@@ -336,7 +314,7 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
       r.payload = core::ModelToJson(model);
     } else {
       return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
-                   "variant = \"" + format + "\": must be \"binary\" or \"json\"");
+                   "format = \"" + format + "\": must be \"binary\" or \"json\"");
     }
     r.message = skill + " v" + std::to_string(*v) + " exported";
     r.payload_json = doc.dump();
@@ -393,7 +371,7 @@ ReplyData AdminService::Annotate(const Request& request, const std::string& skil
         attractor_msg_ADMIN_STATUS_NOT_FOUND,
         "version = " + std::to_string(version) + ": skill \"" + skill + "\" has no such version");
   }
-  const std::string what = core::AsciiLower(dds::View(request.variant));
+  const std::string what = core::AsciiLower(dds::View(request.annotation));
   const std::string text(reinterpret_cast<const char*>(request.payload._buffer),
                          request.payload._length);
   core::CheckUtf8(text, what == "note" ? "note" : "tag");
@@ -413,7 +391,7 @@ ReplyData AdminService::Annotate(const Request& request, const std::string& skil
     message = text.empty() ? name + ": note removed" : name + ": note set";
   } else {
     return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
-                 "variant = \"" + what + "\": must be \"tag\", \"untag\" or \"note\"");
+                 "annotation = \"" + what + "\": must be \"tag\", \"untag\" or \"note\"");
   }
   return Ok(message, VersionJson(store_.GetVersion(skill, version)->info));
 }
@@ -466,13 +444,13 @@ std::optional<ReplyData> AdminService::Queue(const Request& request, const std::
   job.verb = request.verb;
   if (request.verb == attractor_msg_ADMIN_VERB_IMPORT) {
     try {
-      dds::ValidateSkillName(skill);
+      core::ValidateSkillName(skill);
     } catch (const core::InvalidArgument& e) {
       return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what());
     }
     const std::string bytes(reinterpret_cast<const char*>(request.payload._buffer),
                             request.payload._length);
-    const std::string format = core::AsciiLower(dds::View(request.variant));
+    const std::string format = core::AsciiLower(dds::View(request.format));
     core::ModelFile model;
     try {
       if (format.empty() || format == "binary") {
@@ -481,7 +459,7 @@ std::optional<ReplyData> AdminService::Queue(const Request& request, const std::
         model = core::ModelFromJson(bytes, {}, "payload");
       } else {
         return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
-                     "variant = \"" + format + "\": must be \"binary\" or \"json\"");
+                     "format = \"" + format + "\": must be \"binary\" or \"json\"");
       }
     } catch (const core::Error& e) {
       return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what());
@@ -594,7 +572,7 @@ void AdminService::RunJob(const std::string& skill, SkillJob job) {
     reply = Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT, e.what());
   } catch (const std::exception& e) {
     reply = Error(attractor_msg_ADMIN_STATUS_INTERNAL, e.what());
-    registry_.NoteError("admin " + VerbName(job.verb) + " of " + skill + ": " + e.what());
+    registry_.NoteError("admin " + dds::AdminVerbName(job.verb) + " of " + skill + ": " + e.what());
   }
   try {
     Reply(job.request, std::move(reply));
@@ -616,7 +594,7 @@ ReplyData AdminService::Import(const std::string& skill, core::ModelFile model) 
   model.metadata.skill = skill;
   model.metadata.version = static_cast<std::uint64_t>(versions_.NextVersion(skill));
   model.metadata.parent_version = 0;
-  model.metadata.created_at_unix_ms = dds::UnixMillisNow();
+  model.metadata.created_at_unix_ms = core::UnixMillisNow();
   model.metadata.notes = "imported";
   const core::LearnerState state =
       core::StartLearner(model, static_cast<double>(model.metadata.n_points));

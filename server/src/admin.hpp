@@ -34,9 +34,6 @@ struct ReplyData {
   std::string payload;
 };
 
-/// "STATUS", "REFIT", ...
-std::string VerbName(attractor_msg_AdminVerb verb);
-
 class AdminService {
  public:
   AdminService(const DaemonConfig& config, Store& store, SkillRegistry& registry,

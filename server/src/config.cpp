@@ -1,3 +1,4 @@
+#include "attractor/model/names.hpp"
 #include "attractor/server/config.hpp"
 
 #include <unistd.h>
@@ -97,7 +98,7 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(!store_file.empty(), "store_file = \"\": must name a file");
   ATTRACTOR_THROW_UNLESS(domain >= 0 && domain <= 232,
                          "domain = " + std::to_string(domain) + ": must be in [0, 232]");
-  if (!daemon_id.empty()) dds::ValidateId(daemon_id, "daemon_id");
+  if (!daemon_id.empty()) core::ValidateId(daemon_id, "daemon_id");
   bool level_ok = false;
   for (const auto l : kLogLevels) level_ok = level_ok || l == log_level;
   ATTRACTOR_THROW_UNLESS(level_ok, "log_level = \"" + log_level +

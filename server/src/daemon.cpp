@@ -3,6 +3,7 @@
 // learning, the publisher, the version writer, the admin service and the status service. Each
 // part is given what it needs by reference at construction; this file wires them and runs the
 // threads.
+#include "attractor/model/names.hpp"
 #include "attractor/server/daemon.hpp"
 
 #include <spdlog/spdlog.h>
@@ -212,13 +213,13 @@ void Daemon::Impl::CheckPeer(const attractor_msg_DaemonStatus& peer) {
   const bool later =
       std::tie(own_ms, config.daemon_id, own_instance) > std::tie(peer_ms, id, peer.instance_id);
   const std::string facts =
-      same_id ? "another live daemon has this daemon's id \"" + dds::ShownName(id) + "\" (store " +
+      same_id ? "another live daemon has this daemon's id \"" + core::ShownName(id) + "\" (store " +
                     peer_store + ", started " + FormatTime(peer_ms) + ", instance " +
                     std::to_string(peer.instance_id) + ") on DDS domain " +
                     std::to_string(config.domain) + " (this one: store " + status.store_id() +
                     ", started " + FormatTime(own_ms) + ", instance " +
                     std::to_string(own_instance) + ")"
-              : "daemon \"" + dds::ShownName(id) + "\" (store " + peer_store + ", started " +
+              : "daemon \"" + core::ShownName(id) + "\" (store " + peer_store + ", started " +
                     FormatTime(peer_ms) + ") serves DDS domain " + std::to_string(config.domain) +
                     " with another store than this one (" + status.store_id() + ", started " +
                     FormatTime(own_ms) + ")";

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "attractor/model/names.hpp"
 #include "attractor/model/format.hpp"
 #include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
@@ -29,7 +30,7 @@ bool Ingest::Permitted(const Received<Batch>& received) {
   const std::string_view skill = dds::View(msg.skill);
   const std::string_view robot = dds::View(msg.robot);
   // Only refusals are logged here (the accepted path labels the batch in HandleGroup).
-  const auto label = [&] { return dds::BatchLabel(skill, robot, msg.epoch, msg.sequence_number); };
+  const auto label = [&] { return core::BatchLabel(skill, robot, msg.epoch, msg.sequence_number); };
   if (!received.partition) {
     // Its writer left before the batch was read: who sent it cannot be told. Not final.
     registry_.CountUnavailable();
@@ -52,8 +53,8 @@ bool Ingest::Permitted(const Received<Batch>& received) {
     }
   }
   const std::string reason =
-      "not permitted: its writer is in partition \"" + dds::ShownName(partition) + "\", not in \"" +
-      dds::ShownName(expected) +
+      "not permitted: its writer is in partition \"" + core::ShownName(partition) + "\", not in \"" +
+      core::ShownName(expected) +
       "\" of the batch's robot and skill (with DDS Security: the sender's permissions do not "
       "grant this robot and skill)";
   const std::string shown = label();
@@ -89,7 +90,7 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
     const auto t0 = SteadyClock::now();
     std::string skill(dds::View(msg->skill));
     std::string label =
-        dds::BatchLabel(skill, dds::View(msg->robot), msg->epoch, msg->sequence_number);
+        core::BatchLabel(skill, dds::View(msg->robot), msg->epoch, msg->sequence_number);
     if (const std::string quarantine = registry_.QuarantineOf(skill); !quarantine.empty()) {
       registry_.CountUnavailable();
       Ack(*msg, attractor_msg_BATCH_STATUS_UNAVAILABLE,

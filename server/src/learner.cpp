@@ -2,13 +2,13 @@
 
 #include <spdlog/spdlog.h>
 
+#include "attractor/model/names.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "attractor/model/lpvds.hpp"
 #include "attractor/learning/metrics.hpp"
 #include "attractor/model/model_io.hpp"
 #include "attractor/learning/pipeline.hpp"
-#include "attractor/dds/convert.hpp"
 
 namespace attractor::server {
 namespace {
@@ -17,7 +17,7 @@ void Stamp(core::ModelMetadata& m, const VersionName& name) {
   m.skill = name.skill;
   m.version = static_cast<std::uint64_t>(name.version);
   m.parent_version = name.parent ? static_cast<std::uint64_t>(*name.parent) : 0;
-  m.created_at_unix_ms = dds::UnixMillisNow();
+  m.created_at_unix_ms = core::UnixMillisNow();
   if (!name.notes.empty()) m.notes = name.notes;
 }
 

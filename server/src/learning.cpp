@@ -2,15 +2,15 @@
 
 #include <spdlog/spdlog.h>
 
+#include "attractor/model/names.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/dds/convert.hpp"
 #include "learner.hpp"
 
 namespace attractor::server {
 namespace {
 
 std::string Label(const std::string& skill, const BatchRecord& record) {
-  return dds::BatchLabel(skill, record.key.robot, static_cast<std::uint64_t>(record.key.epoch),
+  return core::BatchLabel(skill, record.key.robot, static_cast<std::uint64_t>(record.key.epoch),
                          static_cast<std::uint64_t>(record.key.sequence));
 }
 

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "attractor/dds/convert.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::server {
 namespace {
@@ -55,7 +55,7 @@ bool Ownership::Serves(const std::string& skill) {
     std::lock_guard lock(mu_);
     if (owned_.count(skill) != 0) return true;
     if (const auto it = elsewhere_.find(skill);
-        it != elsewhere_.end() && it->second > dds::UnixMillisNow()) {
+        it != elsewhere_.end() && it->second > core::UnixMillisNow()) {
       return false;
     }
   }
@@ -116,7 +116,7 @@ void Ownership::Look() {
       if (!Owns(l.skill)) Gain(l.skill, l.token);
     }
     // Skills without a live owner: every skill in the store, and "" (requests naming none).
-    const std::int64_t now = dds::UnixMillisNow();
+    const std::int64_t now = core::UnixMillisNow();
     std::map<std::string, Lease> leases;
     for (Lease& l : store_.ListLeases()) leases.emplace(l.skill, std::move(l));
     std::vector<std::string> candidates{""};

@@ -72,13 +72,10 @@ void Publisher::PublishActive(const std::string& skill, bool force) {
   if (!first) return;
   // Outside the lock: ingest (Prepare) and other skills' publications go on meanwhile. The
   // writer may be deleted by then (the skill disposed): the wait then fails, which is harmless.
-  const dds_entity_t handle = writer.handle();
   lock.unlock();
-  const dds_return_t acked =
-      dds_wait_for_acks(handle, std::chrono::nanoseconds(kFirstAckWait).count());
-  if (acked != DDS_RETCODE_OK) {
-    spdlog::debug("{}: not every model reader acknowledged the first version within {} ms ({})",
-                  skill, kFirstAckWait.count(), dds_strretcode(acked));
+  if (!writer.WaitForAcks(kFirstAckWait)) {
+    spdlog::debug("{}: not every model reader acknowledged the first version within {} ms", skill,
+                  kFirstAckWait.count());
   }
 }
 

@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <utility>
 
-#include "attractor/dds/convert.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::server {
 namespace {
@@ -229,7 +229,7 @@ void SkillRegistry::NoteError(const std::string& error) {
   {
     std::lock_guard lock(mu_);
     data_.last_error = error;
-    data_.last_error_ms = dds::UnixMillisNow();
+    data_.last_error_ms = core::UnixMillisNow();
   }
   status_.Raise();
 }
@@ -238,10 +238,10 @@ void SkillRegistry::SetCondition(const std::string& condition) {
   {
     std::lock_guard lock(mu_);
     if (data_.condition == condition) return;
-    if (data_.condition.empty()) data_.condition_since_ms = dds::UnixMillisNow();
+    if (data_.condition.empty()) data_.condition_since_ms = core::UnixMillisNow();
     data_.condition = condition;
     data_.last_error = condition;
-    data_.last_error_ms = dds::UnixMillisNow();
+    data_.last_error_ms = core::UnixMillisNow();
   }
   spdlog::error("{}", condition);
   status_.Raise();

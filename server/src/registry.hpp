@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "attractor/model/names.hpp"
 #include "attractor/server/daemon.hpp"
 
 namespace attractor::server {
@@ -157,7 +158,7 @@ class SkillRegistry {
  private:
   struct Runtime {
     SkillFacts facts;
-    std::map<std::string, IngestTiming> ingest;  ///< By dds::BatchLabel.
+    std::map<std::string, IngestTiming> ingest;  ///< By core::BatchLabel.
   };
 
   StatusSignal& status_;

@@ -7,7 +7,9 @@
 #include <ctime>
 #include <random>
 
+#include "attractor/model/names.hpp"
 #include "attractor/model/format.hpp"
+#include "attractor/dds/sequence.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
 
@@ -48,7 +50,7 @@ StatusService::StatusService(const DaemonConfig& config, Store& store, SkillRegi
       writer_(writer),
       security_profile_(secured ? "secured" : "plain"),
       store_id_(store.StoreId()),
-      started_at_ms_(dds::UnixMillisNow()),
+      started_at_ms_(core::UnixMillisNow()),
       instance_id_(NewInstanceId()),
       started_steady_(SteadyClock::now()) {}
 
@@ -142,11 +144,8 @@ void StatusService::Write() {
     s.daemon_id = dds::DupString(config_.daemon_id);
     s.started_at = dds::ToWireTime(started_at_ms_);
     s.uptime_s = core::SecondsSince(started_steady_);
-    s.skills._buffer = static_cast<attractor_msg_SkillStatus*>(
-        dds_alloc(std::max<std::size_t>(infos.size(), 1) * sizeof(attractor_msg_SkillStatus)));
-    s.skills._maximum = static_cast<std::uint32_t>(infos.size());
-    s.skills._length = 0;
-    s.skills._release = true;
+    s.skills = dds::OwnedSequence<dds_sequence_attractor_msg_SkillStatus>(infos.size());
+    s.skills._length = 0;  // filled below
     std::uint32_t depth = 0;
     for (const SkillInfo& info : infos) {
       attractor_msg_SkillStatus& k = s.skills._buffer[s.skills._length++];

@@ -19,6 +19,8 @@
 
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/model_io.hpp"
+#include "attractor/dds/sequence.hpp"
+#include "attractor/dds/admin_verbs.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/dds/waitset.hpp"
@@ -335,13 +337,15 @@ class Peer {
     req->verb = verb;
     req->skill = dds::DupString(skill);
     req->version = version;
-    req->variant = dds::DupString(variant);
-    if (!payload.empty()) {
-      req->payload._buffer = static_cast<std::uint8_t*>(dds_alloc(payload.size()));
-      std::copy(payload.begin(), payload.end(), req->payload._buffer);
-      req->payload._length = req->payload._maximum = static_cast<std::uint32_t>(payload.size());
-      req->payload._release = true;
-    }
+    // `variant` is the verb's option: the field the verb table names (admin_verbs.hpp).
+    const auto spec = dds::FindAdminVerb(verb);
+    const bool format = spec && spec->fields.format;
+    const bool annotation = spec && spec->fields.annotation;
+    req->variant = dds::DupString(format || annotation ? "" : variant);
+    req->format = dds::DupString(format ? variant : "");
+    req->annotation = dds::DupString(annotation ? variant : "");
+    req->payload = dds::CopySequence<dds_sequence_octet>(std::span<const std::uint8_t>(
+        reinterpret_cast<const std::uint8_t*>(payload.data()), payload.size()));
     const auto deadline = Clock::now() + timeout;
     while (Clock::now() < deadline) {
       request_writer_.Write(req.get());

@@ -36,6 +36,7 @@
 #include <utility>
 #include <vector>
 
+#include "attractor/model/names.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/model_subscriber.hpp"
 #include "attractor/model/error.hpp"
@@ -633,7 +634,7 @@ class Responder {
         if (!sample.valid_data()) continue;
         const core::DemonstrationBatch batch = dds::FromWire(sample.data());
         const std::string key =
-            dds::BatchLabel(batch.skill, batch.id.robot, batch.id.epoch, batch.id.sequence);
+            core::BatchLabel(batch.skill, batch.id.robot, batch.id.epoch, batch.id.sequence);
         const int copy = ++copies_[key];
         {
           std::lock_guard<std::mutex> lock(mutex_);

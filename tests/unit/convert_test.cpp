@@ -2,6 +2,7 @@
 // models and batches bit for bit, the row-major layout on the wire, and every rejection path of
 // FromWire with its message.
 
+#include "attractor/model/names.hpp"
 #include "attractor/dds/convert.hpp"
 
 #include <gmock/gmock.h>
@@ -22,6 +23,12 @@
 
 namespace attractor::dds {
 namespace {
+
+// The names and the clock moved to the model library (attractor/model/names.hpp).
+using core::BatchLabel;
+using core::UnixMillisNow;
+using core::ValidateId;
+using core::ValidateSkillName;
 
 using ::testing::HasSubstr;
 using ::testing::StartsWith;

@@ -13,6 +13,7 @@
 #include <string>
 #include <utility>
 
+#include "attractor/dds/admin_verbs.hpp"
 #include "attractor/dds/qos.hpp"
 #include "attractor/dds/security.hpp"
 #include "exception_message.hpp"

@@ -17,25 +17,14 @@
 #include <string>
 #include <string_view>
 
+#include "attractor/dds/admin_verbs.hpp"
 #include "attractor/dds/entity.hpp"
 
 namespace attractor::client {
 
-/// What a request asks the daemon to do: the IDL's AdminVerb, one value each, in its order.
-enum class AdminVerb {
-  kStatus,        ///< The daemon status (reply payload_json).
-  kListSkills,    ///< Skills with active / latest versions.
-  kListVersions,  ///< skill: the skill's versions.
-  kShow,          ///< skill, version (0 = active): one model.
-  kPin,           ///< skill, version: make it active and keep it active.
-  kUnpin,         ///< skill: the newest learned version becomes active again.
-  kRollback,      ///< skill, version (0 = the newest ok version below the active one).
-  kExport,        ///< skill, version (0 = active), variant "binary" | "json"; reply payload.
-  kImport,        ///< payload: a Protobuf model file; variant as for kExport.
-  kRefit,         ///< skill, variant "O1" | "O3" ("" = the configured one).
-  kDelete,        ///< skill: delete the skill, its batches and versions.
-  kAnnotate,      ///< skill, version, variant "tag" | "untag" | "note", payload: the text.
-};
+/// What a request asks the daemon to do: the verbs of the one verb table (dds/admin_verbs.hpp:
+/// the IDL's AdminVerb, in its order, with what each reads and whether it changes state).
+using AdminVerb = dds::AdminVerb;
 
 /// How the daemon answered: the IDL's AdminStatus, one value each, in its order. A wire value
 /// outside the IDL's (a newer daemon) keeps its number; ToString() calls it "unknown".
@@ -53,8 +42,10 @@ struct AdminCall {
   AdminVerb verb = AdminVerb::kStatus;
   std::string skill;
   std::uint64_t version = 0;
-  std::string variant;
-  std::string payload;  ///< Bytes (kImport: a binary model file).
+  std::string variant;     ///< kRefit: "O1" | "O3" ("" = the daemon's).
+  std::string format;      ///< kExport, kImport: "binary" | "json" ("" = binary).
+  std::string annotation;  ///< kAnnotate: "tag" | "untag" | "note".
+  std::string payload;     ///< Bytes (kImport: a binary model file; kAnnotate: the text).
 };
 
 struct AdminResult {

@@ -20,6 +20,7 @@
 #include <optional>
 #include <string>
 
+#include "attractor/model/names.hpp"
 #include "attractor/model/model_io.hpp"
 #include "attractor/dds/entity.hpp"
 
@@ -48,7 +49,7 @@ struct AckResult {
 };
 
 struct BatchPublisherOptions {
-  std::string robot;  ///< Producer id, required (dds::ValidateId).
+  std::string robot;  ///< Producer id, required (core::ValidateId).
   /// Producer epoch; unset = the current Unix time in nanoseconds at construction.
   std::optional<std::uint64_t> epoch;
   /// First sequence number used by Submit when the batch's own id is not set.

@@ -29,6 +29,7 @@
 #include <optional>
 #include <string>
 
+#include "attractor/model/names.hpp"
 #include "attractor/model/lpvds.hpp"
 #include "attractor/model/model_io.hpp"
 #include "attractor/dds/entity.hpp"
@@ -43,7 +44,7 @@ struct LoadedModel {
 };
 
 struct ModelSubscriberOptions {
-  std::string skill;  ///< Required, a valid skill name (dds::ValidateSkillName).
+  std::string skill;  ///< Required, a valid skill name (core::ValidateSkillName).
   /// Accept only this version (others are ignored); unset = follow the newest published.
   std::optional<std::uint64_t> pin_version;
   /// Called on the receive thread after every swap, with the new current model.

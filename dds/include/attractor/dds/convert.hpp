@@ -1,7 +1,7 @@
 #pragma once
 /// @file convert.hpp
 /// The one place where DDS messages (idl/attractor.idl) and core types meet: models, batches,
-/// times, names. The daemon and the robot-side clients both convert through here, so that a
+/// times (names are the model library's: attractor/model/names.hpp). The daemon and the robot-side clients both convert through here, so that a
 /// model means the same numbers on both ends.
 ///
 /// Outgoing messages are built into Message<T>, which owns every string and sequence it points
@@ -21,6 +21,7 @@
 #include <utility>
 
 #include "attractor/model/model_io.hpp"
+#include "attractor/dds/batch_limits.hpp"
 #include "attractor/dds/qos.hpp"
 
 namespace attractor::dds {
@@ -63,15 +64,6 @@ attractor_msg_Time ToWireTime(std::int64_t unix_ms);
 std::int64_t FromWireTime(const attractor_msg_Time& time);
 /// The system clock now, as a wire time.
 attractor_msg_Time WireNow();
-std::int64_t UnixMillisNow();
-
-// ---- Names ---------------------------------------------------------------------------------
-
-/// Skill names: 1..64 characters from [A-Za-z0-9_.-].
-/// @throws core::InvalidArgument "<field> = "<value>": must be ..." naming `field`.
-void ValidateSkillName(std::string_view skill, std::string_view field = "skill");
-/// Robot / requester / daemon ids: 1..128 printable ASCII characters (no spaces).
-void ValidateId(std::string_view id, std::string_view field);
 
 // ---- Models --------------------------------------------------------------------------------
 
@@ -87,23 +79,6 @@ core::ModelFile FromWire(const attractor_msg_Model& msg, bool require_stable = t
                          const std::string& source = "attractor_models sample");
 
 // ---- Demonstration batches -----------------------------------------------------------------
-
-/// Size limits of an incoming batch (the daemon's ingest limits; also a guard for clients).
-struct BatchLimits {
-  int max_dim = 32;                                     ///< Largest M. >= 1.
-  int max_trajectories = 1000;                          ///< Per batch. >= 1.
-  std::int64_t max_samples_per_trajectory = 1'000'000;  ///< Largest T. >= min_samples.
-  std::int64_t max_total_samples = 5'000'000;           ///< Sum of T over the batch. >= 1.
-  int min_samples = 2;                                  ///< Smallest T. >= 2.
-  /// Largest K of a model the daemon takes from outside (IMPORT). In [1, 100000] (the wire's).
-  int max_components = 1000;
-  /// Largest |eigenvalue| of an imported model's A_k [1/s]: a controller integrating the model
-  /// at control period dt needs |lambda| dt well below 2 (explicit steps), so A = -1e6 I is
-  /// refused although it is stable. > 0.
-  double max_rate = 1000.0;
-  /// @throws core::InvalidArgument naming the field, the value and the rule.
-  void Validate() const;
-};
 
 /// The wire form of a batch: header stamped now, velocities included unless `with_velocities`
 /// is false (the receiver then derives them).
@@ -123,16 +98,5 @@ Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch&
 core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
                                   const BatchLimits& limits = {});
 
-/// A name as logs and messages show it: names longer than 128 bytes (never valid) are cut, with
-/// their length, so that a hostile name cannot flood a log.
-std::string ShownName(std::string_view name);
-
-/// A name as an answer echoes it: unchanged up to 1024 bytes (every valid name and far more),
-/// else cut, so that an answer to a hostile name is not as large as the name.
-std::string EchoName(std::string_view name);
-
-/// "skill robot/epoch/sequence" of a batch or an ack, for logs and messages (names as ShownName).
-std::string BatchLabel(std::string_view skill, std::string_view robot, std::uint64_t epoch,
-                       std::uint64_t sequence);
 
 }  // namespace attractor::dds

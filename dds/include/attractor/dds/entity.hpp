@@ -14,6 +14,7 @@
 
 #include <dds/dds.h>
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -104,6 +105,8 @@ namespace internal {
 /// Writer/reader plumbing shared by all T (entity.cpp).
 dds_entity_t CreateWriter(dds_entity_t participant, dds_entity_t topic, const Qos& qos);
 dds_entity_t CreateReader(dds_entity_t participant, dds_entity_t topic, const Qos& qos);
+/// dds_wait_for_acks; true when every matched reader acknowledged within `timeout`.
+bool WaitForAcks(dds_entity_t writer, std::chrono::nanoseconds timeout);
 /// current_count of the publication / subscription matched status.
 std::uint32_t MatchedReaders(dds_entity_t writer);
 std::uint32_t MatchedWriters(dds_entity_t reader);
@@ -148,6 +151,11 @@ class Writer : public Entity {
   /// Readers currently matched (publication-matched current_count). Reads the status, so it
   /// resets the *_change counters as PublicationMatched() does.
   std::uint32_t MatchedReaders() const { return internal::MatchedReaders(handle()); }
+  /// Waits until every matched reliable reader acknowledged everything written, or `timeout`;
+  /// true when they did. Thread safe; a deleted writer returns false.
+  bool WaitForAcks(std::chrono::nanoseconds timeout) const {
+    return internal::WaitForAcks(handle(), timeout);
+  }
   /// The publication-matched status; reading it resets its *_change fields (MatchedStatus).
   MatchedStatus PublicationMatched() const {
     return internal::PublicationMatched(handle(), topic_name_);

@@ -88,11 +88,6 @@ inline constexpr std::string_view kModelPartitionPrefix = "attractor/model/";
 inline constexpr std::string_view kAdminWritePrefix = "attractor/admin/rw/";
 inline constexpr std::string_view kAdminReadPrefix = "attractor/admin/ro/";
 
-/// Whether an admin verb changes state (pin, unpin, rollback, import, refit, delete, and any
-/// verb unknown to this build): such requests must come from an attractor/admin/rw/ writer.
-/// STATUS, LIST_SKILLS, LIST_VERSIONS, SHOW and EXPORT are read-only.
-bool AdminVerbWrites(attractor_msg_AdminVerb verb);
-
 /// "attractor/batch/ROBOT/SKILL": where robot ROBOT writes the batches of SKILL.
 std::string BatchPartition(std::string_view robot, std::string_view skill);
 /// "attractor/ack/ROBOT": where the daemon acknowledges robot ROBOT's batches.

@@ -1,12 +1,18 @@
 #pragma once
 /// @file sequence.hpp
-/// Views between idlc's C sequences / strings and C++ containers, without copies.
+/// Views between idlc's C sequences / strings and C++ containers, without copies, and owned
+/// sequences for messages that free what they hold.
 ///
 /// For WRITING: BorrowSequence / BorrowString make message fields that point into caller-owned
 /// memory (_release = false), valid while that memory lives and unchanged; dds_write only reads
-/// them. Never pass such a message to dds_sample_free.
+/// them. Never pass such a message to dds_sample_free. OwnedSequence / CopySequence allocate
+/// with dds_alloc (_release = true): for a Message<T> (convert.hpp), which frees them.
 /// For READING: AsSpan views a received sample's sequence (owned by its Sample<T>).
 
+#include <dds/dds.h>
+
+#include <algorithm>
+#include <new>
 #include <span>
 #include <string>
 #include <string_view>
@@ -26,6 +32,30 @@ Seq BorrowSequence(std::span<const SequenceElement<Seq>> values) {
   seq._length = seq._maximum;
   seq._buffer = const_cast<SequenceElement<Seq>*>(values.data());
   seq._release = false;
+  return seq;
+}
+
+/// A sequence of `n` zero-filled elements allocated with dds_alloc, owned by the message it is
+/// stored in (freed by dds_sample_free). Throws std::bad_alloc.
+template <typename Seq>
+Seq OwnedSequence(std::size_t n) {
+  Seq seq{};
+  using Element = SequenceElement<Seq>;
+  if (n > 0) {
+    seq._buffer = static_cast<Element*>(dds_alloc(n * sizeof(Element)));
+    if (seq._buffer == nullptr) throw std::bad_alloc();
+  }
+  seq._maximum = static_cast<decltype(seq._maximum)>(n);
+  seq._length = seq._maximum;
+  seq._release = true;
+  return seq;
+}
+
+/// OwnedSequence holding a copy of `values` (plain elements: numbers, octets).
+template <typename Seq>
+Seq CopySequence(std::span<const SequenceElement<Seq>> values) {
+  Seq seq = OwnedSequence<Seq>(values.size());
+  std::copy(values.begin(), values.end(), seq._buffer);
   return seq;
 }
 

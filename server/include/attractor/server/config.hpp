@@ -32,7 +32,7 @@
 #include "attractor/learning/incremental.hpp"
 #include "attractor/learning/optimize.hpp"
 #include "attractor/learning/pipeline.hpp"
-#include "attractor/dds/convert.hpp"
+#include "attractor/dds/batch_limits.hpp"
 
 namespace attractor::server {
 

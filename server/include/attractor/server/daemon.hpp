@@ -30,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "attractor/model/names.hpp"
 #include "attractor/dds/security.hpp"
 #include "attractor/server/config.hpp"
 
@@ -40,7 +41,7 @@ namespace attractor::server {
 struct VersionTiming {
   std::string skill;
   std::int64_t version = 0;  ///< 0 when no version was stored (the batch failed).
-  std::string batch;         ///< dds::BatchLabel of the (oldest) batch, "(+N more)" for a group.
+  std::string batch;         ///< core::BatchLabel of the (oldest) batch, "(+N more)" for a group.
   int batches = 1;           ///< How many batches the version learned.
   double validate_s = 0.0;   ///< Ingest: FromWire + skill checks.
   double persist_s = 0.0;    ///< Ingest: the InsertBatch transaction.
