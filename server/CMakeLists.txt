@@ -5,13 +5,16 @@ find_package(SQLite3 REQUIRED)
 find_package(PostgreSQL REQUIRED)
 find_package(yaml-cpp REQUIRED)
 
-file(GLOB ATTRACTOR_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+# src/ holds the daemon's parts; src/store/ the store: its parts (batches, model versions, leases),
+# the SQL both engines run, and each engine with its schema and setup beside it.
+file(GLOB ATTRACTOR_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/store/*.cpp)
 
 add_library(attractor_server ${ATTRACTOR_SERVER_SOURCES})
 add_library(attractor::server ALIAS attractor_server)
 target_include_directories(attractor_server
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/src/store)
 target_link_libraries(attractor_server
   PUBLIC attractor::learning attractor::dds
   PRIVATE SQLite::SQLite3 PostgreSQL::PostgreSQL yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)

@@ -28,7 +28,8 @@ function(attractor_add_test name)
   target_link_libraries(${name} PRIVATE attractor::core GTest::gtest GTest::gtest_main ${ARG_LIBS})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support
                              ${PROJECT_SOURCE_DIR}/core/model/src ${PROJECT_SOURCE_DIR}/core/learning/src
-                             ${PROJECT_SOURCE_DIR}/core/plot/src ${PROJECT_SOURCE_DIR}/server/src)
+                             ${PROJECT_SOURCE_DIR}/core/plot/src ${PROJECT_SOURCE_DIR}/server/src
+                             ${PROJECT_SOURCE_DIR}/server/src/store)
   target_compile_definitions(${name} PRIVATE
     ATTRACTOR_DEFAULT_DATASETS="${ATTRACTOR_DEFAULT_DATASETS}"
     ATTRACTOR_BINARY_DIR="${PROJECT_BINARY_DIR}"

@@ -591,25 +591,12 @@ ReplyData AdminService::Delete(const std::string& skill) {
 }
 
 ReplyData AdminService::Import(const std::string& skill, core::ModelFile model) {
-  model.metadata.skill = skill;
-  model.metadata.version = static_cast<std::uint64_t>(versions_.NextVersion(skill));
-  model.metadata.parent_version = 0;
-  model.metadata.created_at_unix_ms = core::UnixMillisNow();
-  model.metadata.notes = "imported";
-  const core::LearnerState state =
-      core::StartLearner(model, static_cast<double>(model.metadata.n_points));
-  NewModelVersion nv;
-  nv.k = model.params.size();
-  nv.stable = true;
-  nv.payload = core::SerializeModel(model);
-  nv.created_at_ms = model.metadata.created_at_unix_ms;
-  nv.learner_state = core::SerializeLearnerState(state);
-  json parameters = ModelParametersJson(model);
-  parameters["source"] = "import";
-  nv.parameters = parameters.dump();
-  nv.metrics = MetricsJson(model).dump();
-  const AddVersionResult added = versions_.Add(skill, nv, nullptr);
-  registry_.SetFacts(skill, SkillFacts{model.params.dim(), model.params.attractor});
+  const SkillFacts facts{model.params.dim(), model.params.attractor};
+  const VersionName name =
+      versions_.NextName(skill, VersionWriter::Parent::kNone, "import", "imported");
+  const AddVersionResult added =
+      versions_.Add(skill, ImportedVersion(std::move(model), name), nullptr);
+  registry_.SetFacts(skill, facts);
   registry_.Release(skill);  // the skill has a readable head again
   return Ok(skill + " v" + std::to_string(added.info.version) + " imported (" +
                 std::string(ToString(added.activation)) + ")",
@@ -628,13 +615,9 @@ ReplyData AdminService::Refit(const std::string& skill,
     return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
                  "skill \"" + skill + "\" has no stored batches to refit from");
   }
-  const std::optional<SkillInfo> info = store_.GetSkill(skill);
-  VersionName name;
-  name.skill = skill;
-  name.version = versions_.NextVersion(skill);
-  if (info && info->active_version) name.parent = *info->active_version;
-  name.notes = "refit from " + std::to_string(batches.size()) + " batch(es)";
-  name.source = "refit";
+  const VersionName name =
+      versions_.NextName(skill, VersionWriter::Parent::kActive, "refit",
+                         "refit from " + std::to_string(batches.size()) + " batch(es)");
   core::FitOptions fit = config_.MakeFitOptions(variant);
   fit.stop = cancel_.WithBudget(config_.learning.max_learn_s);
   const LearnOutcome outcome =

@@ -5,6 +5,9 @@
 #include <yaml-cpp/yaml.h>
 
 #include <array>
+#include <map>
+#include <type_traits>
+#include <utility>
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -69,6 +72,68 @@ class Reader {
 
   std::string source_;
 };
+
+// Every key of the configuration, declared once: its YAML path and its field, in the order
+// --print-config writes them. ToYaml and ParseConfig both follow it (the known keys of each
+// mapping too); learning.clustering is the clustering options' own table
+// (core::ClusteringOptionTable). Validate() holds the rules.
+template <typename Config, typename Visit>
+void ForEachKey(Config& c, Visit&& visit) {
+  visit("data_dir", c.data_dir);
+  visit("store_file", c.store_file);
+  visit("store", c.store);
+  visit("domain", c.domain);
+  visit("daemon_id", c.daemon_id);
+  visit("log_level", c.log_level);
+  visit("status_period_s", c.status_period_s);
+  visit("admin_reply_cache", c.admin_reply_cache);
+  visit("lease_s", c.lease_s);
+  visit("require_security", c.require_security);
+  auto& l = c.limits;
+  visit("limits.max_dim", l.max_dim);
+  visit("limits.max_trajectories", l.max_trajectories);
+  visit("limits.max_samples_per_trajectory", l.max_samples_per_trajectory);
+  visit("limits.max_total_samples", l.max_total_samples);
+  visit("limits.min_samples", l.min_samples);
+  visit("limits.max_components", l.max_components);
+  visit("limits.max_rate", l.max_rate);
+  auto& g = c.learning;
+  visit("learning.variant", g.variant);
+  visit("learning.seed", g.seed);
+  visit("learning.subsample", g.subsample);
+  visit("learning.tau", g.tau);
+  visit("learning.consolidate", g.consolidate);
+  visit("learning.stability_margin", g.stability_margin);
+  visit("learning.relative_stability_margin", g.relative_stability_margin);
+  visit("learning.attractor_tolerance", g.attractor_tolerance);
+  visit("learning.workers", g.workers);
+  visit("learning.max_batches_per_version", g.max_batches_per_version);
+  visit("learning.max_bytes_per_version", g.max_bytes_per_version);
+  visit("learning.max_learn_s", g.max_learn_s);
+}
+
+// "limits.max_dim" -> ("limits", "max_dim"); "domain" -> ("", "domain").
+std::pair<std::string, std::string> SplitKey(std::string_view path) {
+  const auto dot = path.rfind('.');
+  if (dot == std::string_view::npos) return {"", std::string(path)};
+  return {std::string(path.substr(0, dot)), std::string(path.substr(dot + 1))};
+}
+
+// The known keys of each mapping ("" is the top level), from the table.
+std::map<std::string, std::set<std::string>> KnownKeys() {
+  std::map<std::string, std::set<std::string>> known;
+  DaemonConfig c;
+  ForEachKey(c, [&](std::string_view path, auto&) {
+    auto [map, key] = SplitKey(path);
+    known[map].insert(key);
+    if (!map.empty()) known[""].insert(map);  // a mapping is a key of its parent
+  });
+  known["learning"].insert("clustering");
+  for (const auto& option : core::ClusteringOptionTable()) {
+    known["learning.clustering"].emplace(option.name);
+  }
+  return known;
+}
 
 }  // namespace
 
@@ -172,56 +237,53 @@ void DaemonConfig::Validate() const {
 std::string DaemonConfig::ToYaml() const {
   YAML::Emitter out;
   out << YAML::BeginMap;
-  out << YAML::Key << "data_dir" << YAML::Value << data_dir.string();
-  out << YAML::Key << "store_file" << YAML::Value << store_file.string();
-  if (shared_store()) {
-    out << YAML::Key << "store" << YAML::Value << store_label();
-  } else {
-    if (!store.empty()) out << YAML::Key << "store" << YAML::Value << store;
-    out << YAML::Key << "store_path" << YAML::Value << store_path().string();
-  }
-  out << YAML::Key << "domain" << YAML::Value << domain;
-  out << YAML::Key << "daemon_id" << YAML::Value << daemon_id;
-  out << YAML::Key << "log_level" << YAML::Value << log_level;
-  out << YAML::Key << "status_period_s" << YAML::Value << status_period_s;
-  out << YAML::Key << "admin_reply_cache" << YAML::Value << admin_reply_cache;
-  out << YAML::Key << "lease_s" << YAML::Value << lease_s;
-  out << YAML::Key << "require_security" << YAML::Value << require_security;
-  out << YAML::Key << "limits" << YAML::Value << YAML::BeginMap;
-  out << YAML::Key << "max_dim" << YAML::Value << limits.max_dim;
-  out << YAML::Key << "max_trajectories" << YAML::Value << limits.max_trajectories;
-  out << YAML::Key << "max_samples_per_trajectory" << YAML::Value
-      << limits.max_samples_per_trajectory;
-  out << YAML::Key << "max_total_samples" << YAML::Value << limits.max_total_samples;
-  out << YAML::Key << "min_samples" << YAML::Value << limits.min_samples;
-  out << YAML::Key << "max_components" << YAML::Value << limits.max_components;
-  out << YAML::Key << "max_rate" << YAML::Value << limits.max_rate;
-  out << YAML::EndMap;
-  out << YAML::Key << "learning" << YAML::Value << YAML::BeginMap;
-  out << YAML::Key << "variant" << YAML::Value << std::string(core::ToString(learning.variant));
-  out << YAML::Key << "seed" << YAML::Value << learning.seed;
-  out << YAML::Key << "subsample" << YAML::Value << learning.subsample;
-  out << YAML::Key << "tau" << YAML::Value << learning.tau;
-  out << YAML::Key << "consolidate" << YAML::Value << learning.consolidate;
-  if (learning.stability_margin) {
-    out << YAML::Key << "stability_margin" << YAML::Value << *learning.stability_margin;
-  } else {
-    out << YAML::Key << "stability_margin" << YAML::Value << YAML::Null;
-  }
-  out << YAML::Key << "relative_stability_margin" << YAML::Value
-      << learning.relative_stability_margin;
-  out << YAML::Key << "attractor_tolerance" << YAML::Value << learning.attractor_tolerance;
-  out << YAML::Key << "workers" << YAML::Value << learning.workers;
-  out << YAML::Key << "max_batches_per_version" << YAML::Value << learning.max_batches_per_version;
-  out << YAML::Key << "max_bytes_per_version" << YAML::Value << learning.max_bytes_per_version;
-  out << YAML::Key << "max_learn_s" << YAML::Value << learning.max_learn_s;
+  std::string open;  // the mapping being written ("" = the top level)
+  const auto enter = [&](const std::string& map) {
+    if (map == open) return;
+    if (!open.empty()) out << YAML::EndMap;
+    if (!map.empty()) out << YAML::Key << map << YAML::Value << YAML::BeginMap;
+    open = map;
+  };
+  const auto write = [&](const std::string& key, const auto& value) {
+    using T = std::decay_t<decltype(value)>;
+    out << YAML::Key << key << YAML::Value;
+    if constexpr (std::is_same_v<T, std::filesystem::path>) {
+      out << value.string();
+    } else if constexpr (std::is_same_v<T, core::StabilityVariant>) {
+      out << std::string(core::ToString(value));
+    } else if constexpr (std::is_same_v<T, std::optional<double>>) {
+      if (value) {
+        out << *value;
+      } else {
+        out << YAML::Null;
+      }
+    } else {
+      out << value;
+    }
+  };
+  ForEachKey(*this, [&](std::string_view path, const auto& value) {
+    const auto [map, key] = SplitKey(path);
+    enter(map);
+    if (path == "store") {
+      // The store as it is used: a database without its password, or the file it resolves to.
+      if (shared_store()) {
+        write("store", store_label());
+      } else {
+        if (!store.empty()) write("store", store);
+        write("store_path", store_path());
+      }
+      return;
+    }
+    write(key, value);
+  });
+  enter("learning");
   out << YAML::Key << "clustering" << YAML::Value << YAML::BeginMap;
   for (const auto& option : core::ClusteringOptionTable()) {
     out << YAML::Key << std::string(option.name) << YAML::Value
         << core::GetClusteringOption(learning.clustering, option.name);
   }
   out << YAML::EndMap;
-  out << YAML::EndMap;
+  enter("");
   out << YAML::EndMap;
   return out.c_str();
 }
@@ -257,92 +319,55 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   }
   if (!root || root.IsNull()) return;  // an empty file: all defaults
   const Reader r(source);
-  r.CheckKeys(
-      root, "",
-      {"data_dir", "store_file", "store", "domain", "daemon_id", "log_level", "status_period_s",
-       "admin_reply_cache", "lease_s", "require_security", "limits", "learning"});
-  std::string text;
-  if (root["data_dir"]) {
-    r.Get(root, "data_dir", "data_dir", text);
-    config.data_dir = text;
+  const YAML::Node& top = root;  // const: reading a key never adds it
+  const std::map<std::string, std::set<std::string>> known = KnownKeys();
+  r.CheckKeys(top, "", known.at(""));
+  for (const char* map : {"limits", "learning"}) {
+    if (const YAML::Node node = top[map]) r.CheckKeys(node, map, known.at(map));
   }
-  if (root["store_file"]) {
-    r.Get(root, "store_file", "store_file", text);
-    config.store_file = text;
-  }
-  r.Get(root, "store", "store", config.store);
-  r.Get(root, "domain", "domain", config.domain);
-  r.Get(root, "daemon_id", "daemon_id", config.daemon_id);
-  r.Get(root, "log_level", "log_level", config.log_level);
-  r.Get(root, "status_period_s", "status_period_s", config.status_period_s);
-  r.Get(root, "admin_reply_cache", "admin_reply_cache", config.admin_reply_cache);
-  r.Get(root, "lease_s", "lease_s", config.lease_s);
-  r.Get(root, "require_security", "require_security", config.require_security);
-  if (const YAML::Node limits = root["limits"]) {
-    r.CheckKeys(limits, "limits",
-                {"max_dim", "max_trajectories", "max_samples_per_trajectory", "max_total_samples",
-                 "max_components", "min_samples", "max_rate"});
-    dds::BatchLimits& l = config.limits;
-    r.Get(limits, "max_dim", "limits.max_dim", l.max_dim);
-    r.Get(limits, "max_trajectories", "limits.max_trajectories", l.max_trajectories);
-    r.Get(limits, "max_samples_per_trajectory", "limits.max_samples_per_trajectory",
-          l.max_samples_per_trajectory);
-    r.Get(limits, "max_total_samples", "limits.max_total_samples", l.max_total_samples);
-    r.Get(limits, "min_samples", "limits.min_samples", l.min_samples);
-    r.Get(limits, "max_components", "limits.max_components", l.max_components);
-    r.Get(limits, "max_rate", "limits.max_rate", l.max_rate);
-  }
-  if (const YAML::Node learning = root["learning"]) {
-    r.CheckKeys(learning, "learning",
-                {"variant", "seed", "subsample", "tau", "consolidate", "stability_margin",
-                 "relative_stability_margin", "attractor_tolerance", "workers",
-                 "max_batches_per_version", "max_bytes_per_version", "max_learn_s", "clustering"});
-    LearningConfig& l = config.learning;
-    if (learning["variant"]) {
-      r.Get(learning, "variant", "learning.variant", text);
+  ForEachKey(config, [&](std::string_view path, auto& field) {
+    using T = std::decay_t<decltype(field)>;
+    const auto [map, key] = SplitKey(path);
+    const YAML::Node parent = map.empty() ? top : top[map];
+    if (!parent || !parent[key]) return;
+    const std::string name(path);
+    if constexpr (std::is_same_v<T, std::filesystem::path>) {
+      std::string text;
+      r.Get(parent, key, name, text);
+      field = text;
+    } else if constexpr (std::is_same_v<T, core::StabilityVariant>) {
+      std::string text;
+      r.Get(parent, key, name, text);
       try {
-        l.variant = core::ParseStabilityVariant(text);
+        field = core::ParseStabilityVariant(text);
       } catch (const core::InvalidArgument&) {
-        r.Fail(learning["variant"], "learning.variant = \"" + text + "\": must be o1 or o3");
+        r.Fail(parent[key], name + " = \"" + text + "\": must be o1 or o3");
       }
-    }
-    r.Get(learning, "seed", "learning.seed", l.seed);
-    r.Get(learning, "subsample", "learning.subsample", l.subsample);
-    r.Get(learning, "tau", "learning.tau", l.tau);
-    r.Get(learning, "consolidate", "learning.consolidate", l.consolidate);
-    if (const YAML::Node eps = learning["stability_margin"]) {
-      if (eps.IsNull()) {
-        l.stability_margin.reset();
+    } else if constexpr (std::is_same_v<T, std::optional<double>>) {
+      if (parent[key].IsNull()) {
+        field.reset();
       } else {
         double value = 0;
-        r.Get(learning, "stability_margin", "learning.stability_margin", value);
-        l.stability_margin = value;
+        r.Get(parent, key, name, value);
+        field = value;
       }
+    } else {
+      r.Get(parent, key, name, field);
     }
-    r.Get(learning, "relative_stability_margin", "learning.relative_stability_margin",
-          l.relative_stability_margin);
-    r.Get(learning, "attractor_tolerance", "learning.attractor_tolerance", l.attractor_tolerance);
-    r.Get(learning, "workers", "learning.workers", l.workers);
-    r.Get(learning, "max_batches_per_version", "learning.max_batches_per_version",
-          l.max_batches_per_version);
-    r.Get(learning, "max_bytes_per_version", "learning.max_bytes_per_version",
-          l.max_bytes_per_version);
-    r.Get(learning, "max_learn_s", "learning.max_learn_s", l.max_learn_s);
-    if (const YAML::Node clustering = learning["clustering"]) {
-      std::set<std::string> known;
-      for (const auto& option : core::ClusteringOptionTable()) known.emplace(option.name);
-      r.CheckKeys(clustering, "learning.clustering", known);
-      for (const auto& entry : clustering) {
-        const std::string key = entry.first.as<std::string>();
-        if (!entry.second.IsScalar()) {
-          r.Fail(entry.second, "learning.clustering." + key + ": must be a single value");
-        }
-        try {
-          core::SetClusteringOption(l.clustering, key, entry.second.Scalar(),
-                                    core::OptionSpelling{"learning.clustering.", false});
-        } catch (const core::InvalidArgument& e) {
-          r.Fail(entry.second, e.what());
-        }
+  });
+  const YAML::Node learning = top["learning"];
+  if (const YAML::Node clustering = learning ? learning["clustering"] : YAML::Node()) {
+    r.CheckKeys(clustering, "learning.clustering", known.at("learning.clustering"));
+    for (const auto& entry : clustering) {
+      const std::string key = entry.first.as<std::string>();
+      if (!entry.second.IsScalar()) {
+        r.Fail(entry.second, "learning.clustering." + key + ": must be a single value");
+      }
+      try {
+        core::SetClusteringOption(config.learning.clustering, key, entry.second.Scalar(),
+                                  core::OptionSpelling{"learning.clustering.", false});
+      } catch (const core::InvalidArgument& e) {
+        r.Fail(entry.second, e.what());
       }
     }
   }

@@ -73,10 +73,15 @@ struct Daemon::Impl {
         peer_status_reader(participant, status_topic),
         stop_guard(participant),
         registry(signal),
-        ownership(config, store, registry),
-        publisher(store, participant, model_topic, registry),
+        ownership(config, store, registry,
+                  Ownership::Hooks{[this](const std::string& skill) { Gained(skill); },
+                                   [this](const std::string& skill) {
+                                     publisher.Forget(skill);
+                                     registry.Forget(skill);
+                                   }}),
+        publisher(store, participant, model_topic, registry, &ownership),
         versions(store, registry, publisher),
-        learning(config, store, registry, versions, acks, core::StopToken(cancel)),
+        learning(config, store, registry, versions, acks, core::StopToken(cancel), &ownership),
         scheduler(config.learning.workers,
                   Scheduler::Hooks{
                       [this](const std::string& skill) { return learning.LearnQueued(skill); },
@@ -86,16 +91,7 @@ struct Daemon::Impl {
         status(config, store, registry, signal, status_writer, participant.profile().secured),
         admin(config, store, registry, publisher, versions, scheduler, status, signal, reply_writer,
               core::StopToken(cancel)),
-        ingest(config, store, registry, scheduler, publisher, acks) {
-    publisher.SetOwnership(&ownership);
-    learning.SetOwnership(&ownership);
-    ingest.SetOwnership(&ownership);
-    ownership.SetHooks(Ownership::Hooks{[this](const std::string& skill) { Gained(skill); },
-                                        [this](const std::string& skill) {
-                                          publisher.Forget(skill);
-                                          registry.Forget(skill);
-                                        }});
-  }
+        ingest(config, store, registry, scheduler, publisher, acks, &ownership) {}
 
   void Start();
   void Stop();
@@ -292,17 +288,9 @@ void Daemon::Impl::ResumeSkill(const SkillInfo& info, std::size_t& resumed,
                                std::vector<std::string>& queued) {
   {
     SkillFacts facts;
-    const std::vector<ModelVersionInfo> versions_list = store.ListVersions(info.name);
-    for (auto it = versions_list.rbegin(); it != versions_list.rend(); ++it) {
-      if (it->status != VersionStatus::kOk) continue;
-      if (auto v = store.GetVersion(info.name, it->version)) {
-        core::LoadOptions lenient;
-        lenient.require_stable = false;
-        const core::ModelFile model = core::ParseModel(v->payload, lenient, info.name);
-        facts.dim = model.params.dim();
-        facts.attractor = model.params.attractor;
-      }
-      break;
+    if (const std::optional<core::ModelFile> model = versions.NewestGood(info.name)) {
+      facts.dim = model->params.dim();
+      facts.attractor = model->params.attractor;
     }
     // Only the oldest queued batch is read (for the facts of a skill without a model).
     const auto depth = static_cast<std::size_t>(store.Counts(info.name).batches_queued);

@@ -24,13 +24,14 @@ namespace attractor::server {
 class Ingest {
  public:
   Ingest(const DaemonConfig& config, Store& store, SkillRegistry& registry, Scheduler& scheduler,
-         Publisher& publisher, Acknowledger& acks)
+         Publisher& publisher, Acknowledger& acks, Ownership* ownership = nullptr)
       : config_(config),
         store_(store),
         registry_(registry),
         scheduler_(scheduler),
         publisher_(publisher),
-        acks_(acks) {}
+        acks_(acks),
+        ownership_(ownership) {}
 
   /// Handles batches that arrived together: checks each (rejections answered at once), stores
   /// the valid ones in one transaction (one fsync: a group commit), and only then acknowledges
@@ -40,10 +41,10 @@ class Ingest {
   /// other writer is refused, counted and logged, and answered to the robot that sent it.
   /// Every answer goes to its robot's ack partition (dds::AckPartition) alone.
   void HandleGroup(std::span<const Received<attractor_msg_DemonstrationBatch>> group);
-  /// With a shared store: a batch of a skill another daemon holds is left to it (not answered),
-  /// and a group whose commit is fenced off for a skill (LeaseLost) is stored without that
-  /// skill's batches, which are not answered either. Set before use.
-  void SetOwnership(Ownership* ownership) { ownership_ = ownership; }
+  /// With a shared store (`ownership` of the constructor; null when every skill is this
+  /// daemon's): a batch of a skill another daemon holds is left to it (not answered), and a
+  /// group whose commit is fenced off for a skill (LeaseLost) is stored without that skill's
+  /// batches, which are not answered either.
 
  private:
   /// `robot`: the robot the ack names and is sent to (the batch's own unless the batch was
@@ -60,7 +61,7 @@ class Ingest {
   Scheduler& scheduler_;
   Publisher& publisher_;
   Acknowledger& acks_;
-  Ownership* ownership_ = nullptr;
+  Ownership* ownership_;
 };
 
 }  // namespace attractor::server

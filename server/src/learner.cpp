@@ -11,7 +11,6 @@
 #include "attractor/learning/pipeline.hpp"
 
 namespace attractor::server {
-namespace {
 
 void Stamp(core::ModelMetadata& m, const VersionName& name) {
   m.skill = name.skill;
@@ -20,6 +19,8 @@ void Stamp(core::ModelMetadata& m, const VersionName& name) {
   m.created_at_unix_ms = core::UnixMillisNow();
   if (!name.notes.empty()) m.notes = name.notes;
 }
+
+namespace {
 
 using json = nlohmann::json;
 
@@ -126,6 +127,24 @@ json ModelParametersJson(const core::ModelFile& model) {
               {"stability_margin", model.params.stability_margin},
               {"lyapunov", std::string(core::ToString(model.params.lyapunov))},
               {"clustering_spacing", Optional(m.clustering_spacing)}};
+}
+
+NewModelVersion ImportedVersion(core::ModelFile model, const VersionName& name) {
+  Stamp(model.metadata, name);
+  const core::LearnerState state =
+      core::StartLearner(model, static_cast<double>(model.metadata.n_points));
+  NewModelVersion nv;
+  nv.parent_version = name.parent;
+  nv.k = model.params.size();
+  nv.stable = true;
+  nv.payload = core::SerializeModel(model);
+  nv.created_at_ms = model.metadata.created_at_unix_ms;
+  nv.learner_state = core::SerializeLearnerState(state);
+  json parameters = ModelParametersJson(model);
+  parameters["source"] = name.source.empty() ? "import" : name.source;
+  nv.parameters = parameters.dump();
+  nv.metrics = MetricsJson(model).dump();
+  return nv;
 }
 
 core::Demonstrations CombineBatches(const std::vector<BatchRecord>& batches) {

@@ -51,6 +51,13 @@ nlohmann::json MetricsJson(const core::ModelFile& model);
 /// start of every version's parameters (NewModelVersion::parameters).
 nlohmann::json ModelParametersJson(const core::ModelFile& model);
 
+/// Stamps a model's metadata with its name: skill, version, parent, notes, created now.
+void Stamp(core::ModelMetadata& metadata, const VersionName& name);
+
+/// The version to store for a model from outside (IMPORT): stamped with `name` (its notes
+/// "imported"), its learner state started from the model, its registry record "import".
+NewModelVersion ImportedVersion(core::ModelFile model, const VersionName& name);
+
 /// The trajectories of `batches` (stored payloads), in order, renumbered 0, 1, 2, ... (ids are
 /// only distinct within a batch). @throws core::DataError for a payload that does not parse.
 core::Demonstrations CombineBatches(const std::vector<BatchRecord>& batches);

@@ -110,11 +110,9 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
   timing.batches = static_cast<int>(group.size());
   const core::Demonstrations demos = CombineBatches(group);
   const std::optional<Head> head = versions_.HeadOf(skill);
-  VersionName name;
-  name.skill = skill;
-  name.version = versions_.NextVersion(skill);
-  if (head) name.parent = head->version;
-  if (group.size() > 1) name.notes = "learned from " + std::to_string(group.size()) + " batches";
+  const VersionName name = versions_.NextName(
+      skill, VersionWriter::Parent::kNewestGood, "",
+      group.size() > 1 ? "learned from " + std::to_string(group.size()) + " batches" : "");
   const core::StopToken stop = cancel_.WithBudget(config_.learning.max_learn_s);
   core::FitOptions fit = config_.MakeFitOptions();
   fit.stop = stop;

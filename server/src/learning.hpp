@@ -27,20 +27,22 @@ class Learning {
   /// `cancel` is raised when the daemon stops: learning in progress stops within a unit of work
   /// and its batches stay queued.
   Learning(const DaemonConfig& config, Store& store, SkillRegistry& registry,
-           VersionWriter& versions, Acknowledger& acks, core::StopToken cancel)
+           VersionWriter& versions, Acknowledger& acks, core::StopToken cancel,
+           Ownership* ownership = nullptr)
       : config_(config),
         store_(store),
         registry_(registry),
         versions_(versions),
         acks_(acks),
-        cancel_(std::move(cancel)) {}
+        cancel_(std::move(cancel)),
+        ownership_(ownership) {}
 
   /// Learns the queued batches of `skill` until none is left or the daemon stops
   /// (LearnProgress::kDone), or until the store fails (kRetryLater: nothing was marked failed).
   /// With a shared store, a skill this daemon does not hold is not learned, and a write fenced
-  /// off (LeaseLost) hands the skill over (Ownership::NoteLost). Set before use.
+  /// off (LeaseLost) hands the skill over (Ownership::NoteLost; `ownership` of the constructor,
+  /// null when every skill is this daemon's).
   LearnProgress LearnQueued(const std::string& skill);
-  void SetOwnership(Ownership* ownership) { ownership_ = ownership; }
 
  private:
   /// Learns `group` (oldest first) into one version; false when it could not be learned (no
@@ -59,7 +61,7 @@ class Learning {
   VersionWriter& versions_;
   Acknowledger& acks_;
   core::StopToken cancel_;
-  Ownership* ownership_ = nullptr;
+  Ownership* ownership_;
 };
 
 }  // namespace attractor::server

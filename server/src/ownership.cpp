@@ -20,12 +20,14 @@ std::string Shown(const std::string& skill) {
 
 }  // namespace
 
-Ownership::Ownership(const DaemonConfig& config, Store& store, SkillRegistry& registry)
+Ownership::Ownership(const DaemonConfig& config, Store& store, SkillRegistry& registry,
+                     Hooks hooks)
     : daemon_(config.daemon_id),
       store_(store),
       registry_(registry),
       shared_(config.shared_store()),
-      ttl_ms_(static_cast<std::int64_t>(config.lease_s * 1000.0)) {
+      ttl_ms_(static_cast<std::int64_t>(config.lease_s * 1000.0)),
+      hooks_(std::move(hooks)) {
   if (shared_) store_.FenceWrites(daemon_);
 }
 

@@ -33,10 +33,8 @@ class Ownership {
     std::function<void(const std::string& skill)> lost;
   };
 
-  Ownership(const DaemonConfig& config, Store& store, SkillRegistry& registry);
-
-  /// Set before the first call of Serves or Look.
-  void SetHooks(Hooks hooks) { hooks_ = std::move(hooks); }
+  /// `hooks` are called from Serves and Look (not before the first call of either).
+  Ownership(const DaemonConfig& config, Store& store, SkillRegistry& registry, Hooks hooks = {});
 
   /// Whether skills are divided by leases (a shared store).
   bool shared() const { return shared_; }

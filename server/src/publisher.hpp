@@ -21,9 +21,18 @@ class Publisher {
  public:
   static constexpr std::chrono::milliseconds kFirstAckWait{2000};
 
+  /// `ownership` (may be null: every skill is this daemon's): with a shared store, only skills
+  /// this daemon holds are published, each by a writer whose DDS ownership strength is its lease
+  /// token (the model topic's ownership is EXCLUSIVE, so readers follow the newest owner even
+  /// while an old one still writes).
   Publisher(Store& store, const dds::Participant& participant,
-            const dds::Topic<attractor_msg_Model>& topic, SkillRegistry& registry)
-      : store_(store), participant_(participant), topic_(topic), registry_(registry) {}
+            const dds::Topic<attractor_msg_Model>& topic, SkillRegistry& registry,
+            const Ownership* ownership = nullptr)
+      : store_(store),
+        participant_(participant),
+        topic_(topic),
+        registry_(registry),
+        ownership_(ownership) {}
 
   /// Publishes the store's active version of `skill` if it is not what was published last
   /// (always when force); disposes the instance of a skill without one. The stored payload is
@@ -39,10 +48,6 @@ class Publisher {
   /// versions were written would receive just the newest (KEEP_LAST 1). Ingest calls it for
   /// every accepted batch (a map lookup when the writer exists).
   void Prepare(const std::string& skill);
-  /// With a shared store: only skills this daemon holds are published, each by a writer whose
-  /// DDS ownership strength is its lease token (the model topic's ownership is EXCLUSIVE, so
-  /// readers follow the newest owner even while an old one still writes). Set before use.
-  void SetOwnership(const Ownership* ownership) { ownership_ = ownership; }
   /// The skill went to another daemon: its writer is deleted (not disposed, so readers keep the
   /// model until the new owner's arrives).
   void Forget(const std::string& skill);
@@ -54,7 +59,7 @@ class Publisher {
   const dds::Participant& participant_;
   const dds::Topic<attractor_msg_Model>& topic_;
   SkillRegistry& registry_;
-  const Ownership* ownership_ = nullptr;
+  const Ownership* ownership_;
   std::mutex mu_;
   std::map<std::string, dds::Writer<attractor_msg_Model>> writers_;  // per skill
   std::map<std::string, std::int64_t> published_;

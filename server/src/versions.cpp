@@ -46,6 +46,42 @@ AddVersionResult VersionWriter::Add(const std::string& skill, const NewModelVers
   return result;
 }
 
+std::optional<core::ModelFile> VersionWriter::NewestGood(const std::string& skill) {
+  const std::vector<ModelVersionInfo> versions = store_.ListVersions(skill);
+  for (auto it = versions.rbegin(); it != versions.rend(); ++it) {
+    if (it->status != VersionStatus::kOk) continue;
+    const std::optional<ModelVersion> v = store_.GetVersion(skill, it->version);
+    if (!v) return std::nullopt;
+    core::LoadOptions lenient;
+    lenient.require_stable = false;
+    return core::ParseModel(v->payload, lenient, skill);
+  }
+  return std::nullopt;
+}
+
+VersionName VersionWriter::NextName(const std::string& skill, Parent parent, std::string source,
+                                    std::string notes) {
+  VersionName name;
+  name.skill = skill;
+  name.version = NextVersion(skill);
+  name.source = std::move(source);
+  name.notes = std::move(notes);
+  if (parent == Parent::kActive) {
+    if (const std::optional<SkillInfo> info = store_.GetSkill(skill); info && info->active_version) {
+      name.parent = *info->active_version;
+    }
+  } else if (parent == Parent::kNewestGood) {
+    const std::vector<ModelVersionInfo> versions = store_.ListVersions(skill);
+    for (auto it = versions.rbegin(); it != versions.rend(); ++it) {
+      if (it->status == VersionStatus::kOk) {
+        name.parent = it->version;
+        break;
+      }
+    }
+  }
+  return name;
+}
+
 std::optional<Head> VersionWriter::HeadOf(const std::string& skill) {
   const std::vector<ModelVersionInfo> versions = store_.ListVersions(skill);
   for (auto it = versions.rbegin(); it != versions.rend(); ++it) {

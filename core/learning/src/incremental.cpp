@@ -1,3 +1,8 @@
+// The incremental update (paper section 4): match the batch's components to the model's by KL
+// divergence, merge the matched ones by their counts, solve O1 (or O3) for the new ones with the
+// old ones fixed, and consolidate. Kept as one file (about 780 lines) on purpose: every step works
+// on the same private sufficient statistics (ComponentRecord, SufficientStats and their moments),
+// which would otherwise have to become an internal header of their own for one user.
 #include "attractor/learning/incremental.hpp"
 
 #include <Eigen/Cholesky>

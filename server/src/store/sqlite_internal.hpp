@@ -5,11 +5,17 @@
 
 #include <sqlite3.h>
 
+#include <filesystem>
+
 #include <memory>
 #include <string>
 #include <string_view>
 
 #include "sql_internal.hpp"
+
+namespace attractor::server {
+struct StoreOptions;  // store.hpp
+}  // namespace attractor::server
 
 namespace attractor::server::internal {
 
@@ -39,5 +45,12 @@ class Database final : public Connection {
  private:
   sqlite3* db_ = nullptr;
 };
+
+// The schema and setup of the embedded store (sqlite_schema.cpp): checks that the file is empty
+// or an Attractor store of a schema this build reads (and, with options.check_integrity, sound),
+// runs the migrations and sets the connection's pragmas (WAL, synchronous = FULL, foreign keys).
+void PrepareSqlite(const Database& db, const StoreOptions& options);
+// Makes a rename in the folder of `path` durable (best effort).
+void SyncFolder(const std::filesystem::path& path);
 
 }  // namespace attractor::server::internal

@@ -54,4 +54,10 @@ class PgConnection final : public Connection {
   mutable bool in_transaction_ = false;
 };
 
+// The schema and setup of a shared store (postgres_schema.cpp): makes the schema in an empty
+// database, or checks that the database is an Attractor store of a schema this build reads and
+// migrates it; one transaction under the store's write lock, so that daemons starting together
+// make it once.
+void PreparePostgres(const Connection& db);
+
 }  // namespace attractor::server::internal

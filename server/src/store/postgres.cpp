@@ -139,7 +139,9 @@ class PgCursor final : public Cursor {
     }
     return Raw(column);
   }
-  Bytes ColumnBlob(int column) const override { return IsNull(column) ? Bytes() : Raw(column); }
+  std::string ColumnBlob(int column) const override {
+    return IsNull(column) ? std::string() : Raw(column);
+  }
 
  private:
   struct Param {

@@ -107,11 +107,11 @@ class SqliteCursor final : public Cursor {
     const int size = sqlite3_column_bytes(stmt_, column);
     return std::string(reinterpret_cast<const char*>(text), static_cast<std::size_t>(size));
   }
-  Bytes ColumnBlob(int column) const override {
+  std::string ColumnBlob(int column) const override {
     const void* data = sqlite3_column_blob(stmt_, column);
     const int size = sqlite3_column_bytes(stmt_, column);  // after column_blob, as documented
     if (data == nullptr || size == 0) return {};
-    return Bytes(static_cast<const char*>(data), static_cast<std::size_t>(size));
+    return std::string(static_cast<const char*>(data), static_cast<std::size_t>(size));
   }
 
  private:

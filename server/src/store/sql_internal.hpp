@@ -16,7 +16,7 @@
 #include <string_view>
 #include <utility>
 
-#include "attractor/server/store.hpp"
+#include "attractor/server/store_error.hpp"
 
 namespace attractor::server::internal {
 
@@ -42,7 +42,7 @@ class Cursor {
   // Integers and booleans (true = 1).
   virtual std::int64_t ColumnInt64(int column) const = 0;
   virtual std::string ColumnText(int column) const = 0;
-  virtual Bytes ColumnBlob(int column) const = 0;
+  virtual std::string ColumnBlob(int column) const = 0;
 };
 
 class Connection {
@@ -103,7 +103,7 @@ class Statement {
   std::int64_t ColumnInt64(int column) const { return cursor_->ColumnInt64(column); }
   std::optional<std::int64_t> ColumnOptionalInt64(int column) const;
   std::string ColumnText(int column) const { return cursor_->ColumnText(column); }
-  Bytes ColumnBlob(int column) const { return cursor_->ColumnBlob(column); }
+  std::string ColumnBlob(int column) const { return cursor_->ColumnBlob(column); }
 
  private:
   const Connection& db_;

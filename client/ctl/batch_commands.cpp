@@ -1,0 +1,333 @@
+// attractorctl submit and watch: batches to the daemon, and the models it publishes.
+#include <attractor.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "attractor/model/names.hpp"
+#include "attractor/client/admin_client.hpp"
+#include "attractor/client/batch_publisher.hpp"
+#include "attractor/client/cli_checks.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/entity.hpp"
+#include "attractor/dds/security.hpp"
+#include "attractor/dds/waitset.hpp"
+#include "commands.hpp"
+#include "common.hpp"
+#include "daemon_common.hpp"
+
+namespace attractor::ctl {
+namespace {
+
+// ---- submit ----------------------------------------------------------------------------------
+
+std::string HostName() {
+  char host[256] = {};
+  if (gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') return "unknown";
+  std::string h(host);
+  std::replace_if(
+      h.begin(), h.end(), [](char c) { return c <= ' ' || c > '~'; }, '_');
+  return h.substr(0, 64);
+}
+
+std::uint64_t ParseUnsigned(const std::string& text, const std::string& what) {
+  ATTRACTOR_THROW_UNLESS(
+      !text.empty() && text.size() <= 20 &&
+          std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; }),
+      what + ": must be an unsigned integer");
+  try {
+    return std::stoull(text);
+  } catch (const std::exception&) {
+    throw core::InvalidArgument(what + ": must be an unsigned integer below 2^64");
+  }
+}
+
+struct SubmitArgs {
+  std::string skill;
+  std::string file;
+  std::string demos;
+  std::string robot;
+  std::string batch_id;
+  bool batch_id_given = false;  // --batch-id was on the command line (an empty value is refused)
+};
+
+// The epoch of an operator's batch id (--batch-id TEXT, e.g. "b45"): the same text gives the
+// same epoch in every process, so a re-run of submit is the same batch: FNV-1a (64 bits) in 62
+// bits, with bit 62 set to keep it apart from epoch 0 (the numeric ids') and the store's keys
+// signed 64-bit.
+std::uint64_t EpochOfLabel(std::string_view text) {
+  std::uint64_t h = 14695981039346656037ULL;
+  for (const char c : text) {
+    h ^= static_cast<unsigned char>(c);
+    h *= 1099511628211ULL;
+  }
+  return (h >> 2) | (std::uint64_t{1} << 62);
+}
+
+// --batch-id: the operator's id of the batch, stable across processes:
+//  - ROBOT/EPOCH/SEQUENCE: exactly that id (the robot may itself contain '/');
+//  - a number N: epoch 0, sequence N;
+//  - other text (1..64 of [A-Za-z0-9_.:-], e.g. "b45"): epoch EpochOfLabel(text), sequence 1.
+// Without --batch-id, a new batch: epoch = now in ns, sequence 1.
+core::BatchId MakeBatchId(const SubmitArgs& a) {
+  const auto now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
+  // Secured, a robot is its identity: its name is the default.
+  const dds::SecurityProfile profile = dds::ReadSecurityProfile();
+  const std::string default_robot =
+      profile.secured && !profile.name.empty() ? profile.name : "attractorctl-" + HostName();
+  core::BatchId id{a.robot.empty() ? default_robot : a.robot, static_cast<std::uint64_t>(now_ns),
+                   1};
+  if (!a.batch_id_given) return id;
+  const std::string shown =
+      "--batch-id = \"" + (a.batch_id.size() > 72
+                               ? a.batch_id.substr(0, 64) + "...\" (" +
+                                     std::to_string(a.batch_id.size()) + " characters)"
+                               : a.batch_id + "\"");
+  ATTRACTOR_THROW_UNLESS(!a.batch_id.empty(),
+                         shown +
+                             ": is empty; give TEXT (e.g. b45), a number, or "
+                             "ROBOT/EPOCH/SEQUENCE, or leave --batch-id out for a new batch");
+  const std::size_t last = a.batch_id.rfind('/');
+  if (last == std::string::npos) {
+    const bool numeric = a.batch_id.find_first_not_of("0123456789") == std::string::npos;
+    if (numeric) {
+      id.epoch = 0;
+      id.sequence = ParseUnsigned(a.batch_id, shown + " (a sequence number)");
+      return id;
+    }
+    const bool label_ok =
+        a.batch_id.size() <= 64 && a.batch_id.find_first_not_of(
+                                       "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                                       "0123456789_.:-") == std::string::npos;
+    ATTRACTOR_THROW_UNLESS(label_ok, shown +
+                                         ": must be 1..64 characters of A-Z a-z 0-9 _ . : - "
+                                         "(e.g. b45), a number, or ROBOT/EPOCH/SEQUENCE");
+    id.epoch = EpochOfLabel(a.batch_id);
+    id.sequence = 1;
+    return id;
+  }
+  const std::size_t middle = last == 0 ? std::string::npos : a.batch_id.rfind('/', last - 1);
+  ATTRACTOR_THROW_UNLESS(middle != std::string::npos && middle > 0,
+                         shown + ": must be TEXT (e.g. b45), a number, or ROBOT/EPOCH/SEQUENCE");
+  const std::string robot = a.batch_id.substr(0, middle);
+  ATTRACTOR_THROW_UNLESS(
+      a.robot.empty() || a.robot == robot,
+      shown + ": its robot \"" + robot + "\" differs from --robot \"" + a.robot + "\"");
+  id.robot = robot;
+  id.epoch =
+      ParseUnsigned(a.batch_id.substr(middle + 1, last - middle - 1), shown + " (the epoch)");
+  id.sequence = ParseUnsigned(a.batch_id.substr(last + 1), shown + " (the sequence number)");
+  return id;
+}
+
+int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
+  if (g.identity) dds::UseIdentity(*g.identity);  // before the default robot name is chosen
+  core::ValidateSkillName(a.skill, "SKILL");
+  const core::BatchId id = MakeBatchId(a);
+  core::ValidateId(id.robot, "--robot");
+  DataArgs data;
+  data.path = a.file;
+  data.demos = a.demos;
+  const core::Demonstrations demos = LoadDemos(data);
+  ATTRACTOR_THROW_UNLESS(!demos.empty(), a.file + ": no demonstrations selected");
+  const int samples = demos.total_samples();
+
+  dds::Participant participant = Join(g);
+  client::BatchPublisherOptions options;
+  options.robot = id.robot;
+  options.epoch = id.epoch;
+  options.first_sequence = id.sequence;
+  client::BatchPublisher publisher(participant, options);
+  const client::AckResult r = publisher.Submit(a.skill, demos, g.Timeout(), id);
+  std::string label = core::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
+  if (a.batch_id_given) label += " (--batch-id " + a.batch_id + ")";
+  if (g.json) {
+    PrintJson(
+        {{"skill", a.skill},
+         {"batch_id", a.batch_id_given ? nlohmann::json(a.batch_id) : nlohmann::json(nullptr)},
+         {"robot", id.robot},
+         {"epoch", id.epoch},
+         {"sequence", id.sequence},
+         {"status", std::string(client::ToString(r.status))},
+         {"reason", r.reason},
+         {"model_version", r.model_version},
+         {"sends", r.sends},
+         {"demos", demos.size()},
+         {"samples", samples}});
+  }
+  switch (r.status) {
+    case client::AckStatus::kAccepted:
+      if (!g.json) {
+        std::printf(
+            "accepted: batch %s (%d demos, %d samples)%s\n", label.c_str(), demos.size(), samples,
+            r.model_version > 0 ? (", model version " + std::to_string(r.model_version)).c_str()
+                                : "");
+      }
+      return kExitOk;
+    case client::AckStatus::kDuplicate:
+      if (!g.json) {
+        std::printf("duplicate: batch %s was accepted before; nothing changed%s%s\n", label.c_str(),
+                    r.reason.empty() ? "" : ": ", r.reason.c_str());
+      }
+      return kExitOk;
+    case client::AckStatus::kRejected:
+      std::fprintf(stderr, "attractorctl: submit: batch %s rejected: %s\n", label.c_str(),
+                   r.reason.c_str());
+      return kExitFailed;
+    case client::AckStatus::kUnavailable:
+      std::fprintf(stderr, "attractorctl: submit: batch %s not stored: %s\n", label.c_str(),
+                   r.reason.c_str());
+      return kExitTimeout;
+    case client::AckStatus::kTimeout:
+      break;
+  }
+  std::fprintf(stderr,
+               "attractorctl: submit: no acknowledgement of batch %s within %s s on %s (%d "
+               "send(s); is attractord running with the same domain and CYCLONEDDS_URI?)\n",
+               label.c_str(), SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str(),
+               DomainText(g).c_str(), r.sends);
+  return kExitTimeout;
+}
+
+// ---- watch -----------------------------------------------------------------------------------
+
+json WatchJson(const attractor_msg_Model& msg, const core::ModelFile& model) {
+  const core::StabilityReport st = core::CheckStability(model.params);
+  return {{"skill", model.metadata.skill},
+          {"version", model.metadata.version},
+          {"parent_version", model.metadata.parent_version},
+          {"K", model.params.size()},
+          {"stable", st.stable},
+          {"status", "ok"},
+          {"created_at", Rfc3339(msg.created_at)},
+          {"active", true},
+          {"dim", model.params.dim()},
+          // Spelled as the daemon's SHOW spells them (core's names).
+          {"variant", model.metadata.variant
+                          ? json(std::string(core::ToString(*model.metadata.variant)))
+                          : json(nullptr)},
+          {"clustering", model.metadata.method
+                             ? json(std::string(core::ToString(*model.metadata.method)))
+                             : json(nullptr)},
+          {"seed", model.metadata.seed},
+          {"stability_margin", model.params.stability_margin},
+          {"lyapunov", std::string(core::ToString(model.params.lyapunov))}};
+}
+
+int RunWatch(const GlobalOptions& g, const std::string& skill, int count) {
+  core::ValidateSkillName(skill, "SKILL");
+  using Clock = std::chrono::steady_clock;
+  const bool limited = g.timeout_s.has_value();
+  const Clock::time_point deadline =
+      limited ? Clock::now() + g.Timeout() : Clock::time_point::max();
+
+  dds::Participant participant = Join(g);
+  dds::Topic<attractor_msg_Model> topic(participant);
+  // The model profile (TRANSIENT_LOCAL: the current version arrives at once), but a KEEP_ALL
+  // reader history so that versions published in quick succession are all printed.
+  // In the skill's partition (an operator's or viewer's permissions grant every skill's).
+  dds::Reader<attractor_msg_Model> reader(
+      participant, topic, dds::WithPartition(dds::ModelKeepAllQos(), dds::ModelPartition(skill)));
+  dds::ReadCondition condition(reader);
+  dds::WaitSet waitset(participant);
+  waitset.Attach(condition, 1);
+
+  int printed = 0;
+  while (count == 0 || printed < count) {
+    const auto now = Clock::now();
+    if (limited && now >= deadline) break;
+    waitset.Wait(limited ? std::chrono::nanoseconds(deadline - now) : std::chrono::hours(24));
+    for (auto& sample : reader.Take()) {
+      if (dds::View(sample.data().skill) != skill) continue;
+      if (!sample.valid_data()) {
+        if (sample.info().instance_state == DDS_IST_NOT_ALIVE_DISPOSED) {
+          std::fprintf(stderr, "attractorctl: watch: skill %s was deleted (model disposed)\n",
+                       skill.c_str());
+        } else if (sample.info().instance_state == DDS_IST_NOT_ALIVE_NO_WRITERS) {
+          std::fprintf(stderr, "attractorctl: watch: no daemon publishes %s any more\n",
+                       skill.c_str());
+        }
+        continue;
+      }
+      if (count > 0 && printed >= count) break;
+      try {
+        const core::ModelFile model = dds::FromWire(sample.data(), /*require_stable=*/false);
+        const json v = WatchJson(sample.data(), model);
+        if (g.json) {
+          PrintJson(v);
+        } else {
+          std::printf("%s, M %d, %s\n", VersionLine(v).c_str(), model.params.dim(),
+                      Field(v, "variant").c_str());
+          std::fflush(stdout);
+        }
+        ++printed;
+      } catch (const core::Error& e) {
+        std::fprintf(stderr, "attractorctl: watch: invalid model sample of %s: %s\n", skill.c_str(),
+                     e.what());
+      }
+    }
+  }
+  if (count > 0 && printed < count) {
+    std::fprintf(stderr, "attractorctl: watch: %d of %d versions of %s within %s s\n", printed,
+                 count, skill.c_str(), SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str());
+    return kExitTimeout;
+  }
+  return kExitOk;
+}
+
+
+}  // namespace
+
+void RegisterBatchCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
+  {
+    auto args = std::make_shared<SubmitArgs>();
+    CLI::App* cmd = app.add_subcommand(
+        "submit",
+        "Publish demonstrations from a CSV file as one batch of SKILL and wait for the daemon's "
+        "acknowledgement (exit 0 accepted or duplicate, 3 rejected, 4 timeout)");
+    cmd->add_option("SKILL", args->skill, "Skill name")->required();
+    cmd->add_option("FILE", args->file, "Demonstrations CSV (demo,t,x,y[,z...][,vx,vy...])")
+        ->required();
+    cmd->add_option("--demos", args->demos, "Demos to send, e.g. 0,1 or 0-3 (default: all)");
+    cmd->add_option("--robot", args->robot, "Producer id (default: attractorctl-<host>)");
+    CLI::Option* batch_id = cmd->add_option(
+        "--batch-id", args->batch_id,
+        "The batch's id, the same in every run, so that a re-run is a duplicate (or "
+        "refused if the content differs): TEXT such as b45, a number, or "
+        "ROBOT/EPOCH/SEQUENCE (default: a new batch each run)");
+    cmd->callback([exit_code, globals, args, batch_id] {
+      args->batch_id_given = batch_id->count() > 0;
+      *exit_code = RunSubmit(*globals, *args);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto count = std::make_shared<int>(0);
+    CLI::App* cmd = app.add_subcommand(
+        "watch",
+        "Print every model version of SKILL as it is published, starting with the current one "
+        "(until --count versions, or --timeout S if given; exit 4 if --count was not reached)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("--count", *count, "Stop after N versions (default: never)")
+        ->check(attractor::client::Positive());
+    cmd->callback(
+        [exit_code, globals, skill, count] { *exit_code = RunWatch(*globals, *skill, *count); });
+  }
+}
+
+}  // namespace attractor::ctl

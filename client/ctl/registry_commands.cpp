@@ -1,0 +1,453 @@
+// attractorctl's registry verbs: versions, show SKILL, diff, tag, note, refit, export, import
+// (and eval SKILL's fetch of a stored version).
+#include <attractor.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "attractor/model/names.hpp"
+#include "attractor/client/admin_client.hpp"
+#include "attractor/client/batch_publisher.hpp"
+#include "attractor/client/cli_checks.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/entity.hpp"
+#include "attractor/dds/security.hpp"
+#include "attractor/dds/waitset.hpp"
+#include "commands.hpp"
+#include "common.hpp"
+#include "daemon_common.hpp"
+
+namespace attractor::ctl {
+namespace {
+
+// ---- versions --------------------------------------------------------------------------------
+
+int RunVersions(const GlobalOptions& g, const std::string& skill) {
+  core::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kListVersions;
+  call.skill = skill;
+  Reply reply;
+  if (const int rc = Ask(g, call, "versions", &reply); rc != kExitOk) return rc;
+  const json& versions = Array(reply.payload, "versions");
+  if (g.json) {
+    for (json v : versions) {
+      if (!v.contains("skill")) v["skill"] = skill;
+      PrintJson(v);
+    }
+    return kExitOk;
+  }
+  std::printf("skill %s: %zu version%s\n", skill.c_str(), versions.size(),
+              versions.size() == 1 ? "" : "s");
+  if (versions.empty()) return kExitOk;
+  std::printf("  %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %s\n", "VERSION", "PARENT", "K", "STABLE",
+              "STATUS", "VARIANT", "E_DOT", "CREATED", "TAGS / NOTE");
+  for (const json& v : versions) {
+    std::string tags;
+    for (const json& t : Array(v, "tags")) {
+      if (!tags.empty()) tags += ", ";
+      tags += t.is_string() ? t.get<std::string>() : t.dump();
+    }
+    std::string note = tags;
+    const auto add = [&note](const std::string& text) {
+      if (text.empty() || text == "-") return;
+      if (!note.empty()) note += "; ";
+      note += text;
+    };
+    if (Flag(v, "active")) add("active");
+    add(Field(v, "failure_reason"));
+    // The first line of the operators' note.
+    add(Field(v, "note").substr(0, Field(v, "note").find('\n')));
+    const auto e_dot = v.find("e_dot");
+    char e_dot_text[32] = "-";
+    if (e_dot != v.end() && e_dot->is_number()) {
+      std::snprintf(e_dot_text, sizeof e_dot_text, "%.4g", e_dot->get<double>());
+    }
+    std::printf("%s %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %s\n", Flag(v, "active") ? "*" : " ",
+                Field(v, "version").c_str(), Field(v, "parent_version").c_str(),
+                Field(v, "K").c_str(), Field(v, "stable").c_str(), Field(v, "status").c_str(),
+                Field(v, "variant").c_str(), e_dot_text, Field(v, "created_at").c_str(),
+                note.c_str());
+  }
+  return kExitOk;
+}
+
+// ---- diff, tag, note -------------------------------------------------------------------------
+
+// The fields of a version object as "path" -> value, nested objects flattened with dots
+// (parameters.options.clustering.seed); arrays stay whole.
+void Flatten(const json& j, const std::string& prefix,
+             std::vector<std::pair<std::string, json>>* out) {
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string path = prefix.empty() ? it.key() : prefix + "." + it.key();
+    if (it->is_object()) {
+      Flatten(*it, path, out);
+    } else {
+      out->emplace_back(path, *it);
+    }
+  }
+}
+
+// What `diff` compares: what a version is and how it scores, not where it is now (active,
+// created_at) or what the daemon derived for display (the duplicated variant and e_dot).
+bool Compared(const std::string& field) {
+  return field == "K" || field == "stable" || field == "status" || field == "parent_version" ||
+         field == "failure_reason" || field == "tags" || field == "note" || field == "dim" ||
+         field == "attractor" || field == "n_points" || field == "batches_included" ||
+         field.rfind("parameters.", 0) == 0 || field.rfind("metrics.", 0) == 0;
+}
+
+std::string ValueText(const json& v) {
+  if (v.is_null()) return "-";
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_number_float()) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v.get<double>());
+    return buf;
+  }
+  return v.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
+int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, std::uint64_t b) {
+  core::ValidateSkillName(skill, "SKILL");
+  dds::Participant participant = Join(g);
+  client::AdminClient admin(participant);
+  Reply replies[2];
+  const std::uint64_t versions[2] = {a, b};
+  for (int i = 0; i < 2; ++i) {
+    client::AdminCall call;
+    call.verb = client::AdminVerb::kShow;
+    call.skill = skill;
+    call.version = versions[i];
+    if (const int rc = Ask(g, admin, call, "diff", &replies[i]); rc != kExitOk) return rc;
+  }
+  std::vector<std::pair<std::string, json>> fields[2];
+  for (int i = 0; i < 2; ++i) Flatten(replies[i].payload, "", &fields[i]);
+  // Every compared field of either version, in the first one's order, then the second's new ones.
+  std::vector<std::string> names;
+  for (const auto& side : fields) {
+    for (const auto& [name, value] : side) {
+      if (Compared(name) && std::find(names.begin(), names.end(), name) == names.end()) {
+        names.push_back(name);
+      }
+    }
+  }
+  const auto value = [&fields](int i, const std::string& name) {
+    for (const auto& [n, v] : fields[i]) {
+      if (n == name) return v;
+    }
+    return json(nullptr);
+  };
+  json rows = json::array();
+  int changed = 0;
+  for (const std::string& name : names) {
+    const json va = value(0, name);
+    const json vb = value(1, name);
+    const bool same = va == vb;
+    if (!same) ++changed;
+    rows.push_back(json{{"field", name}, {"a", va}, {"b", vb}, {"same", same}});
+  }
+  if (g.json) {
+    PrintJson(json{{"skill", skill},
+                   {"a", replies[0].payload.value("version", 0)},
+                   {"b", replies[1].payload.value("version", 0)},
+                   {"changed", changed},
+                   {"fields", rows}});
+    return kExitOk;
+  }
+  const std::string ta = "v" + Field(replies[0].payload, "version");
+  const std::string tb = "v" + Field(replies[1].payload, "version");
+  std::printf("%s %s against %s: %d of %zu fields differ (* marks them)\n", skill.c_str(),
+              ta.c_str(), tb.c_str(), changed, names.size());
+  std::printf("  %-44s %-22s %s\n", "FIELD", ta.c_str(), tb.c_str());
+  for (const json& r : rows) {
+    const std::string name = r["field"].get<std::string>();
+    // Unchanged options are noise; K, the metrics and every change are shown.
+    const bool same = r["same"].get<bool>();
+    if (same && name.rfind("parameters.", 0) == 0) continue;
+    std::printf("%s %-44s %-22s %s\n", same ? " " : "*", name.c_str(), ValueText(r["a"]).c_str(),
+                ValueText(r["b"]).c_str());
+  }
+  return kExitOk;
+}
+
+// tag SKILL V TEXT [--remove], note SKILL V TEXT: ANNOTATE with annotation "tag", "untag", "note".
+int RunAnnotate(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+                const std::string& what, const std::string& text) {
+  core::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kAnnotate;
+  call.skill = skill;
+  call.version = version;
+  call.annotation = what;
+  call.payload = text;
+  Reply reply;
+  const std::string verb = what == "note" ? "note" : "tag";
+  if (const int rc = Ask(g, call, verb, &reply); rc != kExitOk) return rc;
+  if (g.json) {
+    PrintJson(reply.payload);
+  } else {
+    std::printf("%s\n", reply.result.message.c_str());
+  }
+  return kExitOk;
+}
+
+// ---- refit, import ---------------------------------------------------------------------------
+
+// A new version object: printed; a version that failed its checks is exit code kExitFailed.
+int ReportNewVersion(const GlobalOptions& g, std::string_view verb, const Reply& reply) {
+  const json& v = reply.payload;
+  if (g.json) {
+    PrintJson(v);
+  } else {
+    std::printf("%s\n", VersionLine(v).c_str());
+    if (!reply.result.message.empty()) std::printf("%s\n", reply.result.message.c_str());
+  }
+  if (Field(v, "status") == "failed") {
+    std::fprintf(stderr, "attractorctl: %.*s: version %s failed its checks: %s\n",
+                 static_cast<int>(verb.size()), verb.data(), Field(v, "version").c_str(),
+                 Field(v, "failure_reason").c_str());
+    return kExitFailed;
+  }
+  return kExitOk;
+}
+
+int RunRefit(const GlobalOptions& g, const std::string& skill, const std::string& variant) {
+  core::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kRefit;
+  call.skill = skill;
+  call.variant = variant == "o1" ? "O1" : variant == "o3" ? "O3" : "";
+  Reply reply;
+  if (const int rc = Ask(g, call, "refit", &reply); rc != kExitOk) return rc;
+  return ReportNewVersion(g, "refit", reply);
+}
+
+int RunImport(const GlobalOptions& g, const std::string& skill, const std::string& path) {
+  core::ValidateSkillName(skill, "SKILL");
+  core::LoadOptions lo;
+  lo.require_stable = false;  // the daemon checks it and says why it refuses it
+  core::ModelFile model = core::LoadModel(path, lo);
+  model.metadata.skill = skill;  // imported as SKILL, whatever the file was fitted as
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kImport;
+  call.skill = skill;
+  call.format = "binary";
+  call.payload = core::SerializeModel(model);
+  Reply reply;
+  if (const int rc = Ask(g, call, "import", &reply); rc != kExitOk) return rc;
+  return ReportNewVersion(g, "import", reply);
+}
+
+// ---- export ----------------------------------------------------------------------------------
+
+int RunExport(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+              const std::string& out) {
+  core::ValidateSkillName(skill, "SKILL");
+  const core::FileEncoding encoding = core::EncodingForPath(out);  // bad extension: bad input
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kExport;
+  call.skill = skill;
+  call.version = version;
+  call.format = encoding == core::FileEncoding::kJson ? "json" : "binary";
+  Reply reply;
+  if (const int rc = Ask(g, call, "export", &reply); rc != kExitOk) return rc;
+  core::LoadOptions lo;
+  lo.require_stable = false;  // a failed version can be exported for inspection
+  core::ModelFile model;
+  try {
+    model = encoding == core::FileEncoding::kJson
+                ? core::ModelFromJson(reply.result.payload, lo, "the daemon's export")
+                : core::ParseModel(reply.result.payload, lo, "the daemon's export");
+  } catch (const core::Error& e) {
+    std::fprintf(stderr, "attractorctl: export: %s\n", e.what());
+    return kExitFailed;
+  }
+  core::SaveModel(model, out);
+  json v = reply.payload;
+  if (g.json) {
+    v["out"] = out;
+    v["bytes"] = reply.result.payload.size();
+    PrintJson(v);
+  } else {
+    std::printf("%s\nwritten to %s\n", VersionLine(v).c_str(), out.c_str());
+  }
+  return kExitOk;
+}
+
+
+}  // namespace
+
+// ---- show SKILL ------------------------------------------------------------------------------
+
+int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+                  bool json_output) {
+  core::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kShow;
+  call.skill = skill;
+  call.version = version;
+  Reply reply;
+  if (const int rc = Ask(g, call, "show", &reply); rc != kExitOk) return rc;
+  const json& v = reply.payload;
+  if (json_output || g.json) {
+    PrintJson(v);
+    return kExitOk;
+  }
+  std::printf("%s\n", VersionLine(v).c_str());
+  std::printf("M %s, attractor %s\n", Field(v, "dim").c_str(), Field(v, "attractor").c_str());
+  std::printf("variant %s, clustering %s, seed %s, lyapunov %s, stability margin %s\n",
+              Field(v, "variant").c_str(), Field(v, "clustering").c_str(), Field(v, "seed").c_str(),
+              Field(v, "lyapunov").c_str(), Field(v, "stability_margin").c_str());
+  std::printf("max eigenvalue per component %s\n", Field(v, "max_eigenvalue").c_str());
+  json metrics = v.contains("metrics") && v["metrics"].is_object() ? v["metrics"] : json::object();
+  const json warnings = metrics.value("warnings", json::array());
+  metrics.erase("warnings");
+  std::printf("%s points; metrics %s\n", Field(v, "n_points").c_str(),
+              metrics.empty() ? "-" : metrics.dump().c_str());
+  for (const json& w : warnings) {
+    std::printf("warning: %s [%s]\n", Field(w, "message").c_str(), Field(w, "code").c_str());
+  }
+  const json& p = v.contains("parameters") ? v["parameters"] : json::object();
+  std::printf("learned by %s with %s\n", Field(p, "source").c_str(),
+              p.contains("options") ? p["options"].dump().c_str() : "(options not recorded)");
+  std::printf("learned batches %s (%s with its ancestors')\n", Field(v, "learned_batches").c_str(),
+              Field(v, "batches_included").c_str());
+  std::string tags;
+  for (const json& t : Array(v, "tags")) tags += (tags.empty() ? "" : ", ") + ValueText(t);
+  std::printf("tags %s\n", tags.empty() ? "-" : tags.c_str());
+  const std::string note = Field(v, "note");
+  std::printf("note %s\n", note.empty() ? "-" : note.c_str());
+  return kExitOk;
+}
+
+int FetchVersion(const GlobalOptions& g, const std::string& skill, std::uint64_t version,
+                 core::ModelFile* model, std::string* label) {
+  core::ValidateSkillName(skill, "SKILL");
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kExport;
+  call.skill = skill;
+  call.version = version;
+  call.format = "binary";
+  Reply reply;
+  if (const int rc = Ask(g, call, "eval", &reply); rc != kExitOk) return rc;
+  *label = skill + " v" + Field(reply.payload, "version");
+  core::LoadOptions lo;
+  lo.require_stable = false;  // the caller applies the rule for unstable models
+  try {
+    *model = core::ParseModel(reply.result.payload, lo, *label);
+  } catch (const core::Error& e) {
+    std::fprintf(stderr, "attractorctl: eval: the daemon's export of %s: %s\n", label->c_str(),
+                 e.what());
+    return kExitFailed;
+  }
+  return kExitOk;
+}
+
+
+void RegisterRegistryCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
+  {
+    auto skill = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "versions", "List every stored version of SKILL (--json: one version object per line)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->callback([exit_code, globals, skill] { *exit_code = RunVersions(*globals, *skill); });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto a = std::make_shared<std::uint64_t>(0);
+    auto b = std::make_shared<std::uint64_t>(0);
+    CLI::App* cmd = app.add_subcommand(
+        "diff",
+        "Compare two versions of SKILL: K, the training metrics, and every parameter that differs");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("V1", *a, "First version (>= 1)")->required()->check(client::Positive());
+    cmd->add_option("V2", *b, "Second version (>= 1)")->required()->check(client::Positive());
+    cmd->callback(
+        [exit_code, globals, skill, a, b] { *exit_code = RunDiff(*globals, *skill, *a, *b); });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto version = std::make_shared<std::uint64_t>(0);
+    auto text = std::make_shared<std::string>();
+    auto remove = std::make_shared<bool>(false);
+    CLI::App* cmd = app.add_subcommand(
+        "tag", "Tag version V of SKILL (e.g. production, tested-on-r2); --remove takes it off");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("V", *version, "Version (>= 1)")->required()->check(client::Positive());
+    cmd->add_option("TEXT", *text, "The tag: 1 to 64 bytes of printable text")->required();
+    cmd->add_flag("--remove", *remove, "Remove the tag instead");
+    cmd->callback([exit_code, globals, skill, version, text, remove] {
+      *exit_code = RunAnnotate(*globals, *skill, *version, *remove ? "untag" : "tag", *text);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto version = std::make_shared<std::uint64_t>(0);
+    auto text = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "note", "Set the note of version V of SKILL (\"\" removes it); show prints it");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("V", *version, "Version (>= 1)")->required()->check(client::Positive());
+    cmd->add_option("TEXT", *text, "The note: at most 4096 bytes, newlines allowed")->required();
+    cmd->callback([exit_code, globals, skill, version, text] {
+      *exit_code = RunAnnotate(*globals, *skill, *version, "note", *text);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto variant = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "refit",
+        "Learn SKILL again from all its stored batches; replied when the new version is stored "
+        "(a long fit may need a larger --timeout)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("--variant", *variant, "o1 (QLF) or o3 (P-QLF); default: the daemon's")
+        ->check(CLI::IsMember({"o1", "o3"}));
+    cmd->callback([exit_code, globals, skill, variant] {
+      *exit_code = RunRefit(*globals, *skill, *variant);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto version = std::make_shared<std::uint64_t>(0);
+    auto out = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "export", "Write a version of SKILL to a model file (.pb binary or .json)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("--version", *version, "Version (default: the active one)")
+        ->check(attractor::client::Positive());
+    cmd->add_option("--out", *out, "Model file: .pb (binary) or .json")->required();
+    cmd->callback([exit_code, globals, skill, version, out] {
+      *exit_code = RunExport(*globals, *skill, *version, *out);
+    });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto file = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "import",
+        "Store a model file (.pb or .json) as a new version of SKILL (the daemon checks it)");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("FILE", *file, "Model file (.pb or .json)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    cmd->callback(
+        [exit_code, globals, skill, file] { *exit_code = RunImport(*globals, *skill, *file); });
+  }
+}
+
+}  // namespace attractor::ctl

@@ -1,0 +1,125 @@
+// attractorctl status and skills: the daemon's health and its skills.
+#include <attractor.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "attractor/model/names.hpp"
+#include "attractor/client/admin_client.hpp"
+#include "attractor/client/batch_publisher.hpp"
+#include "attractor/client/cli_checks.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/entity.hpp"
+#include "attractor/dds/security.hpp"
+#include "attractor/dds/waitset.hpp"
+#include "commands.hpp"
+#include "common.hpp"
+#include "daemon_common.hpp"
+
+namespace attractor::ctl {
+namespace {
+
+// ---- status ----------------------------------------------------------------------------------
+
+int RunStatus(const GlobalOptions& g) {
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kStatus;
+  Reply reply;
+  if (const int rc = Ask(g, call, "status", &reply); rc != kExitOk) return rc;
+  const json& s = reply.payload;
+  if (g.json) {
+    PrintJson(s);
+    return kExitOk;
+  }
+  const auto uptime = s.find("uptime_s");
+  std::printf(
+      "daemon %s: up %s s (since %s), queue depth %s\n", Field(s, "daemon_id").c_str(),
+      uptime != s.end() && uptime->is_number() ? SecondsText(uptime->get<double>()).c_str() : "-",
+      Field(s, "started_at").c_str(), Field(s, "queue_depth").c_str());
+  std::printf(
+      "batches: %s accepted, %s duplicate, %s rejected; models: %s published, %s failed; "
+      "admin requests: %s\n",
+      Field(s, "batches_accepted").c_str(), Field(s, "batches_duplicate").c_str(),
+      Field(s, "batches_rejected").c_str(), Field(s, "models_published").c_str(),
+      Field(s, "models_failed").c_str(), Field(s, "admin_requests").c_str());
+  if (Field(s, "security_profile") == "plain") {
+    std::printf(
+        "warning: the daemon runs the plain DDS profile: no authentication, no encryption, no "
+        "access control (anyone on the network may submit, read or delete; run it with an "
+        "identity and --require-security)\n");
+  }
+  const std::string last_error = Field(s, "last_error");
+  std::printf("last error: %s\n",
+              last_error.empty() || last_error == "-" ? "none" : last_error.c_str());
+  const std::string condition = Field(s, "condition");
+  if (!condition.empty() && condition != "-") {
+    std::printf("CONDITION since %s: %s\n", Field(s, "condition_since").c_str(), condition.c_str());
+  }
+  const json& skills = Array(s, "skills");
+  if (skills.empty()) {
+    std::printf("no skills\n");
+    return kExitOk;
+  }
+  std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", "SKILL", "ACTIVE", "LATEST", "PINNED",
+              "QUEUE", "ACCEPTED", "DUPLICATE", "REJECTED", "FAILED");
+  for (const json& k : skills) {
+    std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", Field(k, "skill").c_str(),
+                Field(k, "active_version").c_str(), Field(k, "latest_version").c_str(),
+                Field(k, "pinned").c_str(), Field(k, "queue_depth").c_str(),
+                Field(k, "batches_accepted").c_str(), Field(k, "batches_duplicate").c_str(),
+                Field(k, "batches_rejected").c_str(), Field(k, "models_failed").c_str());
+  }
+  return kExitOk;
+}
+
+// ---- skills ----------------------------------------------------------------------------------
+
+int RunSkills(const GlobalOptions& g) {
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kListSkills;
+  Reply reply;
+  if (const int rc = Ask(g, call, "skills", &reply); rc != kExitOk) return rc;
+  const json& skills = Array(reply.payload, "skills");
+  if (g.json) {
+    for (const json& k : skills) PrintJson(k);
+    return kExitOk;
+  }
+  if (skills.empty()) {
+    std::printf("no skills\n");
+    return kExitOk;
+  }
+  std::printf("%-24s %7s %7s %6s %8s %6s  %s\n", "SKILL", "ACTIVE", "LATEST", "PINNED", "BATCHES",
+              "QUEUE", "CREATED");
+  for (const json& k : skills) {
+    std::printf("%-24s %7s %7s %6s %8s %6s  %s\n", Field(k, "skill").c_str(),
+                Field(k, "active_version").c_str(), Field(k, "latest_version").c_str(),
+                Field(k, "pinned").c_str(), Field(k, "batches").c_str(),
+                Field(k, "queue_depth").c_str(), Field(k, "created_at").c_str());
+  }
+  return kExitOk;
+}
+
+
+}  // namespace
+
+void RegisterStatusCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
+  app.add_subcommand("status", "The daemon's status: uptime, counts, per-skill versions, queue")
+      ->callback([exit_code, globals] { *exit_code = RunStatus(*globals); });
+  app.add_subcommand("skills", "List the daemon's skills with their active and latest versions")
+      ->callback([exit_code, globals] { *exit_code = RunSkills(*globals); });
+}
+
+}  // namespace attractor::ctl
