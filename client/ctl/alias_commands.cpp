@@ -14,17 +14,17 @@
 #include <string_view>
 #include <vector>
 
-#include "attractor/model/names.hpp"
 #include "attractor/client/admin_client.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/model/error.hpp"
-#include "attractor/model/lpvds.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 #include "daemon_common.hpp"
@@ -56,7 +56,6 @@ int RunAlias(const GlobalOptions& g, client::AdminVerb verb, std::string_view na
   }
   return kExitOk;
 }
-
 
 }  // namespace
 

@@ -8,8 +8,8 @@
 #include <cstdlib>
 
 #include "attractor/learning/clustering_options.hpp"
-#include "attractor/model/error.hpp"
 #include "attractor/learning/incremental.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
 
 namespace attractor::ctl {

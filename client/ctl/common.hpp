@@ -11,12 +11,12 @@
 #include <vector>
 
 #include "attractor/learning/clustering.hpp"
+#include "attractor/learning/pipeline.hpp"
+#include "attractor/learning/stop.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/mixture.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/learning/pipeline.hpp"
-#include "attractor/learning/stop.hpp"
 
 namespace attractor::ctl {
 

@@ -1,5 +1,7 @@
 // What attractorctl's daemon verbs share: global options, joining the domain, one admin
 // exchange, output helpers (daemon_common.hpp).
+#include "daemon_common.hpp"
+
 #include <attractor.h>
 #include <time.h>
 #include <unistd.h>
@@ -15,20 +17,19 @@
 #include <string_view>
 #include <vector>
 
-#include "attractor/model/names.hpp"
 #include "attractor/client/admin_client.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/model/error.hpp"
-#include "attractor/model/lpvds.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
 #include "commands.hpp"
 #include "common.hpp"
-#include "daemon_common.hpp"
 
 namespace attractor::ctl {
 
@@ -194,6 +195,5 @@ const json& Array(const json& j, const char* key) {
   const auto it = j.find(key);
   return it != j.end() && it->is_array() ? *it : kEmpty;
 }
-
 
 }  // namespace attractor::ctl

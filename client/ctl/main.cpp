@@ -7,8 +7,8 @@
 #include <cstdio>
 #include <exception>
 
-#include "attractor/model/error.hpp"
 #include "attractor/dds/security.hpp"
+#include "attractor/model/error.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 

@@ -9,10 +9,10 @@
 #include <sstream>
 
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/model/error.hpp"
 #include "attractor/learning/metrics.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/learning/pipeline.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/model_io.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 

@@ -15,17 +15,17 @@
 #include <string_view>
 #include <vector>
 
-#include "attractor/model/names.hpp"
 #include "attractor/client/admin_client.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/model/error.hpp"
-#include "attractor/model/lpvds.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 #include "daemon_common.hpp"
@@ -288,7 +288,6 @@ int RunExport(const GlobalOptions& g, const std::string& skill, std::uint64_t ve
   return kExitOk;
 }
 
-
 }  // namespace
 
 // ---- show SKILL ------------------------------------------------------------------------------
@@ -356,7 +355,6 @@ int FetchVersion(const GlobalOptions& g, const std::string& skill, std::uint64_t
   }
   return kExitOk;
 }
-
 
 void RegisterRegistryCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
   {

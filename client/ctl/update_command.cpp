@@ -9,8 +9,8 @@
 #include <memory>
 
 #include "attractor/client/cli_checks.hpp"
-#include "attractor/model/error.hpp"
 #include "attractor/learning/incremental.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
 #include "commands.hpp"
 #include "common.hpp"

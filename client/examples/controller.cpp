@@ -31,13 +31,13 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/names.hpp"
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/client/model_subscriber.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/dds/security.hpp"
+#include "attractor/model/names.hpp"
 
 namespace {
 

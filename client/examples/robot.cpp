@@ -23,12 +23,12 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/names.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
+#include "attractor/dds/security.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
-#include "attractor/dds/security.hpp"
+#include "attractor/model/names.hpp"
 
 namespace {
 

@@ -1,4 +1,3 @@
-#include "attractor/model/names.hpp"
 #include "attractor/client/admin_client.hpp"
 
 #include <attractor.h>
@@ -16,6 +15,7 @@
 #include "attractor/dds/security.hpp"
 #include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::client {
 
@@ -171,8 +171,8 @@ struct AdminClient::Impl {
   const dds::Writer<attractor_msg_AdminRequest>& WriterFor(attractor_msg_AdminVerb verb) {
     if (!dds::AdminVerbWrites(verb)) return writer;
     if (!write_writer) {
-      write_writer.emplace(Guarded(
-          name, "send admin requests that change state (" + Command(verb) + ")", [&] {
+      write_writer.emplace(
+          Guarded(name, "send admin requests that change state (" + Command(verb) + ")", [&] {
             return dds::Writer<attractor_msg_AdminRequest>(participant, request_topic,
                                                            dds::AdminRequestWriterQos(true, name));
           }));
@@ -184,8 +184,6 @@ struct AdminClient::Impl {
     }
     return *write_writer;
   }
-
-
 
   const dds::Participant& participant;
   const std::string requester;

@@ -1,4 +1,3 @@
-#include "attractor/model/names.hpp"
 #include "attractor/client/model_subscriber.hpp"
 
 #include <spdlog/spdlog.h>
@@ -10,11 +9,12 @@
 #include <thread>
 #include <utility>
 
-#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/qos.hpp"
 #include "attractor/dds/security.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/names.hpp"
 #include "wait_internal.hpp"
 
 namespace attractor::client {

@@ -8,8 +8,8 @@
 #include <random>
 #include <vector>
 
-#include "attractor/model/lpvds.hpp"
 #include "attractor/learning/metrics.hpp"
+#include "attractor/model/lpvds.hpp"
 
 namespace attractor::core {
 namespace {

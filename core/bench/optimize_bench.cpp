@@ -27,9 +27,9 @@
 #include <vector>
 
 #include "attractor/learning/clustering.hpp"
-#include "attractor/model/demonstrations.hpp"
 #include "attractor/learning/gaussian.hpp"
 #include "attractor/learning/optimize.hpp"
+#include "attractor/model/demonstrations.hpp"
 #include "ipopt_lpvds_nlp.hpp"
 #include "ipopt_solver.hpp"
 

@@ -104,7 +104,6 @@ std::int64_t FromWireTime(const attractor_msg_Time& time) {
   return static_cast<std::int64_t>(time.sec) * 1000 + time.nanosec / 1'000'000;
 }
 
-
 attractor_msg_Time WireNow() {
   const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                       std::chrono::system_clock::now().time_since_epoch())
@@ -114,8 +113,6 @@ attractor_msg_Time WireNow() {
   t.nanosec = static_cast<std::uint32_t>(ns % 1'000'000'000);
   return t;
 }
-
-
 
 // ---- Models --------------------------------------------------------------------------------
 
@@ -421,8 +418,5 @@ core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
   batch.demonstrations = core::Demonstrations(std::move(trajectories));
   return batch;
 }
-
-
-
 
 }  // namespace attractor::dds

@@ -11,8 +11,8 @@
 #include <string>
 #include <thread>
 
-#include "attractor/model/error.hpp"
 #include "attractor/dds/security.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/server/config.hpp"
 #include "attractor/server/daemon.hpp"
 

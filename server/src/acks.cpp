@@ -4,8 +4,8 @@
 
 #include <exception>
 
-#include "attractor/model/names.hpp"
 #include "attractor/dds/convert.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::server {
 

@@ -10,13 +10,13 @@
 #include <map>
 #include <set>
 
-#include "attractor/model/names.hpp"
+#include "attractor/dds/admin_verbs.hpp"
+#include "attractor/dds/convert.hpp"
+#include "attractor/dds/sequence.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/dds/sequence.hpp"
-#include "attractor/dds/admin_verbs.hpp"
-#include "attractor/dds/convert.hpp"
+#include "attractor/model/names.hpp"
 #include "learner.hpp"
 
 namespace attractor::server {
@@ -40,7 +40,6 @@ ReplyData Ok(std::string message, const json& payload) {
 }
 
 }  // namespace
-
 
 json AdminService::VersionJson(const ModelVersionInfo& info) {
   const std::optional<SkillInfo> skill = store_.GetSkill(info.skill);
@@ -150,10 +149,10 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
     return;
   }
   if (dds::AdminVerbWrites(request.verb) && !may_write) {
-    const std::string reason =
-        "operator \"" + core::ShownName(sender) + "\" may make read-only requests only " +
-        "(" + dds::ReadOnlyCommands() + "): " + dds::AdminVerbName(request.verb) +
-        " needs an operator identity (make-identities.sh --operator NAME)";
+    const std::string reason = "operator \"" + core::ShownName(sender) +
+                               "\" may make read-only requests only " + "(" +
+                               dds::ReadOnlyCommands() + "): " + dds::AdminVerbName(request.verb) +
+                               " needs an operator identity (make-identities.sh --operator NAME)";
     registry_.CountAdminRequest();
     registry_.CountRefused(true, "admin " + dds::AdminVerbName(request.verb) + " from " +
                                      core::ShownName(key.requester) + ": " + reason);
@@ -182,13 +181,13 @@ void AdminService::Handle(const Request& request, const std::optional<std::strin
     return;
   }
   registry_.CountAdminRequest();
-  spdlog::info("admin {} by {} from {}#{} (skill \"{}\", version {}, variant \"{}\", format "
-               "\"{}\", annotation \"{}\")",
-               dds::AdminVerbName(request.verb), core::ShownName(sender), key.requester, key.id,
-               core::ShownName(dds::View(request.skill)), request.version,
-               core::ShownName(dds::View(request.variant)),
-               core::ShownName(dds::View(request.format)),
-               core::ShownName(dds::View(request.annotation)));
+  spdlog::info(
+      "admin {} by {} from {}#{} (skill \"{}\", version {}, variant \"{}\", format "
+      "\"{}\", annotation \"{}\")",
+      dds::AdminVerbName(request.verb), core::ShownName(sender), key.requester, key.id,
+      core::ShownName(dds::View(request.skill)), request.version,
+      core::ShownName(dds::View(request.variant)), core::ShownName(dds::View(request.format)),
+      core::ShownName(dds::View(request.annotation)));
   std::optional<ReplyData> reply;
   try {
     reply = Dispatch(request, key);

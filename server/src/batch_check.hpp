@@ -8,8 +8,8 @@
 #include <optional>
 #include <string>
 
-#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
+#include "attractor/model/model_io.hpp"
 #include "registry.hpp"
 
 namespace attractor::server {

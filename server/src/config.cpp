@@ -1,20 +1,20 @@
-#include "attractor/model/names.hpp"
 #include "attractor/server/config.hpp"
 
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <array>
-#include <map>
-#include <type_traits>
-#include <utility>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
+#include <type_traits>
+#include <utility>
 
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
+#include "attractor/model/names.hpp"
 #include "attractor/server/store.hpp"
 #include "postgres_internal.hpp"
 

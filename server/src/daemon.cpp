@@ -3,7 +3,6 @@
 // learning, the publisher, the version writer, the admin service and the status service. Each
 // part is given what it needs by reference at construction; this file wires them and runs the
 // threads.
-#include "attractor/model/names.hpp"
 #include "attractor/server/daemon.hpp"
 
 #include <spdlog/spdlog.h>
@@ -17,11 +16,12 @@
 
 #include "acks.hpp"
 #include "admin.hpp"
-#include "attractor/model/error.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/partitioned_writer.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
 #include "ingest.hpp"
 #include "learning.hpp"
 #include "ownership.hpp"

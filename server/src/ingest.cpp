@@ -8,10 +8,10 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/names.hpp"
+#include "attractor/dds/convert.hpp"
 #include "attractor/model/format.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/dds/convert.hpp"
+#include "attractor/model/names.hpp"
 #include "batch_check.hpp"
 
 namespace attractor::server {
@@ -53,8 +53,8 @@ bool Ingest::Permitted(const Received<Batch>& received) {
     }
   }
   const std::string reason =
-      "not permitted: its writer is in partition \"" + core::ShownName(partition) + "\", not in \"" +
-      core::ShownName(expected) +
+      "not permitted: its writer is in partition \"" + core::ShownName(partition) +
+      "\", not in \"" + core::ShownName(expected) +
       "\" of the batch's robot and skill (with DDS Security: the sender's permissions do not "
       "grant this robot and skill)";
   const std::string shown = label();

@@ -2,13 +2,13 @@
 
 #include <spdlog/spdlog.h>
 
-#include "attractor/model/names.hpp"
+#include "attractor/learning/metrics.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "attractor/model/lpvds.hpp"
-#include "attractor/learning/metrics.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/learning/pipeline.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::server {
 

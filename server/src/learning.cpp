@@ -2,8 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
-#include "attractor/model/names.hpp"
 #include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
 #include "learner.hpp"
 
 namespace attractor::server {
@@ -11,7 +11,7 @@ namespace {
 
 std::string Label(const std::string& skill, const BatchRecord& record) {
   return core::BatchLabel(skill, record.key.robot, static_cast<std::uint64_t>(record.key.epoch),
-                         static_cast<std::uint64_t>(record.key.sequence));
+                          static_cast<std::uint64_t>(record.key.sequence));
 }
 
 std::string GroupLabel(const std::string& skill, const std::vector<BatchRecord>& group) {

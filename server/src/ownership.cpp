@@ -20,8 +20,7 @@ std::string Shown(const std::string& skill) {
 
 }  // namespace
 
-Ownership::Ownership(const DaemonConfig& config, Store& store, SkillRegistry& registry,
-                     Hooks hooks)
+Ownership::Ownership(const DaemonConfig& config, Store& store, SkillRegistry& registry, Hooks hooks)
     : daemon_(config.daemon_id),
       store_(store),
       registry_(registry),

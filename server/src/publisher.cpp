@@ -5,9 +5,9 @@
 #include <chrono>
 #include <utility>
 
+#include "attractor/dds/convert.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/dds/convert.hpp"
 
 namespace attractor::server {
 

@@ -18,8 +18,8 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/model/model_io.hpp"
 #include "attractor/learning/optimize.hpp"
+#include "attractor/model/model_io.hpp"
 
 namespace attractor::server {
 

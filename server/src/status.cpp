@@ -7,11 +7,11 @@
 #include <ctime>
 #include <random>
 
-#include "attractor/model/names.hpp"
-#include "attractor/model/format.hpp"
-#include "attractor/dds/sequence.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/security.hpp"
+#include "attractor/dds/sequence.hpp"
+#include "attractor/model/format.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::server {
 namespace {

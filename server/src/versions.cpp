@@ -67,7 +67,8 @@ VersionName VersionWriter::NextName(const std::string& skill, Parent parent, std
   name.source = std::move(source);
   name.notes = std::move(notes);
   if (parent == Parent::kActive) {
-    if (const std::optional<SkillInfo> info = store_.GetSkill(skill); info && info->active_version) {
+    if (const std::optional<SkillInfo> info = store_.GetSkill(skill);
+        info && info->active_version) {
       name.parent = *info->active_version;
     }
   } else if (parent == Parent::kNewestGood) {

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
+#include "attractor/model/error.hpp"
 
 namespace {
 

@@ -4,8 +4,8 @@
 #include <cstdint>
 #include <string_view>
 
-#include "attractor/model/error.hpp"
 #include "attractor/learning/incremental.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/model/lpvds.hpp"
 #include "attractor/model/model_io.hpp"
 

@@ -17,13 +17,13 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/demonstrations.hpp"
-#include "attractor/model/model_io.hpp"
-#include "attractor/dds/sequence.hpp"
 #include "attractor/dds/admin_verbs.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
+#include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/model_io.hpp"
 #include "dds_env.hpp"
 #include "process.hpp"
 

@@ -23,11 +23,11 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
 #include "dds_env.hpp"
 
 namespace attractor::client {

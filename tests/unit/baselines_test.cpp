@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "attractor/learning/clustering.hpp"
-#include "attractor/model/error.hpp"
 #include "attractor/learning/gaussian.hpp"
+#include "attractor/model/error.hpp"
 #include "crp_gmm_internal.hpp"
 #include "exception_message.hpp"
 

@@ -17,9 +17,9 @@
 
 #include "attractor/learning/clustering.hpp"
 #include "attractor/learning/clustering_options.hpp"
+#include "attractor/learning/similarity.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
-#include "attractor/learning/similarity.hpp"
 #include "synthetic.hpp"
 
 namespace attractor::core {

@@ -36,13 +36,13 @@
 #include <utility>
 #include <vector>
 
-#include "attractor/model/names.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/model_subscriber.hpp"
-#include "attractor/model/error.hpp"
 #include "attractor/dds/convert.hpp"
 #include "attractor/dds/sequence.hpp"
 #include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/names.hpp"
 #include "counting_allocator.hpp"  // replaces new/delete and malloc: one per program
 #include "dds_env.hpp"
 #include "exception_message.hpp"

@@ -2,7 +2,6 @@
 // models and batches bit for bit, the row-major layout on the wire, and every rejection path of
 // FromWire with its message.
 
-#include "attractor/model/names.hpp"
 #include "attractor/dds/convert.hpp"
 
 #include <gmock/gmock.h>
@@ -16,8 +15,9 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/error.hpp"
 #include "attractor/dds/sequence.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/names.hpp"
 #include "exception_message.hpp"
 #include "model_fixtures.hpp"
 

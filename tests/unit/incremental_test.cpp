@@ -19,14 +19,14 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/demonstrations.hpp"
-#include "attractor/model/error.hpp"
 #include "attractor/learning/gaussian.hpp"
-#include "attractor/model/lpvds.hpp"
 #include "attractor/learning/metrics.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/learning/pipeline.hpp"
 #include "attractor/learning/stop.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
 #include "datasets.hpp"
 #include "exception_message.hpp"
 

@@ -13,12 +13,12 @@
 #include <string>
 #include <vector>
 
+#include "attractor/learning/gaussian.hpp"
+#include "attractor/learning/pipeline.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/gaussian.hpp"
 #include "attractor/model/lpvds.hpp"
-#include "attractor/learning/pipeline.hpp"
 #include "datasets.hpp"
 #include "exception_message.hpp"
 #include "ipopt_lpvds_nlp.hpp"

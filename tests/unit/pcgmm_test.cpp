@@ -10,9 +10,9 @@
 #include <set>
 
 #include "attractor/learning/clustering.hpp"
-#include "attractor/model/error.hpp"
 #include "attractor/learning/gaussian.hpp"
 #include "attractor/learning/similarity.hpp"
+#include "attractor/model/error.hpp"
 #include "datasets.hpp"
 #include "pcgmm_internal.hpp"
 #include "synthetic.hpp"

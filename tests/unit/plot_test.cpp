@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/error.hpp"
 #include "attractor/learning/metrics.hpp"
+#include "attractor/model/error.hpp"
 #include "exception_message.hpp"
 #include "plot_internal.hpp"
 

@@ -11,9 +11,9 @@
 #include <sstream>
 #include <string>
 
+#include "attractor/learning/gaussian.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/gaussian.hpp"
 #include "stop_internal.hpp"
 
 namespace attractor::core {

@@ -21,9 +21,9 @@
 #include <vector>
 
 #include "attractor/learning/clustering.hpp"
+#include "attractor/learning/gaussian.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/gaussian.hpp"
 #include "crp_gmm_internal.hpp"
 #include "stop_internal.hpp"
 #include "text_internal.hpp"

@@ -15,9 +15,9 @@
 #include <tuple>
 #include <utility>
 
+#include "attractor/learning/gaussian.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/gaussian.hpp"
 #include "incremental_internal.hpp"
 #include "stop_internal.hpp"
 

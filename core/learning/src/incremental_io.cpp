@@ -1,6 +1,6 @@
-// Storage of LearnerState as attractor.v1.LearnerState (core/model/proto/attractor.proto). The nested
-// model goes through model_io's public functions (SerializeModel / ParseModel), so it is encoded
-// and validated exactly as a model file is.
+// Storage of LearnerState as attractor.v1.LearnerState (core/model/proto/attractor.proto). The
+// nested model goes through model_io's public functions (SerializeModel / ParseModel), so it is
+// encoded and validated exactly as a model file is.
 #include <google/protobuf/stubs/logging.h>
 #include <google/protobuf/util/json_util.h>
 
@@ -12,8 +12,8 @@
 #include <system_error>
 
 #include "attractor.pb.h"
-#include "attractor/model/error.hpp"
 #include "attractor/learning/incremental.hpp"
+#include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
 #include "file_io_internal.hpp"
 #include "incremental_internal.hpp"

@@ -8,9 +8,9 @@
 #include <string>
 #include <utility>
 
+#include "attractor/learning/optimize.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/optimize.hpp"
 #include "ipopt_lyapunov_nlp.hpp"
 #include "ipopt_solver.hpp"
 #include "optimize_internal.hpp"

@@ -7,9 +7,9 @@
 #include <string>
 #include <utility>
 
+#include "attractor/learning/gaussian.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/gaussian.hpp"
 #include "stop_internal.hpp"
 
 namespace attractor::core {

@@ -16,9 +16,9 @@
 #include <utility>
 #include <vector>
 
+#include "attractor/learning/gaussian.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/gaussian.hpp"
 #include "ipopt_lpvds_nlp.hpp"
 #include "ipopt_solver.hpp"
 #include "optimize_internal.hpp"

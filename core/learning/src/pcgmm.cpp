@@ -17,9 +17,9 @@
 #include <string>
 
 #include "attractor/learning/clustering.hpp"
+#include "attractor/learning/gaussian.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
-#include "attractor/learning/gaussian.hpp"
 #include "pcgmm_internal.hpp"
 #include "stop_internal.hpp"
 

@@ -1,7 +1,5 @@
 // Demonstrations from CSV files: columns matched by name, every malformed input reported as
 // file:line:column with what was expected; and the demo lists of the command line ("0-3,5").
-#include "attractor/model/demonstrations.hpp"
-
 #include <algorithm>
 #include <array>
 #include <cctype>
@@ -20,6 +18,7 @@
 #include <unordered_set>
 #include <utility>
 
+#include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 
@@ -88,7 +87,6 @@ ParseStatus ParseNonNegativeInt(std::string_view text, int* value) {
   if (result.ec != std::errc() || result.ptr != end) return ParseStatus::kMalformed;
   return ParseStatus::kOk;
 }
-
 
 // ---------------------------------------------------------------------------------------------
 // CSV parsing.
@@ -532,7 +530,6 @@ Demonstrations LoadCsv(const std::string& path, const CsvOptions& options) {
   }
   return ParseCsv(in, path, options);
 }
-
 
 std::vector<int> ParseIndexList(const std::string& text) {
   const std::string_view whole = Trim(text);

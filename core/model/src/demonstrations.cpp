@@ -298,7 +298,6 @@ PointSet Flatten(const Demonstrations& demos) {
   return points;
 }
 
-
 Eigen::MatrixXd DeriveVelocities(const Eigen::MatrixXd& position, const Eigen::VectorXd& time) {
   const Eigen::Index t = position.cols();
   ATTRACTOR_THROW_UNLESS(

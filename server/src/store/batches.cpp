@@ -1,21 +1,16 @@
 // The store's batches: inserted with their producer id (a duplicate or a conflict told apart),
 // read back in arrival order, and marked learned or failed.
-#include "attractor/server/store.hpp"
-
 #include <span>
 #include <string>
 #include <vector>
 
 #include "attractor/model/error.hpp"
+#include "attractor/server/store.hpp"
 #include "store_internal.hpp"
 
 namespace attractor::server {
 
-using internal::Connection;
-using internal::Statement;
-using internal::StepResult;
-using internal::Transaction;
-using namespace internal;  // the row helpers (store_internal.hpp)
+using namespace internal;  // the connection, statements and row helpers (store_internal.hpp)
 
 namespace {
 

@@ -1,20 +1,15 @@
 // The leases of a shared store: a daemon's heartbeat, claiming a skill, handing skills back,
 // and the fencing of every write by the lease it holds.
-#include "attractor/server/store.hpp"
-
 #include <string>
 #include <vector>
 
 #include "attractor/model/error.hpp"
+#include "attractor/server/store.hpp"
 #include "store_internal.hpp"
 
 namespace attractor::server {
 
-using internal::Connection;
-using internal::Statement;
-using internal::StepResult;
-using internal::Transaction;
-using namespace internal;  // the row helpers (store_internal.hpp)
+using namespace internal;  // the connection, statements and row helpers (store_internal.hpp)
 
 namespace {
 

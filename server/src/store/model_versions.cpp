@@ -1,21 +1,16 @@
 // The store's model versions, their registry fields (tags, note) and the active alias of each
 // skill (pin, unpin, rollback); the skills themselves and their deletion.
-#include "attractor/server/store.hpp"
-
 #include <span>
 #include <string>
 #include <vector>
 
 #include "attractor/model/error.hpp"
+#include "attractor/server/store.hpp"
 #include "store_internal.hpp"
 
 namespace attractor::server {
 
-using internal::Connection;
-using internal::Statement;
-using internal::StepResult;
-using internal::Transaction;
-using namespace internal;  // the row helpers (store_internal.hpp)
+using namespace internal;  // the connection, statements and row helpers (store_internal.hpp)
 
 AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVersion& version) {
   RequireSkillName(skill, "AddModelVersion");

@@ -88,13 +88,7 @@ void RequireSkillName(std::string_view skill, std::string_view function) {
   ATTRACTOR_THROW_UNLESS(!skill.empty(), std::string(function) + " skill = '': must not be empty");
 }
 
-std::optional<SkillInfo> LoadSkill(const Connection& db, std::string_view skill) {
-  Statement s(db,
-              "SELECT name, created_at, active_version, pinned,"
-              " (SELECT MAX(version) FROM model_versions WHERE skill = skills.name)"
-              " FROM skills WHERE name = ?1");
-  s.BindText(1, skill);
-  if (s.Step() != StepResult::kRow) return std::nullopt;
+SkillInfo ReadSkill(const Statement& s) {
   SkillInfo info;
   info.name = s.ColumnText(0);
   info.created_at_ms = s.ColumnInt64(1);
@@ -102,6 +96,16 @@ std::optional<SkillInfo> LoadSkill(const Connection& db, std::string_view skill)
   info.pinned = s.ColumnInt64(3) != 0;
   info.latest_version = s.ColumnOptionalInt64(4);
   return info;
+}
+
+std::optional<SkillInfo> LoadSkill(const Connection& db, std::string_view skill) {
+  Statement s(db,
+              "SELECT name, created_at, active_version, pinned,"
+              " (SELECT MAX(version) FROM model_versions WHERE skill = skills.name)"
+              " FROM skills WHERE name = ?1");
+  s.BindText(1, skill);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  return ReadSkill(s);
 }
 
 SkillInfo RequireSkill(const Connection& db, std::string_view skill) {

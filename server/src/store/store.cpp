@@ -8,8 +8,8 @@
 
 #include <filesystem>
 #include <memory>
-#include <string>
 #include <set>
+#include <string>
 #include <system_error>
 
 #include "attractor/model/error.hpp"
@@ -19,14 +19,7 @@
 
 namespace attractor::server {
 
-using internal::Connection;
-using internal::Database;
-using internal::PgConnection;
-using internal::Statement;
-using internal::StepResult;
-using internal::Transaction;
-using namespace internal;  // the row helpers (store_internal.hpp)
-
+using namespace internal;  // the connection, statements and row helpers (store_internal.hpp)
 
 std::string_view ToString(BatchStatus status) {
   switch (status) {
@@ -242,13 +235,7 @@ std::vector<SkillInfo> Store::ListSkills() const {
               " FROM skills ORDER BY name");
   std::vector<SkillInfo> skills;
   while (s.Step() == StepResult::kRow) {
-    SkillInfo info;
-    info.name = s.ColumnText(0);
-    info.created_at_ms = s.ColumnInt64(1);
-    info.active_version = s.ColumnOptionalInt64(2);
-    info.pinned = s.ColumnInt64(3) != 0;
-    info.latest_version = s.ColumnOptionalInt64(4);
-    skills.push_back(std::move(info));
+    skills.push_back(ReadSkill(s));
   }
   return skills;
 }

@@ -66,6 +66,8 @@ ModelVersionInfo ReadVersionInfo(const Connection& db, const Statement& s);
 void LoadTags(const Connection& db, std::string_view skill, std::int64_t version,
               std::span<ModelVersionInfo> versions);
 void RequireSkillName(std::string_view skill, std::string_view function);
+// Reads a row of (name, created_at, active_version, pinned, the newest version).
+SkillInfo ReadSkill(const Statement& s);
 std::optional<SkillInfo> LoadSkill(const Connection& db, std::string_view skill);
 SkillInfo RequireSkill(const Connection& db, std::string_view skill);
 void EnsureSkill(const Connection& db, std::string_view skill);

@@ -20,9 +20,9 @@
 #include <optional>
 #include <string>
 
-#include "attractor/model/names.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/dds/entity.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::client {
 

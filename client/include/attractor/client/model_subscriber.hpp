@@ -29,10 +29,10 @@
 #include <optional>
 #include <string>
 
-#include "attractor/model/names.hpp"
+#include "attractor/dds/entity.hpp"
 #include "attractor/model/lpvds.hpp"
 #include "attractor/model/model_io.hpp"
-#include "attractor/dds/entity.hpp"
+#include "attractor/model/names.hpp"
 
 namespace attractor::client {
 

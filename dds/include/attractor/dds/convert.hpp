@@ -1,8 +1,8 @@
 #pragma once
 /// @file convert.hpp
 /// The one place where DDS messages (idl/attractor.idl) and core types meet: models, batches,
-/// times (names are the model library's: attractor/model/names.hpp). The daemon and the robot-side clients both convert through here, so that a
-/// model means the same numbers on both ends.
+/// times (names are the model library's: attractor/model/names.hpp). The daemon and the robot-side
+/// clients both convert through here, so that a model means the same numbers on both ends.
 ///
 /// Outgoing messages are built into Message<T>, which owns every string and sequence it points
 /// to (allocated with dds_alloc) and frees them when destroyed. Incoming messages are validated
@@ -20,9 +20,9 @@
 #include <string_view>
 #include <utility>
 
-#include "attractor/model/model_io.hpp"
 #include "attractor/dds/batch_limits.hpp"
 #include "attractor/dds/qos.hpp"
+#include "attractor/model/model_io.hpp"
 
 namespace attractor::dds {
 
@@ -97,6 +97,5 @@ Message<attractor_msg_DemonstrationBatch> ToWire(const core::DemonstrationBatch&
 /// @throws core::InvalidArgument naming the field, the value and the rule.
 core::DemonstrationBatch FromWire(const attractor_msg_DemonstrationBatch& msg,
                                   const BatchLimits& limits = {});
-
 
 }  // namespace attractor::dds

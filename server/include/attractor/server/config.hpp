@@ -28,11 +28,11 @@
 #include <optional>
 #include <string>
 
+#include "attractor/dds/batch_limits.hpp"
 #include "attractor/learning/clustering_options.hpp"
 #include "attractor/learning/incremental.hpp"
 #include "attractor/learning/optimize.hpp"
 #include "attractor/learning/pipeline.hpp"
-#include "attractor/dds/batch_limits.hpp"
 
 namespace attractor::server {
 

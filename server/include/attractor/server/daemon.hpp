@@ -30,8 +30,8 @@
 #include <string>
 #include <vector>
 
-#include "attractor/model/names.hpp"
 #include "attractor/dds/security.hpp"
+#include "attractor/model/names.hpp"
 #include "attractor/server/config.hpp"
 
 namespace attractor::server {

@@ -43,8 +43,6 @@ namespace attractor::server {
 /// Opaque bytes (the Protobuf wire format written by the caller). Any content, including empty.
 using Bytes = std::string;
 
-
-
 /// Where a batch is in the learning pipeline.
 enum class BatchStatus {
   kQueued,   ///< Persisted, not learned yet.

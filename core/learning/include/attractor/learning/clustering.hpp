@@ -15,10 +15,10 @@
 #include <string_view>
 #include <vector>
 
-#include "attractor/model/demonstrations.hpp"
-#include "attractor/model/mixture.hpp"
 #include "attractor/learning/similarity.hpp"
+#include "attractor/model/demonstrations.hpp"
 #include "attractor/model/kinds.hpp"
+#include "attractor/model/mixture.hpp"
 
 namespace attractor::core {
 

@@ -12,8 +12,8 @@
 /// OptimizeOptions::stability_margin) is LpvDsParameters::stability_margin and CheckStability's
 /// rule: the largest eigenvalue of A_k + A_k^T (O1), or of A_k^T P + P A_k (O2, O3), is <= -eps.
 ///
-/// How it is solved (details in core/learning/src/ipopt_lpvds_nlp.hpp): gammas and the Gram data of the
-/// quadratic data term are computed once in one pass over the N points; every solver iteration
+/// How it is solved (details in core/learning/src/ipopt_lpvds_nlp.hpp): gammas and the Gram data of
+/// the quadratic data term are computed once in one pass over the N points; every solver iteration
 /// then costs a function of K and M only, independent of N. The data term is normalized by
 /// sum_n ||v_n||^2 and positions/velocities by their rms, so the solver's tolerances are
 /// relative. The semidefinite constraints are encoded exactly by the

@@ -11,12 +11,12 @@
 #include <vector>
 
 #include "attractor/learning/clustering.hpp"
-#include "attractor/model/demonstrations.hpp"
-#include "attractor/model/lpvds.hpp"
 #include "attractor/learning/metrics.hpp"
-#include "attractor/model/model_io.hpp"
 #include "attractor/learning/optimize.hpp"
 #include "attractor/learning/stop.hpp"
+#include "attractor/model/demonstrations.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
 
 namespace attractor::core {
 

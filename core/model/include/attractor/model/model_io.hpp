@@ -1,8 +1,8 @@
 #pragma once
 /// @file model_io.hpp
 /// Model files and demonstration batches in Attractor's Protobuf format
-/// (core/model/proto/attractor.proto, package attractor.v1): binary, and JSON in Protobuf's own JSON
-/// mapping (field names as in the .proto, e.g. "stability_margin"). Matrices are stored
+/// (core/model/proto/attractor.proto, package attractor.v1): binary, and JSON in Protobuf's own
+/// JSON mapping (field names as in the .proto, e.g. "stability_margin"). Matrices are stored
 /// row-major; see the .proto for the layout of every field.
 ///
 /// Everything read is validated before it is returned: the format version, every matrix's shape

@@ -37,9 +37,9 @@
 #include <string>
 #include <vector>
 
+#include "attractor/learning/metrics.hpp"
 #include "attractor/model/demonstrations.hpp"
 #include "attractor/model/lpvds.hpp"
-#include "attractor/learning/metrics.hpp"
 #include "attractor/model/mixture.hpp"
 
 namespace attractor::core {
