@@ -356,7 +356,8 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
     }
   });
   const YAML::Node learning = top["learning"];
-  if (const YAML::Node clustering = learning ? learning["clustering"] : YAML::Node()) {
+  if (learning && learning["clustering"]) {
+    const YAML::Node clustering = learning["clustering"];
     r.CheckKeys(clustering, "learning.clustering", known.at("learning.clustering"));
     for (const auto& entry : clustering) {
       const std::string key = entry.first.as<std::string>();

@@ -111,6 +111,21 @@ TEST(ConfigTest, EmptyFileKeepsDefaults) {
   EXPECT_EQ(c.learning.workers, 1);
 }
 
+// A file with some sections only: the others keep their defaults (a file without a learning
+// section once had its absent clustering section taken for a malformed one).
+TEST(ConfigTest, AFileWithSomeSectionsKeepsTheOthers) {
+  DaemonConfig c;
+  ParseConfig("limits:\n  max_trajectories: 4\n", "test.yaml", c);
+  EXPECT_EQ(c.limits.max_trajectories, 4);
+  EXPECT_EQ(c.learning.clustering.budget.max_points, DaemonConfig().learning.clustering.budget.max_points);
+  DaemonConfig d;
+  ParseConfig("learning:\n  tau: 0.5\n", "test.yaml", d);
+  EXPECT_EQ(d.learning.tau, 0.5);
+  DaemonConfig e;
+  ParseConfig("domain: 3\n", "test.yaml", e);
+  EXPECT_EQ(e.domain, 3);
+}
+
 TEST(ConfigTest, RejectionsNameTheFieldValueAndRule) {
   EXPECT_THAT(ParseError("domian: 3\n"), HasSubstr("test.yaml:1:1: unknown key \"domian\""));
   EXPECT_THAT(ParseError("learning:\n  sed: 3\n"), HasSubstr("unknown key \"learning.sed\""));
