@@ -126,6 +126,84 @@ class StoreBackendTest : public StoreTest, public ::testing::WithParamInterface<
 INSTANTIATE_TEST_SUITE_P(Backends, StoreBackendTest, ::testing::Values("sqlite", "postgresql"),
                          [](const ::testing::TestParamInfo<std::string>& p) { return p.param; });
 
+// Supervision: a candidate is stored but never active (its batches held) until approved;
+// rejected, it never is and its batches are excluded; excluded batches are left out of refits
+// and never learned; a version's lineage is its batches and its parent's (a refit's its own).
+TEST_P(StoreBackendTest, CandidatesWaitForApprovalAndRejectionExcludesTheirBatches) {
+  Store store = OpenStore();
+  const std::int64_t b1 = store.InsertBatch("s", {"r", 0, 1}, "one").batch_id;
+  NewModelVersion first = OkVersion(std::nullopt, "m1");
+  first.learned_batches = {b1};
+  ASSERT_EQ(store.AddModelVersion("s", first).activation, Activation::kActivated);
+  const std::int64_t b2 = store.InsertBatch("s", {"r", 0, 2}, "two").batch_id;
+  NewModelVersion held = OkVersion(1, "m2");
+  held.learned_batches = {b2};
+  held.candidate = true;
+  held.review_reason = "looks like another motion";
+  held.resemblance = R"({"e_dot":0.9})";
+  const AddVersionResult added = store.AddModelVersion("s", held);
+  EXPECT_EQ(added.activation, Activation::kHeld);
+  EXPECT_EQ(added.info.review, VersionReview::kPending);
+  EXPECT_EQ(store.ActiveVersion("s"), 1);
+  EXPECT_EQ(store.PendingCandidate("s"), 2);
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.SetActive("s", 2); }),
+              HasSubstr("is a candidate awaiting review: approve it"));
+  EXPECT_EQ(store.Unpin("s"), 1) << "an unpin does not reach a candidate";
+  std::vector<BatchRecord> listed = store.BatchSummaries("s");
+  ASSERT_EQ(listed.size(), 2u);
+  EXPECT_EQ(listed[1].review, BatchReview::kHeld);
+  EXPECT_EQ(listed[1].review_reason, "looks like another motion");
+  EXPECT_EQ(listed[1].resemblance, R"({"e_dot":0.9})");
+  EXPECT_TRUE(listed[1].payload.empty()) << "summaries carry no payload";
+  EXPECT_EQ(store.Counts("s").batches_held, 1);
+  EXPECT_EQ(store.Lineage("s", 2), (std::vector<std::int64_t>{b1, b2}));
+
+  EXPECT_EQ(store.ApproveVersion("s", 2), Activation::kActivated);
+  EXPECT_EQ(store.ActiveVersion("s"), 2);
+  EXPECT_FALSE(store.PendingCandidate("s").has_value());
+  EXPECT_EQ(store.BatchSummaries("s")[1].review, BatchReview::kNone);
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.ApproveVersion("s", 2); }),
+              HasSubstr("is not a candidate awaiting review (it was approved)"));
+
+  const std::int64_t b3 = store.InsertBatch("s", {"r", 0, 3}, "three").batch_id;
+  NewModelVersion bad = OkVersion(2, "m3");
+  bad.learned_batches = {b3};
+  bad.candidate = true;
+  bad.review_reason = "in other units";
+  store.AddModelVersion("s", bad);
+  store.RejectVersion("s", 3, "rejected by op1");
+  EXPECT_EQ(store.ActiveVersion("s"), 2);
+  EXPECT_EQ(store.ListVersions("s")[2].review, VersionReview::kRejected);
+  EXPECT_EQ(store.BatchSummaries("s")[2].review, BatchReview::kExcluded);
+  EXPECT_EQ(store.Counts("s").batches_excluded, 1);
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.SetActive("s", 3); }),
+              HasSubstr("was rejected"));
+
+  // Exclude and include: a refit's batches are those not excluded; a queued excluded batch is
+  // never pending.
+  const std::int64_t b4 = store.InsertBatch("s", {"r", 0, 4}, "four").batch_id;
+  const std::int64_t exclude[] = {b1, b4};
+  EXPECT_EQ(store.ExcludeBatches("s", exclude, "wrong units"),
+            (std::vector<std::int64_t>{b1, b4}));
+  EXPECT_TRUE(store.PendingBatches("s").empty());
+  std::vector<std::int64_t> refit;
+  for (const BatchRecord& b : store.RefitBatches("s")) refit.push_back(b.id);
+  EXPECT_EQ(refit, (std::vector<std::int64_t>{b2}));
+  NewModelVersion again = OkVersion(2, "m5");
+  again.lineage = refit;
+  store.AddModelVersion("s", again);
+  EXPECT_EQ(store.Lineage("s", 4), (std::vector<std::int64_t>{b2})) << "a refit's own";
+  const std::int64_t include[] = {b4, 999};
+  EXPECT_THAT(ThrownMessage<core::InvalidArgument>([&] { store.IncludeBatches("s", include); }),
+              HasSubstr("batch 999: skill 's' has no such batch"));
+  EXPECT_EQ(store.BatchSummaries("s")[3].review, BatchReview::kExcluded) << "nothing changed";
+  const std::int64_t include_b4[] = {b4};
+  EXPECT_EQ(store.IncludeBatches("s", include_b4), (std::vector<std::int64_t>{b4}));
+  ASSERT_EQ(store.PendingBatches("s").size(), 1u);
+  EXPECT_EQ(store.PendingBatches("s")[0].id, b4);
+  EXPECT_EQ(store.BatchSummaries("s")[3].review_reason, "");
+}
+
 TEST_P(StoreBackendTest, InsertBatchesCommitsAGroupAtOnce) {
   Store store = OpenStore();
   store.InsertBatch("s", {"r", 1, 1}, "one");
@@ -834,6 +912,15 @@ TEST_F(StoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
     ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
     char* error = nullptr;
     const int rc = sqlite3_exec(db,
+                                "DROP TABLE version_batches;"
+                                "ALTER TABLE batches DROP COLUMN review;"
+                                "ALTER TABLE batches DROP COLUMN review_reason;"
+                                "ALTER TABLE batches DROP COLUMN resemblance;"
+                                "ALTER TABLE batches DROP COLUMN demos;"
+                                "ALTER TABLE batches DROP COLUMN samples;"
+                                "ALTER TABLE model_versions DROP COLUMN review;"
+                                "ALTER TABLE model_versions DROP COLUMN review_reason;"
+                                "ALTER TABLE model_versions DROP COLUMN lineage_base;"
                                 "DROP TABLE version_tags;"
                                 "ALTER TABLE model_versions DROP COLUMN parameters;"
                                 "ALTER TABLE model_versions DROP COLUMN metrics;"
@@ -1036,6 +1123,10 @@ TEST_F(PostgresStoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
     store.AddModelVersion("s", OkVersion(std::nullopt, "m1"));
   }
   server.Sql(
+      "DROP TABLE version_batches; ALTER TABLE batches DROP COLUMN review, DROP COLUMN "
+      "review_reason, DROP COLUMN resemblance, DROP COLUMN demos, DROP COLUMN samples; ALTER "
+      "TABLE model_versions DROP COLUMN review, DROP COLUMN review_reason, DROP COLUMN "
+      "lineage_base; "
       "DROP TABLE version_tags; ALTER TABLE model_versions DROP COLUMN parameters, DROP COLUMN "
       "metrics, DROP COLUMN note; UPDATE store_info SET value = '3' WHERE key = "
       "'schema_version'",

@@ -1,5 +1,6 @@
 // The store's batches: inserted with their producer id (a duplicate or a conflict told apart),
 // read back in arrival order, and marked learned or failed.
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -16,20 +17,24 @@ namespace {
 
 // One batch into an open transaction.
 InsertBatchResult InsertOne(const Connection& db, std::string_view skill, const BatchKey& key,
-                            const Bytes& payload) {
+                            const Bytes& payload, std::optional<std::int64_t> demos,
+                            std::optional<std::int64_t> samples) {
   EnsureSkill(db, skill);
   InsertBatchResult result;
   {
     Statement s(db,
-                "INSERT INTO batches (skill, robot, epoch, sequence, received_at, payload, status)"
-                " VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'queued')"
+                "INSERT INTO batches (skill, robot, epoch, sequence, received_at, payload, status,"
+                " demos, samples)"
+                " VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'queued', ?7, ?8)"
                 " ON CONFLICT (skill, robot, epoch, sequence) DO NOTHING RETURNING id");
     s.BindText(1, skill)
         .BindText(2, key.robot)
         .BindInt64(3, key.epoch)
         .BindInt64(4, key.sequence)
         .BindInt64(5, NowMs())
-        .BindBlob(6, payload);
+        .BindBlob(6, payload)
+        .BindOptionalInt64(7, demos)
+        .BindOptionalInt64(8, samples);
     if (s.Step() == StepResult::kRow) {
       result.outcome = InsertOutcome::kInserted;
       result.batch_id = s.ColumnInt64(0);
@@ -59,7 +64,7 @@ InsertBatchResult InsertOne(const Connection& db, std::string_view skill, const 
 
 InsertBatchResult Store::InsertBatch(std::string_view skill, const BatchKey& key,
                                      const Bytes& payload) {
-  const NewBatch batch{std::string(skill), key, payload};
+  const NewBatch batch{std::string(skill), key, payload, std::nullopt, std::nullopt};
   return InsertBatches(std::span<const NewBatch>(&batch, 1)).front();
 }
 
@@ -74,7 +79,7 @@ std::vector<InsertBatchResult> Store::InsertBatches(std::span<const NewBatch> ba
   for (const NewBatch& b : batches) d.CheckFence(b.skill);
   std::vector<InsertBatchResult> results;
   results.reserve(batches.size());
-  for (const NewBatch& b : batches) results.push_back(InsertOne(*d.db, b.skill, b.key, b.payload));
+  for (const NewBatch& b : batches) results.push_back(InsertOne(*d.db, b.skill, b.key, b.payload, b.demos, b.samples));
   txn.Commit();
   return results;
 }
@@ -104,8 +109,8 @@ std::vector<BatchRecord> Store::PendingBatches(std::string_view skill, std::size
   std::lock_guard lock(d.mutex);
   RequireSkill(*d.db, skill);
   Statement s(*d.db, std::string("SELECT ") + kBatchColumns +
-                         " FROM batches WHERE skill = ?1 AND status = 'queued' ORDER BY id"
-                         " LIMIT ?2");
+                         " FROM batches WHERE skill = ?1 AND status = 'queued' AND review = ''"
+                         " ORDER BY id LIMIT ?2");
   s.BindText(1, skill).BindInt64(2, static_cast<std::int64_t>(max_batches));
   std::vector<BatchRecord> batches;
   std::int64_t bytes = 0;
@@ -123,6 +128,73 @@ std::vector<BatchRecord> Store::ListBatches(std::string_view skill) const {
   std::lock_guard lock(d.mutex);
   RequireSkill(*d.db, skill);
   return LoadBatches(*d.db, skill, /*queued_only=*/false);
+}
+
+std::vector<BatchRecord> Store::RefitBatches(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(*d.db, skill);
+  Statement s(*d.db, std::string("SELECT ") + kBatchColumns +
+                         " FROM batches WHERE skill = ?1 AND review = '' ORDER BY id");
+  s.BindText(1, skill);
+  std::vector<BatchRecord> batches;
+  while (s.Step() == StepResult::kRow) batches.push_back(ReadBatch(*d.db, s));
+  return batches;
+}
+
+std::vector<BatchRecord> Store::BatchSummaries(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(*d.db, skill);
+  Statement s(*d.db, std::string("SELECT ") + kBatchSummaryColumns +
+                         " FROM batches WHERE skill = ?1 ORDER BY id");
+  s.BindText(1, skill);
+  std::vector<BatchRecord> batches;
+  while (s.Step() == StepResult::kRow) batches.push_back(ReadBatch(*d.db, s));
+  return batches;
+}
+
+std::vector<std::int64_t> Store::ExcludeBatches(std::string_view skill,
+                                                std::span<const std::int64_t> batch_ids,
+                                                std::string_view reason) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  d.CheckFence(skill);
+  RequireSkill(*d.db, skill);
+  std::vector<std::int64_t> changed = SetBatchReview(*d.db, skill, batch_ids, BatchReview::kNone,
+                                                     BatchReview::kExcluded, reason);
+  const std::vector<std::int64_t> held = SetBatchReview(*d.db, skill, batch_ids, BatchReview::kHeld,
+                                                        BatchReview::kExcluded, reason);
+  changed.insert(changed.end(), held.begin(), held.end());
+  txn.Commit();
+  return changed;
+}
+
+std::vector<std::int64_t> Store::IncludeBatches(std::string_view skill,
+                                                std::span<const std::int64_t> batch_ids) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  d.CheckFence(skill);
+  RequireSkill(*d.db, skill);
+  const std::vector<std::int64_t> changed = SetBatchReview(
+      *d.db, skill, batch_ids, BatchReview::kExcluded, BatchReview::kNone, "");
+  txn.Commit();
+  return changed;
+}
+
+void Store::MarkBatchRejected(std::int64_t batch_id, std::string_view reason) {
+  ATTRACTOR_THROW_UNLESS(!reason.empty(), "MarkBatchRejected reason = '': must not be empty");
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  const BatchRecord batch = RequireQueuedBatch(*d.db, batch_id);
+  d.CheckFence(batch.skill);
+  SetBatchOutcome(*d.db, batch_id, BatchStatus::kFailed, std::nullopt, reason);
+  const std::int64_t ids[] = {batch_id};
+  SetBatchReview(*d.db, batch.skill, ids, BatchReview::kNone, BatchReview::kExcluded, reason);
+  txn.Commit();
 }
 
 void Store::MarkBatchLearned(std::int64_t batch_id, std::int64_t model_version) {

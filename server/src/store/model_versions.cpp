@@ -1,5 +1,7 @@
 // The store's model versions, their registry fields (tags, note) and the active alias of each
 // skill (pin, unpin, rollback); the skills themselves and their deletion.
+#include <map>
+#include <set>
 #include <span>
 #include <string>
 #include <vector>
@@ -45,11 +47,14 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
   result.info.stable = version.stable;
   result.info.parameters = version.parameters;
   result.info.metrics = version.metrics;
+  result.info.review = version.candidate ? VersionReview::kPending : VersionReview::kNone;
+  result.info.review_reason = version.review_reason;
   {
     Statement s(*d.db,
                 "INSERT INTO model_versions (skill, version, parent_version, created_at, status,"
-                " failure_reason, k, stable, payload, parameters, metrics)"
-                " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)");
+                " failure_reason, k, stable, payload, parameters, metrics, review, review_reason,"
+                " lineage_base)"
+                " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)");
     s.BindText(1, skill)
         .BindInt64(2, number)
         .BindOptionalInt64(3, version.parent_version)
@@ -62,6 +67,8 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
     }
     s.BindInt64(7, version.k).BindInt64(8, version.stable ? 1 : 0).BindBlob(9, version.payload);
     s.BindText(10, version.parameters).BindText(11, version.metrics);
+    s.BindText(12, ToString(result.info.review)).BindText(13, version.review_reason);
+    s.BindInt64(14, version.lineage || !version.parent_version ? 1 : 0);
     s.Run();
   }
   if (version.learner_state.has_value()) {
@@ -75,10 +82,27 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
                                " belongs to skill " + Quote(batch.skill) + ", not " + Quote(skill));
     SetBatchOutcome(*d.db, batch_id, ok ? BatchStatus::kLearned : BatchStatus::kFailed, number,
                     version.failure_reason);
+    if (!version.resemblance.empty()) {
+      Statement r(*d.db, "UPDATE batches SET resemblance = ?1 WHERE id = ?2");
+      r.BindText(1, version.resemblance).BindInt64(2, batch_id).Run();
+    }
+  }
+  if (version.candidate) {
+    SetBatchReview(*d.db, skill, version.learned_batches, BatchReview::kNone, BatchReview::kHeld,
+                   version.review_reason);
+  }
+  // The lineage: explicit for a version learned from scratch, else its own batches (its parent's
+  // are found through the parent).
+  for (const std::int64_t batch_id : version.lineage ? *version.lineage : version.learned_batches) {
+    Statement s(*d.db,
+                "INSERT INTO version_batches (skill, version, batch_id) VALUES (?1, ?2, ?3)");
+    s.BindText(1, skill).BindInt64(2, number).BindInt64(3, batch_id).Run();
   }
   const SkillInfo info = RequireSkill(*d.db, skill);
   if (!ok) {
     result.activation = Activation::kNotOk;
+  } else if (version.candidate) {
+    result.activation = Activation::kHeld;
   } else if (info.pinned) {
     result.activation = Activation::kPinned;
   } else {
@@ -242,6 +266,14 @@ void Store::SetActive(std::string_view skill, std::int64_t version) {
                          "SetActive version = " + std::to_string(version) + ": version " +
                              std::to_string(version) + " of skill " + Quote(skill) + " failed (" +
                              info->failure_reason + "): only ok versions can be active");
+  ATTRACTOR_THROW_UNLESS(info->review != VersionReview::kPending,
+                         "SetActive version = " + std::to_string(version) + ": version " +
+                             std::to_string(version) + " of skill " + Quote(skill) +
+                             " is a candidate awaiting review: approve it to make it active");
+  ATTRACTOR_THROW_UNLESS(info->review != VersionReview::kRejected,
+                         "SetActive version = " + std::to_string(version) + ": version " +
+                             std::to_string(version) + " of skill " + Quote(skill) +
+                             " was rejected: it is never active");
   SetAlias(*d.db, skill, version, /*pinned=*/true);
   txn.Commit();
 }
@@ -256,9 +288,9 @@ std::int64_t Store::Rollback(std::string_view skill) {
                          "Rollback: skill " + Quote(skill) + " has no active version");
   std::optional<std::int64_t> previous;
   {
-    Statement s(*d.db,
-                "SELECT MAX(version) FROM model_versions"
-                " WHERE skill = ?1 AND status = 'ok' AND version < ?2");
+    Statement s(*d.db, std::string("SELECT MAX(version) FROM model_versions"
+                                   " WHERE skill = ?1 AND version < ?2 AND ") +
+                           kActivatable);
     s.BindText(1, skill).BindInt64(2, *info.active_version);
     s.Step();
     previous = s.ColumnOptionalInt64(0);
@@ -296,6 +328,119 @@ DeleteOutcome Store::DeleteSkill(std::string_view skill) {
   }
   txn.Commit();
   return outcome;
+}
+
+std::vector<std::int64_t> Store::Lineage(std::string_view skill, std::int64_t version) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(*d.db, skill);
+  ATTRACTOR_THROW_UNLESS(LoadVersionInfo(*d.db, skill, version).has_value(),
+                         "version = " + std::to_string(version) + ": skill " + Quote(skill) +
+                             " has no such version");
+  // The versions' own batches and bases, read once; then the chain of parents walked in memory.
+  std::map<std::int64_t, std::vector<std::int64_t>> own;
+  {
+    Statement s(*d.db, "SELECT version, batch_id FROM version_batches WHERE skill = ?1");
+    s.BindText(1, skill);
+    while (s.Step() == StepResult::kRow) own[s.ColumnInt64(0)].push_back(s.ColumnInt64(1));
+  }
+  std::map<std::int64_t, std::pair<std::optional<std::int64_t>, bool>> chain;  // parent, base
+  {
+    Statement s(*d.db,
+                "SELECT version, parent_version, lineage_base FROM model_versions WHERE skill = ?1");
+    s.BindText(1, skill);
+    while (s.Step() == StepResult::kRow) {
+      chain[s.ColumnInt64(0)] = {s.ColumnOptionalInt64(1), s.ColumnInt64(2) != 0};
+    }
+  }
+  std::set<std::int64_t> batches;
+  std::optional<std::int64_t> v = version;
+  while (v) {
+    const auto& mine = own[*v];
+    batches.insert(mine.begin(), mine.end());
+    const auto it = chain.find(*v);
+    if (it == chain.end() || it->second.second) break;  // learned from scratch: its lineage ends
+    v = it->second.first;
+  }
+  return {batches.begin(), batches.end()};
+}
+
+std::optional<std::int64_t> Store::PendingCandidate(std::string_view skill) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Statement s(*d.db,
+              "SELECT MIN(version) FROM model_versions WHERE skill = ?1 AND review = 'pending'");
+  s.BindText(1, skill);
+  s.Step();
+  return s.ColumnOptionalInt64(0);
+}
+
+namespace {
+
+ModelVersionInfo RequirePendingCandidate(const Connection& db, std::string_view skill,
+                                         std::int64_t version, std::string_view verb) {
+  RequireSkill(db, skill);
+  const std::optional<ModelVersionInfo> info = LoadVersionInfo(db, skill, version);
+  ATTRACTOR_THROW_UNLESS(info.has_value(), std::string(verb) + " version = " +
+                                               std::to_string(version) + ": skill " +
+                                               Quote(skill) + " has no such version");
+  ATTRACTOR_THROW_UNLESS(info->review == VersionReview::kPending,
+                         std::string(verb) + " version = " + std::to_string(version) +
+                             ": version " + std::to_string(version) + " of skill " +
+                             Quote(skill) + " is not a candidate awaiting review (" +
+                             (info->review == VersionReview::kNone
+                                  ? std::string("it was learned as usual")
+                                  : "it was " + std::string(ToString(info->review))) +
+                             ")");
+  return *info;
+}
+
+std::vector<std::int64_t> BatchesOf(const Connection& db, std::string_view skill,
+                                    std::int64_t version) {
+  Statement s(db, "SELECT id FROM batches WHERE skill = ?1 AND model_version = ?2 ORDER BY id");
+  s.BindText(1, skill).BindInt64(2, version);
+  std::vector<std::int64_t> ids;
+  while (s.Step() == StepResult::kRow) ids.push_back(s.ColumnInt64(0));
+  return ids;
+}
+
+void SetVersionReview(const Connection& db, std::string_view skill, std::int64_t version,
+                      VersionReview review) {
+  Statement s(db, "UPDATE model_versions SET review = ?1 WHERE skill = ?2 AND version = ?3");
+  s.BindText(1, ToString(review)).BindText(2, skill).BindInt64(3, version).Run();
+}
+
+}  // namespace
+
+Activation Store::ApproveVersion(std::string_view skill, std::int64_t version) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  d.CheckFence(skill);
+  RequirePendingCandidate(*d.db, skill, version, "approve");
+  SetVersionReview(*d.db, skill, version, VersionReview::kApproved);
+  SetBatchReview(*d.db, skill, BatchesOf(*d.db, skill, version), BatchReview::kHeld,
+                 BatchReview::kNone, "");
+  const SkillInfo info = RequireSkill(*d.db, skill);
+  Activation activation = Activation::kPinned;
+  if (!info.pinned) {
+    SetAlias(*d.db, skill, LatestOkVersion(*d.db, skill), /*pinned=*/false);
+    activation = Activation::kActivated;
+  }
+  txn.Commit();
+  return activation;
+}
+
+void Store::RejectVersion(std::string_view skill, std::int64_t version, std::string_view reason) {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  Transaction txn(*d.db);
+  d.CheckFence(skill);
+  RequirePendingCandidate(*d.db, skill, version, "reject");
+  SetVersionReview(*d.db, skill, version, VersionReview::kRejected);
+  SetBatchReview(*d.db, skill, BatchesOf(*d.db, skill, version), BatchReview::kHeld,
+                 BatchReview::kExcluded, reason);
+  txn.Commit();
 }
 
 }  // namespace attractor::server

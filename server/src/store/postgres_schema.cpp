@@ -102,6 +102,29 @@ CREATE TABLE version_tags (
   FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
 );
 )sql",
+    // 4 -> 5: supervision (see the SQLite migration 4 -> 5).
+    R"sql(
+ALTER TABLE batches ADD COLUMN review TEXT NOT NULL DEFAULT ''
+  CHECK (review IN ('', 'held', 'excluded'));
+ALTER TABLE batches ADD COLUMN review_reason TEXT NOT NULL DEFAULT '';
+ALTER TABLE batches ADD COLUMN resemblance TEXT NOT NULL DEFAULT '';
+ALTER TABLE batches ADD COLUMN demos BIGINT;
+ALTER TABLE batches ADD COLUMN samples BIGINT;
+ALTER TABLE model_versions ADD COLUMN review TEXT NOT NULL DEFAULT ''
+  CHECK (review IN ('', 'pending', 'approved', 'rejected'));
+ALTER TABLE model_versions ADD COLUMN review_reason TEXT NOT NULL DEFAULT '';
+ALTER TABLE model_versions ADD COLUMN lineage_base BIGINT NOT NULL DEFAULT 0;
+CREATE TABLE version_batches (
+  skill TEXT COLLATE "C" NOT NULL,
+  version BIGINT NOT NULL,
+  batch_id BIGINT NOT NULL REFERENCES batches (id) ON DELETE CASCADE,
+  PRIMARY KEY (skill, version, batch_id),
+  FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
+);
+INSERT INTO version_batches (skill, version, batch_id)
+  SELECT skill, model_version, id FROM batches WHERE model_version IS NOT NULL;
+UPDATE model_versions SET lineage_base = 1 WHERE parent_version IS NULL;
+)sql",
 };
 static_assert(kPostgresBaseVersion + std::size(kPostgresMigrations) == Store::kSchemaVersion,
               "one PostgreSQL migration per schema version after the base");

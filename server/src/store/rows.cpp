@@ -29,6 +29,21 @@ BatchStatus ParseBatchStatus(const Connection& db, const std::string& text) {
   throw StoreError("store '" + db.label() + "': unknown batch status " + Quote(text));
 }
 
+BatchReview ParseBatchReview(const Connection& db, const std::string& text) {
+  if (text.empty()) return BatchReview::kNone;
+  if (text == "held") return BatchReview::kHeld;
+  if (text == "excluded") return BatchReview::kExcluded;
+  throw StoreError("store '" + db.label() + "': unknown batch review " + Quote(text));
+}
+
+VersionReview ParseVersionReview(const Connection& db, const std::string& text) {
+  if (text.empty()) return VersionReview::kNone;
+  if (text == "pending") return VersionReview::kPending;
+  if (text == "approved") return VersionReview::kApproved;
+  if (text == "rejected") return VersionReview::kRejected;
+  throw StoreError("store '" + db.label() + "': unknown version review " + Quote(text));
+}
+
 VersionStatus ParseVersionStatus(const Connection& db, const std::string& text) {
   if (text == "ok") return VersionStatus::kOk;
   if (text == "failed") return VersionStatus::kFailed;
@@ -48,6 +63,11 @@ BatchRecord ReadBatch(const Connection& db, const Statement& s) {
   b.status = ParseBatchStatus(db, s.ColumnText(7));
   b.error = s.ColumnText(8);
   b.model_version = s.ColumnOptionalInt64(9);
+  b.review = ParseBatchReview(db, s.ColumnText(10));
+  b.review_reason = s.ColumnText(11);
+  b.resemblance = s.ColumnText(12);
+  b.demos = s.ColumnOptionalInt64(13);
+  b.samples = s.ColumnOptionalInt64(14);
   return b;
 }
 
@@ -65,6 +85,8 @@ ModelVersionInfo ReadVersionInfo(const Connection& db, const Statement& s) {
   v.parameters = s.ColumnText(8);
   v.metrics = s.ColumnText(9);
   v.note = s.ColumnText(10);
+  v.review = ParseVersionReview(db, s.ColumnText(11));
+  v.review_reason = s.ColumnText(12);
   return v;
 }
 
@@ -160,7 +182,8 @@ void SetBatchOutcome(const Connection& db, std::int64_t batch_id, BatchStatus st
 }
 
 std::optional<std::int64_t> LatestOkVersion(const Connection& db, std::string_view skill) {
-  Statement s(db, "SELECT MAX(version) FROM model_versions WHERE skill = ?1 AND status = 'ok'");
+  Statement s(db, std::string("SELECT MAX(version) FROM model_versions WHERE skill = ?1 AND ") +
+                      kActivatable);
   s.BindText(1, skill);
   s.Step();
   return s.ColumnOptionalInt64(0);
@@ -175,11 +198,30 @@ void SetAlias(const Connection& db, std::string_view skill, std::optional<std::i
 std::vector<BatchRecord> LoadBatches(const Connection& db, std::string_view skill,
                                      bool queued_only) {
   Statement s(db, std::string("SELECT ") + kBatchColumns + " FROM batches WHERE skill = ?1" +
-                      (queued_only ? " AND status = 'queued'" : "") + " ORDER BY id");
+                      (queued_only ? " AND status = 'queued' AND review = ''" : "") +
+                      " ORDER BY id");
   s.BindText(1, skill);
   std::vector<BatchRecord> batches;
   while (s.Step() == StepResult::kRow) batches.push_back(ReadBatch(db, s));
   return batches;
+}
+
+std::vector<std::int64_t> SetBatchReview(const Connection& db, std::string_view skill,
+                                         std::span<const std::int64_t> ids, BatchReview from,
+                                         BatchReview to, std::string_view reason) {
+  std::vector<std::int64_t> changed;
+  for (const std::int64_t id : ids) {
+    const std::optional<BatchRecord> b = LoadBatch(db, id);
+    ATTRACTOR_THROW_UNLESS(b.has_value() && b->skill == skill,
+                           "batch " + std::to_string(id) + ": skill " + Quote(skill) +
+                               " has no such batch (attractorctl batches lists them)");
+    if (b->review != from || from == to) continue;
+    Statement s(db, "UPDATE batches SET review = ?1, review_reason = ?2 WHERE id = ?3");
+    s.BindText(1, ToString(to)).BindText(2, to == BatchReview::kNone ? "" : reason);
+    s.BindInt64(3, id).Run();
+    changed.push_back(id);
+  }
+  return changed;
 }
 
 // Counts, over all skills when `skill` is null.
@@ -187,19 +229,29 @@ StoreCounts LoadCounts(const Connection& db, const std::string_view* skill) {
   const std::string where = skill != nullptr ? " WHERE skill = ?1" : "";
   StoreCounts counts;
   {
-    Statement s(db, "SELECT status, COUNT(*) FROM batches" + where + " GROUP BY status");
+    Statement s(db,
+                "SELECT status, review, COUNT(*) FROM batches" + where + " GROUP BY status, review");
     if (skill != nullptr) s.BindText(1, *skill);
     while (s.Step() == StepResult::kRow) {
-      const std::int64_t n = s.ColumnInt64(1);
+      const std::int64_t n = s.ColumnInt64(2);
+      const BatchReview review = ParseBatchReview(db, s.ColumnText(1));
+      if (review == BatchReview::kExcluded) {
+        counts.batches_excluded += n;
+        continue;
+      }
+      if (review == BatchReview::kHeld) {
+        counts.batches_held += n;
+        continue;
+      }
       switch (ParseBatchStatus(db, s.ColumnText(0))) {
         case BatchStatus::kQueued:
-          counts.batches_queued = n;
+          counts.batches_queued += n;
           break;
         case BatchStatus::kLearned:
-          counts.batches_learned = n;
+          counts.batches_learned += n;
           break;
         case BatchStatus::kFailed:
-          counts.batches_failed = n;
+          counts.batches_failed += n;
           break;
       }
     }

@@ -118,6 +118,34 @@ CREATE TABLE version_tags (
   FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
 ) STRICT;
 )sql",
+    // 4 -> 5: supervision. A batch's review ('' | 'held': learned into a candidate that awaits
+    // an operator | 'excluded': taken out of learning) with its reason, its resemblance to the
+    // model it met (JSON) and its size; a version's review ('' | 'pending': a candidate, never
+    // active until approved | 'approved' | 'rejected') and its lineage: the batches it was
+    // learned from, explicit for a version learned from scratch (lineage_base = 1: a fit, a
+    // refit), else its parent's plus its own. Versions of earlier schemas: their batches.
+    R"sql(
+ALTER TABLE batches ADD COLUMN review TEXT NOT NULL DEFAULT ''
+  CHECK (review IN ('', 'held', 'excluded'));
+ALTER TABLE batches ADD COLUMN review_reason TEXT NOT NULL DEFAULT '';
+ALTER TABLE batches ADD COLUMN resemblance TEXT NOT NULL DEFAULT '';
+ALTER TABLE batches ADD COLUMN demos INTEGER;
+ALTER TABLE batches ADD COLUMN samples INTEGER;
+ALTER TABLE model_versions ADD COLUMN review TEXT NOT NULL DEFAULT ''
+  CHECK (review IN ('', 'pending', 'approved', 'rejected'));
+ALTER TABLE model_versions ADD COLUMN review_reason TEXT NOT NULL DEFAULT '';
+ALTER TABLE model_versions ADD COLUMN lineage_base INTEGER NOT NULL DEFAULT 0;
+CREATE TABLE version_batches (
+  skill TEXT NOT NULL,
+  version INTEGER NOT NULL,
+  batch_id INTEGER NOT NULL REFERENCES batches (id) ON DELETE CASCADE,
+  PRIMARY KEY (skill, version, batch_id),
+  FOREIGN KEY (skill, version) REFERENCES model_versions (skill, version) ON DELETE CASCADE
+) STRICT;
+INSERT INTO version_batches (skill, version, batch_id)
+  SELECT skill, model_version, id FROM batches WHERE model_version IS NOT NULL;
+UPDATE model_versions SET lineage_base = 1 WHERE parent_version IS NULL;
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion, "one migration per schema version");
 

@@ -21,6 +21,32 @@ namespace attractor::server {
 
 using namespace internal;  // the connection, statements and row helpers (store_internal.hpp)
 
+std::string_view ToString(BatchReview review) {
+  switch (review) {
+    case BatchReview::kNone:
+      return "";
+    case BatchReview::kHeld:
+      return "held";
+    case BatchReview::kExcluded:
+      return "excluded";
+  }
+  return "unknown";
+}
+
+std::string_view ToString(VersionReview review) {
+  switch (review) {
+    case VersionReview::kNone:
+      return "";
+    case VersionReview::kPending:
+      return "pending";
+    case VersionReview::kApproved:
+      return "approved";
+    case VersionReview::kRejected:
+      return "rejected";
+  }
+  return "unknown";
+}
+
 std::string_view ToString(BatchStatus status) {
   switch (status) {
     case BatchStatus::kQueued:
@@ -68,6 +94,8 @@ std::string_view ToString(Activation activation) {
       return "pinned";
     case Activation::kNotOk:
       return "not ok";
+    case Activation::kHeld:
+      return "held for review";
   }
   return "unknown";
 }
@@ -93,6 +121,20 @@ void NewModelVersion::Validate() const {
     ATTRACTOR_THROW_UNLESS(seen.insert(id).second, "NewModelVersion.learned_batches: batch " +
                                                        std::to_string(id) +
                                                        " is listed twice: must be distinct");
+  }
+  ATTRACTOR_THROW_UNLESS(!candidate || status == VersionStatus::kOk,
+                         "NewModelVersion.candidate: a failed version cannot be a candidate");
+  ATTRACTOR_THROW_UNLESS(candidate != review_reason.empty(),
+                         "NewModelVersion.review_reason = " + Quote(review_reason) +
+                             (candidate ? ": a candidate needs the reason it is held"
+                                        : ": must be empty unless the version is a candidate"));
+  if (lineage) {
+    std::set<std::int64_t> in_lineage;
+    for (const std::int64_t id : *lineage) {
+      ATTRACTOR_THROW_UNLESS(in_lineage.insert(id).second, "NewModelVersion.lineage: batch " +
+                                                               std::to_string(id) +
+                                                               " is listed twice: must be distinct");
+    }
   }
 }
 

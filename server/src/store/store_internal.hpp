@@ -45,11 +45,18 @@ struct Store::Impl {
 namespace internal {
 
 inline constexpr const char* kBatchColumns =
-    "id, skill, robot, epoch, sequence, received_at, payload, status, error, model_version";
+    "id, skill, robot, epoch, sequence, received_at, payload, status, error, model_version,"
+    " review, review_reason, resemblance, demos, samples";
+// kBatchColumns with an empty payload: for listings.
+inline constexpr const char* kBatchSummaryColumns =
+    "id, skill, robot, epoch, sequence, received_at, NULL, status, error, model_version,"
+    " review, review_reason, resemblance, demos, samples";
 inline constexpr const char* kVersionColumns =
     "skill, version, parent_version, created_at, status, failure_reason, k, stable, parameters,"
-    " metrics, note";
-inline constexpr int kVersionColumnCount = 11;
+    " metrics, note, review, review_reason";
+inline constexpr int kVersionColumnCount = 13;
+// The versions that may be (or become) active: ok, and not a pending or rejected candidate.
+inline constexpr const char* kActivatable = "status = 'ok' AND review IN ('', 'approved')";
 
 // The store's clock (lease expiry, received_at, created_at): Unix milliseconds.
 std::int64_t NowMs();
@@ -58,6 +65,8 @@ std::string Quote(std::string_view s);
 std::string_view StatusText(BatchStatus status);
 BatchStatus ParseBatchStatus(const Connection& db, const std::string& text);
 VersionStatus ParseVersionStatus(const Connection& db, const std::string& text);
+BatchReview ParseBatchReview(const Connection& db, const std::string& text);
+VersionReview ParseVersionReview(const Connection& db, const std::string& text);
 // Reads a row selected with kBatchColumns.
 BatchRecord ReadBatch(const Connection& db, const Statement& s);
 // Reads a row selected with kVersionColumns (tags are loaded by LoadTags).
@@ -77,7 +86,13 @@ std::optional<BatchRecord> LoadBatch(const Connection& db, std::int64_t batch_id
 BatchRecord RequireQueuedBatch(const Connection& db, std::int64_t batch_id);
 void SetBatchOutcome(const Connection& db, std::int64_t batch_id, BatchStatus status,
                      std::optional<std::int64_t> model_version, std::string_view error);
+// The newest version that may be active (kActivatable).
 std::optional<std::int64_t> LatestOkVersion(const Connection& db, std::string_view skill);
+// Moves the batches of `ids` whose review is `from` to `to` (with `reason`, kept unless `to` is
+// kNone); returns those that moved. `ids` must be the skill's (else InvalidArgument).
+std::vector<std::int64_t> SetBatchReview(const Connection& db, std::string_view skill,
+                                         std::span<const std::int64_t> ids, BatchReview from,
+                                         BatchReview to, std::string_view reason);
 void SetAlias(const Connection& db, std::string_view skill, std::optional<std::int64_t> active,
               bool pinned);
 std::vector<BatchRecord> LoadBatches(const Connection& db, std::string_view skill,

@@ -70,12 +70,30 @@ enum class DeleteOutcome {
   kNotFound,  ///< There was no such skill.
 };
 
-/// What AddModelVersion did with the active alias.
+/// What AddModelVersion (or ApproveVersion) did with the active alias.
 enum class Activation {
   kActivated,  ///< The new version is now the skill's active version.
   kPinned,     ///< The skill is pinned; its active version did not move.
   kNotOk,      ///< The new version failed; failed versions never become active.
+  kHeld,       ///< A candidate: stored, never active until an operator approves it.
 };
+
+/// Where a batch stands with the operators (supervision), beside its status.
+enum class BatchReview {
+  kNone,      ///< Learned (or queued, or failed) as usual.
+  kHeld,      ///< Learned into a candidate version that awaits an operator (ApproveVersion).
+  kExcluded,  ///< Taken out of learning (ExcludeBatches, RejectVersion): no version learns it.
+};
+
+/// A version's review (supervision).
+enum class VersionReview {
+  kNone,      ///< Learned as usual.
+  kPending,   ///< A candidate: stored, never active nor published, until approved or rejected.
+  kApproved,  ///< A candidate an operator approved: an ordinary version since.
+  kRejected,  ///< A candidate an operator rejected: never active; its batches are excluded.
+};
+std::string_view ToString(BatchReview review);
+std::string_view ToString(VersionReview review);
 
 std::string_view ToString(BatchStatus status);
 std::string_view ToString(VersionStatus status);
@@ -99,6 +117,13 @@ struct BatchRecord {
   BatchStatus status = BatchStatus::kQueued;
   std::string error;                          ///< Empty unless kFailed.
   std::optional<std::int64_t> model_version;  ///< The version that learned (or failed on) it.
+  BatchReview review = BatchReview::kNone;
+  std::string review_reason;  ///< Why it is held or excluded; empty when kNone.
+  /// Its resemblance to the model it met (JSON: e_dot, outside_fraction, extent_ratio, ...,
+  /// and the warnings learning it found); empty when not compared (a skill's first batch).
+  std::string resemblance;
+  std::optional<std::int64_t> demos;    ///< Its demonstrations (unset: stored before schema 5).
+  std::optional<std::int64_t> samples;  ///< Its samples (unset: stored before schema 5).
 };
 
 /// Result of InsertBatch. For a duplicate or a conflict, status and model_version are those of
@@ -115,6 +140,8 @@ struct NewBatch {
   std::string skill;
   BatchKey key;
   Bytes payload;
+  std::optional<std::int64_t> demos;    ///< Its size, kept for listings (BatchSummaries).
+  std::optional<std::int64_t> samples;
 };
 
 /// A model version to add; the store assigns the version number.
@@ -143,6 +170,16 @@ struct NewModelVersion {
   /// keeps them as text); empty = not recorded.
   std::string parameters;
   std::string metrics;
+  /// A candidate (supervision): stored with review pending and never activated (AddModelVersion
+  /// answers Activation::kHeld); its learned batches are held. Only an ok version can be one.
+  bool candidate = false;
+  /// Why it is a candidate (required for one, empty otherwise).
+  std::string review_reason;
+  /// The resemblance of its learned batches to the model they met (JSON), kept with each.
+  std::string resemblance;
+  /// Its lineage when it is learned from scratch (a fit, a refit): every batch it was learned
+  /// from. Unset: its parent's lineage plus learned_batches (an update).
+  std::optional<std::vector<std::int64_t>> lineage;
 
   /// @throws core::InvalidArgument naming the field, its value and the rule broken.
   void Validate() const;
@@ -162,6 +199,8 @@ struct ModelVersionInfo {
   std::string metrics;     ///< NewModelVersion::metrics; empty for versions of schema < 4.
   std::string note;        ///< The operators' note (SetVersionNote); empty when none.
   std::vector<std::string> tags;  ///< The operators' tags (TagVersion), sorted.
+  VersionReview review = VersionReview::kNone;
+  std::string review_reason;  ///< Why it was held for review; empty when kNone.
 };
 
 /// The most tags a version may have, and the longest tag and note (TagVersion, SetVersionNote).
@@ -195,9 +234,11 @@ struct SkillInfo {
 /// Row counts, for status reports.
 struct StoreCounts {
   std::int64_t skills = 0;
-  std::int64_t batches_queued = 0;
+  std::int64_t batches_queued = 0;  ///< Waiting to be learned (not excluded).
   std::int64_t batches_learned = 0;
   std::int64_t batches_failed = 0;
+  std::int64_t batches_held = 0;      ///< In a candidate that awaits review.
+  std::int64_t batches_excluded = 0;  ///< Taken out of learning (any status).
   std::int64_t versions_ok = 0;
   std::int64_t versions_failed = 0;
 };
@@ -231,7 +272,7 @@ class Store {
  public:
   /// The schema version this build writes (SQLite's PRAGMA user_version). Older stores are
   /// migrated on Open, newer ones are rejected.
-  static constexpr int kSchemaVersion = 4;
+  static constexpr int kSchemaVersion = 5;
 
   /// Opens the store at `path`, creating the file and its parent folders when absent, and
   /// migrating the schema to kSchemaVersion.
@@ -285,7 +326,7 @@ class Store {
   /// The batch with this key, if stored.
   std::optional<BatchRecord> FindBatch(std::string_view skill, const BatchKey& key) const;
 
-  /// The skill's queued batches, in arrival order.
+  /// The skill's queued batches (not excluded), in arrival order.
   /// @throws core::InvalidArgument for an unknown skill.
   std::vector<BatchRecord> PendingBatches(std::string_view skill) const;
 
@@ -296,9 +337,37 @@ class Store {
   std::vector<BatchRecord> PendingBatches(std::string_view skill, std::size_t max_batches,
                                           std::int64_t max_bytes) const;
 
-  /// All of the skill's batches (any status), in arrival order; the input of a full refit.
+  /// All of the skill's batches (any status), in arrival order.
   /// @throws core::InvalidArgument for an unknown skill.
   std::vector<BatchRecord> ListBatches(std::string_view skill) const;
+
+  /// The skill's batches a refit learns from: every one not excluded (nor held in a candidate),
+  /// in arrival order.
+  /// @throws core::InvalidArgument for an unknown skill.
+  std::vector<BatchRecord> RefitBatches(std::string_view skill) const;
+
+  /// ListBatches without the payloads (and with each batch's size): for listings.
+  /// @throws core::InvalidArgument for an unknown skill.
+  std::vector<BatchRecord> BatchSummaries(std::string_view skill) const;
+
+  /// Marks batches excluded (any status; a held one too) with `reason`; returns those that
+  /// changed. A queued one is then never learned, a learned one is left out of every refit.
+  /// @throws core::InvalidArgument for an unknown batch or one of another skill (nothing
+  ///         changed).
+  std::vector<std::int64_t> ExcludeBatches(std::string_view skill,
+                                           std::span<const std::int64_t> batch_ids,
+                                           std::string_view reason);
+
+  /// Takes batches back (excluded -> none); returns those that changed. A queued one is learned
+  /// again as usual.
+  /// @throws core::InvalidArgument as ExcludeBatches.
+  std::vector<std::int64_t> IncludeBatches(std::string_view skill,
+                                           std::span<const std::int64_t> batch_ids);
+
+  /// Marks a queued batch failed with `reason` and excluded (a batch that the supervision
+  /// policy refuses to learn: include takes it back).
+  /// @throws core::InvalidArgument as MarkBatchFailed.
+  void MarkBatchRejected(std::int64_t batch_id, std::string_view reason);
 
   /// Marks a queued batch learned by `model_version` (a version of the batch's skill).
   /// @throws core::InvalidArgument for an unknown batch, a batch that is not queued, or a
@@ -329,6 +398,25 @@ class Store {
   /// All versions of the skill, ok and failed, by increasing version.
   /// @throws core::InvalidArgument for an unknown skill.
   std::vector<ModelVersionInfo> ListVersions(std::string_view skill) const;
+
+  /// The batches version `version` was learned from (its lineage), in arrival order.
+  /// @throws core::InvalidArgument for an unknown skill or version.
+  std::vector<std::int64_t> Lineage(std::string_view skill, std::int64_t version) const;
+
+  // ---- Supervision: candidates that wait for an operator ---------------------------------
+
+  /// The skill's candidate that awaits review, if any (at most one: learning waits for it).
+  std::optional<std::int64_t> PendingCandidate(std::string_view skill) const;
+
+  /// Approves a pending candidate: it becomes an ordinary version, its held batches learned,
+  /// and the active version unless the skill is pinned (kActivated or kPinned).
+  /// @throws core::InvalidArgument for an unknown skill or version, or one that is not a pending
+  ///         candidate.
+  Activation ApproveVersion(std::string_view skill, std::int64_t version);
+
+  /// Rejects a pending candidate: it is never active, its held batches are excluded.
+  /// @throws core::InvalidArgument as ApproveVersion.
+  void RejectVersion(std::string_view skill, std::int64_t version, std::string_view reason);
 
   // ---- The operators' tags and notes of a version (a registry) ----------------------------
 
@@ -362,8 +450,10 @@ class Store {
   /// @throws core::InvalidArgument for an unknown skill.
   std::optional<std::int64_t> ActiveVersion(std::string_view skill) const;
 
-  /// Pins the skill's active alias to `version`, which must exist and be ok.
-  /// @throws core::InvalidArgument for an unknown skill, a missing version or a failed one.
+  /// Pins the skill's active alias to `version`, which must exist and be ok (and not a pending
+  /// or rejected candidate).
+  /// @throws core::InvalidArgument for an unknown skill, a missing version or a failed one, or a
+  ///         pending or rejected candidate.
   void SetActive(std::string_view skill, std::int64_t version);
 
   /// Moves the active alias to the highest ok version below the current active one and pins it;
