@@ -26,6 +26,9 @@ limits:                       # ingest: larger batches are rejected before they 
   max_rate: 1000.0            # largest |eigenvalue| of an imported model's A_k [1/s]
 
 learning:
+  on_unlike_batch: hold       # a batch unlike the skill's model (another motion, other units):
+                              # hold (learned into a candidate an operator approves or
+                              # rejects; nothing activated meanwhile), learn, or reject
   variant: o1                 # first fits and refits: o1 (QLF) or o3 (P-QLF, P from the data)
   seed: 1                     # PC-GMM sampler seed (first fits and every update)
   subsample: 1                # learn from every n-th sample of each demonstration

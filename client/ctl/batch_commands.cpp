@@ -62,6 +62,7 @@ struct SubmitArgs {
   std::string robot;
   std::string batch_id;
   bool batch_id_given = false;  // --batch-id was on the command line (an empty value is refused)
+  bool wait = false;            // --wait: past the ack, for the batch's outcome
 };
 
 // The epoch of an operator's batch id (--batch-id TEXT, e.g. "b45"): the same text gives the
@@ -153,22 +154,78 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   options.epoch = id.epoch;
   options.first_sequence = id.sequence;
   client::BatchPublisher publisher(participant, options);
+  const auto t0 = std::chrono::steady_clock::now();
   const client::AckResult r = publisher.Submit(a.skill, demos, g.Timeout(), id);
   std::string label = core::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
   if (a.batch_id_given) label += " (--batch-id " + a.batch_id + ")";
+  const bool stored = r.status == client::AckStatus::kAccepted ||
+                      r.status == client::AckStatus::kDuplicate;
+  std::optional<client::BatchOutcome> outcome;
+  if (a.wait && stored) {
+    // The rest of --timeout, from the start of the submit.
+    const auto left = g.Timeout() - (std::chrono::steady_clock::now() - t0);
+    outcome = publisher.WaitForOutcome(
+        r, std::max<std::chrono::nanoseconds>(left, std::chrono::nanoseconds(0)));
+  }
   if (g.json) {
-    PrintJson(
-        {{"skill", a.skill},
-         {"batch_id", a.batch_id_given ? nlohmann::json(a.batch_id) : nlohmann::json(nullptr)},
-         {"robot", id.robot},
-         {"epoch", id.epoch},
-         {"sequence", id.sequence},
-         {"status", std::string(client::ToString(r.status))},
-         {"reason", r.reason},
-         {"model_version", r.model_version},
-         {"sends", r.sends},
-         {"demos", demos.size()},
-         {"samples", samples}});
+    nlohmann::json line{
+        {"skill", a.skill},
+        {"batch_id", a.batch_id_given ? nlohmann::json(a.batch_id) : nlohmann::json(nullptr)},
+        {"robot", id.robot},
+        {"epoch", id.epoch},
+        {"sequence", id.sequence},
+        {"status", std::string(client::ToString(r.status))},
+        {"reason", r.reason},
+        {"model_version", r.model_version},
+        {"sends", r.sends},
+        {"demos", demos.size()},
+        {"samples", samples}};
+    if (a.wait && stored) {
+      line["outcome"] = {
+          {"status", outcome ? std::string(client::ToString(outcome->kind)) : std::string("none")},
+          {"version", outcome ? outcome->version : 0},
+          {"active", outcome && outcome->active},
+          {"reason", outcome ? outcome->reason : std::string()}};
+    }
+    PrintJson(line);
+  }
+  if (a.wait && stored) {
+    if (!g.json) {
+      std::printf("%s: batch %s (%d demos, %d samples)\n", std::string(ToString(r.status)).c_str(),
+                  label.c_str(), demos.size(), samples);
+    }
+    if (!outcome) {
+      std::fprintf(stderr,
+                   "attractorctl: submit: batch %s was stored but its outcome did not come within "
+                   "%s s (it may wait in the skill's queue behind a candidate held for review: "
+                   "attractorctl status, attractorctl batches %s)\n",
+                   label.c_str(), SecondsText(g.timeout_s.value_or(kDefaultTimeoutS)).c_str(),
+                   a.skill.c_str());
+      return kExitTimeout;
+    }
+    switch (outcome->kind) {
+      case client::BatchOutcome::Kind::kLearned:
+        if (!g.json) {
+          std::printf("learned into %s v%llu%s%s\n", a.skill.c_str(),
+                      static_cast<unsigned long long>(outcome->version),
+                      outcome->active ? ", active" : "",
+                      outcome->reason.empty() ? "" : (": " + outcome->reason).c_str());
+        }
+        return kExitOk;
+      case client::BatchOutcome::Kind::kHeld:
+        if (!g.json) {
+          std::printf("held for review in %s v%llu, not active (attractorctl approve or reject "
+                      "%s %llu): %s\n",
+                      a.skill.c_str(), static_cast<unsigned long long>(outcome->version),
+                      a.skill.c_str(), static_cast<unsigned long long>(outcome->version),
+                      outcome->reason.c_str());
+        }
+        return kExitHeld;
+      case client::BatchOutcome::Kind::kFailed:
+        std::fprintf(stderr, "attractorctl: submit: batch %s was stored but not learned: %s\n",
+                     label.c_str(), outcome->reason.c_str());
+        return kExitFailed;
+    }
   }
   switch (r.status) {
     case client::AckStatus::kAccepted:
@@ -298,7 +355,8 @@ void RegisterBatchCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
     CLI::App* cmd = app.add_subcommand(
         "submit",
         "Publish demonstrations from a CSV file as one batch of SKILL and wait for the daemon's "
-        "acknowledgement (exit 0 accepted or duplicate, 3 rejected, 4 timeout)");
+        "acknowledgement (exit 0 accepted or duplicate, 3 rejected, 4 timeout; --wait: for its "
+        "outcome too)");
     cmd->add_option("SKILL", args->skill, "Skill name")->required();
     cmd->add_option("FILE", args->file, "Demonstrations CSV (demo,t,x,y[,z...][,vx,vy...])")
         ->required();
@@ -309,6 +367,9 @@ void RegisterBatchCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
         "The batch's id, the same in every run, so that a re-run is a duplicate (or "
         "refused if the content differs): TEXT such as b45, a number, or "
         "ROBOT/EPOCH/SEQUENCE (default: a new batch each run)");
+    cmd->add_flag("--wait", args->wait,
+                  "Wait past the acknowledgement for the batch's outcome (within --timeout): "
+                  "exit 0 learned, 6 held for review, 3 rejected or failed, 4 no answer");
     cmd->callback([exit_code, globals, args, batch_id] {
       args->batch_id_given = batch_id->count() > 0;
       *exit_code = RunSubmit(*globals, *args);

@@ -18,7 +18,8 @@ inline constexpr int kExitOk = 0;
 inline constexpr int kExitError = 2;    ///< bad input, unreadable file, invalid option value
 inline constexpr int kExitFailed = 3;   ///< the work ran but failed (e.g. no stable model), or
                                         ///< the daemon rejected the request or the batch
-inline constexpr int kExitTimeout = 4;  ///< no reply / acknowledgement from the daemon in time
+inline constexpr int kExitTimeout = 4;
+inline constexpr int kExitHeld = 6;  ///< submit --wait: the batch is held for an operator's review  ///< no reply / acknowledgement from the daemon in time
 
 /// Default of --timeout [s].
 inline constexpr double kDefaultTimeoutS = 10.0;

@@ -16,6 +16,7 @@ void RegisterDaemonCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
   RegisterRegistryCommands(app, exit_code, globals);
   RegisterBatchCommands(app, exit_code, globals);
   RegisterAliasCommands(app, exit_code, globals);
+  RegisterSupervisionCommands(app, exit_code, globals);
 }
 
 }  // namespace attractor::ctl

@@ -68,6 +68,9 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
       note += text;
     };
     if (Flag(v, "active")) add("active");
+    const std::string review = Field(v, "review");
+    if (review == "pending") add("CANDIDATE: held for review (approve or reject)");
+    if (review == "rejected") add("rejected candidate");
     add(Field(v, "failure_reason"));
     // The first line of the operators' note.
     add(Field(v, "note").substr(0, Field(v, "note").find('\n')));
@@ -107,6 +110,7 @@ bool Compared(const std::string& field) {
   return field == "K" || field == "stable" || field == "status" || field == "parent_version" ||
          field == "failure_reason" || field == "tags" || field == "note" || field == "dim" ||
          field == "attractor" || field == "n_points" || field == "batches_included" ||
+         field == "lineage" || field == "review" ||
          field.rfind("parameters.", 0) == 0 || field.rfind("metrics.", 0) == 0;
 }
 
@@ -160,12 +164,25 @@ int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, s
     if (!same) ++changed;
     rows.push_back(json{{"field", name}, {"a", va}, {"b", vb}, {"same", same}});
   }
+  // The batches one version was learned from and the other was not.
+  std::vector<std::int64_t> only[2];
+  for (int i = 0; i < 2; ++i) {
+    const json& mine = Array(replies[i].payload, "lineage");
+    const json& theirs = Array(replies[1 - i].payload, "lineage");
+    for (const json& id : mine) {
+      if (std::find(theirs.begin(), theirs.end(), id) == theirs.end()) {
+        only[i].push_back(id.get<std::int64_t>());
+      }
+    }
+  }
   if (g.json) {
     PrintJson(json{{"skill", skill},
                    {"a", replies[0].payload.value("version", 0)},
                    {"b", replies[1].payload.value("version", 0)},
                    {"changed", changed},
-                   {"fields", rows}});
+                   {"fields", rows},
+                   {"batches_only_a", only[0]},
+                   {"batches_only_b", only[1]}});
     return kExitOk;
   }
   const std::string ta = "v" + Field(replies[0].payload, "version");
@@ -181,6 +198,13 @@ int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, s
     std::printf("%s %-44s %-22s %s\n", same ? " " : "*", name.c_str(), ValueText(r["a"]).c_str(),
                 ValueText(r["b"]).c_str());
   }
+  const auto ids = [](const std::vector<std::int64_t>& v) {
+    std::string out;
+    for (const std::int64_t id : v) out += (out.empty() ? "" : ",") + std::to_string(id);
+    return out.empty() ? std::string("none") : out;
+  };
+  std::printf("batches only in %s: %s; only in %s: %s\n", ta.c_str(), ids(only[0]).c_str(),
+              tb.c_str(), ids(only[1]).c_str());
   return kExitOk;
 }
 
@@ -307,6 +331,14 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
     return kExitOk;
   }
   std::printf("%s\n", VersionLine(v).c_str());
+  const std::string review = Field(v, "review");
+  if (review == "pending") {
+    std::printf("CANDIDATE, held for review (attractorctl approve|reject %s %s): %s\n",
+                skill.c_str(), Field(v, "version").c_str(), Field(v, "review_reason").c_str());
+  } else if (review == "rejected" || review == "approved") {
+    std::printf("a candidate, %s (held for: %s)\n", review.c_str(),
+                Field(v, "review_reason").c_str());
+  }
   std::printf("M %s, attractor %s\n", Field(v, "dim").c_str(), Field(v, "attractor").c_str());
   std::printf("variant %s, clustering %s, seed %s, lyapunov %s, stability margin %s\n",
               Field(v, "variant").c_str(), Field(v, "clustering").c_str(), Field(v, "seed").c_str(),
@@ -323,8 +355,9 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
   const json& p = v.contains("parameters") ? v["parameters"] : json::object();
   std::printf("learned by %s with %s\n", Field(p, "source").c_str(),
               p.contains("options") ? p["options"].dump().c_str() : "(options not recorded)");
-  std::printf("learned batches %s (%s with its ancestors')\n", Field(v, "learned_batches").c_str(),
-              Field(v, "batches_included").c_str());
+  std::printf("learned batches %s\n", Field(v, "learned_batches").c_str());
+  std::printf("lineage: %s batch(es) %s\n", Field(v, "batches_included").c_str(),
+              Field(v, "lineage").c_str());
   std::string tags;
   for (const json& t : Array(v, "tags")) tags += (tags.empty() ? "" : ", ") + ValueText(t);
   std::printf("tags %s\n", tags.empty() ? "-" : tags.c_str());

@@ -68,10 +68,22 @@ int RunStatus(const GlobalOptions& g) {
   if (!condition.empty() && condition != "-") {
     std::printf("CONDITION since %s: %s\n", Field(s, "condition_since").c_str(), condition.c_str());
   }
+  std::printf("a batch unlike its skill's model is: %s (learning.on_unlike_batch)\n",
+              Field(s, "on_unlike_batch") == "hold"    ? "held for review"
+              : Field(s, "on_unlike_batch") == "learn" ? "learned, with a warning"
+                                                       : "refused");
   const json& skills = Array(s, "skills");
   if (skills.empty()) {
     std::printf("no skills\n");
     return kExitOk;
+  }
+  for (const json& k : skills) {
+    const std::string pending = Field(k, "pending_review");
+    if (pending == "0" || pending == "-") continue;
+    std::printf("REVIEW: %s v%s is a candidate held for review, its later batches wait "
+                "(attractorctl show %s --version %s; approve or reject %s %s)\n",
+                Field(k, "skill").c_str(), pending.c_str(), Field(k, "skill").c_str(),
+                pending.c_str(), Field(k, "skill").c_str(), pending.c_str());
   }
   std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", "SKILL", "ACTIVE", "LATEST", "PINNED",
               "QUEUE", "ACCEPTED", "DUPLICATE", "REJECTED", "FAILED");

@@ -6,6 +6,7 @@
 #include <array>
 #include <atomic>
 #include <cstdio>
+#include <deque>
 #include <map>
 #include <mutex>
 #include <system_error>
@@ -172,6 +173,8 @@ struct BatchPublisher::Impl {
   void Send(Pending& p);
   void Complete(Pending& p, const attractor_msg_BatchAck& ack);
   void DrainAcks(std::vector<Pending>& pending);
+  /// Keeps a follow-up (LEARNED, HELD, FAILED) for WaitForOutcome; false for any other answer.
+  bool KeepOutcome(const attractor_msg_BatchAck& ack);
   void Exchange(std::vector<Pending>& pending, Clock::time_point deadline);
 
   const BatchPublisherOptions options;
@@ -185,7 +188,39 @@ struct BatchPublisher::Impl {
   dds::ReadCondition acks;
   dds::WaitSet waitset;
   std::mutex mutex;  // serialises Submit / ResendOutbox (they share the ack reader)
+  // Follow-ups received, by (skill, epoch, sequence): for WaitForOutcome (under `mutex`). At
+  // most kKeptOutcomes, the oldest dropped first.
+  std::map<std::tuple<std::string, std::uint64_t, std::uint64_t>, BatchOutcome> outcomes;
+  std::deque<std::tuple<std::string, std::uint64_t, std::uint64_t>> outcome_order;
+  static constexpr std::size_t kKeptOutcomes = 1024;
 };
+
+bool BatchPublisher::Impl::KeepOutcome(const attractor_msg_BatchAck& ack) {
+  BatchOutcome o;
+  switch (ack.status) {
+    case attractor_msg_BATCH_STATUS_LEARNED:
+      o.kind = BatchOutcome::Kind::kLearned;
+      break;
+    case attractor_msg_BATCH_STATUS_HELD:
+      o.kind = BatchOutcome::Kind::kHeld;
+      break;
+    case attractor_msg_BATCH_STATUS_FAILED:
+      o.kind = BatchOutcome::Kind::kFailed;
+      break;
+    default:
+      return false;
+  }
+  o.version = ack.model_version;
+  o.reason = std::string(dds::View(ack.reason));
+  o.active = o.kind == BatchOutcome::Kind::kLearned && o.reason.empty();
+  auto key = std::make_tuple(std::string(dds::View(ack.skill)), ack.epoch, ack.sequence_number);
+  if (outcomes.insert_or_assign(key, std::move(o)).second) outcome_order.push_back(key);
+  while (outcome_order.size() > kKeptOutcomes) {
+    outcomes.erase(outcome_order.front());
+    outcome_order.pop_front();
+  }
+  return true;
+}
 
 void BatchPublisher::Impl::Send(Pending& p) {
   try {
@@ -256,6 +291,8 @@ void BatchPublisher::Impl::DrainAcks(std::vector<Pending>& pending) {
       const attractor_msg_BatchAck& ack = sample.data();
       const std::string_view skill = dds::View(ack.skill);
       const std::string_view robot = dds::View(ack.robot);
+      // A follow-up is kept; it also answers a batch whose first answer was missed.
+      KeepOutcome(ack);
       auto it = std::find_if(pending.begin(), pending.end(), [&](const Pending& p) {
         return p.batch.skill == skill && p.batch.id.robot == robot &&
                p.batch.id.epoch == ack.epoch && p.batch.id.sequence == ack.sequence_number;
@@ -362,6 +399,41 @@ AckResult BatchPublisher::Submit(const std::string& skill, const core::Demonstra
   }
   impl_->Exchange(pending, deadline);
   return std::move(p.result);
+}
+
+std::string_view ToString(BatchOutcome::Kind kind) {
+  switch (kind) {
+    case BatchOutcome::Kind::kLearned:
+      return "learned";
+    case BatchOutcome::Kind::kHeld:
+      return "held";
+    case BatchOutcome::Kind::kFailed:
+      return "failed";
+  }
+  return "unknown";
+}
+
+std::optional<BatchOutcome> BatchPublisher::WaitForOutcome(const AckResult& ack,
+                                                           std::chrono::nanoseconds timeout) {
+  std::lock_guard lock(impl_->mutex);
+  Impl& im = *impl_;
+  const auto key = std::make_tuple(ack.skill, ack.id.epoch, ack.id.sequence);
+  const auto deadline = Clock::now() + timeout;
+  for (;;) {
+    if (auto it = im.outcomes.find(key); it != im.outcomes.end()) return it->second;
+    if (ack.status == AckStatus::kDuplicate && ack.model_version > 0) {
+      // Stored and learned before this run: its version is in the ack (no follow-up comes).
+      BatchOutcome o;
+      o.version = ack.model_version;
+      o.reason = ack.reason;
+      if (ack.reason.find(", failed)") != std::string::npos) o.kind = BatchOutcome::Kind::kFailed;
+      return o;
+    }
+    if (Clock::now() >= deadline) return std::nullopt;
+    im.waitset.Wait(deadline - Clock::now());
+    std::vector<Impl::Pending> none;
+    im.DrainAcks(none);
+  }
 }
 
 std::vector<AckResult> BatchPublisher::ResendOutbox(std::chrono::nanoseconds timeout) {

@@ -6,6 +6,8 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <charconv>
+#include <sstream>
 #include <cctype>
 #include <map>
 #include <set>
@@ -84,6 +86,8 @@ json AdminService::VersionJson(const ModelVersionInfo& info) {
               {"e_dot", e_dot != metrics.end() ? *e_dot : json(nullptr)},
               {"tags", info.tags},
               {"note", info.note},
+              {"review", std::string(ToString(info.review))},
+              {"review_reason", info.review_reason},
               {"parameters", std::move(parameters)},
               {"metrics", std::move(metrics)}};
 }
@@ -258,9 +262,15 @@ std::optional<ReplyData> AdminService::Dispatch(const Request& request, const Re
       return Unpin(skill);
     case dds::AdminVerb::kAnnotate:
       return Annotate(request, skill);
+    case dds::AdminVerb::kListBatches:
+      return ListBatches(skill);
     case dds::AdminVerb::kImport:
     case dds::AdminVerb::kRefit:
     case dds::AdminVerb::kDelete:
+    case dds::AdminVerb::kApprove:
+    case dds::AdminVerb::kReject:
+    case dds::AdminVerb::kExclude:
+    case dds::AdminVerb::kInclude:
       break;  // queued above
   }
   return Error(attractor_msg_ADMIN_STATUS_INTERNAL,
@@ -330,32 +340,21 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
   doc["lyapunov"] = std::string(core::ToString(p.lyapunov));
   doc["n_points"] = model.metadata.n_points;
   doc["max_eigenvalue"] = report.max_eigenvalue;
-  // The versions this one descends from: their batches are in it too.
-  std::set<std::int64_t> lineage{*v};
-  {
-    std::map<std::int64_t, std::optional<std::int64_t>> parent;
-    for (const ModelVersionInfo& i : store_.ListVersions(skill)) {
-      parent[i.version] = i.parent_version;
-    }
-    for (std::optional<std::int64_t> up = parent[*v]; up && lineage.insert(*up).second;) {
-      up = parent[*up];
-    }
-  }
+  // Its lineage: every batch it was learned from (its own and, for an update, its parent's).
+  const std::vector<std::int64_t> lineage = store_.Lineage(skill, *v);
   json learned = json::array();
-  std::int64_t included = 0;
-  for (const BatchRecord& b : store_.ListBatches(skill)) {
-    if (b.model_version && b.status == BatchStatus::kLearned && lineage.count(*b.model_version)) {
-      ++included;
-    }
+  for (const BatchRecord& b : store_.BatchSummaries(skill)) {
     if (b.model_version && *b.model_version == *v) {
-      learned.push_back(json{{"robot", b.key.robot},
+      learned.push_back(json{{"batch_id", b.id},
+                             {"robot", b.key.robot},
                              {"epoch", b.key.epoch},
                              {"sequence", b.key.sequence},
-                             {"status", ToString(b.status)}});
+                             {"status", BatchJson(b)["status"]}});
     }
   }
   doc["learned_batches"] = std::move(learned);
-  doc["batches_included"] = included;
+  doc["batches_included"] = lineage.size();
+  doc["lineage"] = lineage;
   return Ok(skill + " v" + std::to_string(*v), doc);
 }
 
@@ -474,6 +473,37 @@ std::optional<ReplyData> AdminService::Queue(const Request& request, const std::
   } else if (auto e = NeedSkill(skill)) {
     return e;
   }
+  if (request.verb == attractor_msg_ADMIN_VERB_APPROVE ||
+      request.verb == attractor_msg_ADMIN_VERB_REJECT) {
+    if (request.version == 0) {
+      return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                   "version = 0: " + dds::AdminVerbName(request.verb) +
+                       " needs the candidate's version (>= 1; attractorctl versions marks them)");
+    }
+    job.version = static_cast<std::int64_t>(request.version);
+  }
+  if (request.verb == attractor_msg_ADMIN_VERB_EXCLUDE ||
+      request.verb == attractor_msg_ADMIN_VERB_INCLUDE) {
+    const std::string ids(reinterpret_cast<const char*>(request.payload._buffer),
+                          request.payload._length);
+    std::string item;
+    std::istringstream items(ids);
+    while (std::getline(items, item, ',')) {
+      std::int64_t id = 0;
+      const auto [end, ec] = std::from_chars(item.data(), item.data() + item.size(), id);
+      if (ec != std::errc() || end != item.data() + item.size() || id < 1) {
+        return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                     "payload = \"" + core::ShownName(ids) + "\": batch id \"" +
+                         core::ShownName(item) +
+                         "\" must be a whole number >= 1 (the ids attractorctl batches lists)");
+      }
+      job.batches.push_back(id);
+    }
+    if (job.batches.empty()) {
+      return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                   "payload = \"\": name the batches (ids, comma-separated)");
+    }
+  }
   if (request.verb == attractor_msg_ADMIN_VERB_REFIT) {
     const std::string variant(dds::View(request.variant));
     if (!variant.empty()) {
@@ -564,6 +594,16 @@ void AdminService::RunJob(const std::string& skill, SkillJob job) {
       case attractor_msg_ADMIN_VERB_REFIT:
         reply = Refit(skill, job.variant);
         break;
+      case attractor_msg_ADMIN_VERB_APPROVE:
+        reply = Approve(skill, job.version);
+        break;
+      case attractor_msg_ADMIN_VERB_REJECT:
+        reply = Reject(skill, job.version, job.request.sender);
+        break;
+      case attractor_msg_ADMIN_VERB_EXCLUDE:
+      case attractor_msg_ADMIN_VERB_INCLUDE:
+        reply = ExcludeOrInclude(skill, job);
+        break;
       default:
         reply = Error(attractor_msg_ADMIN_STATUS_INTERNAL, "not a queued verb");
     }
@@ -604,28 +644,54 @@ ReplyData AdminService::Import(const std::string& skill, core::ModelFile model) 
 
 ReplyData AdminService::Refit(const std::string& skill,
                               std::optional<core::StabilityVariant> variant) {
+  if (auto refused = RefuseWhilePending(skill, "refit")) return *refused;
+  return Relearn(skill, variant, "refit", "refitted");
+}
+
+std::optional<ReplyData> AdminService::RefuseWhilePending(const std::string& skill,
+                                                          std::string_view verb) {
+  const std::optional<std::int64_t> pending = store_.PendingCandidate(skill);
+  if (!pending) return std::nullopt;
+  return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
+               std::string(verb) + " " + skill + ": v" + std::to_string(*pending) +
+                   " is a candidate awaiting review: approve or reject it first "
+                   "(attractorctl approve|reject " +
+                   skill + " " + std::to_string(*pending) + ")");
+}
+
+ReplyData AdminService::Relearn(const std::string& skill,
+                                std::optional<core::StabilityVariant> variant,
+                                const std::string& source, const std::string& what) {
   const auto t0 = SteadyClock::now();
-  const std::vector<BatchRecord> batches = store_.ListBatches(skill);
+  // Every batch not excluded: the excluded ones are never learned again until included.
+  const std::vector<BatchRecord> batches = store_.RefitBatches(skill);
   std::vector<std::int64_t> pending;
+  std::vector<std::int64_t> lineage;
   for (const BatchRecord& b : batches) {
+    lineage.push_back(b.id);
     if (b.status == BatchStatus::kQueued) pending.push_back(b.id);
   }
   if (batches.empty()) {
     return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
-                 "skill \"" + skill + "\" has no stored batches to refit from");
+                 "skill \"" + skill + "\" has no stored batches to learn from" +
+                     std::string(source == "refit" ? "" : " that are not excluded") +
+                     " (its active version is kept)");
   }
-  const VersionName name =
-      versions_.NextName(skill, VersionWriter::Parent::kActive, "refit",
-                         "refit from " + std::to_string(batches.size()) + " batch(es)");
+  // Recorded as a refit (parameters.source), whichever verb asked for it; its notes say which.
+  const VersionName name = versions_.NextName(
+      skill, VersionWriter::Parent::kActive, "refit",
+      (source == "refit" ? std::string("refit") : "refit after an " + source) + " from " +
+          std::to_string(batches.size()) + " batch(es)");
   core::FitOptions fit = config_.MakeFitOptions(variant);
   fit.stop = cancel_.WithBudget(config_.learning.max_learn_s);
   const LearnOutcome outcome =
       Learn(std::nullopt, CombineBatches(batches), name, fit, config_.MakeUpdateOptions());
   if (!outcome.version) {
-    return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION, "refit: " + outcome.failure);
+    return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION, source + ": " + outcome.failure);
   }
   NewModelVersion nv = *outcome.version;
   nv.learned_batches = pending;
+  nv.lineage = lineage;
   const bool ok = nv.status == VersionStatus::kOk;
   const AddVersionResult added = versions_.Add(skill, nv, nullptr);
   if (!ok) {
@@ -635,11 +701,127 @@ ReplyData AdminService::Refit(const std::string& skill,
     r.payload_json = VersionJson(added.info).dump();
     return r;
   }
-  return Ok(skill + " v" + std::to_string(added.info.version) + " refitted from " +
+  return Ok(skill + " v" + std::to_string(added.info.version) + " " + what + " from " +
                 std::to_string(batches.size()) + " batch(es) in " +
                 core::FormatNumber(core::SecondsSince(t0)) + " s (" +
                 std::string(ToString(added.activation)) + ")",
             VersionJson(added.info));
+}
+
+json AdminService::BatchJson(const BatchRecord& b) {
+  std::string status(ToString(b.status));
+  std::string reason = b.error;
+  if (b.review == BatchReview::kHeld) {
+    status = "held";
+    reason = b.review_reason;
+  } else if (b.review == BatchReview::kExcluded) {
+    status = "excluded";
+    reason = b.review_reason;
+  }
+  json resemblance = nullptr;
+  json warnings = json::array();
+  if (!b.resemblance.empty()) {
+    resemblance = json::parse(b.resemblance, nullptr, /*allow_exceptions=*/false);
+    if (resemblance.is_discarded() || !resemblance.is_object()) {
+      resemblance = nullptr;
+    } else if (resemblance.contains("warnings")) {
+      warnings = resemblance["warnings"];
+      resemblance.erase("warnings");
+    }
+  }
+  std::optional<std::int64_t> demos = b.demos;
+  std::optional<std::int64_t> samples = b.samples;
+  if (!demos || !samples) {
+    // A batch stored before its size was kept (schema < 5): read from its payload.
+    if (const std::optional<BatchRecord> full = store_.FindBatch(b.skill, b.key)) {
+      try {
+        const core::DemonstrationBatch parsed = core::ParseDemonstrations(full->payload);
+        demos = parsed.demonstrations.size();
+        samples = parsed.demonstrations.total_samples();
+      } catch (const core::Error&) {
+      }
+    }
+  }
+  return json{{"batch_id", b.id},
+              {"robot", b.key.robot},
+              {"epoch", b.key.epoch},
+              {"sequence", b.key.sequence},
+              {"received_at", FormatTime(b.received_at_ms)},
+              {"demos", demos ? json(*demos) : json(nullptr)},
+              {"samples", samples ? json(*samples) : json(nullptr)},
+              {"status", status},
+              {"reason", reason},
+              {"version", b.model_version.value_or(0)},
+              {"resemblance", std::move(resemblance)},
+              {"warnings", std::move(warnings)}};
+}
+
+ReplyData AdminService::ListBatches(const std::string& skill) {
+  json list = json::array();
+  for (const BatchRecord& b : store_.BatchSummaries(skill)) list.push_back(BatchJson(b));
+  const std::string message = std::to_string(list.size()) + " batch(es)";
+  return Ok(message, json{{"skill", skill}, {"batches", std::move(list)}});
+}
+
+ReplyData AdminService::Approve(const std::string& skill, std::int64_t version) {
+  const Activation activation = store_.ApproveVersion(skill, version);
+  publisher_.PublishActive(skill);
+  signal_.Raise();
+  scheduler_.Wake(skill);  // the batches that waited behind the candidate
+  spdlog::info("{} v{} approved ({})", skill, version, ToString(activation));
+  return Ok(skill + " v" + std::to_string(version) + " approved (" +
+                std::string(ToString(activation)) + ")",
+            VersionJson(store_.GetVersion(skill, version)->info));
+}
+
+ReplyData AdminService::Reject(const std::string& skill, std::int64_t version,
+                               const std::string& sender) {
+  store_.RejectVersion(skill, version, "its candidate v" + std::to_string(version) +
+                                           " was rejected by " + core::ShownName(sender));
+  signal_.Raise();
+  scheduler_.Wake(skill);
+  spdlog::info("{} v{} rejected by {}: its batches are excluded", skill, version,
+               core::ShownName(sender));
+  return Ok(skill + " v" + std::to_string(version) + " rejected: its batches are excluded",
+            VersionJson(store_.GetVersion(skill, version)->info));
+}
+
+ReplyData AdminService::ExcludeOrInclude(const std::string& skill, const SkillJob& job) {
+  const bool exclude = job.verb == attractor_msg_ADMIN_VERB_EXCLUDE;
+  if (auto refused = RefuseWhilePending(skill, exclude ? "exclude" : "include")) return *refused;
+  const std::vector<std::int64_t> changed =
+      exclude ? store_.ExcludeBatches(skill, job.batches,
+                                      "excluded by " + core::ShownName(job.request.sender))
+              : store_.IncludeBatches(skill, job.batches);
+  std::string ids;
+  for (const std::int64_t id : changed) {
+    if (!ids.empty()) ids += ',';
+    ids += std::to_string(id);
+  }
+  spdlog::info("{}: batch(es) {} {} by {}", skill, ids.empty() ? "(none)" : ids,
+               exclude ? "excluded" : "included", core::ShownName(job.request.sender));
+  signal_.Raise();
+  if (changed.empty()) {
+    return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
+                 std::string("no batch changed: ") +
+                     (exclude ? "they are excluded already" : "none of them is excluded") +
+                     " (attractorctl batches " + skill + " shows them)");
+  }
+  ReplyData r = Relearn(skill, std::nullopt, exclude ? "exclude" : "include",
+                        exclude ? "learned without the excluded batches"
+                                : "learned with the included batches");
+  if (r.status == attractor_msg_ADMIN_STATUS_OK) {
+    r.message = "batch(es) " + ids + (exclude ? " excluded; " : " included; ") + r.message;
+    json doc = json::parse(r.payload_json);
+    doc["changed_batches"] = changed;
+    r.payload_json = doc.dump();
+  } else if (!exclude) {
+    r.message = "batch(es) " + ids + " included, but: " + r.message;
+  } else {
+    r.message = "batch(es) " + ids + " excluded, but: " + r.message;
+  }
+  scheduler_.Wake(skill);  // an included queued batch is learned as usual
+  return r;
 }
 
 }  // namespace attractor::server

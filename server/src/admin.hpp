@@ -78,6 +78,18 @@ class AdminService {
   ReplyData Delete(const std::string& skill);
   ReplyData Import(const std::string& skill, core::ModelFile model);
   ReplyData Refit(const std::string& skill, std::optional<core::StabilityVariant> variant);
+  /// A version learned from every batch not excluded (a refit, an exclude, an include): the
+  /// reply's message starts with `what`.
+  ReplyData Relearn(const std::string& skill, std::optional<core::StabilityVariant> variant,
+                    const std::string& source, const std::string& what);
+  ReplyData ListBatches(const std::string& skill);
+  ReplyData Approve(const std::string& skill, std::int64_t version);
+  ReplyData Reject(const std::string& skill, std::int64_t version, const std::string& sender);
+  ReplyData ExcludeOrInclude(const std::string& skill, const SkillJob& job);
+  /// The refusal of a verb that learns a version while a candidate awaits review, if any.
+  std::optional<ReplyData> RefuseWhilePending(const std::string& skill, std::string_view verb);
+  /// The batch object of the LIST_BATCHES reply.
+  nlohmann::json BatchJson(const BatchRecord& batch);
   /// The refusal of an imported model that breaks the limits or the skill's facts, if any.
   std::optional<ReplyData> CheckImport(const core::ModelFile& model, const std::string& skill);
   /// An error reply unless `skill` is a valid name of a stored skill.

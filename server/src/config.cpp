@@ -98,6 +98,7 @@ void ForEachKey(Config& c, Visit&& visit) {
   visit("limits.max_components", l.max_components);
   visit("limits.max_rate", l.max_rate);
   auto& g = c.learning;
+  visit("learning.on_unlike_batch", g.on_unlike_batch);
   visit("learning.variant", g.variant);
   visit("learning.seed", g.seed);
   visit("learning.subsample", g.subsample);
@@ -136,6 +137,26 @@ std::map<std::string, std::set<std::string>> KnownKeys() {
 }
 
 }  // namespace
+
+std::string_view ToString(UnlikeBatchPolicy policy) {
+  switch (policy) {
+    case UnlikeBatchPolicy::kHold:
+      return "hold";
+    case UnlikeBatchPolicy::kLearn:
+      return "learn";
+    case UnlikeBatchPolicy::kReject:
+      return "reject";
+  }
+  return "unknown";
+}
+
+UnlikeBatchPolicy ParseUnlikeBatchPolicy(std::string_view text) {
+  if (text == "hold") return UnlikeBatchPolicy::kHold;
+  if (text == "learn") return UnlikeBatchPolicy::kLearn;
+  if (text == "reject") return UnlikeBatchPolicy::kReject;
+  throw core::InvalidArgument("learning.on_unlike_batch = \"" + std::string(text) +
+                              "\": must be hold, learn or reject");
+}
 
 std::filesystem::path DaemonConfig::store_path() const {
   const std::filesystem::path file = store.empty() ? store_file : std::filesystem::path(store);
@@ -249,8 +270,9 @@ std::string DaemonConfig::ToYaml() const {
     out << YAML::Key << key << YAML::Value;
     if constexpr (std::is_same_v<T, std::filesystem::path>) {
       out << value.string();
-    } else if constexpr (std::is_same_v<T, core::StabilityVariant>) {
-      out << std::string(core::ToString(value));
+    } else if constexpr (std::is_same_v<T, core::StabilityVariant> ||
+                         std::is_same_v<T, UnlikeBatchPolicy>) {
+      out << std::string(ToString(value));
     } else if constexpr (std::is_same_v<T, std::optional<double>>) {
       if (value) {
         out << *value;
@@ -342,6 +364,14 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
         field = core::ParseStabilityVariant(text);
       } catch (const core::InvalidArgument&) {
         r.Fail(parent[key], name + " = \"" + text + "\": must be o1 or o3");
+      }
+    } else if constexpr (std::is_same_v<T, UnlikeBatchPolicy>) {
+      std::string text;
+      r.Get(parent, key, name, text);
+      try {
+        field = ParseUnlikeBatchPolicy(text);
+      } catch (const core::InvalidArgument& e) {
+        r.Fail(parent[key], e.what());
       }
     } else if constexpr (std::is_same_v<T, std::optional<double>>) {
       if (parent[key].IsNull()) {

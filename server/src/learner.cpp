@@ -106,6 +106,24 @@ NewModelVersion Version(const core::ModelFile& file, const VersionName& name, bo
 
 }  // namespace
 
+json ResemblanceJson(const core::BatchResemblance& r,
+                     const std::vector<core::FitWarning>& warnings) {
+  json listed = json::array();
+  for (const core::FitWarning& w : warnings) {
+    listed.push_back({{"code", w.code}, {"message", w.message}});
+  }
+  return json{{"e_dot", r.e_dot},
+              {"outside_fraction", r.outside_fraction},
+              {"n_points", r.n_points},
+              {"unlike", r.unlike},
+              {"batch_extent", r.batch_extent},
+              {"model_extent", r.model_extent},
+              {"extent_ratio", r.extent_ratio},
+              {"far_outside_fraction", r.far_outside_fraction},
+              {"other_units", r.other_units},
+              {"warnings", std::move(listed)}};
+}
+
 json MetricsJson(const core::ModelFile& model) {
   const core::TrainingMetrics& m = model.metadata.metrics;
   return json{{"rmse", Optional(m.rmse)},
@@ -233,11 +251,13 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
     return out;
   }
   out.learn_s = core::SecondsSince(t0);
-  // A batch that looks like another motion is learned all the same (the robot sent it for this
-  // skill), and said: in the log and in the version's metrics.
+  // A batch that looks like another motion (or units) is said: in the log and in the version's
+  // metrics; what becomes of it is the caller's policy (learning.on_unlike_batch).
   const std::vector<core::FitWarning> warnings =
       core::UpdateWarnings(r.summary, update_options.clustering);
   LogWarnings(name, warnings);
+  out.resemblance = r.summary.resemblance;
+  out.resemblance_warnings = core::ResemblanceWarnings(r.summary.resemblance);
   switch (r.summary.termination) {
     case core::UpdateTermination::kUpdated: {
       core::LearnerState next = std::move(r.state);

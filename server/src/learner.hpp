@@ -39,7 +39,17 @@ struct LearnOutcome {
   /// "" when it ran to its end; a stopped learn has no version.
   std::string stopped;
   double learn_s = 0.0;
+  /// An update's comparison of the batch with the model it met (unset for a fit).
+  std::optional<core::BatchResemblance> resemblance;
+  /// The warnings that comparison raised (batch_other_units, batch_unlike_model).
+  std::vector<core::FitWarning> resemblance_warnings;
 };
+
+/// The registry's record of a batch's resemblance to the model it met (BatchRecord::
+/// resemblance): e_dot, outside_fraction, n_points, unlike, batch_extent, model_extent,
+/// extent_ratio, far_outside_fraction, other_units and the warnings' codes and messages.
+nlohmann::json ResemblanceJson(const core::BatchResemblance& resemblance,
+                               const std::vector<core::FitWarning>& warnings);
 
 /// The registry's record of a model's training metrics (NewModelVersion::metrics): rmse, e_dot,
 /// dtwd, fit_time_s, converged_fraction, max_final_distance, extent, tolerance (null when not

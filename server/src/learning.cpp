@@ -70,6 +70,9 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
     std::vector<BatchRecord> group;
     try {
       if (!store_.GetSkill(skill)) return LearnProgress::kDone;  // deleted
+      // A candidate held for review: the skill's later batches wait for the operator (approve
+      // or reject wakes the skill), so that no version is learned on top of an undecided one.
+      if (store_.PendingCandidate(skill)) return LearnProgress::kDone;
       group = store_.PendingBatches(skill, group_size, config_.learning.max_bytes_per_version);
     } catch (const std::exception& e) {
       return StoreTrouble(skill, "cannot read queued batches", e);
@@ -136,6 +139,20 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
                  outcome.version ? outcome.version->failure_reason : outcome.failure);
     return false;
   }
+  // Unlike the model (another motion, other units): held or refused, per the policy, batch by
+  // batch (a group that looks unlike is learned one batch at a time, to find which).
+  const UnlikeBatchPolicy policy = config_.learning.on_unlike_batch;
+  const bool unlike = ok && outcome.resemblance &&
+                      (outcome.resemblance->unlike || outcome.resemblance->other_units);
+  if (unlike && policy != UnlikeBatchPolicy::kLearn && group.size() > 1) {
+    spdlog::warn("{}: {} batches look unlike the model together; learning them one at a time",
+                 skill, group.size());
+    return false;
+  }
+  std::string unlike_reason;
+  for (const core::FitWarning& w : outcome.resemblance_warnings) {
+    unlike_reason += (unlike_reason.empty() ? "" : "; ") + w.message + " [" + w.code + "]";
+  }
   // The outcome is recorded: the ingest timings of these batches are consumed.
   const auto now = SteadyClock::now();
   for (std::size_t i = 0; i < group.size(); ++i) {
@@ -155,8 +172,25 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
              "learning failed: " + outcome.failure, 0);
     return false;
   }
+  if (unlike && policy == UnlikeBatchPolicy::kReject) {
+    const std::string reason = "not learned (learning.on_unlike_batch = reject): " +
+                               unlike_reason + " (attractorctl include takes it back)";
+    store_.MarkBatchRejected(group.front().id, reason);
+    registry_.Dequeue(skill, 1);
+    registry_.AddTiming(timing);
+    spdlog::warn("batch {} refused: {}", timing.batch, reason);
+    FollowUp(skill, {group.front()}, attractor_msg_BATCH_STATUS_FAILED, reason, 0);
+    return true;
+  }
   NewModelVersion nv = *outcome.version;
   for (const BatchRecord& b : group) nv.learned_batches.push_back(b.id);
+  if (outcome.resemblance) {
+    nv.resemblance = ResemblanceJson(*outcome.resemblance, outcome.resemblance_warnings).dump();
+  }
+  if (unlike && policy == UnlikeBatchPolicy::kHold) {
+    nv.candidate = true;
+    nv.review_reason = unlike_reason;
+  }
   const AddVersionResult added = versions_.Add(skill, nv, &timing);
   if (added.info.version != name.version) {
     registry_.NoteError(skill + ": version numbering: stored v" +
@@ -164,8 +198,17 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
                         std::to_string(name.version));
   }
   const auto stored = static_cast<std::uint64_t>(added.info.version);
-  if (ok) {
-    FollowUp(skill, group, attractor_msg_BATCH_STATUS_LEARNED, "", stored);
+  if (nv.candidate) {
+    spdlog::warn("{} v{} held for review, not activated (attractorctl approve or reject): {}",
+                 skill, stored, unlike_reason);
+    FollowUp(skill, group, attractor_msg_BATCH_STATUS_HELD, unlike_reason, stored);
+  } else if (ok) {
+    // An empty reason: learned and active (a pinned skill does not follow its new versions).
+    FollowUp(skill, group, attractor_msg_BATCH_STATUS_LEARNED,
+             added.activation == Activation::kPinned
+                 ? "not active: the skill is pinned (attractorctl unpin " + skill + ")"
+                 : "",
+             stored);
   } else {
     FollowUp(skill, group, attractor_msg_BATCH_STATUS_FAILED,
              "learning failed: the model of v" + std::to_string(stored) +

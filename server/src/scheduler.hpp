@@ -40,6 +40,8 @@ struct SkillJob {
   attractor_msg_AdminVerb verb = attractor_msg_ADMIN_VERB_REFIT;
   std::optional<core::StabilityVariant> variant;  ///< REFIT
   std::optional<core::ModelFile> model;           ///< IMPORT (validated, stable)
+  std::int64_t version = 0;                       ///< APPROVE, REJECT
+  std::vector<std::int64_t> batches;              ///< EXCLUDE, INCLUDE (the store's batch ids)
 };
 
 /// What a look at a skill's queued batches came to.

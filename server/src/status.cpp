@@ -89,7 +89,8 @@ json StatusService::Json() const {
                             {"batches_rejected", c.rejected},
                             {"models_failed", c.failed},
                             {"quarantined", c.quarantine},
-                            {"learning", c.learning}});
+                            {"learning", c.learning},
+                            {"pending_review", store_.PendingCandidate(info.name).value_or(0)}});
     }
     json recent = json::array();
     const std::size_t first = d.timings.size() > 20 ? d.timings.size() - 20 : 0;
@@ -128,6 +129,7 @@ json StatusService::Json() const {
                 {"leases", Leases()},
                 {"last_error", d.last_error},
                 {"condition", d.condition},
+                {"on_unlike_batch", std::string(ToString(config_.learning.on_unlike_batch))},
                 {"condition_since",
                  d.condition_since_ms ? json(FormatTime(d.condition_since_ms)) : json(nullptr)},
                 {"skills", std::move(skills)}};

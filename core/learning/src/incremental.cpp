@@ -590,7 +590,7 @@ UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations&
       options.align_endpoints ? batch.AlignEndpoints(old.attractor) : batch;
   const PointSet points = Flatten(aligned.Subsample(options.subsample));
   summary.n_points = points.size();
-  summary.resemblance = CompareWithModel(LpvDs(old), aligned);
+  summary.resemblance = CompareWithModel(LpvDs(old), aligned, state.model.metadata.metrics.extent);
 
   // 1. PC-GMM on the batch alone, at the model's data-budget spacing when it has one (so that
   //    every batch of a skill is clustered at the same resolution).

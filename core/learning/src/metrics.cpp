@@ -322,7 +322,8 @@ double ChiSquareQuantile(int k, double p) {
   return k * std::max(0.0, c * c * c);
 }
 
-BatchResemblance CompareWithModel(const LpvDs& model, const Demonstrations& batch) {
+BatchResemblance CompareWithModel(const LpvDs& model, const Demonstrations& batch,
+                                  std::optional<double> model_extent) {
   ATTRACTOR_THROW_UNLESS(!batch.empty(), "CompareWithModel: the batch has no demonstration");
   ATTRACTOR_THROW_UNLESS(batch.dim() == model.dim(), "CompareWithModel: the batch has dimension " +
                                                          std::to_string(batch.dim()) +
@@ -358,6 +359,35 @@ BatchResemblance CompareWithModel(const LpvDs& model, const Demonstrations& batc
       out.n_points > 0 ? static_cast<double>(outside) / static_cast<double>(out.n_points) : 0.0;
   out.unlike = out.e_dot > kUnlikeEDot || (out.e_dot > kUnlikeEDotWhenOutside &&
                                            out.outside_fraction > kUnlikeOutsideFraction);
+  // The units: the batch's extent against the model's, and how far outside its region it lies.
+  const LpvDsParameters& p = model.parameters();
+  Eigen::VectorXd lo = p.attractor;
+  Eigen::VectorXd hi = p.attractor;
+  for (int k = 0; k < mixture.size(); ++k) {
+    const auto sk = static_cast<size_t>(k);
+    const Eigen::VectorXd sd = mixture.covariances[sk].diagonal().cwiseSqrt();
+    lo = lo.cwiseMin(mixture.means[sk] - 3.0 * sd);
+    hi = hi.cwiseMax(mixture.means[sk] + 3.0 * sd);
+  }
+  out.batch_extent = batch.Extent();
+  out.model_extent = model_extent && *model_extent > 0.0 && std::isfinite(*model_extent)
+                         ? *model_extent
+                         : (hi - lo).norm();
+  out.extent_ratio = out.model_extent > 0.0 ? out.batch_extent / out.model_extent : 1.0;
+  int far = 0;
+  int points = 0;
+  for (const Trajectory& t : batch.trajectories()) {
+    for (Eigen::Index n = 0; n < t.position.cols(); ++n) {
+      const Eigen::VectorXd x = t.position.col(n);
+      const double distance = (x - x.cwiseMax(lo).cwiseMin(hi)).norm();  // to the region's box
+      far += distance > out.model_extent ? 1 : 0;
+      ++points;
+    }
+  }
+  out.far_outside_fraction = points > 0 ? static_cast<double>(far) / points : 0.0;
+  out.other_units = out.extent_ratio > kOtherUnitsRatio ||
+                    out.extent_ratio < 1.0 / kOtherUnitsRatio ||
+                    out.far_outside_fraction > kOtherUnitsFarFraction;
   return out;
 }
 

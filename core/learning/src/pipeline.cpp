@@ -123,9 +123,26 @@ std::vector<FitWarning> SolveWarnings(const OptimizeSummary& optimize,
   return out;
 }
 
+std::string OtherUnitsText(const BatchResemblance& r, std::string_view what) {
+  std::string text = "the " + std::string(what) + "'s extent is " + FormatNumber(r.batch_extent) +
+                     ", the model's " + FormatNumber(r.model_extent) + " (" +
+                     FormatNumber(r.extent_ratio) + " times";
+  text += r.far_outside_fraction > kOtherUnitsFarFraction
+              ? "; " + FormatNumber(100.0 * r.far_outside_fraction) +
+                    " % of its points lie farther than the model's extent from its region)"
+              : ")";
+  text += ": is it in other units (millimetres against metres)? More than " +
+          FormatNumber(kOtherUnitsRatio) + " times either way, or more than " +
+          FormatNumber(100.0 * kOtherUnitsFarFraction) + " % of the points far outside, is "
+          "another unit's";
+  return text;
+}
+
 std::vector<FitWarning> ResemblanceWarnings(const BatchResemblance& r) {
-  if (!r.unlike) return {};
-  return {{"batch_unlike_model",
+  std::vector<FitWarning> out;
+  if (r.other_units) out.push_back({"batch_other_units", OtherUnitsText(r, "batch"), false});
+  if (!r.unlike) return out;
+  out.push_back({"batch_unlike_model",
            "the batch does not look like the motion the model learned: the model's direction "
            "error on it is e_dot = " +
                FormatNumber(r.e_dot) + " (above " +
@@ -134,8 +151,9 @@ std::vector<FitWarning> ResemblanceWarnings(const BatchResemblance& r) {
                ") and " + FormatNumber(100.0 * r.outside_fraction) +
                " % of its points lie outside every component's " +
                FormatNumber(100.0 * kResemblanceCoverage) +
-               " % ellipsoid: is it another skill's? It is learned all the same",
-           false}};
+               " % ellipsoid: is it another skill's?",
+           false});
+  return out;
 }
 
 std::vector<FitWarning> MetricsWarnings(const Metrics& m) {

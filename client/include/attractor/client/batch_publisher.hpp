@@ -48,6 +48,22 @@ struct AckResult {
   std::string skill;  ///< The batch's skill.
 };
 
+/// What became of an accepted batch, once the daemon recorded its learning (the follow-up to
+/// its acknowledgement, BatchAck LEARNED / HELD / FAILED).
+struct BatchOutcome {
+  enum class Kind {
+    kLearned,  ///< Learned into `version`; `active` unless the skill is pinned.
+    kHeld,     ///< Learned into the candidate `version`, held for an operator's review.
+    kFailed,   ///< Learning failed, or the policy refused it: `reason` says why.
+  };
+  Kind kind = Kind::kLearned;
+  std::uint64_t version = 0;  ///< 0 = none (a failure without a version).
+  bool active = false;        ///< kLearned: the version is the skill's active one.
+  std::string reason;         ///< kHeld, kFailed: why; kLearned and not active: why not.
+};
+/// "learned", "held", "failed".
+std::string_view ToString(BatchOutcome::Kind kind);
+
 struct BatchPublisherOptions {
   std::string robot;  ///< Producer id, required (core::ValidateId).
   /// Producer epoch; unset = the current Unix time in nanoseconds at construction.
@@ -83,6 +99,12 @@ class BatchPublisher {
   /// sequence). `sends` counts the earlier run's send as one, so a DUPLICATE answer is reported
   /// as kAccepted with `resent` set. Unreadable files are logged and left in place.
   std::vector<AckResult> ResendOutbox(std::chrono::nanoseconds timeout);
+
+  /// Waits until the daemon says what became of batch `ack` (accepted, or a duplicate of a
+  /// batch not yet learned), at most `timeout`; nullopt when nothing came (e.g. the skill's
+  /// learning waits for the review of a candidate). A follow-up that came while Submit waited
+  /// is kept for this call. A duplicate of a batch learned earlier has its outcome in the ack.
+  std::optional<BatchOutcome> WaitForOutcome(const AckResult& ack, std::chrono::nanoseconds timeout);
 
   const BatchPublisherOptions& options() const;
   std::uint64_t epoch() const;

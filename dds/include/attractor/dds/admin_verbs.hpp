@@ -33,6 +33,11 @@ enum class AdminVerb : std::uint8_t {
   kRefit,         ///< skill, variant "O1" | "O3" ("" = the configured one).
   kDelete,        ///< skill: delete the skill, its batches and versions.
   kAnnotate,      ///< skill, version, annotation "tag" | "untag" | "note", payload: the text.
+  kListBatches,   ///< skill: every stored batch with its status, review and resemblance.
+  kApprove,       ///< skill, version: activate a candidate held for review.
+  kReject,        ///< skill, version: reject a candidate; its batches are excluded.
+  kExclude,       ///< skill, payload "3,7": exclude batches, learn a version without them.
+  kInclude,       ///< skill, payload "3,7": include batches again, learn a version with them.
 };
 
 /// Which AdminRequest fields a verb reads.
@@ -55,7 +60,7 @@ struct AdminVerbSpec {
 };
 
 // clang-format off
-inline constexpr std::array<AdminVerbSpec, 12> kAdminVerbs{{
+inline constexpr std::array<AdminVerbSpec, 17> kAdminVerbs{{
   //  verb                       name             command     writes queued  skill  version variant format annot. payload
   {AdminVerb::kStatus,       "STATUS",        "status",       false, false, {false, false, false, false, false, false}},
   {AdminVerb::kListSkills,   "LIST_SKILLS",   "skills",       false, false, {false, false, false, false, false, false}},
@@ -69,6 +74,11 @@ inline constexpr std::array<AdminVerbSpec, 12> kAdminVerbs{{
   {AdminVerb::kRefit,        "REFIT",         "refit",        true,  true,  {true,  false, true,  false, false, false}},
   {AdminVerb::kDelete,       "DELETE",        "delete",       true,  true,  {true,  false, false, false, false, false}},
   {AdminVerb::kAnnotate,     "ANNOTATE",      "tag or note",  true,  false, {true,  true,  false, false, true,  true}},
+  {AdminVerb::kListBatches,  "LIST_BATCHES",  "batches",      false, false, {true,  false, false, false, false, false}},
+  {AdminVerb::kApprove,      "APPROVE",       "approve",      true,  true,  {true,  true,  false, false, false, false}},
+  {AdminVerb::kReject,       "REJECT",        "reject",       true,  true,  {true,  true,  false, false, false, false}},
+  {AdminVerb::kExclude,      "EXCLUDE",       "exclude",      true,  true,  {true,  false, false, false, false, true}},
+  {AdminVerb::kInclude,      "INCLUDE",       "include",      true,  true,  {true,  false, false, false, false, true}},
 }};
 // clang-format on
 
@@ -82,9 +92,9 @@ constexpr std::uint32_t WireValue(AdminVerb verb) { return static_cast<std::uint
 std::string AdminVerbName(std::uint32_t wire);
 /// Whether a wire value changes state; an unknown verb does (refused to read-only senders).
 bool AdminVerbWrites(std::uint32_t wire);
-/// The attractorctl verbs that only read, for messages: "status, skills, versions, show,
-/// export" (and watch, which reads the model topic: "status, skills, versions, show, watch,
-/// export" when `with_watch`).
+/// The attractorctl verbs that only read, for messages, in the table's order: "status, skills,
+/// versions, show, export, batches" (with watch, which reads the model topic, after show when
+/// `with_watch`).
 std::string ReadOnlyCommands(bool with_watch = true);
 
 }  // namespace attractor::dds

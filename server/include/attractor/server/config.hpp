@@ -19,7 +19,7 @@
 ///   require_security: false          # refuse to start unless DDS Security runs
 ///   limits: {max_dim, max_trajectories, max_samples_per_trajectory, max_total_samples,
 ///            min_samples}
-///   learning: {variant: o1|o3, seed, subsample, tau, stability_margin (absent = relative),
+///   learning: {on_unlike_batch: hold|learn|reject, variant: o1|o3, seed, subsample, tau, stability_margin (absent = relative),
 ///              relative_stability_margin, attractor_tolerance, workers,
 ///              max_batches_per_version, max_bytes_per_version, clustering}
 
@@ -36,7 +36,19 @@
 
 namespace attractor::server {
 
+/// What the daemon does with a batch unlike its skill's model (BatchResemblance: another
+/// motion, or other units): hold it in a candidate version that an operator approves or rejects
+/// (nothing is activated meanwhile, and the skill's later batches wait), learn it as any other
+/// (with a warning), or refuse to learn it (the batch is excluded; include takes it back).
+enum class UnlikeBatchPolicy { kHold, kLearn, kReject };
+/// "hold", "learn", "reject".
+std::string_view ToString(UnlikeBatchPolicy policy);
+/// @throws core::InvalidArgument for anything else, naming learning.on_unlike_batch.
+UnlikeBatchPolicy ParseUnlikeBatchPolicy(std::string_view text);
+
 struct LearningConfig {
+  /// A batch unlike the skill's model: held for review (default), learned, or refused.
+  UnlikeBatchPolicy on_unlike_batch = UnlikeBatchPolicy::kHold;
   /// First fits and refits: O1 (QLF) or O3 (P-QLF); O2 is not offered to the daemon.
   core::StabilityVariant variant = core::StabilityVariant::kO1;
   /// Seed of the PC-GMM sampler, for first fits and for every batch update.

@@ -199,6 +199,17 @@ struct BatchResemblance {
   /// Looks like another motion: e_dot > kUnlikeEDot, or e_dot > kUnlikeEDotWhenOutside with
   /// outside_fraction > kUnlikeOutsideFraction.
   bool unlike = false;
+  /// The batch's extent (the bounding-box diagonal of its positions) and the model's (its
+  /// training data's, when the model records it, else the region its mixture covers:
+  /// x* and every mu_k +- 3 standard deviations), in position units, and their ratio.
+  double batch_extent = 0.0;
+  double model_extent = 0.0;
+  double extent_ratio = 1.0;
+  /// The fraction of the batch's points farther than model_extent from the model's region.
+  double far_outside_fraction = 0.0;
+  /// In other units, or elsewhere: the extents differ by more than kOtherUnitsRatio either way,
+  /// or more than kOtherUnitsFarFraction of the points lie far outside the model's region.
+  bool other_units = false;
 };
 
 /// The probability mass of the ellipsoid that "covers" a point in BatchResemblance.
@@ -209,6 +220,10 @@ inline constexpr double kResemblanceCoverage = 0.999;
 inline constexpr double kUnlikeEDot = 0.7;
 inline constexpr double kUnlikeEDotWhenOutside = 0.3;
 inline constexpr double kUnlikeOutsideFraction = 0.8;
+/// Thresholds of BatchResemblance::other_units: a millimetre batch of a metre skill is 1000x
+/// larger; demonstrations of one motion differ in size by far less than 10x.
+inline constexpr double kOtherUnitsRatio = 10.0;
+inline constexpr double kOtherUnitsFarFraction = 0.5;
 
 /// The chi-square distribution's quantile p for k degrees of freedom, by the Wilson-Hilferty
 /// approximation (within 3 % for k >= 1 and p in [0.9, 0.9999]). @throws InvalidArgument for
@@ -216,7 +231,10 @@ inline constexpr double kUnlikeOutsideFraction = 0.8;
 double ChiSquareQuantile(int k, double p);
 
 /// BatchResemblance of `batch` to `model` (the batch as it is given: align it first to compare
-/// shapes only). @throws InvalidArgument when the dimensions differ or the batch is empty.
-BatchResemblance CompareWithModel(const LpvDs& model, const Demonstrations& batch);
+/// shapes only). `model_extent`: the model's training extent when known (TrainingMetrics::
+/// extent), else the region its mixture covers is used. @throws InvalidArgument when the
+/// dimensions differ or the batch is empty.
+BatchResemblance CompareWithModel(const LpvDs& model, const Demonstrations& batch,
+                                  std::optional<double> model_extent = std::nullopt);
 
 }  // namespace attractor::core

@@ -79,9 +79,14 @@ std::vector<FitWarning> SolveWarnings(const OptimizeSummary& optimize,
 /// or did not converge (not_converged).
 std::vector<FitWarning> MetricsWarnings(const Metrics& metrics);
 
-/// The warning of a batch that looks like another motion than its model's (batch_unlike_model,
-/// BatchResemblance::unlike), none otherwise.
+/// The warnings of a batch unlike its model: in other units or elsewhere (batch_other_units,
+/// BatchResemblance::other_units), another motion (batch_unlike_model, ::unlike); none when it
+/// looks like the model's motion.
 std::vector<FitWarning> ResemblanceWarnings(const BatchResemblance& resemblance);
+
+/// "the <what>'s extent is E, the model's F (R times...): is it in other units ...": the reason
+/// of batch_other_units (what = "batch") and of eval's data_other_units (what = "data").
+std::string OtherUnitsText(const BatchResemblance& resemblance, std::string_view what);
 
 /// Whether any of the warnings is a cap.
 bool AnyCap(const std::vector<FitWarning>& warnings);
