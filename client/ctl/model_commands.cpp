@@ -10,6 +10,7 @@
 
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/learning/metrics.hpp"
+#include "attractor/model/format.hpp"
 #include "attractor/learning/pipeline.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
@@ -232,13 +233,46 @@ int RunEval(const GlobalOptions& g, const EvalArgs& a) {
   const core::Demonstrations demos = LoadDemosFor(a.data, file, label);
   core::MetricsOptions mo;
   mo.keep_reproductions = !a.reproductions.empty();
-  mo.tolerance = a.tolerance;
+  // The stop tolerance is the model's (its training data's scale, as a controller uses it), not
+  // the evaluated data's: data in other units must not look converged.
+  const std::string tolerance_source = a.tolerance                      ? "given"
+                                       : file.metadata.metrics.tolerance ? "model"
+                                                                         : "model_region";
+  mo.tolerance = a.tolerance ? *a.tolerance : core::DefaultTolerance(file);
   const core::Metrics m = core::ComputeMetrics(model, demos, mo);
   if (!a.reproductions.empty()) WriteReproductions(a.reproductions, model, demos, m);
-  const std::vector<core::FitWarning> warnings = core::MetricsWarnings(m);
+  std::vector<core::FitWarning> warnings = core::MetricsWarnings(m);
+  // How much the data looks like the model's motion, and in its units.
+  const core::BatchResemblance r =
+      core::CompareWithModel(model, demos, file.metadata.metrics.extent);
+  if (r.other_units) {
+    warnings.push_back({"data_other_units", core::OtherUnitsText(r, "data"), false});
+  }
+  if (r.unlike) {
+    warnings.push_back(
+        {"data_unlike_model",
+         "the data does not look like the motion the model learned: the model's direction error "
+         "on it is e_dot = " +
+             core::FormatNumber(r.e_dot) + " and " +
+             core::FormatNumber(100.0 * r.outside_fraction) +
+             " % of its points lie outside every component's " +
+             core::FormatNumber(100.0 * core::kResemblanceCoverage) +
+             " % ellipsoid: the figures describe another motion than the model's",
+         false});
+  }
   if (a.json) {
     nlohmann::json j = MetricsJson(m);
     j["warnings"] = WarningsJson(warnings);
+    j["tolerance_source"] = tolerance_source;
+    j["judged"] = !r.other_units;
+    j["resemblance"] = {{"e_dot", r.e_dot},
+                        {"outside_fraction", r.outside_fraction},
+                        {"unlike", r.unlike},
+                        {"data_extent", r.batch_extent},
+                        {"model_extent", r.model_extent},
+                        {"extent_ratio", r.extent_ratio},
+                        {"far_outside_fraction", r.far_outside_fraction},
+                        {"other_units", r.other_units}};
     j["model"] = label;
     if (!a.skill.empty()) {
       j["skill"] = a.skill;
@@ -249,8 +283,21 @@ int RunEval(const GlobalOptions& g, const EvalArgs& a) {
     j["reproductions"] =
         a.reproductions.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.reproductions);
     std::cout << j.dump() << "\n";
+  } else if (r.other_units) {
+    // Reproductions judged with the model's tolerance on data of another scale: not said.
+    std::printf(
+        "eval: RMSE %.4g, e_dot %.4g, DTWD %.6g, arrival at x*: not judged (the data is not in "
+        "the model's units: see data_other_units), max final distance %.4g, %d points\n",
+        m.rmse, m.e_dot, m.dtwd, m.max_final_distance, m.n_points);
+    PrintWarnings(warnings);
   } else {
     PrintMetrics("eval", m);
+    if (tolerance_source != "given") {
+      std::printf("(arrival judged with the model's %s: %.4g)\n",
+                  tolerance_source == "model" ? "training tolerance"
+                                              : "tolerance from its region (none recorded)",
+                  m.tolerance);
+    }
     PrintWarnings(warnings);
   }
   return kExitOk;

@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,7 @@ constexpr int kExitError = 1;
 constexpr int kExitBadInput = 2;
 constexpr int kExitRejected = 3;
 constexpr int kExitTimeout = 4;
+constexpr int kExitHeld = 6;  // --wait: a batch is held for an operator's review
 
 std::string DefaultRobot() {
   std::array<char, 256> host{};
@@ -70,24 +72,50 @@ std::vector<std::vector<int>> ParseGroups(const std::string& text,
   return groups;
 }
 
-void Print(const AckResult& r, bool json) {
+// `outcome`: with --wait, what became of an accepted batch (nullopt: none came in time).
+void Print(const AckResult& r, bool json, bool waited = false,
+           const std::optional<attractor::client::BatchOutcome>& outcome = std::nullopt) {
+  using attractor::client::BatchOutcome;
   if (json) {
-    const nlohmann::json line = {{"skill", r.skill},
-                                 {"robot", r.id.robot},
-                                 {"epoch", r.id.epoch},
-                                 {"sequence", r.id.sequence},
-                                 {"status", std::string(ToString(r.status))},
-                                 {"reason", r.reason},
-                                 {"sends", r.sends},
-                                 {"model_version", r.model_version}};
+    nlohmann::json line = {{"skill", r.skill},
+                           {"robot", r.id.robot},
+                           {"epoch", r.id.epoch},
+                           {"sequence", r.id.sequence},
+                           {"status", std::string(ToString(r.status))},
+                           {"reason", r.reason},
+                           {"sends", r.sends},
+                           {"model_version", r.model_version}};
+    if (waited) {
+      line["outcome"] = {
+          {"status", outcome ? std::string(ToString(outcome->kind)) : std::string("none")},
+          {"version", outcome ? outcome->version : 0},
+          {"active", outcome && outcome->active},
+          {"reason", outcome ? outcome->reason : std::string()}};
+    }
     std::printf("%s\n", line.dump().c_str());
   } else {
     std::printf("%s %s (%d send%s)%s%s\n",
                 attractor::core::BatchLabel(r.skill, r.id.robot, r.id.epoch, r.id.sequence).c_str(),
                 std::string(ToString(r.status)).c_str(), r.sends, r.sends == 1 ? "" : "s",
                 r.reason.empty() ? "" : ": ", r.reason.c_str());
+    if (waited && !outcome) std::printf("  outcome: none within the timeout\n");
+    if (outcome) {
+      std::printf("  outcome: %s, version %llu%s%s%s\n", std::string(ToString(outcome->kind)).c_str(),
+                  static_cast<unsigned long long>(outcome->version),
+                  outcome->kind == BatchOutcome::Kind::kLearned && outcome->active ? ", active" : "",
+                  outcome->reason.empty() ? "" : ": ", outcome->reason.c_str());
+    }
   }
   std::fflush(stdout);
+}
+
+// The exit code so far after one more outcome (--wait): held 6, failed 3, none 4.
+int Worse(int code, const std::optional<attractor::client::BatchOutcome>& outcome) {
+  using attractor::client::BatchOutcome;
+  if (!outcome) return kExitTimeout;
+  if (outcome->kind == BatchOutcome::Kind::kFailed && code == kExitOk) return kExitRejected;
+  if (outcome->kind == BatchOutcome::Kind::kHeld && code == kExitOk) return kExitHeld;
+  return code;
 }
 
 // The exit code so far after one more result.
@@ -118,6 +146,10 @@ int main(int argc, char** argv) {
   app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
   bool require_security = false;
   app.add_flag("--require-security", require_security, attractor::dds::kRequireSecurityHelp);
+  bool wait = false;
+  app.add_flag("--wait", wait,
+               "After each acknowledgement, wait (--timeout) for the batch's outcome: learned, "
+               "held for review or failed (exit 6 when one is held, 3 failed, 4 none came)");
   app.add_option("--domain", domain, "DDS domain id, 0..232 (default: the configuration's)")
       ->check(CLI::Range(0, 232));
   app.add_option("--timeout", timeout_s, "Seconds to wait for each acknowledgement")
@@ -192,8 +224,12 @@ int main(int argc, char** argv) {
     }
     for (std::size_t i = 0; i < selections.size(); ++i) {
       const AckResult r = publisher.Submit(skill, selections[i], timeout);
-      Print(r, json);
+      const bool stored = r.status == AckStatus::kAccepted || r.status == AckStatus::kDuplicate;
+      std::optional<attractor::client::BatchOutcome> outcome;
+      if (wait && stored) outcome = publisher.WaitForOutcome(r, timeout);
+      Print(r, json, wait && stored, outcome);
       code = Worse(code, r.status);
+      if (wait && stored) code = Worse(code, outcome);
       if (r.status == AckStatus::kTimeout || r.status == AckStatus::kUnavailable) {
         const std::size_t unsent = selections.size() - i - 1;
         const std::string why = r.status == AckStatus::kUnavailable

@@ -1,5 +1,6 @@
 #include "attractor/learning/pipeline.hpp"
 
+#include <cstdio>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -124,11 +125,15 @@ std::vector<FitWarning> SolveWarnings(const OptimizeSummary& optimize,
 }
 
 std::string OtherUnitsText(const BatchResemblance& r, std::string_view what) {
-  std::string text = "the " + std::string(what) + "'s extent is " + FormatNumber(r.batch_extent) +
-                     ", the model's " + FormatNumber(r.model_extent) + " (" +
-                     FormatNumber(r.extent_ratio) + " times";
+  const auto g3 = [](double v) {  // three significant digits: the scale is what matters
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.3g", v);
+    return std::string(buf);
+  };
+  std::string text = "the " + std::string(what) + "'s extent is " + g3(r.batch_extent) +
+                     ", the model's " + g3(r.model_extent) + " (" + g3(r.extent_ratio) + " times";
   text += r.far_outside_fraction > kOtherUnitsFarFraction
-              ? "; " + FormatNumber(100.0 * r.far_outside_fraction) +
+              ? "; " + g3(100.0 * r.far_outside_fraction) +
                     " % of its points lie farther than the model's extent from its region)"
               : ")";
   text += ": is it in other units (millimetres against metres)? More than " +
