@@ -158,8 +158,8 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   const client::AckResult r = publisher.Submit(a.skill, demos, g.Timeout(), id);
   std::string label = core::BatchLabel(a.skill, id.robot, id.epoch, id.sequence);
   if (a.batch_id_given) label += " (--batch-id " + a.batch_id + ")";
-  const bool stored = r.status == client::AckStatus::kAccepted ||
-                      r.status == client::AckStatus::kDuplicate;
+  const bool stored =
+      r.status == client::AckStatus::kAccepted || r.status == client::AckStatus::kDuplicate;
   std::optional<client::BatchOutcome> outcome;
   if (a.wait && stored) {
     // The rest of --timeout, from the start of the submit.
@@ -214,11 +214,11 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
         return kExitOk;
       case client::BatchOutcome::Kind::kHeld:
         if (!g.json) {
-          std::printf("held for review in %s v%llu, not active (attractorctl approve or reject "
-                      "%s %llu): %s\n",
-                      a.skill.c_str(), static_cast<unsigned long long>(outcome->version),
-                      a.skill.c_str(), static_cast<unsigned long long>(outcome->version),
-                      outcome->reason.c_str());
+          std::printf(
+              "held for review in %s v%llu, not active (attractorctl approve or reject "
+              "%s %llu): %s\n",
+              a.skill.c_str(), static_cast<unsigned long long>(outcome->version), a.skill.c_str(),
+              static_cast<unsigned long long>(outcome->version), outcome->reason.c_str());
         }
         return kExitHeld;
       case client::BatchOutcome::Kind::kFailed:

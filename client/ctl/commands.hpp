@@ -15,11 +15,12 @@ namespace attractor::ctl {
 
 /// Exit codes shared by every subcommand.
 inline constexpr int kExitOk = 0;
-inline constexpr int kExitError = 2;    ///< bad input, unreadable file, invalid option value
-inline constexpr int kExitFailed = 3;   ///< the work ran but failed (e.g. no stable model), or
-                                        ///< the daemon rejected the request or the batch
+inline constexpr int kExitError = 2;   ///< bad input, unreadable file, invalid option value
+inline constexpr int kExitFailed = 3;  ///< the work ran but failed (e.g. no stable model), or
+                                       ///< the daemon rejected the request or the batch
 inline constexpr int kExitTimeout = 4;
-inline constexpr int kExitHeld = 6;  ///< submit --wait: the batch is held for an operator's review  ///< no reply / acknowledgement from the daemon in time
+inline constexpr int kExitHeld = 6;  ///< submit --wait: the batch is held for an operator's review
+                                     ///< ///< no reply / acknowledgement from the daemon in time
 
 /// Default of --timeout [s].
 inline constexpr double kDefaultTimeoutS = 10.0;

@@ -10,9 +10,9 @@
 
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/learning/metrics.hpp"
-#include "attractor/model/format.hpp"
 #include "attractor/learning/pipeline.hpp"
 #include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
 #include "attractor/model/model_io.hpp"
 #include "commands.hpp"
 #include "common.hpp"
@@ -235,7 +235,7 @@ int RunEval(const GlobalOptions& g, const EvalArgs& a) {
   mo.keep_reproductions = !a.reproductions.empty();
   // The stop tolerance is the model's (its training data's scale, as a controller uses it), not
   // the evaluated data's: data in other units must not look converged.
-  const std::string tolerance_source = a.tolerance                      ? "given"
+  const std::string tolerance_source = a.tolerance                       ? "given"
                                        : file.metadata.metrics.tolerance ? "model"
                                                                          : "model_region";
   mo.tolerance = a.tolerance ? *a.tolerance : core::DefaultTolerance(file);

@@ -80,10 +80,11 @@ int RunStatus(const GlobalOptions& g) {
   for (const json& k : skills) {
     const std::string pending = Field(k, "pending_review");
     if (pending == "0" || pending == "-") continue;
-    std::printf("REVIEW: %s v%s is a candidate held for review, its later batches wait "
-                "(attractorctl show %s --version %s; approve or reject %s %s)\n",
-                Field(k, "skill").c_str(), pending.c_str(), Field(k, "skill").c_str(),
-                pending.c_str(), Field(k, "skill").c_str(), pending.c_str());
+    std::printf(
+        "REVIEW: %s v%s is a candidate held for review, its later batches wait "
+        "(attractorctl show %s --version %s; approve or reject %s %s)\n",
+        Field(k, "skill").c_str(), pending.c_str(), Field(k, "skill").c_str(), pending.c_str(),
+        Field(k, "skill").c_str(), pending.c_str());
   }
   std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", "SKILL", "ACTIVE", "LATEST", "PINNED",
               "QUEUE", "ACCEPTED", "DUPLICATE", "REJECTED", "FAILED");

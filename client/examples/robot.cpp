@@ -100,10 +100,11 @@ void Print(const AckResult& r, bool json, bool waited = false,
                 r.reason.empty() ? "" : ": ", r.reason.c_str());
     if (waited && !outcome) std::printf("  outcome: none within the timeout\n");
     if (outcome) {
-      std::printf("  outcome: %s, version %llu%s%s%s\n", std::string(ToString(outcome->kind)).c_str(),
-                  static_cast<unsigned long long>(outcome->version),
-                  outcome->kind == BatchOutcome::Kind::kLearned && outcome->active ? ", active" : "",
-                  outcome->reason.empty() ? "" : ": ", outcome->reason.c_str());
+      std::printf(
+          "  outcome: %s, version %llu%s%s%s\n", std::string(ToString(outcome->kind)).c_str(),
+          static_cast<unsigned long long>(outcome->version),
+          outcome->kind == BatchOutcome::Kind::kLearned && outcome->active ? ", active" : "",
+          outcome->reason.empty() ? "" : ": ", outcome->reason.c_str());
     }
   }
   std::fflush(stdout);

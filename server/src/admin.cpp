@@ -6,11 +6,11 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
-#include <charconv>
-#include <sstream>
 #include <cctype>
+#include <charconv>
 #include <map>
 #include <set>
+#include <sstream>
 
 #include "attractor/dds/admin_verbs.hpp"
 #include "attractor/dds/convert.hpp"
@@ -678,10 +678,10 @@ ReplyData AdminService::Relearn(const std::string& skill,
                      " (its active version is kept)");
   }
   // Recorded as a refit (parameters.source), whichever verb asked for it; its notes say which.
-  const VersionName name = versions_.NextName(
-      skill, VersionWriter::Parent::kActive, "refit",
-      (source == "refit" ? std::string("refit") : "refit after an " + source) + " from " +
-          std::to_string(batches.size()) + " batch(es)");
+  const VersionName name =
+      versions_.NextName(skill, VersionWriter::Parent::kActive, "refit",
+                         (source == "refit" ? std::string("refit") : "refit after an " + source) +
+                             " from " + std::to_string(batches.size()) + " batch(es)");
   core::FitOptions fit = config_.MakeFitOptions(variant);
   fit.stop = cancel_.WithBudget(config_.learning.max_learn_s);
   const LearnOutcome outcome =
@@ -776,8 +776,9 @@ ReplyData AdminService::Approve(const std::string& skill, std::int64_t version) 
 
 ReplyData AdminService::Reject(const std::string& skill, std::int64_t version,
                                const std::string& sender) {
-  store_.RejectVersion(skill, version, "its candidate v" + std::to_string(version) +
-                                           " was rejected by " + core::ShownName(sender));
+  store_.RejectVersion(
+      skill, version,
+      "its candidate v" + std::to_string(version) + " was rejected by " + core::ShownName(sender));
   signal_.Raise();
   scheduler_.Wake(skill);
   spdlog::info("{} v{} rejected by {}: its batches are excluded", skill, version,
@@ -807,9 +808,9 @@ ReplyData AdminService::ExcludeOrInclude(const std::string& skill, const SkillJo
                      (exclude ? "they are excluded already" : "none of them is excluded") +
                      " (attractorctl batches " + skill + " shows them)");
   }
-  ReplyData r = Relearn(skill, std::nullopt, exclude ? "exclude" : "include",
-                        exclude ? "learned without the excluded batches"
-                                : "learned with the included batches");
+  ReplyData r = Relearn(
+      skill, std::nullopt, exclude ? "exclude" : "include",
+      exclude ? "learned without the excluded batches" : "learned with the included batches");
   if (r.status == attractor_msg_ADMIN_STATUS_OK) {
     r.message = "batch(es) " + ids + (exclude ? " excluded; " : " included; ") + r.message;
     json doc = json::parse(r.payload_json);

@@ -128,8 +128,7 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
     rows.push_back(NewBatch{c.skill,
                             BatchKey{c.batch.id.robot, static_cast<std::int64_t>(c.batch.id.epoch),
                                      static_cast<std::int64_t>(c.batch.id.sequence)},
-                            core::SerializeDemonstrations(c.batch),
-                            c.batch.demonstrations.size(),
+                            core::SerializeDemonstrations(c.batch), c.batch.demonstrations.size(),
                             c.batch.demonstrations.total_samples()});
   }
   const auto t1 = SteadyClock::now();

@@ -173,8 +173,8 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
     return false;
   }
   if (unlike && policy == UnlikeBatchPolicy::kReject) {
-    const std::string reason = "not learned (learning.on_unlike_batch = reject): " +
-                               unlike_reason + " (attractorctl include takes it back)";
+    const std::string reason = "not learned (learning.on_unlike_batch = reject): " + unlike_reason +
+                               " (attractorctl include takes it back)";
     store_.MarkBatchRejected(group.front().id, reason);
     registry_.Dequeue(skill, 1);
     registry_.AddTiming(timing);

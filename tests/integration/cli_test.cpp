@@ -623,7 +623,7 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   const json& k = s["skills"][0];
   EXPECT_EQ(MissingKeys(k, {"skill", "active_version", "latest_version", "pinned", "queue_depth",
                             "batches_accepted", "batches_duplicate", "batches_rejected",
-                            "models_failed", "quarantined", "learning"}),
+                            "models_failed", "quarantined", "learning", "pending_review"}),
             kNone)
       << k.dump();
   EXPECT_EQ(k, (json{{"skill", "reach"},
@@ -636,7 +636,8 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
                      {"batches_rejected", 1},
                      {"models_failed", 0},
                      {"quarantined", ""},
-                     {"learning", false}}));
+                     {"learning", false},
+                     {"pending_review", 0}}));
   ASSERT_TRUE(s["recent"].is_array());
   ASSERT_EQ(s["recent"].size(), 1u) << s.dump();  // learned batches only, not the refit
   const json& t = s["recent"][0];
@@ -965,6 +966,146 @@ TEST_F(CliTest, TheRegistryRecordsParametersTagsNotesAndEvaluatesStoredVersions)
 // One schema (issue 14.7): every JSON output of the daemon's verbs, of the robot and of the
 // controller follows its definition in schema/attractor-cli.v1.schema.json (version records
 // attractor-version.v1.schema.json); the check catches a document without a required property.
+// Supervision: a batch of another motion, or in other units, is held in a candidate that is
+// stored but not active nor published (the controllers' latched model stays the old one) until
+// approved; rejected, its batch is excluded; exclude and include learn a version without and
+// with batches, refit never brings an excluded one back; batches lists every batch in order; a
+// kill -9 between a hold and its approval loses nothing, and the batch that waited behind the
+// candidate is learned once it is approved.
+TEST_F(CliTest, SupervisionHoldsWhatLooksWrongAndTakesBatchesOut) {
+  StartDaemon();
+  Peer peer(domain_);
+  // The version a controller that joins now receives (the latched sample).
+  const auto latched = [&](const std::string& skill) -> std::uint64_t {
+    const auto reader = peer.NewModelReader();
+    const auto deadline = Clock::now() + 30s;
+    while (Clock::now() < deadline) {
+      dds::WaitForData(peer.participant(), *reader, deadline - Clock::now());
+      for (const auto& s : reader->Take(16)) {
+        if (s.valid_data() && dds::View(s.data().skill) == skill) return s.data().version;
+      }
+    }
+    return 0;
+  };
+  const auto submit_wait = [&](const std::string& file) {
+    return Ctl({"--json", "submit", "reach", Path(file), "--wait"});
+  };
+  const auto outcome = [](const Outcome& r) {
+    const std::vector<json> lines = r.Lines();
+    return lines.size() == 1 ? lines[0].value("outcome", json::object()) : json::object();
+  };
+  const Outcome first = submit_wait("first.csv");
+  ASSERT_EQ(first.code, 0) << first.Describe();
+  EXPECT_EQ(outcome(first).value("status", ""), "learned");
+  EXPECT_EQ(outcome(first).value("version", 0), 1);
+  EXPECT_TRUE(outcome(first).value("active", false));
+
+  // Another motion: held in candidate v2, exit 6; v1 stays active and published.
+  WriteCsv(MakeOtherMotion(), Path("other.csv"));
+  const Outcome other = Ctl({"submit", "reach", Path("other.csv"), "--wait"});
+  EXPECT_EQ(other.code, 6) << other.Describe();
+  EXPECT_THAT(other.out, HasSubstr("held for review in reach v2, not active"));
+  EXPECT_THAT(other.out, HasSubstr("[batch_unlike_model]"));
+  EXPECT_EQ(latched("reach"), 1u) << "a controller keeps following v1";
+  const Outcome listed = Ctl({"versions", "reach"});
+  EXPECT_THAT(listed.out, HasSubstr("CANDIDATE: held for review")) << listed.Describe();
+  const Outcome status = Ctl({"status"});
+  EXPECT_THAT(status.out, HasSubstr("REVIEW: reach v2 is a candidate held for review"));
+  const Outcome pin = Ctl({"pin", "reach", "2"});
+  EXPECT_EQ(pin.code, 3) << pin.Describe();
+  EXPECT_THAT(pin.err, HasSubstr("is a candidate awaiting review: approve it"));
+  const Outcome refit_now = Ctl({"refit", "reach"});
+  EXPECT_EQ(refit_now.code, 3) << refit_now.Describe();
+  EXPECT_THAT(refit_now.err, HasSubstr("approve or reject it first"));
+
+  const Outcome approved = Ctl({"approve", "reach", "2"});
+  ASSERT_EQ(approved.code, 0) << approved.Describe();
+  EXPECT_THAT(approved.out, HasSubstr("reach v2 approved (activated)"));
+  auto models = peer.NewModelReader();
+  ASSERT_TRUE(WaitForModel(peer.participant(), *models, "reach", 2).has_value());
+
+  // The same motion in metres (x 1/1000) into this skill: held, the reason names both extents.
+  std::vector<core::Trajectory> metres = MakeMotion(2, 7, 20).trajectories();
+  for (core::Trajectory& t : metres) {
+    t.position /= 1000.0;
+    t.velocity /= 1000.0;
+  }
+  WriteCsv(core::Demonstrations(metres), Path("metres.csv"));
+  const Outcome units = Ctl({"submit", "reach", Path("metres.csv"), "--wait"});
+  EXPECT_EQ(units.code, 6) << units.Describe();
+  EXPECT_THAT(units.out, HasSubstr("held for review in reach v3"));
+  EXPECT_THAT(units.out, HasSubstr("is it in other units"));
+  EXPECT_THAT(units.out, HasSubstr("[batch_other_units]"));
+  const Outcome rejected = Ctl({"reject", "reach", "3"});
+  ASSERT_EQ(rejected.code, 0) << rejected.Describe();
+  EXPECT_EQ(latched("reach"), 2u);
+
+  // Exclude the other motion's batch (id 2): a version without it; refit does not bring it
+  // back; include does.
+  const auto lineage = [&](const std::string& version) {
+    const Outcome r = Ctl({"--json", "show", "reach", "--version", version});
+    EXPECT_EQ(r.code, 0) << r.Describe();
+    const std::vector<json> lines = r.Lines();
+    return lines.size() == 1 ? lines[0].value("lineage", json::array()) : json::array();
+  };
+  EXPECT_EQ(lineage("2"), json::array({1, 2}));
+  const Outcome excluded = Ctl({"exclude", "reach", "2"});
+  ASSERT_EQ(excluded.code, 0) << excluded.Describe();
+  EXPECT_THAT(excluded.out, HasSubstr("batch(es) 2 excluded; reach v4 learned"));
+  EXPECT_EQ(lineage("4"), json::array({1}));
+  ASSERT_EQ(Ctl({"refit", "reach"}).code, 0);
+  EXPECT_EQ(lineage("5"), json::array({1})) << "refit never uses an excluded batch";
+  const Outcome diff = Ctl({"diff", "reach", "2", "5"});
+  EXPECT_THAT(diff.out, HasSubstr("batches only in v2: 2; only in v5: none")) << diff.Describe();
+  const Outcome included = Ctl({"include", "reach", "2"});
+  ASSERT_EQ(included.code, 0) << included.Describe();
+  EXPECT_EQ(lineage("6"), json::array({1, 2}));
+  EXPECT_EQ(latched("reach"), 6u);
+
+  // kill -9 between a hold and its approval: the candidate, its batch and a batch that waits
+  // behind it survive; approving learns the waiting one.
+  std::vector<core::Trajectory> metres2 = MakeMotion(1, 9, 30).trajectories();
+  metres2[0].position /= 1000.0;
+  metres2[0].velocity /= 1000.0;
+  WriteCsv(core::Demonstrations(metres2), Path("metres2.csv"));
+  const Outcome held = Ctl({"submit", "reach", Path("metres2.csv"), "--wait"});
+  ASSERT_EQ(held.code, 6) << held.Describe();
+  EXPECT_THAT(held.out, HasSubstr("reach v7"));
+  daemon_->Kill9();
+  RestartDaemon();
+  EXPECT_THAT(Ctl({"status"}).out, HasSubstr("REVIEW: reach v7"));
+  auto waiting = StartCtl({"--json", "submit", "reach", Path("second.csv"), "--wait"});
+  // Stored before approval: it waits in the skill's queue behind v7.
+  const auto stored_behind = [&] {
+    const Outcome r = Ctl({"--json", "batches", "reach"});
+    return r.Lines().size() == 5u && r.Lines().back().value("status", "") == "queued";
+  };
+  const auto until = Clock::now() + 60s;
+  while (!stored_behind() && Clock::now() < until) {
+  }
+  ASSERT_TRUE(stored_behind());
+  ASSERT_EQ(Ctl({"approve", "reach", "7"}).code, 0);
+  const Outcome learned_after = waiting->Finish();
+  EXPECT_EQ(learned_after.code, 0) << learned_after.Describe();
+  EXPECT_EQ(outcome(learned_after).value("version", 0), 8) << learned_after.Describe();
+
+  // Every batch, in order, with what became of it.
+  const Outcome batches = Ctl({"--json", "batches", "reach"});
+  ASSERT_EQ(batches.code, 0) << batches.Describe();
+  const std::vector<json> rows = batches.Lines();
+  ASSERT_EQ(rows.size(), 5u) << batches.Describe();
+  const std::vector<std::string> statuses = {"learned", "learned", "excluded", "learned",
+                                             "learned"};
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(rows[i].value("batch_id", 0), static_cast<int>(i + 1)) << rows[i].dump();
+    EXPECT_EQ(rows[i].value("status", ""), statuses[i]) << rows[i].dump();
+  }
+  EXPECT_THAT(rows[2].value("reason", ""), HasSubstr("was rejected"));
+  EXPECT_EQ(rows[1]["resemblance"].value("unlike", false), true) << rows[1].dump();
+  EXPECT_EQ(rows[2]["resemblance"].value("other_units", false), true) << rows[2].dump();
+  EXPECT_EQ(rows[0]["resemblance"], nullptr) << "a skill's first batch meets no model";
+}
+
 TEST_F(CliTest, EveryDaemonJsonOutputFollowsTheCliSchema) {
   {
     std::ofstream config(Path("one-batch.yaml"));
@@ -996,9 +1137,14 @@ TEST_F(CliTest, EveryDaemonJsonOutputFollowsTheCliSchema) {
   ASSERT_EQ(watched.code, 0) << watched.Describe();
   add("watch", watched);
   ASSERT_EQ(Versions("reach").size(), 2u);
-  // A batch of another motion is learned (v3), and the version's metrics say what it is.
+  // A batch of another motion is held for review in candidate v3 (submit --wait: exit 6), and
+  // learned once approved; the version's metrics say what it is.
   WriteCsv(MakeOtherMotion(), Path("other.csv"));
-  ctl("submit", {"submit", "reach", Path("other.csv")});
+  const std::vector<json> held = ctl("submit", {"submit", "reach", Path("other.csv"), "--wait"}, 6);
+  ASSERT_EQ(held.size(), 1u);
+  EXPECT_EQ(held[0]["outcome"].value("status", ""), "held") << held[0].dump();
+  ctl("batch", {"batches", "reach"});
+  ctl("version", {"approve", "reach", "3"});
   add("controller", StartController("reach", "3")->Finish());
   const std::vector<json> learned = ctl("version", {"versions", "reach"});
   ASSERT_EQ(learned.size(), 3u);
@@ -1032,6 +1178,9 @@ TEST_F(CliTest, EveryDaemonJsonOutputFollowsTheCliSchema) {
   ctl("export", {"export", "reach", "--version", "1", "--out", Path("v1.json")});
   ctl("version", {"import", "reach", Path("v1.json")});
   ctl("version", {"refit", "reach"});
+  ctl("version", {"exclude", "reach", "3"});
+  ctl("version", {"include", "reach", "3"});
+  ctl("batch", {"batches", "reach"});
   ctl("eval", {"eval", "reach", "--version", "2", "--data", Path("five.csv")});
   add("controller", StartController("reach")->Finish());
   const Outcome no_model = Spawn(ATTRACTOR_CONTROLLER_PATH, {"--skill", "nothing", "--start", "1,2",

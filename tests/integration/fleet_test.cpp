@@ -358,5 +358,49 @@ TEST_F(FleetTest, SubmitPrintsOneAcknowledgementWhicheverDaemonAnswers) {
   EXPECT_EQ(CountMatches(AllLogs(), R"(batch pick op-1/\d+/\d+ accepted as stored batch)"), 2u);
 }
 
+// Supervision on the shared store (PostgreSQL): a batch in other units is held, not
+// published; approve publishes it; exclude learns a version without it, include with it; the
+// store keeps each batch's review and each version's lineage.
+TEST_F(FleetTest, SupervisionHoldsApprovesAndExcludesOnTheSharedStore) {
+  StartDaemon("a");
+  SubmitOk("reach", MakeMotion(3, 5), 1);
+  auto models = peer_->NewModelReader();
+  ASSERT_TRUE(WaitForModelAtLeast(*models, "reach", 1));
+  // The same motion in metres (x 1/1000): in other units, so held.
+  std::vector<core::Trajectory> metres = MakeMotion(2, 8, 10).trajectories();
+  for (core::Trajectory& t : metres) {
+    t.position /= 1000.0;
+    t.velocity /= 1000.0;
+  }
+  SubmitOk("reach", core::Demonstrations(metres), 2);
+  const auto held = peer_->WaitForFollowUp(7, 2);
+  ASSERT_TRUE(held.has_value());
+  EXPECT_EQ(held->status, attractor_msg_BATCH_STATUS_HELD) << held->reason;
+  EXPECT_EQ(held->model_version, 2u);
+  EXPECT_EQ(Store().PendingCandidate("reach"), 2);
+  EXPECT_EQ(Store().ActiveVersion("reach"), 1);
+  const auto approve = peer_->Admin(attractor_msg_ADMIN_VERB_APPROVE, "reach", 2);
+  ASSERT_TRUE(approve.has_value());
+  EXPECT_EQ(approve->status, attractor_msg_ADMIN_STATUS_OK) << approve->message;
+  ASSERT_TRUE(WaitForModelAtLeast(*models, "reach", 2));
+  EXPECT_EQ(Store().ActiveVersion("reach"), 2);
+  const auto exclude =
+      peer_->Admin(attractor_msg_ADMIN_VERB_EXCLUDE, "reach", 0, "", std::string("2"));
+  ASSERT_TRUE(exclude.has_value());
+  ASSERT_EQ(exclude->status, attractor_msg_ADMIN_STATUS_OK) << exclude->message;
+  EXPECT_EQ(exclude->payload.value("version", 0), 3);
+  EXPECT_EQ(Store().Lineage("reach", 3), std::vector<std::int64_t>{1});
+  EXPECT_EQ(Store().BatchSummaries("reach")[1].review, server::BatchReview::kExcluded);
+  const auto include =
+      peer_->Admin(attractor_msg_ADMIN_VERB_INCLUDE, "reach", 0, "", std::string("2"));
+  ASSERT_TRUE(include.has_value());
+  ASSERT_EQ(include->status, attractor_msg_ADMIN_STATUS_OK) << include->message;
+  EXPECT_EQ(Store().Lineage("reach", 4), (std::vector<std::int64_t>{1, 2}));
+  const auto listed = peer_->Admin(attractor_msg_ADMIN_VERB_LIST_BATCHES, "reach");
+  ASSERT_TRUE(listed.has_value());
+  ASSERT_EQ(listed->payload["batches"].size(), 2u);
+  EXPECT_EQ(listed->payload["batches"][1].value("status", ""), "learned");
+}
+
 }  // namespace
 }  // namespace attractor::testing

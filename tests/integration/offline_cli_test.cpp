@@ -256,7 +256,14 @@ TEST_F(OfflineCliTest, TheSameMotionInMillimetresAndMetresGetsTheSameVerdicts) {
   EXPECT_NEAR(fit[1]["train"]["e_dot"].get<double>(), fit[0]["train"]["e_dot"].get<double>(), 1e-6);
   for (const json* j : {&fit[0]["train"], &fit[1]["train"], &eval[0], &eval[1]}) {
     EXPECT_EQ((*j)["converged_fraction"], 1.0) << j->dump();
-    EXPECT_NEAR((*j)["tolerance"].get<double>(), 0.01 * (*j)["extent"].get<double>(), 1e-12);
+  }
+  for (int u = 0; u < 2; ++u) {
+    // A fit's tolerance is 1 % of its data's extent; eval judges with the model's own.
+    EXPECT_NEAR(fit[u]["train"]["tolerance"].get<double>(),
+                0.01 * fit[u]["train"]["extent"].get<double>(), 1e-12);
+    EXPECT_EQ(eval[u]["tolerance"], fit[u]["train"]["tolerance"]) << eval[u].dump();
+    EXPECT_EQ(eval[u]["tolerance_source"], "model");
+    EXPECT_EQ(eval[u]["judged"], true);
   }
   for (const char* key : {"dtwd", "rmse", "tolerance", "extent", "max_final_distance"}) {
     EXPECT_NEAR(fit[1]["train"][key].get<double>() * 1e3, fit[0]["train"][key].get<double>(),

@@ -526,6 +526,28 @@ TEST_F(SecurityTest, ASecondDaemonWithTheSameIdRefusesToServe) {
   EXPECT_EQ(Status()["daemon_id"], "secured-0");
 }
 
+// Operators may act on what supervision holds, viewers may only look: approve, reject, exclude
+// and include from a viewer are refused and change nothing; batches is a viewer's to read.
+TEST_F(SecurityTest, AViewerCannotApproveRejectExcludeOrInclude) {
+  const json before = Status();
+  for (const std::vector<std::string>& verb :
+       std::vector<std::vector<std::string>>{{"approve", "alpha", "1"},
+                                             {"reject", "alpha", "1"},
+                                             {"exclude", "alpha", "1"},
+                                             {"include", "alpha", "1"}}) {
+    const Outcome r = Ctl("v1", verb);
+    EXPECT_EQ(r.code, 3) << r.out;
+    EXPECT_THAT(r.out, HasSubstr("not permitted")) << r.out;
+  }
+  const Outcome batches = Ctl("v1", {"--json", "batches", "alpha"});
+  EXPECT_EQ(batches.code, 0) << batches.out;
+  EXPECT_THAT(batches.out, HasSubstr("\"batch_id\":1"));
+  const json after = Status();
+  EXPECT_EQ(after["batches_accepted"], before["batches_accepted"]);
+  EXPECT_EQ(after["skills"][0]["latest_version"], before["skills"][0]["latest_version"])
+      << "no version was learned";
+}
+
 TEST_F(SecurityTest, ExpiredOrRevokedCredentialsAreRefusedAtStart) {
   const Outcome expired = Ctl("old", {"status"});
   EXPECT_EQ(expired.code, 3) << expired.out;

@@ -258,7 +258,7 @@ class Peer {
     return std::nullopt;
   }
 
-  /// Waits for the follow-up (LEARNED or FAILED, sent once the batch's learning is recorded)
+  /// Waits for the follow-up (LEARNED, HELD or FAILED, sent once the batch's learning is recorded)
   /// of the batch (epoch, sequence). The functions above keep follow-ups aside for this one.
   std::optional<AckInfo> WaitForFollowUp(std::uint64_t epoch, std::uint64_t sequence,
                                          std::chrono::milliseconds timeout = 120s) {
@@ -384,6 +384,7 @@ class Peer {
     if (!s.valid_data()) return false;
     const auto& a = s.data();
     if (a.status != attractor_msg_BATCH_STATUS_LEARNED &&
+        a.status != attractor_msg_BATCH_STATUS_HELD &&
         a.status != attractor_msg_BATCH_STATUS_FAILED) {
       return false;
     }

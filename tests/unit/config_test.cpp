@@ -117,7 +117,8 @@ TEST(ConfigTest, AFileWithSomeSectionsKeepsTheOthers) {
   DaemonConfig c;
   ParseConfig("limits:\n  max_trajectories: 4\n", "test.yaml", c);
   EXPECT_EQ(c.limits.max_trajectories, 4);
-  EXPECT_EQ(c.learning.clustering.budget.max_points, DaemonConfig().learning.clustering.budget.max_points);
+  EXPECT_EQ(c.learning.clustering.budget.max_points,
+            DaemonConfig().learning.clustering.budget.max_points);
   DaemonConfig d;
   ParseConfig("learning:\n  tau: 0.5\n", "test.yaml", d);
   EXPECT_EQ(d.learning.tau, 0.5);

@@ -183,8 +183,7 @@ TEST_P(StoreBackendTest, CandidatesWaitForApprovalAndRejectionExcludesTheirBatch
   // never pending.
   const std::int64_t b4 = store.InsertBatch("s", {"r", 0, 4}, "four").batch_id;
   const std::int64_t exclude[] = {b1, b4};
-  EXPECT_EQ(store.ExcludeBatches("s", exclude, "wrong units"),
-            (std::vector<std::int64_t>{b1, b4}));
+  EXPECT_EQ(store.ExcludeBatches("s", exclude, "wrong units"), (std::vector<std::int64_t>{b1, b4}));
   EXPECT_TRUE(store.PendingBatches("s").empty());
   std::vector<std::int64_t> refit;
   for (const BatchRecord& b : store.RefitBatches("s")) refit.push_back(b.id);

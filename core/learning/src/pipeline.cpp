@@ -1,9 +1,9 @@
 #include "attractor/learning/pipeline.hpp"
 
-#include <cstdio>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
@@ -138,7 +138,8 @@ std::string OtherUnitsText(const BatchResemblance& r, std::string_view what) {
               : ")";
   text += ": is it in other units (millimetres against metres)? More than " +
           FormatNumber(kOtherUnitsRatio) + " times either way, or more than " +
-          FormatNumber(100.0 * kOtherUnitsFarFraction) + " % of the points far outside, is "
+          FormatNumber(100.0 * kOtherUnitsFarFraction) +
+          " % of the points far outside, is "
           "another unit's";
   return text;
 }
@@ -147,17 +148,17 @@ std::vector<FitWarning> ResemblanceWarnings(const BatchResemblance& r) {
   std::vector<FitWarning> out;
   if (r.other_units) out.push_back({"batch_other_units", OtherUnitsText(r, "batch"), false});
   if (!r.unlike) return out;
-  out.push_back({"batch_unlike_model",
-           "the batch does not look like the motion the model learned: the model's direction "
-           "error on it is e_dot = " +
-               FormatNumber(r.e_dot) + " (above " +
-               FormatNumber(r.outside_fraction > kUnlikeOutsideFraction ? kUnlikeEDotWhenOutside
-                                                                        : kUnlikeEDot) +
-               ") and " + FormatNumber(100.0 * r.outside_fraction) +
-               " % of its points lie outside every component's " +
-               FormatNumber(100.0 * kResemblanceCoverage) +
-               " % ellipsoid: is it another skill's?",
-           false});
+  out.push_back(
+      {"batch_unlike_model",
+       "the batch does not look like the motion the model learned: the model's direction "
+       "error on it is e_dot = " +
+           FormatNumber(r.e_dot) + " (above " +
+           FormatNumber(r.outside_fraction > kUnlikeOutsideFraction ? kUnlikeEDotWhenOutside
+                                                                    : kUnlikeEDot) +
+           ") and " + FormatNumber(100.0 * r.outside_fraction) +
+           " % of its points lie outside every component's " +
+           FormatNumber(100.0 * kResemblanceCoverage) + " % ellipsoid: is it another skill's?",
+       false});
   return out;
 }
 

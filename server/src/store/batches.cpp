@@ -79,7 +79,8 @@ std::vector<InsertBatchResult> Store::InsertBatches(std::span<const NewBatch> ba
   for (const NewBatch& b : batches) d.CheckFence(b.skill);
   std::vector<InsertBatchResult> results;
   results.reserve(batches.size());
-  for (const NewBatch& b : batches) results.push_back(InsertOne(*d.db, b.skill, b.key, b.payload, b.demos, b.samples));
+  for (const NewBatch& b : batches)
+    results.push_back(InsertOne(*d.db, b.skill, b.key, b.payload, b.demos, b.samples));
   txn.Commit();
   return results;
 }
@@ -162,10 +163,10 @@ std::vector<std::int64_t> Store::ExcludeBatches(std::string_view skill,
   Transaction txn(*d.db);
   d.CheckFence(skill);
   RequireSkill(*d.db, skill);
-  std::vector<std::int64_t> changed = SetBatchReview(*d.db, skill, batch_ids, BatchReview::kNone,
-                                                     BatchReview::kExcluded, reason);
-  const std::vector<std::int64_t> held = SetBatchReview(*d.db, skill, batch_ids, BatchReview::kHeld,
-                                                        BatchReview::kExcluded, reason);
+  std::vector<std::int64_t> changed =
+      SetBatchReview(*d.db, skill, batch_ids, BatchReview::kNone, BatchReview::kExcluded, reason);
+  const std::vector<std::int64_t> held =
+      SetBatchReview(*d.db, skill, batch_ids, BatchReview::kHeld, BatchReview::kExcluded, reason);
   changed.insert(changed.end(), held.begin(), held.end());
   txn.Commit();
   return changed;
@@ -178,8 +179,8 @@ std::vector<std::int64_t> Store::IncludeBatches(std::string_view skill,
   Transaction txn(*d.db);
   d.CheckFence(skill);
   RequireSkill(*d.db, skill);
-  const std::vector<std::int64_t> changed = SetBatchReview(
-      *d.db, skill, batch_ids, BatchReview::kExcluded, BatchReview::kNone, "");
+  const std::vector<std::int64_t> changed =
+      SetBatchReview(*d.db, skill, batch_ids, BatchReview::kExcluded, BatchReview::kNone, "");
   txn.Commit();
   return changed;
 }

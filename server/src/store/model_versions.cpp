@@ -334,9 +334,9 @@ std::vector<std::int64_t> Store::Lineage(std::string_view skill, std::int64_t ve
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   RequireSkill(*d.db, skill);
-  ATTRACTOR_THROW_UNLESS(LoadVersionInfo(*d.db, skill, version).has_value(),
-                         "version = " + std::to_string(version) + ": skill " + Quote(skill) +
-                             " has no such version");
+  ATTRACTOR_THROW_UNLESS(
+      LoadVersionInfo(*d.db, skill, version).has_value(),
+      "version = " + std::to_string(version) + ": skill " + Quote(skill) + " has no such version");
   // The versions' own batches and bases, read once; then the chain of parents walked in memory.
   std::map<std::int64_t, std::vector<std::int64_t>> own;
   {
@@ -346,8 +346,8 @@ std::vector<std::int64_t> Store::Lineage(std::string_view skill, std::int64_t ve
   }
   std::map<std::int64_t, std::pair<std::optional<std::int64_t>, bool>> chain;  // parent, base
   {
-    Statement s(*d.db,
-                "SELECT version, parent_version, lineage_base FROM model_versions WHERE skill = ?1");
+    Statement s(
+        *d.db, "SELECT version, parent_version, lineage_base FROM model_versions WHERE skill = ?1");
     s.BindText(1, skill);
     while (s.Step() == StepResult::kRow) {
       chain[s.ColumnInt64(0)] = {s.ColumnOptionalInt64(1), s.ColumnInt64(2) != 0};
@@ -381,17 +381,17 @@ ModelVersionInfo RequirePendingCandidate(const Connection& db, std::string_view 
                                          std::int64_t version, std::string_view verb) {
   RequireSkill(db, skill);
   const std::optional<ModelVersionInfo> info = LoadVersionInfo(db, skill, version);
-  ATTRACTOR_THROW_UNLESS(info.has_value(), std::string(verb) + " version = " +
-                                               std::to_string(version) + ": skill " +
-                                               Quote(skill) + " has no such version");
-  ATTRACTOR_THROW_UNLESS(info->review == VersionReview::kPending,
-                         std::string(verb) + " version = " + std::to_string(version) +
-                             ": version " + std::to_string(version) + " of skill " +
-                             Quote(skill) + " is not a candidate awaiting review (" +
-                             (info->review == VersionReview::kNone
-                                  ? std::string("it was learned as usual")
-                                  : "it was " + std::string(ToString(info->review))) +
-                             ")");
+  ATTRACTOR_THROW_UNLESS(info.has_value(), std::string(verb) +
+                                               " version = " + std::to_string(version) +
+                                               ": skill " + Quote(skill) + " has no such version");
+  ATTRACTOR_THROW_UNLESS(
+      info->review == VersionReview::kPending,
+      std::string(verb) + " version = " + std::to_string(version) + ": version " +
+          std::to_string(version) + " of skill " + Quote(skill) +
+          " is not a candidate awaiting review (" +
+          (info->review == VersionReview::kNone ? std::string("it was learned as usual")
+                                                : "it was " + std::string(ToString(info->review))) +
+          ")");
   return *info;
 }
 

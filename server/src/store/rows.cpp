@@ -229,8 +229,8 @@ StoreCounts LoadCounts(const Connection& db, const std::string_view* skill) {
   const std::string where = skill != nullptr ? " WHERE skill = ?1" : "";
   StoreCounts counts;
   {
-    Statement s(db,
-                "SELECT status, review, COUNT(*) FROM batches" + where + " GROUP BY status, review");
+    Statement s(
+        db, "SELECT status, review, COUNT(*) FROM batches" + where + " GROUP BY status, review");
     if (skill != nullptr) s.BindText(1, *skill);
     while (s.Step() == StepResult::kRow) {
       const std::int64_t n = s.ColumnInt64(2);

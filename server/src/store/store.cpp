@@ -131,9 +131,9 @@ void NewModelVersion::Validate() const {
   if (lineage) {
     std::set<std::int64_t> in_lineage;
     for (const std::int64_t id : *lineage) {
-      ATTRACTOR_THROW_UNLESS(in_lineage.insert(id).second, "NewModelVersion.lineage: batch " +
-                                                               std::to_string(id) +
-                                                               " is listed twice: must be distinct");
+      ATTRACTOR_THROW_UNLESS(in_lineage.insert(id).second,
+                             "NewModelVersion.lineage: batch " + std::to_string(id) +
+                                 " is listed twice: must be distinct");
     }
   }
 }

@@ -104,7 +104,8 @@ class BatchPublisher {
   /// batch not yet learned), at most `timeout`; nullopt when nothing came (e.g. the skill's
   /// learning waits for the review of a candidate). A follow-up that came while Submit waited
   /// is kept for this call. A duplicate of a batch learned earlier has its outcome in the ack.
-  std::optional<BatchOutcome> WaitForOutcome(const AckResult& ack, std::chrono::nanoseconds timeout);
+  std::optional<BatchOutcome> WaitForOutcome(const AckResult& ack,
+                                             std::chrono::nanoseconds timeout);
 
   const BatchPublisherOptions& options() const;
   std::uint64_t epoch() const;

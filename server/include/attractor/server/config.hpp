@@ -19,7 +19,8 @@
 ///   require_security: false          # refuse to start unless DDS Security runs
 ///   limits: {max_dim, max_trajectories, max_samples_per_trajectory, max_total_samples,
 ///            min_samples}
-///   learning: {on_unlike_batch: hold|learn|reject, variant: o1|o3, seed, subsample, tau, stability_margin (absent = relative),
+///   learning: {on_unlike_batch: hold|learn|reject, variant: o1|o3, seed, subsample, tau,
+///   stability_margin (absent = relative),
 ///              relative_stability_margin, attractor_tolerance, workers,
 ///              max_batches_per_version, max_bytes_per_version, clustering}
 

@@ -140,7 +140,7 @@ struct NewBatch {
   std::string skill;
   BatchKey key;
   Bytes payload;
-  std::optional<std::int64_t> demos;    ///< Its size, kept for listings (BatchSummaries).
+  std::optional<std::int64_t> demos;  ///< Its size, kept for listings (BatchSummaries).
   std::optional<std::int64_t> samples;
 };
 
