@@ -14,6 +14,7 @@ option(ATTRACTOR_WERROR "Treat warnings in Attractor's own code as errors" ON)
 option(ATTRACTOR_BUILD_TESTS "Build the tests" ON)
 option(ATTRACTOR_BUILD_BENCHMARKS "Build the benchmark programs" ON)
 option(ATTRACTOR_FUZZ "Build the libFuzzer targets (clang; see deploy/fuzz.sh)" OFF)
+option(ATTRACTOR_BUILD_PYTHON "Build the Python package (pybind11) into BUILD/python" ON)
 
 # Warnings apply to our targets only, never to generated or third-party code.
 function(attractor_set_warnings target)
@@ -32,14 +33,21 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(nanoflann REQUIRED)
 find_package(Threads REQUIRED)
 
+# Before the subdirectories: the Python package's folder adds its pytest files as ctests.
+if(ATTRACTOR_BUILD_TESTS)
+  enable_testing()
+endif()
+
 add_subdirectory(idl)
 add_subdirectory(dds)
 add_subdirectory(core)
 add_subdirectory(server)
 add_subdirectory(client)
+if(ATTRACTOR_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 
 if(ATTRACTOR_BUILD_TESTS)
-  enable_testing()
   add_subdirectory(tests)
 endif()
 if(ATTRACTOR_FUZZ)

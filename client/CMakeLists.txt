@@ -10,6 +10,8 @@ target_include_directories(attractor_client
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(attractor_client PUBLIC attractor::model attractor::dds
                       PRIVATE spdlog::spdlog Threads::Threads)
+# Position-independent: the Python extension module links it.
+set_target_properties(attractor_client PROPERTIES POSITION_INDEPENDENT_CODE ON)
 attractor_set_warnings(attractor_client)
 
 file(GLOB ATTRACTORCTL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ctl/*.cpp)

@@ -1,4 +1,4 @@
-# The core, as three libraries by audience, each in its own folder (include/ is its API, src/
+# The core, as four libraries by audience, each in its own folder (include/ is its API, src/
 # the rest), the arrows pointing from the heavier to the lighter:
 #   model/     attractor_model    the model and its evaluator, model and batch files, the
 #                                 demonstrations (what a robot sends) and the stability check:
@@ -6,17 +6,20 @@
 #   learning/  attractor_learning PC-GMM and the baselines, the Ipopt solvers, incremental
 #                                 learning, metrics and the fit pipeline: on model, with Ipopt.
 #   plot/      attractor_plot     the figures: on learning, with Cairo.
-# attractor::core links all three, for programs that do everything (attractorctl, benchmarks).
+#   report/    attractor_report   the JSON reports of fit, cluster, update and eval, shared by
+#                                 attractorctl and the Python package: on learning.
+# attractor::core links all four, for programs that do everything (attractorctl, benchmarks).
 # Every library's public headers include only Eigen and the STL: Ipopt, Protobuf and Cairo
 # stay behind .cpp files. The three share the namespace attractor::core.
 add_subdirectory(model)
 add_subdirectory(learning)
 add_subdirectory(plot)
+add_subdirectory(report)
 
 add_library(attractor_core INTERFACE)
 add_library(attractor::core ALIAS attractor_core)
 target_link_libraries(attractor_core INTERFACE attractor::model attractor::learning
-                      attractor::plot)
+                      attractor::plot attractor::report)
 
 if(ATTRACTOR_BUILD_BENCHMARKS)
   # Benchmark programs (Google Benchmark or plain bench binaries), beside the code they measure.

@@ -19,7 +19,7 @@ PACKAGES=(
   libcairo2-dev
   libtinyxml2-dev
   nlohmann-json3-dev
-  python3 python3-jsonschema
+  python3 python3-jsonschema python3-dev pybind11-dev python3-numpy python3-pytest python3-matplotlib
   libgtest-dev libgmock-dev googletest
   libbenchmark-dev
   librapidcheck-dev

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "attractor/client/admin_client.hpp"
+#include "attractor/client/batch_ids.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/dds/convert.hpp"
@@ -34,27 +35,6 @@ namespace {
 
 // ---- submit ----------------------------------------------------------------------------------
 
-std::string HostName() {
-  char host[256] = {};
-  if (gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') return "unknown";
-  std::string h(host);
-  std::replace_if(
-      h.begin(), h.end(), [](char c) { return c <= ' ' || c > '~'; }, '_');
-  return h.substr(0, 64);
-}
-
-std::uint64_t ParseUnsigned(const std::string& text, const std::string& what) {
-  ATTRACTOR_THROW_UNLESS(
-      !text.empty() && text.size() <= 20 &&
-          std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; }),
-      what + ": must be an unsigned integer");
-  try {
-    return std::stoull(text);
-  } catch (const std::exception&) {
-    throw core::InvalidArgument(what + ": must be an unsigned integer below 2^64");
-  }
-}
-
 struct SubmitArgs {
   std::string skill;
   std::string file;
@@ -65,75 +45,13 @@ struct SubmitArgs {
   bool wait = false;            // --wait: past the ack, for the batch's outcome
 };
 
-// The epoch of an operator's batch id (--batch-id TEXT, e.g. "b45"): the same text gives the
-// same epoch in every process, so a re-run of submit is the same batch: FNV-1a (64 bits) in 62
-// bits, with bit 62 set to keep it apart from epoch 0 (the numeric ids') and the store's keys
-// signed 64-bit.
-std::uint64_t EpochOfLabel(std::string_view text) {
-  std::uint64_t h = 14695981039346656037ULL;
-  for (const char c : text) {
-    h ^= static_cast<unsigned char>(c);
-    h *= 1099511628211ULL;
-  }
-  return (h >> 2) | (std::uint64_t{1} << 62);
-}
-
-// --batch-id: the operator's id of the batch, stable across processes:
-//  - ROBOT/EPOCH/SEQUENCE: exactly that id (the robot may itself contain '/');
-//  - a number N: epoch 0, sequence N;
-//  - other text (1..64 of [A-Za-z0-9_.:-], e.g. "b45"): epoch EpochOfLabel(text), sequence 1.
-// Without --batch-id, a new batch: epoch = now in ns, sequence 1.
+// --batch-id: the operator's id of the batch, stable across processes (client::MakeBatchId).
+// Secured, a robot is its identity: its name is the default robot.
 core::BatchId MakeBatchId(const SubmitArgs& a) {
-  const auto now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                          std::chrono::system_clock::now().time_since_epoch())
-                          .count();
-  // Secured, a robot is its identity: its name is the default.
-  const dds::SecurityProfile profile = dds::ReadSecurityProfile();
-  const std::string default_robot =
-      profile.secured && !profile.name.empty() ? profile.name : "attractorctl-" + HostName();
-  core::BatchId id{a.robot.empty() ? default_robot : a.robot, static_cast<std::uint64_t>(now_ns),
-                   1};
-  if (!a.batch_id_given) return id;
-  const std::string shown =
-      "--batch-id = \"" + (a.batch_id.size() > 72
-                               ? a.batch_id.substr(0, 64) + "...\" (" +
-                                     std::to_string(a.batch_id.size()) + " characters)"
-                               : a.batch_id + "\"");
-  ATTRACTOR_THROW_UNLESS(!a.batch_id.empty(),
-                         shown +
-                             ": is empty; give TEXT (e.g. b45), a number, or "
-                             "ROBOT/EPOCH/SEQUENCE, or leave --batch-id out for a new batch");
-  const std::size_t last = a.batch_id.rfind('/');
-  if (last == std::string::npos) {
-    const bool numeric = a.batch_id.find_first_not_of("0123456789") == std::string::npos;
-    if (numeric) {
-      id.epoch = 0;
-      id.sequence = ParseUnsigned(a.batch_id, shown + " (a sequence number)");
-      return id;
-    }
-    const bool label_ok =
-        a.batch_id.size() <= 64 && a.batch_id.find_first_not_of(
-                                       "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
-                                       "0123456789_.:-") == std::string::npos;
-    ATTRACTOR_THROW_UNLESS(label_ok, shown +
-                                         ": must be 1..64 characters of A-Z a-z 0-9 _ . : - "
-                                         "(e.g. b45), a number, or ROBOT/EPOCH/SEQUENCE");
-    id.epoch = EpochOfLabel(a.batch_id);
-    id.sequence = 1;
-    return id;
-  }
-  const std::size_t middle = last == 0 ? std::string::npos : a.batch_id.rfind('/', last - 1);
-  ATTRACTOR_THROW_UNLESS(middle != std::string::npos && middle > 0,
-                         shown + ": must be TEXT (e.g. b45), a number, or ROBOT/EPOCH/SEQUENCE");
-  const std::string robot = a.batch_id.substr(0, middle);
-  ATTRACTOR_THROW_UNLESS(
-      a.robot.empty() || a.robot == robot,
-      shown + ": its robot \"" + robot + "\" differs from --robot \"" + a.robot + "\"");
-  id.robot = robot;
-  id.epoch =
-      ParseUnsigned(a.batch_id.substr(middle + 1, last - middle - 1), shown + " (the epoch)");
-  id.sequence = ParseUnsigned(a.batch_id.substr(last + 1), shown + " (the sequence number)");
-  return id;
+  const std::string robot = a.robot.empty() ? client::DefaultRobotName("attractorctl") : a.robot;
+  return client::MakeBatchId(
+      a.batch_id_given ? std::optional<std::string>(a.batch_id) : std::nullopt, robot,
+      !a.robot.empty(), "--batch-id");
 }
 
 int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {

@@ -32,27 +32,8 @@ int RunCluster(const ClusterArgs& a) {
   if (!a.out.empty()) WriteClusteringFile(a.out, ClusteringJson(points, r, options, a.data));
   const core::ClusterSummary& s = r.summary;
   if (a.json) {
-    nlohmann::json j;
-    j["mixture"] = MixtureJson(r.mixture);
-    j["method"] = std::string(core::ToString(method));
-    j["K"] = s.K;
-    j["M"] = s.dim;
-    j["n_points"] = s.n_points;
-    j["n_demos"] = demos.size();
-    j["seed"] = options.seed;
-    j["budget"] = BudgetJson(s);
+    nlohmann::json j = report::ClusterJson(r, options, demos.size());
     j["out"] = a.out.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.out);
-    j["iterations"] = s.iterations;
-    j["map_iteration"] = s.map_iteration;
-    j["log_posterior"] = s.log_posterior_map;
-    j["log_posterior_per_iteration"] = s.log_posterior;
-    j["length_scale"] = s.length_scale;
-    j["dropped_clusters"] = s.dropped_clusters;
-    j["seconds_similarity"] = s.seconds_similarity;
-    j["seconds_sampler"] = s.seconds_sampler;
-    j["seconds_finalize"] = s.seconds_finalize;
-    j["seconds_total"] = s.seconds_total;
-    j["message"] = s.message;
     std::cout << j.dump() << "\n";
     return kExitOk;
   }

@@ -109,14 +109,6 @@ void AddQuietOption(CLI::App* cmd, bool* quiet) {
                 "otherwise)");
 }
 
-nlohmann::json WarningsJson(const std::vector<core::FitWarning>& warnings) {
-  nlohmann::json out = nlohmann::json::array();
-  for (const core::FitWarning& w : warnings) {
-    out.push_back({{"code", w.code}, {"message", w.message}, {"cap", w.cap}});
-  }
-  return out;
-}
-
 void PrintWarnings(const std::vector<core::FitWarning>& warnings) {
   for (const core::FitWarning& w : warnings) {
     std::printf("warning: %s [%s]\n", w.message.c_str(), w.code.c_str());
@@ -216,35 +208,6 @@ core::ClusteringOptions MakeClusteringOptions(const ClusteringArgs& args) {
   o.seed = args.seed;
   core::ValidateClusteringOptions(o, flags);
   return o;
-}
-
-nlohmann::json BudgetJson(const core::ClusterSummary& s) {
-  return {{"n_points_input", s.n_input_points},
-          {"n_points_clustered", s.n_points},
-          {"spacing", s.budget_spacing},
-          {"budget_capped", s.budget_capped}};
-}
-
-nlohmann::json ToJson(const Eigen::VectorXd& v) {
-  nlohmann::json out = nlohmann::json::array();
-  for (Eigen::Index i = 0; i < v.size(); ++i) out.push_back(v(i));
-  return out;
-}
-
-nlohmann::json MixtureJson(const core::Mixture& mixture) {
-  nlohmann::json components = nlohmann::json::array();
-  for (int k = 0; k < mixture.size(); ++k) {
-    const Eigen::MatrixXd& cov = mixture.covariances[static_cast<size_t>(k)];
-    nlohmann::json data = nlohmann::json::array();
-    for (Eigen::Index r = 0; r < cov.rows(); ++r) {
-      for (Eigen::Index c = 0; c < cov.cols(); ++c) data.push_back(cov(r, c));
-    }
-    components.push_back(
-        {{"prior", mixture.priors(k)},
-         {"mean", {{"data", ToJson(mixture.means[static_cast<size_t>(k)])}}},
-         {"covariance", {{"rows", cov.rows()}, {"cols", cov.cols()}, {"data", data}}}});
-  }
-  return {{"components", components}};
 }
 
 }  // namespace attractor::ctl

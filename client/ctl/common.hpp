@@ -17,6 +17,7 @@
 #include "attractor/model/error.hpp"
 #include "attractor/model/mixture.hpp"
 #include "attractor/model/model_io.hpp"
+#include "attractor/report/report.hpp"
 
 namespace attractor::ctl {
 
@@ -41,10 +42,6 @@ void AddClusteringOptions(CLI::App* cmd, ClusteringArgs* args, const std::string
 /// The options the flags give, validated. @throws core::InvalidArgument naming the flag, the
 /// value and the rule (e.g. "--relative-spacing = 0.7: must be in [0, 0.5] ...").
 core::ClusteringOptions MakeClusteringOptions(const ClusteringArgs& args);
-
-/// JSON of the data budget a clustering used: n_points_input, n_points_clustered, spacing,
-/// budget_capped.
-nlohmann::json BudgetJson(const core::ClusterSummary& summary);
 
 /// Loads the CSV, selects the demos, sub-samples. Throws core::Error with a clear message
 /// naming the flag (e.g. "--demos: no demo 7 in F.csv (it has 0-6)").
@@ -84,8 +81,6 @@ class ProgressPrinter {
 /// --quiet: adds the flag that turns the progress display off.
 void AddQuietOption(CLI::App* cmd, bool* quiet);
 
-/// JSON of warnings: [{"code", "message", "cap"}].
-nlohmann::json WarningsJson(const std::vector<core::FitWarning>& warnings);
 /// Prints each warning as "warning: <message> [<code>]" on stdout (the human output).
 void PrintWarnings(const std::vector<core::FitWarning>& warnings);
 
@@ -111,9 +106,11 @@ struct InspectedModel {
 };
 InspectedModel LoadForInspection(const std::string& path);
 
-nlohmann::json ToJson(const Eigen::VectorXd& v);
-/// The mixture as the model file writes it (schema/attractor-model.v1.schema.json, `mixture`):
-/// {"components": [{"prior", "mean": {"data"}, "covariance": {"rows", "cols", "data" row-major}}]}.
-nlohmann::json MixtureJson(const core::Mixture& mixture);
+// The JSON reports shared with the Python package (attractor/report/report.hpp).
+using report::BudgetJson;
+using report::MetricsJson;
+using report::MixtureJson;
+using report::WarningsJson;
+inline nlohmann::json ToJson(const Eigen::VectorXd& v) { return report::VectorJson(v); }
 
 }  // namespace attractor::ctl

@@ -20,18 +20,6 @@
 namespace attractor::ctl {
 namespace {
 
-nlohmann::json MetricsJson(const core::Metrics& m) {
-  return {{"rmse", m.rmse},
-          {"e_dot", m.e_dot},
-          {"dtwd", m.dtwd},
-          {"converged_fraction", m.converged_fraction},
-          {"max_final_distance", m.max_final_distance},
-          {"n_points", m.n_points},
-          {"n_trajectories", m.n_trajectories},
-          {"extent", m.extent},
-          {"tolerance", m.tolerance}};
-}
-
 void PrintMetrics(const char* label, const core::Metrics& m) {
   std::printf(
       "%s: RMSE %.4g, e_dot %.4g, DTWD %.6g, converged %.0f%% (%d of %d within %.4g), max final "
@@ -106,34 +94,10 @@ int RunFit(const FitArgs& a) {
     core::SaveModel(file, a.out);
   }
   if (a.json) {
-    nlohmann::json j{{"K", r.parameters.size()},
-                     {"M", r.parameters.dim()},
-                     {"method", method},
-                     {"variant", std::string(core::ToString(s.optimize.variant_used))},
-                     {"variant_requested", a.variant},
-                     {"stable", stable},
-                     {"stability_margin", r.parameters.stability_margin},
-                     {"worst_eigenvalue", s.stability.worst},
-                     {"attractor", ToJson(r.parameters.attractor)},
-                     {"n_points", s.n_points},
-                     {"n_demos", s.n_demos},
-                     {"seed", o.clustering.seed},
-                     {"n_points_clustered", s.n_points_clustered},
-                     {"budget", BudgetJson(s.cluster)},
-                     {"seconds_cluster", s.seconds_cluster},
-                     {"seconds_optimize", s.seconds_optimize},
-                     {"seconds_metrics", s.seconds_metrics},
-                     {"seconds_total", s.seconds_total},
-                     {"solver_status", s.optimize.solver_status},
-                     {"optimizer_status", s.optimize.solver_status},
-                     {"optimizer_termination", std::string(core::ToString(s.optimize.termination))},
-                     {"max_seconds", a.max_seconds},
-                     {"warnings", WarningsJson(s.warnings)},
-                     {"capped", capped},
-                     {"best_effort", a.best_effort},
-                     {"message", s.message},
-                     {"out", written ? nlohmann::json(a.out) : nlohmann::json(nullptr)}};
-    if (s.train) j["train"] = MetricsJson(*s.train);
+    nlohmann::json j = report::FitJson(r, o, a.variant);
+    j["max_seconds"] = a.max_seconds;
+    j["best_effort"] = a.best_effort;
+    j["out"] = written ? nlohmann::json(a.out) : nlohmann::json(nullptr);
     std::cout << j.dump() << "\n";
   } else {
     std::printf("%s\n", s.message.c_str());
@@ -231,55 +195,22 @@ int RunEval(const GlobalOptions& g, const EvalArgs& a) {
   const core::LpvDs model(file.params);
   // DTW compares with the demonstrations at the resolution given (--subsample applies).
   const core::Demonstrations demos = LoadDemosFor(a.data, file, label);
-  core::MetricsOptions mo;
-  mo.keep_reproductions = !a.reproductions.empty();
   // The stop tolerance is the model's (its training data's scale, as a controller uses it), not
   // the evaluated data's: data in other units must not look converged.
-  const std::string tolerance_source = a.tolerance                       ? "given"
-                                       : file.metadata.metrics.tolerance ? "model"
-                                                                         : "model_region";
-  mo.tolerance = a.tolerance ? *a.tolerance : core::DefaultTolerance(file);
-  const core::Metrics m = core::ComputeMetrics(model, demos, mo);
+  const report::Evaluation e =
+      report::Evaluate(file, model, demos, a.tolerance, !a.reproductions.empty());
+  const core::Metrics& m = e.metrics;
+  const core::BatchResemblance& r = e.resemblance;
+  const std::vector<core::FitWarning>& warnings = e.warnings;
+  const std::string& tolerance_source = e.tolerance_source;
   if (!a.reproductions.empty()) WriteReproductions(a.reproductions, model, demos, m);
-  std::vector<core::FitWarning> warnings = core::MetricsWarnings(m);
-  // How much the data looks like the model's motion, and in its units.
-  const core::BatchResemblance r =
-      core::CompareWithModel(model, demos, file.metadata.metrics.extent);
-  if (r.other_units) {
-    warnings.push_back({"data_other_units", core::OtherUnitsText(r, "data"), false});
-  }
-  if (r.unlike) {
-    warnings.push_back(
-        {"data_unlike_model",
-         "the data does not look like the motion the model learned: the model's direction error "
-         "on it is e_dot = " +
-             core::FormatNumber(r.e_dot) + " and " +
-             core::FormatNumber(100.0 * r.outside_fraction) +
-             " % of its points lie outside every component's " +
-             core::FormatNumber(100.0 * core::kResemblanceCoverage) +
-             " % ellipsoid: the figures describe another motion than the model's",
-         false});
-  }
   if (a.json) {
-    nlohmann::json j = MetricsJson(m);
-    j["warnings"] = WarningsJson(warnings);
-    j["tolerance_source"] = tolerance_source;
-    j["judged"] = !r.other_units;
-    j["resemblance"] = {{"e_dot", r.e_dot},
-                        {"outside_fraction", r.outside_fraction},
-                        {"unlike", r.unlike},
-                        {"data_extent", r.batch_extent},
-                        {"model_extent", r.model_extent},
-                        {"extent_ratio", r.extent_ratio},
-                        {"far_outside_fraction", r.far_outside_fraction},
-                        {"other_units", r.other_units}};
+    nlohmann::json j = report::EvaluationJson(e, model.size());
     j["model"] = label;
     if (!a.skill.empty()) {
       j["skill"] = a.skill;
       j["version"] = file.metadata.version;
     }
-    j["K"] = model.size();
-    j["dtw_per_demo"] = m.dtw;
     j["reproductions"] =
         a.reproductions.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.reproductions);
     std::cout << j.dump() << "\n";

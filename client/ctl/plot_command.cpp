@@ -56,7 +56,10 @@ int RunPlot(const PlotArgs& a) {
   o.title = !a.title.empty()               ? a.title
             : !file.metadata.skill.empty() ? file.metadata.skill
                                            : a.model;
-  if (file.metadata.variant) o.title += ", " + std::string(core::ToString(*file.metadata.variant));
+  // The default title names the variant; a title given (--title) is drawn as given.
+  if (a.title.empty() && file.metadata.variant) {
+    o.title += ", " + std::string(core::ToString(*file.metadata.variant));
+  }
   o.sigma = a.sigma;
   o.panel_size = a.size;
   o.show_perspective = !a.no_perspective;

@@ -38,80 +38,6 @@ std::int64_t NowUnixMs() {
       .count();
 }
 
-// JSON has no infinity: an absent nearest component is null.
-nlohmann::json Finite(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
-
-nlohmann::json SummaryJson(const core::UpdateSummary& s) {
-  nlohmann::json merged = nlohmann::json::array();
-  for (const core::MergedComponent& m : s.merged) {
-    merged.push_back({{"model_index", m.model_index},
-                      {"batch_index", m.batch_index},
-                      {"kl_forward", m.kl_forward},
-                      {"kl_backward", m.kl_backward},
-                      {"n_before", m.n_before},
-                      {"n_batch", m.n_batch},
-                      {"a_reestimated", m.a_reestimated}});
-  }
-  nlohmann::json added = nlohmann::json::array();
-  for (const core::AddedComponent& a : s.added) {
-    added.push_back({{"model_index", a.model_index},
-                     {"batch_index", a.batch_index},
-                     {"n", a.n},
-                     {"nearest_existing", a.nearest_existing},
-                     {"nearest_kl", Finite(a.nearest_kl)},
-                     {"reason", a.reason}});
-  }
-  nlohmann::json consolidated = nlohmann::json::array();
-  for (const core::ConsolidatedComponent& c : s.consolidated) {
-    consolidated.push_back({{"kept", c.kept},
-                            {"removed", c.removed},
-                            {"result_index", c.result_index},
-                            {"log_bayes_factor", c.log_bayes_factor},
-                            {"cosine", c.cosine},
-                            {"n_kept", c.n_kept},
-                            {"n_removed", c.n_removed},
-                            {"a_from_batch", c.a_from_batch},
-                            {"a_fitted", c.a_fitted}});
-  }
-  nlohmann::json kept = nlohmann::json::array();
-  for (const core::KeptComponent& k : s.kept) {
-    kept.push_back({{"model_index", k.model_index},
-                    {"nearest_batch", k.nearest_batch},
-                    {"nearest_kl", Finite(k.nearest_kl)},
-                    {"reason", k.reason}});
-  }
-  return {{"termination", std::string(core::ToString(s.termination))},
-          {"message", s.message},
-          {"batch", s.batch},
-          {"K_before", s.k_before},
-          {"K_batch", s.k_batch},
-          {"K_after", s.k_after},
-          {"merged", merged},
-          {"consolidated", consolidated},
-          {"added", added},
-          {"kept", kept},
-          {"stable", s.stable},
-          {"worst_eigenvalue", Finite(s.stability.worst)},
-          {"optimized", s.optimized},
-          {"solver_status", s.optimize.solver_status},
-          {"n_points", s.n_points},
-          {"n_points_clustered", s.n_points_clustered},
-          {"budget", BudgetJson(s.cluster)},
-          {"n_demos", s.n_demos},
-          {"attractor_offset", s.attractor_offset},
-          {"resemblance",
-           {{"e_dot", s.resemblance.e_dot},
-            {"outside_fraction", s.resemblance.outside_fraction},
-            {"n_points", s.resemblance.n_points},
-            {"unlike", s.resemblance.unlike}}},
-          {"attractor_limit", s.attractor_limit},
-          {"seconds_cluster", s.seconds_cluster},
-          {"seconds_match", s.seconds_match},
-          {"seconds_consolidate", s.seconds_consolidate},
-          {"seconds_optimize", s.seconds_optimize},
-          {"seconds_total", s.seconds_total}};
-}
-
 void PrintSummary(const core::UpdateSummary& s) {
   std::printf("%s\n", s.message.c_str());
   std::printf(
@@ -195,11 +121,8 @@ int RunUpdate(const UpdateArgs& a) {
     }
   }
   if (a.json) {
-    nlohmann::json j = SummaryJson(s);
+    nlohmann::json j = report::UpdateJson(s, warnings);
     j["seed"] = a.clustering.seed;
-    j["optimizer_status"] = s.optimize.solver_status;
-    j["warnings"] = WarningsJson(warnings);
-    j["capped"] = capped;
     j["tau"] = a.tau;
     j["out"] = updated ? nlohmann::json(a.out) : nlohmann::json(nullptr);
     j["state_out"] =

@@ -179,7 +179,7 @@ std::vector<std::int64_t> Store::IncludeBatches(std::string_view skill,
   Transaction txn(*d.db);
   d.CheckFence(skill);
   RequireSkill(*d.db, skill);
-  const std::vector<std::int64_t> changed =
+  std::vector<std::int64_t> changed =
       SetBatchReview(*d.db, skill, batch_ids, BatchReview::kExcluded, BatchReview::kNone, "");
   txn.Commit();
   return changed;
