@@ -44,7 +44,7 @@ COPY server server
 COPY client client
 
 RUN cmake -S /src -B /tmp/build -G Ninja -DCMAKE_BUILD_TYPE=${BUILD_TYPE} \
-      -DATTRACTOR_BUILD_TESTS=OFF -DATTRACTOR_BUILD_BENCHMARKS=OFF \
+      -DATTRACTOR_BUILD_TESTS=OFF -DATTRACTOR_BUILD_BENCHMARKS=OFF -DATTRACTOR_BUILD_PYTHON=OFF \
  && cmake --build /tmp/build -j "$(nproc)" \
       --target attractord attractorctl attractor_robot attractor_controller \
  && mkdir -p /opt/attractor/bin \

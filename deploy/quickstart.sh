@@ -8,7 +8,8 @@
 #   4. a simulated robot streams two batches of a LASA motion (demos 0-3, then 4-5) and waits for
 #      each acknowledgement; the daemon learns version 1 (PC-GMM + O1) and version 2 (incremental);
 #   5. the controller follows the model from the start of held-out demo 6 and reports convergence;
-#   6. attractorctl shows the skill's versions, exports the active model and plots it;
+#   6. attractorctl shows the skill's versions, exports the active model and plots it; the
+#      Python package fetches the same version and evaluates it on the held-out demo;
 #   7. attractord is stopped with SIGTERM.
 #   MOTION      LASA motion name (default: Angle)
 #   OUT         output folder (default: build/quickstart)
@@ -33,7 +34,10 @@ if [ ! -f "$csv" ]; then
 fi
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$build" -j "$(nproc)" --target attractord attractorctl attractor_robot \
-  attractor_controller
+  attractor_controller attractor_python
+# The interpreter the Python package was built for (Debian's python3).
+python="$(sed -n 's/^Python3_EXECUTABLE:[A-Z]*=//p' "$build/CMakeCache.txt")"
+python="${python:-/usr/bin/python3}"
 daemon="$build/server/attractord"
 ctl="$build/client/attractorctl"
 robot="$build/client/attractor_robot"
@@ -114,6 +118,18 @@ echo "== 6. export the active model and plot it -> $out/$skill.png"
 "$ctl" "${as_operator[@]}" --domain "$domain" export "$skill" --out "$out/$skill.pb"
 "$ctl" eval --model "$out/$skill.pb" --data "$csv" --demos 6
 "$ctl" plot --model "$out/$skill.pb" --data "$csv" --out "$out/$skill.png"
+# The same model from Python (the package in $build/python): the daemon's active version, and
+# its figures on the held-out demo.
+PYTHONPATH="$build/python" "$python" - "$domain" "$skill" "$csv" "${as_operator[@]}" <<'PY'
+import sys
+import attractor
+domain, skill, csv, *identity = sys.argv[1:]
+client = attractor.Client(int(domain), identity[1] if identity else None, timeout=60)
+model = client.model(skill)
+m = model.metrics(attractor.load_demonstrations(csv, demos=[6]))
+print(f"python: {model!r}; held-out demo 6: e_dot {m['e_dot']:.4f}, "
+      f"converged {m['converged_fraction']:.0%} within {m['tolerance']:.3g}")
+PY
 
 echo
 echo "== 7. stop attractord (SIGTERM)"

@@ -7,7 +7,7 @@
 # The interpreter is Debian's (/usr/bin/python3, whose numpy, matplotlib and pytest apt
 # installs), unless Python3_EXECUTABLE is given.
 if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
-  set(Python3_EXECUTABLE /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "The Python interpreter the package is built for")
 endif()
 find_package(Python3 3.9 REQUIRED COMPONENTS Interpreter Development.Module NumPy)
 find_package(pybind11 2.6 CONFIG REQUIRED)

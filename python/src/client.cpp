@@ -102,7 +102,6 @@ class Client {
     if (require_security) dds::RequireSecurity("Client(require_security=True)");
     py::gil_scoped_release release;
     participant_.emplace(domain ? static_cast<dds_domainid_t>(*domain) : DDS_DOMAIN_DEFAULT);
-    admin_ = std::make_unique<client::AdminClient>(*participant_);
   }
 
   const dds::Participant& participant() const { return *participant_; }
@@ -113,6 +112,9 @@ class Client {
     const double seconds = timeout.value_or(timeout_s_);
     const auto limit = Seconds(seconds, "timeout");
     const std::string verb(dds::SpecOf(call.verb).command);
+    // The admin side is made at the first admin call (under the GIL, so once): a robot's
+    // identity, which may only submit and subscribe, makes a Client too, and is refused here.
+    if (!admin_) admin_ = std::make_unique<client::AdminClient>(*participant_);
     client::AdminResult r;
     {
       py::gil_scoped_release release;
