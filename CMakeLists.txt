@@ -15,6 +15,7 @@ option(ATTRACTOR_BUILD_TESTS "Build the tests" ON)
 option(ATTRACTOR_BUILD_BENCHMARKS "Build the benchmark programs" ON)
 option(ATTRACTOR_FUZZ "Build the libFuzzer targets (clang; see deploy/fuzz.sh)" OFF)
 option(ATTRACTOR_BUILD_PYTHON "Build the Python package (pybind11) into BUILD/python" ON)
+option(ATTRACTOR_BUILD_WEB "Build attractor-web, the browser console (cpp-httplib)" ON)
 
 # Warnings apply to our targets only, never to generated or third-party code.
 function(attractor_set_warnings target)
@@ -45,6 +46,10 @@ add_subdirectory(server)
 add_subdirectory(client)
 if(ATTRACTOR_BUILD_PYTHON)
   add_subdirectory(python)
+endif()
+# After python/: the console's browser tests use the Python suite's helpers.
+if(ATTRACTOR_BUILD_WEB)
+  add_subdirectory(web)
 endif()
 
 if(ATTRACTOR_BUILD_TESTS)

@@ -8,7 +8,7 @@ add_library(attractor::client ALIAS attractor_client)
 target_include_directories(attractor_client
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(attractor_client PUBLIC attractor::model attractor::dds
+target_link_libraries(attractor_client PUBLIC attractor::model attractor::dds nlohmann_json::nlohmann_json
                       PRIVATE spdlog::spdlog Threads::Threads)
 # Position-independent: the Python extension module links it.
 set_target_properties(attractor_client PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "attractor/client/admin_client.hpp"
+#include "attractor/client/admin_json.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/dds/convert.hpp"
@@ -44,10 +45,7 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
   if (const int rc = Ask(g, call, "versions", &reply); rc != kExitOk) return rc;
   const json& versions = Array(reply.payload, "versions");
   if (g.json) {
-    for (json v : versions) {
-      if (!v.contains("skill")) v["skill"] = skill;
-      PrintJson(v);
-    }
+    for (const json& v : client::RecordsWithSkill(reply.payload, "versions", skill)) PrintJson(v);
     return kExitOk;
   }
   std::printf("skill %s: %zu version%s\n", skill.c_str(), versions.size(),
@@ -90,30 +88,6 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
 
 // ---- diff, tag, note -------------------------------------------------------------------------
 
-// The fields of a version object as "path" -> value, nested objects flattened with dots
-// (parameters.options.clustering.seed); arrays stay whole.
-void Flatten(const json& j, const std::string& prefix,
-             std::vector<std::pair<std::string, json>>* out) {
-  for (auto it = j.begin(); it != j.end(); ++it) {
-    const std::string path = prefix.empty() ? it.key() : prefix + "." + it.key();
-    if (it->is_object()) {
-      Flatten(*it, path, out);
-    } else {
-      out->emplace_back(path, *it);
-    }
-  }
-}
-
-// What `diff` compares: what a version is and how it scores, not where it is now (active,
-// created_at) or what the daemon derived for display (the duplicated variant and e_dot).
-bool Compared(const std::string& field) {
-  return field == "K" || field == "stable" || field == "status" || field == "parent_version" ||
-         field == "failure_reason" || field == "tags" || field == "note" || field == "dim" ||
-         field == "attractor" || field == "n_points" || field == "batches_included" ||
-         field == "lineage" || field == "review" || field.rfind("parameters.", 0) == 0 ||
-         field.rfind("metrics.", 0) == 0;
-}
-
 std::string ValueText(const json& v) {
   if (v.is_null()) return "-";
   if (v.is_string()) return v.get<std::string>();
@@ -138,57 +112,16 @@ int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, s
     call.version = versions[i];
     if (const int rc = Ask(g, admin, call, "diff", &replies[i]); rc != kExitOk) return rc;
   }
-  std::vector<std::pair<std::string, json>> fields[2];
-  for (int i = 0; i < 2; ++i) Flatten(replies[i].payload, "", &fields[i]);
-  // Every compared field of either version, in the first one's order, then the second's new ones.
-  std::vector<std::string> names;
-  for (const auto& side : fields) {
-    for (const auto& [name, value] : side) {
-      if (Compared(name) && std::find(names.begin(), names.end(), name) == names.end()) {
-        names.push_back(name);
-      }
-    }
-  }
-  const auto value = [&fields](int i, const std::string& name) {
-    for (const auto& [n, v] : fields[i]) {
-      if (n == name) return v;
-    }
-    return json(nullptr);
-  };
-  json rows = json::array();
-  int changed = 0;
-  for (const std::string& name : names) {
-    const json va = value(0, name);
-    const json vb = value(1, name);
-    const bool same = va == vb;
-    if (!same) ++changed;
-    rows.push_back(json{{"field", name}, {"a", va}, {"b", vb}, {"same", same}});
-  }
-  // The batches one version was learned from and the other was not.
-  std::vector<std::int64_t> only[2];
-  for (int i = 0; i < 2; ++i) {
-    const json& mine = Array(replies[i].payload, "lineage");
-    const json& theirs = Array(replies[1 - i].payload, "lineage");
-    for (const json& id : mine) {
-      if (std::find(theirs.begin(), theirs.end(), id) == theirs.end()) {
-        only[i].push_back(id.get<std::int64_t>());
-      }
-    }
-  }
+  const json diff = client::DiffVersions(skill, replies[0].payload, replies[1].payload);
   if (g.json) {
-    PrintJson(json{{"skill", skill},
-                   {"a", replies[0].payload.value("version", 0)},
-                   {"b", replies[1].payload.value("version", 0)},
-                   {"changed", changed},
-                   {"fields", rows},
-                   {"batches_only_a", only[0]},
-                   {"batches_only_b", only[1]}});
+    PrintJson(diff);
     return kExitOk;
   }
+  const json& rows = diff["fields"];
   const std::string ta = "v" + Field(replies[0].payload, "version");
   const std::string tb = "v" + Field(replies[1].payload, "version");
   std::printf("%s %s against %s: %d of %zu fields differ (* marks them)\n", skill.c_str(),
-              ta.c_str(), tb.c_str(), changed, names.size());
+              ta.c_str(), tb.c_str(), diff["changed"].get<int>(), rows.size());
   std::printf("  %-44s %-22s %s\n", "FIELD", ta.c_str(), tb.c_str());
   for (const json& r : rows) {
     const std::string name = r["field"].get<std::string>();
@@ -198,13 +131,13 @@ int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, s
     std::printf("%s %-44s %-22s %s\n", same ? " " : "*", name.c_str(), ValueText(r["a"]).c_str(),
                 ValueText(r["b"]).c_str());
   }
-  const auto ids = [](const std::vector<std::int64_t>& v) {
+  const auto ids = [](const json& v) {
     std::string out;
-    for (const std::int64_t id : v) out += (out.empty() ? "" : ",") + std::to_string(id);
+    for (const json& id : v) out += (out.empty() ? "" : ",") + id.dump();
     return out.empty() ? std::string("none") : out;
   };
-  std::printf("batches only in %s: %s; only in %s: %s\n", ta.c_str(), ids(only[0]).c_str(),
-              tb.c_str(), ids(only[1]).c_str());
+  std::printf("batches only in %s: %s; only in %s: %s\n", ta.c_str(),
+              ids(diff["batches_only_a"]).c_str(), tb.c_str(), ids(diff["batches_only_b"]).c_str());
   return kExitOk;
 }
 

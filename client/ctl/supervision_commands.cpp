@@ -1,15 +1,21 @@
 // attractorctl's supervision verbs: batches (every stored batch of a skill, with its status and
 // resemblance), approve and reject (a candidate held for review), exclude and include (batches
 // taken out of learning and back, each time a version learned from the others).
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "attractor/client/admin_client.hpp"
+#include "attractor/client/admin_json.hpp"
 #include "attractor/client/cli_checks.hpp"
+#include "attractor/model/demonstrations.hpp"
 #include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
+#include "attractor/model/model_io.hpp"
 #include "attractor/model/names.hpp"
 #include "commands.hpp"
 #include "common.hpp"
@@ -27,10 +33,7 @@ int RunBatches(const GlobalOptions& g, const std::string& skill) {
   if (const int rc = Ask(g, call, "batches", &reply); rc != kExitOk) return rc;
   const json& batches = Array(reply.payload, "batches");
   if (g.json) {
-    for (json b : batches) {
-      b["skill"] = skill;
-      PrintJson(b);
-    }
+    for (const json& b : client::RecordsWithSkill(reply.payload, "batches", skill)) PrintJson(b);
     return kExitOk;
   }
   std::printf("skill %s: %zu batch%s, oldest first\n", skill.c_str(), batches.size(),
@@ -59,6 +62,86 @@ int RunBatches(const GlobalOptions& g, const std::string& skill) {
                 id.c_str(), Field(b, "received_at").c_str(), Field(b, "demos").c_str(),
                 Field(b, "samples").c_str(), Field(b, "status").c_str(), version.c_str(), e_dot,
                 outside, why.c_str());
+  }
+  return kExitOk;
+}
+
+// The CSV layout the reader takes: demo,t, the positions (x,y,z for M <= 3, x1..xM above) and
+// their velocities (vx, ...), every value at full precision.
+void WriteBatchCsv(const core::Demonstrations& demos, const std::string& path) {
+  const int m = demos.dim();
+  std::vector<std::string> names;
+  for (int i = 0; i < m; ++i) {
+    names.push_back(m <= 3 ? std::string(1, "xyz"[i]) : "x" + std::to_string(i + 1));
+  }
+  const std::string tmp = path + ".tmp";
+  std::FILE* f = std::fopen(tmp.c_str(), "w");
+  if (f == nullptr)
+    throw core::Error("--out " + path + ": cannot write it: " + std::strerror(errno));
+  std::fprintf(f, "demo,t");
+  for (const std::string& n : names) std::fprintf(f, ",%s", n.c_str());
+  for (const std::string& n : names) std::fprintf(f, ",v%s", n.c_str());
+  std::fprintf(f, "\n");
+  for (const core::Trajectory& t : demos.trajectories()) {
+    for (Eigen::Index s = 0; s < t.time.size(); ++s) {
+      std::fprintf(f, "%d,%.17g", t.id, t.time(s));
+      for (int i = 0; i < m; ++i) std::fprintf(f, ",%.17g", t.position(i, s));
+      for (int i = 0; i < m; ++i) std::fprintf(f, ",%.17g", t.velocity(i, s));
+      std::fprintf(f, "\n");
+    }
+  }
+  const bool ok = std::fflush(f) == 0 && std::ferror(f) == 0;
+  if (std::fclose(f) != 0 || !ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    throw core::Error("--out " + path + ": cannot write it: " + std::strerror(errno));
+  }
+}
+
+// export-batch SKILL BATCH_ID --out FILE: a stored batch as CSV, or as a batch file (.pb, .json).
+int RunExportBatch(const GlobalOptions& g, const std::string& skill, std::uint64_t id,
+                   const std::string& out) {
+  core::ValidateSkillName(skill, "SKILL");
+  const std::string lower = core::AsciiLower(out);
+  const auto ends = [&lower](const char* ext) {
+    const std::string e(ext);
+    return lower.size() > e.size() && lower.compare(lower.size() - e.size(), e.size(), e) == 0;
+  };
+  if (!ends(".csv") && !ends(".pb") && !ends(".json")) {
+    std::fprintf(stderr,
+                 "attractorctl: export-batch: --out %s: must end in .csv (demo,t,positions,"
+                 "velocities), .pb (a binary batch file) or .json\n",
+                 out.c_str());
+    return kExitError;
+  }
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kExportBatch;
+  call.skill = skill;
+  call.payload = std::to_string(id);
+  call.format = "binary";
+  Reply reply;
+  if (const int rc = Ask(g, call, "export-batch", &reply); rc != kExitOk) return rc;
+  core::DemonstrationBatch batch;
+  try {
+    batch = core::ParseDemonstrations(reply.result.payload, {}, "the daemon's export-batch");
+  } catch (const core::Error& e) {
+    std::fprintf(stderr, "attractorctl: export-batch: %s\n", e.what());
+    return kExitFailed;
+  }
+  if (ends(".csv")) {
+    WriteBatchCsv(batch.demonstrations, out);
+  } else {
+    core::SaveDemonstrations(batch, out);
+  }
+  json b = reply.payload;
+  b["skill"] = skill;
+  if (g.json) {
+    json line = b;
+    line["out"] = out;
+    PrintJson(line);
+  } else {
+    std::printf("batch %s of %s (%s/%s/%s, %s demos, %s samples, %s) written to %s\n",
+                Field(b, "batch_id").c_str(), skill.c_str(), Field(b, "robot").c_str(),
+                Field(b, "epoch").c_str(), Field(b, "sequence").c_str(), Field(b, "demos").c_str(),
+                Field(b, "samples").c_str(), Field(b, "status").c_str(), out.c_str());
   }
   return kExitOk;
 }
@@ -113,6 +196,23 @@ void RegisterSupervisionCommands(CLI::App& app, int* exit_code, const GlobalOpti
         "learned, held, excluded, failed), its version and its resemblance to the model it met");
     cmd->add_option("SKILL", *skill, "Skill name")->required();
     cmd->callback([exit_code, globals, skill] { *exit_code = RunBatches(*globals, *skill); });
+  }
+  {
+    auto skill = std::make_shared<std::string>();
+    auto id = std::make_shared<std::uint64_t>(0);
+    auto out = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "export-batch",
+        "Write a stored batch of SKILL (its demonstrations as the robot sent them) to a file: "
+        ".csv (demo,t,positions,velocities: what fit and submit read), .pb or .json");
+    cmd->add_option("SKILL", *skill, "Skill name")->required();
+    cmd->add_option("BATCH_ID", *id, "The batch's id (the BATCH column of `batches`)")
+        ->required()
+        ->check(client::Positive());
+    cmd->add_option("--out", *out, "Output file: .csv, .pb or .json")->required();
+    cmd->callback([exit_code, globals, skill, id, out] {
+      *exit_code = RunExportBatch(*globals, *skill, *id, *out);
+    });
   }
   const auto review = [&](const char* name, client::AdminVerb verb, const char* help) {
     auto skill = std::make_shared<std::string>();

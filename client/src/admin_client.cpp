@@ -207,6 +207,16 @@ AdminClient::~AdminClient() = default;
 
 const std::string& AdminClient::requester() const { return impl_->requester; }
 
+bool AdminClient::MayChangeState() {
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  try {
+    impl_->WriterFor(attractor_msg_ADMIN_VERB_PIN);
+    return true;
+  } catch (const dds::PermissionError&) {
+    return false;
+  }
+}
+
 AdminResult AdminClient::Call(const AdminCall& call, std::chrono::nanoseconds timeout,
                               std::chrono::milliseconds resend_interval) {
   using Clock = std::chrono::steady_clock;

@@ -264,6 +264,8 @@ std::optional<ReplyData> AdminService::Dispatch(const Request& request, const Re
       return Annotate(request, skill);
     case dds::AdminVerb::kListBatches:
       return ListBatches(skill);
+    case dds::AdminVerb::kExportBatch:
+      return ExportBatch(request, skill);
     case dds::AdminVerb::kImport:
     case dds::AdminVerb::kRefit:
     case dds::AdminVerb::kDelete:
@@ -761,6 +763,39 @@ ReplyData AdminService::ListBatches(const std::string& skill) {
   for (const BatchRecord& b : store_.BatchSummaries(skill)) list.push_back(BatchJson(b));
   const std::string message = std::to_string(list.size()) + " batch(es)";
   return Ok(message, json{{"skill", skill}, {"batches", std::move(list)}});
+}
+
+ReplyData AdminService::ExportBatch(const Request& request, const std::string& skill) {
+  const std::string text(reinterpret_cast<const char*>(request.payload._buffer),
+                         request.payload._length);
+  std::int64_t id = 0;
+  const bool digits = !text.empty() && text.size() <= 18 &&
+                      text.find_first_not_of("0123456789") == std::string::npos;
+  if (digits) id = std::stoll(text);
+  if (id <= 0) {
+    return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                 "payload = \"" + core::ShownName(text) + "\": must be one batch id >= 1");
+  }
+  const std::optional<BatchRecord> b = store_.GetBatch(skill, id);
+  if (!b) {
+    return Error(
+        attractor_msg_ADMIN_STATUS_NOT_FOUND,
+        "batch_id = " + std::to_string(id) + ": skill \"" + skill + "\" has no such batch");
+  }
+  const std::string format = core::AsciiLower(dds::View(request.format));
+  ReplyData r;
+  if (format.empty() || format == "binary") {
+    r.payload = b->payload;
+  } else if (format == "json") {
+    r.payload = core::DemonstrationsToJson(
+        core::ParseDemonstrations(b->payload, {}, "stored batch " + std::to_string(id)));
+  } else {
+    return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                 "format = \"" + format + "\": must be \"binary\" or \"json\"");
+  }
+  r.message = skill + " batch " + std::to_string(id) + " exported";
+  r.payload_json = BatchJson(*b).dump();
+  return r;
 }
 
 ReplyData AdminService::Approve(const std::string& skill, std::int64_t version) {

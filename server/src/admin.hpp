@@ -83,6 +83,7 @@ class AdminService {
   ReplyData Relearn(const std::string& skill, std::optional<core::StabilityVariant> variant,
                     const std::string& source, const std::string& what);
   ReplyData ListBatches(const std::string& skill);
+  ReplyData ExportBatch(const attractor_msg_AdminRequest& request, const std::string& skill);
   ReplyData Approve(const std::string& skill, std::int64_t version);
   ReplyData Reject(const std::string& skill, std::int64_t version, const std::string& sender);
   ReplyData ExcludeOrInclude(const std::string& skill, const SkillJob& job);

@@ -259,6 +259,26 @@ void WriteFigure(const std::string& path, ImageFormat format, const internal::Pl
   Commit(tmp, path);
 }
 
+std::string RenderSvg(const PlotLayout& layout, const std::function<void(cairo_t*)>& render) {
+  std::string out;
+  const cairo_write_func_t append = [](void* closure, const unsigned char* data,
+                                       unsigned int length) {
+    static_cast<std::string*>(closure)->append(reinterpret_cast<const char*>(data), length);
+    return CAIRO_STATUS_SUCCESS;
+  };
+  SurfacePtr surface(
+      cairo_svg_surface_create_for_stream(append, &out, layout.width, layout.height));
+  CheckCairo(cairo_surface_status(surface.get()), "(SVG in memory)");
+  {
+    ContextPtr cr(cairo_create(surface.get()));
+    render(cr.get());
+    CheckCairo(cairo_status(cr.get()), "(SVG in memory)");
+  }
+  cairo_surface_finish(surface.get());
+  CheckCairo(cairo_surface_status(surface.get()), "(SVG in memory)");
+  return out;
+}
+
 namespace {
 std::uint32_t Argb(const Rgb& c) {
   auto channel = [](double v) { return static_cast<std::uint32_t>(std::lround(255.0 * v)); };

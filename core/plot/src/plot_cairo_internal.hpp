@@ -100,4 +100,7 @@ ImageFormat FormatForPath(const std::string& path);
 void WriteFigure(const std::string& path, ImageFormat format, const PlotLayout& layout,
                  const std::function<void(cairo_t*)>& render);
 
+// Renders a figure of the layout's size as SVG text in memory. @throws Error when Cairo fails.
+std::string RenderSvg(const PlotLayout& layout, const std::function<void(cairo_t*)>& render);
+
 }  // namespace attractor::core::internal

@@ -313,9 +313,10 @@ void PlotOptions::Validate() const {
   simulation.Validate();
 }
 
-void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOptions& options,
-               const std::string& path) {
-  const ImageFormat format = FormatForPath(path);
+namespace {
+
+// PlotModel's checks of its inputs (the path's extension aside).
+void CheckPlotInputs(const LpvDs& model, const Demonstrations* demos, const PlotOptions& options) {
   ATTRACTOR_THROW_UNLESS(model.dim() == 2 || model.dim() == 3,
                          "plot: model dimension M = " + std::to_string(model.dim()) +
                              ": only 2-D and 3-D models can be plotted");
@@ -332,10 +333,33 @@ void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOption
                                ": they must be equal");
   }
   options.Validate();
+}
 
+}  // namespace
+
+void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOptions& options,
+               const std::string& path) {
+  const ImageFormat format = FormatForPath(path);
+  CheckPlotInputs(model, demos, options);
   const internal::PlotLayout layout = internal::ComputePlotLayout(model, demos, options);
   WriteFigure(path, format, layout,
               [&](cairo_t* cr) { Render(cr, model, demos, options, layout); });
+}
+
+SvgFigure PlotModelSvg(const LpvDs& model, const Demonstrations* demos,
+                       const PlotOptions& options) {
+  CheckPlotInputs(model, demos, options);
+  const internal::PlotLayout layout = internal::ComputePlotLayout(model, demos, options);
+  SvgFigure figure;
+  figure.svg =
+      internal::RenderSvg(layout, [&](cairo_t* cr) { Render(cr, model, demos, options, layout); });
+  figure.width = layout.width;
+  figure.height = layout.height;
+  for (const internal::PlotPanel& p : layout.panels) {
+    figure.panels.push_back(
+        FigurePanel{p.dim_x, p.dim_y, p.left, p.top, p.side, p.lo.x(), p.lo.y(), p.span});
+  }
+  return figure;
 }
 
 }  // namespace attractor::core

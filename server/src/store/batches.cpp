@@ -143,6 +143,17 @@ std::vector<BatchRecord> Store::RefitBatches(std::string_view skill) const {
   return batches;
 }
 
+std::optional<BatchRecord> Store::GetBatch(std::string_view skill, std::int64_t id) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireSkill(*d.db, skill);
+  Statement s(
+      *d.db, std::string("SELECT ") + kBatchColumns + " FROM batches WHERE skill = ?1 AND id = ?2");
+  s.BindText(1, skill).BindInt64(2, id);
+  if (s.Step() != StepResult::kRow) return std::nullopt;
+  return ReadBatch(*d.db, s);
+}
+
 std::vector<BatchRecord> Store::BatchSummaries(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);

@@ -74,6 +74,11 @@ class AdminClient {
 
   const std::string& requester() const;
 
+  /// Whether this identity may send requests that change state (pin, tag, approve, ...): an
+  /// operator's permissions grant the writer of those requests, a viewer's refuse it. Makes the
+  /// writer when they grant it (as the first such request would).
+  bool MayChangeState();
+
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;

@@ -38,6 +38,7 @@ enum class AdminVerb : std::uint8_t {
   kReject,        ///< skill, version: reject a candidate; its batches are excluded.
   kExclude,       ///< skill, payload "3,7": exclude batches, learn a version without them.
   kInclude,       ///< skill, payload "3,7": include batches again, learn a version with them.
+  kExportBatch,   ///< skill, payload "3", format: one stored batch's demonstrations.
 };
 
 /// Which AdminRequest fields a verb reads.
@@ -60,7 +61,7 @@ struct AdminVerbSpec {
 };
 
 // clang-format off
-inline constexpr std::array<AdminVerbSpec, 17> kAdminVerbs{{
+inline constexpr std::array<AdminVerbSpec, 18> kAdminVerbs{{
   //  verb                       name             command     writes queued  skill  version variant format annot. payload
   {AdminVerb::kStatus,       "STATUS",        "status",       false, false, {false, false, false, false, false, false}},
   {AdminVerb::kListSkills,   "LIST_SKILLS",   "skills",       false, false, {false, false, false, false, false, false}},
@@ -79,6 +80,7 @@ inline constexpr std::array<AdminVerbSpec, 17> kAdminVerbs{{
   {AdminVerb::kReject,       "REJECT",        "reject",       true,  true,  {true,  true,  false, false, false, false}},
   {AdminVerb::kExclude,      "EXCLUDE",       "exclude",      true,  true,  {true,  false, false, false, false, true}},
   {AdminVerb::kInclude,      "INCLUDE",       "include",      true,  true,  {true,  false, false, false, false, true}},
+  {AdminVerb::kExportBatch,  "EXPORT_BATCH",  "export-batch", false, false, {true,  false, false, true,  false, true}},
 }};
 // clang-format on
 

@@ -346,6 +346,10 @@ class Store {
   /// @throws core::InvalidArgument for an unknown skill.
   std::vector<BatchRecord> RefitBatches(std::string_view skill) const;
 
+  /// The skill's batch with store id `id` (any status), with its payload; none when the skill
+  /// has no such batch. @throws core::InvalidArgument for an unknown skill.
+  std::optional<BatchRecord> GetBatch(std::string_view skill, std::int64_t id) const;
+
   /// ListBatches without the payloads (and with each batch's size): for listings.
   /// @throws core::InvalidArgument for an unknown skill.
   std::vector<BatchRecord> BatchSummaries(std::string_view skill) const;

@@ -104,6 +104,33 @@ struct PlotOptions {
 void PlotModel(const LpvDs& model, const Demonstrations* demos, const PlotOptions& options,
                const std::string& path);
 
+/// Where one planar panel of a figure lands on its canvas: the state dimensions on its axes,
+/// the square plot area (device units: pixels or points, y down) and the square data box it
+/// shows, [lo_x, lo_x + span] x [lo_y, lo_y + span]. A point (x, y) of the data is at
+/// (left + (x - lo_x) / span * side, top + (lo_y + span - y) / span * side).
+struct FigurePanel {
+  int dim_x = 0;
+  int dim_y = 1;
+  double left = 0.0;
+  double top = 0.0;
+  double side = 0.0;
+  double lo_x = 0.0;
+  double lo_y = 0.0;
+  double span = 1.0;
+};
+
+/// PlotModel's figure as SVG text in memory, with its size and planar panels, for programs that
+/// serve or overlay it (attractor-web draws hover targets over the Gaussians).
+struct SvgFigure {
+  std::string svg;
+  int width = 0;
+  int height = 0;
+  std::vector<FigurePanel> panels;  ///< 1 for M = 2; x1-x2, x1-x3, x2-x3 for M = 3
+};
+
+/// PlotModel rendered to memory as SVG; the same checks and the same drawing.
+SvgFigure PlotModelSvg(const LpvDs& model, const Demonstrations* demos, const PlotOptions& options);
+
 /// What PlotClustering draws and how. Defaults make a figure fit for a report.
 struct ClusteringPlotOptions {
   /// First title line, e.g. the skill and the method ("CShape, PC-GMM"); empty gives
