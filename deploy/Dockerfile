@@ -1,5 +1,6 @@
-# Attractor in a small runtime image: attractord, attractorctl, attractor_robot and
-# attractor_controller, built in Release on Debian 12, plus make-identities.sh (with openssl).
+# Attractor in a small runtime image: attractord, attractorctl, attractor_robot,
+# attractor_controller and attractor-web (the browser console), built in Release on Debian 12,
+# plus make-identities.sh (with openssl).
 #
 # Stages:
 #   build     debian:12 + deploy/install-deps.sh (every package Attractor needs to build, test
@@ -32,7 +33,7 @@ ENV DEBIAN_FRONTEND=noninteractive
 
 # Dependencies first, so that a source change does not re-run apt.
 COPY deploy/install-deps.sh /tmp/install-deps.sh
-RUN /tmp/install-deps.sh && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
+RUN /tmp/install-deps.sh --no-browser && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
 
 # Only the sources the four programs need (no tests, build folders or datasets).
 WORKDIR /src
@@ -42,14 +43,16 @@ COPY dds dds
 COPY core core
 COPY server server
 COPY client client
+COPY web web
 
 RUN cmake -S /src -B /tmp/build -G Ninja -DCMAKE_BUILD_TYPE=${BUILD_TYPE} \
       -DATTRACTOR_BUILD_TESTS=OFF -DATTRACTOR_BUILD_BENCHMARKS=OFF -DATTRACTOR_BUILD_PYTHON=OFF \
  && cmake --build /tmp/build -j "$(nproc)" \
-      --target attractord attractorctl attractor_robot attractor_controller \
+      --target attractord attractorctl attractor_robot attractor_controller attractor-web \
  && mkdir -p /opt/attractor/bin \
  && install -s -m 0755 /tmp/build/server/attractord /tmp/build/client/attractorctl \
-      /tmp/build/client/attractor_robot /tmp/build/client/attractor_controller /opt/attractor/bin/ \
+      /tmp/build/client/attractor_robot /tmp/build/client/attractor_controller \
+      /tmp/build/web/attractor-web /opt/attractor/bin/ \
  && rm -rf /tmp/build
 
 # The runtime packages: the Debian package of every shared library the programs load (ldd may
@@ -95,7 +98,8 @@ COPY deploy/cyclonedds-loopback.xml deploy/attractord.yaml /etc/attractor/
 COPY --from=build /opt/attractor/bin/ /usr/local/bin/
 RUN chmod 0755 /usr/local/bin/make-identities.sh && chmod 0644 /etc/attractor/* \
  && attractord --help >/dev/null && attractorctl --help >/dev/null \
- && attractor_robot --help >/dev/null && attractor_controller --help >/dev/null
+ && attractor_robot --help >/dev/null && attractor_controller --help >/dev/null \
+ && attractor-web --help >/dev/null
 
 USER attractor
 WORKDIR /home/attractor

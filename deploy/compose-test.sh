@@ -14,7 +14,8 @@
 #      container runs ATTRACTOR_IMAGE, the robot exits 0 with every batch acknowledged
 #      "accepted", the controller exits 0 with JSON saying it converged, every acknowledged
 #      batch is learned into a stored version (`ctl versions` / `ctl show`: versions 1..N, all
-#      ok, one active), the ctl service reaches the daemons on ATTRACTOR_DOMAIN;
+#      ok, one active), the ctl service reaches the daemons on ATTRACTOR_DOMAIN, the web
+#      service (a viewer's attractor-web) serves the skills page with the skill and refuses a pin;
 #   5. a daemon killed with SIGKILL is restarted by the engine and turns healthy again;
 #   6. docker-compose down, then up: every version is still there unchanged (the store's
 #      volume), the identities are the same (their volume), the robot's new batches are
@@ -29,7 +30,8 @@
 # Settings (environment): ATTRACTOR_DATASETS (default ../shared/datasets beside the repository;
 # mounted read-only, never copied into the image), ATTRACTOR_IMAGE (default
 # attractor:compose-test), ATTRACTOR_COMPOSE_TEST_DOMAIN (DDS domain, default 97),
-# ATTRACTOR_COMPOSE_TEST_PG_PORT (default 54397), ATTRACTOR_COMPOSE_TEST_PROJECT (compose
+# ATTRACTOR_COMPOSE_TEST_PG_PORT (default 54397), ATTRACTOR_COMPOSE_TEST_WEB_PORT (default
+# 58097), ATTRACTOR_COMPOSE_TEST_PROJECT (compose
 # project name, default attractor-compose-test), ATTRACTOR_COMPOSE_TEST_LOGS (folder for the
 # logs, default a new temporary folder).
 set -euo pipefail
@@ -54,6 +56,7 @@ project="${ATTRACTOR_COMPOSE_TEST_PROJECT:-attractor-compose-test}"
 export ATTRACTOR_IMAGE="${ATTRACTOR_IMAGE:-attractor:compose-test}"
 export ATTRACTOR_DOMAIN="${ATTRACTOR_COMPOSE_TEST_DOMAIN:-97}"
 export ATTRACTOR_PG_PORT="${ATTRACTOR_COMPOSE_TEST_PG_PORT:-54397}"
+export ATTRACTOR_WEB_PORT="${ATTRACTOR_COMPOSE_TEST_WEB_PORT:-58097}"
 export ATTRACTOR_SKILL=angle
 export ATTRACTOR_CSV=lasa/Angle.csv
 export ATTRACTOR_BATCHES="0,1,2;3,4;5,6"
@@ -281,6 +284,22 @@ print(f"compose-test: controller: converged on angle v{r['version']} "
 EOF
 }
 
+# The web service (a viewer's console) serves the skills page with the skill on it, from the
+# host (127.0.0.1:ATTRACTOR_WEB_PORT), and refuses an action.
+check_web() {  # check_web RUN
+  local deadline=$(($(date +%s) + 120)) url="http://127.0.0.1:$ATTRACTOR_WEB_PORT"
+  until curl -fsS -o "$logs/web-$1.html" "$url/" 2>>"$logs/web.err" &&
+    grep -q 'data-skill="angle"' "$logs/web-$1.html"; do
+    [ "$(date +%s)" -lt "$deadline" ] ||
+      fail "run $1: the web service's skills page at $url/ does not list angle within 120 s: $(tail -n 2 "$logs/web.err")"
+    sleep 1
+  done
+  local code
+  code="$(curl -s -o /dev/null -w '%{http_code}' -X POST -d version=1 "$url/skills/angle/pin")"
+  [ "$code" = 403 ] || fail "run $1: the viewer's web console answered a pin with HTTP $code, not 403"
+  echo "compose-test: web: the skills page at $url/ lists angle; a pin is refused (403, read-only)"
+}
+
 # Polls ctl until every batch in FILE is in some version's learned_batches; then checks the
 # versions (1..N, all ok, exactly one active, at least MIN) and writes them to OUT (JSON lines).
 check_learned() {  # check_learned RUN FILE MIN OUT
@@ -369,6 +388,7 @@ check_images
 check_robot 1 "$logs/batches-1.txt"
 check_controller 1
 check_learned 1 "$logs/batches-1.txt" 1 "$logs/kept-1.json"
+check_web 1
 n1=$(wc -l <"$logs/kept-1.json")
 [ "$n1" -le "$batches" ] || fail "run 1: $n1 versions from $batches batches"
 ca1="$(ca_sum)"

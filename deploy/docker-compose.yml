@@ -26,7 +26,8 @@
 #   attractord-a and attractord-b (daemons), compose-robot (robot of ATTRACTOR_SKILL),
 #   compose-controller (controller of ATTRACTOR_SKILL), operator (the ctl service), healthcheck
 #   (a read-only viewer: the daemons' health check, `attractorctl status` inside each daemon's
-#   container, see deploy/Dockerfile; `docker ps` shows healthy once the fleet answers).
+#   container, see deploy/Dockerfile; `docker ps` shows healthy once the fleet answers), web
+#   (a read-only viewer: the web service, attractor-web).
 # Every process uses the host's network (network_mode: host) and loopback only (multicast off,
 # unicast peer 127.0.0.1), as deploy/cyclonedds-loopback.xml: the containers meet each other in
 # one DDS domain, and so do host processes started with an identity from the volume. To grant
@@ -43,6 +44,7 @@
 #   ATTRACTOR_SKILL     skill name                          (default angle)
 #   ATTRACTOR_BATCHES   the robot's batches of demo ids     (default "0,1,2;3,4;5,6")
 #   ATTRACTOR_PG_PORT   the store's PostgreSQL port on 127.0.0.1 (default 5433)
+#   ATTRACTOR_WEB_PORT  the web console's port on 127.0.0.1 (default 8080)
 #   ATTRACTOR_PG_PASSWORD  its password (default attractor; set your own), given to the daemons
 #                       as PGPASSWORD, never on a command line
 #
@@ -66,11 +68,11 @@ services:
       - -c
     command:
       - >-
-        test -f /security/partitions-v2 ||
+        { test -f /security/partitions-v2 && test -d /security/web; } ||
         { make-identities.sh /security --daemon attractord-a --daemon attractord-b
         --robot compose-robot:${ATTRACTOR_SKILL:-angle}
         --controller compose-controller:${ATTRACTOR_SKILL:-angle} --operator operator
-        --viewer healthcheck && touch /security/partitions-v2; }
+        --viewer healthcheck --viewer web && touch /security/partitions-v2; }
     environment:
       ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
       ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
@@ -235,6 +237,34 @@ services:
     healthcheck:
       disable: true
     restart: "no"
+
+  # The browser console, read-only (a viewer's identity): http://127.0.0.1:ATTRACTOR_WEB_PORT/
+  # on the host (loopback only). For operator actions run attractor-web with the operator's
+  # identity instead (it prints the access token; see README, Web console).
+  web:
+    <<: *attractor
+    environment:
+      ATTRACTOR_DOMAIN: "${ATTRACTOR_DOMAIN:-0}"
+      ATTRACTOR_REQUIRE_SECURITY: "1"  # a missing or broken identity stops a program
+    command:
+      - attractor-web
+      - --listen
+      - 127.0.0.1:${ATTRACTOR_WEB_PORT:-8080}
+      - --identity
+      - /security/web
+      - --domain
+      - "${ATTRACTOR_DOMAIN:-0}"
+    volumes:
+      - attractor-security:/security:ro
+    depends_on:
+      identities:
+        condition: service_completed_successfully
+      attractord:
+        condition: service_healthy
+    healthcheck:
+      disable: true
+    restart: unless-stopped
+    stop_signal: SIGTERM
 
   # The operator's CLI: `run --rm ctl VERB ...` (arguments replace the default `status`).
   ctl:

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package Attractor needs to build, test and run.
 # Idempotent; run as root (or through sudo). Retries while another dpkg holds the lock.
+#   --no-browser   leave out headless Chromium and its driver (only attractor-web's browser
+#                  tests use them; deploy/Dockerfile's build stage builds without tests)
 set -euo pipefail
 
 PACKAGES=(
@@ -20,12 +22,21 @@ PACKAGES=(
   libtinyxml2-dev
   nlohmann-json3-dev
   python3 python3-jsonschema python3-dev pybind11-dev python3-numpy python3-pytest python3-matplotlib
-  libcpp-httplib-dev chromium chromium-driver fonts-dejavu-core
+  libcpp-httplib-dev chromium chromium-driver fonts-dejavu-core curl
   libgtest-dev libgmock-dev googletest
   libbenchmark-dev
   librapidcheck-dev
   docker-compose
 )
+
+BROWSER=(chromium chromium-driver)
+if [ "${1:-}" = "--no-browser" ]; then
+  kept=()
+  for p in "${PACKAGES[@]}"; do
+    case " ${BROWSER[*]} " in *" $p "*) ;; *) kept+=("$p") ;; esac
+  done
+  PACKAGES=("${kept[@]}")
+fi
 
 if [ "$(id -u)" -ne 0 ]; then
   if command -v sudo >/dev/null 2>&1; then exec sudo -E "$0" "$@"; fi

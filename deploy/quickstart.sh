@@ -34,7 +34,7 @@ if [ ! -f "$csv" ]; then
 fi
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$build" -j "$(nproc)" --target attractord attractorctl attractor_robot \
-  attractor_controller attractor_python
+  attractor_controller attractor_python attractor-web
 # The interpreter the Python package was built for (Debian's python3).
 python="$(sed -n 's/^Python3_EXECUTABLE:[A-Z]*=//p' "$build/CMakeCache.txt")"
 python="${python:-/usr/bin/python3}"
@@ -132,7 +132,29 @@ print(f"python: {model!r}; held-out demo 6: e_dot {m['e_dot']:.4f}, "
 PY
 
 echo
-echo "== 7. stop attractord (SIGTERM)"
+echo "== 7. the web console (attractor-web, the operator's identity) serves the skill's page"
+web_flags=("${as_operator[@]}")
+[ "$security" = "on" ] || web_flags=(--allow-plain)
+"$build/web/attractor-web" --listen 127.0.0.1:0 --domain "$domain" "${web_flags[@]}" \
+  --token-file "$out/web.token" >"$out/attractor-web.log" 2>&1 &
+web_pid=$!
+web_url=""
+for _ in $(seq 1 300); do  # its first line names the port it took (up to 30 s)
+  web_url="$(sed -n 's/.*listening on //p' "$out/attractor-web.log" | head -n 1)"
+  [ -n "$web_url" ] || ! kill -0 "$web_pid" 2>/dev/null || { sleep 0.1; continue; }
+  break
+done
+if [ -n "$web_url" ] && curl -fsS "$web_url/skills/$skill" | grep -q 'data-version="2"'; then
+  echo "web: $web_url/skills/$skill lists $skill v2 (sign in with the token in $out/web.token)"
+else
+  echo "quickstart.sh: attractor-web did not serve $skill (log: $out/attractor-web.log)" >&2
+  kill "$web_pid" 2>/dev/null || true
+  exit 1
+fi
+kill -TERM "$web_pid" && wait "$web_pid" || true
+
+echo
+echo "== 8. stop attractord (SIGTERM)"
 cleanup
 trap - EXIT
 if [ "$controller_rc" -ne 0 ]; then

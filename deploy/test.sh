@@ -34,9 +34,9 @@ cmake --build "$build" -j "$jobs"
 
 # The .clang-tidy checks on every library, program and example source (warnings are errors).
 if [ "${ATTRACTOR_SKIP_TIDY:-0}" != 1 ]; then
-  echo "test.sh: clang-tidy (.clang-tidy) on the core's libraries, dds, server, client and Python binding sources"
+  echo "test.sh: clang-tidy (.clang-tidy) on the core's libraries, dds, server, client, Python binding and web sources"
   run-clang-tidy -p "$build" -j "$jobs" -quiet \
-    "$root/(core/(model|learning|plot|report)|server|dds|client|python)/(src|ctl|app|examples)/.*\.cpp" > "$build/clang-tidy.log" 2>&1 || {
+    "$root/(core/(model|learning|plot|report)|server|dds|client|python|web)/(src|ctl|app|examples)/.*\.cpp" > "$build/clang-tidy.log" 2>&1 || {
     sed 's/\x1b\[[0-9;]*m//g' "$build/clang-tidy.log" | grep -E "(warning|error):" | sort -u >&2
     echo "test.sh: clang-tidy found the problems above (full log: $build/clang-tidy.log)" >&2
     exit 1

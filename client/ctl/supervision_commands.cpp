@@ -71,6 +71,7 @@ int RunBatches(const GlobalOptions& g, const std::string& skill) {
 void WriteBatchCsv(const core::Demonstrations& demos, const std::string& path) {
   const int m = demos.dim();
   std::vector<std::string> names;
+  names.reserve(static_cast<std::size_t>(m));
   for (int i = 0; i < m; ++i) {
     names.push_back(m <= 3 ? std::string(1, "xyz"[i]) : "x" + std::to_string(i + 1));
   }

@@ -104,16 +104,16 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
                                      ComposeFile() + " config --services");
   ASSERT_EQ(services.exit_code, 0) << services.output;
   EXPECT_EQ(services.output,
-            "identities\npostgres\nattractord\nattractord-b\nrobot\ncontroller\nctl\n");
+            "identities\npostgres\nattractord\nattractord-b\nrobot\ncontroller\nweb\nctl\n");
 
   const ShellResult r =
       Shell(std::string(kUnsetSettings) + "docker-compose -f " + ComposeFile() + " config");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string& c = r.output;
   // Every service on the host's network with the shipped loopback configuration mounted in.
-  EXPECT_EQ(Count(c, "network_mode: host"), 7u) << c;
+  EXPECT_EQ(Count(c, "network_mode: host"), 8u) << c;
   // ATTRACTOR_DOMAIN reaches every service, the CLI included (its flag and its environment).
-  EXPECT_EQ(Count(c, "ATTRACTOR_DOMAIN: '0'\n"), 7u) << c;
+  EXPECT_EQ(Count(c, "ATTRACTOR_DOMAIN: '0'\n"), 8u) << c;
   EXPECT_THAT(c, HasSubstr("entrypoint:\n    - attractorctl\n    - --domain\n    - '0'\n"));
   // Secured: each service runs as its own identity, made once by the identities service into
   // a volume mounted at the same path everywhere.
@@ -125,7 +125,10 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   EXPECT_THAT(Unfolded(c), HasSubstr("make-identities.sh /security --daemon attractord-a "
                                      "--daemon attractord-b --robot compose-robot:angle "
                                      "--controller compose-controller:angle --operator operator "
-                                     "--viewer healthcheck"));
+                                     "--viewer healthcheck --viewer web"));
+  // The web console: a viewer's, on loopback, started once attractord is healthy.
+  EXPECT_THAT(c, HasSubstr("- attractor-web\n    - --listen\n    - 127.0.0.1:8080\n    - "
+                           "--identity\n    - /security/web\n"));
   // The daemons' health check (deploy/Dockerfile) asks as the read-only viewer; the robot and
   // the controller start once attractord is healthy.
   EXPECT_EQ(Count(c, "ATTRACTOR_HEALTH_IDENTITY: /security/healthcheck\n"), 2u) << c;
@@ -142,9 +145,9 @@ TEST_F(ComposeTest, ServicesNetworkAndDdsConfiguration) {
   // The server runs from ATTRACTOR_IMAGE plus PostgreSQL (deploy/Dockerfile, target postgres).
   EXPECT_THAT(c, HasSubstr("target: postgres\n"));
   EXPECT_THAT(c, HasSubstr("image: attractor:latest-postgres\n"));
-  EXPECT_EQ(Count(c, "image: attractor:latest\n"), 6u) << c;
+  EXPECT_EQ(Count(c, "image: attractor:latest\n"), 7u) << c;
   // The store and the daemons restart when they fail; the robot keeps its outbox on a volume.
-  EXPECT_EQ(Count(c, "restart: unless-stopped\n"), 3u) << c;
+  EXPECT_EQ(Count(c, "restart: unless-stopped\n"), 4u) << c;
   EXPECT_THAT(c, HasSubstr("robot-outbox:/outbox:rw"));
   EXPECT_THAT(c, HasSubstr("condition: service_healthy"));
   EXPECT_THAT(c, HasSubstr("PGPASSWORD: attractor\n"));

@@ -554,30 +554,40 @@ TEST(CsvErrorTest, SingleSampleDemo) {
   EXPECT_THAT(last.what(), HasSubstr("demo 3 has a single sample: needs >= 2"));
 }
 
-TEST(CsvErrorTest, TimeMustIncrease) {
+TEST(CsvErrorTest, EqualTimesAreRefusedWithBothRows) {
   const DataError equal =
       ParseError(std::string(kHeader2d) + "0,0,1,2,3,4\n0,0.5,1,2,3,4\n0,0.5,1,2,3,4\n");
   EXPECT_EQ(equal.line(), 4);
   EXPECT_EQ(equal.column(), 2);
-  EXPECT_THAT(equal.what(), HasSubstr("column 2 (t): t = 0.5 does not increase (previous 0.5)"));
-  const DataError back = ParseError(std::string(kHeader2d) + "0,1,1,2,3,4\n0,0.25,1,2,3,4\n");
-  EXPECT_THAT(back.what(), HasSubstr("t = 0.25 does not increase (previous 1)"));
+  EXPECT_THAT(equal.what(),
+              HasSubstr("line 4, column 2 (t): t = 0.5 repeats line 3 in demo 0: times must "
+                        "differ within a demo"));
+  // Also when the rows are apart and out of order.
+  const DataError apart = ParseError("time,demo,x\n0.5,1,1\n0,1,2\n9,2,1\n8,2,1\n0.5,1,3\n");
+  EXPECT_EQ(apart.line(), 6);
+  EXPECT_EQ(apart.column(), 1);
+  EXPECT_THAT(apart.what(), HasSubstr("(time): time = 0.5 repeats line 2 in demo 1"));
 }
 
-TEST(CsvErrorTest, DemoReappears) {
-  const DataError e = ParseError(std::string(kHeader2d) +
-                                 "2,0,1,2,3,4\n2,1,1,2,3,4\n"
-                                 "3,0,1,2,3,4\n3,1,1,2,3,4\n"
-                                 "2,2,1,2,3,4\n2,3,1,2,3,4\n");
-  EXPECT_EQ(e.line(), 6);
-  EXPECT_EQ(e.column(), 1);
-  EXPECT_THAT(e.what(), HasSubstr("demo 2 reappears after demo 3: rows must be grouped by demo"));
+TEST(CsvTest, RowsAreGroupedByDemoAndSortedByTime) {
+  // Two demos interleaved by time, one of them in reversed time order.
+  const Demonstrations d = Parse(
+      "demo,t,x,y\n"
+      "0,0,0,0\n1,2,9,9\n0,1,1,1\n1,1,8,8\n0,2,2,2\n1,0,7,7\n");
+  ASSERT_EQ(d.size(), 2u);
+  EXPECT_EQ(d.trajectories()[0].id, 0);
+  EXPECT_EQ(d.trajectories()[1].id, 1);
+  EXPECT_EQ(d.trajectories()[0].time, Eigen::Vector3d(0, 1, 2));
+  EXPECT_EQ(d.trajectories()[1].time, Eigen::Vector3d(0, 1, 2));
+  EXPECT_EQ(d.trajectories()[1].position.row(0), Eigen::RowVector3d(7, 8, 9));
+  EXPECT_EQ(d.trajectories()[0].position.row(1), Eigen::RowVector3d(0, 1, 2));
 }
 
 TEST(CsvErrorTest, EmptyAndHeaderOnly) {
   const DataError empty = ParseError("");
   EXPECT_EQ(empty.line(), 1);
   EXPECT_THAT(empty.what(), HasSubstr("file is empty"));
+  EXPECT_THAT(ParseError("# a comment\n# another\n").what(), HasSubstr("file is only comments"));
   EXPECT_THAT(ParseError("\n\n").what(), HasSubstr("line 1: header line is empty"));
   const DataError header_only = ParseError(kHeader2d);
   EXPECT_EQ(header_only.line(), 2);
@@ -586,23 +596,69 @@ TEST(CsvErrorTest, EmptyAndHeaderOnly) {
   EXPECT_THAT(ParseError("demo,t,x\r\n\r\n").what(), HasSubstr("no data rows after the header"));
 }
 
-TEST(CsvErrorTest, HeaderMustStartWithDemoT) {
-  const DataError first = ParseError("id,t,x,y\n0,0,1,2\n0,1,1,2\n");
-  EXPECT_EQ(first.line(), 1);
-  EXPECT_EQ(first.column(), 1);
-  EXPECT_THAT(first.what(), HasSubstr("column 1: header column is 'id', expected 'demo'"));
-  const DataError second = ParseError("demo,time,x\n0,0,1\n0,1,1\n");
-  EXPECT_EQ(second.column(), 2);
-  EXPECT_THAT(second.what(), HasSubstr("column 2: header column is 'time', expected 't'"));
-  const DataError missing_t = ParseError("demo\n0\n");
-  EXPECT_EQ(missing_t.column(), 2);
-  EXPECT_THAT(missing_t.what(), HasSubstr("header has 1 column(s): expected 't' as column 2"));
+TEST(CsvErrorTest, HeaderNeedsATimeColumnAndAPosition) {
+  const DataError no_time = ParseError("demo,x,y\n0,0,1\n0,1,1\n");
+  EXPECT_EQ(no_time.line(), 1);
+  EXPECT_EQ(no_time.column(), 1);
+  EXPECT_THAT(no_time.what(),
+              HasSubstr("has no time column: expected a column named t, time or timestamp"));
+  const DataError two_times = ParseError("t,x,time\n0,1,0\n1,1,1\n");
+  EXPECT_EQ(two_times.column(), 3);
+  EXPECT_THAT(two_times.what(),
+              HasSubstr("header has two time columns, 't' (column 1) and 'time'"));
   const DataError no_position = ParseError("demo,t\n0,0\n0,1\n");
   EXPECT_EQ(no_position.column(), 3);
   EXPECT_THAT(no_position.what(), HasSubstr("expected at least one position column"));
   // Numbers where the header should be.
-  EXPECT_THAT(ParseError("0,0,1,2,3,4\n").what(),
-              HasSubstr("header column is '0', expected 'demo'"));
+  const DataError numbers = ParseError("0,0,1,2,3,4\n");
+  EXPECT_EQ(numbers.column(), 1);
+  EXPECT_THAT(numbers.what(), HasSubstr("header column is '0', a number: the first line must be "
+                                        "a header naming the columns"));
+}
+
+TEST(CsvTest, TimeAndDemoColumnsGoAnywhereUnderTheirNames) {
+  const std::string rows = "0,0,1,2\n0,1,2,3\n0,2,3,4\n";
+  const Demonstrations a = Parse("demo,t,x,y\n" + rows);
+  for (const std::string& header : {std::string("demo,time,x,y"), std::string("demo,timestamp,x,y"),
+                                    std::string("Demo,T,x,y")}) {
+    const Demonstrations b = Parse(header + "\n" + rows);
+    EXPECT_EQ(b.trajectories()[0].time, a.trajectories()[0].time) << header;
+    EXPECT_EQ(b.trajectories()[0].position, a.trajectories()[0].position) << header;
+  }
+  // t first, demo last.
+  const Demonstrations c = Parse("t,x,y,demo\n0,1,2,0\n1,2,3,0\n2,3,4,0\n");
+  EXPECT_EQ(c.trajectories()[0].position, a.trajectories()[0].position);
+  EXPECT_EQ(c.trajectories()[0].time, a.trajectories()[0].time);
+  // No demo column: one demonstration, id 0.
+  const Demonstrations one = Parse("t,x,y\n0,1,2\n1,2,3\n2,3,4\n");
+  ASSERT_EQ(one.size(), 1u);
+  EXPECT_EQ(one.trajectories()[0].id, 0);
+  EXPECT_EQ(one.trajectories()[0].position, a.trajectories()[0].position);
+  // Velocities matched by name with the time column first.
+  const Demonstrations v = Parse("time,x,vx\n0,1,5\n1,2,6\n");
+  EXPECT_EQ(v.trajectories()[0].velocity, Eigen::RowVector2d(5, 6));
+}
+
+TEST(CsvTest, SeparatorsAreDetectedAndCommentsSkipped) {
+  const Demonstrations a = Parse("demo,t,x,y\n0,0,1,2\n0,1,2,3\n");
+  for (const std::string& text :
+       {std::string("demo\tt\tx\ty\n0\t0\t1\t2\n0\t1\t2\t3\n"),
+        std::string("demo;t;x;y\n0;0;1;2\n0;1;2;3\n"),
+        std::string("demo t  x y\n0 0 1   2\n 0\t1 2 3 \n"),
+        std::string("# recorded on r2\n# units: m\ndemo,t,x,y\n0,0,1,2\n  # a pause\n0,1,2,3\n")}) {
+    const Demonstrations b = Parse(text);
+    EXPECT_EQ(b.trajectories()[0].position, a.trajectories()[0].position) << text;
+    EXPECT_EQ(b.trajectories()[0].time, a.trajectories()[0].time) << text;
+  }
+  // A row with another separator than the header's is a ragged row, said with the separator.
+  const DataError mixed = ParseError("demo;t;x\n0,0,1\n");
+  EXPECT_EQ(mixed.line(), 2);
+  EXPECT_THAT(mixed.what(),
+              HasSubstr("row has 1 fields, header has 3 (fields separated by semicolons)"));
+  // Line numbers count the comments.
+  const DataError late = ParseError("# c\ndemo,t,x\n0,0,1\n0,1,nan\n");
+  EXPECT_EQ(late.line(), 4);
+  EXPECT_EQ(late.column(), 3);
 }
 
 TEST(CsvErrorTest, HeaderNamesMustBeNonEmptyAndDistinct) {

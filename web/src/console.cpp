@@ -138,7 +138,7 @@ std::string BatchIdsParam(const httplib::Request& req) {
 }
 
 std::string TextParam(const httplib::Request& req) {
-  const std::string text = req.has_param("text") ? req.get_param_value("text") : "";
+  std::string text = req.has_param("text") ? req.get_param_value("text") : "";
   if (text.empty()) throw Failure(400, "invalid_argument", "text: missing; must not be empty");
   return text;
 }
@@ -352,7 +352,7 @@ struct Console::Impl {
 
   std::string AddFlash(const std::string& text, bool error) {
     std::lock_guard<std::mutex> lock(flash_mutex);
-    const std::string id = NewToken().substr(0, 16);
+    std::string id = NewToken().substr(0, 16);
     flashes.push_back({id, {text, error}});
     while (flashes.size() > kFlashes) flashes.pop_front();
     return id;

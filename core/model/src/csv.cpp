@@ -95,13 +95,53 @@ int ClampLine(std::int64_t line) {
   return static_cast<int>(std::min<std::int64_t>(line, std::numeric_limits<int>::max()));
 }
 
+// The columns of a file: the demo column (optional), the time column and the data columns,
+// at their places in the header.
 struct Header {
-  std::vector<std::string> names;  // All columns, names[0] = "demo", names[1] = "t".
+  std::vector<std::string> names;     // All columns, in header order.
+  std::optional<size_t> demo_column;  // "demo"; none: the file is one demonstration (id 0)
+  size_t time_column = 0;             // "t", "time" or "timestamp"
   int dim = 0;
   bool has_velocity = false;
   std::vector<size_t> position_columns;  // dim column indices, in header order
   std::vector<size_t> velocity_columns;  // dim column indices (has_velocity): of each position
 };
+
+// How fields are separated: one character, or runs of spaces and tabs.
+enum class Separator { kComma, kTab, kSemicolon, kWhitespace };
+
+std::string_view SeparatorName(Separator s) {
+  switch (s) {
+    case Separator::kComma:
+      return "commas";
+    case Separator::kTab:
+      return "tabs";
+    case Separator::kSemicolon:
+      return "semicolons";
+    case Separator::kWhitespace:
+      return "spaces";
+  }
+  return "commas";
+}
+
+// The separator of a header line: the most frequent of comma, tab and semicolon; without any,
+// runs of spaces (a header "t x y"); a header of one name is comma-separated.
+Separator DetectSeparator(std::string_view header) {
+  const auto count = [header](char c) { return std::count(header.begin(), header.end(), c); };
+  const auto commas = count(',');
+  const auto tabs = count('\t');
+  const auto semicolons = count(';');
+  if (commas == 0 && tabs == 0 && semicolons == 0) {
+    return header.find(' ') != std::string_view::npos ? Separator::kWhitespace : Separator::kComma;
+  }
+  if (commas >= tabs && commas >= semicolons) return Separator::kComma;
+  return tabs >= semicolons ? Separator::kTab : Separator::kSemicolon;
+}
+
+bool IsTimeName(std::string_view name) {
+  const std::string lower = AsciiLower(name);
+  return lower == "t" || lower == "time" || lower == "timestamp";
+}
 
 // The velocity column of position <s> may be named v<s>, v_<s>, vel_<s>, velocity_<s>, d<s>
 // (an axis-like <s>), d_<s>, <s>dot, <s>_dot, <s>_vel or <s>_velocity; for a position p<s>,
@@ -175,15 +215,19 @@ std::string VelocityStem(std::string_view name) {
   return {};
 }
 
-// A demo being read: values appended sample by sample, so each sample is contiguous.
+// A demo being read: its samples in file order, each with its line (rows of several demos may
+// interleave, and a demo's rows may come in any time order: they are sorted when it is done).
 struct PendingDemo {
   int id = 0;
   std::int64_t first_line = 0;
-  std::int64_t last_line = 0;
   std::vector<double> time;
-  std::vector<double> position;
+  std::vector<std::int64_t> line;
+  std::vector<double> position;  // dim values per sample, in file order
   std::vector<double> velocity;
 };
+
+constexpr std::string_view kLayoutExample =
+    "e.g. demo,t,x,y,vx,vy; the demo column may be left out for one demonstration";
 
 class CsvParser {
  public:
@@ -193,16 +237,32 @@ class CsvParser {
     // A UTF-8 byte order mark is not part of the header.
     if (text_.substr(0, 3) == "\xEF\xBB\xBF") text_.remove_prefix(3);
     std::string_view line;
-    if (!NextLine(&line)) {
-      Fail(1, 1, "line 1: file is empty: expected a header line starting with 'demo,t'");
+    bool have_header = false;
+    bool any_line = false;
+    while (NextLine(&line)) {
+      any_line = true;
+      if (IsComment(line)) continue;
+      if (Trim(line).empty()) {
+        Fail(line_, 1,
+             "line " + std::to_string(line_) +
+                 ": header line is empty: expected a header naming the columns (" +
+                 std::string(kLayoutExample) + ")");
+      }
+      have_header = true;
+      break;
     }
-    if (Trim(line).empty()) {
-      Fail(1, 1, "line 1: header line is empty: expected a header starting with 'demo,t'");
+    if (!have_header) {
+      Fail(1, 1,
+           std::string("line 1: file is ") + (any_line ? "only comments" : "empty") +
+               ": expected a header line naming the columns (" + std::string(kLayoutExample) + ")");
     }
+    header_line_ = line_;
+    separator_ = DetectSeparator(line);
     ParseHeader(line);
     bool any_row = false;
     std::int64_t blank_line = 0;  // First blank line not yet followed by data, or 0.
     while (NextLine(&line)) {
+      if (IsComment(line)) continue;
       if (Trim(line).empty()) {
         if (blank_line == 0) blank_line = line_;
         continue;
@@ -216,9 +276,11 @@ class CsvParser {
       any_row = true;
     }
     if (!any_row) {
-      Fail(2, 1, "line 2: no data rows after the header: expected at least one demo of >= 2 rows");
+      Fail(header_line_ + 1, 1,
+           "line " + std::to_string(header_line_ + 1) +
+               ": no data rows after the header: expected at least one demo of >= 2 rows");
     }
-    FinishDemo();
+    for (PendingDemo& demo : demos_) FinishDemo(demo);
     try {
       return Demonstrations(std::move(trajectories_));
     } catch (const InvalidArgument& e) {
@@ -232,10 +294,20 @@ class CsvParser {
     throw DataError(source_, ClampLine(line), column, what);
   }
 
-  [[noreturn]] void FailField(int column, const std::string& what) const {
-    Fail(line_, column,
-         "line " + std::to_string(line_) + ", column " + std::to_string(column) + " (" +
+  [[noreturn]] void FailAt(std::int64_t line, int column, const std::string& what) const {
+    Fail(line, column,
+         "line " + std::to_string(line) + ", column " + std::to_string(column) + " (" +
              header_.names[static_cast<size_t>(column - 1)] + "): " + what);
+  }
+
+  [[noreturn]] void FailField(int column, const std::string& what) const {
+    FailAt(line_, column, what);
+  }
+
+  // A comment line: its first character other than spaces and tabs is '#'.
+  static bool IsComment(std::string_view line) {
+    const std::string_view t = Trim(line);
+    return !t.empty() && t.front() == '#';
   }
 
   // The next line without its terminator (LF or CRLF); false at the end of the text.
@@ -250,57 +322,88 @@ class CsvParser {
     return true;
   }
 
-  // Splits at commas into trimmed fields.
-  static void Split(std::string_view line, std::vector<std::string_view>* fields) {
+  // Splits at the file's separator into trimmed fields.
+  void Split(std::string_view line, std::vector<std::string_view>* fields) const {
     fields->clear();
+    if (separator_ == Separator::kWhitespace) {
+      size_t i = 0;
+      while (i < line.size()) {
+        while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
+        if (i >= line.size()) break;
+        const size_t start = i;
+        while (i < line.size() && line[i] != ' ' && line[i] != '\t') ++i;
+        fields->push_back(line.substr(start, i - start));
+      }
+      if (fields->empty()) fields->push_back(std::string_view());
+      return;
+    }
+    const char sep = separator_ == Separator::kTab         ? '\t'
+                     : separator_ == Separator::kSemicolon ? ';'
+                                                           : ',';
     size_t start = 0;
     while (true) {
-      const size_t comma = line.find(',', start);
-      if (comma == std::string_view::npos) {
+      const size_t at = line.find(sep, start);
+      if (at == std::string_view::npos) {
         fields->push_back(Trim(line.substr(start)));
         return;
       }
-      fields->push_back(Trim(line.substr(start, comma - start)));
-      start = comma + 1;
+      fields->push_back(Trim(line.substr(start, at - start)));
+      start = at + 1;
     }
   }
 
   void ParseHeader(std::string_view line) {
     Split(line, &fields_);
-    const auto expect = [&](size_t index, std::string_view name) {
-      if (index >= fields_.size()) {
-        Fail(1, static_cast<int>(index) + 1,
-             "line 1: header has " + std::to_string(fields_.size()) + " column(s): expected '" +
-                 std::string(name) + "' as column " + std::to_string(index + 1) +
-                 " (header must start with 'demo,t' followed by position columns)");
-      }
-      if (fields_[index] != name) {
-        Fail(1, static_cast<int>(index) + 1,
-             "line 1, column " + std::to_string(index + 1) + ": header column is " +
-                 Quote(fields_[index]) + ", expected '" + std::string(name) +
-                 "' (header must start with 'demo,t')");
-      }
-    };
-    expect(0, "demo");
-    expect(1, "t");
-    if (fields_.size() < 3) {
-      Fail(1, 3,
-           "line 1: header has only 'demo,t': expected at least one position column after 't'");
-    }
+    const std::int64_t at = header_line_;
+    const std::string where = "line " + std::to_string(at);
     std::unordered_map<std::string, size_t> seen;  // by lower-case name: "X" and "vx" go together
+    std::optional<size_t> time_column;
     for (size_t i = 0; i < fields_.size(); ++i) {
+      const std::string column = where + ", column " + std::to_string(i + 1);
       if (fields_[i].empty()) {
-        Fail(1, static_cast<int>(i) + 1,
-             "line 1, column " + std::to_string(i + 1) + ": header column name is empty");
+        Fail(at, static_cast<int>(i) + 1, column + ": header column name is empty");
+      }
+      double number = 0.0;
+      if (ParseDouble(fields_[i], &number) == ParseStatus::kOk) {
+        Fail(at, static_cast<int>(i) + 1,
+             column + ": header column is " + Quote(fields_[i]) +
+                 ", a number: the first line must be a header naming the columns (" +
+                 std::string(kLayoutExample) + ")");
       }
       const auto [it, inserted] = seen.emplace(AsciiLower(fields_[i]), i);
       if (!inserted) {
-        Fail(1, static_cast<int>(i) + 1,
-             "line 1, column " + std::to_string(i + 1) + ": header column " + Quote(fields_[i]) +
-                 " repeats column " + std::to_string(it->second + 1) +
+        Fail(at, static_cast<int>(i) + 1,
+             column + ": header column " + Quote(fields_[i]) + " repeats column " +
+                 std::to_string(it->second + 1) +
                  (fields_[it->second] == fields_[i] ? "" : " (names are matched without case)"));
       }
+      if (AsciiLower(fields_[i]) == "demo") header_.demo_column = i;
+      if (IsTimeName(fields_[i])) {
+        if (time_column) {
+          Fail(at, static_cast<int>(i) + 1,
+               column + ": header has two time columns, " + Quote(fields_[*time_column]) +
+                   " (column " + std::to_string(*time_column + 1) + ") and " + Quote(fields_[i]) +
+                   ": keep one named t, time or timestamp");
+        }
+        time_column = i;
+      }
       header_.names.emplace_back(fields_[i]);
+    }
+    if (!time_column) {
+      Fail(at, 1,
+           where + ": header " + Quote(line) +
+               " has no time column: expected a column named t, time or timestamp (" +
+               std::string(kLayoutExample) + "; fields separated by " +
+               std::string(SeparatorName(separator_)) + ")");
+    }
+    header_.time_column = *time_column;
+    data_column_.assign(fields_.size(), true);
+    data_column_[header_.time_column] = false;
+    if (header_.demo_column) data_column_[*header_.demo_column] = false;
+    if (std::count(data_column_.begin(), data_column_.end(), true) == 0) {
+      Fail(at, static_cast<int>(fields_.size()) + 1,
+           where + ": header has only " + Quote(line) +
+               ": expected at least one position column besides the demo and time columns");
     }
     MatchColumns(line, seen);
   }
@@ -309,12 +412,15 @@ class CsvParser {
   // names VelocityNamesOf(<name>) is the velocity of column <name>. Either every position has
   // its velocity, or there is no velocity column at all and velocities are derived.
   void MatchColumns(std::string_view line, const std::unordered_map<std::string, size_t>& seen) {
-    std::vector<size_t> velocity_of(fields_.size(), 0);  // 0: not a velocity
-    for (size_t i = 2; i < fields_.size(); ++i) {
+    const size_t n = fields_.size();
+    constexpr size_t kNone = std::numeric_limits<size_t>::max();
+    std::vector<size_t> velocity_of(n, kNone);  // the position column a column is the velocity of
+    for (size_t i = 0; i < n; ++i) {
+      if (!data_column_[i]) continue;
       for (const std::string& v : VelocityNamesOf(fields_[i])) {
         const auto it = seen.find(v);
-        if (it == seen.end() || it->second < 2) continue;
-        if (velocity_of[it->second] != 0 && velocity_of[it->second] != i) {
+        if (it == seen.end() || !data_column_[it->second] || it->second == i) continue;
+        if (velocity_of[it->second] != kNone && velocity_of[it->second] != i) {
           FailLayout(line, "column " + Quote(v) + " could be the velocity of " +
                                Quote(fields_[velocity_of[it->second]]) + " or of " +
                                Quote(fields_[i]));
@@ -322,10 +428,10 @@ class CsvParser {
         velocity_of[it->second] = i;
       }
     }
-    std::vector<size_t> velocity_column(fields_.size(), 0);
-    for (size_t i = 2; i < fields_.size(); ++i) {
-      if (velocity_of[i] == 0) continue;
-      if (velocity_column[velocity_of[i]] != 0) {
+    std::vector<size_t> velocity_column(n, kNone);
+    for (size_t i = 0; i < n; ++i) {
+      if (velocity_of[i] == kNone) continue;
+      if (velocity_column[velocity_of[i]] != kNone) {
         FailLayout(line, "position column " + Quote(fields_[velocity_of[i]]) +
                              " has two velocity columns, " +
                              Quote(fields_[velocity_column[velocity_of[i]]]) + " and " +
@@ -333,18 +439,21 @@ class CsvParser {
       }
       velocity_column[velocity_of[i]] = i;
     }
-    for (size_t i = 2; i < fields_.size(); ++i) {
-      if (velocity_of[i] != 0 && velocity_of[velocity_of[i]] != 0) {
+    size_t data = 0;
+    for (size_t i = 0; i < n; ++i) {
+      if (!data_column_[i]) continue;
+      ++data;
+      if (velocity_of[i] != kNone && velocity_of[velocity_of[i]] != kNone) {
         FailLayout(line, "column " + Quote(fields_[i]) + " is the velocity of " +
                              Quote(fields_[velocity_of[i]]) + ", itself a velocity column");
       }
-      if (velocity_of[i] == 0) header_.position_columns.push_back(i);
+      if (velocity_of[i] == kNone) header_.position_columns.push_back(i);
     }
-    const size_t velocities = fields_.size() - 2 - header_.position_columns.size();
+    const size_t velocities = data - header_.position_columns.size();
     header_.has_velocity = velocities > 0;
     header_.dim = static_cast<int>(header_.position_columns.size());
     for (const size_t i : header_.position_columns) {
-      if (header_.has_velocity && velocity_column[i] == 0) {
+      if (header_.has_velocity && velocity_column[i] == kNone) {
         FailLayout(line, "position column " + Quote(fields_[i]) + " has no velocity column " +
                              Quote(VelocityName(fields_[i])));
       }
@@ -359,13 +468,16 @@ class CsvParser {
   }
 
   [[noreturn]] void FailLayout(std::string_view line, const std::string& problem) const {
-    Fail(1, 1,
-         "line 1: header " + Quote(line.substr(0, 256)) + (line.size() > 256 ? "..." : "") + ": " +
-             problem +
-             ". Expected demo,t, the position columns, then optionally one velocity column per "
-             "position <p> named v<p>, v_<p>, vel_<p>, d<p>, <p>_dot or <p>_vel (case aside; "
-             "v<s> also for a position p<s>), in any order: e.g. demo,t,x,y,vx,vy or "
-             "demo,t,px,py,vx,vy; without velocity columns they are derived from the positions");
+    Fail(header_line_, 1,
+         "line " + std::to_string(header_line_) + ": header " + Quote(line.substr(0, 256)) +
+             (line.size() > 256 ? "..." : "") + ": " + problem +
+             ". Expected a time column (t, time or timestamp), optionally a demo column, the "
+             "position columns, then optionally one velocity column per position <p> named "
+             "v<p>, v_<p>, vel_<p>, d<p>, <p>_dot or <p>_vel (case aside; v<s> also for a "
+             "position p<s>), in any order: e.g. demo,t,x,y,vx,vy or demo,t,px,py,vx,vy (t,x,y for "
+             "one "
+             "demonstration); without "
+             "velocity columns they are derived from the positions");
   }
 
   void ParseRow(std::string_view line) {
@@ -375,40 +487,36 @@ class CsvParser {
       const int column = static_cast<int>(std::min(fields_.size(), n)) + 1;
       Fail(line_, column,
            "line " + std::to_string(line_) + ": row has " + std::to_string(fields_.size()) +
-               " fields, header has " + std::to_string(n));
+               " fields, header has " + std::to_string(n) + " (fields separated by " +
+               std::string(SeparatorName(separator_)) + ")");
     }
     int id = 0;
-    switch (ParseNonNegativeInt(fields_[0], &id)) {
-      case ParseStatus::kOk:
-        break;
-      case ParseStatus::kOutOfRange:
-        FailField(1, Quote(fields_[0]) + " is out of range for a demo id");
-      case ParseStatus::kMalformed:
-        FailField(1, Quote(fields_[0]) + " is not a non-negative integer");
-    }
-    if (!current_.has_value() || current_->id != id) {
-      if (finished_ids_.count(id) != 0) {
-        FailField(1, "demo " + std::to_string(id) + " reappears after demo " +
-                         std::to_string(current_->id) + ": rows must be grouped by demo");
+    if (header_.demo_column) {
+      const size_t c = *header_.demo_column;
+      const int column = static_cast<int>(c) + 1;
+      switch (ParseNonNegativeInt(fields_[c], &id)) {
+        case ParseStatus::kOk:
+          break;
+        case ParseStatus::kOutOfRange:
+          FailField(column, Quote(fields_[c]) + " is out of range for a demo id");
+        case ParseStatus::kMalformed:
+          FailField(column, Quote(fields_[c]) + " is not a non-negative integer");
       }
-      FinishDemo();
-      current_.emplace();
-      current_->id = id;
-      current_->first_line = line_;
     }
-    PendingDemo& demo = *current_;
-    const double t = Value(1);
-    if (!demo.time.empty() && !(t > demo.time.back())) {
-      FailField(2, "t = " + FormatNumber(t) + " does not increase (previous " +
-                       FormatNumber(demo.time.back()) + ") within demo " + std::to_string(id));
+    const auto [it, inserted] = demo_index_.emplace(id, demos_.size());
+    if (inserted) {
+      demos_.emplace_back();
+      demos_.back().id = id;
+      demos_.back().first_line = line_;
     }
-    demo.time.push_back(t);
+    PendingDemo& demo = demos_[it->second];
+    demo.time.push_back(Value(header_.time_column));
+    demo.line.push_back(line_);
     const size_t m = static_cast<size_t>(header_.dim);
     for (size_t i = 0; i < m; ++i) demo.position.push_back(Value(header_.position_columns[i]));
     if (header_.has_velocity) {
       for (size_t i = 0; i < m; ++i) demo.velocity.push_back(Value(header_.velocity_columns[i]));
     }
-    demo.last_line = line_;
   }
 
   double Value(size_t index) const {
@@ -427,47 +535,79 @@ class CsvParser {
     return value;
   }
 
-  void FinishDemo() {
-    if (!current_.has_value()) return;
-    PendingDemo& demo = *current_;
-    const Eigen::Index t = static_cast<Eigen::Index>(demo.time.size());
+  // The demo's samples sorted by time (rows may come in any order), checked and turned into a
+  // trajectory.
+  void FinishDemo(PendingDemo& demo) {
+    const size_t count = demo.time.size();
+    const Eigen::Index t = static_cast<Eigen::Index>(count);
     if (t < 2) {
-      Fail(demo.first_line, 1,
-           "line " + std::to_string(demo.first_line) + ", column 1 (demo): demo " +
-               std::to_string(demo.id) + " has a single sample: needs >= 2");
+      const int column = header_.demo_column ? static_cast<int>(*header_.demo_column) + 1 : 1;
+      Fail(demo.first_line, column,
+           "line " + std::to_string(demo.first_line) + ", column " + std::to_string(column) +
+               (header_.demo_column ? " (" + header_.names[*header_.demo_column] + ")" : "") +
+               ": demo " + std::to_string(demo.id) + " has a single sample: needs >= 2");
+    }
+    std::vector<size_t> order(count);
+    for (size_t i = 0; i < count; ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(),
+                     [&demo](size_t a, size_t b) { return demo.time[a] < demo.time[b]; });
+    const int time_column = static_cast<int>(header_.time_column) + 1;
+    for (size_t k = 1; k < count; ++k) {
+      const size_t a = order[k - 1];
+      const size_t b = order[k];
+      if (demo.time[a] == demo.time[b]) {
+        const std::int64_t first = std::min(demo.line[a], demo.line[b]);
+        const std::int64_t second = std::max(demo.line[a], demo.line[b]);
+        FailAt(second, time_column,
+               header_.names[header_.time_column] + " = " + FormatNumber(demo.time[b]) +
+                   " repeats line " + std::to_string(first) + " in demo " +
+                   std::to_string(demo.id) + ": times must differ within a demo");
+      }
     }
     const Eigen::Index m = header_.dim;
     Trajectory trajectory;
     trajectory.id = demo.id;
-    trajectory.time = Eigen::Map<const Eigen::VectorXd>(demo.time.data(), t);
-    trajectory.position = Eigen::Map<const Eigen::MatrixXd>(demo.position.data(), m, t);
-    if (header_.has_velocity) {
-      trajectory.velocity = Eigen::Map<const Eigen::MatrixXd>(demo.velocity.data(), m, t);
-    } else {
+    trajectory.time.resize(t);
+    trajectory.position.resize(m, t);
+    if (header_.has_velocity) trajectory.velocity.resize(m, t);
+    for (Eigen::Index j = 0; j < t; ++j) {
+      const size_t s = order[static_cast<size_t>(j)];
+      trajectory.time(j) = demo.time[s];
+      for (Eigen::Index i = 0; i < m; ++i) {
+        trajectory.position(i, j) =
+            demo.position[s * static_cast<size_t>(m) + static_cast<size_t>(i)];
+        if (header_.has_velocity) {
+          trajectory.velocity(i, j) =
+              demo.velocity[s * static_cast<size_t>(m) + static_cast<size_t>(i)];
+        }
+      }
+    }
+    if (!header_.has_velocity) {
       trajectory.velocity = DeriveVelocities(trajectory.position, trajectory.time);
       for (Eigen::Index j = 0; j < t; ++j) {
         if (!trajectory.velocity.col(j).allFinite()) {
-          const std::int64_t line = demo.first_line + static_cast<std::int64_t>(j);
-          Fail(line, 2,
+          const std::int64_t line = demo.line[order[static_cast<size_t>(j)]];
+          Fail(line, time_column,
                "line " + std::to_string(line) + ": demo " + std::to_string(demo.id) +
                    ": velocity derived at sample " + std::to_string(j) +
                    " is not finite (time steps too small or positions too large)");
         }
       }
     }
-    finished_ids_.insert(demo.id);
     trajectories_.push_back(std::move(trajectory));
-    current_.reset();
   }
 
   std::string_view text_;
   const std::string& source_;
   size_t pos_ = 0;
   std::int64_t line_ = 0;
+  std::int64_t header_line_ = 1;
+  Separator separator_ = Separator::kComma;
   Header header_;
+  std::vector<bool> data_column_;
   std::vector<std::string_view> fields_;
-  std::optional<PendingDemo> current_;
-  std::unordered_set<int> finished_ids_;
+  std::vector<PendingDemo> demos_;              // in order of first appearance
+  std::unordered_map<int, size_t> demo_index_;  // id -> index in demos_
   std::vector<Trajectory> trajectories_;
 };
 

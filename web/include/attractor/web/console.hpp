@@ -51,7 +51,7 @@ struct ConsoleOptions {
   /// Demonstrations drawn on a version's figure: from at most this many of its newest batches.
   std::size_t figure_batches = 8;
   /// Largest request body accepted, bytes (413 beyond).
-  std::size_t max_body_bytes = 64 * 1024;
+  std::size_t max_body_bytes = std::size_t{64} * 1024;
 };
 
 /// A random access token: 32 bytes from the system's generator, hex.
