@@ -29,3 +29,5 @@ foreach(source ${ATTRACTOR_EXAMPLES})
                         nlohmann_json::nlohmann_json spdlog::spdlog)
   attractor_set_warnings(attractor_${name})
 endforeach()
+# The simulated robot also reads ROS 2 bags (attractor_bag: on the model library, no learning).
+target_link_libraries(attractor_robot PRIVATE attractor::bag)

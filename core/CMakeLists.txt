@@ -8,6 +8,8 @@
 #   plot/      attractor_plot     the figures: on learning, with Cairo.
 #   report/    attractor_report   the JSON reports of fit, cluster, update and eval, shared by
 #                                 attractorctl and the Python package: on learning.
+#   bag/       attractor_bag      demonstrations from ROS 2 bags (sqlite3, MCAP; CDR messages)
+#                                 and the smoothing differentiator: on model.
 # attractor::core links all four, for programs that do everything (attractorctl, benchmarks).
 # Every library's public headers include only Eigen and the STL: Ipopt, Protobuf and Cairo
 # stay behind .cpp files. The three share the namespace attractor::core.
@@ -15,11 +17,12 @@ add_subdirectory(model)
 add_subdirectory(learning)
 add_subdirectory(plot)
 add_subdirectory(report)
+add_subdirectory(bag)
 
 add_library(attractor_core INTERFACE)
 add_library(attractor::core ALIAS attractor_core)
 target_link_libraries(attractor_core INTERFACE attractor::model attractor::learning
-                      attractor::plot attractor::report)
+                      attractor::plot attractor::report attractor::bag)
 
 if(ATTRACTOR_BUILD_BENCHMARKS)
   # Benchmark programs (Google Benchmark or plain bench binaries), beside the code they measure.

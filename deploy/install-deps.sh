@@ -23,6 +23,7 @@ PACKAGES=(
   nlohmann-json3-dev
   python3 python3-jsonschema python3-dev pybind11-dev python3-numpy python3-pytest python3-matplotlib
   libcpp-httplib-dev chromium chromium-driver fonts-dejavu-core curl
+  libzstd-dev liblz4-dev
   libgtest-dev libgmock-dev googletest
   libbenchmark-dev
   librapidcheck-dev

@@ -71,6 +71,9 @@ endforeach()
 # store_test turns a store back into an older schema with SQLite itself (the migration test).
 find_package(SQLite3 REQUIRED)
 target_link_libraries(store_test PRIVATE SQLite::SQLite3)
+# bag_test writes bags from the published formats (tests/support/bag_writer.hpp).
+find_package(ZLIB REQUIRED)
+target_link_libraries(bag_test PRIVATE attractor::bag SQLite::SQLite3 PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
 
 # Integration tests: every tests/integration/<name>_test.cpp runs real processes (attractord,
 # attractorctl, the examples) over loopback DDS; it finds them through these definitions.
@@ -100,6 +103,10 @@ foreach(src ${ATTRACTOR_INTEGRATION_TESTS})
     endif()
   endforeach()
 endforeach()
+
+# offline_cli_test writes ROS 2 bags for attractorctl to read (tests/support/bag_writer.hpp).
+target_link_libraries(offline_cli_test PRIVATE SQLite::SQLite3 PkgConfig::ZSTD PkgConfig::LZ4
+                      ZLIB::ZLIB)
 
 # security_probe: one raw DDS attempt under the identity CYCLONEDDS_URI gives it (what an
 # attacker's publisher would do); security_test runs it beside real daemons and clients.

@@ -43,6 +43,7 @@ struct SubmitArgs {
   std::string batch_id;
   bool batch_id_given = false;  // --batch-id was on the command line (an empty value is refused)
   bool wait = false;            // --wait: past the ack, for the batch's outcome
+  DataArgs bag;                 // a bag's options (--topic, --frames, ...)
 };
 
 // --batch-id: the operator's id of the batch, stable across processes (client::MakeBatchId).
@@ -59,7 +60,7 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   core::ValidateSkillName(a.skill, "SKILL");
   const core::BatchId id = MakeBatchId(a);
   core::ValidateId(id.robot, "--robot");
-  DataArgs data;
+  DataArgs data = a.bag;
   data.path = a.file;
   data.demos = a.demos;
   const core::Demonstrations demos = LoadDemos(data);
@@ -276,9 +277,12 @@ void RegisterBatchCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
         "acknowledgement (exit 0 accepted or duplicate, 3 rejected, 4 timeout; --wait: for its "
         "outcome too)");
     cmd->add_option("SKILL", args->skill, "Skill name")->required();
-    cmd->add_option("FILE", args->file, "Demonstrations CSV (demo,t,x,y[,z...][,vx,vy...])")
+    cmd->add_option("FILE", args->file,
+                    "Demonstrations: a CSV file (demo,t,x,y[,z...][,vx,vy...]) or a ROS 2 bag (a "
+                    "folder with metadata.yaml, a .db3 or an .mcap file)")
         ->required();
     cmd->add_option("--demos", args->demos, "Demos to send, e.g. 0,1 or 0-3 (default: all)");
+    AddBagOptions(cmd, &args->bag);
     cmd->add_option("--robot", args->robot, "Producer id (default: attractorctl-<host>)");
     CLI::Option* batch_id = cmd->add_option(
         "--batch-id", args->batch_id,

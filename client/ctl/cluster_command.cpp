@@ -66,11 +66,14 @@ int RunCluster(const ClusterArgs& a) {
 }  // namespace
 
 void AddDataOptions(CLI::App* cmd, DataArgs* data) {
-  cmd->add_option("--data", data->path, "Demonstrations CSV (demo,t,x,y[,z...],vx,vy[,vz...])")
+  cmd->add_option("--data", data->path,
+                  "Demonstrations: a CSV file (demo,t,x,y[,z...],vx,vy[,vz...]) or a ROS 2 bag (a "
+                  "folder with metadata.yaml, a .db3 or an .mcap file)")
       ->required();
   cmd->add_option("--demos", data->demos, "Demos to use, e.g. 0,1,2,3 or 0-3 (default: all)");
   cmd->add_option("--subsample", data->subsample, "Keep every S-th sample (and the last)")
       ->check(attractor::client::Positive());
+  AddBagOptions(cmd, data);
 }
 
 void RegisterCluster(CLI::App& app, int* exit_code) {

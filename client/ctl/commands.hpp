@@ -45,6 +45,8 @@ struct DataArgs;
 void AddDataOptions(CLI::App* cmd, DataArgs* data);
 
 void RegisterCluster(CLI::App& app, int* exit_code);
+/// bag-info: a ROS 2 bag's topics, types, counts and durations (bag_command.cpp).
+void RegisterBagInfo(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 /// fit, eval, show, convert. `show SKILL` asks the daemon (RunDaemonShow) with `globals`.
 void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 void RegisterPlot(CLI::App& app, int* exit_code);

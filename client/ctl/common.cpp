@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "attractor/bag/bag.hpp"
 #include "attractor/learning/clustering_options.hpp"
 #include "attractor/learning/incremental.hpp"
 #include "attractor/model/error.hpp"
@@ -115,10 +116,69 @@ void PrintWarnings(const std::vector<core::FitWarning>& warnings) {
   }
 }
 
+namespace {
+
+std::vector<std::string> SplitNames(const std::string& text) {
+  std::vector<std::string> out;
+  std::size_t start = 0;
+  while (start <= text.size() && !text.empty()) {
+    const std::size_t comma = text.find(',', start);
+    const std::size_t end = comma == std::string::npos ? text.size() : comma;
+    if (end > start) out.push_back(text.substr(start, end - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+}  // namespace
+
+void AddBagOptions(CLI::App* cmd, DataArgs* data) {
+  cmd->add_option("--topic", data->topic,
+                  "A ROS 2 bag's topic to read (default: its only topic of a type that is read)");
+  cmd->add_option("--frames", data->frames,
+                  "PARENT,CHILD: the transform to read from a TFMessage or TransformStamped topic");
+  cmd->add_option("--joints", data->joints,
+                  "j1,j2,...: the joints of a JointState topic, in this order (default: all)");
+  cmd->add_option("--split-gap", data->split_gap,
+                  "Seconds: cut a bag into demonstrations where its stamps pause longer "
+                  "(default 0: one demonstration per bag)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--smooth", data->smooth,
+                  "Seconds: the window of the smoothing differentiator for a bag's velocities "
+                  "(Savitzky-Golay, quadratic; 0: finite differences; default 0.1)")
+      ->check(CLI::NonNegativeNumber);
+}
+
+core::Demonstrations LoadData(const DataArgs& args) {
+  const bool bag = core::IsBagPath(args.path);
+  if (!bag) {
+    const auto given = [](const std::string& flag, bool set) {
+      ATTRACTOR_THROW_UNLESS(!set, flag +
+                                       ": only for a ROS 2 bag (a folder with metadata.yaml, "
+                                       "a .db3 or an .mcap file), not a CSV file");
+    };
+    given("--topic", !args.topic.empty());
+    given("--frames", !args.frames.empty());
+    given("--joints", !args.joints.empty());
+    given("--split-gap", args.split_gap != 0.0);
+    return core::LoadCsv(args.path);
+  }
+  core::BagOptions o;
+  o.topic = args.topic;
+  o.frames = SplitNames(args.frames);
+  ATTRACTOR_THROW_UNLESS(o.frames.empty() || o.frames.size() == 2,
+                         "--frames \"" + args.frames + "\": must be PARENT,CHILD");
+  o.joints = SplitNames(args.joints);
+  o.split_gap = args.split_gap;
+  o.smoothing_window = args.smooth;
+  return core::LoadBag(args.path, o);
+}
+
 core::Demonstrations LoadDemos(const DataArgs& args) {
   ATTRACTOR_THROW_UNLESS(args.subsample >= 1,
                          "--subsample " + std::to_string(args.subsample) + ": must be >= 1");
-  core::Demonstrations demos = core::LoadCsv(args.path);
+  core::Demonstrations demos = LoadData(args);
   if (!args.demos.empty()) {
     std::vector<int> ids;
     try {

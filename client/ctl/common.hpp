@@ -26,7 +26,16 @@ struct DataArgs {
   std::string path;
   std::string demos;  ///< "0,1,2" / "0-3"; empty = all
   int subsample = 1;
+  // A ROS 2 bag's options (core::BagOptions): --topic, --frames, --joints, --split-gap, --smooth.
+  std::string topic;
+  std::string frames;  ///< "PARENT,CHILD"
+  std::string joints;  ///< "j1,j2,..."
+  double split_gap = 0.0;
+  double smooth = 0.1;
 };
+
+/// Adds --topic, --frames, --joints, --split-gap and --smooth (for a bag given as the data).
+void AddBagOptions(CLI::App* cmd, DataArgs* data);
 
 /// The clustering options of `cluster`, `fit` and `update`: one flag per entry of
 /// core::ClusteringOptionTable() (--method, --relative-spacing, ..., the names of the daemon's
@@ -43,7 +52,10 @@ void AddClusteringOptions(CLI::App* cmd, ClusteringArgs* args, const std::string
 /// value and the rule (e.g. "--relative-spacing = 0.7: must be in [0, 0.5] ...").
 core::ClusteringOptions MakeClusteringOptions(const ClusteringArgs& args);
 
-/// Loads the CSV, selects the demos, sub-samples. Throws core::Error with a clear message
+/// The data file as it is: a CSV file, or a ROS 2 bag (core::IsBagPath) read with the bag
+/// options. @throws core::InvalidArgument for a bag option given with a CSV file.
+core::Demonstrations LoadData(const DataArgs& args);
+/// Loads the CSV or bag, selects the demos, sub-samples. Throws core::Error with a clear message
 /// naming the flag (e.g. "--demos: no demo 7 in F.csv (it has 0-6)").
 core::Demonstrations LoadDemos(const DataArgs& args);
 /// LoadDemos for a model: the dimensions must agree (the message names --data and the model);

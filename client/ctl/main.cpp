@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   attractor::ctl::AddGlobalOptions(app, &globals);
   int exit_code = attractor::ctl::kExitOk;
   attractor::ctl::RegisterCluster(app, &exit_code);
+  attractor::ctl::RegisterBagInfo(app, &exit_code, &globals);
   attractor::ctl::RegisterModelCommands(app, &exit_code, &globals);
   attractor::ctl::RegisterPlot(app, &exit_code);
   attractor::ctl::RegisterUpdate(app, &exit_code);

@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "attractor/bag/bag.hpp"
 #include "attractor/client/batch_publisher.hpp"
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/dds/security.hpp"
@@ -137,7 +138,21 @@ int main(int argc, char** argv) {
   double timeout_s = 30.0, resend_s = 1.0;
   bool json = false;
   app.add_option("--skill", skill, "Skill name ([A-Za-z0-9_.-], 1..64 characters)")->required();
-  app.add_option("--data", data, "CSV file: demo,t,x1..xM[,vx1..vxM]")->required();
+  app.add_option("--data", data,
+                 "CSV file (demo,t,x1..xM[,vx1..vxM]) or ROS 2 bag (a folder with metadata.yaml, "
+                 "a .db3 or an .mcap file)")
+      ->required();
+  attractor::core::BagOptions bag;
+  std::string frames;
+  app.add_option("--topic", bag.topic, "A bag's topic (default: its only one that is read)");
+  app.add_option("--frames", frames, "PARENT,CHILD: a bag's transform (TFMessage)");
+  app.add_option("--split-gap", bag.split_gap,
+                 "Seconds: cut a bag into demonstrations at pauses longer than this")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--smooth", bag.smoothing_window,
+                 "Seconds: the smoothing differentiator's window for a bag's velocities")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   app.add_option("--batches", batches,
                  "Demo ids per batch, batches separated by ';', e.g. \"0,1;2;3-5\" (default: one "
                  "batch with every demo)");
@@ -187,7 +202,17 @@ int main(int argc, char** argv) {
   std::vector<attractor::core::Demonstrations> selections;
   try {
     attractor::core::ValidateSkillName(skill, "--skill");
-    const attractor::core::Demonstrations demos = attractor::core::LoadCsv(data);
+    if (!frames.empty()) {
+      const std::size_t comma = frames.find(',');
+      bag.frames = {frames.substr(0, comma),
+                    comma == std::string::npos ? "" : frames.substr(comma + 1)};
+      ATTRACTOR_THROW_UNLESS(
+          comma != std::string::npos && !bag.frames[0].empty() && !bag.frames[1].empty(),
+          "--frames \"" + frames + "\": must be PARENT,CHILD");
+    }
+    const attractor::core::Demonstrations demos = attractor::core::IsBagPath(data)
+                                                      ? attractor::core::LoadBag(data, bag)
+                                                      : attractor::core::LoadCsv(data);
     for (const std::vector<int>& ids : ParseGroups(batches, demos)) {
       selections.push_back(demos.Select(ids));
     }

@@ -16,6 +16,7 @@
 
 #include "attractor/learning/clustering_options.hpp"
 #include "attractor/learning/metrics.hpp"
+#include "bag_writer.hpp"
 #include "daemon_peer.hpp"
 #include "json_schema.hpp"
 
@@ -694,6 +695,52 @@ TEST_F(OfflineCliTest, ABatchOfAnotherMotionIsLearnedWithAWarning) {
   ASSERT_EQ(hrc, 0) << hlog;
   EXPECT_THAT(hlog, HasSubstr("does not look like the motion the model learned"));
   EXPECT_THAT(hlog, HasSubstr("[batch_unlike_model]"));
+}
+
+// A ROS 2 bag is data for every verb that reads --data: bag-info lists it, fit learns from it
+// (cut into demonstrations at pauses), and the bag's options are refused with a CSV file.
+TEST_F(OfflineCliTest, RosBagsAreDataWithTheirOptions) {
+  const core::Demonstrations motion = MakeMotion(3, 11);
+  std::vector<testing::BagMessage> poses;
+  std::vector<testing::BagMessage> two_topics;
+  for (const core::Trajectory& t : motion.trajectories()) {
+    for (Eigen::Index i = 0; i < t.time.size(); ++i) {
+      const double stamp = 1000.0 + 10.0 * t.id + t.time(i);
+      const auto ns = static_cast<std::int64_t>(stamp * 1e9);
+      const std::string pose = testing::PoseStamped(stamp, "base_link", t.position(0, i),
+                                                    t.position(1, i), 0.3 * t.position(0, i));
+      poses.push_back({"/ee_pose", "geometry_msgs/msg/PoseStamped", ns, pose});
+      two_topics.push_back({"/ee_pose", "geometry_msgs/msg/PoseStamped", ns, pose});
+      two_topics.push_back({"/goal", "geometry_msgs/msg/PoseStamped", ns, pose});
+    }
+  }
+  testing::WriteFile(dir_ + "/rec.mcap", testing::McapWriter::Write(poses, "lz4", 100));
+  testing::WriteSqliteBag(dir_ + "/two.db3", two_topics);
+
+  auto [rc, log] = Ctl({"bag-info", dir_ + "/rec.mcap"});
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_THAT(log, HasSubstr("mcap storage"));
+  EXPECT_THAT(log, HasSubstr("/ee_pose"));
+  EXPECT_THAT(log, HasSubstr("geometry_msgs/msg/PoseStamped"));
+  std::tie(rc, log) = Ctl({"--json", "bag-info", dir_ + "/rec.mcap"});
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_EQ(JsonLine(log)["topics"][0]["messages"], 3 * 150);
+
+  std::tie(rc, log) = Ctl({"--json", "fit", "--data", dir_ + "/rec.mcap", "--split-gap", "1",
+                           "--out", dir_ + "/bag.pb"});
+  ASSERT_EQ(rc, 0) << log;
+  const json fit = JsonLine(log);
+  EXPECT_EQ(fit["stable"], true);
+  EXPECT_EQ(fit["M"], 3);
+  EXPECT_EQ(fit["n_demos"], 3) << fit.dump();
+
+  std::tie(rc, log) = Ctl({"fit", "--data", dir_ + "/two.db3", "--out", dir_ + "/x.pb"});
+  EXPECT_EQ(rc, 2) << log;
+  EXPECT_THAT(log, HasSubstr("2 topics that could be read: name one with --topic"));
+  std::tie(rc, log) =
+      Ctl({"fit", "--data", dir_ + "/train.csv", "--topic", "/ee_pose", "--out", dir_ + "/x.pb"});
+  EXPECT_EQ(rc, 2) << log;
+  EXPECT_THAT(log, HasSubstr("--topic: only for a ROS 2 bag"));
 }
 
 }  // namespace
