@@ -5,7 +5,7 @@ find_package(OpenSSL REQUIRED)  # credentials checked before Cyclone uses them (
 find_package(tinyxml2 REQUIRED)  # the Cyclone configuration read as XML (security.cpp)
 add_library(attractor_dds src/error.cpp src/qos.cpp src/entity.cpp src/waitset.cpp src/convert.cpp
   src/admin_verbs.cpp
-  src/security.cpp)
+  src/security.cpp src/ros2.cpp)
 add_library(attractor::dds ALIAS attractor_dds)
 target_include_directories(attractor_dds PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(attractor_dds PUBLIC attractor::idl attractor::model CycloneDDS::ddsc

@@ -7,10 +7,12 @@ find_package(CycloneDDS 0.10 REQUIRED)
 # idlc_generate() makes an INTERFACE target carrying the generated sources; compile them once,
 # here, into a static library instead of in every consumer.
 idlc_generate(TARGET attractor_idl_generated
-              FILES ${CMAKE_CURRENT_SOURCE_DIR}/attractor.idl
+              FILES ${CMAKE_CURRENT_SOURCE_DIR}/attractor.idl ${CMAKE_CURRENT_SOURCE_DIR}/ros2.idl
               WARNINGS no-implicit-extensibility)
 
-add_library(attractor_idl STATIC ${CMAKE_CURRENT_BINARY_DIR}/attractor.c)
+# ros2.idl: the ROS 2 messages attractor_ros2_bridge speaks ("ros2.h").
+add_library(attractor_idl STATIC ${CMAKE_CURRENT_BINARY_DIR}/attractor.c
+            ${CMAKE_CURRENT_BINARY_DIR}/ros2.c)
 add_library(attractor::idl ALIAS attractor_idl)
 add_dependencies(attractor_idl attractor_idl_generated_generate)
 set_target_properties(attractor_idl PROPERTIES POSITION_INDEPENDENT_CODE ON LINKER_LANGUAGE C)

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "attractor/bag/bag.hpp"
 #include "attractor/model/format.hpp"
 #include "bindings.hpp"
 
@@ -140,7 +141,9 @@ std::vector<int> IdList(const py::object& demos, const std::string& name) {
   return demos.cast<std::vector<int>>();
 }
 
-core::Demonstrations Load(const py::object& path_obj, const py::object& demos, int subsample) {
+core::Demonstrations Load(const py::object& path_obj, const py::object& demos, int subsample,
+                          const std::string& topic, const std::vector<std::string>& frames,
+                          const std::vector<std::string>& joints, double split_gap, double smooth) {
   const std::string path = PathText(path_obj);
   ATTRACTOR_THROW_UNLESS(subsample >= 1,
                          "subsample = " + std::to_string(subsample) + ": must be >= 1");
@@ -149,7 +152,20 @@ core::Demonstrations Load(const py::object& path_obj, const py::object& demos, i
     throw py::error_already_set();
   }
   core::Demonstrations all;
-  {
+  if (core::IsBagPath(path)) {
+    core::BagOptions o;
+    o.topic = topic;
+    o.frames = frames;
+    o.joints = joints;
+    o.split_gap = split_gap;
+    o.smoothing_window = smooth;
+    py::gil_scoped_release release;
+    all = core::LoadBag(path, o);
+  } else {
+    ATTRACTOR_THROW_UNLESS(topic.empty() && frames.empty() && joints.empty() && split_gap == 0.0,
+                           "topic, frames, joints, split_gap: only for a ROS 2 bag (a folder "
+                           "with metadata.yaml, a .db3 or an .mcap file), not " +
+                               path);
     py::gil_scoped_release release;
     all = core::LoadCsv(path);
   }
@@ -254,9 +270,15 @@ void BindDemonstrations(py::module_& m) {
       });
 
   m.def("load_demonstrations", &Load, py::arg("path"), py::arg("demos") = py::none(),
-        py::arg("subsample") = 1,
-        "Demonstrations from a CSV file, by the CLI's rules (demo,t, positions, optional "
-        "velocities matched by name; see attractorctl's --data).\n\n"
+        py::arg("subsample") = 1, py::kw_only(), py::arg("topic") = "",
+        py::arg("frames") = std::vector<std::string>(),
+        py::arg("joints") = std::vector<std::string>(), py::arg("split_gap") = 0.0,
+        py::arg("smooth") = 0.1,
+        "Demonstrations from a CSV file, by the CLI's rules (a time column t, time or "
+        "timestamp, an optional demo column, positions and optional velocities matched by "
+        "name; see attractorctl's --data), or from a ROS 2 bag (a folder with metadata.yaml, a "
+        ".db3 or an .mcap file; topic, frames=[PARENT, CHILD], joints, split_gap and smooth as "
+        "the CLI's --topic, --frames, --joints, --split-gap and --smooth).\n\n"
         "demos: the ids to keep (a list, or text such as \"0-2,5\"); subsample: keep every "
         "S-th sample (and the last). Raises FileNotFoundError, or attractor.DataError (a "
         "ValueError) naming the file, line, column and rule.");

@@ -99,3 +99,45 @@ def test_bad_files_raise_with_the_place_and_the_rule(tmp_path):
 def test_a_lasa_motion_loads_as_the_cli_reads_it():
     demos = attractor.load_demonstrations(lasa("CShape"), demos="0-2")
     assert demos.ids == [0, 1, 2] and demos.M == 2 and demos.total_samples == 3000
+
+
+def pose_stamped(stamp, x, y, z):
+    """geometry_msgs/msg/PoseStamped in CDR (little-endian), as ROS 2 serializes it."""
+    import struct
+    frame = b"base_link\0"
+    head = struct.pack("<4siI", b"\0\1\0\0", int(stamp), int(round((stamp % 1) * 1e9)))
+    body = struct.pack("<I", len(frame)) + frame
+    pad = (-(len(head) - 4 + len(body))) % 8
+    return head + body + b"\0" * pad + struct.pack("<7d", x, y, z, 0, 0, 0, 1)
+
+
+def test_a_ros2_bag_loads_with_the_clis_options(tmp_path):
+    """A rosbag2 sqlite3 bag written here (tables topics and messages): one demonstration of
+    PoseStamped samples, or two cut at a pause by split_gap; the bag options refused for CSV."""
+    import sqlite3
+    bag = tmp_path / "rec.db3"
+    db = sqlite3.connect(bag)
+    db.execute("CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT, "
+               "serialization_format TEXT, offered_qos_profiles TEXT)")
+    db.execute("CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, "
+               "timestamp INTEGER, data BLOB)")
+    db.execute("INSERT INTO topics VALUES (1, '/ee_pose', 'geometry_msgs/msg/PoseStamped', "
+               "'cdr', '')")
+    stamps = list(np.linspace(100.0, 101.0, 101)) + list(np.linspace(105.0, 106.0, 101))
+    for i, t in enumerate(stamps):
+        s = (t - 100.0) % 5.0
+        db.execute("INSERT INTO messages(topic_id, timestamp, data) VALUES (1, ?, ?)",
+                   (int(t * 1e9), pose_stamped(t, 1.0 - s, 2.0 * (1.0 - s) ** 2, 0.5 * s)))
+    db.commit()
+    db.close()
+    one = attractor.load_demonstrations(bag)
+    assert one.M == 3 and len(one.ids) == 1 and one.total_samples == 202
+    two = attractor.load_demonstrations(bag, split_gap=1.0, smooth=0.05)
+    assert two.ids == [0, 1] and two.times[1][0] == 0.0
+    np.testing.assert_allclose(two.positions[1][10], [0.9, 2.0 * 0.9 ** 2, 0.05], atol=1e-9)
+    np.testing.assert_allclose(two.velocities[0][50], [-1.0, -2.0, 0.5], atol=1e-6)
+    with pytest.raises(attractor.InvalidArgument, match="--topic /nope: not in"):
+        attractor.load_demonstrations(bag, topic="/nope")
+    csv = write_csv(motion(), tmp_path / "m.csv")
+    with pytest.raises(attractor.InvalidArgument, match="only for a ROS 2 bag"):
+        attractor.load_demonstrations(csv, topic="/ee_pose")

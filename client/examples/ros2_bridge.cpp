@@ -1,0 +1,243 @@
+// attractor_ros2_bridge: a learned motion driving a ROS 2 robot, without ROS 2 installed.
+//
+//   attractor_ros2_bridge (--skill S | --model FILE.pb) [--pose-topic /ee_pose]
+//                         [--twist-topic /desired_twist] [--frame base_link] [--rate 500]
+//                         [--max-speed V] [--pose-timeout S] [--domain N] [--count N] [--json]
+//
+// Reads the robot's end-effector pose as geometry_msgs/msg/PoseStamped on a ROS 2 topic and
+// publishes x_dot = f(x) of the skill's model (the daemon's current version, followed as a
+// controller does, or a model file) as geometry_msgs/msg/TwistStamped at --rate Hz, its speed
+// capped at --max-speed, in the pose's frame. Plain Cyclone DDS with ROS 2's names, types and
+// default QoS (attractor/dds/ros2.hpp): any ROS 2 node on rmw_cyclonedds_cpp (or another RMW on
+// the same DDS domain) talks to it. A pose in another frame than --frame is refused: it is
+// never followed (said once per frame); without a fresh pose (--pose-timeout) the twist is zero.
+#include <ros2.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <Eigen/Core>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
+#include <string>
+#include <thread>
+
+#include "attractor/client/cli_checks.hpp"
+#include "attractor/client/model_subscriber.hpp"
+#include "attractor/dds/entity.hpp"
+#include "attractor/dds/ros2.hpp"
+#include "attractor/dds/security.hpp"
+#include "attractor/dds/waitset.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/lpvds.hpp"
+#include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using Pose = geometry_msgs_msg_dds__PoseStamped_;
+using Twist = geometry_msgs_msg_dds__TwistStamped_;
+
+constexpr int kExitOk = 0;
+constexpr int kExitBadInput = 2;
+constexpr int kExitError = 3;
+
+std::atomic<bool> g_stop{false};
+void Stop(int) { g_stop.store(true); }
+
+// x_dot = f(x) with its speed capped: the direction kept, the norm at most max_speed (0: none).
+Eigen::Vector3d Capped(const Eigen::VectorXd& v, double max_speed) {
+  Eigen::Vector3d out = Eigen::Vector3d::Zero();
+  out.head(v.size()) = v;
+  const double n = out.norm();
+  if (max_speed > 0.0 && n > max_speed) out *= max_speed / n;
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "attractor_ros2_bridge: follows a skill's model for a ROS 2 robot: PoseStamped in, "
+      "TwistStamped out (plain Cyclone DDS with ROS 2's conventions)"};
+  std::string skill, model_path, pose_topic = "/ee_pose", twist_topic = "/desired_twist";
+  std::string frame = "base_link", identity, log_level = "warn";
+  double rate = 500.0, max_speed = 0.25, pose_timeout = 0.2, wait_s = 60.0;
+  int domain = -1;
+  long long count = 0;
+  bool json = false;
+  auto* source = app.add_option_group("model", "Where the model comes from (one of)");
+  source->add_option("--skill", skill, "Follow the daemon's current version of SKILL");
+  source->add_option("--model", model_path, "Or a model file (.pb or .json)");
+  source->require_option(1);
+  app.add_option("--pose-topic", pose_topic, "ROS 2 topic of geometry_msgs/msg/PoseStamped")
+      ->capture_default_str();
+  app.add_option("--twist-topic", twist_topic, "ROS 2 topic of geometry_msgs/msg/TwistStamped")
+      ->capture_default_str();
+  app.add_option("--frame", frame, "The poses' frame_id; poses in another frame are refused")
+      ->capture_default_str();
+  app.add_option("--rate", rate, "Twists per second")
+      ->check(CLI::Range(1.0, 10000.0))
+      ->capture_default_str();
+  app.add_option("--max-speed", max_speed,
+                 "Cap of the twist's linear speed, in the model's units per second (0: none)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--pose-timeout", pose_timeout,
+                 "Seconds after the last pose before the twist falls to zero")
+      ->check(attractor::client::Positive())
+      ->capture_default_str();
+  app.add_option("--wait", wait_s, "Seconds to wait for the skill's first model (--skill)")
+      ->check(attractor::client::Positive())
+      ->capture_default_str();
+  app.add_option("--count", count, "Stop after this many twists (0: run until stopped)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--domain", domain, "DDS domain id, 0..232 (default: the configuration's)")
+      ->check(CLI::Range(0, 232));
+  app.add_option("--identity", identity, std::string("DIR: ") + attractor::dds::kIdentityHelp);
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error or off")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}));
+  app.add_flag("--json", json,
+               "At the end (--count reached, SIGINT or SIGTERM), one JSON object: twists sent, "
+               "poses followed and refused");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? kExitOk : kExitBadInput;
+  }
+  spdlog::set_default_logger(spdlog::stderr_color_mt("attractor_ros2_bridge"));
+  spdlog::set_level(spdlog::level::from_str(log_level));
+
+  try {
+    const std::string pose_dds = attractor::dds::Ros2TopicName(pose_topic, "--pose-topic");
+    const std::string twist_dds = attractor::dds::Ros2TopicName(twist_topic, "--twist-topic");
+    if (!skill.empty()) attractor::core::ValidateSkillName(skill, "--skill");
+    if (!identity.empty()) attractor::dds::UseIdentity(identity);
+    attractor::dds::Participant participant(domain >= 0 ? static_cast<dds_domainid_t>(domain)
+                                                        : DDS_DOMAIN_DEFAULT);
+
+    // The model: a file, or the skill's versions as they are published.
+    std::optional<attractor::core::LpvDs> file_model;
+    std::unique_ptr<attractor::client::ModelSubscriber> subscriber;
+    if (!model_path.empty()) {
+      file_model.emplace(attractor::core::LoadModel(model_path).params);
+    } else {
+      attractor::client::ModelSubscriberOptions o;
+      o.skill = skill;
+      subscriber = std::make_unique<attractor::client::ModelSubscriber>(participant, o);
+      if (!subscriber->WaitForModel(std::chrono::duration_cast<std::chrono::nanoseconds>(
+              std::chrono::duration<double>(wait_s)))) {
+        std::fprintf(stderr, "attractor_ros2_bridge: no model of '%s' within %g s\n", skill.c_str(),
+                     wait_s);
+        return kExitError;
+      }
+    }
+    const auto current = [&]() -> const attractor::core::LpvDs* {
+      if (file_model) return &*file_model;
+      static thread_local std::shared_ptr<const attractor::client::LoadedModel> held;
+      held = subscriber->Current();
+      return held ? &held->ds : nullptr;
+    };
+    const int m = current()->dim();
+    if (m != 2 && m != 3) {
+      std::fprintf(stderr,
+                   "attractor_ros2_bridge: the model has M = %d: a pose's position has 3 "
+                   "coordinates (M = 3; M = 2 follows x, y with z still)\n",
+                   m);
+      return kExitBadInput;
+    }
+
+    attractor::dds::Topic<Pose> pose_t(participant, pose_dds);
+    attractor::dds::Topic<Twist> twist_t(participant, twist_dds);
+    attractor::dds::Reader<Pose> poses(participant, pose_t);
+    attractor::dds::Writer<Twist> twists(participant, twist_t);
+    attractor::dds::ReadCondition has_pose(poses);
+    attractor::dds::WaitSet waitset(participant);
+    waitset.Attach(has_pose, 1);
+
+    const std::string frame_id = frame;
+    std::set<std::string> refused_frames;
+    long long sent = 0, followed = 0, refused = 0;
+    std::optional<Eigen::Vector3d> position;
+    Clock::time_point pose_at{};
+    const auto period =
+        std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / rate));
+    auto next = Clock::now();
+    std::printf("attractor_ros2_bridge: %s -> %s at %g Hz (frame %s, speed cap %g)\n",
+                pose_dds.c_str(), twist_dds.c_str(), rate, frame.c_str(), max_speed);
+    std::fflush(stdout);
+    std::signal(SIGINT, Stop);
+    std::signal(SIGTERM, Stop);
+    while ((count == 0 || sent < count) && !g_stop.load()) {
+      // Poses until the next tick (the wait wakes for each new one).
+      while (true) {
+        for (auto& s : poses.Take()) {
+          if (!s.valid_data()) continue;
+          const Pose& p = s.data();
+          const std::string got = p.header.frame_id != nullptr ? p.header.frame_id : "";
+          if (got != frame_id) {
+            ++refused;
+            if (refused_frames.insert(got).second) {
+              spdlog::warn("pose in frame '{}' refused: --frame is '{}' (not followed)",
+                           attractor::core::ShownName(got), frame_id);
+            }
+            continue;
+          }
+          const Eigen::Vector3d x(p.pose.position.x, p.pose.position.y, p.pose.position.z);
+          if (!x.allFinite()) {
+            ++refused;
+            continue;
+          }
+          position = x;
+          pose_at = Clock::now();
+          ++followed;
+        }
+        const auto now = Clock::now();
+        if (now >= next) break;
+        waitset.Wait(std::chrono::duration_cast<std::chrono::nanoseconds>(next - now));
+      }
+      next += period;
+      Twist out{};
+      const auto stamp = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                             std::chrono::system_clock::now().time_since_epoch())
+                             .count();
+      out.header.stamp.sec = static_cast<std::int32_t>(stamp / 1000000000);
+      out.header.stamp.nanosec = static_cast<std::uint32_t>(stamp % 1000000000);
+      out.header.frame_id = const_cast<char*>(frame_id.c_str());
+      const attractor::core::LpvDs* ds = current();
+      if (position && ds != nullptr &&
+          Clock::now() - pose_at <= std::chrono::duration<double>(pose_timeout)) {
+        const Eigen::VectorXd v = ds->Evaluate(Eigen::VectorXd(position->head(ds->dim())));
+        const Eigen::Vector3d c = Capped(v, max_speed);
+        out.twist.linear.x = c.x();
+        out.twist.linear.y = c.y();
+        out.twist.linear.z = c.z();
+      }
+      twists.Write(out);
+      ++sent;
+    }
+    if (json) {
+      std::printf("%s\n", nlohmann::json{{"twists", sent},
+                                         {"poses_followed", followed},
+                                         {"poses_refused", refused},
+                                         {"refused_frames", refused_frames}}
+                              .dump()
+                              .c_str());
+    }
+    return kExitOk;
+  } catch (const attractor::core::InvalidArgument& e) {
+    std::fprintf(stderr, "attractor_ros2_bridge: %s\n", e.what());
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "attractor_ros2_bridge: %s\n", e.what());
+    return kExitError;
+  }
+}
