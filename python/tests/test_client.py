@@ -92,3 +92,22 @@ def test_refusals(client, daemon):
         lonely.status()
     assert isinstance(raised.value, TimeoutError) and "no reply" in str(raised.value)
     assert "running" in daemon.text() or daemon.process.poll() is None
+
+
+def test_the_daemon_learns_a_motion_with_a_still_axis(daemon):
+    """A planar motion recorded in 3-D (z constant at 250, vz = 0): learned, then updated, each
+    version stable in 3-D and holding z at 250."""
+    client = attractor.Client(daemon.domain, timeout=60)
+    planar = motion(n_demos=3, seed=9)
+    spatial = attractor.Demonstrations.from_arrays(
+        [np.column_stack([p, np.full(len(p), 250.0)]) for p in planar.positions],
+        velocities=[np.column_stack([v, np.zeros(len(v))]) for v in planar.velocities],
+        times=planar.times)
+    first = client.submit("table", spatial.select([0, 1]))
+    assert first["outcome"]["status"] == "learned", first
+    again = client.submit("table", spatial)
+    assert again["outcome"]["status"] == "learned", again
+    model = client.model("table")
+    assert model.M == 3 and model.stable and model.attractor[2] == 250.0
+    xdot = model.evaluate(np.array([-50.0, 20.0, 260.0]))
+    assert xdot[2] < 0.0  # back down to the plane

@@ -15,6 +15,7 @@
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "stop_internal.hpp"
+#include "subspace_internal.hpp"
 
 namespace attractor::core {
 
@@ -357,11 +358,84 @@ void ClusteringOptions::Validate() const {
   }
 }
 
+namespace {
+
+// The coordinates of `points` that keep their value (spread at most kStillRelativeSpread of the
+// extent): a clustering sees only the others (a Gaussian of full rank cannot fit a still axis).
+std::vector<int> StillCoordinates(const PointSet& points) {
+  std::vector<int> still;
+  if (points.size() == 0) return still;
+  const Eigen::VectorXd lo = points.position.rowwise().minCoeff();
+  const Eigen::VectorXd hi = points.position.rowwise().maxCoeff();
+  const double extent = (hi - lo).norm();
+  if (!(extent > 0.0)) return still;
+  for (int d = 0; d < points.dim(); ++d) {
+    if (hi(d) - lo(d) <= internal::kStillRelativeSpread * extent) still.push_back(d);
+  }
+  if (static_cast<int>(still.size()) == points.dim()) still.clear();
+  return still;
+}
+
+// The mixture of the moving coordinates, lifted: a still coordinate at its value in every mean,
+// with one small variance for every component (it cancels in the activations).
+Mixture LiftMixture(const Mixture& reduced, const std::vector<int>& moving,
+                    const std::vector<int>& still, const Eigen::VectorXd& still_values, int m) {
+  Mixture out;
+  out.priors = reduced.priors;
+  double variance = 0.0;
+  for (const Eigen::MatrixXd& c : reduced.covariances) variance += c.trace() / c.rows();
+  variance /= std::max<std::size_t>(reduced.covariances.size(), 1);
+  for (int k = 0; k < reduced.size(); ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    Eigen::VectorXd mean(m);
+    Eigen::MatrixXd cov = Eigen::MatrixXd::Zero(m, m);
+    for (std::size_t a = 0; a < moving.size(); ++a) {
+      mean(moving[a]) = reduced.means[i](static_cast<Eigen::Index>(a));
+      for (std::size_t b = 0; b < moving.size(); ++b) {
+        cov(moving[a], moving[b]) =
+            reduced.covariances[i](static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(b));
+      }
+    }
+    for (std::size_t s = 0; s < still.size(); ++s) {
+      mean(still[s]) = still_values(static_cast<Eigen::Index>(s));
+      cov(still[s], still[s]) = variance;
+    }
+    out.means.push_back(mean);
+    out.covariances.push_back(cov);
+  }
+  return out;
+}
+
+}  // namespace
+
 ClusterResult Cluster(const PointSet& points, const ClusteringOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   options.Validate();
   const BudgetedPoints budget = ApplyDataBudget(points, options.budget);
-  const PointSet kept = SelectPoints(points, budget.kept);
+  PointSet kept = SelectPoints(points, budget.kept);
+  // Still coordinates: clustered without them, the mixture lifted back (see StillCoordinates).
+  const std::vector<int> still = StillCoordinates(kept);
+  std::vector<int> moving;
+  Eigen::VectorXd still_values(static_cast<Eigen::Index>(still.size()));
+  const int full_dim = kept.dim();
+  if (!still.empty()) {
+    for (int d = 0; d < full_dim; ++d) {
+      if (std::find(still.begin(), still.end(), d) == still.end()) moving.push_back(d);
+    }
+    for (std::size_t s = 0; s < still.size(); ++s) {
+      still_values(static_cast<Eigen::Index>(s)) = kept.position.row(still[s]).mean();
+    }
+    PointSet reduced;
+    reduced.position.resize(static_cast<Eigen::Index>(moving.size()), kept.size());
+    reduced.velocity.resize(static_cast<Eigen::Index>(moving.size()), kept.size());
+    for (std::size_t a = 0; a < moving.size(); ++a) {
+      reduced.position.row(static_cast<Eigen::Index>(a)) = kept.position.row(moving[a]);
+      reduced.velocity.row(static_cast<Eigen::Index>(a)) = kept.velocity.row(moving[a]);
+    }
+    reduced.demo = kept.demo;
+    reduced.sample = kept.sample;
+    kept = std::move(reduced);
+  }
   ClusterResult r;
   switch (options.method) {
     case ClusterMethod::kPcgmm: {
@@ -382,6 +456,9 @@ ClusterResult Cluster(const PointSet& points, const ClusteringOptions& options) 
       r = FitCrpGmm(kept, o);
       break;
     }
+  }
+  if (!still.empty() && r.mixture.size() > 0) {
+    r.mixture = LiftMixture(r.mixture, moving, still, still_values, full_dim);
   }
   r.summary.n_input_points = points.size();
   r.summary.budget_spacing = budget.spacing;

@@ -306,7 +306,11 @@ NiwPrior NiwPrior::FromData(const Eigen::MatrixXd& x, double kappa0, double nu0)
   const Eigen::MatrixXd centered = x.colwise() - prior.mu0;
   const Eigen::VectorXd variance =
       centered.array().square().rowwise().sum() / static_cast<double>(x.cols() - 1);
-  prior.lambda0 = variance.asDiagonal();
+  // A still coordinate would make Lambda0 singular: a tiny variance relative to the others (1
+  // when every coordinate is still), as CRP-GMM's prior does.
+  const double mean_variance = variance.mean();
+  const double floor = mean_variance > 0.0 ? 1e-12 * mean_variance : 1.0;
+  prior.lambda0 = variance.cwiseMax(floor).asDiagonal();
   prior.Validate();
   return prior;
 }

@@ -8,6 +8,7 @@
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "stop_internal.hpp"
+#include "subspace_internal.hpp"
 
 namespace attractor::core {
 
@@ -241,8 +242,13 @@ ModelFile ModelFileFromFit(const FitResult& fit, const FitOptions& options) {
 namespace {
 
 // The fit into `result`; throws internal::StopRequested at a check point when asked to stop.
+// Demonstrations with still axes (or moving along fewer directions than M) are fitted on the
+// directions that move and lifted back (FitOnMovingSubspace).
 void FitUntilStopped(const Demonstrations& demos, const FitOptions& options,
                      std::chrono::steady_clock::time_point t0, FitResult& result);
+// The fit of demonstrations that move along every direction.
+void FitEveryAxis(const Demonstrations& demos, const FitOptions& options,
+                  std::chrono::steady_clock::time_point t0, FitResult& result);
 
 }  // namespace
 
@@ -270,6 +276,37 @@ namespace {
 void FitUntilStopped(const Demonstrations& demos, const FitOptions& options,
                      std::chrono::steady_clock::time_point t0, FitResult& result) {
   ATTRACTOR_THROW_UNLESS(!demos.empty(), "FitModel: no demonstrations");
+  const internal::MovingSubspace sub = internal::FindMovingSubspace(demos);
+  if (!sub.reduced()) {
+    FitEveryAxis(demos, options, t0, result);
+    return;
+  }
+  // Learned where the motion moves, then lifted: still directions are held at x*.
+  FitOptions reduced_options = options;
+  if (options.attractor) reduced_options.attractor = sub.Reduce(*options.attractor);
+  FitResult reduced;
+  FitEveryAxis(sub.Reduce(demos), reduced_options, t0, reduced);
+  result.summary = reduced.summary;
+  result.labels = reduced.labels;
+  result.clustered = reduced.clustered;
+  const Eigen::VectorXd attractor =
+      options.attractor ? *options.attractor : demos.EstimateAttractor();
+  result.aligned = options.align_endpoints ? demos.AlignEndpoints(attractor) : demos;
+  result.points =
+      Flatten(options.subsample > 1 ? result.aligned.Subsample(options.subsample) : result.aligned);
+  FitSummary& s = result.summary;
+  s.warnings.insert(s.warnings.begin(), FitWarning{"still_axes", sub.Describe(), false});
+  if (s.termination == FitTermination::kFailed) return;
+  result.parameters = sub.Lift(reduced.parameters, attractor);
+  s.stability = CheckStability(result.parameters);
+  if (!s.stability.stable) {
+    s.termination = FitTermination::kUnstable;
+    s.message = "stability check failed: " + s.stability.message;
+  }
+}
+
+void FitEveryAxis(const Demonstrations& demos, const FitOptions& options,
+                  std::chrono::steady_clock::time_point t0, FitResult& result) {
   const int m = demos.dim();
   Eigen::VectorXd attractor = options.attractor ? *options.attractor : demos.EstimateAttractor();
   ATTRACTOR_THROW_UNLESS(attractor.size() == m, "FitOptions.attractor has size " +
