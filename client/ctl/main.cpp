@@ -4,13 +4,97 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <exception>
+#include <string>
+#include <vector>
 
 #include "attractor/dds/security.hpp"
 #include "attractor/model/error.hpp"
 #include "commands.hpp"
 #include "common.hpp"
+
+namespace {
+
+// Edit distance (insertions, deletions, substitutions, transpositions of neighbours).
+std::size_t Distance(const std::string& a, const std::string& b) {
+  std::vector<std::vector<std::size_t>> d(a.size() + 1, std::vector<std::size_t>(b.size() + 1));
+  for (std::size_t i = 0; i <= a.size(); ++i) d[i][0] = i;
+  for (std::size_t j = 0; j <= b.size(); ++j) d[0][j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      d[i][j] = std::min(
+          {d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1]) {
+        d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
+      }
+    }
+  }
+  return d[a.size()][b.size()];
+}
+
+// The nearest of `names` to `word` (within 2 edits, or a prefix either way); "" when none.
+std::string Nearest(const std::string& word, const std::vector<std::string>& names) {
+  std::string best;
+  std::size_t best_d = 3;
+  for (const std::string& n : names) {
+    std::size_t d = Distance(word, n);
+    if (word.size() >= 3 && (n.rfind(word, 0) == 0 || word.rfind(n, 0) == 0))
+      d = std::min<std::size_t>(d, 1);
+    if (d < best_d) {
+      best_d = d;
+      best = n;
+    }
+  }
+  return best;
+}
+
+// A malformed command line in the user's terms: an unknown verb or flag named, with the nearest
+// known one ("did you mean --demos?"); false when the error is of another kind.
+bool ExplainTypo(CLI::App& app, int argc, char** argv) {
+  std::vector<std::string> verbs;
+  for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+    verbs.push_back(sub->get_name());
+  }
+  const std::vector<CLI::App*> chosen = app.get_subcommands();
+  if (chosen.empty()) {
+    for (int i = 1; i < argc; ++i) {
+      const std::string word = argv[i];
+      if (word.empty() || word[0] == '-') continue;
+      if (std::find(verbs.begin(), verbs.end(), word) != verbs.end()) return false;
+      const std::string near = Nearest(word, verbs);
+      std::fprintf(stderr, "attractorctl: unknown verb '%s'%s (attractorctl --help lists them)\n",
+                   word.c_str(), near.empty() ? "" : (": did you mean " + near + "?").c_str());
+      return true;
+    }
+    return false;
+  }
+  CLI::App* verb = chosen.front();
+  std::vector<std::string> flags;
+  for (const CLI::App* scope :
+       {static_cast<const CLI::App*>(verb), static_cast<const CLI::App*>(&app)}) {
+    for (const CLI::Option* o : scope->get_options()) {
+      for (const std::string& l : o->get_lnames()) flags.push_back("--" + l);
+      for (const std::string& s : o->get_snames()) flags.push_back("-" + s);
+    }
+  }
+  for (int i = 1; i < argc; ++i) {
+    std::string word = argv[i];
+    if (word.size() < 2 || word[0] != '-' || word == "--") continue;
+    word = word.substr(0, word.find('='));
+    if (std::find(flags.begin(), flags.end(), word) != flags.end()) continue;
+    const std::string near = Nearest(word, flags);
+    std::fprintf(
+        stderr, "attractorctl %s: unknown option %s%s (attractorctl %s --help lists them)\n",
+        verb->get_name().c_str(), word.c_str(),
+        near.empty() ? "" : (": did you mean " + near + "?").c_str(), verb->get_name().c_str());
+    return true;
+  }
+  return false;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   // attractorctl reports outcomes itself; library logs (e.g. the batch publisher's) are off
@@ -47,7 +131,9 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    // --help prints and exits 0; every malformed command line is bad input.
+    // --help prints and exits 0; every malformed command line is bad input, a typo said with
+    // the nearest verb or flag.
+    if (e.get_exit_code() != 0 && ExplainTypo(app, argc, argv)) return attractor::ctl::kExitError;
     return app.exit(e) == 0 ? attractor::ctl::kExitOk : attractor::ctl::kExitError;
   } catch (const attractor::dds::PermissionError& e) {
     std::fprintf(stderr, "attractorctl: %s\n", e.what());

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -128,8 +129,19 @@ int RunDiff(const GlobalOptions& g, const std::string& skill, std::uint64_t a, s
     // Unchanged options are noise; K, the metrics and every change are shown.
     const bool same = r["same"].get<bool>();
     if (same && name.rfind("parameters.", 0) == 0) continue;
+    // Numbers that differ beyond what is shown: their relative difference, so that "1064.4 vs
+    // 1064.4" is never an unexplained '*'.
+    std::string b_text = ValueText(r["b"]);
+    if (!same && r["a"].is_number() && r["b"].is_number() && ValueText(r["a"]) == b_text) {
+      const double va = r["a"].get<double>();
+      const double vb = r["b"].get<double>();
+      char rel[48];
+      std::snprintf(rel, sizeof rel, " (relative difference %.1e)",
+                    std::abs(vb - va) / std::max(std::abs(va), std::abs(vb)));
+      b_text += rel;
+    }
     std::printf("%s %-44s %-22s %s\n", same ? " " : "*", name.c_str(), ValueText(r["a"]).c_str(),
-                ValueText(r["b"]).c_str());
+                b_text.c_str());
   }
   const auto ids = [](const json& v) {
     std::string out;

@@ -1,7 +1,7 @@
 // The robot-side API in a few lines (README "Robot side and examples"): follow the current model
 // of a skill and evaluate x_dot = f(x) in a control loop. Build target
 // attractor_minimal_controller;
-//   attractor_minimal_controller SKILL X0 Y0   (DDS domain from CYCLONEDDS_URI's default)
+//   attractor_minimal_controller SKILL X0 Y0 [--domain N] [--identity DIR/NAME]
 #include <Eigen/Core>
 #include <chrono>
 #include <cstdio>
@@ -9,18 +9,29 @@
 #include <string>
 
 #include "attractor/client/model_subscriber.hpp"
+#include "attractor/dds/security.hpp"
 
 int main(int argc, char** argv) {
-  if (argc != 4) {
-    std::fprintf(stderr, "usage: %s SKILL X0 Y0\n", argv[0]);
+  // SKILL X0 Y0, then optionally --domain N and --identity DIR/NAME, as every other program.
+  dds_domainid_t domain = DDS_DOMAIN_DEFAULT;
+  for (int i = 4; i + 1 < argc; i += 2) {
+    const std::string flag = argv[i];
+    if (flag == "--domain") domain = static_cast<dds_domainid_t>(std::atoi(argv[i + 1]));
+    if (flag == "--identity") attractor::dds::UseIdentity(argv[i + 1]);
+  }
+  if (argc < 4 || argc % 2 != 0) {
+    std::fprintf(stderr, "usage: %s SKILL X0 Y0 [--domain N] [--identity DIR/NAME]\n", argv[0]);
     return 2;
   }
-  attractor::dds::Participant participant(DDS_DOMAIN_DEFAULT);
+  attractor::dds::Participant participant(domain);
   attractor::client::ModelSubscriberOptions options;
   options.skill = argv[1];
   attractor::client::ModelSubscriber subscriber(participant, options);
   if (!subscriber.WaitForModel(std::chrono::seconds(30))) {
-    std::fprintf(stderr, "no model of %s within 30 s\n", argv[1]);
+    std::fprintf(stderr,
+                 "no model of %s within 30 s (is attractord publishing it on this domain, "
+                 "--domain N, with credentials of the same CA?)\n",
+                 argv[1]);
     return 4;
   }
   // One evaluator per control thread: Evaluate() is noexcept, lock-free and allocation-free.

@@ -328,11 +328,17 @@ bool RunsSecured(dds_entity_t participant) {
 
 void UseIdentity(const std::string& dir) {
   std::error_code ec;
-  const fs::path config = fs::absolute(fs::path(dir) / "cyclonedds.xml", ec);
+  // DIR/NAME, or the identity's cyclonedds.xml itself.
+  const fs::path given(dir);
+  const fs::path config =
+      fs::absolute(fs::is_regular_file(given, ec) && given.filename() == "cyclonedds.xml"
+                       ? given
+                       : given / "cyclonedds.xml",
+                   ec);
   if (ec || !fs::is_regular_file(config)) {
     throw CredentialError("--identity \"" + dir + "\": no cyclonedds.xml in it (make one with " +
                           "deploy/security/make-identities.sh DIR --robot NAME:SKILL ...; " +
-                          "--identity takes DIR/NAME)");
+                          "--identity takes DIR/NAME or DIR/NAME/cyclonedds.xml)");
   }
   const std::string uri = "file://" + config.string();
   setenv("CYCLONEDDS_URI", uri.c_str(), 1);

@@ -743,5 +743,31 @@ TEST_F(OfflineCliTest, RosBagsAreDataWithTheirOptions) {
   EXPECT_THAT(log, HasSubstr("--topic: only for a ROS 2 bag"));
 }
 
+// A typo is named with the nearest verb or flag; a clustering file given as a model says what
+// it is and which verbs take it.
+TEST_F(OfflineCliTest, TyposAndWrongFilesAreSaidInTheUsersTerms) {
+  auto [rc, log] =
+      Ctl({"fit", "--data", dir_ + "/train.csv", "--demo", "0-3", "--out", dir_ + "/m.pb"});
+  EXPECT_EQ(rc, 2) << log;
+  EXPECT_THAT(log, HasSubstr("attractorctl fit: unknown option --demo: did you mean --demos?"));
+  std::tie(rc, log) = Ctl({"fitt", "--data", dir_ + "/train.csv"});
+  EXPECT_EQ(rc, 2) << log;
+  EXPECT_THAT(log, HasSubstr("attractorctl: unknown verb 'fitt': did you mean fit?"));
+  std::tie(rc, log) = Ctl({"clusterr"});
+  EXPECT_THAT(log, HasSubstr("did you mean cluster?"));
+  std::tie(rc, log) =
+      Ctl({"fit", "--data", dir_ + "/train.csv", "--zzzz", "--out", dir_ + "/m.pb"});
+  EXPECT_EQ(rc, 2) << log;
+  EXPECT_THAT(log, HasSubstr("unknown option --zzzz (attractorctl fit --help lists them)"));
+
+  std::tie(rc, log) = Ctl({"cluster", "--data", dir_ + "/train.csv", "--out", dir_ + "/c.json"});
+  ASSERT_EQ(rc, 0) << log;
+  std::tie(rc, log) = Ctl({"eval", "--model", dir_ + "/c.json", "--data", dir_ + "/train.csv"});
+  EXPECT_EQ(rc, 2) << log;
+  EXPECT_THAT(log, HasSubstr("a clustering file (from attractorctl cluster --out), not an "
+                             "attractor.v1.LpvDsModel"));
+  EXPECT_THAT(log, HasSubstr("attractorctl plot --clustering FILE"));
+}
+
 }  // namespace
 }  // namespace attractor::testing

@@ -677,7 +677,13 @@ TEST(NiwPriorTest, FromDataUsesReferenceDefaults) {
   ExpectInvalid([&] { NiwPrior::FromData(x, -1.0); }, {"NiwPrior.kappa0 = -1"});
   Eigen::MatrixXd flat = x;
   flat.row(1).setConstant(2.0);
-  ExpectInvalid([&] { NiwPrior::FromData(flat); }, {"NiwPrior.lambda0 is not positive definite"});
+  // A still coordinate gets a tiny variance relative to the others (1e-12 of their mean), so
+  // that Lambda0 stays positive definite; the others keep theirs.
+  const NiwPrior still = NiwPrior::FromData(flat);
+  const double floor = 1e-12 * (still.lambda0(0, 0) + still.lambda0(2, 2)) / 3.0;
+  EXPECT_NEAR(still.lambda0(1, 1), floor, 1e-6 * floor);
+  EXPECT_GT(still.lambda0(1, 1), 0.0);
+  EXPECT_EQ(still.lambda0(0, 0), p.lambda0(0, 0));
 }
 
 TEST(NiwPriorTest, ValidateRejectsEveryBrokenRule) {

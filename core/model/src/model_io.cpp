@@ -62,6 +62,14 @@ Message ParseJson(std::string_view json, const LoadOptions& options, const std::
   strict.ignore_unknown_fields = false;
   const auto status = google::protobuf::util::JsonStringToMessage(input, &message, strict);
   if (status.ok()) return message;
+  // Another of the programs' JSON files: said as what it is.
+  if (json.find("\"attractor-clustering\"") != std::string_view::npos) {
+    Fail(source, std::string("a clustering file (from attractorctl cluster --out), not an "
+                             "attractor.v1.") +
+                     type +
+                     ": `attractorctl plot --clustering FILE` draws it; fit, eval, update and "
+                     "show --model take a model file (fit --out)");
+  }
   // A newer writer may have added fields: say so rather than report the unknown field.
   Message lenient;
   google::protobuf::util::JsonParseOptions relaxed;

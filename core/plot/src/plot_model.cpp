@@ -117,8 +117,11 @@ std::string ModelLine(const LpvDs& model, const Demonstrations* demos) {
   const LpvDsParameters& params = model.parameters();
   std::string line = "K = " + std::to_string(model.size()) +
                      ", M = " + std::to_string(model.dim()) + ", " +
-                     (params.lyapunov == LyapunovType::kQlf ? "QLF" : "P-QLF") +
-                     ", ε = " + FormatNumber(params.stability_margin);
+                     (params.lyapunov == LyapunovType::kQlf ? "QLF" : "P-QLF") + ", ε = " + [&] {
+                       char eps[32];  // three significant digits: a title, not a record
+                       std::snprintf(eps, sizeof eps, "%.3g", params.stability_margin);
+                       return std::string(eps);
+                     }();
   if (demos != nullptr && !demos->empty()) {
     line += ", " + std::to_string(demos->size()) +
             (demos->size() == 1 ? " demonstration" : " demonstrations");
