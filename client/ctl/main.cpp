@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <exception>
 #include <string>
@@ -82,6 +83,8 @@ bool ExplainTypo(CLI::App& app, int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     std::string word = argv[i];
     if (word.size() < 2 || word[0] != '-' || word == "--") continue;
+    // A negative number is a value, not a flag.
+    if (std::isdigit(static_cast<unsigned char>(word[1])) != 0 || word[1] == '.') continue;
     word = word.substr(0, word.find('='));
     if (std::find(flags.begin(), flags.end(), word) != flags.end()) continue;
     const std::string near = Nearest(word, flags);
@@ -133,7 +136,10 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     // --help prints and exits 0; every malformed command line is bad input, a typo said with
     // the nearest verb or flag.
-    if (e.get_exit_code() != 0 && ExplainTypo(app, argc, argv)) return attractor::ctl::kExitError;
+    const bool unknown =
+        dynamic_cast<const CLI::ExtrasError*>(&e) != nullptr ||
+        (dynamic_cast<const CLI::RequiredError*>(&e) != nullptr && app.get_subcommands().empty());
+    if (unknown && ExplainTypo(app, argc, argv)) return attractor::ctl::kExitError;
     return app.exit(e) == 0 ? attractor::ctl::kExitOk : attractor::ctl::kExitError;
   } catch (const attractor::dds::PermissionError& e) {
     std::fprintf(stderr, "attractorctl: %s\n", e.what());

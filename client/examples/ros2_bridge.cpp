@@ -28,6 +28,8 @@
 #include <set>
 #include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "attractor/client/cli_checks.hpp"
 #include "attractor/client/model_subscriber.hpp"
@@ -53,6 +55,63 @@ constexpr int kExitError = 3;
 std::atomic<bool> g_stop{false};
 void Stop(int) { g_stop.store(true); }
 
+using ModelMsg = attractor_msgs_msg_dds__LpvDsModel_;
+
+// A sequence member borrowing `v` (which outlives the write).
+template <typename Seq>
+void Borrow(Seq& seq, std::vector<double>& v) {
+  seq._maximum = static_cast<std::uint32_t>(v.size());
+  seq._length = static_cast<std::uint32_t>(v.size());
+  seq._buffer = v.data();
+  seq._release = false;
+}
+
+// attractor_msgs/msg/LpvDsModel of a model: matrices row-major, as the .msg says.
+struct ModelMessage {
+  std::vector<double> priors, means, covariances, a, b, attractor, p;
+  std::string skill, frame;
+  ModelMsg msg{};
+
+  ModelMessage(const attractor::core::LpvDsParameters& params, std::string skill_name,
+               std::uint64_t version, std::string frame_id)
+      : skill(std::move(skill_name)), frame(std::move(frame_id)) {
+    const int m = params.dim();
+    const auto rows = [](const Eigen::MatrixXd& x, std::vector<double>* out) {
+      for (Eigen::Index i = 0; i < x.rows(); ++i) {
+        for (Eigen::Index j = 0; j < x.cols(); ++j) out->push_back(x(i, j));
+      }
+    };
+    for (int k = 0; k < params.size(); ++k) {
+      const auto i = static_cast<std::size_t>(k);
+      priors.push_back(params.mixture.priors(k));
+      rows(params.mixture.means[i].transpose(), &means);
+      rows(params.mixture.covariances[i], &covariances);
+      rows(params.a[i], &a);
+      rows(params.b[i].transpose(), &b);
+    }
+    rows(params.attractor.transpose(), &attractor);
+    rows(params.p.size() > 0 ? params.p : Eigen::MatrixXd::Identity(m, m), &p);
+    msg.skill = skill.data();
+    msg.header.frame_id = frame.data();
+    msg.version = version;
+    msg.dim = static_cast<std::uint32_t>(m);
+    msg.components = static_cast<std::uint32_t>(params.size());
+    Borrow(msg.priors, priors);
+    Borrow(msg.means, means);
+    Borrow(msg.covariances, covariances);
+    Borrow(msg.a, a);
+    Borrow(msg.b, b);
+    Borrow(msg.attractor, attractor);
+    Borrow(msg.p, p);
+    msg.stability_margin = params.stability_margin;
+    const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                        std::chrono::system_clock::now().time_since_epoch())
+                        .count();
+    msg.header.stamp.sec = static_cast<std::int32_t>(ns / 1000000000);
+    msg.header.stamp.nanosec = static_cast<std::uint32_t>(ns % 1000000000);
+  }
+};
+
 // x_dot = f(x) with its speed capped: the direction kept, the norm at most max_speed (0: none).
 Eigen::Vector3d Capped(const Eigen::VectorXd& v, double max_speed) {
   Eigen::Vector3d out = Eigen::Vector3d::Zero();
@@ -69,7 +128,7 @@ int main(int argc, char** argv) {
       "attractor_ros2_bridge: follows a skill's model for a ROS 2 robot: PoseStamped in, "
       "TwistStamped out (plain Cyclone DDS with ROS 2's conventions)"};
   std::string skill, model_path, pose_topic = "/ee_pose", twist_topic = "/desired_twist";
-  std::string frame = "base_link", identity, log_level = "warn";
+  std::string frame = "base_link", identity, log_level = "warn", model_topic;
   double rate = 500.0, max_speed = 0.25, pose_timeout = 0.2, wait_s = 60.0;
   int domain = -1;
   long long count = 0;
@@ -82,6 +141,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--twist-topic", twist_topic, "ROS 2 topic of geometry_msgs/msg/TwistStamped")
       ->capture_default_str();
+  app.add_option("--model-topic", model_topic,
+                 "Also publish each model version as attractor_msgs/msg/LpvDsModel on this ROS 2 "
+                 "topic (latched: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1; the .msg is in "
+                 "ros2/attractor_msgs)");
   app.add_option("--frame", frame, "The poses' frame_id; poses in another frame are refused")
       ->capture_default_str();
   app.add_option("--rate", rate, "Twists per second")
@@ -159,6 +222,32 @@ int main(int argc, char** argv) {
     attractor::dds::Topic<Twist> twist_t(participant, twist_dds);
     attractor::dds::Reader<Pose> poses(participant, pose_t);
     attractor::dds::Writer<Twist> twists(participant, twist_t);
+    std::optional<attractor::dds::Topic<ModelMsg>> model_t;
+    std::optional<attractor::dds::Writer<ModelMsg>> models;
+    if (!model_topic.empty()) {
+      model_t.emplace(participant, attractor::dds::Ros2TopicName(model_topic, "--model-topic"),
+                      attractor::dds::Ros2LatchedQos());
+      models.emplace(participant, *model_t, attractor::dds::Ros2LatchedQos());
+    }
+    std::uint64_t published_generation = 0;
+    bool published = false;
+    const auto publish_model = [&] {
+      if (!models) return;
+      if (file_model) {
+        if (published) return;
+        const attractor::core::ModelFile file = attractor::core::LoadModel(model_path);
+        ModelMessage out(file.params, file.metadata.skill, file.metadata.version, frame);
+        models->Write(out.msg);
+        published = true;
+        return;
+      }
+      if (subscriber->generation() == published_generation) return;
+      published_generation = subscriber->generation();
+      const auto held = subscriber->Current();
+      if (!held) return;
+      ModelMessage out(held->file.params, skill, held->version(), frame);
+      models->Write(out.msg);
+    };
     attractor::dds::ReadCondition has_pose(poses);
     attractor::dds::WaitSet waitset(participant);
     waitset.Attach(has_pose, 1);
@@ -205,6 +294,7 @@ int main(int argc, char** argv) {
         waitset.Wait(std::chrono::duration_cast<std::chrono::nanoseconds>(next - now));
       }
       next += period;
+      publish_model();
       Twist out{};
       const auto stamp = std::chrono::duration_cast<std::chrono::nanoseconds>(
                              std::chrono::system_clock::now().time_since_epoch())

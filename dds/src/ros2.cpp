@@ -37,4 +37,11 @@ Qos Ros2DefaultQos() {
   return q;
 }
 
+Qos Ros2LatchedQos() {
+  Qos q = Ros2DefaultQos();
+  dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
+  return q;
+}
+
 }  // namespace attractor::dds

@@ -230,6 +230,43 @@ TEST_F(Ros2BridgeTest, TheSpeedIsCappedAndAWrongFrameIsNeverFollowed) {
   bridge_.reset();
 }
 
+TEST_F(Ros2BridgeTest, TheModelIsPublishedLatchedAsAttractorMsgsLpvDsModel) {
+  StartBridge({"--model-topic", "/attractor/model"});
+  // A subscriber that comes later still gets it (TRANSIENT_LOCAL, as a latched ROS 2 topic).
+  dds_qos_t* qos = dds_create_qos();
+  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
+  dds_qset_durability(qos, DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, 1);
+  const dds_entity_t topic = dds_create_topic(
+      participant_, &attractor_msgs_msg_dds__LpvDsModel__desc, "rt/attractor/model", qos, nullptr);
+  const dds_entity_t reader = dds_create_reader(participant_, topic, qos, nullptr);
+  dds_delete_qos(qos);
+  ASSERT_GT(reader, 0);
+  const dds_entity_t ws = dds_create_waitset(participant_);
+  dds_waitset_attach(ws, dds_create_readcondition(reader, DDS_ANY_STATE), 0);
+  void* samples[1] = {nullptr};
+  dds_sample_info_t info;
+  int n = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while ((n = dds_take(reader, samples, &info, 1, 1)) <= 0) {
+    ASSERT_LT(std::chrono::steady_clock::now(), deadline) << bridge_->Log();
+    dds_waitset_wait(ws, nullptr, 0, DDS_MSECS(200));
+  }
+  const auto* m = static_cast<const attractor_msgs_msg_dds__LpvDsModel_*>(samples[0]);
+  const core::LpvDsParameters& p = model_->parameters();
+  EXPECT_STREQ(m->skill, "reach");
+  EXPECT_EQ(m->dim, 3u);
+  EXPECT_EQ(m->components, 4u);
+  ASSERT_EQ(m->a._length, 4u * 9u);
+  EXPECT_EQ(m->a._buffer[1], p.a[0](0, 1)) << "row-major";
+  EXPECT_EQ(m->a._buffer[9 + 3], p.a[1](1, 0));
+  ASSERT_EQ(m->attractor._length, 3u);
+  EXPECT_EQ(m->attractor._buffer[2], p.attractor(2));
+  EXPECT_EQ(m->means._buffer[3 + 1], p.mixture.means[1](1));
+  EXPECT_EQ(m->stability_margin, p.stability_margin);
+  dds_return_loan(reader, samples, n);
+}
+
 TEST_F(Ros2BridgeTest, BadTopicNamesAndModelsAreRefused) {
   auto [rc, log] =
       RunProgram(ATTRACTOR_ROS2_BRIDGE_PATH,

@@ -20,6 +20,9 @@ std::string Ros2TopicName(std::string_view ros_topic, std::string_view field);
 
 /// ROS 2's default QoS for topics: RELIABLE, VOLATILE, KEEP_LAST 10.
 Qos Ros2DefaultQos();
+/// A latched topic, as ROS 2 has them (a late subscriber gets the last sample): RELIABLE,
+/// TRANSIENT_LOCAL, KEEP_LAST 1.
+Qos Ros2LatchedQos();
 
 // The bridge's two types, on ROS 2's default topics and QoS (Topic<T> takes another name).
 template <>
@@ -29,6 +32,14 @@ struct TopicTraits<geometry_msgs_msg_dds__PoseStamped_> {
   }
   static constexpr std::string_view kName = "rt/ee_pose";
   static Qos MakeQos() { return Ros2DefaultQos(); }
+};
+template <>
+struct TopicTraits<attractor_msgs_msg_dds__LpvDsModel_> {
+  static const dds_topic_descriptor_t* Descriptor() {
+    return &attractor_msgs_msg_dds__LpvDsModel__desc;
+  }
+  static constexpr std::string_view kName = "rt/attractor/model";
+  static Qos MakeQos() { return Ros2LatchedQos(); }
 };
 template <>
 struct TopicTraits<geometry_msgs_msg_dds__TwistStamped_> {
