@@ -36,7 +36,7 @@ cmake --build "$build" -j "$jobs"
 if [ "${ATTRACTOR_SKIP_TIDY:-0}" != 1 ]; then
   echo "test.sh: clang-tidy (.clang-tidy) on the core's libraries, dds, server, client, Python binding and web sources"
   run-clang-tidy -p "$build" -j "$jobs" -quiet \
-    "$root/(core/(model|learning|plot|report)|server|dds|client|python|web)/(src|ctl|app|examples)/.*\.cpp" > "$build/clang-tidy.log" 2>&1 || {
+    "$root/(core/(model|learning|plot|report|bag)|server|dds|client|python|web)/(src|ctl|app|examples)/.*\.cpp" > "$build/clang-tidy.log" 2>&1 || {
     sed 's/\x1b\[[0-9;]*m//g' "$build/clang-tidy.log" | grep -E "(warning|error):" | sort -u >&2
     echo "test.sh: clang-tidy found the problems above (full log: $build/clang-tidy.log)" >&2
     exit 1

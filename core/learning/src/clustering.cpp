@@ -383,8 +383,10 @@ Mixture LiftMixture(const Mixture& reduced, const std::vector<int>& moving,
   Mixture out;
   out.priors = reduced.priors;
   double variance = 0.0;
-  for (const Eigen::MatrixXd& c : reduced.covariances) variance += c.trace() / c.rows();
-  variance /= std::max<std::size_t>(reduced.covariances.size(), 1);
+  for (const Eigen::MatrixXd& c : reduced.covariances) {
+    variance += c.trace() / static_cast<double>(c.rows());
+  }
+  variance /= static_cast<double>(std::max<std::size_t>(reduced.covariances.size(), 1));
   for (int k = 0; k < reduced.size(); ++k) {
     const auto i = static_cast<std::size_t>(k);
     Eigen::VectorXd mean(m);

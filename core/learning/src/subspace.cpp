@@ -137,12 +137,13 @@ LpvDsParameters MovingSubspace::Lift(const LpvDsParameters& r,
   // twice the margin: stable, decoupled, and as quick as the motion itself.
   double rate = 0.0;
   for (const Eigen::MatrixXd& a : r.a) rate += std::abs(a.trace()) / rr;
-  rate = std::max(rate / std::max<std::size_t>(r.a.size(), 1), 2.0 * r.stability_margin);
+  rate = std::max(rate / static_cast<double>(std::max<std::size_t>(r.a.size(), 1)),
+                  2.0 * r.stability_margin);
   // Their variance in every Gaussian: the same for all components, so that it cancels in the
   // activations gamma_k(x) (the moving directions alone decide them).
   double variance = 0.0;
   for (const Eigen::MatrixXd& c : r.mixture.covariances) variance += c.trace() / rr;
-  variance /= std::max<std::size_t>(r.mixture.covariances.size(), 1);
+  variance /= static_cast<double>(std::max<std::size_t>(r.mixture.covariances.size(), 1));
   out.mixture.priors = r.mixture.priors;
   for (int k = 0; k < r.size(); ++k) {
     const auto i = static_cast<std::size_t>(k);
