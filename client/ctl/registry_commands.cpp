@@ -42,8 +42,10 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
   client::AdminCall call;
   call.verb = client::AdminVerb::kListVersions;
   call.skill = skill;
+  dds::Participant participant = Join(g);
+  client::AdminClient admin(participant);
   Reply reply;
-  if (const int rc = Ask(g, call, "versions", &reply); rc != kExitOk) return rc;
+  if (const int rc = Ask(g, admin, call, "versions", &reply); rc != kExitOk) return rc;
   const json& versions = Array(reply.payload, "versions");
   if (g.json) {
     for (const json& v : client::RecordsWithSkill(reply.payload, "versions", skill)) PrintJson(v);
@@ -52,8 +54,18 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
   std::printf("skill %s: %zu version%s\n", skill.c_str(), versions.size(),
               versions.size() == 1 ? "" : "s");
   if (versions.empty()) return kExitOk;
-  std::printf("  %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %s\n", "VERSION", "PARENT", "K", "STABLE",
-              "STATUS", "VARIANT", "E_DOT", "CREATED", "TAGS / NOTE");
+  // Whether the skill is pinned (its record in `skills`): the active version is then marked so.
+  bool pinned = false;
+  client::AdminCall skills_call;
+  skills_call.verb = client::AdminVerb::kListSkills;
+  Reply skills;
+  if (Ask(g, admin, skills_call, "versions", &skills) == kExitOk) {
+    for (const json& k : Array(skills.payload, "skills")) {
+      if (Field(k, "skill") == skill) pinned = Flag(k, "pinned");
+    }
+  }
+  std::printf("  %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %-14s %s\n", "VERSION", "PARENT", "K",
+              "STABLE", "STATUS", "VARIANT", "E_DOT", "CREATED", "MARKS", "TAGS / NOTE");
   for (const json& v : versions) {
     std::string tags;
     for (const json& t : Array(v, "tags")) {
@@ -66,7 +78,8 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
       if (!note.empty()) note += "; ";
       note += text;
     };
-    if (Flag(v, "active")) add("active");
+    std::string marks;
+    if (Flag(v, "active")) marks = pinned ? "active,pinned" : "active";
     const std::string review = Field(v, "review");
     if (review == "pending") add("CANDIDATE: held for review (approve or reject)");
     if (review == "rejected") add("rejected candidate");
@@ -78,10 +91,12 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
     if (e_dot != v.end() && e_dot->is_number()) {
       std::snprintf(e_dot_text, sizeof e_dot_text, "%.4g", e_dot->get<double>());
     }
-    std::printf("%s %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %s\n", Flag(v, "active") ? "*" : " ",
-                Field(v, "version").c_str(), Field(v, "parent_version").c_str(),
-                Field(v, "K").c_str(), Field(v, "stable").c_str(), Field(v, "status").c_str(),
-                Field(v, "variant").c_str(), e_dot_text, Field(v, "created_at").c_str(),
+    if (review == "pending") marks = marks.empty() ? "candidate" : marks + ",candidate";
+    std::printf("%s %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %-14s %s\n",
+                Flag(v, "active") ? "*" : " ", Field(v, "version").c_str(),
+                Field(v, "parent_version").c_str(), Field(v, "K").c_str(),
+                Field(v, "stable").c_str(), Field(v, "status").c_str(), Field(v, "variant").c_str(),
+                e_dot_text, Field(v, "created_at").c_str(), marks.empty() ? "-" : marks.c_str(),
                 note.c_str());
   }
   return kExitOk;
