@@ -49,7 +49,7 @@ void RegisterCluster(CLI::App& app, int* exit_code);
 void RegisterBagInfo(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 /// fit, eval, show, convert. `show SKILL` asks the daemon (RunDaemonShow) with `globals`.
 void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);
-void RegisterPlot(CLI::App& app, int* exit_code);
+void RegisterPlot(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 /// update: incremental learning from a new batch.
 void RegisterUpdate(CLI::App& app, int* exit_code);
 /// The daemon's verbs: status, skills, versions, diff, tag, note, submit, watch, pin, unpin,

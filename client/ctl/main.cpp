@@ -128,7 +128,7 @@ int main(int argc, char** argv) {
   attractor::ctl::RegisterCluster(app, &exit_code);
   attractor::ctl::RegisterBagInfo(app, &exit_code, &globals);
   attractor::ctl::RegisterModelCommands(app, &exit_code, &globals);
-  attractor::ctl::RegisterPlot(app, &exit_code);
+  attractor::ctl::RegisterPlot(app, &exit_code, &globals);
   attractor::ctl::RegisterUpdate(app, &exit_code);
   attractor::ctl::RegisterDaemonCommands(app, &exit_code, &globals);
   try {

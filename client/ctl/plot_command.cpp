@@ -6,13 +6,17 @@
 #include <memory>
 #include <optional>
 
+#include "attractor/client/admin_client.hpp"
 #include "attractor/client/cli_checks.hpp"
+#include "attractor/dds/entity.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
+#include "attractor/model/names.hpp"
 #include "attractor/plot/plot.hpp"
 #include "clustering_file.hpp"
 #include "commands.hpp"
 #include "common.hpp"
+#include "daemon_common.hpp"
 
 namespace attractor::ctl {
 namespace {
@@ -24,6 +28,8 @@ struct PlotArgs {
   std::string test_demos;  // --test-demos LIST: drawn as held out
   std::string out;
   std::string title;
+  std::string skill;          // plot SKILL: the daemon's stored version
+  std::uint64_t version = 0;  // --version (0: the active one)
   double sigma = 2.0;
   int size = 720;
   bool no_perspective = false;
@@ -43,19 +49,15 @@ int RunPlotClustering(const PlotArgs& a) {
   return kExitOk;
 }
 
-int RunPlot(const PlotArgs& a) {
-  if (!a.clustering.empty()) return RunPlotClustering(a);
-  ATTRACTOR_THROW_UNLESS(!a.model.empty(),
-                         "plot: give --model MODEL.pb (a model) or --clustering FILE.json (a "
-                         "clustering from `attractorctl cluster --out`)");
-  const core::ModelFile file = LoadUsableModel(a.model);
+// The figure of a loaded model (with `demos` when given), as `plot` draws it.
+int PlotLoaded(const PlotArgs& a, const core::ModelFile& file,
+               const std::optional<core::Demonstrations>& demos, const std::string& label) {
   const core::LpvDs model(file.params);
-  std::optional<core::Demonstrations> demos;
-  if (!a.data.path.empty()) demos = LoadDemosFor(a.data, file, a.model);
   core::PlotOptions o;
-  o.title = !a.title.empty()               ? a.title
-            : !file.metadata.skill.empty() ? file.metadata.skill
-                                           : a.model;
+  o.title = !a.title.empty() ? a.title : !file.metadata.skill.empty() ? file.metadata.skill : label;
+  if (a.title.empty() && !file.metadata.skill.empty() && file.metadata.version > 0) {
+    o.title += " v" + std::to_string(file.metadata.version);
+  }
   // The default title names the variant; a title given (--title) is drawn as given.
   if (a.title.empty() && file.metadata.variant) {
     o.title += ", " + std::string(core::ToString(*file.metadata.variant));
@@ -83,13 +85,88 @@ int RunPlot(const PlotArgs& a) {
   return kExitOk;
 }
 
+// plot SKILL [--version V]: the stored version (export), with the demonstrations of its newest
+// batches (export-batch of its lineage), or --data's.
+int RunPlotSkill(const GlobalOptions& g, const PlotArgs& a) {
+  core::ValidateSkillName(a.skill, "SKILL");
+  dds::Participant participant = Join(g);
+  client::AdminClient admin(participant);
+  client::AdminCall call;
+  call.verb = client::AdminVerb::kExport;
+  call.skill = a.skill;
+  call.version = a.version;
+  call.format = "binary";
+  Reply reply;
+  if (const int rc = Ask(g, admin, call, "plot", &reply); rc != kExitOk) return rc;
+  core::LoadOptions lenient;
+  lenient.require_stable = false;  // a failed version is drawn too (its title says NOT STABLE)
+  const std::string label = a.skill + " v" + Field(reply.payload, "version");
+  const core::ModelFile file = core::ParseModel(reply.result.payload, lenient, label);
+  std::optional<core::Demonstrations> demos;
+  if (!a.data.path.empty()) {
+    demos = LoadDemosFor(a.data, file, a.data.path);
+  } else {
+    client::AdminCall show;
+    show.verb = client::AdminVerb::kShow;
+    show.skill = a.skill;
+    show.version = file.metadata.version;
+    Reply shown;
+    if (const int rc = Ask(g, admin, show, "plot", &shown); rc != kExitOk) return rc;
+    std::vector<std::int64_t> lineage;
+    for (const json& id : Array(shown.payload, "lineage")) {
+      if (id.is_number_integer()) lineage.push_back(id.get<std::int64_t>());
+    }
+    constexpr std::size_t kNewest = 8;  // as attractor-web's figures
+    if (lineage.size() > kNewest) lineage.erase(lineage.begin(), lineage.end() - kNewest);
+    std::vector<core::Trajectory> all;
+    for (const std::int64_t id : lineage) {
+      client::AdminCall batch;
+      batch.verb = client::AdminVerb::kExportBatch;
+      batch.skill = a.skill;
+      batch.payload = std::to_string(id);
+      Reply got;
+      if (Ask(g, admin, batch, "plot", &got) != kExitOk) continue;  // said on stderr; drawn without
+      const core::DemonstrationBatch b = core::ParseDemonstrations(
+          got.result.payload, {}, a.skill + " batch " + std::to_string(id));
+      if (b.demonstrations.dim() != file.params.dim()) continue;
+      for (core::Trajectory t : b.demonstrations.trajectories()) {
+        t.id = static_cast<int>(all.size());
+        all.push_back(std::move(t));
+      }
+    }
+    if (!all.empty()) demos = core::Demonstrations(std::move(all));
+  }
+  return PlotLoaded(a, file, demos, label);
+}
+
+int RunPlot(const GlobalOptions& g, const PlotArgs& a) {
+  if (!a.skill.empty()) return RunPlotSkill(g, a);
+  if (!a.clustering.empty()) return RunPlotClustering(a);
+  ATTRACTOR_THROW_UNLESS(!a.model.empty(),
+                         "plot: give SKILL (a version the daemon stores), --model MODEL.pb (a "
+                         "model file) or --clustering FILE.json (a clustering from `attractorctl "
+                         "cluster --out`)");
+  const core::ModelFile file = LoadUsableModel(a.model);
+  std::optional<core::Demonstrations> demos;
+  if (!a.data.path.empty()) demos = LoadDemosFor(a.data, file, a.model);
+  return PlotLoaded(a, file, demos, a.model);
+}
+
 }  // namespace
 
-void RegisterPlot(CLI::App& app, int* exit_code) {
+void RegisterPlot(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
   auto args = std::make_shared<PlotArgs>();
-  CLI::App* cmd =
-      app.add_subcommand("plot", "Draw a 2-D or 3-D model, or a clustering, to PNG or SVG");
+  CLI::App* cmd = app.add_subcommand(
+      "plot",
+      "Draw a 2-D or 3-D model (a file, or SKILL: a version the daemon stores, with the "
+      "demonstrations of its newest batches), or a clustering, to PNG or SVG");
+  CLI::Option* skill =
+      cmd->add_option("SKILL", args->skill, "A skill of the daemon (its active version)");
+  cmd->add_option("--version", args->version, "With SKILL: this version (default: the active)")
+      ->check(attractor::client::Positive())
+      ->needs(skill);
   CLI::Option* model = cmd->add_option("--model", args->model, "Model file (.pb or .json)");
+  skill->excludes(model);
   CLI::Option* clustering =
       cmd->add_option("--clustering", args->clustering,
                       "Clustering file from `attractorctl cluster --out` (points coloured by "
@@ -115,7 +192,7 @@ void RegisterPlot(CLI::App& app, int* exit_code) {
   cmd->add_flag("--no-perspective", args->no_perspective,
                 "3-D models: leave out the perspective view (the three planes in a row)")
       ->excludes(clustering);
-  cmd->callback([args, exit_code] { *exit_code = RunPlot(*args); });
+  cmd->callback([args, exit_code, globals] { *exit_code = RunPlot(*globals, *args); });
 }
 
 }  // namespace attractor::ctl

@@ -527,6 +527,28 @@ TEST_F(CliTest, ControllersBeforeTheDaemonAndAfterTheModelConverge) {
 }
 
 // 4. pin / rollback / unpin change what a new controller and a new watcher receive.
+// plot SKILL draws a stored version with the demonstrations of its batches, as plot --model
+// draws a file; an unknown version is the daemon's not_found.
+TEST_F(CliTest, PlotDrawsAStoredVersion) {
+  ASSERT_NO_FATAL_FAILURE(StartDaemon());
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv"));
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "second.csv"));
+  ASSERT_EQ(ControllerConverges("reach", "2"), 2u);
+  const Outcome drawn = Ctl({"plot", "reach", "--out", Path("reach.png")});
+  ASSERT_EQ(drawn.code, 0) << drawn.Describe();
+  EXPECT_THAT(drawn.out, HasSubstr("plot written to"));
+  EXPECT_GT(std::filesystem::file_size(Path("reach.png")), 10000u);
+  const Outcome v1 = Ctl({"plot", "reach", "--version", "1", "--out", Path("v1.svg")});
+  ASSERT_EQ(v1.code, 0) << v1.Describe();
+  EXPECT_GT(std::filesystem::file_size(Path("v1.svg")), 10000u);
+  const Outcome missing = Ctl({"plot", "reach", "--version", "9", "--out", Path("x.png")});
+  EXPECT_EQ(missing.code, 3) << missing.Describe();
+  EXPECT_THAT(missing.err, HasSubstr("version = 9"));
+  const Outcome nothing = Ctl({"plot", "--out", Path("x.png")});
+  EXPECT_EQ(nothing.code, 2) << nothing.Describe();
+  EXPECT_THAT(nothing.err, HasSubstr("plot: give SKILL"));
+}
+
 TEST_F(CliTest, PinRollbackAndUnpinChangeWhatIsPublished) {
   ASSERT_NO_FATAL_FAILURE(StartDaemon());
   ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv"));
@@ -844,7 +866,9 @@ TEST_F(CliTest, TheRegistryRecordsParametersTagsNotesAndEvaluatesStoredVersions)
   EXPECT_THAT(table.out, HasSubstr("VARIANT"));
   EXPECT_THAT(table.out, HasSubstr("E_DOT"));
   EXPECT_THAT(table.out, HasSubstr("checked on r2, production; reviewed by A."));
-  EXPECT_THAT(table.out, HasSubstr("candidate; active"));
+  // Marks (active, pinned, candidate) in their own column, the tags beside them.
+  EXPECT_THAT(table.out, HasSubstr("MARKS"));
+  EXPECT_THAT(table.out, ::testing::ContainsRegex("active +candidate"));
   const Outcome shown = Ctl({"show", "reach", "--version", "1"});
   ASSERT_EQ(shown.code, 0) << shown.Describe();
   EXPECT_THAT(shown.out, HasSubstr("tags checked on r2, production"));
