@@ -2,6 +2,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -14,6 +15,7 @@
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "attractor/model/model_io.hpp"
+#include "attractor/plot/plot.hpp"
 #include "commands.hpp"
 #include "common.hpp"
 
@@ -53,8 +55,34 @@ struct FitArgs {
   bool quiet = false;
   std::string out;
   std::string skill;
+  std::string plot_dir;  // --plot DIR: the clustering's and the model's figures
   bool json = false;
 };
+
+// fit --plot DIR: the clustering first (phys-gmm's habit), then the model with its
+// demonstrations and reproductions, as DIR/<model stem>-clustering.png and DIR/<stem>.png.
+std::vector<std::string> WriteFitFigures(const FitArgs& a, const core::FitResult& r,
+                                         const core::Demonstrations& demos) {
+  const int m = r.parameters.dim();
+  if (m != 2 && m != 3) {
+    std::fprintf(stderr, "attractorctl: --plot: M = %d: only 2-D and 3-D models are drawn\n", m);
+    return {};
+  }
+  std::filesystem::create_directories(a.plot_dir);
+  const std::string stem = std::filesystem::path(a.out).stem().string();
+  const std::string clustering =
+      (std::filesystem::path(a.plot_dir) / (stem + "-clustering.png")).string();
+  const std::string model = (std::filesystem::path(a.plot_dir) / (stem + ".png")).string();
+  std::vector<bool> clustered(static_cast<std::size_t>(r.points.size()), r.clustered.empty());
+  for (const int i : r.clustered) clustered[static_cast<std::size_t>(i)] = true;
+  core::ClusteringPlotOptions co;
+  co.title = stem + ", " + std::string(core::ToString(r.summary.cluster.method));
+  core::PlotClustering(r.points, r.labels, clustered, r.parameters.mixture, co, clustering);
+  core::PlotOptions po;
+  po.title = stem + ", " + a.variant;
+  core::PlotModel(core::LpvDs(r.parameters), &demos, po, model);
+  return {clustering, model};
+}
 
 int RunFit(const FitArgs& a) {
   // Train metrics use the selected demos at full resolution; the fit uses every S-th sample.
@@ -93,11 +121,14 @@ int RunFit(const FitArgs& a) {
                           " --subsample " + std::to_string(a.data.subsample);
     core::SaveModel(file, a.out);
   }
+  const std::vector<std::string> figures =
+      written && !a.plot_dir.empty() ? WriteFitFigures(a, r, demos) : std::vector<std::string>();
   if (a.json) {
     nlohmann::json j = report::FitJson(r, o, a.variant);
     j["max_seconds"] = a.max_seconds;
     j["best_effort"] = a.best_effort;
     j["out"] = written ? nlohmann::json(a.out) : nlohmann::json(nullptr);
+    if (!a.plot_dir.empty()) j["figures"] = figures;
     std::cout << j.dump() << "\n";
   } else {
     std::printf("%s\n", s.message.c_str());
@@ -116,6 +147,7 @@ int RunFit(const FitArgs& a) {
     if (written) {
       std::printf("model written to %s%s\n", a.out.c_str(),
                   capped ? " (best effort: it ran into a cap, see the warnings)" : "");
+      for (const std::string& f : figures) std::printf("figure written to %s\n", f.c_str());
     }
   }
   if (!stable) {
@@ -360,6 +392,9 @@ void RegisterModelCommands(CLI::App& app, int* exit_code, const GlobalOptions* g
     AddClusteringOptions(cmd, &args->clustering, "Random seed of the clustering");
     cmd->add_option("--skill", args->skill, "Skill name stored in the model");
     cmd->add_option("--out", args->out, "Model file: .pb (binary) or .json")->required();
+    cmd->add_option("--plot", args->plot_dir,
+                    "Also draw the clustering and the model into this folder "
+                    "(<model>-clustering.png, <model>.png)");
     cmd->add_flag("--json", args->json, "Print one JSON object");
     cmd->callback([args, exit_code] { *exit_code = RunFit(*args); });
   }

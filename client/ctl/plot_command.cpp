@@ -143,9 +143,9 @@ int RunPlot(const GlobalOptions& g, const PlotArgs& a) {
   if (!a.skill.empty()) return RunPlotSkill(g, a);
   if (!a.clustering.empty()) return RunPlotClustering(a);
   ATTRACTOR_THROW_UNLESS(!a.model.empty(),
-                         "plot: give SKILL (a version the daemon stores), --model MODEL.pb (a "
-                         "model file) or --clustering FILE.json (a clustering from `attractorctl "
-                         "cluster --out`)");
+                         "plot: give --model MODEL.pb (a model) or --clustering FILE.json (a "
+                         "clustering from `attractorctl cluster --out`), or SKILL (a version the "
+                         "daemon stores)");
   const core::ModelFile file = LoadUsableModel(a.model);
   std::optional<core::Demonstrations> demos;
   if (!a.data.path.empty()) demos = LoadDemosFor(a.data, file, a.model);

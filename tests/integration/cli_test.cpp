@@ -546,7 +546,7 @@ TEST_F(CliTest, PlotDrawsAStoredVersion) {
   EXPECT_THAT(missing.err, HasSubstr("version = 9"));
   const Outcome nothing = Ctl({"plot", "--out", Path("x.png")});
   EXPECT_EQ(nothing.code, 2) << nothing.Describe();
-  EXPECT_THAT(nothing.err, HasSubstr("plot: give SKILL"));
+  EXPECT_THAT(nothing.err, HasSubstr("or SKILL (a version the daemon stores)"));
 }
 
 TEST_F(CliTest, PinRollbackAndUnpinChangeWhatIsPublished) {

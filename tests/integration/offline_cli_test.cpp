@@ -743,6 +743,19 @@ TEST_F(OfflineCliTest, RosBagsAreDataWithTheirOptions) {
   EXPECT_THAT(log, HasSubstr("--topic: only for a ROS 2 bag"));
 }
 
+// fit --plot DIR draws the clustering and the model beside the model file.
+TEST_F(OfflineCliTest, FitPlotDrawsTheClusteringAndTheModel) {
+  auto [rc, log] = Ctl({"--json", "fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.pb",
+                        "--plot", dir_ + "/figures"});
+  ASSERT_EQ(rc, 0) << log;
+  const json j = JsonLine(log);
+  ASSERT_EQ(j["figures"].size(), 2u) << j.dump();
+  EXPECT_EQ(j["figures"][0], dir_ + "/figures/m-clustering.png");
+  EXPECT_EQ(j["figures"][1], dir_ + "/figures/m.png");
+  EXPECT_GT(std::filesystem::file_size(dir_ + "/figures/m-clustering.png"), 10000u);
+  EXPECT_GT(std::filesystem::file_size(dir_ + "/figures/m.png"), 10000u);
+}
+
 // A typo is named with the nearest verb or flag; a clustering file given as a model says what
 // it is and which verbs take it.
 TEST_F(OfflineCliTest, TyposAndWrongFilesAreSaidInTheUsersTerms) {
