@@ -51,7 +51,11 @@ int main(int argc, char** argv) {
   app.add_flag("--require-security", require_security, attractor::dds::kRequireSecurityHelp);
   app.add_flag("--print-config", print_config,
                "Print the effective configuration (YAML) and exit without starting");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;  // --help is 0; a malformed command line is bad input, 2
+  }
 
   DaemonConfig config;
   try {
