@@ -46,6 +46,7 @@ constexpr int kExitError = 1;
 constexpr int kExitBadInput = 2;
 constexpr int kExitNotConverged = 3;
 constexpr int kExitNoModel = 4;
+constexpr int kExitRefused = 3;  // credentials or permissions refused: 3 in every program
 
 // "1.5,-2,3e2" -> its values; every token a finite number.
 Eigen::VectorXd ParsePoint(const std::string& text) {
@@ -234,6 +235,12 @@ int main(int argc, char** argv) {
           seen.c_str());
     }
     return converged ? kExitConverged : kExitNotConverged;
+  } catch (const attractor::dds::PermissionError& e) {
+    std::fprintf(stderr, "attractor_controller: %s\n", e.what());
+    return kExitRefused;
+  } catch (const attractor::dds::CredentialError& e) {
+    std::fprintf(stderr, "attractor_controller: DDS credentials refused: %s\n", e.what());
+    return kExitRefused;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "attractor_controller: error: %s\n", e.what());
     return kExitError;

@@ -41,6 +41,7 @@ constexpr int kExitOk = 0;
 constexpr int kExitError = 1;
 constexpr int kExitBadInput = 2;
 constexpr int kExitRejected = 3;
+constexpr int kExitRefused = 3;  // credentials or permissions refused: 3 in every program
 constexpr int kExitTimeout = 4;
 constexpr int kExitHeld = 6;  // --wait: a batch is held for an operator's review
 
@@ -195,7 +196,7 @@ int main(int argc, char** argv) {
       robot = profile.secured && !profile.name.empty() ? profile.name : DefaultRobot();
   } catch (const attractor::dds::CredentialError& e) {
     std::fprintf(stderr, "attractor_robot: DDS credentials refused: %s\n", e.what());
-    return kExitError;
+    return kExitRefused;
   }
 
   attractor::client::BatchPublisherOptions options;
@@ -274,10 +275,10 @@ int main(int argc, char** argv) {
     return kExitBadInput;
   } catch (const attractor::dds::PermissionError& e) {
     std::fprintf(stderr, "attractor_robot: %s\n", e.what());
-    return kExitError;
+    return kExitRefused;
   } catch (const attractor::dds::CredentialError& e) {
     std::fprintf(stderr, "attractor_robot: DDS credentials refused: %s\n", e.what());
-    return kExitError;
+    return kExitRefused;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "attractor_robot: error: %s\n", e.what());
     return kExitError;

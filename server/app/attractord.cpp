@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
     if (!identity.empty()) attractor::dds::UseIdentity(identity);
   } catch (const attractor::dds::CredentialError& e) {
     spdlog::critical("DDS credentials refused: {}", e.what());
-    return 1;
+    return 3;  // a refusal of credentials or permissions is 3 in every program
   }
 
   // Signals are received by sigwait below, never by a handler: every thread the daemon starts
@@ -125,7 +125,7 @@ int main(int argc, char** argv) {
     if (!daemon.refusal().empty()) return 1;
   } catch (const attractor::dds::CredentialError& e) {
     spdlog::critical("DDS credentials refused: {}", e.what());
-    return 1;
+    return 3;  // a refusal of credentials or permissions is 3 in every program
   } catch (const attractor::dds::DdsError& e) {
     if (e.code() == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) {
       spdlog::critical(
@@ -133,9 +133,9 @@ int main(int argc, char** argv) {
           "are not a daemon's (make one with deploy/security/make-identities.sh DIR --daemon "
           "NAME)",
           attractor::dds::ReadSecurityProfile().name, e.what());
-    } else {
-      spdlog::critical("{}", e.what());
+      return 3;
     }
+    spdlog::critical("{}", e.what());
     return 1;
   } catch (const std::exception& e) {
     spdlog::critical("{}", e.what());

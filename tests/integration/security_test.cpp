@@ -456,12 +456,12 @@ TEST_F(SecurityTest, ACommentedOutSecurityBlockIsPlainAndAnUnsecuredIdentityStop
   xml.replace(xml.find("</Security>"), 11, "</Security> -->");
   std::ofstream(commented + "/cyclonedds.xml") << xml;
 
-  // Given as an identity: refused at start, exit 1, with the reason.
+  // Given as an identity: refused at start, exit 3 (a refusal), with the reason.
   fs::create_directories(*dir_ + "/commented-data");
   const dds_domainid_t domain = UniqueTestDomain(1);  // not the suite daemon's
   DaemonProcess given(*dir_ + "/commented-data", domain, "commented", {"--identity", commented});
   given.Start();
-  EXPECT_EQ(given.process().WaitExitCode(std::chrono::seconds(30)), 1) << given.Log();
+  EXPECT_EQ(given.process().WaitExitCode(std::chrono::seconds(30)), 3) << given.Log();
   EXPECT_THAT(given.Log(), HasSubstr("DDS Security is required (--identity"));
   EXPECT_THAT(given.Log(), HasSubstr("refusing to run open"));
 
@@ -481,7 +481,7 @@ TEST_F(SecurityTest, ACommentedOutSecurityBlockIsPlainAndAnUnsecuredIdentityStop
   // --require-security without credentials: the daemon and every client refuse to run.
   DaemonProcess demanding(*dir_ + "/commented-data", domain, "demanding", {"--require-security"});
   demanding.Start();
-  EXPECT_EQ(demanding.process().WaitExitCode(std::chrono::seconds(30)), 1) << demanding.Log();
+  EXPECT_EQ(demanding.process().WaitExitCode(std::chrono::seconds(30)), 3) << demanding.Log();
   EXPECT_THAT(demanding.Log(), HasSubstr("DDS Security is required (require_security is set)"));
   const Outcome ctl = Program(ATTRACTORCTL_PATH,
                               {"--domain", std::to_string(domain), "--require-security", "status"});
@@ -559,7 +559,7 @@ TEST_F(SecurityTest, ExpiredOrRevokedCredentialsAreRefusedAtStart) {
   DaemonProcess bad(*dir_ + "/bad-data", domain_, "bad", {"--identity", Id("gone")});
   fs::create_directories(*dir_ + "/bad-data");
   bad.Start();
-  EXPECT_EQ(bad.process().WaitExitCode(std::chrono::seconds(30)), 1);
+  EXPECT_EQ(bad.process().WaitExitCode(std::chrono::seconds(30)), 3);
   EXPECT_THAT(bad.Log(), HasSubstr("revoked"));
 }
 
@@ -567,7 +567,7 @@ TEST_F(SecurityTest, OnlyADaemonIdentityRunsTheDaemon) {
   DaemonProcess impostor(*dir_ + "/impostor-data", domain_, "impostor", {"--identity", Id("op1")});
   fs::create_directories(*dir_ + "/impostor-data");
   impostor.Start();
-  EXPECT_EQ(impostor.process().WaitExitCode(std::chrono::seconds(30)), 1);
+  EXPECT_EQ(impostor.process().WaitExitCode(std::chrono::seconds(30)), 3);
   EXPECT_THAT(impostor.Log(), HasSubstr("not permitted: the DDS identity \"op1\" may not run "
                                         "the daemon"));
   // Nothing of the real daemon's changed.
