@@ -17,6 +17,20 @@ option(ATTRACTOR_FUZZ "Build the libFuzzer targets (clang; see deploy/fuzz.sh)" 
 option(ATTRACTOR_BUILD_PYTHON "Build the Python package (pybind11) into BUILD/python" ON)
 option(ATTRACTOR_BUILD_WEB "Build attractor-web, the browser console (cpp-httplib)" ON)
 
+# A pytest suite: one ctest PREFIX.test_x per DIR/test_x.py, run by Python3_EXECUTABLE in DIR with
+# the programs under test, the loopback DDS configuration and `env` (more NAME=VALUE entries).
+function(attractor_add_pytests prefix dir env)
+  file(GLOB tests CONFIGURE_DEPENDS ${dir}/test_*.py)
+  foreach(test ${tests})
+    get_filename_component(name ${test} NAME_WE)
+    add_test(NAME ${prefix}.${name}
+             COMMAND ${Python3_EXECUTABLE} -m pytest -q -rs -p no:cacheprovider ${test}
+             WORKING_DIRECTORY ${dir})
+    set_tests_properties(${prefix}.${name} PROPERTIES TIMEOUT 900 ENVIRONMENT
+      "${env};ATTRACTORD=$<TARGET_FILE:attractord>;ATTRACTORCTL=$<TARGET_FILE:attractorctl>;CYCLONEDDS_URI=file://${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml;MPLBACKEND=Agg")
+  endforeach()
+endfunction()
+
 # Warnings apply to our targets only, never to generated or third-party code.
 function(attractor_set_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow

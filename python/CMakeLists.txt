@@ -54,13 +54,6 @@ set(ATTRACTOR_PYTHON_DIR ${CMAKE_CURRENT_BINARY_DIR} PARENT_SCOPE)
 # The pytest suite: one ctest per test file, against the built package and programs, on the
 # loopback DDS configuration (the tests take DDS domains as the C++ tests do).
 if(ATTRACTOR_BUILD_TESTS)
-  file(GLOB ATTRACTOR_PYTHON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.py)
-  foreach(test ${ATTRACTOR_PYTHON_TESTS})
-    get_filename_component(name ${test} NAME_WE)
-    add_test(NAME python.${name}
-             COMMAND ${Python3_EXECUTABLE} -m pytest -q -rs -p no:cacheprovider ${test}
-             WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/tests)
-    set_tests_properties(python.${name} PROPERTIES TIMEOUT 900 ENVIRONMENT
-      "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};ATTRACTORD=$<TARGET_FILE:attractord>;ATTRACTORCTL=$<TARGET_FILE:attractorctl>;CYCLONEDDS_URI=file://${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml;MPLBACKEND=Agg")
-  endforeach()
+  attractor_add_pytests(python ${CMAKE_CURRENT_SOURCE_DIR}/tests
+                        "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR}")
 endif()

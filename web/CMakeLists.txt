@@ -28,13 +28,6 @@ endif()
 # The browser tests (pytest + headless Chromium through chromedriver), on the Python suite's
 # helpers (python/tests/conftest.py: DDS domains, attractord, attractorctl, synthetic motions).
 if(ATTRACTOR_BUILD_TESTS AND TARGET attractor_python)
-  file(GLOB ATTRACTOR_WEB_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.py)
-  foreach(test ${ATTRACTOR_WEB_TESTS})
-    get_filename_component(name ${test} NAME_WE)
-    add_test(NAME web.${name}
-             COMMAND ${Python3_EXECUTABLE} -m pytest -q -rs -p no:cacheprovider ${test}
-             WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/tests)
-    set_tests_properties(web.${name} PROPERTIES TIMEOUT 900 ENVIRONMENT
-      "PYTHONPATH=${ATTRACTOR_PYTHON_DIR}:${PROJECT_SOURCE_DIR}/python/tests;ATTRACTORD=$<TARGET_FILE:attractord>;ATTRACTORCTL=$<TARGET_FILE:attractorctl>;ATTRACTOR_WEB=$<TARGET_FILE:attractor-web>;ATTRACTOR_WEB_SCREENSHOTS=${CMAKE_CURRENT_BINARY_DIR}/screenshots;CYCLONEDDS_URI=file://${PROJECT_SOURCE_DIR}/deploy/cyclonedds-loopback.xml;MPLBACKEND=Agg")
-  endforeach()
+  attractor_add_pytests(web ${CMAKE_CURRENT_SOURCE_DIR}/tests
+    "PYTHONPATH=${ATTRACTOR_PYTHON_DIR}:${PROJECT_SOURCE_DIR}/python/tests;ATTRACTOR_WEB=$<TARGET_FILE:attractor-web>;ATTRACTOR_WEB_SCREENSHOTS=${CMAKE_CURRENT_BINARY_DIR}/screenshots")
 endif()
