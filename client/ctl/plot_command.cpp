@@ -8,6 +8,7 @@
 
 #include "attractor/client/admin_client.hpp"
 #include "attractor/client/cli_checks.hpp"
+#include "attractor/client/lineage.hpp"
 #include "attractor/dds/entity.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
@@ -112,29 +113,14 @@ int RunPlotSkill(const GlobalOptions& g, const PlotArgs& a) {
     show.version = file.metadata.version;
     Reply shown;
     if (const int rc = Ask(g, admin, show, "plot", &shown); rc != kExitOk) return rc;
-    std::vector<std::int64_t> lineage;
-    for (const json& id : Array(shown.payload, "lineage")) {
-      if (id.is_number_integer()) lineage.push_back(id.get<std::int64_t>());
-    }
     constexpr std::size_t kNewest = 8;  // as attractor-web's figures
-    if (lineage.size() > kNewest) lineage.erase(lineage.begin(), lineage.end() - kNewest);
-    std::vector<core::Trajectory> all;
-    for (const std::int64_t id : lineage) {
-      client::AdminCall batch;
-      batch.verb = client::AdminVerb::kExportBatch;
-      batch.skill = a.skill;
-      batch.payload = std::to_string(id);
-      Reply got;
-      if (Ask(g, admin, batch, "plot", &got) != kExitOk) continue;  // said on stderr; drawn without
-      const core::DemonstrationBatch b = core::ParseDemonstrations(
-          got.result.payload, {}, a.skill + " batch " + std::to_string(id));
-      if (b.demonstrations.dim() != file.params.dim()) continue;
-      for (core::Trajectory t : b.demonstrations.trajectories()) {
-        t.id = static_cast<int>(all.size());
-        all.push_back(std::move(t));
-      }
-    }
-    if (!all.empty()) demos = core::Demonstrations(std::move(all));
+    core::Demonstrations stored = client::FetchBatchDemonstrations(
+        [&](const client::AdminCall& c) { return admin.Call(c, g.Timeout()); }, a.skill,
+        client::NewestLineage(shown.payload, kNewest), file.params.dim(),
+        [](long long id, const std::string& why) {
+          std::fprintf(stderr, "attractorctl: plot: batch %lld left out: %s\n", id, why.c_str());
+        });
+    if (!stored.empty()) demos = std::move(stored);
   }
   return PlotLoaded(a, file, demos, label);
 }

@@ -113,9 +113,8 @@ struct ModelMessage {
 };
 
 // x_dot = f(x) with its speed capped: the direction kept, the norm at most max_speed (0: none).
-Eigen::Vector3d Capped(const Eigen::VectorXd& v, double max_speed) {
-  Eigen::Vector3d out = Eigen::Vector3d::Zero();
-  out.head(v.size()) = v;
+Eigen::Vector3d Capped(const Eigen::Vector3d& v, double max_speed) {
+  Eigen::Vector3d out = v;
   const double n = out.norm();
   if (max_speed > 0.0 && n > max_speed) out *= max_speed / n;
   return out;
@@ -203,13 +202,7 @@ int main(int argc, char** argv) {
         return kExitError;
       }
     }
-    const auto current = [&]() -> const attractor::core::LpvDs* {
-      if (file_model) return &*file_model;
-      static thread_local std::shared_ptr<const attractor::client::LoadedModel> held;
-      held = subscriber->Current();
-      return held ? &held->ds : nullptr;
-    };
-    const int m = current()->dim();
+    const int m = file_model ? file_model->dim() : subscriber->Current()->ds.dim();
     if (m != 2 && m != 3) {
       std::fprintf(stderr,
                    "attractor_ros2_bridge: the model has M = %d: a pose's position has 3 "
@@ -217,6 +210,23 @@ int main(int argc, char** argv) {
                    m);
       return kExitBadInput;
     }
+
+    // x_dot = f(x) at control rate, allocation-free: the subscriber's ModelEvaluator (it picks
+    // up each new version between calls), or the file's model with its workspace.
+    std::optional<attractor::client::ModelEvaluator> evaluator;
+    std::optional<attractor::core::LpvDsWorkspace> workspace;
+    if (subscriber) {
+      evaluator.emplace(*subscriber);
+    } else {
+      workspace.emplace(*file_model);
+    }
+    Eigen::Vector3d xdot = Eigen::Vector3d::Zero();
+    const auto evaluate = [&](const Eigen::Vector3d& x) {
+      xdot.setZero();
+      if (evaluator) return evaluator->Evaluate(x.head(m), xdot.head(m));
+      file_model->Evaluate(x.head(m), *workspace, xdot.head(m));
+      return true;
+    };
 
     attractor::dds::Topic<Pose> pose_t(participant, pose_dds);
     attractor::dds::Topic<Twist> twist_t(participant, twist_dds);
@@ -302,11 +312,9 @@ int main(int argc, char** argv) {
       out.header.stamp.sec = static_cast<std::int32_t>(stamp / 1000000000);
       out.header.stamp.nanosec = static_cast<std::uint32_t>(stamp % 1000000000);
       out.header.frame_id = const_cast<char*>(frame_id.c_str());
-      const attractor::core::LpvDs* ds = current();
-      if (position && ds != nullptr &&
-          Clock::now() - pose_at <= std::chrono::duration<double>(pose_timeout)) {
-        const Eigen::VectorXd v = ds->Evaluate(Eigen::VectorXd(position->head(ds->dim())));
-        const Eigen::Vector3d c = Capped(v, max_speed);
+      if (position && Clock::now() - pose_at <= std::chrono::duration<double>(pose_timeout) &&
+          evaluate(*position)) {
+        const Eigen::Vector3d c = Capped(xdot, max_speed);
         out.twist.linear.x = c.x();
         out.twist.linear.y = c.y();
         out.twist.linear.z = c.z();

@@ -20,6 +20,7 @@
 
 #include "assets.hpp"
 #include "attractor/client/admin_json.hpp"
+#include "attractor/client/lineage.hpp"
 #include "attractor/dds/admin_verbs.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/model_io.hpp"
@@ -391,9 +392,11 @@ struct Console::Impl {
     const std::string title = skill + " v" + std::to_string(version) +
                               (Text(shown, "variant").empty() ? "" : ", " + Text(shown, "variant"));
     // EXPORT's document is the version record; SHOW's adds the lineage.
-    const std::vector<core::DemonstrationBatch> batches =
-        FigureBatches(skill, Show(skill, version), model);
-    const core::Demonstrations demos = JoinBatches(batches);
+    const core::Demonstrations demos = client::FetchBatchDemonstrations(
+        admin, skill, FigureBatchIds(Show(skill, version)), model.params.dim(),
+        [&skill](long long id, const std::string& why) {
+          spdlog::warn("figure of {}: batch {} left out: {}", skill, id, why);
+        });
     std::string svg = FigureSvg(model, demos.empty() ? nullptr : &demos, title);
     std::lock_guard<std::mutex> lock(figure_mutex);
     figures.emplace_front(key, svg);
@@ -403,36 +406,7 @@ struct Console::Impl {
 
   // The ids of the batches a version's figure draws: the newest figure_batches of its lineage.
   std::vector<long long> FigureBatchIds(const json& shown) const {
-    std::vector<long long> ids;
-    for (const json& id : Array(shown, "lineage")) {
-      if (id.is_number_integer()) ids.push_back(id.get<long long>());
-    }
-    if (ids.size() > options.figure_batches) {
-      ids.erase(ids.begin(), ids.end() - static_cast<std::ptrdiff_t>(options.figure_batches));
-    }
-    return ids;
-  }
-
-  // Those batches' demonstrations (EXPORT_BATCH), the ones of the model's dimension; a batch the
-  // daemon no longer has (deleted) or cannot give is left out.
-  std::vector<core::DemonstrationBatch> FigureBatches(const std::string& skill, const json& shown,
-                                                      const core::ModelFile& model) {
-    std::vector<core::DemonstrationBatch> out;
-    for (const long long id : FigureBatchIds(shown)) {
-      AdminCall call = Call(AdminVerb::kExportBatch, skill);
-      call.payload = std::to_string(id);
-      call.format = "binary";
-      try {
-        std::string bytes;
-        Ask(call, &bytes);
-        core::DemonstrationBatch batch =
-            core::ParseDemonstrations(bytes, {}, skill + " batch " + std::to_string(id));
-        if (batch.demonstrations.dim() == model.params.dim()) out.push_back(std::move(batch));
-      } catch (const std::exception& e) {
-        spdlog::warn("figure of {}: batch {} left out: {}", skill, id, e.what());
-      }
-    }
-    return out;
+    return client::NewestLineage(shown, options.figure_batches);
   }
 
   std::string FigureNote(const json& shown) const {

@@ -38,18 +38,6 @@ std::string Nested(const std::string& svg, int width, int height) {
 
 }  // namespace
 
-core::Demonstrations JoinBatches(const std::vector<core::DemonstrationBatch>& batches) {
-  std::vector<core::Trajectory> all;
-  for (const core::DemonstrationBatch& batch : batches) {
-    for (core::Trajectory t : batch.demonstrations.trajectories()) {
-      t.id = static_cast<int>(all.size());
-      all.push_back(std::move(t));
-    }
-  }
-  if (all.empty()) return core::Demonstrations();
-  return core::Demonstrations(std::move(all));
-}
-
 std::string FigureSvg(const core::ModelFile& file, const core::Demonstrations* demos,
                       const std::string& title) {
   const core::LpvDs model(file.params);

@@ -11,10 +11,6 @@
 
 namespace attractor::web {
 
-/// The demonstrations of several batches as one set, their ids renumbered 0, 1, ... in order
-/// (batches number their demonstrations independently).
-core::Demonstrations JoinBatches(const std::vector<core::DemonstrationBatch>& batches);
-
 /// @throws core::InvalidArgument for a model that cannot be drawn (M other than 2 or 3).
 std::string FigureSvg(const core::ModelFile& model, const core::Demonstrations* demos,
                       const std::string& title);

@@ -363,15 +363,9 @@ namespace {
 // The coordinates of `points` that keep their value (spread at most kStillRelativeSpread of the
 // extent): a clustering sees only the others (a Gaussian of full rank cannot fit a still axis).
 std::vector<int> StillCoordinates(const PointSet& points) {
-  std::vector<int> still;
-  if (points.size() == 0) return still;
-  const Eigen::VectorXd lo = points.position.rowwise().minCoeff();
-  const Eigen::VectorXd hi = points.position.rowwise().maxCoeff();
-  const double extent = (hi - lo).norm();
-  if (!(extent > 0.0)) return still;
-  for (int d = 0; d < points.dim(); ++d) {
-    if (hi(d) - lo(d) <= internal::kStillRelativeSpread * extent) still.push_back(d);
-  }
+  if (points.size() == 0) return {};
+  std::vector<int> still = internal::StillCoordinates(points.position.rowwise().minCoeff(),
+                                                      points.position.rowwise().maxCoeff());
   if (static_cast<int>(still.size()) == points.dim()) still.clear();
   return still;
 }
@@ -382,11 +376,7 @@ Mixture LiftMixture(const Mixture& reduced, const std::vector<int>& moving,
                     const std::vector<int>& still, const Eigen::VectorXd& still_values, int m) {
   Mixture out;
   out.priors = reduced.priors;
-  double variance = 0.0;
-  for (const Eigen::MatrixXd& c : reduced.covariances) {
-    variance += c.trace() / static_cast<double>(c.rows());
-  }
-  variance /= static_cast<double>(std::max<std::size_t>(reduced.covariances.size(), 1));
+  const double variance = internal::SharedStillVariance(reduced.covariances);
   for (int k = 0; k < reduced.size(); ++k) {
     const auto i = static_cast<std::size_t>(k);
     Eigen::VectorXd mean(m);

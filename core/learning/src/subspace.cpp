@@ -22,6 +22,23 @@ std::string Short(double v) {
 
 }  // namespace
 
+std::vector<int> StillCoordinates(const Eigen::VectorXd& lo, const Eigen::VectorXd& hi) {
+  std::vector<int> still;
+  const double extent = (hi - lo).norm();
+  if (!(extent > 0.0)) return still;
+  for (Eigen::Index d = 0; d < lo.size(); ++d) {
+    if (hi(d) - lo(d) <= kStillRelativeSpread * extent) still.push_back(static_cast<int>(d));
+  }
+  return still;
+}
+
+double SharedStillVariance(const std::vector<Eigen::MatrixXd>& covariances) {
+  double variance = 0.0;
+  for (const Eigen::MatrixXd& c : covariances)
+    variance += c.trace() / static_cast<double>(c.rows());
+  return variance / static_cast<double>(std::max<std::size_t>(covariances.size(), 1));
+}
+
 MovingSubspace FindMovingSubspace(const Demonstrations& demos) {
   MovingSubspace s;
   s.m = demos.dim();
@@ -34,9 +51,9 @@ MovingSubspace FindMovingSubspace(const Demonstrations& demos) {
   }
   s.extent = (hi - lo).norm();
   const double tol = kStillRelativeSpread * s.extent;
+  s.still = StillCoordinates(lo, hi);
   for (int d = 0; d < m; ++d) {
-    if (hi(d) - lo(d) <= tol) {
-      s.still.push_back(d);
+    if (std::find(s.still.begin(), s.still.end(), d) != s.still.end()) {
       s.spread.push_back(hi(d) - lo(d));
     } else {
       s.moving.push_back(d);
@@ -141,9 +158,7 @@ LpvDsParameters MovingSubspace::Lift(const LpvDsParameters& r,
                   2.0 * r.stability_margin);
   // Their variance in every Gaussian: the same for all components, so that it cancels in the
   // activations gamma_k(x) (the moving directions alone decide them).
-  double variance = 0.0;
-  for (const Eigen::MatrixXd& c : r.mixture.covariances) variance += c.trace() / rr;
-  variance /= static_cast<double>(std::max<std::size_t>(r.mixture.covariances.size(), 1));
+  const double variance = SharedStillVariance(r.mixture.covariances);
   out.mixture.priors = r.mixture.priors;
   for (int k = 0; k < r.size(); ++k) {
     const auto i = static_cast<std::size_t>(k);

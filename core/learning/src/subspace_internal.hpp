@@ -40,6 +40,14 @@ struct MovingSubspace {
   std::string Describe() const;
 };
 
+// The coordinates whose range [lo, hi] is at most kStillRelativeSpread of the box's diagonal
+// (none when the box is a point: nothing moves at all).
+std::vector<int> StillCoordinates(const Eigen::VectorXd& lo, const Eigen::VectorXd& hi);
+
+// The variance a lifted mixture gives its still directions in every component: the mean of the
+// components' per-direction variances (the same for all, so it cancels in gamma_k(x)).
+double SharedStillVariance(const std::vector<Eigen::MatrixXd>& covariances);
+
 // The directions the demonstrations move along. @throws InvalidArgument when nothing moves.
 MovingSubspace FindMovingSubspace(const Demonstrations& demos);
 
