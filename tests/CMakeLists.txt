@@ -94,7 +94,7 @@ foreach(src ${ATTRACTOR_INTEGRATION_TESTS})
     ATTRACTORCTL_PATH="$<TARGET_FILE:attractorctl>"
     ATTRACTOR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(${name} attractord attractorctl)
-  foreach(example robot controller ros2_bridge)
+  foreach(example robot controller minimal_controller ros2_bridge)
     if(TARGET attractor_${example})
       string(TOUPPER ${example} upper)
       target_compile_definitions(${name} PRIVATE

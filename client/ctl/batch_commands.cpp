@@ -110,8 +110,8 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   }
   if (a.wait && stored) {
     if (!g.json) {
-      std::printf("%s: batch %s (%d demos, %d samples)\n", std::string(ToString(r.status)).c_str(),
-                  label.c_str(), demos.size(), samples);
+      std::printf("%s: batch %s (%s, %s)\n", std::string(ToString(r.status)).c_str(), label.c_str(),
+                  Count(demos.size(), "demo").c_str(), Count(samples, "sample").c_str());
     }
     if (!outcome) {
       std::fprintf(stderr,
@@ -149,10 +149,11 @@ int RunSubmit(const GlobalOptions& g, const SubmitArgs& a) {
   switch (r.status) {
     case client::AckStatus::kAccepted:
       if (!g.json) {
-        std::printf(
-            "accepted: batch %s (%d demos, %d samples)%s\n", label.c_str(), demos.size(), samples,
-            r.model_version > 0 ? (", model version " + std::to_string(r.model_version)).c_str()
-                                : "");
+        std::printf("accepted: batch %s (%s, %s)%s\n", label.c_str(),
+                    Count(demos.size(), "demo").c_str(), Count(samples, "sample").c_str(),
+                    r.model_version > 0
+                        ? (", model version " + std::to_string(r.model_version)).c_str()
+                        : "");
       }
       return kExitOk;
     case client::AckStatus::kDuplicate:

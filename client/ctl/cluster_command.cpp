@@ -39,9 +39,9 @@ int RunCluster(const ClusterArgs& a) {
   }
   std::printf("%s: %s\n", std::string(core::ToString(method)).c_str(), s.message.c_str());
   std::printf(
-      "points %d of %d clustered (M = %d, %d demos; data budget spacing %.4g%s), K = %d, "
+      "points %d of %d clustered (M = %d, %s; data budget spacing %.4g%s), K = %d, "
       "log posterior %.6g\n",
-      s.n_points, s.n_input_points, s.dim, demos.size(), s.budget_spacing,
+      s.n_points, s.n_input_points, s.dim, Count(demos.size(), "demo").c_str(), s.budget_spacing,
       s.budget_capped ? ", widened to fit max_points" : "", s.K, s.log_posterior_map);
   std::printf("time: similarity %.3f s, %s %.3f s, finalize %.3f s, total %.3f s\n",
               s.seconds_similarity, method == core::ClusterMethod::kEm ? "EM" : "sampler",

@@ -15,6 +15,10 @@
 
 namespace attractor::ctl {
 
+std::string Count(long long n, const std::string& noun) {
+  return std::to_string(n) + " " + noun + (n == 1 ? "" : "s");
+}
+
 namespace {
 
 // "0-6", "0-3,5,9-11": the ids, in order, as ranges.

@@ -21,6 +21,9 @@
 
 namespace attractor::ctl {
 
+/// "1 demo", "3 demos": a count and its noun, plural unless the count is 1.
+std::string Count(long long n, const std::string& noun);
+
 /// Options every data-reading command takes.
 struct DataArgs {
   std::string path;

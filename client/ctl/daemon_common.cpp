@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -76,14 +77,28 @@ void PrintJson(const json& j) {
   std::cout << j.dump(-1, ' ', false, json::error_handler_t::replace) << "\n" << std::flush;
 }
 
-// A field for human-readable output: strings as they are, numbers and the rest as JSON,
-// "-" when absent or null.
+json Brief(const json& j) {
+  if (j.is_number_float()) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", j.get<double>());
+    return std::strtod(buf, nullptr);
+  }
+  if (j.is_array() || j.is_object()) {
+    json out = j;
+    for (auto& item : out) item = Brief(item);
+    return out;
+  }
+  return j;
+}
+
+// A field for human-readable output: strings as they are, numbers and the rest as JSON with
+// 6 significant digits, "-" when absent or null.
 std::string Field(const json& j, const char* key) {
   const auto it = j.find(key);
   if (it == j.end() || it->is_null()) return "-";
   if (it->is_string()) return it->get<std::string>();
   if (it->is_boolean()) return it->get<bool>() ? "yes" : "no";
-  return it->dump();
+  return Brief(*it).dump();
 }
 
 bool Flag(const json& j, const char* key) {

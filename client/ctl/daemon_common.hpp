@@ -20,6 +20,8 @@ void PrintJson(const json& j);
 /// A field for human-readable output: strings as they are, numbers and the rest as JSON, "-"
 /// when absent or null.
 std::string Field(const json& j, const char* key);
+/// `j` with every floating-point number rounded to 6 significant digits (for people).
+json Brief(const json& j);
 bool Flag(const json& j, const char* key);
 /// `key`'s array, or an empty one.
 const json& Array(const json& j, const char* key);

@@ -24,9 +24,9 @@ namespace {
 
 void PrintMetrics(const char* label, const core::Metrics& m) {
   std::printf(
-      "%s: RMSE %.4g, e_dot %.4g, DTWD %.6g, converged %.0f%% (%d of %d within %.4g), max final "
-      "distance %.4g, %d points\n",
-      label, m.rmse, m.e_dot, m.dtwd, 100.0 * m.converged_fraction,
+      "%s: RMSE %.4g, e_dot %.4g, DTWD %.6g (%.4g per sample), converged %.0f%% (%d of %d within "
+      "%.4g), max final distance %.4g, %d points\n",
+      label, m.rmse, m.e_dot, m.dtwd, m.dtwd_per_sample, 100.0 * m.converged_fraction,
       static_cast<int>(std::lround(m.converged_fraction * m.n_trajectories)), m.n_trajectories,
       m.tolerance, m.max_final_distance, m.n_points);
 }
@@ -133,15 +133,17 @@ int RunFit(const FitArgs& a) {
   } else {
     std::printf("%s\n", s.message.c_str());
     std::printf(
-        "clustering (%s): K = %d from %d of %d points of %d demos (data budget spacing "
+        "clustering (%s): K = %d from %d of %d points of %s (data budget spacing "
         "%.4g) in %.3f s\n",
-        method.c_str(), s.cluster.K, s.n_points_clustered, s.n_points, s.n_demos,
-        s.cluster.budget_spacing, s.seconds_cluster);
+        method.c_str(), s.cluster.K, s.n_points_clustered, s.n_points,
+        Count(s.n_demos, "demo").c_str(), s.cluster.budget_spacing, s.seconds_cluster);
     std::printf(
-        "optimization (%s): %s, %d iterations, %.3f s; worst eigenvalue %.4g (margin %.3g)\n",
+        "optimization (%s): %s (%s), %d iterations, %.3f s; worst eigenvalue %.4g (margin "
+        "%.3g)\n",
         std::string(core::ToString(s.optimize.variant_used)).c_str(),
-        s.optimize.solver_status.c_str(), s.optimize.iterations, s.seconds_optimize,
-        s.stability.worst, r.parameters.stability_margin);
+        s.optimize.solver_status.c_str(),
+        report::SolverStatusInWords(s.optimize.solver_status).c_str(), s.optimize.iterations,
+        s.seconds_optimize, s.stability.worst, r.parameters.stability_margin);
     if (s.train) PrintMetrics("train", *s.train);
     PrintWarnings(s.warnings);
     if (written) {
@@ -249,9 +251,10 @@ int RunEval(const GlobalOptions& g, const EvalArgs& a) {
   } else if (r.other_units) {
     // Reproductions judged with the model's tolerance on data of another scale: not said.
     std::printf(
-        "eval: RMSE %.4g, e_dot %.4g, DTWD %.6g, arrival at x*: not judged (the data is not in "
-        "the model's units: see data_other_units), max final distance %.4g, %d points\n",
-        m.rmse, m.e_dot, m.dtwd, m.max_final_distance, m.n_points);
+        "eval: RMSE %.4g, e_dot %.4g, DTWD %.6g (%.4g per sample), arrival at x*: not judged "
+        "(the data is not in the model's units: see data_other_units), max final distance %.4g, "
+        "%d points\n",
+        m.rmse, m.e_dot, m.dtwd, m.dtwd_per_sample, m.max_final_distance, m.n_points);
     PrintWarnings(warnings);
   } else {
     PrintMetrics("eval", m);

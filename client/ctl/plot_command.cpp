@@ -34,6 +34,7 @@ struct PlotArgs {
   double sigma = 2.0;
   int size = 720;
   bool no_perspective = false;
+  int lyapunov_levels = -1;  // -1: 8 for a P-QLF model, none for a QLF
 };
 
 int RunPlotClustering(const PlotArgs& a) {
@@ -66,6 +67,7 @@ int PlotLoaded(const PlotArgs& a, const core::ModelFile& file,
   o.sigma = a.sigma;
   o.panel_size = a.size;
   o.show_perspective = !a.no_perspective;
+  o.lyapunov_levels = a.lyapunov_levels;
   if (!a.test_demos.empty()) {
     ATTRACTOR_THROW_UNLESS(demos.has_value(),
                            "--test-demos: needs --data FILE, the demonstrations to draw");
@@ -175,6 +177,12 @@ void RegisterPlot(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
   cmd->add_option("--size", args->size, "Panel size in pixels, 240..4000")
       ->check(CLI::Range(240, 4000).description(""))
       ->capture_default_str();
+  cmd->add_option("--lyapunov-levels", args->lyapunov_levels,
+                  "Level sets of the Lyapunov function V = (x - x*)^T P (x - x*) to draw, 0..50 "
+                  "(default: 8 for a P-QLF model, from O3 or O2; none for a QLF, whose are "
+                  "circles)")
+      ->check(CLI::Range(0, 50).description(""))
+      ->excludes(clustering);
   cmd->add_flag("--no-perspective", args->no_perspective,
                 "3-D models: leave out the perspective view (the three planes in a row)")
       ->excludes(clustering);

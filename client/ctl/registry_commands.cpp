@@ -307,8 +307,12 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
   json metrics = v.contains("metrics") && v["metrics"].is_object() ? v["metrics"] : json::object();
   const json warnings = metrics.value("warnings", json::array());
   metrics.erase("warnings");
-  std::printf("%s points; metrics %s\n", Field(v, "n_points").c_str(),
-              metrics.empty() ? "-" : metrics.dump().c_str());
+  metrics.erase("n_points");  // = n_points_clustered, printed as such
+  metrics.erase("n_points_clustered");
+  metrics.erase("n_points_fitted");
+  std::printf("points: %s clustered, %s fitted; metrics %s\n",
+              Field(v, "n_points_clustered").c_str(), Field(v, "n_points_fitted").c_str(),
+              metrics.empty() ? "-" : Brief(metrics).dump().c_str());
   for (const json& w : warnings) {
     std::printf("warning: %s [%s]\n", Field(w, "message").c_str(), Field(w, "code").c_str());
   }

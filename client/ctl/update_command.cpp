@@ -41,10 +41,10 @@ std::int64_t NowUnixMs() {
 void PrintSummary(const core::UpdateSummary& s) {
   std::printf("%s\n", s.message.c_str());
   std::printf(
-      "batch: %d points of %d demos (%d clustered, data budget spacing %.4g), K = %d in %.3f s; "
+      "batch: %d points of %s (%d clustered, data budget spacing %.4g), K = %d in %.3f s; "
       "attractor offset %.4g (limit %.4g)\n",
-      s.n_points, s.n_demos, s.n_points_clustered, s.cluster.budget_spacing, s.k_batch,
-      s.seconds_cluster, s.attractor_offset, s.attractor_limit);
+      s.n_points, Count(s.n_demos, "demo").c_str(), s.n_points_clustered, s.cluster.budget_spacing,
+      s.k_batch, s.seconds_cluster, s.attractor_offset, s.attractor_limit);
   for (const core::MergedComponent& m : s.merged) {
     std::printf(
         "  merged: batch %d into component %d (KL old||new %.4g, new||old %.4g; n %.0f + "
@@ -69,9 +69,11 @@ void PrintSummary(const core::UpdateSummary& s) {
                        : ", A = count-weighted mean");
   }
   if (s.optimized) {
-    std::printf("A_k of the new components (%s): %s, %d iterations, %.3f s\n",
+    std::printf("A_k of the new components (%s): %s (%s), %d iterations, %.3f s\n",
                 std::string(core::ToString(s.optimize.variant_used)).c_str(),
-                s.optimize.solver_status.c_str(), s.optimize.iterations, s.seconds_optimize);
+                s.optimize.solver_status.c_str(),
+                report::SolverStatusInWords(s.optimize.solver_status).c_str(),
+                s.optimize.iterations, s.seconds_optimize);
   } else {
     std::printf("no new component: every A_k unchanged, no solve\n");
   }

@@ -11,7 +11,7 @@
 #include "attractor/client/model_subscriber.hpp"
 #include "attractor/dds/security.hpp"
 
-int main(int argc, char** argv) {
+int main(int argc, char** argv) try {
   // SKILL X0 Y0, then optionally --domain N and --identity DIR/NAME, as every other program.
   dds_domainid_t domain = DDS_DOMAIN_DEFAULT;
   for (int i = 4; i + 1 < argc; i += 2) {
@@ -46,4 +46,13 @@ int main(int argc, char** argv) {
   std::printf("v%llu: ended at (%g, %g)\n", static_cast<unsigned long long>(evaluator.version()),
               x(0), x(1));
   return 0;
+} catch (const attractor::dds::CredentialError& e) {  // unreadable, expired or foreign credentials
+  std::fprintf(stderr, "credentials refused: %s\n", e.what());
+  return 3;
+} catch (const attractor::dds::PermissionError& e) {  // the permissions deny this skill's topics
+  std::fprintf(stderr, "permission refused: %s\n", e.what());
+  return 3;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "error: %s\n", e.what());
+  return 1;
 }

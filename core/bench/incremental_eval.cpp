@@ -44,7 +44,7 @@ double Since(Clock::time_point t0) {
 struct Scored {
   int k = 0;
   bool ok = false;  // stable model (every update kUpdated)
-  double e_dot = 0.0, dtwd = 0.0, converged = 0.0;
+  double e_dot = 0.0, dtwd = 0.0, dtwd_per_sample = 0.0, converged = 0.0;
   double seconds = 0.0;  // total learning time (all batches)
 };
 
@@ -196,6 +196,7 @@ int main(int argc, char** argv) {
         const Metrics m = Test(fit.parameters, test);
         row[0].e_dot = m.e_dot;
         row[0].dtwd = m.dtwd;
+        row[0].dtwd_per_sample = m.dtwd_per_sample;
         row[0].converged = m.converged_fraction;
       }
     }
@@ -211,6 +212,7 @@ int main(int argc, char** argv) {
         const Metrics m = Test(st.model.params, test);
         row[s + 1].e_dot = m.e_dot;
         row[s + 1].dtwd = m.dtwd;
+        row[s + 1].dtwd_per_sample = m.dtwd_per_sample;
         row[s + 1].converged = m.converged_fraction;
       }
     }
@@ -230,6 +232,7 @@ int main(int argc, char** argv) {
                                                     {"ok", row[s].ok},
                                                     {"e_dot", row[s].e_dot},
                                                     {"dtwd", row[s].dtwd},
+                                                    {"dtwd_per_sample", row[s].dtwd_per_sample},
                                                     {"converged", row[s].converged},
                                                     {"seconds", row[s].seconds}};
       mean[s].k += row[s].k;

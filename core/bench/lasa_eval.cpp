@@ -136,8 +136,9 @@ int main(int argc, char** argv) {
         config.c_str(), subsample, margin_text, budget.relative_spacing);
     std::printf(
         "| motion | K | stable | eps [1/s] | RMSE train | e_dot train | DTWD train | RMSE test | "
-        "e_dot test | DTWD test | converged | slowest [s] | t cluster [s] | t optimize [s] |\n");
-    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        "e_dot test | DTWD test | DTWD/sample test | converged | slowest [s] | t cluster [s] | t "
+        "optimize [s] |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     std::vector<Row> rows;
     for (const std::string& motion : motions) {
       const Demonstrations all = LoadCsv(dir + "/" + motion + ".csv");
@@ -168,11 +169,12 @@ int main(int argc, char** argv) {
       row.total = total;
       all_good = all_good && row.stable && converged == total;
       std::printf(
-          "| %s | %d | %s | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %d/%d | %.1f | %.2f | "
-          "%.3f |\n",
+          "| %s | %d | %s | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %.3f | %d/%d | %.1f | "
+          "%.2f | %.3f |\n",
           motion.c_str(), row.k, row.stable ? "yes" : "NO", row.eps, row.train.rmse,
-          row.train.e_dot, row.train.dtwd, row.test.rmse, row.test.e_dot, row.test.dtwd, converged,
-          total, row.slowest, row.seconds_cluster, row.seconds_optimize);
+          row.train.e_dot, row.train.dtwd, row.test.rmse, row.test.e_dot, row.test.dtwd,
+          row.test.dtwd_per_sample, converged, total, row.slowest, row.seconds_cluster,
+          row.seconds_optimize);
       std::fflush(stdout);
       if (converged != total) {
         std::fprintf(stderr,
@@ -181,20 +183,26 @@ int main(int argc, char** argv) {
                      config.c_str(), motion.c_str(), total - converged, total,
                      row.train.max_final_distance, row.test.max_final_distance);
       }
-      out[config][motion] = {
-          {"K", row.k},
-          {"stable", row.stable},
-          {"stability_margin", row.eps},
-          {"train",
-           {{"rmse", row.train.rmse}, {"e_dot", row.train.e_dot}, {"dtwd", row.train.dtwd}}},
-          {"test", {{"rmse", row.test.rmse}, {"e_dot", row.test.e_dot}, {"dtwd", row.test.dtwd}}},
-          {"converged", converged},
-          {"trajectories", total},
-          {"slowest_reproduction_s", row.slowest},
-          {"max_final_distance",
-           std::max(row.train.max_final_distance, row.test.max_final_distance)},
-          {"seconds_cluster", row.seconds_cluster},
-          {"seconds_optimize", row.seconds_optimize}};
+      out[config][motion] = {{"K", row.k},
+                             {"stable", row.stable},
+                             {"stability_margin", row.eps},
+                             {"train",
+                              {{"rmse", row.train.rmse},
+                               {"e_dot", row.train.e_dot},
+                               {"dtwd", row.train.dtwd},
+                               {"dtwd_per_sample", row.train.dtwd_per_sample}}},
+                             {"test",
+                              {{"rmse", row.test.rmse},
+                               {"e_dot", row.test.e_dot},
+                               {"dtwd", row.test.dtwd},
+                               {"dtwd_per_sample", row.test.dtwd_per_sample}}},
+                             {"converged", converged},
+                             {"trajectories", total},
+                             {"slowest_reproduction_s", row.slowest},
+                             {"max_final_distance",
+                              std::max(row.train.max_final_distance, row.test.max_final_distance)},
+                             {"seconds_cluster", row.seconds_cluster},
+                             {"seconds_optimize", row.seconds_optimize}};
       rows.push_back(row);
     }
     Row mean;
@@ -211,16 +219,18 @@ int main(int argc, char** argv) {
       mean.test.rmse += r.test.rmse;
       mean.test.e_dot += r.test.e_dot;
       mean.test.dtwd += r.test.dtwd;
+      mean.test.dtwd_per_sample += r.test.dtwd_per_sample;
       mean.seconds_cluster += r.seconds_cluster;
       mean.seconds_optimize += r.seconds_optimize;
     }
     const double n = static_cast<double>(rows.size());
     std::printf(
-        "| **mean** | %.1f | | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %d/%d | max %.1f | "
-        "%.2f | %.3f |\n",
+        "| **mean** | %.1f | | %.4f | %.2f | %.4f | %.0f | %.2f | %.4f | %.0f | %.3f | %d/%d | max "
+        "%.1f | %.2f | %.3f |\n",
         mean.k / n, mean.eps / n, mean.train.rmse / n, mean.train.e_dot / n, mean.train.dtwd / n,
-        mean.test.rmse / n, mean.test.e_dot / n, mean.test.dtwd / n, converged_all, total_all,
-        mean.slowest, mean.seconds_cluster / n, mean.seconds_optimize / n);
+        mean.test.rmse / n, mean.test.e_dot / n, mean.test.dtwd / n, mean.test.dtwd_per_sample / n,
+        converged_all, total_all, mean.slowest, mean.seconds_cluster / n,
+        mean.seconds_optimize / n);
   }
   if (!json_path.empty()) std::ofstream(json_path) << out.dump(1) << "\n";
   std::printf("\n%s\n", all_good ? "all models stable, all reproductions converged"

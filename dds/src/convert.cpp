@@ -176,6 +176,8 @@ Message<attractor_msg_Model> ToWire(const core::ModelFile& model, std::string_vi
   msg.metrics.max_final_distance = OptionalDouble(meta.metrics.max_final_distance);
   msg.metrics.extent = OptionalDouble(meta.metrics.extent);
   msg.metrics.tolerance = OptionalDouble(meta.metrics.tolerance);
+  msg.metrics.dtwd_per_sample = OptionalDouble(meta.metrics.dtwd_per_sample);
+  msg.metrics.n_points_fitted = meta.n_points_fitted.value_or(0);
   msg.metrics.n_points = meta.n_points;
   msg.metrics.n_demos = 0;
   return out;
@@ -252,6 +254,8 @@ core::ModelFile FromWire(const attractor_msg_Model& msg, bool require_stable,
     meta.metrics.max_final_distance = ReadOptional(msg.metrics.max_final_distance);
     meta.metrics.extent = ReadOptional(msg.metrics.extent);
     meta.metrics.tolerance = ReadOptional(msg.metrics.tolerance);
+    meta.metrics.dtwd_per_sample = ReadOptional(msg.metrics.dtwd_per_sample);
+    if (msg.metrics.n_points_fitted > 0) meta.n_points_fitted = msg.metrics.n_points_fitted;
 
     core::LoadOptions check;
     check.require_stable = require_stable;

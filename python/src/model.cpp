@@ -244,6 +244,7 @@ void BindModel(py::module_& m) {
             d["rmse"] = Optional(t.rmse);
             d["e_dot"] = Optional(t.e_dot);
             d["dtwd"] = Optional(t.dtwd);
+            d["dtwd_per_sample"] = Optional(t.dtwd_per_sample);
             d["converged_fraction"] = Optional(t.converged_fraction);
             d["max_final_distance"] = Optional(t.max_final_distance);
             d["extent"] = Optional(t.extent);

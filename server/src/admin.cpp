@@ -341,6 +341,9 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
   doc["stability_margin"] = p.stability_margin;
   doc["lyapunov"] = std::string(core::ToString(p.lyapunov));
   doc["n_points"] = model.metadata.n_points;
+  doc["n_points_clustered"] = model.metadata.n_points;
+  doc["n_points_fitted"] =
+      model.metadata.n_points_fitted ? json(*model.metadata.n_points_fitted) : json(nullptr);
   doc["max_eigenvalue"] = report.max_eigenvalue;
   // Its lineage: every batch it was learned from (its own and, for an update, its parent's).
   const std::vector<std::int64_t> lineage = store_.Lineage(skill, *v);

@@ -126,15 +126,20 @@ json ResemblanceJson(const core::BatchResemblance& r,
 
 json MetricsJson(const core::ModelFile& model) {
   const core::TrainingMetrics& m = model.metadata.metrics;
-  return json{{"rmse", Optional(m.rmse)},
-              {"e_dot", Optional(m.e_dot)},
-              {"dtwd", Optional(m.dtwd)},
-              {"fit_time_s", Optional(m.fit_time_s)},
-              {"converged_fraction", Optional(m.converged_fraction)},
-              {"max_final_distance", Optional(m.max_final_distance)},
-              {"extent", Optional(m.extent)},
-              {"tolerance", Optional(m.tolerance)},
-              {"n_points", model.metadata.n_points}};
+  return json{
+      {"rmse", Optional(m.rmse)},
+      {"e_dot", Optional(m.e_dot)},
+      {"dtwd", Optional(m.dtwd)},
+      {"dtwd_per_sample", Optional(m.dtwd_per_sample)},
+      {"fit_time_s", Optional(m.fit_time_s)},
+      {"converged_fraction", Optional(m.converged_fraction)},
+      {"max_final_distance", Optional(m.max_final_distance)},
+      {"extent", Optional(m.extent)},
+      {"tolerance", Optional(m.tolerance)},
+      {"n_points", model.metadata.n_points},
+      {"n_points_clustered", model.metadata.n_points},
+      {"n_points_fitted",
+       model.metadata.n_points_fitted ? json(*model.metadata.n_points_fitted) : json(nullptr)}};
 }
 
 json ModelParametersJson(const core::ModelFile& model) {
@@ -204,6 +209,7 @@ void TrainingMetricsOfUpdate(core::ModelFile& model, const core::Demonstrations&
   t.rmse = m.rmse;
   t.e_dot = m.e_dot;
   t.dtwd = m.dtwd;
+  t.dtwd_per_sample = m.dtwd_per_sample;
   t.converged_fraction = m.converged_fraction;
   t.max_final_distance = m.max_final_distance;
   t.fit_time_s = learn_s;

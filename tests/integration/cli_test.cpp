@@ -805,6 +805,19 @@ TEST_F(CliTest, ExportShowImportAndRefit) {
   EXPECT_EQ(s2.value("lyapunov", ""), "pqlf");
   EXPECT_EQ(s2.value("variant", ""), "o3");
   EXPECT_EQ(s2.value("active", false), true);
+  // Clustered and fitted points named apart: the data budget clusters fewer than are fitted.
+  ASSERT_TRUE(s2.contains("n_points_fitted") && s2["n_points_fitted"].is_number()) << s2.dump();
+  const int clustered = s2.value("n_points_clustered", 0);
+  const int fitted = s2["n_points_fitted"].get<int>();
+  EXPECT_EQ(clustered, s2.value("n_points", -1));
+  EXPECT_GT(clustered, 0);
+  EXPECT_GT(fitted, clustered);
+  EXPECT_EQ(s2["metrics"].value("n_points_fitted", 0), fitted);
+  EXPECT_GT(s2["metrics"].value("dtwd_per_sample", 0.0), 0.0);
+  const Outcome text = Ctl({"show", "reach"});
+  ASSERT_EQ(text.code, 0) << text.Describe();
+  EXPECT_THAT(text.out, HasSubstr("points: " + std::to_string(clustered) + " clustered, " +
+                                  std::to_string(fitted) + " fitted; metrics {"));
   const Outcome shown1 = Ctl({"show", "reach", "--version", "1", "--json"});
   ASSERT_EQ(shown1.code, 0) << shown1.Describe();
   ASSERT_EQ(shown1.Lines().size(), 1u) << shown1.Describe();

@@ -207,6 +207,37 @@ TEST_F(OfflineCliTest, FitThenUpdateConsolidatesUnlessAskedNot) {
             plain["K_before"].get<int>() + static_cast<int>(plain["added"].size()));
 }
 
+// The text output in words and counts people read: the optimizer's status explained, the
+// per-sample DTWD beside the raw one, "1 demo" (not "1 demos").
+TEST_F(OfflineCliTest, TextOutputSaysWhatTheNumbersMean) {
+  const auto [frc, flog] =
+      Ctl({"fit", "--data", dir_ + "/train.csv", "--variant", "o1", "--out", dir_ + "/m.pb"});
+  ASSERT_EQ(frc, 0) << flog;
+  EXPECT_THAT(flog, ::testing::ContainsRegex("optimization \\(o1\\): [A-Za-z_]+ \\(converged: "));
+  EXPECT_THAT(flog,
+              ::testing::ContainsRegex(
+                  R"(train: RMSE [^,]+, e_dot [^,]+, DTWD [0-9.e+]+ \([0-9.e+-]+ per sample\))"));
+  const auto [urc, ulog] = Ctl({"update", "--model", dir_ + "/m.pb", "--data", dir_ + "/batch.csv",
+                                "--out", dir_ + "/m2.pb"});  // batch.csv has one demo
+  ASSERT_EQ(urc, 0) << ulog;
+  EXPECT_THAT(ulog, HasSubstr(" points of 1 demo ("));
+  EXPECT_THAT(ulog, ::testing::Not(HasSubstr("1 demos")));
+  const auto [erc, elog] =
+      Ctl({"eval", "--model", dir_ + "/m2.pb", "--data", dir_ + "/train.csv", "--json"});
+  ASSERT_EQ(erc, 0) << elog;
+  const json e = JsonLine(elog);
+  EXPECT_GT(e["dtwd_per_sample"].get<double>(), 0.0);
+  EXPECT_LT(e["dtwd_per_sample"].get<double>(), e["dtwd"].get<double>());
+  // The fitted points add up along the lineage: the fit's plus the batch's.
+  const auto [src, slog] = Ctl({"show", "--model", dir_ + "/m2.pb", "--json"});
+  ASSERT_EQ(src, 0) << slog;
+  const json shown = JsonLine(slog);
+  // (uint64 is a string in protobuf's JSON mapping)
+  EXPECT_GT(std::stoull(shown["provenance"].value("n_points_fitted", "0")),
+            std::stoull(shown["provenance"].value("n_points", "0")))
+      << slog;
+}
+
 // The demonstrations of `demos` in another unit (positions and velocities times `scale`), with
 // the columns in the order `header` names them (any order of demo,t,x,y,vx,vy).
 void WriteScaledCsv(const core::Demonstrations& demos, const std::string& path, double scale,

@@ -555,6 +555,13 @@ TEST_F(SecurityTest, ExpiredOrRevokedCredentialsAreRefusedAtStart) {
   const Outcome revoked = Ctl("gone", {"status"});
   EXPECT_EQ(revoked.code, 3) << revoked.out;
   EXPECT_THAT(revoked.out, HasSubstr("revoked"));
+  // The README's minimal controller too: a refusal (3) with the reason, not an uncaught exception.
+  const Outcome minimal =
+      Program(ATTRACTOR_MINIMAL_CONTROLLER_PATH,
+              {"alpha", "0", "0", "--domain", std::to_string(domain_), "--identity", Id("old")});
+  EXPECT_EQ(minimal.code, 3) << minimal.out;
+  EXPECT_THAT(minimal.out, HasSubstr("credentials refused: "));
+  EXPECT_THAT(minimal.out, HasSubstr("expired"));
   // The daemon refuses to start with them too.
   DaemonProcess bad(*dir_ + "/bad-data", domain_, "bad", {"--identity", Id("gone")});
   fs::create_directories(*dir_ + "/bad-data");

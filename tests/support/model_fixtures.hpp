@@ -132,6 +132,7 @@ inline void ExpectModelsBitEqual(const core::ModelFile& x, const core::ModelFile
   ExpectBitEqual(m.rmse, n.rmse, "rmse");
   ExpectBitEqual(m.e_dot, n.e_dot, "e_dot");
   ExpectBitEqual(m.dtwd, n.dtwd, "dtwd");
+  ExpectBitEqual(m.dtwd_per_sample, n.dtwd_per_sample, "dtwd_per_sample");
   ExpectBitEqual(m.fit_time_s, n.fit_time_s, "fit_time_s");
   ExpectBitEqual(m.converged_fraction, n.converged_fraction, "converged_fraction");
   ExpectBitEqual(m.max_final_distance, n.max_final_distance, "max_final_distance");

@@ -61,9 +61,11 @@ core::ModelFile RandomPqlfModel(int m, int k_count, std::uint64_t seed) {
   md.variant = core::StabilityVariant::kO3;
   md.seed = std::numeric_limits<std::uint64_t>::max();
   md.n_points = 1234;
+  md.n_points_fitted = 9876;
   md.metrics.rmse = 0.1;
   md.metrics.e_dot = 1.0 / 3.0;
   md.metrics.dtwd = 1e-300;
+  md.metrics.dtwd_per_sample = 2.0 / 3.0;
   md.metrics.fit_time_s = 2.5;
   md.metrics.converged_fraction = 1.0;
   md.metrics.max_final_distance = 4.9e-324;  // the smallest denormal

@@ -515,6 +515,34 @@ TEST(MetricsTest, ModelsOwnMotionScoresZero) {
   EXPECT_EQ(m.reproductions[1].path.col(0), demos[1].position.col(0));
 }
 
+// The raw DTWD is a sum along the warping path: the same motion sampled 10x denser scores
+// about 10x higher. The per-sample DTWD divides by the longer path and stays put.
+TEST(MetricsTest, DtwdPerSampleDoesNotGrowWithTheSamplingRate) {
+  const LpvDs model = SpiralModel();
+  MetricsOptions o;
+  o.tolerance = 0.05;
+  o.keep_reproductions = false;
+  // The model's own motion shifted by 0.3, over the reproduction's time span, sampled at the
+  // reproduction's step and 10x denser.
+  const Eigen::Vector2d x0(-30.0, 20.0);
+  SimulationOptions sim = o.simulation;
+  sim.tolerance = *o.tolerance;
+  const int steps = Simulate(model, x0 + Eigen::Vector2d(0.0, 0.3), sim).steps;
+  ASSERT_GT(steps, 100);
+  const auto shifted = [&](int density) {
+    Trajectory t = ExactDemo(0, x0, sim.dt / density, density * steps + 1);
+    t.position.row(1).array() += 0.3;
+    return t;
+  };
+  const Metrics coarse = ComputeMetrics(model, std::vector<Trajectory>{shifted(1)}, o);
+  const Metrics fine = ComputeMetrics(model, std::vector<Trajectory>{shifted(10)}, o);
+  EXPECT_GT(fine.dtwd, 8.0 * coarse.dtwd);  // the raw one grows with the rate
+  EXPECT_GT(coarse.dtwd_per_sample, 0.01);
+  EXPECT_LT(coarse.dtwd_per_sample, 0.3 + 1e-9);
+  // Within 25 % (the warping matches a denser path a little closer), where the raw one is 10x.
+  EXPECT_NEAR(fine.dtwd_per_sample, coarse.dtwd_per_sample, 0.25 * coarse.dtwd_per_sample);
+}
+
 TEST(MetricsTest, MetricsCountUnconvergedReproductions) {
   const LpvDs model = SpiralModel();
   MetricsOptions o;

@@ -50,9 +50,11 @@ ModelFile RandomPqlfModel(int m, int k_count, std::uint64_t seed) {
   md.variant = StabilityVariant::kO3;
   md.seed = std::numeric_limits<std::uint64_t>::max();
   md.n_points = 1234;
+  md.n_points_fitted = 9876;
   md.metrics.rmse = 0.1;
   md.metrics.e_dot = 1.0 / 3.0;
   md.metrics.dtwd = 1e-300;
+  md.metrics.dtwd_per_sample = 2.0 / 3.0;
   md.metrics.converged_fraction = 1.0;
   md.notes = "line one\nline two";
   return model;
@@ -525,6 +527,10 @@ TEST(ModelIoTest, InvalidModelIsNotWritten) {
   model.metadata.metrics.dtwd = std::numeric_limits<double>::infinity();
   EXPECT_THAT(InvalidArgumentOf([&] { SerializeModel(model); }),
               HasSubstr("metrics.dtwd = inf: must be finite"));
+  model = SmallQlfModel();
+  model.metadata.metrics.dtwd_per_sample = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT(InvalidArgumentOf([&] { SerializeModel(model); }),
+              HasSubstr("metrics.dtwd_per_sample = nan: must be finite"));
 
   model = SmallQlfModel();
   model.metadata.skill = "ok\xc3";  // Truncated two-byte sequence.

@@ -331,6 +331,120 @@ TEST(PlotTest, PngWithoutDemonstrationsDrawsEllipsesAndStreamlines) {
             0);
 }
 
+// Model2d with a P-QLF: P = [[2, 0.6], [0.6, 1]] (the level sets are tilted ellipses).
+LpvDs PqlfModel2d() {
+  LpvDsParameters p = Model2d().parameters();
+  p.lyapunov = LyapunovType::kPqlf;
+  p.p.resize(2, 2);
+  p.p << 2.0, 0.6, 0.6, 1.0;
+  return LpvDs(p);
+}
+
+bool IsLevelSetColour(std::uint32_t px) {
+  // Violet, as kLevelSetColor (0.42, 0.24, 0.60) at 75 % over white and its anti-aliased edges:
+  // blue above red above green.
+  return Blue(px) - Green(px) >= 20 && Red(px) - Green(px) >= 8 && Blue(px) > Red(px);
+}
+
+// A P-QLF model's figure draws the level sets {V = c} of V = (x - x*)^T P (x - x*): dashed
+// ellipses around x*, their sizes evenly spaced up to the panel's farthest corner; a QLF's only
+// when asked.
+TEST(PlotTest, LevelSetsOfTheLyapunovFunctionAreDrawnForAPqlf) {
+  const LpvDs model = PqlfModel2d();
+  PlotOptions options;
+  options.show_speed = false;
+  options.show_streamlines = false;
+  options.show_ellipses = false;
+  EXPECT_EQ(options.LyapunovLevels(LyapunovType::kPqlf), 8);
+  EXPECT_EQ(options.LyapunovLevels(LyapunovType::kQlf), 0);
+  const std::string path = OutPath("model2d_level_sets.png");
+  PlotModel(model, nullptr, options, path);
+  const internal::PngImage img = internal::ReadPng(path);
+  const internal::PlotLayout layout = internal::ComputePlotLayout(model, nullptr, options);
+  const internal::PlotPanel& p = layout.panels[0];
+  const Eigen::Matrix2d pm = model.parameters().p;
+  const Eigen::Vector2d x = model.parameters().attractor;
+  double largest = 0.0;
+  for (const double cx : {p.lo.x(), p.lo.x() + p.span}) {
+    for (const double cy : {p.lo.y(), p.lo.y() + p.span}) {
+      const Eigen::Vector2d d = Eigen::Vector2d(cx, cy) - x;
+      largest = std::max(largest, d.dot(pm * d));
+    }
+  }
+  // Points of the 2nd level set, where V = (2/8)^2 largest; half-way between the 2nd and the
+  // 3rd, nothing.
+  const Eigen::Matrix2d shape_l = Eigen::LLT<Eigen::Matrix2d>(pm.inverse()).matrixL();
+  int on = 0;
+  int inside = 0;
+  int between = 0;
+  const int angles = 72;
+  for (int i = 0; i < angles; ++i) {
+    const double t = 2.0 * M_PI * i / angles;
+    const Eigen::Vector2d u(std::cos(t), std::sin(t));
+    const Eigen::Vector2d at = x + std::sqrt(largest) * 2.0 / 8.0 * (shape_l * u);
+    const Eigen::Vector2d mid = x + std::sqrt(largest) * 2.5 / 8.0 * (shape_l * u);
+    const double v = (at - x).dot(pm * (at - x));
+    EXPECT_NEAR(v, largest / 16.0, 1e-9 * largest);
+    const Eigen::Vector2d dev = p.ToDevice(at);
+    if (dev.x() < p.left + 3 || dev.x() > p.left + p.side - 3 || dev.y() < p.top + 3 ||
+        dev.y() > p.top + p.side - 3) {
+      continue;  // clipped by the panel
+    }
+    ++inside;
+    if (CountNear(img, dev, 2, IsLevelSetColour) > 0) ++on;
+    if (CountNear(img, p.ToDevice(mid), 1, IsLevelSetColour) > 0) ++between;
+  }
+  EXPECT_GE(inside, angles / 3);
+  EXPECT_GE(on, inside / 2);  // dashed: most of the angles land on a dash
+  EXPECT_LE(between, 2);
+
+  // A QLF's level sets are circles: not drawn by default, drawn when asked.
+  LpvDsParameters q = model.parameters();
+  q.lyapunov = LyapunovType::kQlf;
+  q.p = Eigen::Matrix2d::Identity();
+  const auto violet = [](const std::string& file) {
+    const internal::PngImage image = internal::ReadPng(file);
+    int n = 0;
+    for (const std::uint32_t px : image.argb) n += IsLevelSetColour(px) ? 1 : 0;
+    return n;
+  };
+  PlotModel(LpvDs(q), nullptr, options, OutPath("model2d_qlf_no_level_sets.png"));
+  EXPECT_EQ(violet(OutPath("model2d_qlf_no_level_sets.png")), 0);
+  options.lyapunov_levels = 3;
+  PlotModel(LpvDs(q), nullptr, options, OutPath("model2d_qlf_level_sets.png"));
+  EXPECT_GT(violet(OutPath("model2d_qlf_level_sets.png")), 500);
+  options.lyapunov_levels = 0;
+  PlotModel(model, nullptr, options, OutPath("model2d_pqlf_no_level_sets.png"));
+  EXPECT_EQ(violet(OutPath("model2d_pqlf_no_level_sets.png")), 0);
+}
+
+// On a 3-D panel V is taken on the panel's slice: every panel of a P-QLF model shows level sets.
+TEST(PlotTest, LevelSetsOnEveryPlaneOfAThreeDimensionalPqlf) {
+  LpvDsParameters p = Model3d().parameters();
+  p.lyapunov = LyapunovType::kPqlf;
+  p.p.resize(3, 3);
+  p.p << 2.0, 0.3, 0.2, 0.3, 1.0, 0.1, 0.2, 0.1, 1.5;
+  const LpvDs model(p);
+  PlotOptions options;
+  options.show_speed = false;
+  options.show_streamlines = false;
+  options.show_ellipses = false;
+  const std::string path = OutPath("model3d_level_sets.png");
+  PlotModel(model, nullptr, options, path);
+  const internal::PngImage img = internal::ReadPng(path);
+  const internal::PlotLayout layout = internal::ComputePlotLayout(model, nullptr, options);
+  for (const internal::PlotPanel& panel : layout.panels) {
+    int n = 0;
+    for (int y = static_cast<int>(panel.top); y < static_cast<int>(panel.top + panel.side); ++y) {
+      for (int xx = static_cast<int>(panel.left); xx < static_cast<int>(panel.left + panel.side);
+           ++xx) {
+        n += IsLevelSetColour(img.At(xx, y)) ? 1 : 0;
+      }
+    }
+    EXPECT_GT(n, 500) << "panel x" << panel.dim_x + 1 << "-x" << panel.dim_y + 1;
+  }
+}
+
 TEST(PlotTest, SvgOutput) {
   const LpvDs model = Model2d();
   const Demonstrations demos = Demos2d(model);
@@ -713,6 +827,9 @@ TEST(PlotTest, OptionsValidation) {
       {[](PlotOptions& o) { o.perspective_elevation = -90.0; },
        "PlotOptions.perspective_elevation = -90: must be in (-90, 90)"},
       {[](PlotOptions& o) { o.simulation.dt = -1.0; }, "dt"},
+      {[](PlotOptions& o) { o.lyapunov_levels = -2; },
+       "PlotOptions.lyapunov_levels = -2: must be in [-1, 50]"},
+      {[](PlotOptions& o) { o.lyapunov_levels = 51; }, "PlotOptions.lyapunov_levels = 51"},
   };
   for (const Case& c : cases) {
     PlotOptions o;

@@ -763,6 +763,11 @@ UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations&
   }
   next.batches_seen = state.batches_seen + 1;
   next.model.metadata.n_points = static_cast<std::uint64_t>(std::llround(next.total_points()));
+  // Fitted points add up along the lineage (unknown stays unknown: an older parent file).
+  if (state.model.metadata.n_points_fitted) {
+    next.model.metadata.n_points_fitted =
+        *state.model.metadata.n_points_fitted + static_cast<std::uint64_t>(summary.n_points);
+  }
   // No training metrics for an update; the data's scale (extent and the reproductions' stop
   // tolerance) is the first fit's, which controllers default to.
   TrainingMetrics scale;

@@ -271,6 +271,7 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
   const Eigen::VectorXd hi = box.hi.array() + kDataRegionMargin * out.extent;
   VelocitySums sums;
   double dtw_sum = 0.0;
+  double dtw_per_sample_sum = 0.0;
   int converged = 0;
   for (const Trajectory& t : trajectories) {
     internal::CheckStop();
@@ -281,6 +282,7 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
     const double d = DtwDistance(t.position, r.path);
     out.dtw.push_back(d);
     dtw_sum += d;
+    dtw_per_sample_sum += d / static_cast<double>(std::max(t.position.cols(), r.path.cols()));
     if (r.converged) ++converged;
     if ((r.path.rowwise().minCoeff() - lo).minCoeff() < 0.0 ||
         (hi - r.path.rowwise().maxCoeff()).minCoeff() < 0.0) {
@@ -295,6 +297,7 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
   out.n_points = errors.n_points;
   out.n_skipped = errors.n_skipped;
   out.dtwd = dtw_sum / out.n_trajectories;
+  out.dtwd_per_sample = dtw_per_sample_sum / out.n_trajectories;
   out.converged_fraction = static_cast<double>(converged) / out.n_trajectories;
   return out;
 }

@@ -223,6 +223,7 @@ ModelFile ModelFileFromFit(const FitResult& fit, const FitOptions& options) {
   m.variant = fit.summary.optimize.variant_used;
   m.seed = options.clustering.seed;
   m.n_points = static_cast<std::uint64_t>(fit.summary.n_points_clustered);
+  m.n_points_fitted = static_cast<std::uint64_t>(fit.summary.n_points);
   if (fit.summary.cluster.budget_spacing > 0.0) {
     m.clustering_spacing = fit.summary.cluster.budget_spacing;
   }
@@ -231,6 +232,7 @@ ModelFile ModelFileFromFit(const FitResult& fit, const FitOptions& options) {
     m.metrics.rmse = fit.summary.train->rmse;
     m.metrics.e_dot = fit.summary.train->e_dot;
     m.metrics.dtwd = fit.summary.train->dtwd;
+    m.metrics.dtwd_per_sample = fit.summary.train->dtwd_per_sample;
     m.metrics.converged_fraction = fit.summary.train->converged_fraction;
     m.metrics.max_final_distance = fit.summary.train->max_final_distance;
     m.metrics.extent = fit.summary.train->extent;

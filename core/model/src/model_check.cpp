@@ -131,6 +131,7 @@ void CheckModel(const ModelFile& model, bool require_stable) {
   CheckOptionalFinite(md.metrics.rmse, "metrics.rmse");
   CheckOptionalFinite(md.metrics.e_dot, "metrics.e_dot");
   CheckOptionalFinite(md.metrics.dtwd, "metrics.dtwd");
+  CheckOptionalFinite(md.metrics.dtwd_per_sample, "metrics.dtwd_per_sample");
   CheckOptionalFinite(md.metrics.fit_time_s, "metrics.fit_time_s");
   CheckOptionalFinite(md.metrics.converged_fraction, "metrics.converged_fraction");
   CheckOptionalFinite(md.metrics.max_final_distance, "metrics.max_final_distance");

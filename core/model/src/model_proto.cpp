@@ -145,6 +145,7 @@ pb::LpvDsModel ToProto(const ModelFile& model, const char* what) {
   prov->set_n_points(md.n_points);
   prov->set_notes(md.notes);
   if (md.clustering_spacing) prov->set_clustering_spacing(*md.clustering_spacing);
+  if (md.n_points_fitted) prov->set_n_points_fitted(*md.n_points_fitted);
 
   pb::TrainingMetrics* metrics = out.mutable_metrics();
   SetOptional(md.metrics.rmse, metrics, &pb::TrainingMetrics::set_rmse);
@@ -155,6 +156,7 @@ pb::LpvDsModel ToProto(const ModelFile& model, const char* what) {
   SetOptional(md.metrics.max_final_distance, metrics, &pb::TrainingMetrics::set_max_final_distance);
   SetOptional(md.metrics.extent, metrics, &pb::TrainingMetrics::set_extent);
   SetOptional(md.metrics.tolerance, metrics, &pb::TrainingMetrics::set_tolerance);
+  SetOptional(md.metrics.dtwd_per_sample, metrics, &pb::TrainingMetrics::set_dtwd_per_sample);
 
   const int m = p.dim();
   out.set_dim(static_cast<std::uint32_t>(m));
@@ -230,6 +232,7 @@ ModelFile FromProto(const pb::LpvDsModel& in) {
   md.n_points = prov.n_points();
   md.notes = prov.notes();
   md.clustering_spacing = ReadOptional(prov.has_clustering_spacing(), prov.clustering_spacing());
+  if (prov.has_n_points_fitted()) md.n_points_fitted = prov.n_points_fitted();
 
   const pb::TrainingMetrics& mt = in.metrics();
   md.metrics.rmse = ReadOptional(mt.has_rmse(), mt.rmse());
@@ -242,6 +245,7 @@ ModelFile FromProto(const pb::LpvDsModel& in) {
       ReadOptional(mt.has_max_final_distance(), mt.max_final_distance());
   md.metrics.extent = ReadOptional(mt.has_extent(), mt.extent());
   md.metrics.tolerance = ReadOptional(mt.has_tolerance(), mt.tolerance());
+  md.metrics.dtwd_per_sample = ReadOptional(mt.has_dtwd_per_sample(), mt.dtwd_per_sample());
 
   LpvDsParameters& p = out.params;
   p.attractor = ReadVector(in.attractor());

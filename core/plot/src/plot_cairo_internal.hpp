@@ -26,6 +26,7 @@ constexpr Rgb kText{0.12, 0.12, 0.12};
 constexpr Rgb kSubtleText{0.33, 0.33, 0.33};
 constexpr Rgb kStreamline{0.38, 0.40, 0.44};
 constexpr Rgb kReproduction{0.84, 0.11, 0.11};
+constexpr Rgb kLevelSetColor{0.42, 0.24, 0.60};  // the Lyapunov function's level sets
 
 // The colour of component k: the palette (the Tableau 10 colours without red and grey), cycled.
 Rgb ComponentColor(int k);

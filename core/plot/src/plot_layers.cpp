@@ -242,6 +242,17 @@ void DrawLegendItems(cairo_t* cr, const internal::PlotLayout& layout,
         cairo_line_to(cr, x + icon_w, y - 3.0);
         cairo_stroke(cr);
         break;
+      case LegendIcon::kLevelSet: {
+        const double dashes[] = {4.0, 3.0};
+        SetColor(cr, kLevelSetColor, 0.8);
+        cairo_set_line_width(cr, 1.2);
+        cairo_set_dash(cr, dashes, 2, 0.0);
+        cairo_new_path(cr);
+        cairo_arc(cr, cx, y + 9.0, 12.0, -2.3, -0.84);  // an arc of a level set
+        cairo_stroke(cr);
+        cairo_set_dash(cr, nullptr, 0, 0.0);
+        break;
+      }
     }
     DrawText(cr, text, x + icon_w + 6.0, y, style, HAlign::kLeft, VAlign::kMiddle);
     x += icon_w + 6.0 + TextWidth(cr, text, style) + gap;

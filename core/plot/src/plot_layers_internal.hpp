@@ -52,6 +52,7 @@ enum class LegendIcon {
   kClustered,   // clustered points, one dot per colour
   kLeftOut,     // points left out of the clustering
   kTrajectory,  // the thin line through a demonstration's points
+  kLevelSet,    // a dashed level set of the Lyapunov function
 };
 
 // One row of items centred in the legend band; the text shrinks when the row would not fit.

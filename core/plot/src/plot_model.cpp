@@ -3,6 +3,7 @@
 #include <cairo.h>
 
 #include <Eigen/Core>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -78,7 +79,49 @@ void DrawReproductions(cairo_t* cr, const std::vector<Reproduction>& reps,
   }
 }
 
+// The level sets {V = c} of V(x) = (x - x*)^T P (x - x*) on panel p (for a 3-D model, on the
+// panel's slice: with d_o = slice - x*_o fixed, V = (d - d0)^T P_pp (d - d0) + V_min, an ellipse
+// family around d0 = -P_pp^-1 P_po d_o). `levels` of them, their sizes sqrt(c - V_min) evenly
+// spaced up to the panel's farthest corner.
+void DrawLevelSets(cairo_t* cr, const LpvDsParameters& params, const internal::PlotPanel& p,
+                   int levels, double scale) {
+  if (levels <= 0) return;
+  const int m = params.dim();
+  const Eigen::MatrixXd pm = params.p.size() == 0 ? Eigen::MatrixXd::Identity(m, m) : params.p;
+  Eigen::Matrix2d ppp;
+  ppp << pm(p.dim_x, p.dim_x), pm(p.dim_x, p.dim_y), pm(p.dim_y, p.dim_x), pm(p.dim_y, p.dim_y);
+  Eigen::Vector2d centre = Project(params.attractor, p);
+  if (m == 3) {
+    const int other = 3 - p.dim_x - p.dim_y;
+    const Eigen::Vector2d ppo(pm(p.dim_x, other), pm(p.dim_y, other));
+    centre -= ppp.inverse() * ppo * (p.slice - params.attractor(other));
+  }
+  // The largest size: V - V_min at the farthest corner of the data box.
+  double largest = 0.0;
+  for (const double cx : {p.lo.x(), p.lo.x() + p.span}) {
+    for (const double cy : {p.lo.y(), p.lo.y() + p.span}) {
+      const Eigen::Vector2d d = Eigen::Vector2d(cx, cy) - centre;
+      largest = std::max(largest, d.dot(ppp * d));
+    }
+  }
+  if (!(largest > 0.0) || !std::isfinite(largest)) return;
+  // {d : d^T P_pp d = s^2} is the s-sigma ellipse of the covariance P_pp^-1.
+  const Eigen::Matrix2d shape = ppp.inverse();
+  const double dashes[] = {5.0 * scale, 3.5 * scale};
+  SetColor(cr, kLevelSetColor, 0.75);
+  cairo_set_line_width(cr, 1.1 * scale);
+  cairo_set_dash(cr, dashes, 2, 0.0);
+  for (int i = 1; i <= levels; ++i) {
+    const double s = std::sqrt(largest) * i / levels;
+    PolylinePath(cr, ToDevice(p, EllipsePoints(centre, shape, s, 200)));
+    cairo_close_path(cr);
+    cairo_stroke(cr);
+  }
+  cairo_set_dash(cr, nullptr, 0, 0.0);
+}
+
 struct LegendFlags {
+  bool level_sets = false;
   bool streamlines = false;
   bool ellipses = false;
   bool demos = false;
@@ -91,6 +134,7 @@ void DrawLegend(cairo_t* cr, const internal::PlotLayout& layout, const LegendFla
                 double sigma) {
   std::vector<std::pair<LegendIcon, std::string>> items;
   if (flags.streamlines) items.emplace_back(LegendIcon::kLine, "streamlines of f");
+  if (flags.level_sets) items.emplace_back(LegendIcon::kLevelSet, "level sets of V (Lyapunov)");
   if (flags.ellipses)
     items.emplace_back(LegendIcon::kGaussian, "Gaussians (" + FormatNumber(sigma) + "σ)");
   if (flags.demos) {
@@ -142,6 +186,8 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
   std::vector<Reproduction> reps;
   LegendFlags flags;
   flags.streamlines = options.show_streamlines;
+  const int levels = options.LyapunovLevels(model.parameters().lyapunov);
+  flags.level_sets = levels > 0;
   flags.ellipses = options.show_ellipses && model.size() > 0;
   flags.demos = have_demos && options.show_demonstrations;
   flags.test_demos = have_demos && !options.test_demos.empty();
@@ -171,6 +217,7 @@ void Render(cairo_t* cr, const LpvDs& model, const Demonstrations* demos,
       DrawEllipses(cr, mixture, p, options.sigma, 2.0 * scale, EllipsePart::kFill);
     }
     if (options.show_streamlines) DrawStreamlines(cr, model, p, options.streamline_density);
+    DrawLevelSets(cr, model.parameters(), p, levels, scale);
     if (flags.ellipses) {
       DrawEllipses(cr, mixture, p, options.sigma, 2.0 * scale, EllipsePart::kOutline);
     }
@@ -313,7 +360,15 @@ void PlotOptions::Validate() const {
       std::isfinite(perspective_elevation) && std::abs(perspective_elevation) < 90.0,
       "PlotOptions.perspective_elevation = " + FormatNumber(perspective_elevation) +
           ": must be in (-90, 90) (degrees)");
+  ATTRACTOR_THROW_UNLESS(lyapunov_levels >= -1 && lyapunov_levels <= 50,
+                         "PlotOptions.lyapunov_levels = " + std::to_string(lyapunov_levels) +
+                             ": must be in [-1, 50] (-1: 8 for a P-QLF model, none for a QLF)");
   simulation.Validate();
+}
+
+int PlotOptions::LyapunovLevels(LyapunovType lyapunov) const {
+  if (lyapunov_levels >= 0) return lyapunov_levels;
+  return lyapunov == LyapunovType::kPqlf ? 8 : 0;
 }
 
 namespace {

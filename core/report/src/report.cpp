@@ -55,6 +55,7 @@ nlohmann::json MetricsJson(const core::Metrics& m) {
   return {{"rmse", m.rmse},
           {"e_dot", m.e_dot},
           {"dtwd", m.dtwd},
+          {"dtwd_per_sample", m.dtwd_per_sample},
           {"converged_fraction", m.converged_fraction},
           {"max_final_distance", m.max_final_distance},
           {"n_points", m.n_points},
@@ -244,6 +245,26 @@ nlohmann::json EvaluationJson(const Evaluation& e, int components) {
   j["K"] = components;
   j["dtw_per_demo"] = e.metrics.dtw;
   return j;
+}
+
+std::string SolverStatusInWords(std::string_view status) {
+  if (status.empty()) return "";
+  if (status == "Solve_Succeeded") return "converged: the optimum to Ipopt's tolerance";
+  if (status == "Objective_Stalled") {
+    return "converged: the objective stopped improving over the last iterations, so this "
+           "iterate is the optimum to within the stall tolerance; nothing to do";
+  }
+  if (status == "Solved_To_Acceptable_Level") {
+    return "acceptable: close to the optimum, within Ipopt's acceptable tolerance";
+  }
+  if (status == "Time_Limit_Exceeded" || status == "Maximum_CpuTime_Exceeded") {
+    return "stopped at the time limit: the best iterate so far, possibly not the optimum";
+  }
+  if (status == "Maximum_Iterations_Exceeded") {
+    return "stopped at the iteration limit: the best iterate so far, possibly not the optimum";
+  }
+  return "the solver did not converge (" + std::string(status) +
+         "): the model kept is the verified fallback the message names";
 }
 
 }  // namespace attractor::report

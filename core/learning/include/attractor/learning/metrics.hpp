@@ -155,9 +155,13 @@ struct MetricsOptions {
 
 /// All metrics of a model on a set of demonstrations.
 struct Metrics {
-  double rmse = 0.0;                ///< Over all points of all trajectories.
-  double e_dot = 0.0;               ///< Over all points not skipped.
-  double dtwd = 0.0;                ///< Mean DTW distance over trajectories.
+  double rmse = 0.0;   ///< Over all points of all trajectories.
+  double e_dot = 0.0;  ///< Over all points not skipped.
+  double dtwd = 0.0;   ///< Mean DTW distance over trajectories.
+  /// Mean over trajectories of the DTW distance over max(demonstration samples, reproduction
+  /// samples): the mean distance of a matched pair, in position units, which does not grow
+  /// with the sampling rate as dtwd does.
+  double dtwd_per_sample = 0.0;
   double converged_fraction = 0.0;  ///< Fraction of reproductions that reached the tolerance.
   double max_final_distance = 0.0;  ///< Largest final ||x - x*|| of the reproductions.
   int n_points = 0;                 ///< Points behind rmse.

@@ -54,6 +54,9 @@ struct TrainingMetrics {
   std::optional<double> extent;              ///< Bounding-box diagonal of the training positions.
   /// Stop tolerance of the reproductions (default 1 % of extent); controllers default to it.
   std::optional<double> tolerance;
+  /// Mean DTW distance per matched sample (see metrics.hpp): does not grow with the sampling
+  /// rate as dtwd does.
+  std::optional<double> dtwd_per_sample;
 
   bool operator==(const TrainingMetrics&) const = default;
 };
@@ -70,6 +73,9 @@ struct ModelMetadata {
   std::optional<StabilityVariant> variant;  ///< Unset when unknown.
   std::uint64_t seed = 0;
   std::uint64_t n_points = 0;  ///< Points behind the mixture (the clustering's, after the budget).
+  /// Points the optimizer fitted (every sub-sampled point; summed over an update's lineage).
+  /// Unset for older files.
+  std::optional<std::uint64_t> n_points_fitted;
   /// The data budget's spacing of the clustering [position units], when one was used; an
   /// incremental update clusters its batch at the same spacing. Unset for older files.
   std::optional<double> clustering_spacing;

@@ -63,6 +63,12 @@ struct PlotOptions {
   bool show_speed = true;
   /// Draw each component's ellipse, centre and index.
   bool show_ellipses = true;
+  /// Level sets {V = c} of the Lyapunov function V(x) = (x - x*)^T P (x - x*) to draw (dashed,
+  /// violet; on a 3-D panel, V on the panel's slice), their sizes evenly spaced up to the
+  /// panel's farthest corner from x*: the picture of what O3/O2 certify, as ds-opt draws it.
+  /// -1 (the default) draws 8 for a P-QLF model and none for a QLF (whose level sets are
+  /// circles); in [-1, 50].
+  int lyapunov_levels = -1;
   /// Draw the demonstrations, when given.
   bool show_demonstrations = true;
   /// Draw the reproductions from each demonstration's first point, when demonstrations are given.
@@ -88,6 +94,8 @@ struct PlotOptions {
 
   /// @throws InvalidArgument naming the field, the value and the rule.
   void Validate() const;
+  /// The number of level sets drawn for a model with this Lyapunov function.
+  int LyapunovLevels(LyapunovType lyapunov) const;
 };
 
 /// Renders the model (and, if demos is not null, its demonstrations and reproductions) to

@@ -33,8 +33,13 @@ nlohmann::json MixtureJson(const core::Mixture& mixture);
 nlohmann::json BudgetJson(const core::ClusterSummary& summary);
 /// [{"code", "message", "cap"}].
 nlohmann::json WarningsJson(const std::vector<core::FitWarning>& warnings);
-/// rmse, e_dot, dtwd, converged_fraction, max_final_distance, n_points, n_trajectories, extent,
-/// tolerance.
+/// What an optimizer status (FitSummary's optimize.solver_status, Ipopt's names plus
+/// "Objective_Stalled" and "Time_Limit_Exceeded") means for the model, in words, e.g.
+/// "converged: the objective stopped improving; the model is final". Empty for "" (no solve).
+std::string SolverStatusInWords(std::string_view status);
+
+/// rmse, e_dot, dtwd, dtwd_per_sample, converged_fraction, max_final_distance, n_points,
+/// n_trajectories, extent, tolerance.
 nlohmann::json MetricsJson(const core::Metrics& metrics);
 
 /// A fit's report (`fit --json` without the file and option echoes): K, M, method, variant,
