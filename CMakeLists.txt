@@ -38,6 +38,9 @@ function(attractor_set_warnings target)
 endfunction()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+# Highway: the control-loop evaluator's SIMD kernels, compiled for each x86 target and chosen at
+# run time (core/model/src/lpvds_simd.cpp).
+find_package(hwy 1.0 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)

@@ -9,7 +9,7 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git ca-certificates clang-format clang-tidy
   clang libclang-rt-14-dev
   cyclonedds-dev cyclonedds-tools libddsc0debian libssl-dev openssl
-  libeigen3-dev
+  libeigen3-dev libhwy-dev
   coinor-libipopt-dev liblapack-dev libblas-dev
   libprotobuf-dev protobuf-compiler
   libspdlog-dev libfmt-dev

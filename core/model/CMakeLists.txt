@@ -1,4 +1,5 @@
-# attractor_model: what a robot needs of a model, and what it sends. Eigen and Protobuf only.
+# attractor_model: what a robot needs of a model, and what it sends. Eigen, Protobuf and Highway
+# (the evaluator's SIMD kernels) only.
 file(GLOB ATTRACTOR_MODEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 
 # The generated Protobuf code lives in its own library so our warning flags do not apply to it.
@@ -17,7 +18,7 @@ add_library(attractor::model ALIAS attractor_model)
 target_include_directories(attractor_model
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(attractor_model PUBLIC Eigen3::Eigen PRIVATE attractor_proto)
+target_link_libraries(attractor_model PUBLIC Eigen3::Eigen PRIVATE attractor_proto hwy::hwy)
 target_compile_features(attractor_model PUBLIC cxx_std_20)
 set_target_properties(attractor_model PROPERTIES POSITION_INDEPENDENT_CODE ON)
 attractor_set_warnings(attractor_model)

@@ -6,11 +6,13 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
 #include <functional>
+#include <limits>
 #include <new>
 #include <numbers>
 #include <random>
@@ -118,6 +120,97 @@ TEST(LpvDsTest, EvaluateMatchesDirectFormula) {
       EXPECT_LE((g - expected_g).cwiseAbs().maxCoeff(), 1e-12) << "trial " << trial;
       EXPECT_LE((model.Evaluate(x) - expected_f).norm(), 1e-10 * (1.0 + expected_f.norm()));
     }
+  }
+}
+
+// The scalar evaluator the SIMD one replaced, kept here as the reference: log-sum-exp over the
+// components with std::exp, then sum_k gamma_k (b_k + A_k x).
+Eigen::VectorXd ScalarF(const LpvDsParameters& p, const Eigen::VectorXd& x, Eigen::VectorXd* g) {
+  const int k_count = p.size();
+  Eigen::VectorXd lg(k_count);
+  for (int k = 0; k < k_count; ++k) {
+    const Eigen::LLT<Eigen::MatrixXd> llt(p.mixture.covariances[k]);
+    const Eigen::VectorXd z = llt.matrixL().solve(x - p.mixture.means[k]);
+    lg(k) = std::log(p.mixture.priors(k)) -
+            Eigen::MatrixXd(llt.matrixL()).diagonal().array().log().sum() - 0.5 * z.squaredNorm();
+  }
+  const double top = lg.maxCoeff();
+  Eigen::VectorXd w(k_count);
+  for (int k = 0; k < k_count; ++k) w(k) = lg(k) - top < -746.0 ? 0.0 : std::exp(lg(k) - top);
+  *g = w / w.sum();
+  Eigen::VectorXd f = Eigen::VectorXd::Zero(x.size());
+  for (int k = 0; k < k_count; ++k) f += (*g)(k) * (p.b[k] + p.a[k] * x);
+  return f;
+}
+
+// The side-by-side (SIMD) evaluator equals the scalar one to 1e-12 relative, for every K (padded
+// or not to the lane count), near the means, between them and far outside, and its batch form
+// equals it column by column, in place too.
+TEST(LpvDsTest, SimdEvaluatorEqualsTheScalarOneTo1e12Relative) {
+  for (int m : {2, 3}) {
+    for (int k_count : {1, 2, 3, 4, 5, 7, 8, 10, 13, 20, 33}) {
+      const LpvDsParameters p = RandomParams(k_count, m, 300u + static_cast<unsigned>(k_count));
+      const LpvDs model(p);
+      LpvDsWorkspace ws(model);
+      std::mt19937 rng(7);
+      std::normal_distribution<double> normal(0.0, 1.0);
+      Eigen::MatrixXd points(m, 300);
+      for (int n = 0; n < points.cols(); ++n) {
+        const double scale = n < 100 ? 3.0 : n < 200 ? 20.0 : n < 290 ? 500.0 : 1e5;
+        for (int i = 0; i < m; ++i) points(i, n) = scale * normal(rng);
+        if (n < 50) points.col(n) += p.mixture.means[static_cast<size_t>(n % k_count)];
+      }
+      double worst = 0.0;
+      for (int n = 0; n < points.cols(); ++n) {
+        Eigen::VectorXd g_ref;
+        const Eigen::VectorXd ref = ScalarF(p, points.col(n), &g_ref);
+        Eigen::VectorXd f(m);
+        Eigen::VectorXd g(k_count);
+        model.Evaluate(points.col(n), ws, f);
+        model.Gammas(points.col(n), ws, g);
+        // Relative to the size of the terms summed (|f| itself where they do not cancel).
+        double terms = 0.0;
+        for (int k = 0; k < k_count; ++k) {
+          terms += g_ref(k) * (p.b[static_cast<size_t>(k)] +
+                               p.a[static_cast<size_t>(k)] * points.col(n)).norm();
+        }
+        const double rel = (f - ref).norm() / std::max(ref.norm(), 1e-3 * terms);
+        worst = std::max(worst, rel);
+        EXPECT_LE(rel, 1e-12) << "M=" << m << " K=" << k_count << " point " << n;
+        EXPECT_LE((g - g_ref).cwiseAbs().maxCoeff(), 1e-13) << "M=" << m << " K=" << k_count;
+      }
+      // The batch form, and in place (xdot is x).
+      Eigen::MatrixXd many(m, points.cols());
+      model.EvaluateMany(points, ws, many);
+      Eigen::MatrixXd inplace = points;
+      model.EvaluateMany(inplace, ws, inplace);
+      for (int n = 0; n < points.cols(); ++n) {
+        Eigen::VectorXd f(m);
+        model.Evaluate(points.col(n), ws, f);
+        EXPECT_EQ(many.col(n), f) << n;
+        EXPECT_EQ(inplace.col(n), f) << n;
+      }
+    }
+  }
+}
+
+// Beyond the mixture (every Mahalanobis distance overflows) and for non-finite x the evaluator
+// takes the scalar path: the priors as the weights, NaN in, NaN out.
+TEST(LpvDsTest, SimdEvaluatorFallsBackFarAwayAndOnNonFiniteInput) {
+  for (int m : {2, 3}) {
+    const LpvDsParameters p = RandomParams(6, m, 41);
+    const LpvDs model(p);
+    LpvDsWorkspace ws(model);
+    Eigen::VectorXd x = Eigen::VectorXd::Constant(m, 1e200);
+    Eigen::VectorXd g(6);
+    model.Gammas(x, ws, g);
+    EXPECT_EQ(g, p.mixture.priors);
+    x(0) = std::numeric_limits<double>::quiet_NaN();
+    Eigen::VectorXd f(m);
+    model.Evaluate(x, ws, f);
+    EXPECT_TRUE(std::isnan(f(0)));
+    model.Gammas(x, ws, g);
+    EXPECT_EQ(g, p.mixture.priors);
   }
 }
 

@@ -11,6 +11,7 @@
 
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
+#include "lpvds_simd.hpp"
 
 namespace attractor::core {
 namespace {
@@ -21,6 +22,9 @@ constexpr double kSymmetryTolerance = 1e-9;
 constexpr double kIdentityTolerance = 1e-12;
 // Equilibrium rule of CheckStability: ||b_k + A_k x*|| <= kEquilibriumTolerance (1 + |A_k| |x*|).
 constexpr double kEquilibriumTolerance = 1e-9;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+// exp underflows to exactly 0 below -745: a weight there is 0.
+constexpr double kUnderflow = -746.0;
 std::string Index(const char* field, int k) {
   return std::string("LpvDsParameters.") + field + "[" + std::to_string(k) + "]";
 }
@@ -235,21 +239,41 @@ LpvDs::LpvDs(LpvDsParameters params) : params_(std::move(params)) {
     const double half_log_det = l.diagonal().array().log().sum();
     log_weight_(k) = std::log(params_.mixture.priors(k)) - half_log_det;
   }
+  if (m == 2 || m == 3) {
+    // Padding components: mean 0, L^-1 = 0, log weight -inf (weight exactly 0), A = 0, b = 0.
+    padded_ = PaddedComponents(k_count);
+    const int rows = m + m * (m + 1) / 2 + 1 + m * m + m;
+    packed_ = Eigen::ArrayXd::Zero(static_cast<Eigen::Index>(rows) * padded_);
+    const auto at = [&](int row, int k) -> double& {
+      return packed_(static_cast<Eigen::Index>(row) * padded_ + k);
+    };
+    for (int k = 0; k < padded_; ++k) at(m + m * (m + 1) / 2, k) = -kInf;
+    for (int k = 0; k < k_count; ++k) {
+      const size_t sk = static_cast<size_t>(k);
+      int row = 0;
+      for (int i = 0; i < m; ++i) at(row++, k) = params_.mixture.means[sk](i);
+      for (int i = 0; i < m; ++i) {
+        for (int j = 0; j <= i; ++j) at(row++, k) = inv_chol_[sk](i, j);
+      }
+      at(row++, k) = log_weight_(k);
+      for (int j = 0; j < m; ++j) {
+        for (int i = 0; i < m; ++i) at(row + i + j * m, k) = params_.a[sk](i, j);
+      }
+      row += m * m;
+      for (int i = 0; i < m; ++i) at(row++, k) = params_.b[sk](i);
+    }
+  }
 }
 
-// The hot loops below are written on raw column-major storage: for the small M of motion data
-// (2, 3) they beat Eigen's dynamic-size kernels by avoiding per-call dispatch, and they touch
-// only the model and the workspace (no allocation). Ref<const VectorXd> has unit inner stride.
-void LpvDs::Gammas(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& ws,
-                   Eigen::Ref<Eigen::VectorXd> gamma) const noexcept {
+// The scalar loops below are written on raw column-major storage: for any M they avoid Eigen's
+// per-call dispatch of dynamic-size kernels, and they touch only the model and the workspace (no
+// allocation). Ref<const VectorXd> has unit inner stride. M = 2 and 3 take the packed path.
+void LpvDs::GammasScalar(const double* xp, LpvDsWorkspace& ws, double* gamma) const noexcept {
   const int k_count = size();
   const int m = dim();
-  ATTRACTOR_DEMAND(x.size() == m && gamma.size() == k_count && ws.diff_.size() == m &&
-                   ws.log_gamma_.size() == k_count);
-  const double* xp = x.data();
   double* d = ws.diff_.data();
   double* log_gamma = ws.log_gamma_.data();
-  double max_log = -std::numeric_limits<double>::infinity();
+  double max_log = -kInf;
   for (int k = 0; k < k_count; ++k) {
     const double* mu = params_.mixture.means[static_cast<size_t>(k)].data();
     const double* inv_l = inv_chol_[static_cast<size_t>(k)].data();
@@ -265,34 +289,29 @@ void LpvDs::Gammas(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& w
     log_gamma[k] = lg;
     if (lg > max_log) max_log = lg;
   }
-  if (!(max_log > -std::numeric_limits<double>::infinity())) {
+  if (!(max_log > -kInf)) {
     // Every squared Mahalanobis distance overflowed (|x| ~ 1e154 and beyond) or x is not
     // finite: fall back to the priors, still convex weights.
-    gamma = params_.mixture.priors;
+    for (int k = 0; k < k_count; ++k) gamma[k] = params_.mixture.priors(k);
     return;
   }
-  // exp underflows to exactly 0 below -745: skip the call there.
-  constexpr double kUnderflow = -746.0;
   double sum = 0.0;
   for (int k = 0; k < k_count; ++k) {
     const double shifted = log_gamma[k] - max_log;
     const double w = shifted < kUnderflow ? 0.0 : std::exp(shifted);
-    gamma(k) = w;
+    gamma[k] = w;
     sum += w;
   }
-  gamma /= sum;  // sum >= 1: the largest term is exp(0).
+  for (int k = 0; k < k_count; ++k) gamma[k] /= sum;  // sum >= 1: the largest term is exp(0).
 }
 
-void LpvDs::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& ws,
-                     Eigen::Ref<Eigen::VectorXd> xdot) const noexcept {
+void LpvDs::EvaluateScalar(const double* xp, LpvDsWorkspace& ws, double* out) const noexcept {
   const int m = dim();
-  ATTRACTOR_DEMAND(xdot.size() == m && ws.gamma_.size() == size() && ws.xt_.size() == m);
-  Gammas(x, ws, ws.gamma_);
-  const double* xp = x.data();
-  double* out = ws.xt_.data();  // accumulate here: xdot may alias x
+  double* gamma = ws.gamma_.data();
+  GammasScalar(xp, ws, gamma);
   for (int i = 0; i < m; ++i) out[i] = 0.0;
   for (int k = 0; k < size(); ++k) {
-    const double g = ws.gamma_(k);
+    const double g = gamma[k];
     if (g == 0.0) continue;
     const double* a = params_.a[static_cast<size_t>(k)].data();
     const double* b = params_.b[static_cast<size_t>(k)].data();
@@ -302,7 +321,53 @@ void LpvDs::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace&
       out[i] += g * s;
     }
   }
+}
+
+bool LpvDs::Packed(const double* x) const noexcept {
+  const int m = dim();
+  if (padded_ == 0) return false;
+  for (int i = 0; i < m; ++i) {
+    if (!std::isfinite(x[i])) return false;
+  }
+  return true;
+}
+
+void LpvDs::Gammas(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& ws,
+                   Eigen::Ref<Eigen::VectorXd> gamma) const noexcept {
+  const int k_count = size();
+  const int m = dim();
+  ATTRACTOR_DEMAND(x.size() == m && gamma.size() == k_count && ws.diff_.size() == m &&
+                   ws.log_gamma_.size() == k_count && ws.w_.size() == padded_);
+  const double* xp = x.data();
+  const double sum =
+      Packed(xp) ? internal::PackedWeights(m, packed_.data(), static_cast<size_t>(padded_), xp,
+                                           ws.log_w_.data(), ws.w_.data())
+                 : 0.0;
+  if (sum == 0.0) {
+    GammasScalar(xp, ws, gamma.data());
+    return;
+  }
+  for (int k = 0; k < k_count; ++k) gamma(k) = ws.w_(k) / sum;
+}
+
+void LpvDs::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& ws,
+                     Eigen::Ref<Eigen::VectorXd> xdot) const noexcept {
+  const int m = dim();
+  ATTRACTOR_DEMAND(x.size() == m && xdot.size() == m && ws.gamma_.size() == size() &&
+                   ws.xt_.size() == m && ws.w_.size() == padded_);
+  const double* xp = x.data();
+  double* out = ws.xt_.data();  // accumulate here: xdot may alias x
+  if (!Packed(xp) || !internal::PackedEvaluate(m, packed_.data(), static_cast<size_t>(padded_),
+                                                xp, ws.log_w_.data(), ws.w_.data(), out)) {
+    EvaluateScalar(xp, ws, out);
+  }
   xdot = ws.xt_;
+}
+
+void LpvDs::EvaluateMany(const Eigen::Ref<const Eigen::MatrixXd>& x, LpvDsWorkspace& ws,
+                         Eigen::Ref<Eigen::MatrixXd> xdot) const noexcept {
+  ATTRACTOR_DEMAND(x.rows() == dim() && xdot.rows() == dim() && xdot.cols() == x.cols());
+  for (Eigen::Index n = 0; n < x.cols(); ++n) Evaluate(x.col(n), ws, xdot.col(n));
 }
 
 Eigen::VectorXd LpvDs::Evaluate(const Eigen::VectorXd& x) const {
@@ -321,7 +386,7 @@ Eigen::MatrixXd LpvDs::EvaluateAll(const Eigen::MatrixXd& x) const {
                                                 std::to_string(dim()));
   LpvDsWorkspace ws(*this);
   Eigen::MatrixXd out(dim(), x.cols());
-  for (Eigen::Index n = 0; n < x.cols(); ++n) Evaluate(x.col(n), ws, out.col(n));
+  EvaluateMany(x, ws, out);
   return out;
 }
 
@@ -363,6 +428,10 @@ LpvDsWorkspace::LpvDsWorkspace(int dim, int components) {
   xt_ = Eigen::VectorXd::Zero(dim);
   log_gamma_ = Eigen::VectorXd::Zero(components);
   gamma_ = Eigen::VectorXd::Zero(components);
+  // The packed evaluator's buffers (M = 2, 3; empty otherwise, as the model's padded_ is 0).
+  const Eigen::Index padded = dim == 2 || dim == 3 ? LpvDs::PaddedComponents(components) : 0;
+  log_w_ = Eigen::ArrayXd::Zero(padded);
+  w_ = Eigen::ArrayXd::Zero(padded);
 }
 
 }  // namespace attractor::core

@@ -70,8 +70,13 @@ class LpvDs {
   int size() const { return params_.size(); }
 
   /// f(x) into xdot; allocation-free, noexcept. x, xdot of size dim(); ws made for this model.
+  /// For M = 2 and 3 the components are evaluated side by side (SIMD, Eigen's vector exp).
   void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& ws,
                 Eigen::Ref<Eigen::VectorXd> xdot) const noexcept;
+  /// f at every column of x (M x N) into xdot (M x N): the batch form of Evaluate,
+  /// allocation-free and noexcept. xdot may be x.
+  void EvaluateMany(const Eigen::Ref<const Eigen::MatrixXd>& x, LpvDsWorkspace& ws,
+                    Eigen::Ref<Eigen::MatrixXd> xdot) const noexcept;
   /// gamma(x) into gamma (size K); allocation-free, noexcept.
   void Gammas(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& ws,
               Eigen::Ref<Eigen::VectorXd> gamma) const noexcept;
@@ -89,12 +94,25 @@ class LpvDs {
 
   StabilityReport CheckStability() const { return attractor::core::CheckStability(params_); }
 
+  /// K rounded up to the SIMD evaluator's lane multiple (the padding components weigh 0).
+  static int PaddedComponents(int components) { return (components + 3) / 4 * 4; }
+
  private:
   friend class LpvDsWorkspace;
+  // Whether the packed SIMD kernels (lpvds_simd.hpp) evaluate at x: M = 2 or 3 and x finite.
+  bool Packed(const double* x) const noexcept;
+  void GammasScalar(const double* x, LpvDsWorkspace& ws, double* gamma) const noexcept;
+  void EvaluateScalar(const double* x, LpvDsWorkspace& ws, double* out) const noexcept;
+
   LpvDsParameters params_;
   // Precomputed per component: inverse Cholesky factor L_k^-1 and log(pi_k) - 0.5 log det Sigma_k.
   std::vector<Eigen::MatrixXd> inv_chol_;
   Eigen::VectorXd log_weight_;
+  // For M = 2, 3: the components side by side, one row per parameter over the padded K (rows:
+  // mu_i; the lower triangle of L^-1 row by row; log_weight; A_ij column-major; b_i), so that
+  // each step of the evaluator is one vector operation over k.
+  int padded_ = 0;
+  Eigen::ArrayXd packed_;
 };
 
 /// Scratch memory for one thread evaluating one model (or any model of the same K and M).
@@ -106,6 +124,7 @@ class LpvDsWorkspace {
  private:
   friend class LpvDs;
   Eigen::VectorXd diff_, tmp_, log_gamma_, gamma_, xt_;
+  Eigen::ArrayXd log_w_, w_;  // the packed evaluator's, of the padded K
 };
 
 }  // namespace attractor::core
