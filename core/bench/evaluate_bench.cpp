@@ -1,11 +1,19 @@
 // Cost of evaluating an LPV-DS: LpvDs::Evaluate with a workspace (the control-loop path) for
-// K = 5..20 components in M = 2, 3 dimensions, plus one protocol reproduction and its DTW.
-// Run: build/<dir>/core/evaluate_bench [--benchmark_filter=...]
+// K = 5..20 components in M = 2, 3 dimensions, its batch form EvaluateMany (per point), plus one
+// protocol reproduction and its DTW.
+// Run: build/<dir>/core/evaluate_bench [--benchmark_repetitions=5] [--benchmark_filter=...]
+// It fails (exit 1) when a bar of the control loop is missed by the slowest repetition:
+// Evaluate at K = 10, M = 3 over 60 ns; M = 2 slower than M = 3 at the same K; K = 20 over 2x
+// K = 10 at the same M.
 
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Core>
+#include <algorithm>
+#include <cstdio>
+#include <map>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "attractor/learning/metrics.hpp"
@@ -66,7 +74,38 @@ void BM_Evaluate(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations());
 }
-BENCHMARK(BM_Evaluate)->ArgNames({"K", "M"})->ArgsProduct({{5, 10, 15, 20}, {2, 3}});
+// The slowest repetition, kept among the aggregates (--benchmark_repetitions=N) for the bars.
+double Slowest(const std::vector<double>& v) { return *std::max_element(v.begin(), v.end()); }
+BENCHMARK(BM_Evaluate)
+    ->ArgNames({"K", "M"})
+    ->ArgsProduct({{5, 10, 15, 20}, {2, 3}})
+    ->ComputeStatistics("max", Slowest);
+
+// The batch form: 1024 points per call, the time per point.
+void BM_EvaluateMany(benchmark::State& state) {
+  const int k_count = static_cast<int>(state.range(0));
+  const int m = static_cast<int>(state.range(1));
+  const LpvDs model = MakeModel(k_count, m, 7);
+  LpvDsWorkspace ws(model);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> normal(0.0, 20.0);
+  constexpr int kPoints = 1024;
+  Eigen::MatrixXd points(m, kPoints);
+  for (int n = 0; n < kPoints; ++n) {
+    for (int i = 0; i < m; ++i) points(i, n) = normal(rng);
+  }
+  Eigen::MatrixXd xdot(m, kPoints);
+  for (auto _ : state) {
+    model.EvaluateMany(points, ws, xdot);
+    benchmark::DoNotOptimize(xdot.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations() * kPoints);
+  state.counters["ns_per_point"] =
+      benchmark::Counter(static_cast<double>(state.iterations()) * kPoints,
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_EvaluateMany)->ArgNames({"K", "M"})->ArgsProduct({{10}, {2, 3}});
 
 // One reproduction with the protocol's SimulationOptions from a LASA-like start (~40 units from
 // x*) and its DTW against a 1000-sample path (the size of a LASA demonstration).
@@ -85,7 +124,68 @@ void BM_SimulateAndDtw(benchmark::State& state) {
 }
 BENCHMARK(BM_SimulateAndDtw)->ArgName("K")->Arg(10)->Unit(benchmark::kMillisecond);
 
+// Keeps the slowest repetition of each Evaluate benchmark (real time per call, ns).
+class BarReporter : public benchmark::ConsoleReporter {
+ public:
+  void ReportRuns(const std::vector<Run>& runs) override {
+    for (const Run& run : runs) {
+      const bool sample = run.run_type == Run::RT_Iteration ||
+                          (run.run_type == Run::RT_Aggregate && run.aggregate_name == "max");
+      if (!sample || run.error_occurred) continue;
+      const std::string name = run.run_name.str();
+      if (name.rfind("BM_Evaluate/", 0) != 0) continue;
+      double& worst = worst_[name];
+      worst = std::max(worst, run.GetAdjustedRealTime());
+    }
+    ConsoleReporter::ReportRuns(runs);
+  }
+  // The bars on what ran; false when one is missed (each miss is printed).
+  bool Check() const {
+    bool ok = true;
+    const auto at = [&](int k, int m) {
+      const auto it = worst_.find("BM_Evaluate/K:" + std::to_string(k) + "/M:" + std::to_string(m));
+      return it == worst_.end() ? -1.0 : it->second;
+    };
+    const auto bar = [&](bool met, const std::string& what) {
+      std::printf("bar %s: %s\n", met ? "met" : "MISSED", what.c_str());
+      ok = ok && met;
+    };
+    if (at(10, 3) >= 0.0) {
+      bar(at(10, 3) <= 60.0, "Evaluate K = 10, M = 3 worst " + Ns(at(10, 3)) + " <= 60 ns");
+    }
+    for (const int k : {5, 10, 15, 20}) {
+      if (at(k, 2) >= 0.0 && at(k, 3) >= 0.0) {
+        bar(at(k, 2) <= at(k, 3), "K = " + std::to_string(k) + ": M = 2 worst " + Ns(at(k, 2)) +
+                                      " <= M = 3 worst " + Ns(at(k, 3)));
+      }
+    }
+    for (const int m : {2, 3}) {
+      if (at(10, m) >= 0.0 && at(20, m) >= 0.0) {
+        bar(at(20, m) <= 2.0 * at(10, m), "M = " + std::to_string(m) + ": K = 20 worst " +
+                                              Ns(at(20, m)) + " <= 2 x K = 10 worst " +
+                                              Ns(at(10, m)));
+      }
+    }
+    return ok;
+  }
+
+ private:
+  static std::string Ns(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.1f ns", v);
+    return buf;
+  }
+  std::map<std::string, double> worst_;
+};
+
 }  // namespace
 }  // namespace attractor::core
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 2;
+  attractor::core::BarReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  benchmark::Shutdown();
+  return reporter.Check() ? 0 : 1;
+}

@@ -54,12 +54,10 @@ py::array_t<double> EvaluatePoints(const Model& model, const py::handle& x_obj, 
   {
     py::gil_scoped_release release;
     core::LpvDsWorkspace ws(ds);
-    for (Eigen::Index n = 0; n < p.count; ++n) {
-      if (gammas) {
-        ds.Gammas(x.col(n), ws, y.col(n));
-      } else {
-        ds.Evaluate(x.col(n), ws, y.col(n));
-      }
+    if (gammas) {
+      for (Eigen::Index n = 0; n < p.count; ++n) ds.Gammas(x.col(n), ws, y.col(n));
+    } else {
+      ds.EvaluateMany(x, ws, y);  // the batch form: the SIMD evaluator per point
     }
   }
   return out;

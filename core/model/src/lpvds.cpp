@@ -339,10 +339,10 @@ void LpvDs::Gammas(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& w
   ATTRACTOR_DEMAND(x.size() == m && gamma.size() == k_count && ws.diff_.size() == m &&
                    ws.log_gamma_.size() == k_count && ws.w_.size() == padded_);
   const double* xp = x.data();
-  const double sum =
-      Packed(xp) ? internal::PackedWeights(m, packed_.data(), static_cast<size_t>(padded_), xp,
-                                           ws.log_w_.data(), ws.w_.data())
-                 : 0.0;
+  const double sum = Packed(xp)
+                         ? internal::PackedWeights(m, packed_.data(), static_cast<size_t>(padded_),
+                                                   xp, ws.log_w_.data(), ws.w_.data())
+                         : 0.0;
   if (sum == 0.0) {
     GammasScalar(xp, ws, gamma.data());
     return;
@@ -355,19 +355,27 @@ void LpvDs::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace&
   const int m = dim();
   ATTRACTOR_DEMAND(x.size() == m && xdot.size() == m && ws.gamma_.size() == size() &&
                    ws.xt_.size() == m && ws.w_.size() == padded_);
-  const double* xp = x.data();
+  EvaluateRaw(x.data(), ws, xdot.data());
+}
+
+void LpvDs::EvaluateRaw(const double* x, LpvDsWorkspace& ws, double* xdot) const noexcept {
   double* out = ws.xt_.data();  // accumulate here: xdot may alias x
-  if (!Packed(xp) || !internal::PackedEvaluate(m, packed_.data(), static_cast<size_t>(padded_),
-                                                xp, ws.log_w_.data(), ws.w_.data(), out)) {
-    EvaluateScalar(xp, ws, out);
+  if (!Packed(x) || !internal::PackedEvaluate(dim(), packed_.data(), static_cast<size_t>(padded_),
+                                              x, ws.log_w_.data(), ws.w_.data(), out)) {
+    EvaluateScalar(x, ws, out);
   }
-  xdot = ws.xt_;
+  for (int i = 0; i < dim(); ++i) xdot[i] = out[i];
 }
 
 void LpvDs::EvaluateMany(const Eigen::Ref<const Eigen::MatrixXd>& x, LpvDsWorkspace& ws,
                          Eigen::Ref<Eigen::MatrixXd> xdot) const noexcept {
-  ATTRACTOR_DEMAND(x.rows() == dim() && xdot.rows() == dim() && xdot.cols() == x.cols());
-  for (Eigen::Index n = 0; n < x.cols(); ++n) Evaluate(x.col(n), ws, xdot.col(n));
+  ATTRACTOR_DEMAND(x.rows() == dim() && xdot.rows() == dim() && xdot.cols() == x.cols() &&
+                   ws.gamma_.size() == size() && ws.xt_.size() == dim() && ws.w_.size() == padded_);
+  const double* in = x.data();
+  double* out = xdot.data();
+  for (Eigen::Index n = 0; n < x.cols(); ++n) {
+    EvaluateRaw(in + n * x.outerStride(), ws, out + n * xdot.outerStride());
+  }
 }
 
 Eigen::VectorXd LpvDs::Evaluate(const Eigen::VectorXd& x) const {

@@ -101,6 +101,8 @@ class LpvDs {
   friend class LpvDsWorkspace;
   // Whether the packed SIMD kernels (lpvds_simd.hpp) evaluate at x: M = 2 or 3 and x finite.
   bool Packed(const double* x) const noexcept;
+  // f(x) into xdot (dim() doubles, may be x); the checks are the caller's.
+  void EvaluateRaw(const double* x, LpvDsWorkspace& ws, double* xdot) const noexcept;
   void GammasScalar(const double* x, LpvDsWorkspace& ws, double* gamma) const noexcept;
   void EvaluateScalar(const double* x, LpvDsWorkspace& ws, double* out) const noexcept;
 
