@@ -44,10 +44,9 @@ HWY_INLINE double LogWeights(const double* HWY_RESTRICT packed, std::size_t kp,
     auto q = hn::MulAdd(z0, z0, hn::Mul(z1, z1));
     if constexpr (M == 3) {
       const auto d2 = hn::Sub(hn::Set(d, x[2]), hn::LoadU(d, mu + 2 * kp + k));
-      const auto z2 = hn::MulAdd(
-          hn::LoadU(d, inv_l + 3 * kp + k), d0,
-          hn::MulAdd(hn::LoadU(d, inv_l + 4 * kp + k), d1,
-                     hn::Mul(hn::LoadU(d, inv_l + 5 * kp + k), d2)));
+      const auto z2 = hn::MulAdd(hn::LoadU(d, inv_l + 3 * kp + k), d0,
+                                 hn::MulAdd(hn::LoadU(d, inv_l + 4 * kp + k), d1,
+                                            hn::Mul(hn::LoadU(d, inv_l + 5 * kp + k), d2)));
       q = hn::MulAdd(z2, z2, q);
     }
     const auto v = hn::NegMulAdd(half, q, hn::LoadU(d, log_weight + k));
@@ -88,7 +87,7 @@ bool EvaluateM(const double* HWY_RESTRICT packed, std::size_t kp, const double* 
   const Tag d;
   const std::size_t n = hn::Lanes(d);
   const double* a = packed + (M + M * (M + 1) / 2 + 1) * kp;  // A_ij at row i + j M
-  const double* b = a + M * M * kp;
+  const double* b = a + static_cast<std::size_t>(M * M) * kp;
   const auto shift = hn::Set(d, max_log);
   auto sum = hn::Zero(d);
   auto acc0 = hn::Zero(d);
@@ -99,10 +98,11 @@ bool EvaluateM(const double* HWY_RESTRICT packed, std::size_t kp, const double* 
     sum = hn::Add(sum, wk);
     // Each component's A_k x + b_k as the scalar path sums it: b_i + A_i0 x_0 + A_i1 x_1 ...
     for (int i = 0; i < M; ++i) {
-      auto s = hn::MulAdd(hn::LoadU(d, a + i * kp + k), hn::Set(d, x[0]),
-                          hn::LoadU(d, b + i * kp + k));
+      auto s =
+          hn::MulAdd(hn::LoadU(d, a + i * kp + k), hn::Set(d, x[0]), hn::LoadU(d, b + i * kp + k));
       s = hn::MulAdd(hn::LoadU(d, a + (i + M) * kp + k), hn::Set(d, x[1]), s);
-      if constexpr (M == 3) s = hn::MulAdd(hn::LoadU(d, a + (i + 2 * M) * kp + k), hn::Set(d, x[2]), s);
+      if constexpr (M == 3)
+        s = hn::MulAdd(hn::LoadU(d, a + (i + 2 * M) * kp + k), hn::Set(d, x[2]), s);
       if (i == 0) acc0 = hn::MulAdd(wk, s, acc0);
       if (i == 1) acc1 = hn::MulAdd(wk, s, acc1);
       if constexpr (M == 3) {
