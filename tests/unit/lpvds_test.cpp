@@ -171,8 +171,9 @@ TEST(LpvDsTest, SimdEvaluatorEqualsTheScalarOneTo1e12Relative) {
         // Relative to the size of the terms summed (|f| itself where they do not cancel).
         double terms = 0.0;
         for (int k = 0; k < k_count; ++k) {
-          terms += g_ref(k) * (p.b[static_cast<size_t>(k)] +
-                               p.a[static_cast<size_t>(k)] * points.col(n)).norm();
+          terms +=
+              g_ref(k) *
+              (p.b[static_cast<size_t>(k)] + p.a[static_cast<size_t>(k)] * points.col(n)).norm();
         }
         const double rel = (f - ref).norm() / std::max(ref.norm(), 1e-3 * terms);
         worst = std::max(worst, rel);
