@@ -27,6 +27,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <numeric>
@@ -67,6 +68,41 @@ std::string DefaultData(const char* motion = "Angle") {
 
 }  // namespace
 
+// The demonstrations resampled to `total` samples in all (each demo the same share), positions and
+// velocities linearly interpolated in time: the same motion at a higher sampling rate.
+core::Demonstrations Densified(const core::Demonstrations& demos, std::int64_t total) {
+  std::vector<core::Trajectory> out;
+  const std::int64_t per = std::max<std::int64_t>(2, total / demos.size());
+  for (const core::Trajectory& t : demos.trajectories()) {
+    core::Trajectory d;
+    d.id = t.id;
+    const Eigen::Index n = t.time.size();
+    d.time = Eigen::VectorXd::LinSpaced(per, t.time(0), t.time(n - 1));
+    d.position.resize(t.position.rows(), per);
+    d.velocity.resize(t.velocity.rows(), per);
+    Eigen::Index j = 0;
+    for (Eigen::Index i = 0; i < per; ++i) {
+      const double s = d.time(i);
+      while (j + 2 < n && t.time(j + 1) < s) ++j;
+      const double a = std::clamp((s - t.time(j)) / (t.time(j + 1) - t.time(j)), 0.0, 1.0);
+      d.position.col(i) = (1.0 - a) * t.position.col(j) + a * t.position.col(j + 1);
+      d.velocity.col(i) = (1.0 - a) * t.velocity.col(j) + a * t.velocity.col(j + 1);
+    }
+    out.push_back(std::move(d));
+  }
+  return core::Demonstrations(std::move(out));
+}
+
+// The daemon's peak resident memory so far (VmHWM), bytes; 0 when unknown.
+double PeakRss(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) * 1024.0;
+  }
+  return 0.0;
+}
+
 int main(int argc, char** argv) {
   CLI::App app{"daemon_bench: attractord latency (batch -> ack -> model) and ingest throughput"};
   std::string data = DefaultData();
@@ -103,6 +139,11 @@ int main(int argc, char** argv) {
   app.add_option("--controllers", controllers, "Controllers (participants) reading the models")
       ->check(CLI::Range(0, 100))
       ->capture_default_str();
+  std::int64_t big_samples = 0;
+  app.add_option("--big-samples", big_samples,
+                 "Big-batch run: a first fit and an update each from one batch of this many "
+                 "samples (the data's demos resampled; 0 = skip it)")
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{5'000'000}));
   app.add_flag("--secure", secure, "Run secured (DDS Security), as a deployment does");
   app.add_flag("--json", as_json, "Print one JSON object");
   bench::FleetOptions fleet_options;
@@ -230,8 +271,8 @@ int main(int argc, char** argv) {
   }
   for (const auto& t : status->payload["recent"]) {
     auto& s = t["version"] == 1 ? fit : update;
-    for (const char* key :
-         {"validate_s", "persist_s", "queued_s", "learn_s", "store_s", "publish_s"}) {
+    for (const char* key : {"receive_s", "validate_s", "persist_s", "queued_s", "read_s", "learn_s",
+                            "metrics_s", "store_s", "publish_s", "other_s", "total_s"}) {
       s[std::string(key).substr(0, std::string(key).size() - 2) + "_ms"].values.push_back(
           t[key].get<double>() * 1e3);
     }
@@ -379,6 +420,56 @@ int main(int argc, char** argv) {
     }
     refit_k = refit_model->params.size();
   }
+  // ---- Big batches: a fit, then an update, each from one batch of big_samples samples ----
+  json big;
+  if (big_samples > 0) {
+    const std::string skill = "bench-big";
+    const core::Demonstrations dense = Densified(demos, big_samples);
+    // Positions, velocities and times, 8 bytes each.
+    const double batch_bytes =
+        static_cast<double>(dense.total_samples()) * (2.0 * dense.dim() + 1.0) * 8.0;
+    const double rss_before = PeakRss(daemon.process().pid());
+    json runs = json::array();
+    for (std::uint64_t step = 1; step <= 2; ++step) {
+      auto msg = WireBatch(skill, dense, step, "robot-big");
+      const auto t_sent = Clock::now();
+      const auto ack = peer.Submit(msg.get(), std::chrono::seconds(300));
+      const auto t_ack = Clock::now();
+      if (!ack || ack->status != attractor_msg_BATCH_STATUS_ACCEPTED) {
+        std::fprintf(stderr, "daemon_bench: big batch not accepted: %s\n",
+                     ack ? ack->reason.c_str() : "timeout");
+        return 1;
+      }
+      const auto model =
+          WaitForModel(peer.participant(), *models, skill, step, std::chrono::seconds(600));
+      const auto t_model = Clock::now();
+      if (!model) {
+        std::fprintf(stderr, "daemon_bench: no big model v%d:\n%s\n", static_cast<int>(step),
+                     daemon.Log().c_str());
+        return 1;
+      }
+      json run = {{"step", step == 1 ? "fit" : "update"},
+                  {"ack_s", Ms(t_ack - t_sent) / 1e3},
+                  {"model_s", Ms(t_model - t_sent) / 1e3},
+                  {"K", model->params.size()}};
+      if (const auto st = peer.Admin(attractor_msg_ADMIN_VERB_STATUS)) {
+        for (const auto& t : st->payload["recent"]) {
+          if (t.value("skill", "") == skill && t.value("version", 0) == static_cast<int>(step)) {
+            run["daemon"] = t;
+          }
+        }
+      }
+      runs.push_back(run);
+    }
+    const double rss_after = PeakRss(daemon.process().pid());
+    big = {{"samples", dense.total_samples()},
+           {"demos", dense.size()},
+           {"batch_mb", batch_bytes / 1e6},
+           {"daemon_peak_rss_mb_before", rss_before / 1e6},
+           {"daemon_peak_rss_mb_after", rss_after / 1e6},
+           {"peak_rss_growth_over_batch", (rss_after - rss_before) / batch_bytes},
+           {"runs", runs}};
+  }
   daemon.Terminate();
   std::filesystem::remove_all(dir);
 
@@ -403,6 +494,7 @@ int main(int argc, char** argv) {
     j["controllers"] = controllers;
     j["compact"] = {{"data", compact_data}, {"K_per_version", compact_k}, {"K_refit", refit_k}};
     j["sustained"] = sustained;
+    if (!big.is_null()) j["big_batch"] = big;
     std::printf("%s\n", j.dump(2).c_str());
   } else {
     std::printf("daemon_bench: %s, %d rounds, %s, %d controllers (median [min, max], ms)\n",
@@ -410,8 +502,9 @@ int main(int argc, char** argv) {
                 controllers);
     for (auto* which : {&fit, &update}) {
       std::printf("  %s\n", which == &fit ? "first batch (fit)" : "second batch (update)");
-      for (const char* key : {"ack_ms", "model_ms", "delivery_ms", "validate_ms", "persist_ms",
-                              "queued_ms", "learn_ms", "store_ms", "publish_ms", "K"}) {
+      for (const char* key : {"ack_ms", "model_ms", "delivery_ms", "receive_ms", "validate_ms",
+                              "persist_ms", "queued_ms", "read_ms", "learn_ms", "metrics_ms",
+                              "store_ms", "publish_ms", "other_ms", "total_ms", "K"}) {
         const Stats& s = (*which)[key];
         std::printf("    %-12s %10.3f [%.3f, %.3f]\n", key, s.Median(), s.Min(), s.Max());
       }
@@ -430,6 +523,30 @@ int main(int argc, char** argv) {
           sustained["ack_ms_p99"].get<double>(), sustained["queue_depth_every_5s"].dump().c_str(),
           sustained["versions"].get<int>(), sustained["batches_per_version"].get<double>(),
           sustained["drain_s"].get<double>());
+    }
+    if (!big.is_null()) {
+      std::printf(
+          "  big batches: %lld samples in %d demos (%.1f MB); daemon peak RSS %.0f -> %.0f MB "
+          "(growth %.2fx the batch)\n",
+          static_cast<long long>(big["samples"].get<std::int64_t>()), big["demos"].get<int>(),
+          big["batch_mb"].get<double>(), big["daemon_peak_rss_mb_before"].get<double>(),
+          big["daemon_peak_rss_mb_after"].get<double>(),
+          big["peak_rss_growth_over_batch"].get<double>());
+      for (const json& r : big["runs"]) {
+        std::printf("    %-6s submit -> ack %.3f s, submit -> model %.3f s, K = %d\n",
+                    r["step"].get<std::string>().c_str(), r["ack_s"].get<double>(),
+                    r["model_s"].get<double>(), r["K"].get<int>());
+        if (r.contains("daemon")) {
+          const json& t = r["daemon"];
+          std::printf("           daemon:");
+          for (const char* key :
+               {"receive_s", "validate_s", "persist_s", "queued_s", "read_s", "learn_s",
+                "metrics_s", "store_s", "publish_s", "other_s", "total_s"}) {
+            std::printf(" %s %.3f", key, t.value(key, 0.0));
+          }
+          std::printf("\n");
+        }
+      }
     }
     if (!compact_k.empty()) {
       std::printf("  compactness (%s, one demo per batch): K per version", compact_data.c_str());

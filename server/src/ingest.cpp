@@ -74,6 +74,7 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
     std::string label;
     core::DemonstrationBatch batch;
     double validate_s = 0.0;
+    double receive_s = 0.0;
   };
   std::vector<Candidate> candidates;
   // The facts of a skill that this group introduces: its later batches are checked against
@@ -88,6 +89,10 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
     if (!Permitted(received)) continue;
     const Batch* msg = received.data;
     const auto t0 = SteadyClock::now();
+    // Written to taken (transport and Cyclone's deserialization), on the robot's clock: 0 when
+    // that clock runs ahead of this one.
+    const double receive_s =
+        std::max(0.0, static_cast<double>(dds_time() - received.source_timestamp) * 1e-9);
     std::string skill(dds::View(msg->skill));
     std::string label =
         core::BatchLabel(skill, dds::View(msg->robot), msg->epoch, msg->sequence_number);
@@ -115,23 +120,23 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
                                      verdict.batch.demonstrations.EstimateAttractor()};
     }
     candidates.push_back(Candidate{msg, std::move(skill), std::move(label),
-                                   std::move(verdict.batch), core::SecondsSince(t0)});
+                                   std::move(verdict.batch), core::SecondsSince(t0), receive_s});
   }
   if (candidates.empty()) return;
 
   // 2. One transaction, one fsync, for every valid batch of the group. Timings are recorded
   // before the commit: a worker may pick a batch up as soon as it is committed.
+  const auto t1 = SteadyClock::now();  // persist: serialization and the transaction
   std::vector<NewBatch> rows;
   rows.reserve(candidates.size());
   for (const Candidate& c : candidates) {
-    registry_.RecordIngest(c.skill, c.label, c.validate_s);
+    registry_.RecordIngest(c.skill, c.label, c.receive_s, c.validate_s);
     rows.push_back(NewBatch{c.skill,
                             BatchKey{c.batch.id.robot, static_cast<std::int64_t>(c.batch.id.epoch),
                                      static_cast<std::int64_t>(c.batch.id.sequence)},
                             core::SerializeDemonstrations(c.batch), c.batch.demonstrations.size(),
                             c.batch.demonstrations.total_samples()});
   }
-  const auto t1 = SteadyClock::now();
   std::vector<InsertBatchResult> results;
   try {
     for (;;) {
@@ -208,10 +213,10 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
     registry_.CountAccepted(c.skill, c.label, persist_s);
     Ack(*c.msg, attractor_msg_BATCH_STATUS_ACCEPTED, "", 0);
     spdlog::info(
-        "batch {} accepted as stored batch {} ({} trajectories, {} samples; validate {:.1f} ms, "
-        "persist {:.1f} ms, {} in the commit)",
-        c.label, result.batch_id, demos.size(), demos.total_samples(), c.validate_s * 1e3,
-        persist_s * 1e3, candidates.size());
+        "batch {} accepted as stored batch {} ({} trajectories, {} samples; receive {:.1f} ms, "
+        "validate {:.1f} ms, persist {:.1f} ms, {} in the commit)",
+        c.label, result.batch_id, demos.size(), demos.total_samples(), c.receive_s * 1e3,
+        c.validate_s * 1e3, persist_s * 1e3, candidates.size());
     woken.insert(c.skill);
   }
   for (const std::string& skill : woken) {

@@ -267,7 +267,9 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
   switch (r.summary.termination) {
     case core::UpdateTermination::kUpdated: {
       core::LearnerState next = std::move(r.state);
+      const auto t_metrics = std::chrono::steady_clock::now();
       TrainingMetricsOfUpdate(next.model, demos, update_options, out.learn_s);
+      out.metrics_s = core::SecondsSince(t_metrics);
       Stamp(next.model.metadata, name);
       NewModelVersion nv = Version(next.model, name, true, fit_options, update_options, warnings);
       nv.learner_state = core::SerializeLearnerState(next);

@@ -39,6 +39,8 @@ struct LearnOutcome {
   /// "" when it ran to its end; a stopped learn has no version.
   std::string stopped;
   double learn_s = 0.0;
+  /// An update's training metrics on its batch (after learn_s; a fit's are inside learn_s).
+  double metrics_s = 0.0;
   /// An update's comparison of the batch with the model it met (unset for a fit).
   std::optional<core::BatchResemblance> resemblance;
   /// The warnings that comparison raised (batch_other_units, batch_unlike_model).

@@ -68,11 +68,13 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
     if (!registry_.QuarantineOf(skill).empty()) return LearnProgress::kDone;
     if (ownership_ != nullptr && !ownership_->Owns(skill)) return LearnProgress::kDone;
     std::vector<BatchRecord> group;
+    SteadyClock::time_point read_start;
     try {
       if (!store_.GetSkill(skill)) return LearnProgress::kDone;  // deleted
       // A candidate held for review: the skill's later batches wait for the operator (approve
       // or reject wakes the skill), so that no version is learned on top of an undecided one.
       if (store_.PendingCandidate(skill)) return LearnProgress::kDone;
+      read_start = SteadyClock::now();
       group = store_.PendingBatches(skill, group_size, config_.learning.max_bytes_per_version);
     } catch (const std::exception& e) {
       return StoreTrouble(skill, "cannot read queued batches", e);
@@ -80,7 +82,7 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
     if (group.empty()) return LearnProgress::kDone;
     const bool alone = group.size() == 1;
     try {
-      const bool learned = LearnGroup(skill, group, /*record_failure=*/alone);
+      const bool learned = LearnGroup(skill, group, /*record_failure=*/alone, read_start);
       registry_.ClearCondition();
       // A group that cannot be learned: its oldest batch alone next, to fail only that one.
       group_size = learned || alone ? max_group : 1;
@@ -106,12 +108,13 @@ LearnProgress Learning::LearnQueued(const std::string& skill) {
 }
 
 bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecord>& group,
-                          bool record_failure) {
+                          bool record_failure, SteadyClock::time_point read_start) {
   VersionTiming timing;
   timing.skill = skill;
   timing.batch = GroupLabel(skill, group);
   timing.batches = static_cast<int>(group.size());
   const core::Demonstrations demos = CombineBatches(group);
+  timing.read_s = std::chrono::duration<double>(SteadyClock::now() - read_start).count();
   const std::optional<Head> head = versions_.HeadOf(skill);
   const VersionName name = versions_.NextName(
       skill, VersionWriter::Parent::kNewestGood, "",
@@ -127,6 +130,7 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
     outcome = Learn(head, demos, name, fit, update);
   }
   timing.learn_s = outcome.learn_s;
+  timing.metrics_s = outcome.metrics_s;
   if (cancel_.cancelled()) {
     // The daemon stops: nothing is recorded, the batches stay queued for the next start.
     spdlog::info("{}: learning {} stopped, its batch(es) stay queued", skill, timing.batch);
@@ -154,15 +158,28 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
     unlike_reason += (unlike_reason.empty() ? "" : "; ") + w.message + " [" + w.code + "]";
   }
   // The outcome is recorded: the ingest timings of these batches are consumed.
-  const auto now = SteadyClock::now();
+  std::optional<SteadyClock::time_point> received_at;
   for (std::size_t i = 0; i < group.size(); ++i) {
     const std::optional<IngestTiming> t = registry_.TakeIngest(skill, Label(skill, group[i]));
     if (i == 0 && t) {
+      timing.receive_s = t->receive_s;
       timing.validate_s = t->validate_s;
       timing.persist_s = t->persist_s;
-      timing.queued_s = std::chrono::duration<double>(now - t->acked_at).count();
+      timing.queued_s =
+          std::max(0.0, std::chrono::duration<double>(read_start - t->acked_at).count());
+      received_at = t->received_at;
     }
   }
+  // The whole way, written to published (known for a batch this daemon took in; not for one
+  // read back after a restart), and what lies between the parts.
+  const auto total = [&timing, received_at] {
+    if (!received_at) return;
+    timing.total_s = std::chrono::duration<double>(SteadyClock::now() - *received_at).count();
+    timing.other_s =
+        std::max(0.0, timing.total_s - (timing.receive_s + timing.validate_s + timing.persist_s +
+                                        timing.queued_s + timing.read_s + timing.learn_s +
+                                        timing.metrics_s + timing.store_s + timing.publish_s));
+  };
   if (!outcome.version) {
     store_.MarkBatchFailed(group.front().id, outcome.failure);
     registry_.NoteError("batch " + timing.batch + ": " + outcome.failure);
@@ -192,6 +209,8 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
     nv.review_reason = unlike_reason;
   }
   const AddVersionResult added = versions_.Add(skill, nv, &timing);
+  total();
+  registry_.SetTotalSeconds(skill, added.info.version, timing.total_s, timing.other_s);
   if (added.info.version != name.version) {
     registry_.NoteError(skill + ": version numbering: stored v" +
                         std::to_string(added.info.version) + " but its payload says v" +
@@ -215,11 +234,16 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
                  " failed its checks: " + added.info.failure_reason,
              stored);
   }
-  spdlog::info("{} v{} learned from {}: K = {}, learn {:.3f} s, store {:.1f} ms, publish {:.1f} ms",
-               skill, added.info.version,
-               group.size() > 1 ? std::to_string(group.size()) + " batches " + timing.batch
-                                : "batch " + timing.batch,
-               added.info.k, timing.learn_s, timing.store_s * 1e3, timing.publish_s * 1e3);
+  spdlog::info(
+      "{} v{} learned from {}: K = {}; receive {:.1f} ms, validate {:.1f} ms, persist {:.1f} ms, "
+      "queued {:.1f} ms, read {:.1f} ms, learn {:.3f} s, metrics {:.3f} s, store {:.1f} ms, "
+      "publish {:.1f} ms, other {:.1f} ms: total {:.3f} s (written by the robot to published)",
+      skill, added.info.version,
+      group.size() > 1 ? std::to_string(group.size()) + " batches " + timing.batch
+                       : "batch " + timing.batch,
+      added.info.k, timing.receive_s * 1e3, timing.validate_s * 1e3, timing.persist_s * 1e3,
+      timing.queued_s * 1e3, timing.read_s * 1e3, timing.learn_s, timing.metrics_s,
+      timing.store_s * 1e3, timing.publish_s * 1e3, timing.other_s * 1e3, timing.total_s);
   return ok;
 }
 

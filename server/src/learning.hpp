@@ -47,8 +47,9 @@ class Learning {
  private:
   /// Learns `group` (oldest first) into one version; false when it could not be learned (no
   /// version, or a version that failed its checks) and nothing was stored.
+  // `read_start`: when reading the group back from the store began (its timing's read_s).
   bool LearnGroup(const std::string& skill, const std::vector<BatchRecord>& group,
-                  bool record_failure);
+                  bool record_failure, SteadyClock::time_point read_start);
   LearnProgress StoreTrouble(const std::string& skill, const std::string& what,
                              const std::exception& e);
   /// Tells each batch's robot its stored outcome (LEARNED into `version`, or FAILED).

@@ -68,7 +68,9 @@ void SkillRegistry::CountDuplicate(const std::string& skill, const std::string& 
     std::lock_guard lock(mu_);
     ++data_.counters.batches_duplicate;
     ++data_.skills[skill].duplicate;
-    runtime_[skill].ingest.erase(label);
+    // The duplicate's own record goes; the stored original's, still queued, stays.
+    auto& ingest = runtime_[skill].ingest;
+    if (auto it = ingest.find(label); it != ingest.end() && !it->second.accepted) ingest.erase(it);
   }
   status_.Raise();
 }
@@ -85,15 +87,22 @@ void SkillRegistry::CountAccepted(const std::string& skill, const std::string& l
     if (auto it = ingest.find(label); it != ingest.end()) {
       it->second.persist_s = persist_s;
       it->second.acked_at = SteadyClock::now();
+      it->second.accepted = true;
     }
   }
   status_.Raise();
 }
 
 void SkillRegistry::RecordIngest(const std::string& skill, const std::string& label,
-                                 double validate_s) {
+                                 double receive_s, double validate_s) {
+  const SteadyClock::time_point now = SteadyClock::now();
+  const auto received = now - std::chrono::duration_cast<SteadyClock::duration>(
+                                  std::chrono::duration<double>(receive_s + validate_s));
   std::lock_guard lock(mu_);
-  runtime_[skill].ingest[label] = IngestTiming{validate_s, 0.0, SteadyClock::now()};
+  // A re-send of a batch already accepted (and queued) keeps the original's timing.
+  auto& ingest = runtime_[skill].ingest;
+  if (auto it = ingest.find(label); it != ingest.end() && it->second.accepted) return;
+  ingest[label] = IngestTiming{receive_s, validate_s, 0.0, received, now, false};
 }
 
 std::optional<IngestTiming> SkillRegistry::TakeIngest(const std::string& skill,
@@ -219,6 +228,18 @@ void SkillRegistry::SetPublishSeconds(const std::string& skill, std::int64_t ver
   for (auto it = data_.timings.rbegin(); it != data_.timings.rend(); ++it) {
     if (it->skill == skill && it->version == version) {
       it->publish_s = seconds;
+      return;
+    }
+  }
+}
+
+void SkillRegistry::SetTotalSeconds(const std::string& skill, std::int64_t version, double total_s,
+                                    double other_s) {
+  std::lock_guard lock(mu_);
+  for (auto it = data_.timings.rbegin(); it != data_.timings.rend(); ++it) {
+    if (it->skill == skill && it->version == version) {
+      it->total_s = total_s;
+      it->other_s = other_s;
       return;
     }
   }

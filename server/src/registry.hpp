@@ -57,9 +57,12 @@ struct SkillFacts {
 
 /// Ingest timings of an accepted batch, until it is learned.
 struct IngestTiming {
+  double receive_s = 0.0;  ///< Written (the robot's source timestamp) to taken by the daemon.
   double validate_s = 0.0;
-  double persist_s = 0.0;
+  double persist_s = 0.0;               ///< Serialization and the InsertBatch transaction.
+  SteadyClock::time_point received_at;  ///< When the robot wrote it, on this clock.
   SteadyClock::time_point acked_at;
+  bool accepted = false;  ///< Stored and acknowledged: a re-sent duplicate leaves it alone.
 };
 
 /// Per-skill counts of the status.
@@ -106,7 +109,8 @@ class SkillRegistry {
   /// An accepted batch: counted, queued, its persist time recorded.
   void CountAccepted(const std::string& skill, const std::string& label, double persist_s);
   /// Recorded before the batch is inserted (a worker may learn it as soon as it commits).
-  void RecordIngest(const std::string& skill, const std::string& label, double validate_s);
+  void RecordIngest(const std::string& skill, const std::string& label, double receive_s,
+                    double validate_s);
   std::optional<IngestTiming> TakeIngest(const std::string& skill, const std::string& label);
 
   void SetQueued(const std::string& skill, std::uint32_t depth);
@@ -133,6 +137,9 @@ class SkillRegistry {
   void AddTiming(VersionTiming timing);
   /// Fills in the publish time of a recorded timing.
   void SetPublishSeconds(const std::string& skill, std::int64_t version, double seconds);
+  /// The whole way of a published version (VersionTiming::total_s and other_s).
+  void SetTotalSeconds(const std::string& skill, std::int64_t version, double total_s,
+                       double other_s);
   /// Logs the error and keeps it as the last one.
   void NoteError(const std::string& error);
   /// Reports a condition that keeps the daemon from its work (a transient store failure):

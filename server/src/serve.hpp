@@ -24,6 +24,8 @@ template <typename T>
 struct Received {
   const T* data;
   std::optional<std::string> partition;
+  /// When the writer wrote it: ns since 1970 on the writer's clock (DDS source timestamp).
+  std::int64_t source_timestamp = 0;
 };
 
 /// The loop with groups: `handle_group(std::span<const Received<T>>)` gets every valid sample
@@ -51,7 +53,10 @@ void ServeGroups(const dds::Participant& participant, const dds::GuardCondition&
       if (samples.empty()) break;
       std::vector<Received<T>> valid;
       for (const auto& sample : samples) {
-        if (sample.valid_data()) valid.push_back({&sample.data(), reader.WriterPartition(sample)});
+        if (sample.valid_data()) {
+          valid.push_back(
+              {&sample.data(), reader.WriterPartition(sample), sample.info().source_timestamp});
+        }
       }
       try {
         if (!valid.empty()) handle_group(std::span<const Received<T>>(valid));

@@ -100,12 +100,17 @@ json StatusService::Json() const {
                             {"version", t.version},
                             {"batch", t.batch},
                             {"batches", t.batches},
+                            {"receive_s", t.receive_s},
                             {"validate_s", t.validate_s},
                             {"persist_s", t.persist_s},
                             {"queued_s", t.queued_s},
+                            {"read_s", t.read_s},
                             {"learn_s", t.learn_s},
+                            {"metrics_s", t.metrics_s},
                             {"store_s", t.store_s},
-                            {"publish_s", t.publish_s}});
+                            {"publish_s", t.publish_s},
+                            {"other_s", t.other_s},
+                            {"total_s", t.total_s}});
     }
     const DaemonCounters& k = d.counters;
     return json{{"daemon_id", config_.daemon_id},

@@ -143,6 +143,13 @@ TEST(MetricsTest, DefaultOptionsAreTheProtocol) {
   EXPECT_NO_THROW(metrics.Validate());
 }
 
+TEST(MetricsTest, MaxDtwSamplesMustNotBeNegative) {
+  MetricsOptions o;
+  o.max_dtw_samples = -1;
+  EXPECT_THAT(attractor::testing::MessageOf<InvalidArgument>([&] { o.Validate(); }),
+              ::testing::HasSubstr("MetricsOptions.max_dtw_samples = -1: must be >= 0"));
+}
+
 TEST(MetricsTest, OptionsValidationNamesFieldAndRule) {
   auto sim_error = [](const std::function<void(SimulationOptions&)>& mutate) {
     SimulationOptions o;
@@ -541,6 +548,35 @@ TEST(MetricsTest, DtwdPerSampleDoesNotGrowWithTheSamplingRate) {
   EXPECT_LT(coarse.dtwd_per_sample, 0.3 + 1e-9);
   // Within 25 % (the warping matches a denser path a little closer), where the raw one is 10x.
   EXPECT_NEAR(fine.dtwd_per_sample, coarse.dtwd_per_sample, 0.25 * coarse.dtwd_per_sample);
+}
+
+// A demonstration longer than max_dtw_samples is matched with every k-th sample, its distance
+// scaled to the sum it stands for: within 5 % of the full match (4 % here, 20x the
+// reproduction's rate thinned to 1 in 7), at a seventh of its cost.
+TEST(MetricsTest, LongDemonstrationsAreThinnedForTheDtwAndScaledBack) {
+  const LpvDs model = SpiralModel();
+  MetricsOptions o;
+  o.tolerance = 0.05;
+  o.keep_reproductions = false;
+  const Eigen::Vector2d x0(-30.0, 20.0);
+  SimulationOptions sim = o.simulation;
+  sim.tolerance = *o.tolerance;
+  const int steps = Simulate(model, x0 + Eigen::Vector2d(0.0, 0.3), sim).steps;
+  Trajectory t = ExactDemo(0, x0, sim.dt / 20, 20 * steps + 1);  // 20x the reproduction's rate
+  t.position.row(1).array() += 0.3;
+  ASSERT_GT(t.position.cols(), 2 * kDefaultMaxDtwSamples);
+  const std::vector<Trajectory> demos{t};
+  MetricsOptions full = o;
+  full.max_dtw_samples = 0;
+  const Metrics exact = ComputeMetrics(model, demos, full);
+  const Metrics thinned = ComputeMetrics(model, demos, o);
+  EXPECT_NEAR(thinned.dtwd, exact.dtwd, 0.05 * exact.dtwd);
+  EXPECT_NEAR(thinned.dtwd_per_sample, exact.dtwd_per_sample, 0.05 * exact.dtwd_per_sample);
+  EXPECT_EQ(thinned.rmse, exact.rmse);  // the velocity errors use every sample
+  // At or under the bound nothing changes.
+  MetricsOptions high = o;
+  high.max_dtw_samples = static_cast<int>(t.position.cols());
+  EXPECT_EQ(ComputeMetrics(model, demos, high).dtwd, exact.dtwd);
 }
 
 TEST(MetricsTest, MetricsCountUnconvergedReproductions) {

@@ -137,6 +137,9 @@ void MetricsOptions::Validate() const {
       std::isfinite(relative_min_speed) && relative_min_speed >= 0.0 && relative_min_speed <= 1.0,
       "MetricsOptions.relative_min_speed = " + FormatNumber(relative_min_speed) +
           ": must be in [0, 1]");
+  ATTRACTOR_THROW_UNLESS(max_dtw_samples >= 0,
+                         "MetricsOptions.max_dtw_samples = " + std::to_string(max_dtw_samples) +
+                             ": must be >= 0 (0: never thinned)");
 }
 
 Reproduction Simulate(const LpvDs& model, const Eigen::VectorXd& x0,
@@ -279,10 +282,24 @@ Metrics ComputeMetrics(const LpvDs& model, std::span<const Trajectory> trajector
                              out.n_trajectories);
     sums.Add(model, t.position, t.velocity, out.min_speed);
     Reproduction r = Simulate(model, t.position.col(0), simulation);
-    const double d = DtwDistance(t.position, r.path);
+    const Eigen::Index samples = t.position.cols();
+    double d = 0.0;
+    if (options.max_dtw_samples > 0 && samples > options.max_dtw_samples) {
+      // Every k-th sample and the last; the distance scaled to the sum it stands for.
+      const Eigen::Index k = (samples + options.max_dtw_samples - 1) / options.max_dtw_samples;
+      const Eigen::Index used = (samples - 1) / k + 1 + ((samples - 1) % k != 0 ? 1 : 0);
+      Eigen::MatrixXd thinned(t.position.rows(), used);
+      for (Eigen::Index i = 0; i * k < samples; ++i) thinned.col(i) = t.position.col(i * k);
+      thinned.col(used - 1) = t.position.col(samples - 1);
+      const double reps = static_cast<double>(r.path.cols());
+      d = DtwDistance(thinned, r.path) * std::max(static_cast<double>(samples), reps) /
+          std::max(static_cast<double>(used), reps);
+    } else {
+      d = DtwDistance(t.position, r.path);
+    }
     out.dtw.push_back(d);
     dtw_sum += d;
-    dtw_per_sample_sum += d / static_cast<double>(std::max(t.position.cols(), r.path.cols()));
+    dtw_per_sample_sum += d / static_cast<double>(std::max(samples, r.path.cols()));
     if (r.converged) ++converged;
     if ((r.path.rowwise().minCoeff() - lo).minCoeff() < 0.0 ||
         (hi - r.path.rowwise().maxCoeff()).minCoeff() < 0.0) {

@@ -81,11 +81,10 @@ AddVersionResult Store::AddModelVersion(std::string_view skill, const NewModelVe
                            "NewModelVersion.learned_batches: batch " + std::to_string(batch_id) +
                                " belongs to skill " + Quote(batch.skill) + ", not " + Quote(skill));
     SetBatchOutcome(*d.db, batch_id, ok ? BatchStatus::kLearned : BatchStatus::kFailed, number,
-                    version.failure_reason);
-    if (!version.resemblance.empty()) {
-      Statement r(*d.db, "UPDATE batches SET resemblance = ?1 WHERE id = ?2");
-      r.BindText(1, version.resemblance).BindInt64(2, batch_id).Run();
-    }
+                    version.failure_reason,
+                    version.resemblance.empty()
+                        ? std::nullopt
+                        : std::optional<std::string_view>(version.resemblance));
   }
   if (version.candidate) {
     SetBatchReview(*d.db, skill, version.learned_batches, BatchReview::kNone, BatchReview::kHeld,

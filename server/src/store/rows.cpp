@@ -161,7 +161,12 @@ std::optional<BatchRecord> LoadBatch(const Connection& db, std::int64_t batch_id
 
 // The queued batch `batch_id`, or InvalidArgument.
 BatchRecord RequireQueuedBatch(const Connection& db, std::int64_t batch_id) {
-  std::optional<BatchRecord> batch = LoadBatch(db, batch_id);
+  std::optional<BatchRecord> batch;
+  {
+    Statement s(db, std::string("SELECT ") + kBatchSummaryColumns + " FROM batches WHERE id = ?1");
+    s.BindInt64(1, batch_id);
+    if (s.Step() == StepResult::kRow) batch = ReadBatch(db, s);
+  }
   ATTRACTOR_THROW_UNLESS(batch.has_value(), "unknown batch " + std::to_string(batch_id));
   ATTRACTOR_THROW_UNLESS(batch->status == BatchStatus::kQueued,
                          "batch " + std::to_string(batch_id) + " of skill " + Quote(batch->skill) +
@@ -170,15 +175,21 @@ BatchRecord RequireQueuedBatch(const Connection& db, std::int64_t batch_id) {
 }
 
 void SetBatchOutcome(const Connection& db, std::int64_t batch_id, BatchStatus status,
-                     std::optional<std::int64_t> model_version, std::string_view error) {
-  Statement s(db, "UPDATE batches SET status = ?1, model_version = ?2, error = ?3 WHERE id = ?4");
+                     std::optional<std::int64_t> model_version, std::string_view error,
+                     std::optional<std::string_view> resemblance) {
+  Statement s(db, resemblance ? "UPDATE batches SET status = ?1, model_version = ?2, error = ?3, "
+                                "resemblance = ?5 WHERE id = ?4"
+                              : "UPDATE batches SET status = ?1, model_version = ?2, error = ?3 "
+                                "WHERE id = ?4");
   s.BindText(1, ToString(status)).BindOptionalInt64(2, model_version);
   if (status == BatchStatus::kFailed) {
     s.BindText(3, error);
   } else {
     s.BindNull(3);
   }
-  s.BindInt64(4, batch_id).Run();
+  s.BindInt64(4, batch_id);
+  if (resemblance) s.BindText(5, *resemblance);
+  s.Run();
 }
 
 std::optional<std::int64_t> LatestOkVersion(const Connection& db, std::string_view skill) {

@@ -83,9 +83,15 @@ void EnsureSkill(const Connection& db, std::string_view skill);
 std::optional<ModelVersionInfo> LoadVersionInfo(const Connection& db, std::string_view skill,
                                                 std::int64_t version);
 std::optional<BatchRecord> LoadBatch(const Connection& db, std::int64_t batch_id);
+// The queued batch `batch_id` without its payload (a batch may be tens of MB), or
+// InvalidArgument.
 BatchRecord RequireQueuedBatch(const Connection& db, std::int64_t batch_id);
+// One UPDATE of the batch's row (SQLite rewrites a row with its payload on every UPDATE, so a
+// big batch's outcome is one statement): status, model_version, error and, when given, the
+// resemblance.
 void SetBatchOutcome(const Connection& db, std::int64_t batch_id, BatchStatus status,
-                     std::optional<std::int64_t> model_version, std::string_view error);
+                     std::optional<std::int64_t> model_version, std::string_view error,
+                     std::optional<std::string_view> resemblance = std::nullopt);
 // The newest version that may be active (kActivatable).
 std::optional<std::int64_t> LatestOkVersion(const Connection& db, std::string_view skill);
 // Moves the batches of `ids` whose review is `from` to `to` (with `reason`, kept unless `to` is

@@ -43,12 +43,18 @@ struct VersionTiming {
   std::int64_t version = 0;  ///< 0 when no version was stored (the batch failed).
   std::string batch;         ///< core::BatchLabel of the (oldest) batch, "(+N more)" for a group.
   int batches = 1;           ///< How many batches the version learned.
-  double validate_s = 0.0;   ///< Ingest: FromWire + skill checks.
-  double persist_s = 0.0;    ///< Ingest: the InsertBatch transaction.
-  double queued_s = 0.0;     ///< From the ack to the start of learning.
-  double learn_s = 0.0;      ///< Fit or update (clustering, optimization, checks).
-  double store_s = 0.0;      ///< The AddModelVersion transaction.
-  double publish_s = 0.0;    ///< ToWire + write.
+  // The parts add up to total_s (other_s is what lies between them: hand-overs, logging).
+  double receive_s = 0.0;   ///< Ingest: written by the robot (its clock) to taken by the daemon.
+  double validate_s = 0.0;  ///< Ingest: FromWire + skill checks.
+  double persist_s = 0.0;   ///< Ingest: serialization and the InsertBatch transaction.
+  double queued_s = 0.0;    ///< From the ack to the start of learning.
+  double read_s = 0.0;      ///< Learning: the batches read back from the store and combined.
+  double learn_s = 0.0;     ///< Fit or update (clustering, optimization, checks).
+  double metrics_s = 0.0;   ///< An update's training metrics on its batch (a fit's are in learn).
+  double store_s = 0.0;     ///< The AddModelVersion transaction.
+  double publish_s = 0.0;   ///< ToWire + write.
+  double other_s = 0.0;     ///< total_s minus the parts above.
+  double total_s = 0.0;     ///< Written by the robot to published (0 when not known).
 };
 
 struct DaemonCounters {

@@ -126,6 +126,9 @@ inline constexpr double kDataRegionMargin = 0.25;
 /// (0 for a single point). @throws InvalidArgument when empty or a trajectory has no sample.
 double Extent(std::span<const Trajectory> trajectories);
 
+/// MetricsOptions::max_dtw_samples's default.
+inline constexpr int kDefaultMaxDtwSamples = 5000;
+
 /// Options of ComputeMetrics. Defaults are the evaluation protocol: tolerances relative to the
 /// extent of the trajectories evaluated.
 struct MetricsOptions {
@@ -143,6 +146,12 @@ struct MetricsOptions {
   double relative_min_speed = kDefaultRelativeMinSpeed;
   /// Keep every reproduction in Metrics::reproductions (for plots); off saves memory.
   bool keep_reproductions = true;
+  /// DTW cost bound: a demonstration longer than this many samples is matched with every k-th
+  /// sample (k = ceil(T / max_dtw_samples), its last sample kept) and its DTW distance scaled
+  /// by max(T, R) / max(T used, R) (R: reproduction samples), the sum it stands for, so that the
+  /// metrics of a 1 kHz minute-long demonstration cost O(max_dtw_samples R), not O(T R). Demos
+  /// at or under it (LASA's 1,000) are matched sample for sample. 0: never thinned. >= 0.
+  int max_dtw_samples = kDefaultMaxDtwSamples;
 
   /// The stop tolerance for data of this extent: tolerance if set, else relative_tolerance x
   /// extent (at least the smallest positive double, so that a zero extent still converges).
