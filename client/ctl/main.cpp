@@ -121,7 +121,8 @@ int main(int argc, char** argv) {
       "Global options (before or after the verb): --domain ID, --timeout S, --json,\n"
       "--identity DIR (a DDS Security identity made by deploy/security/make-identities.sh).\n"
       "Exit codes: 0 ok (accepted, or a duplicate batch), 2 bad input, 3 failed or rejected\n"
-      "(the daemon's message on stderr), 4 no reply from the daemon within --timeout.");
+      "(the daemon's message on stderr), not permitted or credentials refused, 4 no reply from\n"
+      "the daemon within --timeout, 6 submit --wait: held for review.");
   attractor::ctl::GlobalOptions globals;
   attractor::ctl::AddGlobalOptions(app, &globals);
   int exit_code = attractor::ctl::kExitOk;

@@ -81,6 +81,9 @@ nlohmann::json ToJson(const Eigen::VectorXd& v) {
 
 int main(int argc, char** argv) {
   CLI::App app{"attractor_controller: follow a skill's current model and report convergence"};
+  app.footer(
+      "Exit codes: 0 converged, 1 other errors, 2 bad input, 3 did not converge, credentials "
+      "refused or not permitted, 4 no model in time.");
   std::string skill, start_text, data, log_level = "warn";
   int demo = -1, domain = -1;
   double rate = 500.0, duration = 60.0, wait_s = 30.0;

@@ -132,6 +132,10 @@ int Worse(int code, AckStatus status) {
 
 int main(int argc, char** argv) {
   CLI::App app{"attractor_robot: a simulated robot publishing demonstrations from a CSV file"};
+  app.footer(
+      "Exit codes: 0 every batch accepted, 1 other errors, 2 bad input, 3 a batch rejected or "
+      "failed, credentials refused or not permitted, 4 no acknowledgement in time, 6 --wait: a "
+      "batch held for review.");
   std::string skill, data, batches, outbox, log_level = "warn";
   std::string robot;
   std::string identity;

@@ -126,6 +126,9 @@ int main(int argc, char** argv) {
   CLI::App app{
       "attractor_ros2_bridge: follows a skill's model for a ROS 2 robot: PoseStamped in, "
       "TwistStamped out (plain Cyclone DDS with ROS 2's conventions)"};
+  app.footer(
+      "Exit codes: 0 stopped (--count, SIGINT, SIGTERM), 2 bad input (topic names, model "
+      "dimension), 3 no model in time, credentials refused, other errors.");
   std::string skill, model_path, pose_topic = "/ee_pose", twist_topic = "/desired_twist";
   std::string frame = "base_link", identity, log_level = "warn", model_topic;
   double rate = 500.0, max_speed = 0.25, pose_timeout = 0.2, wait_s = 60.0;

@@ -52,18 +52,24 @@ LpvDs MakeModel(int k_count, int m, unsigned seed) {
   return LpvDs(p);
 }
 
+// The points evaluated: kPoints positions over the models' workspace, fixed seed.
+constexpr int kPoints = 1024;
+Eigen::MatrixXd RandomPoints(int m) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> normal(0.0, 20.0);
+  Eigen::MatrixXd points(m, kPoints);
+  for (int n = 0; n < kPoints; ++n) {
+    for (int i = 0; i < m; ++i) points(i, n) = normal(rng);
+  }
+  return points;
+}
+
 void BM_Evaluate(benchmark::State& state) {
   const int k_count = static_cast<int>(state.range(0));
   const int m = static_cast<int>(state.range(1));
   const LpvDs model = MakeModel(k_count, m, 7);
   LpvDsWorkspace ws(model);
-  std::mt19937 rng(3);
-  std::normal_distribution<double> normal(0.0, 20.0);
-  constexpr int kPoints = 1024;
-  Eigen::MatrixXd points(m, kPoints);
-  for (int n = 0; n < kPoints; ++n) {
-    for (int i = 0; i < m; ++i) points(i, n) = normal(rng);
-  }
+  const Eigen::MatrixXd points = RandomPoints(m);
   Eigen::VectorXd xdot(m);
   int n = 0;
   for (auto _ : state) {
@@ -87,13 +93,7 @@ void BM_EvaluateMany(benchmark::State& state) {
   const int m = static_cast<int>(state.range(1));
   const LpvDs model = MakeModel(k_count, m, 7);
   LpvDsWorkspace ws(model);
-  std::mt19937 rng(3);
-  std::normal_distribution<double> normal(0.0, 20.0);
-  constexpr int kPoints = 1024;
-  Eigen::MatrixXd points(m, kPoints);
-  for (int n = 0; n < kPoints; ++n) {
-    for (int i = 0; i < m; ++i) points(i, n) = normal(rng);
-  }
+  const Eigen::MatrixXd points = RandomPoints(m);
   Eigen::MatrixXd xdot(m, kPoints);
   for (auto _ : state) {
     model.EvaluateMany(points, ws, xdot);

@@ -21,6 +21,9 @@ int main(int argc, char** argv) {
   CLI::App app{
       "attractord: learns stable motion policies (PC-GMM + LPV-DS) from demonstration batches "
       "received over DDS, stores every version and publishes the active model of every skill"};
+  app.footer(
+      "Exit codes: 0 stopped (SIGTERM, SIGINT), 1 could not serve (another daemon with the same "
+      "id or store, other errors), 2 bad command line, 3 credentials refused or not permitted.");
   std::string config_file;
   std::optional<std::string> data_dir;
   std::optional<std::string> store;

@@ -207,6 +207,19 @@ TEST_F(OfflineCliTest, FitThenUpdateConsolidatesUnlessAskedNot) {
             plain["K_before"].get<int>() + static_cast<int>(plain["added"].size()));
 }
 
+// Every program's --help ends with its exit codes, a refusal (credentials, permissions) being 3
+// everywhere (the README's table).
+TEST_F(OfflineCliTest, EveryProgramsHelpEndsWithItsExitCodes) {
+  for (const std::string program : {ATTRACTORCTL_PATH, ATTRACTORD_PATH, ATTRACTOR_ROBOT_PATH,
+                                    ATTRACTOR_CONTROLLER_PATH, ATTRACTOR_ROS2_BRIDGE_PATH}) {
+    const auto [rc, log] = RunProgram(program, {"--help"}, dir_ + "/help.log");
+    EXPECT_EQ(rc, 0) << program << ": " << log;
+    EXPECT_THAT(log, HasSubstr("Exit codes: 0 ")) << program;
+    EXPECT_THAT(log, HasSubstr(" 3 ")) << program;
+    EXPECT_THAT(log, HasSubstr("credentials refused")) << program;
+  }
+}
+
 // The text output in words and counts people read: the optimizer's status explained, the
 // per-sample DTWD beside the raw one, "1 demo" (not "1 demos").
 TEST_F(OfflineCliTest, TextOutputSaysWhatTheNumbersMean) {

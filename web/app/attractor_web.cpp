@@ -68,6 +68,9 @@ int main(int argc, char** argv) {
   CLI::App app{
       "attractor-web: the browser console of attractord (skills, versions, batches, vector "
       "fields; operator actions with an operator identity and the access token)"};
+  app.footer(
+      "Exit codes: 0 stopped, 1 cannot listen or other errors, 2 bad command line, 3 "
+      "credentials refused.");
   std::string listen = "127.0.0.1:8080";
   int domain = -1;
   std::string identity;
