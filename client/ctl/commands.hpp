@@ -33,6 +33,7 @@ struct GlobalOptions {
   bool json = false;
   std::optional<std::string> identity;  ///< --identity DIR: DIR/cyclonedds.xml (security.hpp)
   bool require_security = false;        ///< --require-security (dds::RequireSecurity)
+  bool verbose = false;                 ///< --verbose: say the secured profile too
 
   std::chrono::nanoseconds Timeout() const;
 };

@@ -51,6 +51,9 @@ void AddGlobalOptions(CLI::App& app, GlobalOptions* globals) {
   app.add_flag_function(
       "--require-security", [globals](std::int64_t) { globals->require_security = true; },
       dds::kRequireSecurityHelp);
+  app.add_flag("--verbose", globals->verbose,
+               "Say the DDS profile in full on stderr (the identity and its permissions' end of "
+               "validity); without it only the plain profile is said, as a one-line warning");
   app.add_option_function<double>(
          "--timeout", [globals](const double& s) { globals->timeout_s = s; },
          "Seconds to wait for the daemon's reply or acknowledgement (default 10; watch: no "
@@ -133,13 +136,21 @@ dds_domainid_t Domain(const GlobalOptions& g) {
   return g.domain ? static_cast<dds_domainid_t>(*g.domain) : DDS_DOMAIN_DEFAULT;
 }
 
-// The participant of a daemon verb, under the profile CYCLONEDDS_URI (or --identity) selects,
-// said on stderr first. Refused credentials throw dds::CredentialError (one line, exit 3).
+// The participant of a daemon verb, under the profile CYCLONEDDS_URI (or --identity) selects.
+// The plain profile is said as one short warning on stderr; the secured one only with
+// --verbose (in full). Refused credentials throw dds::CredentialError (one line, exit 3).
 dds::Participant Join(const GlobalOptions& g) {
   if (g.identity) dds::UseIdentity(*g.identity);
   if (g.require_security) dds::RequireSecurity("--require-security");
   dds::Participant participant(Domain(g));
-  std::fprintf(stderr, "attractorctl: %s\n", participant.profile().StartLine().c_str());
+  const dds::SecurityProfile& profile = participant.profile();
+  if (g.verbose) {
+    std::fprintf(stderr, "attractorctl: %s\n", profile.StartLine().c_str());
+  } else if (!profile.secured) {
+    std::fprintf(stderr,
+                 "attractorctl: warning: DDS profile: plain (no authentication, no encryption; "
+                 "--verbose says more)\n");
+  }
   return participant;
 }
 

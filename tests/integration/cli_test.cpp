@@ -663,10 +663,23 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   ASSERT_TRUE(s["recent"].is_array());
   ASSERT_EQ(s["recent"].size(), 1u) << s.dump();  // learned batches only, not the refit
   const json& t = s["recent"][0];
-  EXPECT_EQ(MissingKeys(t, {"skill", "version", "batch", "batches", "validate_s", "persist_s",
-                            "queued_s", "learn_s", "store_s", "publish_s"}),
+  EXPECT_EQ(MissingKeys(t, {"skill", "version", "batch", "batches", "receive_s", "validate_s",
+                            "persist_s", "queued_s", "read_s", "learn_s", "metrics_s", "store_s",
+                            "publish_s", "other_s", "total_s"}),
             kNone)
       << t.dump();
+  // The split adds up to the whole way, written by the robot to published (its duplicate,
+  // re-sent, did not erase the original's timing).
+  double parts = 0.0;
+  for (const char* key : {"receive_s", "validate_s", "persist_s", "queued_s", "read_s", "learn_s",
+                          "metrics_s", "store_s", "publish_s", "other_s"}) {
+    EXPECT_GE(t.value(key, -1.0), 0.0) << key;
+    parts += t.value(key, 0.0);
+  }
+  EXPECT_GT(t.value("total_s", 0.0), 0.0) << t.dump();
+  // (Exactly, but for learning that starts a moment before the ack is recorded: that overlap
+  // of persist and read is counted in both.)
+  EXPECT_NEAR(parts, t.value("total_s", 0.0), 0.005 + 0.05 * t.value("total_s", 0.0)) << t.dump();
   EXPECT_EQ(t.value("skill", ""), "reach");
   EXPECT_EQ(t.value("version", 0), 1);
   EXPECT_THAT(t.value("batch", ""), HasSubstr("op-1/5/1"));
@@ -680,7 +693,10 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   EXPECT_THAT(text.out, HasSubstr("reach"));
   // The plain profile is a warning, the client's own and the daemon's.
   EXPECT_THAT(text.out, HasSubstr("warning: the daemon runs the plain DDS profile"));
-  EXPECT_THAT(text.err, HasSubstr("attractorctl: warning: DDS profile: plain"));
+  EXPECT_THAT(text.err, HasSubstr("attractorctl: warning: DDS profile: plain (no authentication, "
+                                  "no encryption; --verbose says more)\n"));
+  // One short line: not the configuration's path.
+  EXPECT_THAT(text.err, ::testing::Not(HasSubstr("CYCLONEDDS_URI")));
 
   const Outcome skills = Ctl({"--json", "skills"});
   ASSERT_EQ(skills.code, 0) << skills.Describe();

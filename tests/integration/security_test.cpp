@@ -145,9 +145,13 @@ DaemonProcess* SecurityTest::daemon_ = nullptr;
 
 TEST_F(SecurityTest, EveryProgramSaysItsProfileAtStart) {
   EXPECT_THAT(daemon_->Log(), HasSubstr("DDS profile: secured, as d1"));
-  const Outcome r = Ctl("v1", {"status"});
+  // Secured, a client says nothing of its profile unless asked (--verbose).
+  const Outcome quiet = Ctl("v1", {"status"});
+  EXPECT_EQ(quiet.code, 0) << quiet.out;
+  EXPECT_THAT(quiet.out, ::testing::Not(HasSubstr("DDS profile")));
+  const Outcome r = Ctl("v1", {"--verbose", "status"});
   EXPECT_EQ(r.code, 0) << r.out;
-  EXPECT_THAT(r.out, HasSubstr("DDS profile: secured, as v1"));
+  EXPECT_THAT(r.out, HasSubstr("attractorctl: DDS profile: secured, as v1"));
   EXPECT_EQ(Status()["security_profile"], "secured");
 }
 

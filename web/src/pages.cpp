@@ -419,15 +419,18 @@ std::string StatusBody(const json& s) {
   }
   out +=
       "</table><h2>Recent learning</h2><table id=\"recent\"><tr><th>Skill</th><th>Version"
-      "</th><th>Batch</th><th>Batches</th><th>Queued s</th><th>Learn s</th><th>Store s</th>"
-      "<th>Publish s</th></tr>";
+      "</th><th>Batch</th><th>Batches</th><th>Queued s</th><th>Read s</th><th>Learn s</th>"
+      "<th>Metrics s</th><th>Store s</th><th>Publish s</th><th>Total s</th></tr>";
   for (const json& r : Array(s, "recent")) {
     const std::string skill = Text(r, "skill");
     out += "<tr><td>" + SkillLink(skill) + "</td><td>" + VersionLink(skill, Integer(r, "version")) +
            "</td><td>" + Cell(r, "batch") + "</td><td class=\"num\">" + Cell(r, "batches") +
-           "</td><td class=\"num\">" + Cell(r, "queued_s") + "</td><td class=\"num\">" +
-           Cell(r, "learn_s") + "</td><td class=\"num\">" + Cell(r, "store_s") +
-           "</td><td class=\"num\">" + Cell(r, "publish_s") + "</td></tr>";
+           "</td>";
+    for (const char* key :
+         {"queued_s", "read_s", "learn_s", "metrics_s", "store_s", "publish_s", "total_s"}) {
+      out += "<td class=\"num\">" + Cell(r, key) + "</td>";
+    }
+    out += "</tr>";
   }
   out += "</table>";
   if (!Array(s, "leases").empty()) {
