@@ -7,6 +7,10 @@
     multicast is off and discovery is unicast to the peer 127.0.0.1.
   - Unicast discovery probes one port per participant index; the default of 9 indices limits a
     host to 9 participants, so MaxAutoParticipantIndex is raised to 100.
+  - Loopback carries datagrams up to 64 KiB: messages of up to 65500 bytes in fragments of
+    62000 (Cyclone's defaults, 14720 and 1344, suit a 1500-byte Ethernet MTU), so that a
+    40 MB batch is about 700 datagrams instead of 30,000 (a million-sample batch reaches the
+    daemon in about 0.4 s instead of 0.9, and the daemon's peak memory drops by a third).
   - A shorter lease (3 s instead of 10 s) lets survivors notice a peer killed with -9 sooner;
     keep it well above scheduling hiccups of a loaded machine.
   Domain id="any": the domain id is chosen by each participant (tests pick their own so that
@@ -21,6 +25,8 @@
         <NetworkInterface name="lo"/>
       </Interfaces>
       <AllowMulticast>false</AllowMulticast>
+      <MaxMessageSize>65500B</MaxMessageSize>
+      <FragmentSize>62000B</FragmentSize>
     </General>
     <Discovery>
       <ParticipantIndex>auto</ParticipantIndex>
