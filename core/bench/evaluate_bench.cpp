@@ -64,13 +64,24 @@ Eigen::MatrixXd RandomPoints(int m) {
   return points;
 }
 
+// What the evaluator benchmarks evaluate: the model of K = range(0) components in M = range(1)
+// dimensions, its workspace and the points.
+struct Setup {
+  LpvDs model;
+  LpvDsWorkspace ws;
+  Eigen::MatrixXd points;
+  explicit Setup(const benchmark::State& state)
+      : model(MakeModel(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)), 7)),
+        ws(model),
+        points(RandomPoints(model.dim())) {}
+};
+
 void BM_Evaluate(benchmark::State& state) {
-  const int k_count = static_cast<int>(state.range(0));
-  const int m = static_cast<int>(state.range(1));
-  const LpvDs model = MakeModel(k_count, m, 7);
-  LpvDsWorkspace ws(model);
-  const Eigen::MatrixXd points = RandomPoints(m);
-  Eigen::VectorXd xdot(m);
+  Setup s(state);
+  const LpvDs& model = s.model;
+  LpvDsWorkspace& ws = s.ws;
+  const Eigen::MatrixXd& points = s.points;
+  Eigen::VectorXd xdot(model.dim());
   int n = 0;
   for (auto _ : state) {
     model.Evaluate(points.col(n), ws, xdot);
@@ -89,14 +100,10 @@ BENCHMARK(BM_Evaluate)
 
 // The batch form: 1024 points per call, the time per point.
 void BM_EvaluateMany(benchmark::State& state) {
-  const int k_count = static_cast<int>(state.range(0));
-  const int m = static_cast<int>(state.range(1));
-  const LpvDs model = MakeModel(k_count, m, 7);
-  LpvDsWorkspace ws(model);
-  const Eigen::MatrixXd points = RandomPoints(m);
-  Eigen::MatrixXd xdot(m, kPoints);
+  Setup s(state);
+  Eigen::MatrixXd xdot(s.model.dim(), kPoints);
   for (auto _ : state) {
-    model.EvaluateMany(points, ws, xdot);
+    s.model.EvaluateMany(s.points, s.ws, xdot);
     benchmark::DoNotOptimize(xdot.data());
     benchmark::ClobberMemory();
   }

@@ -170,16 +170,6 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
       received_at = t->received_at;
     }
   }
-  // The whole way, written to published (known for a batch this daemon took in; not for one
-  // read back after a restart), and what lies between the parts.
-  const auto total = [&timing, received_at] {
-    if (!received_at) return;
-    timing.total_s = std::chrono::duration<double>(SteadyClock::now() - *received_at).count();
-    timing.other_s =
-        std::max(0.0, timing.total_s - (timing.receive_s + timing.validate_s + timing.persist_s +
-                                        timing.queued_s + timing.read_s + timing.learn_s +
-                                        timing.metrics_s + timing.store_s + timing.publish_s));
-  };
   if (!outcome.version) {
     store_.MarkBatchFailed(group.front().id, outcome.failure);
     registry_.NoteError("batch " + timing.batch + ": " + outcome.failure);
@@ -209,8 +199,16 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
     nv.review_reason = unlike_reason;
   }
   const AddVersionResult added = versions_.Add(skill, nv, &timing);
-  total();
-  registry_.SetTotalSeconds(skill, added.info.version, timing.total_s, timing.other_s);
+  // The whole way, written to published (known for a batch this daemon took in; not for one
+  // read back after a restart), and what lies between the parts.
+  if (received_at) {
+    timing.total_s = std::chrono::duration<double>(SteadyClock::now() - *received_at).count();
+    timing.other_s =
+        std::max(0.0, timing.total_s - (timing.receive_s + timing.validate_s + timing.persist_s +
+                                        timing.queued_s + timing.read_s + timing.learn_s +
+                                        timing.metrics_s + timing.store_s + timing.publish_s));
+    registry_.UpdateTiming(timing);
+  }
   if (added.info.version != name.version) {
     registry_.NoteError(skill + ": version numbering: stored v" +
                         std::to_string(added.info.version) + " but its payload says v" +

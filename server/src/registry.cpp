@@ -222,24 +222,11 @@ void SkillRegistry::AddTiming(VersionTiming timing) {
   status_.Raise();
 }
 
-void SkillRegistry::SetPublishSeconds(const std::string& skill, std::int64_t version,
-                                      double seconds) {
+void SkillRegistry::UpdateTiming(const VersionTiming& timing) {
   std::lock_guard lock(mu_);
   for (auto it = data_.timings.rbegin(); it != data_.timings.rend(); ++it) {
-    if (it->skill == skill && it->version == version) {
-      it->publish_s = seconds;
-      return;
-    }
-  }
-}
-
-void SkillRegistry::SetTotalSeconds(const std::string& skill, std::int64_t version, double total_s,
-                                    double other_s) {
-  std::lock_guard lock(mu_);
-  for (auto it = data_.timings.rbegin(); it != data_.timings.rend(); ++it) {
-    if (it->skill == skill && it->version == version) {
-      it->total_s = total_s;
-      it->other_s = other_s;
+    if (it->skill == timing.skill && it->version == timing.version) {
+      *it = timing;
       return;
     }
   }

@@ -135,11 +135,9 @@ class SkillRegistry {
   /// `refusal` (who, what, why) becomes the status's last_refusal.
   void CountRefused(bool admin, const std::string& refusal);
   void AddTiming(VersionTiming timing);
-  /// Fills in the publish time of a recorded timing.
-  void SetPublishSeconds(const std::string& skill, std::int64_t version, double seconds);
-  /// The whole way of a published version (VersionTiming::total_s and other_s).
-  void SetTotalSeconds(const std::string& skill, std::int64_t version, double total_s,
-                       double other_s);
+  /// Replaces the recorded timing of timing.skill's timing.version with `timing` (its parts
+  /// measured after it was recorded: publish_s, total_s, other_s); nothing when it is gone.
+  void UpdateTiming(const VersionTiming& timing);
   /// Logs the error and keeps it as the last one.
   void NoteError(const std::string& error);
   /// Reports a condition that keeps the daemon from its work (a transient store failure):

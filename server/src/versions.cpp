@@ -41,7 +41,7 @@ AddVersionResult VersionWriter::Add(const std::string& skill, const NewModelVers
   publisher_.PublishActive(skill);
   if (timing != nullptr) {
     timing->publish_s = core::SecondsSince(t1);
-    registry_.SetPublishSeconds(skill, result.info.version, timing->publish_s);
+    registry_.UpdateTiming(*timing);
   }
   return result;
 }

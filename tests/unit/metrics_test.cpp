@@ -522,25 +522,35 @@ TEST(MetricsTest, ModelsOwnMotionScoresZero) {
   EXPECT_EQ(m.reproductions[1].path.col(0), demos[1].position.col(0));
 }
 
+// The DTW tests' demonstration: SpiralModel's own motion from (-30, 20), shifted by 0.3 in x2,
+// over the span of the reproduction from its (shifted) first point, at `density` x the
+// reproduction's rate; with the options they are judged with (tolerance 0.05).
+MetricsOptions ShiftedDemoOptions() {
+  MetricsOptions o;
+  o.tolerance = 0.05;
+  o.keep_reproductions = false;
+  return o;
+}
+const Eigen::Vector2d kShiftedStart(-30.0, 20.0);
+int ShiftedReproductionSteps(const LpvDs& model, const MetricsOptions& o) {
+  SimulationOptions sim = o.simulation;
+  sim.tolerance = *o.tolerance;
+  return Simulate(model, kShiftedStart + Eigen::Vector2d(0.0, 0.3), sim).steps;
+}
+Trajectory ShiftedDemo(const LpvDs& model, const MetricsOptions& o, int density) {
+  const int steps = ShiftedReproductionSteps(model, o);
+  Trajectory t = ExactDemo(0, kShiftedStart, o.simulation.dt / density, density * steps + 1);
+  t.position.row(1).array() += 0.3;
+  return t;
+}
+
 // The raw DTWD is a sum along the warping path: the same motion sampled 10x denser scores
 // about 10x higher. The per-sample DTWD divides by the longer path and stays put.
 TEST(MetricsTest, DtwdPerSampleDoesNotGrowWithTheSamplingRate) {
   const LpvDs model = SpiralModel();
-  MetricsOptions o;
-  o.tolerance = 0.05;
-  o.keep_reproductions = false;
-  // The model's own motion shifted by 0.3, over the reproduction's time span, sampled at the
-  // reproduction's step and 10x denser.
-  const Eigen::Vector2d x0(-30.0, 20.0);
-  SimulationOptions sim = o.simulation;
-  sim.tolerance = *o.tolerance;
-  const int steps = Simulate(model, x0 + Eigen::Vector2d(0.0, 0.3), sim).steps;
-  ASSERT_GT(steps, 100);
-  const auto shifted = [&](int density) {
-    Trajectory t = ExactDemo(0, x0, sim.dt / density, density * steps + 1);
-    t.position.row(1).array() += 0.3;
-    return t;
-  };
+  const MetricsOptions o = ShiftedDemoOptions();
+  ASSERT_GT(ShiftedReproductionSteps(model, o), 100);
+  const auto shifted = [&](int density) { return ShiftedDemo(model, o, density); };
   const Metrics coarse = ComputeMetrics(model, std::vector<Trajectory>{shifted(1)}, o);
   const Metrics fine = ComputeMetrics(model, std::vector<Trajectory>{shifted(10)}, o);
   EXPECT_GT(fine.dtwd, 8.0 * coarse.dtwd);  // the raw one grows with the rate
@@ -555,15 +565,8 @@ TEST(MetricsTest, DtwdPerSampleDoesNotGrowWithTheSamplingRate) {
 // reproduction's rate thinned to 1 in 7), at a seventh of its cost.
 TEST(MetricsTest, LongDemonstrationsAreThinnedForTheDtwAndScaledBack) {
   const LpvDs model = SpiralModel();
-  MetricsOptions o;
-  o.tolerance = 0.05;
-  o.keep_reproductions = false;
-  const Eigen::Vector2d x0(-30.0, 20.0);
-  SimulationOptions sim = o.simulation;
-  sim.tolerance = *o.tolerance;
-  const int steps = Simulate(model, x0 + Eigen::Vector2d(0.0, 0.3), sim).steps;
-  Trajectory t = ExactDemo(0, x0, sim.dt / 20, 20 * steps + 1);  // 20x the reproduction's rate
-  t.position.row(1).array() += 0.3;
+  const MetricsOptions o = ShiftedDemoOptions();
+  const Trajectory t = ShiftedDemo(model, o, 20);  // 20x the reproduction's rate
   ASSERT_GT(t.position.cols(), 2 * kDefaultMaxDtwSamples);
   const std::vector<Trajectory> demos{t};
   MetricsOptions full = o;

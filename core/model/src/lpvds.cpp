@@ -239,9 +239,9 @@ LpvDs::LpvDs(LpvDsParameters params) : params_(std::move(params)) {
     const double half_log_det = l.diagonal().array().log().sum();
     log_weight_(k) = std::log(params_.mixture.priors(k)) - half_log_det;
   }
-  if (m == 2 || m == 3) {
+  padded_ = PackedComponents(m, k_count);
+  if (padded_ > 0) {
     // Padding components: mean 0, L^-1 = 0, log weight -inf (weight exactly 0), A = 0, b = 0.
-    padded_ = PaddedComponents(k_count);
     const int rows = m + m * (m + 1) / 2 + 1 + m * m + m;
     packed_ = Eigen::ArrayXd::Zero(static_cast<Eigen::Index>(rows) * padded_);
     const auto at = [&](int row, int k) -> double& {
@@ -361,7 +361,7 @@ void LpvDs::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace&
 void LpvDs::EvaluateRaw(const double* x, LpvDsWorkspace& ws, double* xdot) const noexcept {
   double* out = ws.xt_.data();  // accumulate here: xdot may alias x
   if (!Packed(x) || !internal::PackedEvaluate(dim(), packed_.data(), static_cast<size_t>(padded_),
-                                              x, ws.log_w_.data(), ws.w_.data(), out)) {
+                                              x, ws.log_w_.data(), out)) {
     EvaluateScalar(x, ws, out);
   }
   for (int i = 0; i < dim(); ++i) xdot[i] = out[i];
@@ -436,8 +436,8 @@ LpvDsWorkspace::LpvDsWorkspace(int dim, int components) {
   xt_ = Eigen::VectorXd::Zero(dim);
   log_gamma_ = Eigen::VectorXd::Zero(components);
   gamma_ = Eigen::VectorXd::Zero(components);
-  // The packed evaluator's buffers (M = 2, 3; empty otherwise, as the model's padded_ is 0).
-  const Eigen::Index padded = dim == 2 || dim == 3 ? LpvDs::PaddedComponents(components) : 0;
+  // The packed evaluator's buffers (empty where the model has no packed layout).
+  const Eigen::Index padded = LpvDs::PackedComponents(dim, components);
   log_w_ = Eigen::ArrayXd::Zero(padded);
   w_ = Eigen::ArrayXd::Zero(padded);
 }

@@ -23,7 +23,7 @@ using Tag = hn::CappedTag<double, 4>;
 constexpr double kNegInf = -std::numeric_limits<double>::infinity();
 constexpr double kUnderflow = -746.0;  // exp is exactly 0 below -745
 
-// log_w_k - into lg, returns max_k.
+// log w_k (up to a constant shared by every k) into lg; returns the largest.
 template <int M>
 HWY_INLINE double LogWeights(const double* HWY_RESTRICT packed, std::size_t kp,
                              const double* HWY_RESTRICT x, double* HWY_RESTRICT lg) {
@@ -89,6 +89,9 @@ bool EvaluateM(const double* HWY_RESTRICT packed, std::size_t kp, const double* 
   const double* a = packed + (M + M * (M + 1) / 2 + 1) * kp;  // A_ij at row i + j M
   const double* b = a + static_cast<std::size_t>(M * M) * kp;
   const auto shift = hn::Set(d, max_log);
+  const auto x0 = hn::Set(d, x[0]);
+  const auto x1 = hn::Set(d, x[1]);
+  const auto x2 = hn::Set(d, M == 3 ? x[2] : 0.0);
   auto sum = hn::Zero(d);
   auto acc0 = hn::Zero(d);
   auto acc1 = hn::Zero(d);
@@ -96,19 +99,16 @@ bool EvaluateM(const double* HWY_RESTRICT packed, std::size_t kp, const double* 
   for (std::size_t k = 0; k < kp; k += n) {
     const auto wk = Weight(d, hn::Sub(hn::LoadU(d, lg + k), shift));
     sum = hn::Add(sum, wk);
-    // Each component's A_k x + b_k as the scalar path sums it: b_i + A_i0 x_0 + A_i1 x_1 ...
-    for (int i = 0; i < M; ++i) {
-      auto s =
-          hn::MulAdd(hn::LoadU(d, a + i * kp + k), hn::Set(d, x[0]), hn::LoadU(d, b + i * kp + k));
-      s = hn::MulAdd(hn::LoadU(d, a + (i + M) * kp + k), hn::Set(d, x[1]), s);
-      if constexpr (M == 3)
-        s = hn::MulAdd(hn::LoadU(d, a + (i + 2 * M) * kp + k), hn::Set(d, x[2]), s);
-      if (i == 0) acc0 = hn::MulAdd(wk, s, acc0);
-      if (i == 1) acc1 = hn::MulAdd(wk, s, acc1);
-      if constexpr (M == 3) {
-        if (i == 2) acc2 = hn::MulAdd(wk, s, acc2);
-      }
-    }
+    // Row i of each component's A_k x + b_k, summed as the scalar path does: b_i + A_i0 x_0 + ...
+    const auto affine = [&](int i) {
+      auto s = hn::MulAdd(hn::LoadU(d, a + i * kp + k), x0, hn::LoadU(d, b + i * kp + k));
+      s = hn::MulAdd(hn::LoadU(d, a + (i + M) * kp + k), x1, s);
+      if constexpr (M == 3) s = hn::MulAdd(hn::LoadU(d, a + (i + 2 * M) * kp + k), x2, s);
+      return s;
+    };
+    acc0 = hn::MulAdd(wk, affine(0), acc0);
+    acc1 = hn::MulAdd(wk, affine(1), acc1);
+    if constexpr (M == 3) acc2 = hn::MulAdd(wk, affine(2), acc2);
   }
   const double total = hn::GetLane(hn::SumOfLanes(d, sum));
   out[0] = hn::GetLane(hn::SumOfLanes(d, acc0)) / total;
@@ -142,7 +142,7 @@ double PackedWeights(int m, const double* packed, std::size_t padded, const doub
 }
 
 bool PackedEvaluate(int m, const double* packed, std::size_t padded, const double* x, double* lg,
-                    double* /*w*/, double* out) noexcept {
+                    double* out) noexcept {
   return HWY_DYNAMIC_DISPATCH(Evaluate)(m, packed, padded, x, lg, out);
 }
 

@@ -18,8 +18,8 @@ double PackedWeights(int m, const double* packed, std::size_t padded, const doub
                      double* w) noexcept;
 
 // f(x) = sum_k w_k (A_k x + b_k) / sum_k w_k into out (size m). Returns false, out untouched,
-// when no log weight is finite (the caller falls back). x must be finite; lg and w are scratch.
+// when no log weight is finite (the caller falls back). x must be finite; lg is scratch.
 bool PackedEvaluate(int m, const double* packed, std::size_t padded, const double* x, double* lg,
-                    double* w, double* out) noexcept;
+                    double* out) noexcept;
 
 }  // namespace attractor::core::internal

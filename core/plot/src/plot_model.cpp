@@ -86,15 +86,16 @@ void DrawReproductions(cairo_t* cr, const std::vector<Reproduction>& reps,
 void DrawLevelSets(cairo_t* cr, const LpvDsParameters& params, const internal::PlotPanel& p,
                    int levels, double scale) {
   if (levels <= 0) return;
-  const int m = params.dim();
-  const Eigen::MatrixXd pm = params.p.size() == 0 ? Eigen::MatrixXd::Identity(m, m) : params.p;
+  const Eigen::MatrixXd& pm = params.p;  // LpvDs keeps it set (the identity for a QLF)
   Eigen::Matrix2d ppp;
   ppp << pm(p.dim_x, p.dim_x), pm(p.dim_x, p.dim_y), pm(p.dim_y, p.dim_x), pm(p.dim_y, p.dim_y);
+  // {d : d^T P_pp d = s^2} is the s-sigma ellipse of the covariance P_pp^-1.
+  const Eigen::Matrix2d shape = ppp.inverse();
   Eigen::Vector2d centre = Project(params.attractor, p);
-  if (m == 3) {
+  if (params.dim() == 3) {
     const int other = 3 - p.dim_x - p.dim_y;
     const Eigen::Vector2d ppo(pm(p.dim_x, other), pm(p.dim_y, other));
-    centre -= ppp.inverse() * ppo * (p.slice - params.attractor(other));
+    centre -= shape * ppo * (p.slice - params.attractor(other));
   }
   // The largest size: V - V_min at the farthest corner of the data box.
   double largest = 0.0;
@@ -105,8 +106,6 @@ void DrawLevelSets(cairo_t* cr, const LpvDsParameters& params, const internal::P
     }
   }
   if (!(largest > 0.0) || !std::isfinite(largest)) return;
-  // {d : d^T P_pp d = s^2} is the s-sigma ellipse of the covariance P_pp^-1.
-  const Eigen::Matrix2d shape = ppp.inverse();
   const double dashes[] = {5.0 * scale, 3.5 * scale};
   SetColor(cr, kLevelSetColor, 0.75);
   cairo_set_line_width(cr, 1.1 * scale);

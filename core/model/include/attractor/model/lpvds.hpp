@@ -70,7 +70,7 @@ class LpvDs {
   int size() const { return params_.size(); }
 
   /// f(x) into xdot; allocation-free, noexcept. x, xdot of size dim(); ws made for this model.
-  /// For M = 2 and 3 the components are evaluated side by side (SIMD, Eigen's vector exp).
+  /// For M = 2 and 3 the components are evaluated side by side (Highway SIMD, lpvds_simd.hpp).
   void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, LpvDsWorkspace& ws,
                 Eigen::Ref<Eigen::VectorXd> xdot) const noexcept;
   /// f at every column of x (M x N) into xdot (M x N): the batch form of Evaluate,
@@ -94,8 +94,12 @@ class LpvDs {
 
   StabilityReport CheckStability() const { return attractor::core::CheckStability(params_); }
 
-  /// K rounded up to the SIMD evaluator's lane multiple (the padding components weigh 0).
-  static int PaddedComponents(int components) { return (components + 3) / 4 * 4; }
+  /// The components the SIMD evaluator lays out side by side for a model of this dimension:
+  /// K rounded up to a multiple of 4 for M = 2 and 3 (the padding weighs 0), 0 for other M
+  /// (evaluated by the scalar path).
+  static int PackedComponents(int dim, int components) {
+    return dim == 2 || dim == 3 ? (components + 3) / 4 * 4 : 0;
+  }
 
  private:
   friend class LpvDsWorkspace;
