@@ -256,6 +256,7 @@ void BatchPublisher::Impl::Complete(Pending& p, const attractor_msg_BatchAck& ac
       r.status = AckStatus::kAccepted;
       break;
     case attractor_msg_BATCH_STATUS_DUPLICATE:
+      r.answered_duplicate = true;
       // Sent more than once: the daemon stored an earlier copy of ours.
       r.status = r.resent ? AckStatus::kAccepted : AckStatus::kDuplicate;
       break;
@@ -421,8 +422,9 @@ std::optional<BatchOutcome> BatchPublisher::WaitForOutcome(const AckResult& ack,
   const auto deadline = Clock::now() + timeout;
   for (;;) {
     if (auto it = im.outcomes.find(key); it != im.outcomes.end()) return it->second;
-    if (ack.status == AckStatus::kDuplicate && ack.model_version > 0) {
-      // Stored and learned before this run: its version is in the ack (no follow-up comes).
+    if (ack.answered_duplicate && ack.model_version > 0) {
+      // Stored and learned before this answer (an earlier run, or our own first copy whose
+      // answers were lost): its version is in the ack, and its follow-up is not sent again.
       BatchOutcome o;
       o.version = ack.model_version;
       o.reason = ack.reason;

@@ -869,15 +869,22 @@ TEST_F(ClientTest, LostBatchIsResentUntilAccepted) {
 TEST_F(ClientTest, LostAckThenDuplicateMeansAcceptedEarlier) {
   Responder daemon(domain_, [](const core::DemonstrationBatch&, int copy) {
     if (copy == 1) return std::optional<Answer>();  // stored, but the ack is lost
-    return std::optional<Answer>(
-        Answer{attractor_msg_BATCH_STATUS_DUPLICATE, "already have it", 3});
+    return std::optional<Answer>(Answer{attractor_msg_BATCH_STATUS_DUPLICATE,
+                                        "batch id already accepted (stored batch 7, learned)", 3});
   });
   BatchPublisher publisher(participant_, PublisherOptions());
   const AckResult result = publisher.Submit("reach", SmallDemos(9), kTimeout);
   EXPECT_EQ(result.status, AckStatus::kAccepted);
   EXPECT_TRUE(result.resent);
+  EXPECT_TRUE(result.answered_duplicate);
   EXPECT_EQ(result.sends, 2);
   EXPECT_EQ(result.model_version, 3u);
+  // Its follow-up (LEARNED) went out with the lost answers and is not sent again: the
+  // duplicate's answer is the outcome, at once.
+  const std::optional<BatchOutcome> outcome = publisher.WaitForOutcome(result, 0ms);
+  ASSERT_TRUE(outcome.has_value());
+  EXPECT_EQ(outcome->kind, BatchOutcome::Kind::kLearned);
+  EXPECT_EQ(outcome->version, 3u);
 }
 
 TEST_F(ClientTest, OutboxKeepsUnacknowledgedBatchesAndResendsThemAfterARestart) {

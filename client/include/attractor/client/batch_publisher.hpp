@@ -44,6 +44,9 @@ struct AckResult {
   std::uint64_t model_version = 0;  ///< As in BatchAck (0 = not yet known).
   int sends = 0;                    ///< How many times the batch was written.
   bool resent = false;              ///< sends > 1.
+  /// The daemon answered DUPLICATE: it had stored this id before, and model_version and reason
+  /// describe that stored batch (a version > 0: its learning is recorded, no follow-up comes).
+  bool answered_duplicate = false;
   core::BatchId id;
   std::string skill;  ///< The batch's skill.
 };
