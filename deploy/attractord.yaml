@@ -41,6 +41,13 @@ learning:
   max_batches_per_version: 64 # a backlog is learned as one update of up to this many batches
   max_bytes_per_version: 67108864  # ... and of at most this much stored batch data (64 MiB)
   max_learn_s: 120            # time budget of one learning job (version or refit) [s]
+  # Consolidation: a chain of updates drifts from what a fit on the same data learns, so the
+  # skill is relearned from all its stored batches (through the data budget) when one of these
+  # says so, measured against the last full fit; 0 turns each off.
+  consolidation_every_updates: 25     # after this many updates
+  consolidation_max_k_ratio: 1.2      # when K > this x the last fit's K (and by >= 2)
+  consolidation_max_e_dot_ratio: 1.5  # when an update's training e_dot > this x the fit's
+  consolidation_max_samples: 500000   # a consolidation learns from at most this many samples
   clustering:                 # the same options, names and rules as `attractorctl cluster`
     method: pcgmm             # the daemon learns PC-GMM models
     relative_spacing: 0.015   # data budget: samples kept this fraction of the data's diagonal apart

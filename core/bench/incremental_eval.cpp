@@ -12,6 +12,12 @@
 //                                       [--subsample 2] [--no-consolidate] [--repeats 3]
 //                                       [--relative-spacing H]
 //                                       [--json FILE]
+//   build/release/core/incremental_eval --long 200 [--every 10] [--no-policy]
+//                                       [--every-updates N] [--max-k-ratio R]
+//                                       [--max-e-dot-ratio R] [--motions ...] [--json FILE]
+// --long N: learning for ever (incremental_long.hpp): N one-demo batches per motion with the
+// consolidation policy, compared with a refit at every --every-th batch; full resolution
+// (--subsample 1) unless --subsample is given.
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -28,7 +34,10 @@
 #include "attractor/learning/incremental.hpp"
 #include "attractor/learning/metrics.hpp"
 #include "attractor/learning/pipeline.hpp"
+#include "attractor/model/error.hpp"
+#include "attractor/model/format.hpp"
 #include "bench_args.hpp"
+#include "incremental_long.hpp"
 
 namespace {
 
@@ -93,6 +102,90 @@ LearnerState LearnInBatches(const Demonstrations& all, const std::vector<std::ve
   return state;
 }
 
+int RunLong(const std::string& dir, const std::vector<std::string>& motions, const Config& c,
+            const attractor::bench::LongOptions& o, const std::string& variant,
+            const std::string& json_path) {
+  try {
+    o.consolidation.Validate();
+  } catch (const InvalidArgument& e) {
+    std::fprintf(stderr, "incremental_eval: %s\n", e.what());
+    return 2;
+  }
+  std::printf(
+      "\n### Learning for ever: %d one-demo batches per motion (PC-GMM + %s, sub-sample %d), "
+      "%s, compared with a refit every %d batches (test demos 4-6)\n\n",
+      o.batches, variant.c_str(), c.fit.subsample,
+      o.policy ? ("consolidation every " + std::to_string(o.consolidation.every_updates) +
+                  " updates, K > " + FormatNumber(o.consolidation.max_k_ratio) +
+                  "x or training e_dot > " + FormatNumber(o.consolidation.max_e_dot_ratio) +
+                  "x the last full fit's")
+                     .c_str()
+               : "no consolidation policy",
+      o.every);
+  std::printf(
+      "| motion | consolidations | final K / refit K | worst K / refit K (batch) | final test "
+      "e_dot / refit | worst test e_dot / refit (batch) | updates [s] | consolidations [s] |\n");
+  std::printf("|---|---|---|---|---|---|---|---|\n");
+  nlohmann::json out = nlohmann::json::object();
+  attractor::bench::LongWorst worst;
+  bool all_ok = true;
+  double mean_k = 0.0, mean_e = 0.0;
+  for (const std::string& motion : motions) {
+    const Demonstrations all = LoadCsv(dir + "/" + motion + ".csv");
+    attractor::bench::LongWorst mine;
+    const bool ok = attractor::bench::RunLongMotion(motion, all, c.fit, c.update, o, out, mine);
+    all_ok = all_ok && ok;
+    const nlohmann::json& m = out[motion];
+    const nlohmann::json& last = m["rows"].back();
+    const double k_final = last["K"].get<double>() / last["K_refit"].get<double>();
+    const double e_final =
+        last["e_dot"].get<double>() / std::max(last["e_dot_refit"].get<double>(), 1e-12);
+    mean_k += mine.k_ratio;
+    mean_e += mine.e_dot_ratio;
+    std::printf("| %s | %zu | %d / %d (%.2f) | %.2f (%d) | %.3f | %.3f (%d) | %.2f | %.2f |\n",
+                motion.c_str(), m["consolidations"].size(), last["K"].get<int>(),
+                last["K_refit"].get<int>(), k_final, mine.k_ratio, mine.k_batch, e_final,
+                mine.e_dot_ratio, mine.e_dot_batch, m["seconds_updates"].get<double>(),
+                m["seconds_consolidations"].get<double>());
+    std::fflush(stdout);
+    if (mine.k_ratio > worst.k_ratio) {
+      worst.k_ratio = mine.k_ratio;
+      worst.k_motion = motion;
+      worst.k_batch = mine.k_batch;
+    }
+    if (mine.e_dot_ratio > worst.e_dot_ratio) {
+      worst.e_dot_ratio = mine.e_dot_ratio;
+      worst.e_dot_motion = motion;
+      worst.e_dot_batch = mine.e_dot_batch;
+    }
+  }
+  const double n = static_cast<double>(motions.size());
+  std::printf("| **mean of the worst** | | | %.2f | | %.3f | | |\n", mean_k / n, mean_e / n);
+  std::printf("| **worst** | | | %.2f (%s, %d) | | %.3f (%s, %d) | | |\n", worst.k_ratio,
+              worst.k_motion.c_str(), worst.k_batch, worst.e_dot_ratio, worst.e_dot_motion.c_str(),
+              worst.e_dot_batch);
+  const bool k_ok = worst.k_ratio <= o.k_bar;
+  const bool e_ok = worst.e_dot_ratio <= o.e_dot_bar;
+  out["worst"] = {{"K_ratio", worst.k_ratio},
+                  {"K_motion", worst.k_motion},
+                  {"K_batch", worst.k_batch},
+                  {"e_dot_ratio", worst.e_dot_ratio},
+                  {"e_dot_motion", worst.e_dot_motion},
+                  {"e_dot_batch", worst.e_dot_batch},
+                  {"K_bar", o.k_bar},
+                  {"e_dot_bar", o.e_dot_bar},
+                  {"ok", all_ok && k_ok && e_ok}};
+  if (!json_path.empty()) {
+    std::ofstream(json_path) << nlohmann::json{{"long", out}}.dump(1) << "\n";
+  }
+  std::printf(
+      "\nK within %.1fx of the refit at every compared batch: %s; test e_dot within %.1fx: "
+      "%s%s\n",
+      o.k_bar, k_ok ? "yes" : "NO", o.e_dot_bar, e_ok ? "yes" : "NO",
+      all_ok ? "" : "; SOME UPDATE OR FIT FAILED");
+  return all_ok && k_ok && e_ok ? 0 : 1;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -106,10 +199,12 @@ int main(int argc, char** argv) {
   int subsample = 2;
   bool consolidate = true;
   double relative_spacing = DataBudgetOptions{}.relative_spacing;
+  attractor::bench::LongOptions long_options;
+  bool long_mode = false, subsample_given = false;
   for (int i = 1; i < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--no-consolidate") {
-      consolidate = false;
+    if (flag == "--no-consolidate" || flag == "--no-policy") {
+      (flag == "--no-policy" ? long_options.policy : consolidate) = false;
       --i;  // no value
       continue;
     }
@@ -119,6 +214,18 @@ int main(int argc, char** argv) {
     }
     if (flag == "--subsample") {
       subsample = std::max(1, std::atoi(argv[i + 1]));
+      subsample_given = true;
+    } else if (flag == "--long") {
+      long_mode = true;
+      long_options.batches = std::max(2, std::atoi(argv[i + 1]));
+    } else if (flag == "--every") {
+      long_options.every = std::max(1, std::atoi(argv[i + 1]));
+    } else if (flag == "--every-updates") {
+      long_options.consolidation.every_updates = std::atoi(argv[i + 1]);
+    } else if (flag == "--max-k-ratio") {
+      long_options.consolidation.max_k_ratio = std::strtod(argv[i + 1], nullptr);
+    } else if (flag == "--max-e-dot-ratio") {
+      long_options.consolidation.max_e_dot_ratio = std::strtod(argv[i + 1], nullptr);
     } else if (flag == "--relative-spacing") {
       relative_spacing = std::strtod(argv[i + 1], nullptr);
     } else if (flag == "--motions") {
@@ -147,6 +254,7 @@ int main(int argc, char** argv) {
     std::sort(motions.begin(), motions.end());
   }
 
+  if (long_mode && !subsample_given) subsample = 1;
   Config c;
   c.fit.clustering.method = ClusterMethod::kPcgmm;
   c.fit.optimize.variant = ParseStabilityVariant(variant);
@@ -159,6 +267,8 @@ int main(int argc, char** argv) {
   c.update.clustering.budget.relative_spacing = relative_spacing;
   c.update.tau = tau;
   c.update.clustering.seed = 1;
+
+  if (long_mode) return RunLong(dir, motions, c, long_options, variant, json_path);
 
   const std::vector<int> test_ids{4, 5, 6};
   const std::vector<std::vector<int>> two{{0, 1}, {2, 3}}, four{{0}, {1}, {2}, {3}};

@@ -20,6 +20,7 @@
 #include "attractor/model/model_io.hpp"
 #include "attractor/model/names.hpp"
 #include "learner.hpp"
+#include "relearn.hpp"
 
 namespace attractor::server {
 namespace {
@@ -667,49 +668,33 @@ std::optional<ReplyData> AdminService::RefuseWhilePending(const std::string& ski
 ReplyData AdminService::Relearn(const std::string& skill,
                                 std::optional<core::StabilityVariant> variant,
                                 const std::string& source, const std::string& what) {
-  const auto t0 = SteadyClock::now();
   // Every batch not excluded: the excluded ones are never learned again until included.
-  const std::vector<BatchRecord> batches = store_.RefitBatches(skill);
-  std::vector<std::int64_t> pending;
-  std::vector<std::int64_t> lineage;
-  for (const BatchRecord& b : batches) {
-    lineage.push_back(b.id);
-    if (b.status == BatchStatus::kQueued) pending.push_back(b.id);
-  }
-  if (batches.empty()) {
+  // Recorded as a refit (parameters.source), whichever verb asked for it; its notes say which.
+  RelearnRequest request;
+  request.skill = skill;
+  request.variant = variant;
+  request.notes = source == "refit" ? std::string("refit") : "refit after an " + source;
+  const RelearnResult r = server::Relearn(store_, versions_, config_, cancel_, request);
+  if (r.batches == 0) {
     return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
                  "skill \"" + skill + "\" has no stored batches to learn from" +
                      std::string(source == "refit" ? "" : " that are not excluded") +
                      " (its active version is kept)");
   }
-  // Recorded as a refit (parameters.source), whichever verb asked for it; its notes say which.
-  const VersionName name =
-      versions_.NextName(skill, VersionWriter::Parent::kActive, "refit",
-                         (source == "refit" ? std::string("refit") : "refit after an " + source) +
-                             " from " + std::to_string(batches.size()) + " batch(es)");
-  core::FitOptions fit = config_.MakeFitOptions(variant);
-  fit.stop = cancel_.WithBudget(config_.learning.max_learn_s);
-  const LearnOutcome outcome =
-      Learn(std::nullopt, CombineBatches(batches), name, fit, config_.MakeUpdateOptions());
-  if (!outcome.version) {
-    return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION, source + ": " + outcome.failure);
+  if (!r.added) {
+    return Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION, source + ": " + r.failure);
   }
-  NewModelVersion nv = *outcome.version;
-  nv.learned_batches = pending;
-  nv.lineage = lineage;
-  const bool ok = nv.status == VersionStatus::kOk;
-  const AddVersionResult added = versions_.Add(skill, nv, nullptr);
-  if (!ok) {
-    ReplyData r = Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
-                        skill + " v" + std::to_string(added.info.version) +
-                            " stored as failed: " + added.info.failure_reason);
-    r.payload_json = VersionJson(added.info).dump();
-    return r;
+  const AddVersionResult& added = *r.added;
+  if (added.info.status != VersionStatus::kOk) {
+    ReplyData reply = Error(attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION,
+                            skill + " v" + std::to_string(added.info.version) +
+                                " stored as failed: " + added.info.failure_reason);
+    reply.payload_json = VersionJson(added.info).dump();
+    return reply;
   }
   return Ok(skill + " v" + std::to_string(added.info.version) + " " + what + " from " +
-                std::to_string(batches.size()) + " batch(es) in " +
-                core::FormatNumber(core::SecondsSince(t0)) + " s (" +
-                std::string(ToString(added.activation)) + ")",
+                std::to_string(r.batches) + " batch(es) in " + core::FormatNumber(r.seconds) +
+                " s (" + std::string(ToString(added.activation)) + ")",
             VersionJson(added.info));
 }
 

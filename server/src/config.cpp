@@ -111,6 +111,10 @@ void ForEachKey(Config& c, Visit&& visit) {
   visit("learning.max_batches_per_version", g.max_batches_per_version);
   visit("learning.max_bytes_per_version", g.max_bytes_per_version);
   visit("learning.max_learn_s", g.max_learn_s);
+  visit("learning.consolidation_every_updates", g.consolidation.every_updates);
+  visit("learning.consolidation_max_k_ratio", g.consolidation.max_k_ratio);
+  visit("learning.consolidation_max_e_dot_ratio", g.consolidation.max_e_dot_ratio);
+  visit("learning.consolidation_max_samples", g.consolidation_max_samples);
 }
 
 // "limits.max_dim" -> ("limits", "max_dim"); "domain" -> ("", "domain").
@@ -223,6 +227,7 @@ void DaemonConfig::Validate() const {
   try {
     MakeFitOptions().Validate();
     MakeUpdateOptions().Validate();
+    l.consolidation.Validate();
   } catch (const core::InvalidArgument& e) {
     std::string what = e.what();
     static const std::pair<const char*, const char*> kFields[] = {
@@ -231,7 +236,10 @@ void DaemonConfig::Validate() const {
         {"UpdateOptions.tau", "learning.tau"},
         {"UpdateOptions.attractor_tolerance", "learning.attractor_tolerance"},
         {"OptimizeOptions.stability_margin", "learning.stability_margin"},
-        {"OptimizeOptions.relative_stability_margin", "learning.relative_stability_margin"}};
+        {"OptimizeOptions.relative_stability_margin", "learning.relative_stability_margin"},
+        {"ConsolidationPolicy.every_updates", "learning.consolidation_every_updates"},
+        {"ConsolidationPolicy.max_k_ratio", "learning.consolidation_max_k_ratio"},
+        {"ConsolidationPolicy.max_e_dot_ratio", "learning.consolidation_max_e_dot_ratio"}};
     for (const auto& [core_field, key] : kFields) {
       const std::string field = std::string(core_field) + " ";
       if (what.rfind(field, 0) == 0) {
@@ -250,6 +258,9 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(l.max_learn_s) && l.max_learn_s > 0.0,
       "learning.max_learn_s = " + core::FormatNumber(l.max_learn_s) + ": must be finite and > 0");
+  ATTRACTOR_THROW_UNLESS(l.consolidation_max_samples >= 1,
+                         "learning.consolidation_max_samples = " +
+                             std::to_string(l.consolidation_max_samples) + ": must be >= 1");
   ATTRACTOR_THROW_UNLESS(l.max_bytes_per_version >= 1, "learning.max_bytes_per_version = " +
                                                            std::to_string(l.max_bytes_per_version) +
                                                            ": must be >= 1");

@@ -220,7 +220,8 @@ void TrainingMetricsOfUpdate(core::ModelFile& model, const core::Demonstrations&
 
 LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& demos,
                    const VersionName& name, const core::FitOptions& fit_options,
-                   const core::UpdateOptions& update_options) {
+                   const core::UpdateOptions& update_options,
+                   const core::ConsolidationPolicy* consolidation) {
   const auto t0 = std::chrono::steady_clock::now();
   LearnOutcome out;
   if (!head) {
@@ -272,6 +273,16 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
       out.metrics_s = core::SecondsSince(t_metrics);
       Stamp(next.model.metadata, name);
       NewModelVersion nv = Version(next.model, name, true, fit_options, update_options, warnings);
+      if (consolidation != nullptr) {
+        out.consolidation_due =
+            core::ConsolidationReason(next, *consolidation, next.model.metadata.metrics.e_dot);
+        json metrics = json::parse(nv.metrics);
+        metrics["drift"] = {{"updates_since_full_fit", next.batches_seen - 1},
+                            {"K_full_fit", next.fit_k},
+                            {"e_dot_full_fit", Optional(next.fit_e_dot)},
+                            {"consolidation_due", out.consolidation_due}};
+        nv.metrics = metrics.dump();
+      }
       nv.learner_state = core::SerializeLearnerState(next);
       nv.stable = true;
       out.version = std::move(nv);

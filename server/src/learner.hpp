@@ -45,6 +45,9 @@ struct LearnOutcome {
   std::optional<core::BatchResemblance> resemblance;
   /// The warnings that comparison raised (batch_other_units, batch_unlike_model).
   std::vector<core::FitWarning> resemblance_warnings;
+  /// An update under a consolidation policy: why the new state is due for a consolidation
+  /// (core::ConsolidationReason), "" when it is not.
+  std::string consolidation_due;
 };
 
 /// The registry's record of a batch's resemblance to the model it met (BatchRecord::
@@ -78,8 +81,12 @@ core::Demonstrations CombineBatches(const std::vector<BatchRecord>& batches);
 /// of the head with the demonstrations. An unstable result is a failed version (stored, never
 /// published); a failed fit, a failed update or a batch the update rejects (another attractor)
 /// is a failure. Never throws for expected outcomes; core::Error only for corrupt inputs.
+/// With `consolidation`, an update's version records its drift from the last full fit (metrics
+/// "drift": updates since it, its K and training e_dot, and consolidation_due) and the outcome
+/// says whether it is due (LearnOutcome::consolidation_due).
 LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& demos,
                    const VersionName& name, const core::FitOptions& fit,
-                   const core::UpdateOptions& update);
+                   const core::UpdateOptions& update,
+                   const core::ConsolidationPolicy* consolidation = nullptr);
 
 }  // namespace attractor::server

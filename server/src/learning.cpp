@@ -2,9 +2,11 @@
 
 #include <spdlog/spdlog.h>
 
+#include "attractor/model/format.hpp"
 #include "attractor/model/model_io.hpp"
 #include "attractor/model/names.hpp"
 #include "learner.hpp"
+#include "relearn.hpp"
 
 namespace attractor::server {
 namespace {
@@ -127,7 +129,7 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
   LearnOutcome outcome;
   {
     const LearningFlag flag(registry_, skill);
-    outcome = Learn(head, demos, name, fit, update);
+    outcome = Learn(head, demos, name, fit, update, &config_.learning.consolidation);
   }
   timing.learn_s = outcome.learn_s;
   timing.metrics_s = outcome.metrics_s;
@@ -242,7 +244,65 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
       added.info.k, timing.receive_s * 1e3, timing.validate_s * 1e3, timing.persist_s * 1e3,
       timing.queued_s * 1e3, timing.read_s * 1e3, timing.learn_s, timing.metrics_s,
       timing.store_s * 1e3, timing.publish_s * 1e3, timing.other_s * 1e3, timing.total_s);
+  if (ok && !nv.candidate && head && !outcome.consolidation_due.empty()) {
+    const std::int64_t failed_after = registry_.ConsolidationFailedAfter(skill);
+    const int wait = config_.learning.consolidation.every_updates > 0
+                         ? config_.learning.consolidation.every_updates
+                         : core::ConsolidationPolicy{}.every_updates;
+    if (failed_after == 0 || added.info.version - failed_after >= wait) {
+      const core::StabilityVariant variant =
+          head->state.model.params.lyapunov == core::LyapunovType::kPqlf
+              ? core::StabilityVariant::kO3
+              : config_.learning.variant;
+      Consolidate(skill, added.info.version, outcome.consolidation_due, variant, added.info.k);
+    }
+  }
   return ok;
+}
+
+void Learning::Consolidate(const std::string& skill, std::int64_t after, const std::string& reason,
+                           core::StabilityVariant variant, int k_before) {
+  if (cancel_.cancelled()) return;
+  spdlog::info("{}: consolidating after v{}: {}", skill, after, reason);
+  RelearnRequest request;
+  request.skill = skill;
+  request.variant = variant;
+  request.consolidation = true;
+  request.source = "consolidation";
+  request.notes = "consolidation (" + reason + ")";
+  try {
+    RelearnResult r;
+    {
+      const LearningFlag flag(registry_, skill);
+      r = Relearn(store_, versions_, config_, cancel_, request);
+    }
+    if (cancel_.cancelled()) return;
+    if (r.added && r.added->info.status == VersionStatus::kOk) {
+      const ModelVersionInfo& info = r.added->info;
+      const std::string what = "v" + std::to_string(info.version) + " from " +
+                               std::to_string(r.batches) + " batch(es) in " +
+                               core::FormatNumber(r.seconds) + " s: K " + std::to_string(k_before) +
+                               " -> " + std::to_string(info.k) + " (" + reason + ")";
+      registry_.RecordConsolidation(skill, after, true, what);
+      spdlog::info("{} v{} consolidated from {} batch(es) in {:.3f} s ({}): K {} -> {} ({})", skill,
+                   info.version, r.batches, r.seconds, ToString(r.added->activation), k_before,
+                   info.k, reason);
+      return;
+    }
+    const std::string why = r.added ? "v" + std::to_string(r.added->info.version) +
+                                          " failed its checks: " + r.added->info.failure_reason
+                            : r.batches == 0 ? std::string("no learned batches to learn from")
+                                             : r.failure;
+    registry_.RecordConsolidation(
+        skill, after, false,
+        "failed after v" + std::to_string(after) + ": " + why + " (" + reason + ")");
+    spdlog::warn("{}: consolidation after v{} failed, v{} stays: {}", skill, after, after, why);
+  } catch (const std::exception& e) {
+    registry_.RecordConsolidation(skill, after, false,
+                                  "failed after v" + std::to_string(after) + ": " + e.what());
+    registry_.NoteError(skill + ": consolidation after v" + std::to_string(after) +
+                        " failed: " + e.what());
+  }
 }
 
 }  // namespace attractor::server

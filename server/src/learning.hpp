@@ -50,6 +50,12 @@ class Learning {
   // `read_start`: when reading the group back from the store began (its timing's read_s).
   bool LearnGroup(const std::string& skill, const std::vector<BatchRecord>& group,
                   bool record_failure, SteadyClock::time_point read_start);
+  /// After version `after` (an update whose drift the policy found due: `reason`), learns the
+  /// skill again from its learned batches (relearn.hpp) into the next version. Never throws: a
+  /// failure is logged and reported, the update stays, and the next attempt waits
+  /// (SkillRegistry::ConsolidationFailedAfter).
+  void Consolidate(const std::string& skill, std::int64_t after, const std::string& reason,
+                   core::StabilityVariant variant, int k_before);
   LearnProgress StoreTrouble(const std::string& skill, const std::string& what,
                              const std::exception& e);
   /// Tells each batch's robot its stored outcome (LEARNED into `version`, or FAILED).

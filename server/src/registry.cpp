@@ -157,6 +157,24 @@ void SkillRegistry::SetLearning(const std::string& skill, bool learning) {
   status_.Raise();
 }
 
+void SkillRegistry::RecordConsolidation(const std::string& skill, std::int64_t after, bool ok,
+                                        const std::string& what) {
+  {
+    std::lock_guard lock(mu_);
+    SkillCounts& c = data_.skills[skill];
+    ++(ok ? c.consolidations : c.consolidations_failed);
+    c.consolidation_failed_after = ok ? 0 : after;
+    c.last_consolidation = what;
+  }
+  status_.Raise();
+}
+
+std::int64_t SkillRegistry::ConsolidationFailedAfter(const std::string& skill) const {
+  std::lock_guard lock(mu_);
+  const auto it = data_.skills.find(skill);
+  return it == data_.skills.end() ? 0 : it->second.consolidation_failed_after;
+}
+
 void SkillRegistry::Quarantine(const std::string& skill, const std::string& reason) {
   {
     std::lock_guard lock(mu_);

@@ -76,6 +76,14 @@ struct SkillCounts {
   /// so it is neither learned nor published until an operator deletes or imports it.
   std::string quarantine;
   bool learning = false;  ///< A learning job of the skill runs now.
+  /// Consolidations (core::ConsolidationPolicy) since the daemon started: learned, and failed.
+  std::uint64_t consolidations = 0;
+  std::uint64_t consolidations_failed = 0;
+  /// The last one, in words ("v12 from 40 batch(es): K 9 -> 6; 25 updates since ..."), "" = none.
+  std::string last_consolidation;
+  /// The version after which the last consolidation failed (0 = none): the next is tried once
+  /// as many updates have followed as the policy's every_updates (or 25), not at every batch.
+  std::int64_t consolidation_failed_after = 0;
 };
 
 /// Everything the registry holds, as one consistent view (RegistryView).
@@ -121,6 +129,12 @@ class SkillRegistry {
   void Forget(const std::string& skill);
   /// A learning job of the skill starts (true) or ends (false).
   void SetLearning(const std::string& skill, bool learning);
+  /// A consolidation of the skill, attempted after version `after`: learned (`ok`) or not, and
+  /// what it did in words (SkillCounts::last_consolidation).
+  void RecordConsolidation(const std::string& skill, std::int64_t after, bool ok,
+                           const std::string& what);
+  /// The version after which the skill's last consolidation failed, 0 when none did.
+  std::int64_t ConsolidationFailedAfter(const std::string& skill) const;
   /// Quarantines the skill (reported as an error): see SkillCounts::quarantine.
   void Quarantine(const std::string& skill, const std::string& reason);
   /// Lifts the quarantine (an import gave the skill a readable version).

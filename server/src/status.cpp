@@ -90,6 +90,9 @@ json StatusService::Json() const {
                             {"models_failed", c.failed},
                             {"quarantined", c.quarantine},
                             {"learning", c.learning},
+                            {"consolidations", c.consolidations},
+                            {"consolidations_failed", c.consolidations_failed},
+                            {"last_consolidation", c.last_consolidation},
                             {"pending_review", store_.PendingCandidate(info.name).value_or(0)}});
     }
     json recent = json::array();
@@ -135,6 +138,11 @@ json StatusService::Json() const {
                 {"last_error", d.last_error},
                 {"condition", d.condition},
                 {"on_unlike_batch", std::string(ToString(config_.learning.on_unlike_batch))},
+                {"consolidation",
+                 {{"every_updates", config_.learning.consolidation.every_updates},
+                  {"max_k_ratio", config_.learning.consolidation.max_k_ratio},
+                  {"max_e_dot_ratio", config_.learning.consolidation.max_e_dot_ratio},
+                  {"max_samples", config_.learning.consolidation_max_samples}}},
                 {"condition_since",
                  d.condition_since_ms ? json(FormatTime(d.condition_since_ms)) : json(nullptr)},
                 {"skills", std::move(skills)}};

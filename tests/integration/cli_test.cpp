@@ -659,7 +659,14 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
                      {"models_failed", 0},
                      {"quarantined", ""},
                      {"learning", false},
+                     {"consolidations", 0},
+                     {"consolidations_failed", 0},
+                     {"last_consolidation", ""},
                      {"pending_review", 0}}));
+  EXPECT_EQ(s["consolidation"], (json{{"every_updates", 25},
+                                      {"max_k_ratio", 1.2},
+                                      {"max_e_dot_ratio", 1.5},
+                                      {"max_samples", 500000}}));
   ASSERT_TRUE(s["recent"].is_array());
   ASSERT_EQ(s["recent"].size(), 1u) << s.dump();  // learned batches only, not the refit
   const json& t = s["recent"][0];

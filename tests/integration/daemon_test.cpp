@@ -558,6 +558,60 @@ TEST_F(DaemonTest, RollbackAndPinChangeWhatIsPublished) {
   EXPECT_EQ(r->status, attractor_msg_ADMIN_STATUS_FAILED_PRECONDITION);
 }
 
+// A chain of updates is relearned from its learned batches when the consolidation policy says
+// so (here: after every 2 updates): the consolidation is the next version, stable, published,
+// parented on the update it follows, with every learned batch in its lineage; the update before
+// it says why it was due, the status counts it, and the chain goes on from it.
+TEST_F(DaemonTest, AChainOfUpdatesIsConsolidatedWhenThePolicySaysSo) {
+  const std::string config = dir_ + "/consolidation.yaml";
+  {
+    std::ofstream out(config);
+    out << "learning:\n  consolidation_every_updates: 2\n  consolidation_max_k_ratio: 0\n"
+           "  consolidation_max_e_dot_ratio: 0\n";
+  }
+  StartDaemon({"--config", config});
+  auto models = peer_->NewModelReader();
+  SubmitOk("reach", MakeMotion(3, 1), 1);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 1).has_value());
+  SubmitOk("reach", MakeMotion(2, 2, 10), 2);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 2).has_value());
+  SubmitOk("reach", MakeMotion(2, 5, 20), 3);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 3).has_value());
+  const auto v4 = WaitForModel(peer_->participant(), *models, "reach", 4);
+  ASSERT_TRUE(v4.has_value()) << daemon_->Log();
+  EXPECT_TRUE(core::CheckStability(v4->params).stable);
+
+  const ReplyInfo versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  ASSERT_EQ(versions.payload["versions"].size(), 4u);
+  const nlohmann::json& due = versions.payload["versions"][2];
+  EXPECT_EQ(due["metrics"]["drift"]["updates_since_full_fit"], 2);
+  EXPECT_THAT(due["metrics"]["drift"]["consolidation_due"].get<std::string>(),
+              HasSubstr("2 updates since the last full fit"));
+  const nlohmann::json& consolidated = versions.payload["versions"][3];
+  EXPECT_EQ(consolidated["parameters"]["source"], "consolidation");
+  EXPECT_EQ(consolidated["parent_version"], 3);
+  EXPECT_EQ(consolidated["active"], true);
+  const ReplyInfo shown = AdminOk(attractor_msg_ADMIN_VERB_SHOW, "reach", 4);
+  EXPECT_EQ(shown.payload["lineage"].size(), 3u);
+
+  // The next update learns on top of the consolidation, one update after its full fit.
+  SubmitOk("reach", MakeMotion(2, 7, 30), 4);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 5).has_value());
+  const ReplyInfo after = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  ASSERT_EQ(after.payload["versions"].size(), 5u);
+  EXPECT_EQ(after.payload["versions"][4]["parent_version"], 4);
+  EXPECT_EQ(after.payload["versions"][4]["metrics"]["drift"]["updates_since_full_fit"], 1);
+  EXPECT_EQ(after.payload["versions"][4]["metrics"]["drift"]["K_full_fit"], v4->params.size());
+
+  // The status counts it (recorded after v4, before the skill's next batch was learned).
+  const ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["consolidation"]["every_updates"], 2);
+  const nlohmann::json& skill = status.payload["skills"][0];
+  EXPECT_EQ(skill["consolidations"], 1);
+  EXPECT_EQ(skill["consolidations_failed"], 0);
+  EXPECT_THAT(skill["last_consolidation"].get<std::string>(), HasSubstr("v4 from 3 batch(es)"));
+}
+
 TEST_F(DaemonTest, RefitExportImportAndDelete) {
   StartDaemon();
   auto models = peer_->NewModelReader();
@@ -636,19 +690,26 @@ TEST_F(DaemonTest, RefitExportImportAndDelete) {
 TEST_F(DaemonTest, OneDemoBatchesStayAsCompactAsARefit) {
   StartDaemon();
   auto models = peer_->NewModelReader();
-  std::optional<core::ModelFile> last;
   for (int b = 1; b <= 10; ++b) {
     SubmitOk("reach", MakeMotion(1, static_cast<std::uint32_t>(40 + b)),
              static_cast<std::uint64_t>(b));
-    last = WaitForModel(peer_->participant(), *models, "reach", static_cast<std::uint64_t>(b));
-    ASSERT_TRUE(last.has_value()) << "version " << b << "\n" << daemon_->Log();
-    EXPECT_TRUE(core::CheckStability(last->params).stable) << "version " << b;
+    // Its version (a consolidation may have followed the one before, so not always b).
+    const auto learned = peer_->WaitForFollowUp(7, static_cast<std::uint64_t>(b));
+    ASSERT_TRUE(learned.has_value()) << "batch " << b << "\n" << daemon_->Log();
+    ASSERT_EQ(learned->status, attractor_msg_BATCH_STATUS_LEARNED) << learned->reason;
+    const auto model = WaitForModel(peer_->participant(), *models, "reach", learned->model_version);
+    ASSERT_TRUE(model.has_value()) << "batch " << b << "\n" << daemon_->Log();
+    EXPECT_TRUE(core::CheckStability(model->params).stable) << "batch " << b;
   }
-  AdminOk(attractor_msg_ADMIN_VERB_REFIT, "reach", 0, "O1");
-  const auto refit = WaitForModel(peer_->participant(), *models, "reach", 11);
-  ASSERT_TRUE(refit.has_value()) << daemon_->Log();
-  EXPECT_LE(last->params.size(), 1.3 * refit->params.size())
-      << "incremental K " << last->params.size() << " vs refit K " << refit->params.size();
+  // The refit runs after everything the batches started (the skill's worker runs it last): the
+  // version before it is the chain's newest, an update or the consolidation that followed one.
+  const ReplyInfo refit = AdminOk(attractor_msg_ADMIN_VERB_REFIT, "reach", 0, "O1");
+  const auto refit_version = refit.payload["version"].get<std::uint64_t>();
+  const ReplyInfo versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  ASSERT_EQ(versions.payload["versions"].size(), refit_version);
+  const int k_chain = versions.payload["versions"][refit_version - 2]["K"];
+  const int k_refit = versions.payload["versions"][refit_version - 1]["K"];
+  EXPECT_LE(k_chain, 1.3 * k_refit) << "incremental K " << k_chain << " vs refit K " << k_refit;
 }
 
 // The daemon learns the same model as the offline pipeline from the same batches and seed:

@@ -56,6 +56,30 @@ TEST(ConfigTest, FileOverridesDefaults) {
             core::StabilityVariant::kO1);
 }
 
+TEST(ConfigTest, ConsolidationPolicyIsConfiguredAndItsRulesNameTheKeys) {
+  DaemonConfig c;
+  ParseConfig(
+      "learning:\n  consolidation_every_updates: 10\n  consolidation_max_k_ratio: 0\n"
+      "  consolidation_max_e_dot_ratio: 2.5\n  consolidation_max_samples: 1000\n",
+      "t.yaml", c);
+  EXPECT_NO_THROW(c.Validate());
+  EXPECT_EQ(c.learning.consolidation.every_updates, 10);
+  EXPECT_EQ(c.learning.consolidation.max_k_ratio, 0.0);
+  EXPECT_EQ(c.learning.consolidation.max_e_dot_ratio, 2.5);
+  EXPECT_EQ(c.learning.consolidation_max_samples, 1000);
+  EXPECT_THAT(c.ToYaml(), HasSubstr("consolidation_every_updates: 10"));
+  EXPECT_THAT(ParseError("learning:\n  consolidation_every_updates: -2\n"),
+              HasSubstr("learning.consolidation_every_updates = -2: must be >= 0"));
+  EXPECT_THAT(ParseError("learning:\n  consolidation_max_k_ratio: 0.5\n"),
+              HasSubstr("learning.consolidation_max_k_ratio = 0.5: must be 0 or > 1"));
+  EXPECT_THAT(ParseError("learning:\n  consolidation_max_e_dot_ratio: 1\n"),
+              HasSubstr("learning.consolidation_max_e_dot_ratio = 1: must be 0 or > 1"));
+  EXPECT_THAT(ParseError("learning:\n  consolidation_max_samples: 0\n"),
+              HasSubstr("learning.consolidation_max_samples = 0: must be >= 1"));
+  EXPECT_THAT(ParseError("learning:\n  consolidation_every: 3\n"),
+              HasSubstr("consolidation_every"));
+}
+
 TEST(ConfigTest, ClusteringSectionTakesTheCommandLinesOptions) {
   DaemonConfig c;
   ParseConfig(

@@ -871,6 +871,8 @@ LearnerState UpdatedState() {
 void ExpectSameState(const LearnerState& a, const LearnerState& b) {
   EXPECT_EQ(a.components, b.components);
   EXPECT_EQ(a.batches_seen, b.batches_seen);
+  EXPECT_EQ(a.fit_k, b.fit_k);
+  EXPECT_EQ(a.fit_e_dot, b.fit_e_dot);
   EXPECT_EQ(a.model.metadata, b.model.metadata);
   const LpvDsParameters& p = a.model.params;
   const LpvDsParameters& q = b.model.params;
@@ -908,7 +910,8 @@ TEST(LearnerStateStorage, RoundTripsBitForBitInBothEncodings) {
     std::filesystem::remove(path);
   }
   const nlohmann::json j = nlohmann::json::parse(LearnerStateToJson(state));
-  EXPECT_EQ(j["format_version"], 1);
+  EXPECT_EQ(j["format_version"], 2);
+  EXPECT_GE(j["fit_k"], 1);
   EXPECT_EQ(j["batches_seen"], "3");  // int64 is a string in Protobuf's JSON mapping
   EXPECT_EQ(j["components"].size(), state.components.size());
   EXPECT_TRUE(j["components"][0].contains("scatter"));
@@ -988,9 +991,13 @@ TEST(LearnerStateStorage, RejectsTruncatedCorruptAndInvalidStates) {
   EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }),
               HasSubstr("records, expected K = "));
   j = nlohmann::json::parse(LearnerStateToJson(state));
-  j["format_version"] = 2;
+  j["format_version"] = 3;
   EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }),
-              HasSubstr("format_version 2 is newer than supported 1"));
+              HasSubstr("format_version 3 is newer than supported 2"));
+  j = nlohmann::json::parse(LearnerStateToJson(state));
+  j.erase("fit_k");  // written last from format 2: its absence is a state cut short
+  EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump(), {}, "s.json"); }),
+              HasSubstr("s.json: fit_k is missing (0): must be >= 1 in format 2"));
   j = nlohmann::json::parse(LearnerStateToJson(state));
   j["surprise"] = 1;
   EXPECT_THAT(MessageOf([&] { LearnerStateFromJson(j.dump()); }),
@@ -1003,6 +1010,114 @@ TEST(LearnerStateStorage, RejectsTruncatedCorruptAndInvalidStates) {
   bad.batches_seen = 0;
   EXPECT_THAT(MessageOf([&] { SerializeLearnerState(bad); }),
               HasSubstr("LearnerState.batches_seen = 0: must be >= 1"));
+}
+
+TEST(LearnerStateStorage, AFormatOneStateMeasuresDriftFromWhereItIs) {
+  const LearnerState state = UpdatedState();
+  nlohmann::json j = nlohmann::json::parse(LearnerStateToJson(state));
+  j["format_version"] = 1;
+  j.erase("fit_k");
+  j.erase("fit_e_dot");
+  const LearnerState read = LearnerStateFromJson(j.dump());
+  EXPECT_EQ(read.fit_k, state.size());
+  EXPECT_FALSE(read.fit_e_dot.has_value());
+  EXPECT_EQ(read.batches_seen, state.batches_seen);
+}
+
+// ---- Consolidation policy ----
+
+TEST(ConsolidationPolicy, StartLearnerRecordsTheFullFitAndUpdatesKeepIt) {
+  FitOptions o = InitialFitOptions();
+  o.compute_train_metrics = true;
+  const FitResult fit = FitModel(LeftDemos(0, 3), o);
+  ASSERT_EQ(fit.summary.termination, FitTermination::kStable);
+  const LearnerState s0 = StartLearner(fit, o);
+  EXPECT_EQ(s0.fit_k, fit.parameters.size());
+  ASSERT_TRUE(s0.fit_e_dot.has_value());
+  ASSERT_TRUE(fit.summary.train.has_value());
+  EXPECT_EQ(*s0.fit_e_dot, fit.summary.train->e_dot);
+  const UpdateResult r = Update(s0, RightDemos(10, 2), BatchOptions(5));
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  EXPECT_GT(r.state.size(), s0.size());
+  EXPECT_EQ(r.state.fit_k, s0.fit_k);
+  EXPECT_EQ(r.state.fit_e_dot, s0.fit_e_dot);
+  EXPECT_EQ(r.state.batches_seen, 2);
+}
+
+TEST(ConsolidationPolicy, SaysWhichThresholdIsPassedAndNothingBelowThem) {
+  LearnerState s = UpdatedState();  // 2 updates since its fit
+  const int k = s.size();
+  s.fit_k = k;
+  s.fit_e_dot = 0.1;
+  ConsolidationPolicy p;
+  p.every_updates = 3;
+  p.max_k_ratio = 1.2;
+  p.max_e_dot_ratio = 1.5;
+  EXPECT_EQ(ConsolidationReason(s, p, 0.149), "");
+  EXPECT_EQ(ConsolidationReason(s, p), "");
+  // Count.
+  p.every_updates = 2;
+  EXPECT_EQ(ConsolidationReason(s, p), "2 updates since the last full fit (every_updates 2)");
+  p.every_updates = 0;
+  EXPECT_EQ(ConsolidationReason(s, p), "");
+  // K: above the ratio and by at least 2 components.
+  s.fit_k = k - 1;  // K / fit_k may pass 1.2, but only one component more
+  EXPECT_EQ(ConsolidationReason(s, p), "");
+  ASSERT_GE(k, 3);
+  s.fit_k = 1;
+  EXPECT_EQ(ConsolidationReason(s, p),
+            "K " + std::to_string(k) + " > 1.2 x 1 of the last full fit (max_k_ratio)");
+  p.max_k_ratio = 0.0;
+  EXPECT_EQ(ConsolidationReason(s, p), "");
+  // e_dot: only when both are known.
+  EXPECT_EQ(ConsolidationReason(s, p, 0.16),
+            "training e_dot 0.1600 > 1.5 x 0.1000 of the last full fit (max_e_dot_ratio)");
+  s.fit_e_dot.reset();
+  EXPECT_EQ(ConsolidationReason(s, p, 0.9), "");
+  p.max_e_dot_ratio = 0.0;
+  EXPECT_FALSE(p.enabled());
+}
+
+TEST(ConsolidationPolicy, RejectsInvalidThresholdsNamingThem) {
+  const LearnerState s = UpdatedState();
+  ConsolidationPolicy p;
+  p.every_updates = -1;
+  EXPECT_THAT(MessageOf([&] { ConsolidationReason(s, p); }),
+              HasSubstr("ConsolidationPolicy.every_updates = -1: must be >= 0"));
+  p = {};
+  p.max_k_ratio = 0.9;
+  EXPECT_THAT(MessageOf([&] { p.Validate(); }),
+              HasSubstr("ConsolidationPolicy.max_k_ratio = 0.9: must be 0 or > 1"));
+  p = {};
+  p.max_e_dot_ratio = std::nan("");
+  EXPECT_THAT(MessageOf([&] { p.Validate(); }),
+              HasSubstr("ConsolidationPolicy.max_e_dot_ratio = nan: must be 0 or > 1"));
+  LearnerState bad = s;
+  bad.fit_k = 0;
+  EXPECT_THAT(MessageOf([&] { bad.Validate(); }),
+              HasSubstr("LearnerState.fit_k = 0: must be >= 1"));
+}
+
+TEST(ConsolidationPolicy, ConsolidateRefitsInTheStatesOwnVariantAndStartsAFreshBaseline) {
+  const LearnerState pqlf = InitialState(LeftDemos(0, 3), StabilityVariant::kO3);
+  ASSERT_EQ(pqlf.model.params.lyapunov, LyapunovType::kPqlf);
+  const UpdateResult r = Update(pqlf, RightDemos(10, 2), BatchOptions(5));
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  const Demonstrations left = LeftDemos(0, 3);
+  const Demonstrations right = RightDemos(10, 2);
+  std::vector<Trajectory> all(left.trajectories().begin(), left.trajectories().end());
+  all.insert(all.end(), right.trajectories().begin(), right.trajectories().end());
+  const FitOptions o = InitialFitOptions(StabilityVariant::kO1);  // asked for O1 ...
+  const FitResult c = Consolidate(r.state, Demonstrations(all), o);
+  ASSERT_EQ(c.summary.termination, FitTermination::kStable) << c.summary.message;
+  EXPECT_EQ(c.parameters.lyapunov, LyapunovType::kPqlf);  // ... a P-QLF model stays one
+  const LearnerState next = StartLearner(c, o);
+  EXPECT_EQ(next.batches_seen, 1);
+  EXPECT_EQ(next.fit_k, c.parameters.size());
+  ExpectGloballyStable(next, 3);
+  // Demonstrations of another dimension, or none, are refused.
+  EXPECT_THAT(MessageOf([&] { Consolidate(r.state, Demonstrations(), o); }),
+              HasSubstr("Consolidate: no demonstrations"));
 }
 
 // ---- LASA ----

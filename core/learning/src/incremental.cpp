@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <sstream>
 #include <tuple>
@@ -332,6 +333,11 @@ void LearnerState::Validate() const {
   }
   ATTRACTOR_THROW_UNLESS(batches_seen >= 1, "LearnerState.batches_seen = " +
                                                 std::to_string(batches_seen) + ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(fit_k >= 1,
+                         "LearnerState.fit_k = " + std::to_string(fit_k) + ": must be >= 1");
+  ATTRACTOR_THROW_UNLESS(!fit_e_dot || (std::isfinite(*fit_e_dot) && *fit_e_dot >= 0.0),
+                         "LearnerState.fit_e_dot = " + FormatNumber(fit_e_dot.value_or(0.0)) +
+                             ": must be finite and >= 0");
   const int k = size();
   const int m = dim();
   ATTRACTOR_THROW_UNLESS(static_cast<int>(components.size()) == k,
@@ -408,6 +414,8 @@ LearnerState StartLearner(const ModelFile& model, double n_points) {
   LearnerState state;
   state.model = model;
   state.batches_seen = 1;
+  state.fit_k = k;
+  state.fit_e_dot = model.metadata.metrics.e_dot;
   state.components.resize(static_cast<size_t>(k));
   const Mixture& mix = model.params.mixture;
   for (int c = 0; c < k; ++c) {
@@ -438,6 +446,60 @@ LearnerState StartLearner(const FitResult& fit, const FitOptions& options) {
     }
   }
   return state;
+}
+
+void ConsolidationPolicy::Validate() const {
+  ATTRACTOR_THROW_UNLESS(every_updates >= 0, "ConsolidationPolicy.every_updates = " +
+                                                 std::to_string(every_updates) + ": must be >= 0");
+  ATTRACTOR_THROW_UNLESS(
+      max_k_ratio == 0.0 || (std::isfinite(max_k_ratio) && max_k_ratio > 1.0),
+      "ConsolidationPolicy.max_k_ratio = " + FormatNumber(max_k_ratio) + ": must be 0 or > 1");
+  ATTRACTOR_THROW_UNLESS(
+      max_e_dot_ratio == 0.0 || (std::isfinite(max_e_dot_ratio) && max_e_dot_ratio > 1.0),
+      "ConsolidationPolicy.max_e_dot_ratio = " + FormatNumber(max_e_dot_ratio) +
+          ": must be 0 or > 1");
+}
+
+std::string ConsolidationReason(const LearnerState& state, const ConsolidationPolicy& policy,
+                                std::optional<double> e_dot) {
+  policy.Validate();
+  const std::int64_t updates = state.batches_seen - 1;
+  if (policy.every_updates > 0 && updates >= policy.every_updates) {
+    return std::to_string(updates) + " updates since the last full fit (every_updates " +
+           std::to_string(policy.every_updates) + ")";
+  }
+  const int k = state.size();
+  if (policy.max_k_ratio > 0.0 && k >= state.fit_k + 2 && k > policy.max_k_ratio * state.fit_k) {
+    return "K " + std::to_string(k) + " > " + FormatNumber(policy.max_k_ratio) + " x " +
+           std::to_string(state.fit_k) + " of the last full fit (max_k_ratio)";
+  }
+  if (policy.max_e_dot_ratio > 0.0 && e_dot && state.fit_e_dot && *state.fit_e_dot > 0.0 &&
+      *e_dot > policy.max_e_dot_ratio * *state.fit_e_dot) {
+    const auto four = [](double v) {
+      char text[32];
+      std::snprintf(text, sizeof text, "%.4f", v);
+      return std::string(text);
+    };
+    return "training e_dot " + four(*e_dot) + " > " + FormatNumber(policy.max_e_dot_ratio) + " x " +
+           four(*state.fit_e_dot) + " of the last full fit (max_e_dot_ratio)";
+  }
+  return "";
+}
+
+FitResult Consolidate(const LearnerState& state, const Demonstrations& demonstrations,
+                      FitOptions options) {
+  state.Validate();
+  ATTRACTOR_THROW_UNLESS(!demonstrations.empty(), "Consolidate: no demonstrations: must have >= 1");
+  ATTRACTOR_THROW_UNLESS(demonstrations.dim() == state.dim(),
+                         "Consolidate: the demonstrations have dimension " +
+                             std::to_string(demonstrations.dim()) + ", the model " +
+                             std::to_string(state.dim()));
+  // A P-QLF model stays one: its users rely on a P (the controller's Lyapunov function).
+  if (state.model.params.lyapunov == LyapunovType::kPqlf &&
+      options.optimize.variant == StabilityVariant::kO1) {
+    options.optimize.variant = StabilityVariant::kO3;
+  }
+  return FitModel(demonstrations, options);
 }
 
 ComponentMatching MatchComponents(const Mixture& existing, const Mixture& batch, double tau) {

@@ -5,9 +5,11 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <climits>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <system_error>
 
@@ -52,6 +54,8 @@ pb::LearnerState ToProto(const LearnerState& state) {
   }
   out.set_batches_seen(state.batches_seen);
   out.set_format_version(kLearnerStateFormatVersion);
+  if (state.fit_e_dot) out.set_fit_e_dot(*state.fit_e_dot);
+  out.set_fit_k(static_cast<std::uint32_t>(state.fit_k));
   return out;
 }
 
@@ -103,6 +107,18 @@ LearnerState FromProto(const pb::LearnerState& in, const LoadOptions& options,
     out.components.push_back(std::move(r));
   }
   out.batches_seen = in.batches_seen();
+  if (in.format_version() >= 2) {
+    // Written last: absent means the file was cut short.
+    if (in.fit_k() == 0) Fail(source, "fit_k is missing (0): must be >= 1 in format 2");
+    if (in.fit_k() > static_cast<std::uint32_t>(std::numeric_limits<int>::max())) {
+      Fail(source, "fit_k = " + std::to_string(in.fit_k()) + ": too large");
+    }
+    out.fit_k = static_cast<int>(in.fit_k());
+    if (in.has_fit_e_dot()) out.fit_e_dot = in.fit_e_dot();
+  } else {
+    // Format 1 kept no baseline: drift is measured from here.
+    out.fit_k = std::max(1, out.model.params.size());
+  }
   try {
     out.Validate();
   } catch (const InvalidArgument& e) {

@@ -22,7 +22,9 @@
 ///   learning: {on_unlike_batch: hold|learn|reject, variant: o1|o3, seed, subsample, tau,
 ///   stability_margin (absent = relative),
 ///              relative_stability_margin, attractor_tolerance, workers,
-///              max_batches_per_version, max_bytes_per_version, clustering}
+///              max_batches_per_version, max_bytes_per_version, max_learn_s,
+///              consolidation_every_updates, consolidation_max_k_ratio,
+///              consolidation_max_e_dot_ratio, consolidation_max_samples, clustering}
 
 #include <cstdint>
 #include <filesystem>
@@ -79,6 +81,15 @@ struct LearningConfig {
   /// Time budget of one learning job (a version of one or more batches, a refit) [s]: a job
   /// that takes longer is stopped and its batch fails with the reason. > 0.
   double max_learn_s = 120.0;
+  /// When a skill's chain of updates is relearned from all its stored batches (a
+  /// consolidation, core::ConsolidationPolicy): `learning.consolidation_every_updates`,
+  /// `consolidation_max_k_ratio` and `consolidation_max_e_dot_ratio`; 0 turns each off. Not to
+  /// be confused with `consolidate`, which merges components within one update.
+  core::ConsolidationPolicy consolidation;
+  /// A consolidation learns from at most this many stored samples (the skill's learned batches,
+  /// evenly over its history with the newest kept when they hold more), so that its cost stays
+  /// bounded however long the skill has been taught. >= 1.
+  std::int64_t consolidation_max_samples = 500'000;
   /// The clustering of first fits, refits and batch updates: `learning.clustering`, with the
   /// names of core/clustering_options.hpp (those of `attractorctl cluster`). Its seed is `seed`.
   core::ClusteringOptions clustering;

@@ -75,6 +75,11 @@ struct LearnerState {
   /// Batches learned from so far, the initial fit included (>= 1). The next batch is number
   /// batches_seen.
   std::int64_t batches_seen = 1;
+  /// The full fit this state descends from (the first fit, a refit or a consolidation): its K
+  /// (>= 1) and its training e_dot (unset when not computed). batches_seen - 1 updates have
+  /// followed it. What ConsolidationReason measures drift against.
+  int fit_k = 1;
+  std::optional<double> fit_e_dot;
 
   int size() const { return model.params.size(); }
   int dim() const { return model.params.dim(); }
@@ -304,10 +309,48 @@ UpdateResult Update(const LearnerState& state, const Demonstrations& batch,
 std::vector<FitWarning> UpdateWarnings(const UpdateSummary& summary,
                                        const ClusteringOptions& clustering);
 
+// ---- Consolidation: bounding the drift of a long chain of updates ----
+
+/// A chain of updates learns each batch against the model it meets, never against the whole
+/// history, and drifts from what a full fit on the same demonstrations would learn: components
+/// pile up (K grows) and the fit to older motions loosens. The remedy is a consolidation: a full
+/// fit on every demonstration kept (through the data budget, so its cost is bounded whatever the
+/// history), which becomes the next version and the new baseline. This policy says when.
+/// Each threshold is measured against the last full fit (LearnerState::fit_k, fit_e_dot); 0
+/// turns it off.
+struct ConsolidationPolicy {
+  /// After this many updates since the last full fit (LearnerState::batches_seen - 1). >= 0.
+  int every_updates = 25;
+  /// When K exceeds this many times the last full fit's K, and by at least 2 components.
+  /// 0 or > 1.
+  double max_k_ratio = 1.2;
+  /// When the latest training e_dot exceeds this many times the last full fit's (and the fit's
+  /// is known). 0 or > 1.
+  double max_e_dot_ratio = 1.5;
+
+  bool enabled() const { return every_updates > 0 || max_k_ratio > 0.0 || max_e_dot_ratio > 0.0; }
+  /// @throws InvalidArgument naming the field, the value and the rule.
+  void Validate() const;
+};
+
+/// Why `state` is due for a consolidation under `policy`, in words ("K 9 > 1.2 x 6 of the last
+/// full fit"), or "" when it is not. `e_dot`: the latest update's training e_dot, when known.
+/// @throws InvalidArgument for an invalid policy.
+std::string ConsolidationReason(const LearnerState& state, const ConsolidationPolicy& policy,
+                                std::optional<double> e_dot = std::nullopt);
+
+/// The consolidation of `state` from `demonstrations` (every demonstration the skill keeps, the
+/// state's own history): a full fit (FitModel) with `options`, in the state's own Lyapunov
+/// variant (a P-QLF model is refitted with O3, a QLF model with options' O1 or O3 as given).
+/// Start the next state with StartLearner(result, options) when it is stable.
+/// @throws InvalidArgument for demonstrations of another dimension than the state's.
+FitResult Consolidate(const LearnerState& state, const Demonstrations& demonstrations,
+                      FitOptions options);
+
 // ---- Storage (Protobuf message attractor.v1.LearnerState, core/model/proto/attractor.proto) ----
 
 /// The LearnerState.format_version this code writes and the newest it reads.
-inline constexpr std::uint32_t kLearnerStateFormatVersion = 1;
+inline constexpr std::uint32_t kLearnerStateFormatVersion = 2;
 
 /// Binary Protobuf encoding. @throws InvalidArgument when the state breaks a rule
 /// (LearnerState::Validate).
