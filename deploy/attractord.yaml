@@ -46,8 +46,12 @@ learning:
   # says so, measured against the last full fit; 0 turns each off.
   consolidation_every_updates: 25     # after this many updates
   consolidation_max_k_ratio: 1.2      # when K > this x the last fit's K (and by >= 2)
-  consolidation_max_e_dot_ratio: 1.5  # when an update's training e_dot > this x the fit's
+  consolidation_max_e_dot_ratio: 1.2  # when e_dot on the history sample > this x the fit's
+  consolidation_min_updates: 3        # ... both ratios looked at from this many updates on
   consolidation_max_samples: 500000   # a consolidation learns from at most this many samples
+  history_batches: 8          # an update solves every A_k again on its batch and this many
+                              # stored batches spread over the history (0 = only the new
+  history_max_samples: 50000  # components' A_k, on the batch), of at most this many samples
   clustering:                 # the same options, names and rules as `attractorctl cluster`
     method: pcgmm             # the daemon learns PC-GMM models
     relative_spacing: 0.015   # data budget: samples kept this fraction of the data's diagonal apart

@@ -25,6 +25,7 @@ struct UpdateArgs {
   ClusteringArgs clustering;
   bool reestimate_merged = false;
   bool no_consolidate = false;
+  std::vector<std::string> history;  // --history FILE...: earlier demonstrations
   std::string out;
   std::string state_out;
   bool json = false;
@@ -97,6 +98,25 @@ int RunUpdate(const UpdateArgs& a) {
   o.clustering = MakeClusteringOptions(a.clustering);
   o.reestimate_merged = a.reestimate_merged;
   o.consolidate = !a.no_consolidate;
+  if (!a.history.empty()) {
+    // Earlier demonstrations of the skill: every A_k is solved again on them and the batch (the
+    // daemon's learning.history_batches), as the files' demonstrations in the order given.
+    std::vector<core::Trajectory> earlier;
+    for (const std::string& path : a.history) {
+      DataArgs h;
+      h.path = path;
+      const core::Demonstrations d = LoadDemos(h);
+      ATTRACTOR_THROW_UNLESS(d.dim() == state.model.params.dim(),
+                             "--history " + path + " has dimension " + std::to_string(d.dim()) +
+                                 ", the model " + a.model + " has dimension " +
+                                 std::to_string(state.model.params.dim()));
+      for (core::Trajectory t : d.trajectories()) {
+        t.id = static_cast<int>(earlier.size());
+        earlier.push_back(std::move(t));
+      }
+    }
+    o.history = core::Demonstrations(std::move(earlier));
+  }
   ProgressPrinter progress("attractorctl update", a.quiet);
   o.progress = progress.Callback();
   const core::UpdateResult r = core::Update(state, demos, o);
@@ -167,6 +187,11 @@ void RegisterUpdate(CLI::App& app, int* exit_code) {
   cmd->add_flag("--no-consolidate", args->no_consolidate,
                 "Skip the consolidation after the KL merge (components that one Gaussian "
                 "explains better than two, moving the same way, are merged by default)");
+  cmd->add_option("--history", args->history,
+                  "Earlier demonstrations of the skill (CSV or bag files, as --data): every A_k "
+                  "is then solved again on them and the batch, as the daemon does with a sample "
+                  "of its stored batches (learning.history_batches)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--out", args->out, "Updated model file: .pb (binary) or .json")->required();
   cmd->add_option("--state-out", args->state_out,
                   "Also write the learner state (exact statistics and provenance; pass it as "

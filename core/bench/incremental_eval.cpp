@@ -218,6 +218,8 @@ int main(int argc, char** argv) {
     } else if (flag == "--long") {
       long_mode = true;
       long_options.batches = std::max(2, std::atoi(argv[i + 1]));
+    } else if (flag == "--history") {
+      long_options.history = std::max(0, std::atoi(argv[i + 1]));
     } else if (flag == "--every") {
       long_options.every = std::max(1, std::atoi(argv[i + 1]));
     } else if (flag == "--every-updates") {

@@ -31,6 +31,7 @@ struct LongOptions {
   core::ConsolidationPolicy consolidation;
   double k_bar = 1.3;
   double e_dot_bar = 1.2;
+  int history = 8;  // UpdateOptions::history: this many earlier batches (0 = the paper's update)
 };
 
 namespace long_run {
@@ -91,9 +92,18 @@ inline double TestEdot(const core::LpvDsParameters& params, const core::Demonstr
   return count > 0 ? sum / count : 0.0;
 }
 
-// The update's training e_dot on its own batch (what the daemon records for an update).
-inline double TrainEdot(const core::LearnerState& state, const core::Demonstrations& batch) {
-  return TestEdot(state.model.params, batch);
+// Up to `count` of the batches 0..last, evenly spread, the newest included (what the daemon
+// takes from its stored batches). Empty for count 0.
+inline core::Demonstrations HistorySample(const std::vector<core::Trajectory>& batches, int last,
+                                          int count) {
+  const int take = std::min(last + 1, count);
+  std::vector<core::Trajectory> picked;
+  for (int i = 0; i < take; ++i) {
+    const int at = take == 1 ? last : last - ((take - 1 - i) * last) / (take - 1);
+    picked.push_back(batches[static_cast<size_t>(at)]);
+    picked.back().id = i;
+  }
+  return picked.empty() ? core::Demonstrations() : core::Demonstrations(std::move(picked));
 }
 
 }  // namespace long_run
@@ -135,7 +145,9 @@ inline bool RunLongMotion(const std::string& motion, const core::Demonstrations&
   for (int b = 1; b < o.batches; ++b) {
     const core::Demonstrations batch = Collect({batches[static_cast<size_t>(b)]}, 1);
     auto t0 = Clock::now();
-    const core::UpdateResult r = core::Update(state, batch, update);
+    core::UpdateOptions with_history = update;
+    if (o.history > 0) with_history.history = HistorySample(batches, b - 1, o.history);
+    const core::UpdateResult r = core::Update(state, batch, with_history);
     update_s += std::chrono::duration<double>(Clock::now() - t0).count();
     if (r.summary.termination != core::UpdateTermination::kUpdated) {
       std::fprintf(stderr, "%s: batch %d: %s\n", motion.c_str(), b + 1, r.summary.message.c_str());
@@ -144,8 +156,11 @@ inline bool RunLongMotion(const std::string& motion, const core::Demonstrations&
       state = r.state;
     }
     if (o.policy) {
+      // Measured on the history the update used (the daemon's way), or 8 batches without one.
+      const core::Demonstrations sample =
+          with_history.history.empty() ? HistorySample(batches, b, 8) : with_history.history;
       const std::string reason =
-          core::ConsolidationReason(state, o.consolidation, TrainEdot(state, batch));
+          core::ConsolidationReason(state, o.consolidation, core::HistoryEdot(state, sample));
       if (!reason.empty()) {
         t0 = Clock::now();
         const core::FitResult c =

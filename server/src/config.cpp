@@ -114,7 +114,10 @@ void ForEachKey(Config& c, Visit&& visit) {
   visit("learning.consolidation_every_updates", g.consolidation.every_updates);
   visit("learning.consolidation_max_k_ratio", g.consolidation.max_k_ratio);
   visit("learning.consolidation_max_e_dot_ratio", g.consolidation.max_e_dot_ratio);
+  visit("learning.consolidation_min_updates", g.consolidation.min_updates);
   visit("learning.consolidation_max_samples", g.consolidation_max_samples);
+  visit("learning.history_batches", g.history_batches);
+  visit("learning.history_max_samples", g.history_max_samples);
 }
 
 // "limits.max_dim" -> ("limits", "max_dim"); "domain" -> ("", "domain").
@@ -239,7 +242,8 @@ void DaemonConfig::Validate() const {
         {"OptimizeOptions.relative_stability_margin", "learning.relative_stability_margin"},
         {"ConsolidationPolicy.every_updates", "learning.consolidation_every_updates"},
         {"ConsolidationPolicy.max_k_ratio", "learning.consolidation_max_k_ratio"},
-        {"ConsolidationPolicy.max_e_dot_ratio", "learning.consolidation_max_e_dot_ratio"}};
+        {"ConsolidationPolicy.max_e_dot_ratio", "learning.consolidation_max_e_dot_ratio"},
+        {"ConsolidationPolicy.min_updates", "learning.consolidation_min_updates"}};
     for (const auto& [core_field, key] : kFields) {
       const std::string field = std::string(core_field) + " ";
       if (what.rfind(field, 0) == 0) {
@@ -258,6 +262,12 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(
       std::isfinite(l.max_learn_s) && l.max_learn_s > 0.0,
       "learning.max_learn_s = " + core::FormatNumber(l.max_learn_s) + ": must be finite and > 0");
+  ATTRACTOR_THROW_UNLESS(
+      l.history_batches >= 0 && l.history_batches <= 1000,
+      "learning.history_batches = " + std::to_string(l.history_batches) + ": must be in [0, 1000]");
+  ATTRACTOR_THROW_UNLESS(
+      l.history_max_samples >= 1,
+      "learning.history_max_samples = " + std::to_string(l.history_max_samples) + ": must be >= 1");
   ATTRACTOR_THROW_UNLESS(l.consolidation_max_samples >= 1,
                          "learning.consolidation_max_samples = " +
                              std::to_string(l.consolidation_max_samples) + ": must be >= 1");

@@ -274,12 +274,18 @@ LearnOutcome Learn(const std::optional<Head>& head, const core::Demonstrations& 
       Stamp(next.model.metadata, name);
       NewModelVersion nv = Version(next.model, name, true, fit_options, update_options, warnings);
       if (consolidation != nullptr) {
-        out.consolidation_due =
-            core::ConsolidationReason(next, *consolidation, next.model.metadata.metrics.e_dot);
+        // Drift on the history the update was solved with (else on its own batch).
+        const std::optional<double> e_dot =
+            update_options.history.empty()
+                ? next.model.metadata.metrics.e_dot
+                : std::optional<double>(core::HistoryEdot(next, update_options.history));
+        out.consolidation_due = core::ConsolidationReason(next, *consolidation, e_dot);
         json metrics = json::parse(nv.metrics);
         metrics["drift"] = {{"updates_since_full_fit", next.batches_seen - 1},
                             {"K_full_fit", next.fit_k},
                             {"e_dot_full_fit", Optional(next.fit_e_dot)},
+                            {"e_dot_history", Optional(e_dot)},
+                            {"history_demos", update_options.history.size()},
                             {"consolidation_due", out.consolidation_due}};
         nv.metrics = metrics.dump();
       }

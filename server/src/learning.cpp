@@ -116,15 +116,19 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
   timing.batch = GroupLabel(skill, group);
   timing.batches = static_cast<int>(group.size());
   const core::Demonstrations demos = CombineBatches(group);
-  timing.read_s = std::chrono::duration<double>(SteadyClock::now() - read_start).count();
   const std::optional<Head> head = versions_.HeadOf(skill);
+  core::UpdateOptions update = config_.MakeUpdateOptions();
+  if (head && config_.learning.history_batches > 0) {
+    update.history = StoredHistory(store_, skill, config_.learning.history_batches,
+                                   config_.learning.history_max_samples);
+  }
+  timing.read_s = std::chrono::duration<double>(SteadyClock::now() - read_start).count();
   const VersionName name = versions_.NextName(
       skill, VersionWriter::Parent::kNewestGood, "",
       group.size() > 1 ? "learned from " + std::to_string(group.size()) + " batches" : "");
   const core::StopToken stop = cancel_.WithBudget(config_.learning.max_learn_s);
   core::FitOptions fit = config_.MakeFitOptions();
   fit.stop = stop;
-  core::UpdateOptions update = config_.MakeUpdateOptions();
   update.stop = stop;
   LearnOutcome outcome;
   {

@@ -9,6 +9,17 @@
 namespace attractor::server {
 namespace {
 
+// `count` of `n` indices spread evenly, the last (n - 1) included.
+std::vector<std::size_t> Spread(std::size_t n, std::size_t count) {
+  std::vector<std::size_t> at;
+  count = std::min(count, n);
+  for (std::size_t i = 0; i < count; ++i) {
+    const std::size_t j = count == 1 ? n - 1 : (n - 1) - ((count - 1 - i) * (n - 1)) / (count - 1);
+    if (at.empty() || at.back() != j) at.push_back(j);
+  }
+  return at;
+}
+
 // The learned batches of a consolidation: all of them when their samples fit in `max_samples`,
 // else evenly spaced over the history (the newest always), as many as fit. From the summaries
 // (no payloads); the payloads of the chosen ones are read after.
@@ -30,16 +41,32 @@ std::vector<std::int64_t> ConsolidationBatches(const std::vector<BatchRecord>& s
   const double mean = std::max(1.0, static_cast<double>(total) / learned.size());
   const auto keep = std::clamp<std::size_t>(
       static_cast<std::size_t>(static_cast<double>(max_samples) / mean), 1, learned.size());
-  // keep indices spread evenly, the last (newest) included.
-  const std::size_t n = learned.size();
-  for (std::size_t i = 0; i < keep; ++i) {
-    const std::size_t at = keep == 1 ? n - 1 : (n - 1) - ((keep - 1 - i) * (n - 1)) / (keep - 1);
-    if (ids.empty() || ids.back() != learned[at]->id) ids.push_back(learned[at]->id);
-  }
+  for (const std::size_t at : Spread(learned.size(), keep)) ids.push_back(learned[at]->id);
   return ids;
 }
 
 }  // namespace
+
+core::Demonstrations StoredHistory(const Store& store, const std::string& skill, int batches,
+                                   std::int64_t max_samples) {
+  std::vector<const BatchRecord*> learned;
+  const std::vector<BatchRecord> summaries = store.BatchSummaries(skill);
+  for (const BatchRecord& b : summaries) {
+    if (b.status == BatchStatus::kLearned && b.review == BatchReview::kNone) learned.push_back(&b);
+  }
+  std::vector<BatchRecord> chosen;
+  std::int64_t total = 0;
+  for (const std::size_t i :
+       Spread(learned.size(), static_cast<std::size_t>(std::max(0, batches)))) {
+    const std::int64_t samples = learned[i]->samples.value_or(max_samples + 1);
+    if (total + samples > max_samples) continue;
+    if (std::optional<BatchRecord> b = store.GetBatch(skill, learned[i]->id)) {
+      total += samples;
+      chosen.push_back(std::move(*b));
+    }
+  }
+  return chosen.empty() ? core::Demonstrations() : CombineBatches(chosen);
+}
 
 RelearnResult Relearn(Store& store, VersionWriter& versions, const DaemonConfig& config,
                       const core::StopToken& cancel, const RelearnRequest& request) {

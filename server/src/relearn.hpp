@@ -38,6 +38,12 @@ struct RelearnResult {
   double seconds = 0.0;
 };
 
+/// A sample of the skill's learned batches for an update's UpdateOptions::history: up to
+/// `batches` of them spread evenly over its history (the newest included), without any batch
+/// that would take the sample past `max_samples` samples. Empty when there are none.
+core::Demonstrations StoredHistory(const Store& store, const std::string& skill, int batches,
+                                   std::int64_t max_samples);
+
 /// Learns and stores the version (file comment). Never throws for expected outcomes (no
 /// batches, a failed fit): they are in the result; store errors propagate.
 RelearnResult Relearn(Store& store, VersionWriter& versions, const DaemonConfig& config,

@@ -142,6 +142,7 @@ json StatusService::Json() const {
                  {{"every_updates", config_.learning.consolidation.every_updates},
                   {"max_k_ratio", config_.learning.consolidation.max_k_ratio},
                   {"max_e_dot_ratio", config_.learning.consolidation.max_e_dot_ratio},
+                  {"min_updates", config_.learning.consolidation.min_updates},
                   {"max_samples", config_.learning.consolidation_max_samples}}},
                 {"condition_since",
                  d.condition_since_ms ? json(FormatTime(d.condition_since_ms)) : json(nullptr)},

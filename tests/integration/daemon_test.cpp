@@ -737,7 +737,7 @@ TEST_F(DaemonTest, DaemonLearnsWhatTheOfflinePipelineLearns) {
   auto [up_rc, up_out] =
       RunProgram(ATTRACTORCTL_PATH,
                  {"update", "--model", dir_ + "/offline1.pb", "--data", dir_ + "/second.csv",
-                  "--seed", "1", "--out", dir_ + "/offline2.pb"},
+                  "--history", dir_ + "/first.csv", "--seed", "1", "--out", dir_ + "/offline2.pb"},
                  dir_ + "/update.log");
   ASSERT_EQ(up_rc, 0) << up_out;
   const core::ModelFile offline1 = core::LoadModel(dir_ + "/offline1.pb");

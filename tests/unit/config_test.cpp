@@ -78,6 +78,10 @@ TEST(ConfigTest, ConsolidationPolicyIsConfiguredAndItsRulesNameTheKeys) {
               HasSubstr("learning.consolidation_max_samples = 0: must be >= 1"));
   EXPECT_THAT(ParseError("learning:\n  consolidation_every: 3\n"),
               HasSubstr("consolidation_every"));
+  EXPECT_THAT(ParseError("learning:\n  history_batches: 1001\n"),
+              HasSubstr("learning.history_batches = 1001: must be in [0, 1000]"));
+  EXPECT_THAT(ParseError("learning:\n  history_max_samples: 0\n"),
+              HasSubstr("learning.history_max_samples = 0: must be >= 1"));
 }
 
 TEST(ConfigTest, ClusteringSectionTakesTheCommandLinesOptions) {

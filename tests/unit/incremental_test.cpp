@@ -1053,6 +1053,11 @@ TEST(ConsolidationPolicy, SaysWhichThresholdIsPassedAndNothingBelowThem) {
   p.every_updates = 3;
   p.max_k_ratio = 1.2;
   p.max_e_dot_ratio = 1.5;
+  p.min_updates = 3;  // the ratios are not looked at after 2 updates ...
+  s.fit_k = 1;
+  EXPECT_EQ(ConsolidationReason(s, p, 1.9), "");
+  p.min_updates = 2;  // ... and are from here on
+  s.fit_k = k;
   EXPECT_EQ(ConsolidationReason(s, p, 0.149), "");
   EXPECT_EQ(ConsolidationReason(s, p), "");
   // Count.
@@ -1076,6 +1081,46 @@ TEST(ConsolidationPolicy, SaysWhichThresholdIsPassedAndNothingBelowThem) {
   EXPECT_EQ(ConsolidationReason(s, p, 0.9), "");
   p.max_e_dot_ratio = 0.0;
   EXPECT_FALSE(p.enabled());
+}
+
+// With a sample of the history every A_k is solved again on it and the batch: the old
+// components' A_k move (they are fitted to the merged mixture), the model stays stable, and a
+// history of another dimension is refused.
+TEST(ConsolidationPolicy, AnUpdateWithHistorySolvesEveryAOnItAndTheBatch) {
+  const LearnerState s0 = InitialState(LeftDemos(0, 3));
+  UpdateOptions plain = BatchOptions(5);
+  plain.consolidate = false;  // the old components keep their indices
+  const UpdateResult without = Update(s0, RightDemos(10, 2), plain);
+  ASSERT_EQ(without.summary.termination, UpdateTermination::kUpdated) << without.summary.message;
+  UpdateOptions with = plain;
+  with.history = LeftDemos(0, 3);
+  const UpdateResult r = Update(s0, RightDemos(10, 2), with);
+  ASSERT_EQ(r.summary.termination, UpdateTermination::kUpdated) << r.summary.message;
+  ExpectGloballyStable(r.state, 11);
+  bool moved = false;
+  for (int k = 0; k < s0.size(); ++k) {
+    const auto sk = static_cast<size_t>(k);
+    EXPECT_EQ(without.state.model.params.a[sk], s0.model.params.a[sk]);  // the paper's update
+    moved = moved || (r.state.model.params.a[sk] - s0.model.params.a[sk]).norm() > 1e-9;
+  }
+  EXPECT_TRUE(moved);
+  EXPECT_LE(HistoryEdot(r.state, LeftDemos(0, 3)),
+            HistoryEdot(without.state, LeftDemos(0, 3)) + 0.05);
+  std::vector<Trajectory> three_d;
+  const Demonstrations one = LeftDemos(0, 1);
+  for (Trajectory t : one.trajectories()) {
+    t.position.conservativeResize(3, Eigen::NoChange);
+    t.position.row(2).setZero();
+    t.velocity.conservativeResize(3, Eigen::NoChange);
+    t.velocity.row(2).setZero();
+    three_d.push_back(t);
+  }
+  with.history = Demonstrations(three_d);
+  EXPECT_THAT(MessageOf([&] { Update(s0, RightDemos(10, 2), with); }),
+              HasSubstr("UpdateOptions.history has dimension 3, the model has 2"));
+  EXPECT_THAT(MessageOf([&] { HistoryEdot(s0, with.history); }),
+              HasSubstr("HistoryEdot: the history has dimension 3, the model 2"));
+  EXPECT_EQ(HistoryEdot(s0, Demonstrations()), 0.0);
 }
 
 TEST(ConsolidationPolicy, RejectsInvalidThresholdsNamingThem) {

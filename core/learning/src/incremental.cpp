@@ -17,6 +17,7 @@
 #include <utility>
 
 #include "attractor/learning/gaussian.hpp"
+#include "attractor/learning/metrics.hpp"
 #include "attractor/model/error.hpp"
 #include "attractor/model/format.hpp"
 #include "incremental_internal.hpp"
@@ -451,6 +452,8 @@ LearnerState StartLearner(const FitResult& fit, const FitOptions& options) {
 void ConsolidationPolicy::Validate() const {
   ATTRACTOR_THROW_UNLESS(every_updates >= 0, "ConsolidationPolicy.every_updates = " +
                                                  std::to_string(every_updates) + ": must be >= 0");
+  ATTRACTOR_THROW_UNLESS(min_updates >= 1, "ConsolidationPolicy.min_updates = " +
+                                               std::to_string(min_updates) + ": must be >= 1");
   ATTRACTOR_THROW_UNLESS(
       max_k_ratio == 0.0 || (std::isfinite(max_k_ratio) && max_k_ratio > 1.0),
       "ConsolidationPolicy.max_k_ratio = " + FormatNumber(max_k_ratio) + ": must be 0 or > 1");
@@ -468,6 +471,7 @@ std::string ConsolidationReason(const LearnerState& state, const ConsolidationPo
     return std::to_string(updates) + " updates since the last full fit (every_updates " +
            std::to_string(policy.every_updates) + ")";
   }
+  if (updates < policy.min_updates) return "";
   const int k = state.size();
   if (policy.max_k_ratio > 0.0 && k >= state.fit_k + 2 && k > policy.max_k_ratio * state.fit_k) {
     return "K " + std::to_string(k) + " > " + FormatNumber(policy.max_k_ratio) + " x " +
@@ -484,6 +488,20 @@ std::string ConsolidationReason(const LearnerState& state, const ConsolidationPo
            four(*state.fit_e_dot) + " of the last full fit (max_e_dot_ratio)";
   }
   return "";
+}
+
+double HistoryEdot(const LearnerState& state, const Demonstrations& history) {
+  if (history.empty()) return 0.0;
+  ATTRACTOR_THROW_UNLESS(history.dim() == state.dim(),
+                         "HistoryEdot: the history has dimension " + std::to_string(history.dim()) +
+                             ", the model " + std::to_string(state.dim()));
+  const LpvDs model(state.model.params);
+  const Demonstrations aligned = history.AlignEndpoints(state.model.params.attractor);
+  double sum = 0.0;
+  for (const Trajectory& t : aligned.trajectories()) {
+    sum += ComputeVelocityErrors(model, t.position, t.velocity).e_dot;
+  }
+  return sum / static_cast<double>(aligned.size());
 }
 
 FitResult Consolidate(const LearnerState& state, const Demonstrations& demonstrations,
@@ -629,6 +647,10 @@ UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations&
                                                std::to_string(batch.dim()) + ", the model has " +
                                                std::to_string(m) +
                                                ": a batch must have the model's dimension");
+  ATTRACTOR_THROW_UNLESS(options.history.empty() || options.history.dim() == m,
+                         "Update: UpdateOptions.history has dimension " +
+                             std::to_string(options.history.dim()) + ", the model has " +
+                             std::to_string(m));
 
   UpdateSummary summary;
   summary.batch = state.batches_seen;
@@ -780,6 +802,9 @@ UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations&
   if (options.reestimate_merged) {
     for (const ComponentMatch& p : match.pairs) free[static_cast<size_t>(p.existing)] = true;
   }
+  // With a sample of the history: every A_k, on the batch and the history together.
+  const bool refresh = !options.history.empty();
+  if (refresh) std::fill(free.begin(), free.end(), true);
   if (options.consolidate && k1 > 1) {
     summary.consolidated =
         Consolidate(params, next.components, free, summary.batch, options.optimize);
@@ -793,7 +818,20 @@ UpdateResult UpdateUntilStopped(const LearnerState& state, const Demonstrations&
   //    held fixed.
   const bool any_free = std::find(free.begin(), free.end(), true) != free.end();
   if (any_free) {
-    const OptimizeResult opt = SolveFree(params, free, points, options.optimize, old);
+    PointSet solved_on;
+    if (refresh) {
+      const Demonstrations mine = aligned.Subsample(options.subsample);
+      const Demonstrations history =
+          (options.align_endpoints ? options.history.AlignEndpoints(old.attractor)
+                                   : options.history)
+              .Subsample(options.subsample);
+      std::vector<Trajectory> both(mine.trajectories().begin(), mine.trajectories().end());
+      both.insert(both.end(), history.trajectories().begin(), history.trajectories().end());
+      for (size_t i = 0; i < both.size(); ++i) both[i].id = static_cast<int>(i);
+      solved_on = Flatten(Demonstrations(std::move(both)));
+    }
+    const OptimizeResult opt =
+        SolveFree(params, free, refresh ? solved_on : points, options.optimize, old);
     summary.optimize = opt.summary;
     summary.optimized = true;
     summary.seconds_optimize = SecondsBetween(t3, Clock::now());

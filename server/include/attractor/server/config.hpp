@@ -24,7 +24,8 @@
 ///              relative_stability_margin, attractor_tolerance, workers,
 ///              max_batches_per_version, max_bytes_per_version, max_learn_s,
 ///              consolidation_every_updates, consolidation_max_k_ratio,
-///              consolidation_max_e_dot_ratio, consolidation_max_samples, clustering}
+///              consolidation_max_e_dot_ratio, consolidation_max_samples,
+///              history_batches, history_max_samples, clustering}
 
 #include <cstdint>
 #include <filesystem>
@@ -86,6 +87,12 @@ struct LearningConfig {
   /// `consolidation_max_k_ratio` and `consolidation_max_e_dot_ratio`; 0 turns each off. Not to
   /// be confused with `consolidate`, which merges components within one update.
   core::ConsolidationPolicy consolidation;
+  /// Every update solves all its A_k again on the batch and a sample of the skill's learned
+  /// batches (core::UpdateOptions::history): up to history_batches of them spread over the
+  /// history, and at most history_max_samples samples. 0 batches = the paper's update (the new
+  /// components' A_k on the batch alone). history_batches in [0, 1000]; max_samples >= 1.
+  int history_batches = 8;
+  std::int64_t history_max_samples = 50'000;
   /// A consolidation learns from at most this many stored samples (the skill's learned batches,
   /// evenly over its history with the newest kept when they hold more), so that its cost stays
   /// bounded however long the skill has been taught. >= 1.

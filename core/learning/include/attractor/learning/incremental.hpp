@@ -144,6 +144,13 @@ struct UpdateOptions {
   /// Re-estimate the A_k of merged components too (O1/O3 on the batch data, every other
   /// component fixed). Off keeps them, as the paper's reference does.
   bool reestimate_merged = false;
+  /// A sample of the skill's earlier demonstrations (bounded by the caller: the daemon takes a
+  /// few stored batches spread over the history). Non-empty: after the merge every A_k is solved
+  /// again (O1, or O3 with the model's P) on the batch and these together, so that the DS fits
+  /// the merged mixture where the old data lies too; components whose gamma moved keep
+  /// following their data. Empty: the paper's update (only the new components' A_k, on the
+  /// batch). Must have the model's dimension.
+  Demonstrations history;
   /// Consolidation after the merge: the updated model's components are agglomerated while
   /// some pair is better explained by one Gaussian than by two (NIW marginal likelihood of the
   /// union over the product, computed exactly from the records, with the NIW prior a refit on
@@ -324,9 +331,13 @@ struct ConsolidationPolicy {
   /// When K exceeds this many times the last full fit's K, and by at least 2 components.
   /// 0 or > 1.
   double max_k_ratio = 1.2;
-  /// When the latest training e_dot exceeds this many times the last full fit's (and the fit's
-  /// is known). 0 or > 1.
-  double max_e_dot_ratio = 1.5;
+  /// When the chain's e_dot on its history (the daemon: the model after the update on the
+  /// sample of stored batches the update used, UpdateOptions::history) exceeds this many times
+  /// the last full fit's training e_dot (when that is known). 0 or > 1.
+  double max_e_dot_ratio = 1.2;
+  /// The two ratios are looked at from this many updates since the last full fit on (a chain
+  /// of one or two updates is consolidated by the count alone). >= 1.
+  int min_updates = 3;
 
   bool enabled() const { return every_updates > 0 || max_k_ratio > 0.0 || max_e_dot_ratio > 0.0; }
   /// @throws InvalidArgument naming the field, the value and the rule.
@@ -334,10 +345,15 @@ struct ConsolidationPolicy {
 };
 
 /// Why `state` is due for a consolidation under `policy`, in words ("K 9 > 1.2 x 6 of the last
-/// full fit"), or "" when it is not. `e_dot`: the latest update's training e_dot, when known.
+/// full fit"), or "" when it is not. `e_dot`: the chain's e_dot on its history, when known.
 /// @throws InvalidArgument for an invalid policy.
 std::string ConsolidationReason(const LearnerState& state, const ConsolidationPolicy& policy,
                                 std::optional<double> e_dot = std::nullopt);
+
+/// The e_dot of the state's model on `history` (aligned to its x*): the mean over the
+/// trajectories of each one's e_dot (ComputeVelocityErrors). ConsolidationReason's `e_dot`.
+/// 0 for an empty history. @throws InvalidArgument for another dimension.
+double HistoryEdot(const LearnerState& state, const Demonstrations& history);
 
 /// The consolidation of `state` from `demonstrations` (every demonstration the skill keeps, the
 /// state's own history): a full fit (FitModel) with `options`, in the state's own Lyapunov
