@@ -142,8 +142,18 @@ int RunUpdate(const UpdateArgs& a) {
       core::SaveLearnerState(next, a.state_out);
     }
   }
+  // The daemon's consolidation policy (its defaults), for a chain of updates kept offline: when
+  // due, a fit on every demonstration of the chain learns what the updates drifted from.
+  std::string due;
+  if (updated) {
+    const std::optional<double> e_dot =
+        o.history.empty() ? std::nullopt
+                          : std::optional<double>(core::HistoryEdot(r.state, o.history));
+    due = core::ConsolidationReason(r.state, core::ConsolidationPolicy{}, e_dot);
+  }
   if (a.json) {
     nlohmann::json j = report::UpdateJson(s, warnings);
+    j["consolidation_due"] = due;
     j["seed"] = a.clustering.seed;
     j["tau"] = a.tau;
     j["out"] = updated ? nlohmann::json(a.out) : nlohmann::json(nullptr);
@@ -153,6 +163,12 @@ int RunUpdate(const UpdateArgs& a) {
   } else {
     PrintSummary(s);
     PrintWarnings(warnings);
+    if (!due.empty()) {
+      std::printf(
+          "consolidation due: %s; fit every demonstration of the chain again (attractorctl fit) "
+          "to learn what the updates drifted from\n",
+          due.c_str());
+    }
     if (updated) {
       std::printf("model written to %s\n", a.out.c_str());
       if (!a.state_out.empty()) std::printf("learner state written to %s\n", a.state_out.c_str());

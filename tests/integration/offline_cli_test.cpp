@@ -494,6 +494,31 @@ TEST_F(OfflineCliTest, UnstableModelsAreShownAndRefusedByEveryOtherVerb) {
   EXPECT_FALSE(std::filesystem::exists(dir_ + "/u.png"));
 }
 
+// A chain of updates kept offline hears when the daemon's consolidation policy would relearn it:
+// after 25 updates since the full fit (here a learner state that says 24, as JSON). --history
+// gives the update earlier demonstrations to solve every A_k on.
+TEST_F(OfflineCliTest, UpdateSaysWhenTheChainIsDueForAConsolidation) {
+  ASSERT_EQ(Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.pb"}).first, 0);
+  const auto [urc, ulog] = Ctl({"update", "--model", dir_ + "/m.pb", "--data", dir_ + "/batch.csv",
+                                "--history", dir_ + "/train.csv", "--out", dir_ + "/m2.pb",
+                                "--state-out", dir_ + "/s.json", "--json"});
+  ASSERT_EQ(urc, 0) << ulog;
+  EXPECT_EQ(JsonLine(ulog)["consolidation_due"], "");  // one update since the fit
+  nlohmann::json state;
+  std::ifstream(dir_ + "/s.json") >> state;
+  state["batches_seen"] = "25";
+  std::ofstream(dir_ + "/s24.json") << state.dump();
+  const auto [drc, dlog] = Ctl({"update", "--model", dir_ + "/s24.json", "--data",
+                                dir_ + "/batch.csv", "--out", dir_ + "/m3.pb"});
+  ASSERT_EQ(drc, 0) << dlog;
+  EXPECT_THAT(dlog, HasSubstr("consolidation due: 25 updates since the last full fit "
+                              "(every_updates 25); fit every demonstration of the chain again"));
+  const auto [hrc, hlog] = Ctl({"update", "--model", dir_ + "/m.pb", "--data", dir_ + "/batch.csv",
+                                "--history", dir_ + "/missing.csv", "--out", dir_ + "/m4.pb"});
+  EXPECT_EQ(hrc, 2) << hlog;
+  EXPECT_THAT(hlog, HasSubstr("--history"));
+}
+
 // 6. show --model reads learner-state files (what update --state-out writes).
 TEST_F(OfflineCliTest, ShowReadsLearnerStateFiles) {
   ASSERT_EQ(Ctl({"fit", "--data", dir_ + "/train.csv", "--out", dir_ + "/m.pb"}).first, 0);
