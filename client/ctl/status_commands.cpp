@@ -68,6 +68,17 @@ int RunStatus(const GlobalOptions& g) {
   if (!condition.empty() && condition != "-") {
     std::printf("CONDITION since %s: %s\n", Field(s, "condition_since").c_str(), condition.c_str());
   }
+  if (const auto bytes = s.find("store_bytes"); bytes != s.end() && bytes->is_number()) {
+    std::printf("store: %s, %.1f MB\n", Field(s, "store").c_str(),
+                bytes->get<double>() / (1024.0 * 1024.0));
+  }
+  if (const auto c = s.find("consolidation"); c != s.end() && c->is_object()) {
+    std::printf(
+        "consolidation: every %s updates, or from update %s on when K > %s x or e_dot on the "
+        "history > %s x the last full fit's (learning.consolidation_*; 0 = off)\n",
+        Field(*c, "every_updates").c_str(), Field(*c, "min_updates").c_str(),
+        Field(*c, "max_k_ratio").c_str(), Field(*c, "max_e_dot_ratio").c_str());
+  }
   std::printf("a batch unlike its skill's model is: %s (learning.on_unlike_batch)\n",
               Field(s, "on_unlike_batch") == "hold"    ? "held for review"
               : Field(s, "on_unlike_batch") == "learn" ? "learned, with a warning"
@@ -86,14 +97,25 @@ int RunStatus(const GlobalOptions& g) {
         Field(k, "skill").c_str(), pending.c_str(), Field(k, "skill").c_str(), pending.c_str(),
         Field(k, "skill").c_str(), pending.c_str());
   }
-  std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", "SKILL", "ACTIVE", "LATEST", "PINNED",
-              "QUEUE", "ACCEPTED", "DUPLICATE", "REJECTED", "FAILED");
+  std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s %12s %8s %8s\n", "SKILL", "ACTIVE", "LATEST",
+              "PINNED", "QUEUE", "ACCEPTED", "DUPLICATE", "REJECTED", "FAILED", "CONSOLIDATED",
+              "BATCHES", "VERSIONS");
   for (const json& k : skills) {
-    std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s\n", Field(k, "skill").c_str(),
+    const auto stored = k.find("stored");
+    const json rows = stored != k.end() && stored->is_object() ? *stored : json::object();
+    std::printf("%-24s %7s %7s %6s %6s %9s %9s %9s %7s %12s %8s %8s\n", Field(k, "skill").c_str(),
                 Field(k, "active_version").c_str(), Field(k, "latest_version").c_str(),
                 Field(k, "pinned").c_str(), Field(k, "queue_depth").c_str(),
                 Field(k, "batches_accepted").c_str(), Field(k, "batches_duplicate").c_str(),
-                Field(k, "batches_rejected").c_str(), Field(k, "models_failed").c_str());
+                Field(k, "batches_rejected").c_str(), Field(k, "models_failed").c_str(),
+                Field(k, "consolidations").c_str(), Field(rows, "batches").c_str(),
+                Field(rows, "versions").c_str());
+  }
+  for (const json& k : skills) {
+    const std::string last = Field(k, "last_consolidation");
+    if (!last.empty() && last != "-") {
+      std::printf("%s: last consolidation %s\n", Field(k, "skill").c_str(), last.c_str());
+    }
   }
   return kExitOk;
 }

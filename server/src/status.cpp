@@ -54,6 +54,15 @@ StatusService::StatusService(const DaemonConfig& config, Store& store, SkillRegi
       instance_id_(NewInstanceId()),
       started_steady_(SteadyClock::now()) {}
 
+namespace {
+// A skill's rows in the store, for the operator watching it grow (what retention would thin).
+json StoredRows(const StoreCounts& c) {
+  return json{{"batches", c.batches_queued + c.batches_learned + c.batches_failed + c.batches_held +
+                              c.batches_excluded},
+              {"versions", c.versions_ok + c.versions_failed}};
+}
+}  // namespace
+
 json StatusService::Leases() const {
   json leases = json::array();
   if (!config_.shared_store()) return leases;
@@ -93,7 +102,8 @@ json StatusService::Json() const {
                             {"consolidations", c.consolidations},
                             {"consolidations_failed", c.consolidations_failed},
                             {"last_consolidation", c.last_consolidation},
-                            {"pending_review", store_.PendingCandidate(info.name).value_or(0)}});
+                            {"pending_review", store_.PendingCandidate(info.name).value_or(0)},
+                            {"stored", StoredRows(store_.Counts(info.name))}});
     }
     json recent = json::array();
     const std::size_t first = d.timings.size() > 20 ? d.timings.size() - 20 : 0;
@@ -134,6 +144,7 @@ json StatusService::Json() const {
                 {"security_profile", security_profile_},
                 {"store_id", store_id_},
                 {"store", config_.store_label()},
+                {"store_bytes", store_.SizeBytes()},
                 {"leases", Leases()},
                 {"last_error", d.last_error},
                 {"condition", d.condition},

@@ -662,7 +662,9 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
                      {"consolidations", 0},
                      {"consolidations_failed", 0},
                      {"last_consolidation", ""},
-                     {"pending_review", 0}}));
+                     {"pending_review", 0},
+                     {"stored", {{"batches", 1}, {"versions", 2}}}}));
+  EXPECT_GT(s.value("store_bytes", 0), 0);
   EXPECT_EQ(s["consolidation"], (json{{"every_updates", 25},
                                       {"max_k_ratio", 1.2},
                                       {"max_e_dot_ratio", 1.2},

@@ -331,4 +331,9 @@ void PgConnection::Fail(std::string_view what, const std::string& message,
   throw StoreError("store '" + label() + "': " + std::string(what) + ": " + message, kind);
 }
 
+std::int64_t PgConnection::SizeBytes() const {
+  Statement s(*this, "SELECT pg_database_size(current_database())");
+  return s.Step() == StepResult::kRow ? s.ColumnInt64(0) : 0;
+}
+
 }  // namespace attractor::server::internal

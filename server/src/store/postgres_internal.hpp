@@ -37,6 +37,7 @@ class PgConnection final : public Connection {
   void Begin() const override;
   void Commit() const override;
   void Rollback() const noexcept override;
+  std::int64_t SizeBytes() const override;
 
   // The live connection, re-made when it broke and no transaction is open.
   pg_conn* get() const;

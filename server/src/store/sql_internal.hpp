@@ -65,6 +65,9 @@ class Connection {
   virtual void Commit() const = 0;
   // Best effort, never throws (the engine may already have ended the transaction).
   virtual void Rollback() const noexcept = 0;
+  // What the store takes on disk [bytes]: the SQLite file's pages (WAL aside), or the size of
+  // the PostgreSQL database.
+  virtual std::int64_t SizeBytes() const = 0;
 
  private:
   std::string label_;

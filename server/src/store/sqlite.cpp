@@ -139,4 +139,11 @@ void Database::Rollback() const noexcept {
   if (sqlite3_get_autocommit(db_) == 0) sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
 }
 
+std::int64_t Database::SizeBytes() const {
+  Statement pages(*this, "PRAGMA page_count");
+  Statement size(*this, "PRAGMA page_size");
+  if (pages.Step() != StepResult::kRow || size.Step() != StepResult::kRow) return 0;
+  return pages.ColumnInt64(0) * size.ColumnInt64(0);
+}
+
 }  // namespace attractor::server::internal

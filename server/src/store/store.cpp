@@ -294,6 +294,12 @@ StoreCounts Store::Counts() const {
   return LoadCounts(*d.db, nullptr);
 }
 
+std::int64_t Store::SizeBytes() const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  return d.db->SizeBytes();
+}
+
 StoreCounts Store::Counts(std::string_view skill) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);

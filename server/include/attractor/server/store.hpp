@@ -515,6 +515,10 @@ class Store {
   /// @throws core::InvalidArgument for an unknown skill.
   StoreCounts Counts(std::string_view skill) const;
 
+  /// What the store takes on disk [bytes]: the SQLite file's pages, or the PostgreSQL
+  /// database's size.
+  std::int64_t SizeBytes() const;
+
  private:
   struct Impl;
   explicit Store(std::unique_ptr<Impl> impl);
