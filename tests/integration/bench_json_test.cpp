@@ -67,6 +67,11 @@ TEST_F(BenchJsonTest, EveryBenchJsonOutputFollowsTheBenchSchema) {
       Run(ATTRACTOR_INCREMENTAL_EVAL_PATH,
           {"--motions", "Angle", "--repeats", "1", "--json", dir_ + "/i.json"}, dir_ + "/i.json"),
       "incremental_eval --motions Angle");
+  check.Add("incremental_eval_long",
+            Run(ATTRACTOR_INCREMENTAL_EVAL_PATH,
+                {"--motions", "Angle", "--long", "12", "--every", "6", "--json", dir_ + "/il.json"},
+                dir_ + "/il.json", /*verdict=*/true),
+            "incremental_eval --long 12 --every 6 --motions Angle");
   check.Add(
       "cluster_eval",
       Run(ATTRACTOR_CLUSTER_EVAL_PATH,
