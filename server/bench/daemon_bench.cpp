@@ -387,6 +387,7 @@ int main(int argc, char** argv) {
   // ---- Compactness: one-demo batches, then a refit on all of them ----
   std::vector<int> compact_k;
   int refit_k = 0;
+  int compact_consolidations = 0;
   if (compact_batches > 0 && std::filesystem::exists(compact_data)) {
     const core::Demonstrations cdemos = core::LoadCsv(compact_data);
     const std::vector<int> ids = cdemos.ids();
@@ -401,24 +402,38 @@ int main(int argc, char** argv) {
                      ack ? ack->reason.c_str() : "timeout");
         return 1;
       }
-      const auto model = WaitForModel(peer.participant(), *models, skill,
-                                      static_cast<std::uint64_t>(b + 1), std::chrono::seconds(120));
+      // The batch's version from its follow-up (a consolidation may follow an update).
+      const auto learned = peer.WaitForFollowUp(7, static_cast<std::uint64_t>(b + 1));
+      const auto model = learned ? WaitForModel(peer.participant(), *models, skill,
+                                                learned->model_version, std::chrono::seconds(120))
+                                 : std::nullopt;
       if (!model) {
-        std::fprintf(stderr, "daemon_bench: no compact model v%d\n", b + 1);
+        std::fprintf(stderr, "daemon_bench: no compact model for batch %d\n", b + 1);
         return 1;
       }
       compact_k.push_back(model->params.size());
     }
+    // The refit runs after everything the batches started: the version before it is the
+    // chain's newest (an update, or the consolidation that followed one).
     const auto refit = peer.Admin(attractor_msg_ADMIN_VERB_REFIT, skill, 0, "O1");
-    const auto refit_model = refit ? WaitForModel(peer.participant(), *models, skill,
-                                                  static_cast<std::uint64_t>(compact_batches + 1),
-                                                  std::chrono::seconds(120))
-                                   : std::nullopt;
-    if (!refit_model) {
+    const auto refit_version = refit && refit->payload.contains("version")
+                                   ? refit->payload["version"].get<std::uint64_t>()
+                                   : 0;
+    const auto refit_model = refit_version > 1
+                                 ? WaitForModel(peer.participant(), *models, skill, refit_version,
+                                                std::chrono::seconds(120))
+                                 : std::nullopt;
+    const auto listed = peer.Admin(attractor_msg_ADMIN_VERB_LIST_VERSIONS, skill);
+    if (!refit_model || !listed || !listed->payload.contains("versions")) {
       std::fprintf(stderr, "daemon_bench: no refit model\n");
       return 1;
     }
     refit_k = refit_model->params.size();
+    const json& versions = listed->payload["versions"];
+    compact_k.back() = versions[static_cast<std::size_t>(refit_version - 2)]["K"].get<int>();
+    for (const json& v : versions) {
+      if (v["parameters"].value("source", "") == "consolidation") ++compact_consolidations;
+    }
   }
   // ---- Big batches: a fit, then an update, each from one batch of big_samples samples ----
   json big;
@@ -551,9 +566,10 @@ int main(int argc, char** argv) {
     if (!compact_k.empty()) {
       std::printf("  compactness (%s, one demo per batch): K per version", compact_data.c_str());
       for (int k : compact_k) std::printf(" %d", k);
-      std::printf("; refit on all %zu batches K = %d (incremental / refit %.2f)\n",
-                  compact_k.size(), refit_k,
-                  static_cast<double>(compact_k.back()) / std::max(refit_k, 1));
+      std::printf(
+          "; refit on all %zu batches K = %d (incremental / refit %.2f; %d consolidation(s))\n",
+          compact_k.size(), refit_k, static_cast<double>(compact_k.back()) / std::max(refit_k, 1),
+          compact_consolidations);
     }
   }
   return acked == throughput_batches && accepted == throughput_batches ? 0 : 1;
