@@ -38,7 +38,8 @@ std::vector<std::int64_t> ConsolidationBatches(const std::vector<BatchRecord>& s
     for (const BatchRecord* b : learned) ids.push_back(b->id);
     return ids;
   }
-  const double mean = std::max(1.0, static_cast<double>(total) / learned.size());
+  const double mean =
+      std::max(1.0, static_cast<double>(total) / static_cast<double>(learned.size()));
   const auto keep = std::clamp<std::size_t>(
       static_cast<std::size_t>(static_cast<double>(max_samples) / mean), 1, learned.size());
   for (const std::size_t at : Spread(learned.size(), keep)) ids.push_back(learned[at]->id);
