@@ -14,7 +14,8 @@
 //                                       [--json FILE]
 //   build/release/core/incremental_eval --long 200 [--every 10] [--no-policy]
 //                                       [--every-updates N] [--max-k-ratio R]
-//                                       [--max-e-dot-ratio R] [--motions ...] [--json FILE]
+//                                       [--max-e-dot-ratio R] [--min-updates N] [--history N]
+//                                       [--motions ...] [--json FILE]
 // --long N: learning for ever (incremental_long.hpp): N one-demo batches per motion with the
 // consolidation policy, compared with a refit at every --every-th batch; full resolution
 // (--subsample 1) unless --subsample is given.
@@ -226,6 +227,8 @@ int main(int argc, char** argv) {
       long_options.consolidation.every_updates = std::atoi(argv[i + 1]);
     } else if (flag == "--max-k-ratio") {
       long_options.consolidation.max_k_ratio = std::strtod(argv[i + 1], nullptr);
+    } else if (flag == "--min-updates") {
+      long_options.consolidation.min_updates = std::atoi(argv[i + 1]);
     } else if (flag == "--max-e-dot-ratio") {
       long_options.consolidation.max_e_dot_ratio = std::strtod(argv[i + 1], nullptr);
     } else if (flag == "--relative-spacing") {
