@@ -117,7 +117,8 @@ std::shared_ptr<Learner> StartFrom(const Model& model) {
 // raises FitError and leaves it as it was).
 py::object Update(Learner& learner, const core::Demonstrations& demos, double tau,
                   std::uint64_t seed, int subsample, bool reestimate_merged, bool consolidate,
-                  bool best_effort, const py::kwargs& kwargs) {
+                  bool best_effort, const std::optional<core::Demonstrations>& history,
+                  const py::kwargs& kwargs) {
   const core::LearnerState& state = learner.state;
   ATTRACTOR_THROW_UNLESS(demos.dim() == state.model.params.dim(),
                          "demos has dimension M = " + std::to_string(demos.dim()) +
@@ -129,6 +130,13 @@ py::object Update(Learner& learner, const core::Demonstrations& demos, double ta
   o.clustering = ClusteringFromKwargs(kwargs, seed, "update");
   o.reestimate_merged = reestimate_merged;
   o.consolidate = consolidate;
+  if (history) {
+    ATTRACTOR_THROW_UNLESS(history->dim() == state.model.params.dim(),
+                           "history has dimension M = " + std::to_string(history->dim()) +
+                               ", the model M = " + std::to_string(state.model.params.dim()) +
+                               ": must agree");
+    o.history = *history;
+  }
   core::UpdateResult r;
   RunInterruptible([&](const core::StopToken& stop, const core::ProgressFn& progress) {
     core::UpdateOptions run = o;
@@ -150,6 +158,11 @@ py::object Update(Learner& learner, const core::Demonstrations& demos, double ta
         "update: the update ran into a cap (see .report['warnings']); best_effort=True keeps it",
         summary);
   }
+  // The daemon's default consolidation policy: when due, fit every demonstration again.
+  summary["consolidation_due"] = core::ConsolidationReason(
+      r.state, core::ConsolidationPolicy{},
+      o.history.empty() ? std::nullopt
+                        : std::optional<double>(core::HistoryEdot(r.state, o.history)));
   learner.state = r.state;
   core::ModelMetadata& meta = learner.state.model.metadata;
   meta.created_at_unix_ms = NowUnixMs();
@@ -234,9 +247,13 @@ void BindLearning(py::module_& m) {
       .def("update", &Update, py::arg("demos"), py::kw_only(), py::arg("tau") = 1.0,
            py::arg("seed") = 1, py::arg("subsample") = 1, py::arg("reestimate_merged") = false,
            py::arg("consolidate") = true, py::arg("best_effort") = false,
+           py::arg("history") = py::none(),
            "Learns one new batch: the report (as attractorctl update --json) is returned and "
-           ".model is the updated model. Raises FitError (the learner unchanged) when the "
-           "update gives no model.")
+           ".model is the updated model. history: earlier demonstrations of the skill, on "
+           "which every A_k is then solved again with the batch (attractorctl update "
+           "--history). The report's consolidation_due says when the chain has drifted far "
+           "enough to fit every demonstration again (the daemon's policy). Raises FitError "
+           "(the learner unchanged) when the update gives no model.")
       .def_property_readonly(
           "model", [](const Learner& l) { return std::make_shared<Model>(l.state.model); },
           "The current model.")

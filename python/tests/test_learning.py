@@ -74,6 +74,22 @@ def test_cluster_equals_the_cli(data):
     assert em.summary["method"] == "em"
 
 
+def test_an_update_with_history_equals_the_clis_and_says_when_to_consolidate(data):
+    demos, csv, folder = data
+    first, second = demos.select([0, 1]), motion(n_demos=2, seed=9)
+    base_csv, batch_csv = write_csv(first, folder / "hb.csv"), write_csv(second, folder / "hs.csv")
+    ctl("fit", "--data", base_csv, "--seed", 1, "--out", folder / "hbase.pb", "--quiet")
+    report = ctl_json("update", "--model", folder / "hbase.pb", "--data", batch_csv, "--history",
+                      base_csv, "--seed", 1, "--out", folder / "hupdated.pb", "--quiet")
+    learner = attractor.Learner(attractor.load_model(folder / "hbase.pb"))
+    mine = learner.update(second, seed=1, history=first)
+    assert mine["K_after"] == report["K_after"]
+    assert mine["consolidation_due"] == report["consolidation_due"] == ""
+    assert_same_model(learner.model, attractor.load_model(folder / "hupdated.pb"))
+    with pytest.raises(attractor.InvalidArgument, match="history has dimension M = 3"):
+        learner.update(second, history=motion(n_demos=1, seed=3, dim=3))
+
+
 def test_incremental_update_equals_the_cli_and_resumes_from_its_state(data):
     demos, csv, folder = data
     first, second = demos.select([0, 1]), motion(n_demos=2, seed=9)
