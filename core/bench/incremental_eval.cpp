@@ -149,16 +149,7 @@ int RunLong(const std::string& dir, const std::vector<std::string>& motions, con
                 mine.e_dot_ratio, mine.e_dot_batch, m["seconds_updates"].get<double>(),
                 m["seconds_consolidations"].get<double>());
     std::fflush(stdout);
-    if (mine.k_ratio > worst.k_ratio) {
-      worst.k_ratio = mine.k_ratio;
-      worst.k_motion = motion;
-      worst.k_batch = mine.k_batch;
-    }
-    if (mine.e_dot_ratio > worst.e_dot_ratio) {
-      worst.e_dot_ratio = mine.e_dot_ratio;
-      worst.e_dot_motion = motion;
-      worst.e_dot_batch = mine.e_dot_batch;
-    }
+    worst.Fold(mine);
   }
   const double n = static_cast<double>(motions.size());
   std::printf("| **mean of the worst** | | | %.2f | | %.3f | | |\n", mean_k / n, mean_e / n);

@@ -112,6 +112,20 @@ struct LongWorst {
   double k_ratio = 0.0, e_dot_ratio = 0.0;
   std::string k_motion, e_dot_motion;
   int k_batch = 0, e_dot_batch = 0;
+
+  // Keeps the worse of each ratio, with its motion and batch.
+  void Fold(const LongWorst& w) {
+    if (w.k_ratio > k_ratio) {
+      k_ratio = w.k_ratio;
+      k_motion = w.k_motion;
+      k_batch = w.k_batch;
+    }
+    if (w.e_dot_ratio > e_dot_ratio) {
+      e_dot_ratio = w.e_dot_ratio;
+      e_dot_motion = w.e_dot_motion;
+      e_dot_batch = w.e_dot_batch;
+    }
+  }
 };
 
 // One motion; appends its rows to `out` and folds its worst case into `worst`. False when an
@@ -193,16 +207,7 @@ inline bool RunLongMotion(const std::string& motion, const core::Demonstrations&
     const double e_refit = TestEdot(refit.parameters, test);
     const double k_ratio = static_cast<double>(state.size()) / k_refit;
     const double e_ratio = e_inc / std::max(e_refit, 1e-12);
-    if (k_ratio > worst.k_ratio) {
-      worst.k_ratio = k_ratio;
-      worst.k_motion = motion;
-      worst.k_batch = b + 1;
-    }
-    if (e_ratio > worst.e_dot_ratio) {
-      worst.e_dot_ratio = e_ratio;
-      worst.e_dot_motion = motion;
-      worst.e_dot_batch = b + 1;
-    }
+    worst.Fold(LongWorst{k_ratio, e_ratio, motion, motion, b + 1, b + 1});
     rows.push_back({{"batches", b + 1},
                     {"K", state.size()},
                     {"K_refit", k_refit},

@@ -20,18 +20,23 @@ std::vector<std::size_t> Spread(std::size_t n, std::size_t count) {
   return at;
 }
 
+// The batches a chain of updates learned (not held, not excluded), oldest first.
+std::vector<const BatchRecord*> Learned(const std::vector<BatchRecord>& summaries) {
+  std::vector<const BatchRecord*> learned;
+  for (const BatchRecord& b : summaries) {
+    if (b.status == BatchStatus::kLearned && b.review == BatchReview::kNone) learned.push_back(&b);
+  }
+  return learned;
+}
+
 // The learned batches of a consolidation: all of them when their samples fit in `max_samples`,
 // else evenly spaced over the history (the newest always), as many as fit. From the summaries
 // (no payloads); the payloads of the chosen ones are read after.
 std::vector<std::int64_t> ConsolidationBatches(const std::vector<BatchRecord>& summaries,
                                                std::int64_t max_samples) {
-  std::vector<const BatchRecord*> learned;
+  const std::vector<const BatchRecord*> learned = Learned(summaries);
   std::int64_t total = 0;
-  for (const BatchRecord& b : summaries) {
-    if (b.status != BatchStatus::kLearned || b.review != BatchReview::kNone) continue;
-    learned.push_back(&b);
-    total += b.samples.value_or(0);
-  }
+  for (const BatchRecord* b : learned) total += b->samples.value_or(0);
   std::vector<std::int64_t> ids;
   if (learned.empty()) return ids;
   if (total <= max_samples) {
@@ -50,11 +55,8 @@ std::vector<std::int64_t> ConsolidationBatches(const std::vector<BatchRecord>& s
 
 core::Demonstrations StoredHistory(const Store& store, const std::string& skill, int batches,
                                    std::int64_t max_samples) {
-  std::vector<const BatchRecord*> learned;
   const std::vector<BatchRecord> summaries = store.BatchSummaries(skill);
-  for (const BatchRecord& b : summaries) {
-    if (b.status == BatchStatus::kLearned && b.review == BatchReview::kNone) learned.push_back(&b);
-  }
+  const std::vector<const BatchRecord*> learned = Learned(summaries);
   std::vector<BatchRecord> chosen;
   std::int64_t total = 0;
   for (const std::size_t i :
