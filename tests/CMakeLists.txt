@@ -45,7 +45,7 @@ function(attractor_add_test name)
 endfunction()
 
 # The test executables whose tests use the PostgreSQL server.
-set(ATTRACTOR_POSTGRES_TESTS store_test fleet_test bench_json_test)
+set(ATTRACTOR_POSTGRES_TESTS store_test retention_test fleet_test bench_json_test)
 
 # Every tests/unit/<name>_test.cpp is one test executable.
 file(GLOB ATTRACTOR_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cpp)
@@ -71,6 +71,7 @@ endforeach()
 # store_test turns a store back into an older schema with SQLite itself (the migration test).
 find_package(SQLite3 REQUIRED)
 target_link_libraries(store_test PRIVATE SQLite::SQLite3)
+target_link_libraries(retention_test PRIVATE SQLite::SQLite3)
 # bag_test writes bags from the published formats (tests/support/bag_writer.hpp).
 find_package(ZLIB REQUIRED)
 target_link_libraries(bag_test PRIVATE attractor::bag SQLite::SQLite3 PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)

@@ -135,7 +135,7 @@ void Ingest::HandleGroup(std::span<const Received<Batch>> group) {
                             BatchKey{c.batch.id.robot, static_cast<std::int64_t>(c.batch.id.epoch),
                                      static_cast<std::int64_t>(c.batch.id.sequence)},
                             core::SerializeDemonstrations(c.batch), c.batch.demonstrations.size(),
-                            c.batch.demonstrations.total_samples()});
+                            c.batch.demonstrations.total_samples(), std::nullopt});
   }
   std::vector<InsertBatchResult> results;
   try {

@@ -911,6 +911,12 @@ TEST_F(StoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
     ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
     char* error = nullptr;
     const int rc = sqlite3_exec(db,
+                                "DROP INDEX model_versions_by_parent;"
+                                "ALTER TABLE skills DROP COLUMN thinned_versions;"
+                                "ALTER TABLE skills DROP COLUMN thinned_batches;"
+                                "ALTER TABLE model_versions DROP COLUMN thinned_batches;"
+                                "PRAGMA auto_vacuum = NONE;"
+                                "VACUUM;"
                                 "DROP TABLE version_batches;"
                                 "ALTER TABLE batches DROP COLUMN review;"
                                 "ALTER TABLE batches DROP COLUMN review_reason;"
@@ -939,6 +945,17 @@ TEST_F(StoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
   EXPECT_EQ(store.GetVersion("s", 1)->payload, "m1");
   EXPECT_TRUE(store.TagVersion("s", 1, "kept"));
   EXPECT_EQ(store.ListVersions("s")[0].tags, std::vector<std::string>{"kept"});
+  EXPECT_EQ(store.Counts("s").versions_thinned, 0);
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+    sqlite3_stmt* s = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA auto_vacuum", -1, &s, nullptr), SQLITE_OK);
+    ASSERT_EQ(sqlite3_step(s), SQLITE_ROW);
+    EXPECT_EQ(sqlite3_column_int(s, 0), 2) << "converted to incremental vacuum when migrated";
+    sqlite3_finalize(s);
+    sqlite3_close(db);
+  }
 }
 
 TEST_F(StoreTest, DirectoryAsPathIsRejected) {
@@ -1122,6 +1139,8 @@ TEST_F(PostgresStoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
     store.AddModelVersion("s", OkVersion(std::nullopt, "m1"));
   }
   server.Sql(
+      "DROP INDEX model_versions_by_parent; ALTER TABLE skills DROP COLUMN thinned_versions, DROP "
+      "COLUMN thinned_batches; ALTER TABLE model_versions DROP COLUMN thinned_batches; "
       "DROP TABLE version_batches; ALTER TABLE batches DROP COLUMN review, DROP COLUMN "
       "review_reason, DROP COLUMN resemblance, DROP COLUMN demos, DROP COLUMN samples; ALTER "
       "TABLE model_versions DROP COLUMN review, DROP COLUMN review_reason, DROP COLUMN "

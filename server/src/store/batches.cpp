@@ -18,7 +18,8 @@ namespace {
 // One batch into an open transaction.
 InsertBatchResult InsertOne(const Connection& db, std::string_view skill, const BatchKey& key,
                             const Bytes& payload, std::optional<std::int64_t> demos,
-                            std::optional<std::int64_t> samples) {
+                            std::optional<std::int64_t> samples,
+                            std::optional<std::int64_t> received_at_ms) {
   EnsureSkill(db, skill);
   InsertBatchResult result;
   {
@@ -31,7 +32,7 @@ InsertBatchResult InsertOne(const Connection& db, std::string_view skill, const 
         .BindText(2, key.robot)
         .BindInt64(3, key.epoch)
         .BindInt64(4, key.sequence)
-        .BindInt64(5, NowMs())
+        .BindInt64(5, received_at_ms.value_or(NowMs()))
         .BindBlob(6, payload)
         .BindOptionalInt64(7, demos)
         .BindOptionalInt64(8, samples);
@@ -64,7 +65,7 @@ InsertBatchResult InsertOne(const Connection& db, std::string_view skill, const 
 
 InsertBatchResult Store::InsertBatch(std::string_view skill, const BatchKey& key,
                                      const Bytes& payload) {
-  const NewBatch batch{std::string(skill), key, payload, std::nullopt, std::nullopt};
+  const NewBatch batch{std::string(skill), key, payload, std::nullopt, std::nullopt, std::nullopt};
   return InsertBatches(std::span<const NewBatch>(&batch, 1)).front();
 }
 
@@ -80,7 +81,8 @@ std::vector<InsertBatchResult> Store::InsertBatches(std::span<const NewBatch> ba
   std::vector<InsertBatchResult> results;
   results.reserve(batches.size());
   for (const NewBatch& b : batches)
-    results.push_back(InsertOne(*d.db, b.skill, b.key, b.payload, b.demos, b.samples));
+    results.push_back(
+        InsertOne(*d.db, b.skill, b.key, b.payload, b.demos, b.samples, b.received_at_ms));
   txn.Commit();
   return results;
 }

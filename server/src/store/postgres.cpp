@@ -336,4 +336,10 @@ std::int64_t PgConnection::SizeBytes() const {
   return s.Step() == StepResult::kRow ? s.ColumnInt64(0) : 0;
 }
 
+void PgConnection::ReturnSpace() const {
+  // Plain VACUUM (not FULL): no lock that stops the other daemons; the space is reused by new
+  // rows, and trailing empty pages go back to the file system.
+  Exec("VACUUM batches, model_versions, version_batches, learner_states", "vacuum");
+}
+
 }  // namespace attractor::server::internal

@@ -38,6 +38,7 @@ class PgConnection final : public Connection {
   void Commit() const override;
   void Rollback() const noexcept override;
   std::int64_t SizeBytes() const override;
+  void ReturnSpace() const override;
 
   // The live connection, re-made when it broke and no transaction is open.
   pg_conn* get() const;

@@ -125,6 +125,14 @@ INSERT INTO version_batches (skill, version, batch_id)
   SELECT skill, model_version, id FROM batches WHERE model_version IS NOT NULL;
 UPDATE model_versions SET lineage_base = 1 WHERE parent_version IS NULL;
 )sql",
+    // 5 -> 6: retention (see the SQLite migration 5 -> 6).
+    R"sql(
+ALTER TABLE skills ADD COLUMN thinned_versions BIGINT NOT NULL DEFAULT 0;
+ALTER TABLE skills ADD COLUMN thinned_batches BIGINT NOT NULL DEFAULT 0;
+ALTER TABLE model_versions ADD COLUMN thinned_batches BIGINT NOT NULL DEFAULT 0;
+CREATE INDEX version_batches_by_batch ON version_batches (batch_id);
+CREATE INDEX model_versions_by_parent ON model_versions (skill, parent_version);
+)sql",
 };
 static_assert(kPostgresBaseVersion + std::size(kPostgresMigrations) == Store::kSchemaVersion,
               "one PostgreSQL migration per schema version after the base");

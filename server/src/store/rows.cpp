@@ -282,12 +282,16 @@ StoreCounts LoadCounts(const Connection& db, const std::string_view* skill) {
       }
     }
   }
-  if (skill != nullptr) {
-    counts.skills = 1;
-  } else {
-    Statement s(db, "SELECT COUNT(*) FROM skills");
+  {
+    Statement s(db,
+                "SELECT COUNT(*), CAST(COALESCE(SUM(thinned_versions), 0) AS BIGINT),"
+                " CAST(COALESCE(SUM(thinned_batches), 0) AS BIGINT) FROM skills" +
+                    (skill != nullptr ? std::string(" WHERE name = ?1") : std::string()));
+    if (skill != nullptr) s.BindText(1, *skill);
     s.Step();
     counts.skills = s.ColumnInt64(0);
+    counts.versions_thinned = s.ColumnInt64(1);
+    counts.batches_thinned = s.ColumnInt64(2);
   }
   return counts;
 }

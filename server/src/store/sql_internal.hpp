@@ -68,6 +68,9 @@ class Connection {
   // What the store takes on disk [bytes]: the SQLite file's pages (WAL aside), or the size of
   // the PostgreSQL database.
   virtual std::int64_t SizeBytes() const = 0;
+  // Gives the space of removed rows back, outside any transaction: SQLite's incremental vacuum
+  // and a truncating checkpoint of its log; PostgreSQL's VACUUM of the store's tables.
+  virtual void ReturnSpace() const = 0;
 
  private:
   std::string label_;

@@ -146,4 +146,11 @@ std::int64_t Database::SizeBytes() const {
   return pages.ColumnInt64(0) * size.ColumnInt64(0);
 }
 
+void Database::ReturnSpace() const {
+  // The freed pages leave the file at the checkpoint; readers that hold an older snapshot make
+  // the checkpoint partial (SQLITE_BUSY is not an error here), and a later one finishes it.
+  Exec("PRAGMA incremental_vacuum", "incremental vacuum");
+  sqlite3_wal_checkpoint_v2(db_, nullptr, SQLITE_CHECKPOINT_TRUNCATE, nullptr, nullptr);
+}
+
 }  // namespace attractor::server::internal

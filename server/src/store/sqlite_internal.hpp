@@ -38,6 +38,7 @@ class Database final : public Connection {
   void Commit() const override;
   void Rollback() const noexcept override;
   std::int64_t SizeBytes() const override;
+  void ReturnSpace() const override;
 
   // Throws StoreError("store '<label>': <what>: <SQLite's message>").
   [[noreturn]] void Fail(std::string_view what, int rc) const;

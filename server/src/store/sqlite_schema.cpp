@@ -146,6 +146,16 @@ INSERT INTO version_batches (skill, version, batch_id)
   SELECT skill, model_version, id FROM batches WHERE model_version IS NOT NULL;
 UPDATE model_versions SET lineage_base = 1 WHERE parent_version IS NULL;
 )sql",
+    // 5 -> 6: retention (Store::ApplyRetention). What it removed: per skill, and per version the
+    // batches of its own lineage; indexes for the removals (a removed batch's lineage rows, a
+    // removed version's children).
+    R"sql(
+ALTER TABLE skills ADD COLUMN thinned_versions INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE skills ADD COLUMN thinned_batches INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE model_versions ADD COLUMN thinned_batches INTEGER NOT NULL DEFAULT 0;
+CREATE INDEX version_batches_by_batch ON version_batches (batch_id);
+CREATE INDEX model_versions_by_parent ON model_versions (skill, parent_version);
+)sql",
 };
 static_assert(std::size(kMigrations) == Store::kSchemaVersion, "one migration per schema version");
 
@@ -220,6 +230,9 @@ void PrepareSqlite(const Database& db, const StoreOptions& options) {
     }
   }
 
+  // Incremental vacuum (see the migrations below): a new file takes it before anything is
+  // written to it.
+  if (user_version == 0) db.Exec("PRAGMA auto_vacuum = INCREMENTAL", "set auto_vacuum");
   // WAL: readers do not block the writer, and a commit appends to the log instead of rewriting
   // pages in place.
   {
@@ -240,6 +253,11 @@ void PrepareSqlite(const Database& db, const StoreOptions& options) {
     throw StoreError("store '" + db.label() + "': this SQLite does not enforce foreign keys");
   }
 
+  // Incremental vacuum, so that Store::ReturnSpace can shrink the file after retention: an
+  // older file is rewritten once (VACUUM) when it is migrated to the schema that brought
+  // retention. Best effort: another connection that
+  // reads the file makes VACUUM fail, and the space of removed rows is then reused, not returned.
+  const bool convert_vacuum = user_version > 0 && user_version < 6;
   while (user_version < Store::kSchemaVersion) {
     Transaction txn(db);
     // Another process may have migrated the file since we read its version.
@@ -253,6 +271,13 @@ void PrepareSqlite(const Database& db, const StoreOptions& options) {
             "set schema version");
     txn.Commit();
     ++user_version;
+  }
+  if (convert_vacuum && PragmaInt(db, "auto_vacuum") != 2) {
+    try {
+      db.Exec("PRAGMA auto_vacuum = INCREMENTAL; VACUUM", "convert to incremental vacuum");
+    } catch (const StoreError&) {
+      // Left as it is: see above.
+    }
   }
 }
 

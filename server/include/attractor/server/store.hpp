@@ -142,6 +142,9 @@ struct NewBatch {
   Bytes payload;
   std::optional<std::int64_t> demos;  ///< Its size, kept for listings (BatchSummaries).
   std::optional<std::int64_t> samples;
+  /// Arrival time [Unix ms] to record (e.g. a replayed recording's, or a soak benchmark's
+  /// simulated clock); unset = the time of the insert.
+  std::optional<std::int64_t> received_at_ms;
 };
 
 /// A model version to add; the store assigns the version number.
@@ -231,6 +234,44 @@ struct SkillInfo {
   std::optional<std::int64_t> latest_version;  ///< Highest version, ok or failed.
 };
 
+/// What a store keeps of a skill (Store::ApplyRetention). Never removed, whatever the numbers:
+/// the active version, a pinned one, tagged and annotated versions, a candidate that awaits
+/// review, an ok version without a kept descendant (the tip of a branch, e.g. after a rollback),
+/// queued and held batches, the batches that a never-removed version learned. Of the rest, a
+/// version is kept when it is one of the newest `keep_versions`, or the newest ok version of its
+/// clock hour within the last `hourly_hours`, or of its day (UTC) within the last `daily_days`;
+/// a batch when it is one of the newest `keep_batches`, younger than `min_batch_age_s` (so that
+/// a robot's retries still find it: a re-sent batch older than that is stored anew), or one of
+/// the `reservoir_batches` learned, not excluded batches spread evenly in time over the older
+/// history (what a refit and a consolidation learn from). Removed versions hand their lineage
+/// to their kept children (re-parented to the nearest kept ancestor), so every kept version's
+/// lineage stays what it was, less the batches that were removed, which it counts
+/// (Store::LineageThinned).
+struct RetentionPolicy {
+  std::int64_t keep_versions = 100;
+  std::int64_t hourly_hours = 48;
+  std::int64_t daily_days = 365;
+  std::int64_t keep_batches = 1000;
+  std::int64_t min_batch_age_s = 600;
+  std::int64_t reservoir_batches = 1000;
+
+  /// @throws core::InvalidArgument naming the field, its value and the rule broken (every
+  ///         number >= 0, keep_versions and keep_batches >= 1).
+  void Validate() const;
+};
+
+/// What Store::ApplyRetention removed (or, for a dry run, would remove) from one skill.
+struct RetentionReport {
+  std::string skill;
+  bool dry_run = false;
+  std::vector<std::int64_t> versions_removed;  ///< By increasing version.
+  std::int64_t versions_kept = 0;
+  std::int64_t batches_removed = 0;
+  std::int64_t batches_kept = 0;
+  /// Payload bytes of the removed batches, versions and learner states.
+  std::int64_t bytes_removed = 0;
+};
+
 /// Row counts, for status reports.
 struct StoreCounts {
   std::int64_t skills = 0;
@@ -241,6 +282,9 @@ struct StoreCounts {
   std::int64_t batches_excluded = 0;  ///< Taken out of learning (any status).
   std::int64_t versions_ok = 0;
   std::int64_t versions_failed = 0;
+  /// Removed by retention so far (Store::ApplyRetention), over the store's life.
+  std::int64_t versions_thinned = 0;
+  std::int64_t batches_thinned = 0;
 };
 
 /// A daemon's lease on a skill: while it holds it (until expires_at_ms, renewed by its
@@ -272,7 +316,7 @@ class Store {
  public:
   /// The schema version this build writes (SQLite's PRAGMA user_version). Older stores are
   /// migrated on Open, newer ones are rejected.
-  static constexpr int kSchemaVersion = 5;
+  static constexpr int kSchemaVersion = 6;
 
   /// Opens the store at `path`, creating the file and its parent folders when absent, and
   /// migrating the schema to kSchemaVersion.
@@ -518,6 +562,25 @@ class Store {
   /// What the store takes on disk [bytes]: the SQLite file's pages, or the PostgreSQL
   /// database's size.
   std::int64_t SizeBytes() const;
+
+  // ---- Retention: what a store keeps over months ------------------------------------------
+
+  /// Removes from `skill` what `policy` does not keep (see RetentionPolicy), in one transaction
+  /// (a crash leaves the store as before or as after), fenced as every write; with `dry_run`
+  /// nothing changes and the report says what would go. `now_ms` is the clock the ages are
+  /// measured against (unset = now).
+  /// @throws core::InvalidArgument for an invalid policy or an unknown skill.
+  RetentionReport ApplyRetention(std::string_view skill, const RetentionPolicy& policy,
+                                 bool dry_run, std::optional<std::int64_t> now_ms = std::nullopt);
+
+  /// Gives the space of removed rows back: SQLite's incremental vacuum and a truncating WAL
+  /// checkpoint (the file shrinks), PostgreSQL's VACUUM (the space is reused). Outside any
+  /// transaction; a checkpoint that readers block is left for later.
+  void ReturnSpace();
+
+  /// How many batches of version `version`'s lineage retention removed (0 when none).
+  /// @throws core::InvalidArgument for an unknown skill or version.
+  std::int64_t LineageThinned(std::string_view skill, std::int64_t version) const;
 
  private:
   struct Impl;
