@@ -66,3 +66,12 @@ learning:
     long_range_links: 60      # sparse: random far links that keep the kernel's long-range mass
     min_cluster_size: 3       # smaller clusters are dropped, their points reassigned
     k_max: 15                 # EM only (not used by the daemon)
+retention:                    # what the store keeps of each skill over months (attractorctl gc)
+  every_versions: 50          # applied after every 50th version of a skill (0 = only attractorctl gc)
+  keep_versions: 100          # the newest 100 versions, then the newest ok version of each hour
+  hourly_hours: 48            # ... for the last 48 hours, and of each day (UTC)
+  daily_days: 365             # ... for the last 365 days; the active, pinned, tagged, annotated
+                              # and candidate versions and branch tips are always kept
+  keep_batches: 1000          # the newest 1000 batches, queued and held ones always,
+  min_batch_age_s: 600        # every batch younger than this (a robot's retries still find it),
+  reservoir_batches: 1000     # and this many older learned batches spread over the history

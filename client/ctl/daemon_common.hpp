@@ -56,7 +56,7 @@ void RegisterStatusCommands(CLI::App& app, int* exit_code, const GlobalOptions* 
 void RegisterRegistryCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 /// pin, unpin, rollback, delete (alias_commands.cpp).
 void RegisterAliasCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);
-/// batches, approve, reject, exclude, include (supervision_commands.cpp).
+/// batches, approve, reject, exclude, include, gc (supervision_commands.cpp).
 void RegisterSupervisionCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);
 /// submit, watch (batch_commands.cpp).
 void RegisterBatchCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals);

@@ -117,7 +117,7 @@ int main(int argc, char** argv) {
       "Daemon verbs (over DDS; CYCLONEDDS_URI selects the Cyclone configuration, e.g.\n"
       "file:///path/to/deploy/cyclonedds-loopback.xml): status, skills, versions, show SKILL,\n"
       "diff, tag, note, eval SKILL, submit, watch, pin, unpin, rollback, refit, delete, export,\n"
-      "import.\n"
+      "import, batches, export-batch, approve, reject, exclude, include, gc.\n"
       "Global options (before or after the verb): --domain ID, --timeout S, --json,\n"
       "--identity DIR (a DDS Security identity made by deploy/security/make-identities.sh).\n"
       "Exit codes: 0 ok (accepted, or a duplicate batch), 2 bad input, 3 failed or rejected\n"

@@ -320,8 +320,12 @@ int RunDaemonShow(const GlobalOptions& g, const std::string& skill, std::uint64_
   std::printf("learned by %s with %s\n", Field(p, "source").c_str(),
               p.contains("options") ? p["options"].dump().c_str() : "(options not recorded)");
   std::printf("learned batches %s\n", Field(v, "learned_batches").c_str());
-  std::printf("lineage: %s batch(es) %s\n", Field(v, "batches_included").c_str(),
-              Field(v, "lineage").c_str());
+  const std::string thinned = Field(v, "lineage_thinned");
+  std::printf("lineage: %s batch(es) %s%s\n", Field(v, "batches_included").c_str(),
+              Field(v, "lineage").c_str(),
+              thinned.empty() || thinned == "-" || thinned == "0"
+                  ? ""
+                  : (" (and " + thinned + " removed by retention)").c_str());
   std::string tags;
   for (const json& t : Array(v, "tags")) tags += (tags.empty() ? "" : ", ") + ValueText(t);
   std::printf("tags %s\n", tags.empty() ? "-" : tags.c_str());

@@ -79,6 +79,16 @@ int RunStatus(const GlobalOptions& g) {
         Field(*c, "every_updates").c_str(), Field(*c, "min_updates").c_str(),
         Field(*c, "max_k_ratio").c_str(), Field(*c, "max_e_dot_ratio").c_str());
   }
+  if (const auto r = s.find("retention"); r != s.end() && r->is_object()) {
+    std::printf(
+        "retention: every %s versions (0 = only attractorctl gc), keep the newest %s versions, "
+        "one per hour for %s h, one per day for %s days; the newest %s batches, those younger "
+        "than %s s and %s spread over the history (retention.*)\n",
+        Field(*r, "every_versions").c_str(), Field(*r, "keep_versions").c_str(),
+        Field(*r, "hourly_hours").c_str(), Field(*r, "daily_days").c_str(),
+        Field(*r, "keep_batches").c_str(), Field(*r, "min_batch_age_s").c_str(),
+        Field(*r, "reservoir_batches").c_str());
+  }
   std::printf("a batch unlike its skill's model is: %s (learning.on_unlike_batch)\n",
               Field(s, "on_unlike_batch") == "hold"    ? "held for review"
               : Field(s, "on_unlike_batch") == "learn" ? "learned, with a warning"
@@ -115,6 +125,22 @@ int RunStatus(const GlobalOptions& g) {
     const std::string last = Field(k, "last_consolidation");
     if (!last.empty() && last != "-") {
       std::printf("%s: last consolidation %s\n", Field(k, "skill").c_str(), last.c_str());
+    }
+    const auto r = k.find("retention");
+    if (r == k.end() || !r->is_object()) continue;
+    const std::string would_v = Field(*r, "would_remove_versions");
+    const std::string would_b = Field(*r, "would_remove_batches");
+    const std::string done_v = Field(*r, "thinned_versions");
+    const std::string done_b = Field(*r, "thinned_batches");
+    if (would_v != "0" || would_b != "0" || done_v != "0" || done_b != "0") {
+      const auto bytes = r->find("would_free_bytes");
+      std::printf(
+          "%s: retention removed %s version(s) and %s batch(es) so far; would remove %s and %s "
+          "now (%.1f MB; attractorctl gc %s)\n",
+          Field(k, "skill").c_str(), done_v.c_str(), done_b.c_str(), would_v.c_str(),
+          would_b.c_str(),
+          bytes != r->end() && bytes->is_number() ? bytes->get<double>() / 1e6 : 0.0,
+          Field(k, "skill").c_str());
     }
   }
   return kExitOk;

@@ -1,6 +1,7 @@
 // attractorctl's supervision verbs: batches (every stored batch of a skill, with its status and
 // resemblance), approve and reject (a candidate held for review), exclude and include (batches
-// taken out of learning and back, each time a version learned from the others).
+// taken out of learning and back, each time a version learned from the others), gc (the
+// retention policy, now).
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -186,6 +187,44 @@ int RunExcludeOrInclude(const GlobalOptions& g, client::AdminVerb verb, const st
   return kExitOk;
 }
 
+// gc SKILL | gc --all, with --dry-run: the daemon's retention policy, now.
+int RunGc(const GlobalOptions& g, const std::string& skill, bool all, bool dry_run) {
+  if (all == !skill.empty()) {
+    std::fprintf(stderr, "attractorctl gc: name a SKILL or give --all (not both)\n");
+    return kExitError;
+  }
+  if (!all) core::ValidateSkillName(skill, "SKILL");
+  dds::Participant participant = Join(g);
+  client::AdminClient admin(participant);
+  std::vector<std::string> skills;
+  if (all) {
+    client::AdminCall list;
+    list.verb = client::AdminVerb::kListSkills;
+    Reply reply;
+    if (const int rc = Ask(g, admin, list, "gc", &reply); rc != kExitOk) return rc;
+    for (const json& k : Array(reply.payload, "skills")) skills.push_back(Field(k, "skill"));
+    if (skills.empty() && !g.json) std::printf("no skills\n");
+  } else {
+    skills.push_back(skill);
+  }
+  for (const std::string& name : skills) {
+    client::AdminCall call;
+    call.verb = client::AdminVerb::kGc;
+    call.skill = name;
+    call.annotation = dry_run ? "dry-run" : "";
+    Reply reply;
+    if (const int rc = Ask(g, admin, call, "gc", &reply); rc != kExitOk) return rc;
+    if (g.json) {
+      PrintJson(reply.payload);
+    } else {
+      std::printf("%s; %s version(s) and %s batch(es) kept\n", reply.result.message.c_str(),
+                  Field(reply.payload, "versions_kept").c_str(),
+                  Field(reply.payload, "batches_kept").c_str());
+    }
+  }
+  return kExitOk;
+}
+
 }  // namespace
 
 void RegisterSupervisionCommands(CLI::App& app, int* exit_code, const GlobalOptions* globals) {
@@ -250,6 +289,22 @@ void RegisterSupervisionCommands(CLI::App& app, int* exit_code, const GlobalOpti
           "(replied when it is stored; refit never uses excluded batches)");
   batches("include", client::AdminVerb::kInclude,
           "Take excluded batches of SKILL back and learn a new version with them");
+  {
+    auto skill = std::make_shared<std::string>();
+    auto all = std::make_shared<bool>(false);
+    auto dry_run = std::make_shared<bool>(false);
+    CLI::App* cmd = app.add_subcommand(
+        "gc",
+        "Apply the daemon's retention policy to SKILL (or every skill) now: thin old versions "
+        "and batches, keeping the active, pinned, tagged, annotated and candidate versions "
+        "(the daemon also runs it every retention.every_versions versions)");
+    cmd->add_option("SKILL", *skill, "Skill name");
+    cmd->add_flag("--all", *all, "Every skill");
+    cmd->add_flag("--dry-run", *dry_run, "Say what would be removed; remove nothing");
+    cmd->callback([exit_code, globals, skill, all, dry_run] {
+      *exit_code = RunGc(*globals, *skill, *all, *dry_run);
+    });
+  }
 }
 
 }  // namespace attractor::ctl

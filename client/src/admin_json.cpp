@@ -38,7 +38,8 @@ bool Compared(const std::string& field) {
   return field == "K" || field == "stable" || field == "status" || field == "parent_version" ||
          field == "failure_reason" || field == "tags" || field == "note" || field == "dim" ||
          field == "attractor" || field == "n_points" || field == "batches_included" ||
-         field == "lineage" || field == "review" || field.rfind("parameters.", 0) == 0 ||
+         field == "lineage" || field == "lineage_thinned" || field == "review" ||
+         field.rfind("parameters.", 0) == 0 ||
          field.rfind("metrics.", 0) == 0;
 }
 

@@ -17,7 +17,8 @@ constexpr bool TableFollowsTheIdl() {
       attractor_msg_ADMIN_VERB_DELETE,        attractor_msg_ADMIN_VERB_ANNOTATE,
       attractor_msg_ADMIN_VERB_LIST_BATCHES,  attractor_msg_ADMIN_VERB_APPROVE,
       attractor_msg_ADMIN_VERB_REJECT,        attractor_msg_ADMIN_VERB_EXCLUDE,
-      attractor_msg_ADMIN_VERB_INCLUDE,       attractor_msg_ADMIN_VERB_EXPORT_BATCH};
+      attractor_msg_ADMIN_VERB_INCLUDE,       attractor_msg_ADMIN_VERB_EXPORT_BATCH,
+      attractor_msg_ADMIN_VERB_GC};
   if (std::size(kIdl) != kAdminVerbs.size()) return false;
   for (std::size_t i = 0; i < kAdminVerbs.size(); ++i) {
     if (static_cast<std::uint32_t>(kIdl[i]) != i) return false;

@@ -21,6 +21,7 @@
 #include "attractor/model/names.hpp"
 #include "learner.hpp"
 #include "relearn.hpp"
+#include "retention.hpp"
 
 namespace attractor::server {
 namespace {
@@ -274,6 +275,7 @@ std::optional<ReplyData> AdminService::Dispatch(const Request& request, const Re
     case dds::AdminVerb::kReject:
     case dds::AdminVerb::kExclude:
     case dds::AdminVerb::kInclude:
+    case dds::AdminVerb::kGc:
       break;  // queued above
   }
   return Error(attractor_msg_ADMIN_STATUS_INTERNAL,
@@ -361,6 +363,7 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
   doc["learned_batches"] = std::move(learned);
   doc["batches_included"] = lineage.size();
   doc["lineage"] = lineage;
+  doc["lineage_thinned"] = store_.LineageThinned(skill, *v);
   return Ok(skill + " v" + std::to_string(*v), doc);
 }
 
@@ -510,6 +513,15 @@ std::optional<ReplyData> AdminService::Queue(const Request& request, const std::
                    "payload = \"\": name the batches (ids, comma-separated)");
     }
   }
+  if (request.verb == attractor_msg_ADMIN_VERB_GC) {
+    const std::string mode(dds::View(request.annotation));
+    if (!mode.empty() && mode != "dry-run") {
+      return Error(attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT,
+                   "annotation = \"" + core::ShownName(mode) +
+                       "\": GC takes \"dry-run\" (say what would be removed) or \"\"");
+    }
+    job.dry_run = mode == "dry-run";
+  }
   if (request.verb == attractor_msg_ADMIN_VERB_REFIT) {
     const std::string variant(dds::View(request.variant));
     if (!variant.empty()) {
@@ -610,6 +622,9 @@ void AdminService::RunJob(const std::string& skill, SkillJob job) {
       case attractor_msg_ADMIN_VERB_INCLUDE:
         reply = ExcludeOrInclude(skill, job);
         break;
+      case attractor_msg_ADMIN_VERB_GC:
+        reply = Gc(skill, job.dry_run);
+        break;
       default:
         reply = Error(attractor_msg_ADMIN_STATUS_INTERNAL, "not a queued verb");
     }
@@ -624,6 +639,20 @@ void AdminService::RunJob(const std::string& skill, SkillJob job) {
   } catch (const std::exception& e) {
     registry_.NoteError(std::string("admin reply: ") + e.what());
   }
+}
+
+ReplyData AdminService::Gc(const std::string& skill, bool dry_run) {
+  if (!store_.GetSkill(skill)) {
+    return Error(attractor_msg_ADMIN_STATUS_NOT_FOUND, "skill = \"" + core::ShownName(skill) +
+                                                           "\": no such skill (attractorctl skills)");
+  }
+  const RetentionReport report = Retain(store_, config_.retention, skill, dry_run);
+  if (!dry_run && (!report.versions_removed.empty() || report.batches_removed > 0)) {
+    registry_.RecordRetention(skill, "by an operator: " + RetentionWords(report));
+  }
+  json doc = RetentionJson(report);
+  doc["store_bytes"] = store_.SizeBytes();
+  return Ok(skill + ": " + RetentionWords(report), doc);
 }
 
 ReplyData AdminService::Delete(const std::string& skill) {

@@ -87,6 +87,7 @@ class AdminService {
   ReplyData Approve(const std::string& skill, std::int64_t version);
   ReplyData Reject(const std::string& skill, std::int64_t version, const std::string& sender);
   ReplyData ExcludeOrInclude(const std::string& skill, const SkillJob& job);
+  ReplyData Gc(const std::string& skill, bool dry_run);
   /// The refusal of a verb that learns a version while a candidate awaits review, if any.
   std::optional<ReplyData> RefuseWhilePending(const std::string& skill, std::string_view verb);
   /// The batch object of the LIST_BATCHES reply.

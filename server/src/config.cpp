@@ -118,6 +118,14 @@ void ForEachKey(Config& c, Visit&& visit) {
   visit("learning.consolidation_max_samples", g.consolidation_max_samples);
   visit("learning.history_batches", g.history_batches);
   visit("learning.history_max_samples", g.history_max_samples);
+  auto& r = c.retention;
+  visit("retention.every_versions", r.every_versions);
+  visit("retention.keep_versions", r.policy.keep_versions);
+  visit("retention.hourly_hours", r.policy.hourly_hours);
+  visit("retention.daily_days", r.policy.daily_days);
+  visit("retention.keep_batches", r.policy.keep_batches);
+  visit("retention.min_batch_age_s", r.policy.min_batch_age_s);
+  visit("retention.reservoir_batches", r.policy.reservoir_batches);
 }
 
 // "limits.max_dim" -> ("limits", "max_dim"); "domain" -> ("", "domain").
@@ -271,6 +279,21 @@ void DaemonConfig::Validate() const {
   ATTRACTOR_THROW_UNLESS(l.consolidation_max_samples >= 1,
                          "learning.consolidation_max_samples = " +
                              std::to_string(l.consolidation_max_samples) + ": must be >= 1");
+  const auto in_range = [](std::int64_t value, std::int64_t min, std::int64_t max,
+                           const char* field) {
+    ATTRACTOR_THROW_UNLESS(value >= min && value <= max,
+                           std::string(field) + " = " + std::to_string(value) + ": must be in [" +
+                               std::to_string(min) + ", " + std::to_string(max) + "]");
+  };
+  const RetentionPolicy& r = retention.policy;
+  constexpr std::int64_t kMillion = 1'000'000;
+  in_range(retention.every_versions, 0, kMillion, "retention.every_versions");
+  in_range(r.keep_versions, 1, kMillion, "retention.keep_versions");
+  in_range(r.hourly_hours, 0, 24 * 3650, "retention.hourly_hours");
+  in_range(r.daily_days, 0, 36500, "retention.daily_days");
+  in_range(r.keep_batches, 1, kMillion, "retention.keep_batches");
+  in_range(r.min_batch_age_s, 0, 3650 * 86400, "retention.min_batch_age_s");
+  in_range(r.reservoir_batches, 0, kMillion, "retention.reservoir_batches");
   ATTRACTOR_THROW_UNLESS(l.max_bytes_per_version >= 1, "learning.max_bytes_per_version = " +
                                                            std::to_string(l.max_bytes_per_version) +
                                                            ": must be >= 1");
@@ -365,7 +388,7 @@ void ParseConfig(const std::string& yaml, const std::string& source, DaemonConfi
   const YAML::Node& top = root;  // const: reading a key never adds it
   const std::map<std::string, std::set<std::string>> known = KnownKeys();
   r.CheckKeys(top, "", known.at(""));
-  for (const char* map : {"limits", "learning"}) {
+  for (const char* map : {"limits", "learning", "retention"}) {
     if (const YAML::Node node = top[map]) r.CheckKeys(node, map, known.at(map));
   }
   ForEachKey(config, [&](std::string_view path, auto& field) {

@@ -7,6 +7,7 @@
 #include "attractor/model/names.hpp"
 #include "learner.hpp"
 #include "relearn.hpp"
+#include "retention.hpp"
 
 namespace attractor::server {
 namespace {
@@ -261,7 +262,26 @@ bool Learning::LearnGroup(const std::string& skill, const std::vector<BatchRecor
       Consolidate(skill, added.info.version, outcome.consolidation_due, variant, added.info.k);
     }
   }
+  Retain(skill, added.info.version - 1);
   return ok;
+}
+
+void Learning::Retain(const std::string& skill, std::int64_t before) {
+  if (cancel_.cancelled()) return;
+  try {
+    const std::optional<SkillInfo> info = store_.GetSkill(skill);
+    if (!info || !RetentionDue(config_.retention, before, info->latest_version.value_or(0))) {
+      return;
+    }
+    const RetentionReport report = server::Retain(store_, config_.retention, skill, false);
+    if (!report.versions_removed.empty() || report.batches_removed > 0) {
+      registry_.RecordRetention(skill, "after v" + std::to_string(*info->latest_version) + ": " +
+                                           RetentionWords(report));
+    }
+  } catch (const std::exception& e) {
+    // Nothing was removed (one transaction; a lost lease too); the next run tries again.
+    registry_.NoteError(skill + ": retention failed: " + e.what());
+  }
 }
 
 void Learning::Consolidate(const std::string& skill, std::int64_t after, const std::string& reason,

@@ -56,6 +56,9 @@ class Learning {
   /// (SkillRegistry::ConsolidationFailedAfter).
   void Consolidate(const std::string& skill, std::int64_t after, const std::string& reason,
                    core::StabilityVariant variant, int k_before);
+  /// The background retention run, when the skill's versions passed a multiple of
+  /// retention.every_versions since `before` (its latest version before this group).
+  void Retain(const std::string& skill, std::int64_t before);
   LearnProgress StoreTrouble(const std::string& skill, const std::string& what,
                              const std::exception& e);
   /// Tells each batch's robot its stored outcome (LEARNED into `version`, or FAILED).

@@ -169,6 +169,14 @@ void SkillRegistry::RecordConsolidation(const std::string& skill, std::int64_t a
   status_.Raise();
 }
 
+void SkillRegistry::RecordRetention(const std::string& skill, const std::string& what) {
+  {
+    std::lock_guard lock(mu_);
+    data_.skills[skill].last_retention = what;
+  }
+  status_.Raise();
+}
+
 std::int64_t SkillRegistry::ConsolidationFailedAfter(const std::string& skill) const {
   std::lock_guard lock(mu_);
   const auto it = data_.skills.find(skill);

@@ -84,6 +84,8 @@ struct SkillCounts {
   /// The version after which the last consolidation failed (0 = none): the next is tried once
   /// as many updates have followed as the policy's every_updates (or 25), not at every batch.
   std::int64_t consolidation_failed_after = 0;
+  /// The last retention run that removed something (config `retention`), in words; "" = none.
+  std::string last_retention;
 };
 
 /// Everything the registry holds, as one consistent view (RegistryView).
@@ -133,6 +135,8 @@ class SkillRegistry {
   /// what it did in words (SkillCounts::last_consolidation).
   void RecordConsolidation(const std::string& skill, std::int64_t after, bool ok,
                            const std::string& what);
+  /// A retention run of the skill that removed something, in words (SkillCounts::last_retention).
+  void RecordRetention(const std::string& skill, const std::string& what);
   /// The version after which the skill's last consolidation failed, 0 when none did.
   std::int64_t ConsolidationFailedAfter(const std::string& skill) const;
   /// Quarantines the skill (reported as an error): see SkillCounts::quarantine.

@@ -42,6 +42,7 @@ struct SkillJob {
   std::optional<core::ModelFile> model;           ///< IMPORT (validated, stable)
   std::int64_t version = 0;                       ///< APPROVE, REJECT
   std::vector<std::int64_t> batches;              ///< EXCLUDE, INCLUDE (the store's batch ids)
+  bool dry_run = false;                           ///< GC
 };
 
 /// What a look at a skill's queued batches came to.

@@ -63,6 +63,18 @@ json StoredRows(const StoreCounts& c) {
 }
 }  // namespace
 
+// What retention removed from the skill so far, and what it would remove now (a dry run).
+json StatusService::Retention(const std::string& skill, const std::string& last) const {
+  const StoreCounts c = store_.Counts(skill);
+  const RetentionReport would = store_.ApplyRetention(skill, config_.retention.policy, true);
+  return json{{"thinned_versions", c.versions_thinned},
+              {"thinned_batches", c.batches_thinned},
+              {"would_remove_versions", would.versions_removed.size()},
+              {"would_remove_batches", would.batches_removed},
+              {"would_free_bytes", would.bytes_removed},
+              {"last", last}};
+}
+
 json StatusService::Leases() const {
   json leases = json::array();
   if (!config_.shared_store()) return leases;
@@ -103,7 +115,8 @@ json StatusService::Json() const {
                             {"consolidations_failed", c.consolidations_failed},
                             {"last_consolidation", c.last_consolidation},
                             {"pending_review", store_.PendingCandidate(info.name).value_or(0)},
-                            {"stored", StoredRows(store_.Counts(info.name))}});
+                            {"stored", StoredRows(store_.Counts(info.name))},
+                            {"retention", Retention(info.name, c.last_retention)}});
     }
     json recent = json::array();
     const std::size_t first = d.timings.size() > 20 ? d.timings.size() - 20 : 0;
@@ -155,6 +168,14 @@ json StatusService::Json() const {
                   {"max_e_dot_ratio", config_.learning.consolidation.max_e_dot_ratio},
                   {"min_updates", config_.learning.consolidation.min_updates},
                   {"max_samples", config_.learning.consolidation_max_samples}}},
+                {"retention",
+                 {{"every_versions", config_.retention.every_versions},
+                  {"keep_versions", config_.retention.policy.keep_versions},
+                  {"hourly_hours", config_.retention.policy.hourly_hours},
+                  {"daily_days", config_.retention.policy.daily_days},
+                  {"keep_batches", config_.retention.policy.keep_batches},
+                  {"min_batch_age_s", config_.retention.policy.min_batch_age_s},
+                  {"reservoir_batches", config_.retention.policy.reservoir_batches}}},
                 {"condition_since",
                  d.condition_since_ms ? json(FormatTime(d.condition_since_ms)) : json(nullptr)},
                 {"skills", std::move(skills)}};

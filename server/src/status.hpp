@@ -43,6 +43,7 @@ class StatusService {
 
  private:
   nlohmann::json Leases() const;
+  nlohmann::json Retention(const std::string& skill, const std::string& last) const;
 
   const DaemonConfig& config_;
   Store& store_;

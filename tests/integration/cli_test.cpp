@@ -1169,6 +1169,52 @@ TEST_F(CliTest, SupervisionHoldsWhatLooksWrongAndTakesBatchesOut) {
   EXPECT_EQ(rows[0]["resemblance"], nullptr) << "a skill's first batch meets no model";
 }
 
+// gc: what the retention policy would remove (--dry-run), then removes it; status and show say
+// so; refusals name what is wrong.
+TEST_F(CliTest, GcThinsWhatTheRetentionPolicyLetsGo) {
+  {
+    std::ofstream config(Path("retention.yaml"));
+    config << "learning:\n  consolidation_every_updates: 0\n  consolidation_max_k_ratio: 0\n"
+              "  consolidation_max_e_dot_ratio: 0\n"
+              "retention:\n  every_versions: 0\n  keep_versions: 1\n  hourly_hours: 0\n"
+              "  daily_days: 0\n  keep_batches: 1\n  min_batch_age_s: 0\n"
+              "  reservoir_batches: 0\n";
+  }
+  ASSERT_NO_FATAL_FAILURE(StartDaemon({"--config", Path("retention.yaml")}));
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "first.csv"));
+  ASSERT_NO_FATAL_FAILURE(SubmitAccepted("reach", "second.csv"));
+  ASSERT_EQ(ControllerConverges("reach", "2"), 2u);  // waits for v2
+
+  const Outcome dry = Ctl({"gc", "reach", "--dry-run"});
+  ASSERT_EQ(dry.code, 0) << dry.Describe();
+  EXPECT_THAT(dry.out, HasSubstr("reach: would remove 1 version(s) (v1) and 1 batch(es), "));
+  EXPECT_THAT(dry.out, HasSubstr("; 1 version(s) and 1 batch(es) kept"));
+  const Outcome status = Ctl({"status"});
+  ASSERT_EQ(status.code, 0) << status.Describe();
+  EXPECT_THAT(status.out, HasSubstr("retention: every 0 versions (0 = only attractorctl gc), "
+                                    "keep the newest 1 versions"));
+  EXPECT_THAT(status.out, HasSubstr("reach: retention removed 0 version(s) and 0 batch(es) so "
+                                    "far; would remove 1 and 1 now"));
+  const Outcome all = Ctl({"gc", "--all"});
+  ASSERT_EQ(all.code, 0) << all.Describe();
+  EXPECT_THAT(all.out, HasSubstr("reach: removed 1 version(s) (v1) and 1 batch(es)"));
+  ASSERT_EQ(Versions("reach").size(), 1u);
+  const Outcome shown = Ctl({"show", "reach"});
+  ASSERT_EQ(shown.code, 0) << shown.Describe();
+  EXPECT_THAT(shown.out, HasSubstr("(and 1 removed by retention)"));
+  EXPECT_EQ(ControllerConverges("reach"), 2u) << "the active model is untouched";
+
+  const Outcome neither = Ctl({"gc"});
+  EXPECT_EQ(neither.code, 2) << neither.Describe();
+  EXPECT_THAT(neither.err, HasSubstr("attractorctl gc: name a SKILL or give --all (not both)"));
+  const Outcome both = Ctl({"gc", "reach", "--all"});
+  EXPECT_EQ(both.code, 2) << both.Describe();
+  const Outcome unknown = Ctl({"gc", "nope"});
+  EXPECT_EQ(unknown.code, 3) << unknown.Describe();
+  EXPECT_THAT(unknown.err, HasSubstr("gc: not_found: skill = \"nope\": no such skill"));
+  EXPECT_EQ(unknown.out, "");
+}
+
 TEST_F(CliTest, EveryDaemonJsonOutputFollowsTheCliSchema) {
   {
     std::ofstream config(Path("one-batch.yaml"));
@@ -1252,6 +1298,8 @@ TEST_F(CliTest, EveryDaemonJsonOutputFollowsTheCliSchema) {
   EXPECT_NE(no_model.code, 0) << no_model.Describe();
   add("controller", no_model);
   ctl("status", {"status"});  // now with recent work and a pinned skill
+  ctl("gc", {"gc", "reach", "--dry-run"});
+  ctl("gc", {"gc", "--all"});
   ctl("alias", {"delete", "reach", "--yes"});
   ctl("status", {"status"});  // no skills
   check.Run();

@@ -612,6 +612,88 @@ TEST_F(DaemonTest, AChainOfUpdatesIsConsolidatedWhenThePolicySaysSo) {
   EXPECT_THAT(skill["last_consolidation"].get<std::string>(), HasSubstr("v4 from 3 batch(es)"));
 }
 
+// Retention: in the background after every retention.every_versions versions, and when an
+// operator asks (GC, a dry run first); the tagged version, the active one and the newest stay,
+// lineages count what went, and the status says what was and would be removed.
+TEST_F(DaemonTest, RetentionThinsVersionsAndBatchesInTheBackgroundAndOnRequest) {
+  const std::string config = dir_ + "/retention.yaml";
+  {
+    std::ofstream out(config);
+    out << "learning:\n  consolidation_every_updates: 0\n  consolidation_max_k_ratio: 0\n"
+           "  consolidation_max_e_dot_ratio: 0\n"
+           "retention:\n  every_versions: 4\n  keep_versions: 2\n  hourly_hours: 0\n"
+           "  daily_days: 0\n  keep_batches: 2\n  min_batch_age_s: 0\n"
+           "  reservoir_batches: 0\n";
+  }
+  StartDaemon({"--config", config});
+  auto models = peer_->NewModelReader();
+  SubmitOk("reach", MakeMotion(3, 1), 1);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 1).has_value());
+  const auto tagged = peer_->Admin(attractor_msg_ADMIN_VERB_ANNOTATE, "reach", 1, "tag", "first");
+  ASSERT_TRUE(tagged.has_value());
+  ASSERT_EQ(tagged->status, attractor_msg_ADMIN_STATUS_OK) << tagged->message;
+  for (std::uint64_t seq = 2; seq <= 4; ++seq) {
+    SubmitOk("reach", MakeMotion(2, static_cast<int>(seq), 10 * static_cast<int>(seq)), seq);
+    ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", seq).has_value())
+        << daemon_->Log();
+  }
+  // The dry run is queued behind v4's learning and its background run: nothing is left to do.
+  const ReplyInfo dry = AdminOk(attractor_msg_ADMIN_VERB_GC, "reach", 0, "dry-run");
+  EXPECT_EQ(dry.payload["dry_run"], true);
+  EXPECT_TRUE(dry.payload["versions_removed"].empty()) << dry.payload.dump();
+  EXPECT_EQ(dry.payload["batches_removed"], 0);
+  ReplyInfo versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  std::vector<int> numbers;
+  for (const auto& v : versions.payload["versions"]) numbers.push_back(v["version"].get<int>());
+  EXPECT_EQ(numbers, (std::vector<int>{1, 3, 4})) << "v2 went: v1 is tagged, v3 and v4 newest";
+  EXPECT_EQ(versions.payload["versions"][1]["parent_version"], 1);
+  ReplyInfo status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["retention"]["every_versions"], 4);
+  const nlohmann::json& retention = status.payload["skills"][0]["retention"];
+  EXPECT_EQ(retention["thinned_versions"], 1);
+  EXPECT_EQ(retention["thinned_batches"], 2);
+  EXPECT_EQ(retention["would_remove_versions"], 0);
+  EXPECT_THAT(retention["last"].get<std::string>(),
+              HasSubstr("after v4: removed 1 version(s) (v2) and 2 batch(es)"));
+  EXPECT_THAT(daemon_->Log(), HasSubstr("reach: retention removed 1 version(s) (v2)"));
+
+  // One more version: below the next multiple of 4, so only an operator's GC removes v3.
+  SubmitOk("reach", MakeMotion(2, 9, 90), 5);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 5).has_value());
+  const ReplyInfo would = AdminOk(attractor_msg_ADMIN_VERB_GC, "reach", 0, "dry-run");
+  EXPECT_EQ(would.payload["versions_removed"], nlohmann::json::array({3}));
+  EXPECT_EQ(would.payload["batches_removed"], 1);
+  status = AdminOk(attractor_msg_ADMIN_VERB_STATUS);
+  EXPECT_EQ(status.payload["skills"][0]["retention"]["would_remove_versions"], 1);
+  const ReplyInfo done = AdminOk(attractor_msg_ADMIN_VERB_GC, "reach");
+  EXPECT_EQ(done.payload["dry_run"], false);
+  EXPECT_EQ(done.payload["versions_removed"], nlohmann::json::array({3}));
+  EXPECT_GT(done.payload["store_bytes"].get<std::int64_t>(), 0);
+  versions = AdminOk(attractor_msg_ADMIN_VERB_LIST_VERSIONS, "reach");
+  ASSERT_EQ(versions.payload["versions"].size(), 3u);
+  EXPECT_EQ(versions.payload["versions"][1]["version"], 4);
+  EXPECT_EQ(versions.payload["versions"][1]["parent_version"], 1);
+  const ReplyInfo shown = AdminOk(attractor_msg_ADMIN_VERB_SHOW, "reach", 5);
+  EXPECT_EQ(shown.payload["lineage"].size(), 2u) << "the newest two batches";
+  EXPECT_EQ(shown.payload["lineage_thinned"], 3);
+  // The model the controllers follow is untouched, and learning goes on.
+  SubmitOk("reach", MakeMotion(2, 11, 110), 6);
+  ASSERT_TRUE(WaitForModel(peer_->participant(), *models, "reach", 6).has_value());
+
+  // Refusals: an unknown mode, an unknown skill; a thinned version is not found.
+  auto bad = peer_->Admin(attractor_msg_ADMIN_VERB_GC, "reach", 0, "everything");
+  ASSERT_TRUE(bad.has_value());
+  EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_INVALID_ARGUMENT);
+  EXPECT_THAT(bad->message, HasSubstr("annotation = \"everything\": GC takes \"dry-run\""));
+  bad = peer_->Admin(attractor_msg_ADMIN_VERB_GC, "nope");
+  ASSERT_TRUE(bad.has_value());
+  EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_NOT_FOUND);
+  EXPECT_THAT(bad->message, HasSubstr("skill = \"nope\": no such skill"));
+  bad = peer_->Admin(attractor_msg_ADMIN_VERB_SHOW, "reach", 2);
+  ASSERT_TRUE(bad.has_value());
+  EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_NOT_FOUND);
+}
+
 TEST_F(DaemonTest, RefitExportImportAndDelete) {
   StartDaemon();
   auto models = peer_->NewModelReader();

@@ -84,6 +84,35 @@ TEST(ConfigTest, ConsolidationPolicyIsConfiguredAndItsRulesNameTheKeys) {
               HasSubstr("learning.history_max_samples = 0: must be >= 1"));
 }
 
+TEST(ConfigTest, RetentionPolicyIsConfiguredAndItsRulesNameTheKeys) {
+  DaemonConfig c;
+  EXPECT_EQ(c.retention.every_versions, 50);
+  EXPECT_EQ(c.retention.policy.keep_versions, 100);
+  EXPECT_EQ(c.retention.policy.reservoir_batches, 1000);
+  ParseConfig(
+      "retention:\n  every_versions: 0\n  keep_versions: 7\n  hourly_hours: 1\n"
+      "  daily_days: 2\n  keep_batches: 3\n  min_batch_age_s: 4\n  reservoir_batches: 5\n",
+      "t.yaml", c);
+  EXPECT_NO_THROW(c.Validate());
+  EXPECT_EQ(c.retention.every_versions, 0);
+  EXPECT_EQ(c.retention.policy.keep_versions, 7);
+  EXPECT_EQ(c.retention.policy.hourly_hours, 1);
+  EXPECT_EQ(c.retention.policy.daily_days, 2);
+  EXPECT_EQ(c.retention.policy.keep_batches, 3);
+  EXPECT_EQ(c.retention.policy.min_batch_age_s, 4);
+  EXPECT_EQ(c.retention.policy.reservoir_batches, 5);
+  EXPECT_THAT(c.ToYaml(), HasSubstr("reservoir_batches: 5"));
+  EXPECT_THAT(ParseError("retention:\n  keep_versions: 0\n"),
+              HasSubstr("retention.keep_versions = 0: must be in [1, 1000000]"));
+  EXPECT_THAT(ParseError("retention:\n  keep_batches: 0\n"),
+              HasSubstr("retention.keep_batches = 0: must be in [1, 1000000]"));
+  EXPECT_THAT(ParseError("retention:\n  every_versions: -1\n"),
+              HasSubstr("retention.every_versions = -1: must be in [0, 1000000]"));
+  EXPECT_THAT(ParseError("retention:\n  min_batch_age_s: -3\n"),
+              HasSubstr("retention.min_batch_age_s = -3"));
+  EXPECT_THAT(ParseError("retention:\n  keep: 3\n"), HasSubstr("keep"));
+}
+
 TEST(ConfigTest, ClusteringSectionTakesTheCommandLinesOptions) {
   DaemonConfig c;
   ParseConfig(

@@ -44,7 +44,7 @@ struct AdminCall {
   std::uint64_t version = 0;
   std::string variant;     ///< kRefit: "O1" | "O3" ("" = the daemon's).
   std::string format;      ///< kExport, kImport: "binary" | "json" ("" = binary).
-  std::string annotation;  ///< kAnnotate: "tag" | "untag" | "note".
+  std::string annotation;  ///< kAnnotate: "tag" | "untag" | "note"; kGc: "dry-run" | "".
   std::string payload;     ///< Bytes (kImport: a binary model file; kAnnotate: the text).
 };
 

@@ -39,6 +39,7 @@ enum class AdminVerb : std::uint8_t {
   kExclude,       ///< skill, payload "3,7": exclude batches, learn a version without them.
   kInclude,       ///< skill, payload "3,7": include batches again, learn a version with them.
   kExportBatch,   ///< skill, payload "3", format: one stored batch's demonstrations.
+  kGc,            ///< skill, annotation "dry-run" | "": apply the retention policy now.
 };
 
 /// Which AdminRequest fields a verb reads.
@@ -47,7 +48,7 @@ struct AdminVerbFields {
   bool version = false;     ///< `version`
   bool variant = false;     ///< `variant`: the stability variant (REFIT only)
   bool format = false;      ///< `format`: the model file's encoding (EXPORT, IMPORT)
-  bool annotation = false;  ///< `annotation`: tag, untag or note (ANNOTATE)
+  bool annotation = false;  ///< `annotation`: tag, untag or note (ANNOTATE); "dry-run" (GC)
   bool payload = false;     ///< `payload`: bytes (IMPORT's model file, ANNOTATE's text)
 };
 
@@ -61,7 +62,7 @@ struct AdminVerbSpec {
 };
 
 // clang-format off
-inline constexpr std::array<AdminVerbSpec, 18> kAdminVerbs{{
+inline constexpr std::array<AdminVerbSpec, 19> kAdminVerbs{{
   //  verb                       name             command     writes queued  skill  version variant format annot. payload
   {AdminVerb::kStatus,       "STATUS",        "status",       false, false, {false, false, false, false, false, false}},
   {AdminVerb::kListSkills,   "LIST_SKILLS",   "skills",       false, false, {false, false, false, false, false, false}},
@@ -81,6 +82,7 @@ inline constexpr std::array<AdminVerbSpec, 18> kAdminVerbs{{
   {AdminVerb::kExclude,      "EXCLUDE",       "exclude",      true,  true,  {true,  false, false, false, false, true}},
   {AdminVerb::kInclude,      "INCLUDE",       "include",      true,  true,  {true,  false, false, false, false, true}},
   {AdminVerb::kExportBatch,  "EXPORT_BATCH",  "export-batch", false, false, {true,  false, false, true,  false, true}},
+  {AdminVerb::kGc,           "GC",            "gc",           true,  true,  {true,  false, false, false, true,  false}},
 }};
 // clang-format on
 

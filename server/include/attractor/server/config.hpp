@@ -26,6 +26,8 @@
 ///              consolidation_every_updates, consolidation_max_k_ratio,
 ///              consolidation_max_e_dot_ratio, consolidation_max_samples,
 ///              history_batches, history_max_samples, clustering}
+///   retention: {every_versions, keep_versions, hourly_hours, daily_days, keep_batches,
+///               min_batch_age_s, reservoir_batches}
 
 #include <cstdint>
 #include <filesystem>
@@ -37,6 +39,7 @@
 #include "attractor/learning/incremental.hpp"
 #include "attractor/learning/optimize.hpp"
 #include "attractor/learning/pipeline.hpp"
+#include "attractor/server/store.hpp"
 
 namespace attractor::server {
 
@@ -102,6 +105,15 @@ struct LearningConfig {
   core::ClusteringOptions clustering;
 };
 
+/// What the daemon keeps of each skill over months (`retention`): the store's RetentionPolicy,
+/// applied in the background after every `every_versions`-th version of a skill (on the skill's
+/// learning worker, so never during its learning) and by `attractorctl gc`.
+struct RetentionConfig {
+  /// 0 = only when an operator asks (attractorctl gc). In [0, 1000000].
+  std::int64_t every_versions = 50;
+  RetentionPolicy policy;
+};
+
 struct DaemonConfig {
   std::filesystem::path data_dir = "attractor-data";
   std::filesystem::path store_file = "attractor.db";
@@ -122,6 +134,7 @@ struct DaemonConfig {
   bool require_security = false;
   dds::BatchLimits limits;
   LearningConfig learning;
+  RetentionConfig retention;
 
   /// The SQLite file: data_dir / store_file (store_file when absolute); `store` when it names
   /// a file.
