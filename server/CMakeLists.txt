@@ -40,3 +40,9 @@ target_compile_definitions(daemon_bench PRIVATE
 add_dependencies(daemon_bench attractord)
 attractor_set_warnings(daemon_bench)
 
+# retention_bench: the soak benchmark of retention (the store's size over a simulated month).
+add_executable(retention_bench bench/retention_bench.cpp)
+target_link_libraries(retention_bench PRIVATE attractor::server attractor::core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
+attractor_set_warnings(retention_bench)
+

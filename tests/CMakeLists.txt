@@ -129,7 +129,8 @@ endif()
 # bench_json_test runs the evaluation and benchmark programs (when they are built) and checks
 # their --json documents against schema/attractor-bench.v1.schema.json.
 if(TARGET bench_json_test)
-  set(ATTRACTOR_JSON_BENCHES lasa_eval incremental_eval cluster_eval resemblance_eval daemon_bench)
+  set(ATTRACTOR_JSON_BENCHES lasa_eval incremental_eval cluster_eval resemblance_eval daemon_bench
+      retention_bench)
   set(ATTRACTOR_ALL_BENCHES_BUILT TRUE)
   foreach(bench ${ATTRACTOR_JSON_BENCHES})
     if(NOT TARGET ${bench})

@@ -39,8 +39,7 @@ bool Compared(const std::string& field) {
          field == "failure_reason" || field == "tags" || field == "note" || field == "dim" ||
          field == "attractor" || field == "n_points" || field == "batches_included" ||
          field == "lineage" || field == "lineage_thinned" || field == "review" ||
-         field.rfind("parameters.", 0) == 0 ||
-         field.rfind("metrics.", 0) == 0;
+         field.rfind("parameters.", 0) == 0 || field.rfind("metrics.", 0) == 0;
 }
 
 }  // namespace

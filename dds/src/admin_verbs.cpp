@@ -8,17 +8,25 @@ namespace attractor::dds {
 namespace {
 
 constexpr bool TableFollowsTheIdl() {
-  constexpr attractor_msg_AdminVerb kIdl[] = {
-      attractor_msg_ADMIN_VERB_STATUS,        attractor_msg_ADMIN_VERB_LIST_SKILLS,
-      attractor_msg_ADMIN_VERB_LIST_VERSIONS, attractor_msg_ADMIN_VERB_SHOW,
-      attractor_msg_ADMIN_VERB_PIN,           attractor_msg_ADMIN_VERB_UNPIN,
-      attractor_msg_ADMIN_VERB_ROLLBACK,      attractor_msg_ADMIN_VERB_EXPORT,
-      attractor_msg_ADMIN_VERB_IMPORT,        attractor_msg_ADMIN_VERB_REFIT,
-      attractor_msg_ADMIN_VERB_DELETE,        attractor_msg_ADMIN_VERB_ANNOTATE,
-      attractor_msg_ADMIN_VERB_LIST_BATCHES,  attractor_msg_ADMIN_VERB_APPROVE,
-      attractor_msg_ADMIN_VERB_REJECT,        attractor_msg_ADMIN_VERB_EXCLUDE,
-      attractor_msg_ADMIN_VERB_INCLUDE,       attractor_msg_ADMIN_VERB_EXPORT_BATCH,
-      attractor_msg_ADMIN_VERB_GC};
+  constexpr attractor_msg_AdminVerb kIdl[] = {attractor_msg_ADMIN_VERB_STATUS,
+                                              attractor_msg_ADMIN_VERB_LIST_SKILLS,
+                                              attractor_msg_ADMIN_VERB_LIST_VERSIONS,
+                                              attractor_msg_ADMIN_VERB_SHOW,
+                                              attractor_msg_ADMIN_VERB_PIN,
+                                              attractor_msg_ADMIN_VERB_UNPIN,
+                                              attractor_msg_ADMIN_VERB_ROLLBACK,
+                                              attractor_msg_ADMIN_VERB_EXPORT,
+                                              attractor_msg_ADMIN_VERB_IMPORT,
+                                              attractor_msg_ADMIN_VERB_REFIT,
+                                              attractor_msg_ADMIN_VERB_DELETE,
+                                              attractor_msg_ADMIN_VERB_ANNOTATE,
+                                              attractor_msg_ADMIN_VERB_LIST_BATCHES,
+                                              attractor_msg_ADMIN_VERB_APPROVE,
+                                              attractor_msg_ADMIN_VERB_REJECT,
+                                              attractor_msg_ADMIN_VERB_EXCLUDE,
+                                              attractor_msg_ADMIN_VERB_INCLUDE,
+                                              attractor_msg_ADMIN_VERB_EXPORT_BATCH,
+                                              attractor_msg_ADMIN_VERB_GC};
   if (std::size(kIdl) != kAdminVerbs.size()) return false;
   for (std::size_t i = 0; i < kAdminVerbs.size(); ++i) {
     if (static_cast<std::uint32_t>(kIdl[i]) != i) return false;

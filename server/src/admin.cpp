@@ -643,8 +643,8 @@ void AdminService::RunJob(const std::string& skill, SkillJob job) {
 
 ReplyData AdminService::Gc(const std::string& skill, bool dry_run) {
   if (!store_.GetSkill(skill)) {
-    return Error(attractor_msg_ADMIN_STATUS_NOT_FOUND, "skill = \"" + core::ShownName(skill) +
-                                                           "\": no such skill (attractorctl skills)");
+    return Error(attractor_msg_ADMIN_STATUS_NOT_FOUND,
+                 "skill = \"" + core::ShownName(skill) + "\": no such skill (attractorctl skills)");
   }
   const RetentionReport report = Retain(store_, config_.retention, skill, dry_run);
   if (!dry_run && (!report.versions_removed.empty() || report.batches_removed > 0)) {

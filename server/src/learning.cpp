@@ -275,8 +275,8 @@ void Learning::Retain(const std::string& skill, std::int64_t before) {
     }
     const RetentionReport report = server::Retain(store_, config_.retention, skill, false);
     if (!report.versions_removed.empty() || report.batches_removed > 0) {
-      registry_.RecordRetention(skill, "after v" + std::to_string(*info->latest_version) + ": " +
-                                           RetentionWords(report));
+      registry_.RecordRetention(
+          skill, "after v" + std::to_string(*info->latest_version) + ": " + RetentionWords(report));
     }
   } catch (const std::exception& e) {
     // Nothing was removed (one transaction; a lost lease too); the next run tries again.

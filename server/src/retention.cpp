@@ -37,8 +37,8 @@ std::string RetentionWords(const RetentionReport& report) {
   std::string versions;
   const std::size_t shown = report.versions_removed.size() > 5 ? 5 : report.versions_removed.size();
   for (std::size_t i = 0; i < shown; ++i) {
-    versions += (i == 0 ? "" : ", ") + std::string("v") +
-                std::to_string(report.versions_removed[i]);
+    versions +=
+        (i == 0 ? "" : ", ") + std::string("v") + std::to_string(report.versions_removed[i]);
   }
   if (shown < report.versions_removed.size()) versions += ", ...";
   char bytes[32];

@@ -86,6 +86,21 @@ TEST_F(BenchJsonTest, EveryBenchJsonOutputFollowsTheBenchSchema) {
                 {"--data", angle, "--rounds", "1", "--throughput-batches", "2", "--sustain-s", "0",
                  "--controllers", "0", "--compact-batches", "0", "--json"}),
             "daemon_bench --rounds 1");
+  check.Add("retention_bench",
+            Run(ATTRACTOR_RETENTION_BENCH_PATH,
+                {"--hours", "0.02", "--robots", "2", "--every-versions", "10", "--keep-versions",
+                 "5", "--keep-batches", "10", "--reservoir-batches", "10", "--min-batch-age-s",
+                 "10", "--json", dir_ + "/rb.json"},
+                dir_ + "/rb.json", /*verdict=*/true),
+            "retention_bench --hours 0.02 --robots 2");
+  {
+    // The bar: a store above --bound-mb fails the run.
+    const auto [rc, log] = RunProgram(ATTRACTOR_RETENTION_BENCH_PATH,
+                                      {"--hours", "0.01", "--robots", "1", "--bound-mb", "0.01"},
+                                      dir_ + "/rb_bar.log", std::chrono::minutes(2));
+    EXPECT_EQ(rc, 1) << log;
+    EXPECT_NE(log.find("bar 0 MB: MISSED"), std::string::npos) << log;
+  }
   PostgresServer& server = PostgresServer::Get();
   if (!server.available() && PostgresServer::required()) FAIL() << server.why();
   if (server.available()) {

@@ -663,8 +663,22 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
                      {"consolidations_failed", 0},
                      {"last_consolidation", ""},
                      {"pending_review", 0},
-                     {"stored", {{"batches", 1}, {"versions", 2}}}}));
+                     {"stored", {{"batches", 1}, {"versions", 2}}},
+                     {"retention",
+                      {{"thinned_versions", 0},
+                       {"thinned_batches", 0},
+                       {"would_remove_versions", 0},
+                       {"would_remove_batches", 0},
+                       {"would_free_bytes", 0},
+                       {"last", ""}}}}));
   EXPECT_GT(s.value("store_bytes", 0), 0);
+  EXPECT_EQ(s["retention"], (json{{"every_versions", 50},
+                                  {"keep_versions", 100},
+                                  {"hourly_hours", 48},
+                                  {"daily_days", 365},
+                                  {"keep_batches", 1000},
+                                  {"min_batch_age_s", 600},
+                                  {"reservoir_batches", 1000}}));
   EXPECT_EQ(s["consolidation"], (json{{"every_updates", 25},
                                       {"max_k_ratio", 1.2},
                                       {"max_e_dot_ratio", 1.2},
