@@ -47,7 +47,7 @@ learning:
   consolidation_every_updates: 25     # after this many updates
   consolidation_max_k_ratio: 1.2      # when K > this x the last fit's K (and by >= 2)
   consolidation_max_e_dot_ratio: 1.2  # when e_dot on the history sample > this x the fit's
-  consolidation_min_updates: 1        # ... both ratios looked at from this many updates on
+  consolidation_min_updates: 3        # ... both ratios looked at from this many updates on
   consolidation_max_samples: 500000   # a consolidation learns from at most this many samples
   history_batches: 8          # an update solves every A_k again on its batch and this many
                               # stored batches spread over the history (0 = only the new

@@ -682,7 +682,7 @@ TEST_F(CliTest, StatusAndSkillsCarryTheDocumentedKeys) {
   EXPECT_EQ(s["consolidation"], (json{{"every_updates", 25},
                                       {"max_k_ratio", 1.2},
                                       {"max_e_dot_ratio", 1.2},
-                                      {"min_updates", 1},
+                                      {"min_updates", 3},
                                       {"max_samples", 500000}}));
   ASSERT_TRUE(s["recent"].is_array());
   ASSERT_EQ(s["recent"].size(), 1u) << s.dump();  // learned batches only, not the refit

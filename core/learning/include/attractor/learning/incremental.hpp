@@ -337,7 +337,7 @@ struct ConsolidationPolicy {
   double max_e_dot_ratio = 1.2;
   /// The two ratios are looked at from this many updates since the last full fit on (a chain
   /// of one or two updates is consolidated by the count alone). >= 1.
-  int min_updates = 1;
+  int min_updates = 3;
 
   bool enabled() const { return every_updates > 0 || max_k_ratio > 0.0 || max_e_dot_ratio > 0.0; }
   /// @throws InvalidArgument naming the field, the value and the rule.
