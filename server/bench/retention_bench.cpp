@@ -161,7 +161,7 @@ int main(int argc, char** argv) {
   std::printf("%6s %10s %9s %9s %10s %10s %9s\n", "HOUR", "BATCHES", "KEPT", "VERSIONS", "STORE_MB",
               "RETAIN_MS", "REAL_S");
 
-  constexpr std::int64_t start = 1'796'083'200'000;  // the simulated clock's start [Unix ms]
+  constexpr std::int64_t kStart = 1'796'083'200'000;  // the simulated clock's start [Unix ms]
   const auto seconds = static_cast<std::int64_t>(o.hours * 3600.0);
   const auto real_start = std::chrono::steady_clock::now();
   std::optional<std::int64_t> parent;
@@ -173,7 +173,7 @@ int main(int argc, char** argv) {
   std::int64_t retain_runs = 0;
   json hours = json::array();
   for (std::int64_t s = 1; s <= seconds; ++s) {
-    const std::int64_t now = start + (s * 1000);
+    const std::int64_t now = kStart + (s * 1000);
     std::vector<NewBatch> group;
     for (int r = 0; r < o.robots; ++r) {
       NewBatch b;
@@ -228,15 +228,16 @@ int main(int argc, char** argv) {
       const double real_s =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - real_start).count();
       const double hour = static_cast<double>(s) / 3600.0;
+      const std::int64_t versions_now = c.versions_ok + c.versions_failed;
       std::printf("%6.2f %10lld %9lld %9lld %10.1f %10.1f %9.1f\n", hour,
                   static_cast<long long>(sent), static_cast<long long>(kept),
-                  static_cast<long long>(c.versions_ok + c.versions_failed),
-                  static_cast<double>(bytes) / 1e6, worst_retain_ms, real_s);
+                  static_cast<long long>(versions_now), static_cast<double>(bytes) / 1e6,
+                  worst_retain_ms, real_s);
       std::fflush(stdout);
       hours.push_back(json{{"hour", hour},
                            {"batches_sent", sent},
                            {"batches_kept", kept},
-                           {"versions_kept", c.versions_ok + c.versions_failed},
+                           {"versions_kept", versions_now},
                            {"store_bytes", bytes}});
     }
   }

@@ -289,10 +289,10 @@ void DaemonConfig::Validate() const {
   constexpr std::int64_t kMillion = 1'000'000;
   in_range(retention.every_versions, 0, kMillion, "retention.every_versions");
   in_range(r.keep_versions, 1, kMillion, "retention.keep_versions");
-  in_range(r.hourly_hours, 0, 24 * 3650, "retention.hourly_hours");
+  in_range(r.hourly_hours, 0, std::int64_t{24} * 3650, "retention.hourly_hours");
   in_range(r.daily_days, 0, 36500, "retention.daily_days");
   in_range(r.keep_batches, 1, kMillion, "retention.keep_batches");
-  in_range(r.min_batch_age_s, 0, 3650 * 86400, "retention.min_batch_age_s");
+  in_range(r.min_batch_age_s, 0, std::int64_t{3650} * 86400, "retention.min_batch_age_s");
   in_range(r.reservoir_batches, 0, kMillion, "retention.reservoir_batches");
   ATTRACTOR_THROW_UNLESS(l.max_bytes_per_version >= 1, "learning.max_bytes_per_version = " +
                                                            std::to_string(l.max_bytes_per_version) +

@@ -8,7 +8,7 @@ namespace attractor::server {
 
 RetentionReport Retain(Store& store, const RetentionConfig& config, const std::string& skill,
                        bool dry_run) {
-  const RetentionReport report = store.ApplyRetention(skill, config.policy, dry_run);
+  RetentionReport report = store.ApplyRetention(skill, config.policy, dry_run);
   const bool removed = !report.versions_removed.empty() || report.batches_removed > 0;
   if (!dry_run && removed) {
     store.ReturnSpace();
