@@ -7,7 +7,6 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <sqlite3.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -24,6 +23,7 @@
 #include "attractor/model/error.hpp"
 #include "attractor/server/store.hpp"
 #include "postgres_server.hpp"
+#include "sqlite_pragma.hpp"
 
 namespace attractor::server {
 namespace {
@@ -417,14 +417,8 @@ TEST_P(RetentionTest, RemovedSpaceIsGivenBack) {
     }
   }
   if (uri_.empty()) {
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
-    sqlite3_stmt* s = nullptr;
-    ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA auto_vacuum", -1, &s, nullptr), SQLITE_OK);
-    ASSERT_EQ(sqlite3_step(s), SQLITE_ROW);
-    EXPECT_EQ(sqlite3_column_int(s, 0), 2) << "a new store uses incremental vacuum";
-    sqlite3_finalize(s);
-    sqlite3_close(db);
+    EXPECT_EQ(testing::SqlitePragma(path_, "auto_vacuum"), 2)
+        << "a new store uses incremental vacuum";
     EXPECT_LT(fs::file_size(path_), 2u * 1024 * 1024) << "the file itself shrank";
   }
 }

@@ -27,6 +27,7 @@
 #include "postgres_internal.hpp"
 #include "postgres_server.hpp"
 #include "small_fs.hpp"
+#include "sqlite_pragma.hpp"
 
 namespace attractor::server {
 namespace {
@@ -946,16 +947,8 @@ TEST_F(StoreTest, AStoreOfSchema3IsMigratedWithItsVersions) {
   EXPECT_TRUE(store.TagVersion("s", 1, "kept"));
   EXPECT_EQ(store.ListVersions("s")[0].tags, std::vector<std::string>{"kept"});
   EXPECT_EQ(store.Counts("s").versions_thinned, 0);
-  {
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
-    sqlite3_stmt* s = nullptr;
-    ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA auto_vacuum", -1, &s, nullptr), SQLITE_OK);
-    ASSERT_EQ(sqlite3_step(s), SQLITE_ROW);
-    EXPECT_EQ(sqlite3_column_int(s, 0), 2) << "converted to incremental vacuum when migrated";
-    sqlite3_finalize(s);
-    sqlite3_close(db);
-  }
+  EXPECT_EQ(testing::SqlitePragma(path_, "auto_vacuum"), 2)
+      << "converted to incremental vacuum when migrated";
 }
 
 TEST_F(StoreTest, DirectoryAsPathIsRejected) {

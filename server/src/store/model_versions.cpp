@@ -170,14 +170,6 @@ void CheckTag(std::string_view tag) {
                              " bytes of printable text, without leading or trailing spaces");
 }
 
-// The version's info, or InvalidArgument naming it.
-void RequireVersion(const Connection& db, std::string_view skill, std::int64_t version) {
-  RequireSkill(db, skill);
-  ATTRACTOR_THROW_UNLESS(
-      LoadVersionInfo(db, skill, version).has_value(),
-      "version = " + std::to_string(version) + ": skill " + Quote(skill) + " has no such version");
-}
-
 }  // namespace
 
 // A write to a version's tags or note: one transaction, fenced, on a version that exists.
@@ -332,10 +324,7 @@ DeleteOutcome Store::DeleteSkill(std::string_view skill) {
 std::vector<std::int64_t> Store::Lineage(std::string_view skill, std::int64_t version) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  RequireSkill(*d.db, skill);
-  ATTRACTOR_THROW_UNLESS(
-      LoadVersionInfo(*d.db, skill, version).has_value(),
-      "version = " + std::to_string(version) + ": skill " + Quote(skill) + " has no such version");
+  RequireVersion(*d.db, skill, version);
   // The versions' own batches and bases, read once; then the chain of parents walked in memory.
   std::map<std::int64_t, std::vector<std::int64_t>> own;
   {

@@ -376,10 +376,7 @@ void Store::ReturnSpace() {
 std::int64_t Store::LineageThinned(std::string_view skill, std::int64_t version) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  RequireSkill(*d.db, skill);
-  ATTRACTOR_THROW_UNLESS(
-      LoadVersionInfo(*d.db, skill, version).has_value(),
-      "version = " + std::to_string(version) + ": skill " + Quote(skill) + " has no such version");
+  RequireVersion(*d.db, skill, version);
   std::int64_t thinned = 0;
   std::optional<std::int64_t> v = version;
   while (v) {

@@ -236,6 +236,13 @@ std::vector<std::int64_t> SetBatchReview(const Connection& db, std::string_view 
 }
 
 // Counts, over all skills when `skill` is null.
+void RequireVersion(const Connection& db, std::string_view skill, std::int64_t version) {
+  RequireSkill(db, skill);
+  ATTRACTOR_THROW_UNLESS(
+      LoadVersionInfo(db, skill, version).has_value(),
+      "version = " + std::to_string(version) + ": skill " + Quote(skill) + " has no such version");
+}
+
 StoreCounts LoadCounts(const Connection& db, const std::string_view* skill) {
   const std::string where = skill != nullptr ? " WHERE skill = ?1" : "";
   StoreCounts counts;

@@ -82,6 +82,8 @@ SkillInfo RequireSkill(const Connection& db, std::string_view skill);
 void EnsureSkill(const Connection& db, std::string_view skill);
 std::optional<ModelVersionInfo> LoadVersionInfo(const Connection& db, std::string_view skill,
                                                 std::int64_t version);
+// An existing version of an existing skill, or InvalidArgument naming it.
+void RequireVersion(const Connection& db, std::string_view skill, std::int64_t version);
 std::optional<BatchRecord> LoadBatch(const Connection& db, std::int64_t batch_id);
 // The queued batch `batch_id` without its payload (a batch may be tens of MB), or
 // InvalidArgument.
