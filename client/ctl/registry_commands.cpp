@@ -66,6 +66,7 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
   }
   std::printf("  %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %-14s %s\n", "VERSION", "PARENT", "K",
               "STABLE", "STATUS", "VARIANT", "E_DOT", "CREATED", "MARKS", "TAGS / NOTE");
+  std::int64_t previous = 0;  // the version printed last
   for (const json& v : versions) {
     std::string tags;
     for (const json& t : Array(v, "tags")) {
@@ -92,6 +93,17 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
       std::snprintf(e_dot_text, sizeof e_dot_text, "%.4g", e_dot->get<double>());
     }
     if (review == "pending") marks = marks.empty() ? "candidate" : marks + ",candidate";
+    // Version numbers are dense: a gap is what retention removed (attractorctl gc).
+    const auto number = v.find("version");
+    if (number != v.end() && number->is_number_integer()) {
+      const std::int64_t n = number->get<std::int64_t>();
+      if (n > previous + 1) {
+        std::printf("  %7s (v%lld-v%lld: %lld version(s) removed by retention)\n", "...",
+                    static_cast<long long>(previous + 1), static_cast<long long>(n - 1),
+                    static_cast<long long>(n - previous - 1));
+      }
+      previous = n;
+    }
     std::printf("%s %7s %7s %4s %-7s %-6s %-7s %-9s %-24s %-14s %s\n",
                 Flag(v, "active") ? "*" : " ", Field(v, "version").c_str(),
                 Field(v, "parent_version").c_str(), Field(v, "K").c_str(),

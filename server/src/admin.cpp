@@ -310,9 +310,13 @@ ReplyData AdminService::ShowOrExport(const Request& request, const std::string& 
   }
   const std::optional<ModelVersion> stored = store_.GetVersion(skill, *v);
   if (!stored) {
+    // Version numbers are dense: one below the newest that is gone was removed by retention.
+    const std::optional<SkillInfo> info = store_.GetSkill(skill);
+    const bool removed = info && info->latest_version && *v < *info->latest_version;
     return Error(
         attractor_msg_ADMIN_STATUS_NOT_FOUND,
-        "version = " + std::to_string(*v) + ": skill \"" + skill + "\" has no such version");
+        "version = " + std::to_string(*v) + ": skill \"" + skill + "\" has no such version" +
+            (removed ? " (retention removed it: attractorctl versions lists those kept)" : ""));
   }
   json doc = VersionJson(stored->info);
   core::LoadOptions lenient;

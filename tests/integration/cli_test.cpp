@@ -1213,6 +1213,9 @@ TEST_F(CliTest, GcThinsWhatTheRetentionPolicyLetsGo) {
   ASSERT_EQ(all.code, 0) << all.Describe();
   EXPECT_THAT(all.out, HasSubstr("reach: removed 1 version(s) (v1) and 1 batch(es)"));
   ASSERT_EQ(Versions("reach").size(), 1u);
+  const Outcome listed = Ctl({"versions", "reach"});
+  ASSERT_EQ(listed.code, 0) << listed.Describe();
+  EXPECT_THAT(listed.out, HasSubstr("(v1-v1: 1 version(s) removed by retention)"));
   const Outcome shown = Ctl({"show", "reach"});
   ASSERT_EQ(shown.code, 0) << shown.Describe();
   EXPECT_THAT(shown.out, HasSubstr("(and 1 removed by retention)"));

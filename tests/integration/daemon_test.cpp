@@ -692,6 +692,10 @@ TEST_F(DaemonTest, RetentionThinsVersionsAndBatchesInTheBackgroundAndOnRequest) 
   bad = peer_->Admin(attractor_msg_ADMIN_VERB_SHOW, "reach", 2);
   ASSERT_TRUE(bad.has_value());
   EXPECT_EQ(bad->status, attractor_msg_ADMIN_STATUS_NOT_FOUND);
+  EXPECT_THAT(bad->message, HasSubstr("has no such version (retention removed it"));
+  bad = peer_->Admin(attractor_msg_ADMIN_VERB_SHOW, "reach", 99);
+  ASSERT_TRUE(bad.has_value());
+  EXPECT_EQ(bad->message, "version = 99: skill \"reach\" has no such version");
 }
 
 TEST_F(DaemonTest, RefitExportImportAndDelete) {
