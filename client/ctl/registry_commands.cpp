@@ -98,9 +98,12 @@ int RunVersions(const GlobalOptions& g, const std::string& skill) {
     if (number != v.end() && number->is_number_integer()) {
       const std::int64_t n = number->get<std::int64_t>();
       if (n > previous + 1) {
-        std::printf("  %7s (v%lld-v%lld: %lld version(s) removed by retention)\n", "...",
-                    static_cast<long long>(previous + 1), static_cast<long long>(n - 1),
-                    static_cast<long long>(n - previous - 1));
+        const std::int64_t first = previous + 1;
+        const std::int64_t last = n - 1;
+        const std::int64_t count = last - first + 1;
+        std::printf("  %7s (v%s-v%s: %s version(s) removed by retention)\n", "...",
+                    std::to_string(first).c_str(), std::to_string(last).c_str(),
+                    std::to_string(count).c_str());
       }
       previous = n;
     }
