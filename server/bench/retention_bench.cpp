@@ -51,6 +51,7 @@ struct Options {
   double bound_mb = 1024.0;
   std::string store;  // "" = a SQLite file in a temporary folder
   std::string json_path;
+  std::int64_t rows_per_run = 200;  // the daemon's (server/src/retention.hpp: kRowsPerRun)
   RetentionPolicy policy;
 };
 
@@ -122,6 +123,9 @@ int main(int argc, char** argv) {
                  "Fail above this size [MB], seen or extrapolated (0 = no bar)");
   app.add_option("--store", o.store, "A postgresql:// URI (default: a SQLite file)");
   app.add_option("--json", o.json_path, "Write the results as JSON to this file");
+  app.add_option("--rows-per-run", o.rows_per_run,
+                 "Removals per transaction, as the daemon's runs (0 = one transaction)")
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1'000'000'000}));
   CLI11_PARSE(app, argc, argv);
   try {
     o.policy.Validate();
@@ -169,6 +173,7 @@ int main(int argc, char** argv) {
   std::int64_t versions = 0;
   std::int64_t worst_bytes = 0;
   double worst_retain_ms = 0.0;
+  double worst_hold_ms = 0.0;  // the longest transaction (and its space given back)
   double retain_ms_total = 0.0;
   std::int64_t retain_runs = 0;
   json hours = json::array();
@@ -210,9 +215,20 @@ int main(int argc, char** argv) {
     parent = store->AddModelVersion("soak", v).info.version;
     ++versions;
     if (versions % o.every_versions == 0) {
+      // As the daemon: transactions of at most rows_per_run removals, each giving its space
+      // back; the longest one is the longest wait of a batch's insert behind retention.
       const auto t0 = std::chrono::steady_clock::now();
-      const RetentionReport report = store->ApplyRetention("soak", o.policy, false, now);
-      if (!report.versions_removed.empty() || report.batches_removed > 0) store->ReturnSpace();
+      for (;;) {
+        const auto c0 = std::chrono::steady_clock::now();
+        const RetentionReport report =
+            store->ApplyRetention("soak", o.policy, false, now, o.rows_per_run);
+        const bool removed = !report.versions_removed.empty() || report.batches_removed > 0;
+        if (removed) store->ReturnSpace();
+        worst_hold_ms = std::max(worst_hold_ms, std::chrono::duration<double, std::milli>(
+                                                    std::chrono::steady_clock::now() - c0)
+                                                    .count());
+        if (!report.more || !removed) break;
+      }
       const double ms =
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       worst_retain_ms = std::max(worst_retain_ms, ms);
@@ -274,12 +290,13 @@ int main(int argc, char** argv) {
   std::printf(
       "sent %lld batches (%.1f GB of payload) in %.1f simulated h; the store peaked at %.1f MB "
       "and ends at %.1f MB with %.0f batches and %.0f versions; retention ran %lld times, "
-      "%.1f ms on average, worst %.1f ms\n",
+      "%.1f ms on average, worst %.1f ms, its longest transaction %.1f ms\n",
       static_cast<long long>(sent),
       static_cast<double>(sent) * static_cast<double>(batch_payload.size()) / 1e9, o.hours,
       static_cast<double>(worst_bytes) / 1e6, end_bytes / 1e6, kept_batches, kept_versions,
       static_cast<long long>(retain_runs),
-      retain_runs > 0 ? retain_ms_total / static_cast<double>(retain_runs) : 0.0, worst_retain_ms);
+      retain_runs > 0 ? retain_ms_total / static_cast<double>(retain_runs) : 0.0, worst_retain_ms,
+      worst_hold_ms);
   std::printf(
       "after %.0f days: %.0f batches and %.0f versions kept, about %.1f MB (without retention: "
       "%.1f GB); bar %.0f MB: %s\n",
@@ -307,6 +324,8 @@ int main(int argc, char** argv) {
                 {"end_store_bytes", end_bytes},
                 {"retention_runs", retain_runs},
                 {"retention_worst_ms", worst_retain_ms},
+                {"retention_worst_transaction_ms", worst_hold_ms},
+                {"rows_per_run", o.rows_per_run},
                 {"month_days", o.month_days},
                 {"month_store_bytes", month_bytes},
                 {"bound_bytes", bound},

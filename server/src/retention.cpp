@@ -8,14 +8,29 @@ namespace attractor::server {
 
 RetentionReport Retain(Store& store, const RetentionConfig& config, const std::string& skill,
                        bool dry_run) {
-  RetentionReport report = store.ApplyRetention(skill, config.policy, dry_run);
-  const bool removed = !report.versions_removed.empty() || report.batches_removed > 0;
-  if (!dry_run && removed) {
-    store.ReturnSpace();
-    spdlog::info("{}: retention {}; {} version(s) and {} batch(es) kept", skill,
-                 RetentionWords(report), report.versions_kept, report.batches_kept);
+  if (dry_run) return store.ApplyRetention(skill, config.policy, true);
+  // In runs of at most kRowsPerRun removals, each one transaction that gives its space back, so
+  // that the store's lock (which a batch's insert needs) is never held long.
+  RetentionReport total;
+  for (;;) {
+    const RetentionReport run =
+        store.ApplyRetention(skill, config.policy, false, std::nullopt, kRowsPerRun);
+    const bool removed = !run.versions_removed.empty() || run.batches_removed > 0;
+    if (removed) store.ReturnSpace();
+    total.versions_removed.insert(total.versions_removed.end(), run.versions_removed.begin(),
+                                  run.versions_removed.end());
+    total.batches_removed += run.batches_removed;
+    total.bytes_removed += run.bytes_removed;
+    total.skill = run.skill;
+    total.versions_kept = run.versions_kept;
+    total.batches_kept = run.batches_kept;
+    if (!run.more || !removed) break;
   }
-  return report;
+  if (!total.versions_removed.empty() || total.batches_removed > 0) {
+    spdlog::info("{}: retention {}; {} version(s) and {} batch(es) kept", skill,
+                 RetentionWords(total), total.versions_kept, total.batches_kept);
+  }
+  return total;
 }
 
 bool RetentionDue(const RetentionConfig& config, std::int64_t before, std::int64_t after) {

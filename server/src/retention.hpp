@@ -3,6 +3,7 @@
 // retention.every_versions-th version of a skill, and when an operator asks (attractorctl gc),
 // both on the skill's learning worker. A run that removes something gives the space back and
 // says so in the log; its report is JSON for the admin reply and the status.
+#include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -11,8 +12,13 @@
 
 namespace attractor::server {
 
-/// Applies `config.policy` to `skill` (a dry run changes nothing); gives the space back and logs
-/// when something was removed.
+/// The most rows one transaction of a daemon's retention run removes (Store::ApplyRetention's
+/// max_rows): 200 removals of 40 KB batches and their space given back held the store for at
+/// most 0.97 s in retention_bench (README, "Running for months: storage").
+inline constexpr std::int64_t kRowsPerRun = 200;
+
+/// Applies `config.policy` to `skill` (a dry run changes nothing), in transactions of at most
+/// kRowsPerRun removals, each followed by Store::ReturnSpace; logs when something was removed.
 RetentionReport Retain(Store& store, const RetentionConfig& config, const std::string& skill,
                        bool dry_run);
 

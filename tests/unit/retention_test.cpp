@@ -377,6 +377,46 @@ TEST_P(RetentionTest, BranchTipsStayAndFailedVersionsGoWithoutTheirBatches) {
   EXPECT_FALSE(failed_batch->model_version.has_value()) << "its version was removed";
 }
 
+// Runs bounded by max_rows (the daemon's, so that a batch's insert never waits long): each
+// removes at most that many rows, the oldest versions first, says when more are due, and together
+// they end where one run ends.
+TEST_P(RetentionTest, BoundedRunsEndWhereOneRunEnds) {
+  Store store = OpenStore();
+  Chain(store, 120);
+  store.TagVersion("s", 30, "kept");
+  RetentionPolicy policy = Tight();
+  policy.keep_versions = 10;
+  policy.keep_batches = 15;
+  const RetentionReport whole = store.ApplyRetention("s", policy, true, kNow + kDay);
+  ASSERT_EQ(whole.versions_removed.size(), 109u);
+  ASSERT_EQ(whole.batches_removed, 105);
+  std::vector<std::int64_t> removed;
+  std::int64_t batches = 0;
+  int runs = 0;
+  for (;;) {
+    const RetentionReport run = store.ApplyRetention("s", policy, false, kNow + kDay, 40);
+    ++runs;
+    const auto rows = static_cast<std::int64_t>(run.versions_removed.size()) + run.batches_removed;
+    EXPECT_LE(rows, 40) << "run " << runs;
+    if (!removed.empty() && !run.versions_removed.empty()) {
+      EXPECT_GT(run.versions_removed.front(), removed.back()) << "the oldest versions first";
+    }
+    removed.insert(removed.end(), run.versions_removed.begin(), run.versions_removed.end());
+    batches += run.batches_removed;
+    if (!run.more) break;
+    ASSERT_LT(runs, 20) << "runs that never end";
+  }
+  EXPECT_EQ(runs, 6) << "214 rows in runs of 40";
+  EXPECT_EQ(removed, whole.versions_removed);
+  EXPECT_EQ(batches, whole.batches_removed);
+  EXPECT_EQ(
+      store.Lineage("s", 120).size() + static_cast<std::size_t>(store.LineageThinned("s", 120)),
+      120u);
+  EXPECT_TRUE(store.GetVersion("s", 30).has_value());
+  EXPECT_THAT(MessageOf([&] { store.ApplyRetention("s", policy, false, kNow, -1); }),
+              HasSubstr("max_rows = -1: must be >= 0"));
+}
+
 TEST_P(RetentionTest, InvalidPoliciesAndUnknownSkillsAreRejected) {
   Store store = OpenStore();
   Chain(store, 2);

@@ -4,6 +4,7 @@
 // the child that inherits them, and removed batches are counted in the lineage they leave.
 #include <algorithm>
 #include <cstdint>
+#include <iterator>
 #include <map>
 #include <optional>
 #include <set>
@@ -65,6 +66,7 @@ struct Plan {
   std::set<std::int64_t> remove_versions;
   std::vector<BatchRow> batches;  // by id
   std::set<std::int64_t> remove_batches;
+  bool more = false;  // removals left for the next run (max_rows)
 };
 
 std::vector<VersionRow> LoadVersionRows(const Connection& db, std::string_view skill) {
@@ -193,8 +195,10 @@ std::set<std::int64_t> Reservoir(const std::vector<const BatchRow*>& old, std::i
   return kept;
 }
 
+// The plan of a run; with max_rows > 0 at most that many removals (the oldest versions first,
+// then the oldest batches), the others left for the next run (Plan::more).
 Plan MakePlan(const Connection& db, std::string_view skill, const RetentionPolicy& policy,
-              std::int64_t now) {
+              std::int64_t now, std::int64_t max_rows) {
   const SkillInfo info = RequireSkill(db, skill);
   Plan plan;
   plan.versions = LoadVersionRows(db, skill);
@@ -223,6 +227,16 @@ Plan MakePlan(const Connection& db, std::string_view skill, const RetentionPolic
       Reservoir(reservoir_candidates, policy.reservoir_batches);
   for (const BatchRow* b : removable) {
     if (!reservoir.contains(b->id)) plan.remove_batches.insert(b->id);
+  }
+  if (max_rows > 0) {
+    const auto trim = [&plan](std::set<std::int64_t>& rows, std::int64_t keep) {
+      while (static_cast<std::int64_t>(rows.size()) > keep) {
+        rows.erase(std::prev(rows.end()));
+        plan.more = true;
+      }
+    };
+    trim(plan.remove_versions, max_rows);
+    trim(plan.remove_batches, max_rows - static_cast<std::int64_t>(plan.remove_versions.size()));
   }
   return plan;
 }
@@ -310,6 +324,7 @@ RetentionReport Report(std::string_view skill, const Plan& plan, bool dry_run) {
       static_cast<std::int64_t>(plan.versions.size() - plan.remove_versions.size());
   report.batches_removed = static_cast<std::int64_t>(plan.remove_batches.size());
   report.batches_kept = static_cast<std::int64_t>(plan.batches.size() - plan.remove_batches.size());
+  report.more = plan.more;
   for (const VersionRow& v : plan.versions) {
     if (plan.remove_versions.contains(v.version)) report.bytes_removed += v.bytes;
   }
@@ -322,16 +337,19 @@ RetentionReport Report(std::string_view skill, const Plan& plan, bool dry_run) {
 }  // namespace
 
 RetentionReport Store::ApplyRetention(std::string_view skill, const RetentionPolicy& policy,
-                                      bool dry_run, std::optional<std::int64_t> now_ms) {
+                                      bool dry_run, std::optional<std::int64_t> now_ms,
+                                      std::int64_t max_rows) {
+  ATTRACTOR_THROW_UNLESS(max_rows >= 0, "ApplyRetention: max_rows = " + std::to_string(max_rows) +
+                                            ": must be >= 0 (0 = no limit)");
   policy.Validate();
   const std::int64_t now = now_ms.value_or(NowMs());
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
-  if (dry_run) return Report(skill, MakePlan(*d.db, skill, policy, now), /*dry_run=*/true);
+  if (dry_run) return Report(skill, MakePlan(*d.db, skill, policy, now, 0), /*dry_run=*/true);
 
   Transaction txn(*d.db);
   d.CheckFence(skill);
-  const Plan plan = MakePlan(*d.db, skill, policy, now);
+  const Plan plan = MakePlan(*d.db, skill, policy, now, max_rows);
   RemoveVersions(*d.db, skill, plan);
   if (!plan.remove_batches.empty()) {
     // Each kept version counts the batches of its own lineage that go.

@@ -270,6 +270,8 @@ struct RetentionReport {
   std::int64_t batches_kept = 0;
   /// Payload bytes of the removed batches, versions and learner states.
   std::int64_t bytes_removed = 0;
+  /// The run stopped at its max_rows: more is due (run it again).
+  bool more = false;
 };
 
 /// Row counts, for status reports.
@@ -568,10 +570,13 @@ class Store {
   /// Removes from `skill` what `policy` does not keep (see RetentionPolicy), in one transaction
   /// (a crash leaves the store as before or as after), fenced as every write; with `dry_run`
   /// nothing changes and the report says what would go. `now_ms` is the clock the ages are
-  /// measured against (unset = now).
-  /// @throws core::InvalidArgument for an invalid policy or an unknown skill.
+  /// measured against (unset = now). `max_rows` > 0 bounds the removals of one call (the oldest
+  /// versions first, then the oldest batches; RetentionReport::more says that more are due), so
+  /// that the store's lock is held briefly: other calls (a batch's insert) run between two.
+  /// @throws core::InvalidArgument for an invalid policy, an unknown skill or max_rows < 0.
   RetentionReport ApplyRetention(std::string_view skill, const RetentionPolicy& policy,
-                                 bool dry_run, std::optional<std::int64_t> now_ms = std::nullopt);
+                                 bool dry_run, std::optional<std::int64_t> now_ms = std::nullopt,
+                                 std::int64_t max_rows = 0);
 
   /// Gives the space of removed rows back: SQLite's incremental vacuum and a truncating WAL
   /// checkpoint (the file shrinks), PostgreSQL's VACUUM (the space is reused). Outside any
