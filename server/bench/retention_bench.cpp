@@ -222,12 +222,11 @@ int main(int argc, char** argv) {
         const auto c0 = std::chrono::steady_clock::now();
         const RetentionReport report =
             store->ApplyRetention("soak", o.policy, false, now, o.rows_per_run);
-        const bool removed = !report.versions_removed.empty() || report.batches_removed > 0;
-        if (removed) store->ReturnSpace();
+        if (report.removed()) store->ReturnSpace();
         worst_hold_ms = std::max(worst_hold_ms, std::chrono::duration<double, std::milli>(
                                                     std::chrono::steady_clock::now() - c0)
                                                     .count());
-        if (!report.more || !removed) break;
+        if (!report.more || !report.removed()) break;
       }
       const double ms =
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();

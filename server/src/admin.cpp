@@ -651,7 +651,7 @@ ReplyData AdminService::Gc(const std::string& skill, bool dry_run) {
                  "skill = \"" + core::ShownName(skill) + "\": no such skill (attractorctl skills)");
   }
   const RetentionReport report = Retain(store_, config_.retention, skill, dry_run);
-  if (!dry_run && (!report.versions_removed.empty() || report.batches_removed > 0)) {
+  if (!dry_run && report.removed()) {
     registry_.RecordRetention(skill, "by an operator: " + RetentionWords(report));
   }
   json doc = RetentionJson(report);

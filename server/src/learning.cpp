@@ -274,7 +274,7 @@ void Learning::Retain(const std::string& skill, std::int64_t before) {
       return;
     }
     const RetentionReport report = server::Retain(store_, config_.retention, skill, false);
-    if (!report.versions_removed.empty() || report.batches_removed > 0) {
+    if (report.removed()) {
       registry_.RecordRetention(
           skill, "after v" + std::to_string(*info->latest_version) + ": " + RetentionWords(report));
     }

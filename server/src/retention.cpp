@@ -15,8 +15,7 @@ RetentionReport Retain(Store& store, const RetentionConfig& config, const std::s
   for (;;) {
     const RetentionReport run =
         store.ApplyRetention(skill, config.policy, false, std::nullopt, kRowsPerRun);
-    const bool removed = !run.versions_removed.empty() || run.batches_removed > 0;
-    if (removed) store.ReturnSpace();
+    if (run.removed()) store.ReturnSpace();
     total.versions_removed.insert(total.versions_removed.end(), run.versions_removed.begin(),
                                   run.versions_removed.end());
     total.batches_removed += run.batches_removed;
@@ -24,9 +23,9 @@ RetentionReport Retain(Store& store, const RetentionConfig& config, const std::s
     total.skill = run.skill;
     total.versions_kept = run.versions_kept;
     total.batches_kept = run.batches_kept;
-    if (!run.more || !removed) break;
+    if (!run.more || !run.removed()) break;
   }
-  if (!total.versions_removed.empty() || total.batches_removed > 0) {
+  if (total.removed()) {
     spdlog::info("{}: retention {}; {} version(s) and {} batch(es) kept", skill,
                  RetentionWords(total), total.versions_kept, total.batches_kept);
   }

@@ -64,8 +64,8 @@ json StoredRows(const StoreCounts& c) {
 }  // namespace
 
 // What retention removed from the skill so far, and what it would remove now (a dry run).
-json StatusService::Retention(const std::string& skill, const std::string& last) const {
-  const StoreCounts c = store_.Counts(skill);
+json StatusService::Retention(const std::string& skill, const StoreCounts& c,
+                              const std::string& last) const {
   const RetentionReport would = store_.ApplyRetention(skill, config_.retention.policy, true);
   return json{{"thinned_versions", c.versions_thinned},
               {"thinned_batches", c.batches_thinned},
@@ -100,6 +100,7 @@ json StatusService::Json() const {
       SkillCounts c;
       if (auto it = d.skills.find(info.name); it != d.skills.end()) c = it->second;
       depth += c.queue_depth;
+      const StoreCounts rows = store_.Counts(info.name);
       skills.push_back(json{{"skill", info.name},
                             {"active_version", info.active_version.value_or(0)},
                             {"latest_version", info.latest_version.value_or(0)},
@@ -115,8 +116,8 @@ json StatusService::Json() const {
                             {"consolidations_failed", c.consolidations_failed},
                             {"last_consolidation", c.last_consolidation},
                             {"pending_review", store_.PendingCandidate(info.name).value_or(0)},
-                            {"stored", StoredRows(store_.Counts(info.name))},
-                            {"retention", Retention(info.name, c.last_retention)}});
+                            {"stored", StoredRows(rows)},
+                            {"retention", Retention(info.name, rows, c.last_retention)}});
     }
     json recent = json::array();
     const std::size_t first = d.timings.size() > 20 ? d.timings.size() - 20 : 0;

@@ -43,7 +43,9 @@ class StatusService {
 
  private:
   nlohmann::json Leases() const;
-  nlohmann::json Retention(const std::string& skill, const std::string& last) const;
+  /// `rows`: Store::Counts(skill).
+  nlohmann::json Retention(const std::string& skill, const StoreCounts& rows,
+                           const std::string& last) const;
 
   const DaemonConfig& config_;
   Store& store_;

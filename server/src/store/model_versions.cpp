@@ -321,36 +321,66 @@ DeleteOutcome Store::DeleteSkill(std::string_view skill) {
   return outcome;
 }
 
+namespace {
+
+// The versions whose own batches make `version`'s lineage: itself, then its parents up to the
+// first learned from scratch (read once, walked in memory), and the batches of that lineage that
+// retention removed (each version counts its own).
+std::vector<std::int64_t> LineageChain(const Connection& db, std::string_view skill,
+                                       std::int64_t version, std::int64_t* thinned) {
+  struct Link {
+    std::optional<std::int64_t> parent;
+    bool base = false;
+    std::int64_t thinned = 0;
+  };
+  std::map<std::int64_t, Link> links;
+  {
+    Statement s(db,
+                "SELECT version, parent_version, lineage_base, thinned_batches FROM model_versions"
+                " WHERE skill = ?1");
+    s.BindText(1, skill);
+    while (s.Step() == StepResult::kRow) {
+      links[s.ColumnInt64(0)] = {s.ColumnOptionalInt64(1), s.ColumnInt64(2) != 0, s.ColumnInt64(3)};
+    }
+  }
+  std::vector<std::int64_t> chain;
+  *thinned = 0;
+  for (std::optional<std::int64_t> v = version; v;) {
+    chain.push_back(*v);
+    const auto it = links.find(*v);
+    if (it == links.end()) break;
+    *thinned += it->second.thinned;
+    if (it->second.base) break;  // learned from scratch: its lineage ends
+    v = it->second.parent;
+  }
+  return chain;
+}
+
+}  // namespace
+
 std::vector<std::int64_t> Store::Lineage(std::string_view skill, std::int64_t version) const {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   RequireVersion(*d.db, skill, version);
-  // The versions' own batches and bases, read once; then the chain of parents walked in memory.
-  std::map<std::int64_t, std::vector<std::int64_t>> own;
-  {
-    Statement s(*d.db, "SELECT version, batch_id FROM version_batches WHERE skill = ?1");
-    s.BindText(1, skill);
-    while (s.Step() == StepResult::kRow) own[s.ColumnInt64(0)].push_back(s.ColumnInt64(1));
-  }
-  std::map<std::int64_t, std::pair<std::optional<std::int64_t>, bool>> chain;  // parent, base
-  {
-    Statement s(
-        *d.db, "SELECT version, parent_version, lineage_base FROM model_versions WHERE skill = ?1");
-    s.BindText(1, skill);
-    while (s.Step() == StepResult::kRow) {
-      chain[s.ColumnInt64(0)] = {s.ColumnOptionalInt64(1), s.ColumnInt64(2) != 0};
-    }
-  }
+  std::int64_t thinned = 0;
+  const std::vector<std::int64_t> chain = LineageChain(*d.db, skill, version, &thinned);
+  const std::set<std::int64_t> members(chain.begin(), chain.end());
   std::set<std::int64_t> batches;
-  std::optional<std::int64_t> v = version;
-  while (v) {
-    const auto& mine = own[*v];
-    batches.insert(mine.begin(), mine.end());
-    const auto it = chain.find(*v);
-    if (it == chain.end() || it->second.second) break;  // learned from scratch: its lineage ends
-    v = it->second.first;
+  Statement s(*d.db, "SELECT version, batch_id FROM version_batches WHERE skill = ?1");
+  s.BindText(1, skill);
+  while (s.Step() == StepResult::kRow) {
+    if (members.contains(s.ColumnInt64(0))) batches.insert(s.ColumnInt64(1));
   }
   return {batches.begin(), batches.end()};
+}
+
+std::int64_t Store::LineageThinned(std::string_view skill, std::int64_t version) const {
+  Impl& d = impl();
+  std::lock_guard lock(d.mutex);
+  RequireVersion(*d.db, skill, version);
+  std::int64_t thinned = 0;
+  LineageChain(*d.db, skill, version, &thinned);
+  return thinned;
 }
 
 std::optional<std::int64_t> Store::PendingCandidate(std::string_view skill) const {

@@ -57,7 +57,6 @@ struct BatchRow {
   bool learned = false;
   bool held = false;
   bool excluded = false;
-  std::optional<std::int64_t> model_version;
   std::int64_t bytes = 0;
 };
 
@@ -103,7 +102,7 @@ std::vector<VersionRow> LoadVersionRows(const Connection& db, std::string_view s
 std::vector<BatchRow> LoadBatchRows(const Connection& db, std::string_view skill) {
   std::vector<BatchRow> rows;
   Statement s(db,
-              "SELECT id, received_at, status, review, model_version, length(payload)"
+              "SELECT id, received_at, status, review, length(payload)"
               " FROM batches WHERE skill = ?1 ORDER BY id");
   s.BindText(1, skill);
   while (s.Step() == StepResult::kRow) {
@@ -116,8 +115,7 @@ std::vector<BatchRow> LoadBatchRows(const Connection& db, std::string_view skill
     r.learned = status == "learned";
     r.held = review == "held";
     r.excluded = review == "excluded";
-    r.model_version = s.ColumnOptionalInt64(4);
-    r.bytes = s.ColumnInt64(5);
+    r.bytes = s.ColumnInt64(4);
     rows.push_back(r);
   }
   return rows;
@@ -389,25 +387,6 @@ void Store::ReturnSpace() {
   Impl& d = impl();
   std::lock_guard lock(d.mutex);
   d.db->ReturnSpace();
-}
-
-std::int64_t Store::LineageThinned(std::string_view skill, std::int64_t version) const {
-  Impl& d = impl();
-  std::lock_guard lock(d.mutex);
-  RequireVersion(*d.db, skill, version);
-  std::int64_t thinned = 0;
-  std::optional<std::int64_t> v = version;
-  while (v) {
-    Statement s(*d.db,
-                "SELECT parent_version, lineage_base, thinned_batches FROM model_versions"
-                " WHERE skill = ?1 AND version = ?2");
-    s.BindText(1, skill).BindInt64(2, *v);
-    if (s.Step() != StepResult::kRow) break;
-    thinned += s.ColumnInt64(2);
-    if (s.ColumnInt64(1) != 0) break;  // learned from scratch: its lineage ends here
-    v = s.ColumnOptionalInt64(0);
-  }
-  return thinned;
 }
 
 }  // namespace attractor::server

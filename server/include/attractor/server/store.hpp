@@ -272,6 +272,9 @@ struct RetentionReport {
   std::int64_t bytes_removed = 0;
   /// The run stopped at its max_rows: more is due (run it again).
   bool more = false;
+
+  /// Whether the run removed (or, dry, would remove) anything.
+  bool removed() const { return !versions_removed.empty() || batches_removed > 0; }
 };
 
 /// Row counts, for status reports.
